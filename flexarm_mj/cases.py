@@ -1,0 +1,99 @@
+"""The paper's two cases: references with analytic time derivatives, initial state, duration, default parameters."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .params import ArmParams, ParameterError, variant
+
+__all__ = ["Reference", "ConstantReference", "RotatingReference", "Case", "CASES", "get_case"]
+
+
+class Reference:
+    """A reference trajectory for the four angles (θ1, θ2, θM1, θM2).
+
+    Subclasses implement :meth:`angles` (the k-th time derivative of the four reference angles).
+    :meth:`value` gives the full 8-vector x̃ of the paper (positions and their rates).
+    """
+
+    def angles(self, t: float, order: int = 0) -> np.ndarray:
+        """k-th time derivative of [θ̃1, θ̃2, θ̃M1, θ̃M2] at t, shape (4,) [rad/s^k]."""
+        raise NotImplementedError
+
+    def value(self, t: float) -> np.ndarray:
+        """x̃(t) = [θ̃1, θ̃̇1, θ̃2, θ̃̇2, θ̃M1, θ̃̇M1, θ̃M2, θ̃̇M2], shape (8,)."""
+        out = np.empty(8)
+        out[0::2] = self.angles(t, 0)
+        out[1::2] = self.angles(t, 1)
+        return out
+
+    def values(self, t: np.ndarray) -> np.ndarray:
+        """x̃ at each time of ``t`` (N,), shape (N, 8)."""
+        return np.array([self.value(float(ti)) for ti in np.atleast_1d(t)])
+
+
+@dataclass(frozen=True)
+class ConstantReference(Reference):
+    """Fixed set-points θ̃1 = θ̃M1 = ``link1``, θ̃2 = θ̃M2 = ``link2`` [rad]."""
+
+    link1: float
+    link2: float
+
+    def angles(self, t: float, order: int = 0) -> np.ndarray:
+        if order == 0:
+            return np.array([self.link1, self.link2, self.link1, self.link2])
+        return np.zeros(4)
+
+
+@dataclass(frozen=True)
+class RotatingReference(Reference):
+    """Case 2: θ̃1 = θ̃M1 = ``link1`` fixed, θ̃2 = θ̃M2 = sin(t) + t (the rotating unbalanced link)."""
+
+    link1: float
+
+    def angles(self, t: float, order: int = 0) -> np.ndarray:
+        if order < 0:
+            raise ValueError("derivative order must be >= 0")
+        k = order % 4
+        s = (math.sin(t), math.cos(t), -math.sin(t), -math.cos(t))[k]
+        r = s + (t if order == 0 else 1.0 if order == 1 else 0.0)
+        if order == 0:
+            return np.array([self.link1, r, self.link1, r])
+        return np.array([0.0, r, 0.0, r])
+
+
+@dataclass(frozen=True)
+class Case:
+    """A simulation case: reference, initial state, duration and default parameters."""
+
+    name: str
+    description: str
+    reference: Reference
+    duration: float = 20.0
+    x0: tuple = (0.0,) * 8
+    default_variant: str | None = None
+    table: str = ""
+
+    def default_params(self) -> ArmParams:
+        """Parameters used when the user gives none (case 2: the paper's first variant)."""
+        return variant(self.default_variant) if self.default_variant else ArmParams()
+
+
+CASES = {
+    "case1": Case("case1", "two links at fixed points (Section 4.1)",
+                  ConstantReference(math.pi / 3, math.pi / 2), table="Table 2"),
+    "case2": Case("case2", "link 1 fixed, link 2 rotating: x̃3 = x̃7 = sin t + t (Section 4.2)",
+                  RotatingReference(math.pi / 3), default_variant="L2_0.05_M2_1", table="Tables 3-6"),
+}
+
+
+def get_case(case: str | Case) -> Case:
+    """Look a case up by name (``"case1"``, ``"case2"``) or pass a :class:`Case` through."""
+    if isinstance(case, Case):
+        return case
+    if case not in CASES:
+        raise ParameterError(f"unknown case {case!r}; choose from {', '.join(CASES)}")
+    return CASES[case]

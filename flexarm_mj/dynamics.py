@@ -1,0 +1,281 @@
+"""Flexible-joint two-link arm dynamics: the corrected physics, the paper's printed equations, and their Jacobians.
+
+State (the paper's x1..x8), shape (8,)::
+
+    x = [θ1, θ̇1, θ2, θ̇2, θM1, θ̇M1, θM2, θ̇M2]     [rad, rad/s]
+
+θ1 is the absolute angle of link 1 from the upward vertical, θ2 the angle of link 2 relative to
+link 1, θM1/θM2 the motor shaft angles (after the transmission, so that the spring torque is
+ks(θM − θ)). Input u = [i1, i2] are the motor currents [A].
+
+Corrected physics (derived from the energies of Eqs. 2–3 with Euler–Lagrange, Eq. 6)::
+
+    M(θ) θ̈ + c(θ, θ̇) + ka θ̇ + g(θ) = τs,     τs = ks(θM − θ) + bs(θ̇M − θ̇)
+    J θ̈M = kt i − bv θ̇M − τs
+
+with M11 = (M1+M2)L1² + M2L2² + 2M2L1L2 cos θ2, M12 = M2L2² + M2L1L2 cos θ2, M22 = M2L2²,
+c = [−h(2θ̇1θ̇2 + θ̇2²), h θ̇1²], h = M2L1L2 sin θ2, and g = ∂V/∂θ with
+g1 = −(M1+M2)gL1 sin θ1 − M2gL2 sin(θ1+θ2), g2 = −M2gL2 sin(θ1+θ2).
+
+The model "as printed" (Eqs. 12–13) differs by switchable slips, see :class:`ModelSpec` and
+``docs/errata.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import ArmParams, ParameterError
+
+__all__ = [
+    "ModelSpec", "CORRECTED", "PRINTED", "resolve_model", "mass_matrix", "mass_matrix_inverse_used",
+    "coriolis", "gravity", "gravity_jacobian", "f", "jacobian", "energy", "static_state",
+]
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """Which equations to integrate.
+
+    Parameters
+    ----------
+    name : str
+        Label used in reports.
+    inverse : {"true", "printed"}
+        ``"true"`` uses M⁻¹. ``"printed"`` uses the p_ij of Eq. 12 as printed:
+        p11 = −m22/det, p12 = −m21/det, p21 = −m12/det, p22 = −m11/det (diagonal of M⁻¹ negated).
+    motor_spring_sign : {+1, -1}
+        Sign of the link angle in the spring torque seen by the motor. +1 is ks(θM − θ)
+        (Eq. 10); −1 is the printed motor rows of Eqs. 12–13 and the A matrix (−ks·x1 − ks·x5).
+    coriolis : {"physical", "printed"}
+        ``"physical"`` uses c from the Lagrangian. ``"printed"`` uses the α, β, γ, δ terms of
+        Eq. 12 with c1 = −M2L1L2 sin θ2 θ̇2 and c2 = −2M2L1L2 sin θ2 (2θ̇1 + θ̇2) of Eq. 9.
+    """
+
+    name: str
+    inverse: str = "true"
+    motor_spring_sign: int = 1
+    coriolis: str = "physical"
+
+    def __post_init__(self) -> None:
+        if self.inverse not in ("true", "printed"):
+            raise ParameterError(f"ModelSpec.inverse must be 'true' or 'printed', got {self.inverse!r}")
+        if self.motor_spring_sign not in (1, -1):
+            raise ParameterError("ModelSpec.motor_spring_sign must be +1 or -1")
+        if self.coriolis not in ("physical", "printed"):
+            raise ParameterError(f"ModelSpec.coriolis must be 'physical' or 'printed', got {self.coriolis!r}")
+
+
+CORRECTED = ModelSpec("corrected")
+PRINTED = ModelSpec("printed", inverse="printed", motor_spring_sign=-1, coriolis="printed")
+_MODELS = {"corrected": CORRECTED, "printed": PRINTED}
+
+
+def resolve_model(model: str | ModelSpec) -> ModelSpec:
+    """Return the :class:`ModelSpec` for ``"corrected"``, ``"printed"`` or a spec itself."""
+    if isinstance(model, ModelSpec):
+        return model
+    if model not in _MODELS:
+        raise ParameterError(f"unknown model {model!r}; choose 'corrected' or 'printed'")
+    return _MODELS[model]
+
+
+def mass_matrix(theta2: float, p: ArmParams) -> np.ndarray:
+    """Link mass matrix M(θ2), shape (2, 2) [kg m^2] (symmetric positive definite)."""
+    a = p.M2 * p.L1 * p.L2 * math.cos(theta2)
+    m22 = p.M2 * p.L2 ** 2
+    m12 = m22 + a
+    m11 = (p.M1 + p.M2) * p.L1 ** 2 + m22 + 2.0 * a
+    return np.array([[m11, m12], [m12, m22]])
+
+
+def _mass_matrix_d2(theta2: float, p: ArmParams) -> np.ndarray:
+    """∂M/∂θ2, shape (2, 2)."""
+    da = -p.M2 * p.L1 * p.L2 * math.sin(theta2)
+    return np.array([[2.0 * da, da], [da, 0.0]])
+
+
+_PRINTED_MASK = np.array([[-1.0, 1.0], [1.0, -1.0]])
+
+
+def mass_matrix_inverse_used(theta2: float, p: ArmParams, model: ModelSpec = CORRECTED):
+    """The matrix P = [p_ij] the model multiplies forces by, and ∂P/∂θ2; both shape (2, 2)."""
+    M = mass_matrix(theta2, p)
+    Minv = np.linalg.inv(M)
+    dP = -Minv @ _mass_matrix_d2(theta2, p) @ Minv
+    if model.inverse == "printed":
+        return _PRINTED_MASK * Minv, _PRINTED_MASK * dP
+    return Minv, dP
+
+
+def coriolis(theta2: float, dq1: float, dq2: float, p: ArmParams) -> np.ndarray:
+    """Coriolis and centrifugal vector c(θ, θ̇), shape (2,) [N m]."""
+    h = p.M2 * p.L1 * p.L2 * math.sin(theta2)
+    return np.array([-h * (2.0 * dq1 * dq2 + dq2 * dq2), h * dq1 * dq1])
+
+
+def gravity(q1: float, q2: float, p: ArmParams) -> np.ndarray:
+    """Gravity vector g(θ) = ∂V/∂θ, shape (2,) [N m] (Eq. 9 with θ3 read as θ2)."""
+    s12 = p.M2 * p.g * p.L2 * math.sin(q1 + q2)
+    return np.array([-(p.M1 + p.M2) * p.g * p.L1 * math.sin(q1) - s12, -s12])
+
+
+def gravity_jacobian(q1: float, q2: float, p: ArmParams) -> np.ndarray:
+    """∂g/∂θ, shape (2, 2) [N m/rad]."""
+    c12 = -p.M2 * p.g * p.L2 * math.cos(q1 + q2)
+    return np.array([[-(p.M1 + p.M2) * p.g * p.L1 * math.cos(q1) + c12, c12], [c12, c12]])
+
+
+def _printed_coriolis_k(P: np.ndarray, dq1: float, dq2: float) -> np.ndarray:
+    """Printed Coriolis term of Eq. 12 divided by h = M2L1L2 sin θ2."""
+    w = 2.0 * (2.0 * dq1 + dq2) * dq1
+    return np.array([P[0, 1] * w - P[0, 0] * dq2 * dq2, P[1, 1] * w + P[1, 0] * dq2 * dq2])
+
+
+def f(t: float, x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpec = CORRECTED) -> np.ndarray:
+    """State derivative ẋ = f(t, x, u), shape (8,).
+
+    Parameters
+    ----------
+    t : float
+        Time [s] (unused; the arm is time-invariant).
+    x : array_like, shape (8,)
+        State [θ1, θ̇1, θ2, θ̇2, θM1, θ̇M1, θM2, θ̇M2] [rad, rad/s].
+    u : array_like, shape (2,)
+        Motor currents [A].
+    params : ArmParams
+    model : ModelSpec
+        :data:`CORRECTED` (default) or :data:`PRINTED`.
+    """
+    p = params
+    q1, dq1, q2, dq2, m1, dm1, m2, dm2 = x
+    ts1 = p.ks * (m1 - q1) + p.bs * (dm1 - dq1)
+    ts2 = p.ks * (m2 - q2) + p.bs * (dm2 - dq2)
+    g = gravity(q1, q2, p)
+    r1 = ts1 - p.ka * dq1 - g[0]
+    r2 = ts2 - p.ka * dq2 - g[1]
+    if model.inverse == "true" and model.coriolis == "physical":
+        h = p.M2 * p.L1 * p.L2 * math.sin(q2)
+        r1 += h * (2.0 * dq1 * dq2 + dq2 * dq2)
+        r2 -= h * dq1 * dq1
+        M = mass_matrix(q2, p)
+        det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+        a1 = (M[1, 1] * r1 - M[0, 1] * r2) / det
+        a2 = (-M[1, 0] * r1 + M[0, 0] * r2) / det
+    else:
+        P, _ = mass_matrix_inverse_used(q2, p, model)
+        h = p.M2 * p.L1 * p.L2 * math.sin(q2)
+        if model.coriolis == "physical":
+            r1 += h * (2.0 * dq1 * dq2 + dq2 * dq2)
+            r2 -= h * dq1 * dq1
+            cor = (0.0, 0.0)
+        else:
+            cor = h * _printed_coriolis_k(P, dq1, dq2)
+        a1 = P[0, 0] * r1 + P[0, 1] * r2 + cor[0]
+        a2 = P[1, 0] * r1 + P[1, 1] * r2 + cor[1]
+    s = model.motor_spring_sign
+    tm1 = p.ks * (m1 - s * q1) + p.bs * (dm1 - dq1)
+    tm2 = p.ks * (m2 - s * q2) + p.bs * (dm2 - dq2)
+    am1 = (p.kt * u[0] - p.bv * dm1 - tm1) / p.J
+    am2 = (p.kt * u[1] - p.bv * dm2 - tm2) / p.J
+    return np.array([dq1, a1, dq2, a2, dm1, am1, dm2, am2])
+
+
+def jacobian(x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpec = CORRECTED):
+    """Analytic Jacobians of :func:`f`.
+
+    Returns
+    -------
+    A : ndarray, shape (8, 8)
+        ∂f/∂x, gravity and Coriolis terms included.
+    B : ndarray, shape (8, 2)
+        ∂f/∂u.
+    """
+    p = params
+    q1, dq1, q2, dq2, m1, dm1, m2, dm2 = x
+    P, dP = mass_matrix_inverse_used(q2, p, model)
+    h = p.M2 * p.L1 * p.L2 * math.sin(q2)
+    dh = p.M2 * p.L1 * p.L2 * math.cos(q2)
+    g = gravity(q1, q2, p)
+    G = gravity_jacobian(q1, q2, p)
+    ts = np.array([p.ks * (m1 - q1) + p.bs * (dm1 - dq1), p.ks * (m2 - q2) + p.bs * (dm2 - dq2)])
+    r = ts - p.ka * np.array([dq1, dq2]) - g
+    # dr/d(q1, q2), dr/d(dq1, dq2)
+    dr_dq = -p.ks * np.eye(2) - G
+    dr_ddq = -(p.bs + p.ka) * np.eye(2)
+    cor_dq2 = np.zeros(2)  # explicit θ2-dependence of the Coriolis part (beyond P)
+    cor_ddq = np.zeros((2, 2))
+    if model.coriolis == "physical":
+        c = np.array([-h * (2.0 * dq1 * dq2 + dq2 * dq2), h * dq1 * dq1])
+        r = r - c
+        dr_dq[:, 1] -= dh * np.array([-(2.0 * dq1 * dq2 + dq2 * dq2), dq1 * dq1])
+        dr_ddq = dr_ddq - np.array([[-2.0 * h * dq2, -2.0 * h * (dq1 + dq2)], [2.0 * h * dq1, 0.0]])
+    else:
+        k = _printed_coriolis_k(P, dq1, dq2)
+        cor_dq2 = dh * k + h * _printed_coriolis_k(dP, dq1, dq2)
+        w1 = 2.0 * (4.0 * dq1 + dq2)
+        w2 = 2.0 * dq1
+        cor_ddq = h * np.array([
+            [P[0, 1] * w1, P[0, 1] * w2 - 2.0 * P[0, 0] * dq2],
+            [P[1, 1] * w1, P[1, 1] * w2 + 2.0 * P[1, 0] * dq2],
+        ])
+    da_dq = P @ dr_dq
+    da_dq[:, 1] += dP @ r + cor_dq2
+    da_ddq = P @ dr_ddq + cor_ddq
+    A = np.zeros((8, 8))
+    A[0, 1] = A[2, 3] = A[4, 5] = A[6, 7] = 1.0
+    for i, row in enumerate((1, 3)):
+        A[row, 0] = da_dq[i, 0]
+        A[row, 2] = da_dq[i, 1]
+        A[row, 1] = da_ddq[i, 0]
+        A[row, 3] = da_ddq[i, 1]
+        A[row, 4] = P[i, 0] * p.ks
+        A[row, 6] = P[i, 1] * p.ks
+        A[row, 5] = P[i, 0] * p.bs
+        A[row, 7] = P[i, 1] * p.bs
+    s = model.motor_spring_sign
+    for row, ql, dql, mm, dmm in ((5, 0, 1, 4, 5), (7, 2, 3, 6, 7)):
+        A[row, ql] = s * p.ks / p.J
+        A[row, dql] = p.bs / p.J
+        A[row, mm] = -p.ks / p.J
+        A[row, dmm] = -(p.bs + p.bv) / p.J
+    B = np.zeros((8, 2))
+    B[5, 0] = B[7, 1] = p.kt / p.J
+    return A, B
+
+
+def energy(x: np.ndarray, params: ArmParams) -> float:
+    """Total mechanical energy of the corrected model [J]: kinetic + gravity + spring.
+
+    E = ½θ̇ᵀM(θ)θ̇ + V(θ) + ½ks|θM − θ|² + ½J|θ̇M|², V from Eq. 3.
+    Conserved by :func:`f` (corrected) when bs = ka = bv = 0 and u = 0.
+    """
+    p = params
+    q1, dq1, q2, dq2, m1, dm1, m2, dm2 = x
+    M = mass_matrix(q2, p)
+    dq = np.array([dq1, dq2])
+    V = p.M1 * p.g * p.L1 * math.cos(q1) + p.M2 * p.g * (p.L1 * math.cos(q1) + p.L2 * math.cos(q1 + q2))
+    return float(0.5 * dq @ M @ dq + V + 0.5 * p.ks * ((m1 - q1) ** 2 + (m2 - q2) ** 2)
+                 + 0.5 * p.J * (dm1 ** 2 + dm2 ** 2))
+
+
+def static_state(q1: float, q2: float, params: ArmParams, model: ModelSpec = CORRECTED):
+    """Equilibrium holding the links at (q1, q2): state x* (8,) and currents u* (2,) [A].
+
+    For the corrected model the motor angles are θM = θ + g(θ)/ks (the static deflection) and
+    the currents kt·i = g(θ).
+    """
+    p = params
+    model = resolve_model(model)
+    g = gravity(q1, q2, p)
+    P, _ = mass_matrix_inverse_used(q2, p, model)
+    # link rows: P (ks(θM − θ) − g) = 0  ⇒  θM − θ = g/ks for any invertible P
+    dm = g / p.ks
+    m = np.array([q1, q2]) + dm
+    s = model.motor_spring_sign
+    u = p.ks * (m - s * np.array([q1, q2])) / p.kt
+    x = np.array([q1, 0.0, q2, 0.0, m[0], 0.0, m[1], 0.0])
+    return x, u

@@ -1,0 +1,1 @@
+"""Simulation engines; each returns a :class:`flexarm_mj.result.SimResult`."""

@@ -1,0 +1,84 @@
+"""Analytic engine: the closed loop integrated by scipy's Radau with the analytic Jacobian."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .. import dynamics
+from ..cases import Case
+from ..controllers import Controller
+from ..dynamics import ModelSpec
+from ..params import ArmParams
+from ..result import SimResult
+
+__all__ = ["SimulationError", "closed_loop", "run"]
+
+
+class SimulationError(RuntimeError):
+    """The integration failed or the state left the finite range."""
+
+
+def closed_loop(case: Case, controller: Controller, params: ArmParams, model: ModelSpec):
+    """Closed-loop right-hand side ``F(t, y)`` and Jacobian ``dF/dy`` with ``y = [x (8), z (nz)]``."""
+    ref = case.reference
+
+    def rhs(t, y):
+        x, z = y[:8], y[8:]
+        xr = ref.value(t)
+        u = controller.current(t, x, z, xr)
+        dx = dynamics.f(t, x, u, params, model)
+        if controller.n_states:
+            return np.concatenate([dx, controller.state_derivative(t, x, z, xr)])
+        return dx
+
+    def jac(t, y):
+        x, z = y[:8], y[8:]
+        xr = ref.value(t)
+        u = controller.current(t, x, z, xr)
+        A, B = dynamics.jacobian(x, u, params, model)
+        du_dx, du_dz, dzd_dx, dzd_dz = controller.jacobians(t, x, z, xr)
+        n = 8 + controller.n_states
+        Jm = np.zeros((n, n))
+        Jm[:8, :8] = A + B @ du_dx
+        if controller.n_states:
+            Jm[:8, 8:] = B @ du_dz
+            Jm[8:, :8] = dzd_dx
+            Jm[8:, 8:] = dzd_dz
+        return Jm
+
+    return rhs, jac
+
+
+def run(case: Case, controller: Controller, params: ArmParams, model: ModelSpec, duration: float,
+        *, rtol: float = 1e-7, atol: float = 1e-9, dt_out: float = 1e-3, method: str = "Radau") -> SimResult:
+    """Integrate the closed loop from ``case.x0`` over [0, duration] and sample it every ``dt_out``.
+
+    Raises
+    ------
+    SimulationError
+        If the solver fails or the state becomes non-finite (the time and state are in the message).
+    """
+    rhs, jac = closed_loop(case, controller, params, model)
+    y0 = np.concatenate([np.asarray(case.x0, float), controller.initial_state()])
+    n_out = int(round(duration / dt_out)) + 1
+    t_eval = np.linspace(0.0, duration, n_out)
+    t0 = time.perf_counter()
+    sol = solve_ivp(rhs, (0.0, duration), y0, method=method, jac=jac if method in ("Radau", "BDF", "LSODA") else None,
+                    t_eval=t_eval, rtol=rtol, atol=atol)
+    wall = time.perf_counter() - t0
+    if sol.status != 0 or not np.all(np.isfinite(sol.y)):
+        t_fail = float(sol.t[-1]) if sol.t.size else 0.0
+        state = sol.y[:8, -1] if sol.y.size else y0[:8]
+        raise SimulationError(f"analytic integration failed at t = {t_fail:.6g} s ({sol.message}); "
+                              f"state x = {np.array2string(state, precision=4)}")
+    Y = sol.y.T
+    x, z = Y[:, :8], Y[:, 8:]
+    x_ref = case.reference.values(sol.t)
+    current = np.array([controller.current(ti, xi, zi, xr) for ti, xi, zi, xr in zip(sol.t, x, z, x_ref)])
+    info = {"solver": method, "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall,
+            "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu)}
+    return SimResult(t=sol.t, x=x, x_ref=x_ref, current=current, z=z, case=case.name,
+                     controller=controller.name, engine="analytic", model=model.name, params=params, info=info)

@@ -1,0 +1,53 @@
+"""Error metrics of the paper: highest error in a window (signed), IAE, percentage reduction."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["window_mask", "max_error", "iae", "reduction"]
+
+
+def window_mask(t: np.ndarray, window: tuple[float, float] | None) -> np.ndarray:
+    """Boolean mask of the samples of ``t`` inside the closed ``window`` (all when None)."""
+    t = np.asarray(t)
+    if window is None:
+        return np.ones(t.shape, bool)
+    lo, hi = window
+    if not lo <= hi:
+        raise ValueError(f"window must be (start, end) with start <= end, got {window!r}")
+    m = (t >= lo - 1e-12) & (t <= hi + 1e-12)
+    if not m.any():
+        raise ValueError(f"window {window!r} holds no sample (t spans {t[0]:g}..{t[-1]:g} s)")
+    return m
+
+
+def max_error(t: np.ndarray, e: np.ndarray, window=(15.0, 20.0)) -> np.ndarray:
+    """The paper's "highest error" in ``window``: the signed value of largest magnitude, per column.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+    e : ndarray, shape (N, k)
+    window : (float, float) or None
+        Time window [s]; None for the whole run.
+
+    Returns
+    -------
+    ndarray, shape (k,)
+    """
+    e = np.asarray(e)
+    w = e[window_mask(t, window)]
+    idx = np.argmax(np.abs(w), axis=0)
+    return w[idx, np.arange(w.shape[1])]
+
+
+def iae(t: np.ndarray, e: np.ndarray, window=None) -> np.ndarray:
+    """Integral of the absolute error ∫|e| dt over ``window`` (trapezoid on the samples), shape (k,)."""
+    m = window_mask(t, window)
+    return np.trapezoid(np.abs(np.asarray(e)[m]), np.asarray(t)[m], axis=0)
+
+
+def reduction(reference, improved) -> np.ndarray:
+    """Table 7's percentage reduction 100·(|ref| − |improved|)/|ref|."""
+    reference = np.abs(np.asarray(reference, float))
+    return 100.0 * (reference - np.abs(np.asarray(improved, float))) / reference

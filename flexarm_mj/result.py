@@ -1,0 +1,121 @@
+"""The result of a simulation (same type for every engine), its metrics, and its .npz file format."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics
+from .params import ArmParams
+
+__all__ = ["SimResult", "NPZ_KEYS"]
+
+#: Keys of the ``.npz`` written by :meth:`SimResult.save` (SI units, angles in rad).
+NPZ_KEYS = {
+    "t": "(N,) time [s]",
+    "x": "(N, 8) state x1..x8 [rad, rad/s]",
+    "x_ref": "(N, 8) reference x̃1..x̃8 [rad, rad/s]",
+    "error": "(N, 8) e = x_ref − x [rad, rad/s]",
+    "current": "(N, 2) motor currents i1, i2 [A]",
+    "torque": "(N, 2) motor torques kt·i [N m]",
+    "z": "(N, nz) controller internal states (PID: integral currents [A])",
+    "meta": "JSON string: case, controller, engine, model, params, info",
+}
+
+
+@dataclass
+class SimResult:
+    """Sampled closed-loop response.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Sample times [s].
+    x : ndarray, shape (N, 8)
+        State [θ1, θ̇1, θ2, θ̇2, θM1, θ̇M1, θM2, θ̇M2] [rad, rad/s].
+    x_ref : ndarray, shape (N, 8)
+        Reference x̃ [rad, rad/s].
+    current : ndarray, shape (N, 2)
+        Motor currents [A].
+    z : ndarray, shape (N, nz)
+        Controller internal states.
+    case, controller, engine, model : str
+    params : ArmParams
+    info : dict
+        Engine details (solver, tolerances, wall time, evaluations).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    x_ref: np.ndarray
+    current: np.ndarray
+    z: np.ndarray
+    case: str
+    controller: str
+    engine: str
+    model: str
+    params: ArmParams
+    info: dict = field(default_factory=dict)
+
+    @property
+    def error(self) -> np.ndarray:
+        """e = x_ref − x, shape (N, 8) (the sign the paper's text states)."""
+        return self.x_ref - self.x
+
+    @property
+    def torque(self) -> np.ndarray:
+        """Motor torques kt·i, shape (N, 2) [N m]."""
+        return self.params.kt * self.current
+
+    def max_error(self, window=(15.0, 20.0)) -> np.ndarray:
+        """Signed error of largest magnitude in ``window`` per state, shape (8,) (Tables 2–6)."""
+        return metrics.max_error(self.t, self.error, window)
+
+    def iae(self, window=None) -> np.ndarray:
+        """∫|e| dt over ``window`` (None: whole run), shape (8,) (Tables 8–9)."""
+        return metrics.iae(self.t, self.error, window)
+
+    def peak_current(self) -> np.ndarray:
+        """max |i| per motor over the run, shape (2,) [A]."""
+        return np.max(np.abs(self.current), axis=0)
+
+    def peak_torque(self) -> np.ndarray:
+        """max |kt·i| per motor over the run, shape (2,) [N m]."""
+        return np.max(np.abs(self.torque), axis=0)
+
+    def meta(self) -> dict:
+        """Run description as a JSON-serialisable dict."""
+        return {"case": self.case, "controller": self.controller, "engine": self.engine,
+                "model": self.model, "params": self.params.as_dict(), "info": self.info}
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the result to ``path`` (.npz, keys :data:`NPZ_KEYS`) atomically; returns the path."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez_compressed(fh, t=self.t, x=self.x, x_ref=self.x_ref, error=self.error,
+                                    current=self.current, torque=self.torque, z=self.z,
+                                    meta=np.array(json.dumps(self.meta(), default=float)))
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "SimResult":
+        """Read a result written by :meth:`save`."""
+        with np.load(path, allow_pickle=False) as d:
+            meta = json.loads(str(d["meta"]))
+            return cls(t=d["t"], x=d["x"], x_ref=d["x_ref"], current=d["current"], z=d["z"],
+                       case=meta["case"], controller=meta["controller"], engine=meta["engine"],
+                       model=meta["model"], params=ArmParams(**meta["params"]), info=meta["info"])
