@@ -32,7 +32,7 @@ class Reference:
 
     def values(self, t: np.ndarray) -> np.ndarray:
         """x̃ at each time of ``t`` (N,), shape (N, 8)."""
-        return np.array([self.value(float(ti)) for ti in np.atleast_1d(t)])
+        return np.array([self.value(float(ti)) for ti in np.atleast_1d(t)]).reshape(-1, 8)
 
 
 @dataclass(frozen=True)
@@ -46,6 +46,12 @@ class ConstantReference(Reference):
         if order == 0:
             return np.array([self.link1, self.link2, self.link1, self.link2])
         return np.zeros(4)
+
+    def value(self, t: float) -> np.ndarray:
+        return np.array([self.link1, 0.0, self.link2, 0.0, self.link1, 0.0, self.link2, 0.0])
+
+    def values(self, t: np.ndarray) -> np.ndarray:
+        return np.tile(self.value(0.0), (np.size(t), 1))
 
 
 @dataclass(frozen=True)
@@ -63,6 +69,18 @@ class RotatingReference(Reference):
         if order == 0:
             return np.array([self.link1, r, self.link1, r])
         return np.array([0.0, r, 0.0, r])
+
+    def value(self, t: float) -> np.ndarray:
+        r, dr = math.sin(t) + t, math.cos(t) + 1.0
+        return np.array([self.link1, 0.0, r, dr, self.link1, 0.0, r, dr])
+
+    def values(self, t: np.ndarray) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, float))
+        out = np.zeros((t.size, 8))
+        out[:, 0] = out[:, 4] = self.link1
+        out[:, 2] = out[:, 6] = np.sin(t) + t
+        out[:, 3] = out[:, 7] = np.cos(t) + 1.0
+        return out
 
 
 @dataclass(frozen=True)

@@ -95,6 +95,15 @@ class Controller:
             u = u + z
         return u
 
+    def currents(self, t: np.ndarray, X: np.ndarray, Z: np.ndarray, X_ref: np.ndarray) -> np.ndarray:
+        """:meth:`current` for many samples: X, X_ref (N, 8), Z (N, nz) → (N, 2) [A]."""
+        U = (X_ref - X) @ self.K.T
+        if self.feedforward is not None:
+            U = U + np.array([self.feedforward_current(xi) for xi in X])
+        if self.Ki is not None:
+            U = U + Z
+        return U
+
     def state_derivative(self, t: float, x: np.ndarray, z: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
         """ż, shape (n_states,)."""
         if self.Ki is None:

@@ -152,33 +152,33 @@ def f(t: float, x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpe
     """
     p = params
     q1, dq1, q2, dq2, m1, dm1, m2, dm2 = x
-    ts1 = p.ks * (m1 - q1) + p.bs * (dm1 - dq1)
-    ts2 = p.ks * (m2 - q2) + p.bs * (dm2 - dq2)
-    g = gravity(q1, q2, p)
-    r1 = ts1 - p.ka * dq1 - g[0]
-    r2 = ts2 - p.ka * dq2 - g[1]
-    if model.inverse == "true" and model.coriolis == "physical":
-        h = p.M2 * p.L1 * p.L2 * math.sin(q2)
+    ks, bs = p.ks, p.bs
+    ts1 = ks * (m1 - q1) + bs * (dm1 - dq1)
+    ts2 = ks * (m2 - q2) + bs * (dm2 - dq2)
+    s12 = p.M2 * p.g * p.L2 * math.sin(q1 + q2)
+    r1 = ts1 - p.ka * dq1 + (p.M1 + p.M2) * p.g * p.L1 * math.sin(q1) + s12
+    r2 = ts2 - p.ka * dq2 + s12
+    h = p.M2 * p.L1 * p.L2 * math.sin(q2)
+    if model.coriolis == "physical":
         r1 += h * (2.0 * dq1 * dq2 + dq2 * dq2)
         r2 -= h * dq1 * dq1
-        M = mass_matrix(q2, p)
-        det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
-        a1 = (M[1, 1] * r1 - M[0, 1] * r2) / det
-        a2 = (-M[1, 0] * r1 + M[0, 0] * r2) / det
-    else:
-        P, _ = mass_matrix_inverse_used(q2, p, model)
-        h = p.M2 * p.L1 * p.L2 * math.sin(q2)
-        if model.coriolis == "physical":
-            r1 += h * (2.0 * dq1 * dq2 + dq2 * dq2)
-            r2 -= h * dq1 * dq1
-            cor = (0.0, 0.0)
-        else:
-            cor = h * _printed_coriolis_k(P, dq1, dq2)
-        a1 = P[0, 0] * r1 + P[0, 1] * r2 + cor[0]
-        a2 = P[1, 0] * r1 + P[1, 1] * r2 + cor[1]
+    a = p.M2 * p.L1 * p.L2 * math.cos(q2)
+    m22 = p.M2 * p.L2 * p.L2
+    m12 = m22 + a
+    m11 = (p.M1 + p.M2) * p.L1 * p.L1 + m22 + 2.0 * a
+    det = m11 * m22 - m12 * m12
+    p11, p12, p22 = m22 / det, -m12 / det, m11 / det
+    if model.inverse == "printed":
+        p11, p22 = -p11, -p22
+    a1 = p11 * r1 + p12 * r2
+    a2 = p12 * r1 + p22 * r2
+    if model.coriolis == "printed":
+        w = 2.0 * (2.0 * dq1 + dq2) * dq1
+        a1 += h * (p12 * w - p11 * dq2 * dq2)
+        a2 += h * (p22 * w + p12 * dq2 * dq2)
     s = model.motor_spring_sign
-    tm1 = p.ks * (m1 - s * q1) + p.bs * (dm1 - dq1)
-    tm2 = p.ks * (m2 - s * q2) + p.bs * (dm2 - dq2)
+    tm1 = ks * (m1 - s * q1) + bs * (dm1 - dq1)
+    tm2 = ks * (m2 - s * q2) + bs * (dm2 - dq2)
     am1 = (p.kt * u[0] - p.bv * dm1 - tm1) / p.J
     am2 = (p.kt * u[1] - p.bv * dm2 - tm2) / p.J
     return np.array([dq1, a1, dq2, a2, dm1, am1, dm2, am2])
@@ -271,7 +271,6 @@ def static_state(q1: float, q2: float, params: ArmParams, model: ModelSpec = COR
     p = params
     model = resolve_model(model)
     g = gravity(q1, q2, p)
-    P, _ = mass_matrix_inverse_used(q2, p, model)
     # link rows: P (ks(θM − θ) − g) = 0  ⇒  θM − θ = g/ks for any invertible P
     dm = g / p.ks
     m = np.array([q1, q2]) + dm

@@ -52,8 +52,12 @@ def closed_loop(case: Case, controller: Controller, params: ArmParams, model: Mo
     return rhs, jac
 
 
+#: A state beyond this magnitude (rad, rad/s) is treated as a numerical blow-up.
+BLOWUP = 1e6
+
+
 def run(case: Case, controller: Controller, params: ArmParams, model: ModelSpec, duration: float,
-        *, rtol: float = 1e-7, atol: float = 1e-9, dt_out: float = 1e-3, method: str = "Radau") -> SimResult:
+        *, rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 1e-3, method: str = "Radau") -> SimResult:
     """Integrate the closed loop from ``case.x0`` over [0, duration] and sample it every ``dt_out``.
 
     Raises
@@ -65,10 +69,18 @@ def run(case: Case, controller: Controller, params: ArmParams, model: ModelSpec,
     y0 = np.concatenate([np.asarray(case.x0, float), controller.initial_state()])
     n_out = int(round(duration / dt_out)) + 1
     t_eval = np.linspace(0.0, duration, n_out)
+    def blowup(t, y):
+        return BLOWUP - np.max(np.abs(y[:8]))
+
+    blowup.terminal = True
     t0 = time.perf_counter()
     sol = solve_ivp(rhs, (0.0, duration), y0, method=method, jac=jac if method in ("Radau", "BDF", "LSODA") else None,
-                    t_eval=t_eval, rtol=rtol, atol=atol)
+                    t_eval=t_eval, rtol=rtol, atol=atol, events=blowup)
     wall = time.perf_counter() - t0
+    if sol.status == 1:
+        te, ye = float(sol.t_events[0][0]), sol.y_events[0][0][:8]
+        raise SimulationError(f"closed loop unstable: |x| exceeded {BLOWUP:g} at t = {te:.6g} s; "
+                              f"state x = {np.array2string(ye, precision=4)}")
     if sol.status != 0 or not np.all(np.isfinite(sol.y)):
         t_fail = float(sol.t[-1]) if sol.t.size else 0.0
         state = sol.y[:8, -1] if sol.y.size else y0[:8]
@@ -77,7 +89,7 @@ def run(case: Case, controller: Controller, params: ArmParams, model: ModelSpec,
     Y = sol.y.T
     x, z = Y[:, :8], Y[:, 8:]
     x_ref = case.reference.values(sol.t)
-    current = np.array([controller.current(ti, xi, zi, xr) for ti, xi, zi, xr in zip(sol.t, x, z, x_ref)])
+    current = controller.currents(sol.t, x, z, x_ref)
     info = {"solver": method, "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall,
             "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu)}
     return SimResult(t=sol.t, x=x, x_ref=x_ref, current=current, z=z, case=case.name,
