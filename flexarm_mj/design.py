@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from . import dynamics
 from .dynamics import ModelSpec, resolve_model
@@ -72,8 +71,9 @@ def linearize(params: ArmParams, x_op=None, u_op=None, model: str | ModelSpec = 
 def lqr(A, B, Q=PAPER_Q, R=PAPER_R, *, residual_tol: float = 1e-6):
     """Continuous-time LQR, solved and checked.
 
-    Solves the CARE with scipy (``control.lqr(..., method='scipy')`` gives the same; python-control's
-    default slycot path failed or returned a wrong K on these badly conditioned problems), then
+    Solves with ``control.lqr(A, B, Q, R, method="scipy")`` (python-control's scipy CARE path;
+    its default slycot path failed or returned a wrong K without an error on these badly
+    conditioned problems, see FIELD-NOTES), then
     checks the relative Riccati residual ‖AᵀS + SA − SBR⁻¹BᵀS + Q‖/‖Q‖ and that every closed-loop
     eigenvalue of A − BK has a negative real part (float64). Raises :class:`DesignError` otherwise.
 
@@ -90,10 +90,13 @@ def lqr(A, B, Q=PAPER_Q, R=PAPER_R, *, residual_tol: float = 1e-6):
     B = np.asarray(B, float)
     Q = np.asarray(Q, float)
     R = np.asarray(R, float)
+    import control  # imported here: it costs ~2 s at start-up
+
     try:
-        S = scipy.linalg.solve_continuous_are(A, B, Q, R)
-    except (np.linalg.LinAlgError, ValueError) as exc:
+        _, S, _ = control.lqr(A, B, Q, R, method="scipy")
+    except (np.linalg.LinAlgError, ValueError, control.ControlArgument) as exc:
         raise DesignError(f"CARE solve failed: {exc}") from None
+    S = np.asarray(S, float)
     K = np.linalg.solve(R, B.T @ S)
     res = A.T @ S + S @ A - S @ B @ K + Q
     rel = float(np.linalg.norm(res) / np.linalg.norm(Q))

@@ -1,0 +1,130 @@
+"""Physics invariants of the analytic model: mass matrix, energy, Jacobian, static deflection."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import flexarm_mj as fm
+from flexarm_mj import dynamics as d
+
+RNG = np.random.default_rng(20231251)
+P = fm.ArmParams()
+MODELS = [d.CORRECTED, d.PRINTED, d.ModelSpec("mixed", inverse="printed", coriolis="physical")]
+
+
+def random_states(n, scale=2.0):
+    return RNG.uniform(-scale, scale, size=(n, 8))
+
+
+@pytest.mark.parametrize("params", [P, fm.variant("L2_0.05_M2_1"), fm.variant("L2_0.10_M2_0.05")])
+def test_mass_matrix_spd(params):
+    for th2 in RNG.uniform(-np.pi, np.pi, 200):
+        M = d.mass_matrix(th2, params)
+        assert np.allclose(M, M.T)
+        assert np.all(np.linalg.eigvalsh(M) > 0)
+
+
+def test_mass_matrix_matches_kinetic_energy():
+    # T from the tip velocities of Eqs. 1-2 (with p_y1 = L1 cos θ1) against ½ q̇ᵀ M q̇
+    for q1, q2, w1, w2 in RNG.uniform(-3, 3, (50, 4)):
+        v1 = P.L1 * w1
+        vx2 = P.L1 * np.cos(q1) * w1 + P.L2 * np.cos(q1 + q2) * (w1 + w2)
+        vy2 = -P.L1 * np.sin(q1) * w1 - P.L2 * np.sin(q1 + q2) * (w1 + w2)
+        T = 0.5 * P.M1 * v1 ** 2 + 0.5 * P.M2 * (vx2 ** 2 + vy2 ** 2)
+        dq = np.array([w1, w2])
+        assert np.isclose(T, 0.5 * dq @ d.mass_matrix(q2, P) @ dq, rtol=1e-12)
+
+
+@pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
+def test_jacobian_equals_finite_differences(model):
+    for x in random_states(20):
+        u = RNG.normal(size=2) * 10
+        A, B = d.jacobian(x, u, P, model)
+        An = np.zeros((8, 8))
+        for j in range(8):
+            h = 1e-6 * max(1.0, abs(x[j]))
+            e = np.zeros(8)
+            e[j] = h
+            An[:, j] = (d.f(0, x + e, u, P, model) - d.f(0, x - e, u, P, model)) / (2 * h)
+        scale = np.abs(An) + np.abs(A).max(axis=1, keepdims=True) * 1e-9 + 1e-6
+        assert np.max(np.abs(A - An) / scale) < 1e-5
+        Bn = np.column_stack([(d.f(0, x, u + e, P, model) - d.f(0, x, u - e, P, model)) / 2e-6
+                              for e in np.eye(2) * 1e-6])
+        assert np.allclose(B, Bn, rtol=1e-6)
+
+
+def test_jacobian_detects_a_wrong_term():
+    # the check above can fail: a Jacobian with the gravity Jacobian dropped differs from FD
+    x = np.array([0.7, 0, 1.1, 0, 0.7, 0, 1.1, 0])
+    A, _ = d.jacobian(x, np.zeros(2), P.replace(g=0.0))
+    An = np.column_stack([(d.f(0, x + e, np.zeros(2), P) - d.f(0, x - e, np.zeros(2), P)) / 2e-6
+                          for e in np.eye(8) * 1e-6])
+    assert np.max(np.abs(A - An)) > 1.0
+
+
+def _passive(params, x0, T):
+    def rhs(t, x):
+        return d.f(t, x, np.zeros(2), params)
+
+    def jac(t, x):
+        return d.jacobian(x, np.zeros(2), params)[0]
+
+    return solve_ivp(rhs, (0, T), x0, method="Radau", jac=jac, rtol=1e-10, atol=1e-12, dense_output=False,
+                     t_eval=np.linspace(0, T, 501))
+
+
+def test_energy_conserved_without_damping_and_input():
+    p = P.replace(bs=0.0, ka=0.0, bv=0.0, ks=5.0, J=0.01)
+    x0 = np.array([0.5, 0.3, -0.4, 0.8, 0.55, 0.0, -0.35, 0.2])
+    sol = _passive(p, x0, 5.0)
+    E = np.array([d.energy(x, p) for x in sol.y.T])
+    assert sol.success
+    drift = np.max(np.abs(E - E[0])) / (np.max(E) - np.min([d.energy(x0 * 0, p)]) + 1e-12)
+    assert np.max(np.abs(E - E[0])) < 1e-6 * max(1.0, abs(E[0])), drift
+    # and the motion is not trivial
+    assert np.ptp(sol.y[0]) > 0.1
+
+
+def test_energy_decays_with_damping():
+    x0 = np.array([0.5, 0.3, -0.4, 0.8, 0.55, 0.0, -0.35, 0.2])
+    p = P.replace(ks=5.0, bs=0.05, J=0.01)
+    sol = _passive(p, x0, 5.0)
+    E = np.array([d.energy(x, p) for x in sol.y.T])
+    assert np.all(np.diff(E) <= 1e-9 * max(1.0, abs(E[0])))
+    assert E[-1] < E[0] - 1e-3
+
+
+@pytest.mark.parametrize("q", [(np.pi / 3, np.pi / 2), (0.3, -1.0), (2.0, 0.4)])
+def test_static_deflection_is_gravity_over_ks(q):
+    # the equilibrium of the full model with motors held at θM: the link settles where
+    # ks (θM − θ) = g(θ): integrate the damped passive links with motors clamped (J huge, held)
+    x, u = d.static_state(*q, P)
+    assert np.allclose(d.f(0, x, u, P), 0.0, atol=1e-9)
+    g = d.gravity(*q, P)
+    assert np.allclose(x[[4, 6]] - x[[0, 2]], g / P.ks, rtol=1e-12)
+    # independent check: clamp the motors at θM and let the damped links settle from a push
+    x0 = x.copy()
+    x0[0] += 0.01
+    x0[1] = 0.3
+
+    def rhs(t, y):
+        dy = d.f(t, y, np.zeros(2), P)
+        dy[4:] = 0.0
+        return dy
+
+    sol = solve_ivp(rhs, (0, 40), x0, method="Radau", rtol=1e-11, atol=1e-13)
+    xe = sol.y[:, -1]
+    ge = d.gravity(xe[0], xe[2], P)
+    assert np.allclose(xe[[4, 6]] - xe[[0, 2]], ge / P.ks, rtol=1e-6, atol=1e-12)
+
+
+def test_printed_model_reverses_the_motor_spring():
+    x = np.array([0.2, 0, 0.1, 0, 0, 0, 0, 0])
+    fc = d.f(0, x, np.zeros(2), P, d.CORRECTED)
+    fp = d.f(0, x, np.zeros(2), P, d.PRINTED)
+    assert fc[5] > 0 and fp[5] < 0   # +ks x1 / J against −ks x1 / J
+
+
+def test_unknown_model_rejected():
+    with pytest.raises(fm.ParameterError, match="unknown model"):
+        d.resolve_model("ideal")
