@@ -99,7 +99,21 @@ class Controller:
         """:meth:`current` for many samples: X, X_ref (N, 8), Z (N, nz) → (N, 2) [A]."""
         U = (X_ref - X) @ self.K.T
         if self.feedforward is not None:
-            U = U + np.array([self.feedforward_current(xi) for xi in X])
+            p = self.params
+            q1, q2 = X[:, 0], X[:, 2]
+            s12 = p.M2 * p.g * p.L2 * np.sin(q1 + q2)
+            g = np.column_stack([-(p.M1 + p.M2) * p.g * p.L1 * np.sin(q1) - s12, -s12])
+            if self.feedforward == "physical":
+                U = U + g / p.kt
+            else:
+                a = p.M2 * p.L1 * p.L2 * np.cos(q2)
+                m22 = p.M2 * p.L2 ** 2
+                m12 = m22 + a
+                m11 = (p.M1 + p.M2) * p.L1 ** 2 + m22 + 2.0 * a
+                det = m11 * m22 - m12 * m12
+                sd = -1.0 if self.model.inverse == "printed" else 1.0
+                p11, p12, p22 = sd * m22 / det, -m12 / det, sd * m11 / det
+                U = U + np.column_stack([p11 * g[:, 0] + p12 * g[:, 1], p12 * g[:, 0] + p22 * g[:, 1]])
         if self.Ki is not None:
             U = U + Z
         return U

@@ -27,7 +27,7 @@ TENDONS = ("link1_velocity", "link2_velocity")
 #: body gets :data:`EPS_INERTIA` [kg m^2] about its centre of mass. Their effect on the mass
 #: matrix is below 1e-9 relative for every variant of the paper (checked by the tests).
 EPS_MASS = 1e-12
-EPS_INERTIA = 1e-13
+EPS_INERTIA = 1e-14
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 

@@ -113,3 +113,16 @@ def test_reference_derivatives_are_consistent():
         v = ref.value(t)
         assert np.allclose(v[0::2], ref.angles(t, 0)) and np.allclose(v[1::2], ref.angles(t, 1))
     assert np.allclose(ref.values(np.array([0.3, 2.0])), [ref.value(0.3), ref.value(2.0)])
+
+
+def test_batch_currents_equal_pointwise():
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(7, 8))
+    Xr = rng.normal(size=(7, 8))
+    for model in ("corrected", "printed"):
+        for name, ff in [("pd", "physical"), ("pd_ff", "physical"), ("pd_ff", "eq14"), ("pid_ff", "eq14")]:
+            c = fm.make_controller(name, fm.ArmParams(), model, feedforward=ff)
+            Z = rng.normal(size=(7, c.n_states))
+            U = c.currents(np.zeros(7), X, Z, Xr)
+            for i in range(7):
+                assert np.allclose(U[i], c.current(0.0, X[i], Z[i], Xr[i]), rtol=1e-12, atol=1e-9)
