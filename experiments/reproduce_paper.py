@@ -271,6 +271,7 @@ def main(argv=None):
       "current.\n\n| table | error | paper Δ | physical Δ | Eq. 14 Δ |\n|---|---|---|---|---|\n")
     score = {"physical": [], "eq14": []}
     signs = {"physical": 0, "eq14": 0}
+    big_signs = {"physical": 0, "eq14": 0, "n": 0}
     for table, (case, var) in paper.TABLE_CASE.items():
         pd_ = paper_sign_max(get(case, var, "pd", "printed"))
         for k, e in enumerate(ERR):
@@ -282,14 +283,21 @@ def main(argv=None):
                 score["eq14"].append(abs(deq - pdelta))
                 signs["physical"] += int(np.sign(dphys) == np.sign(pdelta))
                 signs["eq14"] += int(np.sign(deq) == np.sign(pdelta))
+                if abs(pdelta) >= 5e-5:
+                    big_signs["n"] += 1
+                    big_signs["physical"] += int(np.sign(dphys) == np.sign(pdelta))
+                    big_signs["eq14"] += int(np.sign(deq) == np.sign(pdelta))
             w(f"| {table} | {e} | {pdelta:+.2e} | {dphys:+.2e} | {deq:+.2e} |\n")
     mp, me = np.median(score["physical"]), np.median(score["eq14"])
     n = len(score["eq14"])
     better = "Eq. 14 read literally" if (signs["eq14"], -me) > (signs["physical"], -mp) else "The physical feedforward"
     w(f"\nOver the {n} figures (Table 3 e3 excluded, a misprint): the sign of the change agrees with the paper "
       f"in {signs['physical']}/{n} (physical) and {signs['eq14']}/{n} (Eq. 14); median |Δ_ours − Δ_paper| "
-      f"physical {mp:.2e} rad, Eq. 14 {me:.2e} rad. **{better} follows the "
-      f"paper's PD → PD + FF changes better.** Both change the errors only by ~1e-5 rad: a current of "
+      f"physical {mp:.2e} rad, Eq. 14 {me:.2e} rad. Most of the paper's changes are one or two units of "
+      f"the last printed digit (2e-5 on 0.0202); over the {big_signs['n']} changes of at least 5e-5 rad the "
+      f"sign agrees in {big_signs['physical']} (physical) and {big_signs['eq14']} (Eq. 14). "
+      f"**On these figures {better[0].lower() + better[1:]} follows the paper's PD → PD + FF changes better, "
+      f"but neither reproduces them**: the differences are at the paper's rounding level. Both change the errors only by ~1e-5 rad: a current of "
       f"~20 A against gains of 7e5 A/rad.\n\n")
 
     # Table 7
