@@ -74,15 +74,20 @@ def _passive(params, x0, T):
 
 
 def test_energy_conserved_without_damping_and_input():
-    p = P.replace(bs=0.0, ka=0.0, bv=0.0, ks=5.0, J=0.01)
+    # Table 1 values with bs = ka = bv = 0 and no current: the undamped motor-spring mode is at
+    # sqrt(ks/J) = 1500 rad/s, so a high-order explicit solver is the efficient one here
+    p = P.replace(bs=0.0, ka=0.0, bv=0.0)
     x0 = np.array([0.5, 0.3, -0.4, 0.8, 0.55, 0.0, -0.35, 0.2])
-    sol = _passive(p, x0, 5.0)
-    E = np.array([d.energy(x, p) for x in sol.y.T])
+    sol = solve_ivp(lambda t, x: d.f(t, x, np.zeros(2), p), (0, 5.0), x0, method="DOP853",
+                    rtol=1e-10, atol=1e-12, t_eval=np.linspace(0, 5.0, 501))
     assert sol.success
-    drift = np.max(np.abs(E - E[0])) / (np.max(E) - np.min([d.energy(x0 * 0, p)]) + 1e-12)
-    assert np.max(np.abs(E - E[0])) < 1e-6 * max(1.0, abs(E[0])), drift
-    # and the motion is not trivial
-    assert np.ptp(sol.y[0]) > 0.1
+    E = np.array([d.energy(x, p) for x in sol.y.T])
+    assert np.max(np.abs(E - E[0])) < 1e-7 * abs(E[0])
+    assert np.ptp(sol.y[0]) > 0.1 and np.ptp(sol.y[4] - sol.y[0]) > 1e-3  # links swing, springs work
+    # the printed model does not conserve this energy (its slips are not a mechanical system)
+    solp = solve_ivp(lambda t, x: d.f(t, x, np.zeros(2), p, d.PRINTED), (0, 0.05), x0, method="DOP853",
+                     rtol=1e-10, atol=1e-12)
+    assert abs(d.energy(solp.y[:, -1], p) - E[0]) > 1e-3 * abs(E[0])
 
 
 def test_energy_decays_with_damping():
