@@ -40,7 +40,7 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
     **options
         Controller options when ``controller`` is a name (``gain``, ``point``, ``feedforward``,
         ``integral_sign``, ``design_params``) and engine options (``rtol``, ``atol``,
-        ``dt_out`` [s]).
+        ``dt_out`` [s], ``method``, ``progress``: a callable receiving the fraction done).
 
     Returns
     -------
@@ -65,7 +65,7 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
     elif not isinstance(params, ArmParams):
         raise ParameterError(f"params must be an ArmParams, got {type(params).__name__}")
     ctrl_keys = {"gain", "point", "feedforward", "integral_sign", "design_params"}
-    engine_keys = {"rtol", "atol", "dt_out", "method"}
+    engine_keys = {"rtol", "atol", "dt_out", "method", "progress"}
     unknown = set(options) - ctrl_keys - engine_keys
     if unknown:
         raise ParameterError(f"unknown option(s) {', '.join(sorted(unknown))}")

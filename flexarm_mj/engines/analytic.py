@@ -52,12 +52,26 @@ def closed_loop(case: Case, controller: Controller, params: ArmParams, model: Mo
     return rhs, jac
 
 
+def _with_progress(rhs, duration, progress):
+    """Wrap ``rhs`` so that ``progress(t / duration)`` is called at each 1 % of simulated time."""
+    nxt = [0.0]
+
+    def wrapped(t, y):
+        if t >= nxt[0]:
+            progress(min(t / duration, 1.0))
+            nxt[0] = t + 0.01 * duration
+        return rhs(t, y)
+
+    return wrapped
+
+
 #: A state beyond this magnitude (rad, rad/s) is treated as a numerical blow-up.
 BLOWUP = 1e6
 
 
 def run(case: Case, controller: Controller, params: ArmParams, model: ModelSpec, duration: float,
-        *, rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 1e-3, method: str = "Radau") -> SimResult:
+        *, rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 1e-3, method: str = "Radau",
+        progress=None) -> SimResult:
     """Integrate the closed loop from ``case.x0`` over [0, duration] and sample it every ``dt_out``.
 
     Raises
@@ -66,6 +80,8 @@ def run(case: Case, controller: Controller, params: ArmParams, model: ModelSpec,
         If the solver fails or the state becomes non-finite (the time and state are in the message).
     """
     rhs, jac = closed_loop(case, controller, params, model)
+    if progress is not None:
+        rhs = _with_progress(rhs, duration, progress)
     y0 = np.concatenate([np.asarray(case.x0, float), controller.initial_state()])
     n_out = int(round(duration / dt_out)) + 1
     t_eval = np.linspace(0.0, duration, n_out)

@@ -1,0 +1,133 @@
+"""Off-screen MP4 and still of a run, rendered from its recorded states (never inside the physics loop)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .result import SimResult
+
+__all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT"]
+
+GL_HINT = "set MUJOCO_GL=egl (software EGL) before starting Python"
+
+
+class RenderUnavailable(RuntimeError):
+    """No working OpenGL backend for off-screen rendering."""
+
+
+def frame_times(duration: float, fps: float = 30.0) -> np.ndarray:
+    """Frame times for real-time playback at ``fps``: 0, 1/fps, …, up to ``duration`` [s]."""
+    n = int(np.floor(duration * fps + 1e-9)) + 1
+    return np.arange(n) / fps
+
+
+def _qpos_at(result: SimResult, model, times: np.ndarray) -> np.ndarray:
+    """qpos (n_frames, nq) of the scene model at ``times``, interpolated from the result's x."""
+    import mujoco
+
+    from .mjcf import JOINTS
+
+    X = np.column_stack([np.interp(times, result.t, result.x[:, k]) for k in range(8)])
+    q = np.zeros((times.size, model.nq))
+    adr = {name: model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)] for name in JOINTS}
+    q[:, adr["motor1_joint"]] = X[:, 4]
+    q[:, adr["link1_joint"]] = X[:, 0] - X[:, 4]
+    q[:, adr["motor2_joint"]] = X[:, 6]
+    q[:, adr["link2_joint"]] = X[:, 2] - X[:, 6]
+    return q
+
+
+def _stamp(frame: np.ndarray, text: str) -> np.ndarray:
+    """Draw ``text`` in the top-left corner of an RGB frame."""
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(frame)
+    d = ImageDraw.Draw(img)
+    d.rectangle([6, 6, 14 + 8 * len(text), 28], fill=(0, 0, 0))
+    d.text((10, 10), text, fill=(255, 255, 255))
+    return np.asarray(img)
+
+
+def _atomic_target(path: Path) -> Path:
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike | None = None, *,
+               fps: float = 30.0, width: int = 640, height: int = 480, shadows: bool = False,
+               fancy: bool = False, camera: str = "overview", progress=None) -> dict:
+    """Render ``result`` to an MP4 (real-time playback at ``fps``) and optionally a PNG still.
+
+    The scene is :func:`flexarm_mj.mjcf.scene_xml` around :func:`flexarm_mj.mjcf.arm_xml` for the
+    result's parameters; each frame sets qpos from the recorded state at the frame time. Shadows,
+    reflections and the skybox are off unless ``shadows``/``fancy`` (software GL renders ~2-8×
+    slower with them).
+
+    Returns
+    -------
+    dict
+        ``{"mp4": Path, "png": Path | None, "frames": int, "fps": fps, "size": (width, height)}``.
+
+    Raises
+    ------
+    RenderUnavailable
+        If no OpenGL backend works (see :data:`GL_HINT`).
+    """
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        import mujoco
+    except RuntimeError as exc:  # invalid MUJOCO_GL value
+        raise RenderUnavailable(f"{exc}; {GL_HINT}") from None
+    import imageio_ffmpeg
+    import mediapy
+
+    from .mjcf import arm_xml, scene_xml
+
+    model = mujoco.MjModel.from_xml_string(scene_xml(result.params), {"flexarm.xml": arm_xml(result.params).encode()})
+    data = mujoco.MjData(model)
+    try:
+        renderer = mujoco.Renderer(model, height=height, width=width)
+    except Exception as exc:  # mujoco.FatalError and friends: no GL platform
+        raise RenderUnavailable(f"cannot create an OpenGL context ({exc}); {GL_HINT}") from None
+    mp4, png = Path(mp4), (Path(png) if png is not None else None)
+    mp4.parent.mkdir(parents=True, exist_ok=True)
+    times = frame_times(float(result.t[-1]), fps)
+    qpos = _qpos_at(result, model, times)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    frames = np.empty((times.size, height, width, 3), np.uint8)
+    F = mujoco.mjtRndFlag
+    flags = {F.mjRND_SHADOW: int(shadows), F.mjRND_REFLECTION: int(fancy), F.mjRND_SKYBOX: int(fancy)}
+    try:
+        for k, t in enumerate(times):
+            data.qpos[:] = qpos[k]
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera=cam)
+            for f, v in flags.items():
+                renderer.scene.flags[f] = v
+            frames[k] = _stamp(renderer.render(), f"{result.case} {result.controller}  t = {t:6.2f} s")
+            if progress is not None and (k % 30 == 0 or k == times.size - 1):
+                progress((k + 1) / times.size)
+    finally:
+        renderer.close()
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    tmp = _atomic_target(mp4)
+    try:
+        mediapy.write_video(tmp, frames, fps=fps)
+        os.replace(tmp, mp4)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    if png is not None:
+        tmp = _atomic_target(png)
+        try:
+            mediapy.write_image(tmp, frames[min(len(frames) - 1, int(len(frames) * 0.6))])
+            os.replace(tmp, png)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+    return {"mp4": mp4, "png": png, "frames": int(times.size), "fps": fps, "size": (width, height)}

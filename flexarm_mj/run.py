@@ -1,0 +1,271 @@
+"""Command line: ``python -m flexarm_mj.run case2 --render`` — run, compare engines, save, render, record."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+EXAMPLES = """examples:
+  python -m flexarm_mj.run case2 --render              # all controllers, both engines, MP4s
+  python -m flexarm_mj.run case1 --controller pd --engine analytic
+  python -m flexarm_mj.run case2 --variant L2_0.10_M2_0.1 --rerun
+  python -m flexarm_mj.run case2 --L2 0.2 --M2 0.5 --duration 5 --quiet
+  python -m flexarm_mj.run case1 --model printed --params my.toml --out /tmp/runs
+
+outputs (in --out, default renders/):
+  <name>_<controller>_<engine>.npz   t, x, x_ref, error, current, torque, z, meta (JSON)
+  <name>_summary.json                metrics of every run, engine differences, files written
+  <name>_<controller>.mp4/.png       with --render (MuJoCo runs)
+  <name>.rrd                         with --rerun; open with `rerun <file>`
+  <name> = <case>[_<variant>]_<model>
+
+exit codes: 0 ok, 1 a run went numerically unstable, 2 bad input or no OpenGL for --render
+"""
+
+
+class CliError(Exception):
+    """Bad input: reported as one line on stderr, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump
+        raise CliError(message)
+
+
+def _positive_float(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {text!r}")
+        return v
+
+    return conv
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .cases import CASES
+    from .controllers import CONTROLLERS
+    from .params import VARIANTS
+
+    ap = _Parser(prog="python -m flexarm_mj.run", description=__doc__, epilog=EXAMPLES,
+                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("case", choices=list(CASES), help="case1: two fixed points; case2: link 2 rotating")
+    ap.add_argument("--variant", choices=list(VARIANTS),
+                    help="case-2 parameter variant (default for case2: L2_0.05_M2_1, the paper's first)")
+    ap.add_argument("--L2", type=_positive_float("--L2"), help="link-2 length [m] (overrides the variant)")
+    ap.add_argument("--M2", type=_positive_float("--M2"), help="link-2 tip mass [kg] (overrides the variant)")
+    ap.add_argument("--params", metavar="FILE.toml", help="parameter overrides (name = value; variant = ...)")
+    ap.add_argument("--controller", default="all", choices=[*CONTROLLERS, "all"], help="default: all")
+    ap.add_argument("--engine", default="both", choices=["analytic", "mujoco", "both"], help="default: both")
+    ap.add_argument("--model", default="corrected", choices=["corrected", "printed"],
+                    help="equations: corrected physics (default) or the paper's as printed (analytic only)")
+    ap.add_argument("--duration", type=_positive_float("--duration"), default=20.0, help="simulated time [s]")
+    ap.add_argument("--render", action="store_true", help="MP4 + PNG still of each MuJoCo run")
+    ap.add_argument("--rerun", action="store_true", help="write a Rerun recording (.rrd)")
+    ap.add_argument("--rerun-spawn", action="store_true", help="also open the Rerun viewer (needs a display)")
+    ap.add_argument("--out", default="renders", help="output folder (default: renders/)")
+    ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    return ap
+
+
+class Progress:
+    """A bar on a terminal, plain lines otherwise, nothing when quiet."""
+
+    def __init__(self, quiet: bool, stream=sys.stderr):
+        self.quiet, self.stream = quiet, stream
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+        self._last = -1.0
+
+    def start(self, label: str):
+        self.label, self._last = label, -1.0
+        self.t0 = time.perf_counter()
+        return self
+
+    def __call__(self, frac: float) -> None:
+        if self.quiet or self._last >= 1.0:
+            return
+        step = 0.02 if self.tty else 0.25
+        if frac < 1.0 and frac - self._last < step:
+            return
+        self._last = frac
+        if self.tty:
+            n = int(30 * frac)
+            self.stream.write(f"\r  {self.label:38s} [{'#' * n}{'.' * (30 - n)}] {100 * frac:5.1f}%")
+            if frac >= 1.0:
+                self.stream.write(f" {time.perf_counter() - self.t0:.1f} s\n")
+        else:
+            self.stream.write(f"  {self.label}: {100 * frac:.0f}%"
+                              + (f" ({time.perf_counter() - self.t0:.1f} s)" if frac >= 1.0 else "") + "\n")
+        self.stream.flush()
+
+
+def _say(args, *lines):
+    if not args.quiet:
+        print(*lines, sep="\n", flush=True)
+
+
+def _write_json(path: Path, obj) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(obj, fh, indent=1, default=float)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def resolve(args):
+    """Validate everything before any work or output: returns (params, controllers, engines, name)."""
+    import flexarm_mj as fm
+
+    case = fm.get_case(args.case)
+    if args.variant and args.case == "case1":
+        pass  # allowed: a variant is just a parameter set
+    params = fm.variant(args.variant) if args.variant else case.default_params()
+    if args.params:
+        params = fm.load_params(args.params, params)
+    changes = {k: getattr(args, k) for k in ("L2", "M2") if getattr(args, k) is not None}
+    if changes:
+        params = params.replace(**changes)
+    controllers = list(fm.CONTROLLERS) if args.controller == "all" else [args.controller]
+    engines = ["analytic", "mujoco"] if args.engine == "both" else [args.engine]
+    for e in engines:
+        if e not in fm.ENGINES:
+            raise CliError(f"engine {e!r} is not available in this build (available: {', '.join(fm.ENGINES)})")
+    if args.model == "printed" and "mujoco" in engines:
+        if args.engine == "both":
+            engines = ["analytic"]
+        else:
+            raise CliError("--model printed runs on the analytic engine only (MuJoCo integrates physics)")
+    if args.render and "mujoco" not in engines:
+        raise CliError("--render needs the MuJoCo engine (--engine mujoco or both)")
+    tag = args.variant or (case.default_variant if not (args.params or changes) else None)
+    if changes and not args.variant:
+        tag = "_".join(f"{k}_{v:g}" for k, v in changes.items())
+    elif changes:
+        tag += "_" + "_".join(f"{k}_{v:g}" for k, v in changes.items())
+    name = "_".join(x for x in (args.case, tag, args.model) if x)
+    return params, controllers, engines, name
+
+
+def metrics_window(duration: float) -> tuple[float, float]:
+    """The paper's window [15, 20] s for 20 s runs; the last quarter of shorter or longer runs."""
+    return (15.0, 20.0) if abs(duration - 20.0) < 1e-9 else (0.75 * duration, duration)
+
+
+def main(argv=None) -> int:
+    args_list = sys.argv[1:] if argv is None else argv
+    try:
+        args = build_parser().parse_args(args_list)
+        if args.render:
+            os.environ.setdefault("MUJOCO_GL", "egl")
+        import numpy as np
+
+        import flexarm_mj as fm
+
+        params, controllers, engines, name = resolve(args)
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise CliError(f"--out {str(out)!r} exists and is not a folder")
+    except CliError as exc:
+        print(f"flexarm_mj.run: error: {exc}", file=sys.stderr)
+        return 2
+    except fm.ParameterError as exc:
+        print(f"flexarm_mj.run: error: {exc}", file=sys.stderr)
+        return 2
+
+    progress = Progress(args.quiet)
+    window = metrics_window(args.duration)
+    _say(args, f"{args.case} ({fm.get_case(args.case).description}); model {args.model}; "
+               f"{args.duration:g} s; L2 = {params.L2:g} m, M2 = {params.M2:g} kg")
+    results = []
+    try:
+        for ctrl in controllers:
+            for eng in engines:
+                progress.start(f"{ctrl} / {eng}")
+                r = fm.simulate(args.case, ctrl, engine=eng, params=params, duration=args.duration,
+                                model=args.model, progress=None if args.quiet else progress)
+                progress(1.0)
+                results.append(r)
+    except fm.SimulationError as exc:
+        print(f"flexarm_mj.run: unstable: {exc}", file=sys.stderr)
+        return 1
+
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    summary = {"case": args.case, "name": name, "model": args.model, "duration_s": args.duration,
+               "window_s": list(window), "params": params.as_dict(), "runs": [], "engine_difference": []}
+    for r in results:
+        p = r.save(out / f"{name}_{r.controller}_{r.engine}.npz")
+        files.append(p)
+        summary["runs"].append({"controller": r.controller, "engine": r.engine, "npz": str(p),
+                                "max_error": dict(zip([f"e{k}" for k in range(1, 9)], r.max_error(window))),
+                                "iae": dict(zip([f"e{k}" for k in range(1, 9)], r.iae())),
+                                "peak_current_A": list(r.peak_current()), "peak_torque_Nm": list(r.peak_torque()),
+                                "wall_s": r.info.get("wall_s")})
+
+    # the paper-style table
+    pos = [0, 2, 4, 6]
+    lines = [f"\nhighest error in t ∈ [{window[0]:g}, {window[1]:g}] s (e = x̃ − x) and IAE over the run [rad·s]:",
+             f"{'controller':10} {'engine':9} " + " ".join(f"{'e' + str(k + 1):>10}" for k in pos)
+             + "  " + " ".join(f"{'IAE e' + str(k + 1):>9}" for k in pos) + f"  {'peak |i| [A]':>20}"]
+    for r in results:
+        me, ia, ip = r.max_error(window), r.iae(), r.peak_current()
+        lines.append(f"{r.controller:10} {r.engine:9} " + " ".join(f"{me[k]:10.5f}" for k in pos) + "  "
+                     + " ".join(f"{ia[k]:9.4f}" for k in pos) + f"  {ip[0]:9.3g} {ip[1]:9.3g}")
+    if len(engines) == 2:
+        lines.append("\nanalytic − MuJoCo: max |Δ| of θ1, θ2, θM1, θM2 over the run and difference of the table figures")
+        for ctrl in controllers:
+            a = next(r for r in results if r.controller == ctrl and r.engine == "analytic")
+            m = next(r for r in results if r.controller == ctrl and r.engine == "mujoco")
+            d = np.max(np.abs(a.x[:, pos] - np.column_stack([np.interp(a.t, m.t, m.x[:, k]) for k in pos])), axis=0)
+            dm = a.max_error(window)[pos] - m.max_error(window)[pos]
+            summary["engine_difference"].append({"controller": ctrl, "max_abs_dtheta_rad": list(d),
+                                                 "table_figure_difference": list(dm)})
+            lines.append(f"{ctrl:10} max|Δθ| " + " ".join(f"{v:9.2e}" for v in d) + "   Δ figures "
+                         + " ".join(f"{v:9.2e}" for v in dm))
+    _say(args, *lines)
+
+    code = 0
+    videos = {}
+    if args.render:
+        from .render import GL_HINT, RenderUnavailable, render_run
+
+        try:
+            for r in results:
+                if r.engine != "mujoco":
+                    continue
+                progress.start(f"render {r.controller}")
+                info = render_run(r, out / f"{name}_{r.controller}.mp4", out / f"{name}_{r.controller}.png",
+                                  progress=progress)
+                videos[r.controller] = info["mp4"]
+                files += [info["mp4"], info["png"]]
+        except RenderUnavailable as exc:
+            print(f"flexarm_mj.run: error: no OpenGL for --render: {GL_HINT} ({exc})", file=sys.stderr)
+            code = 2
+    if args.rerun or args.rerun_spawn:
+        from .rerun_log import write_recording
+
+        rrd = write_recording(out / f"{name}.rrd", results, videos=videos,
+                              extra={"argv": args_list, "window_s": window}, spawn=args.rerun_spawn)
+        files.append(rrd)
+    summary["files"] = [str(f) for f in files]
+    sp = out / f"{name}_summary.json"
+    _write_json(sp, summary)
+    files.append(sp)
+    _say(args, "\nfiles written:", *[f"  {f}" for f in files])
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
