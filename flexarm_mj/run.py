@@ -164,6 +164,8 @@ def metrics_window(duration: float) -> tuple[float, float]:
 
 
 def main(argv=None) -> int:
+    from .params import ParameterError
+
     args_list = sys.argv[1:] if argv is None else argv
     try:
         args = build_parser().parse_args(args_list)
@@ -180,7 +182,7 @@ def main(argv=None) -> int:
     except CliError as exc:
         print(f"flexarm_mj.run: error: {exc}", file=sys.stderr)
         return 2
-    except fm.ParameterError as exc:
+    except ParameterError as exc:
         print(f"flexarm_mj.run: error: {exc}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,89 @@
+"""Command line: options, bad input (exit 2, one line, no file), outputs, Rerun recording read back."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import flexarm_mj as fm
+from flexarm_mj import run
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "flexarm_mj.run", *args], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_help_lists_every_option():
+    p = cli("--help")
+    assert p.returncode == 0
+    for opt in ["--variant", "--L2", "--M2", "--controller", "--engine", "--duration", "--params", "--render",
+                "--rerun", "--rerun-spawn", "--out", "--model", "--quiet", "examples:"]:
+        assert opt in p.stdout, opt
+
+
+@pytest.mark.parametrize("args", [
+    ["case9"], ["case2", "--variant", "nope"], ["case2", "--controller", "lqg"], ["case2", "--engine", "ode45"],
+    ["case2", "--duration", "0"], ["case2", "--duration", "-2"], ["case2", "--duration", "abc"],
+    ["case2", "--duration", "nan"], ["case2", "--L2", "-1"], ["case2", "--params", "MISSING"],
+    ["case2", "--params", "MALFORMED"], ["case2", "--params", "INVALID"], ["case2", "--params", "UNKNOWN"],
+    ["case2", "--params", "DIR"],
+])
+def test_bad_input_exit_2_one_line_no_file(tmp_path, args):
+    files = {"MISSING": tmp_path / "none.toml", "MALFORMED": tmp_path / "m.toml", "INVALID": tmp_path / "i.toml",
+             "UNKNOWN": tmp_path / "u.toml", "DIR": tmp_path}
+    files["MALFORMED"].write_text("ks = \n")
+    files["INVALID"].write_text("ks = -1\n")
+    files["UNKNOWN"].write_text("stiffness = 3\n")
+    args = [str(files.get(a, a)) for a in args]
+    out = tmp_path / "out"
+    p = cli(*args, "--out", str(out), "--engine", "analytic")
+    assert p.returncode == 2, (args, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("flexarm_mj.run: error:"), p.stderr
+    assert "Traceback" not in p.stderr
+    assert not out.exists()
+
+
+def test_unstable_run_exits_1_with_time_and_state(tmp_path, monkeypatch, capsys):
+    def boom(*a, **k):
+        raise fm.SimulationError("closed loop unstable: |x| exceeded 1e+06 at t = 0.0004 s; state x = [...]")
+
+    monkeypatch.setattr(fm, "simulate", boom)
+    code = run.main(["case1", "--engine", "analytic", "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1 and "t = 0.0004 s" in err and "state" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_analytic_run_outputs_and_rerun_readback(tmp_path):
+    out = tmp_path / "o"
+    p = cli("case2", "--engine", "analytic", "--controller", "pd", "--duration", "2", "--rerun", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    name = "case2_L2_0.05_M2_1_corrected"
+    npz = out / f"{name}_pd_analytic.npz"
+    summary = json.loads((out / f"{name}_summary.json").read_text())
+    assert str(npz) in p.stdout and summary["runs"][0]["engine"] == "analytic"
+    r = fm.SimResult.load(npz)
+    assert r.t[-1] == pytest.approx(2.0)
+    ref = fm.simulate("case2", "pd", duration=2.0)
+    assert np.allclose(r.x, ref.x, rtol=1e-9, atol=1e-12)
+    # the recording, read back with rerun's own reader, holds exactly the npz data
+    import rerun.chunk as rc
+
+    store = rc.RrdReader(str(out / f"{name}.rrd")).store()
+    cols = {}
+    for ch in store.stream():
+        rb = ch.to_record_batch().to_pydict()
+        cols.setdefault(ch.entity_path, []).append(rb)
+    for k in range(8):
+        rows = [v for b in cols[f"/errors/pd/analytic/e{k + 1}"] for v in b.get("Scalars:scalars", [])]
+        vals = np.array([v[0] for v in rows])
+        assert vals.size == r.t.size
+        assert np.allclose(vals, r.error[:, k], rtol=0, atol=0)
+    cur = np.array([v[0] for b in cols["/current/pd/analytic/i1"] for v in b.get("Scalars:scalars", [])])
+    assert np.array_equal(cur, r.current[:, 0])
+    assert "/params" in cols and "/arm/pd/analytic/link1" in cols
+    assert not list(out.glob(".tmp-*"))
