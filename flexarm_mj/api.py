@@ -24,7 +24,7 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
     ----------
     case : {"case1", "case2"} or Case
         Case 1: both links to fixed points; case 2: link 2 rotating (θ̃2 = sin t + t).
-    controller : {"pd", "pd_ff", "pid_ff"} or Controller
+    controller : {"pd", "pd_ff", "pid_ff", "gc", "flat"} or controller object
         A name builds the paper's controller for ``model`` (see
         :func:`flexarm_mj.controllers.make_controller`); an object is used as is.
     engine : {"analytic"}
@@ -39,7 +39,7 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
         the paper's Eqs. 12–13 as printed.
     **options
         Controller options when ``controller`` is a name (``gain``, ``point``, ``feedforward``,
-        ``integral_sign``, ``design_params``) and engine options (``rtol``, ``atol``,
+        ``integral_sign``, ``design_params``, ``current_limit`` [A]) and engine options (``rtol``, ``atol``,
         ``dt_out`` [s], ``method``, ``progress``: a callable receiving the fraction done).
 
     Returns
@@ -64,17 +64,18 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
         params = case.default_params()
     elif not isinstance(params, ArmParams):
         raise ParameterError(f"params must be an ArmParams, got {type(params).__name__}")
-    ctrl_keys = {"gain", "point", "feedforward", "integral_sign", "design_params"}
+    ctrl_keys = {"gain", "point", "feedforward", "integral_sign", "design_params", "current_limit"}
     engine_keys = {"rtol", "atol", "dt_out", "method", "progress"}
     unknown = set(options) - ctrl_keys - engine_keys
     if unknown:
         raise ParameterError(f"unknown option(s) {', '.join(sorted(unknown))}")
     if isinstance(controller, str):
-        ctrl = make_controller(controller, params, spec, **{k: v for k, v in options.items() if k in ctrl_keys})
-    elif isinstance(controller, Controller):
+        ctrl = make_controller(controller, params, spec, reference=case.reference,
+                               **{k: v for k, v in options.items() if k in ctrl_keys})
+    elif all(hasattr(controller, a) for a in ("current", "state_derivative", "jacobians", "n_states")):
         ctrl = controller
     else:
-        raise ParameterError(f"controller must be a name or a Controller, got {type(controller).__name__}")
+        raise ParameterError(f"controller must be a name or a controller object, got {type(controller).__name__}")
     eng_opts = {k: v for k, v in options.items() if k in engine_keys}
     if engine == "analytic":
         from .engines import analytic

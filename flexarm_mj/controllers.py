@@ -17,9 +17,12 @@ from .design import PAPER_K, PAPER_KI, LQRDesign, design_lqr
 from .dynamics import ModelSpec, resolve_model
 from .params import ArmParams, ParameterError
 
-__all__ = ["Controller", "make_controller", "CONTROLLERS", "FEEDFORWARDS"]
+__all__ = ["Controller", "GravityCompensation", "FlatTracking", "Saturated", "make_controller", "CONTROLLERS",
+           "EXTRA_CONTROLLERS", "FEEDFORWARDS"]
 
 CONTROLLERS = ("pd", "pd_ff", "pid_ff")
+#: Controllers beyond the paper (see ``docs/beyond.md``).
+EXTRA_CONTROLLERS = ("gc", "flat")
 FEEDFORWARDS = ("physical", "eq14")
 _POS = [0, 2, 4, 6]  # x1, x3, x5, x7
 
@@ -149,12 +152,14 @@ class Controller:
 def make_controller(name: str, params: ArmParams | None = None, model: str | ModelSpec = "corrected",
                     *, gain: str = "lqr", point: str = "printed_A_theta2_pi2",
                     design_params: ArmParams | None = None, feedforward: str = "physical",
-                    integral_sign: str = "auto") -> Controller:
-    """Build one of the paper's controllers.
+                    integral_sign: str = "auto", reference=None, current_limit=None):
+    """Build one of the paper's controllers, or one beyond it.
 
     Parameters
     ----------
-    name : {"pd", "pd_ff", "pid_ff"}
+    name : {"pd", "pd_ff", "pid_ff", "gc", "flat"}
+        The paper's three, plus ``gc`` (elastic-joint gravity compensation,
+        :class:`GravityCompensation`) and ``flat`` (stable-inversion tracking, :class:`FlatTracking`).
     params : ArmParams, optional
         Plant parameters (used by the feedforward). Default Table 1.
     model : "corrected", "printed" or ModelSpec
@@ -172,9 +177,13 @@ def make_controller(name: str, params: ArmParams | None = None, model: str | Mod
     integral_sign : {"auto", "+", "-"}
         Sign applied to the paper's (positive) integral gains. ``"auto"`` gives the integral the
         sign of K's diagonal, so that it acts in the same direction as the proportional term.
+    reference : Reference, optional
+        The case's reference (needed by ``flat``: it differentiates the link reference).
+    current_limit : float or (2,) array, optional
+        Clip the currents to ±limit [A] (:class:`Saturated`).
     """
-    if name not in CONTROLLERS:
-        raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    if name not in CONTROLLERS + EXTRA_CONTROLLERS:
+        raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS + EXTRA_CONTROLLERS)}")
     params = params or ArmParams()
     spec = resolve_model(model)
     design = None
@@ -185,6 +194,16 @@ def make_controller(name: str, params: ArmParams | None = None, model: str | Mod
         K = PAPER_K.astype(float)
     else:
         raise ParameterError(f"unknown gain {gain!r}; choose 'lqr' or 'paper'")
+    if name in EXTRA_CONTROLLERS:
+        if spec.name != "corrected" or gain != "lqr":
+            raise ParameterError(f"controller {name!r} is built on the corrected physics with the LQR gain")
+        if name == "gc":
+            ctrl = GravityCompensation(name, K, params, design)
+        else:
+            if reference is None:
+                raise ParameterError("controller 'flat' needs the case reference (reference=...)")
+            ctrl = FlatTracking(name, K, reference, params, design)
+        return Saturated(ctrl, current_limit) if current_limit is not None else ctrl
     Ki = None
     if name == "pid_ff":
         if integral_sign == "auto":
@@ -195,4 +214,174 @@ def make_controller(name: str, params: ArmParams | None = None, model: str | Mod
             raise ParameterError(f"integral_sign must be 'auto', '+' or '-', got {integral_sign!r}")
         Ki = sign * PAPER_KI
     ff = None if name == "pd" else feedforward
-    return Controller(name=name, K=K, Ki=Ki, feedforward=ff, params=params, model=spec, design=design)
+    ctrl = Controller(name=name, K=K, Ki=Ki, feedforward=ff, params=params, model=spec, design=design)
+    return Saturated(ctrl, current_limit) if current_limit is not None else ctrl
+
+
+# --------------------------------------------------------------------------------------------
+# Beyond the paper: elastic-joint gravity compensation, flatness-based tracking, saturation.
+# --------------------------------------------------------------------------------------------
+
+def _gravity_terms(q1, q2, dq1, dq2, p: ArmParams):
+    """g(q) (2,), ∂g/∂q (2, 2) and dg/dt = ∂g/∂q q̇ (2,)."""
+    g = dynamics.gravity(q1, q2, p)
+    G = dynamics.gravity_jacobian(q1, q2, p)
+    return g, G, G @ np.array([dq1, dq2])
+
+
+@dataclass
+class GravityCompensation:
+    """Elastic-joint PD with gravity compensation (``gc``; De Luca, Siciliano & Zollo).
+
+    The motor set-point is shifted by the deflection that gravity at the reference needs,
+    θM* = q* + g(q*)/ks (and θ̇M* = q̇* + ∂g/∂q q̇*/ks), and the holding current g(q*)/kt is added::
+
+        u = K (x̃_gc − x) + g(q*)/kt,   e = x̃ − x  as everywhere
+
+    At a constant reference x̃_gc is an exact equilibrium of the corrected model: no steady error.
+    """
+
+    name: str
+    K: np.ndarray
+    params: ArmParams = field(default_factory=ArmParams)
+    design: LQRDesign | None = None
+    n_states: int = 0
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def shifted_reference(self, x_ref: np.ndarray) -> np.ndarray:
+        """x̃ with the motor set-points shifted by the static deflection, shape (8,)."""
+        p = self.params
+        g, _, gdot = _gravity_terms(x_ref[0], x_ref[2], x_ref[1], x_ref[3], p)
+        xs = np.array(x_ref, float)
+        xs[4] = x_ref[0] + g[0] / p.ks
+        xs[6] = x_ref[2] + g[1] / p.ks
+        xs[5] = x_ref[1] + gdot[0] / p.ks
+        xs[7] = x_ref[3] + gdot[1] / p.ks
+        return xs
+
+    def current(self, t, x, z, x_ref):
+        g = dynamics.gravity(x_ref[0], x_ref[2], self.params)
+        return self.K @ (self.shifted_reference(x_ref) - x) + g / self.params.kt
+
+    def currents(self, t, X, Z, X_ref):
+        return np.array([self.current(ti, xi, None, xr) for ti, xi, xr in zip(np.atleast_1d(t), X, X_ref)])
+
+    def state_derivative(self, t, x, z, x_ref):
+        return np.zeros(0)
+
+    def jacobians(self, t, x, z, x_ref):
+        return -self.K.copy(), np.zeros((2, 0)), np.zeros((0, 8)), np.zeros((0, 0))
+
+
+@dataclass
+class FlatTracking:
+    """Model-based tracking feedforward by stable inversion of the elastic-joint model (``flat``).
+
+    From the link reference q*(t) and its derivatives (up to the third, given analytically by the
+    case's :class:`~flexarm_mj.cases.Reference`), the link equation gives the transmission torque
+    τs*(t) = M(q*)q̈* + c(q*, q̇*) + ka q̇* + g(q*). Because the transmission has damping, the
+    deflection δ = θM* − q* that delivers it solves ks δ + bs δ̇ = τs*(t): a stable first-order
+    system (time constant bs/ks ≈ 1.1 s) integrated as the controller's state z = δ (shape (2,),
+    rad), not an algebraic map. The motor equation then gives the feedforward current
+    u* = (J θ̈M* + bv θ̇M* + τs*)/kt, and the LQR acts on the error to the full reference::
+
+        u = u*(t, δ) + K (x*(t, δ) − x)
+
+    Assumes: the corrected model with exactly known parameters, no current limit, a link
+    reference three times differentiable, bs > 0. δ(0) = τs*(0)/ks (the quasi-static deflection).
+    """
+
+    name: str
+    K: np.ndarray
+    reference: object
+    params: ArmParams = field(default_factory=ArmParams)
+    design: LQRDesign | None = None
+    n_states: int = 2
+
+    def __post_init__(self):
+        if self.params.bs <= 0:
+            raise ParameterError("the flat controller needs bs > 0 (the inversion divides by bs)")
+        if not hasattr(self.reference, "angles"):
+            raise ParameterError("the flat controller needs a Reference with analytic derivatives (angles(t, k))")
+
+    def _link_torque(self, t):
+        """τs*(t) and dτs*/dt, each (2,), from the link reference."""
+        p = self.params
+        q, dq, ddq, d3q = (self.reference.angles(t, k)[:2] for k in range(4))
+        M = dynamics.mass_matrix(q[1], p)
+        dM = dynamics._mass_matrix_d2(q[1], p) * dq[1]
+        hh = p.M2 * p.L1 * p.L2
+        h, dh = hh * np.sin(q[1]), hh * np.cos(q[1]) * dq[1]
+        c = np.array([-h * (2 * dq[0] * dq[1] + dq[1] ** 2), h * dq[0] ** 2])
+        dc = np.array([-dh * (2 * dq[0] * dq[1] + dq[1] ** 2)
+                       - h * (2 * ddq[0] * dq[1] + 2 * dq[0] * ddq[1] + 2 * dq[1] * ddq[1]),
+                       dh * dq[0] ** 2 + 2 * h * dq[0] * ddq[0]])
+        g, _, gdot = _gravity_terms(q[0], q[1], dq[0], dq[1], p)
+        tau = M @ ddq + c + p.ka * dq + g
+        dtau = dM @ ddq + M @ d3q + dc + p.ka * ddq + gdot
+        return q, dq, ddq, tau, dtau
+
+    def initial_state(self) -> np.ndarray:
+        return self._link_torque(0.0)[3] / self.params.ks
+
+    def full_reference(self, t, z):
+        """x*(t) (8,) and the feedforward current u* (2,) [A] for deflection state z = δ."""
+        p = self.params
+        q, dq, ddq, tau, dtau = self._link_torque(t)
+        dd = (tau - p.ks * z) / p.bs
+        ddd = (dtau - p.ks * dd) / p.bs
+        xs = np.array([q[0], dq[0], q[1], dq[1], q[0] + z[0], dq[0] + dd[0], q[1] + z[1], dq[1] + dd[1]])
+        u_ff = (p.J * (ddq + ddd) + p.bv * (dq + dd) + tau) / p.kt
+        return xs, u_ff
+
+    def current(self, t, x, z, x_ref):
+        xs, u_ff = self.full_reference(t, z)
+        return u_ff + self.K @ (xs - x)
+
+    def currents(self, t, X, Z, X_ref):
+        return np.array([self.current(ti, xi, zi, None) for ti, xi, zi in zip(np.atleast_1d(t), X, Z)])
+
+    def state_derivative(self, t, x, z, x_ref):
+        return (self._link_torque(t)[3] - self.params.ks * z) / self.params.bs
+
+    def jacobians(self, t, x, z, x_ref):
+        p = self.params
+        a = -p.ks / p.bs                      # ∂δ̇/∂δ
+        du_dz = (self.K[:, [4, 6]] + a * self.K[:, [5, 7]]
+                 + (p.J * a * a + p.bv * a) / p.kt * np.eye(2))
+        return -self.K.copy(), du_dz, np.zeros((2, 8)), a * np.eye(2)
+
+
+@dataclass
+class Saturated:
+    """Any controller with its currents clipped to ±``limit`` [A] (per motor)."""
+
+    inner: object
+    limit: np.ndarray
+
+    def __post_init__(self):
+        self.limit = np.broadcast_to(np.asarray(self.limit, float), (2,)).copy()
+        if not np.all(np.isfinite(self.limit)) or np.any(self.limit <= 0):
+            raise ParameterError(f"current limit must be a finite number > 0 [A], got {self.limit}")
+        self.name = self.inner.name
+        self.n_states = self.inner.n_states
+
+    def initial_state(self):
+        return self.inner.initial_state()
+
+    def current(self, t, x, z, x_ref):
+        return np.clip(self.inner.current(t, x, z, x_ref), -self.limit, self.limit)
+
+    def currents(self, t, X, Z, X_ref):
+        return np.clip(self.inner.currents(t, X, Z, X_ref), -self.limit, self.limit)
+
+    def state_derivative(self, t, x, z, x_ref):
+        return self.inner.state_derivative(t, x, z, x_ref)
+
+    def jacobians(self, t, x, z, x_ref):
+        du_dx, du_dz, dzd_dx, dzd_dz = self.inner.jacobians(t, x, z, x_ref)
+        u = self.inner.current(t, x, z, x_ref)
+        free = (np.abs(u) < self.limit)[:, None]
+        return du_dx * free, du_dz * free, dzd_dx, dzd_dz

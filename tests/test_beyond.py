@@ -1,0 +1,62 @@
+"""Beyond the paper: gravity compensation, flatness-based tracking, saturation (analytic engine)."""
+
+import numpy as np
+import pytest
+
+import flexarm_mj as fm
+
+
+def test_gc_removes_the_gravity_sag_case1():
+    r = fm.simulate("case1", "gc")
+    e = r.max_error()
+    assert abs(e[0]) <= 1e-5 and abs(e[2]) <= 1e-5
+    pd = fm.simulate("case1", "pd").max_error()
+    assert abs(pd[0]) > 1e3 * abs(e[0])
+
+
+@pytest.mark.parametrize("var", list(fm.VARIANTS))
+def test_flat_tracks_100x_better_than_pid_ff(var):
+    p = fm.variant(var)
+    flat = fm.simulate("case2", "flat", params=p).max_error()
+    pid = fm.simulate("case2", "pid_ff", params=p).max_error()
+    for k in (0, 2):
+        assert abs(flat[k]) * 100 <= abs(pid[k]), (var, k, flat[k], pid[k])
+
+
+def test_flat_state_is_the_transmission_deflection():
+    c = fm.make_controller("flat", fm.variant("L2_0.05_M2_1"), reference=fm.get_case("case2").reference)
+    # δ(0) is quasi-static: ks δ = τs*(0)
+    tau0 = c._link_torque(0.0)[3]
+    assert np.allclose(c.initial_state() * c.params.ks, tau0)
+    # the controller Jacobian matches finite differences (z and x)
+    x = np.array([1.0, 0.1, 0.3, 1.5, 1.02, 0.0, 0.31, 1.4])
+    z = np.array([0.03, -0.002])
+    du_dx, du_dz, _, dzd_dz = c.jacobians(1.3, x, z, None)
+    fdz = np.column_stack([(c.current(1.3, x, z + e, None) - c.current(1.3, x, z - e, None)) / 2e-7
+                           for e in np.eye(2) * 1e-7])
+    assert np.allclose(du_dz, fdz, rtol=1e-6, atol=1e-8 * np.abs(du_dz).max())
+    fdzz = np.column_stack([(c.state_derivative(1.3, x, z + e, None) - c.state_derivative(1.3, x, z - e, None))
+                            / 2e-7 for e in np.eye(2) * 1e-7])
+    assert np.allclose(dzd_dz, fdzz, rtol=1e-6)
+
+
+def test_flat_feedforward_alone_reproduces_the_reference():
+    # with the exact model and the state on the reference, the feedforward alone keeps it there:
+    # f(x*, u*) = dx*/dt
+    p = fm.variant("L2_0.10_M2_1")
+    c = fm.make_controller("flat", p, reference=fm.get_case("case2").reference)
+    z = c.initial_state() + np.array([0.001, -0.002])
+    for t in (0.5, 3.0, 7.2):
+        xs, uff = c.full_reference(t, z)
+        h = 1e-6
+        zp = z + h * c.state_derivative(t, xs, z, None)
+        xs2, _ = c.full_reference(t + h, zp)
+        assert np.allclose(fm.dynamics.f(t, xs, uff, p), (xs2 - xs) / h, rtol=1e-4, atol=1e-3)
+
+
+def test_saturation_limits_current_and_reports_peak():
+    r = fm.simulate("case1", "pd", current_limit=10.0, duration=5.0)
+    assert np.all(np.abs(r.current) <= 10.0 + 1e-12)
+    assert np.isclose(r.peak_current().max(), 10.0)
+    with pytest.raises(fm.ParameterError, match="current limit"):
+        fm.make_controller("pd", current_limit=-1.0)
