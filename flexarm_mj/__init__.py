@@ -8,6 +8,7 @@ from .dynamics import CORRECTED, PRINTED, ModelSpec
 from .engines.analytic import SimulationError
 from .params import VARIANTS, ArmParams, ParameterError, load_params, variant
 from .result import NPZ_KEYS, SimResult
+from .sources import DCMotorParams
 
 __version__ = "0.1.0"
 
@@ -15,5 +16,5 @@ __all__ = [
     "ArmParams", "ParameterError", "VARIANTS", "variant", "load_params", "ModelSpec", "CORRECTED",
     "PRINTED", "linearize", "lqr", "design_lqr", "DesignError", "Controller", "make_controller",
     "CONTROLLERS", "Case", "CASES", "get_case", "simulate", "ENGINES", "SimResult", "NPZ_KEYS",
-    "SimulationError",
+    "SimulationError", "DCMotorParams",
 ]

@@ -22,9 +22,10 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
 
     Parameters
     ----------
-    case : {"case1", "case2"} or Case
-        Case 1: both links to fixed points; case 2: link 2 rotating (θ̃2 = sin t + t).
-    controller : {"pd", "pd_ff", "pid_ff", "gc", "flat"} or controller object
+    case : {"case1", "case2", "case3"} or Case
+        Case 1: both links to fixed points; case 2: link 2 rotating (θ̃2 = sin t + t); case 3:
+        link 1 fixed, link 2 spun by a voltage-driven motor (use controller ``"voltage"``).
+    controller : {"pd", "pd_ff", "pid_ff", "gc", "flat", "voltage"} or controller object
         A name builds the paper's controller for ``model`` (see
         :func:`flexarm_mj.controllers.make_controller`); an object is used as is.
     engine : {"analytic"}
@@ -39,7 +40,7 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
         the paper's Eqs. 12–13 as printed.
     **options
         Controller options when ``controller`` is a name (``gain``, ``point``, ``feedforward``,
-        ``integral_sign``, ``design_params``, ``current_limit`` [A]) and engine options (``rtol``, ``atol``,
+        ``integral_sign``, ``design_params``, ``current_limit`` [A], ``motor``: DCMotorParams) and engine options (``rtol``, ``atol``,
         ``dt_out`` [s], ``method``, ``progress``: a callable receiving the fraction done).
 
     Returns
@@ -64,11 +65,14 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
         params = case.default_params()
     elif not isinstance(params, ArmParams):
         raise ParameterError(f"params must be an ArmParams, got {type(params).__name__}")
-    ctrl_keys = {"gain", "point", "feedforward", "integral_sign", "design_params", "current_limit"}
+    ctrl_keys = {"gain", "point", "feedforward", "integral_sign", "design_params", "current_limit", "motor"}
     engine_keys = {"rtol", "atol", "dt_out", "method", "progress"}
     unknown = set(options) - ctrl_keys - engine_keys
     if unknown:
         raise ParameterError(f"unknown option(s) {', '.join(sorted(unknown))}")
+    if isinstance(controller, str) and (case.name == "case3") != (controller == "voltage"):
+        raise ParameterError("case3 (energy-limited source) runs with controller 'voltage' only, and "
+                             "controller 'voltage' with case3 only")
     if isinstance(controller, str):
         ctrl = make_controller(controller, params, spec, reference=case.reference,
                                **{k: v for k, v in options.items() if k in ctrl_keys})

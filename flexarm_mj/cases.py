@@ -9,7 +9,7 @@ import numpy as np
 
 from .params import ArmParams, ParameterError, variant
 
-__all__ = ["Reference", "ConstantReference", "RotatingReference", "Case", "CASES", "get_case"]
+__all__ = ["Reference", "ConstantReference", "RotatingReference", "RegulateLink1Reference", "Case", "CASES", "get_case"]
 
 
 class Reference:
@@ -100,11 +100,25 @@ class Case:
         return variant(self.default_variant) if self.default_variant else ArmParams()
 
 
+@dataclass(frozen=True)
+class RegulateLink1Reference(Reference):
+    """Case 3: θ̃1 = θ̃M1 = ``link1`` fixed; link 2 has no reference (its entries are 0 and not errors)."""
+
+    link1: float
+
+    def angles(self, t: float, order: int = 0) -> np.ndarray:
+        if order == 0:
+            return np.array([self.link1, 0.0, self.link1, 0.0])
+        return np.zeros(4)
+
+
 CASES = {
     "case1": Case("case1", "two links at fixed points (Section 4.1)",
                   ConstantReference(math.pi / 3, math.pi / 2), table="Table 2"),
     "case2": Case("case2", "link 1 fixed, link 2 rotating: x̃3 = x̃7 = sin t + t (Section 4.2)",
                   RotatingReference(math.pi / 3), default_variant="L2_0.05_M2_1", table="Tables 3-6"),
+    "case3": Case("case3", "link 1 fixed, link 2 spun by a voltage-driven motor (energy-limited source)",
+                  RegulateLink1Reference(math.pi / 3), default_variant="L2_0.05_M2_1", table="beyond the paper"),
 }
 
 

@@ -22,7 +22,7 @@ __all__ = ["Controller", "GravityCompensation", "FlatTracking", "Saturated", "ma
 
 CONTROLLERS = ("pd", "pd_ff", "pid_ff")
 #: Controllers beyond the paper (see ``docs/beyond.md``).
-EXTRA_CONTROLLERS = ("gc", "flat")
+EXTRA_CONTROLLERS = ("gc", "flat", "voltage")
 FEEDFORWARDS = ("physical", "eq14")
 _POS = [0, 2, 4, 6]  # x1, x3, x5, x7
 
@@ -152,7 +152,7 @@ class Controller:
 def make_controller(name: str, params: ArmParams | None = None, model: str | ModelSpec = "corrected",
                     *, gain: str = "lqr", point: str = "printed_A_theta2_pi2",
                     design_params: ArmParams | None = None, feedforward: str = "physical",
-                    integral_sign: str = "auto", reference=None, current_limit=None):
+                    integral_sign: str = "auto", reference=None, current_limit=None, motor=None):
     """Build one of the paper's controllers, or one beyond it.
 
     Parameters
@@ -181,6 +181,8 @@ def make_controller(name: str, params: ArmParams | None = None, model: str | Mod
         The case's reference (needed by ``flat``: it differentiates the link reference).
     current_limit : float or (2,) array, optional
         Clip the currents to ±limit [A] (:class:`Saturated`).
+    motor : DCMotorParams, optional
+        Armature circuit of motor 2 for ``voltage`` (case 3; :mod:`flexarm_mj.sources`).
     """
     if name not in CONTROLLERS + EXTRA_CONTROLLERS:
         raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS + EXTRA_CONTROLLERS)}")
@@ -199,6 +201,10 @@ def make_controller(name: str, params: ArmParams | None = None, model: str | Mod
             raise ParameterError(f"controller {name!r} is built on the corrected physics with the LQR gain")
         if name == "gc":
             ctrl = GravityCompensation(name, K, params, design)
+        elif name == "voltage":
+            from .sources import DCMotorParams, VoltageDrive
+
+            ctrl = VoltageDrive(name, K, motor or DCMotorParams(), params, design)
         else:
             if reference is None:
                 raise ParameterError("controller 'flat' needs the case reference (reference=...)")

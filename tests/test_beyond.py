@@ -60,3 +60,33 @@ def test_saturation_limits_current_and_reports_peak():
     assert np.isclose(r.peak_current().max(), 10.0)
     with pytest.raises(fm.ParameterError, match="current limit"):
         fm.make_controller("pd", current_limit=-1.0)
+
+
+def _mean_speed(r, after=10.0):
+    return float(np.mean(r.x[r.t > after, 3]))
+
+
+def test_energy_limited_source_speed_depends_on_load():
+    speeds = {}
+    for M2 in (0.05, 0.5, 1.0):
+        p = fm.ArmParams().replace(L2=0.1, M2=M2)
+        r = fm.simulate("case3", "voltage", params=p)
+        speeds[M2] = _mean_speed(r)
+        assert np.all(np.abs(r.current[:, 1]) <= fm.DCMotorParams().i_max + 1e-9)
+        assert abs(r.max_error()[0]) < 5e-3  # link 1 stays regulated
+    assert speeds[1.0] < speeds[0.5] < speeds[0.05]
+    # the free-running speed follows the motor balance kt(V − ke ω)/R = (ka + bv) ω for a light load
+    p, m = fm.ArmParams(), fm.DCMotorParams()
+    w0 = p.kt * m.V / (m.R * (p.ka + p.bv) + p.kt * m.ke)
+    assert abs(speeds[0.05] / w0 - 1) < 0.01
+
+
+def test_energy_limited_source_voltage_and_current_limits():
+    m = fm.DCMotorParams(V=30.0, V_max=12.0, i_max=8.0, L=1e-3)
+    assert m.voltage(5.0) == 12.0 and m.voltage(0.5) == 12.0
+    r = fm.simulate("case3", "voltage", motor=m, duration=5.0)
+    assert np.all(np.abs(r.current[:, 1]) <= 8.0 + 1e-6)
+    with pytest.raises(fm.ParameterError, match="'R'"):
+        fm.DCMotorParams(R=0.0)
+    with pytest.raises(fm.ParameterError, match="case3"):
+        fm.simulate("case3", "pd")

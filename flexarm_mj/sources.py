@@ -1,0 +1,151 @@
+"""Energy-limited excitation source: motor 2 as a voltage-driven DC motor while link 1 is regulated (case 3)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import dynamics
+from .design import LQRDesign
+from .params import ArmParams, ParameterError
+
+__all__ = ["DCMotorParams", "VoltageDrive", "make_voltage_drive"]
+
+
+@dataclass(frozen=True)
+class DCMotorParams:
+    """Armature circuit of motor 2: L di/dt = V − R i − ke θ̇M2, torque kt·i (kt from ArmParams).
+
+    Parameters
+    ----------
+    R : float
+        Armature resistance [Ω], > 0.
+    L : float
+        Armature inductance [H], >= 0 (0: the current follows the voltage instantly).
+    ke : float
+        Back-EMF constant [V s/rad], > 0 (equal to kt [N m/A] for an ideal motor in SI units).
+    V : float
+        Supply voltage after the ramp [V].
+    ramp : float
+        Time to ramp the voltage from 0 to V [s], >= 0.
+    V_max : float
+        Voltage limit [V], > 0 (the applied voltage is clipped to ±V_max).
+    i_max : float
+        Current limit of the drive [A], > 0 (the armature current is clipped to ±i_max; with
+        L > 0 the drive clips the voltage so that the current stays within the limit).
+    """
+
+    R: float = 1.0
+    L: float = 0.0
+    ke: float = 0.8
+    V: float = 12.0
+    ramp: float = 1.0
+    V_max: float = 24.0
+    i_max: float = 20.0
+
+    def __post_init__(self):
+        for name, rule in (("R", "pos"), ("L", "nonneg"), ("ke", "pos"), ("V", "finite"), ("ramp", "nonneg"),
+                           ("V_max", "pos"), ("i_max", "pos")):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or (rule == "pos" and v <= 0) or (rule == "nonneg" and v < 0):
+                want = {"pos": "> 0", "nonneg": ">= 0", "finite": "finite"}[rule]
+                raise ParameterError(f"motor parameter {name!r} must be a finite number {want}, got {v!r}")
+            object.__setattr__(self, name, float(v))
+
+    def voltage(self, t: float) -> float:
+        """Applied voltage at t [V] (ramp, then constant; clipped to ±V_max)."""
+        v = self.V if self.ramp == 0 or t >= self.ramp else self.V * t / self.ramp
+        return min(max(v, -self.V_max), self.V_max)
+
+    def replace(self, **changes) -> "DCMotorParams":
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass
+class VoltageDrive:
+    """Link 1 regulated by LQR with gravity compensation; motor 2 driven by a voltage (not a current).
+
+    u1 = K1 (x̃gc − x)[θ1, θ̇1, θM1, θ̇M1] + g1/kt, with θ̃M1 shifted by g1(θ̃1, θ2)/ks at the *measured*
+    θ2 (link 2 has no reference here); u2 = i2 from the armature circuit: i2 = (V − ke θ̇M2)/R when
+    L = 0, else the state z = i2 with L di2/dt = V − R i2 − ke θ̇M2. The rotation speed of link 2 is
+    then whatever the motor and the arm settle to: the source is non-ideal.
+    """
+
+    name: str
+    K: np.ndarray
+    motor: DCMotorParams
+    params: ArmParams = field(default_factory=ArmParams)
+    design: LQRDesign | None = None
+
+    def __post_init__(self):
+        self.K1 = np.asarray(self.K, float)[0, [0, 1, 4, 5]]
+        self.n_states = 1 if self.motor.L > 0 else 0
+
+    def initial_state(self):
+        return np.zeros(self.n_states)
+
+    def _u1(self, x, x_ref):
+        p = self.params
+        g = dynamics.gravity(x_ref[0], x[2], p)
+        xs = np.array([x_ref[0], x_ref[1], x_ref[0] + g[0] / p.ks, x_ref[1]])
+        return self.K1 @ (xs - x[[0, 1, 4, 5]]) + g[0] / p.kt
+
+    def _du1_dx(self, x, x_ref):
+        p = self.params
+        G = dynamics.gravity_jacobian(x_ref[0], x[2], p)
+        d = np.zeros(8)
+        d[[0, 1, 4, 5]] = -self.K1
+        d[2] = self.K1[2] * G[0, 1] / p.ks + G[0, 1] / p.kt
+        return d
+
+    def _i2_free(self, t, x):
+        m = self.motor
+        return (m.voltage(t) - m.ke * x[7]) / m.R
+
+    def current(self, t, x, z, x_ref):
+        m = self.motor
+        i2 = z[0] if self.n_states else self._i2_free(t, x)
+        i2 = min(max(i2, -m.i_max), m.i_max)
+        return np.array([self._u1(x, x_ref), i2])
+
+    def currents(self, t, X, Z, X_ref):
+        return np.array([self.current(ti, xi, zi, xr) for ti, xi, zi, xr in zip(np.atleast_1d(t), X, Z, X_ref)])
+
+    def state_derivative(self, t, x, z, x_ref):
+        if not self.n_states:
+            return np.zeros(0)
+        m = self.motor
+        di = (m.voltage(t) - m.R * z[0] - m.ke * x[7]) / m.L
+        if (z[0] >= m.i_max and di > 0) or (z[0] <= -m.i_max and di < 0):
+            di = 0.0  # the drive's current limit: it lowers the voltage to hold i at ±i_max
+        return np.array([di])
+
+    def jacobians(self, t, x, z, x_ref):
+        m = self.motor
+        du_dx = np.zeros((2, 8))
+        du_dx[0] = self._du1_dx(x, x_ref)
+        nz = self.n_states
+        du_dz = np.zeros((2, nz))
+        dzd_dx = np.zeros((nz, 8))
+        dzd_dz = np.zeros((nz, nz))
+        if nz:
+            du_dz[1, 0] = 1.0 if abs(z[0]) < m.i_max else 0.0
+            dzd_dx[0, 7] = -m.ke / m.L
+            dzd_dz[0, 0] = -m.R / m.L
+        elif abs(self._i2_free(t, x)) < m.i_max:
+            du_dx[1, 7] = -m.ke / m.R
+        return du_dx, du_dz, dzd_dx, dzd_dz
+
+
+def make_voltage_drive(params: ArmParams | None = None, motor: DCMotorParams | None = None,
+                       point: str = "printed_A_theta2_pi2") -> VoltageDrive:
+    """The case-3 controller: LQR (Table 1 design) on link 1, voltage-driven motor 2."""
+    from .design import design_lqr
+
+    d = design_lqr(ArmParams(), "corrected", point)
+    return VoltageDrive("voltage", d.K, motor or DCMotorParams(), params or ArmParams(), d)
