@@ -17,6 +17,9 @@ EXAMPLES = """examples:
   python -m flexarm_mj.run case2 --variant L2_0.10_M2_0.1 --rerun
   python -m flexarm_mj.run case2 --L2 0.2 --M2 0.5 --duration 5 --quiet
   python -m flexarm_mj.run case1 --model printed --params my.toml --out /tmp/runs
+  python -m flexarm_mj.run case1 --controller gc           # no gravity sag (beyond the paper)
+  python -m flexarm_mj.run case2 --controller flat --current-limit 10
+  python -m flexarm_mj.run case3 --M2 0.5                   # energy-limited source
 
 outputs (in --out, default renders/):
   <name>_<controller>_<engine>.npz   t, x, x_ref, error, current, torque, z, meta (JSON)
@@ -53,18 +56,23 @@ def _positive_float(name):
 
 def build_parser() -> argparse.ArgumentParser:
     from .cases import CASES
-    from .controllers import CONTROLLERS
+    from .controllers import CONTROLLERS, EXTRA_CONTROLLERS
     from .params import VARIANTS
 
     ap = _Parser(prog="python -m flexarm_mj.run", description=__doc__, epilog=EXAMPLES,
                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("case", choices=list(CASES), help="case1: two fixed points; case2: link 2 rotating")
+    ap.add_argument("case", choices=list(CASES),
+                    help="case1: two fixed points; case2: link 2 rotating; case3: link 2 spun by a voltage-driven motor")
     ap.add_argument("--variant", choices=list(VARIANTS),
                     help="case-2 parameter variant (default for case2: L2_0.05_M2_1, the paper's first)")
     ap.add_argument("--L2", type=_positive_float("--L2"), help="link-2 length [m] (overrides the variant)")
     ap.add_argument("--M2", type=_positive_float("--M2"), help="link-2 tip mass [kg] (overrides the variant)")
     ap.add_argument("--params", metavar="FILE.toml", help="parameter overrides (name = value; variant = ...)")
-    ap.add_argument("--controller", default="all", choices=[*CONTROLLERS, "all"], help="default: all")
+    ap.add_argument("--controller", default="all", choices=[*CONTROLLERS, *EXTRA_CONTROLLERS, "all"],
+                    help="the paper's pd, pd_ff, pid_ff; beyond it gc, flat (and voltage for case3); "
+                         "default all = the paper's three (case3: voltage)")
+    ap.add_argument("--current-limit", type=_positive_float("--current-limit"), metavar="A",
+                    help="clip every motor current to ±A (default: no limit, as in the paper)")
     ap.add_argument("--engine", default="both", choices=["analytic", "mujoco", "both"], help="default: both")
     ap.add_argument("--model", default="corrected", choices=["corrected", "printed"],
                     help="equations: corrected physics (default) or the paper's as printed (analytic only)")
@@ -137,7 +145,14 @@ def resolve(args):
     changes = {k: getattr(args, k) for k in ("L2", "M2") if getattr(args, k) is not None}
     if changes:
         params = params.replace(**changes)
-    controllers = list(fm.CONTROLLERS) if args.controller == "all" else [args.controller]
+    if args.controller == "all":
+        controllers = ["voltage"] if args.case == "case3" else list(fm.CONTROLLERS)
+    else:
+        controllers = [args.controller]
+    if (args.case == "case3") != (controllers == ["voltage"]):
+        raise CliError("case3 runs with --controller voltage only, and voltage with case3 only")
+    if args.model == "printed" and any(c in ("gc", "flat", "voltage") for c in controllers):
+        raise CliError(f"--controller {args.controller} is built on the corrected physics (--model corrected)")
     engines = ["analytic", "mujoco"] if args.engine == "both" else [args.engine]
     for e in engines:
         if e not in fm.ENGINES:
@@ -150,6 +165,8 @@ def resolve(args):
     if args.render and "mujoco" not in engines:
         raise CliError("--render needs the MuJoCo engine (--engine mujoco or both)")
     tag = args.variant or (case.default_variant if not (args.params or changes) else None)
+    if args.current_limit:
+        tag = (tag + "_" if tag else "") + f"ilim_{args.current_limit:g}"
     if changes and not args.variant:
         tag = "_".join(f"{k}_{v:g}" for k, v in changes.items())
     elif changes:
@@ -195,8 +212,9 @@ def main(argv=None) -> int:
         for ctrl in controllers:
             for eng in engines:
                 progress.start(f"{ctrl} / {eng}")
+                opts = {"current_limit": args.current_limit} if args.current_limit else {}
                 r = fm.simulate(args.case, ctrl, engine=eng, params=params, duration=args.duration,
-                                model=args.model, progress=None if args.quiet else progress)
+                                model=args.model, progress=None if args.quiet else progress, **opts)
                 progress(1.0)
                 results.append(r)
     except fm.SimulationError as exc:
@@ -225,6 +243,14 @@ def main(argv=None) -> int:
         me, ia, ip = r.max_error(window), r.iae(), r.peak_current()
         lines.append(f"{r.controller:10} {r.engine:9} " + " ".join(f"{me[k]:10.5f}" for k in pos) + "  "
                      + " ".join(f"{ia[k]:9.4f}" for k in pos) + f"  {ip[0]:9.3g} {ip[1]:9.3g}")
+    if args.case == "case3":
+        lines.append("case3: link 2 has no reference (e3, e7 are −θ2, −θM2); mean link-2 speed in the window:")
+        for r in results:
+            m = (r.t >= window[0]) & (r.t <= window[1])
+            w2 = float(np.mean(r.x[m, 3]))
+            lines.append(f"  {r.controller} {r.engine}: {w2:.4f} rad/s")
+            next(s for s in summary["runs"] if s["controller"] == r.controller
+                 and s["engine"] == r.engine)["mean_link2_speed_rad_s"] = w2
     if len(engines) == 2:
         lines.append("\nanalytic − MuJoCo: max |Δ| of θ1, θ2, θM1, θM2 over the run and difference of the table figures")
         for ctrl in controllers:
