@@ -23,6 +23,10 @@ class Reference:
         """k-th time derivative of [θ̃1, θ̃2, θ̃M1, θ̃M2] at t, shape (4,) [rad/s^k]."""
         raise NotImplementedError
 
+    def angles_at(self, t: np.ndarray, order: int = 0) -> np.ndarray:
+        """:meth:`angles` at each time of ``t`` (N,), shape (N, 4)."""
+        return np.array([self.angles(float(ti), order) for ti in np.atleast_1d(t)]).reshape(-1, 4)
+
     def value(self, t: float) -> np.ndarray:
         """x̃(t) = [θ̃1, θ̃̇1, θ̃2, θ̃̇2, θ̃M1, θ̃̇M1, θ̃M2, θ̃̇M2], shape (8,)."""
         out = np.empty(8)
@@ -69,6 +73,17 @@ class RotatingReference(Reference):
         if order == 0:
             return np.array([self.link1, r, self.link1, r])
         return np.array([0.0, r, 0.0, r])
+
+    def angles_at(self, t: np.ndarray, order: int = 0) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, float))
+        k = order % 4
+        s = (np.sin(t), np.cos(t), -np.sin(t), -np.cos(t))[k]
+        r = s + (t if order == 0 else 1.0 if order == 1 else 0.0)
+        out = np.zeros((t.size, 4))
+        out[:, 1] = out[:, 3] = r
+        if order == 0:
+            out[:, 0] = out[:, 2] = self.link1
+        return out
 
     def value(self, t: float) -> np.ndarray:
         r, dr = math.sin(t) + t, math.cos(t) + 1.0

@@ -313,7 +313,15 @@ class FlatTracking:
             raise ParameterError("the flat controller needs a Reference with analytic derivatives (angles(t, k))")
 
     def _link_torque(self, t):
-        """τs*(t) and dτs*/dt, each (2,), from the link reference."""
+        """q*, q̇*, q̈* and τs*(t), dτs*/dt, each (2,), from the link reference (last call cached)."""
+        cache = self.__dict__.get("_cache")
+        if cache is not None and cache[0] == t:
+            return cache[1]
+        out = self._link_torque_uncached(t)
+        self.__dict__["_cache"] = (t, out)
+        return out
+
+    def _link_torque_uncached(self, t):
         p = self.params
         q, dq, ddq, d3q = (self.reference.angles(t, k)[:2] for k in range(4))
         M = dynamics.mass_matrix(q[1], p)
@@ -347,7 +355,36 @@ class FlatTracking:
         return u_ff + self.K @ (xs - x)
 
     def currents(self, t, X, Z, X_ref):
-        return np.array([self.current(ti, xi, zi, None) for ti, xi, zi in zip(np.atleast_1d(t), X, Z)])
+        """Vectorised :meth:`current`: t (N,), X (N, 8), Z (N, 2) → (N, 2) [A]."""
+        p = self.params
+        t = np.atleast_1d(np.asarray(t, float))
+        q, dq, ddq, d3q = (self.reference.angles_at(t, k)[:, :2] for k in range(4))
+        c2, s2 = np.cos(q[:, 1]), np.sin(q[:, 1])
+        hh = p.M2 * p.L1 * p.L2
+        m22 = p.M2 * p.L2 ** 2
+        m12 = m22 + hh * c2
+        m11 = (p.M1 + p.M2) * p.L1 ** 2 + m22 + 2 * hh * c2
+        dm12 = -hh * s2 * dq[:, 1]
+        h, dh = hh * s2, hh * c2 * dq[:, 1]
+        w = 2 * dq[:, 0] * dq[:, 1] + dq[:, 1] ** 2
+        dw = 2 * ddq[:, 0] * dq[:, 1] + 2 * dq[:, 0] * ddq[:, 1] + 2 * dq[:, 1] * ddq[:, 1]
+        s12 = p.M2 * p.g * p.L2 * np.sin(q[:, 0] + q[:, 1])
+        c12 = p.M2 * p.g * p.L2 * np.cos(q[:, 0] + q[:, 1]) * (dq[:, 0] + dq[:, 1])
+        g1 = -(p.M1 + p.M2) * p.g * p.L1 * np.sin(q[:, 0]) - s12
+        dg1 = -(p.M1 + p.M2) * p.g * p.L1 * np.cos(q[:, 0]) * dq[:, 0] - c12
+        tau = np.column_stack([m11 * ddq[:, 0] + m12 * ddq[:, 1] - h * w + p.ka * dq[:, 0] + g1,
+                               m12 * ddq[:, 0] + m22 * ddq[:, 1] + h * dq[:, 0] ** 2 + p.ka * dq[:, 1] - s12])
+        dtau = np.column_stack([
+            2 * dm12 * ddq[:, 0] + dm12 * ddq[:, 1] + m11 * d3q[:, 0] + m12 * d3q[:, 1] - dh * w - h * dw
+            + p.ka * ddq[:, 0] + dg1,
+            dm12 * ddq[:, 0] + m12 * d3q[:, 0] + m22 * d3q[:, 1] + dh * dq[:, 0] ** 2
+            + 2 * h * dq[:, 0] * ddq[:, 0] + p.ka * ddq[:, 1] - c12])
+        dd = (tau - p.ks * Z) / p.bs
+        ddd = (dtau - p.ks * dd) / p.bs
+        XS = np.column_stack([q[:, 0], dq[:, 0], q[:, 1], dq[:, 1], q[:, 0] + Z[:, 0], dq[:, 0] + dd[:, 0],
+                              q[:, 1] + Z[:, 1], dq[:, 1] + dd[:, 1]])
+        u_ff = (p.J * (ddq + ddd) + p.bv * (dq + dd) + tau) / p.kt
+        return u_ff + (XS - X) @ self.K.T
 
     def state_derivative(self, t, x, z, x_ref):
         return (self._link_torque(t)[3] - self.params.ks * z) / self.params.bs

@@ -90,3 +90,14 @@ def test_energy_limited_source_voltage_and_current_limits():
         fm.DCMotorParams(R=0.0)
     with pytest.raises(fm.ParameterError, match="case3"):
         fm.simulate("case3", "pd")
+
+
+def test_flat_batch_currents_equal_pointwise():
+    ref = fm.get_case("case2").reference
+    c = fm.make_controller("flat", fm.variant("L2_0.10_M2_1"), reference=ref)
+    rng = np.random.default_rng(5)
+    t = np.array([0.0, 0.7, 3.3, 11.0])
+    X, Z = rng.normal(size=(4, 8)), rng.normal(size=(4, 2)) * 0.01
+    U = c.currents(t, X, Z, None)
+    for i in range(4):
+        assert np.allclose(U[i], c.current(t[i], X[i], Z[i], None), rtol=1e-11, atol=1e-6)
