@@ -12,7 +12,7 @@ from .result import SimResult
 
 __all__ = ["simulate", "ENGINES"]
 
-ENGINES = ("analytic",)
+ENGINES = ("analytic", "mujoco")
 
 
 def simulate(case: str | Case, controller: str | Controller = "pd", engine: str = "analytic",
@@ -28,8 +28,11 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
     controller : {"pd", "pd_ff", "pid_ff", "gc", "flat", "voltage"} or controller object
         A name builds the paper's controller for ``model`` (see
         :func:`flexarm_mj.controllers.make_controller`); an object is used as is.
-    engine : {"analytic"}
-        Integration engine.
+    engine : {"analytic", "mujoco"}
+        ``"analytic"``: the equations of :mod:`flexarm_mj.dynamics` in scipy's Radau with the analytic
+        Jacobian. ``"mujoco"``: the MJCF arm generated from ``params`` (:mod:`flexarm_mj.mjcf`),
+        co-simulated with the same controller object (:mod:`flexarm_mj.engines.mujoco`); corrected
+        model only.
     params : ArmParams, optional
         Plant parameters. Default: Table 1 for case 1, the variant L2 = 0.05 m, M2 = 1 kg for
         case 2 (Table 3).
@@ -66,7 +69,7 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
     elif not isinstance(params, ArmParams):
         raise ParameterError(f"params must be an ArmParams, got {type(params).__name__}")
     ctrl_keys = {"gain", "point", "feedforward", "integral_sign", "design_params", "current_limit", "motor"}
-    engine_keys = {"rtol", "atol", "dt_out", "method", "progress"}
+    engine_keys = {"rtol", "atol", "dt_out", "method", "progress", "dt", "integrator", "arm"}
     unknown = set(options) - ctrl_keys - engine_keys
     if unknown:
         raise ParameterError(f"unknown option(s) {', '.join(sorted(unknown))}")
@@ -83,5 +86,17 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
     eng_opts = {k: v for k, v in options.items() if k in engine_keys}
     if engine == "analytic":
         from .engines import analytic
+
+        bad = set(eng_opts) - {"rtol", "atol", "dt_out", "method", "progress"}
+        if bad:
+            raise ParameterError(f"option(s) {', '.join(sorted(bad))} apply to engine='mujoco' only")
         return analytic.run(case, ctrl, params, spec, float(duration), **eng_opts)
+    if engine == "mujoco":
+        import inspect
+
+        from .engines import mujoco as mj_engine
+
+        accepted = inspect.signature(mj_engine.run).parameters
+        eng_opts = {k: v for k, v in eng_opts.items() if k in accepted or k != "progress"}
+        return mj_engine.run(case, ctrl, params, spec, float(duration), **eng_opts)
     raise ParameterError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")

@@ -1,4 +1,18 @@
-"""MuJoCo engine: the generated MJCF arm co-simulated with the package's controllers (Radau on mj_forward, or mj_step)."""
+"""MuJoCo engine: the generated MJCF arm co-simulated with the package's controllers (Radau on mj_forward, or mj_step).
+
+The closed loop is stiff because of the controller: the LQR's gains (~7e5 A/rad, velocity
+cross-gains ~855 N m s/rad on ~0.0027 kg m^2) put closed-loop eigenvalues near −7e5 … −2.9e6 1/s,
+and a controller writing ``ctrl`` from Python is explicit for every MuJoCo integrator, so
+``mj_step`` is stable only at dt ≤ 2e-6 s, first order, ~20 µs per step from Python (≈200 s per
+20 s run, ~1e-3 rad error in the start-up transient).
+
+The default method keeps MuJoCo as the only model of the arm — ``mj_forward`` gives qacc for any
+(qpos, qvel, ctrl) — and integrates y = [qpos, qvel, z] with scipy's Radau IIA (order 5,
+L-stable, error-controlled). Its Newton matrix is ∂F/∂y = ∂qacc/∂(q, v) (finite differences of
+``mj_forward``) + M⁻¹B·∂u/∂x·S (``mj_solveM`` on the actuator gear, the controller's closed-form
+Jacobian, the constant map x = S y), so the controller is implicit. Measured on case 2: 0.5 s per
+20 s run at ~1e-7 rad from the analytic engine (``experiments/bench_engines.py``).
+"""
 
 from __future__ import annotations
 
@@ -73,10 +87,16 @@ class MujocoArm:
             S[4 + r + 1, vm] = 1.0
         self.S = S
         self.S_inv = np.linalg.inv(S)
-        # generalized force per unit control (A): the actuator gear kt on each motor dof, (nv, nu)
-        self.B_gen = np.zeros((nv, m.nu))
+        #: ctrl indices of the currents u = [i1, i2] (actuators motor1, motor2)
+        self.ctrl_idx = np.array([self.act[n] for n in mjcf.ACTUATORS])
+        # the same selection as a slice when the actuators are in order (faster in the hot loops)
+        self.ctrl_sel = slice(0, 2) if list(self.ctrl_idx) == [0, 1] and m.nu == 2 else self.ctrl_idx
+        # generalized force per ampere of u = [i1, i2]: the gear kt on each motor dof, (nv, 2)
+        self.B_gen = np.zeros((nv, 2))
         for j, n in enumerate(mjcf.ACTUATORS):
-            self.B_gen[self.vadr[f"motor{j + 1}_joint"], self.act[n]] = m.actuator(n).gear[0]
+            if m.actuator(n).trnid[0] != m.joint(f"motor{j + 1}_joint").id:
+                raise ParameterError(f"actuator {n!r} must drive joint motor{j + 1}_joint")
+            self.B_gen[self.vadr[f"motor{j + 1}_joint"], j] = m.actuator(n).gear[0]
 
     # -- state mapping ---------------------------------------------------------------------------
     def x(self) -> np.ndarray:
@@ -88,17 +108,16 @@ class MujocoArm:
         self.data.qpos[:], self.data.qvel[:] = qpos_qvel_from_x(self, x)
 
     def set_current(self, u: np.ndarray) -> None:
-        """Motor currents [A], shape (2,) (``ctrl`` of actuators motor1, motor2)."""
-        self.data.ctrl[self.act["motor1"]] = u[0]
-        self.data.ctrl[self.act["motor2"]] = u[1]
+        """Motor currents u = [i1, i2] [A], shape (2,) (``ctrl`` of actuators motor1, motor2)."""
+        self.data.ctrl[self.ctrl_sel] = u
 
     # -- dynamics --------------------------------------------------------------------------------
-    def qacc(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
-        """MuJoCo's forward dynamics: qacc (nv,) for a state and control (mj_forward)."""
+    def qacc(self, qpos: np.ndarray, qvel: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """MuJoCo's forward dynamics (mj_forward): qacc (nv,) [rad/s²] for qpos (nq,), qvel (nv,), currents u (2,) [A]."""
         d = self.data
         d.qpos[:] = qpos
         d.qvel[:] = qvel
-        d.ctrl[:] = ctrl
+        d.ctrl[self.ctrl_sel] = u
         mujoco.mj_forward(self.model, d)
         return d.qacc.copy()
 
@@ -116,7 +135,7 @@ class MujocoArm:
         return Ti.T @ Mq @ Ti
 
     def forward_jacobian(self) -> tuple[np.ndarray, np.ndarray]:
-        """∂qacc/∂[qpos, qvel] (nv, nq+nv) by forward differences and ∂qacc/∂ctrl (nv, nu) exactly.
+        """∂qacc/∂[qpos, qvel] (nv, nq+nv) by forward differences and ∂qacc/∂u (nv, 2) exactly.
 
         Evaluated at the state and control currently in ``data`` (restored on return). The control
         derivative is M⁻¹·B (qacc is affine in ctrl: the motors' gear kt is constant).
@@ -141,8 +160,8 @@ class MujocoArm:
             D[:, nq + j] = (d.qacc - a0) / h
             d.qvel[j] = v0[j]
         mujoco.mj_forwardSkip(m, d, mujoco.mjtStage.mjSTAGE_POS, 1)
-        B = np.empty((nv, m.nu))
-        for j in range(m.nu):
+        B = np.empty((nv, 2))
+        for j in range(2):
             col = np.ascontiguousarray(self.B_gen[:, j].reshape(1, nv))
             out = np.empty((1, nv))
             mujoco.mj_solveM(m, d, out, col)
@@ -195,7 +214,7 @@ def closed_loop(arm: MujocoArm, case: Case, controller: Controller):
     nq, nv, nz = m.nq, m.nv, controller.n_states
     n = nq + nv + nz
     cur, zdot = controller.current, controller.state_derivative
-    out = np.empty(n)
+    ci = arm.ctrl_sel
     fwd = mujoco.mj_forward
 
     def rhs(t, y):
@@ -204,7 +223,7 @@ def closed_loop(arm: MujocoArm, case: Case, controller: Controller):
         xr = ref.value(t)
         d.qpos[:] = y[:4]
         d.qvel[:] = y[4:8]
-        d.ctrl[:] = cur(t, x, z, xr)
+        d.ctrl[ci] = cur(t, x, z, xr)
         fwd(m, d)
         res = np.empty(n)
         res[:4] = y[4:8]
@@ -219,7 +238,7 @@ def closed_loop(arm: MujocoArm, case: Case, controller: Controller):
         xr = ref.value(t)
         d.qpos[:] = y[:4]
         d.qvel[:] = y[4:8]
-        d.ctrl[:] = cur(t, x, z, xr)
+        d.ctrl[ci] = cur(t, x, z, xr)
         D, B = arm.forward_jacobian()
         du_dx, du_dz, dzd_dx, dzd_dz = controller.jacobians(t, x, z, xr)
         Jm = np.zeros((n, n))
@@ -279,7 +298,8 @@ def run(case: Case, controller: Controller, params: ArmParams, model: str | Mode
     integrator : {"implicitfast", "implicit", "euler", "rk4"}
         ``"mj_step"`` integrator.
     arm : MujocoArm, optional
-        Reuse a compiled arm (must have been built from ``params``).
+        Reuse a compiled arm (built from ``params``, e.g. a variant XML). Its ``model.opt`` is
+        changed: autoreset disabled, and for ``"mj_step"`` the timestep and integrator.
 
     Returns
     -------
@@ -296,9 +316,13 @@ def run(case: Case, controller: Controller, params: ArmParams, model: str | Mode
         For ``model="printed"``, an unknown method or integrator, or bad step sizes.
     """
     spec = _check_model(model)
+    method = method.lower() if isinstance(method, str) else method
     if method not in METHODS:
         raise ParameterError(f"unknown MuJoCo method {method!r}; choose from {', '.join(METHODS)}")
-    arm = arm or MujocoArm(params)
+    if arm is None:
+        arm = MujocoArm(params)
+    elif arm.params != params:
+        raise ParameterError("the MujocoArm passed as arm= was built from other parameters than params=")
     m, d = arm.model, arm.data
     mujoco.mj_resetData(m, d)
     # never let MuJoCo reset the state behind our back: keep the bad state and raise ourselves
@@ -316,7 +340,7 @@ def run(case: Case, controller: Controller, params: ArmParams, model: str | Mode
         if method == "radau":
             t, X, Z, info = _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol)
         else:
-            t, X, Z, info = _run_mj_step(arm, case, controller, x0, z0, duration, dt_out, dt, integrator)
+            t, X, Z, info = _run_mj_step(arm, case, controller, x0, z0, t_eval, dt_out, dt, integrator)
     except SimulationError as exc:
         if messages:
             raise SimulationError(f"{exc}; MuJoCo said: {messages[0]}") from None
@@ -360,7 +384,7 @@ def _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol):
     return sol.t, X, Y[:, 8:], info
 
 
-def _run_mj_step(arm, case, controller, x0, z0, duration, dt_out, dt, integrator):
+def _run_mj_step(arm, case, controller, x0, z0, t_eval, dt_out, dt, integrator):
     if integrator not in INTEGRATORS:
         raise ParameterError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -368,12 +392,15 @@ def _run_mj_step(arm, case, controller, x0, z0, duration, dt_out, dt, integrator
     every = int(round(dt_out / dt))
     if every < 1 or abs(every * dt - dt_out) > 1e-9 * dt_out:
         raise ParameterError(f"dt_out = {dt_out!r} s must be a multiple of dt = {dt!r} s")
+    n_out = t_eval.size
+    if abs((n_out - 1) * dt_out - t_eval[-1]) > 1e-9 * max(t_eval[-1], dt_out):
+        raise ParameterError(f"duration = {t_eval[-1]!r} s must be a multiple of dt_out = {dt_out!r} s "
+                             "for method='mj_step'")
     m, d = arm.model, arm.data
     m.opt.timestep = dt
     m.opt.integrator = INTEGRATORS[integrator]
     arm.set_x(x0)
     d.time = 0.0
-    n_out = int(round(duration / dt_out)) + 1
     S = arm.S
     ref = case.reference
     cur, zdot = controller.current, controller.state_derivative
@@ -385,12 +412,13 @@ def _run_mj_step(arm, case, controller, x0, z0, duration, dt_out, dt, integrator
     y = np.empty(8)
     step = mujoco.mj_step
     qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+    ci = arm.ctrl_sel
     nsteps = 0
     for k in range(n_out):
         y[:4] = qpos
         y[4:] = qvel
         x = S @ y
-        t = k * every * dt
+        t = t_eval[k]                      # = k * every * dt up to rounding
         T[k], X[k], Z[k] = t, x, z
         if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > BLOWUP:
             raise _fail(arm, t, x, "non-finite or diverging state (|x| > %g)" % BLOWUP)
@@ -405,7 +433,7 @@ def _run_mj_step(arm, case, controller, x0, z0, duration, dt_out, dt, integrator
             x = S @ y
             tt = nsteps * dt
             xr = ref.value(tt)
-            ctrl[:] = cur(tt, x, z, xr)
+            ctrl[ci] = cur(tt, x, z, xr)
             if nz:
                 z = z + dt * zdot(tt, x, z, xr)
             step(m, d)

@@ -1,0 +1,207 @@
+"""Benchmark the engines on the 20 s case-2 closed loop: accuracy vs wall time, µs per step/evaluation vs the bare MuJoCo floor.
+
+Usage: ``python experiments/bench_engines.py [--quick] [--out DIR]``. Prints a table and writes
+``renders/bench_engines.md``. The reference is the analytic engine at rtol 1e-8, atol 1e-10. The
+plain ``mj_step`` loop (≈20 µs per step from Python, 1e7 steps at dt = 2e-6) is run over the full
+20 s for implicitfast; the other integrators over [0, 1] s (they share the transient, which is where
+the error is), with the 20 s wall time extrapolated and marked as such. ``--quick`` runs every
+``mj_step`` row over [0, 1] s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+import flexarm_mj as fm
+from flexarm_mj.cases import get_case
+from flexarm_mj.engines import analytic
+from flexarm_mj.engines import mujoco as mj
+
+POS = [0, 2, 4, 6]
+ROOT = Path(__file__).resolve().parent.parent
+DURATION = 20.0
+
+
+def _errors(r: fm.SimResult, ref: fm.SimResult):
+    n = r.t.size
+    d = np.abs(r.x - ref.x[:n])[:, POS]
+    return d.max(), d[r.t >= 0.1].max()
+
+
+def _floor_us(arm: mj.MujocoArm, integrator: str, dt: float, n: int = 200_000):
+    """Bare MuJoCo cost on the same model: (mj_step from a Python loop, mj_step(nstep) in C, mj_forward) [µs]."""
+    m, d = arm.model, arm.data
+    m.opt.integrator = mj.INTEGRATORS[integrator]
+    m.opt.timestep = dt
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("case1_hold").id)
+    step = mujoco.mj_step
+    t0 = time.perf_counter()
+    for _ in range(n):
+        step(m, d)
+    py = (time.perf_counter() - t0) / n * 1e6
+    mujoco.mj_resetDataKeyframe(m, d, m.key("case1_hold").id)
+    t0 = time.perf_counter()
+    step(m, d, n)
+    c = (time.perf_counter() - t0) / n * 1e6
+    t0 = time.perf_counter()
+    fwd = mujoco.mj_forward
+    for _ in range(n):
+        fwd(m, d)
+    f = (time.perf_counter() - t0) / n * 1e6
+    if arm.warnings() or not np.all(np.isfinite(d.qpos)):
+        raise RuntimeError(f"floor measurement of {integrator} at dt = {dt:g} went unstable: {arm.warnings()}")
+    return py, c, f
+
+
+def _eval_us(case, ctrl, params, n: int = 20_000):
+    """Cost of one closed-loop RHS and Jacobian evaluation, MuJoCo vs analytic [µs]."""
+    arm = mj.MujocoArm(params)
+    rhs, jac = mj.closed_loop(arm, case, ctrl)
+    q, v = mj.qpos_qvel_from_x(arm, np.array(case.x0, float) + 0.01)
+    y = np.concatenate([q, v, ctrl.initial_state()])
+    out = {}
+    for name, fn, k in (("mujoco rhs", rhs, n), ("mujoco jac", jac, n // 20)):
+        t0 = time.perf_counter()
+        for i in range(k):
+            fn(1e-3 * i, y)
+        out[name] = (time.perf_counter() - t0) / k * 1e6
+    arhs, ajac = analytic.closed_loop(case, ctrl, params, fm.CORRECTED)
+    ya = np.concatenate([np.array(case.x0, float) + 0.01, ctrl.initial_state()])
+    for name, fn, k in (("analytic rhs", arhs, n), ("analytic jac", ajac, n // 20)):
+        t0 = time.perf_counter()
+        for i in range(k):
+            fn(1e-3 * i, ya)
+        out[name] = (time.perf_counter() - t0) / k * 1e6
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="run every mj_step row over [0, 1] s only")
+    ap.add_argument("--out", default=str(ROOT / "renders"), help="output directory for bench_engines.md")
+    args = ap.parse_args(argv)
+    case = get_case("case2")
+    p = case.default_params()
+    ctrl = fm.make_controller("pd", p)
+    t0 = time.perf_counter()
+    ref = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-8, atol=1e-10)
+    ref_wall = time.perf_counter() - t0
+    rows = []   # (engine, method, setting, err_run, err_after, wall_20s, note, us_per)
+
+    def add(engine, method, setting, r, wall, note="", us=""):
+        e_run, e_after = _errors(r, ref)
+        rows.append((engine, method, setting, e_run, e_after, wall, note, us))
+        print(f"{engine:8s} {method:28s} {setting:22s} run {e_run:.1e} after0.1 {e_after:.1e} wall {wall:8.2f} s {note}")
+
+    rows.append(("analytic", "Radau (reference)", "rtol 1e-8, atol 1e-10", 0.0, 0.0, ref_wall, "reference", ""))
+    for rtol, atol in ((1e-6, 1e-6), (1e-7, 1e-9)):
+        t0 = time.perf_counter()
+        r = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=rtol, atol=atol)
+        w = time.perf_counter() - t0
+        add("analytic", "Radau", f"rtol {rtol:g}, atol {atol:g}", r, w,
+            "default" if rtol == 1e-6 else "", f"{r.info['wall_s'] / r.info['nfev'] * 1e6:.0f} µs/nfev")
+    arm = mj.MujocoArm(p)
+    for rtol, atol in ((1e-4, 1e-4), (1e-5, 1e-5), (1e-6, 1e-6), (1e-6, 1e-8), (1e-7, 1e-9)):
+        t0 = time.perf_counter()
+        r = mj.run(case, ctrl, p, "corrected", DURATION, rtol=rtol, atol=atol, arm=arm)
+        w = time.perf_counter() - t0
+        add("mujoco", "radau: mj_forward in Radau", f"rtol {rtol:g}, atol {atol:g}", r, w,
+            "**default**" if (rtol, atol) == (1e-6, 1e-6) else "",
+            f"{r.info['wall_s'] / r.info['nfev'] * 1e6:.0f} µs/nfev (nfev {r.info['nfev']}, njev {r.info['njev']})")
+    step_us = float("nan")
+    step_rows = [("implicitfast", 2e-6, not args.quick), ("implicit", 2e-6, False), ("euler", 2e-6, False),
+                 ("rk4", 2e-6, False), ("implicitfast", 5e-6, False), ("implicit", 5e-6, False)]
+    for integ, dt, full in step_rows:
+        dur = DURATION if full else 1.0
+        t0 = time.perf_counter()
+        try:
+            r = mj.run(case, ctrl, p, "corrected", dur, method="mj_step", dt=dt, integrator=integ, arm=arm)
+        except fm.SimulationError as exc:
+            w = time.perf_counter() - t0
+            msg = str(exc).split(";")[0]
+            rows.append(("mujoco", f"mj_step {integ}", f"dt {dt:g} s", np.nan, np.nan, np.nan,
+                         f"unstable: {msg}", ""))
+            print(f"mujoco   mj_step {integ} dt {dt:g}: {msg}")
+            continue
+        w = time.perf_counter() - t0
+        us = f"{w / r.info['nsteps'] * 1e6:.1f} µs/step"
+        if (integ, dt) == ("implicitfast", 2e-6):
+            step_us = w / r.info["nsteps"] * 1e6
+        if full:
+            add("mujoco", f"mj_step {integ}", f"dt {dt:g} s", r, w, "20 s run", us)
+        else:
+            add("mujoco", f"mj_step {integ}", f"dt {dt:g} s", r, w * DURATION / dur,
+                f"[0, {dur:g}] s run, wall ×{DURATION / dur:g}", us)
+    # floors and per-evaluation costs
+    # rk4 treats the transmission damping explicitly: bs/J * dt must stay below ~2.8, so dt = 1e-6
+    floor_dt = {"implicitfast": 2e-6, "implicit": 2e-6, "euler": 2e-6, "rk4": 1e-6}
+    floors = {integ: _floor_us(mj.MujocoArm(p), integ, dt) for integ, dt in floor_dt.items()}
+    ev = _eval_us(case, ctrl, p)
+    # the start-up transient, sampled every 1 µs (1 ms sampling can miss the peak error)
+    tr_ref = analytic.run(case, ctrl, p, fm.CORRECTED, 0.2, rtol=1e-10, atol=1e-12, dt_out=1e-6)
+    transient = []
+    for label, kw in (("radau rtol 1e-6, atol 1e-6 (default)", dict()),
+                      ("radau rtol 1e-5, atol 1e-5", dict(rtol=1e-5, atol=1e-5)),
+                      ("mj_step implicitfast dt 2e-6", dict(method="mj_step", dt=2e-6, dt_out=2e-6)),
+                      ("mj_step euler dt 2e-6", dict(method="mj_step", dt=2e-6, integrator="euler", dt_out=2e-6))):
+        kw.setdefault("dt_out", 1e-6)
+        r = mj.run(case, ctrl, p, "corrected", 0.2, arm=arm, **kw)
+        k = np.rint(r.t / 1e-6).astype(int)
+        dth = np.abs(r.x - tr_ref.x[k])[:, POS]
+        i = int(np.argmax(dth.max(1)))
+        transient.append((label, dth.max(), r.t[i]))
+        print(f"transient [0, 0.2] s {label}: max |Δθ| {dth.max():.2e} at t = {r.t[i]:.2e} s")
+
+    hdr = ("| engine | method | setting | max \\|Δθ\\| run [rad] | max \\|Δθ\\| after 0.1 s [rad] | wall per 20 s [s] | "
+           "sim s / wall s | cost | note |")
+    lines = ["# Engine benchmark: case 2, pd, 20 s (L2 = 0.05 m, M2 = 1 kg)", "",
+             f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
+             f"{platform.python_version()}, MuJoCo {mujoco.__version__}. Generated by `experiments/bench_engines.py`"
+             f"{' --quick' if args.quick else ''}. Errors: max over θ1, θ2, θM1, θM2 against the analytic engine at "
+             "rtol 1e-8, atol 1e-10 (sampled every 1 ms). Targets (issue 3): ≤ 1e-3 rad over the run, ≤ 1e-5 rad "
+             "after 0.1 s, ≤ 1.0 s wall.", "", hdr, "|---|---|---|---|---|---|---|---|---|"]
+    for engine, method, setting, e_run, e_after, wall, note, us in rows:
+        if np.isnan(wall):
+            lines.append(f"| {engine} | {method} | {setting} | — | — | — | — | — | {note} |")
+            continue
+        lines.append(f"| {engine} | {method} | {setting} | {e_run:.1e} | {e_after:.1e} | {wall:.2f} | "
+                     f"{DURATION / wall:.1f} | {us} | {note} |")
+    lines += ["", "## Per-step and per-evaluation cost against the bare MuJoCo floor (same model)", "",
+              "| quantity | µs |", "|---|---|"]
+    for integ, (py, c, f) in floors.items():
+        lines.append(f"| bare `mj_step` ({integ}, dt {floor_dt[integ]:g}), Python loop / C loop (`nstep`) | "
+                     f"{py:.2f} / {c:.2f} |")
+    lines.append(f"| bare `mj_forward`, Python loop | {floors['implicitfast'][2]:.2f} |")
+    for k, v in ev.items():
+        lines.append(f"| closed-loop {k} (controller + state map + dynamics) | {v:.1f} |")
+    lines += ["", "## The start-up transient, [0, 0.2] s sampled every 1 µs (reference: analytic rtol 1e-10, atol 1e-12)",
+              "", "| method | max \\|Δθ\\| [rad] | at t [s] |", "|---|---|---|"]
+    lines += [f"| {label} | {e:.1e} | {t:.2e} |" for label, e, t in transient]
+    lines += ["", "The first table samples every 1 ms, which can straddle the peak of the start-up error; this "
+              "table is the honest whole-run figure for the transient (it holds the maximum of every method)."]
+    lines += ["", "The default MuJoCo method spends its time in scipy's Radau bookkeeping, not in MuJoCo: about "
+              f"{ev['mujoco rhs']:.0f} µs per RHS evaluation (of which `mj_forward` ≈ "
+              f"{floors['implicitfast'][2]:.1f} µs) and ~100 µs per evaluation of the whole integrator. "
+              "The plain `mj_step` loop pays the controller call from Python every 2 µs of simulated time: "
+              "1e7 steps per 20 s, i.e. the C floor alone would be "
+              f"{floors['implicitfast'][1] * 1e7 / 1e6:.0f} s; the Python co-simulation loop costs "
+              f"{step_us:.1f} µs per step, {step_us / floors['implicitfast'][0]:.1f}× the bare Python `mj_step` "
+              "loop. The step cannot grow: at 5e-6 s the closed loop diverges (the LQR's velocity gains act "
+              "explicitly through `ctrl`), and rk4 is unstable even open-loop at 2e-6 s (bs/J·dt = 5.1).", ""]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench_engines.md").write_text("\n".join(lines), encoding="utf-8")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,278 @@
+"""MuJoCo engine: the generated MJCF, the qpos/qvel ↔ x map, mass matrix and dynamics, cross-validation against the analytic engine."""
+
+import math
+import xml.etree.ElementTree as ET
+
+import mujoco
+import numpy as np
+import pytest
+
+import flexarm_mj as fm
+from flexarm_mj import dynamics, mjcf
+from flexarm_mj.cases import get_case
+from flexarm_mj.engines import analytic
+from flexarm_mj.engines import mujoco as mj
+
+RNG = np.random.default_rng(3)
+P = fm.ArmParams()
+PARAMS = [P, fm.variant("L2_0.05_M2_1"), fm.variant("L2_0.10_M2_0.05"), fm.variant("L2_0.05_M2_0.1")]
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return mj.MujocoArm(P)
+
+
+def _rel(a, b):
+    return np.max(np.abs(a - b)) / np.max(np.abs(b))
+
+
+# -- the model files --------------------------------------------------------------------------
+
+def test_committed_models_equal_generator():
+    assert (mjcf.MODELS_DIR / "flexarm.xml").read_text(encoding="utf-8") == mjcf.arm_xml(P)
+    assert (mjcf.MODELS_DIR / "scene.xml").read_text(encoding="utf-8") == mjcf.scene_xml(P)
+
+
+def test_scene_compiles_with_camera_and_offscreen_size():
+    m = mujoco.MjModel.from_xml_path(str(mjcf.MODELS_DIR / "scene.xml"))
+    assert m.camera("overview").id >= 0
+    assert (m.vis.global_.offwidth, m.vis.global_.offheight) == (1280, 720)
+    assert m.geom("floor").id >= 0
+    # the arm file alone also compiles, with the API names
+    a = mujoco.MjModel.from_xml_path(str(mjcf.MODELS_DIR / "flexarm.xml"))
+    assert [a.joint(i).name for i in range(a.njnt)] == list(mjcf.JOINTS)
+    assert [a.actuator(i).name for i in range(a.nu)] == list(mjcf.ACTUATORS)
+
+
+def test_xml_layout_menagerie_order():
+    root = ET.fromstring(mjcf.arm_xml(P))
+    order = [c.tag for c in root]
+    assert order == ["compiler", "option", "default", "asset", "worldbody", "tendon", "actuator", "keyframe"]
+
+
+def test_steps_one_second_with_random_currents_without_warning(arm):
+    m = mujoco.MjModel.from_xml_string(mjcf.arm_xml(P))   # its own timestep and integrator
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    n_hold = int(round(0.01 / m.opt.timestep))            # new random currents every 10 ms
+    for _ in range(int(round(1.0 / (n_hold * m.opt.timestep)))):
+        d.ctrl[:] = rng.uniform(-20.0, 20.0, size=2)
+        mujoco.mj_step(m, d, n_hold)
+    assert d.time == pytest.approx(1.0)
+    assert all(d.warning[i].number == 0 for i in range(len(d.warning)))
+    assert np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
+    assert np.max(np.abs(d.qvel)) > 0.1  # it did move
+
+
+@pytest.mark.parametrize("params", PARAMS[1:])
+def test_params_change_the_compiled_model(params):
+    a = mj.MujocoArm(params)
+    m = a.model
+    assert m.body("link2").mass[0] == pytest.approx(params.M2)
+    assert m.body("link1").mass[0] == pytest.approx(params.M1)
+    assert m.body("link2").ipos[2] == pytest.approx(params.L2)
+    assert m.body("rotor2").pos[2] == pytest.approx(params.L1)
+    assert m.actuator("motor1").gear[0] == params.kt and m.actuator("motor2").gear[0] == params.kt
+    for k in (1, 2):
+        assert m.joint(f"link{k}_joint").stiffness[0] == params.ks
+        assert m.dof_damping[a.vadr[f"link{k}_joint"]] == params.bs
+        assert m.dof_damping[a.vadr[f"motor{k}_joint"]] == params.bv
+        assert m.dof_armature[a.vadr[f"motor{k}_joint"]] == params.J
+        assert m.tendon_damping[m.tendon(f"link{k}_velocity").id] == params.ka
+    assert m.opt.gravity[2] == -params.g
+    # and the dynamics follow: mass matrix against the analytic one at a random state
+    a.set_x(RNG.uniform(-2, 2, 8))
+    mujoco.mj_forward(m, a.data)
+    Mx = a.mass_matrix_x()
+    assert _rel(Mx[:2, :2], dynamics.mass_matrix(a.x()[2], params)) < 1e-9
+    assert _rel(Mx[:2, :2], dynamics.mass_matrix(a.x()[2], P)) > 1e-3   # differs from Table 1
+
+
+# -- state map, mass matrix, accelerations ----------------------------------------------------
+
+def test_x_qpos_qvel_round_trip(arm):
+    X = RNG.uniform(-3, 3, size=(50, 8))
+    q, v = mj.qpos_qvel_from_x(arm, X)
+    assert q.shape == (50, 4) and v.shape == (50, 4)
+    assert np.allclose(mj.x_from_qpos_qvel(arm, q, v), X, rtol=0, atol=1e-14)
+    q2, v2 = RNG.uniform(-3, 3, size=(2, 4))
+    x = mj.x_from_qpos_qvel(arm, q2, v2)
+    qb, vb = mj.qpos_qvel_from_x(arm, x)
+    assert np.allclose(qb, q2, atol=1e-14) and np.allclose(vb, v2, atol=1e-14)
+    # the meaning: θ1 = motor + deflection, θM2 is the motor-2 joint itself
+    assert x[0] == pytest.approx(q2[arm.qadr["motor1_joint"]] + q2[arm.qadr["link1_joint"]])
+    assert x[6] == pytest.approx(q2[arm.qadr["motor2_joint"]])
+    assert x[3] == pytest.approx(v2[arm.vadr["motor2_joint"]] + v2[arm.vadr["link2_joint"]])
+
+
+def test_x_matches_the_geometry(arm):
+    """Tip positions of MuJoCo's links equal the paper's kinematics for the mapped θ1, θ2."""
+    for _ in range(5):
+        x = RNG.uniform(-3, 3, 8)
+        arm.set_x(x)
+        mujoco.mj_forward(arm.model, arm.data)
+        base = arm.data.body("base").xpos
+        tip1 = arm.data.body("link1").xipos - base
+        tip2 = arm.data.body("link2").xipos - base
+        th1, th12 = x[0], x[0] + x[2]
+        assert np.allclose(tip1[[0, 2]], [P.L1 * math.sin(th1), P.L1 * math.cos(th1)], atol=1e-12)
+        assert np.allclose(tip2[[0, 2]], [P.L1 * math.sin(th1) + P.L2 * math.sin(th12),
+                                          P.L1 * math.cos(th1) + P.L2 * math.cos(th12)], atol=1e-12)
+
+
+@pytest.mark.parametrize("params", PARAMS)
+def test_mass_matrix_equals_analytic(params):
+    a = mj.MujocoArm(params)
+    for _ in range(10):
+        x = RNG.uniform(-3, 3, 8)
+        a.set_x(x)
+        mujoco.mj_forward(a.model, a.data)
+        Mx = a.mass_matrix_x()
+        assert _rel(Mx[:2, :2], dynamics.mass_matrix(x[2], params)) < 1e-9     # links: M(θ2)
+        assert _rel(np.diag(Mx[2:, 2:]), np.full(2, params.J)) < 1e-9           # motors: J
+        # off-diagonal (link-rotor) coupling: Spong's model has none; only the placeholder inertia
+        assert np.max(np.abs(Mx[:2, 2:])) < 1e-9 * params.J
+        assert np.max(np.abs(Mx[2, 3])) < 1e-9 * params.J
+
+
+@pytest.mark.parametrize("params", PARAMS[:2])
+def test_accelerations_equal_analytic(params):
+    a = mj.MujocoArm(params)
+    for _ in range(20):
+        x = RNG.uniform(-3, 3, 8)
+        u = RNG.uniform(-1e3, 1e3, 2)
+        q, v = mj.qpos_qvel_from_x(a, x)
+        qacc = a.qacc(q, v, u)
+        xdot_mj = mj.x_from_qpos_qvel(a, v, qacc)       # the same linear map on (qvel, qacc)
+        xdot = dynamics.f(0.0, x, u, params)
+        assert np.allclose(xdot_mj, xdot, rtol=1e-8, atol=1e-8 * np.max(np.abs(xdot)))
+
+
+def test_forward_jacobian_against_analytic(arm):
+    x = RNG.uniform(-2, 2, 8)
+    u = np.array([30.0, -20.0])
+    arm.set_x(x)
+    arm.set_current(u)
+    D, B = arm.forward_jacobian()
+    A, Bx = dynamics.jacobian(x, u, P)
+    # ∂ẋ/∂x = S [[0, I], [D]] S⁻¹ in the paper's coordinates
+    Jq = np.zeros((8, 8))
+    Jq[:4, 4:] = np.eye(4)
+    Jq[4:] = D
+    Ax = arm.S @ Jq @ arm.S_inv
+    assert np.allclose(Ax, A, rtol=1e-4, atol=1e-5 * np.max(np.abs(A)))
+    Bq = np.vstack([np.zeros((4, 2)), B])
+    assert np.allclose(arm.S @ Bq, Bx, rtol=1e-9, atol=1e-9 * np.max(np.abs(Bx)))
+
+
+# -- closed loop against the analytic engine --------------------------------------------------
+
+@pytest.mark.parametrize("case_name", ["case1", "case2"])
+@pytest.mark.parametrize("ctrl_name", ["pd", "pd_ff", "pid_ff"])
+def test_closed_loop_matches_analytic(case_name, ctrl_name):
+    case = get_case(case_name)
+    p = case.default_params()
+    ctrl = fm.make_controller(ctrl_name, p)
+    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 20.0)
+    rm = mj.run(case, ctrl, p, "corrected", 20.0)
+    assert rm.engine == "mujoco" and rm.x.shape == ra.x.shape and np.array_equal(rm.t, ra.t)
+    assert rm.current.shape == ra.current.shape and rm.z.shape == ra.z.shape
+    dth = np.abs(rm.x - ra.x)[:, [0, 2, 4, 6]]
+    assert dth.max() <= 1e-3                     # links and motors, whole run
+    assert dth[rm.t >= 0.1].max() <= 1e-5        # after the start-up transient
+    fa, fmj = ra.max_error((15, 20)), rm.max_error((15, 20))
+    pos = [0, 2, 4, 6]
+    assert np.all(np.abs(fmj[pos] - fa[pos]) <= 0.01 * np.abs(fa[pos]))   # table figures within 1 %
+    assert np.allclose(rm.iae()[pos], ra.iae()[pos], rtol=1e-3)
+    assert rm.info["wall_s"] < 5.0
+
+
+def test_start_up_transient_resolved_at_1us_sampling():
+    """The ~1e6 A start: sampled every 1 µs, the default method stays within 1e-5 rad of the analytic one."""
+    case = get_case("case2")
+    p = case.default_params()
+    ctrl = fm.make_controller("pd", p)
+    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 0.02, rtol=1e-9, atol=1e-11, dt_out=1e-6)
+    rm = mj.run(case, ctrl, p, "corrected", 0.02, dt_out=1e-6)
+    assert np.max(np.abs(rm.peak_current())) > 1e5          # the transient is there
+    assert np.abs(rm.x - ra.x)[:, [0, 2, 4, 6]].max() <= 1e-5
+
+
+def test_mj_step_method_short_run():
+    case = get_case("case2")
+    p = case.default_params()
+    ctrl = fm.make_controller("pd", p)
+    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 0.15, rtol=1e-8, atol=1e-10)
+    rm = mj.run(case, ctrl, p, "corrected", 0.15, method="mj_step", dt=2e-6)
+    assert rm.info["nsteps"] == 75000
+    dth = np.abs(rm.x - ra.x)[:, [0, 2, 4, 6]]
+    # first order: ~1e-3 rad in the transient at dt = 2e-6, small once it has settled
+    assert dth.max() < 5e-3
+    assert dth[rm.t >= 0.1].max() < 1e-5
+
+
+# -- failures are errors, never silent resets -------------------------------------------------
+
+def test_unstable_controller_raises(monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    case = get_case("case1")
+    good = fm.make_controller("pd", P)
+    bad = fm.Controller(name="bad", K=-good.K)
+    with pytest.raises(fm.SimulationError, match=r"t = .* s.*state x ="):
+        mj.run(case, bad, P, "corrected", 2.0)
+    with pytest.raises(fm.SimulationError, match=r"state x ="):
+        mj.run(case, bad, P, "corrected", 0.05, method="mj_step")
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_too_large_step_raises_instead_of_resetting(monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    case = get_case("case2")
+    p = case.default_params()
+    ctrl = fm.make_controller("pd", p)
+    for integrator in ("implicit", "implicitfast"):
+        with pytest.raises(fm.SimulationError, match="MuJoCo run failed"):
+            mj.run(case, ctrl, p, "corrected", 0.01, method="mj_step", dt=5e-6, integrator=integrator)
+
+
+def test_printed_model_is_refused():
+    case = get_case("case1")
+    ctrl = fm.make_controller("pd", P)
+    with pytest.raises(fm.ParameterError, match="printed"):
+        mj.run(case, ctrl, P, "printed", 1.0)
+    with pytest.raises(fm.ParameterError, match="method"):
+        mj.run(case, ctrl, P, "corrected", 1.0, method="rk45")
+
+
+def test_rotor2_as_a_real_body_adds_the_dropped_kinetic_energy():
+    """Rotor 2 mounted on link 1 as a body: K gains ½J(θ̇1 + θ̇M2)² − ½Jθ̇M2² (Spong's model drops it)."""
+    a = mj.MujocoArm(P, xml=mjcf.arm_xml(P, rotor2="body"))
+    x = RNG.uniform(-2, 2, 8)
+    a.set_x(x)
+    mujoco.mj_forward(a.model, a.data)
+    Mx = a.mass_matrix_x()
+    expected = np.zeros((4, 4))
+    expected[:2, :2] = dynamics.mass_matrix(x[2], P)
+    expected[2, 2] = expected[3, 3] = P.J
+    expected[0, 0] += P.J            # ½J θ̇1²
+    expected[0, 3] = expected[3, 0] = P.J   # J θ̇1 θ̇M2
+    assert _rel(Mx[:2, :2], expected[:2, :2]) < 1e-9
+    assert np.allclose(Mx[:, 2:], expected[:, 2:], rtol=0, atol=1e-9 * P.J)
+    # the default model (the paper's) has no such term
+    b = mj.MujocoArm(P)
+    b.set_x(x)
+    mujoco.mj_forward(b.model, b.data)
+    assert abs(b.mass_matrix_x()[0, 3]) < 1e-9 * P.J
+    assert b.mass_matrix_x()[0, 0] == pytest.approx(Mx[0, 0] - P.J, rel=1e-9)
+
+
+@pytest.mark.skipif("mujoco" not in fm.ENGINES, reason="engine='mujoco' not wired into simulate() yet")
+def test_simulate_engine_mujoco_same_result_type():
+    ra = fm.simulate("case1", "pd", duration=2.0)
+    rm = fm.simulate("case1", "pd", engine="mujoco", duration=2.0)
+    assert isinstance(rm, fm.SimResult) and rm.engine == "mujoco"
+    assert rm.meta().keys() == ra.meta().keys()
+    assert np.abs(rm.x - ra.x)[:, [0, 2, 4, 6]].max() <= 1e-3
+    with pytest.raises(fm.ParameterError, match="printed"):
+        fm.simulate("case1", "pd", engine="mujoco", model="printed", duration=1.0)
