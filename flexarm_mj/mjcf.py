@@ -248,7 +248,7 @@ def scene_xml(params: ArmParams | None = None, arm_file: str = "flexarm.xml") ->
 
   <worldbody>
     <light pos="0 -2 {_n(round(z0 + 2.5, 6))}" dir="0 0.5 -1" directional="true"/>
-    <geom name="floor" size="0 0 0.05" type="plane" material="groundplane" contype="0" conaffinity="0"/>
+    <geom name="floor" size="{_n(round(2 * reach + 1, 6))} {_n(round(2 * reach + 1, 6))} 0.05" type="plane" material="groundplane" contype="0" conaffinity="0"/>
     <camera name="overview" pos="0 {_n(-dist)} {_n(z0)}" xyaxes="1 0 0 0 0 1" fovy="45"/>
   </worldbody>
 </mujoco>

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ._io import atomic_path
 from .result import SimResult
 
 __all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT"]
@@ -52,12 +52,6 @@ def _stamp(frame: np.ndarray, text: str) -> np.ndarray:
     return np.asarray(img)
 
 
-def _atomic_target(path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    return Path(tmp)
-
-
 def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike | None = None, *,
                fps: float = 30.0, width: int = 640, height: int = 480, shadows: bool = False,
                fancy: bool = False, camera: str = "overview", progress=None) -> dict:
@@ -65,8 +59,9 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
 
     The scene is :func:`flexarm_mj.mjcf.scene_xml` around :func:`flexarm_mj.mjcf.arm_xml` for the
     result's parameters; each frame sets qpos from the recorded state at the frame time. Shadows,
-    reflections and the skybox are off unless ``shadows``/``fancy`` (software GL renders ~2-8×
-    slower with them).
+    reflections, the skybox and multisampling are off unless ``shadows``/``fancy`` (software GL
+    renders 2-8× slower with them). Frames are streamed to ffmpeg as they are rendered, so the
+    encoding runs in parallel with the rendering.
 
     Returns
     -------
@@ -89,45 +84,46 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
     from .mjcf import arm_xml, scene_xml
 
     model = mujoco.MjModel.from_xml_string(scene_xml(result.params), {"flexarm.xml": arm_xml(result.params).encode()})
+    if not fancy:
+        model.vis.quality.offsamples = 0  # no multisampling: ~2× faster in software GL
     data = mujoco.MjData(model)
+    import warnings
+
     try:
-        renderer = mujoco.Renderer(model, height=height, width=width)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # glfw's own warnings when there is no display
+            renderer = mujoco.Renderer(model, height=height, width=width)
     except Exception as exc:  # mujoco.FatalError and friends: no GL platform
-        raise RenderUnavailable(f"cannot create an OpenGL context ({exc}); {GL_HINT}") from None
+        first = str(exc).split(",")[0].strip()
+        raise RenderUnavailable(f"cannot create an OpenGL context with MUJOCO_GL="
+                                f"{os.environ.get('MUJOCO_GL')!r}: {first}; {GL_HINT}") from None
     mp4, png = Path(mp4), (Path(png) if png is not None else None)
     mp4.parent.mkdir(parents=True, exist_ok=True)
     times = frame_times(float(result.t[-1]), fps)
     qpos = _qpos_at(result, model, times)
     cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
-    frames = np.empty((times.size, height, width, 3), np.uint8)
     F = mujoco.mjtRndFlag
     flags = {F.mjRND_SHADOW: int(shadows), F.mjRND_REFLECTION: int(fancy), F.mjRND_SKYBOX: int(fancy)}
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    still_k = min(times.size - 1, int(times.size * 0.6))
+    still = None
     try:
-        for k, t in enumerate(times):
-            data.qpos[:] = qpos[k]
-            mujoco.mj_forward(model, data)
-            renderer.update_scene(data, camera=cam)
-            for f, v in flags.items():
-                renderer.scene.flags[f] = v
-            frames[k] = _stamp(renderer.render(), f"{result.case} {result.controller}  t = {t:6.2f} s")
-            if progress is not None and (k % 30 == 0 or k == times.size - 1):
-                progress((k + 1) / times.size)
+        with atomic_path(mp4) as tmp, mediapy.VideoWriter(tmp, shape=(height, width), fps=fps) as writer:
+            for k, t in enumerate(times):
+                data.qpos[:] = qpos[k]
+                mujoco.mj_forward(model, data)
+                renderer.update_scene(data, camera=cam)
+                for f, v in flags.items():
+                    renderer.scene.flags[f] = v
+                frame = _stamp(renderer.render(), f"{result.case} {result.controller}  t = {t:6.2f} s")
+                writer.add_image(frame)
+                if k == still_k:
+                    still = frame
+                if progress is not None and (k % 30 == 0 or k == times.size - 1):
+                    progress((k + 1) / times.size)
     finally:
         renderer.close()
-    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
-    tmp = _atomic_target(mp4)
-    try:
-        mediapy.write_video(tmp, frames, fps=fps)
-        os.replace(tmp, mp4)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     if png is not None:
-        tmp = _atomic_target(png)
-        try:
-            mediapy.write_image(tmp, frames[min(len(frames) - 1, int(len(frames) * 0.6))])
-            os.replace(tmp, png)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+        with atomic_path(png) as tmp:
+            mediapy.write_image(tmp, still)
     return {"mp4": mp4, "png": png, "frames": int(times.size), "fps": fps, "size": (width, height)}

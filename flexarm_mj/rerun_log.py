@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Iterable
 
 import numpy as np
 
+from ._io import atomic_path
 from .result import SimResult
 
 __all__ = ["write_recording", "blueprint", "ENGINE_COLORS"]
@@ -183,11 +183,9 @@ def write_recording(path: str | os.PathLike, results: list[SimResult], videos: d
     path.parent.mkdir(parents=True, exist_ok=True)
     controllers = list(dict.fromkeys(r.controller for r in results))
     bp = blueprint(controllers, with_video=bool(videos))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".rrd", dir=path.parent)
-    os.close(fd)
     rec = rr.RecordingStream("flexarm_mj", recording_id=f"{results[0].case}-{path.stem}")
-    try:
-        rec.save(tmp, default_blueprint=bp)
+    with atomic_path(path) as tmp:
+        rec.save(str(tmp), default_blueprint=bp)
         log_params(rec, results, extra)
         seen = set()
         for r in results:
@@ -202,10 +200,6 @@ def write_recording(path: str | os.PathLike, results: list[SimResult], videos: d
             log_video(rec, c, Path(mp4))
         rec.flush()
         rec.disconnect()
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     if spawn:
         rec2 = rr.RecordingStream("flexarm_mj")
         rec2.spawn(default_blueprint=bp)

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from . import metrics
+from ._io import atomic_path
 from .params import ArmParams
 
 __all__ = ["SimResult", "NPZ_KEYS"]
@@ -98,17 +98,10 @@ class SimResult:
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(fh, t=self.t, x=self.x, x_ref=self.x_ref, error=self.error,
-                                    current=self.current, torque=self.torque, z=self.z,
-                                    meta=np.array(json.dumps(self.meta(), default=float)))
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez_compressed(fh, t=self.t, x=self.x, x_ref=self.x_ref, error=self.error,
+                                current=self.current, torque=self.torque, z=self.z,
+                                meta=np.array(json.dumps(self.meta(), default=float)))
         return path
 
     @classmethod

@@ -7,7 +7,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -122,14 +121,10 @@ def _say(args, *lines):
 
 
 def _write_json(path: Path, obj) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(obj, fh, indent=1, default=float)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from ._io import atomic_path
+
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(obj, fh, indent=1, default=float)
 
 
 def resolve(args):
@@ -164,6 +159,12 @@ def resolve(args):
             raise CliError("--model printed runs on the analytic engine only (MuJoCo integrates physics)")
     if args.render and "mujoco" not in engines:
         raise CliError("--render needs the MuJoCo engine (--engine mujoco or both)")
+    if "mujoco" in engines:
+        try:
+            import mujoco  # noqa: F401  (MUJOCO_GL is read here; a bad value breaks the import)
+        except Exception as exc:  # RuntimeError, ImportError, AttributeError from PyOpenGL
+            raise CliError(f"cannot import mujoco with MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} "
+                           f"({type(exc).__name__}: {exc}); set MUJOCO_GL=egl") from None
     tag = args.variant or (case.default_variant if not (args.params or changes) else None)
     if args.current_limit:
         tag = (tag + "_" if tag else "") + f"ilim_{args.current_limit:g}"
@@ -279,7 +280,7 @@ def main(argv=None) -> int:
                 videos[r.controller] = info["mp4"]
                 files += [info["mp4"], info["png"]]
         except RenderUnavailable as exc:
-            print(f"flexarm_mj.run: error: no OpenGL for --render: {GL_HINT} ({exc})", file=sys.stderr)
+            print(f"flexarm_mj.run: error: no OpenGL for --render ({exc}); physics results saved", file=sys.stderr)
             code = 2
     if args.rerun or args.rerun_spawn:
         from .rerun_log import write_recording

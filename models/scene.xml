@@ -20,7 +20,7 @@
 
   <worldbody>
     <light pos="0 -2 4.35" dir="0 0.5 -1" directional="true"/>
-    <geom name="floor" size="0 0 0.05" type="plane" material="groundplane" contype="0" conaffinity="0"/>
+    <geom name="floor" size="4.2 4.2 0.05" type="plane" material="groundplane" contype="0" conaffinity="0"/>
     <camera name="overview" pos="0 -4.4422 1.85" xyaxes="1 0 0 0 0 1" fovy="45"/>
   </worldbody>
 </mujoco>
