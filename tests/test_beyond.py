@@ -101,3 +101,32 @@ def test_flat_batch_currents_equal_pointwise():
     U = c.currents(t, X, Z, None)
     for i in range(4):
         assert np.allclose(U[i], c.current(t[i], X[i], Z[i], None), rtol=1e-11, atol=1e-6)
+
+
+# ---- the same claims on the MuJoCo engine, with the same controller objects ----
+
+def test_gc_removes_the_gravity_sag_case1_mujoco():
+    e = fm.simulate("case1", "gc", engine="mujoco").max_error()
+    assert abs(e[0]) <= 1e-5 and abs(e[2]) <= 1e-5
+
+
+@pytest.mark.parametrize("var", list(fm.VARIANTS))
+def test_flat_tracks_100x_better_than_pid_ff_mujoco(var):
+    p = fm.variant(var)
+    flat = fm.simulate("case2", "flat", params=p, engine="mujoco").max_error()
+    pid = fm.simulate("case2", "pid_ff", params=p, engine="mujoco").max_error()
+    for k in (0, 2):
+        assert abs(flat[k]) * 100 <= abs(pid[k]), (var, k, flat[k], pid[k])
+
+
+def test_energy_limited_source_engines_agree():
+    speeds = []
+    for M2 in (0.05, 1.0):
+        p = fm.ArmParams().replace(L2=0.1, M2=M2)
+        a = fm.simulate("case3", "voltage", params=p)
+        m = fm.simulate("case3", "voltage", params=p, engine="mujoco")
+        pos = [0, 2, 4, 6]
+        assert np.max(np.abs(a.x[:, pos] - m.x[:, pos])) <= 1e-3   # the cross-validation bound of issue 3
+        assert np.all(np.abs(m.current[:, 1]) <= fm.DCMotorParams().i_max + 1e-9)
+        speeds.append((_mean_speed(a), _mean_speed(m)))
+    assert speeds[1][1] < speeds[0][1] and abs(speeds[0][0] - speeds[0][1]) < 1e-5
