@@ -147,6 +147,19 @@ def main(argv=None):
       "case 2 (dotted: θ̇̃2 = cos t + 1, tracked with any current it takes) the source here has a "
       "bounded current and its speed is an outcome, not an input.\n\n")
 
+    if "mujoco" in engines:
+        from flexarm_mj.sources import native_dcmotor_check
+
+        chk = native_dcmotor_check(fm.ArmParams().replace(L2=0.10, M2=1.0))
+        w("\n**MuJoCo's native `dcmotor`.** With motor 2 as MuJoCo's own `dcmotor` actuator (ctrl = voltage, "
+          "τ = kt/R (V − ke θ̇M2)) instead of our co-simulated armature circuit (ctrl = current), "
+          f"case 3 with L2 = 0.1 m, M2 = 1 kg: max |Δ| of θ1, θ2, θM1, θM2 = "
+          f"{' / '.join(f'{v:.1e}' for v in chk['max_dtheta'])} rad over 20 s, mean speed "
+          f"{chk['mean_speed'][0]:.6f} vs {chk['mean_speed'][1]:.6f} rad/s. The models match only where they "
+          "are the same: L = 0 (we generate the native variant for the quasi-static circuit only) and no drive "
+          "current limit (the check lifts ours; MuJoCo's dcmotor here has none), so the start-up current is "
+          f"{chk['native'].peak_current()[1]:.0f} A in both.\n\n")
+
     # 3. saturation
     w("## 3. Current limits\n\nEvery controller accepts `current_limit` (A). The paper's gains (~7e5 A/rad) "
       "ask for ~1e6 A at the start; with kt = 0.8 N m/A, holding the case-1 pose needs "

@@ -54,7 +54,7 @@ def base_height(p: ArmParams) -> float:
     return round(p.L1 + p.L2 + 0.25, 6)
 
 
-def arm_xml(params: ArmParams | None = None, rotor2: str = "armature") -> str:
+def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=None) -> str:
     """MJCF text of the arm alone (Menagerie style), generated from ``params`` (default Table 1).
 
     Kinematic tree (all hinges about +y; angles from the upward vertical, +z)::
@@ -198,7 +198,7 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature") -> str:
 
   <actuator>
     <motor name="motor1" joint="motor1_joint" class="dcmotor"/>
-    <motor name="motor2" joint="motor2_joint" class="dcmotor"/>
+    {_motor2(p, motor2)}
   </actuator>
 
   <!-- upright: all angles 0, no current. case1_hold: the static equilibrium at the case-1 set-point
@@ -209,6 +209,17 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature") -> str:
   </keyframe>
 </mujoco>
 """
+
+
+def _motor2(p: ArmParams, motor2) -> str:
+    """The motor-2 actuator: current-driven (ctrl in A), or MuJoCo's native voltage-driven dcmotor."""
+    if motor2 is None:
+        return '<motor name="motor2" joint="motor2_joint" class="dcmotor"/>'
+    if motor2.L != 0:
+        raise ValueError("the native dcmotor variant is generated for L = 0 (quasi-static armature) only")
+    # MuJoCo's dcmotor: tau = Kt/R (V - Ke omega); ctrl is the voltage [V] (cross-check of case 3)
+    return (f'<dcmotor name="motor2" joint="motor2_joint" motorconst="{_n(p.kt)} {_n(motor2.ke)}" '
+            f'resistance="{_n(motor2.R)}"/>')
 
 
 def scene_xml(params: ArmParams | None = None, arm_file: str = "flexarm.xml") -> str:

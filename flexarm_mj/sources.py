@@ -149,3 +149,53 @@ def make_voltage_drive(params: ArmParams | None = None, motor: DCMotorParams | N
 
     d = design_lqr(ArmParams(), "corrected", point)
     return VoltageDrive("voltage", d.K, motor or DCMotorParams(), params or ArmParams(), d)
+
+
+@dataclass
+class NativeVoltageDrive(VoltageDrive):
+    """:class:`VoltageDrive` for a MuJoCo model whose motor 2 is MuJoCo's own ``dcmotor`` actuator.
+
+    Its second output is the voltage V(t) [V] (MuJoCo computes τ = kt/R (V − ke θ̇M2)), not a current.
+    Used only to cross-check the co-simulated armature circuit (:func:`native_dcmotor_check`).
+    """
+
+    def current(self, t, x, z, x_ref):
+        return np.array([self._u1(x, x_ref), self.motor.voltage(t)])
+
+    def jacobians(self, t, x, z, x_ref):
+        du_dx = np.zeros((2, 8))
+        du_dx[0] = self._du1_dx(x, x_ref)
+        return du_dx, np.zeros((2, 0)), np.zeros((0, 8)), np.zeros((0, 0))
+
+
+def native_dcmotor_check(params: ArmParams | None = None, motor: DCMotorParams | None = None,
+                         duration: float = 20.0) -> dict:
+    """Case 3 on MuJoCo twice: motor 2 co-simulated (our circuit, ctrl = current) and as MuJoCo's
+    native ``dcmotor`` (ctrl = voltage). Where the models match — L = 0 and no current limit
+    (MuJoCo's dcmotor has no drive current limit in this form) — the runs must agree.
+
+    Returns
+    -------
+    dict
+        ``{"cosim": SimResult, "native": SimResult, "max_dtheta": (4,) rad, "mean_speed": (2,) rad/s}``.
+    """
+    from . import mjcf
+    from .cases import get_case
+    from .engines import mujoco as mj_engine
+
+    params = params or ArmParams()
+    motor = (motor or DCMotorParams()).replace(i_max=1e12)
+    if motor.L != 0:
+        raise ParameterError("the native dcmotor cross-check needs L = 0")
+    case = get_case("case3")
+    base = make_voltage_drive(params, motor)
+    cosim = mj_engine.run(case, base, params, "corrected", duration)
+    native_ctrl = NativeVoltageDrive("voltage", base.K, motor, params, base.design)
+    arm = mj_engine.MujocoArm(params, xml=mjcf.arm_xml(params, motor2=motor))
+    native = mj_engine.run(case, native_ctrl, params, "corrected", duration, arm=arm)
+    # the native run's "current" column holds the voltage; report the armature current instead
+    native.current[:, 1] = (np.array([motor.voltage(t) for t in native.t]) - motor.ke * native.x[:, 7]) / motor.R
+    pos = [0, 2, 4, 6]
+    late = cosim.t >= 0.5 * duration
+    return {"cosim": cosim, "native": native, "max_dtheta": np.max(np.abs(cosim.x[:, pos] - native.x[:, pos]), axis=0),
+            "mean_speed": np.array([cosim.x[late, 3].mean(), native.x[late, 3].mean()])}

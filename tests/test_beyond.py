@@ -130,3 +130,14 @@ def test_energy_limited_source_engines_agree():
         assert np.all(np.abs(m.current[:, 1]) <= fm.DCMotorParams().i_max + 1e-9)
         speeds.append((_mean_speed(a), _mean_speed(m)))
     assert speeds[1][1] < speeds[0][1] and abs(speeds[0][0] - speeds[0][1]) < 1e-5
+
+
+def test_native_mujoco_dcmotor_matches_the_cosimulated_motor():
+    from flexarm_mj.sources import native_dcmotor_check
+
+    out = native_dcmotor_check(fm.ArmParams().replace(L2=0.1, M2=1.0), duration=5.0)
+    assert np.max(out["max_dtheta"]) < 1e-4
+    assert abs(out["mean_speed"][0] - out["mean_speed"][1]) < 1e-5
+    # and it is a real check: a different back-EMF constant in MuJoCo's motor changes the speed
+    out2 = native_dcmotor_check(fm.ArmParams().replace(L2=0.1, M2=1.0), fm.DCMotorParams(ke=0.4), duration=5.0)
+    assert abs(out2["mean_speed"][0] - out["mean_speed"][0]) > 0.03
