@@ -141,7 +141,7 @@ def main(argv=None):
         w(f"\n{eng}: at L2 = 0.1 m the mean speed {'falls' if mono else 'does not fall monotonically'} as M2 "
           f"grows (0.05 → 0.5 → 1 kg: {byM[0]:.4f} → {byM[1]:.4f} → {byM[2]:.4f} rad/s). At M2 = 1 kg and "
           f"L2 = 0.05 → 0.1 → 0.2 m it is {byL[0]:.4f} → {byL[1]:.4f} → {byL[2]:.4f} rad/s: the unbalance "
-          "torque M2 g L2 grows with L2, but so does the rotor inertia M2 L2², which filters the ripple that "
+          "torque M2 g L2 grows with L2, but so does the rotor inertia M2 L2², which (a likely reason, not analysed further) filters the ripple that "
           "lowers the mean.\n")
     w(f"\n![speed]({png1.name})\n\nLink 1 feels the rotor's reaction (its error grows with M2·L2). Against the prescribed "
       "case 2 (dotted: θ̇̃2 = cos t + 1, tracked with any current it takes) the source here has a "
