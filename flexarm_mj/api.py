@@ -92,11 +92,7 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
             raise ParameterError(f"option(s) {', '.join(sorted(bad))} apply to engine='mujoco' only")
         return analytic.run(case, ctrl, params, spec, float(duration), **eng_opts)
     if engine == "mujoco":
-        import inspect
-
         from .engines import mujoco as mj_engine
 
-        accepted = inspect.signature(mj_engine.run).parameters
-        eng_opts = {k: v for k, v in eng_opts.items() if k in accepted or k != "progress"}
         return mj_engine.run(case, ctrl, params, spec, float(duration), **eng_opts)
     raise ParameterError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")

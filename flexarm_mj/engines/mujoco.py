@@ -270,7 +270,8 @@ def _fail(arm: MujocoArm, t: float, x: np.ndarray, why: str) -> SimulationError:
 
 def run(case: Case, controller: Controller, params: ArmParams, model: str | ModelSpec, duration: float,
         *, method: str = "radau", dt_out: float = 1e-3, rtol: float = 1e-6, atol: float = 1e-6,
-        dt: float = 2e-6, integrator: str = "implicitfast", arm: MujocoArm | None = None) -> SimResult:
+        dt: float = 2e-6, integrator: str = "implicitfast", arm: MujocoArm | None = None,
+        progress=None) -> SimResult:
     """Simulate the closed loop on the MuJoCo arm from ``case.x0`` over [0, duration].
 
     Parameters
@@ -297,6 +298,8 @@ def run(case: Case, controller: Controller, params: ArmParams, model: str | Mode
         ``"mj_step"`` timestep [s]; default 2e-6 (the largest step found stable with the LQR).
     integrator : {"implicitfast", "implicit", "euler", "rk4"}
         ``"mj_step"`` integrator.
+    progress : callable, optional
+        Called with the fraction of simulated time done (``"radau"`` only), e.g. by the CLI.
     arm : MujocoArm, optional
         Reuse a compiled arm (built from ``params``, e.g. a variant XML). Its ``model.opt`` is
         changed: autoreset disabled, and for ``"mj_step"`` the timestep and integrator.
@@ -338,7 +341,7 @@ def run(case: Case, controller: Controller, params: ArmParams, model: str | Mode
     mujoco.set_mju_user_warning(messages.append)
     try:
         if method == "radau":
-            t, X, Z, info = _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol)
+            t, X, Z, info = _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol, progress)
         else:
             t, X, Z, info = _run_mj_step(arm, case, controller, x0, z0, t_eval, dt_out, dt, integrator)
     except SimulationError as exc:
@@ -355,8 +358,12 @@ def run(case: Case, controller: Controller, params: ArmParams, model: str | Mode
                      engine="mujoco", model=spec.name, params=params, info=info)
 
 
-def _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol):
+def _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol, progress=None):
+    from .analytic import _with_progress
+
     rhs, jac = closed_loop(arm, case, controller)
+    if progress is not None:
+        rhs = _with_progress(rhs, duration, progress)
     q0, v0 = qpos_qvel_from_x(arm, x0)
     y0 = np.concatenate([q0, v0, z0])
     S = arm.S
