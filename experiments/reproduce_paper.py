@@ -58,6 +58,7 @@ def jobs():
             for col in COLUMNS:
                 out.append((case, var, ctrl, col, "physical", None))
         out.append((case, var, "pd_ff", "printed", "eq14", None))
+        out.append((case, var, "pd_ff", "printed", "eq14_minv", None))
         out.append((case, var, "pd_ff", "corrected", "eq14", None))
     # tolerance convergence check on the two paper cases, PD, printed model
     for case, var in [("case1", None), ("case2", "L2_0.05_M2_1")]:
@@ -268,36 +269,42 @@ def main(argv=None):
     w("## Feedforward: physical g/kt or Eq. 14 literally?\n\n")
     w("Change from PD to PD + FF in the highest error (paper sign), paper against the printed model with "
       "each feedforward. Eq. 14 read literally adds P(θ2)·g(θ) — an acceleration in rad/s² — to the "
-      "current.\n\n| table | error | paper Δ | physical Δ | Eq. 14 Δ |\n|---|---|---|---|---|\n")
-    score = {"physical": [], "eq14": []}
-    signs = {"physical": 0, "eq14": 0}
-    big_signs = {"physical": 0, "eq14": 0, "n": 0}
+      "current; with the printed p_ij (`eq14`) or with the true M⁻¹ (`eq14_minv`, what a numerical "
+      "inverse in the authors' code would give).\n\n"
+      "| table | error | paper Δ | physical Δ | Eq. 14 (printed p) Δ | Eq. 14 (true M⁻¹) Δ |\n|---|---|---|---|---|---|\n")
+    FFS = ("physical", "eq14", "eq14_minv")
+    score = {k: [] for k in FFS}
+    signs = dict.fromkeys(FFS, 0)
+    big_signs = dict.fromkeys(FFS, 0)
+    big_signs["n"] = 0
     for table, (case, var) in paper.TABLE_CASE.items():
         pd_ = paper_sign_max(get(case, var, "pd", "printed"))
         for k, e in enumerate(ERR):
             pdelta = paper.ERRORS[table]["pd_ff"][k] - paper.ERRORS[table]["pd"][k]
-            dphys = paper_sign_max(get(case, var, "pd_ff", "printed"))[k] - pd_[k]
-            deq = paper_sign_max(get(case, var, "pd_ff", "printed", "eq14"))[k] - pd_[k]
+            ds = {ff: paper_sign_max(get(case, var, "pd_ff", "printed", ff))[k] - pd_[k] for ff in FFS}
             if not (table == "Table 3" and e == "e3"):
-                score["physical"].append(abs(dphys - pdelta))
-                score["eq14"].append(abs(deq - pdelta))
-                signs["physical"] += int(np.sign(dphys) == np.sign(pdelta))
-                signs["eq14"] += int(np.sign(deq) == np.sign(pdelta))
+                for ff in FFS:
+                    score[ff].append(abs(ds[ff] - pdelta))
+                    signs[ff] += int(np.sign(ds[ff]) == np.sign(pdelta))
                 if abs(pdelta) >= 5e-5:
                     big_signs["n"] += 1
-                    big_signs["physical"] += int(np.sign(dphys) == np.sign(pdelta))
-                    big_signs["eq14"] += int(np.sign(deq) == np.sign(pdelta))
-            w(f"| {table} | {e} | {pdelta:+.2e} | {dphys:+.2e} | {deq:+.2e} |\n")
-    mp, me = np.median(score["physical"]), np.median(score["eq14"])
+                    for ff in FFS:
+                        big_signs[ff] += int(np.sign(ds[ff]) == np.sign(pdelta))
+            w(f"| {table} | {e} | {pdelta:+.2e} | " + " | ".join(f"{ds[ff]:+.2e}" for ff in FFS) + " |\n")
     n = len(score["eq14"])
-    better = "Eq. 14 read literally" if (signs["eq14"], -me) > (signs["physical"], -mp) else "The physical feedforward"
-    w(f"\nOver the {n} figures (Table 3 e3 excluded, a misprint): the sign of the change agrees with the paper "
-      f"in {signs['physical']}/{n} (physical) and {signs['eq14']}/{n} (Eq. 14); median |Δ_ours − Δ_paper| "
-      f"physical {mp:.2e} rad, Eq. 14 {me:.2e} rad. Most of the paper's changes are one or two units of "
-      f"the last printed digit (2e-5 on 0.0202); over the {big_signs['n']} changes of at least 5e-5 rad the "
-      f"sign agrees in {big_signs['physical']} (physical) and {big_signs['eq14']} (Eq. 14). "
-      f"**On these figures {better[0].lower() + better[1:]} follows the paper's PD → PD + FF changes better, "
-      f"but neither reproduces them**: the differences are at the paper's rounding level. Both change the errors only by ~1e-5 rad: a current of "
+    med = {ff: float(np.median(score[ff])) for ff in FFS}
+    label = {"physical": "the physical g/kt", "eq14": "Eq. 14 with the printed p_ij",
+             "eq14_minv": "Eq. 14 with the true M⁻¹"}
+    best = max(FFS, key=lambda ff: (big_signs[ff], signs[ff], -med[ff]))
+    w(f"\nOver the {n} figures (Table 3 e3 excluded, a misprint), sign agreement with the paper: "
+      + ", ".join(f"{label[ff]} {signs[ff]}/{n}" for ff in FFS) + "; median |Δ_ours − Δ_paper|: "
+      + ", ".join(f"{label[ff]} {med[ff]:.2e} rad" for ff in FFS) + ". Most of the paper's changes are one or "
+      f"two units of the last printed digit (2e-5 on 0.0202); over the {big_signs['n']} changes of at least "
+      f"5e-5 rad the sign agrees for " + ", ".join(f"{label[ff]} {big_signs[ff]}/{big_signs['n']}" for ff in FFS)
+      + f". **No reading of the feedforward reproduces the paper's PD → PD + FF changes; {label[best]} comes "
+      f"closest** ({big_signs[best]}/{big_signs['n']} signs of the larger changes). The smaller changes sit at the "
+      "paper's rounding level. (A prototype noted in FIELD-NOTES found the literal Eq. 14 closer; with the "
+      "printed model as defined here we do not.) All of them change the errors only by ~1e-5 rad: a current of "
       f"~20 A against gains of 7e5 A/rad.\n\n")
 
     # Table 7

@@ -23,7 +23,7 @@ __all__ = ["Controller", "GravityCompensation", "FlatTracking", "Saturated", "ma
 CONTROLLERS = ("pd", "pd_ff", "pid_ff")
 #: Controllers beyond the paper (see ``docs/beyond.md``).
 EXTRA_CONTROLLERS = ("gc", "flat", "voltage")
-FEEDFORWARDS = ("physical", "eq14")
+FEEDFORWARDS = ("physical", "eq14", "eq14_minv")
 _POS = [0, 2, 4, 6]  # x1, x3, x5, x7
 
 
@@ -42,10 +42,11 @@ class Controller:
         Feedback gain [A/rad, A s/rad].
     Ki : ndarray, shape (2, 4), optional
         Integral gains on e1, e3, e5, e7 [A/(rad s)].
-    feedforward : {None, "physical", "eq14"}
+    feedforward : {None, "physical", "eq14", "eq14_minv"}
         ``"physical"``: the current that holds the links against gravity, g(θ)/kt [A].
         ``"eq14"``: Eq. 14 literally, P(θ2) g(θ), P the model's p_ij (an acceleration
-        [rad/s²] added to a current, as printed).
+        [rad/s²] added to a current, as printed). ``"eq14_minv"``: the same with the true M⁻¹
+        whatever the model (what a numerical ``inv(M)`` in the authors' code would give).
     params : ArmParams
         Parameters used for the feedforward.
     model : ModelSpec
@@ -88,8 +89,11 @@ class Controller:
         g = dynamics.gravity(x[0], x[2], self.params)
         if self.feedforward == "physical":
             return g / self.params.kt
-        P, _ = dynamics.mass_matrix_inverse_used(x[2], self.params, self.model)
+        P, _ = dynamics.mass_matrix_inverse_used(x[2], self.params, self._ff_model())
         return P @ g
+
+    def _ff_model(self) -> ModelSpec:
+        return dynamics.CORRECTED if self.feedforward == "eq14_minv" else self.model
 
     def current(self, t: float, x: np.ndarray, z: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
         """Motor currents u, shape (2,) [A], for state x (8,), internal state z, reference x_ref (8,)."""
@@ -114,7 +118,7 @@ class Controller:
                 m12 = m22 + a
                 m11 = (p.M1 + p.M2) * p.L1 ** 2 + m22 + 2.0 * a
                 det = m11 * m22 - m12 * m12
-                sd = -1.0 if self.model.inverse == "printed" else 1.0
+                sd = -1.0 if self._ff_model().inverse == "printed" else 1.0
                 p11, p12, p22 = sd * m22 / det, -m12 / det, sd * m11 / det
                 U = U + np.column_stack([p11 * g[:, 0] + p12 * g[:, 1], p12 * g[:, 0] + p22 * g[:, 1]])
         if self.Ki is not None:
@@ -136,7 +140,7 @@ class Controller:
                 dff = G / self.params.kt
             else:
                 g = dynamics.gravity(x[0], x[2], self.params)
-                P, dP = dynamics.mass_matrix_inverse_used(x[2], self.params, self.model)
+                P, dP = dynamics.mass_matrix_inverse_used(x[2], self.params, self._ff_model())
                 dff = P @ G
                 dff[:, 1] += dP @ g
             du_dx[:, 0] += dff[:, 0]
@@ -172,8 +176,8 @@ def make_controller(name: str, params: ArmParams | None = None, model: str | Mod
         Linearisation point (see :data:`flexarm_mj.design.OPERATING_POINTS`).
     design_params : ArmParams, optional
         Parameters the LQR is designed with (default Table 1, as the paper reports one K).
-    feedforward : {"physical", "eq14"}
-        Feedforward of ``pd_ff`` / ``pid_ff``.
+    feedforward : {"physical", "eq14", "eq14_minv"}
+        Feedforward of ``pd_ff`` / ``pid_ff`` (see :class:`Controller`).
     integral_sign : {"auto", "+", "-"}
         Sign applied to the paper's (positive) integral gains. ``"auto"`` gives the integral the
         sign of K's diagonal, so that it acts in the same direction as the proportional term.

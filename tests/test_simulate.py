@@ -63,7 +63,7 @@ def test_feedforward_physical_is_holding_current():
 
 
 def test_controller_jacobian_matches_fd():
-    for name, ff in [("pd_ff", "physical"), ("pid_ff", "eq14")]:
+    for name, ff in [("pd_ff", "physical"), ("pid_ff", "eq14"), ("pd_ff", "eq14_minv")]:
         c = fm.make_controller(name, fm.ArmParams(), "printed", feedforward=ff)
         x = np.array([0.9, 0.1, 1.2, -0.3, 0.95, 0.0, 1.1, 0.2])
         xr = fm.get_case("case1").reference.value(0.0)
@@ -120,7 +120,8 @@ def test_batch_currents_equal_pointwise():
     X = rng.normal(size=(7, 8))
     Xr = rng.normal(size=(7, 8))
     for model in ("corrected", "printed"):
-        for name, ff in [("pd", "physical"), ("pd_ff", "physical"), ("pd_ff", "eq14"), ("pid_ff", "eq14")]:
+        for name, ff in [("pd", "physical"), ("pd_ff", "physical"), ("pd_ff", "eq14"), ("pid_ff", "eq14"),
+                         ("pd_ff", "eq14_minv")]:
             c = fm.make_controller(name, fm.ArmParams(), model, feedforward=ff)
             Z = rng.normal(size=(7, c.n_states))
             U = c.currents(np.zeros(7), X, Z, Xr)
