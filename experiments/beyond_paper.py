@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import csv
 import io
-import os
 import sys
 import time
 from pathlib import Path
@@ -21,6 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import flexarm_mj as fm  # noqa: E402
+from flexarm_mj._io import atomic_path, save_figure  # noqa: E402
 
 CTRLS = ["pd", "pd_ff", "pid_ff", "gc", "flat"]
 GROUPS = [("case1", None)] + [("case2", v) for v in fm.VARIANTS]
@@ -29,17 +29,8 @@ LOADS = [(0.10, 0.05), (0.10, 0.5), (0.10, 1.0), (0.05, 1.0), (0.20, 1.0)]  # (L
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(".tmp-" + path.name)
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-
-
-def _savefig(fig, path: Path) -> Path:
-    tmp = path.with_name(".tmp-" + path.name)
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
 
 
 def main(argv=None):
@@ -133,7 +124,7 @@ def main(argv=None):
         a.grid(alpha=0.3)
     ax[0].legend(fontsize=7, ncol=2)
     fig.suptitle("Energy-limited source: rotation speed and link-1 error for several loads")
-    png1 = _savefig(fig, out / "beyond_case3_speed.png")
+    png1 = save_figure(fig, out / "beyond_case3_speed.png")
     for eng in engines:
         byM = [speeds[(0.10, M2, eng)] for M2 in (0.05, 0.5, 1.0)]
         byL = [speeds[(L2, 1.0, eng)] for L2 in (0.05, 0.10, 0.20)]
@@ -188,7 +179,7 @@ def main(argv=None):
         a.set_ylabel("e1 [rad]")
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
-    png2 = _savefig(fig, out / "beyond_saturation.png")
+    png2 = save_figure(fig, out / "beyond_saturation.png")
     w(f"\n![saturation]({png2.name})\n\n")
     total = time.perf_counter() - t0
     w(f"_{total:.0f} s wall._\n")

@@ -6,7 +6,6 @@ Usage: ``python experiments/figures.py [--model corrected|printed] [--out render
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import flexarm_mj as fm  # noqa: E402
+from flexarm_mj._io import save_figure  # noqa: E402
 
 FIGURES = {  # figure: (case, variant as captioned)
     "fig3": ("case1", None), "fig4": ("case2", "L2_0.05_M2_1"), "fig5": ("case2", "L2_0.10_M2_1"),
@@ -24,14 +24,6 @@ FIGURES = {  # figure: (case, variant as captioned)
 }
 TITLES = {"pd": "(a) PD control", "pd_ff": "(b) PD + feedforward control", "pid_ff": "(c) PDI + feedforward control"}
 STYLE = {0: ("e1", "-"), 2: ("e3", "--"), 4: ("e5", "-."), 6: ("e7", ":")}
-
-
-def _save(fig, path: Path) -> Path:
-    tmp = path.with_name(".tmp-" + path.name)
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
 
 
 def error_figure(results, title: str, path: Path) -> Path:
@@ -47,7 +39,7 @@ def error_figure(results, title: str, path: Path) -> Path:
     np.atleast_1d(axes)[0].set_ylabel(r"$e_{1,3,5,7} = \tilde{x} - x$ [rad]")
     np.atleast_1d(axes)[0].legend(loc="upper right", ncol=2, fontsize=8)
     fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def overlay_figure(a, m, path: Path) -> Path:
@@ -65,7 +57,7 @@ def overlay_figure(a, m, path: Path) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=4)
     fig.suptitle(f"{a.case} {a.controller}: analytic vs MuJoCo")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def main(argv=None):

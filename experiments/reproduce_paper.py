@@ -20,6 +20,7 @@ import numpy as np
 import flexarm_mj as fm
 from flexarm_mj import design as D
 from flexarm_mj import paper
+from flexarm_mj._io import atomic_path
 from flexarm_mj.metrics import reduction
 
 ERR = ["e1", "e3", "e5", "e7"]
@@ -396,10 +397,8 @@ def main(argv=None):
 
     md, cs = out / "paper_report.md", out / "paper_tables.csv"
     for path, writer in ((md, lambda fh: fh.write(buf.getvalue())), (cs, lambda fh: _csv(fh, rows))):
-        tmp = path.with_name(".tmp-" + path.name)
-        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
             writer(fh)
-        os.replace(tmp, path)
     print(f"wrote {md} and {cs} ({total:.1f} s)")
     return 0
 

@@ -268,7 +268,7 @@ def main(argv=None) -> int:
     code = 0
     videos = {}
     if args.render:
-        from .render import GL_HINT, RenderUnavailable, render_run
+        from .render import RenderUnavailable, render_run
 
         try:
             for r in results:
