@@ -27,6 +27,9 @@ outputs (in --out, default renders/):
   <name>.rrd                         with --rerun; open with `rerun <file>`
   <name> = <case>[_<variant>]_<model>
 
+metrics: the highest error (signed) in t ∈ [15, 20] s for 20 s runs, in the last quarter of the run
+otherwise; IAE over the whole run. Errors e = x̃ − x.
+
 exit codes: 0 ok, 1 a run went numerically unstable, 2 bad input or no OpenGL for --render
 """
 
@@ -132,8 +135,6 @@ def resolve(args):
     import flexarm_mj as fm
 
     case = fm.get_case(args.case)
-    if args.variant and args.case == "case1":
-        pass  # allowed: a variant is just a parameter set
     params = fm.variant(args.variant) if args.variant else case.default_params()
     if args.params:
         params = fm.load_params(args.params, params)
