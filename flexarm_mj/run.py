@@ -207,6 +207,8 @@ def main(argv=None) -> int:
 
     progress = Progress(args.quiet)
     window = metrics_window(args.duration)
+    if args.model == "printed" and args.engine == "both":
+        _say(args, "note: --model printed runs on the analytic engine only; MuJoCo skipped")
     _say(args, f"{args.case} ({fm.get_case(args.case).description}); model {args.model}; "
                f"{args.duration:g} s; L2 = {params.L2:g} m, M2 = {params.M2:g} kg")
     results = []
