@@ -332,8 +332,9 @@ def main(argv=None):
 
     # Table 8
     w("## Table 8: IAE, case 2\n\n")
-    w("Ours over [0, 20] s and over [15, 20] s (printed model). The paper's values match the **whole run** "
-      "[0, 20] in magnitude far better than the last 5 s.\n\n"
+    w("Ours over [0, 20] s and over [15, 20] s (printed model). In magnitude the paper's values are whole-run "
+      "integrals [0, 20] s, not of the last 5 s (e1: 0.29 against our 0.29 over the run and 0.08 over "
+      "[15, 20]).\n\n"
       "| column | controller | error | paper | ours [0,20] | Δ | ours [15,20] |\n|---|---|---|---|---|---|---|\n")
     for c, (head, var) in enumerate(paper.TABLE8["columns"]):
         for ctrl in CTRL:
@@ -344,6 +345,27 @@ def main(argv=None):
                   f"{r['iae15'][POS][k]:.3f} |\n")
                 rows.append(["Table 8", "case2", var, ctrl, e, "IAE[0,20]", "printed", pv, r["iae"][POS][k],
                              rel(r["iae"][POS][k], pv)])
+    # which of our rows does each printed row resemble? (medians over the column groups and controllers)
+    w("\nWhich of our rows each printed row resembles (median |relative difference| over the 4 column groups × "
+      "3 controllers, printed model, IAE over [0, 20] s):\n\n| printed row | ours e1 | ours e3 | ours e5 | ours e7 |\n"
+      "|---|---|---|---|---|\n")
+    for kp, ep in enumerate(ERR):
+        meds = []
+        for ko in range(4):
+            rels = [abs(get("case2", var, ctrl, "printed")["iae"][POS][ko] / paper.TABLE8[ctrl][c][kp] - 1)
+                    for c, (_, var) in enumerate(paper.TABLE8["columns"]) for ctrl in CTRL]
+            meds.append(float(np.median(rels)))
+        w(f"| {ep} | " + " | ".join(("**" if m == min(meds) else "") + f"{100 * m:.0f}%" + ("**" if m == min(meds) else "")
+                                     for m in meds) + " |\n")
+    r3 = get("case2", "L2_0.10_M2_0.1", "pd", "printed")["iae"][POS][0]
+    w(f"\nThe printed e5 row is our e3 (the link-2 error) within a median "
+      f"{100 * np.median([abs(get('case2', var, ctrl, 'printed')['iae'][2] / paper.TABLE8[ctrl][c][2] - 1) for c, (_, var) in enumerate(paper.TABLE8['columns']) for ctrl in CTRL]):.0f}%: "
+      "the e3 and e5 labels of Table 8 look swapped. The printed e1 row coincides with our e7 (the motor-2 "
+      "error, which hardly depends on the load); whether that is a second mislabel we cannot tell. The printed e1 stays "
+      f"≈ 0.29 when M2 drops to 0.1 kg (third group: {paper.TABLE8['pd'][2][0]}), while the paper's own Table 5 "
+      f"halves the highest e1 ({paper.ERRORS['Table 4']['pd'][0]} → {paper.ERRORS['Table 5']['pd'][0]}); an IAE of "
+      f"{paper.TABLE8['pd'][2][0]} over 20 s is a mean |e1| of {paper.TABLE8['pd'][2][0] / 20:.4f} rad, above Table 5's "
+      f"highest |e1| in [15, 20] s — possible only through a large start-up transient (ours: {r3:.3f}).\n")
     t8 = paper.TABLE8
     w(f"\nSelf-contradictions: in the fourth group the PD column {t8['pd'][3]} equals the PID_f column "
       f"{t8['pid_ff'][3]} and the third group's PID_f {t8['pid_ff'][2]}, and its PD_f column "
