@@ -166,14 +166,17 @@ def resolve(args):
         except Exception as exc:  # RuntimeError, ImportError, AttributeError from PyOpenGL
             raise CliError(f"cannot import mujoco with MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} "
                            f"({type(exc).__name__}: {exc}); set MUJOCO_GL=egl") from None
-    tag = args.variant or (case.default_variant if not (args.params or changes) else None)
+    parts = []
+    if args.variant:
+        parts.append(args.variant)
+    elif case.default_variant and not (args.params or changes):
+        parts.append(case.default_variant)
+    if args.params:
+        parts.append(Path(args.params).stem)
+    parts += [f"{k}_{v:g}" for k, v in changes.items()]
     if args.current_limit:
-        tag = (tag + "_" if tag else "") + f"ilim_{args.current_limit:g}"
-    if changes and not args.variant:
-        tag = "_".join(f"{k}_{v:g}" for k, v in changes.items())
-    elif changes:
-        tag += "_" + "_".join(f"{k}_{v:g}" for k, v in changes.items())
-    name = "_".join(x for x in (args.case, tag, args.model) if x)
+        parts.append(f"ilim_{args.current_limit:g}")
+    name = "_".join([args.case, *parts, args.model])
     return params, controllers, engines, name
 
 
