@@ -22,7 +22,21 @@ _RULES = {
     "g": "nonnegative", "kt": "positive", "ks": "positive", "bs": "nonnegative",
     "ka": "nonnegative", "bv": "nonnegative", "J": "positive",
 }
-_RULE_TEXT = {"positive": "must be a finite number > 0", "nonnegative": "must be a finite number >= 0"}
+_RULE_TEXT = {"positive": "must be a finite number > 0", "nonnegative": "must be a finite number >= 0",
+              "finite": "must be a finite number"}
+
+
+def check_number(kind: str, name: str, value, rule: str) -> float:
+    """Validate one numeric parameter against ``rule`` ("positive", "nonnegative", "finite").
+
+    Returns the value as float; raises :class:`ParameterError` naming ``kind`` ``name`` and the rule.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{kind} {name!r} {_RULE_TEXT[rule]}, got {value!r} ({type(value).__name__})")
+    v = float(value)
+    if not math.isfinite(v) or (rule == "positive" and v <= 0) or (rule == "nonnegative" and v < 0):
+        raise ParameterError(f"{kind} {name!r} {_RULE_TEXT[rule]}, got {value!r}")
+    return v
 
 
 @dataclass(frozen=True)
@@ -75,15 +89,7 @@ class ArmParams:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = getattr(self, f.name)
-            rule = _RULES[f.name]
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(
-                    f"parameter {f.name!r} {_RULE_TEXT[rule]}, got {value!r} ({type(value).__name__})")
-            v = float(value)
-            if not math.isfinite(v) or (rule == "positive" and v <= 0) or (rule == "nonnegative" and v < 0):
-                raise ParameterError(f"parameter {f.name!r} {_RULE_TEXT[rule]}, got {value!r}")
-            object.__setattr__(self, f.name, v)
+            object.__setattr__(self, f.name, check_number("parameter", f.name, getattr(self, f.name), _RULES[f.name]))
 
     def replace(self, **changes: float) -> "ArmParams":
         """Return a copy with some parameters changed (validated; unknown names raise)."""

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import dynamics
 from .design import LQRDesign
-from .params import ArmParams, ParameterError
+from .params import ArmParams, ParameterError, check_number
 
 __all__ = ["DCMotorParams", "VoltageDrive", "make_voltage_drive"]
 
@@ -46,14 +45,10 @@ class DCMotorParams:
     i_max: float = 20.0
 
     def __post_init__(self):
-        for name, rule in (("R", "pos"), ("L", "nonneg"), ("ke", "pos"), ("V", "finite"), ("ramp", "nonneg"),
-                           ("V_max", "pos"), ("i_max", "pos")):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or (rule == "pos" and v <= 0) or (rule == "nonneg" and v < 0):
-                want = {"pos": "> 0", "nonneg": ">= 0", "finite": "finite"}[rule]
-                raise ParameterError(f"motor parameter {name!r} must be a finite number {want}, got {v!r}")
-            object.__setattr__(self, name, float(v))
+        rules = {"R": "positive", "L": "nonnegative", "ke": "positive", "V": "finite", "ramp": "nonnegative",
+                 "V_max": "positive", "i_max": "positive"}
+        for name, rule in rules.items():
+            object.__setattr__(self, name, check_number("motor parameter", name, getattr(self, name), rule))
 
     def voltage(self, t: float) -> float:
         """Applied voltage at t [V] (ramp, then constant; clipped to ±V_max)."""

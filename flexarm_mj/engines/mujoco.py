@@ -217,13 +217,18 @@ def closed_loop(arm: MujocoArm, case: Case, controller: Controller):
     ci = arm.ctrl_sel
     fwd = mujoco.mj_forward
 
-    def rhs(t, y):
+    def load(t, y):
+        """Write the state and the controller's current into MuJoCo; return x, z, x_ref."""
         x = S @ y[:8]
         z = y[8:]
         xr = ref.value(t)
         d.qpos[:] = y[:4]
         d.qvel[:] = y[4:8]
         d.ctrl[ci] = cur(t, x, z, xr)
+        return x, z, xr
+
+    def rhs(t, y):
+        x, z, xr = load(t, y)
         fwd(m, d)
         res = np.empty(n)
         res[:4] = y[4:8]
@@ -233,12 +238,7 @@ def closed_loop(arm: MujocoArm, case: Case, controller: Controller):
         return res
 
     def jac(t, y):
-        x = S @ y[:8]
-        z = y[8:]
-        xr = ref.value(t)
-        d.qpos[:] = y[:4]
-        d.qvel[:] = y[4:8]
-        d.ctrl[ci] = cur(t, x, z, xr)
+        x, z, xr = load(t, y)
         D, B = arm.forward_jacobian()
         du_dx, du_dz, dzd_dx, dzd_dz = controller.jacobians(t, x, z, xr)
         Jm = np.zeros((n, n))
