@@ -22,7 +22,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-import flexarm_mj as fm  # noqa: E402
+import flexarm_mj as fm
+from flexarm_mj._io import save_figure  # noqa: E402
 from flexarm_mj import dynamics, mjcf  # noqa: E402
 from flexarm_mj.cases import Case, ConstantReference, get_case  # noqa: E402
 from flexarm_mj.engines import analytic  # noqa: E402
@@ -143,8 +144,7 @@ def _plot_case(res: dict, title: str, path: Path) -> None:
         a.legend(fontsize=8, ncol=2, loc="best")
     ax[0].set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def _plot_passive(ref, runs, path: Path) -> None:
@@ -167,8 +167,7 @@ def _plot_passive(ref, runs, path: Path) -> None:
         a.grid(True, alpha=0.3)
         a.legend(fontsize=8, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def _f(v) -> str:
