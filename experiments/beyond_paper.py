@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import flexarm_mj as fm  # noqa: E402
-from flexarm_mj._io import atomic_path, save_figure  # noqa: E402
+from flexarm_mj.fileio import atomic_path, save_figure  # noqa: E402
 
 CTRLS = ["pd", "pd_ff", "pid_ff", "gc", "flat"]
 GROUPS = [("case1", None)] + [("case2", v) for v in fm.VARIANTS]
@@ -139,7 +139,7 @@ def main(argv=None):
       "bounded current and its speed is an outcome, not an input.\n\n")
 
     if "mujoco" in engines:
-        from flexarm_mj.sources import native_dcmotor_check
+        from flexarm_mj.analysis.validation import native_dcmotor_check
 
         chk = native_dcmotor_check(fm.ArmParams().replace(L2=0.10, M2=1.0))
         w("\n**MuJoCo's native `dcmotor`.** With motor 2 as MuJoCo's own `dcmotor` actuator (ctrl = voltage, "

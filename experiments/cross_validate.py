@@ -23,7 +23,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import flexarm_mj as fm
-from flexarm_mj._io import save_figure  # noqa: E402
+from flexarm_mj.fileio import save_figure  # noqa: E402
 from flexarm_mj import dynamics, mjcf  # noqa: E402
 from flexarm_mj.cases import Case, ConstantReference, get_case  # noqa: E402
 from flexarm_mj.engines import analytic  # noqa: E402

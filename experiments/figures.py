@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import flexarm_mj as fm  # noqa: E402
-from flexarm_mj._io import save_figure  # noqa: E402
+from flexarm_mj.fileio import save_figure  # noqa: E402
 
 FIGURES = {  # figure: (case, variant as captioned)
     "fig3": ("case1", None), "fig4": ("case2", "L2_0.05_M2_1"), "fig5": ("case2", "L2_0.10_M2_1"),

@@ -20,7 +20,7 @@ import numpy as np
 import flexarm_mj as fm
 from flexarm_mj import design as D
 from flexarm_mj import paper
-from flexarm_mj._io import atomic_path
+from flexarm_mj.fileio import atomic_path
 from flexarm_mj.metrics import reduction
 
 ERR = ["e1", "e3", "e5", "e7"]
@@ -40,7 +40,8 @@ def run_one(job):
     case, var, ctrl, col, ff, tol = job
     params = fm.variant(var) if var else fm.ArmParams()
     kw = dict(COLUMNS[col])
-    kw["feedforward"] = ff
+    if ctrl != "pd":
+        kw["feedforward"] = ff
     if tol:
         kw.update(rtol=tol[0], atol=tol[1])
     t0 = time.perf_counter()

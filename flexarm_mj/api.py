@@ -4,18 +4,24 @@ from __future__ import annotations
 
 import math
 
+from . import engines
+from .engines.base import check_options
 from .cases import Case, get_case
-from .controllers import Controller, make_controller
+from .control import REGISTRY, check_compatible, is_control_law, make_controller
 from .dynamics import ModelSpec, resolve_model
-from .params import ArmParams, ParameterError
+from .errors import ParameterError
+from .params import ArmParams
 from .result import SimResult
 
 __all__ = ["simulate", "ENGINES"]
 
-ENGINES = ("analytic", "mujoco")
+#: Engine names (see :mod:`flexarm_mj.engines`).
+ENGINES = tuple(engines.ENGINES)
+_CONTROLLER_OPTIONS = {"gain", "point", "design_params", "current_limit"} | {
+    o for e in REGISTRY.values() for o in e.options}
 
 
-def simulate(case: str | Case, controller: str | Controller = "pd", engine: str = "analytic",
+def simulate(case: str | Case, controller="pd", engine: str = "analytic",
              params: ArmParams | None = None, duration: float = 20.0,
              model: str | ModelSpec = "corrected", **options) -> SimResult:
     """Simulate one closed-loop run.
@@ -25,9 +31,11 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
     case : {"case1", "case2", "case3"} or Case
         Case 1: both links to fixed points; case 2: link 2 rotating (θ̃2 = sin t + t); case 3:
         link 1 fixed, link 2 spun by a voltage-driven motor (use controller ``"voltage"``).
-    controller : {"pd", "pd_ff", "pid_ff", "gc", "flat", "voltage"} or controller object
-        A name builds the paper's controller for ``model`` (see
-        :func:`flexarm_mj.controllers.make_controller`); an object is used as is.
+    controller : str or ControlLaw
+        A name of :data:`flexarm_mj.control.REGISTRY` (``"pd"``, ``"pd_ff"``, ``"pid_ff"``,
+        ``"gc"``, ``"flat"``, ``"voltage"``) builds that controller for ``model`` (see
+        :func:`flexarm_mj.control.make_controller`); an object satisfying
+        :class:`flexarm_mj.control.ControlLaw` is used as is.
     engine : {"analytic", "mujoco"}
         ``"analytic"``: the equations of :mod:`flexarm_mj.dynamics` in scipy's Radau with the analytic
         Jacobian. ``"mujoco"``: the MJCF arm generated from ``params`` (:mod:`flexarm_mj.mjcf`),
@@ -42,15 +50,24 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
         Equations to integrate (and to design the LQR on): the corrected physics (default) or
         the paper's Eqs. 12–13 as printed.
     **options
-        Controller options when ``controller`` is a name (``gain``, ``point``, ``feedforward``,
-        ``integral_sign``, ``design_params``, ``current_limit`` [A], ``motor``: DCMotorParams) and engine options (``rtol``, ``atol``,
-        ``dt_out`` [s], ``method``, ``progress``: a callable receiving the fraction done).
+        Controller options when ``controller`` is a name (``gain``, ``point``, ``design_params``,
+        ``current_limit`` [A], and per controller ``feedforward``, ``integral_sign``, ``motor``:
+        DCMotorParams) and the engine's declared options (``OPTIONS`` of the engine module:
+        analytic ``rtol``, ``atol``, ``dt_out`` [s], ``method``, ``progress``; MuJoCo also
+        ``dt`` [s], ``integrator``, ``arm``).
 
     Returns
     -------
     SimResult
         ``t`` (N,), ``x`` (N, 8), ``x_ref`` (N, 8), ``current`` (N, 2), ``error`` (N, 8) =
         x_ref − x, ``max_error(window=(15, 20))``, ``iae(window=None)``, ``save(path)``.
+
+    Raises
+    ------
+    ParameterError
+        Bad input, found before any physics runs.
+    SimulationError
+        The run diverged or the solver failed (time and state in the message).
 
     Examples
     --------
@@ -68,31 +85,21 @@ def simulate(case: str | Case, controller: str | Controller = "pd", engine: str 
         params = case.default_params()
     elif not isinstance(params, ArmParams):
         raise ParameterError(f"params must be an ArmParams, got {type(params).__name__}")
-    ctrl_keys = {"gain", "point", "feedforward", "integral_sign", "design_params", "current_limit", "motor"}
-    engine_keys = {"rtol", "atol", "dt_out", "method", "progress", "dt", "integrator", "arm"}
-    unknown = set(options) - ctrl_keys - engine_keys
-    if unknown:
-        raise ParameterError(f"unknown option(s) {', '.join(sorted(unknown))}")
-    if isinstance(controller, str) and (case.name == "case3") != (controller == "voltage"):
-        raise ParameterError("case3 (energy-limited source) runs with controller 'voltage' only, and "
-                             "controller 'voltage' with case3 only")
+    eng = engines.load(engine)
+    if spec.name not in eng.MODELS:
+        raise ParameterError(f"engine {engine!r} integrates the {' or '.join(eng.MODELS)} model only, "
+                             f"not {spec.name!r}")
+    ctrl_opts = {k: v for k, v in options.items() if k in _CONTROLLER_OPTIONS}
+    eng_opts = check_options(engine, eng.OPTIONS,
+                                          {k: v for k, v in options.items() if k not in _CONTROLLER_OPTIONS})
     if isinstance(controller, str):
-        ctrl = make_controller(controller, params, spec, reference=case.reference,
-                               **{k: v for k, v in options.items() if k in ctrl_keys})
-    elif all(hasattr(controller, a) for a in ("current", "state_derivative", "jacobians", "n_states")):
-        ctrl = controller
+        check_compatible(controller, case.name, spec.name)
+        law = make_controller(controller, params, spec, reference=case.reference, **ctrl_opts)
+    elif is_control_law(controller):
+        if ctrl_opts:
+            raise ParameterError(f"controller option(s) {', '.join(sorted(ctrl_opts))} apply to a controller "
+                                 "given by name only")
+        law = controller
     else:
-        raise ParameterError(f"controller must be a name or a controller object, got {type(controller).__name__}")
-    eng_opts = {k: v for k, v in options.items() if k in engine_keys}
-    if engine == "analytic":
-        from .engines import analytic
-
-        bad = set(eng_opts) - {"rtol", "atol", "dt_out", "method", "progress"}
-        if bad:
-            raise ParameterError(f"option(s) {', '.join(sorted(bad))} apply to engine='mujoco' only")
-        return analytic.run(case, ctrl, params, spec, float(duration), **eng_opts)
-    if engine == "mujoco":
-        from .engines import mujoco as mj_engine
-
-        return mj_engine.run(case, ctrl, params, spec, float(duration), **eng_opts)
-    raise ParameterError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
+        raise ParameterError(f"controller must be a name or a ControlLaw, got {type(controller).__name__}")
+    return eng.run(case, law, params, spec, float(duration), **eng_opts)

@@ -66,7 +66,7 @@ class RotatingReference(Reference):
 
     def angles(self, t: float, order: int = 0) -> np.ndarray:
         if order < 0:
-            raise ValueError("derivative order must be >= 0")
+            raise ParameterError("derivative order must be >= 0")
         k = order % 4
         s = (math.sin(t), math.cos(t), -math.sin(t), -math.cos(t))[k]
         r = s + (t if order == 0 else 1.0 if order == 1 else 0.0)

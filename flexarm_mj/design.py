@@ -13,6 +13,7 @@ import numpy as np
 
 from . import dynamics
 from .dynamics import ModelSpec, resolve_model
+from .errors import DesignError, ParameterError
 from .params import ArmParams
 
 __all__ = [
@@ -35,10 +36,6 @@ PAPER_KI = np.array([
     [2179449.33, 224821.58, 2280104.28, 21848.79],
     [162457.09, 2950790.59, 170105.19, 300778.54],
 ])
-
-
-class DesignError(RuntimeError):
-    """An LQR design that fails its checks (Riccati residual or closed-loop stability)."""
 
 
 def linearize(params: ArmParams, x_op=None, u_op=None, model: str | ModelSpec = "corrected",
@@ -147,7 +144,7 @@ def operating_point(name: str, params: ArmParams, model: str | ModelSpec = "corr
     if name == "case1_ref":
         x, u = dynamics.static_state(np.pi / 3, np.pi / 2, params, model)
         return x, u, True
-    raise ValueError(f"unknown operating point {name!r}; choose from {', '.join(OPERATING_POINTS)}")
+    raise ParameterError(f"unknown operating point {name!r}; choose from {', '.join(OPERATING_POINTS)}")
 
 
 def design_lqr(params: ArmParams | None = None, model: str | ModelSpec = "corrected",

@@ -31,8 +31,9 @@ import numpy as np
 from .params import ArmParams, ParameterError
 
 __all__ = [
-    "ModelSpec", "CORRECTED", "PRINTED", "resolve_model", "mass_matrix", "mass_matrix_inverse_used",
-    "coriolis", "gravity", "gravity_jacobian", "f", "jacobian", "energy", "static_state",
+    "ModelSpec", "CORRECTED", "PRINTED", "MODELS", "resolve_model", "mass_matrix", "mass_matrix_d2",
+    "mass_matrix_inverse_used", "coriolis", "coriolis_rate", "potential", "gravity", "gravity_jacobian",
+    "link_torque", "link_torque_rate", "spring_torque", "f", "jacobian", "energy", "static_state",
 ]
 
 
@@ -71,62 +72,148 @@ class ModelSpec:
 
 CORRECTED = ModelSpec("corrected")
 PRINTED = ModelSpec("printed", inverse="printed", motor_spring_sign=-1, coriolis="printed")
-_MODELS = {"corrected": CORRECTED, "printed": PRINTED}
+MODELS = {"corrected": CORRECTED, "printed": PRINTED}
 
 
 def resolve_model(model: str | ModelSpec) -> ModelSpec:
     """Return the :class:`ModelSpec` for ``"corrected"``, ``"printed"`` or a spec itself."""
     if isinstance(model, ModelSpec):
         return model
-    if model not in _MODELS:
+    if model not in MODELS:
         raise ParameterError(f"unknown model {model!r}; choose 'corrected' or 'printed'")
-    return _MODELS[model]
+    return MODELS[model]
 
 
-def mass_matrix(theta2: float, p: ArmParams) -> np.ndarray:
-    """Link mass matrix M(θ2), shape (2, 2) [kg m^2] (symmetric positive definite)."""
-    a = p.M2 * p.L1 * p.L2 * math.cos(theta2)
+def _arr(*a):
+    """Broadcast the arguments to float arrays of one shape (a leading batch shape, possibly ())."""
+    return np.broadcast_arrays(*(np.asarray(v, float) for v in a))
+
+
+def mass_matrix(theta2, p: ArmParams) -> np.ndarray:
+    """Link mass matrix M(θ2), shape (..., 2, 2) [kg m^2] (symmetric positive definite).
+
+    ``theta2`` is a float or an array of shape (...,) [rad]; every primitive of this module is
+    vectorised over such a leading batch shape.
+    """
+    (t2,) = _arr(theta2)
+    a = p.M2 * p.L1 * p.L2 * np.cos(t2)
     m22 = p.M2 * p.L2 ** 2
-    m12 = m22 + a
-    m11 = (p.M1 + p.M2) * p.L1 ** 2 + m22 + 2.0 * a
-    return np.array([[m11, m12], [m12, m22]])
+    out = np.empty(t2.shape + (2, 2))
+    out[..., 0, 0] = (p.M1 + p.M2) * p.L1 ** 2 + m22 + 2.0 * a
+    out[..., 0, 1] = out[..., 1, 0] = m22 + a
+    out[..., 1, 1] = m22
+    return out
 
 
-def _mass_matrix_d2(theta2: float, p: ArmParams) -> np.ndarray:
-    """∂M/∂θ2, shape (2, 2)."""
-    da = -p.M2 * p.L1 * p.L2 * math.sin(theta2)
-    return np.array([[2.0 * da, da], [da, 0.0]])
+def mass_matrix_d2(theta2, p: ArmParams, order: int = 1) -> np.ndarray:
+    """``order``-th derivative of M with respect to θ2 (order ≥ 1), shape (..., 2, 2) [kg m^2/rad^k]."""
+    if order < 1:
+        raise ParameterError(f"order must be >= 1, got {order!r}")
+    (t2,) = _arr(theta2)
+    trig = (np.cos, lambda v: -np.sin(v), lambda v: -np.cos(v), np.sin)[order % 4]
+    da = p.M2 * p.L1 * p.L2 * trig(t2)
+    out = np.zeros(t2.shape + (2, 2))
+    out[..., 0, 0] = 2.0 * da
+    out[..., 0, 1] = out[..., 1, 0] = da
+    return out
 
 
 _PRINTED_MASK = np.array([[-1.0, 1.0], [1.0, -1.0]])
 
 
-def mass_matrix_inverse_used(theta2: float, p: ArmParams, model: ModelSpec = CORRECTED):
-    """The matrix P = [p_ij] the model multiplies forces by, and ∂P/∂θ2; both shape (2, 2)."""
-    M = mass_matrix(theta2, p)
-    Minv = np.linalg.inv(M)
-    dP = -Minv @ _mass_matrix_d2(theta2, p) @ Minv
+def mass_matrix_inverse_used(theta2, p: ArmParams, model: ModelSpec = CORRECTED):
+    """The matrix P = [p_ij] the model multiplies forces by, and ∂P/∂θ2; both shape (..., 2, 2).
+
+    P = M⁻¹ for the corrected model; the printed model negates its diagonal (Eq. 12 as printed).
+    """
+    Minv = np.linalg.inv(mass_matrix(theta2, p))
+    dP = -Minv @ mass_matrix_d2(theta2, p) @ Minv
     if model.inverse == "printed":
         return _PRINTED_MASK * Minv, _PRINTED_MASK * dP
     return Minv, dP
 
 
-def coriolis(theta2: float, dq1: float, dq2: float, p: ArmParams) -> np.ndarray:
-    """Coriolis and centrifugal vector c(θ, θ̇), shape (2,) [N m]."""
-    h = p.M2 * p.L1 * p.L2 * math.sin(theta2)
-    return np.array([-h * (2.0 * dq1 * dq2 + dq2 * dq2), h * dq1 * dq1])
+def coriolis(theta2, dq1, dq2, p: ArmParams) -> np.ndarray:
+    """Coriolis and centrifugal vector c(θ, θ̇), shape (..., 2) [N m]."""
+    t2, dq1, dq2 = _arr(theta2, dq1, dq2)
+    h = p.M2 * p.L1 * p.L2 * np.sin(t2)
+    out = np.empty(t2.shape + (2,))
+    out[..., 0] = -h * (2.0 * dq1 * dq2 + dq2 * dq2)
+    out[..., 1] = h * dq1 * dq1
+    return out
 
 
-def gravity(q1: float, q2: float, p: ArmParams) -> np.ndarray:
-    """Gravity vector g(θ) = ∂V/∂θ, shape (2,) [N m] (Eq. 9 with θ3 read as θ2)."""
-    s12 = p.M2 * p.g * p.L2 * math.sin(q1 + q2)
-    return np.array([-(p.M1 + p.M2) * p.g * p.L1 * math.sin(q1) - s12, -s12])
+def coriolis_rate(theta2, dq1, dq2, ddq1, ddq2, p: ArmParams) -> np.ndarray:
+    """Time derivative dc/dt along a motion with accelerations (ddq1, ddq2), shape (..., 2) [N m/s]."""
+    t2, dq1, dq2, ddq1, ddq2 = _arr(theta2, dq1, dq2, ddq1, ddq2)
+    hh = p.M2 * p.L1 * p.L2
+    h, dh = hh * np.sin(t2), hh * np.cos(t2) * dq2
+    out = np.empty(t2.shape + (2,))
+    out[..., 0] = -dh * (2.0 * dq1 * dq2 + dq2 * dq2) - 2.0 * h * (ddq1 * dq2 + dq1 * ddq2 + dq2 * ddq2)
+    out[..., 1] = dh * dq1 * dq1 + 2.0 * h * dq1 * ddq1
+    return out
 
 
-def gravity_jacobian(q1: float, q2: float, p: ArmParams) -> np.ndarray:
-    """∂g/∂θ, shape (2, 2) [N m/rad]."""
-    c12 = -p.M2 * p.g * p.L2 * math.cos(q1 + q2)
-    return np.array([[-(p.M1 + p.M2) * p.g * p.L1 * math.cos(q1) + c12, c12], [c12, c12]])
+def potential(q1, q2, p: ArmParams) -> np.ndarray:
+    """Gravity potential V(θ) of Eq. 3, shape (...) [J] (angles from the upward vertical)."""
+    q1, q2 = _arr(q1, q2)
+    return p.M1 * p.g * p.L1 * np.cos(q1) + p.M2 * p.g * (p.L1 * np.cos(q1) + p.L2 * np.cos(q1 + q2))
+
+
+def gravity(q1, q2, p: ArmParams) -> np.ndarray:
+    """Gravity vector g(θ) = ∂V/∂θ, shape (..., 2) [N m] (Eq. 9 with θ3 read as θ2)."""
+    q1, q2 = _arr(q1, q2)
+    s12 = p.M2 * p.g * p.L2 * np.sin(q1 + q2)
+    out = np.empty(q1.shape + (2,))
+    out[..., 0] = -(p.M1 + p.M2) * p.g * p.L1 * np.sin(q1) - s12
+    out[..., 1] = -s12
+    return out
+
+
+def gravity_jacobian(q1, q2, p: ArmParams) -> np.ndarray:
+    """∂g/∂θ, shape (..., 2, 2) [N m/rad]."""
+    q1, q2 = _arr(q1, q2)
+    c12 = -p.M2 * p.g * p.L2 * np.cos(q1 + q2)
+    out = np.empty(q1.shape + (2, 2))
+    out[..., 0, 0] = -(p.M1 + p.M2) * p.g * p.L1 * np.cos(q1) + c12
+    out[..., 0, 1] = out[..., 1, 0] = out[..., 1, 1] = c12
+    return out
+
+
+def _mv(A, v):
+    """Batched matrix–vector product: (..., 2, 2) @ (..., 2) → (..., 2)."""
+    return np.einsum("...ij,...j->...i", A, v)
+
+
+def link_torque(q, dq, ddq, p: ArmParams) -> np.ndarray:
+    """Link-side inverse dynamics: the transmission torque τs that produces the motion, shape (..., 2) [N m].
+
+    τs = M(θ) θ̈ + c(θ, θ̇) + ka θ̇ + g(θ)   (the link rows of the corrected model)
+
+    Parameters
+    ----------
+    q, dq, ddq : array_like, shape (..., 2)
+        Link angles [rad], rates [rad/s] and accelerations [rad/s²].
+    """
+    q, dq, ddq = (np.asarray(v, float) for v in (q, dq, ddq))
+    return (_mv(mass_matrix(q[..., 1], p), ddq) + coriolis(q[..., 1], dq[..., 0], dq[..., 1], p)
+            + p.ka * dq + gravity(q[..., 0], q[..., 1], p))
+
+
+def link_torque_rate(q, dq, ddq, d3q, p: ArmParams) -> np.ndarray:
+    """dτs/dt of :func:`link_torque` along the motion, shape (..., 2) [N m/s]; d3q is the jerk [rad/s³]."""
+    q, dq, ddq, d3q = (np.asarray(v, float) for v in (q, dq, ddq, d3q))
+    dM = mass_matrix_d2(q[..., 1], p) * dq[..., 1, None, None]
+    G = gravity_jacobian(q[..., 0], q[..., 1], p)
+    return (_mv(dM, ddq) + _mv(mass_matrix(q[..., 1], p), d3q)
+            + coriolis_rate(q[..., 1], dq[..., 0], dq[..., 1], ddq[..., 0], ddq[..., 1], p)
+            + p.ka * ddq + _mv(G, dq))
+
+
+def spring_torque(x, p: ArmParams) -> np.ndarray:
+    """Transmission torque τs = ks(θM − θ) + bs(θ̇M − θ̇) of a state x (..., 8), shape (..., 2) [N m]."""
+    x = np.asarray(x, float)
+    return p.ks * (x[..., [4, 6]] - x[..., [0, 2]]) + p.bs * (x[..., [5, 7]] - x[..., [1, 3]])
 
 
 def _printed_coriolis_k(P: np.ndarray, dq1: float, dq2: float) -> np.ndarray:
@@ -137,6 +224,10 @@ def _printed_coriolis_k(P: np.ndarray, dq1: float, dq2: float) -> np.ndarray:
 
 def f(t: float, x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpec = CORRECTED) -> np.ndarray:
     """State derivative ẋ = f(t, x, u), shape (8,).
+
+    A fused scalar fast path of the primitives above (M, M⁻¹, c, g written out inline: ~7 µs per
+    call instead of ~40 µs); ``tests/test_dynamics.py`` checks it against the primitives at random
+    states for both models.
 
     Parameters
     ----------
@@ -201,16 +292,14 @@ def jacobian(x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpec =
     dh = p.M2 * p.L1 * p.L2 * math.cos(q2)
     g = gravity(q1, q2, p)
     G = gravity_jacobian(q1, q2, p)
-    ts = np.array([p.ks * (m1 - q1) + p.bs * (dm1 - dq1), p.ks * (m2 - q2) + p.bs * (dm2 - dq2)])
-    r = ts - p.ka * np.array([dq1, dq2]) - g
+    r = spring_torque(x, p) - p.ka * np.array([dq1, dq2]) - g
     # dr/d(q1, q2), dr/d(dq1, dq2)
     dr_dq = -p.ks * np.eye(2) - G
     dr_ddq = -(p.bs + p.ka) * np.eye(2)
     cor_dq2 = np.zeros(2)  # explicit θ2-dependence of the Coriolis part (beyond P)
     cor_ddq = np.zeros((2, 2))
     if model.coriolis == "physical":
-        c = np.array([-h * (2.0 * dq1 * dq2 + dq2 * dq2), h * dq1 * dq1])
-        r = r - c
+        r = r - coriolis(q2, dq1, dq2, p)
         dr_dq[:, 1] -= dh * np.array([-(2.0 * dq1 * dq2 + dq2 * dq2), dq1 * dq1])
         dr_ddq = dr_ddq - np.array([[-2.0 * h * dq2, -2.0 * h * (dq1 + dq2)], [2.0 * h * dq1, 0.0]])
     else:
@@ -255,10 +344,8 @@ def energy(x: np.ndarray, params: ArmParams) -> float:
     """
     p = params
     q1, dq1, q2, dq2, m1, dm1, m2, dm2 = x
-    M = mass_matrix(q2, p)
     dq = np.array([dq1, dq2])
-    V = p.M1 * p.g * p.L1 * math.cos(q1) + p.M2 * p.g * (p.L1 * math.cos(q1) + p.L2 * math.cos(q1 + q2))
-    return float(0.5 * dq @ M @ dq + V + 0.5 * p.ks * ((m1 - q1) ** 2 + (m2 - q2) ** 2)
+    return float(0.5 * dq @ mass_matrix(q2, p) @ dq + potential(q1, q2, p) + 0.5 * p.ks * ((m1 - q1) ** 2 + (m2 - q2) ** 2)
                  + 0.5 * p.J * (dm1 ** 2 + dm2 ** 2))
 
 

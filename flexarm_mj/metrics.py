@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import ParameterError
+
 __all__ = ["window_mask", "max_error", "iae", "reduction"]
 
 
@@ -14,10 +16,10 @@ def window_mask(t: np.ndarray, window: tuple[float, float] | None) -> np.ndarray
         return np.ones(t.shape, bool)
     lo, hi = window
     if not lo <= hi:
-        raise ValueError(f"window must be (start, end) with start <= end, got {window!r}")
+        raise ParameterError(f"window must be (start, end) with start <= end, got {window!r}")
     m = (t >= lo - 1e-12) & (t <= hi + 1e-12)
     if not m.any():
-        raise ValueError(f"window {window!r} holds no sample (t spans {t[0]:g}..{t[-1]:g} s)")
+        raise ParameterError(f"window {window!r} holds no sample (t spans {t[0]:g}..{t[-1]:g} s)")
     return m
 
 

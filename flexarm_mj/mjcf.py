@@ -7,6 +7,7 @@ from pathlib import Path
 
 from . import dynamics
 from .params import ArmParams
+from .errors import ParameterError
 
 __all__ = [
     "JOINTS", "ACTUATORS", "TENDONS", "EPS_MASS", "EPS_INERTIA", "arm_xml", "scene_xml",
@@ -83,7 +84,7 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
         The XML document (2-space indent, trailing newline).
     """
     if rotor2 not in ("armature", "body"):
-        raise ValueError(f"rotor2 must be 'armature' or 'body', got {rotor2!r}")
+        raise ParameterError(f"rotor2 must be 'armature' or 'body', got {rotor2!r}")
     p = params or ArmParams()
     L1, L2 = p.L1, p.L2
     z0 = base_height(p)
@@ -216,7 +217,7 @@ def _motor2(p: ArmParams, motor2) -> str:
     if motor2 is None:
         return '<motor name="motor2" joint="motor2_joint" class="dcmotor"/>'
     if motor2.L != 0:
-        raise ValueError("the native dcmotor variant is generated for L = 0 (quasi-static armature) only")
+        raise ParameterError("the native dcmotor variant is generated for L = 0 (quasi-static armature) only")
     # MuJoCo's dcmotor: tau = Kt/R (V - Ke omega); ctrl is the voltage [V] (cross-check of case 3)
     return (f'<dcmotor name="motor2" joint="motor2_joint" motorconst="{_n(p.kt)} {_n(motor2.ke)}" '
             f'resistance="{_n(motor2.R)}"/>')

@@ -9,11 +9,9 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Mapping
 
+from .errors import ParameterError
+
 __all__ = ["ArmParams", "ParameterError", "VARIANTS", "variant", "load_params"]
-
-
-class ParameterError(ValueError):
-    """Raised for an invalid parameter value, an unknown parameter or variant, or a bad file."""
 
 
 # Rules: "positive" (> 0), "nonnegative" (>= 0), "finite" (any finite real).

@@ -7,16 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import atomic_path
+from .errors import RenderUnavailable
+from .fileio import atomic_path
 from .result import SimResult
 
 __all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT"]
 
 GL_HINT = "set MUJOCO_GL=egl (software EGL) before starting Python"
-
-
-class RenderUnavailable(RuntimeError):
-    """No working OpenGL backend for off-screen rendering."""
 
 
 def frame_times(duration: float, fps: float = 30.0) -> np.ndarray:

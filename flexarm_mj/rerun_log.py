@@ -23,7 +23,7 @@ from typing import Iterable
 
 import numpy as np
 
-from ._io import atomic_path
+from .fileio import atomic_path
 from .result import SimResult
 
 __all__ = ["write_recording", "blueprint", "ENGINE_COLORS"]

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from . import metrics
-from ._io import atomic_path
+from .fileio import atomic_path
 from .params import ArmParams
 
 __all__ = ["SimResult", "NPZ_KEYS"]

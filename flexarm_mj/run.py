@@ -58,7 +58,7 @@ def _positive_float(name):
 
 def build_parser() -> argparse.ArgumentParser:
     from .cases import CASES
-    from .controllers import CONTROLLERS, EXTRA_CONTROLLERS
+    from .control import EXTRA_CONTROLLERS, PAPER_CONTROLLERS as CONTROLLERS
     from .params import VARIANTS
 
     ap = _Parser(prog="python -m flexarm_mj.run", description=__doc__, epilog=EXAMPLES,
@@ -124,7 +124,7 @@ def _say(args, *lines):
 
 
 def _write_json(path: Path, obj) -> None:
-    from ._io import atomic_path
+    from .fileio import atomic_path
 
     with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
         json.dump(obj, fh, indent=1, default=float)

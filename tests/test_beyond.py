@@ -26,7 +26,7 @@ def test_flat_tracks_100x_better_than_pid_ff(var):
 def test_flat_state_is_the_transmission_deflection():
     c = fm.make_controller("flat", fm.variant("L2_0.05_M2_1"), reference=fm.get_case("case2").reference)
     # δ(0) is quasi-static: ks δ = τs*(0)
-    tau0 = c._link_torque(0.0)[3]
+    tau0 = c.link_torque(0.0)[3]
     assert np.allclose(c.initial_state() * c.params.ks, tau0)
     # the controller Jacobian matches finite differences (z and x)
     x = np.array([1.0, 0.1, 0.3, 1.5, 1.02, 0.0, 0.31, 1.4])
@@ -133,7 +133,7 @@ def test_energy_limited_source_engines_agree():
 
 
 def test_native_mujoco_dcmotor_matches_the_cosimulated_motor():
-    from flexarm_mj.sources import native_dcmotor_check
+    from flexarm_mj.analysis.validation import native_dcmotor_check
 
     out = native_dcmotor_check(fm.ArmParams().replace(L2=0.1, M2=1.0), duration=5.0)
     assert np.max(out["max_dtheta"]) < 1e-4

@@ -122,7 +122,7 @@ def test_batch_currents_equal_pointwise():
     for model in ("corrected", "printed"):
         for name, ff in [("pd", "physical"), ("pd_ff", "physical"), ("pd_ff", "eq14"), ("pid_ff", "eq14"),
                          ("pd_ff", "eq14_minv")]:
-            c = fm.make_controller(name, fm.ArmParams(), model, feedforward=ff)
+            c = fm.make_controller(name, fm.ArmParams(), model, **({} if name == "pd" else {"feedforward": ff}))
             Z = rng.normal(size=(7, c.n_states))
             U = c.currents(np.zeros(7), X, Z, Xr)
             for i in range(7):

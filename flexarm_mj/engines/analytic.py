@@ -9,41 +9,47 @@ from scipy.integrate import solve_ivp
 
 from .. import dynamics
 from ..cases import Case
-from ..controllers import Controller
+from ..control.base import ControlLaw
 from ..dynamics import ModelSpec
 from ..params import ArmParams
 from ..result import SimResult
+from .base import Option, blowup_event, failure, one_of, optional_callable, output_grid, positive_float, with_progress
 
-__all__ = ["SimulationError", "closed_loop", "run"]
+__all__ = ["NAME", "MODELS", "OPTIONS", "closed_loop", "run"]
+
+NAME = "analytic"
+MODELS = ("corrected", "printed")
+OPTIONS = {
+    "rtol": Option(1e-6, positive_float, "relative tolerance of the solver"),
+    "atol": Option(1e-6, positive_float, "absolute tolerance [rad, rad/s]"),
+    "dt_out": Option(1e-3, positive_float, "output sample interval [s]"),
+    "method": Option("Radau", one_of("Radau", "BDF", "LSODA", "RK45", "DOP853"), "scipy solve_ivp method"),
+    "progress": Option(None, optional_callable, "callable receiving the fraction of simulated time done"),
+}
+_IMPLICIT = ("Radau", "BDF", "LSODA")
 
 
-class SimulationError(RuntimeError):
-    """The integration failed or the state left the finite range."""
-
-
-def closed_loop(case: Case, controller: Controller, params: ArmParams, model: ModelSpec):
+def closed_loop(case: Case, law: ControlLaw, params: ArmParams, model: ModelSpec):
     """Closed-loop right-hand side ``F(t, y)`` and Jacobian ``dF/dy`` with ``y = [x (8), z (nz)]``."""
     ref = case.reference
+    nz = law.n_states
 
     def rhs(t, y):
         x, z = y[:8], y[8:]
         xr = ref.value(t)
-        u = controller.current(t, x, z, xr)
-        dx = dynamics.f(t, x, u, params, model)
-        if controller.n_states:
-            return np.concatenate([dx, controller.state_derivative(t, x, z, xr)])
+        dx = dynamics.f(t, x, law.current(t, x, z, xr), params, model)
+        if nz:
+            return np.concatenate([dx, law.state_derivative(t, x, z, xr)])
         return dx
 
     def jac(t, y):
         x, z = y[:8], y[8:]
         xr = ref.value(t)
-        u = controller.current(t, x, z, xr)
-        A, B = dynamics.jacobian(x, u, params, model)
-        du_dx, du_dz, dzd_dx, dzd_dz = controller.jacobians(t, x, z, xr)
-        n = 8 + controller.n_states
-        Jm = np.zeros((n, n))
+        A, B = dynamics.jacobian(x, law.current(t, x, z, xr), params, model)
+        du_dx, du_dz, dzd_dx, dzd_dz = law.jacobians(t, x, z, xr)
+        Jm = np.zeros((8 + nz, 8 + nz))
         Jm[:8, :8] = A + B @ du_dx
-        if controller.n_states:
+        if nz:
             Jm[:8, 8:] = B @ du_dz
             Jm[8:, :8] = dzd_dx
             Jm[8:, 8:] = dzd_dz
@@ -52,24 +58,7 @@ def closed_loop(case: Case, controller: Controller, params: ArmParams, model: Mo
     return rhs, jac
 
 
-def _with_progress(rhs, duration, progress):
-    """Wrap ``rhs`` so that ``progress(t / duration)`` is called at each 1 % of simulated time."""
-    nxt = [0.0]
-
-    def wrapped(t, y):
-        if t >= nxt[0]:
-            progress(min(t / duration, 1.0))
-            nxt[0] = t + 0.01 * duration
-        return rhs(t, y)
-
-    return wrapped
-
-
-#: A state beyond this magnitude (rad, rad/s) is treated as a numerical blow-up.
-BLOWUP = 1e6
-
-
-def run(case: Case, controller: Controller, params: ArmParams, model: ModelSpec, duration: float,
+def run(case: Case, law: ControlLaw, params: ArmParams, model: ModelSpec, duration: float,
         *, rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 1e-3, method: str = "Radau",
         progress=None) -> SimResult:
     """Integrate the closed loop from ``case.x0`` over [0, duration] and sample it every ``dt_out``.
@@ -79,34 +68,25 @@ def run(case: Case, controller: Controller, params: ArmParams, model: ModelSpec,
     SimulationError
         If the solver fails or the state becomes non-finite (the time and state are in the message).
     """
-    rhs, jac = closed_loop(case, controller, params, model)
-    if progress is not None:
-        rhs = _with_progress(rhs, duration, progress)
-    y0 = np.concatenate([np.asarray(case.x0, float), controller.initial_state()])
-    n_out = int(round(duration / dt_out)) + 1
-    t_eval = np.linspace(0.0, duration, n_out)
-    def blowup(t, y):
-        return BLOWUP - np.max(np.abs(y[:8]))
-
-    blowup.terminal = True
+    rhs, jac = closed_loop(case, law, params, model)
+    rhs = with_progress(rhs, duration, progress)
+    y0 = np.concatenate([np.asarray(case.x0, float), law.initial_state()])
+    t_eval = output_grid(duration, dt_out)
     t0 = time.perf_counter()
-    sol = solve_ivp(rhs, (0.0, duration), y0, method=method, jac=jac if method in ("Radau", "BDF", "LSODA") else None,
-                    t_eval=t_eval, rtol=rtol, atol=atol, events=blowup)
+    sol = solve_ivp(rhs, (0.0, duration), y0, method=method, jac=jac if method in _IMPLICIT else None,
+                    t_eval=t_eval, rtol=rtol, atol=atol, events=blowup_event(lambda y: y[:8]))
     wall = time.perf_counter() - t0
     if sol.status == 1:
-        te, ye = float(sol.t_events[0][0]), sol.y_events[0][0][:8]
-        raise SimulationError(f"closed loop unstable: |x| exceeded {BLOWUP:g} at t = {te:.6g} s; "
-                              f"state x = {np.array2string(ye, precision=4)}")
+        raise failure("closed loop unstable: |x| exceeded the blow-up bound", float(sol.t_events[0][0]),
+                      sol.y_events[0][0][:8])
     if sol.status != 0 or not np.all(np.isfinite(sol.y)):
         t_fail = float(sol.t[-1]) if sol.t.size else 0.0
-        state = sol.y[:8, -1] if sol.y.size else y0[:8]
-        raise SimulationError(f"analytic integration failed at t = {t_fail:.6g} s ({sol.message}); "
-                              f"state x = {np.array2string(state, precision=4)}")
+        raise failure(f"analytic integration failed ({sol.message})", t_fail, sol.y[:8, -1] if sol.y.size else y0[:8])
     Y = sol.y.T
     x, z = Y[:, :8], Y[:, 8:]
     x_ref = case.reference.values(sol.t)
-    current = controller.currents(sol.t, x, z, x_ref)
+    current = law.currents(sol.t, x, z, x_ref)
     info = {"solver": method, "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall,
             "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu)}
     return SimResult(t=sol.t, x=x, x_ref=x_ref, current=current, z=z, case=case.name,
-                     controller=controller.name, engine="analytic", model=model.name, params=params, info=info)
+                     controller=law.name, engine=NAME, model=model.name, params=params, info=info)

@@ -25,11 +25,12 @@ from scipy.integrate import solve_ivp
 
 from .. import mjcf
 from ..cases import Case
-from ..controllers import Controller
+from ..control.base import ControlLaw as Controller
 from ..dynamics import ModelSpec, resolve_model
-from ..params import ArmParams, ParameterError
+from ..errors import ParameterError, SimulationError
+from ..params import ArmParams
 from ..result import SimResult
-from .analytic import BLOWUP, SimulationError
+from .base import BLOWUP, Option, one_of, optional_callable, positive_float, with_progress
 
 __all__ = [
     "METHODS", "INTEGRATORS", "MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x", "closed_loop", "run",
@@ -41,6 +42,27 @@ __all__ = [
 METHODS = ("radau", "mj_step")
 INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "rk4": mujoco.mjtIntegrator.mjINT_RK4}
+NAME = "mujoco"
+MODELS = ("corrected",)
+
+
+def _arm_or_none(name, value):
+    if value is not None and not isinstance(value, MujocoArm):
+        raise ParameterError(f"option {name!r} must be a MujocoArm or None, got {type(value).__name__}")
+    return value
+
+
+OPTIONS = {
+    "method": Option("radau", lambda n, v: one_of(*METHODS)(n, v.lower() if isinstance(v, str) else v),
+                     "radau (mj_forward in scipy Radau) or mj_step"),
+    "dt_out": Option(1e-3, positive_float, "output sample interval [s]"),
+    "rtol": Option(1e-6, positive_float, "relative tolerance (radau)"),
+    "atol": Option(1e-6, positive_float, "absolute tolerance (radau) [rad, rad/s]"),
+    "dt": Option(2e-6, positive_float, "MuJoCo timestep (mj_step) [s]"),
+    "integrator": Option("implicitfast", one_of(*INTEGRATORS), "MuJoCo integrator (mj_step)"),
+    "arm": Option(None, lambda n, v: _arm_or_none(n, v), "a compiled MujocoArm to reuse"),
+    "progress": Option(None, optional_callable, "callable receiving the fraction of simulated time done"),
+}
 _WARNINGS = {int(getattr(mujoco.mjtWarning, n)): n for n in dir(mujoco.mjtWarning) if n.startswith("mjWARN_")}
 
 
@@ -359,11 +381,8 @@ def run(case: Case, controller: Controller, params: ArmParams, model: str | Mode
 
 
 def _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol, progress=None):
-    from .analytic import _with_progress
-
     rhs, jac = closed_loop(arm, case, controller)
-    if progress is not None:
-        rhs = _with_progress(rhs, duration, progress)
+    rhs = with_progress(rhs, duration, progress)
     q0, v0 = qpos_qvel_from_x(arm, x0)
     y0 = np.concatenate([q0, v0, z0])
     S = arm.S

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import dynamics
-from .design import LQRDesign
-from .params import ArmParams, ParameterError, check_number
+from .. import dynamics
+from ..design import LQRDesign
+from ..params import ArmParams, check_number
+from .base import LawBase
 
-__all__ = ["DCMotorParams", "VoltageDrive", "make_voltage_drive"]
+__all__ = ["DCMotorParams", "VoltageDrive", "NativeVoltageDrive"]
 
 
 @dataclass(frozen=True)
@@ -56,13 +58,11 @@ class DCMotorParams:
         return min(max(v, -self.V_max), self.V_max)
 
     def replace(self, **changes) -> "DCMotorParams":
-        import dataclasses
-
         return dataclasses.replace(self, **changes)
 
 
 @dataclass
-class VoltageDrive:
+class VoltageDrive(LawBase):
     """Link 1 regulated by LQR with gravity compensation; motor 2 driven by a voltage (not a current).
 
     u1 = K1 (x̃gc − x)[θ1, θ̇1, θM1, θ̇M1] + g1/kt, with θ̃M1 shifted by g1(θ̃1, θ2)/ks at the *measured*
@@ -80,9 +80,6 @@ class VoltageDrive:
     def __post_init__(self):
         self.K1 = np.asarray(self.K, float)[0, [0, 1, 4, 5]]
         self.n_states = 1 if self.motor.L > 0 else 0
-
-    def initial_state(self):
-        return np.zeros(self.n_states)
 
     def _u1(self, x, x_ref):
         p = self.params
@@ -107,9 +104,6 @@ class VoltageDrive:
         i2 = z[0] if self.n_states else self._i2_free(t, x)
         i2 = min(max(i2, -m.i_max), m.i_max)
         return np.array([self._u1(x, x_ref), i2])
-
-    def currents(self, t, X, Z, X_ref):
-        return np.array([self.current(ti, xi, zi, xr) for ti, xi, zi, xr in zip(np.atleast_1d(t), X, Z, X_ref)])
 
     def state_derivative(self, t, x, z, x_ref):
         if not self.n_states:
@@ -137,21 +131,13 @@ class VoltageDrive:
         return du_dx, du_dz, dzd_dx, dzd_dz
 
 
-def make_voltage_drive(params: ArmParams | None = None, motor: DCMotorParams | None = None,
-                       point: str = "printed_A_theta2_pi2") -> VoltageDrive:
-    """The case-3 controller: LQR (Table 1 design) on link 1, voltage-driven motor 2."""
-    from .design import design_lqr
-
-    d = design_lqr(ArmParams(), "corrected", point)
-    return VoltageDrive("voltage", d.K, motor or DCMotorParams(), params or ArmParams(), d)
-
-
 @dataclass
 class NativeVoltageDrive(VoltageDrive):
     """:class:`VoltageDrive` for a MuJoCo model whose motor 2 is MuJoCo's own ``dcmotor`` actuator.
 
     Its second output is the voltage V(t) [V] (MuJoCo computes τ = kt/R (V − ke θ̇M2)), not a current.
-    Used only to cross-check the co-simulated armature circuit (:func:`native_dcmotor_check`).
+    Used only to cross-check the co-simulated armature circuit
+    (:func:`flexarm_mj.analysis.validation.native_dcmotor_check`).
     """
 
     def current(self, t, x, z, x_ref):
@@ -161,36 +147,3 @@ class NativeVoltageDrive(VoltageDrive):
         du_dx = np.zeros((2, 8))
         du_dx[0] = self._du1_dx(x, x_ref)
         return du_dx, np.zeros((2, 0)), np.zeros((0, 8)), np.zeros((0, 0))
-
-
-def native_dcmotor_check(params: ArmParams | None = None, motor: DCMotorParams | None = None,
-                         duration: float = 20.0) -> dict:
-    """Case 3 on MuJoCo twice: motor 2 co-simulated (our circuit, ctrl = current) and as MuJoCo's
-    native ``dcmotor`` (ctrl = voltage). Where the models match — L = 0 and no current limit
-    (MuJoCo's dcmotor has no drive current limit in this form) — the runs must agree.
-
-    Returns
-    -------
-    dict
-        ``{"cosim": SimResult, "native": SimResult, "max_dtheta": (4,) rad, "mean_speed": (2,) rad/s}``.
-    """
-    from . import mjcf
-    from .cases import get_case
-    from .engines import mujoco as mj_engine
-
-    params = params or ArmParams()
-    motor = (motor or DCMotorParams()).replace(i_max=1e12)
-    if motor.L != 0:
-        raise ParameterError("the native dcmotor cross-check needs L = 0")
-    case = get_case("case3")
-    base = make_voltage_drive(params, motor)
-    cosim = mj_engine.run(case, base, params, "corrected", duration)
-    native_ctrl = NativeVoltageDrive("voltage", base.K, motor, params, base.design)
-    arm = mj_engine.MujocoArm(params, xml=mjcf.arm_xml(params, motor2=motor))
-    native = mj_engine.run(case, native_ctrl, params, "corrected", duration, arm=arm)
-    # the native run's "current" column holds the voltage; report the armature current instead
-    native.current[:, 1] = (np.array([motor.voltage(t) for t in native.t]) - motor.ke * native.x[:, 7]) / motor.R
-    pos = [0, 2, 4, 6]
-    late = cosim.t >= 0.5 * duration
-    return {"cosim": cosim, "native": native, "max_dtheta": np.max(np.abs(cosim.x[:, pos] - native.x[:, pos]), axis=0),
-            "mean_speed": np.array([cosim.x[late, 3].mean(), native.x[late, 3].mean()])}

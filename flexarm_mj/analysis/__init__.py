@@ -1,0 +1,1 @@
+"""Analyses as functions returning data: the paper reproduction and the cross-validation."""

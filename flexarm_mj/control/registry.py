@@ -1,0 +1,188 @@
+"""One registry of the controllers: name → factory, the cases and models it runs with.
+
+``make_controller``, :func:`flexarm_mj.simulate` and the CLI all consult :data:`REGISTRY`; a new
+controller is one :class:`Entry` here (and is then covered by the contract test).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..design import PAPER_K, PAPER_KI, design_lqr
+from ..dynamics import ModelSpec, resolve_model
+from ..errors import ParameterError
+from ..params import ArmParams
+from .flat import FlatTracking
+from .gc import GravityCompensation
+from .linear import Controller
+from .saturation import Saturated
+from .voltage import DCMotorParams, VoltageDrive
+
+__all__ = ["Entry", "REGISTRY", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
+           "default_controllers"]
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A registered controller.
+
+    Attributes
+    ----------
+    name : str
+    factory : callable
+        ``factory(K, design, params, spec, reference, **options)`` → a control law.
+    cases : tuple of str
+        Cases it runs with.
+    models : tuple of str
+        Models ("corrected", "printed") it is designed for.
+    options : tuple of str
+        Keyword options of ``make_controller`` it uses beyond the common ones.
+    paper : bool
+        One of the paper's three controllers.
+    summary : str
+        One line for ``--help`` and the docs.
+    """
+
+    name: str
+    factory: Callable
+    cases: tuple
+    models: tuple
+    options: tuple = ()
+    paper: bool = False
+    summary: str = ""
+
+
+def _integral_sign(K, integral_sign):
+    if integral_sign == "auto":
+        return np.sign(np.mean(np.diag(K[:, [0, 2]])))
+    if integral_sign in ("+", "-"):
+        return 1.0 if integral_sign == "+" else -1.0
+    raise ParameterError(f"integral_sign must be 'auto', '+' or '-', got {integral_sign!r}")
+
+
+def _pd(K, design, params, spec, reference, **_):
+    return Controller(name="pd", K=K, params=params, model=spec, design=design)
+
+
+def _pd_ff(K, design, params, spec, reference, feedforward="physical", **_):
+    return Controller(name="pd_ff", K=K, feedforward=feedforward, params=params, model=spec, design=design)
+
+
+def _pid_ff(K, design, params, spec, reference, feedforward="physical", integral_sign="auto", **_):
+    return Controller(name="pid_ff", K=K, Ki=_integral_sign(K, integral_sign) * PAPER_KI, feedforward=feedforward,
+                      params=params, model=spec, design=design)
+
+
+def _gc(K, design, params, spec, reference, **_):
+    return GravityCompensation("gc", K, params, design)
+
+
+def _flat(K, design, params, spec, reference, **_):
+    if reference is None:
+        raise ParameterError("controller 'flat' needs the case reference (reference=...)")
+    return FlatTracking("flat", K, reference, params, design)
+
+
+def _voltage(K, design, params, spec, reference, motor=None, **_):
+    if motor is not None and not isinstance(motor, DCMotorParams):
+        raise ParameterError(f"motor must be a DCMotorParams, got {type(motor).__name__}")
+    return VoltageDrive("voltage", K, motor or DCMotorParams(), params, design)
+
+
+_PAPER_CASES = ("case1", "case2")
+#: Every controller, by name.
+REGISTRY: dict[str, Entry] = {e.name: e for e in (
+    Entry("pd", _pd, _PAPER_CASES, ("corrected", "printed"), paper=True,
+          summary="the paper's PD: LQR state feedback"),
+    Entry("pd_ff", _pd_ff, _PAPER_CASES, ("corrected", "printed"), ("feedforward",), paper=True,
+          summary="PD + feedforward (Eq. 14; reading set by feedforward=)"),
+    Entry("pid_ff", _pid_ff, _PAPER_CASES, ("corrected", "printed"), ("feedforward", "integral_sign"), paper=True,
+          summary="PID + feedforward (the paper's integral gains)"),
+    Entry("gc", _gc, _PAPER_CASES, ("corrected",),
+          summary="LQR with elastic-joint gravity compensation (no steady sag)"),
+    Entry("flat", _flat, _PAPER_CASES, ("corrected",),
+          summary="stable-inversion tracking feedforward + LQR"),
+    Entry("voltage", _voltage, ("case3",), ("corrected",), ("motor",),
+          summary="case 3: link 1 regulated, motor 2 voltage-driven (energy-limited source)"),
+)}
+PAPER_CONTROLLERS = tuple(n for n, e in REGISTRY.items() if e.paper)
+EXTRA_CONTROLLERS = tuple(n for n, e in REGISTRY.items() if not e.paper)
+_COMMON = ("gain", "point", "design_params", "reference", "current_limit")
+
+
+def default_controllers(case: str) -> list[str]:
+    """The controllers run when the user names none: the paper's three, or those of a case they don't cover."""
+    paper = [n for n in PAPER_CONTROLLERS if case in REGISTRY[n].cases]
+    return paper or [n for n, e in REGISTRY.items() if case in e.cases]
+
+
+def check_compatible(name: str, case: str | None = None, model: str | None = None) -> Entry:
+    """The :class:`Entry` of ``name``; :class:`ParameterError` if unknown or not for ``case``/``model``."""
+    if name not in REGISTRY:
+        raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(REGISTRY)}")
+    e = REGISTRY[name]
+    if case is not None and case not in e.cases:
+        users = [n for n, x in REGISTRY.items() if case in x.cases]
+        raise ParameterError(f"controller {name!r} runs with {' or '.join(e.cases)} only; {case} runs with "
+                             f"{', '.join(users)}")
+    if model is not None and model not in e.models:
+        raise ParameterError(f"controller {name!r} is built on the {' or '.join(e.models)} model only, not {model!r}")
+    return e
+
+
+def make_controller(name: str, params: ArmParams | None = None, model: str | ModelSpec = "corrected",
+                    *, gain: str = "lqr", point: str = "printed_A_theta2_pi2",
+                    design_params: ArmParams | None = None, reference=None, current_limit=None, **options):
+    """Build a registered controller (see :data:`REGISTRY`).
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`REGISTRY`: the paper's ``pd``, ``pd_ff``, ``pid_ff``; beyond it ``gc``
+        (gravity compensation), ``flat`` (stable-inversion tracking), ``voltage`` (case 3).
+    params : ArmParams, optional
+        Plant parameters (used by feedforwards). Default Table 1.
+    model : "corrected", "printed" or ModelSpec
+        Model the LQR is designed on and whose p_ij the Eq. 14 feedforward uses.
+    gain : {"lqr", "paper"}
+        ``"lqr"``: design K with :func:`flexarm_mj.design.design_lqr` (checked). ``"paper"``:
+        Eq. 18 as printed, in the paper's own law U = K e with e = x_ref − x (K = PAPER_K); it
+        stabilises the printed model only (see ``docs/errata.md``). Beyond-the-paper controllers
+        take ``"lqr"`` only.
+    point : str
+        Linearisation point (see :data:`flexarm_mj.design.OPERATING_POINTS`).
+    design_params : ArmParams, optional
+        Parameters the LQR is designed with (default Table 1, as the paper reports one K).
+    reference : Reference, optional
+        The case's reference (``flat`` differentiates the link reference).
+    current_limit : float or (2,) array, optional
+        Clip the currents to ±limit [A] (:class:`~flexarm_mj.control.saturation.Saturated`).
+    **options
+        Per-controller options (:attr:`Entry.options`): ``feedforward`` ({"physical", "eq14",
+        "eq14_minv"}), ``integral_sign`` ({"auto", "+", "-"}), ``motor`` (DCMotorParams).
+    """
+    spec = resolve_model(model)
+    entry = check_compatible(name)
+    if spec.name not in entry.models:
+        raise ParameterError(f"controller {name!r} is built on the {' or '.join(entry.models)} model only")
+    known = set(entry.options)
+    for key in options:
+        if key not in known:
+            other = [n for n, e in REGISTRY.items() if key in e.options]
+            raise ParameterError(f"option {key!r} does not apply to controller {name!r}"
+                                 + (f" (it applies to {', '.join(other)})" if other else ""))
+    params = params or ArmParams()
+    if gain == "lqr":
+        design = design_lqr(design_params or ArmParams(), spec, point)
+        K = design.K
+    elif gain == "paper":
+        if not entry.paper:
+            raise ParameterError(f"controller {name!r} is built with the LQR gain (gain='lqr')")
+        design, K = None, PAPER_K.astype(float)
+    else:
+        raise ParameterError(f"unknown gain {gain!r}; choose 'lqr' or 'paper'")
+    ctrl = entry.factory(K, design, params, spec, reference, **options)
+    return Saturated(ctrl, current_limit) if current_limit is not None else ctrl

@@ -1,0 +1,116 @@
+"""What every engine shares: the contract, declared options, the output grid, the blow-up guard,
+progress reporting and the failure message.
+
+Contract of an engine module (``flexarm_mj/engines/<name>.py``; :data:`flexarm_mj.engines.ENGINES`
+maps the name to it):
+
+1. ``NAME`` : str — the value of ``SimResult.engine``.
+2. ``MODELS`` : tuple of str — the models it integrates ("corrected", "printed").
+3. ``OPTIONS`` : dict[str, :class:`Option`] — every keyword option ``run`` accepts, with its
+   default and its check; :func:`flexarm_mj.simulate` validates the user's options against it
+   (unknown or ill-typed → :class:`~flexarm_mj.errors.ParameterError`) before any work.
+4. ``run(case, law, params, spec, duration, **options)`` → :class:`~flexarm_mj.result.SimResult`
+   sampled on :func:`output_grid`; ``law`` satisfies :class:`flexarm_mj.control.ControlLaw`.
+   It raises :class:`~flexarm_mj.errors.SimulationError` (via :func:`failure`) with the time and
+   state when the run diverges (:data:`BLOWUP`) or the solver fails, and calls ``progress(frac)``
+   (frac in [0, 1]) as simulated time advances when a ``progress`` callable is given.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from ..errors import ParameterError, SimulationError
+
+__all__ = [
+    "BLOWUP", "Option", "check_options", "output_grid", "blowup_event", "with_progress", "failure",
+    "positive_float", "one_of", "optional_callable",
+]
+
+#: A state beyond this magnitude (rad, rad/s) is treated as a numerical blow-up.
+BLOWUP = 1e6
+
+
+@dataclass(frozen=True)
+class Option:
+    """A declared engine option: its default, a check that returns the normalised value or raises
+    :class:`ParameterError`, and a one-line description with the unit."""
+
+    default: Any
+    check: Callable[[str, Any], Any]
+    doc: str = ""
+
+
+def positive_float(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ParameterError(f"option {name!r} must be a finite number > 0, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v <= 0:
+        raise ParameterError(f"option {name!r} must be a finite number > 0, got {value!r}")
+    return v
+
+
+def one_of(*choices):
+    def check(name: str, value):
+        if value not in choices:
+            raise ParameterError(f"option {name!r} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+        return value
+
+    return check
+
+
+def optional_callable(name: str, value):
+    if value is not None and not callable(value):
+        raise ParameterError(f"option {name!r} must be a callable or None, got {type(value).__name__}")
+    return value
+
+
+def check_options(engine: str, declared: dict[str, Option], options: dict) -> dict:
+    """Validate ``options`` against ``declared``; return every declared option with its value."""
+    unknown = sorted(set(options) - set(declared))
+    if unknown:
+        raise ParameterError(f"unknown option(s) {', '.join(unknown)}: not a controller option nor an option "
+                             f"of engine {engine!r} ({', '.join(declared)})")
+    return {k: (o.check(k, options[k]) if k in options else o.default) for k, o in declared.items()}
+
+
+def output_grid(duration: float, dt_out: float) -> np.ndarray:
+    """Sample times 0, dt_out, …, duration [s] (the last one exactly ``duration``)."""
+    n = int(round(duration / dt_out)) + 1
+    if n < 2:
+        raise ParameterError(f"dt_out = {dt_out!r} s leaves no sample after t = 0 in a {duration!r} s run")
+    return np.linspace(0.0, duration, n)
+
+
+def blowup_event(state_of: Callable[[np.ndarray], np.ndarray]):
+    """A terminal solve_ivp event that fires when max |x| reaches :data:`BLOWUP` (x = ``state_of(y)``)."""
+
+    def blowup(t, y):
+        return BLOWUP - np.max(np.abs(state_of(y)))
+
+    blowup.terminal = True
+    return blowup
+
+
+def with_progress(rhs, duration: float, progress):
+    """Wrap ``rhs`` so that ``progress(t / duration)`` is called at each 1 % of simulated time."""
+    if progress is None:
+        return rhs
+    nxt = [0.0]
+
+    def wrapped(t, y):
+        if t >= nxt[0]:
+            progress(min(t / duration, 1.0))
+            nxt[0] = t + 0.01 * duration
+        return rhs(t, y)
+
+    return wrapped
+
+
+def failure(what: str, t: float, x) -> SimulationError:
+    """The one failure message: ``what`` at t = … s; state x = [...]."""
+    return SimulationError(f"{what} at t = {t:.6g} s; state x = {np.array2string(np.asarray(x), precision=4)}")
