@@ -133,3 +133,82 @@ def test_printed_model_reverses_the_motor_spring():
 def test_unknown_model_rejected():
     with pytest.raises(fm.ParameterError, match="unknown model"):
         d.resolve_model("ideal")
+
+
+def _f_from_primitives(x, u, p, model):
+    """ẋ assembled from the vectorised primitives (the reference the fused ``f`` is checked against)."""
+    q, dq, qm, dqm = x[[0, 2]], x[[1, 3]], x[[4, 6]], x[[5, 7]]
+    P, _ = d.mass_matrix_inverse_used(q[1], p, model)
+    r = d.spring_torque(x, p) - p.ka * dq - d.gravity(q[0], q[1], p)
+    if model.coriolis == "physical":
+        acc = P @ (r - d.coriolis(q[1], dq[0], dq[1], p))
+    else:
+        h = p.M2 * p.L1 * p.L2 * np.sin(q[1])
+        w = 2.0 * (2.0 * dq[0] + dq[1]) * dq[0]
+        acc = P @ r + h * np.array([P[0, 1] * w - P[0, 0] * dq[1] ** 2, P[1, 1] * w + P[1, 0] * dq[1] ** 2])
+    s = model.motor_spring_sign
+    tm = p.ks * (qm - s * q) + p.bs * (dqm - dq)
+    accm = (p.kt * u - p.bv * dqm - tm) / p.J
+    return np.array([dq[0], acc[0], dq[1], acc[1], dqm[0], accm[0], dqm[1], accm[1]])
+
+
+@pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
+def test_fused_f_equals_the_primitives(model):
+    for x in random_states(50):
+        u = RNG.normal(scale=5.0, size=2)
+        np.testing.assert_allclose(d.f(0.0, x, u, P, model), _f_from_primitives(x, u, P, model),
+                                   rtol=1e-11, atol=1e-9)
+
+
+def test_primitives_vectorised_equal_scalar():
+    q = RNG.uniform(-3, 3, (6, 2))
+    dq, ddq, d3q = (RNG.normal(size=(6, 2)) for _ in range(3))
+    batch = {"M": d.mass_matrix(q[:, 1], P), "dM": d.mass_matrix_d2(q[:, 1], P), "g": d.gravity(q[:, 0], q[:, 1], P),
+             "G": d.gravity_jacobian(q[:, 0], q[:, 1], P), "c": d.coriolis(q[:, 1], dq[:, 0], dq[:, 1], P),
+             "tau": d.link_torque(q, dq, ddq, P), "dtau": d.link_torque_rate(q, dq, ddq, d3q, P)}
+    assert batch["M"].shape == (6, 2, 2) and batch["tau"].shape == (6, 2)
+    for i in range(6):
+        np.testing.assert_allclose(batch["M"][i], d.mass_matrix(q[i, 1], P), rtol=1e-15)
+        np.testing.assert_allclose(batch["G"][i], d.gravity_jacobian(q[i, 0], q[i, 1], P), rtol=1e-15)
+        np.testing.assert_allclose(batch["tau"][i], d.link_torque(q[i], dq[i], ddq[i], P), rtol=1e-14)
+        np.testing.assert_allclose(batch["dtau"][i], d.link_torque_rate(q[i], dq[i], ddq[i], d3q[i], P), rtol=1e-14)
+
+
+def test_derivative_primitives_against_finite_differences():
+    h = 1e-6
+    for q1, q2 in RNG.uniform(-3, 3, (10, 2)):
+        np.testing.assert_allclose(d.mass_matrix_d2(q2, P), (d.mass_matrix(q2 + h, P) - d.mass_matrix(q2 - h, P)) / (2 * h),
+                                   atol=1e-8)
+        np.testing.assert_allclose(d.mass_matrix_d2(q2, P, 2),
+                                   (d.mass_matrix_d2(q2 + h, P) - d.mass_matrix_d2(q2 - h, P)) / (2 * h), atol=1e-8)
+        G = np.column_stack([(d.gravity(q1 + h, q2, P) - d.gravity(q1 - h, q2, P)) / (2 * h),
+                             (d.gravity(q1, q2 + h, P) - d.gravity(q1, q2 - h, P)) / (2 * h)])
+        np.testing.assert_allclose(d.gravity_jacobian(q1, q2, P), G, atol=1e-7)
+        gV = [(d.potential(q1 + h, q2, P) - d.potential(q1 - h, q2, P)) / (2 * h),
+              (d.potential(q1, q2 + h, P) - d.potential(q1, q2 - h, P)) / (2 * h)]
+        np.testing.assert_allclose(d.gravity(q1, q2, P), gV, atol=1e-7)
+
+
+def test_link_torque_rate_is_the_time_derivative_along_a_motion():
+    """d/dt τs(q(t), q̇(t), q̈(t)) by finite differences on q(t) = a sin(ωt) + b t² (+ coriolis_rate)."""
+    a, w, b = np.array([0.7, 1.3]), np.array([1.1, 2.3]), np.array([0.2, -0.4])
+
+    def motion(t):
+        q = a * np.sin(w * t) + b * t * t
+        dq = a * w * np.cos(w * t) + 2 * b * t
+        ddq = -a * w * w * np.sin(w * t) + 2 * b
+        d3q = -a * w ** 3 * np.cos(w * t)
+        return q, dq, ddq, d3q
+
+    for t in (0.3, 1.7, 4.2):
+        h = 1e-5
+        fd = (d.link_torque(*motion(t + h)[:3], P) - d.link_torque(*motion(t - h)[:3], P)) / (2 * h)
+        np.testing.assert_allclose(d.link_torque_rate(*motion(t), P), fd, rtol=1e-7, atol=1e-6)
+
+
+def test_link_torque_is_the_link_rows_of_f():
+    """Inverse dynamics: with θ̈ from f, τs(q, q̇, θ̈) equals the transmission torque of the state."""
+    for x in random_states(20):
+        dx = d.f(0.0, x, np.zeros(2), P)
+        np.testing.assert_allclose(d.link_torque(x[[0, 2]], x[[1, 3]], dx[[1, 3]], P), d.spring_torque(x, P),
+                                   rtol=1e-10, atol=1e-8)
