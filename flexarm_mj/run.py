@@ -58,7 +58,7 @@ def _positive_float(name):
 
 def build_parser() -> argparse.ArgumentParser:
     from .cases import CASES
-    from .control import EXTRA_CONTROLLERS, PAPER_CONTROLLERS as CONTROLLERS
+    from .control import REGISTRY
     from .params import VARIANTS
 
     ap = _Parser(prog="python -m flexarm_mj.run", description=__doc__, epilog=EXAMPLES,
@@ -70,9 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--L2", type=_positive_float("--L2"), help="link-2 length [m] (overrides the variant)")
     ap.add_argument("--M2", type=_positive_float("--M2"), help="link-2 tip mass [kg] (overrides the variant)")
     ap.add_argument("--params", metavar="FILE.toml", help="parameter overrides (name = value; variant = ...)")
-    ap.add_argument("--controller", default="all", choices=[*CONTROLLERS, *EXTRA_CONTROLLERS, "all"],
-                    help="the paper's pd, pd_ff, pid_ff; beyond it gc, flat (and voltage for case3); "
-                         "default all = the paper's three (case3: voltage)")
+    ap.add_argument("--controller", default="all", choices=[*REGISTRY, "all"],
+                    help="; ".join(f"{n}: {e.summary} ({'/'.join(e.cases)})" for n, e in REGISTRY.items())
+                         + "; default all = the paper's three (case3: voltage)")
     ap.add_argument("--current-limit", type=_positive_float("--current-limit"), metavar="A",
                     help="clip every motor current to ±A (default: no limit, as in the paper)")
     ap.add_argument("--engine", default="both", choices=["analytic", "mujoco", "both"], help="default: both")
@@ -133,6 +133,7 @@ def _write_json(path: Path, obj) -> None:
 def resolve(args):
     """Validate everything before any work or output: returns (params, controllers, engines, name)."""
     import flexarm_mj as fm
+    from .control import check_compatible, default_controllers
 
     case = fm.get_case(args.case)
     params = fm.variant(args.variant) if args.variant else case.default_params()
@@ -141,14 +142,9 @@ def resolve(args):
     changes = {k: getattr(args, k) for k in ("L2", "M2") if getattr(args, k) is not None}
     if changes:
         params = params.replace(**changes)
-    if args.controller == "all":
-        controllers = ["voltage"] if args.case == "case3" else list(fm.CONTROLLERS)
-    else:
-        controllers = [args.controller]
-    if (args.case == "case3") != (controllers == ["voltage"]):
-        raise CliError("case3 runs with --controller voltage only, and voltage with case3 only")
-    if args.model == "printed" and any(c in ("gc", "flat", "voltage") for c in controllers):
-        raise CliError(f"--controller {args.controller} is built on the corrected physics (--model corrected)")
+    controllers = default_controllers(args.case) if args.controller == "all" else [args.controller]
+    for c in controllers:
+        check_compatible(c, args.case, args.model)     # ParameterError: one line, exit 2
     engines = ["analytic", "mujoco"] if args.engine == "both" else [args.engine]
     for e in engines:
         if e not in fm.ENGINES:
