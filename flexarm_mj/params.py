@@ -11,7 +11,8 @@ from typing import Any, Mapping
 
 from .errors import ParameterError
 
-__all__ = ["ArmParams", "ParameterError", "VARIANTS", "variant", "load_params"]
+__all__ = ["ArmParams", "ParameterError", "VARIANTS", "BOUNDS", "DERIVED_BOUNDS", "variant", "load_params",
+           "check_number"]
 
 
 # Rules: "positive" (> 0), "nonnegative" (>= 0), "finite" (any finite real).
@@ -23,17 +24,42 @@ _RULES = {
 _RULE_TEXT = {"positive": "must be a finite number > 0", "nonnegative": "must be a finite number >= 0",
               "finite": "must be a finite number"}
 
+#: Plausibility bounds of every parameter (inclusive, SI units), documented in the README. They
+#: are wide — from a desk-top arm to a crane — but refuse values that no arm has and that make the
+#: equations or MuJoCo lose their meaning (under- or overflow, a mass matrix singular to rounding).
+BOUNDS: dict[str, tuple[float, float, str]] = {
+    "M1": (1e-4, 1e4, "kg"), "M2": (1e-4, 1e4, "kg"),
+    "L1": (1e-3, 100.0, "m"), "L2": (1e-3, 100.0, "m"),
+    "g": (0.0, 100.0, "m/s^2"), "kt": (1e-4, 1e3, "N m/A"),
+    "ks": (1e-3, 1e9, "N m/rad"), "bs": (0.0, 1e7, "N m s/rad"),
+    "ka": (0.0, 1e6, "N m s/rad"), "bv": (0.0, 1e4, "N m s/rad"),
+    "J": (1e-8, 10.0, "kg m^2"),
+}
+#: Bounds on derived quantities: (description, function of the params, low, high, unit).
+DERIVED_BOUNDS = (
+    ("link-2 inertia M2·L2²", lambda p: p.M2 * p.L2 ** 2, 1e-9, 1e6, "kg m^2"),
+    ("inertia ratio (M1+M2)L1²/(M2·L2²)", lambda p: (p.M1 + p.M2) * p.L1 ** 2 / (p.M2 * p.L2 ** 2), 0.0, 1e9, ""),
+    ("transmission frequency sqrt(ks/J)", lambda p: math.sqrt(p.ks / p.J), 0.0, 1e8, "rad/s"),
+)
 
-def check_number(kind: str, name: str, value, rule: str) -> float:
-    """Validate one numeric parameter against ``rule`` ("positive", "nonnegative", "finite").
+
+def check_number(kind: str, name: str, value, rule: str, bounds: tuple | None = None) -> float:
+    """Validate one numeric parameter against ``rule`` ("positive", "nonnegative", "finite") and
+    optional plausibility ``bounds`` (low, high, unit).
 
     Returns the value as float; raises :class:`ParameterError` naming ``kind`` ``name`` and the rule.
     """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParameterError(f"{kind} {name!r} {_RULE_TEXT[rule]}, got {value!r} ({type(value).__name__})")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:
+        raise ParameterError(f"{kind} {name!r} {_RULE_TEXT[rule]}, got an integer beyond the float range") from None
     if not math.isfinite(v) or (rule == "positive" and v <= 0) or (rule == "nonnegative" and v < 0):
         raise ParameterError(f"{kind} {name!r} {_RULE_TEXT[rule]}, got {value!r}")
+    if bounds is not None and not bounds[0] <= v <= bounds[1]:
+        raise ParameterError(f"{kind} {name!r} = {v:g} is outside the plausible range [{bounds[0]:g}, {bounds[1]:g}]"
+                             f" {bounds[2]}".rstrip())
     return v
 
 
@@ -87,7 +113,13 @@ class ArmParams:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            object.__setattr__(self, f.name, check_number("parameter", f.name, getattr(self, f.name), _RULES[f.name]))
+            object.__setattr__(self, f.name, check_number("parameter", f.name, getattr(self, f.name), _RULES[f.name],
+                                                          BOUNDS[f.name]))
+        for what, fun, lo, hi, unit in DERIVED_BOUNDS:
+            v = fun(self)
+            if not lo <= v <= hi:
+                raise ParameterError(f"parameters give {what} = {v:.3g} {unit}, outside the range the equations "
+                                     f"and MuJoCo represent [{lo:g}, {hi:g}]".replace("  ", " "))
 
     def replace(self, **changes: float) -> "ArmParams":
         """Return a copy with some parameters changed (validated; unknown names raise)."""
@@ -135,26 +167,63 @@ def variant(name: str, base: ArmParams | None = None) -> ArmParams:
     return (base or ArmParams()).replace(**VARIANTS[name])
 
 
+#: Largest parameter file read [bytes]; a parameter file is a few lines.
+MAX_PARAMS_FILE = 64 * 1024
+
+
 def load_params(path: str | Path, base: ArmParams | None = None) -> ArmParams:
-    """Load an :class:`ArmParams` from a TOML file (see :meth:`ArmParams.from_toml`)."""
+    """Load an :class:`ArmParams` from a TOML file (see :meth:`ArmParams.from_toml`).
+
+    Every failure — missing, unreadable, too large (> 64 KiB), not UTF-8, not TOML, nested too
+    deeply, a ``params`` key that is not a table, a value of the wrong type, an unknown name — is
+    one :class:`ParameterError` naming the file.
+    """
     path = Path(path)
+    where = f"params file {str(path)!r}"
+    if str(path) in ("", "."):
+        raise ParameterError("params file name is empty")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        if path.is_dir():
+            raise ParameterError(f"{where} is a folder, not a file")
+        size = path.stat().st_size
+        if size > MAX_PARAMS_FILE:
+            raise ParameterError(f"{where} is {size} bytes; a parameter file is at most {MAX_PARAMS_FILE} bytes")
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_PARAMS_FILE + 1)
+        data = tomllib.loads(raw.decode("utf-8"))
+    except ParameterError:
+        raise
     except FileNotFoundError:
-        raise ParameterError(f"params file {str(path)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"params file {str(path)!r} cannot be read: {exc}") from None
+        raise ParameterError(f"{where} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"params file {str(path)!r} is not valid TOML: {exc}") from None
-    table = dict(data.get("params", {})) if isinstance(data.get("params"), dict) else {}
+        raise ParameterError(f"{where} is not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"{where} is not UTF-8 text") from None
+    except RecursionError:
+        raise ParameterError(f"{where} is nested too deeply to be a parameter file") from None
+    except (OSError, ValueError) as exc:   # permissions, name too long, ...; ValueError: embedded NUL
+        raise ParameterError(f"{where} cannot be read: {exc}") from None
+    table: dict[str, Any] = {}
+    if "params" in data:
+        if not isinstance(data["params"], dict):
+            raise ParameterError(f"{where}: 'params' must be a table ([params]), got {type(data['params']).__name__}")
+        table.update(data["params"])
     for k, v in data.items():
-        if k not in ("params",):
-            table[k] = v
+        if k == "params":
+            continue
+        if k in table:
+            raise ParameterError(f"{where}: {k!r} is given both at top level and under [params]")
+        table[k] = v
     params = base or ArmParams()
     name = table.pop("variant", None)
-    if name is not None:
-        params = variant(str(name), params)
     try:
+        if name is not None:
+            if not isinstance(name, str):
+                raise ParameterError(f"'variant' must be a string, got {name!r}")
+            params = variant(name, params)
+        for k, v in table.items():
+            if isinstance(v, (dict, list)):
+                raise ParameterError(f"{k!r} must be a number, got a {'table' if isinstance(v, dict) else 'list'}")
         return params.replace(**table)
     except ParameterError as exc:
-        raise ParameterError(f"params file {str(path)!r}: {exc}") from None
+        raise ParameterError(f"{where}: {exc}") from None

@@ -5,7 +5,7 @@ import math
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj.params import ParameterError
+from flexarm_mj.params import ArmParams, ParameterError, load_params
 
 
 def test_defaults_are_table1():
@@ -86,3 +86,57 @@ def test_bad_toml(tmp_path, text, match):
 def test_missing_toml(tmp_path):
     with pytest.raises(ParameterError, match="does not exist"):
         fm.load_params(tmp_path / "none.toml")
+
+
+@pytest.mark.parametrize("text,match", [
+    ("ks = 1" + "0" * 400 + "\n", "beyond the float range"),
+    ("params = 3\n", "must be a table"),
+    ("ks = 1e20\n", "plausible range"),
+    ("ks = [1]\n", "got a list"),
+    ("ks = {a = 1}\n", "got a table"),
+    ("variant = 3\n", "must be a string"),
+    ("ks = 400\n[params]\nks = 500\n", "both at top level"),
+    ("a = " + "[" * 20000 + "]" * 20000 + "\n", "nested too deeply"),
+])
+def test_bad_toml_every_failure_names_the_file(tmp_path, text, match):
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    with pytest.raises(ParameterError, match=match) as exc:
+        load_params(f)
+    assert str(f) in str(exc.value)
+
+
+def test_params_file_too_large_or_not_a_file(tmp_path):
+    big = tmp_path / "big.toml"
+    big.write_text("# pad\n" * 20000)
+    with pytest.raises(ParameterError, match="at most"):
+        load_params(big)
+    with pytest.raises(ParameterError, match="folder"):
+        load_params(tmp_path)
+    with pytest.raises(ParameterError, match="empty"):
+        load_params("")
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes(b"ks = 450 # \xe9\n")
+    with pytest.raises(ParameterError, match="UTF-8"):
+        load_params(bad)
+
+
+@pytest.mark.parametrize("changes,match", [
+    (dict(L2=1e-300), "plausible range"), (dict(L2=1e308), "plausible range"), (dict(M2=1e-20), "plausible"),
+    (dict(ks=1e20), "plausible"), (dict(L1=1e-9), "plausible"),
+    (dict(M2=1e-4, L2=1e-3), "link-2 inertia"), (dict(ks=1e9, J=1e-8), "transmission frequency"),
+])
+def test_plausibility_bounds(changes, match):
+    with pytest.raises(ParameterError, match=match):
+        ArmParams(**changes)
+
+
+def test_bounds_table_covers_every_parameter_and_holds_table1():
+    from dataclasses import fields
+
+    from flexarm_mj.params import BOUNDS
+
+    assert set(BOUNDS) == {f.name for f in fields(ArmParams)}
+    for name, value in ArmParams().as_dict().items():
+        lo, hi, _ = BOUNDS[name]
+        assert lo <= value <= hi
