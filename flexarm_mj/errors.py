@@ -7,12 +7,22 @@ class                  base                    raised for
 ``DesignError``        ``RuntimeError``        an LQR design that fails its checks
 ``SimulationError``    ``RuntimeError``        a run that diverges or whose solver fails
 ``RenderUnavailable``  ``RuntimeError``        no OpenGL back end for off-screen rendering
+``Terminated``         ``BaseException``       SIGTERM received (inside :func:`signals_as_exceptions`)
 =====================  ======================  ==============================================
+
+Command-line tools map them to exit codes with :data:`EXIT_CODES`.
 """
 
 from __future__ import annotations
 
-__all__ = ["ParameterError", "DesignError", "SimulationError", "RenderUnavailable"]
+import contextlib
+import signal
+
+__all__ = ["ParameterError", "DesignError", "SimulationError", "RenderUnavailable", "Terminated",
+           "signals_as_exceptions", "EXIT_CODES"]
+
+#: Exit codes of the command-line tools.
+EXIT_CODES = {"ok": 0, "failed": 1, "bad_input": 2, "sigint": 130, "sigterm": 143}
 
 
 class ParameterError(ValueError):
@@ -29,3 +39,32 @@ class SimulationError(RuntimeError):
 
 class RenderUnavailable(RuntimeError):
     """No working OpenGL backend for off-screen rendering."""
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised as an exception so that ``finally`` blocks and atomic writes clean up."""
+
+    def __init__(self, signum: int = signal.SIGTERM):
+        super().__init__(f"terminated by signal {signum}")
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def signals_as_exceptions():
+    """Within the block, SIGTERM raises :class:`Terminated` (SIGINT already raises KeyboardInterrupt).
+
+    Used by the command-line tools so that an interrupted run leaves no temporary file behind.
+    Only the main thread can install a handler; elsewhere the block runs unchanged.
+    """
+    def handler(signum, frame):
+        raise Terminated(signum)
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:          # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

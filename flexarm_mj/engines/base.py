@@ -27,7 +27,8 @@ import numpy as np
 from ..errors import ParameterError, SimulationError
 
 __all__ = [
-    "BLOWUP", "Option", "check_options", "output_grid", "blowup_event", "with_progress", "failure",
+    "BLOWUP", "MAX_OUTPUT_BYTES", "Option", "check_options", "output_grid", "blowup_event", "with_progress",
+    "failure", "evaluation_budget", "BudgetExceeded", "with_budget", "optional_positive_int",
     "positive_float", "one_of", "optional_callable",
 ]
 
@@ -63,6 +64,14 @@ def one_of(*choices):
     return check
 
 
+def optional_positive_int(name: str, value):
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ParameterError(f"option {name!r} must be an integer >= 1 or None, got {value!r}")
+    return int(value)
+
+
 def optional_callable(name: str, value):
     if value is not None and not callable(value):
         raise ParameterError(f"option {name!r} must be a callable or None, got {type(value).__name__}")
@@ -78,12 +87,54 @@ def check_options(engine: str, declared: dict[str, Option], options: dict) -> di
     return {k: (o.check(k, options[k]) if k in options else o.default) for k, o in declared.items()}
 
 
+#: Memory the sampled outputs of one run may take [bytes] (the solver holds ~3 copies of them).
+MAX_OUTPUT_BYTES = 2 * 1024 ** 3
+#: Floats stored per output sample (t, x, x_ref, current, z, and working copies).
+_FLOATS_PER_SAMPLE = 3 * (1 + 8 + 8 + 2 + 4)
+
+
 def output_grid(duration: float, dt_out: float) -> np.ndarray:
-    """Sample times 0, dt_out, …, duration [s] (the last one exactly ``duration``)."""
+    """Sample times 0, dt_out, …, duration [s] (the last one exactly ``duration``).
+
+    Raises :class:`ParameterError` before any physics if the grid holds no sample after t = 0, or
+    if the outputs would need more than :data:`MAX_OUTPUT_BYTES` (the message says how much).
+    """
+    n_float = duration / dt_out + 1
+    need = n_float * _FLOATS_PER_SAMPLE * 8
+    if need > MAX_OUTPUT_BYTES:
+        raise ParameterError(f"a {duration:g} s run sampled every {dt_out:g} s needs ~{need / 1024 ** 3:.3g} GiB for "
+                             f"its outputs (limit {MAX_OUTPUT_BYTES / 1024 ** 3:g} GiB): shorten the run or raise dt_out")
     n = int(round(duration / dt_out)) + 1
     if n < 2:
         raise ParameterError(f"dt_out = {dt_out!r} s leaves no sample after t = 0 in a {duration!r} s run")
     return np.linspace(0.0, duration, n)
+
+
+def evaluation_budget(duration: float) -> int:
+    """Default cap on right-hand-side evaluations of one run: 5e5 + 5e4 per simulated second
+    (~100× what a paper case needs), so that a run that would take for ever fails clearly."""
+    return int(5e5 + 5e4 * duration)
+
+
+class BudgetExceeded(Exception):
+    """Raised inside a solver by :func:`with_budget`; carries the time and state reached."""
+
+    def __init__(self, t, y, n):
+        super().__init__(n)
+        self.t, self.y, self.n = t, y, n
+
+
+def with_budget(rhs, max_evals: int):
+    """Wrap ``rhs`` so that evaluation number ``max_evals + 1`` raises :class:`BudgetExceeded`."""
+    count = [0]
+
+    def wrapped(t, y):
+        count[0] += 1
+        if count[0] > max_evals:
+            raise BudgetExceeded(t, np.array(y), max_evals)
+        return rhs(t, y)
+
+    return wrapped
 
 
 def blowup_event(state_of: Callable[[np.ndarray], np.ndarray]):
