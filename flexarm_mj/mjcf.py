@@ -1,27 +1,48 @@
-"""MJCF generator: the arm (rotor bodies, spring-damper joints, DC motors) and its scene, from one ArmParams."""
+"""MJCF generator: the arm (rotor bodies, spring-damper joints, DC motors) and its scene, from one
+ArmParams, laid out as MuJoCo Menagerie keeps a model: the arm file holds the physics only (every
+value from Table 1, cited in its default class), the scene file the simulator and viewer choices
+(timestep, integrator, contact flag, floor, lights, camera); names are the API.
+
+Command line (works from an installed package too)::
+
+    python -m flexarm_mj.mjcf [--out DIR] [--variant NAME | --params FILE.toml]
+
+writes ``flexarm.xml`` and ``scene.xml`` atomically into ``DIR`` (default: the checkout's
+``models/`` when run from the repository, else ``./models``).
+"""
 
 from __future__ import annotations
 
+import argparse
 import math
+import sys
 from pathlib import Path
 
 from . import dynamics
-from .params import ArmParams
 from .errors import ParameterError
+from .fileio import write_text
+from .params import ArmParams, load_params, variant
+from .statemap import GENERATED, JOINTS
 
 __all__ = [
-    "JOINTS", "ACTUATORS", "TENDONS", "EPS_MASS", "EPS_INERTIA", "arm_xml", "scene_xml",
-    "write_models", "MODELS_DIR",
+    "JOINTS", "ACTUATORS", "TENDONS", "SITES", "EPS_MASS", "EPS_INERTIA", "TIMESTEP", "INTEGRATOR",
+    "arm_xml", "scene_xml", "write_models", "default_models_dir", "MODELS_DIR", "main",
 ]
 
-#: Joint names (the API). ``motorN_joint`` is the rotor angle θMN (motor 1 from the world, motor 2
-#: relative to link 1, as the paper's θM2); ``linkN_joint`` is the spring deflection θN − θMN of
-#: the transmission (stiffness ks, damping bs), so the link angle is θN = q[motorN] + q[linkN].
-JOINTS = ("motor1_joint", "link1_joint", "motor2_joint", "link2_joint")
+# Joint names (the API), re-exported from flexarm_mj.statemap: ``motorN_joint`` is the rotor angle
+# θMN (motor 1 from the world, motor 2 relative to link 1, as the paper's θM2); ``linkN_joint`` is
+# the spring deflection θN − θMN of the transmission (stiffness ks, damping bs), so the link angle
+# is θN = q[motorN] + q[linkN].
 #: Actuator names: ``ctrl`` is the motor current [A], ``gear`` = kt [N m/A].
 ACTUATORS = ("motor1", "motor2")
 #: Fixed tendons carrying the link friction ka on the link velocities θ̇N = q̇[motorN] + q̇[linkN].
 TENDONS = ("link1_velocity", "link2_velocity")
+#: Site names: the elbow (joint-2 axis, in link 2's plane) and the two point masses at the link tips.
+SITES = ("elbow", "link1_tip", "link2_tip")
+#: Simulator choices written into ``scene.xml`` (for the viewer; the engine sets its own): the
+#: largest ``mj_step`` timestep found stable with the paper's LQR gains [s], and the integrator.
+TIMESTEP = 2e-6
+INTEGRATOR = "implicitfast"
 
 #: MuJoCo rejects a moving body whose mass or inertia is below mjMINVAL = 1e-15. The rotor bodies
 #: (whose inertia is the joint armature J) get this placeholder mass [kg] on the axis, and every
@@ -30,6 +51,7 @@ TENDONS = ("link1_velocity", "link2_velocity")
 EPS_MASS = 1e-14
 EPS_INERTIA = 1e-14
 
+#: The checkout's ``models/`` folder (the committed files; it exists only in a source checkout).
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 
 _HEADER = "Two-link flexible-joint arm driven by DC motors (Tusset et al., Robotics 2023, 12(2), 51)."
@@ -67,7 +89,11 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
 
     The rotor inertia is joint ``armature`` (kinetic energy ½J θ̇M², Spong's model, as the paper);
     the link friction ka acts on θ̇1 and θ̇2 through the fixed tendons :data:`TENDONS`; the motors are
-    ``motor`` actuators with ``gear`` = kt so that ``ctrl`` is the current [A].
+    ``motor`` actuators of default class ``current_motor`` with ``gear`` = kt so that ``ctrl`` is the
+    current [A] (not MuJoCo's native voltage-driven ``dcmotor``, see ``motor2``). The sites
+    :data:`SITES` mark the elbow and the two point masses. The file holds no simulator choice
+    (timestep, integrator, contact flag): those are in :func:`scene_xml`, and the MuJoCo engine sets
+    its own. Its keyframes are written with :data:`flexarm_mj.statemap.GENERATED`.
 
     Parameters
     ----------
@@ -77,6 +103,9 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
         ½J θ̇M2². ``"body"``: rotor 2 is a real body on link 1 with inertia J about its axis, kinetic
         energy ½J (θ̇1 + θ̇M2)², the term Spong's model drops (for cross-validation only). Rotor 1
         turns about a fixed axis, so both readings agree for it.
+    motor2 : DCMotorParams, optional
+        If given (with L = 0), actuator ``motor2`` is MuJoCo's native ``dcmotor`` (ctrl = voltage
+        [V], torque kt/R (V − ke ω)) instead of the current-driven motor (cross-check of case 3).
 
     Returns
     -------
@@ -97,7 +126,7 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
     disc_r = round(min(1.15 * L2, 0.15 * L1), 6)
     y2 = round(3.0 * hub, 6)            # link 2 sits in front of link 1 (−y, towards the camera)
     x_home, u_home = dynamics.static_state(math.pi / 3, math.pi / 2, p)
-    q_home = [x_home[4], x_home[0] - x_home[4], x_home[6], x_home[2] - x_home[6]]
+    q_home = GENERATED.qpos(x_home)
     e = EPS_INERTIA
     if rotor2 == "body":
         rotor2_inertial = f'<inertial pos="0 0 0" mass="{_n(EPS_MASS)}" diaginertia="{_v(0.5 * p.J, p.J, 0.5 * p.J)}"/>'
@@ -112,15 +141,14 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
 
   <!-- Gravity g of Table 1 along -z; angles are measured from the upward vertical (Eq. 3).
-       The closed loop is very stiff (bs/J = {_n(p.bs / p.J)} 1/s): see flexarm_mj.engines.mujoco. -->
-  <option gravity="0 0 {_n(-p.g)}" timestep="2e-06" integrator="implicitfast">
-    <flag contact="disable"/>
-  </option>
+       Simulator choices (timestep, integrator, contact flag) are in scene.xml. -->
+  <option gravity="0 0 {_n(-p.g)}"/>
 
   <default>
     <default class="flexarm">
       <joint type="hinge" axis="0 1 0" limited="false"/>
       <geom type="capsule" contype="0" conaffinity="0" group="2" density="0"/>
+      <site type="sphere" size="{_n(rod)}" group="4" rgba="0.1 0.9 0.1 1"/>
       <!-- DC motor rotor, Table 1: rotor inertia J = {_n(p.J)} kg m^2 (armature), motor viscous
            friction bv = {_n(p.bv)} N m s/rad on the rotor velocity. -->
       <default class="motor">
@@ -138,7 +166,7 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
         <tendon damping="{_n(p.ka)}"/>
       </default>
       <!-- Torque constant, Table 1: kt = {_n(p.kt)} N m/A, so ctrl is the motor current in A. -->
-      <default class="dcmotor">
+      <default class="current_motor">
         <motor gear="{_n(p.kt)}" ctrllimited="false"/>
       </default>
     </default>
@@ -167,6 +195,7 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
           <joint name="link1_joint" class="transmission"/>
           <geom name="link1_rod" class="transmission" size="{_n(rod)}" fromto="0 0 0 0 0 {_n(L1)}"/>
           <geom name="link1_mass" type="sphere" size="{_n(tip1)}" pos="0 0 {_n(L1)}" material="mass"/>
+          <site name="link1_tip" pos="0 0 {_n(L1)}"/>
           <body name="rotor2" pos="0 0 {_n(L1)}">
             {rotor2_inertial}
             {motor2_joint}
@@ -176,6 +205,8 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
               <!-- Point mass M2 = {_n(p.M2)} kg at L2 = {_n(L2)} m: the unbalanced rotor of Section 4.2. -->
               <inertial pos="0 0 {_n(L2)}" mass="{_n(p.M2)}" diaginertia="{_v(e, e, e)}"/>
               <joint name="link2_joint" class="transmission"/>
+              <site name="elbow" pos="0 0 0"/>
+              <site name="link2_tip" pos="0 0 {_n(L2)}"/>
               <geom name="link2_disc" type="cylinder" size="{_g(disc_r, 0.15 * hub)}" euler="1.5707963267948966 0 0" material="rotor"/>
               <geom name="link2_rod" class="transmission" size="{_n(rod2)}" fromto="{_g(0, -0.2 * hub, 0, 0, -0.2 * hub, L2)}"/>
               <geom name="link2_mass" type="sphere" size="{_n(tip2)}" pos="{_g(0, -0.2 * hub, L2)}" material="mass"/>
@@ -198,7 +229,7 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
   </tendon>
 
   <actuator>
-    <motor name="motor1" joint="motor1_joint" class="dcmotor"/>
+    <motor name="motor1" joint="motor1_joint" class="current_motor"/>
     {_motor2(p, motor2)}
   </actuator>
 
@@ -215,7 +246,7 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
 def _motor2(p: ArmParams, motor2) -> str:
     """The motor-2 actuator: current-driven (ctrl in A), or MuJoCo's native voltage-driven dcmotor."""
     if motor2 is None:
-        return '<motor name="motor2" joint="motor2_joint" class="dcmotor"/>'
+        return '<motor name="motor2" joint="motor2_joint" class="current_motor"/>'
     if motor2.L != 0:
         raise ParameterError("the native dcmotor variant is generated for L = 0 (quasi-static armature) only")
     # MuJoCo's dcmotor: tau = Kt/R (V - Ke omega); ctrl is the voltage [V] (cross-check of case 3)
@@ -224,7 +255,8 @@ def _motor2(p: ArmParams, motor2) -> str:
 
 
 def scene_xml(params: ArmParams | None = None, arm_file: str = "flexarm.xml") -> str:
-    """MJCF text of the scene: includes ``arm_file`` and adds floor, lights, camera ``overview``.
+    """MJCF text of the scene: includes ``arm_file`` and adds the simulator choices (:data:`TIMESTEP`,
+    :data:`INTEGRATOR`, contacts off), floor, lights and the camera ``overview``.
 
     Parameters
     ----------
@@ -239,9 +271,17 @@ def scene_xml(params: ArmParams | None = None, arm_file: str = "flexarm.xml") ->
     # vertical field of view 45 deg: frame a disc of radius 1.15 * reach around the shoulder
     dist = round(1.15 * reach / math.tan(math.radians(22.5)), 4)
     return f"""<!-- Scene for the flexible-joint arm: floor, lights and the camera "overview".
-     Generated by flexarm_mj.mjcf.scene_xml; `python -m mujoco.viewer --mjcf=models/scene.xml`. -->
+     Generated by flexarm_mj.mjcf.scene_xml; open it with mujoco.viewer (see models/README.md). -->
 <mujoco model="flexarm scene">
   <include file="{arm_file}"/>
+
+  <!-- Simulator choices, for the viewer (the MuJoCo engine sets its own). The closed loop with the
+       paper's LQR is very stiff (eigenvalues to about -2.9e6 1/s; bs/J = {_n(p.bs / p.J)} 1/s):
+       {_n(TIMESTEP)} s is the largest mj_step timestep found stable with it
+       (experiments/bench_engines.py). The arm has no collision geometry: contacts off. -->
+  <option timestep="{_n(TIMESTEP)}" integrator="{INTEGRATOR}">
+    <flag contact="disable"/>
+  </option>
 
   <statistic center="0 0 {_n(z0)}" extent="{_n(round(1.2 * reach, 6))}"/>
 
@@ -267,22 +307,68 @@ def scene_xml(params: ArmParams | None = None, arm_file: str = "flexarm.xml") ->
 """
 
 
-def write_models(params: ArmParams | None = None, directory: str | Path = MODELS_DIR) -> tuple[Path, Path]:
-    """Write ``flexarm.xml`` and ``scene.xml`` for ``params`` into ``directory``.
+def default_models_dir() -> Path:
+    """Where ``python -m flexarm_mj.mjcf`` writes by default: the checkout's ``models/``
+    (:data:`MODELS_DIR`) when the package runs from the repository, else ``./models``."""
+    if (MODELS_DIR / "README.md").is_file() and (MODELS_DIR.parent / "pyproject.toml").is_file():
+        return MODELS_DIR
+    return Path.cwd() / "models"
+
+
+def write_models(params: ArmParams | None = None, directory: str | Path | None = None) -> tuple[Path, Path]:
+    """Write ``flexarm.xml`` and ``scene.xml`` for ``params`` into ``directory``, atomically
+    (:mod:`flexarm_mj.fileio`: a file under its final name is always complete).
+
+    Parameters
+    ----------
+    params : ArmParams, optional
+        Default Table 1.
+    directory : path, optional
+        Default :func:`default_models_dir`; created if missing.
 
     Returns
     -------
     (Path, Path)
         The arm file and the scene file.
     """
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
+    directory = Path(directory) if directory is not None else default_models_dir()
     arm, scene = directory / "flexarm.xml", directory / "scene.xml"
-    arm.write_text(arm_xml(params), encoding="utf-8")
-    scene.write_text(scene_xml(params), encoding="utf-8")
+    arm_text, scene_text = arm_xml(params), scene_xml(params)    # generate both before writing either
+    write_text(arm, arm_text)
+    write_text(scene, scene_text)
     return arm, scene
 
 
-if __name__ == "__main__":
-    for path in write_models():
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line on stderr, no usage dump
+        print(f"error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m flexarm_mj.mjcf [--out DIR] [--variant NAME | --params FILE.toml]``.
+
+    Bad input: one line on stderr, exit status 2, nothing written.
+    """
+    ap = _Parser(prog="python -m flexarm_mj.mjcf",
+                 description="Write the MJCF arm (flexarm.xml) and its scene (scene.xml).")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="output folder (default: the checkout's models/ when run from the repository, else ./models)")
+    group = ap.add_mutually_exclusive_group()
+    group.add_argument("--variant", help="a case-2 variant of Tables 3-6, e.g. L2_0.05_M2_1 (default Table 1)")
+    group.add_argument("--params", type=Path, help="a TOML file of ArmParams overrides")
+    args = ap.parse_args(argv)
+    try:
+        params = variant(args.variant) if args.variant else load_params(args.params) if args.params else ArmParams()
+        if args.out is not None and args.out.exists() and not args.out.is_dir():
+            raise ParameterError(f"--out {args.out} is not a folder")
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for path in write_models(params, args.out):
         print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

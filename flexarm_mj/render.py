@@ -10,6 +10,7 @@ import numpy as np
 from .errors import RenderUnavailable
 from .fileio import atomic_path
 from .result import SimResult
+from .statemap import StateMap
 
 __all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT"]
 
@@ -23,19 +24,10 @@ def frame_times(duration: float, fps: float = 30.0) -> np.ndarray:
 
 
 def _qpos_at(result: SimResult, model, times: np.ndarray) -> np.ndarray:
-    """qpos (n_frames, nq) of the scene model at ``times``, interpolated from the result's x."""
-    import mujoco
-
-    from .mjcf import JOINTS
-
+    """qpos (n_frames, nq) [rad] of ``model`` at ``times`` [s], from the result's x interpolated
+    linearly (the map by joint name of :mod:`flexarm_mj.statemap`)."""
     X = np.column_stack([np.interp(times, result.t, result.x[:, k]) for k in range(8)])
-    q = np.zeros((times.size, model.nq))
-    adr = {name: model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)] for name in JOINTS}
-    q[:, adr["motor1_joint"]] = X[:, 4]
-    q[:, adr["link1_joint"]] = X[:, 0] - X[:, 4]
-    q[:, adr["motor2_joint"]] = X[:, 6]
-    q[:, adr["link2_joint"]] = X[:, 2] - X[:, 6]
-    return q
+    return StateMap.from_model(model).qpos(X)
 
 
 def _stamp(frame: np.ndarray, text: str) -> np.ndarray:

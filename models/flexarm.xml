@@ -5,15 +5,14 @@
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
 
   <!-- Gravity g of Table 1 along -z; angles are measured from the upward vertical (Eq. 3).
-       The closed loop is very stiff (bs/J = 2550000 1/s): see flexarm_mj.engines.mujoco. -->
-  <option gravity="0 0 -9.8" timestep="2e-06" integrator="implicitfast">
-    <flag contact="disable"/>
-  </option>
+       Simulator choices (timestep, integrator, contact flag) are in scene.xml. -->
+  <option gravity="0 0 -9.8"/>
 
   <default>
     <default class="flexarm">
       <joint type="hinge" axis="0 1 0" limited="false"/>
       <geom type="capsule" contype="0" conaffinity="0" group="2" density="0"/>
+      <site type="sphere" size="0.016" group="4" rgba="0.1 0.9 0.1 1"/>
       <!-- DC motor rotor, Table 1: rotor inertia J = 0.0002 kg m^2 (armature), motor viscous
            friction bv = 0.02 N m s/rad on the rotor velocity. -->
       <default class="motor">
@@ -31,7 +30,7 @@
         <tendon damping="6"/>
       </default>
       <!-- Torque constant, Table 1: kt = 0.8 N m/A, so ctrl is the motor current in A. -->
-      <default class="dcmotor">
+      <default class="current_motor">
         <motor gear="0.8" ctrllimited="false"/>
       </default>
     </default>
@@ -60,6 +59,7 @@
           <joint name="link1_joint" class="transmission"/>
           <geom name="link1_rod" class="transmission" size="0.016" fromto="0 0 0 0 0 0.8"/>
           <geom name="link1_mass" type="sphere" size="0.08" pos="0 0 0.8" material="mass"/>
+          <site name="link1_tip" pos="0 0 0.8"/>
           <body name="rotor2" pos="0 0 0.8">
             <inertial pos="0 0 0" mass="1e-14" diaginertia="1e-14 1e-14 1e-14"/>
             <joint name="motor2_joint" class="motor"/>
@@ -69,6 +69,8 @@
               <!-- Point mass M2 = 1 kg at L2 = 0.8 m: the unbalanced rotor of Section 4.2. -->
               <inertial pos="0 0 0.8" mass="1" diaginertia="1e-14 1e-14 1e-14"/>
               <joint name="link2_joint" class="transmission"/>
+              <site name="elbow" pos="0 0 0"/>
+              <site name="link2_tip" pos="0 0 0.8"/>
               <geom name="link2_disc" type="cylinder" size="0.12 0.00528" euler="1.5707963267948966 0 0" material="rotor"/>
               <geom name="link2_rod" class="transmission" size="0.008" fromto="0 -0.00704 0 0 -0.00704 0.8"/>
               <geom name="link2_mass" type="sphere" size="0.06" pos="0 -0.00704 0.8" material="mass"/>
@@ -91,8 +93,8 @@
   </tendon>
 
   <actuator>
-    <motor name="motor1" joint="motor1_joint" class="dcmotor"/>
-    <motor name="motor2" joint="motor2_joint" class="dcmotor"/>
+    <motor name="motor1" joint="motor1_joint" class="current_motor"/>
+    <motor name="motor2" joint="motor2_joint" class="current_motor"/>
   </actuator>
 
   <!-- upright: all angles 0, no current. case1_hold: the static equilibrium at the case-1 set-point

@@ -2,6 +2,7 @@
 
 import math
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -9,6 +10,9 @@ import pytest
 
 import flexarm_mj as fm
 from flexarm_mj import dynamics, mjcf
+from flexarm_mj.fileio import TMP_PREFIX
+from flexarm_mj.names import POS
+from flexarm_mj.statemap import GENERATED, StateMap
 from flexarm_mj.cases import get_case
 from flexarm_mj.engines import analytic
 from flexarm_mj.engines import mujoco as mj
@@ -34,6 +38,10 @@ def test_committed_models_equal_generator():
     assert (mjcf.MODELS_DIR / "scene.xml").read_text(encoding="utf-8") == mjcf.scene_xml(P)
 
 
+def _scene_model(p=P):
+    return mujoco.MjModel.from_xml_string(mjcf.scene_xml(p), {"flexarm.xml": mjcf.arm_xml(p).encode()})
+
+
 def test_scene_compiles_with_camera_and_offscreen_size():
     m = mujoco.MjModel.from_xml_path(str(mjcf.MODELS_DIR / "scene.xml"))
     assert m.camera("overview").id >= 0
@@ -43,16 +51,81 @@ def test_scene_compiles_with_camera_and_offscreen_size():
     a = mujoco.MjModel.from_xml_path(str(mjcf.MODELS_DIR / "flexarm.xml"))
     assert [a.joint(i).name for i in range(a.njnt)] == list(mjcf.JOINTS)
     assert [a.actuator(i).name for i in range(a.nu)] == list(mjcf.ACTUATORS)
+    assert sorted(a.site(i).name for i in range(a.nsite)) == sorted(mjcf.SITES)
+
+
+def test_simulator_choices_only_in_the_scene():
+    arm = ET.fromstring(mjcf.arm_xml(P))
+    (opt,) = arm.findall("option")
+    assert set(opt.attrib) == {"gravity"} and len(opt) == 0        # physics only: g of Table 1
+    scene = ET.fromstring(mjcf.scene_xml(P))
+    (sopt,) = scene.findall("option")
+    assert float(sopt.get("timestep")) == mjcf.TIMESTEP and sopt.get("integrator") == mjcf.INTEGRATOR
+    assert sopt.find("flag").get("contact") == "disable"
+    # compiled: the arm alone has MuJoCo's defaults, the scene the declared choices, same gravity
+    a = mujoco.MjModel.from_xml_string(mjcf.arm_xml(P))
+    m = _scene_model()
+    default = mujoco.MjModel.from_xml_string("<mujoco/>").opt
+    assert a.opt.timestep == default.timestep and a.opt.integrator == default.integrator
+    assert not a.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
+    assert m.opt.timestep == mjcf.TIMESTEP and m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
+    assert np.array_equal(a.opt.gravity, m.opt.gravity) and a.opt.gravity[2] == -P.g
+
+
+def test_current_motor_class_is_not_named_like_the_native_dcmotor():
+    root = ET.fromstring(mjcf.arm_xml(P))
+    classes = [d.get("class") for d in root.iter("default") if d.get("class")]
+    assert "dcmotor" not in classes and "current_motor" in classes
+    motors = root.find("actuator").findall("motor")
+    assert [mo.get("class") for mo in motors] == ["current_motor", "current_motor"]
+    # the native voltage-driven variant keeps MuJoCo's own dcmotor element for motor 2
+    native = ET.fromstring(mjcf.arm_xml(P, motor2=fm.DCMotorParams()))
+    assert native.find("actuator").find("dcmotor").get("name") == "motor2"
+
+
+def test_write_models_cli_out_dir_atomic(tmp_path, capsys):
+    out = tmp_path / "models"
+    assert mjcf.main(["--out", str(out)]) == 0
+    assert (out / "flexarm.xml").read_text(encoding="utf-8") == mjcf.arm_xml(P)
+    assert (out / "scene.xml").read_text(encoding="utf-8") == mjcf.scene_xml(P)
+    assert not list(out.glob(TMP_PREFIX + "*"))
+    assert str(out / "flexarm.xml") in capsys.readouterr().out
+    v = tmp_path / "v"
+    assert mjcf.main(["--out", str(v), "--variant", "L2_0.05_M2_1"]) == 0
+    assert (v / "flexarm.xml").read_text(encoding="utf-8") == mjcf.arm_xml(fm.variant("L2_0.05_M2_1"))
+    # bad input: one line on stderr, exit 2, nothing written
+    bad = tmp_path / "bad"
+    for argv in (["--out", str(bad), "--variant", "nope"], ["--out", str(bad), "--bogus"],
+                 ["--out", str(bad), "--params", str(tmp_path / "missing.toml")]):
+        try:
+            code = mjcf.main(argv)
+        except SystemExit as exc:
+            code = exc.code
+        err = capsys.readouterr().err
+        assert code == 2 and len(err.strip().splitlines()) == 1, (argv, err)
+    assert not bad.exists()
+
+
+def test_default_models_dir(monkeypatch, tmp_path):
+    assert mjcf.default_models_dir() == mjcf.MODELS_DIR           # run from the checkout
+    assert (mjcf.MODELS_DIR / "README.md").is_file()
+    monkeypatch.setattr(mjcf, "MODELS_DIR", tmp_path / "site-packages" / "models")   # as installed
+    monkeypatch.chdir(tmp_path)
+    assert mjcf.default_models_dir() == Path.cwd() / "models"
 
 
 def test_xml_layout_menagerie_order():
     root = ET.fromstring(mjcf.arm_xml(P))
     order = [c.tag for c in root]
     assert order == ["compiler", "option", "default", "asset", "worldbody", "tendon", "actuator", "keyframe"]
+    for text in (mjcf.arm_xml(P), mjcf.scene_xml(P)):                         # 2-space indent, no tabs
+        assert "\t" not in text
+        assert all((len(line) - len(line.lstrip(" "))) % 2 == 0 for line in text.splitlines() if line.lstrip().startswith("<"))
 
 
-def test_steps_one_second_with_random_currents_without_warning(arm):
-    m = mujoco.MjModel.from_xml_string(mjcf.arm_xml(P))   # its own timestep and integrator
+def test_steps_one_second_with_random_currents_without_warning():
+    m = _scene_model()                                     # the scene's timestep and integrator
     d = mujoco.MjData(m)
     rng = np.random.default_rng(0)
     n_hold = int(round(0.01 / m.opt.timestep))            # new random currents every 10 ms
@@ -107,18 +180,84 @@ def test_x_qpos_qvel_round_trip(arm):
 
 
 def test_x_matches_the_geometry(arm):
-    """Tip positions of MuJoCo's links equal the paper's kinematics for the mapped θ1, θ2."""
+    """Tip positions of MuJoCo's links (mass centres and sites) equal the paper's kinematics for the mapped θ1, θ2."""
+    d = arm.data
     for _ in range(5):
         x = RNG.uniform(-3, 3, 8)
         arm.set_x(x)
-        mujoco.mj_forward(arm.model, arm.data)
-        base = arm.data.body("base").xpos
-        tip1 = arm.data.body("link1").xipos - base
-        tip2 = arm.data.body("link2").xipos - base
+        mujoco.mj_forward(arm.model, d)
+        base = d.body("base").xpos
         th1, th12 = x[0], x[0] + x[2]
-        assert np.allclose(tip1[[0, 2]], [P.L1 * math.sin(th1), P.L1 * math.cos(th1)], atol=1e-12)
-        assert np.allclose(tip2[[0, 2]], [P.L1 * math.sin(th1) + P.L2 * math.sin(th12),
-                                          P.L1 * math.cos(th1) + P.L2 * math.cos(th12)], atol=1e-12)
+        tip1 = [P.L1 * math.sin(th1), P.L1 * math.cos(th1)]
+        tip2 = [tip1[0] + P.L2 * math.sin(th12), tip1[1] + P.L2 * math.cos(th12)]
+        for name, expected in (("link1", tip1), ("link2", tip2)):
+            assert np.allclose((d.body(name).xipos - base)[[0, 2]], expected, atol=1e-12)
+        for name, expected in (("link1_tip", tip1), ("elbow", tip1), ("link2_tip", tip2)):
+            assert np.allclose((d.site(name).xpos - base)[[0, 2]], expected, atol=1e-12), name
+        # the elbow site is the joint-2 axis in link 2's plane: the link-2 mass circles around it
+        assert d.site("elbow").xpos[1] == pytest.approx(d.site("link2_tip").xpos[1])
+        assert np.linalg.norm(d.site("link2_tip").xpos - d.site("elbow").xpos) == pytest.approx(P.L2)
+
+
+def test_state_map_by_name_any_model():
+    """One map for the arm, the scene and a model whose arm joints sit at other addresses."""
+    arm = mj.MujocoArm(P)
+    for m in (arm.model, _scene_model()):
+        sm = StateMap.from_model(m)
+        assert np.array_equal(sm.S, GENERATED.S) and np.array_equal(sm.S_inv, GENERATED.S_inv)
+    # a free body declared before the arm shifts every address (qpos by 7, qvel by 6)
+    extra = '<mujoco><worldbody><body name="box" pos="3 0 1"><freejoint/>' \
+            '<inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/><geom type="box" size=".1 .1 .1"/>' \
+            '</body></worldbody><include file="flexarm.xml"/></mujoco>'
+    m = mujoco.MjModel.from_xml_string(extra, {"flexarm.xml": mjcf.arm_xml(P).encode()})
+    sm = StateMap.from_model(m)
+    assert (m.nq, m.nv) == (11, 10) and sm.qadr["motor1_joint"] == 7 and sm.vadr["motor1_joint"] == 6
+    rng = np.random.default_rng(11)               # its own draws: the module's RNG sequence stays as it was
+    X = rng.uniform(-3, 3, size=(20, 8))
+    q, v = sm.qpos_qvel(X)
+    assert q.shape == (20, 11) and v.shape == (20, 10)
+    assert np.allclose(sm.x(q, v), X, rtol=0, atol=1e-14)
+    assert np.array_equal(q[:, :7], np.tile(m.qpos0[:7], (20, 1))) and not v[:, :6].any()
+    assert np.allclose(sm.angles(q), X[:, POS], rtol=0, atol=1e-14)
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = q[0], v[0]
+    mujoco.mj_forward(m, d)
+    arm.set_x(X[0])
+    mujoco.mj_forward(arm.model, arm.data)
+    for name in mjcf.SITES:
+        assert np.allclose(d.site(name).xpos, arm.data.site(name).xpos, atol=1e-12)
+    with pytest.raises(fm.ParameterError, match="link2_joint"):
+        StateMap({n: i for i, n in enumerate(mjcf.JOINTS[:3])}, {n: i for i, n in enumerate(mjcf.JOINTS[:3])}, 3, 3)
+
+
+def test_keyframe_case1_hold_is_the_static_equilibrium():
+    m = mujoco.MjModel.from_xml_string(mjcf.arm_xml(P))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("case1_hold").id)
+    mujoco.mj_forward(m, d)
+    x = StateMap.from_model(m).x(d.qpos, d.qvel)
+    assert x[0] == pytest.approx(math.pi / 3, abs=1e-12) and x[2] == pytest.approx(math.pi / 2, abs=1e-12)
+    assert np.max(np.abs(d.qacc)) < 1e-6          # held by the keyframe's currents (qacc ~ 1e2 without)
+    d.ctrl[:] = 0
+    mujoco.mj_forward(m, d)
+    assert np.max(np.abs(d.qacc)) > 1.0
+
+
+def test_forward_dynamics_do_not_depend_on_timestep_or_integrator():
+    """``radau`` uses mj_forward only: qacc is bit-identical whatever timestep and integrator the model has."""
+    a, b = mj.MujocoArm(P), mj.MujocoArm(P)
+    b.model.opt.timestep, b.model.opt.integrator = 0.01, mujoco.mjtIntegrator.mjINT_EULER
+    a.model.opt.timestep, a.model.opt.integrator = 2e-6, mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    rng = np.random.default_rng(12)
+    for _ in range(10):
+        x, u = rng.uniform(-3, 3, 8), rng.uniform(-1e3, 1e3, 2)
+        q, v = a.statemap.qpos_qvel(x)
+        assert np.array_equal(a.qacc(q, v, u), b.qacc(q, v, u))
+    case = get_case("case1")
+    ctrl = fm.make_controller("pd", P)
+    r1 = mj.run(case, ctrl, P, "corrected", 0.5, arm=a)
+    r2 = mj.run(case, ctrl, P, "corrected", 0.5, arm=b)
+    assert np.array_equal(r1.x, r2.x)
 
 
 @pytest.mark.parametrize("params", PARAMS)
@@ -178,11 +317,11 @@ def test_closed_loop_matches_analytic(case_name, ctrl_name):
     rm = mj.run(case, ctrl, p, "corrected", 20.0)
     assert rm.engine == "mujoco" and rm.x.shape == ra.x.shape and np.array_equal(rm.t, ra.t)
     assert rm.current.shape == ra.current.shape and rm.z.shape == ra.z.shape
-    dth = np.abs(rm.x - ra.x)[:, [0, 2, 4, 6]]
+    dth = np.abs(rm.x - ra.x)[:, POS]
     assert dth.max() <= 1e-3                     # links and motors, whole run
     assert dth[rm.t >= 0.1].max() <= 1e-5        # after the start-up transient
     fa, fmj = ra.max_error((15, 20)), rm.max_error((15, 20))
-    pos = [0, 2, 4, 6]
+    pos = POS
     assert np.all(np.abs(fmj[pos] - fa[pos]) <= 0.01 * np.abs(fa[pos]))   # table figures within 1 %
     assert np.allclose(rm.iae()[pos], ra.iae()[pos], rtol=1e-3)
     assert rm.info["wall_s"] < 5.0
@@ -196,7 +335,7 @@ def test_start_up_transient_resolved_at_1us_sampling():
     ra = analytic.run(case, ctrl, p, fm.CORRECTED, 0.02, rtol=1e-9, atol=1e-11, dt_out=1e-6)
     rm = mj.run(case, ctrl, p, "corrected", 0.02, dt_out=1e-6)
     assert np.max(np.abs(rm.peak_current())) > 1e5          # the transient is there
-    assert np.abs(rm.x - ra.x)[:, [0, 2, 4, 6]].max() <= 1e-5
+    assert np.abs(rm.x - ra.x)[:, POS].max() <= 1e-5
 
 
 def test_mj_step_method_short_run():
@@ -206,7 +345,7 @@ def test_mj_step_method_short_run():
     ra = analytic.run(case, ctrl, p, fm.CORRECTED, 0.15, rtol=1e-8, atol=1e-10)
     rm = mj.run(case, ctrl, p, "corrected", 0.15, method="mj_step", dt=2e-6)
     assert rm.info["nsteps"] == 75000
-    dth = np.abs(rm.x - ra.x)[:, [0, 2, 4, 6]]
+    dth = np.abs(rm.x - ra.x)[:, POS]
     # first order: ~1e-3 rad in the transient at dt = 2e-6, small once it has settled
     assert dth.max() < 5e-3
     assert dth[rm.t >= 0.1].max() < 1e-5
@@ -267,12 +406,11 @@ def test_rotor2_as_a_real_body_adds_the_dropped_kinetic_energy():
     assert b.mass_matrix_x()[0, 0] == pytest.approx(Mx[0, 0] - P.J, rel=1e-9)
 
 
-@pytest.mark.skipif("mujoco" not in fm.ENGINES, reason="engine='mujoco' not wired into simulate() yet")
 def test_simulate_engine_mujoco_same_result_type():
     ra = fm.simulate("case1", "pd", duration=2.0)
     rm = fm.simulate("case1", "pd", engine="mujoco", duration=2.0)
     assert isinstance(rm, fm.SimResult) and rm.engine == "mujoco"
     assert rm.meta().keys() == ra.meta().keys()
-    assert np.abs(rm.x - ra.x)[:, [0, 2, 4, 6]].max() <= 1e-3
+    assert np.abs(rm.x - ra.x)[:, POS].max() <= 1e-3
     with pytest.raises(fm.ParameterError, match="printed"):
         fm.simulate("case1", "pd", engine="mujoco", model="printed", duration=1.0)

@@ -1,0 +1,154 @@
+"""The compiled MuJoCo arm: model and data, addresses by name, the state map, mass matrix, the
+forward-dynamics Jacobian and MuJoCo's warnings. The closed-loop drivers are in
+:mod:`flexarm_mj.engines.mujoco`.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from .. import mjcf
+from ..errors import ParameterError
+from ..params import ArmParams
+from ..statemap import StateMap
+
+__all__ = ["MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x", "WARNINGS"]
+
+#: MuJoCo's warning index → name (``mjWARN_BADQACC``, ...).
+WARNINGS = {int(getattr(mujoco.mjtWarning, n)): n for n in dir(mujoco.mjtWarning) if n.startswith("mjWARN_")}
+
+
+class MujocoArm:
+    """The compiled arm: a ``(model, data)`` pair with every quantity looked up by name.
+
+    Parameters
+    ----------
+    params : ArmParams, optional
+        Parameters the MJCF is generated from (:func:`flexarm_mj.mjcf.arm_xml`); default Table 1.
+    xml : str, optional
+        MJCF text to compile instead (must use the names of :mod:`flexarm_mj.mjcf`).
+
+    Attributes
+    ----------
+    model, data : mujoco.MjModel, mujoco.MjData
+    statemap : StateMap
+        x ↔ (qpos, qvel) by joint name (:mod:`flexarm_mj.statemap`).
+    qadr, vadr : dict[str, int]
+        qpos / qvel address of each joint of :data:`flexarm_mj.mjcf.JOINTS`.
+    S : ndarray, shape (8, nq + nv)
+        x = S @ [qpos, qvel] (``statemap.S``).
+    S_inv : ndarray, shape (nq + nv, 8)
+        [qpos, qvel] = S_inv @ x.
+    ctrl_idx : ndarray, shape (2,)
+        ``ctrl`` indices of the currents u = [i1, i2] (actuators motor1, motor2).
+    B_gen : ndarray, shape (nv, 2)
+        Generalized force per ampere of u [N m/A]: the gear kt on each motor dof.
+    """
+
+    def __init__(self, params: ArmParams | None = None, xml: str | None = None) -> None:
+        self.params = params or ArmParams()
+        self.model = mujoco.MjModel.from_xml_string(xml if xml is not None else mjcf.arm_xml(self.params))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        if (m.nq, m.nv) != (4, 4):
+            raise ParameterError(f"the arm model must have 4 hinge joints, got nq={m.nq}, nv={m.nv}")
+        self.statemap = StateMap.from_model(m)
+        self.qadr, self.vadr = self.statemap.qadr, self.statemap.vadr
+        self.S, self.S_inv = self.statemap.S, self.statemap.S_inv
+        self.act = {n: int(m.actuator(n).id) for n in mjcf.ACTUATORS}
+        self.ctrl_idx = np.array([self.act[n] for n in mjcf.ACTUATORS])
+        # the same selection as a slice when the actuators are in order (faster in the hot loops)
+        self.ctrl_sel = slice(0, 2) if list(self.ctrl_idx) == [0, 1] and m.nu == 2 else self.ctrl_idx
+        self.B_gen = np.zeros((m.nv, 2))
+        for j, n in enumerate(mjcf.ACTUATORS):
+            joint = f"motor{j + 1}_joint"
+            if m.actuator(n).trnid[0] != m.joint(joint).id:
+                raise ParameterError(f"actuator {n!r} must drive joint {joint}")
+            self.B_gen[self.vadr[joint], j] = m.actuator(n).gear[0]
+
+    # -- state mapping ---------------------------------------------------------------------------
+    def x(self) -> np.ndarray:
+        """The paper's state x (8,) [rad, rad/s] of the current ``data``."""
+        return self.statemap.x(self.data.qpos, self.data.qvel)
+
+    def set_x(self, x: np.ndarray) -> None:
+        """Write the paper's state x (8,) [rad, rad/s] into ``data.qpos``/``data.qvel``."""
+        self.data.qpos[:], self.data.qvel[:] = self.statemap.qpos_qvel(x)
+
+    def set_current(self, u: np.ndarray) -> None:
+        """Motor currents u = [i1, i2] [A], shape (2,) (``ctrl`` of actuators motor1, motor2)."""
+        self.data.ctrl[self.ctrl_sel] = u
+
+    # -- dynamics --------------------------------------------------------------------------------
+    def qacc(self, qpos: np.ndarray, qvel: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """MuJoCo's forward dynamics (mj_forward): qacc (nv,) [rad/s²] for qpos (nq,) [rad],
+        qvel (nv,) [rad/s], currents u (2,) [A]."""
+        d = self.data
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        d.ctrl[self.ctrl_sel] = u
+        mujoco.mj_forward(self.model, d)
+        return d.qacc.copy()
+
+    def mass_matrix(self) -> np.ndarray:
+        """Dense joint-space inertia of the current ``data`` (call mj_forward first), (nv, nv) [kg m²]."""
+        M = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, self.data, M)
+        return M
+
+    def mass_matrix_x(self) -> np.ndarray:
+        """Mass matrix in the paper's coordinates [θ1, θ2, θM1, θM2], (4, 4) [kg m²]:
+        blockdiag(M(θ2), J I) for the paper's model."""
+        Ti = np.linalg.inv(self.statemap.T)          # [θ1, θ2, θM1, θM2] = T q
+        return Ti.T @ self.mass_matrix() @ Ti
+
+    def forward_jacobian(self) -> tuple[np.ndarray, np.ndarray]:
+        """∂qacc/∂[qpos, qvel] (nv, nq+nv) [1/s², 1/s] by forward differences and ∂qacc/∂u (nv, 2)
+        [rad/(s² A)] exactly.
+
+        Evaluated at the state and control currently in ``data`` (restored on return). The control
+        derivative is M⁻¹·B (qacc is affine in ctrl: the motors' gear kt is constant).
+        """
+        m, d = self.model, self.data
+        nq, nv = m.nq, m.nv
+        mujoco.mj_forward(m, d)
+        a0 = d.qacc.copy()
+        q0, v0 = d.qpos.copy(), d.qvel.copy()
+        D = np.empty((nv, nq + nv))
+        for j in range(nq):
+            h = 1e-7 * (1.0 + abs(q0[j]))
+            d.qpos[j] = q0[j] + h
+            mujoco.mj_forward(m, d)
+            D[:, j] = (d.qacc - a0) / h
+            d.qpos[j] = q0[j]
+        mujoco.mj_forward(m, d)
+        for j in range(nv):
+            h = 1e-6 * (1.0 + abs(v0[j]))
+            d.qvel[j] = v0[j] + h
+            mujoco.mj_forwardSkip(m, d, mujoco.mjtStage.mjSTAGE_POS, 1)
+            D[:, nq + j] = (d.qacc - a0) / h
+            d.qvel[j] = v0[j]
+        mujoco.mj_forwardSkip(m, d, mujoco.mjtStage.mjSTAGE_POS, 1)
+        B = np.empty((nv, 2))
+        for j in range(2):
+            col = np.ascontiguousarray(self.B_gen[:, j].reshape(1, nv))
+            out = np.empty((1, nv))
+            mujoco.mj_solveM(m, d, out, col)
+            B[:, j] = out[0]
+        return D, B
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warnings raised so far (name → count), e.g. ``{"mjWARN_BADQACC": 1}``."""
+        return {name: int(self.data.warning[i].number) for i, name in WARNINGS.items()
+                if self.data.warning[i].number}
+
+
+def x_from_qpos_qvel(arm: MujocoArm, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+    """The paper's x (8,) or (N, 8) [rad, rad/s] from qpos, qvel (4,) or (N, 4): ``arm.statemap.x``."""
+    return arm.statemap.x(qpos, qvel)
+
+
+def qpos_qvel_from_x(arm: MujocoArm, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of :func:`x_from_qpos_qvel`: x (8,) or (N, 8) → (qpos, qvel), each (4,) or (N, 4)."""
+    return arm.statemap.qpos_qvel(x)
