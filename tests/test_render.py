@@ -1,4 +1,4 @@
-"""End to end: `run case2 --render --rerun --duration 3` → MP4 (decoded), PNG, .rrd read back against the .npz."""
+"""End to end: `run case2 --render --rerun --duration 3` → MP4 (decoded, link 2 moving around the elbow site), PNG, .rrd read back against the .npz."""
 
 import math
 import os
@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
+from flexarm_mj.statemap import StateMap
 
 NAME = "case2_L2_0.05_M2_1_corrected"
 
@@ -44,22 +45,24 @@ def test_mp4_frames_show_the_rotating_link(run_dir):
         assert frames.shape[0] == 91  # 3 s at 30 fps, t = 0 … 3 s
         assert abs(meta["fps"] - 30) < 1e-6
         assert (out / f"{NAME}_{ctrl}.png").stat().st_size > 1000
-    # where does the second link move? project the tip of link 1 (the centre of link 2's circle)
+    # where does the second link move? around the elbow site (the joint-2 axis in link 2's plane),
+    # read from MuJoCo at the recorded state and projected through the camera
     r = fm.SimResult.load(out / f"{NAME}_pd_mujoco.npz")
     p = r.params
     m = mujoco.MjModel.from_xml_string(scene_xml(p), {"flexarm.xml": arm_xml(p).encode()})
     cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "overview")
     d = mujoco.MjData(m)
+    x2 = np.array([np.interp(2.0, r.t, r.x[:, k]) for k in range(8)])
+    d.qpos[:] = StateMap.from_model(m).qpos(x2)
     mujoco.mj_forward(m, d)
-    shoulder = d.xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "link1")]
+    elbow, tip = d.site("elbow").xpos.copy(), d.site("link2_tip").xpos.copy()
+    assert np.linalg.norm(tip - elbow) == pytest.approx(p.L2)
     h, w = frames.shape[1:3]
     f = (h / 2) / math.tan(math.radians(m.cam_fovy[cam]) / 2)
     campos = d.cam_xpos[cam]
-    th1 = np.interp(2.0, r.t, r.x[:, 0])
-    tip = shoulder + p.L1 * np.array([math.sin(th1), 0.0, math.cos(th1)])
-    depth = tip[1] - campos[1]
-    u = w / 2 + f * (tip[0] - campos[0]) / depth
-    v = h / 2 - f * (tip[2] - campos[2]) / depth
+    depth = elbow[1] - campos[1]
+    u = w / 2 + f * (elbow[0] - campos[0]) / depth
+    v = h / 2 - f * (elbow[2] - campos[2]) / depth
     # frames 1/3 s apart in the steady part: link 2 turned by ~0.5 rad, link 1 did not move
     a, b = frames[60].astype(int), frames[70].astype(int)
     diff = np.abs(a - b).sum(axis=2) > 30
@@ -67,6 +70,18 @@ def test_mp4_frames_show_the_rotating_link(run_dir):
     ys, xs = np.nonzero(diff)
     assert xs.size > 20, "no pixel changed: link 2 does not visibly move"
     assert np.hypot(xs.mean() - u, ys.mean() - v) < 40, (xs.mean(), ys.mean(), u, v)
+    # and the site at the link-2 mass lands on the red mass in the frames (in the changed region)
+    sm = StateMap.from_model(m)
+    for k in (30, 60, 70):
+        xk = np.array([np.interp(k / 30, r.t, r.x[:, j]) for j in range(8)])
+        d.qpos[:] = sm.qpos(xk)
+        mujoco.mj_forward(m, d)
+        P, c = d.site("link2_tip").xpos, d.cam_xpos[cam]
+        uk, vk = w / 2 + f * (P[0] - c[0]) / (P[1] - c[1]), h / 2 - f * (P[2] - c[2]) / (P[1] - c[1])
+        rgb = frames[k][int(round(vk)), int(round(uk))].astype(int)
+        assert rgb[0] > 150 and max(rgb[1], rgb[2]) < 60, (k, uk, vk, rgb)
+        if k in (60, 70):
+            assert np.min(np.hypot(xs - uk, ys - vk)) < 5
 
 
 def test_rrd_reads_back_equal_to_npz(run_dir):
