@@ -22,6 +22,10 @@ WARNINGS = {int(getattr(mujoco.mjtWarning, n)): n for n in dir(mujoco.mjtWarning
 class MujocoArm:
     """The compiled arm: a ``(model, data)`` pair with every quantity looked up by name.
 
+    Contacts are disabled in ``model.opt`` (the arm has no collision geometry); timestep and
+    integrator keep MuJoCo's defaults until :func:`flexarm_mj.engines.mujoco.run` sets them for
+    ``mj_step``.
+
     Parameters
     ----------
     params : ArmParams, optional
@@ -53,6 +57,9 @@ class MujocoArm:
         m = self.model
         if (m.nq, m.nv) != (4, 4):
             raise ParameterError(f"the arm model must have 4 hinge joints, got nq={m.nq}, nv={m.nv}")
+        # the arm has no collision geometry (contype 0): skip collision detection. The MJCF files
+        # leave simulator choices to the scene; the engine sets them (flexarm_mj.engines.mujoco)
+        m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         self.statemap = StateMap.from_model(m)
         self.qadr, self.vadr = self.statemap.qadr, self.statemap.vadr
         self.S, self.S_inv = self.statemap.S, self.statemap.S_inv
