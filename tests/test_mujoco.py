@@ -34,6 +34,7 @@ def _rel(a, b):
 # -- the model files --------------------------------------------------------------------------
 
 def test_committed_models_equal_generator():
+    assert sorted(f.name for f in mjcf.MODELS_DIR.glob("*.xml")) == ["flexarm.xml", "scene.xml"]
     assert (mjcf.MODELS_DIR / "flexarm.xml").read_text(encoding="utf-8") == mjcf.arm_xml(P)
     assert (mjcf.MODELS_DIR / "scene.xml").read_text(encoding="utf-8") == mjcf.scene_xml(P)
 
@@ -255,8 +256,8 @@ def test_forward_dynamics_do_not_depend_on_timestep_or_integrator():
         assert np.array_equal(a.qacc(q, v, u), b.qacc(q, v, u))
     case = get_case("case1")
     ctrl = fm.make_controller("pd", P)
-    r1 = mj.run(case, ctrl, P, "corrected", 0.5, arm=a)
-    r2 = mj.run(case, ctrl, P, "corrected", 0.5, arm=b)
+    r1 = mj.run(case, ctrl, P, "corrected", 0.02, arm=a)    # the stiff start-up transient
+    r2 = mj.run(case, ctrl, P, "corrected", 0.02, arm=b)
     assert np.array_equal(r1.x, r2.x)
 
 
