@@ -37,8 +37,8 @@ from ..dynamics import ModelSpec, resolve_model
 from ..errors import ParameterError, SimulationError
 from ..params import ArmParams
 from ..result import SimResult
-from .base import (BLOWUP, Option, blowup_event, failure, one_of, optional_callable, output_grid, positive_float,
-                   with_progress)
+from .base import (BLOWUP, BudgetExceeded, Option, blowup_event, evaluation_budget, failure, one_of,
+                   optional_callable, optional_positive_int, output_grid, positive_float, with_budget, with_progress)
 from .mujoco_arm import MujocoArm, qpos_qvel_from_x, x_from_qpos_qvel
 
 __all__ = [
@@ -75,7 +75,12 @@ OPTIONS = {
     "integrator": Option("implicitfast", one_of(*INTEGRATORS), "MuJoCo integrator (mj_step)"),
     "arm": Option(None, _arm_or_none, "a compiled MujocoArm to reuse"),
     "progress": Option(None, optional_callable, "callable receiving the fraction of simulated time done"),
+    "max_nfev": Option(None, optional_positive_int,
+                       "cap on MuJoCo evaluations (radau; default 5e5 + 5e4 per simulated second)"),
+    "step_tol": Option(1e-2, positive_float,
+                       "largest accepted step-doubling error estimate of mj_step on θ1, θ2, θM1, θM2 [rad]"),
 }
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 
 def closed_loop(arm: MujocoArm, case: Case, controller: ControlLaw):
@@ -104,9 +109,13 @@ def closed_loop(arm: MujocoArm, case: Case, controller: ControlLaw):
         d.ctrl[ci] = cur(t, x, z, xr)
         return x, z, xr
 
+    badqacc = d.warning[_BADQACC]
+
     def rhs(t, y):
         x, z, xr = load(t, y)
         fwd(m, d)
+        if badqacc.number:      # MuJoCo's guard (|qacc| > 1e10 or NaN): report where it happened
+            raise _fail(t, x, f"MuJoCo warning mjWARN_BADQACC (qacc = {np.array2string(d.qacc, precision=3)})")
         res = np.empty(n)
         res[:4] = y[4:8]
         res[4:8] = d.qacc
@@ -147,7 +156,7 @@ def _fail(t: float, x, why: str) -> SimulationError:
 def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | ModelSpec, duration: float,
         *, method: str = "radau", dt_out: float = 1e-3, rtol: float = 1e-6, atol: float = 1e-6,
         dt: float = 2e-6, integrator: str = "implicitfast", arm: MujocoArm | None = None,
-        progress=None) -> SimResult:
+        progress=None, max_nfev: int | None = None, step_tol: float = 1e-2) -> SimResult:
     """Simulate the closed loop on the MuJoCo arm from ``case.x0`` over [0, duration].
 
     Parameters
@@ -175,7 +184,15 @@ def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | Mode
     integrator : {"implicitfast", "implicit", "euler", "rk4"}
         ``"mj_step"`` integrator.
     progress : callable, optional
-        Called with the fraction of simulated time done (``"radau"`` only), e.g. by the CLI.
+        Called with the fraction of simulated time done, e.g. by the CLI.
+    max_nfev : int, optional
+        Cap on MuJoCo evaluations for ``"radau"`` (default
+        :func:`~flexarm_mj.engines.base.evaluation_budget`); beyond it the run fails clearly.
+    step_tol : float
+        ``"mj_step"`` estimates its own error by step doubling over the first window of the run
+        (the start-up, where the transient is fastest: max(1 % of the run, 200 steps)): the
+        Richardson estimate 2·max|x_dt − x_dt/2| on θ1, θ2, θM1, θM2 must stay below ``step_tol``
+        [rad], else :class:`SimulationError` says which dt to try. The estimate is in ``info``.
     arm : MujocoArm, optional
         Reuse a compiled arm (built from ``params``, e.g. a variant XML). Its ``model.opt`` is
         changed: contacts and autoreset disabled, and for ``"mj_step"`` the timestep and integrator.
@@ -215,9 +232,11 @@ def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | Mode
     mujoco.set_mju_user_warning(messages.append)
     try:
         if method == "radau":
-            t, X, Z, info = _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol, progress)
+            budget = max_nfev or evaluation_budget(duration)
+            t, X, Z, info = _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol, progress, budget)
         else:
-            t, X, Z, info = _run_mj_step(arm, case, controller, x0, z0, t_eval, dt_out, dt, integrator)
+            t, X, Z, info = _run_mj_step(arm, case, controller, x0, z0, t_eval, dt_out, dt, integrator, progress,
+                                         step_tol)
     except SimulationError as exc:
         if messages:
             raise SimulationError(f"{exc}; MuJoCo said: {messages[0]}") from None
@@ -232,14 +251,18 @@ def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | Mode
                      engine=NAME, model=spec.name, params=params, info=info)
 
 
-def _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol, progress=None):
+def _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol, progress, budget):
     rhs, jac = closed_loop(arm, case, controller)
-    rhs = with_progress(rhs, duration, progress)
+    rhs = with_budget(with_progress(rhs, duration, progress), budget)
     q0, v0 = arm.statemap.qpos_qvel(x0)
     y0 = np.concatenate([q0, v0, z0])
     S = arm.S
-    sol = solve_ivp(rhs, (0.0, duration), y0, method="Radau", jac=jac, t_eval=t_eval, rtol=rtol, atol=atol,
-                    events=blowup_event(lambda y: S @ y[:8]))
+    try:
+        sol = solve_ivp(rhs, (0.0, duration), y0, method="Radau", jac=jac, t_eval=t_eval, rtol=rtol, atol=atol,
+                        events=blowup_event(lambda y: S @ y[:8]))
+    except BudgetExceeded as exc:
+        raise _fail(exc.t, S @ exc.y[:8], f"evaluation budget of {exc.n} exceeded: the run would take too long; "
+                    "raise max_nfev if it is meant") from None
     Y = sol.y.T
     X = Y[:, :8] @ S.T if Y.size else np.zeros((0, 8))
     if sol.status == 1:
@@ -248,7 +271,6 @@ def _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol, prog
     if sol.status != 0 or not np.all(np.isfinite(Y)):
         tf = float(sol.t[-1]) if sol.t.size else 0.0
         raise _fail(tf, X[-1] if X.size else x0, f"Radau failed: {sol.message}")
-    # MuJoCo's own guard: |qacc| > 1e10 or NaN at any evaluated state
     warn = arm.warnings()
     if warn:
         raise _fail(float(sol.t[-1]), X[-1], f"MuJoCo warnings {warn}")
@@ -257,7 +279,65 @@ def _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol, prog
     return sol.t, X, Y[:, 8:], info
 
 
-def _run_mj_step(arm, case, controller, x0, z0, t_eval, dt_out, dt, integrator):
+class _Stepper:
+    """The mj_step closed loop: the controller sets ``ctrl`` before each step, its state z is
+    advanced by explicit Euler. ``advance(n)`` takes n steps from the current (data, z, step count)."""
+
+    def __init__(self, arm, data, case, controller, dt, z0):
+        self.m, self.d, self.S = arm.model, data, arm.S
+        self.ref, self.law, self.dt = case.reference, controller, dt
+        self.z, self.nsteps, self.ci = z0.copy(), 0, arm.ctrl_sel
+        self.y = np.empty(8)
+
+    def x(self):
+        self.y[:4], self.y[4:] = self.d.qpos, self.d.qvel
+        return self.S @ self.y
+
+    def advance(self, n):
+        law, d, m, ref, dt = self.law, self.d, self.m, self.ref, self.dt
+        nz = law.n_states
+        for _ in range(n):
+            x = self.x()
+            tt = self.nsteps * dt
+            xr = ref.value(tt)
+            d.ctrl[self.ci] = law.current(tt, x, self.z, xr)
+            if nz:
+                self.z = self.z + dt * law.state_derivative(tt, x, self.z, xr)
+            mujoco.mj_step(m, d)
+            self.nsteps += 1
+
+
+def _step_error_estimate(arm, case, controller, x0, z0, dt, n_window):
+    """Richardson estimate of the mj_step error on the positions after ``n_window`` steps of dt:
+    2·max|x_dt − x_dt/2| over the window's end points of every 10 % (first order)."""
+    m = arm.model
+    coarse_d, fine_d = mujoco.MjData(m), mujoco.MjData(m)
+    for dd in (coarse_d, fine_d):
+        dd.qpos[:], dd.qvel[:] = arm.statemap.qpos_qvel(x0)
+    ts = m.opt.timestep
+    coarse = _Stepper(arm, coarse_d, case, controller, dt, z0)
+    fine = _Stepper(arm, fine_d, case, controller, dt / 2, z0)
+    err = 0.0
+    chunk = max(1, n_window // 10)
+    try:
+        done = 0
+        while done < n_window:
+            k = min(chunk, n_window - done)
+            m.opt.timestep = dt
+            coarse.advance(k)
+            m.opt.timestep = dt / 2
+            fine.advance(2 * k)
+            done += k
+            diff = np.abs(coarse.x() - fine.x())[[0, 2, 4, 6]]
+            err = max(err, 2.0 * float(np.max(diff)) if np.all(np.isfinite(diff)) else np.inf)
+            if not np.isfinite(err) or err > 1e6:
+                break
+    finally:
+        m.opt.timestep = ts
+    return err
+
+
+def _run_mj_step(arm, case, controller, x0, z0, t_eval, dt_out, dt, integrator, progress, step_tol):
     if integrator not in INTEGRATORS:
         raise ParameterError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
     dt = positive_float("dt", dt)
@@ -271,45 +351,36 @@ def _run_mj_step(arm, case, controller, x0, z0, t_eval, dt_out, dt, integrator):
     m, d = arm.model, arm.data
     m.opt.timestep = dt
     m.opt.integrator = INTEGRATORS[integrator]
+    n_total = every * (n_out - 1)
+    n_window = min(n_total, max(200, n_total // 100))
+    est = _step_error_estimate(arm, case, controller, x0, z0, dt, n_window)
+    if not est <= step_tol:
+        raise _fail(0.0, x0, f"mj_step with dt = {dt:g} s ({integrator}) is inaccurate: the step-doubling "
+                    f"error estimate over [0, {n_window * dt:g}] s is {est:.3g} rad > step_tol = {step_tol:g} "
+                    "rad; use a smaller dt or method='radau'")
     arm.set_x(x0)
     d.time = 0.0
-    S = arm.S
-    ref = case.reference
-    cur, zdot = controller.current, controller.state_derivative
-    nz = controller.n_states
-    z = z0.copy()
+    stepper = _Stepper(arm, d, case, controller, dt, z0)
     T = np.empty(n_out)
     X = np.empty((n_out, 8))
-    Z = np.empty((n_out, nz))
-    y = np.empty(8)
-    step = mujoco.mj_step
-    qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
-    ci = arm.ctrl_sel
-    nsteps = 0
+    Z = np.empty((n_out, controller.n_states))
+    badqacc = d.warning[_BADQACC]
     for k in range(n_out):
-        y[:4] = qpos
-        y[4:] = qvel
-        x = S @ y
+        x = stepper.x()
         t = t_eval[k]                      # = k * every * dt up to rounding
-        T[k], X[k], Z[k] = t, x, z
+        T[k], X[k], Z[k] = t, x, stepper.z
         if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > BLOWUP:
             raise _fail(t, x, "non-finite or diverging state (|x| > %g)" % BLOWUP)
-        warn = arm.warnings()
-        if warn:
-            raise _fail(t, x, f"MuJoCo warnings {warn}")
+        if badqacc.number:
+            raise _fail(t, x, "MuJoCo warning mjWARN_BADQACC")
+        if progress is not None and k % max(1, n_out // 100) == 0:
+            progress(k / (n_out - 1))
         if k == n_out - 1:
             break
-        for _ in range(every):
-            y[:4] = qpos
-            y[4:] = qvel
-            x = S @ y
-            tt = nsteps * dt
-            xr = ref.value(tt)
-            ctrl[ci] = cur(tt, x, z, xr)
-            if nz:
-                z = z + dt * zdot(tt, x, z, xr)
-            step(m, d)
-            nsteps += 1
-    info = {"solver": f"mj_step ({integrator})", "dt": dt, "integrator": integrator, "nsteps": nsteps,
-            "warnings": arm.warnings()}
+        stepper.advance(every)
+    warn = arm.warnings()
+    if warn:
+        raise _fail(T[-1], X[-1], f"MuJoCo warnings {warn}")
+    info = {"solver": f"mj_step ({integrator})", "dt": dt, "integrator": integrator, "nsteps": stepper.nsteps,
+            "warnings": warn, "step_error_estimate_rad": est, "step_error_window_s": n_window * dt}
     return T, X, Z, info
