@@ -6,7 +6,10 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["window_mask", "max_error", "iae", "reduction"]
+__all__ = ["window_mask", "metric_window", "max_error", "iae", "reduction", "PAPER_WINDOW"]
+
+#: The paper's window for its "highest error" figures [s] (Tables 2-6: t = [15:20] s of a 20 s run).
+PAPER_WINDOW = (15.0, 20.0)
 
 
 def window_mask(t: np.ndarray, window: tuple[float, float] | None) -> np.ndarray:
@@ -21,6 +24,17 @@ def window_mask(t: np.ndarray, window: tuple[float, float] | None) -> np.ndarray
     if not m.any():
         raise ParameterError(f"window {window!r} holds no sample (t spans {t[0]:g}..{t[-1]:g} s)")
     return m
+
+
+def metric_window(duration: float) -> tuple[float, float]:
+    """The window [s] of the "highest error" figures for a run of ``duration`` seconds.
+
+    The paper's (15, 20) for 20 s runs; the last quarter ``(0.75·duration, duration)`` otherwise.
+    The one place this rule is written: the CLI, its summary and the analyses call it.
+    """
+    if abs(duration - 20.0) < 1e-9:
+        return PAPER_WINDOW
+    return (0.75 * duration, duration)
 
 
 def max_error(t: np.ndarray, e: np.ndarray, window=(15.0, 20.0)) -> np.ndarray:

@@ -10,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+from .metrics import metric_window
+
 EXAMPLES = """examples:
   python -m flexarm_mj.run case2 --render              # all controllers, both engines, MP4s
   python -m flexarm_mj.run case1 --controller pd --engine analytic
@@ -32,6 +34,10 @@ otherwise; IAE over the whole run. Errors e = x̃ − x.
 
 exit codes: 0 ok, 1 a run went numerically unstable, 2 bad input or no OpenGL for --render
 """
+
+
+#: The metric-window rule lives in :mod:`flexarm_mj.metrics`; kept here under its old name.
+metrics_window = metric_window
 
 
 class CliError(Exception):
@@ -180,12 +186,8 @@ def resolve(args):
     return params, controllers, engines, name
 
 
-def metrics_window(duration: float) -> tuple[float, float]:
-    """The paper's window [15, 20] s for 20 s runs; the last quarter of shorter or longer runs."""
-    return (15.0, 20.0) if abs(duration - 20.0) < 1e-9 else (0.75 * duration, duration)
-
-
 def main(argv=None) -> int:
+    from .analysis.summary import build_summary
     from .params import ParameterError
 
     args_list = sys.argv[1:] if argv is None else argv
@@ -193,8 +195,6 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(args_list)
         if args.render:
             os.environ.setdefault("MUJOCO_GL", "egl")
-        import numpy as np
-
         import flexarm_mj as fm
 
         params, controllers, engines, name = resolve(args)
@@ -209,7 +209,6 @@ def main(argv=None) -> int:
         return 2
 
     progress = Progress(args.quiet)
-    window = metrics_window(args.duration)
     if args.model == "printed" and args.engine == "both":
         _say(args, "note: --model printed runs on the analytic engine only; MuJoCo skipped")
     _say(args, f"{args.case} ({fm.get_case(args.case).description}); model {args.model}; "
@@ -229,46 +228,9 @@ def main(argv=None) -> int:
         return 1
 
     out.mkdir(parents=True, exist_ok=True)
-    files = []
-    summary = {"case": args.case, "name": name, "model": args.model, "duration_s": args.duration,
-               "window_s": list(window), "params": params.as_dict(), "runs": [], "engine_difference": []}
-    for r in results:
-        p = r.save(out / f"{name}_{r.controller}_{r.engine}.npz")
-        files.append(p)
-        summary["runs"].append({"controller": r.controller, "engine": r.engine, "npz": str(p),
-                                "max_error": dict(zip([f"e{k}" for k in range(1, 9)], r.max_error(window))),
-                                "iae": dict(zip([f"e{k}" for k in range(1, 9)], r.iae())),
-                                "peak_current_A": list(r.peak_current()), "peak_torque_Nm": list(r.peak_torque()),
-                                "wall_s": r.info.get("wall_s")})
-
-    # the paper-style table
-    pos = [0, 2, 4, 6]
-    lines = [f"\nhighest error in t ∈ [{window[0]:g}, {window[1]:g}] s (e = x̃ − x) and IAE over the run [rad·s]:",
-             f"{'controller':10} {'engine':9} " + " ".join(f"{'e' + str(k + 1):>10}" for k in pos)
-             + "  " + " ".join(f"{'IAE e' + str(k + 1):>9}" for k in pos) + f"  {'peak |i| [A]':>20}"]
-    for r in results:
-        me, ia, ip = r.max_error(window), r.iae(), r.peak_current()
-        lines.append(f"{r.controller:10} {r.engine:9} " + " ".join(f"{me[k]:10.5f}" for k in pos) + "  "
-                     + " ".join(f"{ia[k]:9.4f}" for k in pos) + f"  {ip[0]:9.3g} {ip[1]:9.3g}")
-    if args.case == "case3":
-        lines.append("case3: link 2 has no reference (e3, e7 are −θ2, −θM2); mean link-2 speed in the window:")
-        for r in results:
-            m = (r.t >= window[0]) & (r.t <= window[1])
-            w2 = float(np.mean(r.x[m, 3]))
-            lines.append(f"  {r.controller} {r.engine}: {w2:.4f} rad/s")
-            next(s for s in summary["runs"] if s["controller"] == r.controller
-                 and s["engine"] == r.engine)["mean_link2_speed_rad_s"] = w2
-    if len(engines) == 2:
-        lines.append("\nanalytic − MuJoCo: max |Δ| of θ1, θ2, θM1, θM2 over the run and difference of the table figures")
-        for ctrl in controllers:
-            a = next(r for r in results if r.controller == ctrl and r.engine == "analytic")
-            m = next(r for r in results if r.controller == ctrl and r.engine == "mujoco")
-            d = np.max(np.abs(a.x[:, pos] - np.column_stack([np.interp(a.t, m.t, m.x[:, k]) for k in pos])), axis=0)
-            dm = a.max_error(window)[pos] - m.max_error(window)[pos]
-            summary["engine_difference"].append({"controller": ctrl, "max_abs_dtheta_rad": list(d),
-                                                 "table_figure_difference": list(dm)})
-            lines.append(f"{ctrl:10} max|Δθ| " + " ".join(f"{v:9.2e}" for v in d) + "   Δ figures "
-                         + " ".join(f"{v:9.2e}" for v in dm))
+    files = [r.save(out / f"{name}_{r.controller}_{r.engine}.npz") for r in results]
+    summary, lines = build_summary(args.case, name, args.model, args.duration, params, results,
+                                   [str(p) for p in files])
     _say(args, *lines)
 
     code = 0
@@ -292,7 +254,8 @@ def main(argv=None) -> int:
         from .rerun_log import write_recording
 
         rrd = write_recording(out / f"{name}.rrd", results, videos=videos,
-                              extra={"argv": args_list, "window_s": window}, spawn=args.rerun_spawn)
+                              extra={"argv": args_list, "window_s": metric_window(args.duration)},
+                              spawn=args.rerun_spawn)
         files.append(rrd)
     summary["files"] = [str(f) for f in files]
     sp = out / f"{name}_summary.json"

@@ -1,0 +1,134 @@
+"""The command line's summary, built by functions: the paper-style table, the engine differences,
+the case-3 mean speed and the summary JSON of ``python -m flexarm_mj.run``.
+
+Every function takes finished :class:`~flexarm_mj.result.SimResult` runs and returns data (dicts,
+arrays) or the text lines the CLI prints; none runs physics or writes files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..metrics import metric_window
+from ..names import ERROR_NAMES, POS
+from ..result import SimResult
+
+__all__ = ["angle_difference", "engine_difference", "mean_link2_speed", "run_entry", "table_lines",
+           "case3_lines", "engine_difference_lines", "build_summary"]
+
+
+def angle_difference(a: SimResult, b: SimResult) -> np.ndarray:
+    """|θ_a − θ_b| of θ1, θ2, θM1, θM2 on ``a``'s time grid (``b`` linearly interpolated).
+
+    Returns
+    -------
+    ndarray, shape (N, 4)
+        Absolute angle differences [rad] at ``a.t`` (exact when both runs share one grid).
+    """
+    bx = np.column_stack([np.interp(a.t, b.t, b.x[:, k]) for k in POS])
+    return np.abs(a.x[:, POS] - bx)
+
+
+def engine_difference(a: SimResult, m: SimResult, window: tuple[float, float]) -> dict:
+    """Difference of two runs of one controller (analytic ``a`` minus MuJoCo ``m``).
+
+    Returns
+    -------
+    dict
+        ``controller``; ``max_abs_dtheta_rad``: list of 4, max |Δθ| of θ1, θ2, θM1, θM2 over the run
+        [rad]; ``table_figure_difference``: list of 4, highest errors e1, e3, e5, e7 in ``window``,
+        analytic − MuJoCo [rad].
+    """
+    d = angle_difference(a, m).max(axis=0)
+    dm = a.max_error(window)[POS] - m.max_error(window)[POS]
+    return {"controller": a.controller, "max_abs_dtheta_rad": list(d), "table_figure_difference": list(dm)}
+
+
+def mean_link2_speed(r: SimResult, window: tuple[float, float]) -> float:
+    """Mean link-2 speed θ̇2 [rad/s] over the samples in the closed ``window`` [s] (case 3's outcome)."""
+    m = (r.t >= window[0]) & (r.t <= window[1])
+    return float(np.mean(r.x[m, 3]))
+
+
+def run_entry(r: SimResult, window: tuple[float, float], npz: str | None = None) -> dict:
+    """One run's summary-JSON entry: highest errors in ``window`` [rad], IAE [rad s], peaks [A, N m]."""
+    return {"controller": r.controller, "engine": r.engine, "npz": npz,
+            "max_error": dict(zip(ERROR_NAMES, r.max_error(window))),
+            "iae": dict(zip(ERROR_NAMES, r.iae())),
+            "peak_current_A": list(r.peak_current()), "peak_torque_Nm": list(r.peak_torque()),
+            "wall_s": r.info.get("wall_s")}
+
+
+def table_lines(results: Sequence[SimResult], window: tuple[float, float]) -> list[str]:
+    """The paper-style table the CLI prints: e1, e3, e5, e7 in ``window``, their IAE and peak currents."""
+    lines = [f"\nhighest error in t ∈ [{window[0]:g}, {window[1]:g}] s (e = x̃ − x) and IAE over the run [rad·s]:",
+             f"{'controller':10} {'engine':9} " + " ".join(f"{'e' + str(k + 1):>10}" for k in POS)
+             + "  " + " ".join(f"{'IAE e' + str(k + 1):>9}" for k in POS) + f"  {'peak |i| [A]':>20}"]
+    for r in results:
+        me, ia, ip = r.max_error(window), r.iae(), r.peak_current()
+        lines.append(f"{r.controller:10} {r.engine:9} " + " ".join(f"{me[k]:10.5f}" for k in POS) + "  "
+                     + " ".join(f"{ia[k]:9.4f}" for k in POS) + f"  {ip[0]:9.3g} {ip[1]:9.3g}")
+    return lines
+
+
+def case3_lines(results: Sequence[SimResult], window: tuple[float, float]) -> tuple[list[str], list[float]]:
+    """Case 3's note and the mean link-2 speed [rad/s] of each run in ``window``: (lines, speeds)."""
+    lines = ["case3: link 2 has no reference (e3, e7 are −θ2, −θM2); mean link-2 speed in the window:"]
+    speeds = [mean_link2_speed(r, window) for r in results]
+    lines += [f"  {r.controller} {r.engine}: {w2:.4f} rad/s" for r, w2 in zip(results, speeds)]
+    return lines, speeds
+
+
+def engine_difference_lines(diffs: Sequence[dict]) -> list[str]:
+    """The CLI's engine-difference block for the dicts of :func:`engine_difference`."""
+    lines = ["\nanalytic − MuJoCo: max |Δ| of θ1, θ2, θM1, θM2 over the run and difference of the table figures"]
+    for d in diffs:
+        lines.append(f"{d['controller']:10} max|Δθ| " + " ".join(f"{v:9.2e}" for v in d["max_abs_dtheta_rad"])
+                     + "   Δ figures " + " ".join(f"{v:9.2e}" for v in d["table_figure_difference"]))
+    return lines
+
+
+def build_summary(case: str, name: str, model: str, duration: float, params, results: Sequence[SimResult],
+                  npz: Sequence[str] | None = None) -> tuple[dict, list[str]]:
+    """The CLI's summary JSON dict and the lines it prints, from finished runs.
+
+    Parameters
+    ----------
+    case, name, model : str
+        Case name, output stem, model name ("corrected" or "printed").
+    duration : float
+        Simulated time [s]; the metric window is :func:`flexarm_mj.metrics.metric_window` of it.
+    params : ArmParams
+    results : sequence of SimResult
+        In the order run (controllers outer, engines inner).
+    npz : sequence of str, optional
+        The file each run was saved to (same order).
+
+    Returns
+    -------
+    (dict, list of str)
+        Keys ``case, name, model, duration_s, window_s, params, runs, engine_difference`` (the CLI adds
+        ``files``); case 3 runs get ``mean_link2_speed_rad_s``. The engine differences are listed when
+        every controller ran on both the analytic and the MuJoCo engine.
+    """
+    window = metric_window(duration)
+    npz = list(npz) if npz is not None else [None] * len(results)
+    summary = {"case": case, "name": name, "model": model, "duration_s": duration,
+               "window_s": list(window), "params": params.as_dict(),
+               "runs": [run_entry(r, window, p) for r, p in zip(results, npz)], "engine_difference": []}
+    lines = table_lines(results, window)
+    if case == "case3":
+        extra, speeds = case3_lines(results, window)
+        lines += extra
+        for entry, w2 in zip(summary["runs"], speeds):
+            entry["mean_link2_speed_rad_s"] = w2
+    controllers = list(dict.fromkeys(r.controller for r in results))
+    engines = list(dict.fromkeys(r.engine for r in results))
+    if len(engines) == 2:
+        pairs = [(next(r for r in results if r.controller == c and r.engine == "analytic"),
+                  next(r for r in results if r.controller == c and r.engine == "mujoco")) for c in controllers]
+        summary["engine_difference"] = [engine_difference(a, m, window) for a, m in pairs]
+        lines += engine_difference_lines(summary["engine_difference"])
+    return summary, lines
