@@ -127,8 +127,9 @@ def paper_figures(summary: dict) -> np.ndarray:
     return PAPER_SIGN * summary["max"][POS] if "max" in summary else np.full(4, np.nan)
 
 
-def table_rows(runs: Runs, tables: Iterable[str] = tuple(paper.TABLE_CASE)) -> list[dict]:
-    """Tables 2-6 entry by entry: our figures against ``paper.ERRORS`` per controller and model.
+def table_rows(runs: Runs, tables: Iterable[str] = tuple(paper.TABLE_CASE), controllers: Iterable[str] = CONTROLLERS,
+               columns: Iterable[str] = tuple(COLUMNS)) -> list[dict]:
+    """Tables 2-6 entry by entry: our figures against ``paper.ERRORS`` per controller and model column.
 
     Returns
     -------
@@ -141,12 +142,12 @@ def table_rows(runs: Runs, tables: Iterable[str] = tuple(paper.TABLE_CASE)) -> l
     for table in tables:
         case, var = paper.TABLE_CASE[table]
         alt = paper.TABLE_ALT.get(table)
-        for ctrl in CONTROLLERS:
+        for ctrl in controllers:
             pv = np.array(paper.ERRORS[table][ctrl])
-            vals = {col: runs.figures(case, var, ctrl, col) for col in COLUMNS}
+            vals = {col: runs.figures(case, var, ctrl, col) for col in columns}
             va = runs.figures(case, alt, ctrl, "printed") if alt else None
             for k, e in enumerate(ERRORS_TABULATED):
-                for col in COLUMNS:
+                for col in columns:
                     rows.append({"table": table, "case": case, "variant": var, "controller": ctrl, "error": e,
                                  "column": col, "paper": float(pv[k]), "ours": float(vals[col][k]),
                                  "rel_pct": float(rel_pct(vals[col][k], pv[k]))})
