@@ -111,15 +111,16 @@ def section_source(w, engines, rows_csv, out):
           f"{chk['native'].peak_current()[1]:.0f} A in both.\n\n")
 
 
-def section_saturation(w, engines, rows_csv, out):
+def section_saturation(w, engines, rows_csv, out, limits=(10.0, 30.0, 100.0)):
+    hold, low = B.holding_current(), min(limits)
     w("## 3. Current limits\n\nEvery controller accepts `current_limit` (A). The paper's gains (~7e5 A/rad) "
       "ask for ~1e6 A at the start; with kt = 0.8 N m/A, holding the case-1 pose needs "
-      f"|g1|/kt = {B.holding_current():.1f} A on motor 1, "
-      "so a ±10 A limit cannot hold the arm at all.\n\n"
-      "| case | controller | limit [A] | engine | e1 [rad] | e3 [rad] | IAE e1 | peak abs i1 [A] |\n"
+      f"|g1|/kt = {hold:.1f} A on motor 1, so a ±{low:g} A limit "
+      + ("cannot hold the arm at all.\n\n" if hold > low else "can hold it.\n\n")
+      + "| case | controller | limit [A] | engine | e1 [rad] | e3 [rad] | IAE e1 | peak abs i1 [A] |\n"
       "|---|---|---|---|---|---|---|---|\n")
     fig, ax = plt.subplots(1, 2, figsize=(11, 3.8), layout="constrained")
-    for s in B.saturation_runs(engine=engines[0]):
+    for s in B.saturation_runs(limits, engine=engines[0]):
         c, lim, eng = s["controller"], s["limit"], s["engine"]
         if "error" in s:
             w(f"| case1 | {c} | {lim:g} | {eng} | unstable: {s['error']} | | | |\n")

@@ -16,14 +16,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import flexarm_mj as fm  # noqa: E402
+from flexarm_mj.analysis.summary import angle_difference  # noqa: E402
 from flexarm_mj.fileio import save_figure  # noqa: E402
+from flexarm_mj.names import ERROR_NAMES, POS  # noqa: E402
 
 FIGURES = {  # figure: (case, variant as captioned)
     "fig3": ("case1", None), "fig4": ("case2", "L2_0.05_M2_1"), "fig5": ("case2", "L2_0.10_M2_1"),
     "fig6": ("case2", "L2_0.10_M2_0.1"), "fig7": ("case2", "L2_0.10_M2_0.05"),
 }
 TITLES = {"pd": "(a) PD control", "pd_ff": "(b) PD + feedforward control", "pid_ff": "(c) PDI + feedforward control"}
-STYLE = {0: ("e1", "-"), 2: ("e3", "--"), 4: ("e5", "-."), 6: ("e7", ":")}
+STYLE = {k: (ERROR_NAMES[k], ls) for k, ls in zip(POS, ("-", "--", "-.", ":"))}
 
 
 def error_figure(results, title: str, path: Path) -> Path:
@@ -45,10 +47,11 @@ def error_figure(results, title: str, path: Path) -> Path:
 def overlay_figure(a, m, path: Path) -> Path:
     """θ1, θ2, θM1, θM2 errors: analytic (solid) vs MuJoCo (dashed), and their difference [rad]."""
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True, layout="constrained")
-    for k, (lab, _) in STYLE.items():
+    diff = angle_difference(a, m)
+    for j, (k, (lab, _)) in enumerate(STYLE.items()):
         line, = axes[0].plot(a.t, a.error[:, k], lw=1.2, label=f"{lab} analytic")
         axes[0].plot(m.t, m.error[:, k], "--", lw=1.2, color=line.get_color(), label=f"{lab} MuJoCo")
-        axes[1].semilogy(a.t, np.abs(a.x[:, k] - np.interp(a.t, m.t, m.x[:, k])) + 1e-16, lw=1, label=lab)
+        axes[1].semilogy(a.t, diff[:, j] + 1e-16, lw=1, label=lab)
     axes[0].set_ylim(-0.1, 0.1)
     axes[0].set_ylabel("e = x̃ − x [rad]")
     axes[1].set_ylabel("|analytic − MuJoCo| [rad]")
