@@ -27,6 +27,7 @@ import numpy as np  # noqa: E402
 import flexarm_mj as fm  # noqa: E402
 from flexarm_mj.analysis import validation as V  # noqa: E402
 from flexarm_mj.fileio import save_figure, write_text  # noqa: E402
+from flexarm_mj.metrics import PAPER_WINDOW  # noqa: E402
 from flexarm_mj.names import POS  # noqa: E402
 
 ANGLES = ["θ1", "θ2", "θM1", "θM2"]
@@ -106,7 +107,7 @@ def trajectories(lines: list) -> dict:
               "| case | controller | figure | analytic | MuJoCo | relative difference |", "|---|---|---|---|---|---|"]
     worst = 0.0
     for (case_name, c), r in results.items():
-        fa, fmj = r["analytic"].max_error((15, 20)), r["mujoco"].max_error((15, 20))
+        fa, fmj = r["analytic"].max_error(PAPER_WINDOW), r["mujoco"].max_error(PAPER_WINDOW)
         for j, i in enumerate(POS):
             worst = max(worst, r["figures_rel"][j])
             lines.append(f"| {case_name} | {c} | e{i + 1} | {fa[i]:+.6e} | {fmj[i]:+.6e} | {r['figures_rel'][j]:.1e} |")

@@ -37,7 +37,7 @@ def metric_window(duration: float) -> tuple[float, float]:
     return (0.75 * duration, duration)
 
 
-def max_error(t: np.ndarray, e: np.ndarray, window=(15.0, 20.0)) -> np.ndarray:
+def max_error(t: np.ndarray, e: np.ndarray, window=PAPER_WINDOW) -> np.ndarray:
     """The paper's "highest error" in ``window``: the signed value of largest magnitude, per column.
 
     Parameters

@@ -149,3 +149,27 @@ def test_errata_feedforward_row_matches_the_computed_verdict():
     assert ("none reproduces" in row) == (not v["any_reproduces"])
     names = {"physical": "physical g/kt", "eq14": "printed p_ij", "eq14_minv": "true M⁻¹"}
     assert f"closest: {names[v['best']]}" in row
+
+
+def test_validation_functions_on_short_runs():
+    from flexarm_mj.analysis import validation as V
+
+    mm = V.mass_matrix_check(n=3)
+    assert len(mm) == 1 + len(fm.VARIANTS)
+    assert all(r["links_rel"] < 1e-9 and r["motors_rel"] < 1e-9 and r["coupling_abs"] < 1e-9 for r in mm)
+    assert all(r["body_extra"] > 1e-5 for r in mm)  # rotor 2 as a body adds J to M11: visible
+    r = fm.simulate("case1", "pd", engine="mujoco", duration=0.2)
+    rt = V.rotor_term(r, r.params)
+    assert 0 < rt["dK_after"] <= rt["dK_max"] and rt["K_after"] <= rt["K_max"]
+    ps = V.passive_swing(duration=0.05, dts=(1e-4,))
+    assert ps["monotone"] and ps["dmax"]["MuJoCo Radau (default)"] < 1e-5
+    assert set(ps["dmax"]) == set(ps["runs"])
+
+
+@pytest.mark.slow
+def test_engine_difference_within_the_cross_validation_bounds():
+    from flexarm_mj.analysis import validation as V
+
+    d = V.engine_difference("case2", "pd")
+    assert d["d_run"].max() < 1e-3 and d["figures_rel"].max() < 1e-2  # the bounds of issue 3
+    assert np.all(d["d_ref_after"] <= d["d_ref_run"]) and d["d_late"].max() <= d["d_run"].max()

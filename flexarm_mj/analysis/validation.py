@@ -19,7 +19,7 @@ from ..dynamics import CORRECTED
 from ..engines import analytic
 from ..engines import mujoco as mj_engine
 from ..errors import ParameterError, SimulationError
-from ..metrics import PAPER_WINDOW
+from ..metrics import PAPER_WINDOW, metric_window
 from ..names import POS
 from ..params import VARIANTS, ArmParams, variant
 from ..result import SimResult
@@ -48,7 +48,7 @@ def engine_difference(case_name: str, ctrl_name: str, params: ArmParams | None =
     -------
     dict
         ``ref``, ``analytic``, ``mujoco`` (SimResult); max |Δθ| arrays (4,) [rad]: ``d_run``, ``d_late``
-        (MuJoCo − analytic over the run and over [15, 20] s), ``d_ref_run``, ``d_ref_late``, ``d_ref_after``
+        (MuJoCo − analytic over the run and in the metric window, [15, 20] s for 20 s runs), ``d_ref_run``, ``d_ref_late``, ``d_ref_after``
         (MuJoCo − reference over the run, [15, 20] s, after :data:`AFTER_S`), ``d_an_ref_run``,
         ``d_an_ref_after`` (analytic − reference); ``figures_rel`` (4,), ``iae_rel`` (float): relative
         difference MuJoCo vs analytic of the [15, 20] figures and (max) of the IAE e1, e3, e5, e7.
@@ -59,13 +59,14 @@ def engine_difference(case_name: str, ctrl_name: str, params: ArmParams | None =
     ref = analytic.run(case, ctrl, p, CORRECTED, duration, **REF_TOL)
     ra = analytic.run(case, ctrl, p, CORRECTED, duration)
     rm = mj_engine.run(case, ctrl, p, "corrected", duration)
-    late, after = rm.t >= PAPER_WINDOW[0], rm.t >= AFTER_S
+    window = metric_window(duration)
+    late, after = rm.t >= window[0], rm.t >= AFTER_S
     d, dr, da = angle_difference(rm, ra), angle_difference(rm, ref), angle_difference(ra, ref)
     ia, im = ra.iae()[POS], rm.iae()[POS]
     return {"ref": ref, "analytic": ra, "mujoco": rm, "d_run": d.max(0), "d_late": d[late].max(0),
             "d_ref_run": dr.max(0), "d_ref_late": dr[late].max(0), "d_ref_after": dr[after].max(0),
             "d_an_ref_run": da.max(0), "d_an_ref_after": da[after].max(0),
-            "figures_rel": figure_rel_difference(ra, rm), "iae_rel": float(np.max(np.abs(im - ia) / np.abs(ia)))}
+            "figures_rel": figure_rel_difference(ra, rm, window), "iae_rel": float(np.max(np.abs(im - ia) / np.abs(ia)))}
 
 
 def variant_differences(controllers=("pd", "pd_ff", "pid_ff"), variants=tuple(VARIANTS),
@@ -89,7 +90,8 @@ def variant_differences(controllers=("pd", "pd_ff", "pid_ff"), variants=tuple(VA
             d = angle_difference(rm, ra)
             rows.append({"variant": var, "controller": c, "d_run": float(d.max()),
                          "d_after": float(d[rm.t >= AFTER_S].max()),
-                         "figures_rel": float(figure_rel_difference(ra, rm).max()), "wall_mujoco": rm.info["wall_s"]})
+                         "figures_rel": float(figure_rel_difference(ra, rm, metric_window(duration)).max()),
+                         "wall_mujoco": rm.info["wall_s"]})
     return rows
 
 
@@ -158,10 +160,12 @@ def rotor2_body_check(case_name: str, armature_run: SimResult, duration: float =
     p = armature_run.params
     case = get_case(case_name)
     ctrl = make_controller("pd", p)
-    rb = mj_engine.run(case, ctrl, p, "corrected", duration, arm=mj_engine.MujocoArm(p, xml=mjcf.arm_xml(p, rotor2="body")))
+    body_arm = mj_engine.MujocoArm(p, xml=mjcf.arm_xml(p, rotor2="body"))
+    rb = mj_engine.run(case, ctrl, p, "corrected", duration, arm=body_arm)
     d = angle_difference(rb, armature_run)
     return {"body": rb, "d_run": float(d.max()), "d_after": float(d[rb.t >= AFTER_S].max()),
-            "figures_rel": float(figure_rel_difference(armature_run, rb).max()), **rotor_term(armature_run, p)}
+            "figures_rel": float(figure_rel_difference(armature_run, rb, metric_window(duration)).max()),
+            **rotor_term(armature_run, p)}
 
 
 #: The passive swing's initial state x0 [rad, rad/s].
