@@ -53,8 +53,8 @@ def guarded(prog: str, body, argv: list[str]) -> int:
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]
 
-    def say(kind: str, exc: BaseException) -> None:
-        print(f"{prog}: {kind}: {_one_line(exc)}", file=sys.stderr, flush=True)
+    def say(kind: str, exc: BaseException, text: str | None = None) -> None:
+        print(f"{prog}: {kind}: {text or _one_line(exc)}", file=sys.stderr, flush=True)
         if debug:
             traceback.print_exception(exc)
 
@@ -80,11 +80,11 @@ def guarded(prog: str, body, argv: list[str]) -> int:
         say("error", exc)
         return EXIT_CODES["bad_input"]
     except MemoryError as exc:
-        say("error", MemoryError(f"out of memory ({exc}); shorten the run or raise the output interval"))
+        say("error", exc, f"out of memory ({exc}); shorten the run or raise the output interval")
         return EXIT_CODES["bad_input"]
     except Exception as exc:     # a bug: still one line, the traceback with --debug
-        say("internal error", RuntimeError(f"{type(exc).__name__}: {_one_line(exc)} (rerun with --debug "
-                                           "for the traceback)"))
+        say("internal error", exc, f"{type(exc).__name__}: {_one_line(exc)}"
+            + ("" if debug else " (rerun with --debug for the traceback)"))
         return EXIT_CODES["failed"]
 
 

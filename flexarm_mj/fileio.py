@@ -10,10 +10,12 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
 import tempfile
+import threading
 from pathlib import Path
 
-__all__ = ["atomic_path", "write_text", "write_bytes", "write_json", "save_figure", "TMP_PREFIX"]
+__all__ = ["atomic_path", "write_text", "write_bytes", "write_json", "save_figure", "deferred_signals", "TMP_PREFIX"]
 
 #: Prefix of the temporary files (a test checks none is left behind).
 TMP_PREFIX = ".tmp-"
@@ -43,6 +45,31 @@ def atomic_path(path: str | os.PathLike):
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+@contextlib.contextmanager
+def deferred_signals():
+    """Hold SIGINT and SIGTERM back for the duration of the block, then act on them.
+
+    For steps that must not be cut in half (starting or finishing an encoder subprocess that
+    writes a temporary file): a signal received inside is recorded, the previous handlers are
+    restored on exit, and the signal is then re-raised so that its usual exception
+    (``KeyboardInterrupt``, or :class:`flexarm_mj.errors.Terminated` under the CLI) unwinds the
+    caller and its atomic writes. Outside the main thread the block runs unchanged.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got: list[int] = []
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    previous = {s: signal.signal(s, lambda signum, frame: got.append(signum)) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        if got:
+            signal.raise_signal(got[0])
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:

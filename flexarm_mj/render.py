@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RenderUnavailable
-from .fileio import atomic_path
+from .fileio import atomic_path, deferred_signals
 from .result import SimResult
 from .statemap import StateMap
 
@@ -97,19 +97,26 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
     still_k = min(times.size - 1, int(times.size * 0.6))
     still = None
     try:
-        with atomic_path(mp4) as tmp, mediapy.VideoWriter(tmp, shape=(height, width), fps=fps) as writer:
-            for k, t in enumerate(times):
-                data.qpos[:] = qpos[k]
-                mujoco.mj_forward(model, data)
-                renderer.update_scene(data, camera=cam)
-                for f, v in flags.items():
-                    renderer.scene.flags[f] = v
-                frame = _stamp(renderer.render(), f"{result.case} {result.controller}  t = {t:6.2f} s")
-                writer.add_image(frame)
-                if k == still_k:
-                    still = frame
-                if progress is not None and (k % 30 == 0 or k == times.size - 1):
-                    progress((k + 1) / times.size)
+        with atomic_path(mp4) as tmp:
+            with deferred_signals():      # no half-started encoder writing after an interrupt
+                writer = mediapy.VideoWriter(tmp, shape=(height, width), fps=fps)
+                writer.__enter__()
+            try:
+                for k, t in enumerate(times):
+                    data.qpos[:] = qpos[k]
+                    mujoco.mj_forward(model, data)
+                    renderer.update_scene(data, camera=cam)
+                    for f, v in flags.items():
+                        renderer.scene.flags[f] = v
+                    frame = _stamp(renderer.render(), f"{result.case} {result.controller}  t = {t:6.2f} s")
+                    writer.add_image(frame)
+                    if k == still_k:
+                        still = frame
+                    if progress is not None and (k % 30 == 0 or k == times.size - 1):
+                        progress((k + 1) / times.size)
+            finally:
+                with deferred_signals():  # let ffmpeg finish (or fail) before the file is removed
+                    writer.close()
     finally:
         renderer.close()
     if png is not None:

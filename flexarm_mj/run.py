@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+from .cli import CliError, OneLineParser, guarded, prepare_out_dir, remove_created_dirs
 from .metrics import metric_window
 
 EXAMPLES = """examples:
@@ -32,21 +33,14 @@ outputs (in --out, default renders/):
 metrics: the highest error (signed) in t ∈ [15, 20] s for 20 s runs, in the last quarter of the run
 otherwise; IAE over the whole run. Errors e = x̃ − x.
 
-exit codes: 0 ok, 1 a run went numerically unstable, 2 bad input or no OpenGL for --render
+exit codes: 0 ok; 1 a run went unstable or failed (time and state in the message); 2 bad input
+(nothing written) or no OpenGL for --render (physics results saved); 130 SIGINT; 143 SIGTERM
+(no temporary or partial file left). One line on stderr; a traceback only with --debug.
 """
 
 
 #: The metric-window rule lives in :mod:`flexarm_mj.metrics`; kept here under its old name.
 metrics_window = metric_window
-
-
-class CliError(Exception):
-    """Bad input: reported as one line on stderr, exit code 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, no usage dump
-        raise CliError(message)
 
 
 def _positive_float(name):
@@ -67,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .control import REGISTRY
     from .params import VARIANTS
 
-    ap = _Parser(prog="python -m flexarm_mj.run", description=__doc__, epilog=EXAMPLES,
+    ap = OneLineParser(prog="python -m flexarm_mj.run", description=__doc__, epilog=EXAMPLES,
                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("case", choices=list(CASES),
                     help="case1: two fixed points; case2: link 2 rotating; case3: link 2 spun by a voltage-driven motor")
@@ -90,6 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--rerun-spawn", action="store_true", help="also open the Rerun viewer (needs a display)")
     ap.add_argument("--out", default="renders", help="output folder (default: renders/)")
     ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    ap.add_argument("--debug", action="store_true", help="print the traceback of an unexpected error")
     return ap
 
 
@@ -130,10 +125,9 @@ def _say(args, *lines):
 
 
 def _write_json(path: Path, obj) -> None:
-    from .fileio import atomic_path
+    from .fileio import write_json
 
-    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(obj, fh, indent=1, default=float)
+    write_json(path, obj)
 
 
 def resolve(args):
@@ -143,7 +137,7 @@ def resolve(args):
 
     case = fm.get_case(args.case)
     params = fm.variant(args.variant) if args.variant else case.default_params()
-    if args.params:
+    if args.params is not None:
         params = fm.load_params(args.params, params)
     changes = {k: getattr(args, k) for k in ("L2", "M2") if getattr(args, k) is not None}
     if changes:
@@ -183,48 +177,56 @@ def resolve(args):
 
 
 def main(argv=None) -> int:
+    """Run the command line with ``argv`` (default ``sys.argv[1:]``); return the exit code.
+
+    Every expected failure is one line on stderr with the exit code of :mod:`flexarm_mj.cli`
+    (2 bad input, 1 unstable run, 130/143 SIGINT/SIGTERM); a traceback only with ``--debug``.
+    """
+    args_list = sys.argv[1:] if argv is None else list(argv)
+    return guarded("flexarm_mj.run", _main, args_list)
+
+
+def _main(args_list: list[str]) -> int:
     from .analysis.summary import build_summary
-    from .params import ParameterError
+    from .engines.base import output_grid
 
-    args_list = sys.argv[1:] if argv is None else argv
+    args = build_parser().parse_args(args_list)
+    if args.render:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+    import flexarm_mj as fm
+
+    params, controllers, engines, name = resolve(args)
+    output_grid(args.duration, 1e-3)          # the outputs fit in memory and hold a sample (ParameterError)
+    out, created = prepare_out_dir(args.out)  # created, written to and cleaned before any physics
+    written = []
     try:
-        args = build_parser().parse_args(args_list)
-        if args.render:
-            os.environ.setdefault("MUJOCO_GL", "egl")
-        import flexarm_mj as fm
+        code = _run_and_write(args, args_list, fm, params, controllers, engines, name, out, written, build_summary)
+    except BaseException:
+        if not written:
+            remove_created_dirs(created)
+        raise
+    return code
 
-        params, controllers, engines, name = resolve(args)
-        out = Path(args.out)
-        if out.exists() and not out.is_dir():
-            raise CliError(f"--out {str(out)!r} exists and is not a folder")
-    except CliError as exc:
-        print(f"flexarm_mj.run: error: {exc}", file=sys.stderr)
-        return 2
-    except ParameterError as exc:
-        print(f"flexarm_mj.run: error: {exc}", file=sys.stderr)
-        return 2
 
+def _run_and_write(args, args_list, fm, params, controllers, engines, name, out, written, build_summary) -> int:
     progress = Progress(args.quiet)
     if args.model == "printed" and args.engine == "both":
         _say(args, "note: --model printed runs on the analytic engine only; MuJoCo skipped")
     _say(args, f"{args.case} ({fm.get_case(args.case).description}); model {args.model}; "
                f"{args.duration:g} s; L2 = {params.L2:g} m, M2 = {params.M2:g} kg")
     results = []
-    try:
-        for ctrl in controllers:
-            for eng in engines:
-                progress.start(f"{ctrl} / {eng}")
-                opts = {"current_limit": args.current_limit} if args.current_limit else {}
-                r = fm.simulate(args.case, ctrl, engine=eng, params=params, duration=args.duration,
-                                model=args.model, progress=None if args.quiet else progress, **opts)
-                progress(1.0)
-                results.append(r)
-    except fm.SimulationError as exc:
-        print(f"flexarm_mj.run: unstable: {exc}", file=sys.stderr)
-        return 1
+    for ctrl in controllers:
+        for eng in engines:
+            progress.start(f"{ctrl} / {eng}")
+            opts = {"current_limit": args.current_limit} if args.current_limit else {}
+            r = fm.simulate(args.case, ctrl, engine=eng, params=params, duration=args.duration,
+                            model=args.model, progress=None if args.quiet else progress, **opts)
+            progress(1.0)
+            results.append(r)
 
-    out.mkdir(parents=True, exist_ok=True)
-    files = [r.save(out / f"{name}_{r.controller}_{r.engine}.npz") for r in results]
+    files = written
+    for r in results:
+        files.append(r.save(out / f"{name}_{r.controller}_{r.engine}.npz"))
     summary, lines = build_summary(args.case, name, args.model, args.duration, params, results,
                                    [str(p) for p in files])
     _say(args, *lines)

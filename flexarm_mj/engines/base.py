@@ -106,7 +106,8 @@ def output_grid(duration: float, dt_out: float) -> np.ndarray:
                              f"its outputs (limit {MAX_OUTPUT_BYTES / 1024 ** 3:g} GiB): shorten the run or raise dt_out")
     n = int(round(duration / dt_out)) + 1
     if n < 2:
-        raise ParameterError(f"dt_out = {dt_out!r} s leaves no sample after t = 0 in a {duration!r} s run")
+        raise ParameterError(f"duration {duration:g} s is shorter than the output interval dt_out = {dt_out:g} s: "
+                             "no sample after t = 0")
     return np.linspace(0.0, duration, n)
 
 

@@ -52,7 +52,11 @@ class MujocoArm:
 
     def __init__(self, params: ArmParams | None = None, xml: str | None = None) -> None:
         self.params = params or ArmParams()
-        self.model = mujoco.MjModel.from_xml_string(xml if xml is not None else mjcf.arm_xml(self.params))
+        try:
+            self.model = mujoco.MjModel.from_xml_string(xml if xml is not None else mjcf.arm_xml(self.params))
+        except ValueError as exc:   # MuJoCo's compiler refused the model
+            raise ParameterError(f"MuJoCo cannot compile the arm for these parameters: {' '.join(str(exc).split())}") \
+                from None
         self.data = mujoco.MjData(self.model)
         m = self.model
         if (m.nq, m.nv) != (4, 4):
