@@ -19,6 +19,7 @@ EXAMPLES = """examples:
   python -m flexarm_mj.run case1 --controller gc           # no gravity sag (beyond the paper)
   python -m flexarm_mj.run case2 --controller flat --current-limit 10
   python -m flexarm_mj.run case3 --M2 0.5                   # energy-limited source
+  python -m flexarm_mj.run case3 --voltage-profile "0:0,100:34,200:0" --v-max 34 --duration 200
 
 outputs (in --out, default renders/):
   <name>_<controller>_<engine>.npz   t, x, x_ref, error, current, torque, z, meta (JSON)
@@ -56,6 +57,21 @@ def _positive_float(name):
     return conv
 
 
+def parse_voltage_profile(text: str) -> tuple:
+    """``"t0:V0,t1:V1,..."`` → ((t0, V0), (t1, V1), ...) [s, V] (checked later against V_max)."""
+    pts = []
+    for item in text.split(","):
+        t, sep, v = item.strip().partition(":")
+        try:
+            if not sep:
+                raise ValueError
+            pts.append((float(t), float(v)))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--voltage-profile must be 't:V' pairs separated by commas "
+                                             f"(e.g. 0:0,60:34), got {item.strip()!r}") from None
+    return tuple(pts)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .cases import CASES
     from .control import EXTRA_CONTROLLERS, PAPER_CONTROLLERS as CONTROLLERS
@@ -75,6 +91,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "default all = the paper's three (case3: voltage)")
     ap.add_argument("--current-limit", type=_positive_float("--current-limit"), metavar="A",
                     help="clip every motor current to ±A (default: no limit, as in the paper)")
+    ap.add_argument("--voltage-profile", type=parse_voltage_profile, metavar="t:V,...",
+                    help="case3: piecewise-linear motor-2 voltage [s:V], e.g. 0:0,100:34,200:0 (replaces the ramp)")
+    ap.add_argument("--v-max", type=_positive_float("--v-max"), metavar="V",
+                    help="case3: motor-2 voltage limit [V] (default 24; the profile must stay within it)")
     ap.add_argument("--engine", default="both", choices=["analytic", "mujoco", "both"], help="default: both")
     ap.add_argument("--model", default="corrected", choices=["corrected", "printed"],
                     help="equations: corrected physics (default) or the paper's as printed (analytic only)")
@@ -149,6 +169,14 @@ def resolve(args):
         raise CliError("case3 runs with --controller voltage only, and voltage with case3 only")
     if args.model == "printed" and any(c in ("gc", "flat", "voltage") for c in controllers):
         raise CliError(f"--controller {args.controller} is built on the corrected physics (--model corrected)")
+    args.motor = None
+    if args.voltage_profile is not None or args.v_max is not None:
+        if args.case != "case3":
+            raise CliError("--voltage-profile and --v-max drive case3's motor 2 only")
+        from .control.voltage import DCMotorParams
+
+        motor = DCMotorParams() if args.v_max is None else DCMotorParams(V_max=args.v_max)
+        args.motor = motor.replace(profile=args.voltage_profile) if args.voltage_profile is not None else motor
     engines = ["analytic", "mujoco"] if args.engine == "both" else [args.engine]
     for e in engines:
         if e not in fm.ENGINES:
@@ -220,6 +248,8 @@ def main(argv=None) -> int:
             for eng in engines:
                 progress.start(f"{ctrl} / {eng}")
                 opts = {"current_limit": args.current_limit} if args.current_limit else {}
+                if getattr(args, "motor", None) is not None:
+                    opts["motor"] = args.motor
                 r = fm.simulate(args.case, ctrl, engine=eng, params=params, duration=args.duration,
                                 model=args.model, progress=None if args.quiet else progress, **opts)
                 progress(1.0)
