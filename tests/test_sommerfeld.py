@@ -199,3 +199,17 @@ def test_mujoco_branches_match_analytic(light_sweep):
     for br in ("up", "down"):
         ok = outside & np.isfinite(ca[br]) & np.isfinite(cm[br])
         assert ok.sum() > 40 and np.max(np.abs(cm[br][ok] / ca[br][ok] - 1)) < 0.01
+
+
+@pytest.mark.parametrize("L", [0.0, 1e-3])
+def test_voltage_drive_batch_currents_equal_pointwise(L):
+    m = DCMotorParams(L=L, i_max=5.0, V_max=30.0, profile=((0, 0), (2, 30), (4, 10)))
+    law = fm.make_controller("voltage", S.light_params(), motor=m)
+    rng = np.random.default_rng(12)
+    t = np.array([0.0, 0.5, 1.7, 3.1, 9.0])
+    X = rng.normal(size=(5, 8)) * [0.1, 1, 3, 30, 0.1, 1, 3, 30] + [1, 0, 0, 0, 1, 0, 0, 0]
+    Z = rng.normal(size=(5, law.n_states)) * 4
+    Xr = fm.get_case("case3").reference.values(t)
+    U = law.currents(t, X, Z, Xr)
+    assert U.shape == (5, 2)
+    assert np.allclose(U, [law.current(ti, xi, zi, xr) for ti, xi, zi, xr in zip(t, X, Z, Xr)], rtol=1e-12, atol=1e-9)

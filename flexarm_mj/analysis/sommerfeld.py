@@ -35,7 +35,7 @@ from .sommerfeld_theory import (LIGHT_DAMPING, closed_loop_response, friction_on
 __all__ = [
     "LIGHT_DAMPING", "light_params", "table1_params", "sweep_motor", "Sweep", "run_sweep", "Branch",
     "Branches", "bin_branches", "speed_at", "capture", "friction_only_speed", "resonance", "closed_loop_response",
-    "quasi_static", "forced_state",
+    "quasi_static", "forced_state", "summarise", "sweep_summary",
 ]
 
 @dataclass
@@ -252,3 +252,28 @@ def capture(br: Branches, threshold: float = 0.10, differ: float = 0.01, stall_s
     return out
 
 
+
+
+def summarise(sweep: Sweep, width: float = 0.5) -> dict:
+    """Scalars of one sweep for maps: capture, jumps, hysteresis width, stall speed, peak amplitude.
+
+    Returns
+    -------
+    dict
+        ``capture_V`` (V_a, V_b) or None [V], ``capture_width`` [V] (down ≥ 10 % faster),
+        ``hysteresis_V`` = jump_up_V − jump_down_V [V] (0 without capture), ``jump_up_V``,
+        ``jump_down_V`` [V], ``stall_speed`` [rad/s], ``peak_amplitude`` [rad], ``max_ratio`` [-],
+        ``wall_s`` [s] of the simulation.
+    """
+    br = bin_branches(sweep, width)
+    c = capture(br)
+    hyst = (c["jump_up_V"] - c["jump_down_V"]) if c["interval"] is not None else 0.0
+    return {"capture_V": c["interval"], "capture_width": c["width"], "hysteresis_V": float(hyst),
+            "jump_up_V": c["jump_up_V"], "jump_down_V": c["jump_down_V"], "stall_speed": c["stall_speed"],
+            "peak_amplitude": float(np.nanmax(br.up.amplitude)), "max_ratio": c["max_ratio"],
+            "wall_s": sweep.result.info.get("wall_s")}
+
+
+def sweep_summary(params: ArmParams, motor: DCMotorParams, width: float = 0.5, engine: str = "analytic") -> dict:
+    """:func:`run_sweep` then :func:`summarise` (a picklable unit of work for a process pool)."""
+    return summarise(run_sweep(params, motor, engine=engine), width)

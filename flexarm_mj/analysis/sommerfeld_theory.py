@@ -85,10 +85,10 @@ def _closed_loop_matrices(params: ArmParams, motor: DCMotorParams, thetas, clamp
 def _link1_mode(Acl) -> complex:
     E, W = np.linalg.eig(Acl)
     share = np.abs(W[0]) / (np.abs(W[[0, 2, 4, 6]]).sum(0) + 1e-300)
-    cand = np.flatnonzero(E.imag > 1e-6)
+    cand = np.flatnonzero((E.imag >= 0) & (np.abs(E) > 1e-3))
     if cand.size == 0:
-        raise ParameterError("no oscillatory mode in the linearised closed loop")
-    return complex(E[cand[np.argmax(share[cand])]])  # the pair in which θ1 moves most
+        raise ParameterError("no link-1 mode in the linearised closed loop")
+    return complex(E[cand[np.argmax(share[cand])]])  # the mode in which θ1 moves most (real if overdamped)
 
 
 def resonance(params: ArmParams | None = None, motor: DCMotorParams | None = None, n_theta: int = 16) -> dict:
@@ -98,7 +98,8 @@ def resonance(params: ArmParams | None = None, motor: DCMotorParams | None = Non
     of the case-3 controller (link 1: LQR + gravity compensation; motor 2: its armature circuit
     with L = 0) gives the closed-loop matrix; its link-1 eigenpair λ is taken for ``n_theta``
     angles θ2 over a turn (the coupling varies with θ2). The same with motor 1 clamped (no
-    controller) shows what the regulator adds.
+    controller) shows what the regulator adds. An overdamped link 1 (Table 1's bs) gives a real
+    λ (ζ = 1).
 
     Returns
     -------

@@ -184,6 +184,21 @@ class VoltageDrive(LawBase):
         i2 = min(max(i2, -m.i_max), m.i_max)
         return np.array([self._u1(x, x_ref), i2])
 
+    def currents(self, t, X, Z, X_ref) -> np.ndarray:
+        """:meth:`current` for N samples at once (vectorised), shape (N, 2) [A]."""
+        p, m = self.params, self.motor
+        t = np.atleast_1d(np.asarray(t, float))
+        X = np.asarray(X, float).reshape(t.size, 8)
+        X_ref = np.asarray(X_ref, float).reshape(t.size, 8)
+        g = dynamics.gravity(X_ref[:, 0], X[:, 2], p)
+        xs = np.column_stack([X_ref[:, 0], X_ref[:, 1], X_ref[:, 0] + g[:, 0] / p.ks, X_ref[:, 1]])
+        u1 = (xs - X[:, [0, 1, 4, 5]]) @ self.K1 + g[:, 0] / p.kt
+        if self.n_states:
+            i2 = np.asarray(Z, float).reshape(t.size, -1)[:, 0]
+        else:
+            i2 = (m.voltages(t) - m.ke * X[:, 7]) / m.R
+        return np.column_stack([u1, np.clip(i2, -m.i_max, m.i_max)])
+
     def state_derivative(self, t, x, z, x_ref):
         if not self.n_states:
             return np.zeros(0)
@@ -221,6 +236,11 @@ class NativeVoltageDrive(VoltageDrive):
 
     def current(self, t, x, z, x_ref):
         return np.array([self._u1(x, x_ref), self.motor.voltage(t)])
+
+    def currents(self, t, X, Z, X_ref) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, float))
+        Z = np.zeros((t.size, 0)) if Z is None else Z
+        return LawBase.currents(self, t, X, Z, X_ref)
 
     def jacobians(self, t, x, z, x_ref):
         du_dx = np.zeros((2, 8))
