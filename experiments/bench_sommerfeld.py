@@ -1,7 +1,7 @@
 """Wall time of a 200 s up-and-down voltage sweep of the Sommerfeld study (target ≤ 60 s, analytic engine).
 
 Prints a table (and writes ``renders/bench_sommerfeld.md`` unless ``--no-write``): simulated time, wall
-time, real-time factor, solver evaluations, per engine and damping; the load average is printed
+and CPU time, real-time factor, solver evaluations, per engine and damping; the load average is printed
 with it, because the machine may be shared.
 
 Usage: ``python experiments/bench_sommerfeld.py [--engines analytic,mujoco] [--out DIR] [--no-write]``
@@ -33,24 +33,25 @@ def main(argv=None) -> int:
     for eng in engines:
         for label, p in (("light (bs 0.5, ka 0.05)", S.light_params()), ("Table 1 (bs 510, ka 6)", S.table1_params())):
             load0 = os.getloadavg()[0]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             sw = S.run_sweep(p, motor, engine=eng)
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             info = sw.result.info
-            rows.append((eng, label, float(sw.result.t[-1]), wall, info.get("wall_s", float("nan")),
-                         info.get("nfev", 0), load0, os.getloadavg()[0]))
-            print(f"{eng:9s} {label:24s} {rows[-1][2]:6.0f} s simulated  {wall:6.1f} s wall", flush=True)
-    head = ("| engine | damping | simulated [s] | wall incl. binning setup [s] | solver wall [s] | real-time factor | "
+            rows.append((eng, label, float(sw.result.t[-1]), wall, cpu, info.get("nfev", 0), load0,
+                         os.getloadavg()[0]))
+            print(f"{eng:9s} {label:24s} {rows[-1][2]:6.0f} s simulated  {wall:6.1f} s wall  {cpu:6.1f} s CPU",
+                  flush=True)
+    head = ("| engine | damping | simulated [s] | wall [s] | CPU of this process [s] | real-time factor (wall) | "
             "RHS evaluations | load average (before / after) |")
     lines = [head, "|---|---|---|---|---|---|---|---|"]
-    for eng, label, T, wall, sw_wall, nfev, l0, l1 in rows:
-        lines.append(f"| {eng} | {label} | {T:.0f} | {wall:.1f} | {sw_wall:.1f} | {T / wall:.1f}× | {nfev} | "
+    for eng, label, T, wall, cpu, nfev, l0, l1 in rows:
+        lines.append(f"| {eng} | {label} | {T:.0f} | {wall:.1f} | {cpu:.1f} | {T / wall:.1f}× | {nfev} | "
                      f"{l0:.1f} / {l1:.1f} |")
     ok = [r for r in rows if r[0] == "analytic" and r[1].startswith("light")]
     verdict = ("meets" if ok and ok[0][3] <= 60.0 else "misses") if ok else "did not measure"
     text = ("# Sommerfeld sweep benchmark\n\n" + "\n".join(lines) + "\n\n"
-            + (f"The light-damping analytic sweep ({ok[0][2]:.0f} s) took {ok[0][3]:.1f} s wall: {verdict} the "
-               "≤ 60 s target. " if ok else "")
+            + (f"The light-damping analytic sweep ({ok[0][2]:.0f} s) took {ok[0][3]:.1f} s wall ({ok[0][4]:.1f} s "
+               f"CPU): {verdict} the ≤ 60 s target on wall time. " if ok else "")
             + f"{os.cpu_count()} CPUs; a load average above that count means other jobs shared them.\n")
     print("\n" + text)
     if not args.no_write:

@@ -185,7 +185,7 @@ def test_light_damping_full_sweep_must_show(light_sweep):
     assert a <= c["peak_amplitude_V"] <= b                                 # vibration peaks in the capture
     assert abs(res["omega_mean"] / c["stall_speed"] - 1) < 0.10            # resonance ≈ stall speed
     assert c["jump_down_V"] < c["jump_up_V"]                               # hysteresis
-    below = br.V < a - 2.0
+    below = (br.V < a - 2.0) & (br.V >= 5.0)  # under 5 V a turn lasts ≥ 1 s: gravity's within-turn swing
     assert np.nanmax(np.abs(c["down"][below] / c["up"][below] - 1)[c["resolved"][below]]) < 0.01
 
 
