@@ -50,7 +50,7 @@ class Sweep:
 
 
 def run_sweep(params: ArmParams | None = None, motor: DCMotorParams | None = None, engine: str = "analytic",
-              dt_out: float = 2e-3, progress=None, **options) -> Sweep:
+              dt_out: float = 2e-3, progress=None, rtol: float = 1e-5, atol: float = 1e-5, **options) -> Sweep:
     """Simulate case 3 through ``motor``'s up-and-down profile (default :func:`sweep_motor`).
 
     Parameters
@@ -63,6 +63,9 @@ def run_sweep(params: ArmParams | None = None, motor: DCMotorParams | None = Non
         Output sample interval [s] (≥ ~20 samples per turn at 40 rad/s with the default).
     progress : callable, optional
         Receives the fraction of simulated time done.
+    rtol, atol : float
+        Solver tolerances (relative; absolute [rad, rad/s]). 1e-5 halves the cost of the engines'
+        default 1e-6 and moves the binned branches by ~1e-6 (relative) on a capture sweep.
     **options
         Further engine options (``rtol``, ``atol``, …).
     """
@@ -74,7 +77,7 @@ def run_sweep(params: ArmParams | None = None, motor: DCMotorParams | None = Non
     top = int(np.argmax(vs))
     settle = float(ts[1]) if ts.size > 2 and vs[1] == vs[0] else float(ts[0])
     r = simulate("case3", "voltage", engine=engine, params=params, duration=float(ts[-1]), motor=motor,
-                 dt_out=dt_out, progress=progress, **options)
+                 dt_out=dt_out, progress=progress, rtol=rtol, atol=atol, **options)
     return Sweep(result=r, motor=motor, V=motor.voltages(r.t), t_top=float(ts[top]), settle=settle)
 
 
