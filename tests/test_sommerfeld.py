@@ -116,7 +116,7 @@ def _hold(p, V, speed, duration=3.0):
     """A run at constant V from the linearised branch state at ``speed``; mean speed and amplitude after 1 s."""
     m = DCMotorParams(V=V, ramp=0.0, V_max=34.0, i_max=40.0)
     case = Case("case3", "held voltage", RegulateLink1Reference(math.pi / 3), x0=tuple(S.forced_state(p, m, speed)))
-    r = fm.simulate(case, "voltage", params=p, motor=m, duration=duration, dt_out=2e-3)
+    r = fm.simulate(case, "voltage", params=p, motor=m, duration=duration, dt_out=2e-3, rtol=1e-5, atol=1e-5)
     k = r.t >= 1.0
     return ((r.x[k, 6][-1] - r.x[k, 6][0]) / (r.t[k][-1] - r.t[k][0]), 0.5 * np.ptp(r.x[k, 0]))
 
@@ -137,7 +137,7 @@ def test_light_damping_two_stable_speeds_at_one_voltage():
 
 def test_quasi_static_construction_is_bistable_near_the_resonance():
     p = S.light_params()
-    q = S.quasi_static(p, V=np.arange(20.0, 34.01, 0.25))
+    q = S.quasi_static(p, V=np.arange(20.0, 34.01, 0.25), W=np.linspace(1.0, 50.0, 981), n_theta=8)
     res = S.resonance(p)
     assert q["bistable"] is not None and q["bistable"][1] - q["bistable"][0] >= 1.0
     pts = q["points"]
@@ -151,7 +151,7 @@ def test_quasi_static_construction_is_bistable_near_the_resonance():
 
 def test_table1_damping_has_no_bistability_in_theory():
     p = S.table1_params()
-    q = S.quasi_static(p, V=np.arange(0.0, 34.01, 0.5))
+    q = S.quasi_static(p, V=np.arange(0.0, 34.01, 0.5), W=np.linspace(0.05, 10.0, 996), n_theta=8)
     assert q["bistable"] is None
     pts = q["points"]
     w0 = S.friction_only_speed(p, S.sweep_motor(), pts["V"])

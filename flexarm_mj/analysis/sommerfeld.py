@@ -67,7 +67,7 @@ def run_sweep(params: ArmParams | None = None, motor: DCMotorParams | None = Non
         Solver tolerances (relative; absolute [rad, rad/s]). 1e-5 halves the cost of the engines'
         default 1e-6 and moves the binned branches by ~1e-6 (relative) on a capture sweep.
     **options
-        Further engine options (``rtol``, ``atol``, …).
+        Further engine options (``method``, …).
     """
     params = params or light_params()
     motor = motor or sweep_motor()
