@@ -213,3 +213,8 @@ def test_voltage_drive_batch_currents_equal_pointwise(L):
     U = law.currents(t, X, Z, Xr)
     assert U.shape == (5, 2)
     assert np.allclose(U, [law.current(ti, xi, zi, xr) for ti, xi, zi, xr in zip(t, X, Z, Xr)], rtol=1e-12, atol=1e-9)
+
+
+def test_cli_help_lists_the_profile_flags():
+    text = run.build_parser().format_help()
+    assert "--voltage-profile" in text and "--v-max" in text

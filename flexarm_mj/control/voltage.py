@@ -135,7 +135,7 @@ def check_profile(profile, V_max: float = math.inf) -> tuple:
                                  f"follows t = {out[-1][0]:g} s")
         if abs(v) > V_max:
             raise ParameterError(f"voltage profile point {k}: |V| = {abs(v):g} V exceeds V_max = {V_max:g} V "
-                                 "(raise V_max)")
+                                 "(raise V_max; --v-max on the command line)")
         out.append((t, v))
     return tuple(out)
 
