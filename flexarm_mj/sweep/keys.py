@@ -1,0 +1,117 @@
+"""A point's full settings, its content key, and running it (the function the Dask workers call)."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+
+import numpy as np
+
+__all__ = ["point_settings", "point_key", "run_point", "run_batch", "warm_up", "METRICS"]
+
+#: The metric columns of a row, with units: signed highest error in the window (as
+#: SimResult.max_error), IAE over the window, peak currents over the run, wall time of the run.
+METRICS = ([f"e{k}" for k in range(1, 9)] + [f"iae{k}" for k in range(1, 9)] + ["peak_i1", "peak_i2", "wall_s"])
+
+
+def _plain(v):
+    """A JSON-exact value: numbers as Python floats (ints too, so 400 and 400.0 hash alike)."""
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, float, np.integer, np.floating)):
+        return float(v)
+    return v
+
+
+def point_settings(spec, values: dict) -> dict:
+    """Everything a point's run depends on, as a JSON-serialisable dict.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+    values : dict
+        The point's fixed, grid and drawn values, keyed as in the spec.
+
+    Returns
+    -------
+    dict
+        ``version``, ``case``, ``controller``, ``engine``, ``model``, ``duration`` [s], ``window``
+        [s], ``arm`` (every ArmParams field, SI), ``controller_options``, ``motor`` (every
+        DCMotorParams field, or None), ``engine_options`` (every declared engine option but
+        ``progress``), ``npz``.
+    """
+    from .. import __version__, engines
+    from ..cases import get_case
+    from ..control import REGISTRY, DCMotorParams
+
+    kinds = {k: spec.kind(k) for k in values}
+    arm = get_case(spec.case).default_params().as_dict()
+    arm.update({k: _plain(v) for k, v in values.items() if kinds[k] == "arm"})
+    motor = None
+    if "motor" in REGISTRY[spec.controller].options:
+        motor = dataclasses.asdict(DCMotorParams())
+        motor.update({k.split(".", 1)[1]: _plain(v) for k, v in values.items() if kinds[k] == "motor"})
+    eng = {k: _plain(o.default) for k, o in engines.load(spec.engine).OPTIONS.items() if k not in ("progress", "arm")}
+    eng.update({k: _plain(v) for k, v in values.items() if kinds[k] == "engine"})
+    ctrl = {k: _plain(v) for k, v in sorted(values.items()) if kinds[k] == "controller"}
+    return {"version": __version__, "case": spec.case, "controller": spec.controller, "engine": spec.engine,
+            "model": spec.model, "duration": float(spec.duration), "window": [float(w) for w in spec.window],
+            "arm": arm, "controller_options": ctrl, "motor": motor, "engine_options": eng, "npz": spec.npz}
+
+
+def point_key(settings: dict) -> str:
+    """Content hash of a point's settings: the first 20 hex digits of SHA-256 of their sorted JSON."""
+    text = json.dumps(settings, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def run_point(settings: dict, npz_dir: str | None = None) -> dict:
+    """Run one point; return its metrics, ``status`` and ``message`` (never raises for a bad run).
+
+    ``status`` is ``"ok"``, ``"unstable"`` (SimulationError: the run diverged or the solver failed)
+    or ``"error"`` (any other exception, e.g. a drawn parameter out of its range; message kept).
+    Metrics of a failed point are NaN; ``wall_s`` [s] is always the time spent.
+    """
+    from .. import simulate
+    from ..control import DCMotorParams
+    from ..errors import SimulationError
+    from ..params import ArmParams
+
+    row = {m: float("nan") for m in METRICS}
+    t0 = time.perf_counter()
+    try:
+        opts = dict(settings["controller_options"]) | dict(settings["engine_options"])
+        if settings["motor"] is not None:
+            opts["motor"] = DCMotorParams(**settings["motor"])
+        r = simulate(settings["case"], settings["controller"], settings["engine"],
+                     params=ArmParams(**settings["arm"]), duration=settings["duration"], model=settings["model"],
+                     **opts)
+        window = tuple(settings["window"])
+        row.update(zip(METRICS[:8], map(float, r.max_error(window))))
+        row.update(zip(METRICS[8:16], map(float, r.iae(window))))
+        row.update(zip(("peak_i1", "peak_i2"), map(float, r.peak_current())))
+        if npz_dir is not None and settings.get("npz"):
+            from pathlib import Path
+
+            r.save(Path(npz_dir) / f"{point_key(settings)}.npz")
+        row["status"], row["message"] = "ok", ""
+    except SimulationError as exc:
+        row["status"], row["message"] = "unstable", str(exc).splitlines()[0] if str(exc) else "unstable"
+    except Exception as exc:  # noqa: BLE001 - a failing point is a row, never a crashed sweep
+        row["status"], row["message"] = "error", f"{type(exc).__name__}: {exc}".splitlines()[0]
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def run_batch(items: list, npz_dir: str | None = None) -> list[dict]:
+    """Run several points in one Dask task: ``items`` = [(key, settings), …] → [row, …] (with ``key``)."""
+    return [{"key": key, **run_point(settings, npz_dir)} for key, settings in items]
+
+
+def warm_up(engine: str) -> None:
+    """Import the package and the engine on a worker (so that the first point's ``wall_s`` is its run)."""
+    from .. import engines, simulate  # noqa: F401
+
+    engines.load(engine)

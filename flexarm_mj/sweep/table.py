@@ -1,0 +1,150 @@
+"""The tidy result table: atomic Parquet chunk files as points finish, merged into ``results.parquet``.
+
+Columns (one row per point, in the sweep's point order):
+
+==============  =========  ==============================================================
+column          type       meaning [unit]
+==============  =========  ==============================================================
+point           int64      index of the point in the sweep
+sample          int64      Monte-Carlo draw 0 … n−1 (−1 without ``[random]``)
+<inputs>        float64    each ``[grid]``/``[random]`` key, named as in the spec, SI units
+                or string  (a string column for non-numeric settings such as ``gain``)
+status          string     ``ok``, ``unstable`` (the run diverged) or ``error`` (message kept)
+message         string     first line of the failure ("" when ok)
+e1 … e8         float64    signed highest error x̃ − x in the window [rad, rad/s]
+iae1 … iae8     float64    ∫|e| dt over the window [rad·s, rad]
+peak_i1, _i2    float64    max |i| of motor 1, 2 over the run [A]
+wall_s          float64    wall time of the run on its worker [s]
+key             string     content hash of the point's full settings (package version included)
+==============  =========  ==============================================================
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..fileio import TMP_PREFIX, atomic_path
+from .keys import METRICS
+
+__all__ = ["RESULTS", "CHUNKS", "columns", "write_chunk", "stored_rows", "merge", "read_table", "schema"]
+
+#: File name of the merged table inside the output folder.
+RESULTS = "results.parquet"
+#: Sub-folder of the chunk files.
+CHUNKS = "chunks"
+
+
+def _numeric(values) -> bool:
+    return all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in values)
+
+
+def schema(spec):
+    """The pyarrow schema of the table of ``spec`` (input columns typed from the spec's values)."""
+    import pyarrow as pa
+
+    cols = [("point", pa.int64()), ("sample", pa.int64())]
+    for k in spec.inputs:
+        numeric = k in spec.random or _numeric(spec.grid[k])
+        cols.append((k, pa.float64() if numeric else pa.string()))
+    cols += [("status", pa.string()), ("message", pa.string())]
+    cols += [(m, pa.float64()) for m in METRICS] + [("key", pa.string())]
+    return pa.schema(cols)
+
+
+def columns(spec) -> list[str]:
+    """Column names of the table of ``spec``, in order."""
+    return schema(spec).names
+
+
+def _to_table(spec, rows: list[dict]):
+    import pyarrow as pa
+
+    sch = schema(spec)
+    data = {}
+    for f in sch:
+        vals = [r[f.name] for r in rows]
+        if pa.types.is_string(f.type):
+            vals = [str(v) for v in vals]
+        data[f.name] = pa.array(vals, type=f.type)
+    return pa.Table.from_pydict(data, schema=sch)
+
+
+def _row(point, result: dict) -> dict:
+    return {"point": point.index, "sample": point.sample, **point.inputs, **result, "key": point.key}
+
+
+def write_chunk(out: Path, spec, points_by_key: dict, results: list[dict], tag: str) -> Path:
+    """Write the rows of finished points to ``out/chunks/<tag>.parquet`` (temporary name, then rename)."""
+    import pyarrow.parquet as pq
+
+    rows = [_row(points_by_key[r["key"]], r) for r in results]
+    path = Path(out) / CHUNKS / f"{tag}.parquet"
+    with atomic_path(path) as tmp:
+        pq.write_table(_to_table(spec, rows), tmp)
+    return path
+
+
+def _chunk_files(out: Path) -> list[Path]:
+    d = Path(out) / CHUNKS
+    return sorted(p for p in d.glob("*.parquet") if not p.name.startswith(TMP_PREFIX)) if d.is_dir() else []
+
+
+def stored_rows(out: Path) -> dict[str, dict]:
+    """Rows already stored in ``out`` (the merged table, then the chunk files), by key; the first wins."""
+    import pyarrow.parquet as pq
+
+    rows: dict[str, dict] = {}
+    files = ([Path(out) / RESULTS] if (Path(out) / RESULTS).exists() else []) + _chunk_files(out)
+    for f in files:
+        t = pq.read_table(f).to_pylist()
+        for r in t:
+            rows.setdefault(r["key"], r)
+    return rows
+
+
+def merge(out: Path, spec, points: list) -> tuple[int, list]:
+    """Merge the stored rows of ``points`` into ``out/results.parquet`` (atomic); remove the chunks.
+
+    Rows of keys not in ``points`` (another spec, another package version) are left out. Input
+    columns come from the points themselves, metrics from the stored rows.
+
+    Returns
+    -------
+    (int, list)
+        Number of rows written, the points still missing.
+    """
+    import pyarrow.parquet as pq
+
+    stored = stored_rows(out)
+    rows, missing = [], []
+    for p in points:
+        if p.key in stored:
+            r = stored[p.key]
+            rows.append(_row(p, {k: r[k] for k in ("status", "message", *METRICS)}))
+        else:
+            missing.append(p)
+    with atomic_path(Path(out) / RESULTS) as tmp:
+        pq.write_table(_to_table(spec, rows), tmp)
+    for f in _chunk_files(out):
+        f.unlink(missing_ok=True)
+    try:
+        os.rmdir(Path(out) / CHUNKS)
+    except OSError:
+        pass
+    return len(rows), missing
+
+
+def read_table(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Read ``results.parquet`` (or the folder holding it) as ``{column: ndarray}`` (no pandas needed)."""
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / RESULTS
+    t = pq.read_table(path)
+    return {name: np.asarray(t.column(name).to_pylist(),
+                             dtype=object if t.schema.field(name).type == "string" else None)
+            for name in t.column_names}
