@@ -1,0 +1,75 @@
+"""Command line: ``python -m flexarm_mj.sweep SPEC.toml [--workers N | --scheduler ADDRESS] [--out DIR] [--resume]``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+EPILOG = """examples:
+  python -m flexarm_mj.sweep spec.toml --workers 2 --out sweeps/l2m2
+  python -m flexarm_mj.sweep spec.toml --out sweeps/l2m2 --resume     # after a crash: only what is missing
+  python -m flexarm_mj.sweep spec.toml --scheduler tcp://10.0.0.5:8786 # an existing Dask cluster
+
+outputs (in --out, default sweeps/<spec name>):
+  results.parquet              one row per point (docs/sweeps.md lists the columns and units)
+  spec.json                    the validated spec
+  heatmap_<metric>_<x>_<y>.png with a grid of >= 2 axes;  histogram_<metric>.png with [random]
+  npz/<key>.npz                with npz = true in the spec
+
+exit codes: 0 done (unstable or failed points are rows of the table), 2 bad input (one line on
+stderr, nothing written)
+"""
+
+
+def main(argv=None) -> int:
+    from ..errors import ParameterError
+
+    ap = argparse.ArgumentParser(prog="python -m flexarm_mj.sweep", description="Run a sweep / Monte-Carlo "
+                                 "spec on Dask distributed into a Parquet table.", epilog=EPILOG,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("spec", help="the sweep spec (TOML; see docs/sweeps.md)")
+    where = ap.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, help="processes of a local Dask cluster "
+                       "(default: the number of CPUs)")
+    where.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler, "
+                       "e.g. tcp://host:8786")
+    ap.add_argument("--out", default=None, help="output folder (default sweeps/<spec name>)")
+    ap.add_argument("--resume", action="store_true", help="continue the sweep in --out: compute only "
+                    "the points not stored yet")
+    ap.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for --scheduler (default 10)")
+    ap.add_argument("--metric", action="append", default=None, help="metric column for the figures "
+                    "(repeatable; default e3)")
+    ap.add_argument("--no-figures", action="store_true", help="write the table only")
+    ap.add_argument("--quiet", action="store_true", help="no progress line")
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    try:
+        from .figures import metric_label, write_figures
+        from .runner import run
+        from .spec import load_spec
+
+        spec = load_spec(args.spec)
+        metrics = args.metric or ["e3"]
+        for m in metrics:
+            metric_label(m)
+        if args.workers is not None and args.workers < 1:
+            raise ParameterError(f"--workers must be >= 1, got {args.workers}")
+        if not args.timeout > 0:
+            raise ParameterError(f"--timeout must be > 0 s, got {args.timeout}")
+        out = Path(args.out) if args.out else Path("sweeps") / Path(args.spec).stem
+        run(spec, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+            timeout=args.timeout, progress=not args.quiet)
+    except ParameterError as exc:
+        print("error: " + " ".join(str(exc).split()), file=sys.stderr)
+        return 2
+    if not args.no_figures:
+        for p in write_figures(out, spec, metrics):
+            print(f"figure: {p}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
