@@ -111,7 +111,14 @@ def run_batch(items: list, npz_dir: str | None = None) -> list[dict]:
 
 
 def warm_up(engine: str) -> None:
-    """Import the package and the engine on a worker (so that the first point's ``wall_s`` is its run)."""
-    from .. import engines, simulate  # noqa: F401
+    """Import the package, python-control and the engine on a worker (a 10 ms case-1 run), so that
+    the first point's ``wall_s`` is its run, not ~1 s of imports."""
+    from .. import simulate
 
-    engines.load(engine)
+    if engine == "analytic":
+        simulate("case1", "pd", engine, duration=0.01, dt_out=0.005)
+    else:
+        from .. import engines
+
+        engines.load(engine)
+        simulate("case1", "pd", duration=0.01, dt_out=0.005)

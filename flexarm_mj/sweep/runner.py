@@ -24,7 +24,7 @@ from .keys import METRICS, run_batch, warm_up
 from .spec import SweepSpec, load_spec, parse_spec
 from .table import CHUNKS, RESULTS, merge, stored_rows, write_chunk
 
-__all__ = ["run", "SweepReport", "connect", "batch_size"]
+__all__ = ["run", "SweepReport", "connect", "probe", "batch_size"]
 
 #: Seconds to wait for a scheduler given by address.
 DEFAULT_TIMEOUT = 10.0
@@ -81,6 +81,7 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
         if not isinstance(scheduler, str) or not scheduler:
             raise ParameterError(f"scheduler must be an address such as 'tcp://host:8786', got {scheduler!r}")
         try:
+            probe(scheduler, timeout)
             return Client(scheduler, timeout=timeout, set_as_default=False), None
         except (OSError, TimeoutError, ValueError) as exc:
             raise ParameterError(f"scheduler {scheduler!r} did not answer within {timeout:g} s "
@@ -92,6 +93,43 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
                            env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
     return Client(cluster, set_as_default=False), cluster
+
+
+def probe(address: str, timeout: float) -> dict:
+    """Ask the Dask scheduler at ``address`` for its identity within ``timeout`` [s].
+
+    ``distributed.Client`` waits forever on an endpoint that accepts the TCP connection but never
+    answers the handshake; this probe (in its own thread and event loop) gives up after ``timeout``.
+    Raises TimeoutError or OSError.
+    """
+    import asyncio
+    import threading
+
+    from distributed.comm import connect as comm_connect
+
+    async def ask():
+        comm = await comm_connect(address, timeout=timeout)
+        try:
+            await comm.write({"op": "identity"})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    box: dict = {}
+
+    def target():
+        try:
+            box["identity"] = asyncio.run(asyncio.wait_for(ask(), timeout))
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
+            box["error"] = exc
+
+    th = threading.Thread(target=target, name="flexarm-sweep-probe", daemon=True)
+    th.start()
+    th.join(timeout + 5.0)
+    if "identity" in box:
+        return box["identity"]
+    err = box.get("error")
+    raise err if isinstance(err, (OSError, TimeoutError)) else TimeoutError(str(err))
 
 
 def batch_size(n_points: int, n_workers: int, requested: int = 0) -> int:
