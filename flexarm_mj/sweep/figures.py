@@ -12,7 +12,7 @@ from ..names import POS, STATE_NAMES
 from .keys import METRICS
 from .table import read_table
 
-__all__ = ["UNITS", "label", "metric_label", "cell_values", "heatmap", "histogram", "write_figures"]
+__all__ = ["UNITS", "label", "metric_label", "cell_values", "heatmap", "histogram", "write_figures", "compare_heatmaps"]
 
 #: Units of the sweepable settings (axis labels).
 UNITS = {"M1": "kg", "M2": "kg", "L1": "m", "L2": "m", "g": "m/s²", "kt": "N m/A", "ks": "N m/rad",
@@ -144,3 +144,61 @@ def write_figures(out, spec, metrics=("e3",)) -> list[Path]:
             by = axes[0] if axes else (next(iter(spec.grid)) if spec.grid else None)
             paths.append(histogram(table, m, out / f"histogram_{m}.png", by=by, title=title))
     return paths
+
+
+def compare_heatmaps(tables: dict, metric: str, x: str, y: str, path, title: str = ""):
+    """Side-by-side heatmaps of max |metric| over (x, y), one per table (e.g. per controller), on one
+    shared colour scale (log when the values span > 30×); failed cells hatched. Returns the path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm, Normalize
+
+    cells = {name: cell_values(t, metric, x, y) for name, t in tables.items()}
+    fin = np.concatenate([c[2][np.isfinite(c[2])] for c in cells.values()])
+    if not fin.size:
+        raise ParameterError(f"no ok run to map {metric!r}")
+    norm = LogNorm(fin.min(), fin.max()) if fin.min() > 0 and fin.max() / fin.min() > 30 else \
+        Normalize(fin.min(), fin.max())
+    fig, axs = plt.subplots(1, len(cells), figsize=(4.3 * len(cells) + 1.0, 4.4), constrained_layout=True,
+                            squeeze=False)
+    for ax, (name, (xs, ys, vals, failed)) in zip(axs[0], cells.items()):
+        im = ax.pcolormesh(_edges(xs), _edges(ys), vals, norm=norm, cmap="viridis", shading="flat")
+        for j, i in zip(*np.nonzero(failed)):
+            ex, ey = _edges(xs), _edges(ys)
+            ax.add_patch(plt.Rectangle((ex[i], ey[j]), ex[i + 1] - ex[i], ey[j + 1] - ey[j], fill=False,
+                                       hatch="xx", edgecolor="red", lw=0))
+        if _log_axis(ys):
+            ax.set_yscale("log")
+        if _log_axis(xs):
+            ax.set_xscale("log")
+        ax.set_xlabel(label(x))
+        ax.set_ylabel(label(y))
+        ok = np.isfinite(vals)
+        ax.set_title(f"{name}: max {np.nanmax(vals):.2g}, median {np.nanmedian(vals):.2g}"
+                     + (f"\n{int((~ok).sum())} cell(s) without an ok run" if (~ok).any() else ""), fontsize=9)
+    fig.colorbar(im, ax=axs[0].tolist(), label=metric_label(metric, absolute=True))
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return save_figure(fig, path)
+
+
+def _log_axis(v) -> bool:
+    """A log axis for positive centres on a geometric grid, or whose linear cell edges would reach 0."""
+    v = np.asarray(v, float)
+    if v.size < 2 or not (v > 0).all():
+        return False
+    steps = np.diff(np.log(v))
+    return (v.size > 2 and np.allclose(steps, steps[0], rtol=1e-6)) or 1.5 * v[0] - 0.5 * v[1] <= 0
+
+
+def _edges(v) -> np.ndarray:
+    """Cell edges around sorted centres ``v`` (midpoints in log space on a log axis)."""
+    v = np.asarray(v, float)
+    if v.size == 1:
+        return np.array([v[0] * 0.9, v[0] * 1.1]) if v[0] else np.array([-0.5, 0.5])
+    w = np.log(v) if _log_axis(v) else v
+    mid = (w[1:] + w[:-1]) / 2
+    e = np.concatenate([[2 * w[0] - mid[0]], mid, [2 * w[-1] - mid[-1]]])
+    return np.exp(e) if _log_axis(v) else e

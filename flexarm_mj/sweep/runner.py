@@ -54,6 +54,9 @@ class SweepReport:
         Points per Dask task.
     dashboard : str
         Dask dashboard address ("" when unavailable).
+    compute_s : float
+        Wall time from the first submitted task to the last chunk stored [s] (no cluster start-up,
+        no merge): the throughput is ``computed / compute_s``.
     """
 
     path: Path
@@ -65,6 +68,7 @@ class SweepReport:
     workers: int = 0
     batch: int = 0
     dashboard: str = ""
+    compute_s: float = 0.0
 
 
 def connect(workers: int | None = None, scheduler: str | None = None, timeout: float = DEFAULT_TIMEOUT):
@@ -242,7 +246,9 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
         write_json(out / "spec.json", {"spec": _spec_dict(spec), "points": len(points)})
         npz_dir = str(out / "npz") if spec.npz else None
         bs = batch_size(len(todo), n_workers, spec.batch)
+        tc = time.perf_counter()
         failed = _compute(client, spec, out, todo, by_key, bs, npz_dir, progress)
+        compute_s = time.perf_counter() - tc
         n_rows, missing = merge(out, spec, points)
         if missing:
             raise RuntimeError(f"{len(missing)} point(s) missing after the sweep (first key {missing[0].key})")
@@ -254,7 +260,7 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
     say(f"sweep: {n_rows} rows ({', '.join(f'{k} {v}' for k, v in counts.items())}), computed {len(todo)}, "
         f"reused {reused}, {failed} failed this run → {out / RESULTS}")
     return SweepReport(out / RESULTS, len(points), len(todo), reused, counts, time.perf_counter() - t0,
-                       n_workers, bs, dashboard)
+                       n_workers, bs, dashboard, compute_s)
 
 
 def _compute(client, spec, out, todo, by_key, bs, npz_dir, progress) -> int:
