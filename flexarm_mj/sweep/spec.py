@@ -55,6 +55,7 @@ DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "sd"), "logunifo
 _TOP = {"case", "controller", "engine", "model", "duration", "window", "batch", "npz", "fixed", "grid", "random"}
 _COMMON_CONTROLLER = ("gain", "point", "current_limit")
 _NOT_SWEPT_ENGINE = ("progress", "arm")
+_DRAWABLE = ("current_limit", "rtol", "atol", "dt_out", "dt")
 
 
 @dataclass(frozen=True)
@@ -266,10 +267,9 @@ def parse_spec(data: dict) -> SweepSpec:
                      n, seed)
     for key in list(fixed) + list(grid) + list(dists):
         kind = spec.kind(key)
-        if key in dists and kind in ("controller",) and key != "current_limit":
-            raise ParameterError(f"[random] {key!r}: only numeric settings can be drawn")
-        if key in dists and kind == "engine" and key == "method":
-            raise ParameterError(f"[random] {key!r}: only numeric settings can be drawn")
+        if key in dists and kind not in ("arm", "motor") and key not in _DRAWABLE:
+            raise ParameterError(f"[random] {key!r}: only numeric settings can be drawn (ArmParams and motor "
+                                 f"fields, {', '.join(_DRAWABLE)})")
     _check_values(spec)
     return spec
 
