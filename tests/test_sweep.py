@@ -20,6 +20,7 @@ pytest.importorskip("pyarrow")
 import flexarm_mj  # noqa: E402
 from flexarm_mj.cases import get_case  # noqa: E402
 from flexarm_mj.errors import ParameterError  # noqa: E402
+from flexarm_mj.run import metrics_window  # noqa: E402
 from flexarm_mj.sweep import parse_spec, read_table, run  # noqa: E402
 from flexarm_mj.sweep.__main__ import main  # noqa: E402
 from flexarm_mj.sweep.keys import METRICS  # noqa: E402
@@ -135,13 +136,13 @@ def test_driver_sigkill_then_resume_recomputes_only_missing(cluster, reference32
 
 def test_unstable_and_failing_points_are_rows_with_figures(cluster, tmp_path):
     spec = tmp_path / "spec.toml"
-    spec.write_text('case = "case1"\ncontroller = "pd"\nduration = 0.3\n[grid]\ngain = ["lqr", "paper"]\n'
-                    'L2 = [0.1, 0.2]\nM2 = [0.5, 1.0]\n[random]\nn = 3\nseed = 3\n'
+    spec.write_text('case = "case1"\ncontroller = "pd"\nduration = 0.3\nnpz = true\n[grid]\ngain = ["lqr", "paper"]\n'
+                    'L2 = [0.1, 0.2]\nM2 = [0.5, 1.0]\n[random]\nn = 2\nseed = 3\n'
                     'ks = { dist = "normal", mean = 450.0, sd = 600.0 }\n')
     assert main([str(spec), "--scheduler", cluster[0].scheduler_address, "--out", str(tmp_path / "o"),
                  "--quiet"]) == 0
     t = read_table(tmp_path / "o")
-    assert len(t["key"]) == 2 * 2 * 2 * 3
+    assert len(t["key"]) == 2 * 2 * 2 * 2
     draws = parse_spec(__import__("tomllib").loads(spec.read_text())).draws()["ks"]
     assert (draws < 0).any() and (draws > 0).any(), "seed 3 should draw both signs"
     bad_ks = t["ks"] <= 0
@@ -150,6 +151,10 @@ def test_unstable_and_failing_points_are_rows_with_figures(cluster, tmp_path):
     assert set(t["status"][paper]) == {"unstable"} and all("unstable" in m for m in t["message"][paper])
     assert set(t["status"][~paper & ~bad_ks]) == {"ok"}
     assert np.isnan(t["e3"][t["status"] != "ok"]).all() and np.isfinite(t["e3"][t["status"] == "ok"]).all()
+    ok = t["status"] == "ok"
+    assert sorted(p.stem for p in (tmp_path / "o" / "npz").glob("*.npz")) == sorted(t["key"][ok])
+    r = flexarm_mj.SimResult.load(tmp_path / "o" / "npz" / f"{t['key'][ok][0]}.npz")
+    np.testing.assert_array_equal(r.max_error(metrics_window(0.3)), [t[f"e{k}"][ok][0] for k in range(1, 9)])
     for name in ("heatmap_e3_L2_M2.png", "histogram_e3.png"):
         assert (tmp_path / "o" / name).stat().st_size > 10_000
 

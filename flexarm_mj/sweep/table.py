@@ -130,6 +130,8 @@ def merge(out: Path, spec, points: list) -> tuple[int, list]:
         pq.write_table(_to_table(spec, rows), tmp)
     for f in _chunk_files(out):
         f.unlink(missing_ok=True)
+    for f in (Path(out) / CHUNKS).glob(TMP_PREFIX + "*"):  # left by a driver killed mid-write
+        f.unlink(missing_ok=True)
     try:
         os.rmdir(Path(out) / CHUNKS)
     except OSError:
