@@ -110,10 +110,10 @@ def run_batch(items: list, npz_dir: str | None = None) -> list[dict]:
     return [{"key": key, **run_point(settings, npz_dir)} for key, settings in items]
 
 
-def warm_up(engine: str) -> None:
+def warm_up(engine: str) -> str:
     """Import the package, python-control and the engine on a worker (a 10 ms case-1 run), so that
-    the first point's ``wall_s`` is its run, not ~1 s of imports."""
-    from .. import simulate
+    the first point's ``wall_s`` is its run, not ~1 s of imports. Returns the worker's package version."""
+    from .. import __version__, simulate
 
     if engine == "analytic":
         simulate("case1", "pd", engine, duration=0.01, dt_out=0.005)
@@ -122,3 +122,4 @@ def warm_up(engine: str) -> None:
 
         engines.load(engine)
         simulate("case1", "pd", duration=0.01, dt_out=0.005)
+    return __version__

@@ -232,12 +232,19 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
                              "choose another output folder")
     client, cluster = connect(workers, scheduler, timeout)
     try:
-        n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {})) if scheduler is None else \
-            len(client.scheduler_info().get("workers", {}))
+        n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
         dashboard = client.dashboard_link if importlib.util.find_spec("bokeh") else ""
         say(f"dask: {client.scheduler.address}, {n_workers} worker(s); dashboard: "
             + (dashboard or "unavailable (pip install bokeh to enable it)"))
-        client.run(warm_up, spec.engine)
+        try:
+            versions = set(client.run(warm_up, spec.engine).values())
+        except Exception as exc:  # noqa: BLE001 - e.g. the workers lack flexarm_mj
+            raise ParameterError(f"the Dask workers cannot run flexarm_mj ({type(exc).__name__}: {exc})") from None
+        from .. import __version__ as version
+
+        if versions - {version}:
+            raise ParameterError(f"the Dask workers run flexarm_mj {', '.join(sorted(versions))}, this driver "
+                                 f"{version}: install the same version on both")
         stored = stored_rows(out) if resume else {}
         todo = [p for p in points if p.key not in stored]
         reused = len(points) - len(todo)
