@@ -28,11 +28,17 @@ from flexarm_mj.sweep.table import CHUNKS, RESULTS, stored_rows  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = [m for m in METRICS if m != "wall_s"]
+# Loose solver tolerances keep the runs short (~0.03 s); the sweep must reproduce them exactly all the same.
+FAST = {"rtol": 1e-3, "atol": 1e-3, "dt_out": 0.01}
 # 32 points of case 1 (0.5 s each): the worker-kill and driver-kill sweeps.
 SPEC32 = """case = "case1"
 controller = "pd"
 duration = 0.5
 batch = 2
+[fixed]
+rtol = 1e-3
+atol = 1e-3
+dt_out = 0.01
 [grid]
 L2 = [0.05, 0.1, 0.2, 0.4]
 M2 = [0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2]
@@ -68,7 +74,7 @@ def _same_figures(a: dict, b: dict) -> None:
 
 def test_grid_4x4_on_2_workers_equals_serial_simulate(cluster, tmp_path):
     L2, M2 = [0.05, 0.1, 0.2, 0.4], [0.05, 0.1, 0.5, 1.0]
-    spec = {"case": "case2", "controller": "pd", "duration": 1.0, "grid": {"L2": L2, "M2": M2}}
+    spec = {"case": "case2", "controller": "pd", "duration": 1.0, "fixed": FAST, "grid": {"L2": L2, "M2": M2}}
     rep = run(spec, tmp_path, scheduler=cluster[0].scheduler_address, progress=False, log=False)
     assert rep.total == rep.computed == 16 and rep.counts["ok"] == 16
     t = read_table(tmp_path)
@@ -76,7 +82,8 @@ def test_grid_4x4_on_2_workers_equals_serial_simulate(cluster, tmp_path):
     window = (0.75, 1.0)
     base = get_case("case2").default_params()
     for row in range(16):
-        r = flexarm_mj.simulate("case2", "pd", params=base.replace(L2=t["L2"][row], M2=t["M2"][row]), duration=1.0)
+        r = flexarm_mj.simulate("case2", "pd", params=base.replace(L2=t["L2"][row], M2=t["M2"][row]), duration=1.0,
+                                **FAST)
         serial = np.concatenate([r.max_error(window), r.iae(window), r.peak_current()])
         swept = np.array([t[m][row] for m in FIGURES])
         np.testing.assert_allclose(swept, serial, rtol=1e-12, atol=1e-12)
@@ -116,7 +123,7 @@ def test_driver_sigkill_then_resume_recomputes_only_missing(cluster, reference32
                             stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and proc.poll() is None:
-        if (out / CHUNKS).is_dir() and len(stored_rows(out)) >= 6:
+        if (out / CHUNKS).is_dir() and stored_rows(out):
             break
         time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)
@@ -136,7 +143,8 @@ def test_driver_sigkill_then_resume_recomputes_only_missing(cluster, reference32
 
 def test_unstable_and_failing_points_are_rows_with_figures(cluster, tmp_path):
     spec = tmp_path / "spec.toml"
-    spec.write_text('case = "case1"\ncontroller = "pd"\nduration = 0.3\nnpz = true\n[grid]\ngain = ["lqr", "paper"]\n'
+    spec.write_text('case = "case1"\ncontroller = "pd"\nduration = 0.3\nnpz = true\n'
+                    '[fixed]\nrtol = 1e-3\natol = 1e-3\ndt_out = 0.01\n[grid]\ngain = ["lqr", "paper"]\n'
                     'L2 = [0.1, 0.2]\nM2 = [0.5, 1.0]\n[random]\nn = 2\nseed = 3\n'
                     'ks = { dist = "normal", mean = 450.0, sd = 600.0 }\n')
     assert main([str(spec), "--scheduler", cluster[0].scheduler_address, "--out", str(tmp_path / "o"),
