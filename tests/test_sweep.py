@@ -66,10 +66,11 @@ def reference32(cluster, tmp_path_factory):
 
 
 def _same_figures(a: dict, b: dict) -> None:
-    assert list(a["key"]) == list(b["key"])
-    assert list(a["status"]) == list(b["status"])
-    for m in FIGURES:
-        np.testing.assert_array_equal(a[m], b[m], err_msg=m)
+    """Equal tables but for the wall times."""
+    assert list(a) == list(b)
+    for col in a:
+        if col != "wall_s":
+            np.testing.assert_array_equal(a[col], b[col], err_msg=col)
 
 
 def test_grid_4x4_on_2_workers_equals_serial_simulate(cluster, tmp_path):

@@ -80,24 +80,24 @@ def heatmap(table: dict, metric: str, x: str, y: str, path, title: str = ""):
     norm = LogNorm(fin.min(), fin.max()) if log else None
     im = ax.imshow(vals, origin="lower", aspect="auto", norm=norm, cmap="viridis",
                    extent=(-0.5, xs.size - 0.5, -0.5, ys.size - 0.5))
-    for j, i in zip(*np.nonzero(failed)):
+    for j, i in zip(*np.nonzero(~np.isfinite(vals))):  # no ok run in the cell
         ax.add_patch(plt.Rectangle((i - 0.5, j - 0.5), 1, 1, fill=False, hatch="xx", edgecolor="red", lw=0))
     if xs.size * ys.size <= 100:
         for j in range(ys.size):
             for i in range(xs.size):
                 if np.isfinite(vals[j, i]):
                     shade = im.norm(vals[j, i])
-                    ax.text(i, j, f"{vals[j, i]:.2g}", ha="center", va="center", fontsize=7,
-                            color="k" if shade > 0.6 else "w")
+                    ax.text(i, j, f"{vals[j, i]:.2g}" + (f"\n{failed[j, i]} failed" if failed[j, i] else ""),
+                            ha="center", va="center", fontsize=7, color="k" if shade > 0.6 else "w")
     step = max(1, xs.size // 10), max(1, ys.size // 10)
     ax.set_xticks(range(0, xs.size, step[0]), [f"{v:.3g}" for v in xs[::step[0]]])
     ax.set_yticks(range(0, ys.size, step[1]), [f"{v:.3g}" for v in ys[::step[1]]])
     ax.set_xlabel(label(x))
     ax.set_ylabel(label(y))
     fig.colorbar(im, ax=ax, label=metric_label(metric, absolute=True) + ", worst run of the cell")
-    n_fail = int(failed.sum())
-    ax.set_title((title + "\n" if title else "") + f"{int(np.isfinite(vals).sum())} of {vals.size} cells ok"
-                 + (f", {n_fail} failed run(s) hatched" if n_fail else ""), fontsize=9)
+    n_fail, n_empty = int(failed.sum()), int((~np.isfinite(vals)).sum())
+    ax.set_title((title + "\n" if title else "") + f"{len(table['status'])} runs, {n_fail} failed (not in the map)"
+                 + (f"; {n_empty} cell(s) without an ok run hatched" if n_empty else ""), fontsize=9)
     return save_figure(fig, path)
 
 
@@ -117,7 +117,7 @@ def histogram(table: dict, metric: str, path, by: str | None = None, title: str 
     bins = np.histogram_bin_edges(v[ok], bins=min(40, max(5, int(np.sqrt(ok.sum()))))) if ok.any() else 10
     for g, sel in groups:
         ax.hist(v[sel], bins=bins, histtype="step" if g is not None else "stepfilled", lw=1.5,
-                alpha=1.0 if g is not None else 0.7, label=f"{label(by)} = {g:.3g}" if g is not None else None)
+                alpha=1.0 if g is not None else 0.7, label=f"{by} = {g:.3g} {UNITS.get(by, '')}".rstrip() if g is not None else None)
     if groups[0][0] is not None:
         ax.legend(fontsize=8)
     ax.set_xlabel(metric_label(metric))
@@ -165,7 +165,7 @@ def compare_heatmaps(tables: dict, metric: str, x: str, y: str, path, title: str
                             squeeze=False)
     for ax, (name, (xs, ys, vals, failed)) in zip(axs[0], cells.items()):
         im = ax.pcolormesh(_edges(xs), _edges(ys), vals, norm=norm, cmap="viridis", shading="flat")
-        for j, i in zip(*np.nonzero(failed)):
+        for j, i in zip(*np.nonzero(~np.isfinite(vals))):  # no ok run in the cell
             ex, ey = _edges(xs), _edges(ys)
             ax.add_patch(plt.Rectangle((ex[i], ey[j]), ex[i + 1] - ex[i], ey[j + 1] - ey[j], fill=False,
                                        hatch="xx", edgecolor="red", lw=0))
@@ -177,7 +177,8 @@ def compare_heatmaps(tables: dict, metric: str, x: str, y: str, path, title: str
         ax.set_ylabel(label(y))
         ok = np.isfinite(vals)
         ax.set_title(f"{name}: max {np.nanmax(vals):.2g}, median {np.nanmedian(vals):.2g}"
-                     + (f"\n{int((~ok).sum())} cell(s) without an ok run" if (~ok).any() else ""), fontsize=9)
+                     + (f"\n{int(failed.sum())} failed run(s), {int((~ok).sum())} cell(s) without an ok run"
+                        if failed.any() else ""), fontsize=9)
     fig.colorbar(im, ax=axs[0].tolist(), label=metric_label(metric, absolute=True))
     if title:
         fig.suptitle(title, fontsize=10)
