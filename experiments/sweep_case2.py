@@ -18,12 +18,15 @@ from pathlib import Path
 import numpy as np
 
 import flexarm_mj as fm
+from flexarm_mj.engines import load as load_engine
 from flexarm_mj.fileio import write_text
 from flexarm_mj.sweep import read_table, run
 from flexarm_mj.sweep.figures import cell_values, compare_heatmaps
 
 L2_RANGE = (0.05, 0.8)   # [m]: the paper's variants (0.05, 0.10) up to Table 1's 0.8
 M2_RANGE = (0.05, 1.2)   # [kg]: the paper's variants (0.05 … 1) and a little beyond
+#: The solver's absolute tolerance of these runs (the analytic engine's default) [rad, rad/s].
+ATOL = float(load_engine("analytic").OPTIONS["atol"].default)
 
 
 def controllers() -> list[str]:
@@ -42,18 +45,20 @@ def summary(tables: dict) -> dict:
     for name, t in tables.items():
         xs, ys, vals, failed = cell_values(t, "e3", "L2", "M2")
         j, i = np.unravel_index(np.nanargmax(vals), vals.shape)
-        out[name] = {"worst": float(vals[j, i]), "worst_at": (float(xs[i]), float(ys[j])),
+        out[name] = {"atol": ATOL, "worst": float(vals[j, i]), "worst_at": (float(xs[i]), float(ys[j])),
                      "median": float(np.nanmedian(vals)), "best": float(np.nanmin(vals)),
                      "failed_cells": int((failed > 0).sum()), "cells": int(vals.size), "vals": vals}
     return out
 
 
-def report(s: dict, n: int, wall: float, files: list[str]) -> str:
+def report(s: dict, n: int, wall: float, computed: int, run_s: float, files: list[str]) -> str:
     names = list(s)
     lines = [f"# Case 2 over (L2, M2): max |e3| in t ∈ [15, 20] s\n",
              f"{n} × {n} grid, L2 ∈ [{L2_RANGE[0]:g}, {L2_RANGE[1]:g}] m (linear), M2 ∈ [{M2_RANGE[0]:g}, "
              f"{M2_RANGE[1]:g}] kg (geometric); corrected model, analytic engine, 20 s runs; "
-             f"{len(names) * n * n} runs, {wall:.0f} s wall (points reused from an earlier run of this script cost nothing here).\n",
+             f"{len(names) * n * n} runs taking {run_s:.0f} s in total on their workers (Σ wall_s); the "
+             f"invocation that wrote this file computed {computed} of them in {wall:.0f} s wall and reused "
+             f"the others from the stored tables.\n",
              "| controller | worst max \\|e3\\| [rad] | at (L2 [m], M2 [kg]) | median [rad] | best [rad] | "
              "cells with a failed run |", "|---|---|---|---|---|---|"]
     for c in names:
@@ -76,8 +81,11 @@ def report(s: dict, n: int, wall: float, files: list[str]) -> str:
     for c in names:
         r = s[c]
         spread = r["worst"] / r["best"] if r["best"] > 0 else float("inf")
+        atol = r["atol"]
         lines.append(f"- {c}: the worst cell is {spread:.3g} × the best one"
-                     + (f"; {r['failed_cells']} cell(s) hold a failed run (hatched)" if r["failed_cells"] else "")
+                     + (f"; {r['failed_cells']} cell(s) hold a failed run" if r["failed_cells"] else "")
+                     + (f"; every cell is below the solver's absolute tolerance atol = {atol:g} rad, so its "
+                        "pattern over the map is integration noise, not physics" if r["worst"] < atol else "")
                      + ".")
     lines += ["", "Files: " + ", ".join(f"`{f}`" for f in files), ""]
     return "\n".join(lines)
@@ -93,6 +101,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     t0 = time.perf_counter()
     tables = {}
+    computed = 0
     cluster = None
     if args.scheduler is None:  # one local cluster for all the controllers
         from distributed import LocalCluster
@@ -102,16 +111,19 @@ def main(argv=None) -> int:
         for c in controllers():
             d = out / "sweeps" / f"case2_{c}_{args.n}x{args.n}"
             print(f"--- {c} → {d}", flush=True)
-            run(spec(c, args.n), d, scheduler=args.scheduler or cluster.scheduler_address, resume=True)
+            computed += run(spec(c, args.n), d, scheduler=args.scheduler or cluster.scheduler_address,
+                            resume=True).computed
             tables[c] = read_table(d)
     finally:
         if cluster is not None:
             cluster.close()
     wall = time.perf_counter() - t0
-    fig = compare_heatmaps(tables, "e3", "L2", "M2", out / "sweep_case2_e3.png",
-                           title=f"case 2, corrected model, t ∈ [15, 20] s, {args.n} × {args.n} (L2, M2) grid")
+    fig = compare_heatmaps(tables, "e3", "L2", "M2", out / "sweep_case2_e3.png", shared=False,
+                           title=f"case 2, corrected model, t ∈ [15, 20] s, {args.n} × {args.n} (L2, M2) grid "
+                                 "(one colour scale per controller)")
     s = summary(tables)
-    md = write_text(out / "sweep_case2.md", report(s, args.n, wall, [fig.name] + [
+    run_s = float(sum(np.nansum(t["wall_s"]) for t in tables.values()))
+    md = write_text(out / "sweep_case2.md", report(s, args.n, wall, computed, run_s, [fig.name] + [
         f"sweeps/case2_{c}_{args.n}x{args.n}/results.parquet" for c in tables]))
     print(f"wrote {fig} and {md}")
     return 0

@@ -63,7 +63,8 @@ def cell_values(table: dict, metric: str, x: str, y: str):
 
 
 def heatmap(table: dict, metric: str, x: str, y: str, path, title: str = ""):
-    """Heatmap of max |metric| over the (x, y) grid; cells with a failed run are hatched. Returns the path."""
+    """Heatmap of max |metric| over the ok runs at each (x, y); failed runs counted in the cell, a cell
+    without an ok run hatched. ``table`` from :func:`read_table`. Returns the path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -146,9 +147,10 @@ def write_figures(out, spec, metrics=("e3",)) -> list[Path]:
     return paths
 
 
-def compare_heatmaps(tables: dict, metric: str, x: str, y: str, path, title: str = ""):
+def compare_heatmaps(tables: dict, metric: str, x: str, y: str, path, title: str = "", shared: bool = True):
     """Side-by-side heatmaps of max |metric| over (x, y), one per table (e.g. per controller), on one
-    shared colour scale (log when the values span > 30×); failed cells hatched. Returns the path."""
+    shared colour scale (``shared=False``: one scale and colour bar per panel; log when the values
+    span > 30×); cells without an ok run hatched. Returns the path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -156,15 +158,21 @@ def compare_heatmaps(tables: dict, metric: str, x: str, y: str, path, title: str
     from matplotlib.colors import LogNorm, Normalize
 
     cells = {name: cell_values(t, metric, x, y) for name, t in tables.items()}
-    fin = np.concatenate([c[2][np.isfinite(c[2])] for c in cells.values()])
-    if not fin.size:
-        raise ParameterError(f"no ok run to map {metric!r}")
-    norm = LogNorm(fin.min(), fin.max()) if fin.min() > 0 and fin.max() / fin.min() > 30 else \
-        Normalize(fin.min(), fin.max())
-    fig, axs = plt.subplots(1, len(cells), figsize=(4.3 * len(cells) + 1.0, 4.4), constrained_layout=True,
-                            squeeze=False)
+
+    def scale(arrays):
+        fin = np.concatenate([a[np.isfinite(a)] for a in arrays])
+        if not fin.size:
+            raise ParameterError(f"no ok run to map {metric!r}")
+        return LogNorm(fin.min(), fin.max()) if fin.min() > 0 and fin.max() / fin.min() > 30 else \
+            Normalize(fin.min(), fin.max())
+
+    norm = scale([c[2] for c in cells.values()]) if shared else None
+    fig, axs = plt.subplots(1, len(cells), figsize=((4.3 if shared else 5.0) * len(cells) + 1.0, 4.4),
+                            constrained_layout=True, squeeze=False)
     for ax, (name, (xs, ys, vals, failed)) in zip(axs[0], cells.items()):
-        im = ax.pcolormesh(_edges(xs), _edges(ys), vals, norm=norm, cmap="viridis", shading="flat")
+        im = ax.pcolormesh(_edges(xs), _edges(ys), vals, norm=norm or scale([vals]), cmap="viridis", shading="flat")
+        if not shared:
+            fig.colorbar(im, ax=ax, label=metric_label(metric, absolute=True))
         for j, i in zip(*np.nonzero(~np.isfinite(vals))):  # no ok run in the cell
             ex, ey = _edges(xs), _edges(ys)
             ax.add_patch(plt.Rectangle((ex[i], ey[j]), ex[i + 1] - ex[i], ey[j + 1] - ey[j], fill=False,
@@ -179,7 +187,8 @@ def compare_heatmaps(tables: dict, metric: str, x: str, y: str, path, title: str
         ax.set_title(f"{name}: max {np.nanmax(vals):.2g}, median {np.nanmedian(vals):.2g}"
                      + (f"\n{int(failed.sum())} failed run(s), {int((~ok).sum())} cell(s) without an ok run"
                         if failed.any() else ""), fontsize=9)
-    fig.colorbar(im, ax=axs[0].tolist(), label=metric_label(metric, absolute=True))
+    if shared:
+        fig.colorbar(im, ax=axs[0].tolist(), label=metric_label(metric, absolute=True))
     if title:
         fig.suptitle(title, fontsize=10)
     return save_figure(fig, path)
@@ -191,7 +200,7 @@ def _log_axis(v) -> bool:
     if v.size < 2 or not (v > 0).all():
         return False
     steps = np.diff(np.log(v))
-    return (v.size > 2 and np.allclose(steps, steps[0], rtol=1e-6)) or 1.5 * v[0] - 0.5 * v[1] <= 0
+    return (v.size > 2 and np.allclose(steps, steps[0], rtol=1e-3)) or 1.5 * v[0] - 0.5 * v[1] <= 0
 
 
 def _edges(v) -> np.ndarray:
