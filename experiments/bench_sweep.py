@@ -25,6 +25,30 @@ def grid_spec(duration: float) -> dict:
             "grid": {"L2": [0.05, 0.1, 0.2, 0.4], "M2": [0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2]}}
 
 
+def _spin(n: int) -> float:
+    t = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i * i % 7
+    return time.perf_counter() - t
+
+
+def machine_ratio(n: int = 3_000_000) -> float:
+    """What the machine offers right now: throughput of a fixed pure-Python loop in 2 processes at
+    once / in 1 process (2.0 on 2 idle cores; less when other jobs share them)."""
+    import multiprocessing as mp
+
+    with mp.get_context("spawn").Pool(2) as pool:
+        pool.map(_spin, [1000, 1000])
+        t = time.perf_counter()
+        pool.map(_spin, [n])
+        one = time.perf_counter() - t
+        t = time.perf_counter()
+        pool.map(_spin, [n, n])
+        two = time.perf_counter() - t
+    return 2 * one / two
+
+
 def measure(workers: int, duration: float, tmp: Path) -> dict:
     from distributed import Client, LocalCluster
 
@@ -52,10 +76,12 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=5.0, help="simulated time per point [s] (default 5)")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()
+    ceiling0 = machine_ratio()
     rows = []
     with tempfile.TemporaryDirectory() as d:
         for w in (1, 2):
             rows.append(measure(w, args.duration, Path(d)))
+    ceiling1 = machine_ratio()
     load1 = os.getloadavg()
     print(f"32-point case-2 grid (L2 × M2), pd, {args.duration:g} s simulated per point, analytic engine; "
           f"{os.cpu_count()} CPUs; load average {load0[0]:.1f} before, {load1[0]:.1f} after\n")
@@ -69,6 +95,8 @@ def main(argv=None) -> int:
     print(f"\nthroughput 2 workers / 1 worker = {ratio:.2f} (target >= 1.7: {'met' if ratio >= 1.7 else 'NOT met'})")
     print(f"per-point overhead <= {worst:.1f} % of the run time (target <= 10 %: "
           f"{'met' if worst <= 10 else 'NOT met'})")
+    print(f"the machine itself gave 2 processes {ceiling0:.2f} × (before) and {ceiling1:.2f} × (after) the "
+          "throughput of 1 (a pure-Python loop; 2.00 on 2 idle cores)")
     if load0[0] > 1.5 or load1[0] > 1.5:
         print("note: the machine was shared (load average above the 2 CPUs' idle level); ratios measured under load")
     return 0
