@@ -24,6 +24,7 @@ from flexarm_mj.run import metrics_window  # noqa: E402
 from flexarm_mj.sweep import parse_spec, read_table, run  # noqa: E402
 from flexarm_mj.sweep.__main__ import main  # noqa: E402
 from flexarm_mj.sweep.keys import METRICS  # noqa: E402
+from flexarm_mj.sweep.runner import WORKER_ENV  # noqa: E402
 from flexarm_mj.sweep.table import CHUNKS, RESULTS, stored_rows  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,7 +50,7 @@ M2 = [0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2]
 def cluster():
     from distributed import Client, LocalCluster
 
-    c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+    c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0", env=WORKER_ENV)
     client = Client(c, set_as_default=False)
     yield c, client
     client.close()
@@ -80,11 +81,15 @@ def test_grid_4x4_on_2_workers_equals_serial_simulate(cluster, tmp_path):
     assert rep.total == rep.computed == 16 and rep.counts["ok"] == 16
     t = read_table(tmp_path)
     assert len(t["key"]) == 16 and len(set(t["key"])) == 16
+    # The plain simulate calls run in worker processes: the BLAS thread count of a process changes
+    # the last bits of a run (WORKER_ENV), so the reference is computed under the same configuration.
     window = (0.75, 1.0)
     base = get_case("case2").default_params()
-    for row in range(16):
-        r = flexarm_mj.simulate("case2", "pd", params=base.replace(L2=t["L2"][row], M2=t["M2"][row]), duration=1.0,
-                                **FAST)
+    client = cluster[1]
+    futures = [client.submit(flexarm_mj.simulate, "case2", "pd", params=base.replace(L2=t["L2"][row], M2=t["M2"][row]),
+                             duration=1.0, pure=False, **FAST) for row in range(16)]
+    for row, fut in enumerate(futures):
+        r = fut.result()
         serial = np.concatenate([r.max_error(window), r.iae(window), r.peak_current()])
         swept = np.array([t[m][row] for m in FIGURES])
         np.testing.assert_allclose(swept, serial, rtol=1e-12, atol=1e-12)

@@ -24,10 +24,14 @@ from .keys import METRICS, run_batch, warm_up
 from .spec import SweepSpec, load_spec, parse_spec
 from .table import CHUNKS, RESULTS, merge, stored_rows, write_chunk
 
-__all__ = ["run", "SweepReport", "connect", "probe", "batch_size"]
+__all__ = ["run", "SweepReport", "connect", "probe", "batch_size", "WORKER_ENV", "DEFAULT_TIMEOUT"]
 
 #: Seconds to wait for a scheduler given by address.
 DEFAULT_TIMEOUT = 10.0
+#: Environment of the local workers: one BLAS thread per process (the workers are the parallelism).
+#: The BLAS thread count changes the last bits of a run (5.6e-11 rad/s measured on a case-2 point
+#: at rtol = 1e-3), so results are bit-reproducible between processes of the same configuration.
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 @dataclass
@@ -95,7 +99,7 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
+                           env=WORKER_ENV)
     return Client(cluster, set_as_default=False), cluster
 
 
