@@ -195,7 +195,7 @@ def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, capsys, body):
     spec.write_text('case = "case2"\ncontroller = "pd"\n' + body)
     assert main([str(spec), "--workers", "1", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: ") and err.count("\n") == 1
+    assert err.startswith("flexarm_mj.sweep: error: ") and err.count("\n") == 1
     assert not (tmp_path / "o").exists()
 
 

@@ -18,14 +18,22 @@ outputs (in --out, default sweeps/<spec name>):
   npz/<key>.npz                with npz = true in the spec
 
 exit codes: 0 done (unstable or failed points are rows of the table), 2 bad input (one line on
-stderr, nothing written)
+stderr, nothing written), 130/143 interrupted (finished points are kept; --resume continues)
 """
 
 
 def main(argv=None) -> int:
+    """Run the sweep CLI; return the exit code (flexarm_mj.cli's boundary: one line, 2/1/130/143)."""
+    from ..cli import guarded
+
+    return guarded("flexarm_mj.sweep", _main, sys.argv[1:] if argv is None else list(argv))
+
+
+def _main(argv) -> int:
+    from ..cli import OneLineParser
     from ..errors import ParameterError
 
-    ap = argparse.ArgumentParser(prog="python -m flexarm_mj.sweep", description="Run a sweep / Monte-Carlo "
+    ap = OneLineParser(prog="python -m flexarm_mj.sweep", description="Run a sweep / Monte-Carlo "
                                  "spec on Dask distributed into a Parquet table.", epilog=EPILOG,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("spec", help="the sweep spec (TOML; see docs/sweeps.md)")
@@ -42,29 +50,23 @@ def main(argv=None) -> int:
                     "(repeatable; default e3)")
     ap.add_argument("--no-figures", action="store_true", help="write the table only")
     ap.add_argument("--quiet", action="store_true", help="no progress line")
-    try:
-        args = ap.parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    try:
-        from .figures import metric_label, write_figures
-        from .runner import run
-        from .spec import load_spec
+    ap.add_argument("--debug", action="store_true", help="print the traceback of an unexpected error")
+    args = ap.parse_args(argv)
+    from .figures import metric_label, write_figures
+    from .runner import run
+    from .spec import load_spec
 
-        spec = load_spec(args.spec)
-        metrics = args.metric or ["e3"]
-        for m in metrics:
-            metric_label(m)
-        if args.workers is not None and args.workers < 1:
-            raise ParameterError(f"--workers must be >= 1, got {args.workers}")
-        if not args.timeout > 0:
-            raise ParameterError(f"--timeout must be > 0 s, got {args.timeout}")
-        out = Path(args.out) if args.out else Path("sweeps") / Path(args.spec).stem
-        run(spec, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-            timeout=args.timeout, progress=not args.quiet)
-    except ParameterError as exc:
-        print("error: " + " ".join(str(exc).split()), file=sys.stderr)
-        return 2
+    spec = load_spec(args.spec)
+    metrics = args.metric or ["e3"]
+    for m in metrics:
+        metric_label(m)
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError(f"--workers must be >= 1, got {args.workers}")
+    if not args.timeout > 0:
+        raise ParameterError(f"--timeout must be > 0 s, got {args.timeout}")
+    out = Path(args.out) if args.out else Path("sweeps") / Path(args.spec).stem
+    run(spec, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+        timeout=args.timeout, progress=not args.quiet)
     if not args.no_figures:
         for p in write_figures(out, spec, metrics):
             print(f"figure: {p}")
