@@ -34,6 +34,7 @@ __all__ = [
     "ModelSpec", "CORRECTED", "PRINTED", "MODELS", "resolve_model", "mass_matrix", "mass_matrix_d2",
     "mass_matrix_inverse_used", "coriolis", "coriolis_rate", "potential", "gravity", "gravity_jacobian",
     "link_torque", "link_torque_rate", "spring_torque", "f", "jacobian", "energy", "static_state",
+    "mass_terms", "inverse_terms", "coriolis_terms", "gravity_terms", "state_derivative_terms",
 ]
 
 
@@ -89,6 +90,72 @@ def _arr(*a):
     return np.broadcast_arrays(*(np.asarray(v, float) for v in a))
 
 
+# --- The formulas of the arm, each written once over a namespace ``xp`` providing sin and cos:
+# ``math`` (floats: the fused fast path), ``numpy`` (arrays: the vectorised primitives) or
+# ``casadi`` (symbols: the compiled back end of :mod:`flexarm_mj.symbolic`). ``p`` is anything with
+# the attributes of :class:`ArmParams` (floats, or symbols).
+
+def mass_terms(theta2, p, xp=np):
+    """Entries (m11, m12, m22) of the mass matrix M(θ2) [kg m^2] (m21 = m12), elementwise in ``xp``."""
+    a = p.M2 * p.L1 * p.L2 * xp.cos(theta2)
+    m22 = p.M2 * p.L2 * p.L2
+    return (p.M1 + p.M2) * p.L1 * p.L1 + m22 + 2.0 * a, m22 + a, m22
+
+
+def inverse_terms(theta2, p, model: "ModelSpec", xp=np):
+    """Entries (p11, p12, p21, p22) of the matrix P the model multiplies forces by [1/(kg m^2)].
+
+    P = M⁻¹ for ``model.inverse == "true"``; the printed model negates its diagonal (Eq. 12).
+    """
+    m11, m12, m22 = mass_terms(theta2, p, xp)
+    det = m11 * m22 - m12 * m12
+    p11, p12, p22 = m22 / det, -m12 / det, m11 / det
+    if model.inverse == "printed":
+        p11, p22 = -p11, -p22
+    return p11, p12, p12, p22
+
+
+def coriolis_terms(theta2, dq1, dq2, p, xp=np):
+    """Entries (c1, c2) of the Coriolis/centrifugal vector [N m], elementwise in ``xp``."""
+    h = p.M2 * p.L1 * p.L2 * xp.sin(theta2)
+    return -h * (2.0 * dq1 * dq2 + dq2 * dq2), h * dq1 * dq1
+
+
+def gravity_terms(q1, q2, p, xp=np):
+    """Entries (g1, g2) of the gravity vector g = ∂V/∂θ [N m], elementwise in ``xp``."""
+    s12 = p.M2 * p.g * p.L2 * xp.sin(q1 + q2)
+    return -(p.M1 + p.M2) * p.g * p.L1 * xp.sin(q1) - s12, -s12
+
+
+def state_derivative_terms(x, u, p, model: "ModelSpec", xp=math):
+    """The eight entries of ẋ = f(x, u) (see :func:`f`), written once over the namespace ``xp``.
+
+    ``x`` is a sequence of 8 scalars (floats or symbols) [rad, rad/s], ``u`` of 2 currents [A];
+    returns a tuple of 8 [rad/s, rad/s²]. :func:`f` evaluates it with ``math``;
+    :func:`flexarm_mj.symbolic.model_function` with ``casadi`` symbols.
+    """
+    q1, dq1, q2, dq2, m1, dm1, m2, dm2 = (x[i] for i in range(8))
+    ks, bs = p.ks, p.bs
+    g1, g2 = gravity_terms(q1, q2, p, xp)
+    r1 = ks * (m1 - q1) + bs * (dm1 - dq1) - p.ka * dq1 - g1
+    r2 = ks * (m2 - q2) + bs * (dm2 - dq2) - p.ka * dq2 - g2
+    if model.coriolis == "physical":
+        c1, c2 = coriolis_terms(q2, dq1, dq2, p, xp)
+        r1, r2 = r1 - c1, r2 - c2
+    p11, p12, p21, p22 = inverse_terms(q2, p, model, xp)
+    a1 = p11 * r1 + p12 * r2
+    a2 = p21 * r1 + p22 * r2
+    if model.coriolis == "printed":
+        h = p.M2 * p.L1 * p.L2 * xp.sin(q2)
+        w = 2.0 * (2.0 * dq1 + dq2) * dq1
+        a1 = a1 + h * (p12 * w - p11 * dq2 * dq2)
+        a2 = a2 + h * (p22 * w + p21 * dq2 * dq2)
+    s = model.motor_spring_sign
+    am1 = (p.kt * u[0] - p.bv * dm1 - (ks * (m1 - s * q1) + bs * (dm1 - dq1))) / p.J
+    am2 = (p.kt * u[1] - p.bv * dm2 - (ks * (m2 - s * q2) + bs * (dm2 - dq2))) / p.J
+    return dq1, a1, dq2, a2, dm1, am1, dm2, am2
+
+
 def mass_matrix(theta2, p: ArmParams) -> np.ndarray:
     """Link mass matrix M(θ2), shape (..., 2, 2) [kg m^2] (symmetric positive definite).
 
@@ -96,12 +163,9 @@ def mass_matrix(theta2, p: ArmParams) -> np.ndarray:
     vectorised over such a leading batch shape.
     """
     (t2,) = _arr(theta2)
-    a = p.M2 * p.L1 * p.L2 * np.cos(t2)
-    m22 = p.M2 * p.L2 ** 2
     out = np.empty(t2.shape + (2, 2))
-    out[..., 0, 0] = (p.M1 + p.M2) * p.L1 ** 2 + m22 + 2.0 * a
-    out[..., 0, 1] = out[..., 1, 0] = m22 + a
-    out[..., 1, 1] = m22
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 1] = mass_terms(t2, p)
+    out[..., 1, 0] = out[..., 0, 1]
     return out
 
 
@@ -136,10 +200,8 @@ def mass_matrix_inverse_used(theta2, p: ArmParams, model: ModelSpec = CORRECTED)
 def coriolis(theta2, dq1, dq2, p: ArmParams) -> np.ndarray:
     """Coriolis and centrifugal vector c(θ, θ̇), shape (..., 2) [N m]."""
     t2, dq1, dq2 = _arr(theta2, dq1, dq2)
-    h = p.M2 * p.L1 * p.L2 * np.sin(t2)
     out = np.empty(t2.shape + (2,))
-    out[..., 0] = -h * (2.0 * dq1 * dq2 + dq2 * dq2)
-    out[..., 1] = h * dq1 * dq1
+    out[..., 0], out[..., 1] = coriolis_terms(t2, dq1, dq2, p)
     return out
 
 
@@ -163,10 +225,8 @@ def potential(q1, q2, p: ArmParams) -> np.ndarray:
 def gravity(q1, q2, p: ArmParams) -> np.ndarray:
     """Gravity vector g(θ) = ∂V/∂θ, shape (..., 2) [N m] (Eq. 9 with θ3 read as θ2)."""
     q1, q2 = _arr(q1, q2)
-    s12 = p.M2 * p.g * p.L2 * np.sin(q1 + q2)
     out = np.empty(q1.shape + (2,))
-    out[..., 0] = -(p.M1 + p.M2) * p.g * p.L1 * np.sin(q1) - s12
-    out[..., 1] = -s12
+    out[..., 0], out[..., 1] = gravity_terms(q1, q2, p)
     return out
 
 
@@ -225,9 +285,10 @@ def _printed_coriolis_k(P: np.ndarray, dq1: float, dq2: float) -> np.ndarray:
 def f(t: float, x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpec = CORRECTED) -> np.ndarray:
     """State derivative ẋ = f(t, x, u), shape (8,).
 
-    A fused scalar fast path of the primitives above (M, M⁻¹, c, g written out inline: ~7 µs per
-    call instead of ~40 µs); ``tests/test_dynamics.py`` checks it against the primitives at random
-    states for both models.
+    A fused scalar fast path: :func:`state_derivative_terms` evaluated with ``math`` (~7 µs per
+    call instead of ~40 µs for the array primitives); ``tests/test_dynamics.py`` checks it against
+    the primitives at random states for both models, ``tests/test_fast.py`` against its CasADi
+    back end.
 
     Parameters
     ----------
@@ -241,38 +302,7 @@ def f(t: float, x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpe
     model : ModelSpec
         :data:`CORRECTED` (default) or :data:`PRINTED`.
     """
-    p = params
-    q1, dq1, q2, dq2, m1, dm1, m2, dm2 = x
-    ks, bs = p.ks, p.bs
-    ts1 = ks * (m1 - q1) + bs * (dm1 - dq1)
-    ts2 = ks * (m2 - q2) + bs * (dm2 - dq2)
-    s12 = p.M2 * p.g * p.L2 * math.sin(q1 + q2)
-    r1 = ts1 - p.ka * dq1 + (p.M1 + p.M2) * p.g * p.L1 * math.sin(q1) + s12
-    r2 = ts2 - p.ka * dq2 + s12
-    h = p.M2 * p.L1 * p.L2 * math.sin(q2)
-    if model.coriolis == "physical":
-        r1 += h * (2.0 * dq1 * dq2 + dq2 * dq2)
-        r2 -= h * dq1 * dq1
-    a = p.M2 * p.L1 * p.L2 * math.cos(q2)
-    m22 = p.M2 * p.L2 * p.L2
-    m12 = m22 + a
-    m11 = (p.M1 + p.M2) * p.L1 * p.L1 + m22 + 2.0 * a
-    det = m11 * m22 - m12 * m12
-    p11, p12, p22 = m22 / det, -m12 / det, m11 / det
-    if model.inverse == "printed":
-        p11, p22 = -p11, -p22
-    a1 = p11 * r1 + p12 * r2
-    a2 = p12 * r1 + p22 * r2
-    if model.coriolis == "printed":
-        w = 2.0 * (2.0 * dq1 + dq2) * dq1
-        a1 += h * (p12 * w - p11 * dq2 * dq2)
-        a2 += h * (p22 * w + p12 * dq2 * dq2)
-    s = model.motor_spring_sign
-    tm1 = ks * (m1 - s * q1) + bs * (dm1 - dq1)
-    tm2 = ks * (m2 - s * q2) + bs * (dm2 - dq2)
-    am1 = (p.kt * u[0] - p.bv * dm1 - tm1) / p.J
-    am2 = (p.kt * u[1] - p.bv * dm2 - tm2) / p.J
-    return np.array([dq1, a1, dq2, a2, dm1, am1, dm2, am2])
+    return np.array(state_derivative_terms(x, u, params, model))
 
 
 def jacobian(x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpec = CORRECTED):

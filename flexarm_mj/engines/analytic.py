@@ -1,4 +1,11 @@
-"""Analytic engine: the closed loop integrated by scipy's Radau with the analytic Jacobian."""
+"""Analytic engine: the closed loop on the equations of :mod:`flexarm_mj.dynamics`.
+
+Two solvers (option ``solver``): ``"cvodes"`` (default) — CVODES on the compiled closed loop in
+tracking-error coordinates (:mod:`flexarm_mj.engines.cvodes`), for the laws and references with a
+symbolic form (``pd``, ``pd_ff``, ``pid_ff``, ``gc`` on cases 1 and 2); any other law runs on
+``"radau"`` instead, with the reason in ``SimResult.info["fallback"]``. ``"radau"`` — scipy's
+``solve_ivp`` (``method``, Radau by default) with the analytic Jacobian, the independent reference.
+"""
 
 from __future__ import annotations
 
@@ -19,11 +26,21 @@ __all__ = ["NAME", "MODELS", "OPTIONS", "closed_loop", "run"]
 
 NAME = "analytic"
 MODELS = ("corrected", "printed")
+
+
+def _optional_positive_float(name, value):
+    return None if value is None else positive_float(name, value)
+
+
 OPTIONS = {
-    "rtol": Option(1e-6, positive_float, "relative tolerance of the solver"),
-    "atol": Option(1e-6, positive_float, "absolute tolerance [rad, rad/s]"),
+    "solver": Option("cvodes", one_of("cvodes", "radau"),
+                     "'cvodes' (compiled, tracking-error coordinates; falls back to 'radau' for a law without "
+                     "a symbolic form, see info['fallback']) or 'radau' (scipy solve_ivp with `method`)"),
+    "rtol": Option(None, _optional_positive_float, "relative tolerance (None: radau 1e-6, cvodes 1e-10)"),
+    "atol": Option(None, _optional_positive_float, "absolute tolerance [rad, rad/s] (None: radau 1e-6, cvodes 1e-10)"),
     "dt_out": Option(1e-3, positive_float, "output sample interval [s]"),
-    "method": Option("Radau", one_of("Radau", "BDF", "LSODA", "RK45", "DOP853"), "scipy solve_ivp method"),
+    "method": Option("Radau", one_of("Radau", "BDF", "LSODA", "RK45", "DOP853"),
+                     "scipy solve_ivp method (solver='radau' only)"),
     "progress": Option(None, optional_callable, "callable receiving the fraction of simulated time done"),
 }
 _IMPLICIT = ("Radau", "BDF", "LSODA")
@@ -59,15 +76,29 @@ def closed_loop(case: Case, law: ControlLaw, params: ArmParams, model: ModelSpec
 
 
 def run(case: Case, law: ControlLaw, params: ArmParams, model: ModelSpec, duration: float,
-        *, rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 1e-3, method: str = "Radau",
-        progress=None) -> SimResult:
+        *, rtol: float | None = None, atol: float | None = None, dt_out: float = 1e-3, method: str = "Radau",
+        progress=None, solver: str = "cvodes") -> SimResult:
     """Integrate the closed loop from ``case.x0`` over [0, duration] and sample it every ``dt_out``.
+
+    ``solver="cvodes"`` dispatches to :func:`flexarm_mj.engines.cvodes.run` when the law and the
+    reference have a symbolic form, else runs scipy (``info["fallback"]`` says why). ``rtol`` and
+    ``atol`` default to 1e-6 for scipy, :data:`~flexarm_mj.engines.cvodes.DEFAULT_RTOL` for CVODES.
 
     Raises
     ------
     SimulationError
         If the solver fails or the state becomes non-finite (the time and state are in the message).
     """
+    fallback = ""
+    if solver == "cvodes":
+        from . import cvodes   # imports CasADi (~0.2 s) on first use only
+
+        fallback = cvodes.unsupported(case, law)
+        if not fallback:
+            return cvodes.run(case, law, params, model, duration, rtol=rtol, atol=atol, dt_out=dt_out,
+                              progress=progress)
+    rtol = 1e-6 if rtol is None else rtol
+    atol = 1e-6 if atol is None else atol
     rhs, jac = closed_loop(case, law, params, model)
     rhs = with_progress(rhs, duration, progress)
     y0 = np.concatenate([np.asarray(case.x0, float), law.initial_state()])
@@ -88,5 +119,7 @@ def run(case: Case, law: ControlLaw, params: ArmParams, model: ModelSpec, durati
     current = law.currents(sol.t, x, z, x_ref)
     info = {"solver": method, "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall,
             "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu)}
+    if fallback:
+        info["fallback"] = f"{fallback}: ran scipy {method} instead of CVODES"
     return SimResult(t=sol.t, x=x, x_ref=x_ref, current=current, z=z, case=case.name,
                      controller=law.name, engine=NAME, model=model.name, params=params, info=info)

@@ -1,0 +1,228 @@
+"""Fast path of the analytic engine: SUNDIALS CVODES (through CasADi) on the compiled closed loop,
+integrated in tracking-error coordinates.
+
+The state integrated is ``w = [y, z]`` with ``y = x − x̃(t)`` (the tracking error, up to sign) and
+``z`` the controller's internal states::
+
+    ẏ = f(x̃(t) + y, u) − dx̃/dt,   u, ż = law(x̃(t) + y, z, x̃(t))
+
+In these coordinates the solution is small and smooth, and CVODES' variable-order BDF (Newton with
+the Jacobian by automatic differentiation, dense direct linear solve) takes ~2.5k steps for a 20 s
+case-2 run, where it runs at order 1–2 with tiny steps in x coordinates. The model, the law and the
+reference come from :mod:`flexarm_mj.symbolic` (one definition of the physics with
+:mod:`flexarm_mj.dynamics`).
+
+Why CVODES (measured, see ``docs/speed.md`` and ``experiments/bench_engines.py``): ~10× faster than
+scipy Radau at ~100× its accuracy on case 2; diffrax/JAX was slower per run (84 ms plus 3–4 s of jit
+per setting) for a 623 MB dependency; SUNDIALS with a numpy RHS pays Python per evaluation (76 ms);
+CasADi's IDAS fails its initial-condition step here.
+
+One-time costs are counted apart and cached in-process: building the symbolic closed loop and the
+integrator (tens of ms, ``info["build_s"]``) happens once per structure (model, law kind,
+reference kind, output grid, tolerances); gains, parameters and set-points are inputs, so a new
+parameter set or gain reuses the cache. Nothing is written to disk.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+
+import casadi as ca
+import numpy as np
+
+from .. import symbolic
+from ..cases import Case
+from ..dynamics import ModelSpec
+from ..errors import ParameterError
+from ..params import ArmParams
+from ..result import SimResult
+from .base import BLOWUP, failure, output_grid
+
+__all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "unsupported", "closed_loop_function", "integrator", "run", "run_many",
+           "cache_clear"]
+
+#: Default tolerances of the fast path (on the error coordinates, rad and rad/s): at 1e-10 a 20 s
+#: case-2 ``pd`` run is within ~1.3e-9 rad of CVODES at 1e-12; at 1e-9 the error is 0.7–6e-8
+#: depending on round-off, too close to the 3e-8 target of issue 14.
+DEFAULT_RTOL = 1e-10
+DEFAULT_ATOL = 1e-10
+_CACHE: dict = {}
+_CACHE_MAX = 64
+
+
+def unsupported(case: Case, law) -> str:
+    """Why the fast path cannot run this law on this case ("" when it can)."""
+    _, why = symbolic.law_form(law)
+    if why:
+        return why
+    _, why = symbolic.reference_form(case.reference)
+    return why
+
+
+def closed_loop_function(model: ModelSpec, law_form: symbolic.Form, ref_form: symbolic.Form):
+    """Symbols of the closed loop in error coordinates: ``(t, w, P, ẇ)`` for :func:`integrator`.
+
+    ``P = [arm (11), law values, reference values]`` (see :func:`flexarm_mj.symbolic.arm_vector`).
+    """
+    F = symbolic.model_function(model)
+    L = symbolic.law_function(law_form)
+    R = symbolic.reference_function(ref_form)
+    nz = law_form.n_states
+    t, w = ca.SX.sym("t"), ca.SX.sym("w", 8 + nz)
+    pa, pl, pr = (ca.SX.sym(n, k) for n, k in (("pa", len(symbolic.ARM_FIELDS)), ("pl", law_form.values.size),
+                                                ("pr", ref_form.values.size)))
+    xr, xrd = R(t, pr)
+    x = xr + w[:8]
+    u, zd = L(x, w[8:], xr, pl)
+    rhs = ca.vertcat(F(x, u, pa) - xrd, zd)
+    # beyond the blow-up bound the state freezes (CVODES has no terminal event here); the output
+    # check of run() then reports the first sample beyond the bound, as the Radau path does
+    return t, w, ca.vertcat(pa, pl, pr), ca.if_else(ca.mmax(ca.fabs(x)) >= BLOWUP, ca.DM.zeros(8 + nz), rhs)
+
+
+def integrator(model: ModelSpec, law_form, ref_form, grid: np.ndarray, rtol: float, atol: float):
+    """The cached CasADi CVODES integrator of a closed-loop structure on ``grid`` [s], and its build time [s]
+    (0 when it came from the cache)."""
+    key = (model, law_form.key, law_form.values.size, law_form.n_states, ref_form.key, grid.size,
+           float(grid[-1]), rtol, atol)
+    if key in _CACHE:
+        return _CACHE[key], 0.0
+    t0 = time.perf_counter()
+    t, w, P, rhs = closed_loop_function(model, law_form, ref_form)
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 50_000, "disable_internal_warnings": True}
+    integ = ca.integrator("closed_loop", "cvodes", {"x": w, "t": t, "p": P, "ode": rhs}, 0.0, grid, opts)
+    if len(_CACHE) >= _CACHE_MAX:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = integ
+    return integ, time.perf_counter() - t0
+
+
+def cache_clear() -> None:
+    """Forget every built integrator (the next run pays the build again)."""
+    _CACHE.clear()
+
+
+def _forms(case: Case, law):
+    lf, why = symbolic.law_form(law)
+    rf, why_r = symbolic.reference_form(case.reference)
+    if lf is None or rf is None:
+        raise ParameterError(why or why_r)   # guarded by unsupported() in every caller
+    return lf, rf
+
+
+def _cvodes_failure(exc: Exception, integ):
+    """The engine's failure message for a CVODES error: its flag, the time reached, the state there."""
+    msg = str(exc).strip().splitlines()[-1]
+    flag = re.search(r"CV_[A-Z_]+", msg)
+    try:
+        st = integ.stats()
+        t = float(st.get("tcur", float("nan")))
+    except RuntimeError:
+        t = float("nan")
+    return failure(f"CVODES integration failed ({flag.group(0) if flag else msg})", t, np.full(8, np.nan))
+
+
+def _result(case, law, params, model, grid, W, info) -> SimResult:
+    x_ref = case.reference.values(grid)
+    x, z = W[:, :8] + x_ref, W[:, 8:]
+    big = np.flatnonzero(~np.all(np.isfinite(x), axis=1) | (np.max(np.abs(x), axis=1) >= BLOWUP))
+    if big.size:
+        raise failure("closed loop unstable: |x| exceeded the blow-up bound", float(grid[big[0]]), x[big[0]])
+    current = law.currents(grid, x, z, x_ref)
+    return SimResult(t=grid, x=x, x_ref=x_ref, current=current, z=z, case=case.name, controller=law.name,
+                     engine="analytic", model=model.name, params=params, info=info)
+
+
+def run(case: Case, law, params: ArmParams, model: ModelSpec, duration: float, *, rtol: float | None = None,
+        atol: float | None = None, dt_out: float = 1e-3, progress=None) -> SimResult:
+    """One closed-loop run on the fast path (the caller checked :func:`unsupported` is "").
+
+    Parameters
+    ----------
+    rtol, atol : float, optional
+        CVODES tolerances on the error coordinates (default :data:`DEFAULT_RTOL`, :data:`DEFAULT_ATOL`).
+    dt_out : float
+        Output sample interval [s].
+    progress : callable, optional
+        Called with 0.0 before and 1.0 after the integration (one call into C, ~10 ms for 20 s).
+
+    Returns
+    -------
+    SimResult
+        ``info``: solver "cvodes", rtol, atol, dt_out, wall_s (integration), build_s (one-time
+        cost, 0 when cached), nsteps, nfev, njev, coordinates "tracking error".
+
+    Raises
+    ------
+    SimulationError
+        CVODES failed (its message, the time it reached) or the state left the blow-up bound.
+    """
+    rtol = DEFAULT_RTOL if rtol is None else rtol
+    atol = DEFAULT_ATOL if atol is None else atol
+    grid = output_grid(duration, dt_out)
+    lf, rf = _forms(case, law)
+    integ, build = integrator(model, lf, rf, grid, rtol, atol)
+    P = np.concatenate([symbolic.arm_vector(params), lf.values, rf.values])
+    w0 = np.concatenate([np.asarray(case.x0, float) - case.reference.value(0.0), law.initial_state()])
+    if progress is not None:
+        progress(0.0)
+    t0 = time.perf_counter()
+    try:
+        W = np.array(integ(x0=w0, p=P)["xf"]).T
+    except RuntimeError as exc:
+        raise _cvodes_failure(exc, integ) from None
+    wall = time.perf_counter() - t0
+    if progress is not None:
+        progress(1.0)
+    st = integ.stats()
+    info = {"solver": "cvodes", "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall, "build_s": build,
+            "nsteps": int(st["nsteps"]), "nfev": int(st["nfevals"]), "njev": int(st["n_call_jacF"]),
+            "coordinates": "tracking error y = x - x_ref(t)"}
+    return _result(case, law, params, model, grid, W, info)
+
+
+def run_many(case: Case, laws, params_list, model: ModelSpec, duration: float, *, rtol: float | None = None,
+             atol: float | None = None, dt_out: float = 1e-3, threads: int = 2) -> list[SimResult]:
+    """Many runs of one structure at once: CVODES mapped over the parameter sets on ``threads`` threads.
+
+    ``laws`` and ``params_list`` are sequences of equal length N (law i runs on params i); every law
+    must have the same symbolic structure (same kind, feedforward, internal states). The runs are
+    the very computation :func:`run` does (same integrator), so each equals its single run.
+
+    Returns
+    -------
+    list of SimResult, length N
+        ``info["batch"]`` = N, ``wall_s`` the wall time of the whole batch.
+    """
+    rtol = DEFAULT_RTOL if rtol is None else rtol
+    atol = DEFAULT_ATOL if atol is None else atol
+    laws, params_list = list(laws), list(params_list)
+    if len(laws) != len(params_list) or not laws:
+        raise ParameterError("laws and params_list must be non-empty and of equal length")
+    grid = output_grid(duration, dt_out)
+    forms = [_forms(case, law) for law in laws]
+    lf, rf = forms[0]
+    if any(f[0].key != lf.key or f[0].values.size != lf.values.size for f in forms):
+        raise ParameterError("run_many needs laws of one symbolic structure")
+    integ, build = integrator(model, lf, rf, grid, rtol, atol)
+    n = len(laws)
+    P = np.column_stack([np.concatenate([symbolic.arm_vector(p), f[0].values, f[1].values])
+                         for p, f in zip(params_list, forms)])
+    W0 = np.column_stack([np.concatenate([np.asarray(case.x0, float) - case.reference.value(0.0), law.initial_state()])
+                          for law in laws])
+    mapped = integ.map(n, "thread", max(1, int(threads)))
+    t0 = time.perf_counter()
+    try:
+        out = np.array(mapped(x0=W0, p=P)["xf"])
+    except RuntimeError as exc:
+        raise _cvodes_failure(exc, integ) from None
+    wall = time.perf_counter() - t0
+    nw, ng = W0.shape[0], grid.size
+    results = []
+    for i, (law, p) in enumerate(zip(laws, params_list)):
+        W = out[:, i * ng:(i + 1) * ng].T
+        info = {"solver": "cvodes", "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall, "build_s": build,
+                "batch": n, "threads": threads, "coordinates": "tracking error y = x - x_ref(t)"}
+        results.append(_result(case, law, p, model, grid, W.reshape(ng, nw), info))
+    return results

@@ -1,0 +1,136 @@
+"""The fast path (issue 14): one definition of the model with two back ends, CVODES in error
+coordinates as the analytic engine's default, Radau kept, fallback, batches."""
+
+import numpy as np
+import pytest
+
+import flexarm_mj as fm
+from flexarm_mj import dynamics as d
+from flexarm_mj import symbolic as s
+from flexarm_mj.cases import get_case
+from flexarm_mj.engines import analytic, cvodes
+
+RNG = np.random.default_rng(20261214)
+PARAMS = [fm.ArmParams(), fm.variant("L2_0.05_M2_1"), fm.variant("L2_0.10_M2_0.05")]
+MODELS = [d.CORRECTED, d.PRINTED, d.ModelSpec("mixed", inverse="printed", coriolis="physical")]
+POS = [0, 2, 4, 6]
+
+
+def _states(n):
+    return RNG.uniform(-3, 3, (n, 8)) * np.array([1, 20, 1, 20, 1, 20, 1, 20]), RNG.normal(size=(n, 2)) * 20
+
+
+@pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
+def test_numpy_and_casadi_models_agree_to_1e12(model):
+    X, U = _states(200)
+    for p in PARAMS:
+        F = s.model_function(model)
+        a = np.array([d.f(0.0, x, u, p, model) for x, u in zip(X, U)])
+        b = np.array(F.map(len(X))(X.T, U.T, s.arm_vector(p))).T
+        assert np.max(np.abs(a - b) / (1.0 + np.abs(a))) < 1e-12
+
+
+@pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
+def test_casadi_jacobian_equals_the_hand_written_one(model):
+    # AD of the single source against dynamics.jacobian (written by hand): an independent check
+    import casadi as ca
+
+    x, u, pv = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", 11)
+    fx = s.model_function(model)(x, u, pv)
+    J = ca.Function("J", [x, u, pv], [ca.jacobian(fx, x), ca.jacobian(fx, u)])
+    X, U = _states(30)
+    p = PARAMS[1]
+    for xi, ui in zip(X, U):
+        A, B = d.jacobian(xi, ui, p, model)
+        Aa, Ba = (np.array(m) for m in J(xi, ui, s.arm_vector(p)))
+        assert np.allclose(Aa, A, rtol=1e-10, atol=1e-10 * np.abs(A).max())
+        assert np.allclose(Ba, B, rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("name,opts", [("pd", {}), ("pd_ff", {}), ("pd_ff", {"feedforward": "eq14"}),
+                                       ("pd_ff", {"feedforward": "eq14_minv"}), ("pid_ff", {}), ("gc", {})])
+@pytest.mark.parametrize("case_name", ["case1", "case2"])
+def test_symbolic_laws_and_references_equal_the_numpy_ones(name, opts, case_name):
+    case = get_case(case_name)
+    p = case.default_params()
+    models = [d.CORRECTED] + ([d.PRINTED] if name != "gc" else [])
+    for model in models:
+        law = fm.make_controller(name, p, model, reference=case.reference, **opts)
+        lf, why = s.law_form(law)
+        rf, why_r = s.reference_form(case.reference)
+        assert lf is not None and rf is not None, why + why_r
+        L, R = s.law_function(lf), s.reference_function(rf)
+        for t in RNG.uniform(0, 20, 20):
+            x = case.reference.value(t) + RNG.normal(size=8) * [0.1, 1, 0.1, 1, 0.1, 1, 0.1, 1]
+            z = RNG.normal(size=law.n_states)
+            xr, xrd = (np.array(v).ravel() for v in R(t, rf.values))
+            assert np.allclose(xr, case.reference.value(t), rtol=0, atol=1e-14)
+            acc = np.zeros(8)
+            acc[0::2], acc[1::2] = case.reference.angles(t, 1), case.reference.angles(t, 2)
+            assert np.allclose(xrd, acc, rtol=0, atol=1e-14)
+            u, zd = (np.array(v).ravel() for v in L(x, z, xr, lf.values))
+            u_np = law.current(t, x, z, xr)
+            scale = np.abs(law.K).max() * np.abs(xr - x).max() + np.abs(u_np).max()
+            assert np.max(np.abs(u - u_np)) <= 1e-12 * scale
+            assert np.allclose(zd, law.state_derivative(t, x, z, xr), rtol=1e-12, atol=1e-12)
+
+
+def test_fast_path_case2_pd_within_3e8_of_a_tight_reference():
+    # tight reference: CVODES at 1e-12 in error coordinates (≈40 ms; it agrees with scipy Radau at
+    # rtol 1e-10, atol 1e-12 to the figure given in docs/speed.md). The default path must be the
+    # fast one and within 3e-8 rad on θ1, θ2, θM1, θM2; Radau's default is ~1.5e-7 away.
+    case = get_case("case2")
+    p = case.default_params()
+    r = fm.simulate("case2", "pd")
+    assert r.info["solver"] == "cvodes" and "fallback" not in r.info
+    law = fm.make_controller("pd", p)
+    tight = cvodes.run(case, law, p, d.CORRECTED, 20.0, rtol=1e-12, atol=1e-12)
+    err = np.abs(r.x - tight.x)[:, POS].max()
+    assert err <= 3e-8, err
+    looser = cvodes.run(case, law, p, d.CORRECTED, 20.0, rtol=1e-7, atol=1e-7)
+    assert np.abs(looser.x - tight.x)[:, POS].max() > 3e-8   # the check can fail
+
+
+def test_radau_kept_as_the_reference_with_its_tolerances():
+    r = fm.simulate("case1", "pd", duration=0.3, solver="radau")
+    assert r.info["solver"] == "Radau" and r.info["rtol"] == 1e-6 and r.info["atol"] == 1e-6
+    r2 = fm.simulate("case1", "pd", duration=0.3, solver="radau", rtol=1e-7, atol=1e-9)
+    assert (r2.info["rtol"], r2.info["atol"]) == (1e-7, 1e-9)
+    f = fm.simulate("case1", "pd", duration=0.3)
+    assert f.info["solver"] == "cvodes" and f.t.shape == r.t.shape
+    assert np.abs(f.x - r2.x)[:, POS].max() < 1e-6
+
+
+def test_fallback_for_a_law_without_symbolic_form_is_reported():
+    r = fm.simulate("case1", "flat", duration=0.05)
+    assert r.info["solver"] == "Radau"
+    assert "no symbolic form" in r.info["fallback"] and "flat" in r.info["fallback"]
+    r = fm.simulate("case1", "pd", duration=0.05, current_limit=50.0)
+    assert "fallback" in r.info
+
+
+def test_solver_option_is_declared_and_checked():
+    assert "solver" in analytic.OPTIONS
+    with pytest.raises(fm.ParameterError, match="solver"):
+        fm.simulate("case1", "pd", duration=0.1, solver="idas")
+
+
+def test_unstable_loop_fails_with_time_and_state():
+    case = get_case("case1")
+    p = case.default_params()
+    law = fm.make_controller("pd", p)
+    law.K = -law.K
+    with pytest.raises(fm.SimulationError, match="t ="):
+        cvodes.run(case, law, p, d.CORRECTED, 2.0)
+
+
+def test_batch_equals_single_runs_and_reuses_the_compiled_loop():
+    case = get_case("case2")
+    ps = [fm.variant(v) for v in ("L2_0.05_M2_1", "L2_0.10_M2_0.1", "L2_0.05_M2_0.1")]
+    laws = [fm.make_controller("pid_ff", p) for p in ps]
+    batch = cvodes.run_many(case, laws, ps, d.CORRECTED, 2.0, threads=2)
+    for law, p, b in zip(laws, ps, batch):
+        one = cvodes.run(case, law, p, d.CORRECTED, 2.0)
+        assert one.info["build_s"] == 0.0            # the same compiled integrator as the batch
+        assert np.abs(one.x - b.x)[:, POS].max() <= 1e-8
+        assert np.array_equal(one.current, b.current) or np.allclose(one.current, b.current, rtol=1e-9)
