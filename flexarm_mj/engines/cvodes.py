@@ -111,16 +111,37 @@ def _forms(case: Case, law):
     return lf, rf
 
 
-def _cvodes_failure(exc: Exception, integ):
-    """The engine's failure message for a CVODES error: its flag, the time reached, the state there."""
+def _cvodes_failure(exc: Exception, buf, out: np.ndarray, case: Case, grid: np.ndarray):
+    """The engine's failure message for a CVODES error: its flag, the time reached, the last state
+    sampled before it."""
     msg = str(exc).strip().splitlines()[-1]
     flag = re.search(r"CV_[A-Z_]+", msg)
     try:
-        st = integ.stats()
-        t = float(st.get("tcur", float("nan")))
-    except RuntimeError:
+        t = float(buf.stats().get("tcur", float("nan")))
+    except (RuntimeError, TypeError, ValueError):
         t = float("nan")
-    return failure(f"CVODES integration failed ({flag.group(0) if flag else msg})", t, np.full(8, np.nan))
+    k = int(np.searchsorted(grid, t, side="right")) - 1 if np.isfinite(t) else 0
+    k = min(max(k, 0), grid.size - 1)
+    x = out[k, :8] + case.reference.value(float(grid[k])) if k else np.asarray(case.x0, float)
+    return failure(f"CVODES integration failed ({flag.group(0) if flag else msg})", t, x)
+
+
+def _call(integ, w0: np.ndarray, P: np.ndarray, case: Case, grid: np.ndarray, n: int = 1):
+    """Evaluate ``integ`` writing straight into a numpy array (converting CasADi's output to numpy
+    would cost ~8 ms for a 20 s run at 1 ms): returns the outputs, shape (n_out, n_w), and the
+    solver statistics (dict)."""
+    out = np.full((grid.size * n, w0.shape[0]), np.nan)   # = CasADi's column-major (n_w, n_out)
+    x0 = np.asarray(w0, float).ravel(order="F").copy()   # column-major, kept alive until trigger() returns
+    p = np.asarray(P, float).ravel(order="F").copy()
+    buf, trigger = integ.buffer()
+    buf.set_arg(integ.index_in("x0"), memoryview(x0))
+    buf.set_arg(integ.index_in("p"), memoryview(p))
+    buf.set_res(integ.index_out("xf"), memoryview(out.reshape(-1)))
+    try:
+        trigger()
+    except RuntimeError as exc:
+        raise _cvodes_failure(exc, buf, out, case, grid) from None
+    return out, buf.stats()
 
 
 def _result(case, law, params, model, grid, W, info) -> SimResult:
@@ -168,14 +189,10 @@ def run(case: Case, law, params: ArmParams, model: ModelSpec, duration: float, *
     if progress is not None:
         progress(0.0)
     t0 = time.perf_counter()
-    try:
-        W = np.array(integ(x0=w0, p=P)["xf"]).T
-    except RuntimeError as exc:
-        raise _cvodes_failure(exc, integ) from None
+    W, st = _call(integ, w0, P, case, grid)
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(1.0)
-    st = integ.stats()
     info = {"solver": "cvodes", "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall, "build_s": build,
             "nsteps": int(st["nsteps"]), "nfev": int(st["nfevals"]), "njev": int(st["n_call_jacF"]),
             "coordinates": "tracking error y = x - x_ref(t)"}
@@ -213,16 +230,13 @@ def run_many(case: Case, laws, params_list, model: ModelSpec, duration: float, *
                           for law in laws])
     mapped = integ.map(n, "thread", max(1, int(threads)))
     t0 = time.perf_counter()
-    try:
-        out = np.array(mapped(x0=W0, p=P)["xf"])
-    except RuntimeError as exc:
-        raise _cvodes_failure(exc, integ) from None
+    out, _ = _call(mapped, W0, P, case, grid, n)    # rows: run 0 samples, run 1 samples, …
     wall = time.perf_counter() - t0
-    nw, ng = W0.shape[0], grid.size
+    ng = grid.size
     results = []
     for i, (law, p) in enumerate(zip(laws, params_list)):
-        W = out[:, i * ng:(i + 1) * ng].T
+        W = out[i * ng:(i + 1) * ng]
         info = {"solver": "cvodes", "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall, "build_s": build,
                 "batch": n, "threads": threads, "coordinates": "tracking error y = x - x_ref(t)"}
-        results.append(_result(case, law, p, model, grid, W.reshape(ng, nw), info))
+        results.append(_result(case, law, p, model, grid, W, info))
     return results
