@@ -48,6 +48,7 @@ __all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "unsupported", "closed_loop_function"
 DEFAULT_RTOL = 1e-10
 DEFAULT_ATOL = 1e-10
 _CACHE: dict = {}
+_MAPS: dict = {}
 _CACHE_MAX = 64
 
 
@@ -90,7 +91,10 @@ def integrator(model: ModelSpec, law_form, ref_form, grid: np.ndarray, rtol: flo
         return _CACHE[key], 0.0
     t0 = time.perf_counter()
     t, w, P, rhs = closed_loop_function(model, law_form, ref_form)
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 50_000, "disable_internal_warnings": True}
+    # sparse LU (csparse) for the Newton systems: CasADi's default QR takes 40× more steps (every
+    # other step rejected) on the printed model with the Eq. 14 feedforward, L2 = 0.1, M2 = 0.1
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 50_000, "disable_internal_warnings": True,
+            "linear_solver": "csparse"}
     integ = ca.integrator("closed_loop", "cvodes", {"x": w, "t": t, "p": P, "ode": rhs}, 0.0, grid, opts)
     if len(_CACHE) >= _CACHE_MAX:
         _CACHE.pop(next(iter(_CACHE)))
@@ -101,6 +105,7 @@ def integrator(model: ModelSpec, law_form, ref_form, grid: np.ndarray, rtol: flo
 def cache_clear() -> None:
     """Forget every built integrator (the next run pays the build again)."""
     _CACHE.clear()
+    _MAPS.clear()
 
 
 def _forms(case: Case, law):
@@ -228,7 +233,13 @@ def run_many(case: Case, laws, params_list, model: ModelSpec, duration: float, *
                          for p, f in zip(params_list, forms)])
     W0 = np.column_stack([np.concatenate([np.asarray(case.x0, float) - case.reference.value(0.0), law.initial_state()])
                           for law in laws])
-    mapped = integ.map(n, "thread", max(1, int(threads)))
+    threads = max(1, int(threads))
+    mkey = (id(integ), n, threads)
+    if mkey not in _MAPS:        # building a map costs ~0.1–1 s: once per (structure, n, threads)
+        if len(_MAPS) >= _CACHE_MAX:
+            _MAPS.pop(next(iter(_MAPS)))
+        _MAPS[mkey] = (integ, integ.map(n, "thread", threads))
+    mapped = _MAPS[mkey][1]
     t0 = time.perf_counter()
     out, _ = _call(mapped, W0, P, case, grid, n)    # rows: run 0 samples, run 1 samples, …
     wall = time.perf_counter() - t0
