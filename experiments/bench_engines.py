@@ -1,7 +1,12 @@
-"""Benchmark the engines on the 20 s case-2 closed loop: accuracy vs wall time, µs per step/evaluation vs the bare MuJoCo floor.
+"""Benchmark the engines on the 20 s case-2 closed loop: accuracy vs wall time (issue 14's table), sweep throughput, and (``--detail``) µs per step/evaluation vs the bare MuJoCo floor.
 
-Usage: ``python experiments/bench_engines.py [--quick] [--out DIR]``. Prints a table and writes
-``renders/bench_engines.md``. The reference is the analytic engine at rtol 1e-8, atol 1e-10. The
+Usage: ``python experiments/bench_engines.py [--detail [--quick]] [--out DIR]``. Prints the issue-14
+table (case 2, L2 = 0.05, M2 = 1, ``pd`` with the package's K, 20 s, 1 ms output; median of 5 runs,
+all measured in this one process; accuracy = max |Δθ| of θ1, θ2, θM1, θM2 against CVODES at 1e-12
+in error coordinates) and the batched sweep throughput, and writes ``renders/bench_engines.md``.
+
+``--detail`` adds the per-integrator MuJoCo study of issue 3 (``renders/bench_engines_detail.md``):
+the reference there is the analytic engine's Radau at rtol 1e-8, atol 1e-10. The
 plain ``mj_step`` loop (≈20 µs per step from Python, 1e7 steps at dt = 2e-6) is run over the full
 20 s for implicitfast; the other integrators over [0, 1] s (they share the transient, which is where
 the error is), with the 20 s wall time extrapolated and marked as such. ``--quick`` runs every
@@ -23,6 +28,7 @@ import flexarm_mj as fm
 from flexarm_mj.cases import get_case
 from flexarm_mj.engines import analytic
 from flexarm_mj.engines import mujoco as mj
+from flexarm_mj.fileio import write_text
 
 POS = [0, 2, 4, 6]
 ROOT = Path(__file__).resolve().parent.parent
@@ -83,16 +89,13 @@ def _eval_us(case, ctrl, params, n: int = 20_000):
     return out
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="run every mj_step row over [0, 1] s only")
-    ap.add_argument("--out", default=str(ROOT / "renders"), help="output directory for bench_engines.md")
-    args = ap.parse_args(argv)
+def detail(args) -> None:
+    """The per-integrator MuJoCo study (issue 3), written to ``bench_engines_detail.md``."""
     case = get_case("case2")
     p = case.default_params()
     ctrl = fm.make_controller("pd", p)
     t0 = time.perf_counter()
-    ref = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-8, atol=1e-10)
+    ref = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-8, atol=1e-10, solver="radau")
     ref_wall = time.perf_counter() - t0
     rows = []   # (engine, method, setting, err_run, err_after, wall_20s, note, us_per)
 
@@ -104,7 +107,7 @@ def main(argv=None) -> int:
     rows.append(("analytic", "Radau (reference)", "rtol 1e-8, atol 1e-10", 0.0, 0.0, ref_wall, "reference", ""))
     for rtol, atol in ((1e-6, 1e-6), (1e-7, 1e-9)):
         t0 = time.perf_counter()
-        r = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=rtol, atol=atol)
+        r = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=rtol, atol=atol, solver="radau")
         w = time.perf_counter() - t0
         add("analytic", "Radau", f"rtol {rtol:g}, atol {atol:g}", r, w,
             "default" if rtol == 1e-6 else "", f"{r.info['wall_s'] / r.info['nfev'] * 1e6:.0f} µs/nfev")
@@ -146,7 +149,7 @@ def main(argv=None) -> int:
     floors = {integ: _floor_us(mj.MujocoArm(p), integ, dt) for integ, dt in floor_dt.items()}
     ev = _eval_us(case, ctrl, p)
     # the start-up transient, sampled every 1 µs (1 ms sampling can miss the peak error)
-    tr_ref = analytic.run(case, ctrl, p, fm.CORRECTED, 0.2, rtol=1e-10, atol=1e-12, dt_out=1e-6)
+    tr_ref = analytic.run(case, ctrl, p, fm.CORRECTED, 0.2, rtol=1e-10, atol=1e-12, dt_out=1e-6, solver="radau")
     transient = []
     for label, kw in (("radau rtol 1e-6, atol 1e-6 (default)", dict()),
                       ("radau rtol 1e-5, atol 1e-5", dict(rtol=1e-5, atol=1e-5)),
@@ -198,8 +201,144 @@ def main(argv=None) -> int:
               "explicitly through `ctrl`), and rk4 is unstable even open-loop at 2e-6 s (bs/J·dt = 5.1).", ""]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_engines.md").write_text("\n".join(lines), encoding="utf-8")
+    write_text(out / "bench_engines_detail.md", "\n".join(lines))
     print("\n".join(lines))
+
+
+# --- issue 14: the fast path against the package's other paths, one process, median of 5 ---------
+
+#: Rows of issue 14 measured elsewhere (not re-measured here: JAX/diffrax and scikit-sundae are not
+#: dependencies of the package), with the issue's numbers.
+PEERS = [("diffrax 0.7.2 Kvaerno5 (JAX, jit; compile 3–4 s not counted), 1e-8/1e-6", "84 ms", "1.3e-7"),
+         ("SUNDIALS CVODE (scikit-sundae) with the package's numpy RHS, error coordinates", "76 ms", "1.4e-8"),
+         ("CasADi CVODES in x coordinates, 1e-8/1e-6", "49 ms", "2.5e-7")]
+
+
+def _timed(fn, n=5):
+    """Run ``fn`` n times: (last result, median wall [s], median CPU of this process [s])."""
+    walls, cpus = [], []
+    for _ in range(n):
+        c0, t0 = time.process_time(), time.perf_counter()
+        r = fn()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return r, float(np.median(walls)), float(np.median(cpus))
+
+
+def _dtheta(r, ref):
+    return float(np.max(np.abs(r.x - ref.x)[:, POS]))
+
+
+def issue14(n_sweep: int = 40) -> list[str]:
+    """The issue-14 table, one-time costs and the sweep throughput, as markdown lines."""
+    t0 = time.perf_counter()
+    import casadi
+
+    import_s = time.perf_counter() - t0
+    from flexarm_mj.engines import cvodes
+
+    case = get_case("case2")
+    p = case.default_params()
+    ctrl = fm.make_controller("pd", p)
+    cvodes.cache_clear()
+    t0 = time.perf_counter()
+    first = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION)
+    first_wall, build_s = time.perf_counter() - t0, first.info["build_s"]
+    ref = cvodes.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12)
+    rows = []   # (label, result, wall_engine, cpu_engine, wall_integrator)
+
+    def row(label, fn):
+        r, w, c = _timed(fn)
+        rows.append((label, r, w, c, r.info["wall_s"]))
+        print(f"{label:70s} {w * 1e3:8.1f} ms  cpu {c * 1e3:7.1f} ms  |Δθ| {_dtheta(r, ref):.1e}", flush=True)
+
+    row("**analytic, default: CVODES in error coordinates, rtol = atol = 1e-10**",
+        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION))
+    row("analytic, CVODES in error coordinates, rtol = atol = 1e-9",
+        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-9, atol=1e-9))
+    row("analytic, CVODES in error coordinates, rtol = atol = 1e-12 (the reference)",
+        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12))
+    row("analytic, `solver=\"radau\"`: scipy Radau, analytic Jacobian, rtol = atol = 1e-6",
+        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, solver="radau"))
+    arm = mj.MujocoArm(p)
+    row("MuJoCo (mj_forward in scipy Radau), rtol = atol = 1e-6",
+        lambda: mj.run(case, ctrl, p, "corrected", DURATION, arm=arm))
+    t0 = time.perf_counter()
+    tight_radau = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-8, atol=1e-10, solver="radau")
+    radau_tight_wall = time.perf_counter() - t0
+
+    # sweep: n_sweep parameter sets (L2, M2 grid around the variant), one structure, mapped on threads
+    grid = [(L2, M2) for L2 in np.linspace(0.04, 0.10, 8) for M2 in np.linspace(0.1, 1.0, max(1, n_sweep // 8))]
+    ps = [p.replace(L2=float(a), M2=float(b)) for a, b in grid][:n_sweep]
+    laws = [ctrl] * len(ps)
+    sweep = {}
+    for threads in (1, 2):
+        cvodes.run_many(case, laws, ps, fm.CORRECTED, DURATION, threads=threads)   # builds the map once
+        t0, c0 = time.perf_counter(), time.process_time()
+        batch = cvodes.run_many(case, laws, ps, fm.CORRECTED, DURATION, threads=threads)
+        sweep[threads] = (len(ps) / (time.perf_counter() - t0), time.process_time() - c0)
+    singles = [analytic.run(case, ctrl, q, fm.CORRECTED, DURATION) for q in ps[:5]]
+    same = max(_dtheta(a, b) for a, b in zip(singles, batch[:5]))
+    t0 = time.perf_counter()
+    serial = [analytic.run(case, ctrl, q, fm.CORRECTED, DURATION) for q in ps[:10]]
+    serial_rate = len(serial) / (time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    for q in ps[:5]:
+        analytic.run(case, ctrl, q, fm.CORRECTED, DURATION, solver="radau")
+    radau_rate = 5 / (time.perf_counter() - t0)
+
+    load = os.getloadavg()
+    radau_row = next(r for r in rows if "radau" in r[0].lower() and "analytic" in r[0])
+    lines = ["# Engine benchmark (issue 14): case 2, `pd`, 20 s, 1 ms output (L2 = 0.05 m, M2 = 1 kg)", "",
+             f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
+             f"{platform.python_version()}, CasADi {casadi.__version__}, MuJoCo {mujoco.__version__}; load average "
+             f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} during the run (the machine was shared with other jobs: "
+             "absolute times are pessimistic, the ratios below were measured in this one run). Generated by "
+             "`experiments/bench_engines.py`. Median of 5 runs. Accuracy = max |Δθ| over θ1, θ2, θM1, θM2 on the "
+             "1 ms grid against CVODES at rtol = atol = 1e-12 in error coordinates "
+             f"(which agrees with scipy Radau at rtol 1e-8, atol 1e-10 to {_dtheta(tight_radau, ref):.1e} rad; that "
+             f"Radau run took {radau_tight_wall:.1f} s).", "",
+             "| solver | wall per run, engine (median of 5) [ms] | of which the integrator [ms] | CPU per run [ms] "
+             "| accuracy max \|Δθ\| [rad] | time vs Radau |", "|---|---|---|---|---|---|"]
+    for label, r, w, c, wi in rows:
+        lines.append(f"| {label} | {w * 1e3:.1f} | {wi * 1e3:.1f} | {c * 1e3:.1f} | "
+                     f"{_dtheta(r, ref):.1e} | {w / radau_row[2]:.3f} |")
+    lines += ["", "Rows measured elsewhere (issue 14, same loop; not dependencies of the package, not re-measured):", "",
+              "| solver | wall | accuracy |", "|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} |" for a, b, c in PEERS]
+    lines += ["", "## One-time costs (not in the rows above; cached in-process, nothing written to disk)", "",
+              "| what | cost |", "|---|---|",
+              f"| `import casadi` (first use of the fast path only) | {import_s * 1e3:.0f} ms |",
+              f"| build the symbolic closed loop and the CVODES integrator (once per model, law kind, reference "
+              f"kind, output grid, tolerances; gains and parameters are inputs) | {build_s * 1e3:.0f} ms |",
+              f"| first default run in the process, build included | {first_wall * 1e3:.0f} ms |",
+              "| CasADi 3.8.2 wheel / installed | 93 MB / 277 MB |", "",
+              f"## Sweep throughput: {len(ps)} case-2 `pd` runs (L2 ∈ [0.04, 0.10] m, M2 ∈ [0.1, 1] kg), 20 s each", "",
+              "| path | runs/s | CPU of this process per run [ms] |", "|---|---|---|",
+              f"| `cvodes.run_many`, CVODES mapped on 2 threads (one process) | {sweep[2][0]:.1f} | "
+              f"{sweep[2][1] / len(ps) * 1e3:.1f} |",
+              f"| `cvodes.run_many` on 1 thread | {sweep[1][0]:.1f} | {sweep[1][1] / len(ps) * 1e3:.1f} |",
+              f"| single default runs one after another | {serial_rate:.1f} | — |",
+              f"| single `solver=\"radau\"` runs one after another | {radau_rate:.1f} | — |", "",
+              f"Batched runs against the same runs one at a time: max |Δθ| = {same:.1e} rad (the same compiled "
+              "integrator; issue 14 asks ≤ 1e-8)."]
+    return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--detail", action="store_true", help="also run the per-integrator MuJoCo study (minutes)")
+    ap.add_argument("--quick", action="store_true", help="with --detail: run every mj_step row over [0, 1] s only")
+    ap.add_argument("--sweep", type=int, default=40, help="number of parameter sets in the sweep measurement")
+    ap.add_argument("--out", default=str(ROOT / "renders"), help="output directory for bench_engines.md")
+    args = ap.parse_args(argv)
+    lines = issue14(args.sweep)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "bench_engines.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    if args.detail:
+        detail(args)
     return 0
 
 
