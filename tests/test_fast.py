@@ -134,3 +134,15 @@ def test_batch_equals_single_runs_and_reuses_the_compiled_loop():
         assert one.info["build_s"] == 0.0            # the same compiled integrator as the batch
         assert np.abs(one.x - b.x)[:, POS].max() <= 1e-8
         assert np.array_equal(one.current, b.current) or np.allclose(one.current, b.current, rtol=1e-9)
+
+
+def test_a_run_bdf_handles_badly_falls_back_to_radau():
+    # printed model, L2 = 0.05, M2 = 0.1: a lightly damped mode at ~-3.9e5 ± 4.9e6i 1/s, outside
+    # the stability region of BDF orders 3-5; CVODES exhausts its step budget within 0.05 s
+    case = get_case("case2")
+    p = fm.variant("L2_0.05_M2_0.1")
+    law = fm.make_controller("pd", p, "printed")
+    with pytest.raises(cvodes.StepBudgetExceeded):
+        cvodes.run(case, law, p, d.PRINTED, 0.05)
+    r = analytic.run(case, law, p, d.PRINTED, 0.05)
+    assert r.info["solver"] == "Radau" and "steps" in r.info["fallback"]

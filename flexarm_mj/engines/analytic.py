@@ -95,8 +95,11 @@ def run(case: Case, law: ControlLaw, params: ArmParams, model: ModelSpec, durati
 
         fallback = cvodes.unsupported(case, law)
         if not fallback:
-            return cvodes.run(case, law, params, model, duration, rtol=rtol, atol=atol, dt_out=dt_out,
-                              progress=progress)
+            try:
+                return cvodes.run(case, law, params, model, duration, rtol=rtol, atol=atol, dt_out=dt_out,
+                                  progress=progress)
+            except cvodes.StepBudgetExceeded as exc:
+                fallback = str(exc)
     rtol = 1e-6 if rtol is None else rtol
     atol = 1e-6 if atol is None else atol
     rhs, jac = closed_loop(case, law, params, model)

@@ -34,12 +34,12 @@ import numpy as np
 from .. import symbolic
 from ..cases import Case
 from ..dynamics import ModelSpec
-from ..errors import ParameterError
+from ..errors import ParameterError, SimulationError
 from ..params import ArmParams
 from ..result import SimResult
 from .base import BLOWUP, failure, output_grid
 
-__all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "unsupported", "closed_loop_function", "integrator", "run", "run_many",
+__all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "MAX_STEPS_PER_SAMPLE", "StepBudgetExceeded", "unsupported", "closed_loop_function", "integrator", "run", "run_many",
            "cache_clear"]
 
 #: Default tolerances of the fast path (on the error coordinates, rad and rad/s): at 1e-10 a 20 s
@@ -47,6 +47,12 @@ __all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "unsupported", "closed_loop_function"
 #: depending on round-off, too close to the 3e-8 target of issue 14.
 DEFAULT_RTOL = 1e-10
 DEFAULT_ATOL = 1e-10
+#: Step budget of CVODES per output interval. A paper run takes ≤ 1 step per 1 ms sample after
+#: the start (≤ ~10k steps per 20 s); a run beyond the budget is one BDF handles badly (the printed
+#: model on L2 = 0.05, M2 = 0.1 has a lightly damped mode at −3.9e5 ± 4.9e6i 1/s, outside the
+#: stability region of BDF orders 3–5: ~3e6 steps per simulated second), and
+#: :func:`flexarm_mj.engines.analytic.run` falls back to Radau for it (``info["fallback"]``).
+MAX_STEPS_PER_SAMPLE = 5000
 _CACHE: dict = {}
 _MAPS: dict = {}
 _CACHE_MAX = 64
@@ -93,8 +99,8 @@ def integrator(model: ModelSpec, law_form, ref_form, grid: np.ndarray, rtol: flo
     t, w, P, rhs = closed_loop_function(model, law_form, ref_form)
     # sparse LU (csparse) for the Newton systems: CasADi's default QR takes 40× more steps (every
     # other step rejected) on the printed model with the Eq. 14 feedforward, L2 = 0.1, M2 = 0.1
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 50_000, "disable_internal_warnings": True,
-            "linear_solver": "csparse"}
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": MAX_STEPS_PER_SAMPLE,
+            "disable_internal_warnings": True, "linear_solver": "csparse"}
     integ = ca.integrator("closed_loop", "cvodes", {"x": w, "t": t, "p": P, "ode": rhs}, 0.0, grid, opts)
     if len(_CACHE) >= _CACHE_MAX:
         _CACHE.pop(next(iter(_CACHE)))
@@ -116,6 +122,10 @@ def _forms(case: Case, law):
     return lf, rf
 
 
+class StepBudgetExceeded(SimulationError):
+    """CVODES took more than :data:`MAX_STEPS_PER_SAMPLE` steps within one output interval."""
+
+
 def _cvodes_failure(exc: Exception, buf, out: np.ndarray, case: Case, grid: np.ndarray):
     """The engine's failure message for a CVODES error: its flag, the time reached, the last state
     sampled before it."""
@@ -128,6 +138,8 @@ def _cvodes_failure(exc: Exception, buf, out: np.ndarray, case: Case, grid: np.n
     k = int(np.searchsorted(grid, t, side="right")) - 1 if np.isfinite(t) else 0
     k = min(max(k, 0), grid.size - 1)
     x = out[k, :8] + case.reference.value(float(grid[k])) if k else np.asarray(case.x0, float)
+    if flag and flag.group(0) == "CV_TOO_MUCH_WORK":
+        return StepBudgetExceeded(f"CVODES needed more than {MAX_STEPS_PER_SAMPLE} steps in one output interval")
     return failure(f"CVODES integration failed ({flag.group(0) if flag else msg})", t, x)
 
 
@@ -177,7 +189,7 @@ def run(case: Case, law, params: ArmParams, model: ModelSpec, duration: float, *
     -------
     SimResult
         ``info``: solver "cvodes", rtol, atol, dt_out, wall_s (integration), build_s (one-time
-        cost, 0 when cached), nsteps, nfev, njev, coordinates "tracking error".
+        cost, 0 when cached), nsteps, nfev, njev, nlu (Newton-matrix factorisations), coordinates.
 
     Raises
     ------
@@ -200,6 +212,7 @@ def run(case: Case, law, params: ArmParams, model: ModelSpec, duration: float, *
         progress(1.0)
     info = {"solver": "cvodes", "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall, "build_s": build,
             "nsteps": int(st["nsteps"]), "nfev": int(st["nfevals"]), "njev": int(st["n_call_jacF"]),
+            "nlu": int(st["nlinsetups"]),
             "coordinates": "tracking error y = x - x_ref(t)"}
     return _result(case, law, params, model, grid, W, info)
 
