@@ -299,10 +299,10 @@ def issue14(n_sweep: int = 40) -> list[str]:
              f"(which agrees with scipy Radau at rtol 1e-8, atol 1e-10 to {_dtheta(tight_radau, ref):.1e} rad; that "
              f"Radau run took {radau_tight_wall:.1f} s).", "",
              "| solver | wall per run, engine (median of 5) [ms] | of which the integrator [ms] | CPU per run [ms] "
-             "| accuracy max \|Δθ\| [rad] | time vs Radau |", "|---|---|---|---|---|---|"]
+             "| accuracy max \|Δθ\| [rad] | wall vs Radau | CPU vs Radau |", "|---|---|---|---|---|---|---|"]
     for label, r, w, c, wi in rows:
         lines.append(f"| {label} | {w * 1e3:.1f} | {wi * 1e3:.1f} | {c * 1e3:.1f} | "
-                     f"{_dtheta(r, ref):.1e} | {w / radau_row[2]:.3f} |")
+                     f"{_dtheta(r, ref):.1e} | {w / radau_row[2]:.3f} | {c / radau_row[3]:.3f} |")
     lines += ["", "Rows measured elsewhere (issue 14, same loop; not dependencies of the package, not re-measured):", "",
               "| solver | wall | accuracy |", "|---|---|---|"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in PEERS]
