@@ -37,8 +37,10 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         :func:`flexarm_mj.control.make_controller`); an object satisfying
         :class:`flexarm_mj.control.ControlLaw` is used as is.
     engine : {"analytic", "mujoco"}
-        ``"analytic"``: the equations of :mod:`flexarm_mj.dynamics` in scipy's Radau with the analytic
-        Jacobian. ``"mujoco"``: the MJCF arm generated from ``params`` (:mod:`flexarm_mj.mjcf`),
+        ``"analytic"``: the equations of :mod:`flexarm_mj.dynamics`, by default in CVODES on the
+        compiled closed loop in tracking-error coordinates (``solver="cvodes"``; laws without a
+        symbolic form fall back to Radau, see ``info["fallback"]``), or in scipy's Radau with the
+        analytic Jacobian (``solver="radau"``). ``"mujoco"``: the MJCF arm generated from ``params`` (:mod:`flexarm_mj.mjcf`),
         co-simulated with the same controller object (:mod:`flexarm_mj.engines.mujoco`); corrected
         model only.
     params : ArmParams, optional
@@ -53,7 +55,7 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         Controller options when ``controller`` is a name (``gain``, ``point``, ``design_params``,
         ``current_limit`` [A], and per controller ``feedforward``, ``integral_sign``, ``motor``:
         DCMotorParams) and the engine's declared options (``OPTIONS`` of the engine module:
-        analytic ``rtol``, ``atol``, ``dt_out`` [s], ``method``, ``progress``; MuJoCo also
+        analytic ``solver``, ``rtol``, ``atol``, ``dt_out`` [s], ``method``, ``progress``; MuJoCo also
         ``dt`` [s], ``integrator``, ``arm``).
 
     Returns

@@ -161,8 +161,8 @@ def _call(integ, w0: np.ndarray, P: np.ndarray, case: Case, grid: np.ndarray, n:
     return out, buf.stats()
 
 
-def _result(case, law, params, model, grid, W, info) -> SimResult:
-    x_ref = case.reference.values(grid)
+def _result(case, law, params, model, grid, W, info, x_ref=None) -> SimResult:
+    x_ref = case.reference.values(grid) if x_ref is None else x_ref.copy()
     x, z = W[:, :8] + x_ref, W[:, 8:]
     big = np.flatnonzero(~np.all(np.isfinite(x), axis=1) | (np.max(np.abs(x), axis=1) >= BLOWUP))
     if big.size:
@@ -257,10 +257,11 @@ def run_many(case: Case, laws, params_list, model: ModelSpec, duration: float, *
     out, _ = _call(mapped, W0, P, case, grid, n)    # rows: run 0 samples, run 1 samples, …
     wall = time.perf_counter() - t0
     ng = grid.size
+    x_ref = case.reference.values(grid)     # one case, one grid: the same samples for every run
     results = []
     for i, (law, p) in enumerate(zip(laws, params_list)):
         W = out[i * ng:(i + 1) * ng]
         info = {"solver": "cvodes", "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall, "build_s": build,
                 "batch": n, "threads": threads, "coordinates": "tracking error y = x - x_ref(t)"}
-        results.append(_result(case, law, p, model, grid, W, info))
+        results.append(_result(case, law, p, model, grid.copy(), W, info, x_ref))
     return results
