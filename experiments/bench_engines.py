@@ -225,6 +225,27 @@ def _timed(fn, n=5):
     return r, float(np.median(walls)), float(np.median(cpus))
 
 
+def _pool_chunk(args):
+    """Worker of the process-pool sweep: runs a chunk of parameter sets (one batch on one thread)
+    and returns only their [15, 20] s figures (shape (n, 8)) — what a sweep keeps."""
+    from flexarm_mj.engines import cvodes
+
+    case_name, ps = args
+    case = get_case(case_name)
+    law = fm.make_controller("pd")
+    rs = cvodes.run_many(case, [law] * len(ps), ps, fm.CORRECTED, DURATION, threads=1)
+    return np.array([r.max_error((15, 20)) for r in rs])
+
+
+def _pool_sweep(pool, ps, workers):
+    chunks = [ps[i::workers] for i in range(workers)]
+    out = list(pool.map(_pool_chunk, [("case2", c) for c in chunks]))
+    figs = np.empty((len(ps), 8))
+    for i, f in enumerate(out):
+        figs[i::workers] = f
+    return figs
+
+
 def _dtheta(r, ref):
     return float(np.max(np.abs(r.x - ref.x)[:, POS]))
 
@@ -277,7 +298,15 @@ def issue14(n_sweep: int = 40) -> list[str]:
         t0, c0 = time.perf_counter(), time.process_time()
         batch = cvodes.run_many(case, laws, ps, fm.CORRECTED, DURATION, threads=threads)
         sweep[threads] = (len(ps) / (time.perf_counter() - t0), time.process_time() - c0)
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(2) as pool:
+        _pool_sweep(pool, ps, 2)                 # warm-up: workers import, design K, build the integrator
+        t0 = time.perf_counter()
+        pool_figs = _pool_sweep(pool, ps, 2)
+        pool_rate = len(ps) / (time.perf_counter() - t0)
     singles = [analytic.run(case, ctrl, q, fm.CORRECTED, DURATION) for q in ps[:5]]
+    pool_same = max(float(np.max(np.abs(pool_figs[i] - s.max_error((15, 20)))[POS])) for i, s in enumerate(singles))
     same = max(_dtheta(a, b) for a, b in zip(singles, batch[:5]))
     t0 = time.perf_counter()
     serial = [analytic.run(case, ctrl, q, fm.CORRECTED, DURATION) for q in ps[:10]]
@@ -318,10 +347,13 @@ def issue14(n_sweep: int = 40) -> list[str]:
               f"| `cvodes.run_many`, CVODES mapped on 2 threads (one process) | {sweep[2][0]:.1f} | "
               f"{sweep[2][1] / len(ps) * 1e3:.1f} |",
               f"| `cvodes.run_many` on 1 thread | {sweep[1][0]:.1f} | {sweep[1][1] / len(ps) * 1e3:.1f} |",
+              f"| **2 worker processes, each `run_many` on 1 thread, returning the [15, 20] s figures** | "
+              f"**{pool_rate:.1f}** | — |",
               f"| single default runs one after another | {serial_rate:.1f} | — |",
               f"| single `solver=\"radau\"` runs one after another | {radau_rate:.1f} | — |", "",
               f"Batched runs against the same runs one at a time: max |Δθ| = {same:.1e} rad (the same compiled "
-              "integrator; issue 14 asks ≤ 1e-8)."]
+              f"integrator; issue 14 asks ≤ 1e-8); the process-pool figures against single runs' figures: "
+              f"{pool_same:.1e} rad. Pool start-up, imports and builds are paid in a warm-up batch, not timed."]
     return lines
 
 
