@@ -35,6 +35,10 @@ COLUMNS = {"printed": {"model": "printed"}, "printed_eq18": {"model": "printed",
            "corrected": {"model": "corrected"}}
 #: Readings of Eq. 14's feedforward: physical g/kt, literal with the printed p_ij, literal with M⁻¹.
 FEEDFORWARDS = ("physical", "eq14", "eq14_minv")
+#: The reproduction integrates as documented in its report (scipy Radau, rtol = atol = 1e-6), so its
+#: numbers do not depend on the default solver; ``experiments/check_fast_paper.py`` compares the
+#: default (CVODES) path with it on every paper run.
+REPRODUCTION_SOLVER = "radau"
 #: The tight tolerances (rtol, atol) of the convergence check.
 TIGHT_TOL = (1e-8, 1e-10)
 #: (case, variant, controller, column) checked at TIGHT_TOL.
@@ -51,7 +55,7 @@ def run_job(job: tuple) -> dict:
     "wall" s}`` (errors e = x̃ − x [rad], IAE [rad s]) or ``{"job", "error": message}``."""
     case, var, ctrl, col, ff, tol = job
     params = variant(var) if var else ArmParams()
-    kw = dict(COLUMNS[col])
+    kw = dict(COLUMNS[col], solver=REPRODUCTION_SOLVER)
     if ctrl != "pd":
         kw["feedforward"] = ff
     if tol:

@@ -20,7 +20,8 @@ from ..control.base import ControlLaw
 from ..dynamics import ModelSpec
 from ..params import ArmParams
 from ..result import SimResult
-from .base import Option, blowup_event, failure, one_of, optional_callable, output_grid, positive_float, with_progress
+from .base import (BudgetExceeded, Option, blowup_event, evaluation_budget, failure, one_of, optional_callable,
+                   optional_positive_int, output_grid, positive_float, with_budget, with_progress)
 
 __all__ = ["NAME", "MODELS", "OPTIONS", "closed_loop", "run"]
 
@@ -42,6 +43,8 @@ OPTIONS = {
     "method": Option("Radau", one_of("Radau", "BDF", "LSODA", "RK45", "DOP853"),
                      "scipy solve_ivp method (solver='radau' only)"),
     "progress": Option(None, optional_callable, "callable receiving the fraction of simulated time done"),
+    "max_nfev": Option(None, optional_positive_int, "cap on right-hand-side evaluations of the scipy solver "
+                       "(default 5e5 + 5e4 per simulated second; CVODES has its own step budget)"),
 }
 _IMPLICIT = ("Radau", "BDF", "LSODA")
 
@@ -77,7 +80,7 @@ def closed_loop(case: Case, law: ControlLaw, params: ArmParams, model: ModelSpec
 
 def run(case: Case, law: ControlLaw, params: ArmParams, model: ModelSpec, duration: float,
         *, rtol: float | None = None, atol: float | None = None, dt_out: float = 1e-3, method: str = "Radau",
-        progress=None, solver: str = "cvodes") -> SimResult:
+        progress=None, solver: str = "cvodes", max_nfev: int | None = None) -> SimResult:
     """Integrate the closed loop from ``case.x0`` over [0, duration] and sample it every ``dt_out``.
 
     ``solver="cvodes"`` dispatches to :func:`flexarm_mj.engines.cvodes.run` when the law and the
@@ -103,12 +106,17 @@ def run(case: Case, law: ControlLaw, params: ArmParams, model: ModelSpec, durati
     rtol = 1e-6 if rtol is None else rtol
     atol = 1e-6 if atol is None else atol
     rhs, jac = closed_loop(case, law, params, model)
-    rhs = with_progress(rhs, duration, progress)
+    budget = max_nfev or evaluation_budget(duration)
+    rhs = with_budget(with_progress(rhs, duration, progress), budget)
     y0 = np.concatenate([np.asarray(case.x0, float), law.initial_state()])
     t_eval = output_grid(duration, dt_out)
     t0 = time.perf_counter()
-    sol = solve_ivp(rhs, (0.0, duration), y0, method=method, jac=jac if method in _IMPLICIT else None,
-                    t_eval=t_eval, rtol=rtol, atol=atol, events=blowup_event(lambda y: y[:8]))
+    try:
+        sol = solve_ivp(rhs, (0.0, duration), y0, method=method, jac=jac if method in _IMPLICIT else None,
+                        t_eval=t_eval, rtol=rtol, atol=atol, events=blowup_event(lambda y: y[:8]))
+    except BudgetExceeded as exc:
+        raise failure(f"evaluation budget of {exc.n} exceeded: the run would take too long (raise max_nfev "
+                      "if it is meant)", float(exc.t), exc.y[:8]) from None
     wall = time.perf_counter() - t0
     if sol.status == 1:
         raise failure("closed loop unstable: |x| exceeded the blow-up bound", float(sol.t_events[0][0]),
