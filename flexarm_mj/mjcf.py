@@ -25,7 +25,7 @@ from .params import ArmParams, load_params, variant
 from .statemap import GENERATED, JOINTS
 
 __all__ = [
-    "JOINTS", "ACTUATORS", "TENDONS", "SITES", "EPS_MASS", "EPS_INERTIA", "TIMESTEP", "INTEGRATOR",
+    "JOINTS", "ACTUATORS", "TENDONS", "SITES", "CAMERAS", "EPS_MASS", "EPS_INERTIA", "TIMESTEP", "INTEGRATOR",
     "arm_xml", "scene_xml", "write_models", "default_models_dir", "MODELS_DIR", "main",
 ]
 
@@ -39,6 +39,9 @@ ACTUATORS = ("motor1", "motor2")
 TENDONS = ("link1_velocity", "link2_velocity")
 #: Site names: the elbow (joint-2 axis, in link 2's plane) and the two point masses at the link tips.
 SITES = ("elbow", "link1_tip", "link2_tip")
+#: Camera names: ``overview`` (scene.xml, the whole arm) and ``elbow_closeup`` (arm file, body
+#: ``rotor2``, ``mode="track"``: follows the elbow, so the short link 2 fills its view).
+CAMERAS = ("overview", "elbow_closeup")
 #: Simulator choices written into ``scene.xml`` (for the viewer; the engine sets its own): the
 #: largest ``mj_step`` timestep found stable with the paper's LQR gains [s], and the integrator.
 TIMESTEP = 2e-6
@@ -125,6 +128,9 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
     tip2 = round(min(0.03 + 0.03 * p.M2 ** (1 / 3), 0.6 * L2), 6)
     disc_r = round(min(1.15 * L2, 0.15 * L1), 6)
     y2 = round(3.0 * hub, 6)            # link 2 sits in front of link 1 (−y, towards the camera)
+    m2 = round(max(L2, disc_r), 6)      # rotor-2 marker length [m]: the radius of the link-2 disc
+    # close-up distance [m]: the elbow camera (fovy 45 deg) sees ±1.5 (L2 + tip radius) around the elbow
+    cam_d = round(1.5 * (max(L2, disc_r) + tip2) / math.tan(math.radians(22.5)), 6)
     x_home, u_home = dynamics.static_state(math.pi / 3, math.pi / 2, p)
     q_home = GENERATED.qpos(x_home)
     e = EPS_INERTIA
@@ -188,7 +194,8 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
       <body name="rotor1">
         <inertial pos="0 0 0" mass="{_n(EPS_MASS)}" diaginertia="{_v(e, e, e)}"/>
         <joint name="motor1_joint" class="motor"/>
-        <geom name="rotor1_marker" type="box" size="{_g(0.25 * hub, 0.2 * hub, 0.9 * hub)}" pos="{_g(0, 2.9 * hub, 0.5 * hub)}" material="marker"/>
+        <!-- rotor markers (yellow bars, visual only) in front of the links, pointing away from the link: they turn with thetaM -->
+        <geom name="rotor1_marker" type="box" size="{_g(0.25 * hub, 0.2 * hub, 0.9 * hub)}" pos="{_g(0, -(rod + 0.3 * hub), -1.0 * hub)}" material="marker"/>
         <body name="link1">
           <!-- Point mass M1 = {_n(p.M1)} kg at the tip of link 1 (L1 = {_n(L1)} m), Table 1. -->
           <inertial pos="0 0 {_n(L1)}" mass="{_n(p.M1)}" diaginertia="{_v(e, e, e)}"/>
@@ -200,7 +207,10 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
             {rotor2_inertial}
             {motor2_joint}
             <geom name="motor2_housing" class="motor" size="{_g(hub, 1.2 * hub)}" pos="0 0 0" euler="1.5707963267948966 0 0"/>
-            <geom name="rotor2_marker" type="box" size="{_g(0.25 * hub, 0.2 * hub, 0.9 * hub)}" pos="{_g(0, -1.4 * hub, 0.5 * hub)}" material="marker"/>
+            <geom name="rotor2_marker" type="box" size="{_g(0.25 * m2, 0.2 * hub, 0.5 * m2)}" pos="{_g(0, -(y2 + 0.8 * hub), -0.55 * m2)}" material="marker"/>
+            <!-- Viewer only: a camera that follows the elbow (world-fixed orientation, looking along +y)
+                 and frames link 2 and its mass (close-up of the video, flexarm_mj.render). -->
+            <camera name="elbow_closeup" mode="track" pos="{_g(0, -y2 - cam_d, 0)}" xyaxes="1 0 0 0 0 1" fovy="45"/>
             <body name="link2" pos="0 {_n(-y2)} 0">
               <!-- Point mass M2 = {_n(p.M2)} kg at L2 = {_n(L2)} m: the unbalanced rotor of Section 4.2. -->
               <inertial pos="0 0 {_n(L2)}" mass="{_n(p.M2)}" diaginertia="{_v(e, e, e)}"/>

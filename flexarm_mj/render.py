@@ -1,4 +1,13 @@
-"""Off-screen MP4 and still of a run, rendered from its recorded states (never inside the physics loop)."""
+"""Off-screen MP4 and still of a run, rendered from its recorded states (never inside the physics loop).
+
+The default frame (1280 × 720) is two views side by side: the whole arm (camera ``overview`` of
+scene.xml) and a close-up that follows the elbow (camera ``elbow_closeup`` of the arm file, MuJoCo
+``mode="track"``), so that the short unbalanced link 2 (L2 = 0.05 m in case 2) fills half the
+picture. An overlay gives the case, controller, time and the live errors e1, e3. The yellow
+markers on the rotors turn with θM1, θM2. The MP4 is AV1 (``libaom-av1`` of the ffmpeg that
+imageio-ffmpeg ships), which the Rerun viewer decodes by itself (it decodes H.264 only through a
+system ffmpeg).
+"""
 
 from __future__ import annotations
 
@@ -7,14 +16,21 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import RenderUnavailable
+from .errors import ParameterError, RenderUnavailable
 from .fileio import atomic_path
 from .result import SimResult
 from .statemap import StateMap
 
-__all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT"]
+__all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT", "CODECS", "CLOSEUP_CAMERA", "overlay"]
 
 GL_HINT = "set MUJOCO_GL=egl (software EGL) before starting Python"
+#: The arm file's camera that follows the elbow (see :func:`flexarm_mj.mjcf.arm_xml`).
+CLOSEUP_CAMERA = "elbow_closeup"
+#: Video codecs: name → (ffmpeg encoder, rate arguments for mediapy, extra ffmpeg arguments).
+CODECS = {
+    "av1": ("libaom-av1", {"crf": 34}, ["-usage", "realtime", "-cpu-used", "8", "-row-mt", "1", "-g", "60"]),
+    "h264": ("libx264", {"crf": 23}, ["-preset", "veryfast"]),
+}
 
 
 def frame_times(duration: float, fps: float = 30.0) -> np.ndarray:
@@ -30,38 +46,85 @@ def _qpos_at(result: SimResult, model, times: np.ndarray) -> np.ndarray:
     return StateMap.from_model(model).qpos(X)
 
 
-def _stamp(frame: np.ndarray, text: str) -> np.ndarray:
-    """Draw ``text`` in the top-left corner of an RGB frame."""
+def _font(size: int):
+    from PIL import ImageFont
+
+    for name in ("DejaVuSansMono.ttf", "/usr/share/fonts/truetype/dejavu/DejaVuSansMono.ttf"):
+        try:
+            return ImageFont.truetype(name, size)
+        except OSError:
+            pass
+    return ImageFont.load_default(size=size)
+
+
+def overlay(frame: np.ndarray, lines: list[str], xy=(10, 8), size: int = 20) -> np.ndarray:
+    """Draw ``lines`` of text on a dark box at ``xy`` (pixels) of an RGB frame (H, W, 3) uint8."""
     from PIL import Image, ImageDraw
 
     img = Image.fromarray(frame)
     d = ImageDraw.Draw(img)
-    d.rectangle([6, 6, 14 + 8 * len(text), 28], fill=(0, 0, 0))
-    d.text((10, 10), text, fill=(255, 255, 255))
-    return np.asarray(img)
+    font = _font(size)
+    w = max(d.textlength(s, font=font) for s in lines)
+    h = int(1.25 * size) * len(lines)
+    d.rectangle([xy[0] - 4, xy[1] - 4, xy[0] + w + 6, xy[1] + h + 4], fill=(0, 0, 0))
+    for i, s in enumerate(lines):
+        d.text((xy[0], xy[1] + i * int(1.25 * size)), s, fill=(255, 255, 255), font=font)
+    return np.array(img)
+
+
+def _renderer(mujoco, model, height, width):
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # glfw's own warnings when there is no display
+            return mujoco.Renderer(model, height=height, width=width)
+    except Exception as exc:  # mujoco.FatalError and friends: no GL platform
+        first = str(exc).split(",")[0].strip()
+        raise RenderUnavailable(f"cannot create an OpenGL context with MUJOCO_GL="
+                                f"{os.environ.get('MUJOCO_GL')!r}: {first}; {GL_HINT}") from None
 
 
 def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike | None = None, *,
-               fps: float = 30.0, width: int = 640, height: int = 480, shadows: bool = False,
-               fancy: bool = False, camera: str = "overview", progress=None) -> dict:
+               fps: float = 30.0, width: int = 1280, height: int = 720, shadows: bool = False,
+               fancy: bool = False, camera: str = "overview", closeup: str | None = CLOSEUP_CAMERA,
+               codec: str = "av1", still_time: float | None = None, progress=None) -> dict:
     """Render ``result`` to an MP4 (real-time playback at ``fps``) and optionally a PNG still.
 
     The scene is :func:`flexarm_mj.mjcf.scene_xml` around :func:`flexarm_mj.mjcf.arm_xml` for the
-    result's parameters; each frame sets qpos from the recorded state at the frame time. Shadows,
-    reflections, the skybox and multisampling are off unless ``shadows``/``fancy`` (software GL
-    renders 2-8× slower with them). Frames are streamed to ffmpeg as they are rendered, so the
-    encoding runs in parallel with the rendering.
+    result's parameters; each frame sets qpos from the recorded state at the frame time. With
+    ``closeup`` (a camera name) the frame is the ``camera`` view (left half) beside the close-up
+    (right half); with ``closeup=None`` the ``camera`` view fills it. Shadows, reflections, the
+    skybox and multisampling are off unless ``shadows``/``fancy`` (software GL renders 2-8× slower
+    with them). Frames are streamed to ffmpeg as they are rendered.
+
+    Parameters
+    ----------
+    width, height : int
+        Frame size [px], even, at most 2560 × 1440 (1280 × 720 by default; the scene's off-screen
+        buffer is 1280 × 720, so each view of a side-by-side frame is at most that).
+    codec : {"av1", "h264"}
+        See :data:`CODECS`. AV1 plays in the Rerun viewer with no system ffmpeg.
+    still_time : float, optional
+        Time of the PNG still [s] (default 60 % of the run).
 
     Returns
     -------
     dict
-        ``{"mp4": Path, "png": Path | None, "frames": int, "fps": fps, "size": (width, height)}``.
+        ``{"mp4": Path, "png": Path | None, "frames": int, "fps": fps, "size": (width, height),
+        "codec": codec, "views": [(camera, x0, x1), ...]}`` (the pixel columns of each view).
 
     Raises
     ------
+    ParameterError
+        Bad size, codec or camera name.
     RenderUnavailable
         If no OpenGL backend works (see :data:`GL_HINT`).
     """
+    if codec not in CODECS:
+        raise ParameterError(f"codec must be one of {', '.join(CODECS)}, got {codec!r}")
+    if width % 2 or height % 2 or not (16 <= width <= 2560 and 16 <= height <= 1440):
+        raise ParameterError(f"frame size must be even and within 16..2560 x 16..1440 px, got {width}x{height}")
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import mujoco
@@ -73,46 +136,61 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
     from .mjcf import arm_xml, scene_xml
 
     model = mujoco.MjModel.from_xml_string(scene_xml(result.params), {"flexarm.xml": arm_xml(result.params).encode()})
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
     if not fancy:
         model.vis.quality.offsamples = 0  # no multisampling: ~2× faster in software GL
     data = mujoco.MjData(model)
-    import warnings
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # glfw's own warnings when there is no display
-            renderer = mujoco.Renderer(model, height=height, width=width)
-    except Exception as exc:  # mujoco.FatalError and friends: no GL platform
-        first = str(exc).split(",")[0].strip()
-        raise RenderUnavailable(f"cannot create an OpenGL context with MUJOCO_GL="
-                                f"{os.environ.get('MUJOCO_GL')!r}: {first}; {GL_HINT}") from None
+    cams = [camera] + ([closeup] if closeup else [])
+    ids = []
+    for name in cams:
+        i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
+        if i < 0:
+            raise ParameterError(f"no camera {name!r} in the scene")
+        ids.append(i)
+    cols = np.linspace(0, width, len(cams) + 1).astype(int)
+    views = [(name, int(cols[k]), int(cols[k + 1])) for k, name in enumerate(cams)]
+    renderers = [_renderer(mujoco, model, height, int(cols[k + 1] - cols[k])) for k in range(len(cams))]
     mp4, png = Path(mp4), (Path(png) if png is not None else None)
     mp4.parent.mkdir(parents=True, exist_ok=True)
     times = frame_times(float(result.t[-1]), fps)
     qpos = _qpos_at(result, model, times)
-    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    E = np.column_stack([np.interp(times, result.t, result.error[:, k]) for k in (0, 2)])
     F = mujoco.mjtRndFlag
     flags = {F.mjRND_SHADOW: int(shadows), F.mjRND_REFLECTION: int(fancy), F.mjRND_SKYBOX: int(fancy)}
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
-    still_k = min(times.size - 1, int(times.size * 0.6))
+    still_k = (min(times.size - 1, int(times.size * 0.6)) if still_time is None
+               else int(np.argmin(np.abs(times - still_time))))
     still = None
+    encoder, rate, args = CODECS[codec]
+    frame = np.zeros((height, width, 3), np.uint8)
     try:
-        with atomic_path(mp4) as tmp, mediapy.VideoWriter(tmp, shape=(height, width), fps=fps) as writer:
+        with atomic_path(mp4) as tmp, mediapy.VideoWriter(tmp, shape=(height, width), fps=fps, codec=encoder,
+                                                           ffmpeg_args=args, **rate) as writer:
             for k, t in enumerate(times):
                 data.qpos[:] = qpos[k]
                 mujoco.mj_forward(model, data)
-                renderer.update_scene(data, camera=cam)
-                for f, v in flags.items():
-                    renderer.scene.flags[f] = v
-                frame = _stamp(renderer.render(), f"{result.case} {result.controller}  t = {t:6.2f} s")
-                writer.add_image(frame)
+                for (name, x0, x1), cam, ren in zip(views, ids, renderers):
+                    ren.update_scene(data, camera=cam)
+                    for f, v in flags.items():
+                        ren.scene.flags[f] = v
+                    frame[:, x0:x1] = ren.render()
+                out = overlay(frame, [f"{result.case} · {result.controller} · {result.engine}   t = {t:6.2f} s",
+                                      f"e1 = {E[k, 0]:+.4f} rad   e3 = {E[k, 1]:+.4f} rad"])
+                if len(views) > 1:
+                    out = overlay(out, [f"close-up: elbow, link 2 (L2 = {result.params.L2:g} m, "
+                                        f"M2 = {result.params.M2:g} kg)"], xy=(views[1][1] + 10, 8), size=18)
+                    out[:, views[1][1] - 1:views[1][1] + 1] = 255
+                writer.add_image(out)
                 if k == still_k:
-                    still = frame
+                    still = out
                 if progress is not None and (k % 30 == 0 or k == times.size - 1):
                     progress((k + 1) / times.size)
     finally:
-        renderer.close()
+        for ren in renderers:
+            ren.close()
     if png is not None:
         with atomic_path(png) as tmp:
             mediapy.write_image(tmp, still)
-    return {"mp4": mp4, "png": png, "frames": int(times.size), "fps": fps, "size": (width, height)}
+    return {"mp4": mp4, "png": png, "frames": int(times.size), "fps": fps, "size": (width, height),
+            "codec": codec, "views": views}

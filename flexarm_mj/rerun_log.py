@@ -1,16 +1,21 @@
-"""Rerun recordings of runs: errors, references, states, currents, the 3D arm and the video, with a blueprint.
+"""Rerun recordings of runs, with a default blueprint a person reads at a glance.
 
 Entity layout (``{c}`` controller, ``{g}`` engine), all on the ``time`` timeline (duration, s)::
 
-    errors/{c}/{g}/e1..e8       e = x̃ − x                       [rad, rad/s]
-    reference/{c}/x1..x8        x̃                               [rad, rad/s]
-    state/{c}/{g}/x1..x8        x                                [rad, rad/s]
-    current/{c}/{g}/i1, i2      motor currents                   [A]
-    arm/{c}/{g}/link1           Transform3D, rotation θ1 about y (child: link2 at L1, rotation θ2)
-    arm/{c}/{g}/rotor1          Transform3D, rotation θM1; arm/{c}/{g}/link1/rotor2: θM2
-    video/{c}                   AssetVideo + VideoFrameReference (with --render)
-    params                      TextDocument (static): parameters and run settings
+    errors/{c}/{g}/e1..e8       e = x̃ − x                                   [rad, rad/s]
+    window/{c}/e_hi, e_lo       ± steady max |e1,e3,e5,e7| drawn over the metric window  [rad]
+    window/{c}/i_hi, i_lo       ± steady max |i| drawn over the metric window            [A]
+    diff/{c}/dtheta1..4         θ(analytic) − θ(MuJoCo) of θ1, θ2, θM1, θM2 on the analytic grid  [µrad]
+    reference/{c}/x1..x8        x̃                                           [rad, rad/s]
+    state/{c}/{g}/x1..x8        x                                            [rad, rad/s]
+    current/{c}/{g}/i1, i2      motor currents (legend: peak |i| and its time)  [A]
+    arm/{c}/{g}/{body}          Transform3D of each MuJoCo body (world pose, m) at the video frame times;
+    arm/{c}/{g}/{body}/{geom}   the MJCF's own geoms (type, size, local pose, colour from MuJoCo)
+    video/{c}                   AssetVideo (AV1 MP4) + VideoFrameReference (with --render)
+    params                      TextDocument (static): parameter table and run settings
 
+Colours: e1/e3/e5/e7 (and e2/e4/e6/e8, i1/i2, Δθ1..4) have one hue each (:data:`HUES`); the
+analytic engine is drawn full-colour and thick, MuJoCo lighter and thin on top of it (:func:`series_color`).
 Open a recording with ``rerun renders/<name>.rrd``.
 """
 
@@ -24,12 +29,34 @@ from typing import Iterable
 import numpy as np
 
 from .fileio import atomic_path
+from .names import POS, VEL
+from .params import BOUNDS
 from .result import SimResult
 
-__all__ = ["write_recording", "blueprint", "ENGINE_COLORS"]
+__all__ = ["write_recording", "blueprint", "series_color", "steady_band", "engine_difference", "HUES",
+           "ENGINE_STYLE", "DIFF_SCALE", "log_errors", "log_difference", "log_current", "log_arm", "log_video",
+           "log_params"]
 
-ENGINE_COLORS = {"analytic": [31, 119, 180], "mujoco": [255, 127, 14]}
+#: One hue per quantity index 0..3 (θ1, θ2, θM1, θM2 and their velocities; i1, i2 use 0, 1) [RGB].
+HUES = ([31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40])
+#: Per engine: (fraction mixed towards white, line width [ui points]).
+ENGINE_STYLE = {"analytic": (0.0, 3.0), "mujoco": (0.55, 1.2)}
+#: The difference panel's unit: µrad per rad.
+DIFF_SCALE = 1e6
+#: How far beyond the steady maximum the y-ranges reach (the Must-show bound is 10×).
+BAND_MARGIN = 1.6
 _ERR_NAMES = ["e1 θ1", "e2 θ̇1", "e3 θ2", "e4 θ̇2", "e5 θM1", "e6 θ̇M1", "e7 θM2", "e8 θ̇M2"]
+_THETA = ["θ1", "θ2", "θM1", "θM2"]
+
+
+def series_color(hue: int, engine: str) -> list[int]:
+    """RGB of quantity ``hue`` (0..3) for ``engine``: the hue itself, lightened for MuJoCo."""
+    mix = ENGINE_STYLE.get(engine, (0.3, 2.0))[0]
+    return [int(round(c + mix * (255 - c))) for c in HUES[hue % len(HUES)]]
+
+
+def _width(engine: str) -> float:
+    return ENGINE_STYLE.get(engine, (0.3, 2.0))[1]
 
 
 def _time(t: np.ndarray):
@@ -44,18 +71,30 @@ def _scalars(rec, path: str, t: np.ndarray, values: np.ndarray) -> None:
     rec.send_columns(path, indexes=[_time(t)], columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
 
 
-def _style(rec, path: str, name: str, color, width: float = 1.5) -> None:
+def _style(rec, path: str, name: str, color, width: float = 1.5, aggregate: bool = True) -> None:
     import rerun as rr
 
-    rec.log(path, rr.SeriesLines(names=name, colors=color, widths=width), static=True)
+    policy = None if aggregate else rr.components.AggregationPolicy.Off
+    rec.log(path, rr.SeriesLines(names=name, colors=color, widths=width, aggregation_policy=policy), static=True)
+
+
+def steady_band(results: list[SimResult], values, window: tuple[float, float]) -> float:
+    """Largest |value| over ``window`` [s] across ``results``; ``values(r)`` gives an (N, k) array."""
+    amp = 0.0
+    for r in results:
+        m = (r.t >= window[0]) & (r.t <= window[1])
+        if m.any():
+            amp = max(amp, float(np.max(np.abs(values(r)[m]))))
+    return amp
 
 
 def log_errors(rec, r: SimResult) -> None:
-    """errors/{controller}/{engine}/e1..e8."""
+    """errors/{controller}/{engine}/e1..e8 [rad, rad/s]."""
     base = f"errors/{r.controller}/{r.engine}"
     E = r.error
     for k in range(8):
-        _style(rec, f"{base}/e{k + 1}", f"{r.engine} {_ERR_NAMES[k]}", ENGINE_COLORS.get(r.engine, [90, 90, 90]))
+        _style(rec, f"{base}/e{k + 1}", f"{_ERR_NAMES[k]} · {r.engine}", series_color(k // 2, r.engine),
+               _width(r.engine))
         _scalars(rec, f"{base}/e{k + 1}", r.t, E[:, k])
 
 
@@ -70,54 +109,123 @@ def log_state(rec, r: SimResult) -> None:
     """state/{controller}/{engine}/x1..x8."""
     for k in range(8):
         p = f"state/{r.controller}/{r.engine}/x{k + 1}"
-        _style(rec, p, f"{r.engine} x{k + 1}", ENGINE_COLORS.get(r.engine, [90, 90, 90]))
+        _style(rec, p, f"x{k + 1} · {r.engine}", series_color(k // 2, r.engine), _width(r.engine))
         _scalars(rec, p, r.t, r.x[:, k])
 
 
 def log_current(rec, r: SimResult) -> None:
-    """current/{controller}/{engine}/i1, i2 [A]."""
+    """current/{controller}/{engine}/i1, i2 [A]; the legend names carry the peak |i| and its time."""
     for k in range(2):
         p = f"current/{r.controller}/{r.engine}/i{k + 1}"
-        _style(rec, p, f"{r.engine} i{k + 1} [A]", ENGINE_COLORS.get(r.engine, [90, 90, 90]))
+        j = int(np.argmax(np.abs(r.current[:, k])))
+        _style(rec, p, f"i{k + 1} · {r.engine} (peak {abs(r.current[j, k]):.3g} A at t = {r.t[j]:.3g} s)",
+               series_color(k, r.engine), _width(r.engine))
         _scalars(rec, p, r.t, r.current[:, k])
 
 
-def _quat_y(theta: np.ndarray) -> np.ndarray:
-    """Quaternions (x, y, z, w) of rotations by ``theta`` about +y, shape (N, 4)."""
-    h = 0.5 * np.asarray(theta)
-    q = np.zeros((h.size, 4))
-    q[:, 1] = np.sin(h)
-    q[:, 3] = np.cos(h)
-    return q
+def log_window(rec, controller: str, window: tuple[float, float], amp: float, what: str, unit: str) -> None:
+    """window/{controller}/{what}_hi, _lo: the metric window drawn as a light box from −``amp`` to
+    +``amp`` (the steady maximum) over ``window`` [s]: edges at t0 and t1, top and bottom at ±amp."""
+    eps = 1e-4 * (window[1] - window[0])    # distinct times: the viewer averages samples at one time
+    t = np.array([window[0], window[0] + eps, window[1] - eps, window[1]], float)
+    for sign, tag in ((1.0, "hi"), (-1.0, "lo")):
+        p = f"window/{controller}/{what}_{tag}"
+        _style(rec, p, f"metric window [{window[0]:g}, {window[1]:g}] s, max |{what}| = {amp:.4g} {unit}"
+               if tag == "hi" else f"metric window (−max |{what}|)", [200, 200, 200], 1.5, aggregate=False)
+        _scalars(rec, p, t, sign * amp * np.array([0.0, 1.0, 1.0, 0.0]))
 
 
-def log_arm(rec, r: SimResult, stride: int = 10) -> None:
-    """arm/{controller}/{engine}/…: link and rotor transforms over time, static geometry (m)."""
+def engine_difference(a: SimResult, m: SimResult) -> np.ndarray:
+    """θ1, θ2, θM1, θM2 of ``a`` minus those of ``m`` (interpolated onto ``a.t``), shape (N, 4) [rad]."""
+    if a.t.shape == m.t.shape and np.array_equal(a.t, m.t):
+        return a.x[:, POS] - m.x[:, POS]
+    return a.x[:, POS] - np.column_stack([np.interp(a.t, m.t, m.x[:, k]) for k in POS])
+
+
+def log_difference(rec, a: SimResult, m: SimResult) -> np.ndarray:
+    """diff/{controller}/dtheta1..4 = (analytic − MuJoCo) × :data:`DIFF_SCALE` [µrad]; returns it (N, 4)."""
+    d = engine_difference(a, m) * DIFF_SCALE
+    for k in range(4):
+        p = f"diff/{a.controller}/dtheta{k + 1}"
+        _style(rec, p, f"Δ{_THETA[k]} = {a.engine} − {m.engine} (max |Δ| {np.max(np.abs(d[:, k])):.3g} µrad)",
+               HUES[k], 3.0 if k < 2 else 1.2)   # θM1, θM2 thin over θ1, θ2 (they nearly coincide)
+        _scalars(rec, p, a.t, d[:, k])
+    return d
+
+
+def _arm_model(params):
+    import mujoco
+
+    from .mjcf import arm_xml
+
+    return mujoco.MjModel.from_xml_string(arm_xml(params))
+
+
+def _quat_xyzw(q_wxyz: np.ndarray) -> np.ndarray:
+    return np.asarray(q_wxyz)[..., [1, 2, 3, 0]]
+
+
+def _geom_archetype(model, g: int):
+    """The rerun archetype of MuJoCo geom ``g`` in its own frame (sizes in m), or None (planes)."""
+    import mujoco
     import rerun as rr
 
-    p = r.params
+    T = mujoco.mjtGeom
+    typ, size = int(model.geom_type[g]), model.geom_size[g]
+    mat = int(model.geom_matid[g])
+    rgba = model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]
+    color = [np.round(255 * np.clip(rgba, 0, 1)).astype(np.uint8)]
+    solid = rr.components.FillMode.Solid
+    if typ == T.mjGEOM_CAPSULE:   # MuJoCo: centred, half-length size[1]; rerun: from 0 to +length
+        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]], colors=color)
+    if typ == T.mjGEOM_CYLINDER:
+        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=color, fill_mode=solid)
+    if typ == T.mjGEOM_BOX:
+        return rr.Boxes3D(half_sizes=[size], colors=color, fill_mode=solid)
+    if typ == T.mjGEOM_SPHERE:
+        return rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=color, fill_mode=solid)
+    if typ == T.mjGEOM_ELLIPSOID:
+        return rr.Ellipsoids3D(half_sizes=[size], colors=color, fill_mode=solid)
+    return None
+
+
+def log_arm(rec, r: SimResult, fps: float = 30.0, offset=(0.0, 0.0, 0.0)) -> None:
+    """arm/{controller}/{engine}/…: the MJCF arm's bodies posed from the recorded states at ``fps``
+    (world poses from MuJoCo's kinematics, m) and each body's geoms as logged shapes, shifted by
+    ``offset`` [m] (so that the engines' arms stand side by side)."""
+    import mujoco
+    import rerun as rr
+
+    from .statemap import StateMap
+
+    model = _arm_model(r.params)
+    data = mujoco.MjData(model)
     base = f"arm/{r.controller}/{r.engine}"
-    color = ENGINE_COLORS.get(r.engine, [90, 90, 90])
-    t = r.t[::stride]
-    x = r.x[::stride]
-    n = t.size
-    rec.log(f"{base}/link1/geom", rr.LineStrips3D([[[0, 0, 0], [0, 0, p.L1]]], colors=[color], radii=0.01), static=True)
-    rec.log(f"{base}/link1/mass", rr.Points3D([[0, 0, p.L1]], radii=0.03, colors=[color]), static=True)
-    rec.log(f"{base}/link1/link2/geom", rr.LineStrips3D([[[0, 0, 0], [0, 0, p.L2]]], colors=[color], radii=0.006),
-            static=True)
-    rec.log(f"{base}/link1/link2/mass", rr.Points3D([[0, 0, p.L2]], radii=0.025 + 0.02 * min(p.M2, 1.0),
-                                                    colors=[[200, 40, 40]]), static=True)
-    for rotor in ("rotor1", "link1/rotor2"):
-        rec.log(f"{base}/{rotor}/geom", rr.LineStrips3D([[[0, 0, 0], [0, 0, 0.06]]], colors=[[60, 60, 60]],
-                                                        radii=0.004), static=True)
-    rec.send_columns(f"{base}/link1", indexes=[_time(t)], columns=rr.Transform3D.columns(quaternion=_quat_y(x[:, 0])))
-    rec.send_columns(f"{base}/link1/link2", indexes=[_time(t)],
-                     columns=rr.Transform3D.columns(translation=np.tile([0.0, 0.0, p.L1], (n, 1)),
-                                                    quaternion=_quat_y(x[:, 2])))
-    rec.send_columns(f"{base}/rotor1", indexes=[_time(t)], columns=rr.Transform3D.columns(quaternion=_quat_y(x[:, 4])))
-    rec.send_columns(f"{base}/link1/rotor2", indexes=[_time(t)],
-                     columns=rr.Transform3D.columns(translation=np.tile([0.0, 0.0, p.L1], (n, 1)),
-                                                    quaternion=_quat_y(x[:, 6])))
+    n = int(np.floor(r.t[-1] * fps + 1e-9)) + 1
+    t = np.round((r.t[0] + np.arange(n) / fps) * 1e6) / 1e6    # whole µs: readable as datetime.timedelta
+    X = np.column_stack([np.interp(t, r.t, r.x[:, k]) for k in range(8)])
+    Q = StateMap.from_model(model).qpos(X)
+    pos = np.zeros((n, model.nbody, 3))
+    quat = np.zeros((n, model.nbody, 4))
+    for i in range(n):
+        data.qpos[:] = Q[i]
+        mujoco.mj_kinematics(model, data)
+        pos[i], quat[i] = data.xpos, data.xquat
+    rec.log(base, rr.Transform3D(translation=list(offset)), static=True)
+    top = pos[0, 1] + [0, 0, 0.2 * (r.params.L1 + r.params.L2)]
+    rec.log(f"{base}/label", rr.Points3D([top], radii=0.005, labels=[f"{r.engine}"], show_labels=True), static=True)
+    for b in range(1, model.nbody):
+        bp = f"{base}/{model.body(b).name}"
+        rec.send_columns(bp, indexes=[_time(t)],
+                         columns=rr.Transform3D.columns(translation=pos[:, b], quaternion=_quat_xyzw(quat[:, b])))
+        for g in np.nonzero(model.geom_bodyid == b)[0]:
+            arch = _geom_archetype(model, int(g))
+            if arch is None:
+                continue
+            gp = f"{bp}/{model.geom(int(g)).name or f'geom{g}'}"
+            rec.log(gp, rr.Transform3D(translation=model.geom_pos[g], quaternion=_quat_xyzw(model.geom_quat[g])),
+                    static=True)
+            rec.log(gp, arch, static=True)
 
 
 def log_video(rec, controller: str, mp4: Path, t0: float = 0.0) -> None:
@@ -132,36 +240,83 @@ def log_video(rec, controller: str, mp4: Path, t0: float = 0.0) -> None:
                      columns=rr.VideoFrameReference.columns_nanos(ts))
 
 
+def params_markdown(results: list[SimResult], extra: dict | None = None) -> str:
+    """The run description and parameter table (markdown) shown in the ``params`` panel."""
+    r0 = results[0]
+    lines = ["## Run", "", "| | |", "|---|---|", f"| case | {r0.case} |", f"| model | {r0.model} |",
+             f"| controllers | {', '.join(dict.fromkeys(r.controller for r in results))} |",
+             f"| engines | {', '.join(dict.fromkeys(r.engine for r in results))} |",
+             f"| duration | {r0.t[-1] - r0.t[0]:g} s |", "", "## Parameters", "",
+             "| name | value | unit |", "|---|---:|---|"]
+    lines += [f"| {k} | {v:g} | {BOUNDS.get(k, (0, 0, ''))[2]} |" for k, v in r0.params.as_dict().items()]
+    if extra:
+        lines += ["", "## Settings", "", "| | |", "|---|---|"]
+        lines += [f"| {k} | `{json.dumps(v, default=str)}` |" for k, v in extra.items()]
+    return "\n".join(lines)
+
+
 def log_params(rec, results: list[SimResult], extra: dict | None = None) -> None:
-    """params: run parameters as a static markdown text document."""
+    """params: run description, parameter table and settings as a static markdown document."""
     import rerun as rr
 
-    r0 = results[0]
-    lines = ["# Run", "", f"case: {r0.case}", f"model: {r0.model}",
-             f"controllers: {', '.join(sorted({r.controller for r in results}))}",
-             f"engines: {', '.join(sorted({r.engine for r in results}))}", "", "# Parameters (SI)", ""]
-    lines += [f"- {k} = {v:g}" for k, v in r0.params.as_dict().items()]
-    if extra:
-        lines += ["", "# Settings", "", "```json", json.dumps(extra, indent=1, default=str), "```"]
-    rec.log("params", rr.TextDocument("\n".join(lines), media_type="text/markdown"), static=True)
+    rec.log("params", rr.TextDocument(params_markdown(results, extra), media_type="text/markdown"), static=True)
 
 
-def blueprint(controllers: Iterable[str], with_video: bool = False):
-    """Error panels (one per controller), currents, the 3D arm and the video."""
+def _controller_tab(c: str, engines: list[str], with_video: bool, e_amp: float | None, i_amp: float | None,
+                    v_amp: float | None, with_diff: bool):
     import rerun.blueprint as rrb
 
-    controllers = list(controllers)
-    errs = [rrb.TimeSeriesView(origin=f"errors/{c}", name=f"errors — {c} [rad, rad/s]") for c in controllers]
-    right = [rrb.Spatial3DView(origin="arm", name="arm (3D)")]
+    def paths(kind, ks):
+        return [f"+ /{kind}/{c}/{g}/{k}" for g in engines for k in ks]
+
+    def axis(amp):
+        return rrb.ScalarAxis(range=(-BAND_MARGIN * amp, BAND_MARGIN * amp)) if amp else None
+
+    pos = rrb.TimeSeriesView(name=f"{c}: position errors e1 e3 e5 e7 [rad]", origin="/",
+                             contents=paths("errors", ["e1", "e3", "e5", "e7"]) + [f"+ /window/{c}/e_hi", f"+ /window/{c}/e_lo"],
+                             axis_y=axis(e_amp))
+    vel = rrb.TimeSeriesView(name=f"{c}: velocity errors e2 e4 e6 e8 [rad/s]", origin="/",
+                             contents=paths("errors", ["e2", "e4", "e6", "e8"]), axis_y=axis(v_amp))
+    cur = rrb.TimeSeriesView(name=f"{c}: currents i1 i2 [A] (peaks in the legend)", origin="/",
+                             contents=paths("current", ["i1", "i2"]) + [f"+ /window/{c}/i_hi", f"+ /window/{c}/i_lo"], axis_y=axis(i_amp))
+    left = [pos]
+    if with_diff:
+        left.append(rrb.TimeSeriesView(name=f"{c}: analytic − MuJoCo, θ1 θ2 θM1 θM2 [µrad]", origin=f"/diff/{c}"))
+    left += [cur, vel]
+    right = [rrb.Spatial3DView(name=f"{c}: arm (MJCF geoms): {' | '.join(engines)}", origin=f"/arm/{c}")]
     if with_video:
-        right += [rrb.Spatial2DView(origin=f"video/{c}", name=f"video — {c}") for c in controllers[:1]]
-    right += [rrb.TimeSeriesView(origin="current", name="currents [A]"), rrb.TextDocumentView(origin="params")]
-    return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*errs), rrb.Vertical(*right), column_shares=[3, 2]),
-                         collapse_panels=True)
+        right.append(rrb.Spatial2DView(name=f"{c}: video", origin=f"/video/{c}"))
+    right.append(rrb.TextDocumentView(name="parameters", origin="/params"))
+    shares = [3, 2, 2, 1] if with_diff else [3, 2, 1]
+    return rrb.Horizontal(rrb.Vertical(*left, row_shares=shares),
+                          rrb.Vertical(*right, row_shares=[2, 2, 1] if with_video else [3, 1]),
+                          column_shares=[3, 2], name=c)
+
+
+def blueprint(controllers: Iterable[str], with_video: bool = False, *, engines: Iterable[str] = ("analytic", "mujoco"),
+              e_amp: dict | None = None, i_amp: dict | None = None, v_amp: dict | None = None,
+              window: tuple[float, float] | None = None):
+    """One tab per controller: position errors (y on ± :data:`BAND_MARGIN` × ``e_amp[c]`` [rad], the
+    metric window marked), the engine difference [µrad] (two engines only), currents (y on the
+    steady band ``i_amp[c]`` [A]), velocity errors (``v_amp[c]`` [rad/s]); the 3D arms, the video and
+    the parameter table. The time panel selects ``window`` [s] and follows the end of the recording."""
+    import rerun.blueprint as rrb
+
+    engines = list(engines)
+    tabs = [_controller_tab(c, engines, with_video, (e_amp or {}).get(c), (i_amp or {}).get(c),
+                            (v_amp or {}).get(c), {"analytic", "mujoco"} <= set(engines)) for c in controllers]
+    sel = None
+    if window is not None:
+        from rerun.blueprint.components import AbsoluteTimeRange
+
+        sel = AbsoluteTimeRange(min=int(round(window[0] * 1e9)), max=int(round(window[1] * 1e9)))
+    panel = rrb.TimePanel(timeline="time", play_state="following", time_selection=sel, state="collapsed")
+    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), panel, collapse_panels=True)
 
 
 def write_recording(path: str | os.PathLike, results: list[SimResult], videos: dict[str, Path] | None = None,
-                    extra: dict | None = None, spawn: bool = False) -> Path:
+                    extra: dict | None = None, spawn: bool = False, *, window: tuple[float, float] | None = None,
+                    arm_fps: float = 30.0) -> Path:
     """Write one ``.rrd`` holding every run of ``results`` (and ``videos``: controller → mp4), atomically.
 
     Parameters
@@ -171,31 +326,52 @@ def write_recording(path: str | os.PathLike, results: list[SimResult], videos: d
     results : list of SimResult
         Runs of one case (any controllers and engines).
     videos : dict, optional
-        Controller name → MP4 path, logged on the same timeline.
+        Controller name → MP4 path (AV1, as :func:`flexarm_mj.render.render_run` writes), on the same timeline.
     extra : dict, optional
-        Settings logged with the parameters.
+        Settings logged with the parameters (``window_s`` is used as the metric window if ``window`` is None).
     spawn : bool
         Also open a viewer (needs a display).
+    window : (float, float), optional
+        Metric window [s] whose steady maxima set the y-ranges; default ``extra["window_s"]``, else the
+        last quarter of the run.
+    arm_fps : float
+        Rate of the 3D arm poses [1/s].
     """
     import rerun as rr
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     controllers = list(dict.fromkeys(r.controller for r in results))
-    bp = blueprint(controllers, with_video=bool(videos))
+    engines = list(dict.fromkeys(r.engine for r in results))
+    t_end = float(max(r.t[-1] for r in results))
+    window = tuple(window or (extra or {}).get("window_s") or (0.75 * t_end, t_end))
+    e_amp, i_amp, v_amp = {}, {}, {}
+    for c in controllers:
+        rs = [r for r in results if r.controller == c]
+        e_amp[c] = steady_band(rs, lambda r: r.error[:, POS], window)
+        i_amp[c] = steady_band(rs, lambda r: r.current, window)
+        v_amp[c] = steady_band(rs, lambda r: r.error[:, VEL], window)
+    bp = blueprint(controllers, with_video=bool(videos), engines=engines, e_amp=e_amp, i_amp=i_amp, v_amp=v_amp,
+                   window=window)
     rec = rr.RecordingStream("flexarm_mj", recording_id=f"{results[0].case}-{path.stem}")
+    reach = results[0].params.L1 + results[0].params.L2
     with atomic_path(path) as tmp:
         rec.save(str(tmp), default_blueprint=bp)
         log_params(rec, results, extra)
-        seen = set()
-        for r in results:
-            if r.controller not in seen:
-                log_reference(rec, r)
-                seen.add(r.controller)
-            log_errors(rec, r)
-            log_state(rec, r)
-            log_current(rec, r)
-            log_arm(rec, r)
+        for c in controllers:
+            rs = [r for r in results if r.controller == c]
+            log_reference(rec, rs[0])
+            log_window(rec, c, window, e_amp[c], "e", "rad")
+            log_window(rec, c, window, i_amp[c], "i", "A")
+            for j, r in enumerate(rs):
+                log_errors(rec, r)
+                log_state(rec, r)
+                log_current(rec, r)
+                log_arm(rec, r, fps=arm_fps, offset=(2.4 * reach * (j - 0.5 * (len(rs) - 1)), 0.0, 0.0))
+            a = [r for r in rs if r.engine == "analytic"]
+            m = [r for r in rs if r.engine == "mujoco"]
+            if a and m:
+                log_difference(rec, a[0], m[0])
         for c, mp4 in (videos or {}).items():
             log_video(rec, c, Path(mp4))
         rec.flush()

@@ -52,7 +52,8 @@
       <body name="rotor1">
         <inertial pos="0 0 0" mass="1e-14" diaginertia="1e-14 1e-14 1e-14"/>
         <joint name="motor1_joint" class="motor"/>
-        <geom name="rotor1_marker" type="box" size="0.0088 0.00704 0.03168" pos="0 0.10208 0.0176" material="marker"/>
+        <!-- rotor markers (yellow bars, visual only) in front of the links, pointing away from the link: they turn with thetaM -->
+        <geom name="rotor1_marker" type="box" size="0.0088 0.00704 0.03168" pos="0 -0.02656 -0.0352" material="marker"/>
         <body name="link1">
           <!-- Point mass M1 = 1 kg at the tip of link 1 (L1 = 0.8 m), Table 1. -->
           <inertial pos="0 0 0.8" mass="1" diaginertia="1e-14 1e-14 1e-14"/>
@@ -64,7 +65,10 @@
             <inertial pos="0 0 0" mass="1e-14" diaginertia="1e-14 1e-14 1e-14"/>
             <joint name="motor2_joint" class="motor"/>
             <geom name="motor2_housing" class="motor" size="0.0352 0.04224" pos="0 0 0" euler="1.5707963267948966 0 0"/>
-            <geom name="rotor2_marker" type="box" size="0.0088 0.00704 0.03168" pos="0 -0.04928 0.0176" material="marker"/>
+            <geom name="rotor2_marker" type="box" size="0.2 0.00704 0.4" pos="0 -0.13376 -0.44" material="marker"/>
+            <!-- Viewer only: a camera that follows the elbow (world-fixed orientation, looking along +y)
+                 and frames link 2 and its mass (close-up of the video, flexarm_mj.render). -->
+            <camera name="elbow_closeup" mode="track" pos="0 -3.219935 0" xyaxes="1 0 0 0 0 1" fovy="45"/>
             <body name="link2" pos="0 -0.1056 0">
               <!-- Point mass M2 = 1 kg at L2 = 0.8 m: the unbalanced rotor of Section 4.2. -->
               <inertial pos="0 0 0.8" mass="1" diaginertia="1e-14 1e-14 1e-14"/>
