@@ -88,7 +88,7 @@ def _renderer(mujoco, model, height, width):
 def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike | None = None, *,
                fps: float = 30.0, width: int = 1280, height: int = 720, shadows: bool = False,
                fancy: bool = False, camera: str = "overview", closeup: str | None = CLOSEUP_CAMERA,
-               codec: str = "av1", still_time: float | None = None, progress=None) -> dict:
+               codec: str = "av1", still_time: float | None = None, start: float = 0.0, progress=None) -> dict:
     """Render ``result`` to an MP4 (real-time playback at ``fps``) and optionally a PNG still.
 
     The scene is :func:`flexarm_mj.mjcf.scene_xml` around :func:`flexarm_mj.mjcf.arm_xml` for the
@@ -106,7 +106,9 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
     codec : {"av1", "h264"}
         See :data:`CODECS`. AV1 plays in the Rerun viewer with no system ffmpeg.
     still_time : float, optional
-        Time of the PNG still [s] (default 60 % of the run).
+        Time of the PNG still [s] (default 60 % of the rendered span).
+    start : float
+        First frame time [s] (default 0: the whole run; a later start renders the end of a long run).
 
     Returns
     -------
@@ -153,9 +155,14 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
     renderers = [_renderer(mujoco, model, height, int(cols[k + 1] - cols[k])) for k in range(len(cams))]
     mp4, png = Path(mp4), (Path(png) if png is not None else None)
     mp4.parent.mkdir(parents=True, exist_ok=True)
-    times = frame_times(float(result.t[-1]), fps)
+    if not 0.0 <= start < float(result.t[-1]):
+        raise ParameterError(f"start must be in [0, {float(result.t[-1]):g}) s, got {start!r}")
+    times = start + frame_times(float(result.t[-1]) - start, fps)
     qpos = _qpos_at(result, model, times)
-    E = np.column_stack([np.interp(times, result.t, result.error[:, k]) for k in (0, 2)])
+    # live numbers of the overlay: e1, e3 [rad]; in case 3 (link 2 has no reference) e1, θ̇2 [rad/s], i2 [A]
+    spin = result.case == "case3"
+    cols = [result.error[:, 0], result.x[:, 3], result.current[:, 1]] if spin else [result.error[:, 0], result.error[:, 2]]
+    E = np.column_stack([np.interp(times, result.t, c) for c in cols])
     F = mujoco.mjtRndFlag
     flags = {F.mjRND_SHADOW: int(shadows), F.mjRND_REFLECTION: int(fancy), F.mjRND_SKYBOX: int(fancy)}
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
@@ -176,7 +183,8 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
                         ren.scene.flags[f] = v
                     frame[:, x0:x1] = ren.render()
                 out = overlay(frame, [f"{result.case} · {result.controller} · {result.engine}   t = {t:6.2f} s",
-                                      f"e1 = {E[k, 0]:+.4f} rad   e3 = {E[k, 1]:+.4f} rad"])
+                                      f"e1 = {E[k, 0]:+.4f} rad   " + (f"dθ2/dt = {E[k, 1]:5.1f} rad/s   i2 = "
+                                      f"{E[k, 2]:5.2f} A" if spin else f"e3 = {E[k, 1]:+.4f} rad")])
                 if len(views) > 1:
                     out = overlay(out, [f"close-up: elbow, link 2 (L2 = {result.params.L2:g} m, "
                                         f"M2 = {result.params.M2:g} kg)"], xy=(views[1][1] + 10, 8), size=18)
