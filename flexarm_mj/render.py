@@ -183,8 +183,8 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
                         ren.scene.flags[f] = v
                     frame[:, x0:x1] = ren.render()
                 out = overlay(frame, [f"{result.case} · {result.controller} · {result.engine}   t = {t:6.2f} s",
-                                      f"e1 = {E[k, 0]:+.4f} rad   " + (f"dθ2/dt = {E[k, 1]:5.1f} rad/s   i2 = "
-                                      f"{E[k, 2]:5.2f} A" if spin else f"e3 = {E[k, 1]:+.4f} rad")])
+                                      f"e1 = {E[k, 0]:+.4f} rad  " + (f"dθ2/dt = {E[k, 1]:4.1f} rad/s  i2 = "
+                                      f"{E[k, 2]:4.2f} A" if spin else f"e3 = {E[k, 1]:+.4f} rad")], size=18)
                 if len(views) > 1:
                     out = overlay(out, [f"close-up: elbow, link 2 (L2 = {result.params.L2:g} m, "
                                         f"M2 = {result.params.M2:g} kg)"], xy=(views[1][1] + 10, 8), size=18)
