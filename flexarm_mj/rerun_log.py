@@ -32,9 +32,10 @@ from .fileio import atomic_path
 from .names import POS, VEL
 from .params import BOUNDS
 from .result import SimResult
+from .rerun_arm import log_arm, time_column
 
 __all__ = ["write_recording", "blueprint", "series_color", "steady_band", "engine_difference", "HUES",
-           "ENGINE_STYLE", "DIFF_SCALE", "log_errors", "log_difference", "log_current", "log_arm", "log_video",
+           "ENGINE_STYLE", "DIFF_SCALE", "time_column", "free_link2", "log_errors", "log_difference", "log_current", "log_arm", "log_video",
            "log_params"]
 
 #: One hue per quantity index 0..3 (θ1, θ2, θM1, θM2 and their velocities; i1, i2 use 0, 1) [RGB].
@@ -59,16 +60,10 @@ def _width(engine: str) -> float:
     return ENGINE_STYLE.get(engine, (0.3, 2.0))[1]
 
 
-def _time(t: np.ndarray):
-    import rerun as rr
-
-    return rr.TimeColumn("time", duration=np.round(np.asarray(t) * 1e9).astype("timedelta64[ns]"))
-
-
 def _scalars(rec, path: str, t: np.ndarray, values: np.ndarray) -> None:
     import rerun as rr
 
-    rec.send_columns(path, indexes=[_time(t)], columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+    rec.send_columns(path, indexes=[time_column(t)], columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
 
 
 def _style(rec, path: str, name: str, color, width: float = 1.5, aggregate: bool = True) -> None:
@@ -153,81 +148,6 @@ def log_difference(rec, a: SimResult, m: SimResult) -> np.ndarray:
     return d
 
 
-def _arm_model(params):
-    import mujoco
-
-    from .mjcf import arm_xml
-
-    return mujoco.MjModel.from_xml_string(arm_xml(params))
-
-
-def _quat_xyzw(q_wxyz: np.ndarray) -> np.ndarray:
-    return np.asarray(q_wxyz)[..., [1, 2, 3, 0]]
-
-
-def _geom_archetype(model, g: int):
-    """The rerun archetype of MuJoCo geom ``g`` in its own frame (sizes in m), or None (planes)."""
-    import mujoco
-    import rerun as rr
-
-    T = mujoco.mjtGeom
-    typ, size = int(model.geom_type[g]), model.geom_size[g]
-    mat = int(model.geom_matid[g])
-    rgba = model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]
-    color = [np.round(255 * np.clip(rgba, 0, 1)).astype(np.uint8)]
-    solid = rr.components.FillMode.Solid
-    if typ == T.mjGEOM_CAPSULE:   # MuJoCo: centred, half-length size[1]; rerun: from 0 to +length
-        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]], colors=color)
-    if typ == T.mjGEOM_CYLINDER:
-        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=color, fill_mode=solid)
-    if typ == T.mjGEOM_BOX:
-        return rr.Boxes3D(half_sizes=[size], colors=color, fill_mode=solid)
-    if typ == T.mjGEOM_SPHERE:
-        return rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=color, fill_mode=solid)
-    if typ == T.mjGEOM_ELLIPSOID:
-        return rr.Ellipsoids3D(half_sizes=[size], colors=color, fill_mode=solid)
-    return None
-
-
-def log_arm(rec, r: SimResult, fps: float = 30.0, offset=(0.0, 0.0, 0.0)) -> None:
-    """arm/{controller}/{engine}/…: the MJCF arm's bodies posed from the recorded states at ``fps``
-    (world poses from MuJoCo's kinematics, m) and each body's geoms as logged shapes, shifted by
-    ``offset`` [m] (so that the engines' arms stand side by side)."""
-    import mujoco
-    import rerun as rr
-
-    from .statemap import StateMap
-
-    model = _arm_model(r.params)
-    data = mujoco.MjData(model)
-    base = f"arm/{r.controller}/{r.engine}"
-    n = int(np.floor(r.t[-1] * fps + 1e-9)) + 1
-    t = np.round((r.t[0] + np.arange(n) / fps) * 1e6) / 1e6    # whole µs: readable as datetime.timedelta
-    X = np.column_stack([np.interp(t, r.t, r.x[:, k]) for k in range(8)])
-    Q = StateMap.from_model(model).qpos(X)
-    pos = np.zeros((n, model.nbody, 3))
-    quat = np.zeros((n, model.nbody, 4))
-    for i in range(n):
-        data.qpos[:] = Q[i]
-        mujoco.mj_kinematics(model, data)
-        pos[i], quat[i] = data.xpos, data.xquat
-    rec.log(base, rr.Transform3D(translation=list(offset)), static=True)
-    top = pos[0, 1] + [0, 0, 0.2 * (r.params.L1 + r.params.L2)]
-    rec.log(f"{base}/label", rr.Points3D([top], radii=0.005, labels=[f"{r.engine}"], show_labels=True), static=True)
-    for b in range(1, model.nbody):
-        bp = f"{base}/{model.body(b).name}"
-        rec.send_columns(bp, indexes=[_time(t)],
-                         columns=rr.Transform3D.columns(translation=pos[:, b], quaternion=_quat_xyzw(quat[:, b])))
-        for g in np.nonzero(model.geom_bodyid == b)[0]:
-            arch = _geom_archetype(model, int(g))
-            if arch is None:
-                continue
-            gp = f"{bp}/{model.geom(int(g)).name or f'geom{g}'}"
-            rec.log(gp, rr.Transform3D(translation=model.geom_pos[g], quaternion=_quat_xyzw(model.geom_quat[g])),
-                    static=True)
-            rec.log(gp, arch, static=True)
-
-
 def log_video(rec, controller: str, mp4: Path, t0: float = 0.0) -> None:
     """video/{controller}: the MP4 as an asset and one frame reference per frame on ``time``."""
     import rerun as rr
@@ -263,7 +183,7 @@ def log_params(rec, results: list[SimResult], extra: dict | None = None) -> None
 
 
 def _controller_tab(c: str, engines: list[str], with_video: bool, e_amp: float | None, i_amp: float | None,
-                    v_amp: float | None, with_diff: bool):
+                    v_amp: float | None, with_diff: bool, free_link2: bool = False, s_amp: float | None = None):
     import rerun.blueprint as rrb
 
     def paths(kind, ks):
@@ -272,14 +192,19 @@ def _controller_tab(c: str, engines: list[str], with_video: bool, e_amp: float |
     def axis(amp):
         return rrb.ScalarAxis(range=(-BAND_MARGIN * amp, BAND_MARGIN * amp)) if amp else None
 
-    pos = rrb.TimeSeriesView(name=f"{c}: position errors e1 e3 e5 e7 [rad]", origin="/",
-                             contents=paths("errors", ["e1", "e3", "e5", "e7"]) + [f"+ /window/{c}/e_hi", f"+ /window/{c}/e_lo"],
+    pe, ve = (["e1", "e5"], ["e2", "e6"]) if free_link2 else (["e1", "e3", "e5", "e7"], ["e2", "e4", "e6", "e8"])
+    pos = rrb.TimeSeriesView(name=f"{c}: position errors {' '.join(pe)} [rad]"
+                             + (" (link 2 has no reference)" if free_link2 else ""), origin="/",
+                             contents=paths("errors", pe) + [f"+ /window/{c}/e_hi", f"+ /window/{c}/e_lo"],
                              axis_y=axis(e_amp))
-    vel = rrb.TimeSeriesView(name=f"{c}: velocity errors e2 e4 e6 e8 [rad/s]", origin="/",
-                             contents=paths("errors", ["e2", "e4", "e6", "e8"]), axis_y=axis(v_amp))
+    vel = rrb.TimeSeriesView(name=f"{c}: velocity errors {' '.join(ve)} [rad/s]", origin="/",
+                             contents=paths("errors", ve), axis_y=axis(v_amp))
     cur = rrb.TimeSeriesView(name=f"{c}: currents i1 i2 [A] (peaks in the legend)", origin="/",
                              contents=paths("current", ["i1", "i2"]) + [f"+ /window/{c}/i_hi", f"+ /window/{c}/i_lo"], axis_y=axis(i_amp))
     left = [pos]
+    if free_link2:
+        left.append(rrb.TimeSeriesView(name=f"{c}: link-2 speed dθ2/dt [rad/s]", origin="/",
+                                       contents=paths("state", ["x4"]), axis_y=axis(s_amp)))
     if with_diff:
         left.append(rrb.TimeSeriesView(name=f"{c}: analytic − MuJoCo, θ1 θ2 θM1 θM2 [µrad]", origin=f"/diff/{c}"))
     left += [cur, vel]
@@ -287,7 +212,7 @@ def _controller_tab(c: str, engines: list[str], with_video: bool, e_amp: float |
     if with_video:
         right.append(rrb.Spatial2DView(name=f"{c}: video", origin=f"/video/{c}"))
     right.append(rrb.TextDocumentView(name="parameters", origin="/params"))
-    shares = [3, 2, 2, 1] if with_diff else [3, 2, 1]
+    shares = ([3] + [2] * (len(left) - 2) + [1])[:len(left)]
     return rrb.Horizontal(rrb.Vertical(*left, row_shares=shares),
                           rrb.Vertical(*right, row_shares=[2, 2, 1] if with_video else [3, 1]),
                           column_shares=[3, 2], name=c)
@@ -295,16 +220,20 @@ def _controller_tab(c: str, engines: list[str], with_video: bool, e_amp: float |
 
 def blueprint(controllers: Iterable[str], with_video: bool = False, *, engines: Iterable[str] = ("analytic", "mujoco"),
               e_amp: dict | None = None, i_amp: dict | None = None, v_amp: dict | None = None,
-              window: tuple[float, float] | None = None):
+              window: tuple[float, float] | None = None, free_link2: bool = False, s_amp: dict | None = None):
     """One tab per controller: position errors (y on ± :data:`BAND_MARGIN` × ``e_amp[c]`` [rad], the
     metric window marked), the engine difference [µrad] (two engines only), currents (y on the
     steady band ``i_amp[c]`` [A]), velocity errors (``v_amp[c]`` [rad/s]); the 3D arms, the video and
-    the parameter table. The time panel selects ``window`` [s] and follows the end of the recording."""
+    the parameter table. The time panel selects ``window`` [s] and follows the end of the recording.
+    ``free_link2`` (case 3: link 2 has no reference): position and velocity errors of link 1 and
+    motor 1 only, and a panel of the link-2 speed (y on ± ``s_amp[c]`` [rad/s])."""
     import rerun.blueprint as rrb
 
     engines = list(engines)
     tabs = [_controller_tab(c, engines, with_video, (e_amp or {}).get(c), (i_amp or {}).get(c),
-                            (v_amp or {}).get(c), {"analytic", "mujoco"} <= set(engines)) for c in controllers]
+                            (v_amp or {}).get(c), {"analytic", "mujoco"} <= set(engines), free_link2,
+                            (s_amp or {}).get(c))
+            for c in controllers]
     sel = None
     if window is not None:
         from rerun.blueprint.components import AbsoluteTimeRange
@@ -312,6 +241,13 @@ def blueprint(controllers: Iterable[str], with_video: bool = False, *, engines: 
         sel = AbsoluteTimeRange(min=int(round(window[0] * 1e9)), max=int(round(window[1] * 1e9)))
     panel = rrb.TimePanel(timeline="time", play_state="following", time_selection=sel, state="collapsed")
     return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), panel, collapse_panels=True)
+
+
+def free_link2(case: str) -> bool:
+    """True if link 2 has no reference in ``case`` (case 3: e3, e7 are −θ2, −θM2, not errors)."""
+    from .cases import RegulateLink1Reference, get_case
+
+    return isinstance(get_case(case).reference, RegulateLink1Reference)
 
 
 def write_recording(path: str | os.PathLike, results: list[SimResult], videos: dict[str, Path] | None = None,
@@ -345,14 +281,17 @@ def write_recording(path: str | os.PathLike, results: list[SimResult], videos: d
     engines = list(dict.fromkeys(r.engine for r in results))
     t_end = float(max(r.t[-1] for r in results))
     window = tuple(window or (extra or {}).get("window_s") or (0.75 * t_end, t_end))
-    e_amp, i_amp, v_amp = {}, {}, {}
+    e_amp, i_amp, v_amp, s_amp = {}, {}, {}, {}
+    free = free_link2(results[0].case)
+    pos, vel = ([0, 4], [1, 5]) if free else (POS, VEL)
     for c in controllers:
         rs = [r for r in results if r.controller == c]
-        e_amp[c] = steady_band(rs, lambda r: r.error[:, POS], window)
+        e_amp[c] = steady_band(rs, lambda r: r.error[:, pos], window)
         i_amp[c] = steady_band(rs, lambda r: r.current, window)
-        v_amp[c] = steady_band(rs, lambda r: r.error[:, VEL], window)
+        v_amp[c] = steady_band(rs, lambda r: r.error[:, vel], window)
+        s_amp[c] = steady_band(rs, lambda r: r.x[:, [3]], window)
     bp = blueprint(controllers, with_video=bool(videos), engines=engines, e_amp=e_amp, i_amp=i_amp, v_amp=v_amp,
-                   window=window)
+                   window=window, free_link2=free, s_amp=s_amp)
     rec = rr.RecordingStream("flexarm_mj", recording_id=f"{results[0].case}-{path.stem}")
     reach = results[0].params.L1 + results[0].params.L2
     with atomic_path(path) as tmp:
