@@ -127,6 +127,8 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
         raise ParameterError(f"codec must be one of {', '.join(CODECS)}, got {codec!r}")
     if width % 2 or height % 2 or not (16 <= width <= 2560 and 16 <= height <= 1440):
         raise ParameterError(f"frame size must be even and within 16..2560 x 16..1440 px, got {width}x{height}")
+    if not 0.0 <= start < float(result.t[-1]):
+        raise ParameterError(f"start must be in [0, {float(result.t[-1]):g}) s, got {start!r}")
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import mujoco
@@ -155,8 +157,6 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
     renderers = [_renderer(mujoco, model, height, int(cols[k + 1] - cols[k])) for k in range(len(cams))]
     mp4, png = Path(mp4), (Path(png) if png is not None else None)
     mp4.parent.mkdir(parents=True, exist_ok=True)
-    if not 0.0 <= start < float(result.t[-1]):
-        raise ParameterError(f"start must be in [0, {float(result.t[-1]):g}) s, got {start!r}")
     times = start + frame_times(float(result.t[-1]) - start, fps)
     qpos = _qpos_at(result, model, times)
     # live numbers of the overlay: e1, e3 [rad]; in case 3 (link 2 has no reference) e1, θ̇2 [rad/s], i2 [A]

@@ -1,4 +1,4 @@
-"""End to end: `run case2 --controller pd --render --rerun --duration 3` → AV1 MP4 of 1280 × 720 (overview
+"""End to end: `run case2 --controller pd --render --rerun --duration 2` → AV1 MP4 of 1280 × 720 (overview
 beside the elbow close-up; link 2 and its mass where MuJoCo's cameras project them), PNG, .rrd read back
 against the .npz."""
 
@@ -21,7 +21,7 @@ def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("e2e")
     env = dict(os.environ, MUJOCO_GL="egl")
     p = subprocess.run([sys.executable, "-m", "flexarm_mj.run", "case2", "--controller", "pd", "--render", "--rerun",
-                        "--duration", "3", "--out", str(out)], capture_output=True, text=True, timeout=600, env=env)
+                        "--duration", "2", "--out", str(out)], capture_output=True, text=True, timeout=600, env=env)
     assert p.returncode == 0, p.stderr
     return out, p
 
@@ -77,7 +77,7 @@ def test_mp4_is_av1_1280x720_real_time(run_dir, video):
     out, _ = run_dir
     meta, frames, _, _ = video
     assert meta["codec"] == "av1"          # decodes in the Rerun viewer without a system ffmpeg
-    assert frames.shape == (91, 720, 1280, 3)  # 3 s at 30 fps, t = 0 … 3 s
+    assert frames.shape == (61, 720, 1280, 3)  # 2 s at 30 fps, t = 0 … 2 s
     assert abs(meta["fps"] - 30) < 1e-6
     assert (out / f"{NAME}_pd.png").stat().st_size > 1000
 
@@ -85,12 +85,12 @@ def test_mp4_is_av1_1280x720_real_time(run_dir, video):
 def test_overview_shows_link2_moving_around_the_elbow(video):
     _, frames, r, m = video
     left = frames[:, :, :640]
-    d = _pose(m, r, 2.0)
+    d = _pose(m, r, 1.5)
     elbow, tip = d.site("elbow").xpos.copy(), d.site("link2_tip").xpos.copy()
     assert np.linalg.norm(tip - elbow) == pytest.approx(r.params.L2)
     u, v = project(m, d, "overview", elbow, 640, 720)
-    # frames 1/3 s apart in the steady part: link 2 turned by ~0.5 rad, link 1 did not move
-    diff = np.abs(left[60].astype(int) - left[70].astype(int)).sum(axis=2) > 30
+    # frames 1/3 s apart (t = 1.33, 1.67 s): link 2 turned by ~0.6 rad, link 1 did not move
+    diff = np.abs(left[40].astype(int) - left[50].astype(int)).sum(axis=2) > 30
     diff[:70, :] = False  # the overlay
     ys, xs = np.nonzero(diff)
     assert xs.size > 20, "no pixel changed: link 2 does not visibly move"
@@ -152,7 +152,7 @@ def test_rrd_reads_back_equal_to_npz(run_dir):
         assert f"/arm/pd/{eng}/link1" in data
     assert np.array_equal(scalars("/reference/pd/x3"), r.x_ref[:, 2])
     vid = [b for b in data["/video/pd"] if "VideoFrameReference:timestamp" in b]
-    assert sum(len(b["VideoFrameReference:timestamp"]) for b in vid) == 91
+    assert sum(len(b["VideoFrameReference:timestamp"]) for b in vid) == 61
     assert "/params" in data
     assert len(rc.RrdReader(str(out / f"{NAME}.rrd")).blueprints()) == 1
     assert str(out / f"{NAME}.rrd") in p.stdout

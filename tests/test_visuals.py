@@ -168,3 +168,17 @@ def test_viewer_playback_pose_matches_the_result():
     th1 = np.interp(0.1, r.t, r.x[:, 0])
     elbow = d.body("rotor2").xpos - d.body("rotor1").xpos
     assert elbow == pytest.approx(p.L1 * np.array([math.sin(th1), 0.0, math.cos(th1)]), abs=1e-9)
+
+
+def test_case3_has_no_link2_errors_in_the_position_panel():
+    assert rerun_log.free_link2("case3") and not rerun_log.free_link2("case2")
+
+
+@pytest.mark.parametrize("kw", [{"codec": "mpeg1"}, {"width": 641}, {"height": 4000}, {"start": -1.0}])
+def test_render_bad_settings_are_parameter_errors(kw, tmp_path):
+    from flexarm_mj.render import render_run
+
+    r = fm.simulate("case1", "pd", duration=0.05)
+    with pytest.raises(fm.ParameterError):
+        render_run(r, tmp_path / "never.mp4", **kw)
+    assert list(tmp_path.iterdir()) == []
