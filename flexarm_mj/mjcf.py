@@ -128,7 +128,7 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
     tip2 = round(min(0.03 + 0.03 * p.M2 ** (1 / 3), 0.6 * L2), 6)
     disc_r = round(min(1.15 * L2, 0.15 * L1), 6)
     y2 = round(3.0 * hub, 6)            # link 2 sits in front of link 1 (−y, towards the camera)
-    m2 = round(max(L2, disc_r), 6)      # rotor-2 marker length [m]: the radius of the link-2 disc
+    m2 = disc_r                         # rotor-2 marker length [m]: the radius of the link-2 disc
     # close-up distance [m]: the elbow camera (fovy 45 deg) sees ±1.5 (L2 + tip radius) around the elbow
     cam_d = round(1.5 * (max(L2, disc_r) + tip2) / math.tan(math.radians(22.5)), 6)
     x_home, u_home = dynamics.static_state(math.pi / 3, math.pi / 2, p)

@@ -7,7 +7,9 @@ computed first (analytic engine, Radau, with progress), then replayed in real ti
 A controller soft enough to run ``mj_step`` in real time (the "lab" controller) is run **live**
 through the hook :data:`LIVE`: ``LIVE[name](model, data, case, params)`` returns a function
 ``step(data, t_wall)`` that advances the closed loop to the wall time ``t_wall`` [s]; the viewer
-calls it before every frame. Without a display: one line on stderr, exit code 2.
+calls it before every frame (:func:`mj_step_live` builds one for any registered controller;
+``--mode live`` uses it for a controller without its own hook). Without a display: one line on
+stderr, exit code 2.
 
 Examples::
 
@@ -27,11 +29,51 @@ import numpy as np
 
 from .cli import CliError, OneLineParser, guarded
 
-__all__ = ["LIVE", "main", "build_parser", "check_display", "playback_qpos"]
+__all__ = ["LIVE", "main", "build_parser", "check_display", "playback_qpos", "mj_step_live"]
 
 #: Controllers run live with ``mj_step``: name → factory(model, data, case, params) → step(data, t_wall).
 #: Empty here: every registered controller is played back (a live controller registers itself).
 LIVE: dict[str, Callable] = {}
+
+
+def mj_step_live(name: str, frame_budget: float = 1 / 30, **options) -> Callable:
+    """A :data:`LIVE` factory: controller ``name`` (options as :func:`flexarm_mj.control.make_controller`)
+    closing the loop on MuJoCo with ``mj_step`` at the model's timestep, the controller's states z
+    integrated by explicit Euler. ``step(data, t_wall)`` steps until ``data.time`` reaches ``t_wall``
+    [s] or ``frame_budget`` [s] of wall time is spent, so a stiff controller (the paper's: dt 2e-6 s)
+    runs in slow motion rather than freezing the window; it returns the simulated time [s]."""
+
+    def factory(model, data, case, params):
+        import mujoco
+
+        from .control import make_controller
+        from .statemap import StateMap
+
+        law = make_controller(name, params, reference=case.reference, **options)
+        sm = StateMap.from_model(model)
+        ci = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in ("motor1", "motor2")]
+        data.qpos[:], data.qvel[:] = sm.qpos_qvel(np.asarray(case.x0, float))
+        data.time = 0.0
+        mujoco.mj_forward(model, data)
+        z = np.array(law.initial_state(), float)
+        dt = model.opt.timestep
+
+        def step(data, t_wall):
+            nonlocal z
+            w0 = time.perf_counter()
+            while data.time < t_wall and time.perf_counter() - w0 < frame_budget:
+                t = data.time
+                x = sm.x(data.qpos, data.qvel)
+                xr = case.reference.value(t)
+                data.ctrl[ci] = law.current(t, x, z, xr)
+                if law.n_states:
+                    z = z + dt * np.asarray(law.state_derivative(t, x, z, xr))
+                mujoco.mj_step(model, data)
+            return data.time
+
+        return step
+
+    return factory
 
 
 def build_parser():
@@ -46,7 +88,8 @@ def build_parser():
     ap.add_argument("--speed", type=float, default=1.0, help="playback speed, × real time (default 1)")
     ap.add_argument("--once", action="store_true", help="close the viewer at the end instead of looping")
     ap.add_argument("--mode", choices=["auto", "playback", "live"], default="auto",
-                    help="auto: live if the controller has a live hook (flexarm_mj.view.LIVE), else playback")
+                    help="auto: live if the controller has a live hook (flexarm_mj.view.LIVE), else playback; "
+                         "live: mj_step closed loop (the paper's stiff controllers run in slow motion)")
     return ap
 
 
@@ -77,9 +120,6 @@ def _body(argv: list[str]) -> int:
 
     check_compatible(args.controller, args.case, "corrected")
     live = args.mode == "live" or (args.mode == "auto" and args.controller in LIVE)
-    if live and args.controller not in LIVE:
-        raise CliError(f"controller {args.controller!r} has no live hook (flexarm_mj.view.LIVE: "
-                       f"{', '.join(LIVE) or 'none registered'}); use --mode playback")
     check_display()
     os.environ["MUJOCO_GL"] = "glfw"       # the interactive viewer is a GLFW window
     case = fm.get_case(args.case)
@@ -101,7 +141,7 @@ def _body(argv: list[str]) -> int:
 
     model = mujoco.MjModel.from_xml_string(scene_xml(params), {"flexarm.xml": arm_xml(params).encode()})
     data = mujoco.MjData(model)
-    step = LIVE[args.controller](model, data, case, params) if live else None
+    step = LIVE.get(args.controller, mj_step_live(args.controller))(model, data, case, params) if live else None
     try:
         handle = mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)
     except Exception as exc:   # no GLFW window on this display
@@ -115,7 +155,10 @@ def _body(argv: list[str]) -> int:
         while viewer.is_running():
             tw = (time.perf_counter() - t0) * args.speed
             if live:
-                step(data, tw)
+                ts = step(data, tw)
+                viewer.set_texts((None, None, "case\ncontroller\nsim time\nrate",
+                                  f"{args.case}\n{args.controller} (live, mj_step)\n{ts:8.4f} s\n"
+                                  f"{ts / max(tw / args.speed, 1e-9):.2g} x real time"))
             else:
                 if tw > result.t[-1]:
                     if args.once:

@@ -65,7 +65,7 @@
             <inertial pos="0 0 0" mass="1e-14" diaginertia="1e-14 1e-14 1e-14"/>
             <joint name="motor2_joint" class="motor"/>
             <geom name="motor2_housing" class="motor" size="0.0352 0.04224" pos="0 0 0" euler="1.5707963267948966 0 0"/>
-            <geom name="rotor2_marker" type="box" size="0.2 0.00704 0.4" pos="0 -0.13376 -0.44" material="marker"/>
+            <geom name="rotor2_marker" type="box" size="0.03 0.00704 0.06" pos="0 -0.13376 -0.066" material="marker"/>
             <!-- Viewer only: a camera that follows the elbow (world-fixed orientation, looking along +y)
                  and frames link 2 and its mass (close-up of the video, flexarm_mj.render). -->
             <camera name="elbow_closeup" mode="track" pos="0 -3.219935 0" xyaxes="1 0 0 0 0 1" fovy="45"/>

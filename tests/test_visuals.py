@@ -137,7 +137,7 @@ def test_viewer_without_display_is_one_line_exit_2(tmp_path):
 
 
 @pytest.mark.parametrize("args,why", [(["case9"], "invalid choice"), (["case2", "--speed", "0"], "--speed"),
-                                      (["case2", "--mode", "live"], "no live hook")])
+                                      (["case2", "--controller", "voltage"], "case")])
 def test_viewer_bad_input_is_one_line_exit_2(args, why):
     from flexarm_mj import view
 
@@ -182,3 +182,24 @@ def test_render_bad_settings_are_parameter_errors(kw, tmp_path):
     with pytest.raises(fm.ParameterError):
         render_run(r, tmp_path / "never.mp4", **kw)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_live_mj_step_loop_follows_the_analytic_run():
+    """The live hook's closed loop (mj_step at the scene's 2e-6 s, the law's current into ctrl) lands
+    where the analytic engine does after 10 ms of the case-1 start-up (θ moves by ~1 rad)."""
+    import mujoco
+
+    from flexarm_mj.mjcf import arm_xml, scene_xml
+    from flexarm_mj.statemap import StateMap
+    from flexarm_mj.view import mj_step_live
+
+    case = fm.get_case("case1")
+    p = case.default_params()
+    m = mujoco.MjModel.from_xml_string(scene_xml(p), {"flexarm.xml": arm_xml(p).encode()})
+    d = mujoco.MjData(m)
+    step = mj_step_live("pd", frame_budget=60.0)(m, d, case, p)
+    assert step(d, 0.01) == pytest.approx(0.01, abs=3e-6)
+    x = StateMap.from_model(m).x(d.qpos, d.qvel)
+    r = fm.simulate("case1", "pd", duration=0.01, dt_out=0.0005)
+    assert np.max(np.abs(r.x[-1, POS] - r.x[0, POS])) > 0.5
+    assert np.max(np.abs(x[POS] - r.x[-1, POS])) < 1e-3
