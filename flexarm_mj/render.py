@@ -11,6 +11,7 @@ system ffmpeg).
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
@@ -173,11 +174,12 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
     frame = np.zeros((height, width, 3), np.uint8)
     try:
         with atomic_path(mp4) as tmp:
-            with deferred_signals():      # no half-started encoder writing after an interrupt
-                writer = mediapy.VideoWriter(tmp, shape=(height, width), fps=fps, codec=encoder, ffmpeg_args=args,
-                                             **rate)
-                writer.__enter__()
+            writer = None
             try:
+                with deferred_signals():  # no half-started encoder left writing after an interrupt
+                    writer = mediapy.VideoWriter(tmp, shape=(height, width), fps=fps, codec=encoder,
+                                                 ffmpeg_args=args, **rate)
+                    writer.__enter__()
                 for k, t in enumerate(times):
                     data.qpos[:] = qpos[k]
                     mujoco.mj_forward(model, data)
@@ -198,9 +200,13 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
                         still = out
                     if progress is not None and (k % 30 == 0 or k == times.size - 1):
                         progress((k + 1) / times.size)
-            finally:
-                with deferred_signals():  # let ffmpeg finish (or fail) before the file is removed
-                    writer.close()
+            except BaseException:
+                if writer is not None:    # let ffmpeg end before atomic_path removes the file
+                    with deferred_signals(), contextlib.suppress(Exception):
+                        writer.close()
+                raise
+            with deferred_signals():      # finishing the file is not cut in half by a signal
+                writer.close()
     finally:
         for ren in renderers:
             ren.close()

@@ -165,7 +165,8 @@ def _interrupt(tmp_path, args, sig, wait_for):
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_cause6_signal_during_physics(tmp_path, sig, code):
-    rc, err, out = _interrupt(tmp_path, ["case2", "--engine", "analytic", "--controller", "pd", "--duration", "60"],
+    # MuJoCo's stiff path takes ~1.5 s for 60 s simulated: the signal lands in the physics
+    rc, err, out = _interrupt(tmp_path, ["case2", "--engine", "mujoco", "--controller", "pd", "--duration", "60"],
                               sig, lambda out: out.exists())
     assert rc == code, err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
