@@ -108,12 +108,12 @@ def prepare_out_dir(out: str) -> tuple[Path, list[Path]]:
         probe = path / f"{TMP_PREFIX}probe-{uuid.uuid4().hex[:8]}"
         probe.write_bytes(b"")
         probe.unlink()
-    except CliError:
-        remove_created_dirs(created)
-        raise
     except OSError as exc:
         remove_created_dirs(created)
         raise CliError(f"--out {out!r} is not a writable folder: {exc.strerror or exc}") from None
+    except BaseException:       # CliError, or an interrupt: leave nothing behind
+        remove_created_dirs(created)
+        raise
     if not os.access(path, os.W_OK):
         remove_created_dirs(created)
         raise CliError(f"--out {out!r} is not writable")
