@@ -8,6 +8,7 @@ from . import engines
 from .engines.base import check_options
 from .cases import Case, get_case
 from .control import REGISTRY, check_compatible, is_control_law, make_controller
+from .control.digital import is_sampled
 from .dynamics import ModelSpec, resolve_model
 from .errors import ParameterError
 from .params import ArmParams
@@ -50,6 +51,12 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         Equations to integrate (and to design the LQR on): the corrected physics (default) or
         the paper's Eqs. 12–13 as printed.
     **options
+        For ``controller="lab"`` (a digital loop, run sample by sample on both engines):
+        ``rate`` [Hz] (1000), ``i_max`` [A] (30), ``V_max`` [V] (48), ``encoder_counts``
+        (2**18 per revolution; None: ideal sensors), ``noise`` [counts, σ] (0), ``seed`` (0),
+        ``start_time`` [s] (3: quintic blend from the rest pose), ``delay`` (False), ``drive``
+        (DriveParams), ``margin`` (0.1); MuJoCo's ``dt`` is then the physics step (default 1e-4 s,
+        it must divide the control period).
         Controller options when ``controller`` is a name (``gain``, ``point``, ``design_params``,
         ``current_limit`` [A], and per controller ``feedforward``, ``integral_sign``, ``motor``:
         DCMotorParams) and the engine's declared options (``OPTIONS`` of the engine module:
@@ -93,13 +100,18 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
     eng_opts = check_options(engine, eng.OPTIONS,
                                           {k: v for k, v in options.items() if k not in _CONTROLLER_OPTIONS})
     if isinstance(controller, str):
-        check_compatible(controller, case.name, spec.name)
+        entry = check_compatible(controller, case.name, spec.name)
+        if entry.sampled:
+            ctrl_opts.setdefault("start_pose", tuple(float(a) for a in case.x0[0::2]))
         law = make_controller(controller, params, spec, reference=case.reference, **ctrl_opts)
-    elif is_control_law(controller):
+    elif is_control_law(controller) or is_sampled(controller):
         if ctrl_opts:
             raise ParameterError(f"controller option(s) {', '.join(sorted(ctrl_opts))} apply to a controller "
                                  "given by name only")
         law = controller
     else:
         raise ParameterError(f"controller must be a name or a ControlLaw, got {type(controller).__name__}")
+    if is_sampled(law) and engine == "mujoco" and "dt" not in options:
+        from .engines.mujoco_sampled import DEFAULT_DT
+        eng_opts["dt"] = DEFAULT_DT      # the sampled loop's physics step (the continuous mj_step needs 2e-6)
     return eng.run(case, law, params, spec, float(duration), **eng_opts)

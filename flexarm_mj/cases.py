@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -9,7 +10,8 @@ import numpy as np
 
 from .params import ArmParams, ParameterError, variant
 
-__all__ = ["Reference", "ConstantReference", "RotatingReference", "RegulateLink1Reference", "Case", "CASES", "get_case"]
+__all__ = ["Reference", "ConstantReference", "RotatingReference", "RegulateLink1Reference", "BlendedReference",
+           "quintic_blend", "smooth_start", "Case", "CASES", "get_case"]
 
 
 class Reference:
@@ -50,6 +52,10 @@ class ConstantReference(Reference):
         if order == 0:
             return np.array([self.link1, self.link2, self.link1, self.link2])
         return np.zeros(4)
+
+    def angles_at(self, t, order: int = 0) -> np.ndarray:
+        n = np.size(t)
+        return np.tile(self.angles(0.0, order), (n, 1))
 
     def value(self, t: float) -> np.ndarray:
         return np.array([self.link1, 0.0, self.link2, 0.0, self.link1, 0.0, self.link2, 0.0])
@@ -125,6 +131,93 @@ class RegulateLink1Reference(Reference):
         if order == 0:
             return np.array([self.link1, 0.0, self.link1, 0.0])
         return np.zeros(4)
+
+
+def quintic_blend(t, duration: float, order: int = 0) -> np.ndarray:
+    """k-th time derivative of the quintic blend s(t) = 10τ³ − 15τ⁴ + 6τ⁵, τ = t/duration ∈ [0, 1].
+
+    s rises from 0 (t ≤ 0) to 1 (t ≥ duration) with zero velocity and acceleration at both ends;
+    shape of ``t`` [1/s^k]. Orders 0–3 (the jerk jumps by ±60/duration³ at the ends).
+    """
+    t = np.asarray(t, float)
+    tau = np.clip(t / duration, 0.0, 1.0)
+    inside = (t > 0.0) & (t < duration)
+    if order == 0:
+        return tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+    if order == 1:
+        v = 30.0 * tau ** 2 * (1.0 - tau) ** 2 / duration
+    elif order == 2:
+        v = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / duration ** 2
+    elif order == 3:
+        v = (60.0 - 360.0 * tau + 360.0 * tau * tau) / duration ** 3
+    else:
+        raise ParameterError(f"quintic_blend supports derivative orders 0..3, got {order}")
+    return np.where(inside, v, 0.0)
+
+
+@dataclass(frozen=True)
+class BlendedReference(Reference):
+    """Smooth start: r(t) = (1 − s(t)) r0 + s(t) base(t) with the quintic blend s over [0, ``duration``].
+
+    From the rest pose ``start`` (the four angles of x(0), held still) into the case's ``base``
+    reference; after ``duration`` it is ``base`` exactly. Derivatives up to the 3rd are analytic
+    (Leibniz rule), as the ``flat`` feedforward needs: r⁽ᵏ⁾ = Σⱼ C(k, j) s⁽ʲ⁾ (base − r0)⁽ᵏ⁻ʲ⁾ + r0·[k = 0].
+
+    Parameters
+    ----------
+    base : Reference
+    start : tuple of 4 floats
+        [θ1, θ2, θM1, θM2] at rest at t = 0 [rad].
+    duration : float
+        Blend time [s], > 0.
+    """
+
+    base: Reference
+    start: tuple
+    duration: float
+
+    def __post_init__(self):
+        if not (isinstance(self.duration, (int, float)) and math.isfinite(self.duration) and self.duration > 0):
+            raise ParameterError(f"start_time must be a finite number > 0 [s], got {self.duration!r}")
+        if np.shape(self.start) != (4,):
+            raise ParameterError(f"start must hold 4 angles [rad], got shape {np.shape(self.start)}")
+
+    def angles_at(self, t, order: int = 0) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, float))
+        if not 0 <= order <= 3:
+            raise ParameterError(f"BlendedReference supports derivative orders 0..3, got {order}")
+        r0 = np.asarray(self.start, float)
+        out = np.zeros((t.size, 4))
+        for j in range(min(order, 3) + 1):
+            base = self.base.angles_at(t, order - j)
+            diff = base - r0 if order == j else base
+            out += math.comb(order, j) * quintic_blend(t, self.duration, j)[:, None] * diff
+        if order == 0:
+            out += r0
+        return out
+
+    def angles(self, t: float, order: int = 0) -> np.ndarray:
+        return self.angles_at(np.array([t]), order)[0]
+
+    def values(self, t) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, float))
+        out = np.empty((t.size, 8))
+        out[:, 0::2] = self.angles_at(t, 0)
+        out[:, 1::2] = self.angles_at(t, 1)
+        return out
+
+    def value(self, t: float) -> np.ndarray:
+        return self.values(np.array([t]))[0]
+
+
+def smooth_start(case: "Case", start_time: float) -> "Case":
+    """``case`` with its reference blended from the rest pose x(0) over ``start_time`` [s] (see
+    :class:`BlendedReference`); the case keeps its name, x(0) and defaults."""
+    x0 = np.asarray(case.x0, float)
+    if np.any(x0[1::2] != 0):
+        raise ParameterError("smooth_start needs a case starting at rest (zero velocities in x0)")
+    ref = BlendedReference(case.reference, tuple(x0[0::2]), start_time)
+    return dataclasses.replace(case, reference=ref)
 
 
 CASES = {

@@ -25,6 +25,10 @@ NPZ_KEYS = {
     "torque": "(N, 2) motor torques kt·i [N m]",
     "z": "(N, nz) controller internal states (PID: integral currents [A])",
     "meta": "JSON string: case, controller, engine, model, params, info",
+    # written only by sampled (digital) runs; files without them load with None
+    "voltage": "(N, 2) motor terminal voltages [V] (sampled runs)",
+    "measured": "(N, 8) the state the digital controller last measured (encoders, velocity estimate) "
+                "[rad, rad/s] (sampled runs)",
 }
 
 
@@ -47,7 +51,13 @@ class SimResult:
     case, controller, engine, model : str
     params : ArmParams
     info : dict
-        Engine details (solver, tolerances, wall time, evaluations).
+        Engine details (solver, tolerances, wall time, evaluations); for a sampled (digital) run
+        also the setup: ``rate`` [Hz], ``i_max`` [A], ``V_max`` [V], ``drive``, ``sensors``,
+        ``delay``, the design's margins and the engine's method.
+    voltage : ndarray, shape (N, 2), optional
+        Motor terminal voltages [V] (sampled runs; None otherwise).
+    measured : ndarray, shape (N, 8), optional
+        The state the digital controller last measured [rad, rad/s] (sampled runs; None otherwise).
     """
 
     t: np.ndarray
@@ -61,6 +71,8 @@ class SimResult:
     model: str
     params: ArmParams
     info: dict = field(default_factory=dict)
+    voltage: np.ndarray | None = None
+    measured: np.ndarray | None = None
 
     @property
     def error(self) -> np.ndarray:
@@ -88,6 +100,16 @@ class SimResult:
         """max |kt·i| per motor over the run, shape (2,) [N m]."""
         return np.max(np.abs(self.torque), axis=0)
 
+    def peak_voltage(self) -> np.ndarray | None:
+        """max |V| per motor over the run, shape (2,) [V] (None when the run has no voltages)."""
+        return None if self.voltage is None else np.max(np.abs(self.voltage), axis=0)
+
+    def electrical_energy(self) -> np.ndarray | None:
+        """∫ V·i dt per motor over the run, shape (2,) [J] (None when the run has no voltages)."""
+        if self.voltage is None:
+            return None
+        return np.trapezoid(self.voltage * self.current, self.t, axis=0)
+
     def meta(self) -> dict:
         """Run description as a JSON-serialisable dict."""
         return {"case": self.case, "controller": self.controller, "engine": self.engine,
@@ -98,10 +120,11 @@ class SimResult:
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
+        extra = {k: getattr(self, k) for k in ("voltage", "measured") if getattr(self, k) is not None}
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
             np.savez_compressed(fh, t=self.t, x=self.x, x_ref=self.x_ref, error=self.error,
                                 current=self.current, torque=self.torque, z=self.z,
-                                meta=np.array(json.dumps(self.meta(), default=float)))
+                                meta=np.array(json.dumps(self.meta(), default=_json_default)), **extra)
         return path
 
     @classmethod
@@ -111,4 +134,14 @@ class SimResult:
             meta = json.loads(str(d["meta"]))
             return cls(t=d["t"], x=d["x"], x_ref=d["x_ref"], current=d["current"], z=d["z"],
                        case=meta["case"], controller=meta["controller"], engine=meta["engine"],
-                       model=meta["model"], params=ArmParams(**meta["params"]), info=meta["info"])
+                       model=meta["model"], params=ArmParams(**meta["params"]), info=meta["info"],
+                       voltage=d["voltage"] if "voltage" in d else None,
+                       measured=d["measured"] if "measured" in d else None)
+
+
+def _json_default(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    return float(obj)

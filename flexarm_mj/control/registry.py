@@ -17,8 +17,12 @@ from ..errors import ParameterError
 from ..params import ArmParams
 from .flat import FlatTracking
 from .gc import GravityCompensation
+from .digital import check_rate
+from .drive import DriveParams
+from .lab import LabLaw, planned_design
 from .linear import Controller
 from .saturation import Saturated
+from .sensors import DEFAULT_COUNTS, Sensors
 from .voltage import DCMotorParams, VoltageDrive
 
 __all__ = ["Entry", "REGISTRY", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
@@ -44,6 +48,9 @@ class Entry:
         One of the paper's three controllers.
     summary : str
         One line for ``--help`` and the docs.
+    sampled : bool
+        A digital (sampled) law: the engines run it sample by sample (see
+        :mod:`flexarm_mj.control.digital`).
     """
 
     name: str
@@ -53,6 +60,7 @@ class Entry:
     options: tuple = ()
     paper: bool = False
     summary: str = ""
+    sampled: bool = False
 
 
 def _integral_sign(K, integral_sign):
@@ -92,6 +100,33 @@ def _voltage(K, design, params, spec, reference, motor=None, **_):
     return VoltageDrive("voltage", K, motor or DCMotorParams(), params, design)
 
 
+def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None, encoder_counts=DEFAULT_COUNTS,
+         noise=0.0, seed=0, start_time=3.0, delay=False, drive=None, design_params=None, margin=0.1,
+         start_pose=(0.0, 0.0, 0.0, 0.0), **_):
+    """The lab controller (:mod:`flexarm_mj.control.lab`): options in SI units (rate [Hz], limits [A], [V])."""
+    from ..cases import BlendedReference
+
+    if reference is None:
+        raise ParameterError("controller 'lab' needs the case reference (reference=...)")
+    rate = check_rate(rate)
+    if drive is not None and not isinstance(drive, DriveParams):
+        raise ParameterError(f"drive must be a DriveParams, got {type(drive).__name__}")
+    drive = drive or DriveParams()
+    changes = {k: v for k, v in (("i_max", i_max), ("V_max", V_max)) if v is not None}
+    drive = drive.replace(**changes) if changes else drive
+    if isinstance(delay, bool) is False:
+        raise ParameterError(f"delay must be True or False, got {delay!r}")
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < 1:
+        raise ParameterError(f"margin must be a number in [0, 1), got {margin!r}")
+    sensors = Sensors(counts=encoder_counts, noise=noise, seed=seed)
+    ref = BlendedReference(reference, tuple(float(a) for a in start_pose), start_time)
+    plan, lab_design = planned_design(design_params or params, ref, drive, sensors, rate, bool(delay), float(margin))
+    return LabLaw(law=None, reference=ref, rate=rate, drive=drive, sensors=sensors, delay=delay, plan=plan,
+                  lab_design=lab_design)
+
+
+_LAB_OPTIONS = ("rate", "i_max", "V_max", "encoder_counts", "noise", "seed", "start_time", "delay", "drive",
+                "margin", "start_pose")
 _PAPER_CASES = ("case1", "case2")
 #: Every controller, by name.
 REGISTRY: dict[str, Entry] = {e.name: e for e in (
@@ -107,6 +142,8 @@ REGISTRY: dict[str, Entry] = {e.name: e for e in (
           summary="stable-inversion tracking feedforward + LQR"),
     Entry("voltage", _voltage, ("case3",), ("corrected",), ("motor",),
           summary="case 3: link 1 regulated, motor 2 voltage-driven (energy-limited source)"),
+    Entry("lab", _lab, _PAPER_CASES, ("corrected",), _LAB_OPTIONS, sampled=True,
+          summary="buildable: 1 kHz digital LQR within i_max/V_max, encoders, smooth start, flat feedforward"),
 )}
 PAPER_CONTROLLERS = tuple(n for n, e in REGISTRY.items() if e.paper)
 EXTRA_CONTROLLERS = tuple(n for n, e in REGISTRY.items() if not e.paper)
@@ -142,7 +179,10 @@ def make_controller(name: str, params: ArmParams | None = None, model: str | Mod
     ----------
     name : str
         A key of :data:`REGISTRY`: the paper's ``pd``, ``pd_ff``, ``pid_ff``; beyond it ``gc``
-        (gravity compensation), ``flat`` (stable-inversion tracking), ``voltage`` (case 3).
+        (gravity compensation), ``flat`` (stable-inversion tracking), ``voltage`` (case 3), ``lab``
+        (the buildable digital controller; its options: ``rate`` [Hz], ``i_max`` [A], ``V_max``
+        [V], ``encoder_counts`` (None: ideal sensors), ``noise`` [counts σ], ``seed``,
+        ``start_time`` [s], ``delay``, ``drive`` (DriveParams), ``margin``, ``start_pose``).
     params : ArmParams, optional
         Plant parameters (used by feedforwards). Default Table 1.
     model : "corrected", "printed" or ModelSpec
@@ -175,6 +215,12 @@ def make_controller(name: str, params: ArmParams | None = None, model: str | Mod
             raise ParameterError(f"option {key!r} does not apply to controller {name!r}"
                                  + (f" (it applies to {', '.join(other)})" if other else ""))
     params = params or ArmParams()
+    if entry.sampled:
+        if current_limit is not None:
+            raise ParameterError(f"controller {name!r} has its own drive limits: use i_max= (not current_limit=)")
+        if gain != "lqr":
+            raise ParameterError(f"controller {name!r} is designed by its own procedure (gain='lqr' only)")
+        return entry.factory(None, None, params, spec, reference, design_params=design_params, **options)
     if gain == "lqr":
         design = design_lqr(design_params or ArmParams(), spec, point)
         K = design.K

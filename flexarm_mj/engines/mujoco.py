@@ -341,6 +341,11 @@ def run(case: Case, controller: Controller, params: ArmParams, model: str | Mode
         For ``model="printed"``, an unknown method or integrator, or bad step sizes.
     """
     spec = _check_model(model)
+    from ..control.digital import is_sampled   # a digital law runs natively: mj_step between samples
+    if is_sampled(controller):
+        from .mujoco_sampled import run_sampled
+        return run_sampled(case, controller, params, spec, duration, dt=dt, dt_out=dt_out, integrator=integrator,
+                           arm=arm, progress=progress)
     method = method.lower() if isinstance(method, str) else method
     if method not in METHODS:
         raise ParameterError(f"unknown MuJoCo method {method!r}; choose from {', '.join(METHODS)}")

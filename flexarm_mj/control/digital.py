@@ -1,0 +1,192 @@
+"""The digital control loop: sample rate, zero-order hold, optional one-sample delay, sensors and drives.
+
+A *sampled law* is what the engines' sampled paths run (``is_sampled(law)``): at each sample time
+t_k = k/rate the engine calls ``run.sample(k, t_k, x)`` with the true state x; the law reads its
+sensors (:mod:`.sensors`), computes a current command, and the drive (:mod:`.drive`) turns it
+into the :class:`~flexarm_mj.control.drive.Hold` the engine applies until t_k+1. The engine
+integrates the arm between samples (analytic: exactly for the held input; MuJoCo: ``mj_step``).
+
+:class:`DigitalLoop` puts any :class:`~flexarm_mj.control.base.ControlLaw` in this loop (the
+paper's controllers too): its internal states advance by one explicit Euler step per sample, as a
+microcontroller would.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ParameterError, SimulationError
+from .drive import DriveParams, Hold
+from .sensors import Sensors
+
+__all__ = ["DigitalLoop", "SampledRun", "is_sampled", "check_rate", "Schedule", "schedule"]
+
+
+def is_sampled(law) -> bool:
+    """True for a law the engines run as a sampled (digital) loop."""
+    return bool(getattr(law, "sampled", False))
+
+
+def check_rate(rate) -> float:
+    """The sample rate [Hz] as a float; :class:`ParameterError` unless finite and > 0."""
+    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(rate) or rate <= 0:
+        raise ParameterError(f"rate must be a finite number > 0 [Hz], got {rate!r}")
+    return float(rate)
+
+
+@dataclass
+class DigitalLoop:
+    """Any control law evaluated at ``rate`` Hz from sensor readings, its current held in between.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        Evaluated as ``law.current(t_k, x̂, z, x_ref(t_k))``.
+    reference : Reference
+        The reference the law follows (``x_ref`` of the result).
+    rate : float
+        Sample rate [Hz].
+    drive : DriveParams
+    sensors : Sensors
+    delay : bool
+        One-sample computation delay: the command computed at t_k is applied at t_k+1.
+    """
+
+    law: object
+    reference: object
+    rate: float = 1000.0
+    drive: DriveParams = field(default_factory=DriveParams)
+    sensors: Sensors = field(default_factory=Sensors)
+    delay: bool = False
+    sampled = True
+
+    def __post_init__(self):
+        self.rate = check_rate(self.rate)
+        self.name = getattr(self, "name", None) or self.law.name
+        self.n_states = 0
+
+    @property
+    def period(self) -> float:
+        """Sample period 1/rate [s]."""
+        return 1.0 / self.rate
+
+    def setup(self) -> dict:
+        """The loop's settings for ``SimResult.info``."""
+        d = self.drive
+        return {"digital": True, "rate": self.rate, "delay": self.delay, "i_max": d.i_max, "V_max": d.V_max,
+                "drive": d.as_dict(), "current_loop_lag_s": 1.0 / (2.0 * math.pi * d.bandwidth),
+                "sensors": self.sensors.as_dict()}
+
+    # -- what a law does at a sample ---------------------------------------------------------------
+    def initial_state(self) -> np.ndarray:
+        return self.law.initial_state()
+
+    def command(self, k: int, t: float, xhat: np.ndarray, run: "SampledRun") -> np.ndarray:
+        """Current command (2,) [A] at sample k from the measured state x̂ (8,)."""
+        xr = self.reference.value(t)
+        u = self.law.current(t, xhat, run.z, xr)
+        if run.z.size:
+            run.z = run.z + self.period * self.law.state_derivative(t, xhat, run.z, xr)
+        return u
+
+    def start(self, x0) -> "SampledRun":
+        """Fresh run state (sensors, internal states, held command) from x(0) = x0."""
+        return SampledRun(self, np.asarray(x0, float))
+
+
+class SampledRun:
+    """One run of a sampled law: its sensors, internal state, delayed command and the per-sample log.
+
+    Attributes
+    ----------
+    log : dict of lists
+        Per sample: ``t`` [s], ``xhat`` (8,) the measured state, ``i_cmd`` (2,) [A] the law's
+        command, ``i`` (2,) [A] and ``V`` (2,) [V] applied at the sample.
+    v_end : ndarray, shape (2,)
+        max |V| [V] of each hold at its end (just before the next sample), over the run.
+    """
+
+    def __init__(self, loop, x0: np.ndarray):
+        self.loop = loop
+        self.sensors = loop.sensors.start(x0, loop.period)
+        self.z = np.asarray(loop.initial_state(), float)
+        self.pending = np.zeros(2)
+        self.hold: Hold | None = None
+        self.xhat = np.asarray(x0, float).copy()
+        self.log = {"t": [], "xhat": [], "i_cmd": [], "i": [], "V": []}
+        self.v_end = np.zeros(2)
+
+    def sample(self, k: int, t: float, x: np.ndarray) -> Hold:
+        """Read the sensors at the true state x (8,), compute and hold the next command."""
+        loop = self.loop
+        drive = loop.drive
+        om = x[5::2]                                   # θ̇M1, θ̇M2
+        if self.hold is not None:
+            v = np.abs(drive.voltage(self.hold.current(om), om))
+            self.v_end = np.maximum(self.v_end, v)
+        xhat = self.sensors.measure(x)
+        self.xhat = xhat
+        i_cmd = loop.command(k, t, xhat, self)
+        if not (math.isfinite(i_cmd[0]) and math.isfinite(i_cmd[1])):
+            raise SimulationError(f"the controller returned a non-finite current {i_cmd} at t = {t:.6g} s")
+        if loop.delay:
+            i_cmd, self.pending = self.pending, i_cmd
+        hold = drive.hold(i_cmd, om, xhat[5::2])
+        self.hold = hold
+        i = hold.current(om)
+        lg = self.log
+        lg["t"].append(t)
+        lg["xhat"].append(xhat)
+        lg["i_cmd"].append(i_cmd)
+        lg["i"].append(i)
+        lg["V"].append(drive.voltage(i, om))
+        return hold
+
+    def outputs(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Current (2,) [A] and voltage (2,) [V] of the present hold at the true state x."""
+        om = x[5::2]
+        i = self.hold.current(om)
+        return i, self.loop.drive.voltage(i, om)
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Integer time base of a sampled run: ``n`` steps of ``step`` [s]; a sample every
+    ``sample_every`` steps, an output every ``out_every`` steps."""
+
+    step: float
+    n: int
+    sample_every: int
+    out_every: int
+
+    @property
+    def n_out(self) -> int:
+        return self.n // self.out_every + 1
+
+
+def _ratio(a: float, b: float, message: str) -> int:
+    r = int(round(a / b))
+    if r < 1 or abs(r * b - a) > 1e-9 * a:
+        raise ParameterError(message)
+    return r
+
+
+def schedule(duration: float, period: float, dt_out: float, step: float | None = None) -> Schedule:
+    """The :class:`Schedule` of a run; ``step`` default min(period, dt_out).
+
+    Raises :class:`ParameterError` when the step does not divide the control period, the output
+    interval or the duration.
+    """
+    step = min(period, dt_out) if step is None else step
+    every = _ratio(period, step, f"the physics step {step:g} s must divide the control period {period:g} s "
+                                 f"(rate {1 / period:g} Hz)")
+    out = _ratio(dt_out, step, f"dt_out = {dt_out:g} s must be a multiple of the step {step:g} s "
+                               f"(the control period {period:g} s or a divisor of it)")
+    n = _ratio(duration, step, f"duration = {duration:g} s must be a multiple of the step {step:g} s")
+    if n % out:
+        raise ParameterError(f"duration = {duration:g} s must be a multiple of dt_out = {dt_out:g} s")
+    return Schedule(step, n, every, out)

@@ -1,0 +1,150 @@
+"""The motor drives of a buildable arm: armature circuit, current and voltage limits, current or voltage mode.
+
+Defaults: a direct-drive (frameless) torque motor with the paper's kt = 0.8 N m/A on a 48 V bus.
+
+==========  ========  ==========================================================================
+field       default   where the number comes from
+==========  ========  ==========================================================================
+kt          0.8       the paper's Table 1 [N m/A] (taken from :class:`ArmParams`, not repeated here)
+ke          0.8       = kt: in SI units the back-EMF constant [V s/rad] equals kt for an ideal motor
+R           1.0 Ω     a representative armature resistance for a torque motor of this kt (the same
+                      value as :class:`~flexarm_mj.control.voltage.DCMotorParams`); user-settable
+L           2e-3 H    a representative armature inductance (time constant L/R = 2 ms)
+i_max       30 A      must hold the case-1 pose with margin: ≥ 1.3 × 21.9 A = 28.5 A (issue 10)
+V_max       48 V      a common industrial DC bus; R·i_max = 30 V leaves 18 V for back-EMF
+bandwidth   2000 Hz   current-loop bandwidth of a typical servo amplifier
+==========  ========  ==========================================================================
+
+Modes (one hold interval [t_k, t_k+1) of the digital loop):
+
+- ``"current"``: a current loop far faster than the control period holds the commanded current.
+  The drive clips the command to ±i_max and to the currents it can push against the back-EMF at
+  the motor speed ω(t_k): (±V_max − ke ω)/R. The applied voltage is V = R i + ke ω(t); the
+  loop's own lag (1/(2π·bandwidth) = 80 µs at 2 kHz) is neglected (``info`` carries it).
+- ``"voltage"``: the controller's current command becomes a voltage V = R i_cmd + ke ω̂ (back-EMF
+  compensated with the speed estimate), clipped to ±V_max and held; the armature current then
+  follows the motor speed, i = (V − ke ω(t))/R (L = 0: the armature is quasi-static), clipped to
+  ±i_max by the drive.
+
+Both are expressed as a :class:`Hold`: i(t) = clip(i0 + slope·ω(t), ±i_max) over the interval.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..params import check_number
+
+__all__ = ["DriveParams", "Hold", "DRIVE_MODES"]
+
+DRIVE_MODES = ("current", "voltage")
+_ZERO2 = np.zeros(2)
+
+
+@dataclass(frozen=True)
+class Hold:
+    """The drive's output over one hold interval: i(t) = clip(i0 + slope·ω(t), ±i_max) per motor.
+
+    Attributes
+    ----------
+    i0 : ndarray, shape (2,)
+        Current at zero motor speed [A].
+    slope : ndarray, shape (2,)
+        ∂i/∂ω [A s/rad] (0 in current mode, −ke/R in voltage mode).
+    i_max : float
+        Current limit [A].
+    """
+
+    i0: np.ndarray
+    slope: np.ndarray
+    i_max: float
+
+    def __post_init__(self):
+        # current mode: i0 is already inside the limits and does not depend on ω
+        object.__setattr__(self, "const", not np.any(self.slope))
+
+    def current(self, omega) -> np.ndarray:
+        """Armature currents [A] at motor speeds ω (2,) [rad/s]."""
+        if self.const:
+            return self.i0
+        return np.minimum(np.maximum(self.i0 + self.slope * omega, -self.i_max), self.i_max)
+
+    def current_jacobian(self, omega) -> np.ndarray:
+        """∂i/∂ω per motor (2,) [A s/rad] (0 where clipped)."""
+        if self.const:
+            return self.slope
+        i = self.i0 + self.slope * omega
+        return np.where(np.abs(i) < self.i_max, self.slope, 0.0)
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    """Both motor drives (identical, as the paper's motors).
+
+    Parameters
+    ----------
+    R : float
+        Armature resistance [Ω], > 0.
+    L : float
+        Armature inductance [H], >= 0 (enters the current loop; see the module docstring).
+    ke : float
+        Back-EMF constant [V s/rad], > 0.
+    i_max : float
+        Current limit [A], > 0.
+    V_max : float
+        Voltage limit of the bridge [V], > 0.
+    mode : {"current", "voltage"}
+    bandwidth : float
+        Current-loop bandwidth [Hz], > 0 (current mode).
+    """
+
+    R: float = 1.0
+    L: float = 2e-3
+    ke: float = 0.8
+    i_max: float = 30.0
+    V_max: float = 48.0
+    mode: str = "current"
+    bandwidth: float = 2000.0
+
+    def __post_init__(self):
+        rules = {"R": "positive", "L": "nonnegative", "ke": "positive", "i_max": "positive", "V_max": "positive",
+                 "bandwidth": "positive"}
+        for name, rule in rules.items():
+            object.__setattr__(self, name, check_number("drive parameter", name, getattr(self, name), rule))
+        if self.mode not in DRIVE_MODES:
+            raise ParameterError(f"drive mode must be one of {', '.join(DRIVE_MODES)}, got {self.mode!r}")
+
+    def replace(self, **changes) -> "DriveParams":
+        return dataclasses.replace(self, **changes)
+
+    def current_range(self, omega) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) currents [A] the drive can deliver at motor speeds ω (2,) [rad/s] (current mode)."""
+        emf = self.ke * omega
+        lo = np.maximum(-self.i_max, (-self.V_max - emf) / self.R)
+        hi = np.minimum(self.i_max, (self.V_max - emf) / self.R)
+        return lo, np.maximum(hi, lo)
+
+    def hold(self, i_cmd, omega, omega_est=None) -> Hold:
+        """The :class:`Hold` for a commanded current i_cmd (2,) [A].
+
+        ``omega`` (2,) [rad/s] is the motor speed at the sample (the current loop sees its own
+        back-EMF); ``omega_est`` the controller's estimate (voltage mode's back-EMF compensation;
+        default ``omega``).
+        """
+        if self.mode == "current":
+            lo, hi = self.current_range(omega)
+            return Hold(np.minimum(np.maximum(i_cmd, lo), hi), _ZERO2, self.i_max)
+        w = np.asarray(omega if omega_est is None else omega_est, float)
+        V = np.clip(self.R * i_cmd + self.ke * w, -self.V_max, self.V_max)
+        return Hold(V / self.R, np.full(2, -self.ke / self.R), self.i_max)
+
+    def voltage(self, i, omega) -> np.ndarray:
+        """Terminal voltage R i + ke ω [V] for currents i and motor speeds ω (..., 2) (L di/dt = 0 in a hold)."""
+        return self.R * i + self.ke * omega
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)

@@ -1,0 +1,129 @@
+"""Sensors of the digital loop: quantised encoders on the motor and link sides, seeded noise, velocity estimate.
+
+Positions θ1, θ2, θM1, θM2 are read by encoders of ``counts`` per revolution: the reading is the
+count ``round(θ/q + σ n)`` times q = 2π/counts, with n standard normal from a numpy Generator
+seeded by ``seed`` (σ = ``noise`` in counts). ``counts=None`` gives ideal sensors: the true state,
+velocities included.
+
+Velocities are estimated by a filtered difference: v_raw = (θ_k − θ_k−1)/h, then a first-order
+low-pass at ``velocity_cutoff`` Hz (exact discretisation, α = exp(−2π f_c h)). Why this and not an
+observer: it needs no model (so ±10 % plant mismatch does not bias it), has no tuning beyond one
+cutoff, and its lag 1/(2π f_c) = 0.5 ms at 300 Hz is far below the closed loop's time constants
+(≥ 10 ms for the lab design); a Kalman filter on the linearised model would cut the noise further
+but its model error under mismatch enters the state estimate directly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..names import POS, VEL
+from ..params import check_number
+
+__all__ = ["Sensors", "SensorRun", "DEFAULT_COUNTS"]
+
+#: A 18-bit encoder (262144 counts per revolution; q = 2.4e-5 rad), typical of direct-drive axes.
+DEFAULT_COUNTS = 2 ** 18
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Encoder and velocity-estimate settings.
+
+    Parameters
+    ----------
+    counts : int or None
+        Counts per revolution (≥ 2), or None for ideal sensors (the true state).
+    noise : float
+        σ of Gaussian noise in counts (≥ 0), added before quantisation.
+    seed : int
+        Seed of the noise generator (numpy ``default_rng``).
+    velocity_cutoff : float
+        Cutoff of the velocity filter [Hz], > 0.
+    """
+
+    counts: int | None = DEFAULT_COUNTS
+    noise: float = 0.0
+    seed: int = 0
+    velocity_cutoff: float = 300.0
+
+    def __post_init__(self):
+        if self.counts is not None:
+            if isinstance(self.counts, bool) or not isinstance(self.counts, (int, np.integer)) or self.counts < 2:
+                raise ParameterError(f"encoder_counts must be an integer >= 2 (counts per revolution) or None, "
+                                     f"got {self.counts!r}")
+        object.__setattr__(self, "noise", check_number("sensor parameter", "noise", self.noise, "nonnegative"))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
+            raise ParameterError(f"seed must be an integer, got {self.seed!r}")
+        object.__setattr__(self, "velocity_cutoff",
+                           check_number("sensor parameter", "velocity_cutoff", self.velocity_cutoff, "positive"))
+        if self.counts is None and self.noise > 0:
+            raise ParameterError("noise is in encoder counts: give encoder_counts with noise > 0")
+
+    @property
+    def ideal(self) -> bool:
+        return self.counts is None
+
+    @property
+    def quantum(self) -> float:
+        """Encoder resolution q = 2π/counts [rad] (0 for ideal sensors)."""
+        return 0.0 if self.counts is None else 2.0 * math.pi / self.counts
+
+    def error_bound(self, period: float) -> np.ndarray:
+        """Worst-case |x̂ − x| per state (8,) [rad, rad/s] from quantisation and 3σ noise.
+
+        Positions: q/2 + 3σq; velocities: twice that over the period (the difference of two
+        readings; the low-pass filter does not enlarge it).
+        """
+        e = np.zeros(8)
+        pos = self.quantum * (0.5 + 3.0 * self.noise)
+        e[POS] = pos
+        e[VEL] = 2.0 * pos / period
+        return e
+
+    def start(self, x0, period: float) -> "SensorRun":
+        """Fresh sensor state for a run starting at rest in x0 (8,)."""
+        return SensorRun(self, np.asarray(x0, float), period)
+
+    def as_dict(self) -> dict:
+        return {"counts": self.counts, "noise": self.noise, "seed": int(self.seed),
+                "velocity_cutoff": self.velocity_cutoff}
+
+
+class SensorRun:
+    """The sensors during one run: the noise generator, the last reading, the filtered velocity."""
+
+    def __init__(self, sensors: Sensors, x0: np.ndarray, period: float):
+        self.s = sensors
+        self.h = period
+        self.rng = np.random.default_rng(sensors.seed)
+        self.alpha = math.exp(-2.0 * math.pi * sensors.velocity_cutoff * period)
+        self.prev = None
+        self.vel = np.asarray(x0, float)[VEL].copy()
+
+    def read_positions(self, x: np.ndarray) -> np.ndarray:
+        """Encoder readings of θ1, θ2, θM1, θM2 (4,) [rad]."""
+        q = self.s.quantum
+        c = x[POS] / q
+        if self.s.noise > 0:
+            c = c + self.s.noise * self.rng.standard_normal(4)
+        return np.round(c) * q
+
+    def measure(self, x: np.ndarray) -> np.ndarray:
+        """The measured state x̂ (8,) for the true state x (8,) at this sample."""
+        x = np.asarray(x, float)
+        if self.s.ideal:
+            return x.copy()
+        pos = self.read_positions(x)
+        if self.prev is not None:
+            raw = (pos - self.prev) / self.h
+            self.vel = self.alpha * self.vel + (1.0 - self.alpha) * raw
+        self.prev = pos
+        out = np.empty(8)
+        out[POS] = pos
+        out[VEL] = self.vel
+        return out

@@ -1,0 +1,163 @@
+"""MuJoCo natively for a sampled (digital) law: plain ``mj_step`` between samples, no scipy.
+
+The lab controller makes the closed loop soft: its fastest mode is the passive transmission
+damping bs/J = 2.55e6 1/s, which is joint damping in the MJCF and so implicit in MuJoCo's
+``implicitfast`` integrator. The Python law runs once per sample; in between MuJoCo steps the arm
+with ``mj_step(model, data, nstep=k)`` at a physics step ``dt`` that divides the control period
+(default :data:`DEFAULT_DT`). The drive is MuJoCo's actuator: current mode, ``ctrl`` is the held
+current [A] (``ctrlrange`` and ``forcerange`` ±i_max); voltage mode, ``ctrl`` is the held
+voltage [V] (``ctrlrange`` ±V_max) with the affine actuator i = V/R − ke θ̇M/R (gain 1/R, velocity
+bias −ke/(R kt) on the actuator velocity kt θ̇M, implicit in implicitfast) and ``forcerange``
+±i_max. Reached from :func:`flexarm_mj.engines.mujoco.run` when the law is sampled.
+"""
+
+from __future__ import annotations
+
+import time
+
+import mujoco
+import numpy as np
+
+from ..cases import Case
+from ..control.digital import is_sampled, schedule
+from ..dynamics import ModelSpec, resolve_model
+from ..errors import ParameterError, SimulationError
+from ..params import ArmParams
+from ..result import SimResult
+from .base import BLOWUP, failure
+from .mujoco import INTEGRATORS, MujocoArm
+
+__all__ = ["DEFAULT_DT", "configure_drive", "run_sampled"]
+
+#: Physics step of the sampled loop [s]: 10 steps per 1 kHz sample (convergence table in
+#: ``renders/lab_report.md``).
+DEFAULT_DT = 1e-4
+
+
+def configure_drive(arm: MujocoArm, drive) -> None:
+    """Set the motor actuators of ``arm`` to the drive's mode and limits (see the module docstring)."""
+    m = arm.model
+    for a in arm.ctrl_idx:
+        kt = float(m.actuator_gear[a, 0])
+        m.actuator_ctrllimited[a] = 1
+        m.actuator_forcelimited[a] = 1
+        m.actuator_forcerange[a] = (-drive.i_max, drive.i_max)
+        m.actuator_gainprm[a, :] = 0.0
+        m.actuator_biasprm[a, :] = 0.0
+        m.actuator_gaintype[a] = mujoco.mjtGain.mjGAIN_FIXED
+        if drive.mode == "current":
+            m.actuator_gainprm[a, 0] = 1.0
+            m.actuator_biastype[a] = mujoco.mjtBias.mjBIAS_NONE
+            m.actuator_ctrlrange[a] = (-drive.i_max, drive.i_max)
+        else:
+            m.actuator_gainprm[a, 0] = 1.0 / drive.R
+            m.actuator_biastype[a] = mujoco.mjtBias.mjBIAS_AFFINE
+            m.actuator_biasprm[a, 2] = -drive.ke / (drive.R * kt)
+            m.actuator_ctrlrange[a] = (-drive.V_max, drive.V_max)
+
+
+def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, duration: float, *,
+                dt: float = DEFAULT_DT, dt_out: float = 1e-3, integrator: str = "implicitfast",
+                arm: MujocoArm | None = None, progress=None, **_ignored) -> SimResult:
+    """Run a sampled law on the MuJoCo arm with ``mj_step`` (see the module docstring).
+
+    Parameters
+    ----------
+    case : Case
+    law : sampled law (:func:`flexarm_mj.control.digital.is_sampled`)
+    params : ArmParams
+        Plant parameters (the MJCF is generated from them).
+    model : "corrected" or ModelSpec
+    duration : float
+        [s], a multiple of dt_out.
+    dt : float
+        Physics step [s]; must divide the control period and dt_out.
+    dt_out : float
+        Output interval [s].
+    integrator : str
+        MuJoCo integrator (default implicitfast).
+    arm : MujocoArm, optional
+        A compiled arm to reuse (its actuators and options are changed).
+    progress : callable, optional
+
+    Raises
+    ------
+    ParameterError
+        Bad step sizes (dt not dividing the period or dt_out), a model other than corrected.
+    SimulationError
+        A MuJoCo warning or a diverging state (time and state in the message).
+    """
+    if not is_sampled(law):
+        raise ParameterError("run_sampled needs a sampled (digital) law")
+    spec = resolve_model(model)
+    if spec.name != "corrected":
+        raise ParameterError(f"the MuJoCo engine simulates the corrected model only, not {spec.name!r}")
+    if integrator not in INTEGRATORS:
+        raise ParameterError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
+    sch = schedule(duration, law.period, dt_out, step=dt)
+    if arm is None:
+        arm = MujocoArm(params)
+    elif arm.params != params:
+        raise ParameterError("the MujocoArm passed as arm= was built from other parameters than params=")
+    m, d = arm.model, arm.data
+    mujoco.mj_resetData(m, d)
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+    m.opt.timestep = dt
+    m.opt.integrator = INTEGRATORS[integrator]
+    configure_drive(arm, law.drive)
+    x = np.asarray(case.x0, float)
+    arm.set_x(x)
+    d.time = 0.0
+    runner = law.start(x)
+    n_out = sch.n_out
+    T, X = np.empty(n_out), np.empty((n_out, 8))
+    I, V, XH = np.empty((n_out, 2)), np.empty((n_out, 2)), np.empty((n_out, 8))
+    S, ci, y = arm.S, arm.ctrl_sel, np.empty(8)
+    voltage_mode = law.drive.mode == "voltage"
+    R = law.drive.R
+    chunk = int(np.gcd(sch.sample_every, sch.out_every))
+    step = mujoco.mj_step
+    previous = mujoco.get_mju_user_warning()
+    messages: list[str] = []
+    mujoco.set_mju_user_warning(messages.append)
+    t0 = time.perf_counter()
+    nxt = 0.0
+    try:
+        for j in range(0, sch.n + 1, chunk):
+            y[:4] = d.qpos
+            y[4:] = d.qvel
+            x = S @ y
+            t = j * dt
+            if j % sch.sample_every == 0 and j < sch.n:
+                hold = runner.sample(j // sch.sample_every, t, x)
+                d.ctrl[ci] = hold.i0 * R if voltage_mode else hold.i0
+            if j % sch.out_every == 0:
+                o = j // sch.out_every
+                T[o], X[o], XH[o] = t, x, runner.xhat
+                I[o], V[o] = runner.outputs(x)
+                if not np.max(np.abs(x)) <= BLOWUP:          # also catches NaN
+                    raise failure("MuJoCo sampled loop: non-finite or diverging state", t, x)
+                if o % 100 == 0 or j == sch.n:
+                    warn = arm.warnings()
+                    if warn:
+                        raise failure(f"MuJoCo warnings {warn}", t, x)
+                if progress is not None and t >= nxt:
+                    progress(min(t / duration, 1.0))
+                    nxt = t + 0.01 * duration
+            if j < sch.n:
+                step(m, d, chunk)
+    except SimulationError as exc:
+        if messages:
+            raise SimulationError(f"{exc}; MuJoCo said: {messages[0]}") from None
+        raise
+    finally:
+        mujoco.set_mju_user_warning(previous)
+    wall = time.perf_counter() - t0
+    info = dict(law.setup())
+    info.update({"method": "mj_step", "solver": f"mj_step ({integrator}), {sch.sample_every} steps per sample",
+                 "dt": dt, "integrator": integrator, "nsteps": sch.n, "dt_out": dt_out, "wall_s": wall,
+                 "mujoco_version": mujoco.__version__, "warnings": arm.warnings(),
+                 "v_end_max": runner.v_end.tolist()})
+    return SimResult(t=T, x=X, x_ref=law.reference.values(T), current=I, z=np.zeros((n_out, 0)), case=case.name,
+                     controller=law.name, engine="mujoco", model=spec.name, params=params, info=info, voltage=V,
+                     measured=XH)
