@@ -19,6 +19,8 @@ EXAMPLES = """examples:
   python -m flexarm_mj.run case1 --controller gc           # no gravity sag (beyond the paper)
   python -m flexarm_mj.run case2 --controller flat --current-limit 10
   python -m flexarm_mj.run case3 --M2 0.5                   # energy-limited source
+  python -m flexarm_mj.run case2 --controller lab           # buildable: 1 kHz, 30 A / 48 V, encoders
+  python -m flexarm_mj.run case1 --controller lab --rate 500 --i-max 28 --encoder-counts 65536 --noise 0.5
 
 outputs (in --out, default renders/):
   <name>_<controller>_<engine>.npz   t, x, x_ref, error, current, torque, z, meta (JSON)
@@ -56,6 +58,75 @@ def _positive_float(name):
     return conv
 
 
+def _nonnegative_float(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v) or v < 0:
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number >= 0, got {text!r}")
+        return v
+
+    return conv
+
+
+def _counts(text):
+    if text.lower() in ("none", "ideal"):
+        return "none"
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--encoder-counts must be an integer >= 2 or 'none', got {text!r}") from None
+    if v < 2:
+        raise argparse.ArgumentTypeError(f"--encoder-counts must be an integer >= 2 or 'none', got {text!r}")
+    return v
+
+
+def _int(name):
+    def conv(text):
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+
+    return conv
+
+
+#: CLI flag → option of controller "lab" (parsed value, or None when not given).
+LAB_FLAGS = {"rate": "rate", "i_max": "i_max", "v_max": "V_max", "encoder_counts": "encoder_counts",
+             "noise": "noise", "seed": "seed", "start_time": "start_time", "delay": "delay"}
+
+
+def lab_options(args, engine: str) -> dict:
+    """The ``simulate`` options of the lab flags that were given (plus MuJoCo's ``--dt``)."""
+    opts = {LAB_FLAGS[k]: getattr(args, k) for k in LAB_FLAGS if getattr(args, k, None) is not None}
+    if opts.get("encoder_counts") == "none":
+        opts["encoder_counts"] = None          # ideal sensors
+    if args.delay is False:
+        opts.pop("delay", None)
+    if engine == "mujoco" and args.dt is not None:
+        opts["dt"] = args.dt
+    return opts
+
+
+def _add_lab_flags(ap) -> None:
+    g = ap.add_argument_group("lab controller (--controller lab)")
+    g.add_argument("--rate", type=_positive_float("--rate"), metavar="HZ", help="sample rate [Hz] (default 1000)")
+    g.add_argument("--i-max", type=_positive_float("--i-max"), metavar="A", help="drive current limit [A] (30)")
+    g.add_argument("--v-max", type=_positive_float("--v-max"), metavar="V", help="drive voltage limit [V] (48)")
+    g.add_argument("--encoder-counts", type=_counts, metavar="N",
+                   help="encoder counts per revolution, or 'none' for ideal sensors (default 262144)")
+    g.add_argument("--noise", type=_nonnegative_float("--noise"), metavar="COUNTS",
+                   help="encoder noise σ [counts] (default 0)")
+    g.add_argument("--seed", type=_int("--seed"), help="noise seed (default 0)")
+    g.add_argument("--start-time", type=_positive_float("--start-time"), metavar="S",
+                   help="smooth start: blend from rest into the reference over S seconds (default 3)")
+    g.add_argument("--delay", action="store_true", help="one-sample computation delay")
+    g.add_argument("--dt", type=_positive_float("--dt"), metavar="S",
+                   help="MuJoCo physics step [s] of the lab loop (default 1e-4; must divide 1/rate)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .cases import CASES
     from .control import EXTRA_CONTROLLERS, PAPER_CONTROLLERS as CONTROLLERS
@@ -84,6 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--rerun-spawn", action="store_true", help="also open the Rerun viewer (needs a display)")
     ap.add_argument("--out", default="renders", help="output folder (default: renders/)")
     ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    _add_lab_flags(ap)
     return ap
 
 
@@ -158,6 +230,7 @@ def resolve(args):
             engines = ["analytic"]
         else:
             raise CliError("--model printed runs on the analytic engine only (MuJoCo integrates physics)")
+    _check_lab(args, fm, case, params, controllers)
     if args.render and "mujoco" not in engines:
         raise CliError("--render needs the MuJoCo engine (--engine mujoco or both)")
     if "mujoco" in engines:
@@ -178,6 +251,26 @@ def resolve(args):
         parts.append(f"ilim_{args.current_limit:g}")
     name = "_".join([args.case, *parts, args.model])
     return params, controllers, engines, name
+
+
+def _check_lab(args, fm, case, params, controllers) -> None:
+    """Lab flags only with the lab controller; build its design now, so that unreachable limits,
+    bad rates or a physics step not dividing the period fail before anything runs or is written."""
+    given = [f"--{k.replace('_', '-')}" for k in (*LAB_FLAGS, "dt") if k != "delay" and getattr(args, k) is not None]
+    given += ["--delay"] if args.delay else []
+    if "lab" not in controllers:
+        if given:
+            raise CliError(f"{', '.join(given)}: for --controller lab only")
+        return
+    from .control.digital import schedule
+
+    opts = lab_options(args, "analytic")
+    fm.make_controller("lab", params, reference=case.reference, start_pose=tuple(case.x0[0::2]), **opts)
+    rate = opts.get("rate", 1000.0)
+    schedule(args.duration, 1.0 / rate, 1e-3, step=args.dt)   # the MuJoCo physics step (None: min(period, dt_out))
+    if args.dt is None:
+        from .engines.mujoco_sampled import DEFAULT_DT
+        schedule(args.duration, 1.0 / rate, 1e-3, step=DEFAULT_DT)
 
 
 def metrics_window(duration: float) -> tuple[float, float]:
@@ -220,6 +313,7 @@ def main(argv=None) -> int:
             for eng in engines:
                 progress.start(f"{ctrl} / {eng}")
                 opts = {"current_limit": args.current_limit} if args.current_limit else {}
+                opts.update(lab_options(args, eng) if ctrl == "lab" else {})
                 r = fm.simulate(args.case, ctrl, engine=eng, params=params, duration=args.duration,
                                 model=args.model, progress=None if args.quiet else progress, **opts)
                 progress(1.0)
@@ -240,6 +334,8 @@ def main(argv=None) -> int:
                                 "iae": dict(zip([f"e{k}" for k in range(1, 9)], r.iae())),
                                 "peak_current_A": list(r.peak_current()), "peak_torque_Nm": list(r.peak_torque()),
                                 "wall_s": r.info.get("wall_s")})
+        if r.voltage is not None:
+            summary["runs"][-1]["peak_voltage_V"] = list(r.peak_voltage())
 
     # the paper-style table
     pos = [0, 2, 4, 6]

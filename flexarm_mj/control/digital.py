@@ -181,7 +181,11 @@ def schedule(duration: float, period: float, dt_out: float, step: float | None =
     Raises :class:`ParameterError` when the step does not divide the control period, the output
     interval or the duration.
     """
-    step = min(period, dt_out) if step is None else step
+    if step is None:
+        step = min(period, dt_out)
+        big = max(period, dt_out)
+        _ratio(big, step, f"the output interval dt_out = {dt_out:g} s and the control period {period:g} s "
+                          f"(rate {1 / period:g} Hz) must be multiples of one another")
     every = _ratio(period, step, f"the physics step {step:g} s must divide the control period {period:g} s "
                                  f"(rate {1 / period:g} Hz)")
     out = _ratio(dt_out, step, f"dt_out = {dt_out:g} s must be a multiple of the step {step:g} s "

@@ -282,12 +282,12 @@ def design_lab(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Senso
         """(feasible, K, E, reason): reason is None, "stability", "i_max" or "V_max"."""
         K, E = _dlqr(Ad, Bd, w, delay)
         fb, i_b, v_b = bounds(K)
-        if not robust(K):
-            return False, K, E, "stability"
         if np.any(i_b > cap_i):
             return False, K, E, "i_max"
         if np.any(v_b > cap_v):
             return False, K, E, "V_max"
+        if not robust(K):
+            return False, K, E, "stability"
         return True, K, E, None
 
     for name, need, cap, lim, unit in (("i_max", planned_i, cap_i, drive.i_max, "A"),
@@ -299,10 +299,14 @@ def design_lab(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Senso
                 f"before any feedback, so {name} >= {need[m] / (1.0 - margin):.4g} {unit} with the "
                 f"{margin:.0%} margin (or a longer start_time)")
     grid = np.arange(np.log10(W_RANGE[0]), np.log10(W_RANGE[1]) + 1e-9, 0.5)
-    results = [status(10 ** g) for g in grid]
-    ok = [r[0] for r in results]
+    results = [None] * len(grid)
+    for n in range(len(grid) - 1, -1, -1):       # from the stiffest design down to the first that fits
+        results[n] = status(10 ** grid[n])
+        if results[n][0]:
+            break
+    ok = [bool(r and r[0]) for r in results]
     if not any(ok):
-        stable = [(g, r) for g, r in zip(grid, results) if r[3] != "stability"]
+        stable = [(g, r) for g, r in zip(grid, results) if r[3] != "stability" and robust(r[1])]
         if not stable:
             raise ParameterError(f"no weight w in [{W_RANGE[0]:g}, {W_RANGE[1]:g}] gives a loop stable at every "
                                  f"checked pose at rate {rate:g} Hz (raise the rate)")

@@ -120,7 +120,9 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
         raise ParameterError(f"margin must be a number in [0, 1), got {margin!r}")
     sensors = Sensors(counts=encoder_counts, noise=noise, seed=seed)
     ref = BlendedReference(reference, tuple(float(a) for a in start_pose), start_time)
-    plan, lab_design = planned_design(design_params or params, ref, drive, sensors, rate, bool(delay), float(margin))
+    # the design does not depend on the noise seed: one cached design serves every seed
+    plan, lab_design = planned_design(design_params or params, ref, drive, sensors.replace(seed=0), rate,
+                                      bool(delay), float(margin))
     return LabLaw(law=None, reference=ref, rate=rate, drive=drive, sensors=sensors, delay=delay, plan=plan,
                   lab_design=lab_design)
 

@@ -15,6 +15,7 @@ but its model error under mismatch enters the state estimate directly.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -63,6 +64,9 @@ class Sensors:
                            check_number("sensor parameter", "velocity_cutoff", self.velocity_cutoff, "positive"))
         if self.counts is None and self.noise > 0:
             raise ParameterError("noise is in encoder counts: give encoder_counts with noise > 0")
+
+    def replace(self, **changes) -> "Sensors":
+        return dataclasses.replace(self, **changes)
 
     @property
     def ideal(self) -> bool:

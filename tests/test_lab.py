@@ -1,0 +1,159 @@
+"""The lab arm (issue 10): drives, encoders, digital loop, the design within the limits, both engines natively."""
+
+import numpy as np
+import pytest
+
+import flexarm_mj as fm
+from flexarm_mj import run
+from flexarm_mj.cases import CASES, quintic_blend, smooth_start
+from flexarm_mj.control import make_controller
+from flexarm_mj.control.digital import DigitalLoop
+from flexarm_mj.control.drive import DriveParams
+from flexarm_mj.control.sensors import Sensors
+from flexarm_mj.errors import ParameterError, SimulationError
+from flexarm_mj.result import SimResult
+
+
+def _within_limits(r, i_max=30.0, V_max=48.0):
+    assert r.voltage is not None and r.measured is not None
+    assert np.all(np.abs(r.current) <= i_max + 1e-9), np.abs(r.current).max()
+    assert np.all(np.abs(r.voltage) <= V_max + 1e-9), np.abs(r.voltage).max()
+    assert np.all(np.asarray(r.info["v_end_max"]) <= V_max + 1e-9)
+
+
+def test_quintic_blend_derivatives_are_analytic():
+    ref = smooth_start(CASES["case2"], 2.0).reference
+    t = np.linspace(0.01, 3.99, 397)
+    t = t[np.abs(t - 2.0) > 1e-3]
+    h = 1e-6
+    for k in range(3):
+        fd = (ref.angles_at(t + h, k) - ref.angles_at(t - h, k)) / (2 * h)
+        assert np.allclose(fd, ref.angles_at(t, k + 1), atol=1e-5), k
+    assert np.allclose(ref.values(np.array([0.0]))[0], 0.0)                   # starts at rest
+    assert np.allclose(ref.values(np.array([2.5])), CASES["case2"].reference.values(np.array([2.5])))
+    assert quintic_blend(np.array([-1.0, 0.0, 1.0, 5.0]), 1.0).tolist() == [0.0, 0.0, 1.0, 1.0]
+
+
+def test_drive_hold_respects_both_limits():
+    d = DriveParams()
+    om = np.array([30.0, -30.0])                   # back-EMF ±24 V
+    i = d.hold(np.array([100.0, -100.0]), om).current(om)
+    assert np.all(np.abs(i) <= d.i_max)
+    assert np.all(np.abs(d.voltage(i, om)) <= d.V_max + 1e-12)
+    assert np.allclose(i, [24.0, -24.0])           # (48 − 24)/1: the voltage limit binds first
+    dv = d.replace(mode="voltage")
+    hv = dv.hold(np.array([100.0, 0.0]), om)
+    assert np.allclose(d.voltage(hv.current(om), om)[0], 48.0)
+    with pytest.raises(ParameterError):
+        DriveParams(mode="pwm")
+
+
+def test_sensors_quantise_and_noise_is_seeded():
+    s = Sensors(counts=1000, noise=2.0, seed=5)
+    x = np.array([1.0, 0, 2.0, 0, 1.0, 0, 2.0, 0])
+    a = [s.start(np.zeros(8), 1e-3).measure(x) for _ in range(2)]
+    assert np.array_equal(a[0], a[1])
+    q = 2 * np.pi / 1000
+    assert np.allclose(np.round(a[0][[0, 2, 4, 6]] / q), a[0][[0, 2, 4, 6]] / q)
+    for bad in (dict(counts=1), dict(counts=2.5), dict(noise=-1.0), dict(counts=None, noise=1.0)):
+        with pytest.raises(ParameterError):
+            Sensors(**bad)
+
+
+def test_design_reports_margins_and_names_unreachable_limits():
+    p = CASES["case1"].default_params()
+    law = make_controller("lab", p, reference=CASES["case1"].reference)
+    d = law.lab_design
+    assert np.all(d.current_bound <= 0.9 * 30 + 1e-9) and np.all(d.voltage_bound <= 0.9 * 48 + 1e-9)
+    assert d.planned_current[0] > 21.9                  # holding the case-1 pose needs 21.9 A
+    assert min(d.margins()["current"]) >= 0.1 - 1e-6
+    with pytest.raises(ParameterError, match=r"i_max = 20 A .* i_max >= 25\.9"):
+        make_controller("lab", p, reference=CASES["case1"].reference, i_max=20.0)
+    with pytest.raises(ParameterError, match=r"V_max = 20 V"):
+        make_controller("lab", p, reference=CASES["case1"].reference, V_max=20.0)
+    with pytest.raises(ParameterError, match="i_max"):                 # a coarse encoder: noise needs current
+        make_controller("lab", p, reference=CASES["case1"].reference, encoder_counts=64)
+
+
+@pytest.mark.parametrize("opts", [dict(rate=0), dict(rate=-1.0), dict(encoder_counts=1), dict(i_max=0.0),
+                                  dict(V_max=-5.0), dict(start_time=0.0), dict(noise=-0.1), dict(rate=700.0)])
+def test_bad_lab_options(opts):
+    with pytest.raises(ParameterError):
+        fm.simulate("case1", "lab", duration=0.01, **opts)
+
+
+def test_mujoco_step_must_divide_the_period():
+    with pytest.raises(ParameterError, match="divide the control period"):
+        fm.simulate("case2", "lab", engine="mujoco", duration=0.01, dt=3e-4)
+
+
+def test_case2_lab_both_engines_inside_limits_and_bounds():
+    """A representative run (start blend of 3 s + 2 s of rotation); the 20 s figures are in the report
+    and in the slow test below."""
+    res = {e: fm.simulate("case2", "lab", engine=e, duration=5.0) for e in ("analytic", "mujoco")}
+    for r in res.values():
+        _within_limits(r)
+        e = np.abs(r.error)
+        assert e[:, 0].max() <= 2e-3 and e[:, 2].max() <= 5e-3, e[:, [0, 2]].max(axis=0)
+        assert r.info["rate"] == 1000.0 and r.info["i_max"] == 30.0 and r.info["V_max"] == 48.0
+    assert res["mujoco"].info["method"] == "mj_step"
+    assert np.abs(res["mujoco"].x - res["analytic"].x)[:, [0, 2, 4, 6]].max() <= 1e-3
+
+
+def test_noise_is_bit_identical_with_a_seed_and_changes_with_another():
+    a, b, c = (fm.simulate("case1", "lab", engine="mujoco", duration=0.3, noise=0.5, seed=s) for s in (7, 7, 8))
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.measured, b.measured)
+    assert not np.array_equal(a.measured, c.measured)
+    assert a.info["sensors"]["noise"] == 0.5 and a.info["sensors"]["seed"] == 7
+
+
+def test_voltage_mode_and_delay_run_inside_limits():
+    for opts in (dict(drive=DriveParams(mode="voltage")), dict(delay=True)):
+        r = fm.simulate("case2", "lab", engine="mujoco", duration=1.0, **opts)
+        _within_limits(r)
+
+
+def test_paper_pd_in_the_digital_loop_is_limited_or_fails_clearly():
+    case = CASES["case1"]
+    loop = DigitalLoop(make_controller("pd", case.default_params()), case.reference, rate=1000.0)
+    try:
+        r = fm.simulate("case1", loop, duration=0.2)
+    except SimulationError as exc:
+        assert "t =" in str(exc)
+    else:
+        _within_limits(r)
+
+
+def test_npz_keeps_voltage_and_measured_and_old_files_load(tmp_path):
+    r = fm.simulate("case1", "lab", engine="mujoco", duration=0.05)
+    back = SimResult.load(r.save(tmp_path / "lab.npz"))
+    assert np.array_equal(back.voltage, r.voltage) and np.array_equal(back.measured, r.measured)
+    old = fm.simulate("case1", "pd", duration=0.05)
+    back = SimResult.load(old.save(tmp_path / "pd.npz"))
+    assert back.voltage is None and back.measured is None
+
+
+@pytest.mark.parametrize("args", [["--rate", "0"], ["--encoder-counts", "1"], ["--i-max", "-3"],
+                                  ["--i-max", "20"], ["--v-max", "20"], ["--dt", "3e-4"], ["--encoder-counts", "64"]])
+def test_cli_bad_lab_input_exit_2_one_line_nothing_written(tmp_path, capsys, args):
+    out = tmp_path / "out"
+    code = run.main(["case1", "--controller", "lab", "--duration", "1", "--out", str(out), "--quiet", *args])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "error" in err
+    assert not out.exists()
+
+
+def test_cli_lab_flags_need_the_lab_controller(tmp_path, capsys):
+    assert run.main(["case1", "--controller", "pd", "--rate", "500", "--out", str(tmp_path / "o")]) == 2
+    assert "--rate" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine", ["analytic", "mujoco"])
+def test_must_show_20s(engine):
+    r1 = fm.simulate("case1", "lab", engine=engine)
+    _within_limits(r1)
+    assert np.all(np.abs(r1.max_error()[[0, 2]]) <= 2e-3)
+    r2 = fm.simulate("case2", "lab", engine=engine)
+    _within_limits(r2)
+    assert np.abs(r2.max_error()[0]) <= 2e-3 and np.abs(r2.max_error()[2]) <= 5e-3
