@@ -15,7 +15,9 @@ one-sample delay the model is augmented with the held current and the feedforwar
 Design procedure (:func:`design_lab`): Q = w·Q0, R = I, with Q0 = diag(1e5, 1, 1e5, 1, 1e3, 0.01,
 1e3, 0.01) (the soft design of FIELD-NOTES). The planned current |u*(t)| and voltage
 R|u*| + ke|θ̇M*| over the horizon are computed first; the feedback's worst case from the sensors is
-Σⱼ |K_ij| εⱼ with ε the encoders' error bound (:meth:`Sensors.error_bound`). w is the largest value
+the ℓ1 gain of the sampled loop from reading errors to currents times the encoders' error bound ε
+(:func:`noise_gain`, :meth:`Sensors.error_bound`) — the noise moves the arm, and the controller
+answers that motion too. w is the largest value
 in [1e-3, 1e6] (bisection on log w) for which planned + feedback ≤ (1 − margin) · limit for both
 i_max and V_max on both motors, and the loop is also stable (spectral radius < 1) on the ZOH
 models linearised at the rest pose and with link 2 at 0, π, −π/2 (the design pose is π/2), and
@@ -43,7 +45,7 @@ from .drive import DriveParams
 from .flat import FlatTracking
 from .sensors import Sensors
 
-__all__ = ["loop_matrix", "Q0", "LabDesign", "Plan", "design_lab", "planned_design", "LabLaw", "W_RANGE", "CHECK_POSES"]
+__all__ = ["loop_matrix", "noise_gain", "Q0", "LabDesign", "Plan", "design_lab", "planned_design", "LabLaw", "W_RANGE", "CHECK_POSES"]
 
 #: Relative state weights of the lab LQR (scaled by w).
 Q0 = np.diag([1e5, 1.0, 1e5, 1.0, 1e3, 0.01, 1e3, 0.01])
@@ -117,7 +119,7 @@ class LabDesign:
     planned_current, planned_voltage : ndarray, shape (2,)
         max over the horizon of |u*| [A] and R|u*| + ke|θ̇M*| [V].
     feedback_bound : ndarray, shape (2,)
-        Σ|K| ε [A]: the sensors' worst-case share of the current.
+        ℓ1 gain × ε [A]: the sensors' worst-case share of the current (:func:`noise_gain`).
     current_bound, voltage_bound : ndarray, shape (2,)
         planned + feedback [A], and its voltage [V].
     margin : float
@@ -204,6 +206,43 @@ def loop_matrix(Ad, Bd, K, sensors: Sensors, period: float) -> np.ndarray:
     return M
 
 
+def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000) -> np.ndarray:
+    """ℓ1 gain (2, 4) from encoder reading errors to the currents through the closed loop [A/rad].
+
+    The readings are θ + η; the velocity estimate differences them, the LQR acts on both, and the
+    arm moves in response (which the controller then sees too): the worst-case current deviation
+    for |ηᵢ| ≤ ε is Σₖ |hₖ| ε, with hₖ the impulse response of the linear sampled loop (summed
+    over ``n_steps`` samples; the slowest mode, the deflection relaxation |z| = 0.9991, decays
+    by e⁻¹⁰ in 11 000 samples at 1 kHz).
+    """
+    if sensors.ideal:
+        return np.zeros((2, 4))
+    n = Ad.shape[0]
+    a = np.exp(-2.0 * np.pi * sensors.velocity_cutoff * period)
+    P = np.eye(n)[POS]
+    c = (1 - a) / period
+    Kp, Kv = K[:, POS], K[:, VEL]
+    M = loop_matrix(Ad, Bd, K, sensors, period)
+    # output u_k = C ξ_k + D η_k ; input to ξ_k+1 = G η_k
+    C = np.zeros((2, n + 8))
+    C[:, :n] = -Kp @ P - Kv @ (c * P)
+    if n > 8:
+        C[:, 8:n] -= K[:, 8:]
+    C[:, n:n + 4] = Kv * c
+    C[:, n + 4:] = -Kv * a
+    D = -Kp - Kv * c
+    G = np.zeros((n + 8, 4))
+    G[:n] = Bd @ D
+    G[n:n + 4] = np.eye(4)
+    G[n + 4:] = c * np.eye(4)
+    total = np.abs(D)
+    X = G
+    for _ in range(n_steps):
+        total += np.abs(C @ X)
+        X = M @ X
+    return total
+
+
 def _dlqr(Ad, Bd, w, delay):
     """Discrete LQR (scipy's DARE; python-control's ``dlqr`` gives the same K): K (2, n), eig (n,)."""
     Q = w * Q0
@@ -270,7 +309,7 @@ def design_lab(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Senso
     cap_i, cap_v = (1.0 - margin) * drive.i_max, (1.0 - margin) * drive.V_max
 
     def bounds(K):
-        fb = np.abs(K[:, :8]) @ eps
+        fb = noise_gain(Ad, Bd, K, sensors, h) @ eps[POS]
         i_b = planned_i + fb
         v_b = (drive.R * (uff + fb) + drive.ke * om).max(axis=0)
         return fb, i_b, v_b
