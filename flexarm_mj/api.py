@@ -51,14 +51,13 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         Equations to integrate (and to design the LQR on): the corrected physics (default) or
         the paper's Eqs. 12–13 as printed.
     **options
-        For ``controller="lab"`` (a digital loop, run sample by sample on both engines):
-        ``rate`` [Hz] (1000), ``i_max`` [A] (30), ``V_max`` [V] (48), ``encoder_counts``
+        Controller and engine options. For ``controller="lab"`` (a digital loop, run sample by
+        sample on both engines): ``rate`` [Hz] (1000), ``i_max`` [A] (30), ``V_max`` [V] (48), ``encoder_counts``
         (2**18 per revolution; None: ideal sensors), ``noise`` [counts, σ] (0), ``seed`` (0),
         ``start_time`` [s] (3: quintic blend from the rest pose), ``delay`` (False), ``drive``
         (DriveParams), ``margin`` (0.1); MuJoCo's ``dt`` is then the physics step (default 1e-4 s,
-        it must divide the control period).
-        Controller options when ``controller`` is a name (``gain``, ``point``, ``design_params``,
-        ``current_limit`` [A], and per controller ``feedforward``, ``integral_sign``, ``motor``:
+        it must divide the control period). Otherwise: controller options when ``controller``
+        is a name (``gain``, ``point``, ``design_params``, ``current_limit`` [A], and per controller ``feedforward``, ``integral_sign``, ``motor``:
         DCMotorParams) and the engine's declared options (``OPTIONS`` of the engine module:
         analytic ``rtol``, ``atol``, ``dt_out`` [s], ``method``, ``progress``; MuJoCo also
         ``dt`` [s], ``integrator``, ``arm``).

@@ -25,10 +25,10 @@ NPZ_KEYS = {
     "torque": "(N, 2) motor torques kt·i [N m]",
     "z": "(N, nz) controller internal states (PID: integral currents [A])",
     "meta": "JSON string: case, controller, engine, model, params, info",
-    # written only by sampled (digital) runs; files without them load with None
-    "voltage": "(N, 2) motor terminal voltages [V] (sampled runs)",
+    # sampled (digital) runs; shape (0, k) for continuous runs; files written before them load with None
+    "voltage": "(N, 2) motor terminal voltages [V] (sampled runs; (0, 2) otherwise)",
     "measured": "(N, 8) the state the digital controller last measured (encoders, velocity estimate) "
-                "[rad, rad/s] (sampled runs)",
+                "[rad, rad/s] (sampled runs; (0, 8) otherwise)",
 }
 
 
@@ -120,7 +120,8 @@ class SimResult:
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
-        extra = {k: getattr(self, k) for k in ("voltage", "measured") if getattr(self, k) is not None}
+        extra = {k: (np.zeros((0, n)) if getattr(self, k) is None else getattr(self, k))
+                 for k, n in (("voltage", 2), ("measured", 8))}
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
             np.savez_compressed(fh, t=self.t, x=self.x, x_ref=self.x_ref, error=self.error,
                                 current=self.current, torque=self.torque, z=self.z,
@@ -135,8 +136,8 @@ class SimResult:
             return cls(t=d["t"], x=d["x"], x_ref=d["x_ref"], current=d["current"], z=d["z"],
                        case=meta["case"], controller=meta["controller"], engine=meta["engine"],
                        model=meta["model"], params=ArmParams(**meta["params"]), info=meta["info"],
-                       voltage=d["voltage"] if "voltage" in d else None,
-                       measured=d["measured"] if "measured" in d else None)
+                       voltage=d["voltage"] if "voltage" in d and d["voltage"].size else None,
+                       measured=d["measured"] if "measured" in d and d["measured"].size else None)
 
 
 def _json_default(obj):

@@ -38,14 +38,14 @@ from scipy.signal import lfilter
 from .. import dynamics
 from ..design import linearize
 from ..errors import DesignError, ParameterError
-from ..names import POS, VEL
+from ..names import POS
 from ..params import ArmParams
-from .digital import DigitalLoop
+from .digital import DigitalLoop, loop_matrix, noise_gain
 from .drive import DriveParams
 from .flat import FlatTracking
 from .sensors import Sensors
 
-__all__ = ["loop_matrix", "noise_gain", "Q0", "LabDesign", "Plan", "design_lab", "planned_design", "LabLaw", "W_RANGE", "CHECK_POSES"]
+__all__ = ["Q0", "LabDesign", "Plan", "design_lab", "planned_design", "LabLaw", "W_RANGE", "CHECK_POSES"]
 
 #: Relative state weights of the lab LQR (scaled by w).
 Q0 = np.diag([1e5, 1.0, 1e5, 1.0, 1e3, 0.01, 1e3, 0.01])
@@ -175,72 +175,6 @@ def _zoh_model(params: ArmParams, period: float, delay: bool, pose=(np.pi / 3, n
         Ad = np.block([[Ad, Bd], [np.zeros((2, 10))]])
         Bd = np.vstack([np.zeros((8, 2)), np.eye(2)])
     return Ad, Bd
-
-
-def loop_matrix(Ad, Bd, K, sensors: Sensors, period: float) -> np.ndarray:
-    """The sampled closed loop as one linear map, with the sensors' velocity estimate in it.
-
-    Ideal sensors: Ad − Bd K. Encoders: the state is [x (n), θ_k−1 (4), v̂_k−1 (4)] with
-    v̂_k = α v̂_k−1 + (1 − α)(θ_k − θ_k−1)/h and u_k = −K [θ_k, v̂_k, (held current)]: the half-sample
-    lag of a difference quotient is in the loop, so a gain it destabilises is rejected.
-    """
-    if sensors.ideal:
-        return Ad - Bd @ K
-    n = Ad.shape[0]
-    a = np.exp(-2.0 * np.pi * sensors.velocity_cutoff * period)
-    P = np.eye(n)[POS]                 # positions of x
-    Kp, Kv, Kr = K[:, POS], K[:, VEL], K[:, 8:]
-    # v̂_k = Vx x + Vp p + Vv v
-    Vx, Vp, Vv = (1 - a) / period * P, -(1 - a) / period * np.eye(4), a * np.eye(4)
-    # u_k = −Kp P x − Kv v̂_k − Kr x[8:]
-    Ux = -Kp @ P - Kv @ Vx
-    if n > 8:
-        Ux[:, 8:] -= Kr
-    Up, Uv = -Kv @ Vp, -Kv @ Vv
-    M = np.zeros((n + 8, n + 8))
-    M[:n, :n] = Ad + Bd @ Ux
-    M[:n, n:n + 4] = Bd @ Up
-    M[:n, n + 4:] = Bd @ Uv
-    M[n:n + 4, :n] = P
-    M[n + 4:, :n], M[n + 4:, n:n + 4], M[n + 4:, n + 4:] = Vx, Vp, Vv
-    return M
-
-
-def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000) -> np.ndarray:
-    """ℓ1 gain (2, 4) from encoder reading errors to the currents through the closed loop [A/rad].
-
-    The readings are θ + η; the velocity estimate differences them, the LQR acts on both, and the
-    arm moves in response (which the controller then sees too): the worst-case current deviation
-    for |ηᵢ| ≤ ε is Σₖ |hₖ| ε, with hₖ the impulse response of the linear sampled loop (summed
-    over ``n_steps`` samples; the slowest mode, the deflection relaxation |z| = 0.9991, decays
-    by e⁻¹⁰ in 11 000 samples at 1 kHz).
-    """
-    if sensors.ideal:
-        return np.zeros((2, 4))
-    n = Ad.shape[0]
-    a = np.exp(-2.0 * np.pi * sensors.velocity_cutoff * period)
-    P = np.eye(n)[POS]
-    c = (1 - a) / period
-    Kp, Kv = K[:, POS], K[:, VEL]
-    M = loop_matrix(Ad, Bd, K, sensors, period)
-    # output u_k = C ξ_k + D η_k ; input to ξ_k+1 = G η_k
-    C = np.zeros((2, n + 8))
-    C[:, :n] = -Kp @ P - Kv @ (c * P)
-    if n > 8:
-        C[:, 8:n] -= K[:, 8:]
-    C[:, n:n + 4] = Kv * c
-    C[:, n + 4:] = -Kv * a
-    D = -Kp - Kv * c
-    G = np.zeros((n + 8, 4))
-    G[:n] = Bd @ D
-    G[n:n + 4] = np.eye(4)
-    G[n + 4:] = c * np.eye(4)
-    total = np.abs(D)
-    X = G
-    for _ in range(n_steps):
-        total += np.abs(C @ X)
-        X = M @ X
-    return total
 
 
 def _dlqr(Ad, Bd, w, delay):

@@ -1,0 +1,59 @@
+"""Speed of the lab loop on MuJoCo natively: a 20 s case-2 lab run with mj_step, against the analytic engine.
+
+Prints a table (one run each, measured in this process): wall time of the MuJoCo ``mj_step`` run,
+of the bare C stepping alone (the same number of ``mj_step`` calls with no controller), of the
+analytic engine, and the largest |Δθ| between the two engines. Targets (issue 10): MuJoCo ≤ 1.0 s
+per 20 s run on 2 cores; within 1e-3 rad of the analytic engine. Say whether the machine was
+shared when you quote the numbers (``os.getloadavg()`` is printed).
+Usage: ``python experiments/bench_lab.py [--repeat 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import mujoco
+import numpy as np
+
+import flexarm_mj as fm
+from flexarm_mj.engines.mujoco import MujocoArm
+from flexarm_mj.engines.mujoco_sampled import DEFAULT_DT
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    fm.simulate("case2", "lab", engine="mujoco", duration=0.01)       # imports, design cache
+    rows = []
+    for sensors in ("default encoders", "ideal sensors"):
+        opts = {} if sensors == "default encoders" else {"encoder_counts": None}
+        mj = [fm.simulate("case2", "lab", engine="mujoco", **opts) for _ in range(args.repeat)]
+        an = fm.simulate("case2", "lab", engine="analytic", **opts)
+        d = np.abs(mj[0].x[:, [0, 2, 4, 6]] - an.x[:, [0, 2, 4, 6]]).max()
+        rows.append((sensors, min(r.info["wall_s"] for r in mj), an.info["wall_s"], d))
+    arm = MujocoArm(fm.CASES["case2"].default_params())
+    arm.model.opt.timestep = DEFAULT_DT
+    n = int(round(20.0 / DEFAULT_DT))
+    best = np.inf
+    for _ in range(args.repeat):
+        mujoco.mj_resetData(arm.model, arm.data)
+        t0 = time.perf_counter()
+        for _ in range(n // 10):
+            mujoco.mj_step(arm.model, arm.data, 10)
+        best = min(best, time.perf_counter() - t0)
+    print(f"\n20 s case-2 lab run, 1 kHz, MuJoCo dt = {DEFAULT_DT:g} s ({n} steps), best of {args.repeat}")
+    print(f"{'sensors':18} {'MuJoCo mj_step [s]':>19} {'analytic [s]':>13} {'max |Δθ| [rad]':>15}")
+    for s, m, a, d in rows:
+        print(f"{s:18} {m:19.3f} {a:13.3f} {d:15.2e}")
+    print(f"bare C stepping (no controller, nstep=10 per call): {best:.3f} s; "
+          f"Python per sample ≈ {(rows[0][1] - best) / 20000 * 1e6:.0f} µs")
+    print(f"target: MuJoCo ≤ 1.0 s -> {'met' if rows[0][1] <= 1.0 else 'NOT met'} in this run; "
+          f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
