@@ -105,9 +105,10 @@ class SampledRun:
 
     Attributes
     ----------
-    log : dict of lists
-        Per sample: ``t`` [s], ``xhat`` (8,) the measured state, ``i_cmd`` (2,) [A] the law's
-        command, ``i`` (2,) [A] and ``V`` (2,) [V] applied at the sample.
+    xhat : ndarray, shape (8,)
+        The last measured state [rad, rad/s].
+    i_cmd : ndarray, shape (2,)
+        The law's last command [A] (before the drive's limits).
     v_end : ndarray, shape (2,)
         max |V| [V] of each hold at its end (just before the next sample), over the run.
     """
@@ -119,7 +120,8 @@ class SampledRun:
         self.pending = np.zeros(2)
         self.hold: Hold | None = None
         self.xhat = np.asarray(x0, float).copy()
-        self.log = {"t": [], "xhat": [], "i_cmd": [], "i": [], "V": []}
+        self.i_cmd = np.zeros(2)
+        self._at = (None, None, None)     # (x, i, V) at the last sample, reused by outputs(x)
         self.v_end = np.zeros(2)
 
     def sample(self, k: int, t: float, x: np.ndarray) -> Hold:
@@ -137,19 +139,17 @@ class SampledRun:
             raise SimulationError(f"the controller returned a non-finite current {i_cmd} at t = {t:.6g} s")
         if loop.delay:
             i_cmd, self.pending = self.pending, i_cmd
+        self.i_cmd = i_cmd
         hold = drive.hold(i_cmd, om, xhat[5::2])
         self.hold = hold
         i = hold.current(om)
-        lg = self.log
-        lg["t"].append(t)
-        lg["xhat"].append(xhat)
-        lg["i_cmd"].append(i_cmd)
-        lg["i"].append(i)
-        lg["V"].append(drive.voltage(i, om))
+        self._at = (x, i, drive.voltage(i, om))
         return hold
 
     def outputs(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Current (2,) [A] and voltage (2,) [V] of the present hold at the true state x."""
+        if x is self._at[0]:
+            return self._at[1], self._at[2]
         om = x[5::2]
         i = self.hold.current(om)
         return i, self.loop.drive.voltage(i, om)

@@ -45,7 +45,6 @@ DRIVE_MODES = ("current", "voltage")
 _ZERO2 = np.zeros(2)
 
 
-@dataclass(frozen=True)
 class Hold:
     """The drive's output over one hold interval: i(t) = clip(i0 + slope·ω(t), ±i_max) per motor.
 
@@ -59,13 +58,12 @@ class Hold:
         Current limit [A].
     """
 
-    i0: np.ndarray
-    slope: np.ndarray
-    i_max: float
+    __slots__ = ("i0", "slope", "i_max", "const")
 
-    def __post_init__(self):
+    def __init__(self, i0: np.ndarray, slope: np.ndarray, i_max: float):
+        self.i0, self.slope, self.i_max = i0, slope, i_max
         # current mode: i0 is already inside the limits and does not depend on ω
-        object.__setattr__(self, "const", not np.any(self.slope))
+        self.const = slope is _ZERO2
 
     def current(self, omega) -> np.ndarray:
         """Armature currents [A] at motor speeds ω (2,) [rad/s]."""
@@ -124,8 +122,8 @@ class DriveParams:
     def current_range(self, omega) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) currents [A] the drive can deliver at motor speeds ω (2,) [rad/s] (current mode)."""
         emf = self.ke * omega
-        lo = np.maximum(-self.i_max, (-self.V_max - emf) / self.R)
-        hi = np.minimum(self.i_max, (self.V_max - emf) / self.R)
+        lo = np.maximum((-self.V_max - emf) / self.R, -self.i_max)
+        hi = np.minimum((self.V_max - emf) / self.R, self.i_max)
         return lo, np.maximum(hi, lo)
 
     def hold(self, i_cmd, omega, omega_est=None) -> Hold:
@@ -138,6 +136,7 @@ class DriveParams:
         if self.mode == "current":
             lo, hi = self.current_range(omega)
             return Hold(np.minimum(np.maximum(i_cmd, lo), hi), _ZERO2, self.i_max)
+        # voltage mode
         w = np.asarray(omega if omega_est is None else omega_est, float)
         V = np.clip(self.R * i_cmd + self.ke * w, -self.V_max, self.V_max)
         return Hold(V / self.R, np.full(2, -self.ke / self.R), self.i_max)
