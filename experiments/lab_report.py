@@ -161,12 +161,26 @@ def main(argv=None):
         if r["outcome"] == "diverged":
             w(f"| {r['case']} | {r['variant']} | diverged at t = {r['t_fail']:.3g} s |\n")
         else:
+            pd = row(r["case"], r["variant"], "pd", "analytic")["e_window"]
             w(f"| {r['case']} | {r['variant']} | ran: e1, e3 in [15, 20] = {r['e_window'][0]:.3g}, "
-              f"{r['e_window'][1]:.3g} rad; peak i {max(r['peak_i']):.3g} A |\n")
+              f"{r['e_window'][1]:.3g} rad (continuous, unlimited: {pd[0]:.3g}, {pd[1]:.3g}); peak i "
+              f"{max(r['peak_i']):.3g} A, a motor at ±i_max in {100 * r['at_limit']:.0f} % of the samples |\n")
     n_div = sum(r["outcome"] == "diverged" for r in digital)
-    w(f"\n{n_div} of {len(digital)} runs diverged: gains of ~7e5 A/rad sampled at 1 kHz (continuous closed-loop "
-      "eigenvalues near −7e5 1/s, hundreds of times the sample rate) and clipped at 30 A "
-      + ("cannot hold the arm." if n_div == len(digital) else "fail in some cases.") + "\n\n")
+    ran = [r for r in digital if r["outcome"] == "ran"]
+    w(f"\n{n_div} of {len(digital)} runs diverged.")
+    if ran:
+        worse = sum(abs(r["e_window"][1]) > abs(row(r["case"], r["variant"], "pd", "analytic")["e_window"][1])
+                    for r in ran)
+        lab_best = max(max(abs(v) for v in row(r["case"], r["variant"], "lab", "analytic")["e_window"][:2])
+                       for r in ran)
+        w(f" The others ran with a motor at the 30 A limit in {100 * min(r['at_limit'] for r in ran):.0f}–"
+          f"{100 * max(r['at_limit'] for r in ran):.0f} % of the samples: the ~7e5 A/rad gains, sampled at 1 kHz, "
+          f"act as a saturated switching loop; |e3| in [15, 20] is larger than the continuous PD's in {worse} of "
+          f"{len(ran)} cases, and every |e1|, |e3| is above the lab controller's worst ({lab_best:.2g} rad)"
+          if all(max(abs(v) for v in r["e_window"][:2]) > lab_best for r in ran) else
+          f" The others ran with a motor at the 30 A limit in {100 * min(r['at_limit'] for r in ran):.0f}–"
+          f"{100 * max(r['at_limit'] for r in ran):.0f} % of the samples")
+    w(".\n\n")
 
     # ---- sensitivity
     w("## Sensitivity (case 2, L2 = 0.05 m, M2 = 1 kg, lab, MuJoCo engine)\n\n| setting | value | w | limited by | "

@@ -90,7 +90,9 @@ def paper_pd_digital(groups=PAPER_GROUPS, rate: float = 1000.0, duration: float 
             t_fail = float(msg.split("at t = ")[1].split(" s")[0]) if "at t = " in msg else float("nan")
             rows.append({"case": case, "variant": var or "Table 1", "outcome": "diverged", "t_fail": t_fail})
             continue
-        rows.append({"case": case, "variant": var or "Table 1", "outcome": "ran", **run_metrics(r)})
+        at_limit = float(np.mean(np.any(np.abs(r.current) >= 0.999 * loop.drive.i_max, axis=1)))
+        rows.append({"case": case, "variant": var or "Table 1", "outcome": "ran", "at_limit": at_limit,
+                     **run_metrics(r)})
     return rows
 
 
