@@ -19,7 +19,7 @@ import numpy as np
 
 import flexarm_mj as fm
 from flexarm_mj.engines.mujoco import MujocoArm
-from flexarm_mj.engines.mujoco_sampled import DEFAULT_DT
+from flexarm_mj.engines.mujoco_sampled import default_dt
 
 
 def main(argv=None):
@@ -36,20 +36,21 @@ def main(argv=None):
         d = np.abs(mj[0].x[:, [0, 2, 4, 6]] - an.x[:, [0, 2, 4, 6]]).max()
         rows.append((sensors, min(r.info["wall_s"] for r in mj), an.info["wall_s"], d))
     arm = MujocoArm(fm.CASES["case2"].default_params())
-    arm.model.opt.timestep = DEFAULT_DT
-    n = int(round(20.0 / DEFAULT_DT))
+    dt = default_dt(1e-3)
+    arm.model.opt.timestep = dt
+    n = int(round(20.0 / dt))
     best = np.inf
     for _ in range(args.repeat):
         mujoco.mj_resetData(arm.model, arm.data)
         t0 = time.perf_counter()
-        for _ in range(n // 10):
-            mujoco.mj_step(arm.model, arm.data, 10)
+        for _ in range(20000):
+            mujoco.mj_step(arm.model, arm.data, n // 20000)
         best = min(best, time.perf_counter() - t0)
-    print(f"\n20 s case-2 lab run, 1 kHz, MuJoCo dt = {DEFAULT_DT:g} s ({n} steps), best of {args.repeat}")
+    print(f"\n20 s case-2 lab run, 1 kHz, MuJoCo dt = {dt:g} s ({n} steps), best of {args.repeat}")
     print(f"{'sensors':18} {'MuJoCo mj_step [s]':>19} {'analytic [s]':>13} {'max |Δθ| [rad]':>15}")
     for s, m, a, d in rows:
         print(f"{s:18} {m:19.3f} {a:13.3f} {d:15.2e}")
-    print(f"bare C stepping (no controller, nstep=10 per call): {best:.3f} s; "
+    print(f"bare C stepping (no controller, one mj_step(nstep) call per sample): {best:.3f} s; "
           f"Python per sample ≈ {(rows[0][1] - best) / 20000 * 1e6:.0f} µs")
     print(f"target: MuJoCo ≤ 1.0 s -> {'met' if rows[0][1] <= 1.0 else 'NOT met'} in this run; "
           f"load average after: {os.getloadavg()[0]:.2f}")

@@ -19,6 +19,7 @@ import numpy as np
 from flexarm_mj.analysis import lab as L
 from flexarm_mj.control.drive import DriveParams
 from flexarm_mj.control.sensors import DEFAULT_COUNTS
+from flexarm_mj.engines.mujoco_sampled import default_dt
 from flexarm_mj.fileio import write_text
 from flexarm_mj.names import POS
 
@@ -107,8 +108,8 @@ def main(argv=None):
     mj = row("case2", "L2_0.05_M2_1", "lab", "mujoco")
     w(f"| MuJoCo mj_step 20 s case-2 lab run, wall (shared machine; see `experiments/bench_lab.py`) | mujoco | "
       f"{mj['wall_s']:.2f} s | 1.0 s | {_meets(mj['wall_s'], 1.0)} |\n")
-    c4 = next(r for r in conv["rows"] if abs(r["dt"] - 1e-4) < 1e-12)
-    w(f"| MuJoCo (dt 1e-4) vs analytic, max \\|Δθ\\| over the run, ideal sensors | mujoco | "
+    c4 = next(r for r in conv["rows"] if abs(r["dt"] - default_dt(1e-3)) < 1e-12)
+    w(f"| MuJoCo (default dt {c4['dt']:g} s) vs analytic, max \\|Δθ\\| over the run, ideal sensors | mujoco | "
       f"{max(c4['max_dtheta']):.2e} rad | 1e-3 rad | {_meets(max(c4['max_dtheta']), 1e-3)} |\n")
     for k, name in enumerate(("e1", "e3", "e5", "e7")):
         v = c4["rel_window"][k]
@@ -203,6 +204,7 @@ def main(argv=None):
 
     # ---- convergence
     w("## MuJoCo physics step against the analytic engine (case 2, lab, ideal sensors, 20 s)\n\n"
+      f"The default step is {default_dt(1e-3):g} s at 1 kHz (`flexarm_mj/engines/mujoco_sampled.py`). "
       f"Reference: analytic engine, 4 ROS2 steps per sample (wall {conv['reference']['wall_s']:.1f} s).\n\n"
       "| dt [s] | steps per sample | max \\|Δθ1\\|, \\|Δθ2\\|, \\|ΔθM1\\|, \\|ΔθM2\\| [rad] | [15, 20] e1, e3, e5, e7 "
       "relative difference | wall [s] |\n|---|---|---|---|---|\n")

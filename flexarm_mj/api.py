@@ -55,8 +55,8 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         sample on both engines): ``rate`` [Hz] (1000), ``i_max`` [A] (30), ``V_max`` [V] (48), ``encoder_counts``
         (2**18 per revolution; None: ideal sensors), ``noise`` [counts, σ] (0), ``seed`` (0),
         ``start_time`` [s] (3: quintic blend from the rest pose), ``delay`` (False), ``drive``
-        (DriveParams), ``margin`` (0.1); MuJoCo's ``dt`` is then the physics step (default 1e-4 s,
-        it must divide the control period). Otherwise: controller options when ``controller``
+        (DriveParams), ``margin`` (0.1); MuJoCo's ``dt`` is then the physics step (default 5e-4 s
+        or the period/n below it; it must divide the control period). Otherwise: controller options when ``controller``
         is a name (``gain``, ``point``, ``design_params``, ``current_limit`` [A], and per controller ``feedforward``, ``integral_sign``, ``motor``:
         DCMotorParams) and the engine's declared options (``OPTIONS`` of the engine module:
         analytic ``rtol``, ``atol``, ``dt_out`` [s], ``method``, ``progress``; MuJoCo also
@@ -111,6 +111,6 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
     else:
         raise ParameterError(f"controller must be a name or a ControlLaw, got {type(controller).__name__}")
     if is_sampled(law) and engine == "mujoco" and "dt" not in options:
-        from .engines.mujoco_sampled import DEFAULT_DT
-        eng_opts["dt"] = DEFAULT_DT      # the sampled loop's physics step (the continuous mj_step needs 2e-6)
+        from .engines.mujoco_sampled import default_dt
+        eng_opts["dt"] = default_dt(law.period)   # the sampled loop's physics step (continuous mj_step: 2e-6)
     return eng.run(case, law, params, spec, float(duration), **eng_opts)

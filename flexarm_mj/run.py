@@ -124,7 +124,7 @@ def _add_lab_flags(ap) -> None:
                    help="smooth start: blend from rest into the reference over S seconds (default 3)")
     g.add_argument("--delay", action="store_true", help="one-sample computation delay")
     g.add_argument("--dt", type=_positive_float("--dt"), metavar="S",
-                   help="MuJoCo physics step [s] of the lab loop (default 1e-4; must divide 1/rate)")
+                   help="MuJoCo physics step [s] of the lab loop (default 5e-4 or 1/(n·rate); must divide 1/rate)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -269,8 +269,8 @@ def _check_lab(args, fm, case, params, controllers) -> None:
     rate = opts.get("rate", 1000.0)
     schedule(args.duration, 1.0 / rate, 1e-3, step=args.dt)   # the MuJoCo physics step (None: min(period, dt_out))
     if args.dt is None:
-        from .engines.mujoco_sampled import DEFAULT_DT
-        schedule(args.duration, 1.0 / rate, 1e-3, step=DEFAULT_DT)
+        from .engines.mujoco_sampled import default_dt
+        schedule(args.duration, 1.0 / rate, 1e-3, step=default_dt(1.0 / rate))
 
 
 def metrics_window(duration: float) -> tuple[float, float]:

@@ -133,9 +133,15 @@ class DriveParams:
         back-EMF); ``omega_est`` the controller's estimate (voltage mode's back-EMF compensation;
         default ``omega``).
         """
-        if self.mode == "current":
-            lo, hi = self.current_range(omega)
-            return Hold(np.minimum(np.maximum(i_cmd, lo), hi), _ZERO2, self.i_max)
+        if self.mode == "current":        # = clip(i_cmd, current_range(ω)), on floats (the hot path)
+            R, Vm, ke, im = self.R, self.V_max, self.ke, self.i_max
+            out = np.empty(2)
+            for k in range(2):
+                emf = ke * float(omega[k])
+                lo = max((-Vm - emf) / R, -im)
+                hi = max(min((Vm - emf) / R, im), lo)
+                out[k] = min(max(float(i_cmd[k]), lo), hi)
+            return Hold(out, _ZERO2, im)
         # voltage mode
         w = np.asarray(omega if omega_est is None else omega_est, float)
         V = np.clip(self.R * i_cmd + self.ke * w, -self.V_max, self.V_max)

@@ -108,11 +108,13 @@ class SensorRun:
         self.alpha = math.exp(-2.0 * math.pi * sensors.velocity_cutoff * period)
         self.prev = None
         self.vel = np.asarray(x0, float)[VEL].copy()
+        self.q = sensors.quantum
+        self.gain = (1.0 - self.alpha) / period
 
     def read_positions(self, x: np.ndarray) -> np.ndarray:
         """Encoder readings of θ1, θ2, θM1, θM2 (4,) [rad]."""
-        q = self.s.quantum
-        c = x[POS] / q
+        q = self.q
+        c = x[0::2] / q                  # POS = 0, 2, 4, 6
         if self.s.noise > 0:
             c = c + self.s.noise * self.rng.standard_normal(4)
         return np.round(c) * q
@@ -124,10 +126,9 @@ class SensorRun:
             return x.copy()
         pos = self.read_positions(x)
         if self.prev is not None:
-            raw = (pos - self.prev) / self.h
-            self.vel = self.alpha * self.vel + (1.0 - self.alpha) * raw
+            self.vel = self.alpha * self.vel + self.gain * (pos - self.prev)
         self.prev = pos
         out = np.empty(8)
-        out[POS] = pos
-        out[VEL] = self.vel
+        out[0::2] = pos                  # POS
+        out[1::2] = self.vel             # VEL
         return out

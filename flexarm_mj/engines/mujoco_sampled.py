@@ -27,11 +27,17 @@ from ..result import SimResult
 from .base import BLOWUP, failure
 from .mujoco import INTEGRATORS, MujocoArm
 
-__all__ = ["DEFAULT_DT", "configure_drive", "run_sampled"]
+__all__ = ["DEFAULT_DT", "default_dt", "configure_drive", "run_sampled"]
 
-#: Physics step of the sampled loop [s]: 10 steps per 1 kHz sample (convergence table in
-#: ``renders/lab_report.md``).
-DEFAULT_DT = 1e-4
+#: Largest default physics step of the sampled loop [s]: 2 steps per 1 kHz sample. Measured
+#: against the analytic engine over 20 s (ideal sensors, ``renders/lab_report.md``): case 2
+#: 2.8e-6 rad at 5e-4 s (5.3e-7 at 1e-4), case 1 (L2 = 0.8 m) 6.4e-5 rad over 8 s (1.0e-6 at 1e-4).
+DEFAULT_DT = 5e-4
+
+
+def default_dt(period: float) -> float:
+    """The default physics step for a control period [s]: the largest period/n ≤ :data:`DEFAULT_DT`."""
+    return period / max(1, int(np.ceil(period / DEFAULT_DT - 1e-9)))
 
 
 def configure_drive(arm: MujocoArm, drive) -> None:
@@ -57,7 +63,7 @@ def configure_drive(arm: MujocoArm, drive) -> None:
 
 
 def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, duration: float, *,
-                dt: float = DEFAULT_DT, dt_out: float = 1e-3, integrator: str = "implicitfast",
+                dt: float | None = None, dt_out: float = 1e-3, integrator: str = "implicitfast",
                 arm: MujocoArm | None = None, progress=None, **_ignored) -> SimResult:
     """Run a sampled law on the MuJoCo arm with ``mj_step`` (see the module docstring).
 
@@ -70,8 +76,8 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
     model : "corrected" or ModelSpec
     duration : float
         [s], a multiple of dt_out.
-    dt : float
-        Physics step [s]; must divide the control period and dt_out.
+    dt : float, optional
+        Physics step [s]; must divide the control period and dt_out. Default :func:`default_dt`.
     dt_out : float
         Output interval [s].
     integrator : str
@@ -94,6 +100,7 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
         raise ParameterError(f"the MuJoCo engine simulates the corrected model only, not {spec.name!r}")
     if integrator not in INTEGRATORS:
         raise ParameterError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
+    dt = default_dt(law.period) if dt is None else dt
     sch = schedule(duration, law.period, dt_out, step=dt)
     if arm is None:
         arm = MujocoArm(params)
