@@ -106,9 +106,11 @@ def main(argv=None):
             w(f"| case 2, \\|{name}\\| in [15, 20] vs the paper's PD {abs(pd):.3g} | {eng} | {abs(v):.3g} rad | "
               f"{abs(pd):.3g} rad | {'better' if abs(v) < abs(pd) else 'NOT better'} |\n")
     mj = row("case2", "L2_0.05_M2_1", "lab", "mujoco")
-    w(f"| MuJoCo mj_step 20 s case-2 lab run, wall (shared machine; see `experiments/bench_lab.py`) | mujoco | "
-      f"{mj['wall_s']:.2f} s | 1.0 s | {_meets(mj['wall_s'], 1.0)} |\n")
     c4 = next(r for r in conv["rows"] if abs(r["dt"] - default_dt(1e-3)) < 1e-12)
+    w(f"| MuJoCo mj_step 20 s case-2 lab run, wall, default encoders (load average {mj['load']:.1f} on "
+      f"{os.cpu_count()} cores) | mujoco | {mj['wall_s']:.2f} s | 1.0 s | {_meets(mj['wall_s'], 1.0)} |\n")
+    w(f"| the same, ideal sensors (load average {c4['load']:.1f}; `experiments/bench_lab.py` times it alone) | mujoco | "
+      f"{c4['wall_s']:.2f} s | 1.0 s | {_meets(c4['wall_s'], 1.0)} |\n")
     w(f"| MuJoCo (default dt {c4['dt']:g} s) vs analytic, max \\|Δθ\\| over the run, ideal sensors | mujoco | "
       f"{max(c4['max_dtheta']):.2e} rad | 1e-3 rad | {_meets(max(c4['max_dtheta']), 1e-3)} |\n")
     for k, name in enumerate(("e1", "e3", "e5", "e7")):
@@ -207,10 +209,10 @@ def main(argv=None):
       f"The default step is {default_dt(1e-3):g} s at 1 kHz (`flexarm_mj/engines/mujoco_sampled.py`). "
       f"Reference: analytic engine, 4 ROS2 steps per sample (wall {conv['reference']['wall_s']:.1f} s).\n\n"
       "| dt [s] | steps per sample | max \\|Δθ1\\|, \\|Δθ2\\|, \\|ΔθM1\\|, \\|ΔθM2\\| [rad] | [15, 20] e1, e3, e5, e7 "
-      "relative difference | wall [s] |\n|---|---|---|---|---|\n")
+      "relative difference | wall [s] (load average) |\n|---|---|---|---|---|\n")
     for r in conv["rows"]:
         w(f"| {r['dt']:g} | {r['steps_per_sample']} | " + ", ".join(f"{v:.2e}" for v in r["max_dtheta"]) + " | "
-          + ", ".join(f"{100 * v:.2g} %" for v in r["rel_window"]) + f" | {r['wall_s']:.2f} |\n")
+          + ", ".join(f"{100 * v:.2g} %" for v in r["rel_window"]) + f" | {r['wall_s']:.2f} ({r['load']:.1f}) |\n")
     w("\n## The analytic engine between samples (case 2, lab, ideal sensors, first 5 s)\n\nAgainst the exponential "
       f"Rosenbrock–Euler scheme with 4 substeps (wall {acc['reference_wall_s']:.1f} s):\n\n| scheme | substeps | "
       "max \\|Δθ\\| [rad] | wall [s] |\n|---|---|---|---|\n")

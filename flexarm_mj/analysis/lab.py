@@ -6,6 +6,7 @@ turns them into ``renders/lab_report.md``.
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -68,6 +69,7 @@ def comparison(groups=PAPER_GROUPS, engines=("analytic", "mujoco"), duration: fl
                     row["design"] = r.info["design"]
                     row["v_end_max"] = r.info["v_end_max"]
                 row["x"] = r.x
+                row["load"] = os.getloadavg()[0]          # the machine is shared: wall times need it
                 rows.append(row)
                 if progress:
                     progress(f"  {case} {var or ''} {ctrl} {eng}: {time.perf_counter() - t0:.1f} s")
@@ -149,7 +151,8 @@ def mujoco_convergence(dts=(1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5), duration: float
         d = np.abs(r.x[:, POS] - ref.x[:, POS]).max(axis=0)
         me = r.max_error(window_of(r))[POS]
         rows.append({"dt": dt, "max_dtheta": d.tolist(), "rel_window": (np.abs(me - me_ref) / np.abs(me_ref)).tolist(),
-                     "window_e": me.tolist(), "wall_s": r.info["wall_s"], "steps_per_sample": round(1e-3 / dt)})
+                     "window_e": me.tolist(), "wall_s": r.info["wall_s"], "steps_per_sample": round(1e-3 / dt),
+                     "load": os.getloadavg()[0]})
     return {"reference": {"e_window": me_ref.tolist(), "wall_s": ref.info["wall_s"]}, "rows": rows}
 
 
