@@ -215,8 +215,13 @@ def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000)
     G[n + 4:] = c * np.eye(4)
     total = np.abs(D)
     X = G
-    for _ in range(n_steps):
-        total += np.abs(C @ X)
+    for k in range(n_steps):
+        h = np.abs(C @ X)
+        total += h
+        # the tail: once a term is below 1e-9 of the sum, what is left (a geometric tail of the
+        # slowest mode, |z| < 0.9992) adds below 1.3e-6 relative
+        if k % 64 == 63 and h.max() < 1e-9 * total.max():
+            break
         X = M @ X
     return total
 
