@@ -176,12 +176,12 @@ def main(argv=None):
                     for r in ran)
         lab_best = max(max(abs(v) for v in row(r["case"], r["variant"], "lab", "analytic")["e_window"][:2])
                        for r in ran)
-        w(f" The others ran with a motor at the 30 A limit in {100 * min(r['at_limit'] for r in ran):.0f}–"
+        w(f" The {len(ran)} that ran had a motor at the 30 A limit in {100 * min(r['at_limit'] for r in ran):.0f}–"
           f"{100 * max(r['at_limit'] for r in ran):.0f} % of the samples: the ~7e5 A/rad gains, sampled at 1 kHz, "
           f"act as a saturated switching loop; |e3| in [15, 20] is larger than the continuous PD's in {worse} of "
           f"{len(ran)} cases, and every |e1|, |e3| is above the lab controller's worst ({lab_best:.2g} rad)"
           if all(max(abs(v) for v in r["e_window"][:2]) > lab_best for r in ran) else
-          f" The others ran with a motor at the 30 A limit in {100 * min(r['at_limit'] for r in ran):.0f}–"
+          f" The {len(ran)} that ran had a motor at the 30 A limit in {100 * min(r['at_limit'] for r in ran):.0f}–"
           f"{100 * max(r['at_limit'] for r in ran):.0f} % of the samples")
     w(".\n\n")
 
