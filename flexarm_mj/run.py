@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from .cli import CliError, OneLineParser, guarded, prepare_out_dir, remove_created_dirs
+from .cli_args import add_lab_flags, check_lab, lab_options, parse_voltage_profile, positive_float
 from .metrics import metric_window
 
 EXAMPLES = """examples:
@@ -23,6 +24,8 @@ EXAMPLES = """examples:
   python -m flexarm_mj.run case2 --controller flat --current-limit 10
   python -m flexarm_mj.run case3 --M2 0.5                   # energy-limited source
   python -m flexarm_mj.run case3 --voltage-profile "0:0,100:34,200:0" --v-max 34 --duration 200
+  python -m flexarm_mj.run case2 --controller lab           # buildable: 1 kHz, 30 A / 48 V, encoders
+  python -m flexarm_mj.run case1 --controller lab --rate 500 --i-max 28 --encoder-counts 65536 --noise 0.5
 
 outputs (in --out, default renders/):
   <name>_<controller>_<engine>.npz   t, x, x_ref, error, current, torque, z, meta (JSON)
@@ -44,34 +47,6 @@ exit codes: 0 ok; 1 a run went unstable or failed (time and state in the message
 metrics_window = metric_window
 
 
-def _positive_float(name):
-    def conv(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(v) or v <= 0:
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {text!r}")
-        return v
-
-    return conv
-
-
-def parse_voltage_profile(text: str) -> tuple:
-    """``"t0:V0,t1:V1,..."`` → ((t0, V0), (t1, V1), ...) [s, V] (checked later against V_max)."""
-    pts = []
-    for item in text.split(","):
-        t, sep, v = item.strip().partition(":")
-        try:
-            if not sep:
-                raise ValueError
-            pts.append((float(t), float(v)))
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"--voltage-profile must be 't:V' pairs separated by commas "
-                                             f"(e.g. 0:0,60:34), got {item.strip()!r}") from None
-    return tuple(pts)
-
-
 def build_parser() -> argparse.ArgumentParser:
     from .cases import CASES
     from .control import REGISTRY
@@ -83,28 +58,27 @@ def build_parser() -> argparse.ArgumentParser:
                     help="case1: two fixed points; case2: link 2 rotating; case3: link 2 spun by a voltage-driven motor")
     ap.add_argument("--variant", choices=list(VARIANTS),
                     help="case-2 parameter variant (default for case2: L2_0.05_M2_1, the paper's first)")
-    ap.add_argument("--L2", type=_positive_float("--L2"), help="link-2 length [m] (overrides the variant)")
-    ap.add_argument("--M2", type=_positive_float("--M2"), help="link-2 tip mass [kg] (overrides the variant)")
+    ap.add_argument("--L2", type=positive_float("--L2"), help="link-2 length [m] (overrides the variant)")
+    ap.add_argument("--M2", type=positive_float("--M2"), help="link-2 tip mass [kg] (overrides the variant)")
     ap.add_argument("--params", metavar="FILE.toml", help="parameter overrides (name = value; variant = ...)")
     ap.add_argument("--controller", default="all", choices=[*REGISTRY, "all"],
                     help="; ".join(f"{n}: {e.summary} ({'/'.join(e.cases)})" for n, e in REGISTRY.items())
                          + "; default all = the paper's three (case3: voltage)")
-    ap.add_argument("--current-limit", type=_positive_float("--current-limit"), metavar="A",
+    ap.add_argument("--current-limit", type=positive_float("--current-limit"), metavar="A",
                     help="clip every motor current to ±A (default: no limit, as in the paper)")
     ap.add_argument("--voltage-profile", type=parse_voltage_profile, metavar="t:V,...",
                     help="case3: piecewise-linear motor-2 voltage [s:V], e.g. 0:0,100:34,200:0 (replaces the ramp)")
-    ap.add_argument("--v-max", type=_positive_float("--v-max"), metavar="V",
-                    help="case3: motor-2 voltage limit [V] (default 24; the profile must stay within it)")
     ap.add_argument("--engine", default="both", choices=["analytic", "mujoco", "both"], help="default: both")
     ap.add_argument("--model", default="corrected", choices=["corrected", "printed"],
                     help="equations: corrected physics (default) or the paper's as printed (analytic only)")
-    ap.add_argument("--duration", type=_positive_float("--duration"), default=20.0, help="simulated time [s]")
+    ap.add_argument("--duration", type=positive_float("--duration"), default=20.0, help="simulated time [s]")
     ap.add_argument("--render", action="store_true", help="MP4 + PNG still of each MuJoCo run")
     ap.add_argument("--rerun", action="store_true", help="write a Rerun recording (.rrd)")
     ap.add_argument("--rerun-spawn", action="store_true", help="also open the Rerun viewer (needs a display)")
     ap.add_argument("--out", default="renders", help="output folder (default: renders/)")
     ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
     ap.add_argument("--debug", action="store_true", help="print the traceback of an unexpected error")
+    add_lab_flags(ap)
     return ap
 
 
@@ -166,9 +140,9 @@ def resolve(args):
     for c in controllers:
         check_compatible(c, args.case, args.model)     # ParameterError: one line, exit 2
     args.motor = None
-    if args.voltage_profile is not None or args.v_max is not None:
+    if args.voltage_profile is not None or (args.v_max is not None and args.case == "case3"):
         if args.case != "case3":
-            raise CliError("--voltage-profile and --v-max drive case3's motor 2 only")
+            raise CliError("--voltage-profile drives case3's motor 2 only")
         from .control.voltage import DCMotorParams
 
         motor = DCMotorParams() if args.v_max is None else DCMotorParams(V_max=args.v_max)
@@ -182,6 +156,7 @@ def resolve(args):
             engines = ["analytic"]
         else:
             raise CliError("--model printed runs on the analytic engine only (MuJoCo integrates physics)")
+    check_lab(args, fm, case, params, controllers)
     if args.render and "mujoco" not in engines:
         raise CliError("--render needs the MuJoCo engine (--engine mujoco or both)")
     if "mujoco" in engines:
@@ -249,6 +224,8 @@ def _run_and_write(args, args_list, fm, params, controllers, engines, name, out,
             opts = {"current_limit": args.current_limit} if args.current_limit else {}
             if args.motor is not None:
                 opts["motor"] = args.motor
+            if ctrl == "lab":
+                opts.update(lab_options(args, eng))
             r = fm.simulate(args.case, ctrl, engine=eng, params=params, duration=args.duration,
                             model=args.model, progress=None if args.quiet else progress, **opts)
             progress(1.0)

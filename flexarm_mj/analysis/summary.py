@@ -53,12 +53,16 @@ def mean_link2_speed(r: SimResult, window: tuple[float, float]) -> float:
 
 
 def run_entry(r: SimResult, window: tuple[float, float], npz: str | None = None) -> dict:
-    """One run's summary-JSON entry: highest errors in ``window`` [rad], IAE [rad s], peaks [A, N m]."""
-    return {"controller": r.controller, "engine": r.engine, "npz": npz,
-            "max_error": dict(zip(ERROR_NAMES, r.max_error(window))),
-            "iae": dict(zip(ERROR_NAMES, r.iae())),
-            "peak_current_A": list(r.peak_current()), "peak_torque_Nm": list(r.peak_torque()),
-            "wall_s": r.info.get("wall_s")}
+    """One run's summary-JSON entry: highest errors in ``window`` [rad], IAE [rad s], peaks [A, N m]
+    (and [V] for runs that carry voltages, e.g. the lab controller)."""
+    entry = {"controller": r.controller, "engine": r.engine, "npz": npz,
+             "max_error": dict(zip(ERROR_NAMES, r.max_error(window))),
+             "iae": dict(zip(ERROR_NAMES, r.iae())),
+             "peak_current_A": list(r.peak_current()), "peak_torque_Nm": list(r.peak_torque()),
+             "wall_s": r.info.get("wall_s")}
+    if getattr(r, "voltage", None) is not None and np.size(r.voltage):
+        entry["peak_voltage_V"] = list(r.peak_voltage())
+    return entry
 
 
 def table_lines(results: Sequence[SimResult], window: tuple[float, float]) -> list[str]:

@@ -212,6 +212,11 @@ def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | Mode
         For ``model="printed"``, an unknown method or integrator, or bad step sizes.
     """
     spec = _check_model(model)
+    from ..control.digital import is_sampled   # a digital law runs natively: mj_step between samples
+    if is_sampled(controller):
+        from .mujoco_sampled import run_sampled
+        return run_sampled(case, controller, params, spec, duration, dt=dt, dt_out=dt_out, integrator=integrator,
+                           arm=arm, progress=progress)
     method = _method("method", method)
     if arm is None:
         arm = MujocoArm(params)

@@ -1,0 +1,132 @@
+"""Argument types and option groups of the command line (``python -m flexarm_mj.run``).
+
+Each converter turns a bad value into one ``argparse`` error line (exit 2); the lab group's flags
+are checked against the lab controller before any run (:func:`check_lab`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from .cli import CliError
+
+__all__ = ["positive_float", "nonnegative_float", "integer", "encoder_counts", "parse_voltage_profile",
+           "LAB_FLAGS", "lab_options", "add_lab_flags", "check_lab"]
+
+
+def positive_float(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {text!r}")
+        return v
+
+    return conv
+
+
+def parse_voltage_profile(text: str) -> tuple:
+    """``"t0:V0,t1:V1,..."`` → ((t0, V0), (t1, V1), ...) [s, V] (checked later against V_max)."""
+    pts = []
+    for item in text.split(","):
+        t, sep, v = item.strip().partition(":")
+        try:
+            if not sep:
+                raise ValueError
+            pts.append((float(t), float(v)))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--voltage-profile must be 't:V' pairs separated by commas "
+                                             f"(e.g. 0:0,60:34), got {item.strip()!r}") from None
+    return tuple(pts)
+def nonnegative_float(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v) or v < 0:
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number >= 0, got {text!r}")
+        return v
+
+    return conv
+
+
+def encoder_counts(text):
+    if text.lower() in ("none", "ideal"):
+        return "none"
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--encoder-counts must be an integer >= 2 or 'none', got {text!r}") from None
+    if v < 2:
+        raise argparse.ArgumentTypeError(f"--encoder-counts must be an integer >= 2 or 'none', got {text!r}")
+    return v
+
+
+def integer(name):
+    def conv(text):
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+
+    return conv
+
+
+#: CLI flag → option of controller "lab" (parsed value, or None when not given).
+LAB_FLAGS = {"rate": "rate", "i_max": "i_max", "v_max": "V_max", "encoder_counts": "encoder_counts",
+             "noise": "noise", "seed": "seed", "start_time": "start_time", "delay": "delay"}
+
+
+def lab_options(args, engine: str) -> dict:
+    """The ``simulate`` options of the lab flags that were given (plus MuJoCo's ``--dt``)."""
+    opts = {LAB_FLAGS[k]: getattr(args, k) for k in LAB_FLAGS if getattr(args, k, None) is not None}
+    if opts.get("encoder_counts") == "none":
+        opts["encoder_counts"] = None          # ideal sensors
+    if args.delay is False:
+        opts.pop("delay", None)
+    if engine == "mujoco" and args.dt is not None:
+        opts["dt"] = args.dt
+    return opts
+
+
+def add_lab_flags(ap) -> None:
+    g = ap.add_argument_group("lab controller (--controller lab)")
+    g.add_argument("--rate", type=positive_float("--rate"), metavar="HZ", help="sample rate [Hz] (default 1000)")
+    g.add_argument("--i-max", type=positive_float("--i-max"), metavar="A", help="drive current limit [A] (30)")
+    g.add_argument("--v-max", type=positive_float("--v-max"), metavar="V",
+                   help="voltage limit [V]: of the lab drives (48), or of case3's motor 2 (24; the profile must stay within it)")
+    g.add_argument("--encoder-counts", type=encoder_counts, metavar="N",
+                   help="encoder counts per revolution, or 'none' for ideal sensors (default 262144)")
+    g.add_argument("--noise", type=nonnegative_float("--noise"), metavar="COUNTS",
+                   help="encoder noise σ [counts] (default 0)")
+    g.add_argument("--seed", type=integer("--seed"), help="noise seed (default 0)")
+    g.add_argument("--start-time", type=positive_float("--start-time"), metavar="S",
+                   help="smooth start: blend from rest into the reference over S seconds (default 3)")
+    g.add_argument("--delay", action="store_true", help="one-sample computation delay")
+    g.add_argument("--dt", type=positive_float("--dt"), metavar="S",
+                   help="MuJoCo physics step [s] of the lab loop (default 5e-4 or 1/(n·rate); must divide 1/rate)")
+
+
+def check_lab(args, fm, case, params, controllers) -> None:
+    """Lab flags only with the lab controller; build its design now, so that unreachable limits,
+    bad rates or a physics step not dividing the period fail before anything runs or is written."""
+    shared = ("delay", "v_max") if args.case == "case3" else ("delay",)   # --v-max also sets case3's motor 2
+    given = [f"--{k.replace('_', '-')}" for k in (*LAB_FLAGS, "dt") if k not in shared and getattr(args, k) is not None]
+    given += ["--delay"] if args.delay else []
+    if "lab" not in controllers:
+        if given:
+            raise CliError(f"{', '.join(given)}: for --controller lab only")
+        return
+    from .control.digital import schedule
+
+    opts = lab_options(args, "analytic")
+    fm.make_controller("lab", params, reference=case.reference, start_pose=tuple(case.x0[0::2]), **opts)
+    rate = opts.get("rate", 1000.0)
+    schedule(args.duration, 1.0 / rate, 1e-3, step=args.dt)   # the MuJoCo physics step (None: min(period, dt_out))
+    if args.dt is None:
+        from .engines.mujoco_sampled import default_dt
+        schedule(args.duration, 1.0 / rate, 1e-3, step=default_dt(1.0 / rate))
