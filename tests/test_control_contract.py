@@ -17,6 +17,8 @@ def _variants():
     """(label, case, law) for every registered controller, each option value, and saturation."""
     out = []
     for name, e in REGISTRY.items():
+        if e.sampled:            # digital laws have the sampled contract (test_sampled_contract)
+            continue
         case = fm.get_case(e.cases[0])
         p = case.default_params()
         opts = [{}]
@@ -103,6 +105,30 @@ def test_contract_saturated(label, case, law):
     du_dx = sat.jacobians(t, x, z, xr)[0]
     if u[0] > 2e-3:
         assert np.all(du_dx[0] == 0.0)
+
+
+SAMPLED = [n for n, e in REGISTRY.items() if e.sampled]
+
+
+@pytest.mark.parametrize("name", SAMPLED)
+def test_sampled_contract(name):
+    """A sampled law (flexarm_mj.control.digital): a period, a reference, an initial state, and a
+    ``SampledRun`` whose every sample returns a hold inside the drive's limits, for each case."""
+    from flexarm_mj.control.digital import SampledRun, is_sampled
+
+    for case_name in REGISTRY[name].cases:
+        case = fm.get_case(case_name)
+        law = make_controller(name, case.default_params(), reference=case.reference,
+                              start_pose=tuple(case.x0[0::2]))
+        assert is_sampled(law) and not isinstance(law, ControlLaw)
+        assert law.period > 0 and np.all(np.isfinite(law.initial_state()))
+        run = SampledRun(law, np.asarray(case.x0, float))
+        for k in range(5):
+            t = k * law.period
+            x = case.reference.value(t) + RNG.normal(scale=0.01, size=8)
+            hold = run.sample(k, t, x)
+            i = hold.current(x[5::2])
+            assert i.shape == (2,) and np.all(np.isfinite(i)) and np.all(np.abs(i) <= law.drive.i_max + 1e-12)
 
 
 def test_registry_lists_every_controller_with_its_cases():

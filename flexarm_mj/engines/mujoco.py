@@ -39,7 +39,7 @@ from ..params import ArmParams
 from ..result import SimResult
 from .base import (BLOWUP, BudgetExceeded, Option, blowup_event, evaluation_budget, failure, one_of,
                    optional_callable, optional_positive_int, output_grid, positive_float, with_budget, with_progress)
-from .mujoco_arm import MujocoArm, qpos_qvel_from_x, x_from_qpos_qvel
+from .mujoco_arm import INTEGRATORS, MujocoArm, qpos_qvel_from_x, x_from_qpos_qvel
 
 __all__ = [
     "NAME", "MODELS", "OPTIONS", "METHODS", "INTEGRATORS", "MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x",
@@ -52,8 +52,6 @@ MODELS = ("corrected",)
 #: L-stable Radau IIA (order 5) with a Newton Jacobian assembled from MuJoCo finite differences
 #: and the controller's closed-form Jacobian. ``"mj_step"``: the plain fixed-step loop.
 METHODS = ("radau", "mj_step")
-INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "rk4": mujoco.mjtIntegrator.mjINT_RK4}
 
 
 def _method(name: str, value):

@@ -13,7 +13,11 @@ from ..errors import ParameterError
 from ..params import ArmParams
 from ..statemap import StateMap
 
-__all__ = ["MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x", "WARNINGS"]
+__all__ = ["MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x", "WARNINGS", "INTEGRATORS"]
+
+#: MuJoCo's integrators by name (``mj_step`` methods of both MuJoCo drivers).
+INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "rk4": mujoco.mjtIntegrator.mjINT_RK4}
 
 #: MuJoCo's warning index → name (``mjWARN_BADQACC``, ...).
 WARNINGS = {int(getattr(mujoco.mjtWarning, n)): n for n in dir(mujoco.mjtWarning) if n.startswith("mjWARN_")}

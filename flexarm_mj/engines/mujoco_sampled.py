@@ -25,7 +25,7 @@ from ..errors import ParameterError, SimulationError
 from ..params import ArmParams
 from ..result import SimResult
 from .base import BLOWUP, failure
-from .mujoco import INTEGRATORS, MujocoArm
+from .mujoco_arm import INTEGRATORS, MujocoArm
 
 __all__ = ["DEFAULT_DT", "default_dt", "configure_drive", "run_sampled"]
 

@@ -53,8 +53,13 @@ def point_settings(spec, values: dict) -> dict:
     if "motor" in REGISTRY[spec.controller].options:
         motor = dataclasses.asdict(DCMotorParams())
         motor.update({k.split(".", 1)[1]: _plain(v) for k, v in values.items() if kinds[k] == "motor"})
-    eng = {k: _plain(o.default) for k, o in engines.load(spec.engine).OPTIONS.items() if k not in ("progress", "arm")}
+    declared = engines.load(spec.engine).OPTIONS
+    eng = {k: _plain(o.default) for k, o in declared.items() if k not in ("progress", "arm")}
     eng.update({k: _plain(v) for k, v in values.items() if kinds[k] == "engine"})
+    for k, v in eng.items():     # an integer option (e.g. substeps) stays an integer for its check
+        d = declared[k].default
+        if isinstance(d, int) and not isinstance(d, bool) and isinstance(v, float) and v.is_integer():
+            eng[k] = int(v)
     ctrl = {k: _plain(v) for k, v in sorted(values.items()) if kinds[k] == "controller"}
     return {"version": __version__, "case": spec.case, "controller": spec.controller, "engine": spec.engine,
             "model": spec.model, "duration": float(spec.duration), "window": [float(w) for w in spec.window],
