@@ -31,7 +31,7 @@ def test_help_lists_every_option():
     ["case2", "--params", "MALFORMED"], ["case2", "--params", "INVALID"], ["case2", "--params", "UNKNOWN"],
     ["case2", "--params", "DIR"],
 ])
-def test_bad_input_exit_2_one_line_no_file(tmp_path, args):
+def test_bad_input_exit_2_one_line_no_file(tmp_path, capsys, args):
     files = {"MISSING": tmp_path / "none.toml", "MALFORMED": tmp_path / "m.toml", "INVALID": tmp_path / "i.toml",
              "UNKNOWN": tmp_path / "u.toml", "DIR": tmp_path}
     files["MALFORMED"].write_text("ks = \n")
@@ -39,12 +39,25 @@ def test_bad_input_exit_2_one_line_no_file(tmp_path, args):
     files["UNKNOWN"].write_text("stiffness = 3\n")
     args = [str(files.get(a, a)) for a in args]
     out = tmp_path / "out"
-    p = cli(*args, "--out", str(out), "--engine", "analytic")
-    assert p.returncode == 2, (args, p.stderr)
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("flexarm_mj.run: error:"), p.stderr
-    assert "Traceback" not in p.stderr
+    # in-process (the subprocess path of the same boundary is exercised by test_bad_input_subprocess)
+    code = run.main([*args, "--out", str(out), "--engine", "analytic"])
+    err = capsys.readouterr().err
+    assert code == 2, (args, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("flexarm_mj.run: error:"), err
+    assert "Traceback" not in err
     assert not out.exists()
+
+
+def test_bad_input_subprocess(tmp_path):
+    """The same promise through ``python -m flexarm_mj.run`` (argument error and a late ParameterError)."""
+    for args in (["case9"], ["case2", "--params", str(tmp_path / "none.toml")]):
+        out = tmp_path / "out"
+        p = cli(*args, "--out", str(out), "--engine", "analytic")
+        assert p.returncode == 2, (args, p.stderr)
+        lines = p.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("flexarm_mj.run: error:"), p.stderr
+        assert not out.exists()
 
 
 def test_unstable_run_exits_1_with_time_and_state(tmp_path, monkeypatch, capsys):
