@@ -34,6 +34,17 @@ CODECS = {
 }
 
 
+def _stop_encoder(writer) -> None:
+    """Close a mediapy writer after an error and make sure its ffmpeg has exited (killed if need be),
+    so that no encoder is left writing the temporary file once it has been removed."""
+    proc = getattr(writer, "_proc", None)
+    with contextlib.suppress(Exception):
+        writer.close()
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
 def frame_times(duration: float, fps: float = 30.0) -> np.ndarray:
     """Frame times for real-time playback at ``fps``: 0, 1/fps, …, up to ``duration`` [s]."""
     n = int(np.floor(duration * fps + 1e-9)) + 1
@@ -201,9 +212,9 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
                     if progress is not None and (k % 30 == 0 or k == times.size - 1):
                         progress((k + 1) / times.size)
             except BaseException:
-                if writer is not None:    # let ffmpeg end before atomic_path removes the file
-                    with deferred_signals(), contextlib.suppress(Exception):
-                        writer.close()
+                if writer is not None:    # ffmpeg must have ended before atomic_path removes the file
+                    with deferred_signals():
+                        _stop_encoder(writer)
                 raise
             with deferred_signals():      # finishing the file is not cut in half by a signal
                 writer.close()
