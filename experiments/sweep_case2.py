@@ -53,7 +53,7 @@ def summary(tables: dict) -> dict:
 
 def report(s: dict, n: int, wall: float, computed: int, run_s: float, files: list[str]) -> str:
     names = list(s)
-    lines = [f"# Case 2 over (L2, M2): max |e3| in t ∈ [15, 20] s\n",
+    lines = ["# Case 2 over (L2, M2): max |e3| in t ∈ [15, 20] s\n",
              f"{n} × {n} grid, L2 ∈ [{L2_RANGE[0]:g}, {L2_RANGE[1]:g}] m (linear), M2 ∈ [{M2_RANGE[0]:g}, "
              f"{M2_RANGE[1]:g}] kg (geometric); corrected model, analytic engine, 20 s runs; "
              f"{len(names) * n * n} runs taking {run_s:.0f} s in total on their workers (Σ wall_s); the "

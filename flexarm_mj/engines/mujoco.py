@@ -39,7 +39,7 @@ from ..params import ArmParams
 from ..result import SimResult
 from .base import (BLOWUP, BudgetExceeded, Option, blowup_event, evaluation_budget, failure, one_of,
                    optional_callable, optional_positive_int, output_grid, positive_float, with_budget, with_progress)
-from .mujoco_arm import INTEGRATORS, MujocoArm, qpos_qvel_from_x, x_from_qpos_qvel
+from .mujoco_arm import INTEGRATORS, MujocoArm, mujoco_messages, qpos_qvel_from_x, x_from_qpos_qvel
 
 __all__ = [
     "NAME", "MODELS", "OPTIONS", "METHODS", "INTEGRATORS", "MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x",
@@ -229,23 +229,13 @@ def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | Mode
     z0 = controller.initial_state()
     t_eval = output_grid(duration, dt_out)
     t0 = time.perf_counter()
-    # collect MuJoCo's warning texts for the error message (instead of MUJOCO_LOG.TXT in the cwd)
-    previous = mujoco.get_mju_user_warning()
-    messages: list[str] = []
-    mujoco.set_mju_user_warning(messages.append)
-    try:
+    with mujoco_messages():     # MuJoCo's own text joins a SimulationError
         if method == "radau":
             budget = max_nfev or evaluation_budget(duration)
             t, X, Z, info = _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol, progress, budget)
         else:
             t, X, Z, info = _run_mj_step(arm, case, controller, x0, z0, t_eval, dt_out, dt, integrator, progress,
                                          step_tol)
-    except SimulationError as exc:
-        if messages:
-            raise SimulationError(f"{exc}; MuJoCo said: {messages[0]}") from None
-        raise
-    finally:
-        mujoco.set_mju_user_warning(previous)
     wall = time.perf_counter() - t0
     x_ref = case.reference.values(t)
     current = controller.currents(t, X, Z, x_ref)

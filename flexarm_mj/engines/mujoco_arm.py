@@ -5,15 +5,17 @@ forward-dynamics Jacobian and MuJoCo's warnings. The closed-loop drivers are in
 
 from __future__ import annotations
 
+import contextlib
+
 import mujoco
 import numpy as np
 
 from .. import mjcf
-from ..errors import ParameterError
+from ..errors import ParameterError, SimulationError
 from ..params import ArmParams
 from ..statemap import StateMap
 
-__all__ = ["MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x", "WARNINGS", "INTEGRATORS"]
+__all__ = ["MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x", "WARNINGS", "INTEGRATORS", "mujoco_messages"]
 
 #: MuJoCo's integrators by name (``mj_step`` methods of both MuJoCo drivers).
 INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -167,3 +169,20 @@ def x_from_qpos_qvel(arm: MujocoArm, qpos: np.ndarray, qvel: np.ndarray) -> np.n
 def qpos_qvel_from_x(arm: MujocoArm, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Inverse of :func:`x_from_qpos_qvel`: x (8,) or (N, 8) → (qpos, qvel), each (4,) or (N, 4)."""
     return arm.statemap.qpos_qvel(x)
+
+
+@contextlib.contextmanager
+def mujoco_messages():
+    """Collect MuJoCo's warning texts inside the block (instead of MUJOCO_LOG.TXT in the cwd) and add
+    the first one to a :class:`SimulationError` raised there; the previous handler is restored."""
+    previous = mujoco.get_mju_user_warning()
+    messages: list[str] = []
+    mujoco.set_mju_user_warning(messages.append)
+    try:
+        yield messages
+    except SimulationError as exc:
+        if messages:
+            raise SimulationError(f"{exc}; MuJoCo said: {messages[0]}") from None
+        raise
+    finally:
+        mujoco.set_mju_user_warning(previous)

@@ -21,11 +21,11 @@ import numpy as np
 from ..cases import Case
 from ..control.digital import is_sampled, schedule
 from ..dynamics import ModelSpec, resolve_model
-from ..errors import ParameterError, SimulationError
+from ..errors import ParameterError
 from ..params import ArmParams
 from ..result import SimResult
 from .base import BLOWUP, failure
-from .mujoco_arm import INTEGRATORS, MujocoArm
+from .mujoco_arm import INTEGRATORS, MujocoArm, mujoco_messages
 
 __all__ = ["DEFAULT_DT", "default_dt", "configure_drive", "run_sampled"]
 
@@ -124,12 +124,9 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
     R = law.drive.R
     chunk = int(np.gcd(sch.sample_every, sch.out_every))
     step = mujoco.mj_step
-    previous = mujoco.get_mju_user_warning()
-    messages: list[str] = []
-    mujoco.set_mju_user_warning(messages.append)
     t0 = time.perf_counter()
     nxt = 0.0
-    try:
+    with mujoco_messages():     # MuJoCo's own text joins a SimulationError
         for j in range(0, sch.n + 1, chunk):
             y[:4] = d.qpos
             y[4:] = d.qvel
@@ -153,12 +150,6 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
                     nxt = t + 0.01 * duration
             if j < sch.n:
                 step(m, d, chunk)
-    except SimulationError as exc:
-        if messages:
-            raise SimulationError(f"{exc}; MuJoCo said: {messages[0]}") from None
-        raise
-    finally:
-        mujoco.set_mju_user_warning(previous)
     wall = time.perf_counter() - t0
     info = dict(law.setup())
     info.update({"method": "mj_step", "solver": f"mj_step ({integrator}), {sch.sample_every} steps per sample",
