@@ -1,4 +1,5 @@
-"""The paper's two cases: references with analytic time derivatives, initial state, duration, default parameters."""
+"""The cases: the paper's two (fixed points; rotating link 2) and case 3 (link 2 spun by a voltage-driven
+motor); references with analytic time derivatives, the smooth start, initial state, duration, default parameters."""
 
 from __future__ import annotations
 
@@ -231,7 +232,7 @@ CASES = {
 
 
 def get_case(case: str | Case) -> Case:
-    """Look a case up by name (``"case1"``, ``"case2"``) or pass a :class:`Case` through."""
+    """Look a case up by name (a key of :data:`CASES`: ``"case1"``, ``"case2"``, ``"case3"``) or pass a :class:`Case` through."""
     if isinstance(case, Case):
         return case
     if case not in CASES:
