@@ -39,7 +39,7 @@ from ..params import ArmParams
 from ..result import SimResult
 from .base import (BLOWUP, BudgetExceeded, Option, blowup_event, evaluation_budget, failure, one_of,
                    optional_callable, optional_positive_int, output_grid, positive_float, with_budget, with_progress)
-from .mujoco_arm import INTEGRATORS, MujocoArm, mujoco_messages, qpos_qvel_from_x, x_from_qpos_qvel
+from .mujoco_arm import INTEGRATORS, MujocoArm, mujoco_messages, prepare_arm, qpos_qvel_from_x, x_from_qpos_qvel
 
 __all__ = [
     "NAME", "MODELS", "OPTIONS", "METHODS", "INTEGRATORS", "MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x",
@@ -216,15 +216,7 @@ def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | Mode
         return run_sampled(case, controller, params, spec, duration, dt=dt, dt_out=dt_out, integrator=integrator,
                            arm=arm, progress=progress)
     method = _method("method", method)
-    if arm is None:
-        arm = MujocoArm(params)
-    elif arm.params != params:
-        raise ParameterError("the MujocoArm passed as arm= was built from other parameters than params=")
-    m, d = arm.model, arm.data
-    mujoco.mj_resetData(m, d)
-    # never let MuJoCo reset the state behind our back: keep the bad state and raise ourselves;
-    # no collision geometry, so no collision detection either
-    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET) | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    arm = prepare_arm(params, arm)
     x0 = np.asarray(case.x0, float)
     z0 = controller.initial_state()
     t_eval = output_grid(duration, dt_out)

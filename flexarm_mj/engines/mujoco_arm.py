@@ -15,7 +15,7 @@ from ..errors import ParameterError, SimulationError
 from ..params import ArmParams
 from ..statemap import StateMap
 
-__all__ = ["MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x", "WARNINGS", "INTEGRATORS", "mujoco_messages"]
+__all__ = ["MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x", "WARNINGS", "INTEGRATORS", "mujoco_messages", "prepare_arm"]
 
 #: MuJoCo's integrators by name (``mj_step`` methods of both MuJoCo drivers).
 INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -186,3 +186,16 @@ def mujoco_messages():
         raise
     finally:
         mujoco.set_mju_user_warning(previous)
+
+
+def prepare_arm(params: ArmParams, arm: "MujocoArm | None" = None) -> "MujocoArm":
+    """The arm a run uses: ``arm`` (checked to be built from ``params``) or a new one, reset, with
+    MuJoCo's auto-reset disabled (a bad state is kept and reported, never silently reset) and no
+    collision detection (the arm has no collision geometry)."""
+    if arm is None:
+        arm = MujocoArm(params)
+    elif arm.params != params:
+        raise ParameterError("the MujocoArm passed as arm= was built from other parameters than params=")
+    mujoco.mj_resetData(arm.model, arm.data)
+    arm.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET) | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return arm

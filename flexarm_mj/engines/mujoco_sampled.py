@@ -25,7 +25,7 @@ from ..errors import ParameterError
 from ..params import ArmParams
 from ..result import SimResult
 from .base import BLOWUP, failure
-from .mujoco_arm import INTEGRATORS, MujocoArm, mujoco_messages
+from .mujoco_arm import INTEGRATORS, MujocoArm, mujoco_messages, prepare_arm
 
 __all__ = ["DEFAULT_DT", "default_dt", "configure_drive", "run_sampled"]
 
@@ -102,13 +102,8 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
         raise ParameterError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
     dt = default_dt(law.period) if dt is None else dt
     sch = schedule(duration, law.period, dt_out, step=dt)
-    if arm is None:
-        arm = MujocoArm(params)
-    elif arm.params != params:
-        raise ParameterError("the MujocoArm passed as arm= was built from other parameters than params=")
+    arm = prepare_arm(params, arm)
     m, d = arm.model, arm.data
-    mujoco.mj_resetData(m, d)
-    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
     m.opt.timestep = dt
     m.opt.integrator = INTEGRATORS[integrator]
     configure_drive(arm, law.drive)
