@@ -1,14 +1,20 @@
-"""The 3D arm of a Rerun recording from the MJCF's own geometry: MuJoCo's bodies posed by its
-kinematics at the recorded states, each body's geoms logged with their type, size, local pose and
-colour (see :mod:`flexarm_mj.rerun_log` for the entity layout)."""
+"""The spatial panels of a Rerun recording: the 3D arm from the MJCF's own geometry (MuJoCo's bodies
+posed by its kinematics at the recorded states, each body's geoms logged with their type, size,
+local pose and colour), the eye that frames it, and the video (see :mod:`flexarm_mj.rerun_log` for
+the entity layout)."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 
 from .result import SimResult
 
-__all__ = ["log_arm", "geom_archetype", "time_column"]
+__all__ = ["log_arm", "geom_archetype", "time_column", "arm_eye", "log_video", "ARM_SPACING"]
+
+#: Distance between the engines' arms in the 3D view, in units of the reach L1 + L2.
+ARM_SPACING = 2.4
 
 
 def time_column(t: np.ndarray):
@@ -91,3 +97,29 @@ def log_arm(rec, r: SimResult, fps: float = 30.0, offset=(0.0, 0.0, 0.0)) -> Non
             rec.log(gp, rr.Transform3D(translation=model.geom_pos[g], quaternion=_quat_xyzw(model.geom_quat[g])),
                     static=True)
             rec.log(gp, arch, static=True)
+
+
+def arm_eye(params):
+    """A 3D-view eye (rerun ``EyeControls3D``, positions in m) that frames the engines' arms side by
+    side (:data:`ARM_SPACING` reach apart along x, as :func:`flexarm_mj.rerun_log.write_recording`
+    places them) from the front (−y), slightly above the shoulder."""
+    import rerun.blueprint as rrb
+
+    from .mjcf import base_height
+
+    reach, z0 = params.L1 + params.L2, base_height(params)
+    x = 0.3 * reach      # the arms lean towards +x at the paper's θ1 = π/3
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=(x, -4.8 * reach, z0 + 0.6 * reach),
+                             look_target=(x, 0.0, 0.8 * z0), eye_up=(0.0, 0.0, 1.0))
+
+
+def log_video(rec, controller: str, mp4: Path, t0: float = 0.0) -> None:
+    """video/{controller}: the MP4 as an asset and one frame reference per frame on ``time``."""
+    import rerun as rr
+
+    asset = rr.AssetVideo(path=str(mp4))
+    rec.log(f"video/{controller}", asset, static=True)
+    ts = asset.read_frame_timestamps_nanos()
+    rec.send_columns(f"video/{controller}",
+                     indexes=[rr.TimeColumn("time", duration=(ts + int(t0 * 1e9)).astype("timedelta64[ns]"))],
+                     columns=rr.VideoFrameReference.columns_nanos(ts))

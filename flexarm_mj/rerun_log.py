@@ -9,6 +9,10 @@ Entity layout (``{c}`` controller, ``{g}`` engine), all on the ``time`` timeline
     reference/{c}/x1..x8        x̃                                           [rad, rad/s]
     state/{c}/{g}/x1..x8        x                                            [rad, rad/s]
     current/{c}/{g}/i1, i2      motor currents (legend: peak |i| and its time)  [A]
+    voltage/{c}/{g}/v1, v2      motor terminal voltages, for runs that have them (lab runs, case 3's
+                                ``voltage``; a motor whose voltage is not modelled, NaN, is left out)
+                                (legend: peak |V| and its time)  [V]
+    window/{c}/u_hi, u_lo       ± steady max |V| drawn over the metric window              [V]
     arm/{c}/{g}/{body}          Transform3D of each MuJoCo body (world pose, m) at the video frame times;
     arm/{c}/{g}/{body}/{geom}   the MJCF's own geoms (type, size, local pose, colour from MuJoCo)
     video/{c}                   AssetVideo (AV1 MP4) + VideoFrameReference (with --render)
@@ -28,15 +32,16 @@ from typing import Iterable
 
 import numpy as np
 
+from .analysis.summary import mean_link2_speed
 from .fileio import atomic_path
 from .names import POS, VEL
 from .params import BOUNDS
 from .result import SimResult
-from .rerun_arm import log_arm, time_column
+from .rerun_arm import ARM_SPACING, arm_eye, log_arm, log_video, time_column
 
 __all__ = ["write_recording", "blueprint", "series_color", "steady_band", "engine_difference", "HUES",
            "ENGINE_STYLE", "DIFF_SCALE", "time_column", "free_link2", "log_errors", "log_difference", "log_current", "log_arm", "log_video",
-           "log_params"]
+           "log_params", "log_voltage", "voltage_motors", "arm_eye"]
 
 #: One hue per quantity index 0..3 (θ1, θ2, θM1, θM2 and their velocities; i1, i2 use 0, 1) [RGB].
 HUES = ([31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40])
@@ -46,7 +51,8 @@ ENGINE_STYLE = {"analytic": (0.0, 3.0), "mujoco": (0.55, 1.2)}
 DIFF_SCALE = 1e6
 #: How far beyond the steady maximum the y-ranges reach (the Must-show bound is 10×).
 BAND_MARGIN = 1.6
-_ERR_NAMES = ["e1 θ1", "e2 θ̇1", "e3 θ2", "e4 θ̇2", "e5 θM1", "e6 θ̇M1", "e7 θM2", "e8 θ̇M2"]
+#: Legend names (the viewer's font drops combining dots: dθ/dt, not θ̇).
+_ERR_NAMES = ["e1 θ1", "e2 dθ1/dt", "e3 θ2", "e4 dθ2/dt", "e5 θM1", "e6 dθM1/dt", "e7 θM2", "e8 dθM2/dt"]
 _THETA = ["θ1", "θ2", "θM1", "θM2"]
 
 
@@ -54,6 +60,12 @@ def series_color(hue: int, engine: str) -> list[int]:
     """RGB of quantity ``hue`` (0..3) for ``engine``: the hue itself, lightened for MuJoCo."""
     mix = ENGINE_STYLE.get(engine, (0.3, 2.0))[0]
     return [int(round(c + mix * (255 - c))) for c in HUES[hue % len(HUES)]]
+
+
+def _envelope(engine: str) -> bool | str:
+    """Aggregation of dense samples: the analytic engine as its min–max envelope (noise and peaks
+    stay visible), the others averaged (a thin line on top, so the engines stay distinguishable)."""
+    return "MinMax" if engine == "analytic" else True
 
 
 def _width(engine: str) -> float:
@@ -66,11 +78,33 @@ def _scalars(rec, path: str, t: np.ndarray, values: np.ndarray) -> None:
     rec.send_columns(path, indexes=[time_column(t)], columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
 
 
-def _style(rec, path: str, name: str, color, width: float = 1.5, aggregate: bool = True) -> None:
+def _style(rec, path: str, name: str, color, width: float = 1.5, aggregate: bool | str = True) -> None:
+    """Legend name, colour and width of a series; ``aggregate``: True (the viewer's default averaging
+    where samples are denser than pixels), False (off) or an AggregationPolicy name ("MinMax": the
+    envelope, so that noise and peaks stay visible)."""
     import rerun as rr
 
-    policy = None if aggregate else rr.components.AggregationPolicy.Off
+    policy = None if aggregate is True else getattr(rr.components.AggregationPolicy, aggregate or "Off")
     rec.log(path, rr.SeriesLines(names=name, colors=color, widths=width, aggregation_policy=policy), static=True)
+
+
+def steady_range(results: list[SimResult], values, window: tuple[float, float]) -> tuple[float, float]:
+    """(min, max) of the finite values over ``window`` [s] across ``results``; ``values(r)`` gives an
+    (N, k) array; (0, 0) when the window holds no sample."""
+    lo, hi = np.inf, -np.inf
+    for r in results:
+        v = values(r)[(r.t >= window[0]) & (r.t <= window[1])]
+        v = v[np.isfinite(v)]
+        if v.size:
+            lo, hi = min(lo, float(v.min())), max(hi, float(v.max()))
+    return (lo, hi) if lo <= hi else (0.0, 0.0)
+
+
+def padded(lo: float, hi: float) -> tuple[float, float]:
+    """A y-range around the steady band [lo, hi]: wider by 15 % of its span or 25 % of its largest
+    magnitude, whichever is more, on each side (a flat band still gets a readable range)."""
+    pad = max(0.15 * (hi - lo), 0.25 * max(abs(lo), abs(hi)), 1e-12)
+    return lo - pad, hi + pad
 
 
 def steady_band(results: list[SimResult], values, window: tuple[float, float]) -> float:
@@ -100,34 +134,60 @@ def log_reference(rec, r: SimResult) -> None:
         _scalars(rec, f"reference/{r.controller}/x{k + 1}", r.t, r.x_ref[:, k])
 
 
-def log_state(rec, r: SimResult) -> None:
-    """state/{controller}/{engine}/x1..x8."""
+def log_state(rec, r: SimResult, names: dict | None = None) -> None:
+    """state/{controller}/{engine}/x1..x8; ``names`` (index 0..7 → legend name) replaces "x{k} · engine"."""
     for k in range(8):
         p = f"state/{r.controller}/{r.engine}/x{k + 1}"
-        _style(rec, p, f"x{k + 1} · {r.engine}", series_color(k // 2, r.engine), _width(r.engine))
+        _style(rec, p, (names or {}).get(k, f"x{k + 1} · {r.engine}"), series_color(k // 2, r.engine),
+               _width(r.engine))
         _scalars(rec, p, r.t, r.x[:, k])
 
 
 def log_current(rec, r: SimResult) -> None:
-    """current/{controller}/{engine}/i1, i2 [A]; the legend names carry the peak |i| and its time."""
+    """current/{controller}/{engine}/i1, i2 [A]; the legend names carry the peak |i| and its time (where
+    samples are denser than pixels: :func:`_envelope`)."""
     for k in range(2):
         p = f"current/{r.controller}/{r.engine}/i{k + 1}"
         j = int(np.argmax(np.abs(r.current[:, k])))
         _style(rec, p, f"i{k + 1} · {r.engine} (peak {abs(r.current[j, k]):.3g} A at t = {r.t[j]:.3g} s)",
-               series_color(k, r.engine), _width(r.engine))
+               series_color(k, r.engine), _width(r.engine), _envelope(r.engine))
         _scalars(rec, p, r.t, r.current[:, k])
 
 
-def log_window(rec, controller: str, window: tuple[float, float], amp: float, what: str, unit: str) -> None:
-    """window/{controller}/{what}_hi, _lo: the metric window drawn as a light box from −``amp`` to
-    +``amp`` (the steady maximum) over ``window`` [s]: edges at t0 and t1, top and bottom at ±amp."""
+def voltage_motors(r: SimResult) -> list[int]:
+    """Motors (0, 1) of ``r`` with a modelled voltage: columns of ``r.voltage`` that are not all NaN
+    ([] when the run has no voltages)."""
+    V = r.voltage
+    if V is None or not np.size(V):
+        return []
+    return [k for k in range(2) if np.isfinite(V[:, k]).any()]
+
+
+def log_voltage(rec, r: SimResult) -> None:
+    """voltage/{controller}/{engine}/v1, v2 [V] of the motors in :func:`voltage_motors`; the legend
+    names carry the peak |V| and its time (the hues of i1, i2)."""
+    for k in voltage_motors(r):
+        p = f"voltage/{r.controller}/{r.engine}/v{k + 1}"
+        v = r.voltage[:, k]
+        j = int(np.nanargmax(np.abs(v)))
+        _style(rec, p, f"V{k + 1} · {r.engine} (peak {abs(v[j]):.3g} V at t = {r.t[j]:.3g} s)",
+               series_color(k, r.engine), _width(r.engine), _envelope(r.engine))
+        _scalars(rec, p, r.t, v)
+
+
+def log_window(rec, controller: str, window: tuple[float, float], lo: float, hi: float, label: str,
+               tag: str) -> None:
+    """window/{controller}/{tag}_hi, _lo: the metric window drawn as a light box from ``lo`` to ``hi``
+    (the steady band) over ``window`` [s]: edges at t0 and t1, top at hi and bottom at lo; the
+    legend of the top edge reads "metric window [t0, t1] s, ``label``"."""
     eps = 1e-4 * (window[1] - window[0])    # distinct times: the viewer averages samples at one time
     t = np.array([window[0], window[0] + eps, window[1] - eps, window[1]], float)
-    for sign, tag in ((1.0, "hi"), (-1.0, "lo")):
-        p = f"window/{controller}/{what}_{tag}"
-        _style(rec, p, f"metric window [{window[0]:g}, {window[1]:g}] s, max |{what}| = {amp:.4g} {unit}"
-               if tag == "hi" else f"metric window (−max |{what}|)", [200, 200, 200], 1.5, aggregate=False)
-        _scalars(rec, p, t, sign * amp * np.array([0.0, 1.0, 1.0, 0.0]))
+    mid = 0.5 * (lo + hi)
+    for side, edge in (("hi", hi), ("lo", lo)):
+        p = f"window/{controller}/{tag}_{side}"
+        _style(rec, p, f"metric window [{window[0]:g}, {window[1]:g}] s, {label}" if side == "hi"
+               else "metric window (bottom)", [200, 200, 200], 1.5, aggregate=False)
+        _scalars(rec, p, t, np.array([mid, edge, edge, mid]))
 
 
 def engine_difference(a: SimResult, m: SimResult) -> np.ndarray:
@@ -146,18 +206,6 @@ def log_difference(rec, a: SimResult, m: SimResult) -> np.ndarray:
                HUES[k], 3.0 if k < 2 else 1.2)   # θM1, θM2 thin over θ1, θ2 (they nearly coincide)
         _scalars(rec, p, a.t, d[:, k])
     return d
-
-
-def log_video(rec, controller: str, mp4: Path, t0: float = 0.0) -> None:
-    """video/{controller}: the MP4 as an asset and one frame reference per frame on ``time``."""
-    import rerun as rr
-
-    asset = rr.AssetVideo(path=str(mp4))
-    rec.log(f"video/{controller}", asset, static=True)
-    ts = asset.read_frame_timestamps_nanos()
-    rec.send_columns(f"video/{controller}",
-                     indexes=[rr.TimeColumn("time", duration=(ts + int(t0 * 1e9)).astype("timedelta64[ns]"))],
-                     columns=rr.VideoFrameReference.columns_nanos(ts))
 
 
 def params_markdown(results: list[SimResult], extra: dict | None = None) -> str:
@@ -182,57 +230,78 @@ def log_params(rec, results: list[SimResult], extra: dict | None = None) -> None
     rec.log("params", rr.TextDocument(params_markdown(results, extra), media_type="text/markdown"), static=True)
 
 
-def _controller_tab(c: str, engines: list[str], with_video: bool, e_amp: float | None, i_amp: float | None,
-                    v_amp: float | None, with_diff: bool, free_link2: bool = False, s_amp: float | None = None):
+def _controller_tab(c: str, engines: list[str], with_video: bool, band: dict, with_diff: bool,
+                    free_link2: bool = False, eye=None):
     import rerun.blueprint as rrb
 
     def paths(kind, ks):
         return [f"+ /{kind}/{c}/{g}/{k}" for g in engines for k in ks]
 
-    def axis(amp):
-        return rrb.ScalarAxis(range=(-BAND_MARGIN * amp, BAND_MARGIN * amp)) if amp else None
+    def axis(key):    # a scalar: ± BAND_MARGIN × the steady maximum; a pair: the steady band, padded
+        b = band.get(key)
+        if isinstance(b, tuple):
+            return rrb.ScalarAxis(range=padded(*b)) if b[1] > b[0] or b[0] else None
+        return rrb.ScalarAxis(range=(-BAND_MARGIN * b, BAND_MARGIN * b)) if b else None
+
+    def box(tag):
+        return [f"+ /window/{c}/{tag}_hi", f"+ /window/{c}/{tag}_lo"]
 
     pe, ve = (["e1", "e5"], ["e2", "e6"]) if free_link2 else (["e1", "e3", "e5", "e7"], ["e2", "e4", "e6", "e8"])
-    pos = rrb.TimeSeriesView(name=f"{c}: position errors {' '.join(pe)} [rad]"
-                             + (" (link 2 has no reference)" if free_link2 else ""), origin="/",
-                             contents=paths("errors", pe) + [f"+ /window/{c}/e_hi", f"+ /window/{c}/e_lo"],
-                             axis_y=axis(e_amp))
+    left = [rrb.TimeSeriesView(name=f"{c}: position errors {' '.join(pe)} [rad]"
+                               + (" (link 2 has no reference)" if free_link2 else ""), origin="/",
+                               contents=paths("errors", pe) + box("e"), axis_y=axis("e"))]
     vel = rrb.TimeSeriesView(name=f"{c}: velocity errors {' '.join(ve)} [rad/s]", origin="/",
-                             contents=paths("errors", ve), axis_y=axis(v_amp))
-    cur = rrb.TimeSeriesView(name=f"{c}: currents i1 i2 [A] (peaks in the legend)", origin="/",
-                             contents=paths("current", ["i1", "i2"]) + [f"+ /window/{c}/i_hi", f"+ /window/{c}/i_lo"], axis_y=axis(i_amp))
-    left = [pos]
+                             contents=paths("errors", ve), axis_y=axis("v"))
     if free_link2:
-        left.append(rrb.TimeSeriesView(name=f"{c}: link-2 speed dθ2/dt [rad/s]", origin="/",
-                                       contents=paths("state", ["x4"]), axis_y=axis(s_amp)))
+        left.append(rrb.TimeSeriesView(name=f"{c}: link-2 speed dθ2/dt [rad/s] (window mean in the legend)",
+                                       origin="/", contents=paths("state", ["x4"]), axis_y=axis("s")))
     if with_diff:
         left.append(rrb.TimeSeriesView(name=f"{c}: analytic − MuJoCo, θ1 θ2 θM1 θM2 [µrad]", origin=f"/diff/{c}"))
-    left += [cur, vel]
-    right = [rrb.Spatial3DView(name=f"{c}: arm (MJCF geoms): {' | '.join(engines)}", origin=f"/arm/{c}")]
+    left.append(rrb.TimeSeriesView(name=f"{c}: currents i1 i2 [A] (peaks in the legend)", origin="/",
+                                   contents=paths("current", ["i1", "i2"]) + box("i"), axis_y=axis("i")))
+    motors = band.get("motors", ())
+    if motors:
+        vs = [f"v{k + 1}" for k in motors]
+        left.append(rrb.TimeSeriesView(name=f"{c}: terminal voltages {' '.join(v.upper() for v in vs)} [V] "
+                                       "(peaks in the legend)", origin="/", contents=paths("voltage", vs) + box("u"),
+                                       axis_y=axis("u")))
+    else:
+        left.append(vel)
+    right = [rrb.Spatial3DView(name=f"{c}: arm (MJCF geoms): {' | '.join(engines)}", origin=f"/arm/{c}",
+                               eye_controls=eye)]
     if with_video:
         right.append(rrb.Spatial2DView(name=f"{c}: video", origin=f"/video/{c}"))
-    right.append(rrb.TextDocumentView(name="parameters", origin="/params"))
-    shares = ([3] + [2] * (len(left) - 2) + [1])[:len(left)]
+    params = rrb.TextDocumentView(name="parameters", origin="/params")
+    # with a voltage panel the left column is full: velocity errors go behind the parameters (a tab)
+    right.append(rrb.Tabs(params, vel, active_tab=0) if motors else params)
+    shares = ([3] + [2] * (len(left) - 1))[:len(left)] if motors else ([3] + [2] * (len(left) - 2) + [1])[:len(left)]
     return rrb.Horizontal(rrb.Vertical(*left, row_shares=shares),
                           rrb.Vertical(*right, row_shares=[2, 2, 1] if with_video else [3, 1]),
                           column_shares=[3, 2], name=c)
 
 
 def blueprint(controllers: Iterable[str], with_video: bool = False, *, engines: Iterable[str] = ("analytic", "mujoco"),
-              e_amp: dict | None = None, i_amp: dict | None = None, v_amp: dict | None = None,
-              window: tuple[float, float] | None = None, free_link2: bool = False, s_amp: dict | None = None):
-    """One tab per controller: position errors (y on ± :data:`BAND_MARGIN` × ``e_amp[c]`` [rad], the
-    metric window marked), the engine difference [µrad] (two engines only), currents (y on the
-    steady band ``i_amp[c]`` [A]), velocity errors (``v_amp[c]`` [rad/s]); the 3D arms, the video and
-    the parameter table. The time panel selects ``window`` [s] and follows the end of the recording.
-    ``free_link2`` (case 3: link 2 has no reference): position and velocity errors of link 1 and
-    motor 1 only, and a panel of the link-2 speed (y on ± ``s_amp[c]`` [rad/s])."""
+              bands: dict | None = None, window: tuple[float, float] | None = None, free_link2: bool = False,
+              eye=None):
+    """One tab per controller, from the steady figures ``bands[c]`` over the metric ``window`` [s].
+
+    Left: position errors (y on ± :data:`BAND_MARGIN` × ``bands[c]["e"]``, the steady maximum
+    [rad]; the metric window marked), the engine difference [µrad] (two engines only), currents (y
+    on the steady band ``bands[c]["i"]`` = (min, max) [A], :func:`padded`), velocity errors (±
+    :data:`BAND_MARGIN` × ``bands[c]["v"]`` [rad/s]). Right: the 3D arms (seen from ``eye``,
+    :func:`arm_eye`), the video and the parameter table. The time panel selects ``window`` and
+    follows the end of the recording. ``free_link2`` (case 3: link 2 has no reference): position
+    and velocity errors of link 1 and motor 1 only, and a panel of the link-2 speed (y on the
+    steady band ``bands[c]["s"]`` [rad/s]). ``bands[c]["motors"]`` (motor indices 0, 1 that have
+    voltages): a panel of their terminal voltages below the currents (y on the steady band
+    ``bands[c]["u"]`` [V], the metric window marked), and the velocity errors in a tab behind the
+    parameters.
+    """
     import rerun.blueprint as rrb
 
     engines = list(engines)
-    tabs = [_controller_tab(c, engines, with_video, (e_amp or {}).get(c), (i_amp or {}).get(c),
-                            (v_amp or {}).get(c), {"analytic", "mujoco"} <= set(engines), free_link2,
-                            (s_amp or {}).get(c))
+    tabs = [_controller_tab(c, engines, with_video, (bands or {}).get(c, {}), {"analytic", "mujoco"} <= set(engines),
+                            free_link2, eye)
             for c in controllers]
     sel = None
     if window is not None:
@@ -281,17 +350,21 @@ def write_recording(path: str | os.PathLike, results: list[SimResult], videos: d
     engines = list(dict.fromkeys(r.engine for r in results))
     t_end = float(max(r.t[-1] for r in results))
     window = tuple(window or (extra or {}).get("window_s") or (0.75 * t_end, t_end))
-    e_amp, i_amp, v_amp, s_amp = {}, {}, {}, {}
     free = free_link2(results[0].case)
     pos, vel = ([0, 4], [1, 5]) if free else (POS, VEL)
+    bands = {}
     for c in controllers:
         rs = [r for r in results if r.controller == c]
-        e_amp[c] = steady_band(rs, lambda r: r.error[:, pos], window)
-        i_amp[c] = steady_band(rs, lambda r: r.current, window)
-        v_amp[c] = steady_band(rs, lambda r: r.error[:, vel], window)
-        s_amp[c] = steady_band(rs, lambda r: r.x[:, [3]], window)
-    bp = blueprint(controllers, with_video=bool(videos), engines=engines, e_amp=e_amp, i_amp=i_amp, v_amp=v_amp,
-                   window=window, free_link2=free, s_amp=s_amp)
+        b = bands[c] = {"e": steady_band(rs, lambda r: r.error[:, pos], window),
+                        "i": steady_range(rs, lambda r: r.current, window),
+                        "v": steady_band(rs, lambda r: r.error[:, vel], window),
+                        "s": steady_range(rs, lambda r: r.x[:, [3]], window)}
+        motors = sorted({k for r in rs for k in voltage_motors(r)})
+        if motors:
+            b["motors"] = motors
+            b["u"] = steady_range(rs, lambda r: r.voltage[:, motors], window)
+    bp = blueprint(controllers, with_video=bool(videos), engines=engines, bands=bands, window=window,
+                   free_link2=free, eye=arm_eye(results[0].params))
     rec = rr.RecordingStream("flexarm_mj", recording_id=f"{results[0].case}-{path.stem}")
     reach = results[0].params.L1 + results[0].params.L2
     with atomic_path(path) as tmp:
@@ -300,13 +373,18 @@ def write_recording(path: str | os.PathLike, results: list[SimResult], videos: d
         for c in controllers:
             rs = [r for r in results if r.controller == c]
             log_reference(rec, rs[0])
-            log_window(rec, c, window, e_amp[c], "e", "rad")
-            log_window(rec, c, window, i_amp[c], "i", "A")
+            b = bands[c]
+            log_window(rec, c, window, -b["e"], b["e"], f"max |e| = {b['e']:.4g} rad", "e")
+            log_window(rec, c, window, *b["i"], f"i in [{b['i'][0]:.4g}, {b['i'][1]:.4g}] A", "i")
+            if "motors" in b:
+                log_window(rec, c, window, *b["u"], f"V in [{b['u'][0]:.4g}, {b['u'][1]:.4g}] V", "u")
             for j, r in enumerate(rs):
                 log_errors(rec, r)
-                log_state(rec, r)
+                log_state(rec, r, {3: f"dθ2/dt · {r.engine} ({window[0]:g}–{window[1]:g} s mean "
+                                      f"{mean_link2_speed(r, window):.4g} rad/s)"} if free else None)
                 log_current(rec, r)
-                log_arm(rec, r, fps=arm_fps, offset=(2.4 * reach * (j - 0.5 * (len(rs) - 1)), 0.0, 0.0))
+                log_voltage(rec, r)
+                log_arm(rec, r, fps=arm_fps, offset=(ARM_SPACING * reach * (j - 0.5 * (len(rs) - 1)), 0.0, 0.0))
             a = [r for r in rs if r.engine == "analytic"]
             m = [r for r in rs if r.engine == "mujoco"]
             if a and m:

@@ -26,7 +26,8 @@ NPZ_KEYS = {
     "z": "(N, nz) controller internal states (PID: integral currents [A])",
     "meta": "JSON string: case, controller, engine, model, params, info",
     # sampled (digital) runs; shape (0, k) for continuous runs; files written before them load with None
-    "voltage": "(N, 2) motor terminal voltages [V] (sampled runs; (0, 2) otherwise)",
+    "voltage": ("(N, 2) motor terminal voltages [V], NaN where not modelled "
+                "(sampled and voltage-driven runs; (0, 2) otherwise)"),
     "measured": "(N, 8) the state the digital controller last measured (encoders, velocity estimate) "
                 "[rad, rad/s] (sampled runs; (0, 8) otherwise)",
 }
@@ -55,7 +56,8 @@ class SimResult:
         also the setup: ``rate`` [Hz], ``i_max`` [A], ``V_max`` [V], ``drive``, ``sensors``,
         ``delay``, the design's margins and the engine's method.
     voltage : ndarray, shape (N, 2), optional
-        Motor terminal voltages [V] (sampled runs; None otherwise).
+        Motor terminal voltages [V] (sampled runs and voltage-driven laws, e.g. case 3's ``voltage``:
+        NaN for a motor fed by an ideal current source; None otherwise).
     measured : ndarray, shape (N, 8), optional
         The state the digital controller last measured [rad, rad/s] (sampled runs; None otherwise).
     """

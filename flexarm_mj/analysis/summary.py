@@ -61,7 +61,7 @@ def run_entry(r: SimResult, window: tuple[float, float], npz: str | None = None)
              "peak_current_A": list(r.peak_current()), "peak_torque_Nm": list(r.peak_torque()),
              "wall_s": r.info.get("wall_s")}
     if getattr(r, "voltage", None) is not None and np.size(r.voltage):
-        entry["peak_voltage_V"] = list(r.peak_voltage())
+        entry["peak_voltage_V"] = [float(v) if np.isfinite(v) else None for v in r.peak_voltage()]  # NaN: not modelled
     return entry
 
 

@@ -19,6 +19,13 @@ Contract (numbered; ``tests/test_control_contract.py`` checks it for every regis
 7. ``jacobians(t, x, z, x_ref)`` → ``(du_dx, du_dz, dzd_dx, dzd_dz)`` with shapes (2, 8), (2, nz),
    (nz, 8), (nz, nz) — the exact partial derivatives of items 4 and 6 where they are smooth (a
    saturated output has zero derivative). Engines use them for an implicit (Newton) solve.
+8. Optional: ``voltages(t, X, Z, X_ref)`` → ndarray, shape (N, 2) [V] — the motor terminal
+   voltages for N samples (arguments as item 5), for a law that drives a motor by a voltage
+   (:class:`~flexarm_mj.control.voltage.VoltageDrive`). NaN where a motor's voltage is not
+   modelled (a motor fed by an ideal current source). The continuous engines fill
+   ``SimResult.voltage`` from it (:func:`flexarm_mj.engines.base.law_voltages`); a law without
+   it leaves ``SimResult.voltage`` None. Sampled (digital) laws give their voltages through the
+   drive instead (:mod:`flexarm_mj.control.digital`).
 
 Laws depend on the arm only through :mod:`flexarm_mj.dynamics`' primitives, never on an engine.
 """

@@ -199,6 +199,45 @@ class VoltageDrive(LawBase):
             i2 = (m.voltages(t) - m.ke * X[:, 7]) / m.R
         return np.column_stack([u1, np.clip(i2, -m.i_max, m.i_max)])
 
+    def voltages(self, t, X, Z, X_ref) -> np.ndarray:
+        """Motor terminal voltages for N samples (contract item 8), shape (N, 2) [V].
+
+        Parameters
+        ----------
+        t : ndarray, shape (N,)
+            Times [s].
+        X : ndarray, shape (N, 8)
+            States [rad, rad/s].
+        Z : ndarray, shape (N, nz)
+            Internal states (the armature current i2 [A] when L > 0).
+        X_ref : ndarray, shape (N, 8)
+            Reference (unused: the voltage does not depend on it).
+
+        Returns
+        -------
+        ndarray, shape (N, 2)
+            Column 0 (motor 1): NaN — motor 1 is an ideal current source here, its armature circuit
+            is not modelled. Column 1 (motor 2): the supply V(t) (ramp or profile, clipped to
+            ±V_max) while the drive's current limit does not bind; while it binds (|i2| = i_max),
+            the voltage R i2 + ke θ̇M2 that holds i2 at the limit (L di2/dt = 0 there). Either way
+            V2 = R i2 + ke θ̇M2 + L di2/dt with the current the law applies. During a violent
+            start-up that limited voltage can exceed ±V_max: the law limits the current, not the
+            voltage, while the limit binds.
+        """
+        m = self.motor
+        t = np.atleast_1d(np.asarray(t, float))
+        w = np.asarray(X, float).reshape(t.size, 8)[:, 7]
+        v = m.voltages(t)
+        if self.n_states:
+            z = np.asarray(Z, float).reshape(t.size, -1)[:, 0]
+            di = v - m.R * z - m.ke * w
+            held = ((z >= m.i_max) & (di > 0)) | ((z <= -m.i_max) & (di < 0))
+        else:
+            z = (v - m.ke * w) / m.R
+            held = np.abs(z) > m.i_max
+        v2 = np.where(held, m.R * np.clip(z, -m.i_max, m.i_max) + m.ke * w, v)
+        return np.column_stack([np.full(t.size, np.nan), v2])
+
     def state_derivative(self, t, x, z, x_ref):
         if not self.n_states:
             return np.zeros(0)
@@ -241,6 +280,12 @@ class NativeVoltageDrive(VoltageDrive):
         t = np.atleast_1d(np.asarray(t, float))
         Z = np.zeros((t.size, 0)) if Z is None else Z
         return LawBase.currents(self, t, X, Z, X_ref)
+
+    def voltages(self, t, X, Z, X_ref) -> np.ndarray:
+        """Terminal voltages (N, 2) [V]: motor 1 NaN (ideal current source), motor 2 the supply V(t)
+        that MuJoCo's ``dcmotor`` receives (no current limit applies to it)."""
+        v = self.motor.voltages(t)
+        return np.column_stack([np.full(v.size, np.nan), v])
 
     def jacobians(self, t, x, z, x_ref):
         du_dx = np.zeros((2, 8))

@@ -31,6 +31,7 @@ from ..params import ArmParams
 from ..result import SimResult
 from .base import (BudgetExceeded, Option, blowup_event, evaluation_budget, failure, one_of, optional_callable,
                    optional_positive_int, output_grid, positive_float, with_budget, with_progress)
+from .base import law_voltages
 
 __all__ = ["NAME", "MODELS", "OPTIONS", "closed_loop", "run", "expo_step", "run_sampled"]
 
@@ -157,7 +158,8 @@ def run(case: Case, law: ControlLaw, params: ArmParams, model: ModelSpec, durati
     if fallback:
         info["fallback"] = f"{fallback}: ran scipy {method} instead of CVODES"
     return SimResult(t=sol.t, x=x, x_ref=x_ref, current=current, z=z, case=case.name,
-                     controller=law.name, engine=NAME, model=model.name, params=params, info=info)
+                     controller=law.name, engine=NAME, model=model.name, params=params, info=info,
+                     voltage=law_voltages(law, sol.t, x, z, x_ref))
 
 
 _MV = [5, 7]

@@ -29,7 +29,7 @@ from ..errors import ParameterError, SimulationError
 __all__ = [
     "BLOWUP", "MAX_OUTPUT_BYTES", "Option", "check_options", "output_grid", "blowup_event", "with_progress",
     "failure", "evaluation_budget", "BudgetExceeded", "with_budget", "optional_positive_int",
-    "positive_float", "one_of", "optional_callable",
+    "positive_float", "one_of", "optional_callable", "law_voltages",
 ]
 
 #: A state beyond this magnitude (rad, rad/s) is treated as a numerical blow-up.
@@ -166,3 +166,29 @@ def with_progress(rhs, duration: float, progress):
 def failure(what: str, t: float, x) -> SimulationError:
     """The one failure message: ``what`` at t = … s; state x = [...]."""
     return SimulationError(f"{what} at t = {t:.6g} s; state x = {np.array2string(np.asarray(x), precision=4)}")
+
+
+def law_voltages(law, t: np.ndarray, X: np.ndarray, Z: np.ndarray, X_ref: np.ndarray) -> np.ndarray | None:
+    """The motor terminal voltages of a continuous run, for ``SimResult.voltage``.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        The run's law; only one with the optional ``voltages`` method (contract item 8 of
+        :mod:`flexarm_mj.control.base`) has voltages.
+    t : ndarray, shape (N,)
+        Sample times [s].
+    X, Z, X_ref : ndarray, shapes (N, 8), (N, nz), (N, 8)
+        States [rad, rad/s], the law's internal states and the reference, at ``t``.
+
+    Returns
+    -------
+    ndarray, shape (N, 2), or None
+        Terminal voltages of motors 1, 2 [V] (NaN where the law does not model a motor's
+        voltage); None when the law has no ``voltages``.
+    """
+    voltages = getattr(law, "voltages", None)
+    if voltages is None:
+        return None
+    t = np.atleast_1d(np.asarray(t, float))
+    return np.asarray(voltages(t, X, Z, X_ref), float).reshape(t.size, 2)

@@ -39,6 +39,7 @@ from ..params import ArmParams
 from ..result import SimResult
 from .base import (BLOWUP, BudgetExceeded, Option, blowup_event, evaluation_budget, failure, one_of,
                    optional_callable, optional_positive_int, output_grid, positive_float, with_budget, with_progress)
+from .base import law_voltages
 from .mujoco_arm import INTEGRATORS, MujocoArm, mujoco_messages, prepare_arm, qpos_qvel_from_x, x_from_qpos_qvel
 
 __all__ = [
@@ -233,7 +234,8 @@ def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | Mode
     current = controller.currents(t, X, Z, x_ref)
     info.update({"method": method, "dt_out": dt_out, "wall_s": wall, "mujoco_version": mujoco.__version__})
     return SimResult(t=t, x=X, x_ref=x_ref, current=current, z=Z, case=case.name, controller=controller.name,
-                     engine=NAME, model=spec.name, params=params, info=info)
+                     engine=NAME, model=spec.name, params=params, info=info,
+                     voltage=law_voltages(controller, t, X, Z, x_ref))
 
 
 def _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol, progress, budget):
