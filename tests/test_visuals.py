@@ -203,3 +203,127 @@ def test_live_mj_step_loop_follows_the_analytic_run():
     r = fm.simulate("case1", "pd", duration=0.01, dt_out=0.0005)
     assert np.max(np.abs(r.x[-1, POS] - r.x[0, POS])) > 0.5
     assert np.max(np.abs(x[POS] - r.x[-1, POS])) < 1e-3
+
+
+# ---------------------------------------------------------------- voltages (voltage-driven and lab runs)
+
+PROFILE = ((0.0, 0.0), (0.5, 10.0), (1.2, 4.0))      # t [s], V [V]: up then down, distinct from the default ramp
+
+
+@pytest.fixture(scope="module")
+def case3_runs():
+    m = fm.DCMotorParams(profile=PROFILE)
+    return m, [fm.simulate("case3", "voltage", engine=g, duration=1.2, motor=m) for g in ("analytic", "mujoco")]
+
+
+def test_voltage_drive_fills_the_supply_profile_on_both_engines(case3_runs):
+    """SimResult.voltage of case 3: motor 1 NaN (ideal current source); motor 2 the profile V(t) wherever
+    the drive's current limit does not bind, and always R i2 + ke θ̇M2 (L = 0) with the applied current."""
+    m, runs = case3_runs
+    for r in runs:
+        V = r.voltage
+        assert V.shape == (r.t.size, 2) and np.all(np.isnan(V[:, 0]))
+        free = np.abs(r.current[:, 1]) < m.i_max
+        assert free.mean() > 0.95                                    # the limit binds only in the start-up
+        assert np.array_equal(V[free, 1], np.interp(r.t[free], *np.array(PROFILE).T)), r.engine
+        assert np.allclose(V[:, 1], m.R * r.current[:, 1] + m.ke * r.x[:, 7], rtol=1e-12, atol=1e-9)
+        assert np.nanmax(np.abs(V[r.t >= 0.1, 1] - np.interp(r.t[r.t >= 0.1], *np.array(PROFILE).T))) == 0.0
+    assert fm.simulate("case2", "pd", duration=0.05).voltage is None      # a current-driven law has none
+
+
+def test_voltage_with_inductance_is_the_supply_until_the_limit_holds_the_current():
+    from flexarm_mj.control.voltage import VoltageDrive
+
+    m = fm.DCMotorParams(L=1e-3, V=12.0, ramp=0.0, i_max=5.0)
+    law = VoltageDrive("voltage", np.zeros((2, 8)), m)
+    X = np.zeros((3, 8))
+    X[:, 7] = [0.0, 2.0, 2.0]                  # θ̇M2 [rad/s]
+    Z = np.array([[1.0], [5.0], [5.0]])        # i2 [A]: free, at the limit and pushed on (12 − 5 − 1.6 > 0)
+    V = law.voltages(np.zeros(3), X, Z, np.zeros((3, 8)))
+    assert np.all(np.isnan(V[:, 0]))
+    assert V[0, 1] == 12.0 and V[1, 1] == V[2, 1] == pytest.approx(m.R * 5.0 + m.ke * 2.0)
+    assert law.state_derivative(0.0, X[1], Z[1], X[1])[0] == 0.0     # the same hold in the dynamics
+
+
+def _read(path):
+    import rerun.chunk as rc
+
+    reader = rc.RrdReader(str(path))
+    data, bp = {}, {}
+    for ch in reader.store().stream():
+        rb = ch.to_record_batch()
+        cols = {n: rb.column(n).to_pylist() for n in rb.schema.names if n not in ("time", "rerun.controls.RowId")}
+        if "time" in rb.schema.names:
+            cols["time"] = [v.total_seconds() for v in rb.column("time").to_pylist()]
+        data.setdefault(ch.entity_path, []).append(cols)
+    for ch in reader.store(store=reader.blueprints()[0]).stream():
+        rb = ch.to_record_batch()
+        for n in rb.schema.names:
+            if n.startswith(("ViewBlueprint", "ViewContents", "ScalarAxis")):
+                bp.setdefault(n, []).extend(rb.column(n).to_pylist())
+    return data, bp
+
+
+def _names(bp):
+    return {n[0] if isinstance(n, list) else n for n in bp["ViewBlueprint:display_name"]}
+
+
+def _packed(data, path):
+    (c,) = _col(data, path, "SeriesLines:colors")
+    return c[0] if isinstance(c, list) else c
+
+
+@pytest.fixture(scope="module")
+def case3_recording(case3_runs, tmp_path_factory):
+    _, runs = case3_runs
+    path = rerun_log.write_recording(tmp_path_factory.mktemp("rrd") / "c3.rrd", runs, window=(0.8, 1.2))
+    return runs, *_read(path)
+
+
+def test_case3_recording_has_the_voltage_and_speed_panels(case3_recording):
+    runs, data, bp = case3_recording
+    names = _names(bp)
+    assert any("terminal voltages V2 [V]" in n for n in names), names
+    assert any("link-2 speed" in n for n in names) and any("currents" in n for n in names)
+    queries = [q for qs in bp["ViewContents:query"] for q in (qs or [])]
+    assert "+ /voltage/voltage/mujoco/v2" in queries and "+ /window/voltage/u_hi" in queries
+    for r in runs:
+        base = f"/voltage/voltage/{r.engine}"
+        assert f"{base}/v1" not in data                               # motor 1's voltage is not modelled
+        v = _scalars(data, f"{base}/v2")
+        assert np.array_equal(v, r.voltage[:, 1])                     # the file holds SimResult.voltage
+        (name,) = _col(data, f"{base}/v2", "SeriesLines:names")
+        j = int(np.argmax(np.abs(r.voltage[:, 1])))
+        assert f"peak {abs(r.voltage[j, 1]):.3g} V at t = {r.t[j]:.3g} s" in (name[0] if isinstance(name, list) else name)
+        (sname,) = _col(data, f"/state/voltage/{r.engine}/x4", "SeriesLines:names")
+        assert "mean" in str(sname) and "rad/s" in str(sname)
+    assert _packed(data, "/voltage/voltage/analytic/v2") != _packed(data, "/voltage/voltage/mujoco/v2")
+    assert _packed(data, "/voltage/voltage/analytic/v2") == _packed(data, "/current/voltage/analytic/i2")
+
+
+def test_voltage_y_range_is_on_the_steady_band(case3_recording):
+    runs, data, bp = case3_recording
+    m = [(r.t >= 0.8) & (r.t <= 1.2) for r in runs]
+    lo, hi = min(r.voltage[k, 1].min() for r, k in zip(runs, m)), max(r.voltage[k, 1].max() for r, k in zip(runs, m))
+    peak = max(np.max(np.abs(r.voltage[:, 1])) for r in runs)
+    ranges = [tuple(v[0] if isinstance(v, list) and len(v) == 1 else v) for v in bp["ScalarAxis:range"]]
+    want = rerun_log.padded(lo, hi)
+    assert any(a == pytest.approx(want[0]) and b == pytest.approx(want[1]) for a, b in ranges), (want, ranges)
+    assert lo > want[0] and hi < want[1] and peak > want[1]      # the start-up peak leaves the axis
+    box = _scalars(data, "/window/voltage/u_hi")
+    assert box.max() == pytest.approx(hi)
+
+
+def test_lab_recording_has_both_motor_voltages_in_their_own_colours(tmp_path):
+    r = fm.simulate("case2", "lab", engine="mujoco", duration=0.3)
+    data, bp = _read(rerun_log.write_recording(tmp_path / "lab.rrd", [r], window=(0.2, 0.3)))
+    assert any("terminal voltages V1 V2 [V]" in n for n in _names(bp))
+    for k in range(2):
+        assert np.array_equal(_scalars(data, f"/voltage/lab/mujoco/v{k + 1}"), r.voltage[:, k])
+    assert _packed(data, "/voltage/lab/mujoco/v1") != _packed(data, "/voltage/lab/mujoco/v2")
+
+
+def test_current_driven_recording_has_no_voltage_panel(recording):
+    _, data, bp = recording
+    assert not any(p.startswith("/voltage/") for p in data)
+    assert not any("voltages" in n for n in _names(bp)) and any("velocity errors" in n for n in _names(bp))
