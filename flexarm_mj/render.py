@@ -20,6 +20,7 @@ import numpy as np
 from .errors import ParameterError, RenderUnavailable
 from .fileio import atomic_path, deferred_signals
 from .result import SimResult
+from .rerun_log import voltage_motors
 from .statemap import StateMap
 
 __all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT", "CODECS", "CLOSEUP_CAMERA", "overlay"]
@@ -172,8 +173,11 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
     times = start + frame_times(float(result.t[-1]) - start, fps)
     qpos = _qpos_at(result, model, times)
     # live numbers of the overlay: e1, e3 [rad]; in case 3 (link 2 has no reference) e1, θ̇2 [rad/s], i2 [A]
+    # and, when the run has it, motor 2's terminal voltage V2 [V]
     spin = result.case == "case3"
+    volts = spin and 1 in voltage_motors(result)
     cols = [result.error[:, 0], result.x[:, 3], result.current[:, 1]] if spin else [result.error[:, 0], result.error[:, 2]]
+    cols += [result.voltage[:, 1]] if volts else []
     E = np.column_stack([np.interp(times, result.t, c) for c in cols])
     F = mujoco.mjtRndFlag
     flags = {F.mjRND_SHADOW: int(shadows), F.mjRND_REFLECTION: int(fancy), F.mjRND_SKYBOX: int(fancy)}
@@ -200,8 +204,10 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
                             ren.scene.flags[f] = v
                         frame[:, x0:x1] = ren.render()
                     out = overlay(frame, [f"{result.case} · {result.controller} · {result.engine}   t = {t:6.2f} s",
-                                          f"e1 = {E[k, 0]:+.4f} rad  " + (f"dθ2/dt = {E[k, 1]:4.1f} rad/s  i2 = "
-                                          f"{E[k, 2]:4.2f} A" if spin else f"e3 = {E[k, 1]:+.4f} rad")], size=18)
+                                          f"e1 = {E[k, 0]:+.4f} rad  " + (f"dθ2/dt = {E[k, 1]:5.2f} rad/s" if spin
+                                                                          else f"e3 = {E[k, 1]:+.4f} rad")]
+                                  + ([f"i2 = {E[k, 2]:5.2f} A" + (f"  V2 = {E[k, 3]:5.2f} V" if volts else "")]
+                                     if spin else []), size=18)
                     if len(views) > 1:
                         out = overlay(out, [f"close-up: elbow, link 2 (L2 = {result.params.L2:g} m, "
                                             f"M2 = {result.params.M2:g} kg)"], xy=(views[1][1] + 10, 8), size=18)

@@ -26,6 +26,7 @@ Open a recording with ``rerun renders/<name>.rrd``.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 from typing import Iterable
@@ -100,11 +101,21 @@ def steady_range(results: list[SimResult], values, window: tuple[float, float]) 
     return (lo, hi) if lo <= hi else (0.0, 0.0)
 
 
-def padded(lo: float, hi: float) -> tuple[float, float]:
-    """A y-range around the steady band [lo, hi]: wider by 15 % of its span or 25 % of its largest
-    magnitude, whichever is more, on each side (a flat band still gets a readable range)."""
-    pad = max(0.15 * (hi - lo), 0.25 * max(abs(lo), abs(hi)), 1e-12)
-    return lo - pad, hi + pad
+def axis_range(lo: float, hi: float) -> tuple[float, float]:
+    """A y-range around the steady band [lo, hi] whose ends are multiples of a power of ten s with
+    2–5 steps of s between them: the viewer labels only power-of-ten grid lines ~25 px apart, so a
+    panel ~120 px high shows at least two labelled values. A flat band gets ±2 % of its magnitude
+    before rounding; the band fills at least ~15 % of the range."""
+    pad = max(0.05 * (hi - lo), 0.02 * max(abs(lo), abs(hi)), 1e-12)
+    a, b = lo - pad, hi + pad
+    big = 10.0 ** math.ceil(math.log10(b - a))
+    for step in (big / 10, big):
+        n = math.ceil(b / step - 1e-9) - math.floor(a / step + 1e-9)
+        if 2 <= n <= 5 or step == big:
+            a, b = math.floor(a / step + 1e-9) * step, math.ceil(b / step - 1e-9) * step
+            if n < 2:     # one step holds the band: add the one on the side the band leans to
+                a, b = (a - step, b) if lo + hi < a + b else (a, b + step)
+            return float(a), float(b)
 
 
 def steady_band(results: list[SimResult], values, window: tuple[float, float]) -> float:
@@ -237,10 +248,10 @@ def _controller_tab(c: str, engines: list[str], with_video: bool, band: dict, wi
     def paths(kind, ks):
         return [f"+ /{kind}/{c}/{g}/{k}" for g in engines for k in ks]
 
-    def axis(key):    # a scalar: ± BAND_MARGIN × the steady maximum; a pair: the steady band, padded
+    def axis(key):    # a scalar: ± BAND_MARGIN × the steady maximum; a pair: the steady band (axis_range)
         b = band.get(key)
         if isinstance(b, tuple):
-            return rrb.ScalarAxis(range=padded(*b)) if b[1] > b[0] or b[0] else None
+            return rrb.ScalarAxis(range=axis_range(*b)) if b[1] > b[0] or b[0] else None
         return rrb.ScalarAxis(range=(-BAND_MARGIN * b, BAND_MARGIN * b)) if b else None
 
     def box(tag):
@@ -287,7 +298,7 @@ def blueprint(controllers: Iterable[str], with_video: bool = False, *, engines: 
 
     Left: position errors (y on ± :data:`BAND_MARGIN` × ``bands[c]["e"]``, the steady maximum
     [rad]; the metric window marked), the engine difference [µrad] (two engines only), currents (y
-    on the steady band ``bands[c]["i"]`` = (min, max) [A], :func:`padded`), velocity errors (±
+    on the steady band ``bands[c]["i"]`` = (min, max) [A], :func:`axis_range`), velocity errors (±
     :data:`BAND_MARGIN` × ``bands[c]["v"]`` [rad/s]). Right: the 3D arms (seen from ``eye``,
     :func:`arm_eye`), the video and the parameter table. The time panel selects ``window`` and
     follows the end of the recording. ``free_link2`` (case 3: link 2 has no reference): position

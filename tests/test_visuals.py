@@ -307,7 +307,7 @@ def test_voltage_y_range_is_on_the_steady_band(case3_recording):
     lo, hi = min(r.voltage[k, 1].min() for r, k in zip(runs, m)), max(r.voltage[k, 1].max() for r, k in zip(runs, m))
     peak = max(np.max(np.abs(r.voltage[:, 1])) for r in runs)
     ranges = [tuple(v[0] if isinstance(v, list) and len(v) == 1 else v) for v in bp["ScalarAxis:range"]]
-    want = rerun_log.padded(lo, hi)
+    want = rerun_log.axis_range(lo, hi)
     assert any(a == pytest.approx(want[0]) and b == pytest.approx(want[1]) for a, b in ranges), (want, ranges)
     assert lo > want[0] and hi < want[1] and peak > want[1]      # the start-up peak leaves the axis
     box = _scalars(data, "/window/voltage/u_hi")
@@ -327,3 +327,16 @@ def test_current_driven_recording_has_no_voltage_panel(recording):
     _, data, bp = recording
     assert not any(p.startswith("/voltage/") for p in data)
     assert not any("voltages" in n for n in _names(bp)) and any("velocity errors" in n for n in _names(bp))
+
+
+@pytest.mark.parametrize("band", [(12.0, 12.0), (-24.8, 14.67), (1.40, 1.46), (-17.9, 15.0), (5.0, 5.3), (-1e-3, 2e-3),
+                                  (380.0, 393.0), (0.0, 0.96)])
+def test_axis_range_holds_the_band_between_labelled_powers_of_ten(band):
+    lo, hi = rerun_log.axis_range(*band)
+    assert lo < band[0] and hi > band[1]
+    step = 10.0 ** math.floor(math.log10((hi - lo) / 2 + 1e-15))       # the labelled grid step
+    n = (hi - lo) / step
+    assert 2 - 1e-9 <= n <= 5 + 1e-9                                       # 2-5 labelled steps
+    assert abs(lo / step - round(lo / step)) < 1e-6 and abs(hi / step - round(hi / step)) < 1e-6
+    if band[1] > band[0]:
+        assert (band[1] - band[0]) / (hi - lo) >= 0.1                       # the band is not a sliver
