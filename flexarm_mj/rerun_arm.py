@@ -99,17 +99,19 @@ def log_arm(rec, r: SimResult, fps: float = 30.0, offset=(0.0, 0.0, 0.0)) -> Non
             rec.log(gp, arch, static=True)
 
 
-def arm_eye(params):
+def arm_eye(params, wide: bool = False):
     """A 3D-view eye (rerun ``EyeControls3D``, positions in m) that frames the engines' arms side by
     side (:data:`ARM_SPACING` reach apart along x, as :func:`flexarm_mj.rerun_log.write_recording`
-    places them) from the front (−y), slightly above the shoulder."""
+    places them) from the front (−y), slightly above the shoulder; ``wide``: for a view about twice
+    as wide as high (the 3D view above the video), closer."""
     import rerun.blueprint as rrb
 
     from .mjcf import base_height
 
     reach, z0 = params.L1 + params.L2, base_height(params)
     x = 0.3 * reach      # the arms lean towards +x at the paper's θ1 = π/3
-    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=(x, -4.8 * reach, z0 + 0.6 * reach),
+    d = 3.0 if wide else 4.8
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=(x, -d * reach, z0 + 0.6 * reach),
                              look_target=(x, 0.0, 0.8 * z0), eye_up=(0.0, 0.0, 1.0))
 
 

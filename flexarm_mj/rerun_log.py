@@ -375,7 +375,7 @@ def write_recording(path: str | os.PathLike, results: list[SimResult], videos: d
             b["motors"] = motors
             b["u"] = steady_range(rs, lambda r: r.voltage[:, motors], window)
     bp = blueprint(controllers, with_video=bool(videos), engines=engines, bands=bands, window=window,
-                   free_link2=free, eye=arm_eye(results[0].params))
+                   free_link2=free, eye=arm_eye(results[0].params, wide=bool(videos)))
     rec = rr.RecordingStream("flexarm_mj", recording_id=f"{results[0].case}-{path.stem}")
     reach = results[0].params.L1 + results[0].params.L2
     with atomic_path(path) as tmp:
