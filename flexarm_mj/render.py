@@ -23,7 +23,7 @@ from .result import SimResult
 from .rerun_log import voltage_motors
 from .statemap import StateMap
 
-__all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT", "CODECS", "CLOSEUP_CAMERA", "overlay"]
+__all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT", "CODECS", "CLOSEUP_CAMERA", "overlay", "overlay_lines"]
 
 GL_HINT = "set MUJOCO_GL=egl (software EGL) before starting Python"
 #: The arm file's camera that follows the elbow (see :func:`flexarm_mj.mjcf.arm_xml`).
@@ -68,6 +68,21 @@ def _font(size: int):
         except OSError:
             pass
     return ImageFont.load_default(size=size)
+
+
+def overlay_lines(result: SimResult, t: float) -> list[str]:
+    """The overlay text of the frame at time ``t`` [s]: case, controller, engine and t; the live e1,
+    e3 [rad]; in case 3 (link 2 has no reference) e1 and dθ2/dt [rad/s], then i2 [A] and, when the
+    run has it (``SimResult.voltage``), motor 2's terminal voltage V2 [V] (values interpolated at t)."""
+    def at(v):
+        return float(np.interp(t, result.t, v))
+
+    head = f"{result.case} · {result.controller} · {result.engine}   t = {t:6.2f} s"
+    if result.case != "case3":
+        return [head, f"e1 = {at(result.error[:, 0]):+.4f} rad  e3 = {at(result.error[:, 2]):+.4f} rad"]
+    v2 = f"  V2 = {at(result.voltage[:, 1]):5.2f} V" if 1 in voltage_motors(result) else ""
+    return [head, f"e1 = {at(result.error[:, 0]):+.4f} rad  dθ2/dt = {at(result.x[:, 3]):5.2f} rad/s",
+            f"i2 = {at(result.current[:, 1]):5.2f} A" + v2]
 
 
 def overlay(frame: np.ndarray, lines: list[str], xy=(10, 8), size: int = 20) -> np.ndarray:
@@ -172,13 +187,6 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
     mp4.parent.mkdir(parents=True, exist_ok=True)
     times = start + frame_times(float(result.t[-1]) - start, fps)
     qpos = _qpos_at(result, model, times)
-    # live numbers of the overlay: e1, e3 [rad]; in case 3 (link 2 has no reference) e1, θ̇2 [rad/s], i2 [A]
-    # and, when the run has it, motor 2's terminal voltage V2 [V]
-    spin = result.case == "case3"
-    volts = spin and 1 in voltage_motors(result)
-    cols = [result.error[:, 0], result.x[:, 3], result.current[:, 1]] if spin else [result.error[:, 0], result.error[:, 2]]
-    cols += [result.voltage[:, 1]] if volts else []
-    E = np.column_stack([np.interp(times, result.t, c) for c in cols])
     F = mujoco.mjtRndFlag
     flags = {F.mjRND_SHADOW: int(shadows), F.mjRND_REFLECTION: int(fancy), F.mjRND_SKYBOX: int(fancy)}
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
@@ -203,11 +211,7 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
                         for f, v in flags.items():
                             ren.scene.flags[f] = v
                         frame[:, x0:x1] = ren.render()
-                    out = overlay(frame, [f"{result.case} · {result.controller} · {result.engine}   t = {t:6.2f} s",
-                                          f"e1 = {E[k, 0]:+.4f} rad  " + (f"dθ2/dt = {E[k, 1]:5.2f} rad/s" if spin
-                                                                          else f"e3 = {E[k, 1]:+.4f} rad")]
-                                  + ([f"i2 = {E[k, 2]:5.2f} A" + (f"  V2 = {E[k, 3]:5.2f} V" if volts else "")]
-                                     if spin else []), size=18)
+                    out = overlay(frame, overlay_lines(result, t), size=18)
                     if len(views) > 1:
                         out = overlay(out, [f"close-up: elbow, link 2 (L2 = {result.params.L2:g} m, "
                                             f"M2 = {result.params.M2:g} kg)"], xy=(views[1][1] + 10, 8), size=18)

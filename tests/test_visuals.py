@@ -340,3 +340,16 @@ def test_axis_range_holds_the_band_between_labelled_powers_of_ten(band):
     assert abs(lo / step - round(lo / step)) < 1e-6 and abs(hi / step - round(hi / step)) < 1e-6
     if band[1] > band[0]:
         assert (band[1] - band[0]) / (hi - lo) >= 0.1                       # the band is not a sliver
+
+
+def test_video_overlay_of_case3_shows_speed_current_and_voltage(case3_runs):
+    from flexarm_mj.render import overlay_lines
+
+    _, (r, _) = case3_runs
+    t = 0.75
+    lines = overlay_lines(r, t)
+    assert f"dθ2/dt = {np.interp(t, r.t, r.x[:, 3]):5.2f} rad/s" in lines[1]
+    assert lines[2] == f"i2 = {np.interp(t, r.t, r.current[:, 1]):5.2f} A  V2 = {np.interp(t, r.t, r.voltage[:, 1]):5.2f} V"
+    assert "V2 = " in lines[2] and abs(np.interp(t, r.t, r.voltage[:, 1]) - 7.857142857) < 1e-6   # the profile at 0.75 s
+    pd = fm.simulate("case2", "pd", duration=0.05)
+    assert len(overlay_lines(pd, 0.02)) == 2 and "e3 = " in overlay_lines(pd, 0.02)[1]
