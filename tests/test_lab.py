@@ -157,3 +157,37 @@ def test_must_show_20s(engine):
     r2 = fm.simulate("case2", "lab", engine=engine)
     _within_limits(r2)
     assert np.abs(r2.max_error()[0]) <= 2e-3 and np.abs(r2.max_error()[2]) <= 5e-3
+
+
+def test_case3_lab_both_engines_limits_voltage_and_link1():
+    """Case 3: motor 2 on its voltage source (V(t) held per sample, in SimResult.voltage), link 1 by the
+    lab design within motor 1's limits; both engines agree."""
+    from flexarm_mj.control.voltage import DCMotorParams
+
+    motor = DCMotorParams()
+    res = {e: fm.simulate("case3", "lab", engine=e, duration=4.0) for e in ("analytic", "mujoco")}
+    for r in res.values():
+        assert r.voltage.shape == (r.t.size, 2)
+        assert np.all(np.abs(r.current[:, 0]) <= 30.0 + 1e-9) and np.all(np.abs(r.voltage[:, 0]) <= 48.0 + 1e-9)
+        assert np.all(np.abs(r.current[:, 1]) <= motor.i_max + 1e-9)
+        free = np.abs(r.current[:-1, 1]) < motor.i_max - 1e-9          # motor 2 not current-limited
+        assert free.mean() > 0.9
+        assert np.allclose(r.voltage[:-1, 1][free], motor.voltages(r.t[:-1] + 5e-4)[free], atol=1e-9)
+        assert np.abs(r.error[:, 0]).max() <= 1e-4                        # link 1 through the start
+        assert r.info["i_max"] == [30.0, motor.i_max] and r.info["design"]["limited_by"] in ("i_max", "V_max",
+                                                                                           "stability", "w_max")
+        assert r.x[-1, 7] > 0.5                                           # the source spins link 2
+    assert np.abs(res["mujoco"].x - res["analytic"].x)[:, [0, 2, 4, 6]].max() <= 1e-3
+
+
+def test_case3_lab_bad_options():
+    from flexarm_mj.control.voltage import DCMotorParams
+
+    with pytest.raises(ParameterError, match="L = 0"):
+        fm.simulate("case3", "lab", duration=0.01, motor=DCMotorParams(L=1e-3))
+    with pytest.raises(ParameterError, match="delay"):
+        fm.simulate("case3", "lab", duration=0.01, delay=True)
+    with pytest.raises(ParameterError, match="case3 only"):
+        fm.simulate("case1", "lab", duration=0.01, motor=DCMotorParams())
+    with pytest.raises(ParameterError, match="i_max = 10 A"):
+        fm.simulate("case3", "lab", duration=0.01, i_max=10.0)

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import ParameterError, SimulationError
 from ..names import POS, VEL
-from .drive import DriveParams, Hold
+from .drive import DriveParams, Hold, plain
 from .sensors import Sensors
 
 __all__ = ["DigitalLoop", "SampledRun", "is_sampled", "check_rate", "Schedule", "schedule", "loop_matrix",
@@ -79,7 +79,7 @@ class DigitalLoop:
     def setup(self) -> dict:
         """The loop's settings for ``SimResult.info``."""
         d = self.drive
-        return {"digital": True, "rate": self.rate, "delay": self.delay, "i_max": d.i_max, "V_max": d.V_max,
+        return {"digital": True, "rate": self.rate, "delay": self.delay, "i_max": plain(d.i_max), "V_max": plain(d.V_max),
                 "drive": d.as_dict(), "current_loop_lag_s": 1.0 / (2.0 * math.pi * d.bandwidth),
                 "sensors": self.sensors.as_dict()}
 
@@ -155,64 +155,69 @@ class SampledRun:
         return i, self.loop.drive.voltage(i, om)
 
 
-def loop_matrix(Ad, Bd, K, sensors: Sensors, period: float) -> np.ndarray:
+def loop_matrix(Ad, Bd, K, sensors: Sensors, period: float, pos=POS, vel=VEL) -> np.ndarray:
     """The sampled closed loop as one linear map, with the sensors' velocity estimate in it.
 
-    Ideal sensors: Ad − Bd K. Encoders: the state is [x (n), θ_k−1 (4), v̂_k−1 (4)] with
+    Ideal sensors: Ad − Bd K. Encoders: the state is [x (n), θ_k−1 (p), v̂_k−1 (p)] with
     v̂_k = α v̂_k−1 + (1 − α)(θ_k − θ_k−1)/h and u_k = −K [θ_k, v̂_k, (held current)]: the half-sample
-    lag of a difference quotient is in the loop, so a gain it destabilises is rejected.
+    lag of a difference quotient is in the loop, so a gain it destabilises is rejected. ``pos``,
+    ``vel`` (p each) index the measured angles and their rates in x (default the arm's 8 states;
+    states after them, e.g. a delayed current, are fed back exactly).
     """
     if sensors.ideal:
         return Ad - Bd @ K
-    n = Ad.shape[0]
+    n, npos = Ad.shape[0], len(pos)
+    nb = 2 * npos
     a = np.exp(-2.0 * np.pi * sensors.velocity_cutoff * period)
-    P = np.eye(n)[POS]                 # positions of x
-    Kp, Kv, Kr = K[:, POS], K[:, VEL], K[:, 8:]
+    P = np.eye(n)[list(pos)]           # positions of x
+    Kp, Kv, Kr = K[:, list(pos)], K[:, list(vel)], K[:, nb:]
     # v̂_k = Vx x + Vp p + Vv v
-    Vx, Vp, Vv = (1 - a) / period * P, -(1 - a) / period * np.eye(4), a * np.eye(4)
-    # u_k = −Kp P x − Kv v̂_k − Kr x[8:]
+    I = np.eye(npos)
+    Vx, Vp, Vv = (1 - a) / period * P, -(1 - a) / period * I, a * I
+    # u_k = −Kp P x − Kv v̂_k − Kr x[nb:]
     Ux = -Kp @ P - Kv @ Vx
-    if n > 8:
-        Ux[:, 8:] -= Kr
+    if n > nb:
+        Ux[:, nb:] -= Kr
     Up, Uv = -Kv @ Vp, -Kv @ Vv
-    M = np.zeros((n + 8, n + 8))
+    M = np.zeros((n + nb, n + nb))
     M[:n, :n] = Ad + Bd @ Ux
-    M[:n, n:n + 4] = Bd @ Up
-    M[:n, n + 4:] = Bd @ Uv
-    M[n:n + 4, :n] = P
-    M[n + 4:, :n], M[n + 4:, n:n + 4], M[n + 4:, n + 4:] = Vx, Vp, Vv
+    M[:n, n:n + npos] = Bd @ Up
+    M[:n, n + npos:] = Bd @ Uv
+    M[n:n + npos, :n] = P
+    M[n + npos:, :n], M[n + npos:, n:n + npos], M[n + npos:, n + npos:] = Vx, Vp, Vv
     return M
 
 
-def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000) -> np.ndarray:
-    """ℓ1 gain (2, 4) from encoder reading errors to the currents through the closed loop [A/rad].
+def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000, pos=POS, vel=VEL) -> np.ndarray:
+    """ℓ1 gain (m, p) from encoder reading errors to the currents through the closed loop [A/rad].
 
     The readings are θ + η; the velocity estimate differences them, the LQR acts on both, and the
     arm moves in response (which the controller then sees too): the worst-case current deviation
     for |ηᵢ| ≤ ε is Σₖ |hₖ| ε, with hₖ the impulse response of the linear sampled loop (summed
     over ``n_steps`` samples; the slowest mode, the deflection relaxation |z| = 0.9991, decays
-    by e⁻¹⁰ in 11 000 samples at 1 kHz).
+    by e⁻¹⁰ in 11 000 samples at 1 kHz). ``pos``, ``vel`` as in :func:`loop_matrix`.
     """
     if sensors.ideal:
-        return np.zeros((2, 4))
-    n = Ad.shape[0]
+        return np.zeros((K.shape[0], len(pos)))
+    n, npos = Ad.shape[0], len(pos)
+    nb = 2 * npos
     a = np.exp(-2.0 * np.pi * sensors.velocity_cutoff * period)
-    P = np.eye(n)[POS]
+    P = np.eye(n)[list(pos)]
     c = (1 - a) / period
-    Kp, Kv = K[:, POS], K[:, VEL]
-    M = loop_matrix(Ad, Bd, K, sensors, period)
+    Kp, Kv = K[:, list(pos)], K[:, list(vel)]
+    M = loop_matrix(Ad, Bd, K, sensors, period, pos, vel)
     # output u_k = C ξ_k + D η_k ; input to ξ_k+1 = G η_k
-    C = np.zeros((2, n + 8))
+    C = np.zeros((K.shape[0], n + nb))
     C[:, :n] = -Kp @ P - Kv @ (c * P)
-    if n > 8:
-        C[:, 8:n] -= K[:, 8:]
-    C[:, n:n + 4] = Kv * c
-    C[:, n + 4:] = -Kv * a
+    if n > nb:
+        C[:, nb:n] -= K[:, nb:]
+    C[:, n:n + npos] = Kv * c
+    C[:, n + npos:] = -Kv * a
     D = -Kp - Kv * c
-    G = np.zeros((n + 8, 4))
+    G = np.zeros((n + nb, npos))
     G[:n] = Bd @ D
-    G[n:n + 4] = np.eye(4)
-    G[n + 4:] = c * np.eye(4)
+    G[n:n + npos] = np.eye(npos)
+    G[n + npos:] = c * np.eye(npos)
     total = np.abs(D)
     X = G
     for k in range(n_steps):

@@ -27,6 +27,10 @@ Modes (one hold interval [t_k, t_k+1) of the digital loop):
   ±i_max by the drive.
 
 Both are expressed as a :class:`Hold`: i(t) = clip(i0 + slope·ω(t), ±i_max) over the interval.
+
+:class:`SplitDrive` (case 3 of the lab): motor 1 through a :class:`DriveParams` drive, motor 2 fed
+by the voltage source of a :class:`~flexarm_mj.control.voltage.DCMotorParams` (the energy-limited
+source: its own R, ke, V_max, i_max; L = 0). Its command is [i1 [A], V2 [V]].
 """
 
 from __future__ import annotations
@@ -39,10 +43,16 @@ import numpy as np
 from ..errors import ParameterError
 from ..params import check_number
 
-__all__ = ["DriveParams", "Hold", "DRIVE_MODES"]
+__all__ = ["DriveParams", "SplitDrive", "Hold", "DRIVE_MODES", "plain"]
 
 DRIVE_MODES = ("current", "voltage")
 _ZERO2 = np.zeros(2)
+
+
+def plain(v):
+    """A float, or a list of floats for an array (for ``SimResult.info``, which is JSON)."""
+    a = np.asarray(v, float)
+    return float(a) if a.ndim == 0 else a.tolist()
 
 
 class Hold:
@@ -54,8 +64,8 @@ class Hold:
         Current at zero motor speed [A].
     slope : ndarray, shape (2,)
         ∂i/∂ω [A s/rad] (0 in current mode, −ke/R in voltage mode).
-    i_max : float
-        Current limit [A].
+    i_max : float or ndarray, shape (2,)
+        Current limit [A] (per motor for a :class:`SplitDrive`).
     """
 
     __slots__ = ("i0", "slope", "i_max", "const")
@@ -151,5 +161,77 @@ class DriveParams:
         """Terminal voltage R i + ke ω [V] for currents i and motor speeds ω (..., 2) (L di/dt = 0 in a hold)."""
         return self.R * i + self.ke * omega
 
+    def actuators(self) -> tuple:
+        """Per motor (mode, R [Ω], ke [V s/rad], i_max [A], V_max [V]): what MuJoCo's actuators are set from."""
+        return ((self.mode, self.R, self.ke, self.i_max, self.V_max),) * 2
+
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class SplitDrive:
+    """Motor 1 through ``drive`` (its current or voltage mode), motor 2 from the voltage source ``motor``.
+
+    The command is [i1 [A], V2 [V]]: the law's current for motor 1 and the source's voltage (held
+    over the interval, clipped to ±motor.V_max); motor 2's current then follows its speed,
+    i2 = (V2 − ke2 ω2)/R2 clipped to ±motor.i_max (L = 0, as :class:`DriveParams`' voltage mode).
+
+    Parameters
+    ----------
+    drive : DriveParams
+        Motor 1's drive.
+    motor : DCMotorParams
+        Motor 2's armature and source (``L`` must be 0 here).
+    """
+
+    drive: DriveParams
+    motor: object
+
+    def __post_init__(self):
+        if getattr(self.motor, "L", 0.0) != 0.0:
+            raise ParameterError(f"the lab's motor 2 is quasi-static (L = 0); got L = {self.motor.L:g} H "
+                                 "(controller 'voltage' simulates the armature inductance)")
+
+    mode = "split"
+
+    @property
+    def i_max(self) -> np.ndarray:
+        return np.array([self.drive.i_max, self.motor.i_max])
+
+    @property
+    def V_max(self) -> np.ndarray:
+        return np.array([self.drive.V_max, self.motor.V_max])
+
+    @property
+    def R(self) -> np.ndarray:
+        return np.array([self.drive.R, self.motor.R])
+
+    @property
+    def ke(self) -> np.ndarray:
+        return np.array([self.drive.ke, self.motor.ke])
+
+    @property
+    def bandwidth(self) -> float:
+        return self.drive.bandwidth
+
+    def hold(self, cmd, omega, omega_est=None) -> Hold:
+        """The :class:`Hold` for the command [i1 [A], V2 [V]] at motor speeds ω (2,) [rad/s]."""
+        h1 = self.drive.hold(np.array([float(cmd[0]), 0.0]), omega, omega_est)
+        m = self.motor
+        V2 = min(max(float(cmd[1]), -m.V_max), m.V_max)
+        return Hold(np.array([h1.i0[0], V2 / m.R]), np.array([h1.slope[0], -m.ke / m.R]), self.i_max)
+
+    def voltage(self, i, omega) -> np.ndarray:
+        """Terminal voltages R i + ke ω (..., 2) [V]."""
+        return self.R * i + self.ke * omega
+
+    def actuators(self) -> tuple:
+        m = self.motor
+        return (self.drive.actuators()[0], ("voltage", m.R, m.ke, m.i_max, m.V_max))
+
+    def as_dict(self) -> dict:
+        m = self.motor
+        return {"motor1": self.drive.as_dict(),
+                "motor2": {"source": "voltage", "R": m.R, "ke": m.ke, "V_max": m.V_max, "i_max": m.i_max,
+                           "V": m.V, "ramp": m.ramp, "profile": m.profile}}

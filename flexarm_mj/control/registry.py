@@ -18,8 +18,9 @@ from ..params import ArmParams
 from .flat import FlatTracking
 from .gc import GravityCompensation
 from .digital import check_rate
-from .drive import DriveParams
+from .drive import DriveParams, SplitDrive
 from .lab import LabLaw, planned_design
+from .lab_case3 import LabCase3Law, design_link1
 from .linear import Controller
 from .saturation import Saturated
 from .sensors import DEFAULT_COUNTS, Sensors
@@ -102,9 +103,10 @@ def _voltage(K, design, params, spec, reference, motor=None, **_):
 
 def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None, encoder_counts=DEFAULT_COUNTS,
          noise=0.0, seed=0, start_time=3.0, delay=False, drive=None, design_params=None, margin=0.1,
-         start_pose=(0.0, 0.0, 0.0, 0.0), **_):
-    """The lab controller (:mod:`flexarm_mj.control.lab`): options in SI units (rate [Hz], limits [A], [V])."""
-    from ..cases import BlendedReference
+         start_pose=(0.0, 0.0, 0.0, 0.0), motor=None, **_):
+    """The lab controller (:mod:`flexarm_mj.control.lab`; case 3: :mod:`flexarm_mj.control.lab_case3`, motor 2
+    on the voltage source ``motor``): options in SI units (rate [Hz], limits [A], [V])."""
+    from ..cases import BlendedReference, RegulateLink1Reference
 
     if reference is None:
         raise ParameterError("controller 'lab' needs the case reference (reference=...)")
@@ -120,6 +122,16 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
         raise ParameterError(f"margin must be a number in [0, 1), got {margin!r}")
     sensors = Sensors(counts=encoder_counts, noise=noise, seed=seed)
     ref = BlendedReference(reference, tuple(float(a) for a in start_pose), start_time)
+    if isinstance(reference, RegulateLink1Reference):         # case 3: motor 2 is the voltage source
+        if motor is not None and not isinstance(motor, DCMotorParams):
+            raise ParameterError(f"motor must be a DCMotorParams, got {type(motor).__name__}")
+        split = SplitDrive(drive, motor or DCMotorParams())
+        lab_design = design_link1(design_params or params, ref, drive, split.motor, sensors.replace(seed=0), rate,
+                                  float(margin))
+        return LabCase3Law(law=None, reference=ref, rate=rate, drive=split, sensors=sensors, delay=delay,
+                           params=design_params or params, lab_design=lab_design)
+    if motor is not None:
+        raise ParameterError("option 'motor' (motor 2's voltage source) applies to case3 only")
     # the design does not depend on the noise seed: one cached design serves every seed
     plan, lab_design = planned_design(design_params or params, ref, drive, sensors.replace(seed=0), rate,
                                       bool(delay), float(margin))
@@ -128,7 +140,7 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
 
 
 _LAB_OPTIONS = ("rate", "i_max", "V_max", "encoder_counts", "noise", "seed", "start_time", "delay", "drive",
-                "margin", "start_pose")
+                "margin", "start_pose", "motor")
 _PAPER_CASES = ("case1", "case2")
 #: Every controller, by name.
 REGISTRY: dict[str, Entry] = {e.name: e for e in (
@@ -144,8 +156,9 @@ REGISTRY: dict[str, Entry] = {e.name: e for e in (
           summary="stable-inversion tracking feedforward + LQR"),
     Entry("voltage", _voltage, ("case3",), ("corrected",), ("motor",),
           summary="case 3: link 1 regulated, motor 2 voltage-driven (energy-limited source)"),
-    Entry("lab", _lab, _PAPER_CASES, ("corrected",), _LAB_OPTIONS, sampled=True,
-          summary="buildable: 1 kHz digital LQR within i_max/V_max, encoders, smooth start, flat feedforward"),
+    Entry("lab", _lab, (*_PAPER_CASES, "case3"), ("corrected",), _LAB_OPTIONS, sampled=True,
+          summary="buildable: 1 kHz digital LQR within i_max/V_max, encoders, smooth start, flat feedforward "
+                  "(case3: link 1 only, motor 2 on its voltage source)"),
 )}
 PAPER_CONTROLLERS = tuple(n for n, e in REGISTRY.items() if e.paper)
 EXTRA_CONTROLLERS = tuple(n for n, e in REGISTRY.items() if not e.paper)
@@ -155,7 +168,7 @@ _COMMON = ("gain", "point", "design_params", "reference", "current_limit")
 def default_controllers(case: str) -> list[str]:
     """The controllers run when the user names none: the paper's three, or those of a case they don't cover."""
     paper = [n for n in PAPER_CONTROLLERS if case in REGISTRY[n].cases]
-    return paper or [n for n, e in REGISTRY.items() if case in e.cases]
+    return paper or [n for n, e in REGISTRY.items() if case in e.cases and not e.sampled]
 
 
 def check_compatible(name: str, case: str | None = None, model: str | None = None) -> Entry:

@@ -225,14 +225,16 @@ def run_sampled(case: Case, law, params: ArmParams, model: ModelSpec, duration: 
     I, V, XH = np.empty((n_out, 2)), np.empty((n_out, 2)), np.empty((n_out, 8))
     t0 = time.perf_counter()
     nxt = 0.0
-    hold = lu = None
+    hold = lu = last_dj = None
     for j in range(sch.n + 1):
         t = j * sch.step
         if j % sch.sample_every == 0 and j < sch.n:
             k = j // sch.sample_every
             hold = runner.sample(k, t, x)
-            if scheme == "ros2" and (lu is None or k % jac_every == 0 or np.any(hold.slope)):
+            dj = hold.current_jacobian(x[_MV])      # a back-EMF term entering or leaving the Jacobian
+            if scheme == "ros2" and (lu is None or k % jac_every == 0 or not np.array_equal(dj, last_dj)):
                 lu = np.linalg.inv(np.eye(8) - _GAMMA * h * hold_jacobian(x, hold, params, model))
+                last_dj = dj
         if j % sch.out_every == 0:
             o = j // sch.out_every
             T[o], X[o], XH[o] = t, x, runner.xhat

@@ -40,26 +40,34 @@ def default_dt(period: float) -> float:
     return period / max(1, int(np.ceil(period / DEFAULT_DT - 1e-9)))
 
 
-def configure_drive(arm: MujocoArm, drive) -> None:
-    """Set the motor actuators of ``arm`` to the drive's mode and limits (see the module docstring)."""
+def configure_drive(arm: MujocoArm, drive) -> np.ndarray:
+    """Set the motor actuators of ``arm`` to the drive's modes and limits (see the module docstring).
+
+    ``drive`` is a :class:`~flexarm_mj.control.drive.DriveParams` or a
+    :class:`~flexarm_mj.control.drive.SplitDrive` (per motor: ``drive.actuators()``). Returns the
+    scale (2,) from a hold's ``i0`` [A] to ``ctrl``: 1 (current) or R [Ω] (voltage: ctrl = R i0 = V).
+    """
     m = arm.model
-    for a in arm.ctrl_idx:
+    scale = np.ones(2)
+    for k, (a, (mode, R, ke, i_max, V_max)) in enumerate(zip(arm.ctrl_idx, drive.actuators())):
         kt = float(m.actuator_gear[a, 0])
         m.actuator_ctrllimited[a] = 1
         m.actuator_forcelimited[a] = 1
-        m.actuator_forcerange[a] = (-drive.i_max, drive.i_max)
+        m.actuator_forcerange[a] = (-i_max, i_max)
         m.actuator_gainprm[a, :] = 0.0
         m.actuator_biasprm[a, :] = 0.0
         m.actuator_gaintype[a] = mujoco.mjtGain.mjGAIN_FIXED
-        if drive.mode == "current":
+        if mode == "current":
             m.actuator_gainprm[a, 0] = 1.0
             m.actuator_biastype[a] = mujoco.mjtBias.mjBIAS_NONE
-            m.actuator_ctrlrange[a] = (-drive.i_max, drive.i_max)
+            m.actuator_ctrlrange[a] = (-i_max, i_max)
         else:
-            m.actuator_gainprm[a, 0] = 1.0 / drive.R
+            m.actuator_gainprm[a, 0] = 1.0 / R
             m.actuator_biastype[a] = mujoco.mjtBias.mjBIAS_AFFINE
-            m.actuator_biasprm[a, 2] = -drive.ke / (drive.R * kt)
-            m.actuator_ctrlrange[a] = (-drive.V_max, drive.V_max)
+            m.actuator_biasprm[a, 2] = -ke / (R * kt)
+            m.actuator_ctrlrange[a] = (-V_max, V_max)
+            scale[k] = R
+    return scale
 
 
 def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, duration: float, *,
@@ -106,7 +114,7 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
     m, d = arm.model, arm.data
     m.opt.timestep = dt
     m.opt.integrator = INTEGRATORS[integrator]
-    configure_drive(arm, law.drive)
+    scale = configure_drive(arm, law.drive)
     x = np.asarray(case.x0, float)
     arm.set_x(x)
     d.time = 0.0
@@ -115,8 +123,6 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
     T, X = np.empty(n_out), np.empty((n_out, 8))
     I, V, XH = np.empty((n_out, 2)), np.empty((n_out, 2)), np.empty((n_out, 8))
     S, ci, y = arm.S, arm.ctrl_sel, np.empty(8)
-    voltage_mode = law.drive.mode == "voltage"
-    R = law.drive.R
     chunk = int(np.gcd(sch.sample_every, sch.out_every))
     step = mujoco.mj_step
     t0 = time.perf_counter()
@@ -129,7 +135,7 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
             t = j * dt
             if j % sch.sample_every == 0 and j < sch.n:
                 hold = runner.sample(j // sch.sample_every, t, x)
-                d.ctrl[ci] = hold.i0 * R if voltage_mode else hold.i0
+                d.ctrl[ci] = hold.i0 * scale
             if j % sch.out_every == 0:
                 o = j // sch.out_every
                 T[o], X[o], XH[o] = t, x, runner.xhat

@@ -1,0 +1,241 @@
+"""``controller="lab"`` on case 3: link 1 regulated within motor 1's limits, motor 2 on the voltage source.
+
+Case 3 has no reference for link 2: motor 2 is the energy-limited source (a
+:class:`~flexarm_mj.control.voltage.DCMotorParams` voltage V(t), its armature R, ke, V_max, i_max,
+L = 0), and the speed link 2 reaches is what the motor and the arm settle to. The lab version:
+
+- **Motor 2**: the source voltage V(t_k + h/2) (mid-interval, the second-order approximation of
+  the continuous ramp) is held over each sample interval by the drive (:class:`SplitDrive`); the
+  armature current is i2 = (V − ke θ̇M2)/R clipped to ±i_max.
+- **Motor 1**: the 1 kHz digital loop with encoders, the smooth start (quintic blend of θ1 from
+  rest into π/3), and the law ``i1 = u* + K (x* − x̂)`` on the link-1/motor-1 states
+  [θ1, θ̇1, θM1, θ̇M1].
+- **Feedforward (gc of the measured link 2)**: the link-1 transmission torque of the planned link-1
+  motion at the *measured* link-2 state, τ* = M11(θ̂2) θ̈1* + c1(θ̂2, θ̇1*, θ̂̇2) + ka θ̇1* + g1(θ1*, θ̂2)
+  (link 2's unmeasured acceleration θ̈2 is left out: its M12 θ̈2 is the disturbance the feedback
+  rejects). The planned deflection δ obeys ks δ + bs δ̇ = τ* (time constant bs/ks = 1.1 s at
+  Table 1, so it is a state of the law, advanced exactly for τ* held over the sample), x* =
+  [θ1*, θ̇1*, θ1* + δ, θ̇1* + δ̇] and u* = (J(θ̈1* + δ̈) + bv(θ̇1* + δ̇) + τ*)/kt with δ̈ = −ks δ̇/bs.
+- **Design** (:func:`design_link1`): a discrete LQR on the zero-order-hold model of the
+  link-1/motor-1 subsystem, the 4 × 4 block of the arm linearised at θ1 = π/3, θ2 = π/2 (link 2's
+  states enter as the disturbance), Q = w·diag(1e5, 1, 1e3, 0.01) (the entries of the lab's Q0),
+  R = 1. w is the largest value in [1e-3, 1e6] for which the planned current (τ* over the start
+  and every θ2, at link 2's steady speed under the full source voltage, ω = kt V_max/R /
+  (ka + bv + kt ke/R)) plus the encoders' worst-case feedback stays within (1 − margin) of
+  motor 1's i_max and V_max, and the subsystem loop (with the velocity filter) is stable at
+  θ2 = 0, π/2, π, −π/2 and with M2, ks or bs off by ±10 %. Without a one-sample delay only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm, solve_discrete_are
+
+from .. import dynamics
+from ..design import linearize
+from ..cases import quintic_blend
+from ..errors import ParameterError
+from ..params import ArmParams
+from .digital import DigitalLoop, loop_matrix, noise_gain
+from .drive import DriveParams, SplitDrive
+from .lab import LabDesign, W_RANGE
+from .sensors import Sensors
+
+__all__ = ["Q1", "SUBSYSTEM", "design_link1", "LabCase3Law", "link1_start"]
+
+#: The link-1/motor-1 states [θ1, θ̇1, θM1, θ̇M1] in x.
+SUBSYSTEM = [0, 1, 4, 5]
+#: Relative state weights of the case-3 link-1 LQR (the lab Q0's link-1 and motor-1 entries).
+Q1 = np.diag([1e5, 1.0, 1e3, 0.01])
+_POSES2 = (0.0, math.pi / 2, math.pi, -math.pi / 2)
+
+
+def link1_start(reference, order: int, t) -> np.ndarray:
+    """k-th time derivative of the blended link-1 reference θ1*(t) (N,) [rad/s^k] (orders 0–3).
+
+    ``reference`` is the :class:`~flexarm_mj.cases.BlendedReference` of case 3 (a constant link-1
+    set-point): θ1* = a + (θ̃1 − a) s(t) with the quintic blend s, vectorised.
+    """
+    t = np.atleast_1d(np.asarray(t, float))
+    a = float(reference.start[0])
+    s = quintic_blend(t, reference.duration, order)
+    return (reference.base.link1 - a) * s + (a if order == 0 else 0.0)
+
+
+def _zoh(params: ArmParams, period: float, theta2: float, theta1: float = math.pi / 3):
+    """ZOH model (Ad (4, 4), Bd (4, 1)) of the link-1/motor-1 block at (θ1, θ2): exp of the augmented
+    matrix, the same as ``control.c2d(..., "zoh")``."""
+    x_op, u_op = dynamics.static_state(theta1, theta2, params)
+    A, B = linearize(params, x_op, u_op, include_gravity=True)
+    M = np.zeros((5, 5))
+    M[:4, :4] = A[np.ix_(SUBSYSTEM, SUBSYSTEM)] * period
+    M[:4, 4] = B[SUBSYSTEM, 0] * period
+    E = expm(M)
+    return E[:4, :4], E[:4, 4:]
+
+
+def _dlqr(Ad, Bd, w):
+    P = solve_discrete_are(Ad, Bd, w * Q1, np.eye(1))
+    K = np.linalg.solve(np.eye(1) + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+    return K, np.linalg.eigvals(Ad - Bd @ K)
+
+
+def steady_speed(params: ArmParams, motor) -> float:
+    """Link 2's steady speed under the full source voltage [rad/s]: kt V_max/R = (ka + bv + kt ke/R) ω."""
+    return params.kt * motor.V_max / motor.R / (params.ka + params.bv + params.kt * motor.ke / motor.R)
+
+
+def _torque(p, q1, q2, dq1, dq2, ddq1, xp=np):
+    """τ* of the module docstring (link 1's transmission torque; θ̈2 = 0), elementwise in ``xp``."""
+    m11, _, _ = dynamics.mass_terms(q2, p, xp)
+    c1, _ = dynamics.coriolis_terms(q2, dq1, dq2, p, xp)
+    g1, _ = dynamics.gravity_terms(q1, q2, p, xp)
+    return m11 * ddq1 + c1 + p.ka * dq1 + g1
+
+
+def design_link1(params: ArmParams, reference, drive: DriveParams, motor, sensors: Sensors, rate: float,
+                 margin: float = 0.1, horizon: float = 20.0) -> LabDesign:
+    """The largest weight w whose planned + worst-case feedback current fits motor 1's limits (module docstring).
+
+    Returns a :class:`~flexarm_mj.control.lab.LabDesign` whose K (2, 8) acts on θ1, θ̇1, θM1, θ̇M1
+    (row 2 is zero: motor 2 is not feedback-controlled); motor 2's entries are its source's worst
+    case (the stall current min(V_max/R, i_max) and V_max). Raises :class:`ParameterError` when
+    the planned motion alone does not fit, naming the limit and the value it would need.
+    """
+    h = 1.0 / rate
+    p = params
+    t = np.arange(0.0, horizon + 0.5 * h, h)
+    q1, dq1, ddq1 = (link1_start(reference, k, t) for k in range(3))
+    w2 = steady_speed(p, motor)
+    th2 = np.linspace(-math.pi, math.pi, 73)[:, None]
+    tau = np.abs(_torque(p, q1[None], th2, dq1[None], w2, ddq1[None])).max(axis=0)
+    uff = (p.J * np.abs(ddq1) + p.bv * np.abs(dq1) + tau) / p.kt
+    planned_i, planned_v = float(uff.max()), float((drive.R * uff + drive.ke * np.abs(dq1)).max())
+    cap_i, cap_v = (1.0 - margin) * drive.i_max, (1.0 - margin) * drive.V_max
+    for name, need, cap, lim, unit in (("i_max", planned_i, cap_i, drive.i_max, "A"),
+                                       ("V_max", planned_v, cap_v, drive.V_max, "V")):
+        if need > cap:
+            raise ParameterError(f"{name} = {lim:g} {unit} cannot carry case 3's planned link-1 motion: motor 1 "
+                                 f"needs {need:.4g} {unit} before any feedback, so {name} >= "
+                                 f"{need / (1.0 - margin):.4g} {unit} with the {margin:.0%} margin")
+    Ad, Bd = _zoh(p, h, math.pi / 2)
+    checks = [_zoh(p, h, a) for a in _POSES2]
+    for name in ("M2", "ks", "bs"):
+        for f in (0.9, 1.1):
+            pp = p.replace(**{name: f * getattr(p, name)})
+            checks += [_zoh(pp, h, a) for a in _POSES2]
+    eps = sensors.error_bound(h)[[0, 4]]
+    sub = dict(pos=[0, 2], vel=[1, 3])
+
+    def status(w):
+        K, E = _dlqr(Ad, Bd, w)
+        fb = float((noise_gain(Ad, Bd, K, sensors, h, **sub) @ eps)[0])
+        i_b, v_b = planned_i + fb, float((drive.R * (uff + fb) + drive.ke * np.abs(dq1)).max())
+        if not np.all(np.abs(E) < 1.0):
+            reason = "stability"
+        elif i_b > cap_i:
+            reason = "i_max"
+        elif v_b > cap_v:
+            reason = "V_max"
+        elif not all(np.max(np.abs(np.linalg.eigvals(loop_matrix(A_, B_, K, sensors, h, **sub)))) < 1.0
+                     for A_, B_ in checks):
+            reason = "stability"
+        else:
+            reason = None
+        return reason, K, E, fb, i_b, v_b
+
+    lo, hi = math.log10(W_RANGE[0]), math.log10(W_RANGE[1])
+    g = hi
+    r = status(10 ** g)
+    limited = "w_max"
+    if r[0] is not None:
+        limited = r[0]
+        while r[0] is not None and g > lo:     # half decades down to the first that fits
+            g -= 0.5
+            r = status(10 ** g)
+        if r[0] is not None:
+            raise ParameterError(f"no weight w in [{W_RANGE[0]:g}, {W_RANGE[1]:g}] fits motor 1's limits at "
+                                 f"rate {rate:g} Hz ({r[0]} with the softest design; a finer encoder, less noise "
+                                 "or a higher rate)")
+        a, b = g, g + 0.5
+        while b - a > 0.02:
+            mid = 0.5 * (a + b)
+            rm = status(10 ** mid)
+            if rm[0] is None:
+                a, r = mid, rm
+            else:
+                b, limited = mid, rm[0]
+        g = a
+    _, K4, E, fb, i_b, v_b = r
+    K = np.zeros((2, 8))
+    K[0, SUBSYSTEM] = K4[0]
+    stall = min(motor.V_max / motor.R, motor.i_max)
+    return LabDesign(K=K, w=float(10 ** g), eig=E, planned_current=np.array([planned_i, stall]),
+                     planned_voltage=np.array([planned_v, motor.V_max]), feedback_bound=np.array([fb, 0.0]),
+                     current_bound=np.array([i_b, stall]), voltage_bound=np.array([v_b, motor.V_max]),
+                     margin=margin, limited_by=limited, i_max=np.array([drive.i_max, motor.i_max]),
+                     V_max=np.array([drive.V_max, motor.V_max]))
+
+
+@dataclass
+class LabCase3Law(DigitalLoop):
+    """The lab controller on case 3 (module docstring); ``drive`` is a :class:`SplitDrive`.
+
+    Its command is [i1 [A], V2 [V]]; ``run.z`` holds the planned deflection δ [rad].
+    """
+
+    params: ArmParams | None = None
+    lab_design: LabDesign | None = None
+    name: str = "lab"
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not isinstance(self.drive, SplitDrive):
+            raise ParameterError("LabCase3Law needs a SplitDrive (motor 2 on its voltage source)")
+        if self.delay:
+            raise ParameterError("the case-3 lab design has no one-sample delay variant (delay=False)")
+        self.name = "lab"
+        self.design = self.lab_design
+        p, h = self.params, self.period
+        self._k4 = self.lab_design.K[0, SUBSYSTEM].copy()
+        self._phi = math.exp(-p.ks / p.bs * h)
+        self._block = (-1, None)
+
+    _BLOCK = 4096
+
+    def _ref(self, k: int) -> tuple:
+        """(θ1*, θ̇1* at t_k; θ̇1*, θ̈1* at t_k + h/2) for sample k, from vectorised blocks."""
+        b = k // self._BLOCK
+        if self._block[0] != b:
+            h = self.period
+            t = (b * self._BLOCK + np.arange(self._BLOCK)) * h
+            cols = [link1_start(self.reference, 0, t), link1_start(self.reference, 1, t),
+                    link1_start(self.reference, 1, t + 0.5 * h), link1_start(self.reference, 2, t + 0.5 * h)]
+            self._block = (b, np.column_stack(cols))
+        return tuple(self._block[1][k - b * self._BLOCK])
+
+    def initial_state(self) -> np.ndarray:
+        x0 = self.reference.start
+        return np.array([_torque(self.params, x0[0], x0[1], 0.0, 0.0, 0.0, math) / self.params.ks])
+
+    def setup(self) -> dict:
+        out = super().setup()
+        out["design"] = self.lab_design.summary()
+        out["link1_design"] = "discrete LQR on the link-1/motor-1 ZOH model; gc of the measured link 2"
+        return out
+
+    def command(self, k, t, xhat, run):
+        p = self.params
+        q1, dq1, dq1m, ddq1m = self._ref(k)
+        tau = _torque(p, q1, xhat[2], dq1m, xhat[3], ddq1m, math)
+        d = float(run.z[0])
+        dd = (tau - p.ks * d) / p.bs
+        xs = np.array([q1, dq1, q1 + d, dq1 + dd])
+        uff = (p.J * (ddq1m - p.ks / p.bs * dd) + p.bv * (dq1m + dd) + tau) / p.kt
+        i1 = uff + self._k4 @ (xs - xhat[SUBSYSTEM])
+        # δ advanced exactly for τ* held over [t_k, t_k+1)
+        run.z = np.array([self._phi * d + (1.0 - self._phi) * tau / p.ks])
+        return np.array([i1, self.drive.motor.voltage(t + 0.5 * self.period)])
