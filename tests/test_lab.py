@@ -191,3 +191,27 @@ def test_case3_lab_bad_options():
         fm.simulate("case1", "lab", duration=0.01, motor=DCMotorParams())
     with pytest.raises(ParameterError, match="i_max = 10 A"):
         fm.simulate("case3", "lab", duration=0.01, i_max=10.0)
+
+
+def test_current_loop_lag_hold_is_the_exact_mean_and_the_voltage_has_L_di_dt():
+    d = DriveParams(lag=True)
+    om = np.zeros(2)
+    h = d.hold(np.array([2.0, -1.0]), om, start=np.array([0.0, 1.0]))
+    wc = 2 * np.pi * d.bandwidth
+    i = np.array([h.actual(om, t) for t in np.linspace(0.0, 5e-4, 201)])
+    assert np.allclose(i[0], [0.0, 1.0]) and np.allclose(h.actual(om, 1e-3), [2.0, -1.0], atol=1e-4)
+    exact = [2.0, -1.0] + (np.array([0.0, 1.0]) - [2.0, -1.0]) * (1 - np.exp(-wc * 5e-4)) / (wc * 5e-4)
+    assert np.allclose(h.over(0.0, 5e-4).i0, exact, rtol=1e-12)
+    assert np.allclose(d.voltage(i[0], om, h.rate(om, 0.0)), d.R * i[0] + d.L * wc * np.array([2.0, -2.0]))
+
+
+def test_current_loop_lag_both_engines_design_keeps_L_di_dt_inside_V_max():
+    """With the current loop simulated, the design budgets L ωc Δi (the sensors' per-sample steps): every
+    sample's voltage, inductive spike included, stays within V_max; the engines agree."""
+    drive = DriveParams(lag=True)
+    res = {e: fm.simulate("case2", "lab", engine=e, duration=4.0, drive=drive) for e in ("analytic", "mujoco")}
+    for r in res.values():
+        _within_limits(r)
+        assert np.abs(np.diff(r.current[:, 0])).max() <= 1.5      # no 8–14 A chatter per sample
+        assert np.abs(r.error[:, 0]).max() <= 2e-3 and np.abs(r.error[:, 2]).max() <= 5e-3
+    assert np.abs(res["mujoco"].x - res["analytic"].x)[:, [0, 2, 4, 6]].max() <= 1e-3

@@ -111,6 +111,10 @@ class SampledRun:
         The law's last command [A] (before the drive's limits).
     v_end : ndarray, shape (2,)
         max |V| [V] of each hold at its end (just before the next sample), over the run.
+
+    With a current-loop lag the outputs at a sample are the actual current (the previous
+    command's, nearly) and the voltage just after the new command, R i + L di/dt + ke ω, the
+    largest of the interval (|di/dt| decays from there).
     """
 
     def __init__(self, loop, x0: np.ndarray):
@@ -129,8 +133,15 @@ class SampledRun:
         loop = self.loop
         drive = loop.drive
         om = x[5::2]                                   # θ̇M1, θ̇M2
+        start = None
         if self.hold is not None:
-            v = np.abs(drive.voltage(self.hold.current(om), om))
+            prev = self.hold
+            if prev.lag is None:
+                v = np.abs(drive.voltage(prev.current(om), om))
+            else:                                      # the current loop's state carries over
+                h = loop.period
+                start = prev.actual(om, h)
+                v = np.abs(drive.voltage(start, om, prev.rate(om, h)))
             self.v_end = np.maximum(self.v_end, v)
         xhat = self.sensors.measure(x)
         self.xhat = xhat
@@ -140,19 +151,28 @@ class SampledRun:
         if loop.delay:
             i_cmd, self.pending = self.pending, i_cmd
         self.i_cmd = i_cmd
-        hold = drive.hold(i_cmd, om, xhat[5::2])
+        hold = drive.hold(i_cmd, om, xhat[5::2], start)
         self.hold = hold
-        i = hold.current(om)
-        self._at = (x, i, drive.voltage(i, om))
+        if hold.lag is None:
+            i = hold.current(om)
+            self._at = (x, i, drive.voltage(i, om))
+        else:                                          # just after the sample: L di/dt at its largest
+            i = hold.actual(om, 0.0)
+            self._at = (x, i, drive.voltage(i, om, hold.rate(om, 0.0)))
         return hold
 
-    def outputs(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Current (2,) [A] and voltage (2,) [V] of the present hold at the true state x."""
+    def outputs(self, x: np.ndarray, tau: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Current (2,) [A] and voltage (2,) [V] of the present hold at the true state x, τ [s] after
+        its sample (default: the end of the hold; used with a current-loop lag)."""
         if x is self._at[0]:
             return self._at[1], self._at[2]
         om = x[5::2]
-        i = self.hold.current(om)
-        return i, self.loop.drive.voltage(i, om)
+        if self.hold.lag is None:
+            i = self.hold.current(om)
+            return i, self.loop.drive.voltage(i, om)
+        h = self.loop.period if tau is None else tau
+        i = self.hold.actual(om, h)
+        return i, self.loop.drive.voltage(i, om, self.hold.rate(om, h))
 
 
 def loop_matrix(Ad, Bd, K, sensors: Sensors, period: float, pos=POS, vel=VEL) -> np.ndarray:
@@ -188,8 +208,13 @@ def loop_matrix(Ad, Bd, K, sensors: Sensors, period: float, pos=POS, vel=VEL) ->
     return M
 
 
-def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000, pos=POS, vel=VEL) -> np.ndarray:
+def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000, pos=POS, vel=VEL,
+               increment: bool = False) -> np.ndarray:
     """ℓ1 gain (m, p) from encoder reading errors to the currents through the closed loop [A/rad].
+
+    ``increment=True``: the ℓ1 gain to the sample-to-sample change of the current, u_k − u_k−1
+    (Σₖ |hₖ − hₖ₋₁|): what a current loop must follow every sample (with inductance L and
+    bandwidth ωc, a step Δi needs L ωc Δi volts at its start).
 
     The readings are θ + η; the velocity estimate differences them, the LQR acts on both, and the
     arm moves in response (which the controller then sees too): the worst-case current deviation
@@ -220,8 +245,11 @@ def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000,
     G[n + npos:] = c * np.eye(npos)
     total = np.abs(D)
     X = G
+    last = D
     for k in range(n_steps):
-        h = np.abs(C @ X)
+        hk = C @ X
+        h = np.abs(hk - last) if increment else np.abs(hk)
+        last = hk
         total += h
         # the tail: once a term is below 1e-9 of the sum, what is left (a geometric tail of the
         # slowest mode, |z| < 0.9992) adds below 1.3e-6 relative

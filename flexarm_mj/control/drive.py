@@ -36,6 +36,7 @@ source: its own R, ke, V_max, i_max; L = 0). Its command is [i1 [A], V2 [V]].
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,25 +59,36 @@ def plain(v):
 class Hold:
     """The drive's output over one hold interval: i(t) = clip(i0 + slope·ω(t), ±i_max) per motor.
 
+    With a current-loop lag (:attr:`DriveParams.lag`) the target i0 of a current-mode motor is
+    reached as i(τ) = i0 + (start − i0) e^{−ωc τ}, τ = t − t_k: :meth:`over` gives the hold whose
+    i0 is the exact mean of that current over a sub-interval (what the engines apply per step).
+
     Attributes
     ----------
     i0 : ndarray, shape (2,)
-        Current at zero motor speed [A].
+        Current at zero motor speed [A] (with a lag: the target).
     slope : ndarray, shape (2,)
         ∂i/∂ω [A s/rad] (0 in current mode, −ke/R in voltage mode).
     i_max : float or ndarray, shape (2,)
         Current limit [A] (per motor for a :class:`SplitDrive`).
+    lag : ndarray of bool, shape (2,), or None
+        Motors whose current follows a first-order current loop.
+    start : ndarray, shape (2,)
+        Actual current at the sample [A] (lagged motors).
+    wc : float
+        Current-loop bandwidth 2π f [rad/s].
     """
 
-    __slots__ = ("i0", "slope", "i_max", "const")
+    __slots__ = ("i0", "slope", "i_max", "const", "lag", "start", "wc")
 
-    def __init__(self, i0: np.ndarray, slope: np.ndarray, i_max: float):
+    def __init__(self, i0: np.ndarray, slope: np.ndarray, i_max, lag=None, start=None, wc: float = 0.0):
         self.i0, self.slope, self.i_max = i0, slope, i_max
         # current mode: i0 is already inside the limits and does not depend on ω
         self.const = slope is _ZERO2
+        self.lag, self.start, self.wc = lag, start, wc
 
     def current(self, omega) -> np.ndarray:
-        """Armature currents [A] at motor speeds ω (2,) [rad/s]."""
+        """Armature currents [A] at motor speeds ω (2,) [rad/s] (with a lag: the target)."""
         if self.const:
             return self.i0
         return np.minimum(np.maximum(self.i0 + self.slope * omega, -self.i_max), self.i_max)
@@ -87,6 +99,28 @@ class Hold:
             return self.slope
         i = self.i0 + self.slope * omega
         return np.where(np.abs(i) < self.i_max, self.slope, 0.0)
+
+    def actual(self, omega, tau: float) -> np.ndarray:
+        """The current (2,) [A] at τ [s] after the sample (the target where there is no lag)."""
+        i = self.current(omega)
+        if self.lag is None:
+            return i
+        return np.where(self.lag, self.i0 + (self.start - self.i0) * np.exp(-self.wc * tau), i)
+
+    def rate(self, omega, tau: float) -> np.ndarray:
+        """di/dt (2,) [A/s] at τ [s] after the sample (0 without a lag; L = 0 in voltage mode)."""
+        if self.lag is None:
+            return np.zeros(2)
+        return np.where(self.lag, -self.wc * (self.start - self.i0) * np.exp(-self.wc * tau), 0.0)
+
+    def over(self, a: float, b: float) -> "Hold":
+        """The hold applied over [a, b] [s] after the sample: the lagged currents' exact mean there."""
+        if self.lag is None:
+            return self
+        w = self.wc
+        mean = self.i0 + (self.start - self.i0) * (math.exp(-w * a) - math.exp(-w * b)) / (w * (b - a))
+        h = Hold(np.where(self.lag, mean, self.i0), self.slope, self.i_max)
+        return h
 
 
 @dataclass(frozen=True)
@@ -108,6 +142,10 @@ class DriveParams:
     mode : {"current", "voltage"}
     bandwidth : float
         Current-loop bandwidth [Hz], > 0 (current mode).
+    lag : bool
+        Simulate the current loop (current mode) as a first-order lag of ``bandwidth``: the current
+        moves from its value at the sample towards the held command as e^{−2π·bandwidth·τ}, and the
+        terminal voltage includes L di/dt. False (default): the command is reached at once.
     """
 
     R: float = 1.0
@@ -117,12 +155,15 @@ class DriveParams:
     V_max: float = 48.0
     mode: str = "current"
     bandwidth: float = 2000.0
+    lag: bool = False
 
     def __post_init__(self):
         rules = {"R": "positive", "L": "nonnegative", "ke": "positive", "i_max": "positive", "V_max": "positive",
                  "bandwidth": "positive"}
         for name, rule in rules.items():
             object.__setattr__(self, name, check_number("drive parameter", name, getattr(self, name), rule))
+        if not isinstance(self.lag, bool):
+            raise ParameterError(f"drive lag must be True or False, got {self.lag!r}")
         if self.mode not in DRIVE_MODES:
             raise ParameterError(f"drive mode must be one of {', '.join(DRIVE_MODES)}, got {self.mode!r}")
 
@@ -136,12 +177,17 @@ class DriveParams:
         hi = np.minimum((self.V_max - emf) / self.R, self.i_max)
         return lo, np.maximum(hi, lo)
 
-    def hold(self, i_cmd, omega, omega_est=None) -> Hold:
+    @property
+    def lag_mask(self):
+        """Motors (2,) whose current lags (current mode with ``lag``), or None."""
+        return np.array([True, True]) if self.lag and self.mode == "current" else None
+
+    def hold(self, i_cmd, omega, omega_est=None, start=None) -> Hold:
         """The :class:`Hold` for a commanded current i_cmd (2,) [A].
 
         ``omega`` (2,) [rad/s] is the motor speed at the sample (the current loop sees its own
         back-EMF); ``omega_est`` the controller's estimate (voltage mode's back-EMF compensation;
-        default ``omega``).
+        default ``omega``); ``start`` (2,) [A] the actual current at the sample (with ``lag``).
         """
         if self.mode == "current":        # = clip(i_cmd, current_range(ω)), on floats (the hot path)
             R, Vm, ke, im = self.R, self.V_max, self.ke, self.i_max
@@ -151,15 +197,19 @@ class DriveParams:
                 lo = max((-Vm - emf) / R, -im)
                 hi = max(min((Vm - emf) / R, im), lo)
                 out[k] = min(max(float(i_cmd[k]), lo), hi)
+            if self.lag:
+                return Hold(out, _ZERO2, im, self.lag_mask, np.zeros(2) if start is None else start,
+                            2.0 * math.pi * self.bandwidth)
             return Hold(out, _ZERO2, im)
         # voltage mode
         w = np.asarray(omega if omega_est is None else omega_est, float)
         V = np.clip(self.R * i_cmd + self.ke * w, -self.V_max, self.V_max)
         return Hold(V / self.R, np.full(2, -self.ke / self.R), self.i_max)
 
-    def voltage(self, i, omega) -> np.ndarray:
-        """Terminal voltage R i + ke ω [V] for currents i and motor speeds ω (..., 2) (L di/dt = 0 in a hold)."""
-        return self.R * i + self.ke * omega
+    def voltage(self, i, omega, di=0.0) -> np.ndarray:
+        """Terminal voltage R i + L di/dt + ke ω [V] for currents i [A], motor speeds ω [rad/s] and
+        di/dt [A/s] (..., 2) (di/dt = 0 in a hold without a current-loop lag)."""
+        return self.R * i + self.L * di + self.ke * omega
 
     def actuators(self) -> tuple:
         """Per motor (mode, R [Ω], ke [V s/rad], i_max [A], V_max [V]): what MuJoCo's actuators are set from."""
@@ -215,16 +265,18 @@ class SplitDrive:
     def bandwidth(self) -> float:
         return self.drive.bandwidth
 
-    def hold(self, cmd, omega, omega_est=None) -> Hold:
+    def hold(self, cmd, omega, omega_est=None, start=None) -> Hold:
         """The :class:`Hold` for the command [i1 [A], V2 [V]] at motor speeds ω (2,) [rad/s]."""
-        h1 = self.drive.hold(np.array([float(cmd[0]), 0.0]), omega, omega_est)
+        h1 = self.drive.hold(np.array([float(cmd[0]), 0.0]), omega, omega_est, start)
         m = self.motor
         V2 = min(max(float(cmd[1]), -m.V_max), m.V_max)
-        return Hold(np.array([h1.i0[0], V2 / m.R]), np.array([h1.slope[0], -m.ke / m.R]), self.i_max)
+        lag = None if h1.lag is None else np.array([True, False])
+        return Hold(np.array([h1.i0[0], V2 / m.R]), np.array([h1.slope[0], -m.ke / m.R]), self.i_max, lag,
+                    h1.start, h1.wc)
 
-    def voltage(self, i, omega) -> np.ndarray:
-        """Terminal voltages R i + ke ω (..., 2) [V]."""
-        return self.R * i + self.ke * omega
+    def voltage(self, i, omega, di=0.0) -> np.ndarray:
+        """Terminal voltages R i + L di/dt + ke ω (..., 2) [V] (motor 2: L = 0)."""
+        return self.R * i + np.array([self.drive.L, 0.0]) * di + self.ke * omega
 
     def actuators(self) -> tuple:
         m = self.motor

@@ -19,7 +19,9 @@ the ℓ1 gain of the sampled loop from reading errors to currents times the enco
 (:func:`noise_gain`, :meth:`Sensors.error_bound`) — the noise moves the arm, and the controller
 answers that motion too. w is the largest value
 in [1e-3, 1e6] (bisection on log w) for which planned + feedback ≤ (1 − margin) · limit for both
-i_max and V_max on both motors, and the loop is also stable (spectral radius < 1) on the ZOH
+i_max and V_max on both motors (with a simulated current loop, ``DriveParams(lag=True)``, the
+voltage bound also carries L ωc times the ℓ1 bound of the sample-to-sample current step the
+sensors cause: the current loop's L di/dt), and the loop is also stable (spectral radius < 1) on the ZOH
 models linearised at the rest pose and with link 2 at 0, π, −π/2 (the design pose is π/2), and
 with M2, ks or bs off by ±10 % at θ2 = ±π/2: a high-gain design on one inertia M(θ2) or one
 stiffness oscillates at the sample rate on another. If even w → 0 does not fit, :class:`ParameterError` names the limit
@@ -242,10 +244,14 @@ def design_lab(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Senso
             checks += [_zoh_model(pp, h, delay, pose) for pose in CHECK_POSES[-2:]]
     cap_i, cap_v = (1.0 - margin) * drive.i_max, (1.0 - margin) * drive.V_max
 
+    slew = drive.L * 2.0 * np.pi * drive.bandwidth if drive.lag_mask is not None else 0.0
+
     def bounds(K):
         fb = noise_gain(Ad, Bd, K, sensors, h) @ eps[POS]
         i_b = planned_i + fb
         v_b = (drive.R * (uff + fb) + drive.ke * om).max(axis=0)
+        if slew:        # a simulated current loop: each sample's step Δi needs L ωc Δi more volts
+            v_b = v_b + slew * (noise_gain(Ad, Bd, K, sensors, h, increment=True) @ eps[POS])
         return fb, i_b, v_b
 
     def robust(K):

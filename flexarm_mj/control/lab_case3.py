@@ -23,7 +23,9 @@ L = 0), and the speed link 2 reaches is what the motor and the arm settle to. Th
   and every θ2, at link 2's steady speed under the full source voltage, ω = kt V_max/R /
   (ka + bv + kt ke/R)) plus the encoders' worst-case feedback stays within (1 − margin) of
   motor 1's i_max and V_max, and the subsystem loop (with the velocity filter) is stable at
-  θ2 = 0, π/2, π, −π/2 and with M2, ks or bs off by ±10 %. Without a one-sample delay only.
+  θ2 = 0, π/2, π, −π/2 and with M2, ks or bs off by ±10 %. With a simulated current loop
+  (``DriveParams(lag=True)``) the voltage bound includes L ωc × the sensors' per-sample current
+  step, as in :func:`~flexarm_mj.control.lab.design_lab`. Without a one-sample delay only.
 """
 
 from __future__ import annotations
@@ -130,10 +132,14 @@ def design_link1(params: ArmParams, reference, drive: DriveParams, motor, sensor
     eps = sensors.error_bound(h)[[0, 4]]
     sub = dict(pos=[0, 2], vel=[1, 3])
 
+    slew = drive.L * 2.0 * math.pi * drive.bandwidth if drive.lag_mask is not None else 0.0
+
     def status(w):
         K, E = _dlqr(Ad, Bd, w)
         fb = float((noise_gain(Ad, Bd, K, sensors, h, **sub) @ eps)[0])
         i_b, v_b = planned_i + fb, float((drive.R * (uff + fb) + drive.ke * np.abs(dq1)).max())
+        if slew:        # the current loop's L di/dt for the sensors' sample-to-sample steps
+            v_b += slew * float((noise_gain(Ad, Bd, K, sensors, h, increment=True, **sub) @ eps)[0])
         if not np.all(np.abs(E) < 1.0):
             reason = "stability"
         elif i_b > cap_i:

@@ -75,7 +75,8 @@ def run_sampled(case: Case, law, params: ArmParams, model: ModelSpec, duration: 
     ``"ros2"`` (:func:`ros2_step`, its Jacobian refreshed every ``jac_every`` samples) or
     ``"expo"`` (:func:`expo_step`). Measured on case 2 (lab, ideal sensors, 1 kHz, first 1 s,
     against scipy Radau per hold at rtol 1e-9): ros2 3.1e-7 rad, 2 substeps 1.3e-7, expo 1.9e-9;
-    ros2 is ~25× faster than expo. Outputs every ``dt_out``: the state, the present hold's current
+    ros2 is ~25× faster than expo. With a current-loop lag (:attr:`DriveParams.lag`) each step
+    applies the exact mean of the lagged current over it (:meth:`Hold.over`). Outputs every ``dt_out``: the state, the present hold's current
     and voltage, the last measured state. Raises :class:`SimulationError` when |x| exceeds
     :data:`BLOWUP`.
     """
@@ -101,14 +102,16 @@ def run_sampled(case: Case, law, params: ArmParams, model: ModelSpec, duration: 
         if j % sch.out_every == 0:
             o = j // sch.out_every
             T[o], X[o], XH[o] = t, x, runner.xhat
-            I[o], V[o] = runner.outputs(x)
+            I[o], V[o] = runner.outputs(x, (j % sch.sample_every or sch.sample_every) * sch.step)
             if progress is not None and t >= nxt:
                 progress(min(t / duration, 1.0))
                 nxt = t + 0.01 * duration
         if j == sch.n:
             break
-        for _ in range(substeps):
-            x = ros2_step(x, hold, h, lu, params, model) if scheme == "ros2" else expo_step(x, hold, h, params, model)
+        tau = (j % sch.sample_every) * sch.step          # time since the sample [s]
+        for s in range(substeps):
+            hs = hold if hold.lag is None else hold.over(tau + s * h, tau + (s + 1) * h)
+            x = ros2_step(x, hs, h, lu, params, model) if scheme == "ros2" else expo_step(x, hs, h, params, model)
         if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > BLOWUP:
             raise failure("sampled closed loop unstable: |x| exceeded the blow-up bound", t + sch.step, x)
     wall = time.perf_counter() - t0

@@ -8,7 +8,10 @@ with ``mj_step(model, data, nstep=k)`` at a physics step ``dt`` that divides the
 current [A] (``ctrlrange`` and ``forcerange`` ±i_max); voltage mode, ``ctrl`` is the held
 voltage [V] (``ctrlrange`` ±V_max) with the affine actuator i = V/R − ke θ̇M/R (gain 1/R, velocity
 bias −ke/(R kt) on the actuator velocity kt θ̇M, implicit in implicitfast) and ``forcerange``
-±i_max. Reached from :func:`flexarm_mj.engines.mujoco.run` when the law is sampled.
+±i_max. A :class:`~flexarm_mj.control.drive.SplitDrive` (case 3) sets motor 1 by its drive and
+motor 2 in voltage mode from its source. With a current-loop lag (``DriveParams(lag=True)``) the
+loop steps one physics step at a time, ``ctrl`` the lagged current's exact mean over the step.
+Reached from :func:`flexarm_mj.engines.mujoco.run` when the law is sampled.
 """
 
 from __future__ import annotations
@@ -123,7 +126,9 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
     T, X = np.empty(n_out), np.empty((n_out, 8))
     I, V, XH = np.empty((n_out, 2)), np.empty((n_out, 2)), np.empty((n_out, 8))
     S, ci, y = arm.S, arm.ctrl_sel, np.empty(8)
-    chunk = int(np.gcd(sch.sample_every, sch.out_every))
+    lag = getattr(law.drive, "lag", False) or getattr(getattr(law.drive, "drive", None), "lag", False)
+    # with a current-loop lag, ctrl is the lagged current's exact mean over each physics step
+    chunk = 1 if lag else int(np.gcd(sch.sample_every, sch.out_every))
     step = mujoco.mj_step
     t0 = time.perf_counter()
     nxt = 0.0
@@ -136,10 +141,13 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
             if j % sch.sample_every == 0 and j < sch.n:
                 hold = runner.sample(j // sch.sample_every, t, x)
                 d.ctrl[ci] = hold.i0 * scale
+            if lag and j < sch.n:
+                tau = (j % sch.sample_every) * dt
+                d.ctrl[ci] = hold.over(tau, tau + dt).i0 * scale
             if j % sch.out_every == 0:
                 o = j // sch.out_every
                 T[o], X[o], XH[o] = t, x, runner.xhat
-                I[o], V[o] = runner.outputs(x)
+                I[o], V[o] = runner.outputs(x, (j % sch.sample_every or sch.sample_every) * dt)
                 if not np.max(np.abs(x)) <= BLOWUP:          # also catches NaN
                     raise failure("MuJoCo sampled loop: non-finite or diverging state", t, x)
                 if o % 100 == 0 or j == sch.n:
