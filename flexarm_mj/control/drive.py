@@ -17,10 +17,13 @@ bandwidth   2000 Hz   current-loop bandwidth of a typical servo amplifier
 
 Modes (one hold interval [t_k, t_k+1) of the digital loop):
 
-- ``"current"``: a current loop far faster than the control period holds the commanded current.
-  The drive clips the command to ±i_max and to the currents it can push against the back-EMF at
-  the motor speed ω(t_k): (±V_max − ke ω)/R. The applied voltage is V = R i + ke ω(t); the
-  loop's own lag (1/(2π·bandwidth) = 80 µs at 2 kHz) is neglected (``info`` carries it).
+- ``"current"``: a current loop of ``bandwidth`` (a first-order lag, ωc = 2π·2000 = 12 566 1/s,
+  time constant 80 µs) drives the armature towards the commanded current, i(τ) = i_c + (i(t_k) −
+  i_c) e^{−ωc τ}. The drive clips the command to ±i_max and to the currents it can push against
+  the back-EMF at the motor speed ω(t_k): (±V_max − ke ω)/R. The terminal voltage is
+  V = R i + L di/dt + ke ω: just after a command step Δi it carries L ωc Δi (25 V per ampere at
+  2 mH and 2 kHz), which is why the lab design then budgets the sensors' sample-to-sample steps.
+  With ``lag=False`` (default) the current loop is ideal: i = i_c at once, V = R i + ke ω.
 - ``"voltage"``: the controller's current command becomes a voltage V = R i_cmd + ke ω̂ (back-EMF
   compensated with the speed estimate), clipped to ±V_max and held; the armature current then
   follows the motor speed, i = (V − ke ω(t))/R (L = 0: the armature is quasi-static), clipped to
@@ -79,13 +82,15 @@ class Hold:
         Current-loop bandwidth 2π f [rad/s].
     """
 
-    __slots__ = ("i0", "slope", "i_max", "const", "lag", "start", "wc")
+    __slots__ = ("i0", "slope", "i_max", "const", "lag", "start", "wc", "jump")
 
     def __init__(self, i0: np.ndarray, slope: np.ndarray, i_max, lag=None, start=None, wc: float = 0.0):
         self.i0, self.slope, self.i_max = i0, slope, i_max
         # current mode: i0 is already inside the limits and does not depend on ω
         self.const = slope is _ZERO2
         self.lag, self.start, self.wc = lag, start, wc
+        # the lagged motors' start − target [A] (0 elsewhere): i(τ) = current(ω) + jump e^{−ωc τ}
+        self.jump = None if lag is None else np.where(lag, start - i0, 0.0)
 
     def current(self, omega) -> np.ndarray:
         """Armature currents [A] at motor speeds ω (2,) [rad/s] (with a lag: the target)."""
@@ -102,25 +107,23 @@ class Hold:
 
     def actual(self, omega, tau: float) -> np.ndarray:
         """The current (2,) [A] at τ [s] after the sample (the target where there is no lag)."""
-        i = self.current(omega)
         if self.lag is None:
-            return i
-        return np.where(self.lag, self.i0 + (self.start - self.i0) * np.exp(-self.wc * tau), i)
+            return self.current(omega)
+        return self.current(omega) + self.jump * math.exp(-self.wc * tau)
 
     def rate(self, omega, tau: float) -> np.ndarray:
         """di/dt (2,) [A/s] at τ [s] after the sample (0 without a lag; L = 0 in voltage mode)."""
         if self.lag is None:
             return np.zeros(2)
-        return np.where(self.lag, -self.wc * (self.start - self.i0) * np.exp(-self.wc * tau), 0.0)
+        return self.jump * (-self.wc * math.exp(-self.wc * tau))
 
     def over(self, a: float, b: float) -> "Hold":
         """The hold applied over [a, b] [s] after the sample: the lagged currents' exact mean there."""
         if self.lag is None:
             return self
         w = self.wc
-        mean = self.i0 + (self.start - self.i0) * (math.exp(-w * a) - math.exp(-w * b)) / (w * (b - a))
-        h = Hold(np.where(self.lag, mean, self.i0), self.slope, self.i_max)
-        return h
+        return Hold(self.i0 + self.jump * ((math.exp(-w * a) - math.exp(-w * b)) / (w * (b - a))), self.slope,
+                    self.i_max)
 
 
 @dataclass(frozen=True)
@@ -145,7 +148,8 @@ class DriveParams:
     lag : bool
         Simulate the current loop (current mode) as a first-order lag of ``bandwidth``: the current
         moves from its value at the sample towards the held command as e^{−2π·bandwidth·τ}, and the
-        terminal voltage includes L di/dt. False (default): the command is reached at once.
+        terminal voltage includes L di/dt. False (default): the command is reached at once (an
+        ideal current loop; ``renders/lab_report.md`` gives what the lag changes).
     """
 
     R: float = 1.0
@@ -265,13 +269,17 @@ class SplitDrive:
     def bandwidth(self) -> float:
         return self.drive.bandwidth
 
+    @property
+    def lag_mask(self):
+        """Motors (2,) whose current lags (motor 1 with a lagging drive), or None."""
+        return None if self.drive.lag_mask is None else np.array([True, False])
+
     def hold(self, cmd, omega, omega_est=None, start=None) -> Hold:
         """The :class:`Hold` for the command [i1 [A], V2 [V]] at motor speeds ω (2,) [rad/s]."""
         h1 = self.drive.hold(np.array([float(cmd[0]), 0.0]), omega, omega_est, start)
         m = self.motor
         V2 = min(max(float(cmd[1]), -m.V_max), m.V_max)
-        lag = None if h1.lag is None else np.array([True, False])
-        return Hold(np.array([h1.i0[0], V2 / m.R]), np.array([h1.slope[0], -m.ke / m.R]), self.i_max, lag,
+        return Hold(np.array([h1.i0[0], V2 / m.R]), np.array([h1.slope[0], -m.ke / m.R]), self.i_max, self.lag_mask,
                     h1.start, h1.wc)
 
     def voltage(self, i, omega, di=0.0) -> np.ndarray:

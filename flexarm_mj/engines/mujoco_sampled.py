@@ -126,9 +126,12 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
     T, X = np.empty(n_out), np.empty((n_out, 8))
     I, V, XH = np.empty((n_out, 2)), np.empty((n_out, 2)), np.empty((n_out, 8))
     S, ci, y = arm.S, arm.ctrl_sel, np.empty(8)
-    lag = getattr(law.drive, "lag", False) or getattr(getattr(law.drive, "drive", None), "lag", False)
-    # with a current-loop lag, ctrl is the lagged current's exact mean over each physics step
-    chunk = 1 if lag else int(np.gcd(sch.sample_every, sch.out_every))
+    lag = getattr(law.drive, "lag_mask", None) is not None
+    chunk = int(np.gcd(sch.sample_every, sch.out_every))
+    if lag:     # Hold.over's mean over physics step s of a sample: i0 + (start − i0) lag_mean[s]
+        wc = 2.0 * np.pi * law.drive.bandwidth
+        edges = np.exp(-wc * dt * np.arange(sch.sample_every + 1))
+        lag_mean = (edges[:-1] - edges[1:]) / (wc * dt)
     step = mujoco.mj_step
     t0 = time.perf_counter()
     nxt = 0.0
@@ -141,9 +144,6 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
             if j % sch.sample_every == 0 and j < sch.n:
                 hold = runner.sample(j // sch.sample_every, t, x)
                 d.ctrl[ci] = hold.i0 * scale
-            if lag and j < sch.n:
-                tau = (j % sch.sample_every) * dt
-                d.ctrl[ci] = hold.over(tau, tau + dt).i0 * scale
             if j % sch.out_every == 0:
                 o = j // sch.out_every
                 T[o], X[o], XH[o] = t, x, runner.xhat
@@ -158,7 +158,15 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
                     progress(min(t / duration, 1.0))
                     nxt = t + 0.01 * duration
             if j < sch.n:
-                step(m, d, chunk)
+                if lag:         # ctrl: the lagged current's exact mean over each physics step
+                    k0 = j % sch.sample_every
+                    if k0 == 0:
+                        base, jump = hold.i0 * scale, hold.jump * scale
+                    for s in range(k0, k0 + chunk):
+                        d.ctrl[ci] = base + jump * lag_mean[s]
+                        step(m, d)
+                else:
+                    step(m, d, chunk)
     wall = time.perf_counter() - t0
     info = dict(law.setup())
     info.update({"method": "mj_step", "solver": f"mj_step ({integrator}), {sch.sample_every} steps per sample",
