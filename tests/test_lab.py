@@ -14,7 +14,7 @@ from flexarm_mj.errors import ParameterError, SimulationError
 from flexarm_mj.result import SimResult
 
 
-def _within_limits(r, i_max=30.0, V_max=48.0):  # case 3: motor 2 has lower limits
+def _within_limits(r, i_max=30.0, V_max=48.0):
     assert r.voltage is not None and r.measured is not None
     assert np.all(np.abs(r.current) <= i_max + 1e-9), np.abs(r.current).max()
     assert np.all(np.abs(r.voltage) <= V_max + 1e-9), np.abs(r.voltage).max()
@@ -215,5 +215,5 @@ def test_current_loop_lag_both_engines_design_keeps_L_di_dt_inside_V_max():
         assert np.abs(np.diff(r.current[:, 0])).max() <= 1.5      # no 8–14 A chatter per sample
         assert np.abs(r.error[:, 0]).max() <= 2e-3 and np.abs(r.error[:, 2]).max() <= 5e-3
     assert np.abs(res["mujoco"].x - res["analytic"].x)[:, [0, 2, 4, 6]].max() <= 1e-3
-    for case, drive in (("case2", DriveParams(mode="voltage", lag=True)), ("case3", drive)):  # no lag in
+    for case, drive in (("case2", DriveParams(mode="voltage", lag=True)), ("case3", drive)):  # voltage mode: no current loop
         _within_limits(fm.simulate(case, "lab", engine="mujoco", duration=0.5, drive=drive), V_max=48.0)
