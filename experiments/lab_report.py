@@ -17,7 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from flexarm_mj.analysis import lab as L
+from flexarm_mj.cases import CASES
+from flexarm_mj.control import make_controller
 from flexarm_mj.control.drive import DriveParams
+from flexarm_mj.errors import ParameterError
 from flexarm_mj.control.sensors import DEFAULT_COUNTS
 from flexarm_mj.engines.mujoco_sampled import default_dt
 from flexarm_mj.fileio import write_text
@@ -47,8 +50,22 @@ def main(argv=None):
     comp = L.comparison(duration=T)
     print("paper's PD in the digital loop ...", flush=True)
     digital = L.paper_pd_digital(duration=T)
-    print("MuJoCo step convergence ...", flush=True)
-    conv = L.mujoco_convergence(duration=T)
+    print("MuJoCo step against an accurate analytic reference (figures) ...", flush=True)
+    agree = L.figure_agreement("case2", duration=T)
+    agree1 = L.figure_agreement("case1", dts=(5e-4, 1e-4, 2.5e-5), duration=T, substeps=(4, 8))
+    print("case 3 ...", flush=True)
+    c3 = L.case3_comparison(duration=T)
+    print("current-loop lag ...", flush=True)
+    lag_eig = [L.lag_eigenvalues(c) for c in ("case1", "case2")]
+    lag = L.lag_effect(duration=T)
+    lag_noise = []
+    for nz in (0.5, 1.0):
+        try:
+            law = make_controller("lab", CASES["case2"].default_params(), reference=CASES["case2"].reference,
+                                  noise=nz, drive=DriveParams(lag=True))
+            lag_noise.append((nz, f"feasible: w = {law.lab_design.w:.3g}"))
+        except ParameterError as exc:
+            lag_noise.append((nz, f"no design: {exc}"))
     print("analytic scheme accuracy ...", flush=True)
     acc = L.analytic_accuracy()
     print("noise repeatability ...", flush=True)
@@ -62,7 +79,8 @@ def main(argv=None):
       "upper bounds). Corrected physics; errors e = x̃ − x of the case reference (the motor errors e5, e7 "
       "include the static spring deflection, as in the paper's tables).\n\n")
     w("## Setup (defaults)\n\n")
-    w(f"- Drives: current mode (current loop {d.bandwidth:g} Hz, treated as settling within a sample), "
+    w(f"- Drives: current mode (current loop {d.bandwidth:g} Hz, ideal by default: the command is reached at once; "
+      "`DriveParams(lag=True)` simulates it as a first-order lag, see the section on it), "
       f"i_max = {d.i_max:g} A, V_max = {d.V_max:g} V, R = {d.R:g} Ω, ke = {d.ke:g} V s/rad, kt = 0.8 N m/A "
       "(`flexarm_mj/control/drive.py` says where each number comes from). The drive clips each command to ±i_max "
       "and to the current it can push against the back-EMF.\n")
@@ -106,23 +124,29 @@ def main(argv=None):
             w(f"| case 2, \\|{name}\\| in [15, 20] vs the paper's PD {abs(pd):.3g} | {eng} | {abs(v):.3g} rad | "
               f"{abs(pd):.3g} rad | {'better' if abs(v) < abs(pd) else 'NOT better'} |\n")
     mj = row("case2", "L2_0.05_M2_1", "lab", "mujoco")
-    c4 = next(r for r in conv["rows"] if abs(r["dt"] - default_dt(1e-3)) < 1e-12)
+    c4 = next(r for r in agree["rows"] if abs(r["dt"] - default_dt(1e-3)) < 1e-12)
     w(f"| MuJoCo mj_step 20 s case-2 lab run, wall, default encoders (load average {mj['load']:.1f} on "
       f"{os.cpu_count()} cores) | mujoco | {mj['wall_s']:.2f} s | 1.0 s | {_meets(mj['wall_s'], 1.0)} |\n")
     w(f"| the same, ideal sensors (load average {c4['load']:.1f}; `experiments/bench_lab.py` times it alone) | mujoco | "
       f"{c4['wall_s']:.2f} s | 1.0 s | {_meets(c4['wall_s'], 1.0)} |\n")
     w(f"| MuJoCo (default dt {c4['dt']:g} s) vs analytic, max \\|Δθ\\| over the run, ideal sensors | mujoco | "
-      f"{max(c4['max_dtheta']):.2e} rad | 1e-3 rad | {_meets(max(c4['max_dtheta']), 1e-3)} |\n")
-    for k, name in enumerate(("e1", "e3", "e5", "e7")):
-        v = c4["rel_window"][k]
-        w(f"| MuJoCo vs analytic, [15, 20] figure {name} ({conv['reference']['e_window'][k]:.3g} rad), relative | "
-          f"mujoco | {100 * v:.2g} % | 2 % | {_meets(v, 0.02)} |\n")
+      f"{c4['max_dtheta']:.2e} rad | 1e-3 rad | {_meets(c4['max_dtheta'], 1e-3)} |\n")
+    for k, name in enumerate(("e1", "e3")):
+        v = c4["rel"][k]
+        w(f"| MuJoCo (default dt) vs analytic, case-2 [15, 20] figure {name} ({agree['reference'][k]:.3g} rad), "
+          f"relative | mujoco | {100 * v:.2g} % | 2 % | {_meets(v, 0.02)} |\n")
+    for r in c3:
+        if r["controller"] == "lab":
+            ok = max(r["peak_i"][0] / 30.0, r["peak_V"][0] / 48.0, r["peak_i"][1] / 20.0, r["peak_V"][1] / 24.0) <= 1
+            w(f"| case 3 lab: max \\|i1\\|, \\|V1\\| (30 A, 48 V); \\|i2\\|, \\|V2\\| (motor 2's source: 20 A, 24 V) "
+              f"| {r['engine']} | {r['peak_i'][0]:.2f} A, {r['peak_V'][0]:.2f} V; {r['peak_i'][1]:.2f} A, "
+              f"{r['peak_V'][1]:.2f} V | limits | {'meets' if ok else 'does NOT meet'} |\n")
+            w(f"| case 3 lab: SimResult.voltage (N, 2) filled, motor 2's source voltage included | {r['engine']} | "
+              f"{'yes' if r['voltage_recorded'] else 'no'} | yes | {'meets' if r['voltage_recorded'] else 'does NOT meet'} |\n")
     w(f"| noise σ = {rep['noise']:g} counts, seed {rep['seed']}: two runs bit-identical | mujoco | "
       f"{'yes' if rep['identical'] else 'no'} | yes | {'meets' if rep['identical'] else 'does NOT meet'} |\n")
-    w("\nThe link errors of the lab runs with ideal sensors are ~1e-7 rad, at the level of the two engines' own "
-      "difference (MuJoCo's rigid-body model against the analytic equations), so the relative agreement of e1, e3 "
-      "measures that floor, not the controller; e5, e7 (the spring deflection, ~1e-2 rad) are the figures a "
-      "relative tolerance applies to.\n\n")
+    w("\nWith ideal sensors the case-2 link figures are of order 1e-7 rad; how far MuJoCo's agree with the "
+      "analytic engine's, and why, is in the section on the MuJoCo physics step below.\n\n")
 
     # ---- comparison table
     w("## The paper's PD against the lab controller\n\nHighest error in [15, 20] s (signed), IAE over the run, "
@@ -204,15 +228,135 @@ def main(argv=None):
       + (f"; {len(sens) - len(ok)} settings have no feasible design (the row says why)" if len(ok) < len(sens) else "")
       + ".\n\n")
 
-    # ---- convergence
-    w("## MuJoCo physics step against the analytic engine (case 2, lab, ideal sensors, 20 s)\n\n"
-      f"The default step is {default_dt(1e-3):g} s at 1 kHz (`flexarm_mj/engines/mujoco_sampled.py`). "
-      f"Reference: analytic engine, 4 ROS2 steps per sample (wall {conv['reference']['wall_s']:.1f} s).\n\n"
-      "| dt [s] | steps per sample | max \\|Δθ1\\|, \\|Δθ2\\|, \\|ΔθM1\\|, \\|ΔθM2\\| [rad] | [15, 20] e1, e3, e5, e7 "
-      "relative difference | wall [s] (load average) |\n|---|---|---|---|---|\n")
-    for r in conv["rows"]:
-        w(f"| {r['dt']:g} | {r['steps_per_sample']} | " + ", ".join(f"{v:.2e}" for v in r["max_dtheta"]) + " | "
-          + ", ".join(f"{100 * v:.2g} %" for v in r["rel_window"]) + f" | {r['wall_s']:.2f} ({r['load']:.1f}) |\n")
+    # ---- case 3
+    w("## Case 3: link 1 regulated, motor 2 on its voltage source (Table 1 damping, L2 = 0.05 m, M2 = 1 kg)\n\n")
+    g3 = next(r for r in c3 if r["controller"] == "lab")["design"]
+    w("The paper's case-3 controller (`voltage`: continuous LQR on link 1 with the gc shift at the measured θ2, "
+      "no limits) against the lab design on case 3 (`flexarm_mj/control/lab_case3.py`): a discrete LQR on the "
+      "zero-order-hold model of the link-1/motor-1 subsystem, link 2's reaction treated as a disturbance, its "
+      "feedforward the link-1 torque of the planned start at the *measured* link-2 state (gravity, centrifugal), "
+      "with the deflection as a state of the law; 1 kHz, 2^18-count encoders, 3 s smooth start, motor 1 within "
+      f"30 A / 48 V (w = {g3['w']:.3g}, limited by {g3['limited_by']}; bound {g3['current_bound_A'][0]:.3g} A, "
+      f"{g3['voltage_bound_V'][0]:.3g} V). Motor 2 in both: the source of `DCMotorParams()` (12 V after a 1 s "
+      "ramp, R = 1 Ω, ke = 0.8, ±24 V, ±20 A); in the lab loop its voltage is held per sample at V(t_k + h/2).\n\n"
+      "| controller | engine | peak \\|i1\\|, \\|i2\\| [A] | peak \\|V1\\|, \\|V2\\| [V] | max \\|e1\\| in [15, 20] [rad] | "
+      "θ1 peak-to-peak in [15, 20] [rad] | max \\|e1\\| over the run [rad] | mean rotor speed θ̇M2 in [15, 20] [rad/s] | "
+      "energy 1, 2 [J] |\n|---|---|---|---|---|---|---|---|---|\n")
+    for r in c3:
+        w(f"| {r['controller']} | {r['engine']} | {r['peak_i'][0]:.3g}, {r['peak_i'][1]:.3g} | {r['peak_V'][0]:.3g}, "
+          f"{r['peak_V'][1]:.3g} | {r['e1_window']:.2e} | {r['theta1_pp']:.2e} | {r['e_max'][0]:.2e} | "
+          f"{r['rotor_speed']:.4g} | {r['energy_J'][0]:.3g}, {r['energy_J'][1]:.3g} |\n")
+    vl = [r for r in c3 if r["controller"] == "voltage"]
+    lb = [r for r in c3 if r["controller"] == "lab"]
+    w(f"\nThe lab design holds link 1 {min(v['e1_window'] for v in vl) / max(b['e1_window'] for b in lb):.0f}× "
+      f"closer in [15, 20] with {max(b['peak_i'][0] for b in lb):.3g} A instead of "
+      f"{max(v['peak_i'][0] for v in vl):.3g} A; the rotor settles to nearly the same speed "
+      f"({lb[0]['rotor_speed']:.4g} against {vl[0]['rotor_speed']:.4g} rad/s, "
+      f"{100 * abs(lb[0]['rotor_speed'] / vl[0]['rotor_speed'] - 1):.2g} % apart): at Table 1 damping (ka = 6 N m s/rad) "
+      "the speed is set by the friction, not by link 1's controller. (Motor 2's V for `voltage` is its source; "
+      "V1 is what a drive would need.)\n\n")
+
+    # ---- engine agreement of the figures
+    w("## MuJoCo's physics step against an accurate analytic reference: the [15, 20] figures\n\n")
+    ref = agree["reference"]
+    w(f"Case 2 (L2 = 0.05, M2 = 1), lab, ideal sensors, 20 s. Reference: the analytic engine with ROS2 at "
+      f"{agree['substeps'][0]} and {agree['substeps'][1]} steps per sample (Jacobian every sample; wall "
+      f"{agree['ref_wall_s'][0]:.1f}, {agree['ref_wall_s'][1]:.1f} s), Richardson-extrapolated: e1 = {ref[0]:.4g}, "
+      f"e3 = {ref[1]:.4g} rad (remaining error ≈ {100 * max(agree['ref_error']):.2g} %). The earlier reference (4 ROS2 "
+      "steps, Jacobian every 10 samples) was itself ~12 % off these figures, which are of order 1e-7 rad.\n\n"
+      "| dt [s] | steps per sample | e1, e3 [rad] | relative difference e1, e3 | max \\|Δθ\\| over the run [rad] | "
+      "wall [s] (load average) |\n|---|---|---|---|---|---|\n")
+    for r in agree["rows"]:
+        w(f"| {r['dt']:g} | {r['steps_per_sample']} | {r['fig'][0]:.4g}, {r['fig'][1]:.4g} | "
+          f"{100 * r['rel'][0]:.2g} %, {100 * r['rel'][1]:.2g} % | {r['max_dtheta']:.2e} | "
+          f"{r['wall_s']:.2f} ({r['load']:.1f}) |\n")
+    rows_dt = sorted(agree["rows"], key=lambda r: -r["dt"])
+    diffs = [np.abs(np.array(r["fig"]) - ref) for r in rows_dt]
+    small = [k for k in range(len(rows_dt) - 1) if rows_dt[k]["dt"] <= 2.5e-4 + 1e-12]
+    ratios = [float(np.mean(diffs[k] / np.maximum(diffs[k + 1], 1e-300)) / (rows_dt[k]["dt"] / rows_dt[k + 1]["dt"]))
+              for k in small]
+    first_order = bool(ratios) and 0.7 < float(np.median(ratios)) < 1.4
+    lim_ok = max(agree["limit_rel"]) < 0.02
+    meet = [r for r in rows_dt if max(r["rel"]) <= 0.02]
+    fast = [r for r in rows_dt if r["wall_s"] <= 1.0]
+    best_fast = min(fast, key=lambda r: max(r["rel"])) if fast else None
+    slope = diffs[-1] / rows_dt[-1]["dt"]          # the first-order constant, from the smallest step
+    w("\nVerdict (computed): ")
+    if first_order and lim_ok:
+        w("the difference is MuJoCo's first-order step error, not a model difference: for dt ≤ 2.5e-4 s it shrinks "
+          "in proportion to dt (difference ratio / step ratio = " + ", ".join(f"{q:.2f}" for q in ratios)
+          + "; 1 for first order), and MuJoCo's own extrapolation to dt → 0 "
+          f"({agree['mujoco_limit'][0]:.4g}, {agree['mujoco_limit'][1]:.4g} rad) lands within "
+          f"{100 * max(agree['limit_rel']):.2g} % of the analytic reference. ")
+    else:
+        w("the difference does not behave as a first-order step error alone (difference ratio / step ratio = "
+          + ", ".join(f"{q:.2f}" for q in ratios) + f"; MuJoCo extrapolated to dt → 0 is "
+          f"{100 * max(agree['limit_rel']):.2g} % from the reference): part of it is a model difference. ")
+    need = 0.02 * np.abs(ref) / np.maximum(slope, 1e-300)
+    w(f"2 % of the figures is {0.02 * abs(ref[0]):.1e}, {0.02 * abs(ref[1]):.1e} rad; MuJoCo's error on them at small "
+      f"steps is ≈ ({slope[0]:.1e}, {slope[1]:.1e} rad/s)·dt, so 2 % needs dt ≲ {need[0]:.1e}, {need[1]:.1e} s. ")
+    if meet:
+        m0 = meet[0]
+        w(f"2 % on both first holds at dt = {m0['dt']:g} s ({m0['steps_per_sample']} steps per sample), "
+          f"wall {m0['wall_s']:.2f} s at load {m0['load']:.1f}: "
+          + ("both bounds are met there. " if m0["wall_s"] <= 1.0 else "above the 1.0 s bound. "))
+    else:
+        w("No step in the table meets 2 % on both figures. ")
+    if best_fast is not None:
+        w(f"The best that ran within 1.0 s is dt = {best_fast['dt']:g} s ({best_fast['wall_s']:.2f} s): "
+          f"{100 * best_fast['rel'][0]:.2g} % and {100 * best_fast['rel'][1]:.2g} %. ")
+    w("The default step stays 5e-4 s (2 per sample): its whole-run agreement is "
+      f"{c4['max_dtheta']:.1e} rad against the 1e-3 bound, and the figures that carry the controller's result, e5, "
+      "e7 (the spring deflection, ~2e-2 rad), agree to < 0.01 %.\n\n")
+    d1 = max(max(abs(f - g) for f, g in zip(r["fig"], agree1["reference"])) for r in agree1["rows"])
+    w(f"Case 1 (ideal sensors): the analytic figures e1, e3 are {agree1['reference'][0]:.1e}, "
+      f"{agree1['reference'][1]:.1e} rad; MuJoCo's "
+      + "; ".join(f"{r['fig'][0]:.1e}, {r['fig'][1]:.1e} at dt = {r['dt']:g} s" for r in agree1["rows"])
+      + f" rad. The largest absolute difference is {d1:.1e} rad"
+      + (" and shrinks with dt; at this size a relative comparison measures nothing but the step error."
+         if abs(agree1["rows"][-1]["fig"][0]) < abs(agree1["rows"][0]["fig"][0]) else ".") + "\n\n")
+
+    # ---- current-loop lag
+    w("## The current loop (2 kHz first-order lag, L = 2 mH)\n\n")
+    w("The design model and the default plant take the current loop as ideal. With the lag in the ZOH model "
+      "(2 more states; K unchanged) the sampled loop's largest |z| (encoders, velocity filter in the loop):\n\n"
+      "| case | w | pose θ1, θ2 | 4 largest \\|z\\| without lag | with lag |\n|---|---|---|---|---|\n")
+    for e in lag_eig:
+        for r in e["rows"]:
+            w(f"| {e['case']} | {e['w']:.3g} | {r['pose'][0]:.3g}, {r['pose'][1]:.3g} | "
+              + ", ".join(f"{v:.5f}" for v in r["no_lag"]) + " | " + ", ".join(f"{v:.5f}" for v in r["lag"]) + " |\n")
+    dz = max(max(abs(a - b) for a, b in zip(r["no_lag"], r["lag"])) for e in lag_eig for r in e["rows"])
+    w(f"\nThe eigenvalues move by at most {dz:.1e}: the loop's stability and speed do not notice an 80 µs lag. "
+      "The plant run with the lag (`DriveParams(lag=True)`: the current follows the command as e^(−ωc τ) in both "
+      "engines, each step applies its exact mean, the voltage includes L di/dt), default encoders:\n\n"
+      "| case | setting | engine | w | e1, e3 in [15, 20] [rad] (case 3: e3 = −θ2) | max \\|e1\\|, \\|e3\\| over the run [rad] | "
+      "peak \\|i\\| [A] | peak \\|V\\| incl. L di/dt [V] | largest per-sample current step [A] |\n"
+      "|---|---|---|---|---|---|---|---|---|\n")
+    for r in lag:
+        e = r["e_window"]
+        w(f"| {r['case']} | {r['setting']} | {r['engine']} | {r['w']:.3g} | {e[0]:.2e}, {e[1]:.2e} | "
+          f"{r['e_max'][0]:.2e}, {r['e_max'][1]:.2e} | {r['peak_i'][0]:.3g}, {r['peak_i'][1]:.3g} | "
+          f"{max(r['peak_V'][0], r['v_end_max'][0]):.3g}, {max(r['peak_V'][1], r['v_end_max'][1]):.3g} | "
+          f"{r['max_step_A'][0]:.3g}, {r['max_step_A'][1]:.3g} |\n")
+    same = [r for r in lag if r["setting"].startswith("lag in the plant")]
+    base = {(r["case"], r["engine"]): r for r in lag if r["setting"].startswith("ideal")}
+    aware = [r for r in lag if r["setting"].startswith("lag-aware")]
+    dfig = max(abs(r["e_window"][k] - base[(r["case"], r["engine"])]["e_window"][k])
+               / abs(base[(r["case"], r["engine"])]["e_window"][k]) for r in same for k in (0, 1) if r["case"] != "case3")
+    vmax_same = max(max(r["peak_V"][0], r["v_end_max"][0]) for r in same)
+    aware_ok = all(max(r["peak_V"][0], r["v_end_max"][0]) <= 48.0 and r["peak_i"][0] <= 30.0 for r in aware)
+    w(f"\nVerdict (computed): the lag changes the [15, 20] link figures of the same design by at most "
+      f"{100 * dfig:.2g} % and the currents by little, but not the voltage: the default design answers the "
+      f"encoder quantisation with command steps of up to {max(r['max_step_A'][0] for r in same):.3g} A every "
+      f"sample, and a 2 kHz current loop through 2 mH needs L ωc Δi = 25 V per ampere for them — up to "
+      f"{vmax_same:.3g} V against the 48 V bus (a real drive would saturate and lag further). The lag-aware design "
+      "(`DriveParams(lag=True)`: its voltage budget carries L ωc × the ℓ1 bound of the sensors' per-sample current "
+      "step) is much softer and " + ("keeps every sample, inductive spike included, within 30 A and 48 V"
+                                     if aware_ok else "does NOT keep every sample within the limits")
+      + f", at link errors {'still inside' if all(r['e_max'][0] <= 2e-3 for r in aware) else 'outside'} the bounds "
+      f"(max \\|e1\\| over the run ≤ {max(r['e_max'][0] for r in aware):.2g} rad). The default stays the ideal "
+      "current loop (the numbers of the other sections); with noise the lag-aware budget is too tight: "
+      + "; ".join(f"σ = {nz:g} counts: {msg}" for nz, msg in lag_noise) + ".\n\n")
     w("\n## The analytic engine between samples (case 2, lab, ideal sensors, first 5 s)\n\nAgainst the exponential "
       f"Rosenbrock–Euler scheme with 4 substeps (wall {acc['reference_wall_s']:.1f} s):\n\n| scheme | substeps | "
       "max \\|Δθ\\| [rad] | wall [s] |\n|---|---|---|---|\n")

@@ -1,4 +1,5 @@
-"""The lab arm's analyses as data (issue 10): paper's PD vs lab, sensitivity, MuJoCo step convergence.
+"""The lab arm's analyses as data (issue 10): paper's PD vs lab, case 3, sensitivity, the MuJoCo step's
+figures against an accurate analytic reference, the current-loop lag.
 
 Every function returns plain rows (dicts of numbers and strings); ``experiments/lab_report.py``
 turns them into ``renders/lab_report.md``.
@@ -20,8 +21,9 @@ from ..errors import SimulationError
 from ..names import PAPER_GROUPS, POS
 from ..params import variant
 
-__all__ = ["window_of", "run_metrics", "comparison", "paper_pd_digital", "sensitivity", "mujoco_convergence",
-           "analytic_accuracy", "noise_repeatability", "BOUNDS"]
+__all__ = ["window_of", "run_metrics", "comparison", "paper_pd_digital", "sensitivity",
+           "analytic_accuracy", "noise_repeatability", "figure_agreement", "lag_effect", "lag_eigenvalues",
+           "case3_comparison", "BOUNDS"]
 
 #: The bounds of issue 10's "Must show" [rad]: case 1 window errors; case 2 (default variant) max errors.
 BOUNDS = {"case1": {"e1": 2e-3, "e3": 2e-3}, "case2": {"e1": 2e-3, "e3": 5e-3}}
@@ -136,26 +138,6 @@ def sensitivity(engine: str = "mujoco", duration: float = 20.0, rates=(250.0, 50
     return rows
 
 
-def mujoco_convergence(dts=(1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5), duration: float = 20.0, substeps_ref: int = 4):
-    """MuJoCo ``mj_step`` (implicitfast) at physics steps ``dts`` against the analytic engine.
-
-    Case 2 (default variant), lab controller, ideal sensors. The reference is the analytic engine
-    with ``substeps_ref`` ROS2 steps per sample. Rows: dt, max |Δθ| over the run (θ1, θ2, θM1, θM2),
-    the relative difference of the [15, 20] figures e1, e3, the wall time.
-    """
-    ref = simulate("case2", "lab", duration=duration, encoder_counts=None, substeps=substeps_ref)
-    me_ref = ref.max_error(window_of(ref))[POS]
-    rows = []
-    for dt in dts:
-        r = simulate("case2", "lab", engine="mujoco", duration=duration, encoder_counts=None, dt=dt)
-        d = np.abs(r.x[:, POS] - ref.x[:, POS]).max(axis=0)
-        me = r.max_error(window_of(r))[POS]
-        rows.append({"dt": dt, "max_dtheta": d.tolist(), "rel_window": (np.abs(me - me_ref) / np.abs(me_ref)).tolist(),
-                     "window_e": me.tolist(), "wall_s": r.info["wall_s"], "steps_per_sample": round(1e-3 / dt),
-                     "load": os.getloadavg()[0]})
-    return {"reference": {"e_window": me_ref.tolist(), "wall_s": ref.info["wall_s"]}, "rows": rows}
-
-
 def analytic_accuracy(duration: float = 5.0):
     """The analytic engine's between-sample schemes on case 2 (lab, ideal sensors) against ``expo``
     with 4 substeps (exact for the linear part; ≈2e-9 rad from scipy Radau at rtol 1e-9, see
@@ -177,3 +159,137 @@ def noise_repeatability(noise: float = 1.0, seed: int = 42, duration: float = 20
                                                           and np.array_equal(a.current, b.current)),
             "other_seed_differs": bool(not np.array_equal(a.measured, c.measured)),
             "e_window": run_metrics(a)["e_window"], "e_window_other_seed": run_metrics(c)["e_window"]}
+
+
+def figure_agreement(case: str = "case2", dts=(1e-3, 5e-4, 2.5e-4, 1.25e-4, 1e-4, 5e-5, 2.5e-5, 1e-5),
+                     duration: float = 20.0, substeps=(8, 16)):
+    """The [15, 20] figures e1, e3 of MuJoCo ``mj_step`` at physics steps ``dts`` against an accurate
+    analytic reference (ideal sensors, lab, the case's default parameters).
+
+    Reference: the analytic engine with ROS2 at ``substeps`` (n, 2n) steps per sample and the
+    Jacobian refreshed every sample, Richardson-extrapolated for its second order:
+    F = F_2n + (F_2n − F_n)/3; ``ref_error`` is |F − F_2n|/|F| (its own remaining error). For MuJoCo
+    (first order) the two smallest steps give the extrapolated limit F_mj = F_a + (F_a − F_b)·a/(b − a)
+    (a < b): if the difference were MuJoCo's step error, F_mj ≈ F; a true model difference would
+    stay in F_mj − F.
+    """
+    P = [0, 2]
+    n, n2 = substeps
+    rn, r2 = (simulate(case, "lab", duration=duration, encoder_counts=None, substeps=k, jac_every=1)
+              for k in (n, n2))
+    fn, f2 = (r.max_error(window_of(r))[P] for r in (rn, r2))
+    ref = f2 + (f2 - fn) / 3.0
+    rows = []
+    for dt in dts:
+        r = simulate(case, "lab", engine="mujoco", duration=duration, encoder_counts=None, dt=dt)
+        f = r.max_error(window_of(r))[P]
+        rows.append({"dt": dt, "fig": f.tolist(), "rel": (np.abs(f - ref) / np.abs(ref)).tolist(),
+                     "max_dtheta": float(np.abs(r.x[:, POS] - r2.x[:, POS]).max()), "wall_s": r.info["wall_s"],
+                     "load": os.getloadavg()[0], "steps_per_sample": round(1e-3 / dt)})
+    a, b = sorted(rows, key=lambda r: r["dt"])[:2]
+    fa, fb = np.array(a["fig"]), np.array(b["fig"])
+    mj_limit = fa + (fa - fb) * a["dt"] / (b["dt"] - a["dt"])
+    return {"case": case, "reference": ref.tolist(), "ref_error": (np.abs(ref - f2) / np.abs(ref)).tolist(),
+            "ref_wall_s": [rn.info["wall_s"], r2.info["wall_s"]], "substeps": list(substeps), "rows": rows,
+            "mujoco_limit": mj_limit.tolist(), "limit_rel": (np.abs(mj_limit - ref) / np.abs(ref)).tolist()}
+
+
+def lag_eigenvalues(case: str = "case2", bandwidth: float = 2000.0):
+    """The default lab design's sampled loop (encoders) with and without a first-order current loop
+    of ``bandwidth`` [Hz] in the ZOH model: the largest |z| at the design pose and θ2 = 0, π.
+
+    The lagged model has the actual currents as 2 more states, ZOH of the augmented continuous
+    model (input: the commanded current); K is the design's, unchanged.
+    """
+    import math
+
+    from scipy.linalg import expm
+
+    from .. import dynamics
+    from ..control.digital import loop_matrix
+    from ..design import linearize
+
+    c = CASES[case]
+    p = c.default_params()
+    law = make_controller("lab", p, reference=c.reference, start_pose=tuple(c.x0[0::2]))
+    K, h, s = law.lab_design.K, law.period, law.sensors
+    wc = 2 * math.pi * bandwidth
+    rows = []
+    for pose in ((math.pi / 3, math.pi / 2), (math.pi / 3, 0.0), (math.pi / 3, math.pi)):
+        x, u = dynamics.static_state(*pose, p)
+        A, B = linearize(p, x, u)
+        M = np.zeros((10, 10))
+        M[:8, :8], M[:8, 8:] = A * h, B * h
+        E = expm(M)
+        Ac = np.zeros((12, 12))
+        Ac[:8, :8], Ac[:8, 8:10] = A * h, B * h
+        Ac[8:10, 8:10], Ac[8:10, 10:] = -wc * h * np.eye(2), wc * h * np.eye(2)
+        E2 = expm(Ac)
+        z0 = np.sort(np.abs(np.linalg.eigvals(loop_matrix(E[:8, :8], E[:8, 8:], K, s, h))))[::-1]
+        z1 = np.sort(np.abs(np.linalg.eigvals(loop_matrix(E2[:10, :10], E2[:10, 10:], np.hstack([K, np.zeros((2, 2))]),
+                                                          s, h))))[::-1]
+        rows.append({"pose": pose, "no_lag": z0[:4].tolist(), "lag": z1[:4].tolist()})
+    return {"case": case, "w": law.lab_design.w, "rows": rows}
+
+
+def lag_effect(cases=("case1", "case2", "case3"), duration: float = 20.0, engines=("analytic", "mujoco")):
+    """What the current loop (2 kHz first-order lag, L = 2 mH) changes, default encoders.
+
+    Per case: the default (ideal current loop); the same design on a plant that simulates the lag;
+    the lag-aware design (``DriveParams(lag=True)``: its voltage budget holds L ωc × the sensors'
+    per-sample current step). Figures, peaks, the largest per-sample command step [A].
+    """
+    from ..control.drive import DriveParams
+
+    rows = []
+    for case in cases:
+        c = CASES[case]
+        p = c.default_params()
+        for label, design_lag, plant_lag in (("ideal current loop (default)", False, False),
+                                             ("lag in the plant, same design", False, True),
+                                             ("lag-aware design (lag=True)", True, True)):
+            for eng in engines:
+                law = make_controller("lab", p, reference=c.reference, start_pose=tuple(c.x0[0::2]),
+                                      drive=DriveParams(lag=design_lag))
+                if plant_lag != design_lag:
+                    d = DriveParams(lag=plant_lag)
+                    law.drive = d if case != "case3" else type(law.drive)(d, law.drive.motor)
+                r = simulate(case, law, engine=eng, params=p, duration=duration)
+                row = {"case": case, "setting": label, "engine": eng, "w": law.lab_design.w,
+                       "limited_by": law.lab_design.limited_by, **run_metrics(r),
+                       "max_step_A": np.abs(np.diff(r.current, axis=0)).max(axis=0).tolist(),
+                       "v_end_max": r.info["v_end_max"]}
+                if case == "case3":
+                    row.update(case3_figures(r))
+                rows.append(row)
+    return rows
+
+
+def case3_figures(r) -> dict:
+    """Case-3 figures of a run: link-1 vibration in the window (max |e1|, peak-to-peak θ1 [rad]) and the
+    mean rotor and link-2 speeds there [rad/s]."""
+    w = window_of(r)
+    m = (r.t >= w[0]) & (r.t <= w[1])
+    th1 = r.x[m, 0]
+    return {"e1_window": float(np.abs(r.error[m, 0]).max()), "theta1_pp": float(th1.max() - th1.min()),
+            "rotor_speed": float(r.x[m, 7].mean()), "link2_speed": float(r.x[m, 3].mean())}
+
+
+def case3_comparison(engines=("analytic", "mujoco"), duration: float = 20.0):
+    """Case 3: the paper's case-3 controller (``voltage``: continuous, unlimited link-1 LQR) against the
+    lab (1 kHz, encoders, 30 A / 48 V on motor 1), motor 2 on the same voltage source, both engines."""
+    rows = []
+    for ctrl in ("voltage", "lab"):
+        for eng in engines:
+            r = simulate("case3", ctrl, engine=eng, duration=duration)
+            row = {"controller": ctrl, "engine": eng, **run_metrics(r), **case3_figures(r),
+                   "voltage_recorded": r.voltage is not None, "load": os.getloadavg()[0]}
+            if ctrl == "lab":
+                row["design"] = r.info["design"]
+                row["v_end_max"] = r.info["v_end_max"]
+            else:       # motor 2 is on its source (V ≤ V(t)); motor 1's is what a drive would need
+                from ..control.voltage import DCMotorParams
+
+                row["peak_V"][1] = float(np.abs(DCMotorParams().voltages(r.t)).max())
+            rows.append(row)
+    return rows
