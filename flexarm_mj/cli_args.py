@@ -124,6 +124,8 @@ def check_lab(args, fm, case, params, controllers) -> None:
     from .control.digital import schedule
 
     opts = lab_options(args, "analytic")
+    if getattr(args, "motor", None) is not None:          # case 3: motor 2's source (--voltage-profile, --v-max)
+        opts["motor"] = args.motor
     fm.make_controller("lab", params, reference=case.reference, start_pose=tuple(case.x0[0::2]), **opts)
     rate = opts.get("rate", 1000.0)
     schedule(args.duration, 1.0 / rate, 1e-3, step=args.dt)   # the MuJoCo physics step (None: min(period, dt_out))

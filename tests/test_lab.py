@@ -217,3 +217,12 @@ def test_current_loop_lag_both_engines_design_keeps_L_di_dt_inside_V_max():
     assert np.abs(res["mujoco"].x - res["analytic"].x)[:, [0, 2, 4, 6]].max() <= 1e-3
     for case, drive in (("case2", DriveParams(mode="voltage", lag=True)), ("case3", drive)):  # voltage mode: no current loop
         _within_limits(fm.simulate(case, "lab", engine="mujoco", duration=0.5, drive=drive), V_max=48.0)
+
+
+@pytest.mark.parametrize("args", [["--delay"], ["--i-max", "10"], ["--voltage-profile", "0:0,1:30", "--v-max", "24"]])
+def test_cli_case3_lab_bad_input_exit_2(tmp_path, capsys, args):
+    out = tmp_path / "out"
+    code = run.main(["case3", "--controller", "lab", "--duration", "1", "--out", str(out), "--quiet", *args])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "error" in err
+    assert not out.exists()
