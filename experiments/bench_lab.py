@@ -1,8 +1,9 @@
 """Speed of the lab loop on MuJoCo natively: a 20 s case-2 lab run with mj_step, against the analytic engine.
 
-Prints a table (one run each, measured in this process): wall time of the MuJoCo ``mj_step`` run,
-of the bare C stepping alone (the same number of ``mj_step`` calls with no controller), of the
-analytic engine, and the largest |Δθ| between the two engines. Targets (issue 10): MuJoCo ≤ 1.0 s
+Prints a table (best of ``--repeat``, measured in this process): wall time of the MuJoCo ``mj_step``
+run, of the bare C stepping alone (the same number of ``mj_step`` calls with no controller), of the
+analytic engine, and the largest |Δθ| between the two engines; also case 3 (motor 2 on its voltage
+source) and the simulated current loop (``DriveParams(lag=True)``), as ratios to the default run. Targets (issue 10): MuJoCo ≤ 1.0 s
 per 20 s run on 2 cores; within 1e-3 rad of the analytic engine. Say whether the machine was
 shared when you quote the numbers (``os.getloadavg()`` is printed).
 Usage: ``python experiments/bench_lab.py [--repeat 3]``.
@@ -18,6 +19,7 @@ import mujoco
 import numpy as np
 
 import flexarm_mj as fm
+from flexarm_mj.control.drive import DriveParams
 from flexarm_mj.engines.mujoco import MujocoArm
 from flexarm_mj.engines.mujoco_sampled import default_dt
 
@@ -29,12 +31,13 @@ def main(argv=None):
     print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     fm.simulate("case2", "lab", engine="mujoco", duration=0.01)       # imports, design cache
     rows = []
-    for sensors in ("default encoders", "ideal sensors"):
-        opts = {} if sensors == "default encoders" else {"encoder_counts": None}
-        mj = [fm.simulate("case2", "lab", engine="mujoco", **opts) for _ in range(args.repeat)]
-        an = fm.simulate("case2", "lab", engine="analytic", **opts)
+    for label, case, opts in (("default encoders", "case2", {}), ("ideal sensors", "case2", {"encoder_counts": None}),
+                              ("current loop (lag)", "case2", {"drive": DriveParams(lag=True)}),
+                              ("case 3 (source)", "case3", {})):
+        mj = [fm.simulate(case, "lab", engine="mujoco", **opts) for _ in range(args.repeat)]
+        an = fm.simulate(case, "lab", engine="analytic", **opts)
         d = np.abs(mj[0].x[:, [0, 2, 4, 6]] - an.x[:, [0, 2, 4, 6]]).max()
-        rows.append((sensors, min(r.info["wall_s"] for r in mj), an.info["wall_s"], d))
+        rows.append((label, min(r.info["wall_s"] for r in mj), an.info["wall_s"], d))
     arm = MujocoArm(fm.CASES["case2"].default_params())
     dt = default_dt(1e-3)
     arm.model.opt.timestep = dt
@@ -47,9 +50,9 @@ def main(argv=None):
             mujoco.mj_step(arm.model, arm.data, n // 20000)
         best = min(best, time.perf_counter() - t0)
     print(f"\n20 s case-2 lab run, 1 kHz, MuJoCo dt = {dt:g} s ({n} steps), best of {args.repeat}")
-    print(f"{'sensors':18} {'MuJoCo mj_step [s]':>19} {'analytic [s]':>13} {'max |Δθ| [rad]':>15}")
+    print(f"{'run':20} {'MuJoCo mj_step [s]':>19} {'ratio':>6} {'analytic [s]':>13} {'max |Δθ| [rad]':>15}")
     for s, m, a, d in rows:
-        print(f"{s:18} {m:19.3f} {a:13.3f} {d:15.2e}")
+        print(f"{s:20} {m:19.3f} {m / rows[0][1]:6.2f} {a:13.3f} {d:15.2e}")
     print(f"bare C stepping (no controller, one mj_step(nstep) call per sample): {best:.3f} s; "
           f"Python per sample ≈ {(rows[0][1] - best) / 20000 * 1e6:.0f} µs")
     print(f"target: MuJoCo ≤ 1.0 s -> {'met' if rows[0][1] <= 1.0 else 'NOT met'} in this run; "

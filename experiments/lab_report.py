@@ -55,6 +55,14 @@ def main(argv=None):
     agree1 = L.figure_agreement("case1", dts=(5e-4, 1e-4, 2.5e-5), duration=T, substeps=(4, 8))
     print("case 3 ...", flush=True)
     c3 = L.case3_comparison(duration=T)
+    from flexarm_mj.control.voltage import DCMotorParams
+
+    somm_p = CASES["case3"].default_params().replace(bs=0.5, ka=0.05)
+    somm_m = DCMotorParams(V=12.0, ramp=5.0, V_max=48.0, i_max=20.0)
+    c3s = L.case3_comparison(duration=T, params=somm_p, motor=somm_m, engines=("mujoco",))
+    c3s += [dict(r, i_max=40.0) for r in L.case3_comparison(duration=T, params=somm_p, motor=somm_m,
+                                                               lab_options={"i_max": 40.0})
+            if r["controller"] == "lab"]
     print("current-loop lag ...", flush=True)
     lag_eig = [L.lag_eigenvalues(c) for c in ("case1", "case2")]
     lag = L.lag_effect(duration=T)
@@ -255,6 +263,21 @@ def main(argv=None):
       f"{100 * abs(lb[0]['rotor_speed'] / vl[0]['rotor_speed'] - 1):.2g} % apart): at Table 1 damping (ka = 6 N m s/rad) "
       "the speed is set by the friction, not by link 1's controller. (Motor 2's V for `voltage` is its source; "
       "V1 is what a drive would need.)\n\n")
+
+    w("At the damping of the Sommerfeld study (bs = 0.5, ka = 0.05 N m s/rad; 12 V after a 5 s ramp, motor 2 "
+      "±48 V, ±20 A), where the rotor turns fast enough for its reaction to matter:\n\n"
+      "| controller | engine | i_max [A] | peak \\|i1\\|, \\|i2\\| [A] | peak \\|V1\\| [V] | max \\|e1\\| in [15, 20] [rad] | "
+      "θ1 peak-to-peak [rad] | mean rotor speed [rad/s] |\n|---|---|---|---|---|---|---|---|\n")
+    for r in c3s:
+        lim = r.get("i_max", 30.0) if r["controller"] == "lab" else "—"
+        if "error" in r:
+            w(f"| {r['controller']} | {r['engine']} | {lim} | {r['error']} | | | | |\n")
+            continue
+        w(f"| {r['controller']} | {r['engine']} | {lim} | {r['peak_i'][0]:.3g}, {r['peak_i'][1]:.3g} | "
+          f"{r['peak_V'][0]:.3g} | {r['e1_window']:.2e} | {r['theta1_pp']:.2e} | {r['rotor_speed']:.4g} |\n")
+    w("\nThe design's planned current takes the rotor's centrifugal reaction at the source's steady speed (and every "
+      "θ2) into account, so a drive too small for it is refused before anything runs, naming the current it would "
+      "need.\n\n")
 
     # ---- engine agreement of the figures
     w("## MuJoCo's physics step against an accurate analytic reference: the [15, 20] figures\n\n")

@@ -275,21 +275,33 @@ def case3_figures(r) -> dict:
             "rotor_speed": float(r.x[m, 7].mean()), "link2_speed": float(r.x[m, 3].mean())}
 
 
-def case3_comparison(engines=("analytic", "mujoco"), duration: float = 20.0):
+def case3_comparison(engines=("analytic", "mujoco"), duration: float = 20.0, params=None, motor=None,
+                     lab_options=None):
     """Case 3: the paper's case-3 controller (``voltage``: continuous, unlimited link-1 LQR) against the
-    lab (1 kHz, encoders, 30 A / 48 V on motor 1), motor 2 on the same voltage source, both engines."""
+    lab (1 kHz, encoders, 30 A / 48 V on motor 1), motor 2 on the same voltage source, both engines.
+
+    ``params``, ``motor`` (DCMotorParams) and ``lab_options`` (e.g. ``{"i_max": 40.0}``) change the
+    setting; a lab design that cannot be built is a row with ``"error"``.
+    """
+    from ..control.voltage import DCMotorParams
+    from ..errors import ParameterError
+
+    motor = motor or DCMotorParams()
     rows = []
     for ctrl in ("voltage", "lab"):
         for eng in engines:
-            r = simulate("case3", ctrl, engine=eng, duration=duration)
+            opts = {"motor": motor, **((lab_options or {}) if ctrl == "lab" else {})}
+            try:
+                r = simulate("case3", ctrl, engine=eng, duration=duration, params=params, **opts)
+            except ParameterError as exc:
+                rows.append({"controller": ctrl, "engine": eng, "error": str(exc)})
+                continue
             row = {"controller": ctrl, "engine": eng, **run_metrics(r), **case3_figures(r),
                    "voltage_recorded": r.voltage is not None, "load": os.getloadavg()[0]}
             if ctrl == "lab":
                 row["design"] = r.info["design"]
                 row["v_end_max"] = r.info["v_end_max"]
             else:       # motor 2 is on its source (V ≤ V(t)); motor 1's is what a drive would need
-                from ..control.voltage import DCMotorParams
-
-                row["peak_V"][1] = float(np.abs(DCMotorParams().voltages(r.t)).max())
+                row["peak_V"][1] = float(np.abs(motor.voltages(r.t)).max())
             rows.append(row)
     return rows

@@ -20,8 +20,8 @@ L = 0), and the speed link 2 reaches is what the motor and the arm settle to. Th
   link-1/motor-1 subsystem, the 4 × 4 block of the arm linearised at θ1 = π/3, θ2 = π/2 (link 2's
   states enter as the disturbance), Q = w·diag(1e5, 1, 1e3, 0.01) (the entries of the lab's Q0),
   R = 1. w is the largest value in [1e-3, 1e6] for which the planned current (τ* over the start
-  and every θ2, at link 2's steady speed under the full source voltage, ω = kt V_max/R /
-  (ka + bv + kt ke/R)) plus the encoders' worst-case feedback stays within (1 − margin) of
+  and every θ2, at link 2's steady speed under the source's largest voltage over the horizon,
+  ω = kt V/R / (ka + bv + kt ke/R); a transient overspeed is not in the bound) plus the encoders' worst-case feedback stays within (1 − margin) of
   motor 1's i_max and V_max, and the subsystem loop (with the velocity filter) is stable at
   θ2 = 0, π/2, π, −π/2 and with M2, ks or bs off by ±10 %. With a simulated current loop
   (``DriveParams(lag=True)``) the voltage bound includes L ωc × the sensors' per-sample current
@@ -85,9 +85,9 @@ def _dlqr(Ad, Bd, w):
     return K, np.linalg.eigvals(Ad - Bd @ K)
 
 
-def steady_speed(params: ArmParams, motor) -> float:
-    """Link 2's steady speed under the full source voltage [rad/s]: kt V_max/R = (ka + bv + kt ke/R) ω."""
-    return params.kt * motor.V_max / motor.R / (params.ka + params.bv + params.kt * motor.ke / motor.R)
+def steady_speed(params: ArmParams, motor, V: float) -> float:
+    """Link 2's steady speed [rad/s] under a source voltage V [V]: kt V/R = (ka + bv + kt ke/R) ω."""
+    return params.kt * V / motor.R / (params.ka + params.bv + params.kt * motor.ke / motor.R)
 
 
 def _torque(p, q1, q2, dq1, dq2, ddq1, xp=np):
@@ -111,7 +111,7 @@ def design_link1(params: ArmParams, reference, drive: DriveParams, motor, sensor
     p = params
     t = np.arange(0.0, horizon + 0.5 * h, h)
     q1, dq1, ddq1 = (link1_start(reference, k, t) for k in range(3))
-    w2 = steady_speed(p, motor)
+    w2 = steady_speed(p, motor, float(np.abs(motor.voltages(t)).max()))
     th2 = np.linspace(-math.pi, math.pi, 73)[:, None]
     tau = np.abs(_torque(p, q1[None], th2, dq1[None], w2, ddq1[None])).max(axis=0)
     uff = (p.J * np.abs(ddq1) + p.bv * np.abs(dq1) + tau) / p.kt
