@@ -157,6 +157,9 @@ def test_must_show_20s(engine):
     r2 = fm.simulate("case2", "lab", engine=engine)
     _within_limits(r2)
     assert np.abs(r2.max_error()[0]) <= 2e-3 and np.abs(r2.max_error()[2]) <= 5e-3
+    r3 = fm.simulate("case3", "lab", engine=engine)
+    assert np.all(np.abs(r3.current) <= [30.0, 20.0]) and np.all(np.abs(r3.voltage) <= [48.0, 24.0])
+    assert np.abs(r3.error[:, 0]).max() <= 2e-3
 
 
 def test_case3_lab_both_engines_limits_voltage_and_link1():
