@@ -285,7 +285,7 @@ def main(argv=None):
     w(f"Case 2 (L2 = 0.05, M2 = 1), lab, ideal sensors, 20 s. Reference: the analytic engine with ROS2 at "
       f"{agree['substeps'][0]} and {agree['substeps'][1]} steps per sample (Jacobian every sample; wall "
       f"{agree['ref_wall_s'][0]:.1f}, {agree['ref_wall_s'][1]:.1f} s), Richardson-extrapolated: e1 = {ref[0]:.4g}, "
-      f"e3 = {ref[1]:.4g} rad (remaining error ≈ {100 * max(agree['ref_error']):.2g} %). The earlier reference (4 ROS2 "
+      f"e3 = {ref[1]:.4g} rad (the {agree['substeps'][1]}-step run is {100 * max(agree['ref_error']):.2g} % from it). The earlier reference (4 ROS2 "
       "steps, Jacobian every 10 samples) was itself ~12 % off these figures, which are of order 1e-7 rad.\n\n"
       "| dt [s] | steps per sample | e1, e3 [rad] | relative difference e1, e3 | max \\|Δθ\\| over the run [rad] | "
       "wall [s] (load average) |\n|---|---|---|---|---|---|\n")
@@ -334,8 +334,8 @@ def main(argv=None):
     d1 = max(max(abs(f - g) for f, g in zip(r["fig"], agree1["reference"])) for r in agree1["rows"])
     w(f"Case 1 (ideal sensors): the analytic figures e1, e3 are {agree1['reference'][0]:.1e}, "
       f"{agree1['reference'][1]:.1e} rad; MuJoCo's "
-      + "; ".join(f"{r['fig'][0]:.1e}, {r['fig'][1]:.1e} at dt = {r['dt']:g} s" for r in agree1["rows"])
-      + f" rad. The largest absolute difference is {d1:.1e} rad"
+      + "; ".join(f"{r['fig'][0]:.1e}, {r['fig'][1]:.1e} rad at dt = {r['dt']:g} s" for r in agree1["rows"])
+      + f". The largest absolute difference is {d1:.1e} rad"
       + (" and shrinks with dt; at this size a relative comparison measures nothing but the step error."
          if abs(agree1["rows"][-1]["fig"][0]) < abs(agree1["rows"][0]["fig"][0]) else ".") + "\n\n")
 
@@ -378,7 +378,7 @@ def main(argv=None):
                                      if aware_ok else "does NOT keep every sample within the limits")
       + f", at link errors {'still inside' if all(r['e_max'][0] <= 2e-3 for r in aware) else 'outside'} the bounds "
       f"(max \\|e1\\| over the run ≤ {max(r['e_max'][0] for r in aware):.2g} rad). The default stays the ideal "
-      "current loop (the numbers of the other sections); with noise the lag-aware budget is too tight: "
+      "current loop (the numbers of the other sections). The lag-aware budget with encoder noise (case 2): "
       + "; ".join(f"σ = {nz:g} counts: {msg}" for nz, msg in lag_noise) + ".\n\n")
     w("\n## The analytic engine between samples (case 2, lab, ideal sensors, first 5 s)\n\nAgainst the exponential "
       f"Rosenbrock–Euler scheme with 4 substeps (wall {acc['reference_wall_s']:.1f} s):\n\n| scheme | substeps | "
