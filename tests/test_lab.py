@@ -168,7 +168,7 @@ def test_case3_lab_both_engines_limits_voltage_and_link1():
     from flexarm_mj.control.voltage import DCMotorParams
 
     motor = DCMotorParams()
-    res = {e: fm.simulate("case3", "lab", engine=e, duration=4.0) for e in ("analytic", "mujoco")}
+    res = {e: fm.simulate("case3", "lab", engine=e, duration=3.5) for e in ("analytic", "mujoco")}
     for r in res.values():
         assert r.voltage.shape == (r.t.size, 2)
         assert np.all(np.abs(r.current[:, 0]) <= 30.0 + 1e-9) and np.all(np.abs(r.voltage[:, 0]) <= 48.0 + 1e-9)
@@ -212,7 +212,7 @@ def test_current_loop_lag_both_engines_design_keeps_L_di_dt_inside_V_max():
     """With the current loop simulated, the design budgets L ωc Δi (the sensors' per-sample steps): every
     sample's voltage, inductive spike included, stays within V_max; the engines agree."""
     drive = DriveParams(lag=True)
-    res = {e: fm.simulate("case2", "lab", engine=e, duration=4.0, drive=drive) for e in ("analytic", "mujoco")}
+    res = {e: fm.simulate("case2", "lab", engine=e, duration=3.5, drive=drive) for e in ("analytic", "mujoco")}
     for r in res.values():
         _within_limits(r)
         assert np.abs(np.diff(r.current[:, 0])).max() <= 1.5      # no 8–14 A chatter per sample

@@ -246,24 +246,32 @@ class SplitDrive:
         if getattr(self.motor, "L", 0.0) != 0.0:
             raise ParameterError(f"the lab's motor 2 is quasi-static (L = 0); got L = {self.motor.L:g} H "
                                  "(controller 'voltage' simulates the armature inductance)")
+        d, m = self.drive, self.motor        # per-motor arrays, built once (the per-sample path reads them)
+        for name, v in (("i_max", (d.i_max, m.i_max)), ("V_max", (d.V_max, m.V_max)), ("R", (d.R, m.R)),
+                        ("ke", (d.ke, m.ke)), ("L", (d.L, 0.0))):
+            object.__setattr__(self, "_" + name, np.array(v))
 
     mode = "split"
 
     @property
     def i_max(self) -> np.ndarray:
-        return np.array([self.drive.i_max, self.motor.i_max])
+        """Current limits (2,) [A]."""
+        return self._i_max
 
     @property
     def V_max(self) -> np.ndarray:
-        return np.array([self.drive.V_max, self.motor.V_max])
+        """Voltage limits (2,) [V]."""
+        return self._V_max
 
     @property
     def R(self) -> np.ndarray:
-        return np.array([self.drive.R, self.motor.R])
+        """Armature resistances (2,) [Ω]."""
+        return self._R
 
     @property
     def ke(self) -> np.ndarray:
-        return np.array([self.drive.ke, self.motor.ke])
+        """Back-EMF constants (2,) [V s/rad]."""
+        return self._ke
 
     @property
     def bandwidth(self) -> float:
@@ -279,12 +287,12 @@ class SplitDrive:
         h1 = self.drive.hold(np.array([float(cmd[0]), 0.0]), omega, omega_est, start)
         m = self.motor
         V2 = min(max(float(cmd[1]), -m.V_max), m.V_max)
-        return Hold(np.array([h1.i0[0], V2 / m.R]), np.array([h1.slope[0], -m.ke / m.R]), self.i_max, self.lag_mask,
-                    h1.start, h1.wc)
+        return Hold(np.array([h1.i0[0], V2 / m.R]), np.array([h1.slope[0], -m.ke / m.R]), self._i_max,
+                    self.lag_mask, h1.start, h1.wc)
 
     def voltage(self, i, omega, di=0.0) -> np.ndarray:
         """Terminal voltages R i + L di/dt + ke ω (..., 2) [V] (motor 2: L = 0)."""
-        return self.R * i + np.array([self.drive.L, 0.0]) * di + self.ke * omega
+        return self._R * i + self._L * di + self._ke * omega
 
     def actuators(self) -> tuple:
         m = self.motor
