@@ -157,3 +157,75 @@ def test_must_show_20s(engine):
     r2 = fm.simulate("case2", "lab", engine=engine)
     _within_limits(r2)
     assert np.abs(r2.max_error()[0]) <= 2e-3 and np.abs(r2.max_error()[2]) <= 5e-3
+    r3 = fm.simulate("case3", "lab", engine=engine)
+    assert np.all(np.abs(r3.current) <= [30.0, 20.0]) and np.all(np.abs(r3.voltage) <= [48.0, 24.0])
+    assert np.abs(r3.error[:, 0]).max() <= 2e-3
+
+
+def test_case3_lab_both_engines_limits_voltage_and_link1():
+    """Case 3: motor 2 on its voltage source (V(t) held per sample, in SimResult.voltage), link 1 by the
+    lab design within motor 1's limits; both engines agree."""
+    from flexarm_mj.control.voltage import DCMotorParams
+
+    motor = DCMotorParams()
+    res = {e: fm.simulate("case3", "lab", engine=e, duration=3.5) for e in ("analytic", "mujoco")}
+    for r in res.values():
+        assert r.voltage.shape == (r.t.size, 2)
+        assert np.all(np.abs(r.current[:, 0]) <= 30.0 + 1e-9) and np.all(np.abs(r.voltage[:, 0]) <= 48.0 + 1e-9)
+        assert np.all(np.abs(r.current[:, 1]) <= motor.i_max + 1e-9)
+        free = np.abs(r.current[:-1, 1]) < motor.i_max - 1e-9          # motor 2 not current-limited
+        assert free.mean() > 0.9
+        assert np.allclose(r.voltage[:-1, 1][free], motor.voltages(r.t[:-1] + 5e-4)[free], atol=1e-9)
+        assert np.abs(r.error[:, 0]).max() <= 1e-4                        # link 1 through the start
+        assert r.info["i_max"] == [30.0, motor.i_max] and r.info["design"]["limited_by"] in ("i_max", "V_max",
+                                                                                           "stability", "w_max")
+        assert r.x[-1, 7] > 0.5                                           # the source spins link 2
+    assert np.abs(res["mujoco"].x - res["analytic"].x)[:, [0, 2, 4, 6]].max() <= 1e-3
+
+
+def test_case3_lab_bad_options():
+    from flexarm_mj.control.voltage import DCMotorParams
+
+    with pytest.raises(ParameterError, match="L = 0"):
+        fm.simulate("case3", "lab", duration=0.01, motor=DCMotorParams(L=1e-3))
+    with pytest.raises(ParameterError, match="delay"):
+        fm.simulate("case3", "lab", duration=0.01, delay=True)
+    with pytest.raises(ParameterError, match="case3 only"):
+        fm.simulate("case1", "lab", duration=0.01, motor=DCMotorParams())
+    with pytest.raises(ParameterError, match="i_max = 10 A"):
+        fm.simulate("case3", "lab", duration=0.01, i_max=10.0)
+
+
+def test_current_loop_lag_hold_is_the_exact_mean_and_the_voltage_has_L_di_dt():
+    d = DriveParams(lag=True)
+    om = np.zeros(2)
+    h = d.hold(np.array([2.0, -1.0]), om, start=np.array([0.0, 1.0]))
+    wc = 2 * np.pi * d.bandwidth
+    i = np.array([h.actual(om, t) for t in np.linspace(0.0, 5e-4, 201)])
+    assert np.allclose(i[0], [0.0, 1.0]) and np.allclose(h.actual(om, 1e-3), [2.0, -1.0], atol=1e-4)
+    exact = [2.0, -1.0] + (np.array([0.0, 1.0]) - [2.0, -1.0]) * (1 - np.exp(-wc * 5e-4)) / (wc * 5e-4)
+    assert np.allclose(h.over(0.0, 5e-4).i0, exact, rtol=1e-12)
+    assert np.allclose(d.voltage(i[0], om, h.rate(om, 0.0)), d.R * i[0] + d.L * wc * np.array([2.0, -2.0]))
+
+
+def test_current_loop_lag_both_engines_design_keeps_L_di_dt_inside_V_max():
+    """With the current loop simulated, the design budgets L ωc Δi (the sensors' per-sample steps): every
+    sample's voltage, inductive spike included, stays within V_max; the engines agree."""
+    drive = DriveParams(lag=True)
+    res = {e: fm.simulate("case2", "lab", engine=e, duration=3.5, drive=drive) for e in ("analytic", "mujoco")}
+    for r in res.values():
+        _within_limits(r)
+        assert np.abs(np.diff(r.current[:, 0])).max() <= 1.5      # no 8–14 A chatter per sample
+        assert np.abs(r.error[:, 0]).max() <= 2e-3 and np.abs(r.error[:, 2]).max() <= 5e-3
+    assert np.abs(res["mujoco"].x - res["analytic"].x)[:, [0, 2, 4, 6]].max() <= 1e-3
+    for case, drive in (("case2", DriveParams(mode="voltage", lag=True)), ("case3", drive)):  # voltage mode: no current loop
+        _within_limits(fm.simulate(case, "lab", engine="mujoco", duration=0.5, drive=drive), V_max=48.0)
+
+
+@pytest.mark.parametrize("args", [["--delay"], ["--i-max", "10"], ["--voltage-profile", "0:0,1:30", "--v-max", "24"]])
+def test_cli_case3_lab_bad_input_exit_2(tmp_path, capsys, args):
+    out = tmp_path / "out"
+    code = run.main(["case3", "--controller", "lab", "--duration", "1", "--out", str(out), "--quiet", *args])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "error" in err
+    assert not out.exists()

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import ParameterError, SimulationError
 from ..names import POS, VEL
-from .drive import DriveParams, Hold
+from .drive import DriveParams, Hold, plain
 from .sensors import Sensors
 
 __all__ = ["DigitalLoop", "SampledRun", "is_sampled", "check_rate", "Schedule", "schedule", "loop_matrix",
@@ -79,7 +79,7 @@ class DigitalLoop:
     def setup(self) -> dict:
         """The loop's settings for ``SimResult.info``."""
         d = self.drive
-        return {"digital": True, "rate": self.rate, "delay": self.delay, "i_max": d.i_max, "V_max": d.V_max,
+        return {"digital": True, "rate": self.rate, "delay": self.delay, "i_max": plain(d.i_max), "V_max": plain(d.V_max),
                 "drive": d.as_dict(), "current_loop_lag_s": 1.0 / (2.0 * math.pi * d.bandwidth),
                 "sensors": self.sensors.as_dict()}
 
@@ -111,6 +111,10 @@ class SampledRun:
         The law's last command [A] (before the drive's limits).
     v_end : ndarray, shape (2,)
         max |V| [V] of each hold at its end (just before the next sample), over the run.
+
+    With a current-loop lag the outputs at a sample are the actual current (the previous
+    command's, nearly) and the voltage just after the new command, R i + L di/dt + ke ω, the
+    largest of the interval (|di/dt| decays from there).
     """
 
     def __init__(self, loop, x0: np.ndarray):
@@ -129,8 +133,15 @@ class SampledRun:
         loop = self.loop
         drive = loop.drive
         om = x[5::2]                                   # θ̇M1, θ̇M2
+        start = None
         if self.hold is not None:
-            v = np.abs(drive.voltage(self.hold.current(om), om))
+            prev = self.hold
+            if prev.lag is None:
+                v = np.abs(drive.voltage(prev.current(om), om))
+            else:                                      # the current loop's state carries over
+                h = loop.period
+                start = prev.actual(om, h)
+                v = np.abs(drive.voltage(start, om, prev.rate(om, h)))
             self.v_end = np.maximum(self.v_end, v)
         xhat = self.sensors.measure(x)
         self.xhat = xhat
@@ -140,83 +151,105 @@ class SampledRun:
         if loop.delay:
             i_cmd, self.pending = self.pending, i_cmd
         self.i_cmd = i_cmd
-        hold = drive.hold(i_cmd, om, xhat[5::2])
+        hold = drive.hold(i_cmd, om, xhat[5::2], start)
         self.hold = hold
-        i = hold.current(om)
-        self._at = (x, i, drive.voltage(i, om))
+        if hold.lag is None:
+            i = hold.current(om)
+            self._at = (x, i, drive.voltage(i, om))
+        else:                                          # just after the sample: L di/dt at its largest
+            i = hold.actual(om, 0.0)
+            self._at = (x, i, drive.voltage(i, om, hold.rate(om, 0.0)))
         return hold
 
-    def outputs(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Current (2,) [A] and voltage (2,) [V] of the present hold at the true state x."""
+    def outputs(self, x: np.ndarray, tau: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Current (2,) [A] and voltage (2,) [V] of the present hold at the true state x, τ [s] after
+        its sample (default: the end of the hold; used with a current-loop lag)."""
         if x is self._at[0]:
             return self._at[1], self._at[2]
         om = x[5::2]
-        i = self.hold.current(om)
-        return i, self.loop.drive.voltage(i, om)
+        if self.hold.lag is None:
+            i = self.hold.current(om)
+            return i, self.loop.drive.voltage(i, om)
+        h = self.loop.period if tau is None else tau
+        i = self.hold.actual(om, h)
+        return i, self.loop.drive.voltage(i, om, self.hold.rate(om, h))
 
 
-def loop_matrix(Ad, Bd, K, sensors: Sensors, period: float) -> np.ndarray:
+def loop_matrix(Ad, Bd, K, sensors: Sensors, period: float, pos=POS, vel=VEL) -> np.ndarray:
     """The sampled closed loop as one linear map, with the sensors' velocity estimate in it.
 
-    Ideal sensors: Ad − Bd K. Encoders: the state is [x (n), θ_k−1 (4), v̂_k−1 (4)] with
+    Ideal sensors: Ad − Bd K. Encoders: the state is [x (n), θ_k−1 (p), v̂_k−1 (p)] with
     v̂_k = α v̂_k−1 + (1 − α)(θ_k − θ_k−1)/h and u_k = −K [θ_k, v̂_k, (held current)]: the half-sample
-    lag of a difference quotient is in the loop, so a gain it destabilises is rejected.
+    lag of a difference quotient is in the loop, so a gain it destabilises is rejected. ``pos``,
+    ``vel`` (p each) index the measured angles and their rates in x (default the arm's 8 states;
+    states after them, e.g. a delayed current, are fed back exactly).
     """
     if sensors.ideal:
         return Ad - Bd @ K
-    n = Ad.shape[0]
+    n, npos = Ad.shape[0], len(pos)
+    nb = 2 * npos
     a = np.exp(-2.0 * np.pi * sensors.velocity_cutoff * period)
-    P = np.eye(n)[POS]                 # positions of x
-    Kp, Kv, Kr = K[:, POS], K[:, VEL], K[:, 8:]
+    P = np.eye(n)[list(pos)]           # positions of x
+    Kp, Kv, Kr = K[:, list(pos)], K[:, list(vel)], K[:, nb:]
     # v̂_k = Vx x + Vp p + Vv v
-    Vx, Vp, Vv = (1 - a) / period * P, -(1 - a) / period * np.eye(4), a * np.eye(4)
-    # u_k = −Kp P x − Kv v̂_k − Kr x[8:]
+    I = np.eye(npos)
+    Vx, Vp, Vv = (1 - a) / period * P, -(1 - a) / period * I, a * I
+    # u_k = −Kp P x − Kv v̂_k − Kr x[nb:]
     Ux = -Kp @ P - Kv @ Vx
-    if n > 8:
-        Ux[:, 8:] -= Kr
+    if n > nb:
+        Ux[:, nb:] -= Kr
     Up, Uv = -Kv @ Vp, -Kv @ Vv
-    M = np.zeros((n + 8, n + 8))
+    M = np.zeros((n + nb, n + nb))
     M[:n, :n] = Ad + Bd @ Ux
-    M[:n, n:n + 4] = Bd @ Up
-    M[:n, n + 4:] = Bd @ Uv
-    M[n:n + 4, :n] = P
-    M[n + 4:, :n], M[n + 4:, n:n + 4], M[n + 4:, n + 4:] = Vx, Vp, Vv
+    M[:n, n:n + npos] = Bd @ Up
+    M[:n, n + npos:] = Bd @ Uv
+    M[n:n + npos, :n] = P
+    M[n + npos:, :n], M[n + npos:, n:n + npos], M[n + npos:, n + npos:] = Vx, Vp, Vv
     return M
 
 
-def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000) -> np.ndarray:
-    """ℓ1 gain (2, 4) from encoder reading errors to the currents through the closed loop [A/rad].
+def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000, pos=POS, vel=VEL,
+               increment: bool = False) -> np.ndarray:
+    """ℓ1 gain (m, p) from encoder reading errors to the currents through the closed loop [A/rad].
+
+    ``increment=True``: the ℓ1 gain to the sample-to-sample change of the current, u_k − u_k−1
+    (Σₖ |hₖ − hₖ₋₁|): what a current loop must follow every sample (with inductance L and
+    bandwidth ωc, a step Δi needs L ωc Δi volts at its start).
 
     The readings are θ + η; the velocity estimate differences them, the LQR acts on both, and the
     arm moves in response (which the controller then sees too): the worst-case current deviation
     for |ηᵢ| ≤ ε is Σₖ |hₖ| ε, with hₖ the impulse response of the linear sampled loop (summed
     over ``n_steps`` samples; the slowest mode, the deflection relaxation |z| = 0.9991, decays
-    by e⁻¹⁰ in 11 000 samples at 1 kHz).
+    by e⁻¹⁰ in 11 000 samples at 1 kHz). ``pos``, ``vel`` as in :func:`loop_matrix`.
     """
     if sensors.ideal:
-        return np.zeros((2, 4))
-    n = Ad.shape[0]
+        return np.zeros((K.shape[0], len(pos)))
+    n, npos = Ad.shape[0], len(pos)
+    nb = 2 * npos
     a = np.exp(-2.0 * np.pi * sensors.velocity_cutoff * period)
-    P = np.eye(n)[POS]
+    P = np.eye(n)[list(pos)]
     c = (1 - a) / period
-    Kp, Kv = K[:, POS], K[:, VEL]
-    M = loop_matrix(Ad, Bd, K, sensors, period)
+    Kp, Kv = K[:, list(pos)], K[:, list(vel)]
+    M = loop_matrix(Ad, Bd, K, sensors, period, pos, vel)
     # output u_k = C ξ_k + D η_k ; input to ξ_k+1 = G η_k
-    C = np.zeros((2, n + 8))
+    C = np.zeros((K.shape[0], n + nb))
     C[:, :n] = -Kp @ P - Kv @ (c * P)
-    if n > 8:
-        C[:, 8:n] -= K[:, 8:]
-    C[:, n:n + 4] = Kv * c
-    C[:, n + 4:] = -Kv * a
+    if n > nb:
+        C[:, nb:n] -= K[:, nb:]
+    C[:, n:n + npos] = Kv * c
+    C[:, n + npos:] = -Kv * a
     D = -Kp - Kv * c
-    G = np.zeros((n + 8, 4))
+    G = np.zeros((n + nb, npos))
     G[:n] = Bd @ D
-    G[n:n + 4] = np.eye(4)
-    G[n + 4:] = c * np.eye(4)
+    G[n:n + npos] = np.eye(npos)
+    G[n + npos:] = c * np.eye(npos)
     total = np.abs(D)
     X = G
+    last = D
     for k in range(n_steps):
-        h = np.abs(C @ X)
+        hk = C @ X
+        h = np.abs(hk - last) if increment else np.abs(hk)
+        last = hk
         total += h
         # the tail: once a term is below 1e-9 of the sum, what is left (a geometric tail of the
         # slowest mode, |z| < 0.9992) adds below 1.3e-6 relative

@@ -17,21 +17,29 @@ bandwidth   2000 Hz   current-loop bandwidth of a typical servo amplifier
 
 Modes (one hold interval [t_k, t_k+1) of the digital loop):
 
-- ``"current"``: a current loop far faster than the control period holds the commanded current.
-  The drive clips the command to ±i_max and to the currents it can push against the back-EMF at
-  the motor speed ω(t_k): (±V_max − ke ω)/R. The applied voltage is V = R i + ke ω(t); the
-  loop's own lag (1/(2π·bandwidth) = 80 µs at 2 kHz) is neglected (``info`` carries it).
+- ``"current"``: a current loop of ``bandwidth`` (a first-order lag, ωc = 2π·2000 = 12 566 1/s,
+  time constant 80 µs) drives the armature towards the commanded current, i(τ) = i_c + (i(t_k) −
+  i_c) e^{−ωc τ}. The drive clips the command to ±i_max and to the currents it can push against
+  the back-EMF at the motor speed ω(t_k): (±V_max − ke ω)/R. The terminal voltage is
+  V = R i + L di/dt + ke ω: just after a command step Δi it carries L ωc Δi (25 V per ampere at
+  2 mH and 2 kHz), which is why the lab design then budgets the sensors' sample-to-sample steps.
+  With ``lag=False`` (default) the current loop is ideal: i = i_c at once, V = R i + ke ω.
 - ``"voltage"``: the controller's current command becomes a voltage V = R i_cmd + ke ω̂ (back-EMF
   compensated with the speed estimate), clipped to ±V_max and held; the armature current then
   follows the motor speed, i = (V − ke ω(t))/R (L = 0: the armature is quasi-static), clipped to
   ±i_max by the drive.
 
 Both are expressed as a :class:`Hold`: i(t) = clip(i0 + slope·ω(t), ±i_max) over the interval.
+
+:class:`SplitDrive` (case 3 of the lab): motor 1 through a :class:`DriveParams` drive, motor 2 fed
+by the voltage source of a :class:`~flexarm_mj.control.voltage.DCMotorParams` (the energy-limited
+source: its own R, ke, V_max, i_max; L = 0). Its command is [i1 [A], V2 [V]].
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,34 +47,53 @@ import numpy as np
 from ..errors import ParameterError
 from ..params import check_number
 
-__all__ = ["DriveParams", "Hold", "DRIVE_MODES"]
+__all__ = ["DriveParams", "SplitDrive", "Hold", "DRIVE_MODES", "plain"]
 
 DRIVE_MODES = ("current", "voltage")
 _ZERO2 = np.zeros(2)
 
 
+def plain(v):
+    """A float, or a list of floats for an array (for ``SimResult.info``, which is JSON)."""
+    a = np.asarray(v, float)
+    return float(a) if a.ndim == 0 else a.tolist()
+
+
 class Hold:
     """The drive's output over one hold interval: i(t) = clip(i0 + slope·ω(t), ±i_max) per motor.
+
+    With a current-loop lag (:attr:`DriveParams.lag`) the target i0 of a current-mode motor is
+    reached as i(τ) = i0 + (start − i0) e^{−ωc τ}, τ = t − t_k: :meth:`over` gives the hold whose
+    i0 is the exact mean of that current over a sub-interval (what the engines apply per step).
 
     Attributes
     ----------
     i0 : ndarray, shape (2,)
-        Current at zero motor speed [A].
+        Current at zero motor speed [A] (with a lag: the target).
     slope : ndarray, shape (2,)
         ∂i/∂ω [A s/rad] (0 in current mode, −ke/R in voltage mode).
-    i_max : float
-        Current limit [A].
+    i_max : float or ndarray, shape (2,)
+        Current limit [A] (per motor for a :class:`SplitDrive`).
+    lag : ndarray of bool, shape (2,), or None
+        Motors whose current follows a first-order current loop.
+    start : ndarray, shape (2,)
+        Actual current at the sample [A] (lagged motors).
+    wc : float
+        Current-loop bandwidth 2π f [rad/s].
     """
 
-    __slots__ = ("i0", "slope", "i_max", "const")
+    __slots__ = ("i0", "slope", "i_max", "const", "lag", "start", "wc", "jump")
 
-    def __init__(self, i0: np.ndarray, slope: np.ndarray, i_max: float):
+    def __init__(self, i0: np.ndarray, slope: np.ndarray, i_max, lag=None, start=None, wc: float = 0.0):
         self.i0, self.slope, self.i_max = i0, slope, i_max
         # current mode: i0 is already inside the limits and does not depend on ω
         self.const = slope is _ZERO2
+        self.lag, self.start, self.wc = lag, start, wc
+        # the lagged motors' start − target [A] (0 elsewhere): i(τ) = current(ω) + jump e^{−ωc τ}
+        self.jump = None if lag is None else np.where(lag, start - i0, 0.0)
 
     def current(self, omega) -> np.ndarray:
-        """Armature currents [A] at motor speeds ω (2,) [rad/s]."""
+        """Armature currents [A] at motor speeds ω (2,) [rad/s] (with a lag: the target)."""
         if self.const:
             return self.i0
         return np.minimum(np.maximum(self.i0 + self.slope * omega, -self.i_max), self.i_max)
@@ -77,6 +104,26 @@ class Hold:
             return self.slope
         i = self.i0 + self.slope * omega
         return np.where(np.abs(i) < self.i_max, self.slope, 0.0)
+
+    def actual(self, omega, tau: float) -> np.ndarray:
+        """The current (2,) [A] at τ [s] after the sample (the target where there is no lag)."""
+        if self.lag is None:
+            return self.current(omega)
+        return self.current(omega) + self.jump * math.exp(-self.wc * tau)
+
+    def rate(self, omega, tau: float) -> np.ndarray:
+        """di/dt (2,) [A/s] at τ [s] after the sample (0 without a lag; L = 0 in voltage mode)."""
+        if self.lag is None:
+            return np.zeros(2)
+        return self.jump * (-self.wc * math.exp(-self.wc * tau))
+
+    def over(self, a: float, b: float) -> "Hold":
+        """The hold applied over [a, b] [s] after the sample: the lagged currents' exact mean there."""
+        if self.lag is None:
+            return self
+        w = self.wc
+        return Hold(self.i0 + self.jump * ((math.exp(-w * a) - math.exp(-w * b)) / (w * (b - a))), self.slope,
+                    self.i_max)
 
 
 @dataclass(frozen=True)
@@ -98,6 +145,11 @@ class DriveParams:
     mode : {"current", "voltage"}
     bandwidth : float
         Current-loop bandwidth [Hz], > 0 (current mode).
+    lag : bool
+        Simulate the current loop (current mode) as a first-order lag of ``bandwidth``: the current
+        moves from its value at the sample towards the held command as e^{−2π·bandwidth·τ}, and the
+        terminal voltage includes L di/dt. False (default): the command is reached at once (an
+        ideal current loop; ``renders/lab_report.md`` gives what the lag changes).
     """
 
     R: float = 1.0
@@ -107,12 +159,15 @@ class DriveParams:
     V_max: float = 48.0
     mode: str = "current"
     bandwidth: float = 2000.0
+    lag: bool = False
 
     def __post_init__(self):
         rules = {"R": "positive", "L": "nonnegative", "ke": "positive", "i_max": "positive", "V_max": "positive",
                  "bandwidth": "positive"}
         for name, rule in rules.items():
             object.__setattr__(self, name, check_number("drive parameter", name, getattr(self, name), rule))
+        if not isinstance(self.lag, bool):
+            raise ParameterError(f"drive lag must be True or False, got {self.lag!r}")
         if self.mode not in DRIVE_MODES:
             raise ParameterError(f"drive mode must be one of {', '.join(DRIVE_MODES)}, got {self.mode!r}")
 
@@ -126,12 +181,17 @@ class DriveParams:
         hi = np.minimum((self.V_max - emf) / self.R, self.i_max)
         return lo, np.maximum(hi, lo)
 
-    def hold(self, i_cmd, omega, omega_est=None) -> Hold:
+    @property
+    def lag_mask(self):
+        """Motors (2,) whose current lags (current mode with ``lag``), or None."""
+        return np.array([True, True]) if self.lag and self.mode == "current" else None
+
+    def hold(self, i_cmd, omega, omega_est=None, start=None) -> Hold:
         """The :class:`Hold` for a commanded current i_cmd (2,) [A].
 
         ``omega`` (2,) [rad/s] is the motor speed at the sample (the current loop sees its own
         back-EMF); ``omega_est`` the controller's estimate (voltage mode's back-EMF compensation;
-        default ``omega``).
+        default ``omega``); ``start`` (2,) [A] the actual current at the sample (with ``lag``).
         """
         if self.mode == "current":        # = clip(i_cmd, current_range(ω)), on floats (the hot path)
             R, Vm, ke, im = self.R, self.V_max, self.ke, self.i_max
@@ -141,15 +201,105 @@ class DriveParams:
                 lo = max((-Vm - emf) / R, -im)
                 hi = max(min((Vm - emf) / R, im), lo)
                 out[k] = min(max(float(i_cmd[k]), lo), hi)
+            if self.lag:
+                return Hold(out, _ZERO2, im, self.lag_mask, np.zeros(2) if start is None else start,
+                            2.0 * math.pi * self.bandwidth)
             return Hold(out, _ZERO2, im)
         # voltage mode
         w = np.asarray(omega if omega_est is None else omega_est, float)
         V = np.clip(self.R * i_cmd + self.ke * w, -self.V_max, self.V_max)
         return Hold(V / self.R, np.full(2, -self.ke / self.R), self.i_max)
 
-    def voltage(self, i, omega) -> np.ndarray:
-        """Terminal voltage R i + ke ω [V] for currents i and motor speeds ω (..., 2) (L di/dt = 0 in a hold)."""
-        return self.R * i + self.ke * omega
+    def voltage(self, i, omega, di=0.0) -> np.ndarray:
+        """Terminal voltage R i + L di/dt + ke ω [V] for currents i [A], motor speeds ω [rad/s] and
+        di/dt [A/s] (..., 2) (di/dt = 0 in a hold without a current-loop lag)."""
+        return self.R * i + self.L * di + self.ke * omega
+
+    def actuators(self) -> tuple:
+        """Per motor (mode, R [Ω], ke [V s/rad], i_max [A], V_max [V]): what MuJoCo's actuators are set from."""
+        return ((self.mode, self.R, self.ke, self.i_max, self.V_max),) * 2
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class SplitDrive:
+    """Motor 1 through ``drive`` (its current or voltage mode), motor 2 from the voltage source ``motor``.
+
+    The command is [i1 [A], V2 [V]]: the law's current for motor 1 and the source's voltage (held
+    over the interval, clipped to ±motor.V_max); motor 2's current then follows its speed,
+    i2 = (V2 − ke2 ω2)/R2 clipped to ±motor.i_max (L = 0, as :class:`DriveParams`' voltage mode).
+
+    Parameters
+    ----------
+    drive : DriveParams
+        Motor 1's drive.
+    motor : DCMotorParams
+        Motor 2's armature and source (``L`` must be 0 here).
+    """
+
+    drive: DriveParams
+    motor: object
+
+    def __post_init__(self):
+        if getattr(self.motor, "L", 0.0) != 0.0:
+            raise ParameterError(f"the lab's motor 2 is quasi-static (L = 0); got L = {self.motor.L:g} H "
+                                 "(controller 'voltage' simulates the armature inductance)")
+        d, m = self.drive, self.motor        # per-motor arrays, built once (the per-sample path reads them)
+        for name, v in (("i_max", (d.i_max, m.i_max)), ("V_max", (d.V_max, m.V_max)), ("R", (d.R, m.R)),
+                        ("ke", (d.ke, m.ke)), ("L", (d.L, 0.0))):
+            object.__setattr__(self, "_" + name, np.array(v))
+
+    mode = "split"
+
+    @property
+    def i_max(self) -> np.ndarray:
+        """Current limits (2,) [A]."""
+        return self._i_max
+
+    @property
+    def V_max(self) -> np.ndarray:
+        """Voltage limits (2,) [V]."""
+        return self._V_max
+
+    @property
+    def R(self) -> np.ndarray:
+        """Armature resistances (2,) [Ω]."""
+        return self._R
+
+    @property
+    def ke(self) -> np.ndarray:
+        """Back-EMF constants (2,) [V s/rad]."""
+        return self._ke
+
+    @property
+    def bandwidth(self) -> float:
+        return self.drive.bandwidth
+
+    @property
+    def lag_mask(self):
+        """Motors (2,) whose current lags (motor 1 with a lagging drive), or None."""
+        return None if self.drive.lag_mask is None else np.array([True, False])
+
+    def hold(self, cmd, omega, omega_est=None, start=None) -> Hold:
+        """The :class:`Hold` for the command [i1 [A], V2 [V]] at motor speeds ω (2,) [rad/s]."""
+        h1 = self.drive.hold(np.array([float(cmd[0]), 0.0]), omega, omega_est, start)
+        m = self.motor
+        V2 = min(max(float(cmd[1]), -m.V_max), m.V_max)
+        return Hold(np.array([h1.i0[0], V2 / m.R]), np.array([h1.slope[0], -m.ke / m.R]), self._i_max,
+                    self.lag_mask, h1.start, h1.wc)
+
+    def voltage(self, i, omega, di=0.0) -> np.ndarray:
+        """Terminal voltages R i + L di/dt + ke ω (..., 2) [V] (motor 2: L = 0)."""
+        return self._R * i + self._L * di + self._ke * omega
+
+    def actuators(self) -> tuple:
+        m = self.motor
+        return (self.drive.actuators()[0], ("voltage", m.R, m.ke, m.i_max, m.V_max))
+
+    def as_dict(self) -> dict:
+        m = self.motor
+        return {"motor1": self.drive.as_dict(),
+                "motor2": {"source": "voltage", "R": m.R, "ke": m.ke, "V_max": m.V_max, "i_max": m.i_max,
+                           "V": m.V, "ramp": m.ramp, "profile": m.profile}}

@@ -8,7 +8,10 @@ with ``mj_step(model, data, nstep=k)`` at a physics step ``dt`` that divides the
 current [A] (``ctrlrange`` and ``forcerange`` ±i_max); voltage mode, ``ctrl`` is the held
 voltage [V] (``ctrlrange`` ±V_max) with the affine actuator i = V/R − ke θ̇M/R (gain 1/R, velocity
 bias −ke/(R kt) on the actuator velocity kt θ̇M, implicit in implicitfast) and ``forcerange``
-±i_max. Reached from :func:`flexarm_mj.engines.mujoco.run` when the law is sampled.
+±i_max. A :class:`~flexarm_mj.control.drive.SplitDrive` (case 3) sets motor 1 by its drive and
+motor 2 in voltage mode from its source. With a current-loop lag (``DriveParams(lag=True)``) the
+loop steps one physics step at a time, ``ctrl`` the lagged current's exact mean over the step.
+Reached from :func:`flexarm_mj.engines.mujoco.run` when the law is sampled.
 """
 
 from __future__ import annotations
@@ -40,26 +43,34 @@ def default_dt(period: float) -> float:
     return period / max(1, int(np.ceil(period / DEFAULT_DT - 1e-9)))
 
 
-def configure_drive(arm: MujocoArm, drive) -> None:
-    """Set the motor actuators of ``arm`` to the drive's mode and limits (see the module docstring)."""
+def configure_drive(arm: MujocoArm, drive) -> np.ndarray:
+    """Set the motor actuators of ``arm`` to the drive's modes and limits (see the module docstring).
+
+    ``drive`` is a :class:`~flexarm_mj.control.drive.DriveParams` or a
+    :class:`~flexarm_mj.control.drive.SplitDrive` (per motor: ``drive.actuators()``). Returns the
+    scale (2,) from a hold's ``i0`` [A] to ``ctrl``: 1 (current) or R [Ω] (voltage: ctrl = R i0 = V).
+    """
     m = arm.model
-    for a in arm.ctrl_idx:
+    scale = np.ones(2)
+    for k, (a, (mode, R, ke, i_max, V_max)) in enumerate(zip(arm.ctrl_idx, drive.actuators())):
         kt = float(m.actuator_gear[a, 0])
         m.actuator_ctrllimited[a] = 1
         m.actuator_forcelimited[a] = 1
-        m.actuator_forcerange[a] = (-drive.i_max, drive.i_max)
+        m.actuator_forcerange[a] = (-i_max, i_max)
         m.actuator_gainprm[a, :] = 0.0
         m.actuator_biasprm[a, :] = 0.0
         m.actuator_gaintype[a] = mujoco.mjtGain.mjGAIN_FIXED
-        if drive.mode == "current":
+        if mode == "current":
             m.actuator_gainprm[a, 0] = 1.0
             m.actuator_biastype[a] = mujoco.mjtBias.mjBIAS_NONE
-            m.actuator_ctrlrange[a] = (-drive.i_max, drive.i_max)
+            m.actuator_ctrlrange[a] = (-i_max, i_max)
         else:
-            m.actuator_gainprm[a, 0] = 1.0 / drive.R
+            m.actuator_gainprm[a, 0] = 1.0 / R
             m.actuator_biastype[a] = mujoco.mjtBias.mjBIAS_AFFINE
-            m.actuator_biasprm[a, 2] = -drive.ke / (drive.R * kt)
-            m.actuator_ctrlrange[a] = (-drive.V_max, drive.V_max)
+            m.actuator_biasprm[a, 2] = -ke / (R * kt)
+            m.actuator_ctrlrange[a] = (-V_max, V_max)
+            scale[k] = R
+    return scale
 
 
 def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, duration: float, *,
@@ -106,7 +117,7 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
     m, d = arm.model, arm.data
     m.opt.timestep = dt
     m.opt.integrator = INTEGRATORS[integrator]
-    configure_drive(arm, law.drive)
+    scale = configure_drive(arm, law.drive)
     x = np.asarray(case.x0, float)
     arm.set_x(x)
     d.time = 0.0
@@ -115,9 +126,12 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
     T, X = np.empty(n_out), np.empty((n_out, 8))
     I, V, XH = np.empty((n_out, 2)), np.empty((n_out, 2)), np.empty((n_out, 8))
     S, ci, y = arm.S, arm.ctrl_sel, np.empty(8)
-    voltage_mode = law.drive.mode == "voltage"
-    R = law.drive.R
+    lag = getattr(law.drive, "lag_mask", None) is not None
     chunk = int(np.gcd(sch.sample_every, sch.out_every))
+    if lag:     # Hold.over's mean over physics step s of a sample: i0 + (start − i0) lag_mean[s]
+        wc = 2.0 * np.pi * law.drive.bandwidth
+        edges = np.exp(-wc * dt * np.arange(sch.sample_every + 1))
+        lag_mean = (edges[:-1] - edges[1:]) / (wc * dt)
     step = mujoco.mj_step
     t0 = time.perf_counter()
     nxt = 0.0
@@ -129,11 +143,11 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
             t = j * dt
             if j % sch.sample_every == 0 and j < sch.n:
                 hold = runner.sample(j // sch.sample_every, t, x)
-                d.ctrl[ci] = hold.i0 * R if voltage_mode else hold.i0
+                d.ctrl[ci] = hold.i0 * scale
             if j % sch.out_every == 0:
                 o = j // sch.out_every
                 T[o], X[o], XH[o] = t, x, runner.xhat
-                I[o], V[o] = runner.outputs(x)
+                I[o], V[o] = runner.outputs(x, (j % sch.sample_every or sch.sample_every) * dt)
                 if not np.max(np.abs(x)) <= BLOWUP:          # also catches NaN
                     raise failure("MuJoCo sampled loop: non-finite or diverging state", t, x)
                 if o % 100 == 0 or j == sch.n:
@@ -144,7 +158,15 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
                     progress(min(t / duration, 1.0))
                     nxt = t + 0.01 * duration
             if j < sch.n:
-                step(m, d, chunk)
+                if lag:         # ctrl: the lagged current's exact mean over each physics step
+                    k0 = j % sch.sample_every
+                    if k0 == 0:
+                        base, jump = hold.i0 * scale, hold.jump * scale
+                    for s in range(k0, k0 + chunk):
+                        d.ctrl[ci] = base + jump * lag_mean[s]
+                        step(m, d)
+                else:
+                    step(m, d, chunk)
     wall = time.perf_counter() - t0
     info = dict(law.setup())
     info.update({"method": "mj_step", "solver": f"mj_step ({integrator}), {sch.sample_every} steps per sample",
