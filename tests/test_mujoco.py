@@ -1,5 +1,6 @@
 """MuJoCo engine: the generated MJCF, the qpos/qvel ↔ x map, mass matrix and dynamics, cross-validation against the analytic engine."""
 
+import dataclasses
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -289,21 +290,35 @@ def test_accelerations_equal_analytic(params):
         assert np.allclose(xdot_mj, xdot, rtol=1e-8, atol=1e-8 * np.max(np.abs(xdot)))
 
 
-def test_forward_jacobian_against_analytic(arm):
-    x = RNG.uniform(-2, 2, 8)
-    u = np.array([30.0, -20.0])
-    arm.set_x(x)
-    arm.set_current(u)
-    D, B = arm.forward_jacobian()
-    A, Bx = dynamics.jacobian(x, u, P)
-    # ∂ẋ/∂x = S [[0, I], [D]] S⁻¹ in the paper's coordinates
+def _jacobian_mismatch(arm, params, seed, n=20):
+    """Worst ratio, over n random states and currents, of |MuJoCo's finite-difference ∂ẋ/∂x − the
+    analytic one| to the tolerance 1e-6·|A| + 1e-7·max|A| (and the same for the exact ∂ẋ/∂u)."""
+    rng = np.random.default_rng(seed)                # its own draws: independent of the test order
+    worst = 0.0
     Jq = np.zeros((8, 8))
     Jq[:4, 4:] = np.eye(4)
-    Jq[4:] = D
-    Ax = arm.S @ Jq @ arm.S_inv
-    assert np.allclose(Ax, A, rtol=1e-4, atol=1e-5 * np.max(np.abs(A)))
-    Bq = np.vstack([np.zeros((4, 2)), B])
-    assert np.allclose(arm.S @ Bq, Bx, rtol=1e-9, atol=1e-9 * np.max(np.abs(Bx)))
+    for _ in range(n):
+        x, u = rng.uniform(-2, 2, 8), rng.uniform(-50, 50, 2)
+        arm.set_x(x)
+        arm.set_current(u)
+        mujoco.mj_forward(arm.model, arm.data)
+        qacc = arm.data.qacc.copy()
+        D, B = arm.forward_jacobian()
+        assert np.array_equal(arm.x(), x) and np.array_equal(arm.data.qacc, qacc)   # state restored
+        A, Bx = dynamics.jacobian(x, u, params)
+        Jq[4:] = D
+        Ax = arm.S @ Jq @ arm.S_inv                   # ∂ẋ/∂x = S [[0, I], [D]] S⁻¹
+        Bq = arm.S @ np.vstack([np.zeros((4, 2)), B])
+        worst = max(worst, np.max(np.abs(Ax - A) / (1e-6 * np.abs(A) + 1e-7 * np.max(np.abs(A)))),
+                    np.max(np.abs(Bq - Bx) / (1e-9 * np.abs(Bx) + 1e-9 * np.max(np.abs(Bx)))))
+    return worst
+
+
+def test_forward_jacobian_against_analytic(arm):
+    assert _jacobian_mismatch(arm, P, seed=5) <= 1.0
+    # the check has power: a MuJoCo arm with the link stiffness 1e-5 off fails it
+    off = mj.MujocoArm(dataclasses.replace(P, ks=P.ks * (1 + 1e-5)))
+    assert _jacobian_mismatch(off, P, seed=5) > 1.0
 
 
 # -- closed loop against the analytic engine --------------------------------------------------
