@@ -325,22 +325,54 @@ def test_forward_jacobian_against_analytic(arm):
 
 @pytest.mark.parametrize("case_name", ["case1", "case2"])
 @pytest.mark.parametrize("ctrl_name", ["pd", "pd_ff", "pid_ff"])
-def test_closed_loop_matches_analytic(case_name, ctrl_name):
+@pytest.mark.parametrize("method", ["cvodes", "radau"])
+def test_closed_loop_matches_analytic(case_name, ctrl_name, method):
+    """Both stiff methods against a tight analytic reference (CVODES at 1e-12); the default (cvodes)
+    within the engines' promise of 1e-7 rad over the whole run."""
     case = get_case(case_name)
     p = case.default_params()
     ctrl = fm.make_controller(ctrl_name, p)
-    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 20.0)
-    rm = mj.run(case, ctrl, p, "corrected", 20.0)
+    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 20.0, rtol=1e-12, atol=1e-12)
+    rm = mj.run(case, ctrl, p, "corrected", 20.0, **({} if method == "cvodes" else {"method": method}))
     assert rm.engine == "mujoco" and rm.x.shape == ra.x.shape and np.array_equal(rm.t, ra.t)
+    assert rm.info["method"] == method and "fallback" not in rm.info
     assert rm.current.shape == ra.current.shape and rm.z.shape == ra.z.shape
     dth = np.abs(rm.x - ra.x)[:, POS]
-    assert dth.max() <= 1e-3                     # links and motors, whole run
+    assert dth.max() <= (1e-7 if method == "cvodes" else 1e-3)     # links and motors, whole run
     assert dth[rm.t >= 0.1].max() <= 1e-5        # after the start-up transient
     fa, fmj = ra.max_error((15, 20)), rm.max_error((15, 20))
     pos = POS
     assert np.all(np.abs(fmj[pos] - fa[pos]) <= 0.01 * np.abs(fa[pos]))   # table figures within 1 %
     assert np.allclose(rm.iae()[pos], ra.iae()[pos], rtol=1e-3)
     assert rm.info["wall_s"] < 5.0
+
+
+def test_cvodes_solution_is_mujocos_not_the_analytic_models():
+    """The fast path's Newton matrix is the analytic model's Jacobian, its right-hand side MuJoCo's:
+    on an arm whose MuJoCo model differs (rotor 2 as a body on link 1) it follows MuJoCo (the Radau
+    path on mj_forward) to ≤ 1e-7 rad, not the analytic engine (~4e-5 rad away)."""
+    case = get_case("case2")
+    p = case.default_params()
+    ctrl = fm.make_controller("pd", p)
+    arm = mj.MujocoArm(p, xml=mjcf.arm_xml(p, rotor2="body"))
+    rc = mj.run(case, ctrl, p, "corrected", 2.0, arm=arm)
+    rr = mj.run(case, ctrl, p, "corrected", 2.0, arm=arm, method="radau")
+    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 2.0, rtol=1e-12, atol=1e-12)
+    assert rc.info["method"] == "cvodes" and rr.info["method"] == "radau"
+    d_mujoco = np.abs(rc.x - rr.x)[:, POS].max()
+    d_analytic = np.abs(rc.x - ra.x)[:, POS].max()
+    assert d_mujoco <= 1e-7 and d_analytic >= 1e-5, (d_mujoco, d_analytic)
+
+
+def test_cvodes_falls_back_to_radau_without_a_symbolic_form_and_reports_progress():
+    seen = []
+    r = fm.simulate("case2", "flat", engine="mujoco", duration=0.5, progress=seen.append)
+    assert r.info["method"] == "radau" and "no symbolic form" in r.info["fallback"]
+    assert seen[0] == 0.0 and seen[-1] == pytest.approx(1.0) and len(seen) >= 10   # Radau: every 1 % it reaches
+    seen.clear()
+    r = fm.simulate("case2", "pd", engine="mujoco", duration=0.5, progress=seen.append)
+    assert r.info["method"] == "cvodes" and "fallback" not in r.info and r.info["nfev"] > 0
+    assert seen[0] == 0.0 and seen[-1] == 1.0 and len(seen) >= 50 and seen == sorted(seen)
 
 
 def test_start_up_transient_resolved_at_1us_sampling():

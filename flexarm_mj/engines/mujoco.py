@@ -1,6 +1,6 @@
-"""MuJoCo engine: the generated MJCF arm co-simulated with the package's controllers (Radau on
-mj_forward, or mj_step). The compiled arm itself (names, state map, mass matrix, Jacobian) is
-:class:`~flexarm_mj.engines.mujoco_arm.MujocoArm`, re-exported here.
+"""MuJoCo engine: the generated MJCF arm co-simulated with the package's controllers (CVODES or
+Radau on mj_forward, or mj_step). The compiled arm itself (names, state map, mass matrix,
+Jacobian) is :class:`~flexarm_mj.engines.mujoco_arm.MujocoArm`, re-exported here.
 
 The closed loop is stiff because of the controller: the LQR's gains (~7e5 A/rad, velocity
 cross-gains ~855 N m s/rad on ~0.0027 kg m^2) put closed-loop eigenvalues near −7e5 … −2.9e6 1/s,
@@ -8,19 +8,24 @@ and a controller writing ``ctrl`` from Python is explicit for every MuJoCo integ
 ``mj_step`` is stable only at dt ≤ 2e-6 s, first order, ~20 µs per step from Python (≈200 s per
 20 s run, ~1e-3 rad error in the start-up transient).
 
-The default method keeps MuJoCo as the only model of the arm — ``mj_forward`` gives qacc for any
-(qpos, qvel, ctrl) — and integrates y = [qpos, qvel, z] with scipy's Radau IIA (order 5,
-L-stable, error-controlled). Its Newton matrix is ∂F/∂y = ∂qacc/∂(q, v) (finite differences of
-``mj_forward``) + M⁻¹B·∂u/∂x·S (``mj_solveM`` on the actuator gear, the controller's closed-form
-Jacobian, the constant map x = S y of :mod:`flexarm_mj.statemap`), so the controller is implicit.
-Measured on case 2: 0.5 s per 20 s run at ~1e-7 rad from the analytic engine
-(``experiments/bench_engines.py``).
+The stiff methods keep MuJoCo as the only model of the arm — ``mj_forward`` gives qacc for any
+(qpos, qvel, ctrl) — and integrate with error control:
+
+- ``"cvodes"`` (default): SUNDIALS CVODES (BDF, through CasADi) in tracking-error coordinates
+  y = x − x̃(t), MuJoCo's qacc through a CasADi callback, the compiled controller and reference,
+  and the analytic model's Jacobian as Newton matrix; the solution is still MuJoCo's
+  (:mod:`flexarm_mj.engines.mujoco_fast`, with the measurements). A law or reference without a
+  symbolic form, or a run beyond CVODES' step budget, runs on ``"radau"`` (``info["fallback"]``).
+- ``"radau"``: y = [qpos, qvel, z] in scipy's Radau IIA (order 5, L-stable). Its Newton matrix is
+  ∂F/∂y = ∂qacc/∂(q, v) (central differences of ``mj_forward``) + M⁻¹B·∂u/∂x·S (``mj_solveM`` on
+  the actuator gear, the controller's closed-form Jacobian, the constant map x = S y of
+  :mod:`flexarm_mj.statemap`), so the controller is implicit.
 
 The simulator choices are the engine's, not the model file's (the arm file ``flexarm.xml`` has
 none; ``scene.xml`` has the viewer's): :func:`run` disables contacts (the arm has no collision
 geometry) and MuJoCo's auto-reset, and for ``mj_step`` sets ``timestep`` and ``integrator``.
-``mj_forward``'s qacc does not depend on the timestep or the integrator (tested), so ``radau``
-needs neither.
+``mj_forward``'s qacc does not depend on the timestep or the integrator (tested), so ``cvodes``
+and ``radau`` need neither.
 """
 
 from __future__ import annotations
@@ -41,17 +46,13 @@ from .base import (BLOWUP, BudgetExceeded, Option, blowup_event, evaluation_budg
                    optional_callable, optional_positive_int, output_grid, positive_float, with_budget, with_progress)
 from .mujoco_arm import INTEGRATORS, MujocoArm, mujoco_messages, prepare_arm, qpos_qvel_from_x, x_from_qpos_qvel
 
-__all__ = [
-    "NAME", "MODELS", "OPTIONS", "METHODS", "INTEGRATORS", "MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x",
-    "closed_loop", "run",
-]
+__all__ = ["NAME", "MODELS", "OPTIONS", "METHODS", "INTEGRATORS", "MujocoArm", "x_from_qpos_qvel",
+           "qpos_qvel_from_x", "closed_loop", "run"]
 
 NAME = "mujoco"
 MODELS = ("corrected",)
-#: ``"radau"``: MuJoCo's forward dynamics (mj_forward → qacc) inside scipy's error-controlled,
-#: L-stable Radau IIA (order 5) with a Newton Jacobian assembled from MuJoCo finite differences
-#: and the controller's closed-form Jacobian. ``"mj_step"``: the plain fixed-step loop.
-METHODS = ("radau", "mj_step")
+#: The integration methods (see the module docstring and :func:`run`).
+METHODS = ("cvodes", "radau", "mj_step")
 
 
 def _method(name: str, value):
@@ -64,17 +65,22 @@ def _arm_or_none(name: str, value):
     return value
 
 
+def _optional_positive_float(name: str, value):
+    return None if value is None else positive_float(name, value)
+
+
 OPTIONS = {
-    "method": Option("radau", _method, "radau (mj_forward in scipy Radau) or mj_step"),
+    "method": Option("cvodes", _method, "cvodes (mj_forward in CVODES, error coordinates; falls back to radau for "
+                     "a law without a symbolic form, see info['fallback']), radau (mj_forward in scipy Radau) or mj_step"),
     "dt_out": Option(1e-3, positive_float, "output sample interval [s]"),
-    "rtol": Option(1e-6, positive_float, "relative tolerance (radau)"),
-    "atol": Option(1e-6, positive_float, "absolute tolerance (radau) [rad, rad/s]"),
+    "rtol": Option(None, _optional_positive_float, "relative tolerance (None: cvodes 3e-10, radau 1e-6)"),
+    "atol": Option(None, _optional_positive_float, "absolute tolerance [rad, rad/s] (None: cvodes 3e-10, radau 1e-6)"),
     "dt": Option(2e-6, positive_float, "MuJoCo timestep (mj_step) [s]"),
     "integrator": Option("implicitfast", one_of(*INTEGRATORS), "MuJoCo integrator (mj_step)"),
     "arm": Option(None, _arm_or_none, "a compiled MujocoArm to reuse"),
     "progress": Option(None, optional_callable, "callable receiving the fraction of simulated time done"),
     "max_nfev": Option(None, optional_positive_int,
-                       "cap on MuJoCo evaluations (radau; default 5e5 + 5e4 per simulated second)"),
+                       "cap on MuJoCo evaluations (cvodes, radau; default 5e5 + 5e4 per simulated second)"),
     "step_tol": Option(1e-2, positive_float,
                        "largest accepted step-doubling error estimate of mj_step on θ1, θ2, θM1, θM2 [rad]"),
 }
@@ -148,11 +154,11 @@ def _check_model(model: str | ModelSpec) -> ModelSpec:
 
 
 def _fail(t: float, x, why: str) -> SimulationError:
-    return failure(f"MuJoCo run failed ({why})", t, x)
+    return failure(f"MuJoCo run failed ({why})", t, x)   # the same words as mujoco_fast
 
 
 def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | ModelSpec, duration: float,
-        *, method: str = "radau", dt_out: float = 1e-3, rtol: float = 1e-6, atol: float = 1e-6,
+        *, method: str = "cvodes", dt_out: float = 1e-3, rtol: float | None = None, atol: float | None = None,
         dt: float = 2e-6, integrator: str = "implicitfast", arm: MujocoArm | None = None,
         progress=None, max_nfev: int | None = None, step_tol: float = 1e-2) -> SimResult:
     """Simulate the closed loop on the MuJoCo arm from ``case.x0`` over [0, duration].
@@ -168,15 +174,19 @@ def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | Mode
         Only the corrected physics; ``"printed"`` raises :class:`ParameterError`.
     duration : float
         Simulated time [s].
-    method : {"radau", "mj_step"}
-        ``"radau"`` (default): qacc from ``mj_forward`` inside scipy's Radau IIA with error control
+    method : {"cvodes", "radau", "mj_step"}
+        ``"cvodes"`` (default): ``mj_forward`` in CVODES, error coordinates
+        (:mod:`flexarm_mj.engines.mujoco_fast`; else ``"radau"``, see ``info["fallback"]``).
+        ``"radau"``: qacc from ``mj_forward`` inside scipy's Radau IIA with error control
         (``rtol``, ``atol`` on [qpos, qvel, z]) and a MuJoCo + controller Newton Jacobian.
         ``"mj_step"``: MuJoCo's own fixed-step integrator; the controller sets ``ctrl`` before every
         step and its integral state is advanced by explicit Euler.
     dt_out : float
         Output sampling period [s] (a multiple of ``dt`` for ``"mj_step"``).
-    rtol, atol : float
-        Radau tolerances [-, rad and rad/s].
+    rtol, atol : float, optional
+        Tolerances [-, rad and rad/s]: on the error coordinates for ``"cvodes"`` (default
+        :data:`~flexarm_mj.engines.mujoco_fast.DEFAULT_RTOL` = 3e-10), on [qpos, qvel, z] for
+        ``"radau"`` (default 1e-6; also on a fallback when not given).
     dt : float
         ``"mj_step"`` timestep [s]; default 2e-6 (the largest step found stable with the LQR).
     integrator : {"implicitfast", "implicit", "euler", "rk4"}
@@ -184,7 +194,7 @@ def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | Mode
     progress : callable, optional
         Called with the fraction of simulated time done, e.g. by the CLI.
     max_nfev : int, optional
-        Cap on MuJoCo evaluations for ``"radau"`` (default
+        Cap on MuJoCo evaluations for ``"cvodes"`` and ``"radau"`` (default
         :func:`~flexarm_mj.engines.base.evaluation_budget`); beyond it the run fails clearly.
     step_tol : float
         ``"mj_step"`` estimates its own error by step doubling over the first window of the run
@@ -199,7 +209,8 @@ def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | Mode
     -------
     SimResult
         Sampled on :func:`~flexarm_mj.engines.base.output_grid`; same fields as the analytic engine,
-        ``engine="mujoco"``; ``info`` has the method, wall time, evaluation counts and MuJoCo warnings.
+        ``engine="mujoco"``; ``info`` has the method, solver, wall time, evaluation counts, MuJoCo
+        warnings, and ``fallback`` (why CVODES did not run) when it fell back to Radau.
 
     Raises
     ------
@@ -221,17 +232,35 @@ def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | Mode
     z0 = controller.initial_state()
     t_eval = output_grid(duration, dt_out)
     t0 = time.perf_counter()
+    fallback = ""
     with mujoco_messages():     # MuJoCo's own text joins a SimulationError
+        if method == "cvodes":
+            from . import mujoco_fast   # imports CasADi (~0.2 s) on first use only
+            fallback = mujoco_fast.unsupported(case, controller)
+            try:
+                if not fallback:
+                    t, X, Z, info = mujoco_fast.run(arm, case, controller, duration, rtol=rtol, atol=atol,
+                                                    dt_out=dt_out, progress=progress,
+                                                    budget=max_nfev or evaluation_budget(duration))
+            except mujoco_fast.StepBudgetExceeded as exc:
+                fallback = str(exc)
+            if fallback:
+                method = "radau"
+                mujoco.mj_resetData(arm.model, arm.data)
         if method == "radau":
             budget = max_nfev or evaluation_budget(duration)
+            rtol = 1e-6 if rtol is None else rtol
+            atol = 1e-6 if atol is None else atol
             t, X, Z, info = _run_radau(arm, case, controller, x0, z0, duration, t_eval, rtol, atol, progress, budget)
-        else:
+        elif method == "mj_step":
             t, X, Z, info = _run_mj_step(arm, case, controller, x0, z0, t_eval, dt_out, dt, integrator, progress,
                                          step_tol)
     wall = time.perf_counter() - t0
     x_ref = case.reference.values(t)
     current = controller.currents(t, X, Z, x_ref)
     info.update({"method": method, "dt_out": dt_out, "wall_s": wall, "mujoco_version": mujoco.__version__})
+    if fallback:
+        info["fallback"] = f"{fallback}: ran mj_forward in scipy Radau instead of CVODES"
     return SimResult(t=t, x=X, x_ref=x_ref, current=current, z=Z, case=case.name, controller=controller.name,
                      engine=NAME, model=spec.name, params=params, info=info)
 
