@@ -95,7 +95,8 @@ def test_difference_series_is_the_engines_difference_in_microrad(recording):
         d = _scalars(data, f"/diff/pd/dtheta{j + 1}")
         want = (a.x[:, k] - np.column_stack([np.interp(a.t, m.t, m.x[:, k])])[:, 0]) * 1e6
         assert d.size == a.t.size and np.allclose(d, want, rtol=0, atol=1e-12)
-    assert np.max(np.abs(_scalars(data, "/diff/pd/dtheta2"))) > 1e-3   # not a zero series: ~1e-7 rad reads
+    # not a zero series: both engines on CVODES (MuJoCo's default since issue 14) differ by ~1e-10 rad
+    assert np.max(np.abs(_scalars(data, "/diff/pd/dtheta2"))) > 1e-5
 
 
 def test_window_box_spans_the_metric_window_at_the_steady_maximum(recording):
