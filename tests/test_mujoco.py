@@ -386,6 +386,27 @@ def test_start_up_transient_resolved_at_1us_sampling():
     assert np.abs(rm.x - ra.x)[:, POS].max() <= 1e-5
 
 
+def test_cvodes_giving_up_falls_back_to_radau(monkeypatch):
+    """A CVODES failure that is not MuJoCo's (here: the right-hand side refusing from call 200 on,
+    without a recorded reason) is a solver weakness: the run is redone on Radau, and says so."""
+    from flexarm_mj.engines import mujoco_fast
+
+    honest = mujoco_fast.MujocoForward.eval_buffer
+
+    def flaky(self, arg, res):
+        return 1 if self.n >= 200 else honest(self, arg, res)
+
+    monkeypatch.setattr(mujoco_fast.MujocoForward, "eval_buffer", flaky)
+    case = get_case("case2")
+    p = case.default_params()
+    ctrl = fm.make_controller("pd", p)
+    r = mj.run(case, ctrl, p, "corrected", 0.3)
+    assert r.info["method"] == "radau" and "CVODES failed (CV_" in r.info["fallback"], r.info.get("fallback")
+    monkeypatch.setattr(mujoco_fast.MujocoForward, "eval_buffer", honest)
+    ref = mj.run(case, ctrl, p, "corrected", 0.3, method="radau")
+    assert np.array_equal(r.x, ref.x)           # the very Radau run, from a clean arm
+
+
 def test_mj_step_method_short_run():
     case = get_case("case2")
     p = case.default_params()

@@ -242,7 +242,7 @@ def run(case: Case, controller: ControlLaw, params: ArmParams, model: str | Mode
                     t, X, Z, info = mujoco_fast.run(arm, case, controller, duration, rtol=rtol, atol=atol,
                                                     dt_out=dt_out, progress=progress,
                                                     budget=max_nfev or evaluation_budget(duration))
-            except mujoco_fast.StepBudgetExceeded as exc:
+            except (mujoco_fast.StepBudgetExceeded, mujoco_fast.SolverFailed) as exc:
                 fallback = str(exc)
             if fallback:
                 method = "radau"

@@ -47,19 +47,27 @@ from .base import BLOWUP, failure, output_grid
 from .cvodes import MAX_STEPS_PER_SAMPLE, StepBudgetExceeded, unsupported
 
 __all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "MujocoForward", "integrator", "run", "unsupported", "StepBudgetExceeded",
-           "cache_clear"]
+           "SolverFailed", "cache_clear"]
 
 #: Default tolerances on the error coordinates [-, rad and rad/s]. Over cases 1 and 2 × pd, pd_ff,
-#: pid_ff × the four parameter points of ``tests/test_mujoco.py`` (24 runs of 20 s), the worst
-#: max |Δθ| against the analytic CVODES run at 1e-12 was 9.4e-7 at 1e-8, 2.6e-7 at 3e-9, 5.9e-8 at
-#: 1e-9, 9.9e-9 at 3e-10 and 2.5e-9 at 1e-10, with ~1.6k, 1.9k, 2.2k, 2.5k and 2.8k MuJoCo calls
-#: per run on average. 3e-10 is the loosest with a 10× margin to the engines' 1e-7 promise (1e-9
-#: meets it by 1.7× only, and round-off moves that error by ~3×).
+#: pid_ff × the four parameter points of ``tests/test_mujoco.py`` (24 runs of 20 s;
+#: ``experiments/bench_mujoco_fast.py --study``), the worst max |Δθ| against the analytic CVODES
+#: run at 1e-12 was 9.4e-7 at 1e-8, 2.6e-7 at 3e-9, 5.9e-8 at 1e-9, 9.9e-9 at 3e-10 and 2.5e-9 at
+#: 1e-10, with 1412, 1619, 1852, 2170 and 2489 MuJoCo calls per run on average. 3e-10 is the
+#: loosest with a 10× margin to the engines' 1e-7 promise (1e-9 meets it by 1.7× only; on the
+#: analytic fast path round-off moved the 1e-9 error between 0.7e-8 and 6e-8), for ~17 % more
+#: calls than 1e-9.
 DEFAULT_RTOL = 3e-10
 DEFAULT_ATOL = 3e-10
 _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 _CACHE: dict = {}
 _CACHE_MAX = 32
+
+
+class SolverFailed(SimulationError):
+    """CVODES itself gave up (error-test or Newton failures, e.g. ``CV_ERR_FAILURE``) on a run that
+    MuJoCo evaluated without complaint: a weakness of BDF on that run, not of the arm; the engine
+    runs Radau instead (``info["fallback"]``)."""
 
 
 class _Stop(Exception):
@@ -241,12 +249,12 @@ def run(arm, case: Case, law, duration: float, *, rtol: float | None = None, ato
 
     Raises
     ------
-    StepBudgetExceeded
+    StepBudgetExceeded, SolverFailed
         CVODES needed more than :data:`~flexarm_mj.engines.cvodes.MAX_STEPS_PER_SAMPLE` steps in one
-        output interval (the caller falls back to Radau).
+        output interval, or gave up by itself (the caller falls back to Radau).
     SimulationError
-        MuJoCo's BADQACC (or any) warning, the evaluation budget, a CVODES failure, or a state
-        beyond the blow-up bound; the message has the time and the state.
+        MuJoCo's BADQACC (or any) warning, the evaluation budget, or a state beyond the blow-up
+        bound; the message has the time and the state.
     """
     rtol = DEFAULT_RTOL if rtol is None else rtol
     atol = DEFAULT_ATOL if atol is None else atol
@@ -306,4 +314,4 @@ def _failure(exc: RuntimeError, cb: MujocoForward, buf, out, case, grid) -> Simu
     k = min(max(k, 0), grid.size - 1)
     x = out[k, :8] + case.reference.value(float(grid[k])) if k else np.asarray(case.x0, float)
     flag = next((w for w in msg.replace('"', " ").split() if w.startswith("CV_")), msg)
-    return failure(f"MuJoCo run failed (CVODES: {flag})", t, x)
+    return SolverFailed(f"CVODES failed ({flag}) at t = {t:.6g} s; state x = {np.array2string(x, precision=4)}")
