@@ -114,10 +114,10 @@ def detail(args) -> None:
     arm = mj.MujocoArm(p)
     for rtol, atol in ((1e-4, 1e-4), (1e-5, 1e-5), (1e-6, 1e-6), (1e-6, 1e-8), (1e-7, 1e-9)):
         t0 = time.perf_counter()
-        r = mj.run(case, ctrl, p, "corrected", DURATION, rtol=rtol, atol=atol, arm=arm)
+        r = mj.run(case, ctrl, p, "corrected", DURATION, rtol=rtol, atol=atol, arm=arm, method="radau")
         w = time.perf_counter() - t0
         add("mujoco", "radau: mj_forward in Radau", f"rtol {rtol:g}, atol {atol:g}", r, w,
-            "**default**" if (rtol, atol) == (1e-6, 1e-6) else "",
+            "former default" if (rtol, atol) == (1e-6, 1e-6) else "",
             f"{r.info['wall_s'] / r.info['nfev'] * 1e6:.0f} µs/nfev (nfev {r.info['nfev']}, njev {r.info['njev']})")
     step_us = float("nan")
     step_rows = [("implicitfast", 2e-6, not args.quick), ("implicit", 2e-6, False), ("euler", 2e-6, False),
@@ -151,8 +151,8 @@ def detail(args) -> None:
     # the start-up transient, sampled every 1 µs (1 ms sampling can miss the peak error)
     tr_ref = analytic.run(case, ctrl, p, fm.CORRECTED, 0.2, rtol=1e-10, atol=1e-12, dt_out=1e-6, solver="radau")
     transient = []
-    for label, kw in (("radau rtol 1e-6, atol 1e-6 (default)", dict()),
-                      ("radau rtol 1e-5, atol 1e-5", dict(rtol=1e-5, atol=1e-5)),
+    for label, kw in (("radau rtol 1e-6, atol 1e-6", dict(method="radau")),
+                      ("radau rtol 1e-5, atol 1e-5", dict(rtol=1e-5, atol=1e-5, method="radau")),
                       ("mj_step implicitfast dt 2e-6", dict(method="mj_step", dt=2e-6, dt_out=2e-6)),
                       ("mj_step euler dt 2e-6", dict(method="mj_step", dt=2e-6, integrator="euler", dt_out=2e-6))):
         kw.setdefault("dt_out", 1e-6)
@@ -190,7 +190,7 @@ def detail(args) -> None:
     lines += [f"| {label} | {e:.1e} | {t:.2e} |" for label, e, t in transient]
     lines += ["", "The first table samples every 1 ms, which can straddle the peak of the start-up error; this "
               "table is the honest whole-run figure for the transient (it holds the maximum of every method)."]
-    lines += ["", "The default MuJoCo method spends its time in scipy's Radau bookkeeping, not in MuJoCo: about "
+    lines += ["", "The `radau` MuJoCo method (the default before issue 14) spends its time in scipy's Radau bookkeeping, not in MuJoCo: about "
               f"{ev['mujoco rhs']:.0f} µs per RHS evaluation (of which `mj_forward` ≈ "
               f"{floors['implicitfast'][2]:.1f} µs) and ~100 µs per evaluation of the whole integrator. "
               "The plain `mj_step` loop pays the controller call from Python every 2 µs of simulated time: "
@@ -283,6 +283,8 @@ def issue14(n_sweep: int = 40) -> list[str]:
         lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, solver="radau"))
     arm = mj.MujocoArm(p)
     row("MuJoCo (mj_forward in scipy Radau), rtol = atol = 1e-6",
+        lambda: mj.run(case, ctrl, p, "corrected", DURATION, arm=arm, method="radau"))
+    row("**MuJoCo, default: mj_forward in CVODES, error coordinates, rtol = atol = 3e-10**",
         lambda: mj.run(case, ctrl, p, "corrected", DURATION, arm=arm))
     t0 = time.perf_counter()
     tight_radau = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-8, atol=1e-10, solver="radau")
