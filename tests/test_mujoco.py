@@ -246,7 +246,7 @@ def test_keyframe_case1_hold_is_the_static_equilibrium():
 
 
 def test_forward_dynamics_do_not_depend_on_timestep_or_integrator():
-    """``radau`` uses mj_forward only: qacc is bit-identical whatever timestep and integrator the model has."""
+    """``cvodes`` and ``radau`` use mj_forward only: qacc is bit-identical whatever timestep and integrator the model has."""
     a, b = mj.MujocoArm(P), mj.MujocoArm(P)
     b.model.opt.timestep, b.model.opt.integrator = 0.01, mujoco.mjtIntegrator.mjINT_EULER
     a.model.opt.timestep, a.model.opt.integrator = 2e-6, mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -257,9 +257,10 @@ def test_forward_dynamics_do_not_depend_on_timestep_or_integrator():
         assert np.array_equal(a.qacc(q, v, u), b.qacc(q, v, u))
     case = get_case("case1")
     ctrl = fm.make_controller("pd", P)
-    r1 = mj.run(case, ctrl, P, "corrected", 0.02, arm=a)    # the stiff start-up transient
-    r2 = mj.run(case, ctrl, P, "corrected", 0.02, arm=b)
-    assert np.array_equal(r1.x, r2.x)
+    for method in ("cvodes", "radau"):
+        r1 = mj.run(case, ctrl, P, "corrected", 0.02, arm=a, method=method)    # the stiff start-up transient
+        r2 = mj.run(case, ctrl, P, "corrected", 0.02, arm=b, method=method)
+        assert np.array_equal(r1.x, r2.x)
 
 
 @pytest.mark.parametrize("params", PARAMS)
