@@ -7,9 +7,10 @@ What is integrated is ``w = [y, z]``, ``y = x − x̃(t)`` (as in :mod:`flexarm_
     u, ż = law(x̃(t) + y, z, x̃(t))
 
 The arm's accelerations come from MuJoCo only: ``mj_forward`` on the bound :class:`MujocoArm`,
-called from CVODES through a :class:`casadi.Callback` (:class:`MujocoForward`, ~5 µs per call in
-Python with the copy-free buffer interface). The controller and the reference are the compiled
-symbolic forms of :mod:`flexarm_mj.symbolic` (the same as the analytic fast path), evaluated in C.
+called from CVODES through a :class:`casadi.Callback` (:class:`MujocoForward`) on CasADi's
+copy-free buffer interface (called with CasADi matrices, a call costs ~40 µs instead of ~6). The
+controller and the reference are the compiled symbolic forms of :mod:`flexarm_mj.symbolic` (the
+same as the analytic fast path), evaluated in C.
 
 **Newton matrix.** CVODES' Newton iteration needs ∂ẇ/∂w. MuJoCo's own Jacobian would cost 8–16
 ``mj_forward`` calls by finite differences; instead the callback declares as its Jacobian the
@@ -20,14 +21,18 @@ test, use MuJoCo's ``qacc``, so the solution is MuJoCo's. ``tests/test_mujoco.py
 an arm whose MuJoCo model differs from the analytic one (rotor 2 as a body): the fast path agrees
 with the MuJoCo Radau path, not with the analytic engine.
 
-**Why this path** (``experiments/bench_mujoco_fast.py``; case 2, ``pd``, 20 s, 1 ms output):
-scipy Radau on ``mj_forward`` spends ~80 % of its time in scipy's Python (Newton, LU solves,
-dense output) and takes ~4.2k evaluations; scipy Radau in error coordinates takes more steps (issue
-14); CVODES in error coordinates takes ~2k steps, all of its linear algebra in C, and only the
-MuJoCo call crosses into Python.
+**Why this path** (``experiments/bench_mujoco_fast.py``; case 2, L2 = 0.05 m, M2 = 1 kg, ``pd``,
+20 s, 1 ms output, median of 5, load average 1.6 on 2 cores): 40 ms per run at 3.3e-9 rad from
+the analytic CVODES run at 1e-12, against 207 ms at 9.8e-8 rad for scipy Radau on ``mj_forward``
+(rtol = atol = 1e-6; 4275 MuJoCo calls, and ~115 ms of it is scipy's own Python, which no cheaper
+evaluation removes). Radau in error coordinates with the analytic Newton matrix took 640 ms (6970
+calls) at 1.8e-7 rad. Here CVODES takes ~2.2k steps and 3.1k MuJoCo calls, all of its linear
+algebra in C; a call costs ~8 µs in CVODES (of which the Python body 5.6 µs, ``mj_forward``
+~3.5 µs), a Jacobian ~18 µs (~300 per run).
 
-One-time costs, cached in-process per structure (law kind, reference kind, output grid,
-tolerances, state map): building the integrator, a few ms (``info["build_s"]``). The cached
+One-time costs: ``import casadi`` on first use (0.1–0.4 s), and building the integrator, 20–40 ms
+(``info["build_s"]``), cached in-process per structure (law kind, reference kind, output grid,
+tolerances, state map); gains and parameters are inputs, so a new parameter set reuses it. The cached
 integrator is bound to one arm at a time (not thread-safe: run it from one thread per process).
 """
 
