@@ -387,6 +387,23 @@ def test_start_up_transient_resolved_at_1us_sampling():
     assert np.abs(rm.x - ra.x)[:, POS].max() <= 1e-5
 
 
+def test_cvodes_runs_in_threads_equal_serial_runs():
+    """Each thread binds its own cached integrator to its own arm: concurrent runs equal serial ones."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    case = get_case("case2")
+    points = [fm.variant("L2_0.05_M2_1"), fm.variant("L2_0.10_M2_0.05")]
+
+    def one(p):
+        return mj.run(case, fm.make_controller("pd", p), p, "corrected", 1.0).x
+
+    serial = [one(p) for p in points]
+    with ThreadPoolExecutor(2) as pool:
+        threaded = list(pool.map(one, points))
+    assert all(np.array_equal(a, b) for a, b in zip(serial, threaded))
+    assert not np.array_equal(serial[0], serial[1])
+
+
 def test_cvodes_giving_up_falls_back_to_radau(monkeypatch):
     """A CVODES failure that is not MuJoCo's (here: the right-hand side refusing from call 200 on,
     without a recorded reason) is a solver weakness: the run is redone on Radau, and says so."""

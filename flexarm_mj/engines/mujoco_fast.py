@@ -32,12 +32,13 @@ algebra in C; a call costs ~8 µs in CVODES (of which the Python body 5.6 µs, `
 
 One-time costs: ``import casadi`` on first use (0.1–0.4 s), and building the integrator, 20–40 ms
 (``info["build_s"]``), cached in-process per structure (law kind, reference kind, output grid,
-tolerances, state map); gains and parameters are inputs, so a new parameter set reuses it. The cached
-integrator is bound to one arm at a time (not thread-safe: run it from one thread per process).
+tolerances, state map, thread); gains and parameters are inputs, so a new parameter set reuses it.
+A cached integrator is bound to one arm at a time, so each thread builds its own.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 
 import casadi as ca
@@ -205,9 +206,10 @@ def _closed_loop(cb: MujocoForward, law_form, ref_form):
 
 def integrator(S: np.ndarray, law_form, ref_form, grid: np.ndarray, rtol: float, atol: float):
     """The cached CVODES integrator and its :class:`MujocoForward`, with the build time [s]
-    (0 when cached), for a closed-loop structure on ``grid`` [s] and state map ``S`` (8, 8)."""
+    (0 when cached), for a closed-loop structure on ``grid`` [s] and state map ``S`` (8, 8), in
+    the calling thread."""
     key = (law_form.key, law_form.values.size, law_form.n_states, ref_form.key, grid.size, float(grid[-1]),
-           rtol, atol, np.asarray(S, float).tobytes())
+           rtol, atol, np.asarray(S, float).tobytes(), threading.get_ident())   # one bound callback per thread
     if key in _CACHE:
         return (*_CACHE[key], 0.0)
     t0 = time.perf_counter()
