@@ -8,14 +8,13 @@ and a controller writing ``ctrl`` from Python is explicit for every MuJoCo integ
 ``mj_step`` is stable only at dt ≤ 2e-6 s, first order, ~20 µs per step from Python (≈200 s per
 20 s run, ~1e-3 rad error in the start-up transient).
 
-The stiff methods keep MuJoCo as the only model of the arm — ``mj_forward`` gives qacc for any
-(qpos, qvel, ctrl) — and integrate with error control:
+The stiff methods keep MuJoCo as the only model of the arm (``mj_forward`` gives qacc for any
+(qpos, qvel, ctrl)) and integrate with error control:
 
-- ``"cvodes"`` (default): SUNDIALS CVODES (BDF, through CasADi) in tracking-error coordinates
-  y = x − x̃(t), MuJoCo's qacc through a CasADi callback, the compiled controller and reference,
-  and the analytic model's Jacobian as Newton matrix; the solution is still MuJoCo's
-  (:mod:`flexarm_mj.engines.mujoco_fast`, with the measurements). A law or reference without a
-  symbolic form, or a run beyond CVODES' step budget, runs on ``"radau"`` (``info["fallback"]``).
+- ``"cvodes"`` (default): CVODES (BDF, via CasADi) in tracking-error coordinates y = x − x̃(t) on
+  MuJoCo's qacc, with the analytic Jacobian as Newton matrix; the solution is MuJoCo's
+  (:mod:`flexarm_mj.engines.mujoco_fast`, with the measurements). A law without a symbolic form,
+  or a run CVODES gives up on, runs on ``"radau"`` (``info["fallback"]``).
 - ``"radau"``: y = [qpos, qvel, z] in scipy's Radau IIA (order 5, L-stable). Its Newton matrix is
   ∂F/∂y = ∂qacc/∂(q, v) (central differences of ``mj_forward``) + M⁻¹B·∂u/∂x·S (``mj_solveM`` on
   the actuator gear, the controller's closed-form Jacobian, the constant map x = S y of
@@ -24,8 +23,7 @@ The stiff methods keep MuJoCo as the only model of the arm — ``mj_forward`` gi
 The simulator choices are the engine's, not the model file's (the arm file ``flexarm.xml`` has
 none; ``scene.xml`` has the viewer's): :func:`run` disables contacts (the arm has no collision
 geometry) and MuJoCo's auto-reset, and for ``mj_step`` sets ``timestep`` and ``integrator``.
-``mj_forward``'s qacc does not depend on the timestep or the integrator (tested), so ``cvodes``
-and ``radau`` need neither.
+``mj_forward``'s qacc does not depend on the timestep or the integrator (tested).
 """
 
 from __future__ import annotations
@@ -70,8 +68,7 @@ def _optional_positive_float(name: str, value):
 
 
 OPTIONS = {
-    "method": Option("cvodes", _method, "cvodes (mj_forward in CVODES, error coordinates; falls back to radau for "
-                     "a law without a symbolic form, see info['fallback']), radau (mj_forward in scipy Radau) or mj_step"),
+    "method": Option("cvodes", _method, "cvodes (mj_forward in CVODES; else radau, see info['fallback']), radau or mj_step"),
     "dt_out": Option(1e-3, positive_float, "output sample interval [s]"),
     "rtol": Option(None, _optional_positive_float, "relative tolerance (None: cvodes 3e-10, radau 1e-6)"),
     "atol": Option(None, _optional_positive_float, "absolute tolerance [rad, rad/s] (None: cvodes 3e-10, radau 1e-6)"),
