@@ -1,5 +1,6 @@
 """MuJoCo engine: the generated MJCF, the qpos/qvel ↔ x map, mass matrix and dynamics, cross-validation against the analytic engine."""
 
+import dataclasses
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -245,7 +246,7 @@ def test_keyframe_case1_hold_is_the_static_equilibrium():
 
 
 def test_forward_dynamics_do_not_depend_on_timestep_or_integrator():
-    """``radau`` uses mj_forward only: qacc is bit-identical whatever timestep and integrator the model has."""
+    """``cvodes`` and ``radau`` use mj_forward only: qacc is bit-identical whatever timestep and integrator the model has."""
     a, b = mj.MujocoArm(P), mj.MujocoArm(P)
     b.model.opt.timestep, b.model.opt.integrator = 0.01, mujoco.mjtIntegrator.mjINT_EULER
     a.model.opt.timestep, a.model.opt.integrator = 2e-6, mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -256,9 +257,10 @@ def test_forward_dynamics_do_not_depend_on_timestep_or_integrator():
         assert np.array_equal(a.qacc(q, v, u), b.qacc(q, v, u))
     case = get_case("case1")
     ctrl = fm.make_controller("pd", P)
-    r1 = mj.run(case, ctrl, P, "corrected", 0.02, arm=a)    # the stiff start-up transient
-    r2 = mj.run(case, ctrl, P, "corrected", 0.02, arm=b)
-    assert np.array_equal(r1.x, r2.x)
+    for method in ("cvodes", "radau"):
+        r1 = mj.run(case, ctrl, P, "corrected", 0.02, arm=a, method=method)    # the stiff start-up transient
+        r2 = mj.run(case, ctrl, P, "corrected", 0.02, arm=b, method=method)
+        assert np.array_equal(r1.x, r2.x)
 
 
 @pytest.mark.parametrize("params", PARAMS)
@@ -289,43 +291,89 @@ def test_accelerations_equal_analytic(params):
         assert np.allclose(xdot_mj, xdot, rtol=1e-8, atol=1e-8 * np.max(np.abs(xdot)))
 
 
-def test_forward_jacobian_against_analytic(arm):
-    x = RNG.uniform(-2, 2, 8)
-    u = np.array([30.0, -20.0])
-    arm.set_x(x)
-    arm.set_current(u)
-    D, B = arm.forward_jacobian()
-    A, Bx = dynamics.jacobian(x, u, P)
-    # ∂ẋ/∂x = S [[0, I], [D]] S⁻¹ in the paper's coordinates
+def _jacobian_mismatch(arm, params, seed, n=20):
+    """Worst ratio, over n random states and currents, of |MuJoCo's finite-difference ∂ẋ/∂x − the
+    analytic one| to the tolerance 1e-6·|A| + 1e-7·max|A| (and the same for the exact ∂ẋ/∂u)."""
+    rng = np.random.default_rng(seed)                # its own draws: independent of the test order
+    worst = 0.0
     Jq = np.zeros((8, 8))
     Jq[:4, 4:] = np.eye(4)
-    Jq[4:] = D
-    Ax = arm.S @ Jq @ arm.S_inv
-    assert np.allclose(Ax, A, rtol=1e-4, atol=1e-5 * np.max(np.abs(A)))
-    Bq = np.vstack([np.zeros((4, 2)), B])
-    assert np.allclose(arm.S @ Bq, Bx, rtol=1e-9, atol=1e-9 * np.max(np.abs(Bx)))
+    for _ in range(n):
+        x, u = rng.uniform(-2, 2, 8), rng.uniform(-50, 50, 2)
+        arm.set_x(x)
+        arm.set_current(u)
+        mujoco.mj_forward(arm.model, arm.data)
+        qacc = arm.data.qacc.copy()
+        D, B = arm.forward_jacobian()
+        assert np.array_equal(arm.x(), x) and np.array_equal(arm.data.qacc, qacc)   # state restored
+        A, Bx = dynamics.jacobian(x, u, params)
+        Jq[4:] = D
+        Ax = arm.S @ Jq @ arm.S_inv                   # ∂ẋ/∂x = S [[0, I], [D]] S⁻¹
+        Bq = arm.S @ np.vstack([np.zeros((4, 2)), B])
+        worst = max(worst, np.max(np.abs(Ax - A) / (1e-6 * np.abs(A) + 1e-7 * np.max(np.abs(A)))),
+                    np.max(np.abs(Bq - Bx) / (1e-9 * np.abs(Bx) + 1e-9 * np.max(np.abs(Bx)))))
+    return worst
+
+
+def test_forward_jacobian_against_analytic(arm):
+    assert _jacobian_mismatch(arm, P, seed=5) <= 1.0
+    # the check has power: a MuJoCo arm with the link stiffness 1e-5 off fails it
+    off = mj.MujocoArm(dataclasses.replace(P, ks=P.ks * (1 + 1e-5)))
+    assert _jacobian_mismatch(off, P, seed=5) > 1.0
 
 
 # -- closed loop against the analytic engine --------------------------------------------------
 
 @pytest.mark.parametrize("case_name", ["case1", "case2"])
 @pytest.mark.parametrize("ctrl_name", ["pd", "pd_ff", "pid_ff"])
-def test_closed_loop_matches_analytic(case_name, ctrl_name):
+@pytest.mark.parametrize("method", ["cvodes", "radau"])
+def test_closed_loop_matches_analytic(case_name, ctrl_name, method):
+    """Both stiff methods against a tight analytic reference (CVODES at 1e-12); the default (cvodes)
+    within the engines' promise of 1e-7 rad over the whole run."""
     case = get_case(case_name)
     p = case.default_params()
     ctrl = fm.make_controller(ctrl_name, p)
-    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 20.0)
-    rm = mj.run(case, ctrl, p, "corrected", 20.0)
+    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 20.0, rtol=1e-12, atol=1e-12)
+    rm = mj.run(case, ctrl, p, "corrected", 20.0, **({} if method == "cvodes" else {"method": method}))
     assert rm.engine == "mujoco" and rm.x.shape == ra.x.shape and np.array_equal(rm.t, ra.t)
+    assert rm.info["method"] == method and "fallback" not in rm.info
     assert rm.current.shape == ra.current.shape and rm.z.shape == ra.z.shape
     dth = np.abs(rm.x - ra.x)[:, POS]
-    assert dth.max() <= 1e-3                     # links and motors, whole run
+    assert dth.max() <= (1e-7 if method == "cvodes" else 1e-3)     # links and motors, whole run
     assert dth[rm.t >= 0.1].max() <= 1e-5        # after the start-up transient
     fa, fmj = ra.max_error((15, 20)), rm.max_error((15, 20))
     pos = POS
     assert np.all(np.abs(fmj[pos] - fa[pos]) <= 0.01 * np.abs(fa[pos]))   # table figures within 1 %
     assert np.allclose(rm.iae()[pos], ra.iae()[pos], rtol=1e-3)
     assert rm.info["wall_s"] < 5.0
+
+
+def test_cvodes_solution_is_mujocos_not_the_analytic_models():
+    """The fast path's Newton matrix is the analytic model's Jacobian, its right-hand side MuJoCo's:
+    on an arm whose MuJoCo model differs (rotor 2 as a body on link 1) it follows MuJoCo (the Radau
+    path on mj_forward) to ≤ 1e-7 rad, not the analytic engine (~4e-5 rad away)."""
+    case = get_case("case2")
+    p = case.default_params()
+    ctrl = fm.make_controller("pd", p)
+    arm = mj.MujocoArm(p, xml=mjcf.arm_xml(p, rotor2="body"))
+    rc = mj.run(case, ctrl, p, "corrected", 2.0, arm=arm)
+    rr = mj.run(case, ctrl, p, "corrected", 2.0, arm=arm, method="radau")
+    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 2.0, rtol=1e-12, atol=1e-12)
+    assert rc.info["method"] == "cvodes" and rr.info["method"] == "radau"
+    d_mujoco = np.abs(rc.x - rr.x)[:, POS].max()
+    d_analytic = np.abs(rc.x - ra.x)[:, POS].max()
+    assert d_mujoco <= 1e-7 and d_analytic >= 1e-5, (d_mujoco, d_analytic)
+
+
+def test_cvodes_falls_back_to_radau_without_a_symbolic_form_and_reports_progress():
+    seen = []
+    r = fm.simulate("case2", "flat", engine="mujoco", duration=0.5, progress=seen.append)
+    assert r.info["method"] == "radau" and "no symbolic form" in r.info["fallback"]
+    assert seen[0] == 0.0 and seen[-1] == pytest.approx(1.0) and len(seen) >= 10   # Radau: every 1 % it reaches
+    seen.clear()
+    r = fm.simulate("case2", "pd", engine="mujoco", duration=0.5, progress=seen.append)
+    assert r.info["method"] == "cvodes" and "fallback" not in r.info and r.info["nfev"] > 0
+    assert seen[0] == 0.0 and seen[-1] == 1.0 and len(seen) >= 50 and seen == sorted(seen)
 
 
 def test_start_up_transient_resolved_at_1us_sampling():
@@ -337,6 +385,44 @@ def test_start_up_transient_resolved_at_1us_sampling():
     rm = mj.run(case, ctrl, p, "corrected", 0.02, dt_out=1e-6)
     assert np.max(np.abs(rm.peak_current())) > 1e5          # the transient is there
     assert np.abs(rm.x - ra.x)[:, POS].max() <= 1e-5
+
+
+def test_cvodes_runs_in_threads_equal_serial_runs():
+    """Each thread binds its own cached integrator to its own arm: concurrent runs equal serial ones."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    case = get_case("case2")
+    points = [fm.variant("L2_0.05_M2_1"), fm.variant("L2_0.10_M2_0.05")]
+
+    def one(p):
+        return mj.run(case, fm.make_controller("pd", p), p, "corrected", 1.0).x
+
+    serial = [one(p) for p in points]
+    with ThreadPoolExecutor(2) as pool:
+        threaded = list(pool.map(one, points))
+    assert all(np.array_equal(a, b) for a, b in zip(serial, threaded))
+    assert not np.array_equal(serial[0], serial[1])
+
+
+def test_cvodes_giving_up_falls_back_to_radau(monkeypatch):
+    """A CVODES failure that is not MuJoCo's (here: the right-hand side refusing from call 200 on,
+    without a recorded reason) is a solver weakness: the run is redone on Radau, and says so."""
+    from flexarm_mj.engines import mujoco_fast
+
+    honest = mujoco_fast.MujocoForward.eval_buffer
+
+    def flaky(self, arg, res):
+        return 1 if self.n >= 200 else honest(self, arg, res)
+
+    monkeypatch.setattr(mujoco_fast.MujocoForward, "eval_buffer", flaky)
+    case = get_case("case2")
+    p = case.default_params()
+    ctrl = fm.make_controller("pd", p)
+    r = mj.run(case, ctrl, p, "corrected", 0.3)
+    assert r.info["method"] == "radau" and "CVODES failed (CV_" in r.info["fallback"], r.info.get("fallback")
+    monkeypatch.setattr(mujoco_fast.MujocoForward, "eval_buffer", honest)
+    ref = mj.run(case, ctrl, p, "corrected", 0.3, method="radau")
+    assert np.array_equal(r.x, ref.x)           # the very Radau run, from a clean arm
 
 
 def test_mj_step_method_short_run():
