@@ -18,7 +18,7 @@ from .params import ArmParams
 
 __all__ = [
     "PAPER_Q", "PAPER_R", "PAPER_K", "PAPER_KI", "DesignError", "linearize", "lqr",
-    "LQRDesign", "design_lqr", "OPERATING_POINTS", "operating_point",
+    "LQRDesign", "design_lqr", "OPERATING_POINTS", "operating_point", "one_blas_thread",
 ]
 
 #: Q and R of Section 4 (weights on x1..x8 and on the two currents).
@@ -65,6 +65,24 @@ def linearize(params: ArmParams, x_op=None, u_op=None, model: str | ModelSpec = 
     return dynamics.jacobian(x_op, u_op, p, model)
 
 
+_BLAS = []   # the threadpoolctl controller, made on first use (~5 ms: it scans the loaded libraries)
+
+
+def one_blas_thread():
+    """Context manager: OpenBLAS on one thread inside it (the previous setting restored on exit, ~20 µs).
+
+    scipy's CARE solver calls OpenBLAS routines (triangular solves) that hand 8×8 problems to a
+    worker thread; that thread then busy-waits ~0.1 s for more work, a whole core spinning after
+    every design (measured: 2× the CPU of a ``simulate`` call, and a slower integration after it on
+    2 shared cores). One thread is also the faster choice at these sizes.
+    """
+    if not _BLAS:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS.append(ThreadpoolController())
+    return _BLAS[0].limit(limits=1, user_api="blas")
+
+
 def lqr(A, B, Q=PAPER_Q, R=PAPER_R, *, residual_tol: float = 1e-6):
     """Continuous-time LQR, solved and checked.
 
@@ -90,7 +108,8 @@ def lqr(A, B, Q=PAPER_Q, R=PAPER_R, *, residual_tol: float = 1e-6):
     import control  # imported here: it costs ~2 s at start-up
 
     try:
-        _, S, _ = control.lqr(A, B, Q, R, method="scipy")
+        with one_blas_thread():
+            _, S, _ = control.lqr(A, B, Q, R, method="scipy")
     except (np.linalg.LinAlgError, ValueError, control.ControlArgument) as exc:
         raise DesignError(f"CARE solve failed: {exc}") from None
     S = np.asarray(S, float)

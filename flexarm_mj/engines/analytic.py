@@ -46,8 +46,9 @@ OPTIONS = {
     "solver": Option("cvodes", one_of("cvodes", "radau"),
                      "'cvodes' (compiled, tracking-error coordinates; falls back to 'radau' for a law without "
                      "a symbolic form, see info['fallback']) or 'radau' (scipy solve_ivp with `method`)"),
-    "rtol": Option(None, _optional_positive_float, "relative tolerance (None: radau 1e-6, cvodes 1e-10)"),
-    "atol": Option(None, _optional_positive_float, "absolute tolerance [rad, rad/s] (None: radau 1e-6, cvodes 1e-10)"),
+    "rtol": Option(None, _optional_positive_float, "relative tolerance (None: radau 1e-6, cvodes 3e-11)"),
+    "atol": Option(None, _optional_positive_float, "absolute tolerance [rad, rad/s] (None: radau 1e-6, cvodes 3e-11; "
+                   "cvodes applies RATE_SCALE × atol to the rates)"),
     "dt_out": Option(1e-3, positive_float, "output sample interval [s]"),
     "method": Option("Radau", one_of("Radau", "BDF", "LSODA", "RK45", "DOP853"),
                      "scipy solve_ivp method (solver='radau' only)"),

@@ -7,8 +7,11 @@ The state integrated is ``w = [y, z]`` with ``y = x − x̃(t)`` (the tracking e
     ẏ = f(x̃(t) + y, u) − dx̃/dt,   u, ż = law(x̃(t) + y, z, x̃(t))
 
 In these coordinates the solution is small and smooth, and CVODES' variable-order BDF (Newton with
-the Jacobian by automatic differentiation, dense direct linear solve) takes ~2.5k steps for a 20 s
-case-2 run, where it runs at order 1–2 with tiny steps in x coordinates. The model, the law and the
+the Jacobian by automatic differentiation, sparse LU) takes ~2.2k steps for a 20 s case-2 run, where
+it runs at order 1–2 with tiny steps in x coordinates. The rates are integrated divided by
+:data:`RATE_SCALE` (:func:`state_scale`), i.e. with an absolute tolerance RATE_SCALE times that of
+the angles: with one tolerance for both, some runs (``gc``, the Eq. 14 feedforward) took 10⁵ steps
+chasing rate errors of ~1e-10 rad/s in lightly damped fast modes. The model, the law and the
 reference come from :mod:`flexarm_mj.symbolic` (one definition of the physics with
 :mod:`flexarm_mj.dynamics`).
 
@@ -39,14 +42,20 @@ from ..params import ArmParams
 from ..result import SimResult
 from .base import BLOWUP, failure, output_grid
 
-__all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "MAX_STEPS_PER_SAMPLE", "StepBudgetExceeded", "unsupported", "closed_loop_function", "integrator", "run", "run_many",
-           "cache_clear"]
+__all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "RATE_SCALE", "MAX_STEPS_PER_SAMPLE", "state_scale", "StepBudgetExceeded",
+           "unsupported", "closed_loop_function", "integrator", "run", "run_many", "cache_clear", "reference_samples"]
 
-#: Default tolerances of the fast path (on the error coordinates, rad and rad/s): at 1e-10 a 20 s
-#: case-2 ``pd`` run is within ~1.3e-9 rad of CVODES at 1e-12; at 1e-9 the error is 0.7–6e-8
-#: depending on round-off, too close to the 3e-8 target of issue 14.
-DEFAULT_RTOL = 1e-10
-DEFAULT_ATOL = 1e-10
+#: Default tolerances of the fast path. CVODES integrates ``ŵ = w / s`` (:func:`state_scale`), so
+#: ``DEFAULT_ATOL`` bounds the local error of the angles [rad] and controller states, and
+#: ``RATE_SCALE · DEFAULT_ATOL`` that of the rates [rad/s] (per-component absolute tolerances, which
+#: CasADi's scalar ``abstol`` cannot express otherwise). See ``docs/speed.md`` for the study behind
+#: the choice: over the paper's runs (case 1, the five case-2 variants, pd/pd_ff/pid_ff/gc, three
+#: model columns) the worst error against CVODES at 1e-12 stays below 3e-8 rad with margin, where
+#: equal tolerances on angles and rates made some runs take 10⁵ steps (lightly damped fast modes).
+DEFAULT_RTOL = 3e-11
+DEFAULT_ATOL = 3e-11
+#: Rates [rad/s] are integrated as ``rate / RATE_SCALE``: their absolute tolerance is RATE_SCALE × atol.
+RATE_SCALE = 100.0
 #: Step budget of CVODES per output interval. A paper run takes ≤ 1 step per 1 ms sample after
 #: the start (≤ ~10k steps per 20 s); a run beyond the budget is one BDF handles badly (the printed
 #: model on L2 = 0.05, M2 = 0.1 has a lightly damped mode at −3.9e5 ± 4.9e6i 1/s, outside the
@@ -56,6 +65,8 @@ MAX_STEPS_PER_SAMPLE = 5000
 _CACHE: dict = {}
 _MAPS: dict = {}
 _CACHE_MAX = 64
+_XREF: dict = {}      # (reference, grid) -> (grid, samples): see reference_samples
+_XREF_MAX = 8
 
 
 def unsupported(case: Case, law) -> str:
@@ -67,36 +78,46 @@ def unsupported(case: Case, law) -> str:
     return why
 
 
-def closed_loop_function(model: ModelSpec, law_form: symbolic.Form, ref_form: symbolic.Form):
-    """Symbols of the closed loop in error coordinates: ``(t, w, P, ẇ)`` for :func:`integrator`.
+def state_scale(n_states: int, rate_scale: float = RATE_SCALE) -> np.ndarray:
+    """Scale s of the integrated variables ``ŵ = w / s``, shape (8 + n_states,): 1 for the angles [rad]
+    and the controller states, ``rate_scale`` for the rates [rad/s]."""
+    return np.concatenate([np.tile([1.0, rate_scale], 4), np.ones(n_states)])
 
-    ``P = [arm (11), law values, reference values]`` (see :func:`flexarm_mj.symbolic.arm_vector`).
+
+def closed_loop_function(model: ModelSpec, law_form: symbolic.Form, ref_form: symbolic.Form,
+                         scale: np.ndarray | None = None):
+    """Symbols of the closed loop in scaled error coordinates: ``(t, ŵ, P, dŵ/dt)`` for :func:`integrator`.
+
+    ``ŵ = w / scale`` (``scale`` (8 + nz,), default :func:`state_scale`); ``P = [arm (11), law values,
+    reference values]`` (see :func:`flexarm_mj.symbolic.arm_vector`).
     """
     F = symbolic.model_function(model)
     L = symbolic.law_function(law_form)
     R = symbolic.reference_function(ref_form)
     nz = law_form.n_states
-    t, w = ca.SX.sym("t"), ca.SX.sym("w", 8 + nz)
+    S = ca.DM(state_scale(nz) if scale is None else np.asarray(scale, float))
+    t, ws = ca.SX.sym("t"), ca.SX.sym("w", 8 + nz)
     pa, pl, pr = (ca.SX.sym(n, k) for n, k in (("pa", len(symbolic.ARM_FIELDS)), ("pl", law_form.values.size),
                                                 ("pr", ref_form.values.size)))
+    w = ws * S
     xr, xrd = R(t, pr)
     x = xr + w[:8]
     u, zd = L(x, w[8:], xr, pl)
-    rhs = ca.vertcat(F(x, u, pa) - xrd, zd)
+    rhs = ca.vertcat(F(x, u, pa) - xrd, zd) / S
     # beyond the blow-up bound the state freezes (CVODES has no terminal event here); the output
     # check of run() then reports the first sample beyond the bound, as the Radau path does
-    return t, w, ca.vertcat(pa, pl, pr), ca.if_else(ca.mmax(ca.fabs(x)) >= BLOWUP, ca.DM.zeros(8 + nz), rhs)
+    return t, ws, ca.vertcat(pa, pl, pr), ca.if_else(ca.mmax(ca.fabs(x)) >= BLOWUP, ca.DM.zeros(8 + nz), rhs)
 
 
 def integrator(model: ModelSpec, law_form, ref_form, grid: np.ndarray, rtol: float, atol: float):
     """The cached CasADi CVODES integrator of a closed-loop structure on ``grid`` [s], and its build time [s]
     (0 when it came from the cache)."""
     key = (model, law_form.key, law_form.values.size, law_form.n_states, ref_form.key, grid.size,
-           float(grid[-1]), rtol, atol)
+           float(grid[-1]), rtol, atol, RATE_SCALE)
     if key in _CACHE:
         return _CACHE[key], 0.0
     t0 = time.perf_counter()
-    t, w, P, rhs = closed_loop_function(model, law_form, ref_form)
+    t, w, P, rhs = closed_loop_function(model, law_form, ref_form, state_scale(law_form.n_states))
     # sparse LU (csparse) for the Newton systems: CasADi's default QR takes 40× more steps (every
     # other step rejected) on the printed model with the Eq. 14 feedforward, L2 = 0.1, M2 = 0.1
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": MAX_STEPS_PER_SAMPLE,
@@ -112,6 +133,7 @@ def cache_clear() -> None:
     """Forget every built integrator (the next run pays the build again)."""
     _CACHE.clear()
     _MAPS.clear()
+    _XREF.clear()
 
 
 def _forms(case: Case, law):
@@ -126,7 +148,7 @@ class StepBudgetExceeded(SimulationError):
     """CVODES took more than :data:`MAX_STEPS_PER_SAMPLE` steps within one output interval."""
 
 
-def _cvodes_failure(exc: Exception, buf, out: np.ndarray, case: Case, grid: np.ndarray):
+def _cvodes_failure(exc: Exception, buf, out: np.ndarray, case: Case, grid: np.ndarray, scale: np.ndarray):
     """The engine's failure message for a CVODES error: its flag, the time reached, the last state
     sampled before it."""
     msg = str(exc).strip().splitlines()[-1]
@@ -137,18 +159,21 @@ def _cvodes_failure(exc: Exception, buf, out: np.ndarray, case: Case, grid: np.n
         t = float("nan")
     k = int(np.searchsorted(grid, t, side="right")) - 1 if np.isfinite(t) else 0
     k = min(max(k, 0), grid.size - 1)
-    x = out[k, :8] + case.reference.value(float(grid[k])) if k else np.asarray(case.x0, float)
+    x = out[k, :8] * scale[:8] + case.reference.value(float(grid[k])) if k else np.asarray(case.x0, float)
     if flag and flag.group(0) == "CV_TOO_MUCH_WORK":
         return StepBudgetExceeded(f"CVODES needed more than {MAX_STEPS_PER_SAMPLE} steps in one output interval")
     return failure(f"CVODES integration failed ({flag.group(0) if flag else msg})", t, x)
 
 
 def _call(integ, w0: np.ndarray, P: np.ndarray, case: Case, grid: np.ndarray, n: int = 1):
-    """Evaluate ``integ`` writing straight into a numpy array (converting CasADi's output to numpy
-    would cost ~8 ms for a 20 s run at 1 ms): returns the outputs, shape (n_out, n_w), and the
-    solver statistics (dict)."""
+    """Evaluate ``integ`` from ``w0`` (unscaled error coordinates, (8 + nz,) or (8 + nz, n)), writing
+    straight into a numpy array (converting CasADi's output to numpy would cost ~8 ms for a 20 s
+    run at 1 ms): returns the unscaled outputs, shape (n · n_out, 8 + nz), and the solver
+    statistics (dict)."""
+    scale = state_scale(w0.shape[0] - 8)
     out = np.full((grid.size * n, w0.shape[0]), np.nan)   # = CasADi's column-major (n_w, n_out)
-    x0 = np.asarray(w0, float).ravel(order="F").copy()   # column-major, kept alive until trigger() returns
+    w0s = np.asarray(w0, float) / (scale if w0.ndim == 1 else scale[:, None])
+    x0 = w0s.ravel(order="F").copy()   # column-major, kept alive until trigger() returns
     p = np.asarray(P, float).ravel(order="F").copy()
     buf, trigger = integ.buffer()
     buf.set_arg(integ.index_in("x0"), memoryview(x0))
@@ -157,15 +182,33 @@ def _call(integ, w0: np.ndarray, P: np.ndarray, case: Case, grid: np.ndarray, n:
     try:
         trigger()
     except RuntimeError as exc:
-        raise _cvodes_failure(exc, buf, out, case, grid) from None
+        raise _cvodes_failure(exc, buf, out, case, grid, scale) from None
+    out *= scale
     return out, buf.stats()
 
 
+def reference_samples(reference, grid: np.ndarray) -> np.ndarray:
+    """``reference.values(grid)``, shape (N, 8) [rad, rad/s], cached for the last few (reference, grid)
+    pairs and returned as a fresh copy (a copy costs ~0.1 ms for 20001 samples, evaluating ~0.5 ms)."""
+    try:
+        key = (reference, grid.size, float(grid[0]), float(grid[-1]))
+        hash(key)
+    except TypeError:       # an unhashable user-written reference: evaluate every time
+        return reference.values(grid)
+    hit = _XREF.get(key)
+    if hit is None or not np.array_equal(hit[0], grid):
+        if len(_XREF) >= _XREF_MAX:
+            _XREF.pop(next(iter(_XREF)))
+        hit = _XREF[key] = (grid.copy(), reference.values(grid))
+    return hit[1].copy()
+
+
 def _result(case, law, params, model, grid, W, info, x_ref=None) -> SimResult:
-    x_ref = case.reference.values(grid) if x_ref is None else x_ref.copy()
+    x_ref = reference_samples(case.reference, grid) if x_ref is None else x_ref.copy()
     x, z = W[:, :8] + x_ref, W[:, 8:]
-    big = np.flatnonzero(~np.all(np.isfinite(x), axis=1) | (np.max(np.abs(x), axis=1) >= BLOWUP))
-    if big.size:
+    # one pass over the samples (NaN fails the comparison); the row search only when it fails
+    if not max(x.max(), -x.min()) < BLOWUP:
+        big = np.flatnonzero(~np.all(np.isfinite(x), axis=1) | (np.max(np.abs(x), axis=1) >= BLOWUP))
         raise failure("closed loop unstable: |x| exceeded the blow-up bound", float(grid[big[0]]), x[big[0]])
     current = law.currents(grid, x, z, x_ref)
     return SimResult(t=grid, x=x, x_ref=x_ref, current=current, z=z, case=case.name, controller=law.name,
@@ -210,9 +253,9 @@ def run(case: Case, law, params: ArmParams, model: ModelSpec, duration: float, *
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(1.0)
-    info = {"solver": "cvodes", "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall, "build_s": build,
-            "nsteps": int(st["nsteps"]), "nfev": int(st["nfevals"]), "njev": int(st["n_call_jacF"]),
-            "nlu": int(st["nlinsetups"]),
+    info = {"solver": "cvodes", "rtol": rtol, "atol": atol, "atol_rates": atol * RATE_SCALE, "dt_out": dt_out,
+            "wall_s": wall, "build_s": build, "nsteps": int(st["nsteps"]), "nfev": int(st["nfevals"]),
+            "njev": int(st["n_call_jacF"]), "nlu": int(st["nlinsetups"]),
             "coordinates": "tracking error y = x - x_ref(t)"}
     return _result(case, law, params, model, grid, W, info)
 
@@ -257,11 +300,12 @@ def run_many(case: Case, laws, params_list, model: ModelSpec, duration: float, *
     out, _ = _call(mapped, W0, P, case, grid, n)    # rows: run 0 samples, run 1 samples, …
     wall = time.perf_counter() - t0
     ng = grid.size
-    x_ref = case.reference.values(grid)     # one case, one grid: the same samples for every run
+    x_ref = reference_samples(case.reference, grid)     # one case, one grid: the same samples for every run
     results = []
     for i, (law, p) in enumerate(zip(laws, params_list)):
         W = out[i * ng:(i + 1) * ng]
-        info = {"solver": "cvodes", "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall, "build_s": build,
-                "batch": n, "threads": threads, "coordinates": "tracking error y = x - x_ref(t)"}
+        info = {"solver": "cvodes", "rtol": rtol, "atol": atol, "atol_rates": atol * RATE_SCALE, "dt_out": dt_out,
+                "wall_s": wall, "build_s": build, "batch": n, "threads": threads,
+                "coordinates": "tracking error y = x - x_ref(t)"}
         results.append(_result(case, law, p, model, grid.copy(), W, info, x_ref))
     return results
