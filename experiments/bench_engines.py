@@ -1,9 +1,12 @@
 """Benchmark the engines on the 20 s case-2 closed loop: accuracy vs wall time (issue 14's table), sweep throughput, and (``--detail``) µs per step/evaluation vs the bare MuJoCo floor.
 
-Usage: ``python experiments/bench_engines.py [--detail [--quick]] [--out DIR]``. Prints the issue-14
-table (case 2, L2 = 0.05, M2 = 1, ``pd`` with the package's K, 20 s, 1 ms output; median of 5 runs,
-all measured in this one process; accuracy = max |Δθ| of θ1, θ2, θM1, θM2 against CVODES at 1e-12
-in error coordinates) and the batched sweep throughput, and writes ``renders/bench_engines.md``.
+Usage: ``python experiments/bench_engines.py [--quiet-load 1.0 --max-wait 600] [--detail [--quick]] [--out DIR]``.
+Prints the issue-14 table (case 2, L2 = 0.05, M2 = 1, ``pd`` with the package's K, 20 s, 1 ms output;
+the whole ``fm.simulate`` call and the engine paths; median of 21 runs for the CVODES rows, of 5 for
+Radau and MuJoCo, all measured in this one process, with the load average before and after;
+accuracy = max |Δθ| of θ1, θ2, θM1, θM2 against CVODES at 1e-12 in error coordinates) and the batched
+sweep throughput, and writes ``renders/bench_engines.md``. ``--quiet-load``/``--max-wait``: wait
+for a quiet machine before timing (the machine is shared).
 
 ``--detail`` adds the per-integrator MuJoCo study of issue 3 (``renders/bench_engines_detail.md``):
 the reference there is the analytic engine's Radau at rtol 1e-8, atol 1e-10. The
@@ -214,15 +217,30 @@ PEERS = [("diffrax 0.7.2 Kvaerno5 (JAX, jit; compile 3–4 s not counted), 1e-8/
          ("CasADi CVODES in x coordinates, 1e-8/1e-6", "49 ms", "2.5e-7")]
 
 
+#: Repetitions of the fast rows (a median of 5 at ~10 ms moves by ±1 ms on the shared machine).
+N_FAST = 21
+
+
 def _timed(fn, n=5):
-    """Run ``fn`` n times: (last result, median wall [s], median CPU of this process [s])."""
-    walls, cpus = [], []
+    """Run ``fn`` n times: (last result, median wall [s], median CPU of this process [s]); the
+    integrator's own wall times (``info["wall_s"]``) are left in ``_timed.integrator``."""
+    walls, cpus, _timed.integrator = [], [], []
     for _ in range(n):
         c0, t0 = time.process_time(), time.perf_counter()
         r = fn()
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
+        _timed.integrator.append(r.info["wall_s"])
     return r, float(np.median(walls)), float(np.median(cpus))
+
+
+def wait_quiet(max_load: float, max_wait: float) -> tuple[float, float, float]:
+    """Wait (≤ ``max_wait`` [s]) until the 1-minute load average is below ``max_load``; returns the load."""
+    t0 = time.monotonic()
+    while os.getloadavg()[0] >= max_load and time.monotonic() - t0 < max_wait:
+        print(f"load {os.getloadavg()[0]:.2f} >= {max_load}: waiting", flush=True)
+        time.sleep(15)
+    return os.getloadavg()
 
 
 def _pool_chunk(args):
@@ -246,12 +264,17 @@ def _pool_sweep(pool, ps, workers):
     return figs
 
 
+def _load(la) -> str:
+    return " / ".join(f"{v:.1f}" for v in la)
+
+
 def _dtheta(r, ref):
     return float(np.max(np.abs(r.x - ref.x)[:, POS]))
 
 
-def issue14(n_sweep: int = 40) -> list[str]:
-    """The issue-14 table, one-time costs and the sweep throughput, as markdown lines."""
+def issue14(n_sweep: int = 40, max_load: float = 1.0, max_wait: float = 0.0) -> list[str]:
+    """The issue-14 table, one-time costs and the sweep throughput, as markdown lines (after waiting
+    up to ``max_wait`` [s] for the 1-minute load average to fall below ``max_load``)."""
     t0 = time.perf_counter()
     import casadi
 
@@ -266,24 +289,35 @@ def issue14(n_sweep: int = 40) -> list[str]:
     first = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION)
     first_wall, build_s = time.perf_counter() - t0, first.info["build_s"]
     ref = cvodes.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12)
-    rows = []   # (label, result, wall_engine, cpu_engine, wall_integrator)
+    wait_quiet(max_load, max_wait)
+    rows = []   # (label, result, wall_engine, cpu_engine, wall_integrator, n)
 
-    def row(label, fn):
-        r, w, c = _timed(fn)
-        rows.append((label, r, w, c, r.info["wall_s"]))
+    def row(label, fn, n=5):
+        r, w, c = _timed(fn, n)
+        rows.append((label, r, w, c, float(np.median(_timed.integrator)), n))
         print(f"{label:70s} {w * 1e3:8.1f} ms  cpu {c * 1e3:7.1f} ms  |Δθ| {_dtheta(r, ref):.1e}", flush=True)
 
-    row("**analytic, default: CVODES in error coordinates, rtol = atol = 1e-10**",
-        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION))
-    row("analytic, CVODES in error coordinates, rtol = atol = 1e-9",
-        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-9, atol=1e-9))
+    load_before = os.getloadavg()
+    row("**`fm.simulate(\"case2\", \"pd\")`: the whole call (LQR design, checks, CVODES, currents, SimResult)**",
+        lambda: fm.simulate("case2", "pd"), N_FAST)
+    row("analytic engine, default: CVODES in error coordinates, rates scaled 1/100, rtol = atol = 3e-11",
+        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION), N_FAST)
+    row("analytic, CVODES in error coordinates, rates scaled 1/100, rtol = atol = 1e-9",
+        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-9, atol=1e-9), N_FAST)
+    scale, cvodes.RATE_SCALE = cvodes.RATE_SCALE, 1.0     # the previous default, measured in this run
+    try:
+        row("analytic, previous default: CVODES in error coordinates, rates unscaled, rtol = atol = 1e-10",
+            lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-10, atol=1e-10), N_FAST)
+    finally:
+        cvodes.RATE_SCALE = scale
     row("analytic, CVODES in error coordinates, rtol = atol = 1e-12 (the reference)",
-        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12))
+        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12), N_FAST)
     row("analytic, `solver=\"radau\"`: scipy Radau, analytic Jacobian, rtol = atol = 1e-6",
         lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, solver="radau"))
     arm = mj.MujocoArm(p)
     row("MuJoCo (mj_forward in scipy Radau), rtol = atol = 1e-6",
         lambda: mj.run(case, ctrl, p, "corrected", DURATION, arm=arm))
+    load_after = os.getloadavg()
     t0 = time.perf_counter()
     tight_radau = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-8, atol=1e-10, solver="radau")
     radau_tight_wall = time.perf_counter() - t0
@@ -320,16 +354,17 @@ def issue14(n_sweep: int = 40) -> list[str]:
     radau_row = next(r for r in rows if "radau" in r[0].lower() and "analytic" in r[0])
     lines = ["# Engine benchmark (issue 14): case 2, `pd`, 20 s, 1 ms output (L2 = 0.05 m, M2 = 1 kg)", "",
              f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
-             f"{platform.python_version()}, CasADi {casadi.__version__}, MuJoCo {mujoco.__version__}; load average "
-             f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} during the run (the machine was shared with other jobs: "
-             "absolute times are pessimistic, the ratios below were measured in this one run). Generated by "
-             "`experiments/bench_engines.py`. Median of 5 runs. Accuracy = max |Δθ| over θ1, θ2, θM1, θM2 on the "
-             "1 ms grid against CVODES at rtol = atol = 1e-12 in error coordinates "
+             f"{platform.python_version()}, CasADi {casadi.__version__}, MuJoCo {mujoco.__version__}. Load average "
+             f"(1 / 5 / 15 min) before the table {_load(load_before)}, after it {_load(load_after)}, at the end "
+             f"{_load(load)} (the machine is shared with other jobs: the ratios were measured in this one run). "
+             f"Generated by `experiments/bench_engines.py`. Median of {N_FAST} runs for the CVODES rows, of 5 for "
+             "Radau and MuJoCo; CPU = CPU time of this process (all its threads) per run. Accuracy = max |Δθ| "
+             "over θ1, θ2, θM1, θM2 on the 1 ms grid against CVODES at rtol = atol = 1e-12 in error coordinates "
              f"(which agrees with scipy Radau at rtol 1e-8, atol 1e-10 to {_dtheta(tight_radau, ref):.1e} rad; that "
              f"Radau run took {radau_tight_wall:.1f} s).", "",
-             "| solver | wall per run, engine (median of 5) [ms] | of which the integrator [ms] | CPU per run [ms] "
-             "| accuracy max \|Δθ\| [rad] | wall vs Radau | CPU vs Radau |", "|---|---|---|---|---|---|---|"]
-    for label, r, w, c, wi in rows:
+             "| solver | wall per run (median) [ms] | of which the integrator [ms] | CPU per run [ms] "
+             "| accuracy max \\|Δθ\\| [rad] | wall vs Radau | CPU vs Radau |", "|---|---|---|---|---|---|---|"]
+    for label, r, w, c, wi, _n in rows:
         lines.append(f"| {label} | {w * 1e3:.1f} | {wi * 1e3:.1f} | {c * 1e3:.1f} | "
                      f"{_dtheta(r, ref):.1e} | {w / radau_row[2]:.3f} | {c / radau_row[3]:.3f} |")
     lines += ["", "Rows measured elsewhere (issue 14, same loop; not dependencies of the package, not re-measured):", "",
@@ -363,8 +398,11 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="with --detail: run every mj_step row over [0, 1] s only")
     ap.add_argument("--sweep", type=int, default=40, help="number of parameter sets in the sweep measurement")
     ap.add_argument("--out", default=str(ROOT / "renders"), help="output directory for bench_engines.md")
+    ap.add_argument("--quiet-load", type=float, default=1.0,
+                    help="wait until the 1-minute load average is below this before timing (see --max-wait)")
+    ap.add_argument("--max-wait", type=float, default=0.0, help="longest wait for --quiet-load [s] (0: no wait)")
     args = ap.parse_args(argv)
-    lines = issue14(args.sweep)
+    lines = issue14(args.sweep, args.quiet_load, args.max_wait)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "bench_engines.md", "\n".join(lines) + "\n")

@@ -146,3 +146,57 @@ def test_a_run_bdf_handles_badly_falls_back_to_radau():
         cvodes.run(case, law, p, d.PRINTED, 0.05)
     r = analytic.run(case, law, p, d.PRINTED, 0.05)
     assert r.info["solver"] == "Radau" and "steps" in r.info["fallback"]
+
+
+def test_rates_scaled_tolerance_keeps_gc_cheap_and_accurate():
+    # gc on case 2 (L2 = 0.05, M2 = 1): with one absolute tolerance on angles and rates CVODES took
+    # ~2e5 steps (1.3 s) chasing rate errors of ~1e-10 rad/s; integrating the rates scaled by
+    # 1/RATE_SCALE it takes ~2.5k at ≤ 3e-8 rad from a tight reference
+    case = get_case("case2")
+    p = case.default_params()
+    law = fm.make_controller("gc", p, reference=case.reference)
+    r = cvodes.run(case, law, p, d.CORRECTED, 20.0)
+    assert r.info["atol_rates"] == pytest.approx(cvodes.RATE_SCALE * r.info["atol"])
+    tight = cvodes.run(case, law, p, d.CORRECTED, 20.0, rtol=1e-12, atol=1e-12)
+    assert np.abs(r.x - tight.x)[:, POS].max() <= 3e-8
+    assert r.info["nsteps"] < 10_000, r.info["nsteps"]
+
+
+def test_reference_samples_are_cached_but_returned_as_copies():
+    case = get_case("case2")
+    grid = np.linspace(0.0, 2.0, 2001)
+    a = cvodes.reference_samples(case.reference, grid)
+    assert np.array_equal(a, case.reference.values(grid))
+    a[:] = 0.0                                            # a user writing into r.x_ref
+    assert np.array_equal(cvodes.reference_samples(case.reference, grid), case.reference.values(grid))
+
+
+def test_lqr_design_leaves_no_blas_thread_spinning():
+    # scipy's CARE solver hands 8x8 triangular solves to an OpenBLAS worker that then busy-waits
+    # ~0.1 s (a core spinning after every design); design.lqr runs it on one BLAS thread
+    import os
+    import threading
+    import time
+
+    if not os.path.isdir("/proc/self/task"):
+        pytest.skip("needs /proc (Linux)")
+    me = threading.get_native_id()
+
+    def others_ns():
+        tot = 0
+        for tid in os.listdir("/proc/self/task"):
+            if int(tid) != me:
+                try:
+                    with open(f"/proc/self/task/{tid}/schedstat") as fh:
+                        tot += int(fh.read().split()[0])
+                except OSError:
+                    pass
+        return tot
+
+    p = fm.variant("L2_0.05_M2_1")
+    time.sleep(0.15)                      # let any earlier BLAS worker fall asleep
+    fm.make_controller("pd", p)
+    n0, t0 = others_ns(), time.perf_counter()
+    while time.perf_counter() - t0 < 0.03:
+        pass
+    assert (others_ns() - n0) * 1e-9 < 0.005   # without the limit: ~0.02-0.03 s of the 0.03 s window

@@ -78,10 +78,11 @@ def unsupported(case: Case, law) -> str:
     return why
 
 
-def state_scale(n_states: int, rate_scale: float = RATE_SCALE) -> np.ndarray:
+def state_scale(n_states: int, rate_scale: float | None = None) -> np.ndarray:
     """Scale s of the integrated variables ``ŵ = w / s``, shape (8 + n_states,): 1 for the angles [rad]
-    and the controller states, ``rate_scale`` for the rates [rad/s]."""
-    return np.concatenate([np.tile([1.0, rate_scale], 4), np.ones(n_states)])
+    and the controller states, ``rate_scale`` (default :data:`RATE_SCALE`) for the rates [rad/s]."""
+    rs = RATE_SCALE if rate_scale is None else rate_scale
+    return np.concatenate([np.tile([1.0, rs], 4), np.ones(n_states)])
 
 
 def closed_loop_function(model: ModelSpec, law_form: symbolic.Form, ref_form: symbolic.Form,
