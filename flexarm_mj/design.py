@@ -7,6 +7,7 @@ produce its tables, ``e = x − x_ref`` (see ``docs/errata.md``).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -166,14 +167,31 @@ def operating_point(name: str, params: ArmParams, model: str | ModelSpec = "corr
     raise ParameterError(f"unknown operating point {name!r}; choose from {', '.join(OPERATING_POINTS)}")
 
 
+_DESIGNS: dict = {}   # (params, model, point, Q, R) -> LQRDesign: see design_lqr
+_DESIGNS_MAX = 64
+
+
 def design_lqr(params: ArmParams | None = None, model: str | ModelSpec = "corrected",
                point: str = "printed_A", Q=PAPER_Q, R=PAPER_R) -> LQRDesign:
-    """Design the paper's LQR for ``model`` linearised at a named ``point``; checked (see :func:`lqr`)."""
+    """Design the paper's LQR for ``model`` linearised at a named ``point``; checked (see :func:`lqr`).
+
+    The design is a pure function of its arguments and is cached in-process (~1 ms saved per
+    ``simulate`` call: every controller built by name designs on Table 1 unless ``design_params`` is
+    given); each call returns its own copies of the arrays.
+    """
     params = params or ArmParams()
     spec = resolve_model(model)
-    x_op, u_op, grav = operating_point(point, params, spec)
-    A, B = linearize(params, x_op, u_op, spec, include_gravity=grav)
-    K, S, E = lqr(A, B, Q, R)
-    res = A.T @ S + S @ A - S @ B @ K + np.asarray(Q)
-    return LQRDesign(K=K, S=S, E=E, residual=float(np.linalg.norm(res) / np.linalg.norm(Q)),
-                     A=A, B=B, point=point, model=spec.name)
+    Q, R = np.asarray(Q, float), np.asarray(R, float)
+    key = (params, spec, point, Q.shape, Q.tobytes(), R.shape, R.tobytes())
+    hit = _DESIGNS.get(key)
+    if hit is None:
+        x_op, u_op, grav = operating_point(point, params, spec)
+        A, B = linearize(params, x_op, u_op, spec, include_gravity=grav)
+        K, S, E = lqr(A, B, Q, R)
+        res = A.T @ S + S @ A - S @ B @ K + Q
+        hit = LQRDesign(K=K, S=S, E=E, residual=float(np.linalg.norm(res) / np.linalg.norm(Q)),
+                        A=A, B=B, point=point, model=spec.name)
+        if len(_DESIGNS) >= _DESIGNS_MAX:
+            _DESIGNS.pop(next(iter(_DESIGNS)))
+        _DESIGNS[key] = hit
+    return dataclasses.replace(hit, K=hit.K.copy(), S=hit.S.copy(), E=hit.E.copy(), A=hit.A.copy(), B=hit.B.copy())

@@ -193,10 +193,25 @@ def test_lqr_design_leaves_no_blas_thread_spinning():
                     pass
         return tot
 
-    p = fm.variant("L2_0.05_M2_1")
+    from flexarm_mj import design
+
+    A, B = design.linearize(fm.variant("L2_0.05_M2_1"))
     time.sleep(0.15)                      # let any earlier BLAS worker fall asleep
-    fm.make_controller("pd", p)
+    design.lqr(A, B)                      # the solve itself (design_lqr caches its designs)
     n0, t0 = others_ns(), time.perf_counter()
     while time.perf_counter() - t0 < 0.03:
         pass
     assert (others_ns() - n0) * 1e-9 < 0.005   # without the limit: ~0.02-0.03 s of the 0.03 s window
+
+
+def test_lqr_designs_are_cached_as_independent_copies():
+    from flexarm_mj import design
+
+    a = design.design_lqr(fm.ArmParams(), "corrected", "printed_A_theta2_pi2")
+    a.K[:] = 0.0                          # a caller writing into its design
+    b = design.design_lqr(fm.ArmParams(), "corrected", "printed_A_theta2_pi2")
+    A, B = design.linearize(fm.ArmParams(), *design.operating_point("printed_A_theta2_pi2", fm.ArmParams())[:2],
+                            include_gravity=False)
+    assert np.array_equal(b.K, design.lqr(A, B)[0])
+    c = design.design_lqr(fm.ArmParams(), "corrected", "printed_A_theta2_pi2", Q=2.0 * design.PAPER_Q)
+    assert not np.allclose(c.K, b.K)      # another Q is another design
