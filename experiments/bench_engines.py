@@ -221,17 +221,23 @@ PEERS = [("diffrax 0.7.2 Kvaerno5 (JAX, jit; compile 3–4 s not counted), 1e-8/
 N_FAST = 21
 
 
-def _timed(fn, n=5):
-    """Run ``fn`` n times: (last result, median wall [s], median CPU of this process [s]); the
-    integrator's own wall times (``info["wall_s"]``) are left in ``_timed.integrator``."""
-    walls, cpus, _timed.integrator = [], [], []
+def _once(fn):
+    """(result, wall [s], CPU of this process [s], the integrator's own wall time [s]) of one call."""
+    c0, t0 = time.process_time(), time.perf_counter()
+    r = fn()
+    return r, time.perf_counter() - t0, time.process_time() - c0, r.info["wall_s"]
+
+
+def _timed(fns, n=5):
+    """Time the callables ``fns`` n times each, interleaved (one call of each in turn, so a change of
+    the machine's load hits every row alike): per callable (last result, median wall [s], median CPU
+    of this process [s], median integrator wall [s], fastest wall [s])."""
+    out = [[] for _ in fns]
     for _ in range(n):
-        c0, t0 = time.process_time(), time.perf_counter()
-        r = fn()
-        walls.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
-        _timed.integrator.append(r.info["wall_s"])
-    return r, float(np.median(walls)), float(np.median(cpus))
+        for k, fn in enumerate(fns):
+            out[k].append(_once(fn))
+    return [(m[-1][0], *(float(np.median([x[i] for x in m])) for i in (1, 2, 3)), min(x[1] for x in m))
+            for m in out]
 
 
 def wait_quiet(max_load: float, max_wait: float) -> tuple[float, float, float]:
@@ -290,33 +296,42 @@ def issue14(n_sweep: int = 40, max_load: float = 1.0, max_wait: float = 0.0) -> 
     first_wall, build_s = time.perf_counter() - t0, first.info["build_s"]
     ref = cvodes.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12)
     wait_quiet(max_load, max_wait)
-    rows = []   # (label, result, wall_engine, cpu_engine, wall_integrator, n)
+    rows = []   # (label, result, wall per run, CPU per run, integrator wall, fastest wall)
 
-    def row(label, fn, n=5):
-        r, w, c = _timed(fn, n)
-        rows.append((label, r, w, c, float(np.median(_timed.integrator)), n))
-        print(f"{label:70s} {w * 1e3:8.1f} ms  cpu {c * 1e3:7.1f} ms  |Δθ| {_dtheta(r, ref):.1e}", flush=True)
+    def measure(specs, n):
+        for _, fn in specs:      # warm-up: builds (cached), first-call costs
+            fn()
+        for (label, _), (r, w, c, wi, wmin) in zip(specs, _timed([fn for _, fn in specs], n)):
+            rows.append((label, r, w, c, wi, wmin))
+            print(f"{label:70s} {w * 1e3:8.1f} ms  cpu {c * 1e3:7.1f} ms  |Δθ| {_dtheta(r, ref):.1e}", flush=True)
+
+    def previous_default():      # rates unscaled, 1e-10: the default before this benchmark's version
+        scale, cvodes.RATE_SCALE = cvodes.RATE_SCALE, 1.0
+        try:
+            return analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-10, atol=1e-10)
+        finally:
+            cvodes.RATE_SCALE = scale
 
     load_before = os.getloadavg()
-    row("**`fm.simulate(\"case2\", \"pd\")`: the whole call (LQR design, checks, CVODES, currents, SimResult)**",
-        lambda: fm.simulate("case2", "pd"), N_FAST)
-    row("analytic engine, default: CVODES in error coordinates, rates scaled 1/100, rtol = atol = 3e-11",
-        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION), N_FAST)
-    row("analytic, CVODES in error coordinates, rates scaled 1/100, rtol = atol = 1e-9",
-        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-9, atol=1e-9), N_FAST)
-    scale, cvodes.RATE_SCALE = cvodes.RATE_SCALE, 1.0     # the previous default, measured in this run
-    try:
-        row("analytic, previous default: CVODES in error coordinates, rates unscaled, rtol = atol = 1e-10",
-            lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-10, atol=1e-10), N_FAST)
-    finally:
-        cvodes.RATE_SCALE = scale
-    row("analytic, CVODES in error coordinates, rtol = atol = 1e-12 (the reference)",
-        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12), N_FAST)
-    row("analytic, `solver=\"radau\"`: scipy Radau, analytic Jacobian, rtol = atol = 1e-6",
-        lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, solver="radau"))
+    measure([
+        ("**`fm.simulate(\"case2\", \"pd\")`: the whole call (LQR design, checks, CVODES, currents, SimResult)**",
+         lambda: fm.simulate("case2", "pd")),
+        ("analytic engine, default: CVODES in error coordinates, rates scaled 1/100, rtol = atol = 3e-11",
+         lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION)),
+        ("analytic, CVODES in error coordinates, rates scaled 1/100, rtol = atol = 1e-9",
+         lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-9, atol=1e-9)),
+        ("analytic, previous default: CVODES in error coordinates, rates unscaled, rtol = atol = 1e-10",
+         previous_default),
+        ("analytic, CVODES in error coordinates, rates scaled 1/100, rtol = atol = 1e-12 (the reference)",
+         lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12)),
+    ], N_FAST)
     arm = mj.MujocoArm(p)
-    row("MuJoCo (mj_forward in scipy Radau), rtol = atol = 1e-6",
-        lambda: mj.run(case, ctrl, p, "corrected", DURATION, arm=arm))
+    measure([
+        ("analytic, `solver=\"radau\"`: scipy Radau, analytic Jacobian, rtol = atol = 1e-6",
+         lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, solver="radau")),
+        ("MuJoCo (mj_forward in scipy Radau), rtol = atol = 1e-6",
+         lambda: mj.run(case, ctrl, p, "corrected", DURATION, arm=arm)),
+    ], 5)
     load_after = os.getloadavg()
     t0 = time.perf_counter()
     tight_radau = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-8, atol=1e-10, solver="radau")
@@ -358,14 +373,15 @@ def issue14(n_sweep: int = 40, max_load: float = 1.0, max_wait: float = 0.0) -> 
              f"(1 / 5 / 15 min) before the table {_load(load_before)}, after it {_load(load_after)}, at the end "
              f"{_load(load)} (the machine is shared with other jobs: the ratios were measured in this one run). "
              f"Generated by `experiments/bench_engines.py`. Median of {N_FAST} runs for the CVODES rows, of 5 for "
-             "Radau and MuJoCo; CPU = CPU time of this process (all its threads) per run. Accuracy = max |Δθ| "
+             "Radau and MuJoCo, the rows of each group measured in turn (one call of each, repeated); CPU = CPU "
+             "time of this process (all its threads) per run. Accuracy = max |Δθ| "
              "over θ1, θ2, θM1, θM2 on the 1 ms grid against CVODES at rtol = atol = 1e-12 in error coordinates "
              f"(which agrees with scipy Radau at rtol 1e-8, atol 1e-10 to {_dtheta(tight_radau, ref):.1e} rad; that "
              f"Radau run took {radau_tight_wall:.1f} s).", "",
-             "| solver | wall per run (median) [ms] | of which the integrator [ms] | CPU per run [ms] "
+             "| solver | wall per run, median (fastest) [ms] | of which the integrator [ms] | CPU per run [ms] "
              "| accuracy max \\|Δθ\\| [rad] | wall vs Radau | CPU vs Radau |", "|---|---|---|---|---|---|---|"]
-    for label, r, w, c, wi, _n in rows:
-        lines.append(f"| {label} | {w * 1e3:.1f} | {wi * 1e3:.1f} | {c * 1e3:.1f} | "
+    for label, r, w, c, wi, wmin in rows:
+        lines.append(f"| {label} | {w * 1e3:.1f} ({wmin * 1e3:.1f}) | {wi * 1e3:.1f} | {c * 1e3:.1f} | "
                      f"{_dtheta(r, ref):.1e} | {w / radau_row[2]:.3f} | {c / radau_row[3]:.3f} |")
     lines += ["", "Rows measured elsewhere (issue 14, same loop; not dependencies of the package, not re-measured):", "",
               "| solver | wall | accuracy |", "|---|---|---|"]
