@@ -8,6 +8,8 @@ produce its tables, ``e = x − x_ref`` (see ``docs/errata.md``).
 from __future__ import annotations
 
 import dataclasses
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,21 +69,26 @@ def linearize(params: ArmParams, x_op=None, u_op=None, model: str | ModelSpec = 
 
 
 _BLAS = []   # the threadpoolctl controller, made on first use (~5 ms: it scans the loaded libraries)
+_BLAS_LOCK = threading.Lock()
 
 
+@contextmanager
 def one_blas_thread():
     """Context manager: OpenBLAS on one thread inside it (the previous setting restored on exit, ~20 µs).
 
     scipy's CARE solver calls OpenBLAS routines (triangular solves) that hand 8×8 problems to a
     worker thread; that thread then busy-waits ~0.1 s for more work, a whole core spinning after
     every design (measured: 2× the CPU of a ``simulate`` call, and a slower integration after it on
-    2 shared cores). One thread is also the faster choice at these sizes.
+    2 shared cores). One thread is also the faster choice at these sizes. The setting is
+    process-wide, so callers in other threads wait for the lock (a design takes ~1 ms).
     """
-    if not _BLAS:
-        from threadpoolctl import ThreadpoolController
+    with _BLAS_LOCK:
+        if not _BLAS:
+            from threadpoolctl import ThreadpoolController
 
-        _BLAS.append(ThreadpoolController())
-    return _BLAS[0].limit(limits=1, user_api="blas")
+            _BLAS.append(ThreadpoolController())
+        with _BLAS[0].limit(limits=1, user_api="blas"):
+            yield
 
 
 def lqr(A, B, Q=PAPER_Q, R=PAPER_R, *, residual_tol: float = 1e-6):
