@@ -7,6 +7,9 @@ produce its tables, ``e = x − x_ref`` (see ``docs/errata.md``).
 
 from __future__ import annotations
 
+import dataclasses
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +21,7 @@ from .params import ArmParams
 
 __all__ = [
     "PAPER_Q", "PAPER_R", "PAPER_K", "PAPER_KI", "DesignError", "linearize", "lqr",
-    "LQRDesign", "design_lqr", "OPERATING_POINTS", "operating_point",
+    "LQRDesign", "design_lqr", "OPERATING_POINTS", "operating_point", "one_blas_thread",
 ]
 
 #: Q and R of Section 4 (weights on x1..x8 and on the two currents).
@@ -65,6 +68,29 @@ def linearize(params: ArmParams, x_op=None, u_op=None, model: str | ModelSpec = 
     return dynamics.jacobian(x_op, u_op, p, model)
 
 
+_BLAS = []   # the threadpoolctl controller, made on first use (~5 ms: it scans the loaded libraries)
+_BLAS_LOCK = threading.Lock()
+
+
+@contextmanager
+def one_blas_thread():
+    """Context manager: OpenBLAS on one thread inside it (the previous setting restored on exit, ~20 µs).
+
+    scipy's CARE solver calls OpenBLAS routines (triangular solves) that hand 8×8 problems to a
+    worker thread; that thread then busy-waits ~0.1 s for more work, a whole core spinning after
+    every design (measured: 2× the CPU of a ``simulate`` call, and a slower integration after it on
+    2 shared cores). One thread is also the faster choice at these sizes. The setting is
+    process-wide, so callers in other threads wait for the lock (a design takes ~1 ms).
+    """
+    with _BLAS_LOCK:
+        if not _BLAS:
+            from threadpoolctl import ThreadpoolController
+
+            _BLAS.append(ThreadpoolController())
+        with _BLAS[0].limit(limits=1, user_api="blas"):
+            yield
+
+
 def lqr(A, B, Q=PAPER_Q, R=PAPER_R, *, residual_tol: float = 1e-6):
     """Continuous-time LQR, solved and checked.
 
@@ -90,7 +116,8 @@ def lqr(A, B, Q=PAPER_Q, R=PAPER_R, *, residual_tol: float = 1e-6):
     import control  # imported here: it costs ~2 s at start-up
 
     try:
-        _, S, _ = control.lqr(A, B, Q, R, method="scipy")
+        with one_blas_thread():
+            _, S, _ = control.lqr(A, B, Q, R, method="scipy")
     except (np.linalg.LinAlgError, ValueError, control.ControlArgument) as exc:
         raise DesignError(f"CARE solve failed: {exc}") from None
     S = np.asarray(S, float)
@@ -147,14 +174,31 @@ def operating_point(name: str, params: ArmParams, model: str | ModelSpec = "corr
     raise ParameterError(f"unknown operating point {name!r}; choose from {', '.join(OPERATING_POINTS)}")
 
 
+_DESIGNS: dict = {}   # (params, model, point, Q, R) -> LQRDesign: see design_lqr
+_DESIGNS_MAX = 64
+
+
 def design_lqr(params: ArmParams | None = None, model: str | ModelSpec = "corrected",
                point: str = "printed_A", Q=PAPER_Q, R=PAPER_R) -> LQRDesign:
-    """Design the paper's LQR for ``model`` linearised at a named ``point``; checked (see :func:`lqr`)."""
+    """Design the paper's LQR for ``model`` linearised at a named ``point``; checked (see :func:`lqr`).
+
+    The design is a pure function of its arguments and is cached in-process (~1 ms saved per
+    ``simulate`` call: every controller built by name designs on Table 1 unless ``design_params`` is
+    given); each call returns its own copies of the arrays.
+    """
     params = params or ArmParams()
     spec = resolve_model(model)
-    x_op, u_op, grav = operating_point(point, params, spec)
-    A, B = linearize(params, x_op, u_op, spec, include_gravity=grav)
-    K, S, E = lqr(A, B, Q, R)
-    res = A.T @ S + S @ A - S @ B @ K + np.asarray(Q)
-    return LQRDesign(K=K, S=S, E=E, residual=float(np.linalg.norm(res) / np.linalg.norm(Q)),
-                     A=A, B=B, point=point, model=spec.name)
+    Q, R = np.asarray(Q, float), np.asarray(R, float)
+    key = (params, spec, point, Q.shape, Q.tobytes(), R.shape, R.tobytes())
+    hit = _DESIGNS.get(key)
+    if hit is None:
+        x_op, u_op, grav = operating_point(point, params, spec)
+        A, B = linearize(params, x_op, u_op, spec, include_gravity=grav)
+        K, S, E = lqr(A, B, Q, R)
+        res = A.T @ S + S @ A - S @ B @ K + Q
+        hit = LQRDesign(K=K, S=S, E=E, residual=float(np.linalg.norm(res) / np.linalg.norm(Q)),
+                        A=A, B=B, point=point, model=spec.name)
+        if len(_DESIGNS) >= _DESIGNS_MAX:
+            _DESIGNS.pop(next(iter(_DESIGNS)))
+        _DESIGNS[key] = hit
+    return dataclasses.replace(hit, K=hit.K.copy(), S=hit.S.copy(), E=hit.E.copy(), A=hit.A.copy(), B=hit.B.copy())
