@@ -1,28 +1,48 @@
-"""Sweep throughput on Dask: a 32-point case-2 grid (L2 × M2, controller pd) on 1 then 2 workers,
-measured in one run. Targets: 2 workers ≥ 1.7 × the throughput of 1 worker; per-point overhead
-(scheduling, transfer, chunk files) ≤ 10 % of the run time.
+"""Sweep throughput on Dask (issue 11, and issue 14's sweep row): case-2 grids (L2 × M2, `pd`, 20 s
+per point, the analytic engine's default path) on 1 and 2 local workers, measured in one run,
+interleaved (1, 2, 2, 1, …; the median of each), on the 32-point grid of issue 11 and a 200-point
+grid.
 
-Throughput = points / compute time (first task submitted → last chunk stored; the cluster start-up
-and the final merge are reported apart). Overhead per point = (compute time × workers − Σ wall_s) /
-points, where wall_s is each run's own time measured on its worker.
+Definitions (all measured in this run):
 
-    python experiments/bench_sweep.py [--duration 5] [--repeat 1]
+- throughput = points / compute time, the compute time running from the first task submitted to
+  the last chunk stored (the cluster start-up, the warm-up of the workers and the final merge are
+  one-time costs, reported apart);
+- compute Σ = Σ of the points' `wall_s`, each measured inside its worker (the run and its row);
+- overhead = (workers × compute time − compute Σ) / compute Σ: every second a worker was not
+  computing a point (scheduling, transfer and deserialisation, idle head and tail, the driver's and
+  scheduler's CPU taken from the same 2 cores), relative to the computing itself;
+- the ceiling: a plain `multiprocessing` pool running the same tasks (no Dask, no files), and a
+  pure-Python loop in 1 vs 2 processes — what the machine offered at that moment.
+
+    python experiments/bench_sweep.py [--repeat 3] [--duration 20] [--out renders/bench_sweep.md]
 """
 
 from __future__ import annotations
 
-import argparse
 import os
-import sys
-import tempfile
-import time
-from pathlib import Path
+
+os.environ.update({"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
+
+import argparse  # noqa: E402
+import multiprocessing as mp  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+GRIDS = {32: (4, 8), 200: (10, 20)}
 
 
-
-def grid_spec(duration: float) -> dict:
+def grid_spec(n: int, duration: float) -> dict:
+    nl, nm = GRIDS[n]
     return {"case": "case2", "controller": "pd", "duration": duration,
-            "grid": {"L2": [0.05, 0.1, 0.2, 0.4], "M2": [0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2]}}
+            "grid": {"L2": [float(v) for v in np.round(np.linspace(0.05, 0.4, nl), 6)],
+                     "M2": [float(v) for v in np.round(np.linspace(0.05, 1.2, nm), 6)]}}
 
 
 def _spin(n: int) -> float:
@@ -33,73 +53,226 @@ def _spin(n: int) -> float:
     return time.perf_counter() - t
 
 
-def machine_ratio(n: int = 3_000_000) -> float:
-    """What the machine offers right now: throughput of a fixed pure-Python loop in 2 processes at
-    once / in 1 process (2.0 on 2 idle cores; less when other jobs share them)."""
-    import multiprocessing as mp
-
-    with mp.get_context("spawn").Pool(2) as pool:
-        pool.map(_spin, [1000, 1000])
-        t = time.perf_counter()
-        pool.map(_spin, [n])
-        one = time.perf_counter() - t
-        t = time.perf_counter()
-        pool.map(_spin, [n, n])
-        two = time.perf_counter() - t
-    return 2 * one / two
+def machine_ratio(pool, n: int = 2_000_000) -> float:
+    """Throughput of a pure-Python loop in 2 processes at once / in 1 (2.00 on 2 idle cores)."""
+    t = time.perf_counter()
+    pool.map(_spin, [n], chunksize=1)
+    one = time.perf_counter() - t
+    t = time.perf_counter()
+    pool.map(_spin, [n, n], chunksize=1)
+    return 2 * one / (time.perf_counter() - t)
 
 
-def measure(workers: int, duration: float, tmp: Path) -> dict:
-    from distributed import Client, LocalCluster
+def pool_sweep(pool, items: list, sizes: list[int]) -> tuple[float, float]:
+    """The same tasks on a plain process pool: (wall [s], Σ wall_s of the points [s])."""
+    from flexarm_mj.sweep.keys import run_batch
+
+    batches, i = [], 0
+    for n in sizes:
+        batches.append(items[i:i + n])
+        i += n
+    t = time.perf_counter()
+    res = list(pool.imap_unordered(run_batch, batches))
+    return time.perf_counter() - t, sum(r["compute_s"] for r in res)
+
+
+def _cpu(pids) -> float:
+    import psutil
+
+    total = 0.0
+    for pid in pids:
+        try:
+            c = psutil.Process(pid).cpu_times()
+            total += c.user + c.system
+        except psutil.Error:
+            pass
+    return total
+
+
+def dask_sweep(cluster, spec: dict, out: Path) -> dict:
+    """One sweep on ``cluster``: throughput, overhead and where the time went."""
+    import psutil
 
     from flexarm_mj.sweep import read_table, run
 
-    t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
-    Client(cluster, set_as_default=False).close()
-    start_s = time.perf_counter() - t0
-    try:
-        out = tmp / f"w{workers}"
-        rep = run(grid_spec(duration), out, scheduler=cluster.scheduler_address, progress=False, log=False)
-    finally:
-        cluster.close()
+    me = psutil.Process()
+    procs = [p.pid for p in me.children(recursive=True)]
+    c0, d0 = _cpu(procs), time.process_time()
+    rep = run(spec, out, scheduler=cluster.scheduler_address, progress=False, log=False)
+    cpu_cluster, cpu_driver = _cpu(procs) - c0, time.process_time() - d0
     wall = read_table(out)["wall_s"].astype(float)
-    n = rep.computed
-    overhead = (rep.compute_s * workers - wall.sum()) / n
-    return {"workers": workers, "points": n, "batch": rep.batch, "start_s": start_s, "compute_s": rep.compute_s,
-            "total_s": rep.wall_s, "throughput": n / rep.compute_s, "run_s": float(wall.mean()),
-            "overhead_s": overhead, "overhead_pct": 100 * overhead / wall.mean(), "ok": rep.counts["ok"]}
+    w, T, tm = rep.workers, rep.compute_s, rep.timing
+    log = sorted(tm["task_log"], key=lambda r: r["start"])
+    t_first = min(r["submitted"] for r in log)
+    t_last = max(r["received"] for r in log)
+    head = tail = gap = 0.0
+    for pid in {r["pid"] for r in log}:
+        mine = [r for r in log if r["pid"] == pid]
+        head += mine[0]["start"] - t_first
+        tail += t_last - mine[-1]["end"]
+        gap += sum(b["start"] - a["end"] for a, b in zip(mine, mine[1:]))
+    in_task = sum(r["end"] - r["start"] - r["compute_s"] for r in log)
+    comp = float(wall.sum())
+    return {"workers": w, "points": rep.computed, "tasks": rep.tasks, "batch": rep.batch, "compute_s": T,
+            "throughput": rep.computed / T, "point_ms": 1e3 * comp / rep.computed,
+            "overhead": (w * T - comp) / comp, "head": head, "gap": gap, "tail": tail, "in_task": in_task,
+            "write_s": tm["write_s"], "writes": tm["writes"], "submit_s": tm["submit_s"],
+            "progress_s": tm["progress_s"], "merge_s": tm["merge_s"], "warmup_s": tm["warmup_s"],
+            "cpu_driver": cpu_driver, "cpu_cluster": cpu_cluster, "point_s": rep.point_s, "ok": rep.counts["ok"],
+            "table": read_table(out)}
+
+
+def serial_reference(spec: dict) -> dict:
+    """In this process, one thread: the points as `run_point` (the sweep's task body) and the plain
+    `simulate` calls, and `cvodes.run_many` (one mapped integrator) on the same points."""
+    from flexarm_mj import simulate
+    from flexarm_mj.cases import get_case
+    from flexarm_mj.control import make_controller
+    from flexarm_mj.dynamics import resolve_model
+    from flexarm_mj.engines import cvodes
+    from flexarm_mj.sweep import parse_spec
+    from flexarm_mj.sweep.keys import run_point
+
+    pts = parse_spec(spec).points()
+    case, model = get_case("case2"), resolve_model("corrected")
+    params = [case.default_params().replace(**{k: p.inputs[k] for k in ("L2", "M2")}) for p in pts]
+    rows = [run_point(p.settings) for p in pts]                        # warm: builds the integrator
+    t = time.perf_counter()
+    rows = [run_point(p.settings) for p in pts]
+    t_point = (time.perf_counter() - t) / len(pts)
+    t = time.perf_counter()
+    for q in params:
+        simulate("case2", "pd", params=q, duration=spec["duration"])
+    t_sim = (time.perf_counter() - t) / len(pts)
+    laws = [make_controller("pd", q, model, reference=case.reference) for q in params]
+    cvodes.run_many(case, laws, params, model, spec["duration"], threads=1)    # builds the map
+    t = time.perf_counter()
+    laws = [make_controller("pd", q, model, reference=case.reference) for q in params]
+    many = cvodes.run_many(case, laws, params, model, spec["duration"], threads=1)
+    t_many = (time.perf_counter() - t) / len(pts)
+    single = [simulate("case2", "pd", params=q, duration=spec["duration"]) for q in params[:8]]
+    same = max(float(np.max(np.abs(a.x - b.x))) for a, b in zip(single, many))
+    return {"point": t_point, "simulate": t_sim, "run_many": t_many, "run_many_vs_single": same, "rows": rows}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--duration", type=float, default=5.0, help="simulated time per point [s] (default 5)")
+    ap.add_argument("--duration", type=float, default=20.0, help="simulated time per point [s] (default 20)")
+    ap.add_argument("--repeat", type=int, default=3, help="sweeps per (grid, workers), interleaved (default 3)")
+    ap.add_argument("--out", default=str(ROOT / "renders" / "bench_sweep.md"), help="the Markdown table")
     args = ap.parse_args(argv)
-    load0 = os.getloadavg()
-    ceiling0 = machine_ratio()
-    rows = []
-    with tempfile.TemporaryDirectory() as d:
-        for w in (1, 2):
-            rows.append(measure(w, args.duration, Path(d)))
-    ceiling1 = machine_ratio()
-    load1 = os.getloadavg()
-    print(f"32-point case-2 grid (L2 × M2), pd, {args.duration:g} s simulated per point, analytic engine; "
-          f"{os.cpu_count()} CPUs; load average {load0[0]:.1f} before, {load1[0]:.1f} after\n")
-    print(f"{'workers':>7} {'batch':>5} {'start [s]':>9} {'compute [s]':>11} {'points/s':>8} {'run [s]':>8} "
-          f"{'overhead/pt [s]':>15} {'overhead [%]':>12} {'ok':>3}")
-    for r in rows:
-        print(f"{r['workers']:7d} {r['batch']:5d} {r['start_s']:9.2f} {r['compute_s']:11.2f} {r['throughput']:8.2f} "
-              f"{r['run_s']:8.3f} {r['overhead_s']:15.4f} {r['overhead_pct']:12.1f} {r['ok']:3d}")
-    ratio = rows[1]["throughput"] / rows[0]["throughput"]
-    worst = max(r["overhead_pct"] for r in rows)
-    print(f"\nthroughput 2 workers / 1 worker = {ratio:.2f} (target >= 1.7: {'met' if ratio >= 1.7 else 'NOT met'})")
-    print(f"per-point overhead <= {worst:.1f} % of the run time (target <= 10 %: "
-          f"{'met' if worst <= 10 else 'NOT met'})")
-    print(f"the machine itself gave 2 processes {ceiling0:.2f} × (before) and {ceiling1:.2f} × (after) the "
-          "throughput of 1 (a pure-Python loop; 2.00 on 2 idle cores)")
-    if load0[0] > 1.5 or load1[0] > 1.5:
-        print("note: the machine was shared (load average above the 2 CPUs' idle level); ratios measured under load")
+    import dask
+    from distributed import LocalCluster
+
+    from flexarm_mj.fileio import write_text
+    from flexarm_mj.sweep.runner import WORKER_CONFIG, WORKER_ENV
+    from flexarm_mj.sweep.tasks import batch_plan
+
+    loads = [os.getloadavg()]
+    t_start = time.perf_counter()
+    serial = serial_reference(grid_spec(32, args.duration))
+    with dask.config.set(WORKER_CONFIG):
+        clusters = {w: LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                    env=WORKER_ENV) for w in (1, 2)}
+    res: dict = {(n, w): [] for n in GRIDS for w in (1, 2)}
+    pool_res: dict = {(n, w): [] for n in GRIDS for w in (1, 2)}
+    ceilings = []
+    ctx = mp.get_context("spawn")
+    pools = {w: ctx.Pool(w) for w in (1, 2)}
+    try:
+        from flexarm_mj.sweep import parse_spec
+        from flexarm_mj.sweep.keys import warm_up
+
+        for w, pool in pools.items():
+            pool.map(warm_up, ["analytic"] * w, chunksize=1)
+        with tempfile.TemporaryDirectory() as d:
+            k = 0
+            for rep in range(args.repeat):
+                ceilings.append(machine_ratio(pools[2]))
+                for n in GRIDS:
+                    spec = grid_spec(n, args.duration)
+                    pts = parse_spec(spec).points()
+                    items = [(p.key, p.settings) for p in pts]
+                    for w in ((1, 2) if rep % 2 == 0 else (2, 1)):
+                        k += 1
+                        res[(n, w)].append(dask_sweep(clusters[w], spec, Path(d) / f"s{k}"))
+                        sizes = batch_plan(n, w, res[(n, w)][-1]["point_s"])
+                        pool_sweep(pools[w], items[:w], [1] * w)           # integrator built on each worker
+                        pool_res[(n, w)].append(pool_sweep(pools[w], items, sizes))
+                loads.append(os.getloadavg())
+            ceilings.append(machine_ratio(pools[2]))
+    finally:
+        for pool in pools.values():
+            pool.terminate()
+        for c in clusters.values():
+            c.close()
+    loads.append(os.getloadavg())
+    lines = report(args, res, pool_res, serial, ceilings, loads, time.perf_counter() - t_start)
+    text = "\n".join(lines) + "\n"
+    print(text)
+    write_text(args.out, text)
+    print(f"written: {args.out}")
     return 0
+
+
+def _med(rows: list[dict], key: str) -> float:
+    return statistics.median(r[key] for r in rows)
+
+
+def report(args, res, pool_res, serial, ceilings, loads, total_s) -> list[str]:
+    from flexarm_mj.sweep.keys import METRICS
+
+    la = [x[0] for x in loads]
+    lines = [f"# Sweep throughput on Dask (generated by `experiments/bench_sweep.py`)", "",
+             f"Case 2, `pd`, {args.duration:g} s per point, analytic engine (default path: CVODES), grids L2 × M2; "
+             f"{os.cpu_count()} CPUs shared with other jobs; 1-minute load average {min(la):.1f} … {max(la):.1f} "
+             f"during the run ({', '.join(f'{x:.1f}' for x in la)}); {args.repeat} sweeps per row, 1 and 2 "
+             f"workers interleaved, medians; the whole benchmark took {total_s:.0f} s. Pure-Python loop in 2 "
+             f"processes / 1 (what the machine offered): {', '.join(f'{c:.2f}' for c in ceilings)} × "
+             "(2.00 on 2 idle cores).", "",
+             "| grid | workers | tasks (largest) | compute [s] | points/s | point [ms] | overhead [%] | "
+             "head / gaps / tail / in-task [ms, Σ over workers] | chunk writes [ms] (files) | driver+scheduler CPU "
+             "[% of compute] | plain pool points/s | plain pool overhead [%] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for (n, w), rows in res.items():
+        prow = pool_res[(n, w)]
+        pw = statistics.median(t for t, _ in prow)
+        po = statistics.median((w * t - c) / c for t, c in prow)
+        lines.append(
+            f"| {n} | {w} | {_med(rows, 'tasks'):.0f} ({_med(rows, 'batch'):.0f}) | {_med(rows, 'compute_s'):.3f} | "
+            f"{_med(rows, 'throughput'):.1f} | {_med(rows, 'point_ms'):.1f} | {100 * _med(rows, 'overhead'):.1f} | "
+            f"{1e3 * _med(rows, 'head'):.0f} / {1e3 * _med(rows, 'gap'):.0f} / {1e3 * _med(rows, 'tail'):.0f} / "
+            f"{1e3 * _med(rows, 'in_task'):.1f} | {1e3 * _med(rows, 'write_s'):.1f} ({_med(rows, 'writes'):.0f}) | "
+            f"{100 * _med(rows, 'cpu_driver') / _med(rows, 'compute_s'):.0f} | {n / pw:.1f} | {100 * po:.1f} |")
+    lines += ["", "| grid | 2 workers / 1 worker, Dask (target ≥ 1.7) | plain pool | worst overhead, Dask "
+              "(target ≤ 10 %) | runs/s on 2 workers (issue 14: ≥ 100) | merge [s] | warm-up [s] |",
+              "|---|---|---|---|---|---|---|"]
+    verdict = {}
+    for n in GRIDS:
+        r1, r2 = res[(n, 1)], res[(n, 2)]
+        ratio = statistics.median(b["throughput"] / a["throughput"] for a, b in zip(r1, r2))
+        pr = statistics.median(a[0] / b[0] for a, b in zip(pool_res[(n, 1)], pool_res[(n, 2)]))
+        worst = max(_med(r1, "overhead"), _med(r2, "overhead"))
+        rate = _med(r2, "throughput")
+        verdict[n] = (ratio, worst, rate)
+        lines.append(f"| {n} | {ratio:.2f} | {pr:.2f} | {100 * worst:.1f} % | {rate:.0f} | "
+                     f"{_med(r2, 'merge_s'):.2f} | {_med(r2, 'warmup_s'):.2f} |")
+    # figures of the sweep = the same points run in this process
+    t = res[(32, 2)][0]["table"]
+    figs = [m for m in METRICS if m != "wall_s"]
+    diff = max(abs(float(t[m][i]) - serial["rows"][i][m]) for m in figs for i in range(len(t["key"])))
+    lines += ["", f"Per point in this process, one thread (32-point grid): the sweep's task body (`run_point`: run "
+              f"+ row) {1e3 * serial['point']:.1f} ms, the plain `simulate` call {1e3 * serial['simulate']:.1f} ms, "
+              f"`cvodes.run_many` (one integrator mapped over the 32 parameter sets, laws included) "
+              f"{1e3 * serial['run_many']:.1f} ms per run (max |Δx| against single runs "
+              f"{serial['run_many_vs_single']:.1e}).",
+              f"Figures of the 2-worker sweep against these in-process runs: max |Δ| = {diff:.1e} over e1…e8, "
+              "iae1…iae8, peak_i1, peak_i2.", ""]
+    for n, (ratio, worst, rate) in verdict.items():
+        lines.append(f"- {n} points: 2 workers / 1 = {ratio:.2f} ({'met' if ratio >= 1.7 else 'NOT met'}, "
+                     f"target 1.7); overhead ≤ {100 * worst:.1f} % ({'met' if worst <= 0.10 else 'NOT met'}, "
+                     f"target 10 %); {rate:.0f} runs/s ({'met' if rate >= 100 else 'NOT met'}, target 100).")
+    return lines
 
 
 if __name__ == "__main__":

@@ -24,7 +24,8 @@ from flexarm_mj.run import metrics_window  # noqa: E402
 from flexarm_mj.sweep import parse_spec, read_table, run  # noqa: E402
 from flexarm_mj.sweep.__main__ import main  # noqa: E402
 from flexarm_mj.sweep.keys import METRICS  # noqa: E402
-from flexarm_mj.sweep.runner import WORKER_ENV  # noqa: E402
+from flexarm_mj.sweep.runner import WORKER_ENV, dashboard_link  # noqa: E402
+from flexarm_mj.sweep.tasks import TASK_MAX_S, batch_plan  # noqa: E402
 from flexarm_mj.sweep.table import CHUNKS, RESULTS, stored_rows  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -79,6 +80,9 @@ def test_grid_4x4_on_2_workers_equals_serial_simulate(cluster, tmp_path):
     spec = {"case": "case2", "controller": "pd", "duration": 1.0, "fixed": FAST, "grid": {"L2": L2, "M2": M2}}
     rep = run(spec, tmp_path, scheduler=cluster[0].scheduler_address, progress=False, log=False)
     assert rep.total == rep.computed == 16 and rep.counts["ok"] == 16
+    # batched (fewer tasks than points), every point in exactly one task, every worker used
+    log = rep.timing["task_log"]
+    assert 2 <= rep.tasks < 16 and sum(r["points"] for r in log) == 16 and len({r["pid"] for r in log}) == 2
     t = read_table(tmp_path)
     assert len(t["key"]) == 16 and len(set(t["key"])) == 16
     # The plain simulate calls run in worker processes: the BLAS thread count of a process changes
@@ -94,6 +98,33 @@ def test_grid_4x4_on_2_workers_equals_serial_simulate(cluster, tmp_path):
         swept = np.array([t[m][row] for m in FIGURES])
         np.testing.assert_allclose(swept, serial, rtol=1e-12, atol=1e-12)
     assert sorted({(a, b) for a, b in zip(t["L2"], t["M2"])}) == sorted((a, b) for a in L2 for b in M2)
+
+
+@pytest.mark.parametrize("n, workers, point_s", [(32, 2, 0.014), (200, 2, 0.014), (16, 2, 0.003), (5, 2, 2.0),
+                                                  (1000, 16, 0.15), (7, 3, float("nan")), (1, 4, 0.01)])
+def test_batch_plan_covers_every_point_and_bounds_the_tasks(n, workers, point_s):
+    sizes = batch_plan(n, workers, point_s)
+    assert sum(sizes) == n and min(sizes) >= 1
+    if not point_s > 0:
+        assert sizes == [1] * n                       # unknown point time: one point per task
+        return
+    assert max(sizes) * point_s <= max(TASK_MAX_S, point_s)        # what a killed worker loses at most
+    assert len(sizes) >= min(n, workers)                            # every worker gets work
+    assert sizes == sorted(sizes, reverse=True)                     # large first, small at the end
+    assert batch_plan(n, workers, point_s, requested=3) == [3] * (n // 3) + ([n % 3] if n % 3 else [])
+
+
+def test_dashboard_address_when_the_scheduler_has_bokeh(cluster):
+    import importlib.util
+    import urllib.request
+
+    link = dashboard_link(cluster[1])
+    if importlib.util.find_spec("bokeh") is None:     # an optional extra: flexarm_mj[dashboard]
+        assert link == ""
+    else:
+        assert link.startswith("http://") and link.endswith("/status")
+        with urllib.request.urlopen(link, timeout=10) as page:
+            assert page.status == 200 and b"bokeh" in page.read().lower()
 
 
 def test_worker_killed_mid_sweep_completes_exactly_once(cluster, reference32, tmp_path):

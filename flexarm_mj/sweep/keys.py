@@ -77,9 +77,11 @@ def run_point(settings: dict, npz_dir: str | None = None) -> dict:
 
     ``status`` is ``"ok"``, ``"unstable"`` (SimulationError: the run diverged or the solver failed)
     or ``"error"`` (any other exception, e.g. a drawn parameter out of its range; message kept).
-    Metrics of a failed point are NaN; ``wall_s`` [s] is always the time spent.
+    Metrics of a failed point are NaN; ``wall_s`` [s] is always the time spent (the run and its
+    metrics). The run is a plain :func:`flexarm_mj.simulate` call: on the analytic engine its
+    default path (CVODES on the compiled closed loop), the fastest per core (``docs/sweeps.md``).
     """
-    from .. import simulate
+    from .. import metrics, simulate
     from ..control import DCMotorParams
     from ..errors import SimulationError
     from ..params import ArmParams
@@ -93,9 +95,12 @@ def run_point(settings: dict, npz_dir: str | None = None) -> dict:
         r = simulate(settings["case"], settings["controller"], settings["engine"],
                      params=ArmParams(**settings["arm"]), duration=settings["duration"], model=settings["model"],
                      **opts)
-        window = tuple(settings["window"])
-        row.update(zip(METRICS[:8], map(float, r.max_error(window))))
-        row.update(zip(METRICS[8:16], map(float, r.iae(window))))
+        # SimResult.max_error and .iae on the window's samples only: the same arithmetic on the
+        # same numbers (bit for bit), without forming the error over the whole run twice
+        m = metrics.window_mask(r.t, tuple(settings["window"]))
+        t_w, e_w = r.t[m], r.x_ref[m] - r.x[m]
+        row.update(zip(METRICS[:8], map(float, metrics.max_error(t_w, e_w, None))))
+        row.update(zip(METRICS[8:16], map(float, metrics.iae(t_w, e_w, None))))
         row.update(zip(("peak_i1", "peak_i2"), map(float, r.peak_current())))
         if npz_dir is not None and settings.get("npz"):
             from pathlib import Path
@@ -110,21 +115,44 @@ def run_point(settings: dict, npz_dir: str | None = None) -> dict:
     return row
 
 
-def run_batch(items: list, npz_dir: str | None = None) -> list[dict]:
-    """Run several points in one Dask task: ``items`` = [(key, settings), …] → [row, …] (with ``key``)."""
-    return [{"key": key, **run_point(settings, npz_dir)} for key, settings in items]
+def run_batch(items: list, npz_dir: str | None = None) -> dict:
+    """Run several points in one Dask task: ``items`` = [(key, settings), …].
+
+    Returns
+    -------
+    dict
+        ``rows`` ([row with ``key``, …], in the order of ``items``); the task's timing on its
+        worker: ``start``, ``end`` (``time.time()`` [s], to line up with the driver's clock on one
+        machine), ``compute_s`` (Σ of the points' ``wall_s`` [s]) and ``pid``.
+    """
+    import os
+
+    start = time.time()
+    rows = [{"key": key, **run_point(settings, npz_dir)} for key, settings in items]
+    return {"rows": rows, "start": start, "end": time.time(), "compute_s": sum(r["wall_s"] for r in rows),
+            "pid": os.getpid()}
 
 
-def warm_up(engine: str) -> str:
-    """Import the package, python-control and the engine on a worker (a 10 ms case-1 run), so that
-    the first point's ``wall_s`` is its run, not ~1 s of imports. Returns the worker's package version."""
+def warm_up(engine: str, settings: dict | None = None) -> dict:
+    """Prepare a worker: import the package, python-control and the engine (a 10 ms case-1 run),
+    then, given a point's ``settings``, run that point twice (the first run pays its one-time
+    costs, e.g. building the CVODES integrator of the sweep's structure; the second is timed).
+
+    Returns
+    -------
+    dict
+        ``version`` (the worker's package version) and ``point_s`` (wall time of the timed run of
+        ``settings`` [s], NaN without settings): the driver sizes the tasks with it.
+    """
     from .. import __version__, simulate
 
-    if engine == "analytic":
-        simulate("case1", "pd", engine, duration=0.01, dt_out=0.005)
-    else:
+    if engine != "analytic":
         from .. import engines
 
         engines.load(engine)
-        simulate("case1", "pd", duration=0.01, dt_out=0.005)
-    return __version__
+    simulate("case1", "pd", duration=0.01, dt_out=0.005)
+    point_s = float("nan")
+    if settings is not None:
+        first = run_point(settings)["wall_s"]
+        point_s = run_point(settings)["wall_s"] if first < 2.0 else first
+    return {"version": __version__, "point_s": point_s}

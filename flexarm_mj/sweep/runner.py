@@ -10,11 +10,10 @@ task become ``error`` rows).
 
 from __future__ import annotations
 
-import importlib.util
-import math
 import os
 import sys
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,8 +22,10 @@ from ..fileio import write_json
 from .keys import METRICS, run_batch, warm_up
 from .spec import SweepSpec, load_spec, parse_spec
 from .table import CHUNKS, RESULTS, merge, stored_rows, write_chunk
+from .tasks import Progress, batch_plan
 
-__all__ = ["run", "SweepReport", "connect", "probe", "batch_size", "WORKER_ENV", "DEFAULT_TIMEOUT"]
+__all__ = ["run", "SweepReport", "connect", "probe", "dashboard_link", "WORKER_ENV", "WORKER_CONFIG",
+           "DEFAULT_TIMEOUT"]
 
 #: Seconds to wait for a scheduler given by address.
 DEFAULT_TIMEOUT = 10.0
@@ -32,6 +33,9 @@ DEFAULT_TIMEOUT = 10.0
 #: The BLAS thread count changes the last bits of a run (5.6e-11 rad/s measured on a case-2 point
 #: at rtol = 1e-3), so results are bit-reproducible between processes of the same configuration.
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: Dask configuration of the local workers: no statistical profiler (it samples every thread's
+#: stack every 10 ms, in the worker's GIL, for a dashboard panel only).
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 
 
 @dataclass
@@ -55,12 +59,23 @@ class SweepReport:
     workers : int
         Dask workers seen at the start.
     batch : int
-        Points per Dask task.
+        Points in the largest Dask task (the tasks shrink towards the end, see
+        :func:`flexarm_mj.sweep.tasks.batch_plan`).
     dashboard : str
-        Dask dashboard address ("" when unavailable).
+        Dask dashboard address ("" when the scheduler runs none: ``bokeh`` is not installed there).
     compute_s : float
         Wall time from the first submitted task to the last chunk stored [s] (no cluster start-up,
-        no merge): the throughput is ``computed / compute_s``.
+        no warm-up, no merge): the throughput is ``computed / compute_s``.
+    tasks : int
+        Dask tasks run.
+    point_s : float
+        Wall time of one point measured on the workers before the sweep [s] (sizes the tasks).
+    timing : dict
+        Where the driver's time went [s]: ``connect_s`` (cluster start or connection),
+        ``warmup_s`` (imports and one-time costs on every worker), ``submit_s``, ``write_s``
+        (chunk files; ``writes`` of them), ``progress_s``, ``merge_s``; and ``task_log``, one dict
+        per task: ``points``, ``pid``, ``submitted``, ``start``, ``end``, ``received``
+        (``time.time()`` [s]) and ``compute_s`` (Σ of its points' ``wall_s`` [s]).
     """
 
     path: Path
@@ -73,6 +88,9 @@ class SweepReport:
     batch: int = 0
     dashboard: str = ""
     compute_s: float = 0.0
+    tasks: int = 0
+    point_s: float = float("nan")
+    timing: dict = field(default_factory=dict)
 
 
 def connect(workers: int | None = None, scheduler: str | None = None, timeout: float = DEFAULT_TIMEOUT):
@@ -98,9 +116,30 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
         workers = os.cpu_count() or 1
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           env=WORKER_ENV)
+    import dask
+
+    with dask.config.set(WORKER_CONFIG):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               env=WORKER_ENV)
     return Client(cluster, set_as_default=False), cluster
+
+
+def dashboard_link(client) -> str:
+    """The address of the scheduler's dashboard; "" when it serves none.
+
+    The scheduler always runs an HTTP server (health, metrics), but the dashboard pages need
+    ``bokeh`` in the scheduler's environment (``pip install 'flexarm_mj[dashboard]'``); the
+    scheduler is asked whether it has it (a stdlib call, so a remote scheduler needs no flexarm_mj).
+    """
+    import importlib.metadata
+
+    try:
+        if "dashboard" not in client.scheduler_info(n_workers=0).get("services", {}):
+            return ""
+        client.run_on_scheduler(importlib.metadata.version, "bokeh")
+    except Exception:  # noqa: BLE001 - no bokeh there (PackageNotFoundError), or no answer: informative only
+        return ""
+    return client.dashboard_link
 
 
 def probe(address: str, timeout: float) -> dict:
@@ -138,44 +177,6 @@ def probe(address: str, timeout: float) -> dict:
         return box["identity"]
     err = box.get("error")
     raise err if isinstance(err, (OSError, TimeoutError)) else TimeoutError(str(err))
-
-
-def batch_size(n_points: int, n_workers: int, requested: int = 0) -> int:
-    """Points per Dask task: ``requested`` if > 0, else about 4 tasks per worker, at most 8 points each.
-
-    A 0.15 s run costs ~1 ms of scheduling; batching amortises it and the chunk-file write while
-    keeping the tasks small enough to balance the workers and to lose little when one dies.
-    """
-    if requested:
-        return requested
-    return max(1, min(8, math.ceil(n_points / (4 * max(n_workers, 1)))))
-
-
-class _Progress:
-    """Progress line on stderr: done/failed counts, elapsed time and ETA."""
-
-    def __init__(self, total: int, stream=None, every: float = 1.0):
-        self.total, self.stream, self.every = total, stream, every
-        self.t0 = time.perf_counter()
-        self.last = -1e9
-        self.tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
-
-    def update(self, done: int, failed: int, final: bool = False) -> None:
-        if self.stream is None:
-            return
-        now = time.perf_counter()
-        if not final and now - self.last < self.every:
-            return
-        self.last = now
-        el = now - self.t0
-        eta = el / done * (self.total - done) if done else float("nan")
-        width = 24
-        bar = "#" * int(width * done / max(self.total, 1))
-        line = (f"sweep [{bar:<{width}}] {done}/{self.total} done, {failed} failed, {el:.1f} s elapsed, "
-                f"ETA {eta:.0f} s" if done < self.total else
-                f"sweep [{bar:<{width}}] {done}/{self.total} done, {failed} failed, {el:.1f} s")
-        self.stream.write(("\r" + line + ("\n" if final else "")) if self.tty else line + "\n")
-        self.stream.flush()
 
 
 def _as_spec(spec) -> SweepSpec:
@@ -234,33 +235,41 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
     if busy and not resume:
         raise ParameterError(f"{str(out)!r} already holds a sweep: pass resume (--resume) to continue it, or "
                              "choose another output folder")
+    tk = time.perf_counter()
     client, cluster = connect(workers, scheduler, timeout)
+    timing = {"connect_s": time.perf_counter() - tk}
     try:
         n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
-        dashboard = client.dashboard_link if importlib.util.find_spec("bokeh") else ""
+        dashboard = dashboard_link(client)
         say(f"dask: {client.scheduler.address}, {n_workers} worker(s); dashboard: "
-            + (dashboard or "unavailable (pip install bokeh to enable it)"))
-        try:
-            versions = set(client.run(warm_up, spec.engine).values())
-        except Exception as exc:  # noqa: BLE001 - e.g. the workers lack flexarm_mj
-            raise ParameterError(f"the Dask workers cannot run flexarm_mj ({type(exc).__name__}: {exc})") from None
-        from .. import __version__ as version
-
-        if versions - {version}:
-            raise ParameterError(f"the Dask workers run flexarm_mj {', '.join(sorted(versions))}, this driver "
-                                 f"{version}: install the same version on both")
+            + (dashboard or "unavailable (install bokeh to enable it: pip install 'flexarm_mj[dashboard]')"))
         stored = stored_rows(out) if resume else {}
         todo = [p for p in points if p.key not in stored]
         reused = len(points) - len(todo)
+        tw = time.perf_counter()
+        try:    # imports, one-time costs (the first point's integrator) and a timed run, on every worker
+            warm = client.run(warm_up, spec.engine, todo[0].settings if todo else None).values()
+        except Exception as exc:  # noqa: BLE001 - e.g. the workers lack flexarm_mj
+            raise ParameterError(f"the Dask workers cannot run flexarm_mj ({type(exc).__name__}: {exc})") from None
+        timing["warmup_s"] = time.perf_counter() - tw
+        from .. import __version__ as version
+
+        versions = {w["version"] for w in warm}
+        if versions - {version}:
+            raise ParameterError(f"the Dask workers run flexarm_mj {', '.join(sorted(versions))}, this driver "
+                                 f"{version}: install the same version on both")
+        point_s = max((w["point_s"] for w in warm), default=float("nan"))
         if resume:
             say(f"resume: {reused} of {len(points)} points already stored; recomputing {len(todo)}")
         write_json(out / "spec.json", {"spec": _spec_dict(spec), "points": len(points)})
         npz_dir = str(out / "npz") if spec.npz else None
-        bs = batch_size(len(todo), n_workers, spec.batch)
+        sizes = batch_plan(len(todo), n_workers, point_s, spec.batch)
         tc = time.perf_counter()
-        failed = _compute(client, spec, out, todo, by_key, bs, npz_dir, progress)
+        failed = _compute(client, spec, out, todo, by_key, sizes, npz_dir, progress, timing)
         compute_s = time.perf_counter() - tc
+        tm = time.perf_counter()
         n_rows, missing = merge(out, spec, points)
+        timing["merge_s"] = time.perf_counter() - tm
         if missing:
             raise RuntimeError(f"{len(missing)} point(s) missing after the sweep (first key {missing[0].key})")
     finally:
@@ -271,37 +280,59 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
     say(f"sweep: {n_rows} rows ({', '.join(f'{k} {v}' for k, v in counts.items())}), computed {len(todo)}, "
         f"reused {reused}, {failed} failed this run → {out / RESULTS}")
     return SweepReport(out / RESULTS, len(points), len(todo), reused, counts, time.perf_counter() - t0,
-                       n_workers, bs, dashboard, compute_s)
+                       n_workers, max(sizes, default=0), dashboard, compute_s, len(sizes), point_s, timing)
 
 
-def _compute(client, spec, out, todo, by_key, bs, npz_dir, progress) -> int:
-    """Submit ``todo`` in batches of ``bs``; store each finished batch as a chunk; return the failed count."""
+def _compute(client, spec, out, todo, by_key, sizes, npz_dir, progress, timing: dict) -> int:
+    """Submit ``todo`` as tasks of ``sizes`` points; store the finished tasks as chunks; return the failed count.
+
+    The tasks that finish while a chunk is being written are stored together in the next chunk
+    (one file per group, not per task). Fills ``timing`` (see :class:`SweepReport`).
+    """
     from distributed import as_completed
 
+    timing.update(submit_s=0.0, write_s=0.0, writes=0, progress_s=0.0, task_log=[])
     if not todo:
         return 0
-    bar = _Progress(len(todo), sys.stderr if progress is True else None)
-    batches = [todo[i:i + bs] for i in range(0, len(todo), bs)]
-    futures = {}
-    for batch in batches:
+    bar = Progress(len(todo), sys.stderr if progress is True else None)
+    ts = time.perf_counter()
+    run_id = uuid.uuid4().hex[:8]
+    futures, i = {}, 0
+    for n in sizes:
+        batch = todo[i:i + n]
+        i += n
         items = [(p.key, p.settings) for p in batch]
-        fut = client.submit(run_batch, items, npz_dir, pure=False, key=f"flexarm-sweep-{batch[0].key}-{os.getpid()}")
-        futures[fut] = batch
+        fut = client.submit(run_batch, items, npz_dir, pure=False, key=f"flexarm-sweep-{batch[0].key}-{run_id}")
+        futures[fut] = (batch, time.time())
+    timing["submit_s"] = time.perf_counter() - ts
     done = failed = 0
-    for fut in as_completed(list(futures), loop=client.loop):
-        batch = futures.pop(fut)
-        try:
-            rows = fut.result()
-        except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: the task took down its workers
-            msg = f"{type(exc).__name__}: {exc}".splitlines()[0]
-            rows = [{"key": p.key, "status": "error", "message": msg} for p in batch]
-            rows = [{**{m: float("nan") for m in METRICS}, **r} for r in rows]
-        write_chunk(out, spec, by_key, rows, f"{batch[0].key}")
+    for group in as_completed(list(futures), loop=client.loop).batches():
+        rows, first = [], None
+        for fut in group:
+            batch, submitted = futures.pop(fut)
+            first = first or batch[0].key
+            try:
+                res = fut.result()
+            except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: the task took down its workers
+                msg = f"{type(exc).__name__}: {exc}".splitlines()[0]
+                rows += [{**{m: float("nan") for m in METRICS}, "key": p.key, "status": "error", "message": msg}
+                         for p in batch]
+                continue
+            rows += res["rows"]
+            timing["task_log"].append({"points": len(batch), "pid": res["pid"], "submitted": submitted,
+                                       "start": res["start"], "end": res["end"], "received": time.time(),
+                                       "compute_s": res["compute_s"]})
+        tw = time.perf_counter()
+        write_chunk(out, spec, by_key, rows, first)
+        tp = time.perf_counter()
+        timing["write_s"] += tp - tw
+        timing["writes"] += 1
         done += len(rows)
         failed += sum(r["status"] != "ok" for r in rows)
         if callable(progress):
             progress(done, failed, len(todo))
         bar.update(done, failed, final=done == len(todo))
+        timing["progress_s"] += time.perf_counter() - tp
     return failed
 
 
