@@ -16,6 +16,7 @@ Definitions (all measured in this run):
   pure-Python loop in 1 vs 2 processes — what the machine offered at that moment.
 
     python experiments/bench_sweep.py [--repeat 3] [--duration 20] [--out renders/bench_sweep.md]
+                                      [--quiet-load 1.0 --max-wait 900]
 """
 
 from __future__ import annotations
@@ -24,15 +25,16 @@ import os
 
 os.environ.update({"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
 
-import argparse  # noqa: E402
-import multiprocessing as mp  # noqa: E402
-import statistics  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import argparse
+import itertools
+import multiprocessing as mp
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 GRIDS = {32: (4, 8), 200: (10, 20)}
@@ -76,30 +78,11 @@ def pool_sweep(pool, items: list, sizes: list[int]) -> tuple[float, float]:
     return time.perf_counter() - t, sum(r["compute_s"] for r in res)
 
 
-def _cpu(pids) -> float:
-    import psutil
-
-    total = 0.0
-    for pid in pids:
-        try:
-            c = psutil.Process(pid).cpu_times()
-            total += c.user + c.system
-        except psutil.Error:
-            pass
-    return total
-
-
 def dask_sweep(cluster, spec: dict, out: Path) -> dict:
     """One sweep on ``cluster``: throughput, overhead and where the time went."""
-    import psutil
-
     from flexarm_mj.sweep import read_table, run
 
-    me = psutil.Process()
-    procs = [p.pid for p in me.children(recursive=True)]
-    c0, d0 = _cpu(procs), time.process_time()
     rep = run(spec, out, scheduler=cluster.scheduler_address, progress=False, log=False)
-    cpu_cluster, cpu_driver = _cpu(procs) - c0, time.process_time() - d0
     wall = read_table(out)["wall_s"].astype(float)
     w, T, tm = rep.workers, rep.compute_s, rep.timing
     log = sorted(tm["task_log"], key=lambda r: r["start"])
@@ -110,7 +93,7 @@ def dask_sweep(cluster, spec: dict, out: Path) -> dict:
         mine = [r for r in log if r["pid"] == pid]
         head += mine[0]["start"] - t_first
         tail += t_last - mine[-1]["end"]
-        gap += sum(b["start"] - a["end"] for a, b in zip(mine, mine[1:]))
+        gap += sum(b["start"] - a["end"] for a, b in itertools.pairwise(mine))
     in_task = sum(r["end"] - r["start"] - r["compute_s"] for r in log)
     comp = float(wall.sum())
     return {"workers": w, "points": rep.computed, "tasks": rep.tasks, "batch": rep.batch, "compute_s": T,
@@ -118,7 +101,7 @@ def dask_sweep(cluster, spec: dict, out: Path) -> dict:
             "overhead": (w * T - comp) / comp, "head": head, "gap": gap, "tail": tail, "in_task": in_task,
             "write_s": tm["write_s"], "writes": tm["writes"], "submit_s": tm["submit_s"],
             "progress_s": tm["progress_s"], "merge_s": tm["merge_s"], "warmup_s": tm["warmup_s"],
-            "cpu_driver": cpu_driver, "cpu_cluster": cpu_cluster, "point_s": rep.point_s, "ok": rep.counts["ok"],
+            "cpu_driver": tm["driver_cpu_s"], "point_s": rep.point_s, "ok": rep.counts["ok"],
             "table": read_table(out)}
 
 
@@ -160,7 +143,19 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="simulated time per point [s] (default 20)")
     ap.add_argument("--repeat", type=int, default=3, help="sweeps per (grid, workers), interleaved (default 3)")
     ap.add_argument("--out", default=str(ROOT / "renders" / "bench_sweep.md"), help="the Markdown table")
+    ap.add_argument("--quiet-load", type=float, default=None, help="first wait until the 1-minute load "
+                    "average is at most this (the machine is shared)")
+    ap.add_argument("--max-wait", type=float, default=900.0, help="give up waiting after this [s] (then run)")
     args = ap.parse_args(argv)
+    import logging
+
+    if args.quiet_load is not None:
+        t_wait = time.monotonic()
+        while os.getloadavg()[0] > args.quiet_load and time.monotonic() - t_wait < args.max_wait:
+            time.sleep(5.0)
+        print(f"waited {time.monotonic() - t_wait:.0f} s for load <= {args.quiet_load:g} "
+              f"(now {os.getloadavg()[0]:.2f})", flush=True)
+
     import dask
     from distributed import LocalCluster
 
@@ -168,6 +163,7 @@ def main(argv=None) -> int:
     from flexarm_mj.sweep.runner import WORKER_CONFIG, WORKER_ENV
     from flexarm_mj.sweep.tasks import batch_plan
 
+    logging.getLogger("distributed").setLevel(logging.WARNING)
     loads = [os.getloadavg()]
     t_start = time.perf_counter()
     serial = serial_reference(grid_spec(32, args.duration))
@@ -223,7 +219,7 @@ def report(args, res, pool_res, serial, ceilings, loads, total_s) -> list[str]:
     from flexarm_mj.sweep.keys import METRICS
 
     la = [x[0] for x in loads]
-    lines = [f"# Sweep throughput on Dask (generated by `experiments/bench_sweep.py`)", "",
+    lines = ["# Sweep throughput on Dask (generated by `experiments/bench_sweep.py`)", "",
              f"Case 2, `pd`, {args.duration:g} s per point, analytic engine (default path: CVODES), grids L2 × M2; "
              f"{os.cpu_count()} CPUs shared with other jobs; 1-minute load average {min(la):.1f} … {max(la):.1f} "
              f"during the run ({', '.join(f'{x:.1f}' for x in la)}); {args.repeat} sweeps per row, 1 and 2 "

@@ -22,6 +22,7 @@ from flexarm_mj.engines import load as load_engine
 from flexarm_mj.fileio import write_text
 from flexarm_mj.sweep import read_table, run
 from flexarm_mj.sweep.figures import cell_values, compare_heatmaps
+from flexarm_mj.sweep.runner import connect
 
 L2_RANGE = (0.05, 0.8)   # [m]: the paper's variants (0.05, 0.10) up to Table 1's 0.8
 M2_RANGE = (0.05, 1.2)   # [kg]: the paper's variants (0.05 … 1) and a little beyond
@@ -102,11 +103,9 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     tables = {}
     computed = 0
-    cluster = None
-    if args.scheduler is None:  # one local cluster for all the controllers
-        from distributed import LocalCluster
-
-        cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0")
+    client = cluster = None
+    if args.scheduler is None:  # one local cluster for all the controllers (the sweep's own worker settings)
+        client, cluster = connect(args.workers)
     try:
         for c in controllers():
             d = out / "sweeps" / f"case2_{c}_{args.n}x{args.n}"
@@ -116,6 +115,7 @@ def main(argv=None) -> int:
             tables[c] = read_table(d)
     finally:
         if cluster is not None:
+            client.close()
             cluster.close()
     wall = time.perf_counter() - t0
     fig = compare_heatmaps(tables, "e3", "L2", "M2", out / "sweep_case2_e3.png", shared=False,

@@ -73,7 +73,9 @@ class SweepReport:
     timing : dict
         Where the driver's time went [s]: ``connect_s`` (cluster start or connection),
         ``warmup_s`` (imports and one-time costs on every worker), ``submit_s``, ``write_s``
-        (chunk files; ``writes`` of them), ``progress_s``, ``merge_s``; and ``task_log``, one dict
+        (chunk files; ``writes`` of them), ``progress_s``, ``merge_s``, ``driver_cpu_s`` (CPU time
+        of this process while computing: the client, and the scheduler of a LocalCluster, which
+        runs in this process); and ``task_log``, one dict
         per task: ``points``, ``pid``, ``submitted``, ``start``, ``end``, ``received``
         (``time.time()`` [s]) and ``compute_s`` (Σ of its points' ``wall_s`` [s]).
     """
@@ -124,22 +126,25 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
     return Client(cluster, set_as_default=False), cluster
 
 
-def dashboard_link(client) -> str:
+def dashboard_link(client, timeout: float = 2.0) -> str:
     """The address of the scheduler's dashboard; "" when it serves none.
 
     The scheduler always runs an HTTP server (health, metrics), but the dashboard pages need
-    ``bokeh`` in the scheduler's environment (``pip install 'flexarm_mj[dashboard]'``); the
-    scheduler is asked whether it has it (a stdlib call, so a remote scheduler needs no flexarm_mj).
+    ``bokeh`` in the scheduler's environment (``pip install 'flexarm_mj[dashboard]'``). The
+    scheduler's plot index (``individual-plots.json``, empty without bokeh; it opens no dashboard
+    session) says which, within ``timeout`` [s].
     """
-    import importlib.metadata
+    import json
+    import urllib.request
 
     try:
-        if "dashboard" not in client.scheduler_info(n_workers=0).get("services", {}):
-            return ""
-        client.run_on_scheduler(importlib.metadata.version, "bokeh")
-    except Exception:  # noqa: BLE001 - no bokeh there (PackageNotFoundError), or no answer: informative only
+        link = client.dashboard_link
+        direct = urllib.request.build_opener(urllib.request.ProxyHandler({}))   # the scheduler, not a proxy
+        with direct.open(link.rsplit("/", 1)[0] + "/individual-plots.json", timeout=timeout) as page:
+            plots = json.loads(page.read())
+    except Exception:  # noqa: BLE001 - no HTTP server, unreachable, not JSON: the address is informative only
         return ""
-    return client.dashboard_link
+    return link if plots else ""
 
 
 def probe(address: str, timeout: float) -> dict:
@@ -291,9 +296,10 @@ def _compute(client, spec, out, todo, by_key, sizes, npz_dir, progress, timing: 
     """
     from distributed import as_completed
 
-    timing.update(submit_s=0.0, write_s=0.0, writes=0, progress_s=0.0, task_log=[])
+    timing.update(submit_s=0.0, write_s=0.0, writes=0, progress_s=0.0, driver_cpu_s=0.0, task_log=[])
     if not todo:
         return 0
+    cpu0 = time.process_time()
     bar = Progress(len(todo), sys.stderr if progress is True else None)
     ts = time.perf_counter()
     run_id = uuid.uuid4().hex[:8]
@@ -333,6 +339,7 @@ def _compute(client, spec, out, todo, by_key, sizes, npz_dir, progress, timing: 
             progress(done, failed, len(todo))
         bar.update(done, failed, final=done == len(todo))
         timing["progress_s"] += time.perf_counter() - tp
+    timing["driver_cpu_s"] = time.process_time() - cpu0
     return failed
 
 
