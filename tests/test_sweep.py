@@ -24,7 +24,7 @@ from flexarm_mj.run import metrics_window  # noqa: E402
 from flexarm_mj.sweep import parse_spec, read_table, run  # noqa: E402
 from flexarm_mj.sweep.__main__ import main  # noqa: E402
 from flexarm_mj.sweep.keys import METRICS  # noqa: E402
-from flexarm_mj.sweep.runner import WORKER_ENV, dashboard_link  # noqa: E402
+from flexarm_mj.sweep.runner import connect, dashboard_link  # noqa: E402
 from flexarm_mj.sweep.tasks import TASK_MAX_S, batch_plan  # noqa: E402
 from flexarm_mj.sweep.table import CHUNKS, RESULTS, stored_rows  # noqa: E402
 
@@ -49,10 +49,7 @@ M2 = [0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2]
 
 @pytest.fixture(scope="module")
 def cluster():
-    from distributed import Client, LocalCluster
-
-    c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0", env=WORKER_ENV)
-    client = Client(c, set_as_default=False)
+    client, c = connect(workers=2)      # the sweep's own LocalCluster (WORKER_ENV, WORKER_CONFIG)
     yield c, client
     client.close()
     c.close()

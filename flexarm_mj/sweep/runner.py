@@ -33,9 +33,18 @@ DEFAULT_TIMEOUT = 10.0
 #: The BLAS thread count changes the last bits of a run (5.6e-11 rad/s measured on a case-2 point
 #: at rtol = 1e-3), so results are bit-reproducible between processes of the same configuration.
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-#: Dask configuration of the local workers: no statistical profiler (it samples every thread's
-#: stack every 10 ms, in the worker's GIL, for a dashboard panel only).
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+#: Dask configuration of a LocalCluster (its scheduler and nannies run in the driver's process, on the
+#: same cores as the workers): no statistical profiler (it samples every thread's stack every 10 ms,
+#: in the worker's GIL, for a dashboard panel only), and the housekeeping timers slowed down — the
+#: event-loop watchdog from every 20 ms to 100 ms, the system monitor (dashboard graphs) from 0.5 s to
+#: 2 s, the nannies' memory check from 0.1 s to 1 s. Measured on an idle 2-worker cluster: 107 →
+#: 34 ms of CPU per second (driver + workers), i.e. from 5 % to under 2 % of the 2 cores. And a task
+#: goes to a worker only when the worker is free (worker-saturation 1.0, Dask's default 1.1 queues a
+#: second one on it): no task waits behind another on a slow worker while a fast one idles at the
+#: end of the sweep; the price is one round trip per task (~2–5 ms, next to ≥ 0.1 s tasks).
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "100ms",
+                 "distributed.admin.system-monitor.interval": "2s",
+                 "distributed.worker.memory.monitor-interval": "1s", "distributed.scheduler.worker-saturation": 1.0}
 
 
 @dataclass
@@ -303,13 +312,15 @@ def _compute(client, spec, out, todo, by_key, sizes, npz_dir, progress, timing: 
     bar = Progress(len(todo), sys.stderr if progress is True else None)
     ts = time.perf_counter()
     run_id = uuid.uuid4().hex[:8]
-    futures, i = {}, 0
+    batches, i = [], 0
     for n in sizes:
-        batch = todo[i:i + n]
+        batches.append(todo[i:i + n])
         i += n
-        items = [(p.key, p.settings) for p in batch]
-        fut = client.submit(run_batch, items, npz_dir, pure=False, key=f"flexarm-sweep-{batch[0].key}-{run_id}")
-        futures[fut] = (batch, time.time())
+    futures = {}
+    for b in batches:   # one submission each: the scheduler runs them first in, first out (large ones first)
+        fut = client.submit(run_batch, [(p.key, p.settings) for p in b], npz_dir, pure=False,
+                            key=f"flexarm-sweep-{b[0].key}-{run_id}")
+        futures[fut] = (b, time.time())
     timing["submit_s"] = time.perf_counter() - ts
     done = failed = 0
     for group in as_completed(list(futures), loop=client.loop).batches():
