@@ -133,16 +133,19 @@ def run_batch(items: list, npz_dir: str | None = None) -> dict:
             "pid": os.getpid()}
 
 
-def warm_up(engine: str, settings: dict | None = None) -> dict:
+def warm_up(engine: str, candidates: list | None = None) -> dict:
     """Prepare a worker: import the package, python-control and the engine (a 10 ms case-1 run),
-    then, given a point's ``settings``, run that point twice (the first run pays its one-time
-    costs, e.g. building the CVODES integrator of the sweep's structure; the second is timed).
+    then time one of the sweep's points.
+
+    ``candidates`` are points' settings, tried in order until one runs ``ok``: its first run pays
+    the one-time costs (e.g. building the CVODES integrator of the sweep's structure), its second
+    run is timed. If none is ok, the slowest of their (failed) runs is the time.
 
     Returns
     -------
     dict
-        ``version`` (the worker's package version) and ``point_s`` (wall time of the timed run of
-        ``settings`` [s], NaN without settings): the driver sizes the tasks with it.
+        ``version`` (the worker's package version) and ``point_s`` (the time of one point [s], NaN
+        without candidates): the driver sizes the tasks with it.
     """
     from .. import __version__, simulate
 
@@ -151,8 +154,13 @@ def warm_up(engine: str, settings: dict | None = None) -> dict:
 
         engines.load(engine)
     simulate("case1", "pd", duration=0.01, dt_out=0.005)
-    point_s = float("nan")
-    if settings is not None:
-        first = run_point(settings)["wall_s"]
-        point_s = run_point(settings)["wall_s"] if first < 2.0 else first
+    point_s, walls = float("nan"), []
+    for settings in candidates or []:
+        row = run_point(settings)
+        walls.append(row["wall_s"])
+        if row["status"] == "ok":
+            point_s = run_point(settings)["wall_s"] if row["wall_s"] < 2.0 else row["wall_s"]
+            break
+    else:
+        point_s = max(walls, default=float("nan"))
     return {"version": __version__, "point_s": point_s}

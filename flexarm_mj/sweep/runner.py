@@ -78,7 +78,8 @@ class SweepReport:
     tasks : int
         Dask tasks run.
     point_s : float
-        Wall time of one point measured on the workers before the sweep [s] (sizes the tasks).
+        Wall time of one point measured on the workers before the sweep [s] (the slowest worker's;
+        it sizes the tasks, see :func:`flexarm_mj.sweep.keys.warm_up`).
     timing : dict
         Where the driver's time went [s]: ``connect_s`` (cluster start or connection),
         ``warmup_s`` (imports and one-time costs on every worker), ``submit_s``, ``write_s``
@@ -261,8 +262,9 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
         todo = [p for p in points if p.key not in stored]
         reused = len(points) - len(todo)
         tw = time.perf_counter()
-        try:    # imports, one-time costs (the first point's integrator) and a timed run, on every worker
-            warm = client.run(warm_up, spec.engine, todo[0].settings if todo else None).values()
+        probes = [p.settings for p in todo[::max(1, len(todo) // 3)][:3]]   # spread over the sweep
+        try:    # imports, one-time costs (the sweep's integrator) and a timed point, on every worker
+            warm = client.run(warm_up, spec.engine, probes).values()
         except Exception as exc:  # noqa: BLE001 - e.g. the workers lack flexarm_mj
             raise ParameterError(f"the Dask workers cannot run flexarm_mj ({type(exc).__name__}: {exc})") from None
         timing["warmup_s"] = time.perf_counter() - tw
