@@ -279,6 +279,8 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
             say(f"resume: {reused} of {len(points)} points already stored; recomputing {len(todo)}")
         write_json(out / "spec.json", {"spec": _spec_dict(spec), "points": len(points)})
         npz_dir = str(out / "npz") if spec.npz else None
+        import pyarrow.parquet  # noqa: F401 - imported now (~0.15 s), not while the first tasks wait on this process
+
         sizes = batch_plan(len(todo), n_workers, point_s, spec.batch)
         tc = time.perf_counter()
         failed = _compute(client, spec, out, todo, by_key, sizes, npz_dir, progress, timing)
@@ -325,14 +327,15 @@ def _compute(client, spec, out, todo, by_key, sizes, npz_dir, progress, timing: 
         futures[fut] = (b, time.time())
     timing["submit_s"] = time.perf_counter() - ts
     done = failed = 0
-    for group in as_completed(list(futures), loop=client.loop).batches():
+    # results gathered by the client's event loop as the tasks finish (not one blocking fetch each)
+    finished = as_completed(list(futures), loop=client.loop, with_results=True, raise_errors=False)
+    for group in finished.batches():
         rows, first = [], None
-        for fut in group:
+        for fut, res in group:
             batch, submitted = futures.pop(fut)
             first = first or batch[0].key
-            try:
-                res = fut.result()
-            except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: the task took down its workers
+            if not (isinstance(res, dict) and "rows" in res):   # e.g. KilledWorker: the task took down its workers
+                exc = res[1] if isinstance(res, tuple) else res
                 msg = f"{type(exc).__name__}: {exc}".splitlines()[0]
                 rows += [{**{m: float("nan") for m in METRICS}, "key": p.key, "status": "error", "message": msg}
                          for p in batch]
