@@ -243,8 +243,7 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
     out = Path(out)
     say = (lambda *a: None) if log is False else (lambda msg: print(msg, file=log or sys.stdout, flush=True))
     points = spec.points()
-    by_key = {p.key: p for p in points}
-    if len(by_key) != len(points):
+    if len({p.key for p in points}) != len(points):
         raise ParameterError("two points of the spec have identical settings (a value listed twice?)")
     busy = (out / RESULTS).exists() or (out / CHUNKS).is_dir()
     if busy and not resume:
@@ -279,11 +278,9 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
             say(f"resume: {reused} of {len(points)} points already stored; recomputing {len(todo)}")
         write_json(out / "spec.json", {"spec": _spec_dict(spec), "points": len(points)})
         npz_dir = str(out / "npz") if spec.npz else None
-        import pyarrow.parquet  # noqa: F401 - imported now (~0.15 s), not while the first tasks wait on this process
-
         sizes = batch_plan(len(todo), n_workers, point_s, spec.batch)
         tc = time.perf_counter()
-        failed = _compute(client, spec, out, todo, by_key, sizes, npz_dir, progress, timing)
+        failed = _compute(client, out, todo, sizes, npz_dir, progress, timing)
         compute_s = time.perf_counter() - tc
         tm = time.perf_counter()
         n_rows, missing = merge(out, spec, points)
@@ -301,7 +298,7 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
                        n_workers, max(sizes, default=0), dashboard, compute_s, len(sizes), point_s, timing)
 
 
-def _compute(client, spec, out, todo, by_key, sizes, npz_dir, progress, timing: dict) -> int:
+def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict) -> int:
     """Submit ``todo`` as tasks of ``sizes`` points; store the finished tasks as chunks; return the failed count.
 
     The tasks that finish while a chunk is being written are stored together in the next chunk
@@ -345,7 +342,7 @@ def _compute(client, spec, out, todo, by_key, sizes, npz_dir, progress, timing: 
                                        "start": res["start"], "end": res["end"], "received": time.time(),
                                        "compute_s": res["compute_s"]})
         tw = time.perf_counter()
-        write_chunk(out, spec, by_key, rows, first)
+        write_chunk(out, rows, first)
         tp = time.perf_counter()
         timing["write_s"] += tp - tw
         timing["writes"] += 1
