@@ -12,6 +12,12 @@ Definitions (all measured in this run):
 - overhead = (workers × compute time − compute Σ) / compute Σ: every second a worker was not
   computing a point (scheduling, transfer and deserialisation, idle head and tail, the driver's and
   scheduler's CPU taken from the same 2 cores), relative to the computing itself;
+- where it goes, per worker, summed over the workers (from `SweepReport.timing["task_log"]`):
+  head = first submission → the worker's first task starts; gaps = between its tasks (the round
+  trip worker → scheduler → worker, deserialisation); tail = its last task ends → the last result
+  is received by the driver; in-task = inside a task but outside its points; "between and inside
+  tasks" = (gaps + in-task) / compute Σ, the part that grows with the number of tasks, while head
+  and tail are paid once per sweep;
 - the ceiling: a plain `multiprocessing` pool running the same tasks (no Dask, no files), and a
   pure-Python loop in 1 vs 2 processes — what the machine offered at that moment.
 
@@ -98,7 +104,7 @@ def dask_sweep(cluster, spec: dict, out: Path) -> dict:
     comp = float(wall.sum())
     return {"workers": w, "points": rep.computed, "tasks": rep.tasks, "batch": rep.batch, "compute_s": T,
             "throughput": rep.computed / T, "point_ms": 1e3 * comp / rep.computed,
-            "overhead": (w * T - comp) / comp, "head": head, "gap": gap, "tail": tail, "in_task": in_task,
+            "overhead": (w * T - comp) / comp, "per_task": (gap + in_task) / comp, "head": head, "gap": gap, "tail": tail, "in_task": in_task,
             "write_s": tm["write_s"], "writes": tm["writes"], "submit_s": tm["submit_s"],
             "progress_s": tm["progress_s"], "merge_s": tm["merge_s"], "warmup_s": tm["warmup_s"],
             "cpu_driver": tm["driver_cpu_s"], "point_s": rep.point_s, "ok": rep.counts["ok"],
@@ -227,9 +233,9 @@ def report(args, res, pool_res, serial, ceilings, loads, total_s) -> list[str]:
              f"processes / 1 (what the machine offered): {', '.join(f'{c:.2f}' for c in ceilings)} × "
              "(2.00 on 2 idle cores).", "",
              "| grid | workers | tasks (largest) | compute [s] | points/s | point [ms] | overhead [%] | "
-             "head / gaps / tail / in-task [ms, Σ over workers] | chunk writes [ms] (files) | driver+scheduler CPU "
+             "of which between and inside tasks [%] | head / gaps / tail / in-task [ms, Σ over workers] | chunk writes [ms] (files) | driver+scheduler CPU "
              "[% of compute] | plain pool points/s | plain pool overhead [%] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for (n, w), rows in res.items():
         prow = pool_res[(n, w)]
         pw = statistics.median(t for t, _ in prow)
@@ -237,6 +243,7 @@ def report(args, res, pool_res, serial, ceilings, loads, total_s) -> list[str]:
         lines.append(
             f"| {n} | {w} | {_med(rows, 'tasks'):.0f} ({_med(rows, 'batch'):.0f}) | {_med(rows, 'compute_s'):.3f} | "
             f"{_med(rows, 'throughput'):.1f} | {_med(rows, 'point_ms'):.1f} | {100 * _med(rows, 'overhead'):.1f} | "
+            f"{100 * _med(rows, 'per_task'):.1f} | "
             f"{1e3 * _med(rows, 'head'):.0f} / {1e3 * _med(rows, 'gap'):.0f} / {1e3 * _med(rows, 'tail'):.0f} / "
             f"{1e3 * _med(rows, 'in_task'):.1f} | {1e3 * _med(rows, 'write_s'):.1f} ({_med(rows, 'writes'):.0f}) | "
             f"{100 * _med(rows, 'cpu_driver') / _med(rows, 'compute_s'):.0f} | {n / pw:.1f} | {100 * po:.1f} |")
