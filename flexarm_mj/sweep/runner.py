@@ -317,11 +317,13 @@ def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict) -> int:
     for n in sizes:
         batches.append(todo[i:i + n])
         i += n
-    futures = {}
-    for b in batches:   # one submission each: the scheduler runs them first in, first out (large ones first)
-        fut = client.submit(run_batch, [(p.key, p.settings) for p in b], npz_dir, pure=False,
-                            key=f"flexarm-sweep-{b[0].key}-{run_id}")
-        futures[fut] = (b, time.time())
+    # one message for all the tasks (client.submit in a loop sends the first alone and the rest
+    # ~10 ms later, Dask's batching interval, so the second worker started late); the scheduler runs
+    # them in this order (large ones first)
+    futs = client.map(run_batch, [[(p.key, p.settings) for p in b] for b in batches], npz_dir=npz_dir, pure=False,
+                      key=[f"flexarm-sweep-{run_id}-{k:06d}-{b[0].key}" for k, b in enumerate(batches)])
+    submitted = time.time()
+    futures = {fut: (b, submitted) for fut, b in zip(futs, batches)}
     timing["submit_s"] = time.perf_counter() - ts
     done = failed = 0
     # results gathered by the client's event loop as the tasks finish (not one blocking fetch each)
