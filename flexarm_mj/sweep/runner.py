@@ -38,13 +38,13 @@ WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
 #: in the worker's GIL, for a dashboard panel only), and the housekeeping timers slowed down — the
 #: event-loop watchdog from every 20 ms to 100 ms, the system monitor (dashboard graphs) from 0.5 s to
 #: 2 s, the nannies' memory check from 0.1 s to 1 s. Measured on an idle 2-worker cluster: 107 →
-#: 34 ms of CPU per second (driver + workers), i.e. from 5 % to under 2 % of the 2 cores. And a task
-#: goes to a worker only when the worker is free (worker-saturation 1.0, Dask's default 1.1 queues a
-#: second one on it): no task waits behind another on a slow worker while a fast one idles at the
-#: end of the sweep; the price is one round trip per task (~2–5 ms, next to ≥ 0.1 s tasks).
+#: 34 ms of CPU per second (driver + workers), i.e. from 5 % to under 2 % of the 2 cores. Dask's
+#: worker-saturation stays 1.1 (a busy worker holds its next task, so it starts without a round trip
+#: to the scheduler): 1.0 (a task sent only to a free worker) measured 12–14 % overhead on the
+#: 32-point case-2 grid against 9.5–10 %, 5.1 % against 3.6 % on 200 points (interleaved, 8 and 3 runs).
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "100ms",
                  "distributed.admin.system-monitor.interval": "2s",
-                 "distributed.worker.memory.monitor-interval": "1s", "distributed.scheduler.worker-saturation": 1.0}
+                 "distributed.worker.memory.monitor-interval": "1s"}
 
 
 @dataclass
