@@ -35,12 +35,24 @@ def test_quintic_blend_derivatives_are_analytic():
 
 
 def test_drive_hold_respects_both_limits():
-    d = DriveParams()
+    d = DriveParams(lag=False)
     om = np.array([30.0, -30.0])                   # back-EMF ±24 V
     i = d.hold(np.array([100.0, -100.0]), om).current(om)
     assert np.all(np.abs(i) <= d.i_max)
     assert np.all(np.abs(d.voltage(i, om)) <= d.V_max + 1e-12)
     assert np.allclose(i, [24.0, -24.0])           # (48 − 24)/1: the voltage limit binds first
+    # the current loop (default): a step is cut to what the bridge can drive through L at once
+    dl = DriveParams()
+    start = np.array([2.0, -2.0])
+    h = dl.hold(np.array([100.0, -100.0]), om, start=start)
+    Lw = dl.L * 2 * np.pi * dl.bandwidth
+    assert np.allclose(h.i0, start + (np.array([48.0, -48.0]) - dl.R * start - dl.ke * om) / Lw)
+    for tau in (0.0, 1e-5, 1e-4, 1e-3):        # V(τ) between its two ends, both within ±V_max
+        v = dl.voltage(h.actual(om, tau), om, h.rate(om, tau))
+        assert np.all(np.abs(v) <= dl.V_max + 1e-9), (tau, v)
+    assert np.allclose(dl.voltage(h.actual(om, 0.0), om, h.rate(om, 0.0)), [48.0, -48.0])
+    small = dl.hold(np.array([2.5, -2.5]), om, start=start)     # a step within reach is not cut
+    assert np.allclose(small.i0, [2.5, -2.5])
     dv = d.replace(mode="voltage")
     hv = dv.hold(np.array([100.0, 0.0]), om)
     assert np.allclose(d.voltage(hv.current(om), om)[0], 48.0)
@@ -176,7 +188,7 @@ def test_case3_lab_both_engines_limits_voltage_and_link1():
         free = np.abs(r.current[:-1, 1]) < motor.i_max - 1e-9          # motor 2 not current-limited
         assert free.mean() > 0.9
         assert np.allclose(r.voltage[:-1, 1][free], motor.voltages(r.t[:-1] + 5e-4)[free], atol=1e-9)
-        assert np.abs(r.error[:, 0]).max() <= 1e-4                        # link 1 through the start
+        assert np.abs(r.error[:, 0]).max() <= 3e-4          # link 1 through the start (1.7e-4: 10 Hz filter lag)
         assert r.info["i_max"] == [30.0, motor.i_max] and r.info["design"]["limited_by"] in ("i_max", "V_max",
                                                                                            "stability", "w_max")
         assert r.x[-1, 7] > 0.5                                           # the source spins link 2
@@ -197,7 +209,7 @@ def test_case3_lab_bad_options():
 
 
 def test_current_loop_lag_hold_is_the_exact_mean_and_the_voltage_has_L_di_dt():
-    d = DriveParams(lag=True)
+    d = DriveParams(lag=True, V_max=100.0)          # steps within the bridge's reach (not cut)
     om = np.zeros(2)
     h = d.hold(np.array([2.0, -1.0]), om, start=np.array([0.0, 1.0]))
     wc = 2 * np.pi * d.bandwidth

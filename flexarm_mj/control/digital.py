@@ -244,18 +244,28 @@ def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000,
     G[n:n + npos] = np.eye(npos)
     G[n + npos:] = c * np.eye(npos)
     total = np.abs(D)
-    X = G
+    # the impulse response in blocks of B samples: X_k = M^k G for k in a block, advanced by M^B
+    B = 64
+    Xb = np.empty((B,) + G.shape)
+    Xb[0] = G
+    for k in range(1, B):
+        Xb[k] = M @ Xb[k - 1]
+    MB = np.linalg.matrix_power(M, B)
     last = D
-    for k in range(n_steps):
-        hk = C @ X
-        h = np.abs(hk - last) if increment else np.abs(hk)
-        last = hk
-        total += h
+    for start in range(0, n_steps, B):
+        nb_ = min(B, n_steps - start)
+        H = C @ Xb[:nb_]
+        if increment:
+            dH = np.abs(np.diff(np.concatenate([last[None], H]), axis=0))
+        else:
+            dH = np.abs(H)
+        last = H[-1]
+        total = total + dH.sum(axis=0)
         # the tail: once a term is below 1e-9 of the sum, what is left (a geometric tail of the
         # slowest mode, |z| < 0.9992) adds below 1.3e-6 relative
-        if k % 64 == 63 and h.max() < 1e-9 * total.max():
+        if dH[-1].max() < 1e-9 * total.max():
             break
-        X = M @ X
+        Xb = MB @ Xb
     return total
 
 

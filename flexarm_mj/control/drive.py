@@ -22,8 +22,14 @@ Modes (one hold interval [t_k, t_k+1) of the digital loop):
   i_c) e^{−ωc τ}. The drive clips the command to ±i_max and to the currents it can push against
   the back-EMF at the motor speed ω(t_k): (±V_max − ke ω)/R. The terminal voltage is
   V = R i + L di/dt + ke ω: just after a command step Δi it carries L ωc Δi (25 V per ampere at
-  2 mH and 2 kHz), which is why the lab design then budgets the sensors' sample-to-sample steps.
-  With ``lag=False`` (default) the current loop is ideal: i = i_c at once, V = R i + ke ω.
+  2 mH and 2 kHz), which is why the lab design budgets the sensors' sample-to-sample steps. This
+  is the default (``lag=True``). With ``lag=False`` the current loop is ideal: i = i_c at once,
+  V = R i + ke ω (a design on that assumption is stiffer, but its per-sample command steps would
+  need far more than V_max through the inductance: ``renders/lab_report.md``). Over a hold V(τ)
+  is a single exponential from V(0) = R i(t_k) + L ωc (i_c − i(t_k)) + ke ω to R i_c + ke ω, so the
+  drive limits the target i_c so that both ends are within ±V_max: a command step its bridge
+  cannot drive is cut to the step it can (a voltage-saturated current loop; the lab design stays
+  inside these limits by its budget, so for it the cut never binds).
 - ``"voltage"``: the controller's current command becomes a voltage V = R i_cmd + ke ω̂ (back-EMF
   compensated with the speed estimate), clipped to ±V_max and held; the armature current then
   follows the motor speed, i = (V − ke ω(t))/R (L = 0: the armature is quasi-static), clipped to
@@ -148,7 +154,7 @@ class DriveParams:
     lag : bool
         Simulate the current loop (current mode) as a first-order lag of ``bandwidth``: the current
         moves from its value at the sample towards the held command as e^{−2π·bandwidth·τ}, and the
-        terminal voltage includes L di/dt. False (default): the command is reached at once (an
+        terminal voltage includes L di/dt (default). False: the command is reached at once (an
         ideal current loop; ``renders/lab_report.md`` gives what the lag changes).
     """
 
@@ -159,7 +165,7 @@ class DriveParams:
     V_max: float = 48.0
     mode: str = "current"
     bandwidth: float = 2000.0
-    lag: bool = False
+    lag: bool = True
 
     def __post_init__(self):
         rules = {"R": "positive", "L": "nonnegative", "ke": "positive", "i_max": "positive", "V_max": "positive",
@@ -196,14 +202,21 @@ class DriveParams:
         if self.mode == "current":        # = clip(i_cmd, current_range(ω)), on floats (the hot path)
             R, Vm, ke, im = self.R, self.V_max, self.ke, self.i_max
             out = np.empty(2)
+            if self.lag:
+                wc = 2.0 * math.pi * self.bandwidth
+                start = np.zeros(2) if start is None else start
+                Lw = self.L * wc
             for k in range(2):
                 emf = ke * float(omega[k])
                 lo = max((-Vm - emf) / R, -im)
-                hi = max(min((Vm - emf) / R, im), lo)
-                out[k] = min(max(float(i_cmd[k]), lo), hi)
+                hi = min((Vm - emf) / R, im)
+                if self.lag and Lw > 0.0:  # the bridge's V_max at the step: V(0) = R i0 + L ωc (i_c − i0) + ke ω
+                    i0 = float(start[k])
+                    lo = max(lo, i0 + (-Vm - R * i0 - emf) / Lw)
+                    hi = min(hi, i0 + (Vm - R * i0 - emf) / Lw)
+                out[k] = min(max(float(i_cmd[k]), lo), max(hi, lo))
             if self.lag:
-                return Hold(out, _ZERO2, im, self.lag_mask, np.zeros(2) if start is None else start,
-                            2.0 * math.pi * self.bandwidth)
+                return Hold(out, _ZERO2, im, self.lag_mask, start, wc)
             return Hold(out, _ZERO2, im)
         # voltage mode
         w = np.asarray(omega if omega_est is None else omega_est, float)

@@ -103,7 +103,7 @@ def _voltage(K, design, params, spec, reference, motor=None, **_):
 
 def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None, encoder_counts=DEFAULT_COUNTS,
          noise=0.0, seed=0, start_time=3.0, delay=False, drive=None, design_params=None, margin=0.1,
-         start_pose=(0.0, 0.0, 0.0, 0.0), motor=None, **_):
+         start_pose=(0.0, 0.0, 0.0, 0.0), motor=None, velocity_cutoff=None, **_):
     """The lab controller (:mod:`flexarm_mj.control.lab`; case 3: :mod:`flexarm_mj.control.lab_case3`, motor 2
     on the voltage source ``motor``): options in SI units (rate [Hz], limits [A], [V])."""
     from ..cases import BlendedReference, RegulateLink1Reference
@@ -121,6 +121,8 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < 1:
         raise ParameterError(f"margin must be a number in [0, 1), got {margin!r}")
     sensors = Sensors(counts=encoder_counts, noise=noise, seed=seed)
+    if velocity_cutoff is not None:
+        sensors = sensors.replace(velocity_cutoff=velocity_cutoff)
     ref = BlendedReference(reference, tuple(float(a) for a in start_pose), start_time)
     if isinstance(reference, RegulateLink1Reference):         # case 3: motor 2 is the voltage source
         if motor is not None and not isinstance(motor, DCMotorParams):
@@ -140,7 +142,7 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
 
 
 _LAB_OPTIONS = ("rate", "i_max", "V_max", "encoder_counts", "noise", "seed", "start_time", "delay", "drive",
-                "margin", "start_pose", "motor")
+                "margin", "start_pose", "motor", "velocity_cutoff")
 _PAPER_CASES = ("case1", "case2")
 #: Every controller, by name.
 REGISTRY: dict[str, Entry] = {e.name: e for e in (

@@ -6,11 +6,26 @@ seeded by ``seed`` (σ = ``noise`` in counts). ``counts=None`` gives ideal senso
 velocities included.
 
 Velocities are estimated by a filtered difference: v_raw = (θ_k − θ_k−1)/h, then a first-order
-low-pass at ``velocity_cutoff`` Hz (exact discretisation, α = exp(−2π f_c h)). Why this and not an
-observer: it needs no model (so ±10 % plant mismatch does not bias it), has no tuning beyond one
-cutoff, and its lag 1/(2π f_c) = 0.5 ms at 300 Hz is far below the closed loop's time constants
-(≥ 10 ms for the lab design); a Kalman filter on the linearised model would cut the noise further
-but its model error under mismatch enters the state estimate directly.
+low-pass at ``velocity_cutoff`` Hz (exact discretisation, α = exp(−2π f_c h)).
+
+Why a filtered difference and not an observer: it needs no model (so ±10 % plant mismatch does not
+bias it), has one setting, and it is in the lab design's loop model (:func:`~flexarm_mj.control.digital.loop_matrix`,
+:func:`~flexarm_mj.control.digital.noise_gain`), so its phase lag is part of every stability and
+limit check. Why :data:`DEFAULT_CUTOFF` = 10 Hz: the command's sample-to-sample chatter is the
+encoder quantisation seen through the velocity estimate. One count (q = 2.4e-5 rad at 2^18) in one
+1 ms difference is 0.024 rad/s; at the earlier 300 Hz the filter passes 85 % of it, and the LQR's
+θ̇1 gain (342 A s/rad at w = 1.5e4) turned it into current steps of RMS 8.2 A (max 13.7 A) on
+case 2 — 6.7 A of the 8.2 from the θ̇1 estimate alone, 0.55 A from the position quantisation
+(measured, ``renders/lab_report.md``). Through the current loop (2 mH, 2 kHz) each ampere of step
+needs 25 V. The cutoff was chosen by the design it allows with the current loop simulated: the
+largest weight w on case 2 (w = 1.4e3, 1.8e3, 2.2e3, 1.8e3 at 3, 5, 10, 15 Hz; 1.0 at 300 Hz),
+σ = 1 count of noise still feasible on cases 1 and 2 (infeasible at 300 and 50 Hz on case 1); at
+10 Hz the case-2 step RMS is 0.18 A (max 0.65 A) and the peak voltage 33.6 V. The price is the
+filter's lag 1/(2π f_c) = 16 ms, which the design carries: max |e1| over a case-2 run 1.7e-4 rad
+(3.9e-5 at 300 Hz), still 12× inside issue 10's bound. A steady-state Kalman filter on the ZOH
+model would smooth further, but its model enters the estimate (a bias under the ±10 % mismatch and
+the θ2-dependent inertia the design must tolerate) and the design's loop model would have to carry
+it; not done.
 """
 
 from __future__ import annotations
@@ -25,10 +40,12 @@ from ..errors import ParameterError
 from ..names import POS, VEL
 from ..params import check_number
 
-__all__ = ["Sensors", "SensorRun", "DEFAULT_COUNTS"]
+__all__ = ["Sensors", "SensorRun", "DEFAULT_COUNTS", "DEFAULT_CUTOFF"]
 
 #: A 18-bit encoder (262144 counts per revolution; q = 2.4e-5 rad), typical of direct-drive axes.
 DEFAULT_COUNTS = 2 ** 18
+#: Cutoff of the velocity filter [Hz] (the module docstring says why 10 Hz).
+DEFAULT_CUTOFF = 10.0
 
 
 @dataclass(frozen=True)
@@ -44,13 +61,13 @@ class Sensors:
     seed : int
         Seed of the noise generator (numpy ``default_rng``).
     velocity_cutoff : float
-        Cutoff of the velocity filter [Hz], > 0.
+        Cutoff of the velocity filter [Hz], > 0 (default :data:`DEFAULT_CUTOFF`).
     """
 
     counts: int | None = DEFAULT_COUNTS
     noise: float = 0.0
     seed: int = 0
-    velocity_cutoff: float = 300.0
+    velocity_cutoff: float = DEFAULT_CUTOFF
 
     def __post_init__(self):
         if self.counts is not None:
