@@ -21,7 +21,7 @@ from flexarm_mj.cases import CASES
 from flexarm_mj.control import make_controller
 from flexarm_mj.control.drive import DriveParams
 from flexarm_mj.errors import ParameterError
-from flexarm_mj.control.sensors import DEFAULT_COUNTS
+from flexarm_mj.control.sensors import DEFAULT_COUNTS, DEFAULT_CUTOFF
 from flexarm_mj.engines.mujoco_sampled import default_dt
 from flexarm_mj.fileio import write_text
 from flexarm_mj.names import POS
@@ -66,14 +66,15 @@ def main(argv=None):
     print("current-loop lag ...", flush=True)
     lag_eig = [L.lag_eigenvalues(c) for c in ("case1", "case2")]
     lag = L.lag_effect(duration=T)
-    lag_noise = []
-    for nz in (0.5, 1.0):
+    print("velocity-filter cutoff ...", flush=True)
+    sweep = L.cutoff_sweep(duration=T)
+    noise_ok = {}
+    for cname in ("case1", "case2"):
         try:
-            law = make_controller("lab", CASES["case2"].default_params(), reference=CASES["case2"].reference,
-                                  noise=nz, drive=DriveParams(lag=True))
-            lag_noise.append((nz, f"feasible: w = {law.lab_design.w:.3g}"))
+            law = make_controller("lab", CASES[cname].default_params(), reference=CASES[cname].reference, noise=1.0)
+            noise_ok[cname] = (True, f"w = {law.lab_design.w:.3g}")
         except ParameterError as exc:
-            lag_noise.append((nz, f"no design: {exc}"))
+            noise_ok[cname] = (False, str(exc))
     print("analytic scheme accuracy ...", flush=True)
     acc = L.analytic_accuracy()
     print("noise repeatability ...", flush=True)
@@ -87,16 +88,19 @@ def main(argv=None):
       "upper bounds). Corrected physics; errors e = x̃ − x of the case reference (the motor errors e5, e7 "
       "include the static spring deflection, as in the paper's tables).\n\n")
     w("## Setup (defaults)\n\n")
-    w(f"- Drives: current mode (current loop {d.bandwidth:g} Hz, ideal by default: the command is reached at once; "
-      "`DriveParams(lag=True)` simulates it as a first-order lag, see the section on it), "
+    w(f"- Drives: current mode, the current loop simulated ({d.bandwidth:g} Hz first-order lag, L = {1e3 * d.L:g} mH: "
+      f"lag = {d.lag}; the voltage includes L di/dt, and a step the bridge cannot drive is cut to V_max; "
+      "`DriveParams(lag=False)` is the ideal current loop, see the section on it), "
       f"i_max = {d.i_max:g} A, V_max = {d.V_max:g} V, R = {d.R:g} Ω, ke = {d.ke:g} V s/rad, kt = 0.8 N m/A "
       "(`flexarm_mj/control/drive.py` says where each number comes from). The drive clips each command to ±i_max "
       "and to the current it can push against the back-EMF.\n")
     w(f"- Sensors: {DEFAULT_COUNTS}-count encoders on both motors and both links, velocity by filtered "
-      "difference (300 Hz), no noise unless stated.\n")
+      f"difference ({DEFAULT_CUTOFF:g} Hz low-pass; why, in the section on the command chatter), no noise unless "
+      "stated.\n")
     w("- Digital loop: 1 kHz, zero-order hold, no delay. Smooth start: quintic blend from rest over 3 s.\n")
     w("- Lab design: discrete LQR on the ZOH model, Q = w·Q0, R = I; w is the largest value for which the planned "
-      "current + the sensors' worst-case feedback stay within 90 % of i_max and V_max and the loop is stable at "
+      "current + the sensors' worst-case feedback (and, through the current loop, L ωc × their worst-case "
+      "per-sample current step) stay within 90 % of i_max and V_max and the loop is stable at "
       "the checked poses and ±10 % M2/ks/bs (`flexarm_mj/control/lab.py`).\n")
     w("- The paper's PD: continuous, unlimited (its own engine path), with V = R i + ke θ̇M the voltage a drive "
       "would need.\n\n")
@@ -151,6 +155,13 @@ def main(argv=None):
               f"{r['peak_V'][1]:.2f} V | limits | {'meets' if ok else 'does NOT meet'} |\n")
             w(f"| case 3 lab: SimResult.voltage (N, 2) filled, motor 2's source voltage included | {r['engine']} | "
               f"{'yes' if r['voltage_recorded'] else 'no'} | yes | {'meets' if r['voltage_recorded'] else 'does NOT meet'} |\n")
+    for cname, (ok, msg) in noise_ok.items():
+        w(f"| noise σ = 1 count: a design exists ({cname}, defaults) | — | {msg} | feasible | "
+          f"{'meets' if ok else 'does NOT meet'} |\n")
+    c2d = next(r for r in lag if r["case"] == "case2" and r["setting"].startswith("default") and r["engine"] == "mujoco")
+    c2b = next(r for r in lag if r["case"] == "case2" and r["setting"].startswith("before") and r["engine"] == "mujoco")
+    w(f"| (chatter) case 2, RMS per-sample step of i1 in [15, 20] | mujoco | {c2d['step_rms_A'][0]:.3g} A "
+      f"(before: {c2b['step_rms_A'][0]:.3g} A) | — | — |\n")
     w(f"| noise σ = {rep['noise']:g} counts, seed {rep['seed']}: two runs bit-identical | mujoco | "
       f"{'yes' if rep['identical'] else 'no'} | yes | {'meets' if rep['identical'] else 'does NOT meet'} |\n")
     w("\nWith ideal sensors the case-2 link figures are of order 1e-7 rad; how far MuJoCo's agree with the "
@@ -339,47 +350,75 @@ def main(argv=None):
       + (" and shrinks with dt; at this size a relative comparison measures nothing but the step error."
          if abs(agree1["rows"][-1]["fig"][0]) < abs(agree1["rows"][0]["fig"][0]) else ".") + "\n\n")
 
-    # ---- current-loop lag
-    w("## The current loop (2 kHz first-order lag, L = 2 mH)\n\n")
-    w("The design model and the default plant take the current loop as ideal. With the lag in the ZOH model "
-      "(2 more states; K unchanged) the sampled loop's largest |z| (encoders, velocity filter in the loop):\n\n"
+    # ---- command chatter, current loop
+    w("## The command chatter and the current loop (2 kHz first-order lag, L = 2 mH)\n\n")
+    w("Every setting with the default 2^18-count encoders, no noise. Per-sample step Δi of the held current in "
+      "[15, 20] s (RMS, max); the RMS step the encoder error η = x̂ − x alone feeds through the gain's velocity "
+      "columns (−K_v Δη_v) and position columns (−K_p Δη_p); the voltage a 2 kHz current loop through 2 mH needs "
+      "for the steps, R i + L ωc Δi + ke ω (25 V per ampere of step); the peak |V| applied (samples and hold "
+      "ends, L di/dt included); the share of outputs with a motor at ±V_max; the design's free margins "
+      "(1 − bound/limit, motor 1).\n\n"
+      "| case | setting | engine | w | Δi RMS i1, i2 [A] | max Δi1 [A] | from θ̇ estimate, from θ [A RMS, i1] | "
+      "V needed [V] | peak \\|V\\| [V] | at V_max | e1, e3 in [15, 20] [rad] | max \\|e1\\|, \\|e3\\| [rad] | "
+      "margin i, V (motor 1) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+    for r in lag:
+        e = r["e_window"]
+        pv = max(max(r["peak_V"]), max(r["v_end_max"]))
+        w(f"| {r['case']} | {r['setting']} | {r['engine']} | {r['w']:.3g} | {r['step_rms_A'][0]:.3g}, "
+          f"{r['step_rms_A'][1]:.3g} | {r['max_step_A'][0]:.3g} | {r['vel_share_A'][0]:.3g}, {r['pos_share_A'][0]:.3g} | "
+          f"{max(r['v_needed']):.3g} | {pv:.3g} | {100 * r['at_V_limit']:.0f} % | {e[0]:.2e}, {e[1]:.2e} | "
+          f"{r['e_max'][0]:.2e}, {r['e_max'][1]:.2e} | {100 * r['margins']['current'][0]:.0f} %, "
+          f"{100 * r['margins']['voltage'][0]:.0f} % |\n")
+
+    def pick(case, start, eng="analytic"):
+        return next(r for r in lag if r["case"] == case and r["setting"].startswith(start) and r["engine"] == eng)
+
+    b2, s2, a2 = pick("case2", "before"), pick("case2", "the same"), pick("case2", "default")
+    cause = "the velocity estimate" if b2["vel_share_A"][0] > b2["pos_share_A"][0] else "the position readings"
+    w(f"\nVerdict (computed), case 2: the earlier default's command steps by {b2['step_rms_A'][0]:.3g} A RMS "
+      f"(max {b2['max_step_A'][0]:.3g} A) every sample; the encoder error alone feeds {b2['vel_share_A'][0]:.3g} A "
+      f"RMS of it through the θ̇ columns and {b2['pos_share_A'][0]:.3g} A through the θ columns, so the cause is "
+      f"{cause}: one count (2.4e-5 rad) in a 1 ms difference is 0.024 rad/s, which a 300 Hz filter passes at 85 % "
+      "and a θ̇1 gain of a few hundred A s/rad turns into amperes. A 2 kHz current loop would need "
+      f"{max(b2['v_needed']):.3g} V for these steps; on a plant that simulates it, the drive saturates at V_max in "
+      f"{100 * s2['at_V_limit']:.0f} % of the outputs. The default now designs for the current loop (its budget "
+      "holds L ωc × the worst-case per-sample step) with a 10 Hz filter: "
+      f"{a2['step_rms_A'][0]:.3g} A RMS (max {a2['max_step_A'][0]:.3g} A), "
+      f"{b2['step_rms_A'][0] / a2['step_rms_A'][0]:.0f}× less, peak "
+      f"{max(max(a2['peak_V']), max(a2['v_end_max'])):.3g} V with L di/dt, at V_max in "
+      f"{100 * a2['at_V_limit']:.0f} % of the outputs, max |e1|, |e3| over the run {a2['e_max'][0]:.2g}, "
+      f"{a2['e_max'][1]:.2g} rad (before: {b2['e_max'][0]:.2g}, {b2['e_max'][1]:.2g}).")
+    defaults = [r for r in lag if r["setting"].startswith("default")]
+    lim_ok = all(max(max(r["peak_V"]), max(r["v_end_max"])) <= 48.0 + 1e-9 and max(r["peak_i"]) <= 30.0 + 1e-9
+                 for r in defaults)
+    w(f" Every default run (3 cases, both engines) {'keeps' if lim_ok else 'does NOT keep'} |i| ≤ 30 A and "
+      "|V| ≤ 48 V on every output, inductive spike included.\n\n")
+
+    w("The velocity filter's cutoff, chosen by numbers (case 2, the default lag-aware design at each cutoff, "
+      "analytic engine, no noise; noise columns: is a design feasible with σ counts, and its w):\n\n"
+      "| cutoff [Hz] | w | limited by | Δi1 RMS, max [A] | peak \\|V\\| [V] | max \\|e1\\|, \\|e3\\| [rad] | "
+      "e1, e3 in [15, 20] [rad] | " + " | ".join(sweep[0]["noise"]) + " |\n|" + "---|" * (7 + len(sweep[0]["noise"]))
+      + "\n")
+    for r in sweep:
+        w(f"| {r['cutoff']:g} | {r['w']:.3g} | {r['limited_by']} | {r['step_rms_A'][0]:.3g}, {r['max_step_A'][0]:.3g} | "
+          f"{max(max(r['peak_V']), max(r['v_end_max'])):.3g} | {r['e_max'][0]:.2e}, {r['e_max'][1]:.2e} | "
+          f"{r['e_window'][0]:.2e}, {r['e_window'][1]:.2e} | " + " | ".join(r["noise"].values()) + " |\n")
+    best_w = max(sweep, key=lambda r: r["w"])
+    feas = [r["cutoff"] for r in sweep if all(v.startswith("w") for k, v in r["noise"].items() if "σ=1" in k)]
+    w(f"\nThe stiffest design is at {best_w['cutoff']:g} Hz (w = {best_w['w']:.3g}); σ = 1 count is feasible on "
+      f"both cases at {', '.join(f'{c:g}' for c in feas) or 'no'} Hz. The default is {DEFAULT_CUTOFF:g} Hz. A lower "
+      "cutoff costs the filter's lag 1/(2π f_c) in the transient (max |e1| over the run grows), which the design "
+      "carries: its stability and limit checks run on the loop with the filter in it.\n\n")
+    w("With the lag in the ZOH model (2 more states; K unchanged) the default design's sampled loop's largest "
+      "|z| (encoders, velocity filter in the loop):\n\n"
       "| case | w | pose θ1, θ2 | 4 largest \\|z\\| without lag | with lag |\n|---|---|---|---|---|\n")
     for e in lag_eig:
         for r in e["rows"]:
             w(f"| {e['case']} | {e['w']:.3g} | {r['pose'][0]:.3g}, {r['pose'][1]:.3g} | "
               + ", ".join(f"{v:.5f}" for v in r["no_lag"]) + " | " + ", ".join(f"{v:.5f}" for v in r["lag"]) + " |\n")
     dz = max(max(abs(a - b) for a, b in zip(r["no_lag"], r["lag"])) for e in lag_eig for r in e["rows"])
-    w(f"\nThe eigenvalues move by at most {dz:.1e}: the loop's stability and speed do not notice an 80 µs lag. "
-      "The plant run with the lag (`DriveParams(lag=True)`: the current follows the command as e^(−ωc τ) in both "
-      "engines, each step applies its exact mean, the voltage includes L di/dt), default encoders:\n\n"
-      "| case | setting | engine | w | e1, e3 in [15, 20] [rad] (case 3: e3 = −θ2) | max \\|e1\\|, \\|e3\\| over the run [rad] | "
-      "peak \\|i\\| [A] | peak \\|V\\| incl. L di/dt [V] | largest per-sample current step [A] |\n"
-      "|---|---|---|---|---|---|---|---|---|\n")
-    for r in lag:
-        e = r["e_window"]
-        w(f"| {r['case']} | {r['setting']} | {r['engine']} | {r['w']:.3g} | {e[0]:.2e}, {e[1]:.2e} | "
-          f"{r['e_max'][0]:.2e}, {r['e_max'][1]:.2e} | {r['peak_i'][0]:.3g}, {r['peak_i'][1]:.3g} | "
-          f"{max(r['peak_V'][0], r['v_end_max'][0]):.3g}, {max(r['peak_V'][1], r['v_end_max'][1]):.3g} | "
-          f"{r['max_step_A'][0]:.3g}, {r['max_step_A'][1]:.3g} |\n")
-    same = [r for r in lag if r["setting"].startswith("lag in the plant")]
-    base = {(r["case"], r["engine"]): r for r in lag if r["setting"].startswith("ideal")}
-    aware = [r for r in lag if r["setting"].startswith("lag-aware")]
-    dfig = max(abs(r["e_window"][k] - base[(r["case"], r["engine"])]["e_window"][k])
-               / abs(base[(r["case"], r["engine"])]["e_window"][k]) for r in same for k in (0, 1) if r["case"] != "case3")
-    vmax_same = max(max(r["peak_V"][0], r["v_end_max"][0]) for r in same)
-    aware_ok = all(max(r["peak_V"][0], r["v_end_max"][0]) <= 48.0 and r["peak_i"][0] <= 30.0 for r in aware)
-    w(f"\nVerdict (computed): the lag changes the [15, 20] link figures of the same design by at most "
-      f"{100 * dfig:.2g} % and the currents by little, but not the voltage: the default design answers the "
-      f"encoder quantisation with command steps of up to {max(r['max_step_A'][0] for r in same):.3g} A every "
-      f"sample, and a 2 kHz current loop through 2 mH needs L ωc Δi = 25 V per ampere for them — up to "
-      f"{vmax_same:.3g} V against the 48 V bus (a real drive would saturate and lag further). The lag-aware design "
-      "(`DriveParams(lag=True)`: its voltage budget carries L ωc × the ℓ1 bound of the sensors' per-sample current "
-      "step) is much softer and " + ("keeps every sample, inductive spike included, within 30 A and 48 V"
-                                     if aware_ok else "does NOT keep every sample within the limits")
-      + f", at link errors {'still inside' if all(r['e_max'][0] <= 2e-3 for r in aware) else 'outside'} the bounds "
-      f"(max \\|e1\\| over the run ≤ {max(r['e_max'][0] for r in aware):.2g} rad). The default stays the ideal "
-      "current loop (the numbers of the other sections). The lag-aware budget with encoder noise (case 2): "
-      + "; ".join(f"σ = {nz:g} counts: {msg}" for nz, msg in lag_noise) + ".\n\n")
+    w(f"\nThe eigenvalues move by at most {dz:.1e}: the current loop's 80 µs lag matters through the voltage it "
+      "needs, not through the loop's stability.\n\n")
     w("\n## The analytic engine between samples (case 2, lab, ideal sensors, first 5 s)\n\nAgainst the exponential "
       f"Rosenbrock–Euler scheme with 4 substeps (wall {acc['reference_wall_s']:.1f} s):\n\n| scheme | substeps | "
       "max \\|Δθ\\| [rad] | wall [s] |\n|---|---|---|---|\n")

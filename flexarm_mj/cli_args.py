@@ -78,7 +78,8 @@ def integer(name):
 
 #: CLI flag → option of controller "lab" (parsed value, or None when not given).
 LAB_FLAGS = {"rate": "rate", "i_max": "i_max", "v_max": "V_max", "encoder_counts": "encoder_counts",
-             "noise": "noise", "seed": "seed", "start_time": "start_time", "delay": "delay"}
+             "noise": "noise", "seed": "seed", "start_time": "start_time", "delay": "delay",
+             "velocity_cutoff": "velocity_cutoff", "ideal_current_loop": "drive"}
 
 
 def lab_options(args, engine: str) -> dict:
@@ -88,6 +89,10 @@ def lab_options(args, engine: str) -> dict:
         opts["encoder_counts"] = None          # ideal sensors
     if args.delay is False:
         opts.pop("delay", None)
+    if opts.pop("drive", False):
+        from .control.drive import DriveParams
+
+        opts["drive"] = DriveParams(lag=False)     # an ideal current loop (the design may then chatter)
     if engine == "mujoco" and args.dt is not None:
         opts["dt"] = args.dt
     return opts
@@ -107,6 +112,10 @@ def add_lab_flags(ap) -> None:
     g.add_argument("--start-time", type=positive_float("--start-time"), metavar="S",
                    help="smooth start: blend from rest into the reference over S seconds (default 3)")
     g.add_argument("--delay", action="store_true", help="one-sample computation delay")
+    g.add_argument("--velocity-cutoff", type=positive_float("--velocity-cutoff"), metavar="HZ",
+                   help="cutoff of the encoders' velocity filter [Hz] (default 10)")
+    g.add_argument("--ideal-current-loop", action="store_true",
+                   help="design for and simulate an ideal current loop (default: the 2 kHz loop through 2 mH)")
     g.add_argument("--dt", type=positive_float("--dt"), metavar="S",
                    help="MuJoCo physics step [s] of the lab loop (default 5e-4 or 1/(n·rate); must divide 1/rate)")
 
@@ -116,7 +125,8 @@ def check_lab(args, fm, case, params, controllers) -> None:
     bad rates or a physics step not dividing the period fail before anything runs or is written."""
     shared = ("delay", "v_max") if args.case == "case3" else ("delay",)   # --v-max also sets case3's motor 2
     given = [f"--{k.replace('_', '-')}" for k in (*LAB_FLAGS, "dt") if k not in shared and getattr(args, k) is not None]
-    given += ["--delay"] if args.delay else []
+    given = [g for g in given if g != "--ideal-current-loop"]
+    given += [f for f, on in (("--delay", args.delay), ("--ideal-current-loop", args.ideal_current_loop)) if on]
     if "lab" not in controllers:
         if given:
             raise CliError(f"{', '.join(given)}: for --controller lab only")

@@ -88,7 +88,8 @@ def test_design_reports_margins_and_names_unreachable_limits():
 
 
 @pytest.mark.parametrize("opts", [dict(rate=0), dict(rate=-1.0), dict(encoder_counts=1), dict(i_max=0.0),
-                                  dict(V_max=-5.0), dict(start_time=0.0), dict(noise=-0.1), dict(rate=700.0)])
+                                  dict(V_max=-5.0), dict(start_time=0.0), dict(noise=-0.1), dict(rate=700.0),
+                                  dict(velocity_cutoff=0.0)])
 def test_bad_lab_options(opts):
     with pytest.raises(ParameterError):
         fm.simulate("case1", "lab", duration=0.01, **opts)
@@ -108,6 +109,9 @@ def test_case2_lab_both_engines_inside_limits_and_bounds():
         e = np.abs(r.error)
         assert e[:, 0].max() <= 2e-3 and e[:, 2].max() <= 5e-3, e[:, [0, 2]].max(axis=0)
         assert r.info["rate"] == 1000.0 and r.info["i_max"] == 30.0 and r.info["V_max"] == 48.0
+        assert r.info["drive"]["lag"] is True and r.info["sensors"]["velocity_cutoff"] == 10.0   # the defaults
+        step = np.diff(r.current[r.t >= 3.0, 0])        # the command chatter from the encoders (was 8 A RMS)
+        assert np.sqrt(np.mean(step ** 2)) <= 0.3 and np.abs(np.diff(r.current[:, 0])).max() <= 1.0
     assert res["mujoco"].info["method"] == "mj_step"
     assert np.abs(res["mujoco"].x - res["analytic"].x)[:, [0, 2, 4, 6]].max() <= 1e-3
 
@@ -146,7 +150,8 @@ def test_npz_keeps_voltage_and_measured_and_old_files_load(tmp_path):
 
 
 @pytest.mark.parametrize("args", [["--rate", "0"], ["--encoder-counts", "1"], ["--i-max", "-3"],
-                                  ["--i-max", "20"], ["--v-max", "20"], ["--dt", "3e-4"], ["--encoder-counts", "64"]])
+                                  ["--i-max", "20"], ["--v-max", "20"], ["--dt", "3e-4"], ["--encoder-counts", "64"],
+                                  ["--velocity-cutoff", "-1"]])
 def test_cli_bad_lab_input_exit_2_one_line_nothing_written(tmp_path, capsys, args):
     out = tmp_path / "out"
     code = run.main(["case1", "--controller", "lab", "--duration", "1", "--out", str(out), "--quiet", *args])
@@ -158,6 +163,8 @@ def test_cli_bad_lab_input_exit_2_one_line_nothing_written(tmp_path, capsys, arg
 def test_cli_lab_flags_need_the_lab_controller(tmp_path, capsys):
     assert run.main(["case1", "--controller", "pd", "--rate", "500", "--out", str(tmp_path / "o")]) == 2
     assert "--rate" in capsys.readouterr().err
+    assert run.main(["case1", "--controller", "pd", "--ideal-current-loop", "--out", str(tmp_path / "o")]) == 2
+    assert "--ideal-current-loop" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -220,18 +227,13 @@ def test_current_loop_lag_hold_is_the_exact_mean_and_the_voltage_has_L_di_dt():
     assert np.allclose(d.voltage(i[0], om, h.rate(om, 0.0)), d.R * i[0] + d.L * wc * np.array([2.0, -2.0]))
 
 
-def test_current_loop_lag_both_engines_design_keeps_L_di_dt_inside_V_max():
-    """With the current loop simulated, the design budgets L ωc Δi (the sensors' per-sample steps): every
-    sample's voltage, inductive spike included, stays within V_max; the engines agree."""
-    drive = DriveParams(lag=True)
-    res = {e: fm.simulate("case2", "lab", engine=e, duration=3.5, drive=drive) for e in ("analytic", "mujoco")}
-    for r in res.values():
-        _within_limits(r)
-        assert np.abs(np.diff(r.current[:, 0])).max() <= 1.5      # no 8–14 A chatter per sample
-        assert np.abs(r.error[:, 0]).max() <= 2e-3 and np.abs(r.error[:, 2]).max() <= 5e-3
-    assert np.abs(res["mujoco"].x - res["analytic"].x)[:, [0, 2, 4, 6]].max() <= 1e-3
-    for case, drive in (("case2", DriveParams(mode="voltage", lag=True)), ("case3", drive)):  # voltage mode: no current loop
-        _within_limits(fm.simulate(case, "lab", engine="mujoco", duration=0.5, drive=drive), V_max=48.0)
+def test_ideal_current_loop_option_inside_limits():
+    """``DriveParams(lag=False)``: the ideal current loop (V = R i + ke ω, no L di/dt) runs inside the limits."""
+    drive = DriveParams(lag=False)
+    r = fm.simulate("case2", "lab", engine="mujoco", duration=0.5, drive=drive)
+    _within_limits(r)
+    assert r.info["drive"]["lag"] is False
+    assert np.allclose(r.voltage, drive.voltage(r.current, r.x[:, [5, 7]]))
 
 
 @pytest.mark.parametrize("args", [["--delay"], ["--i-max", "10"], ["--voltage-profile", "0:0,1:30", "--v-max", "24"]])

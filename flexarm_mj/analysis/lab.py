@@ -23,6 +23,7 @@ from ..params import variant
 
 __all__ = ["window_of", "run_metrics", "comparison", "paper_pd_digital", "sensitivity",
            "analytic_accuracy", "noise_repeatability", "figure_agreement", "lag_effect", "lag_eigenvalues",
+           "chatter", "cutoff_sweep", "LAG_SETTINGS",
            "case3_comparison", "BOUNDS"]
 
 #: The bounds of issue 10's "Must show" [rad]: case 1 window errors; case 2 (default variant) max errors.
@@ -232,36 +233,95 @@ def lag_eigenvalues(case: str = "case2", bandwidth: float = 2000.0):
     return {"case": case, "w": law.lab_design.w, "rows": rows}
 
 
-def lag_effect(cases=("case1", "case2", "case3"), duration: float = 20.0, engines=("analytic", "mujoco")):
-    """What the current loop (2 kHz first-order lag, L = 2 mH) changes, default encoders.
+#: The settings of :func:`lag_effect`: (label, design's current loop, plant's current loop, velocity filter [Hz]).
+LAG_SETTINGS = (("before (the earlier default): ideal-loop design and plant, 300 Hz filter", False, False, 300.0),
+                ("the same design on a plant with the current loop", False, True, 300.0),
+                ("lag-aware design, 300 Hz filter", True, True, 300.0),
+                ("default: lag-aware design, 10 Hz filter", True, True, None),
+                ("ideal current loop (lag=False), 10 Hz filter", False, False, None))
 
-    Per case: the default (ideal current loop); the same design on a plant that simulates the lag;
-    the lag-aware design (``DriveParams(lag=True)``: its voltage budget holds L ωc × the sensors'
-    per-sample current step). Figures, peaks, the largest per-sample command step [A].
+
+def chatter(r, K, window=None) -> dict:
+    """The per-sample command step of a run in ``window`` (default :func:`window_of`) [A], per motor:
+    RMS and max of Δi, and the RMS step the encoder error alone feeds through K's velocity and position
+    columns (−K_v Δη_v, −K_p Δη_p; η = measured − true state). Over the whole run: ``v_needed``, the
+    largest R i + L ωc Δi + ke ω a 2 kHz current loop through 2 mH needs for these steps [V], and
+    ``at_V_limit``, the fraction of outputs with a motor at ±V_max."""
+    w = window or window_of(r)
+    m = (r.t >= w[0]) & (r.t < w[1])
+    di = np.diff(r.current[m], axis=0)
+    eta = (r.measured - r.x)[m]
+    vel = np.diff(eta[:, 1::2] @ K[:, 1::2].T, axis=0)
+    pos = np.diff(eta[:, 0::2] @ K[:, 0::2].T, axis=0)
+
+    def rms(a):
+        return np.sqrt((a ** 2).mean(axis=0)).tolist()
+
+    d = DriveParams()
+    i, om = r.current, r.x[:, [5, 7]]          # a 2 kHz loop settles within the sample (80 µs ≪ 1 ms)
+    need = d.R * i[1:] + d.L * 2.0 * np.pi * d.bandwidth * np.diff(i, axis=0) + d.ke * om[1:]
+    return {"step_rms_A": rms(di), "max_step_A": np.abs(di).max(axis=0).tolist(), "vel_share_A": rms(vel),
+            "pos_share_A": rms(pos), "v_needed": np.abs(need).max(axis=0).tolist(),
+            "at_V_limit": float(np.mean(np.abs(r.voltage).max(axis=1) >= 0.999 * d.V_max))}
+
+
+def lag_effect(cases=("case1", "case2", "case3"), duration: float = 20.0, engines=("analytic", "mujoco"),
+               settings=LAG_SETTINGS):
+    """The command chatter and the current loop (2 kHz first-order lag, L = 2 mH), default encoders.
+
+    Per case and engine, the :data:`LAG_SETTINGS`: the earlier default (a design for an ideal current
+    loop, 300 Hz velocity filter), alone and on a plant that simulates the current loop (whose drive
+    cuts the steps its bridge cannot drive: it saturates at V_max); the lag-aware design
+    (its voltage budget holds L ωc × the sensors' per-sample current step) at 300 Hz; the default
+    (lag-aware, 10 Hz); the ideal current loop. Figures, peaks (V incl. L di/dt), :func:`chatter`.
     """
-    from ..control.drive import DriveParams
-
     rows = []
     for case in cases:
         c = CASES[case]
         p = c.default_params()
-        for label, design_lag, plant_lag in (("ideal current loop (default)", False, False),
-                                             ("lag in the plant, same design", False, True),
-                                             ("lag-aware design (lag=True)", True, True)):
+        for label, design_lag, plant_lag, fc in settings:
             for eng in engines:
                 law = make_controller("lab", p, reference=c.reference, start_pose=tuple(c.x0[0::2]),
-                                      drive=DriveParams(lag=design_lag))
+                                      drive=DriveParams(lag=design_lag), velocity_cutoff=fc)
                 if plant_lag != design_lag:
                     d = DriveParams(lag=plant_lag)
                     law.drive = d if case != "case3" else type(law.drive)(d, law.drive.motor)
                 r = simulate(case, law, engine=eng, params=p, duration=duration)
                 row = {"case": case, "setting": label, "engine": eng, "w": law.lab_design.w,
-                       "limited_by": law.lab_design.limited_by, **run_metrics(r),
-                       "max_step_A": np.abs(np.diff(r.current, axis=0)).max(axis=0).tolist(),
-                       "v_end_max": r.info["v_end_max"]}
+                       "limited_by": law.lab_design.limited_by, **run_metrics(r), **chatter(r, law.lab_design.K),
+                       "v_end_max": r.info["v_end_max"], "margins": law.lab_design.margins()}
                 if case == "case3":
                     row.update(case3_figures(r))
                 rows.append(row)
+    return rows
+
+
+def cutoff_sweep(case: str = "case2", cutoffs=(300.0, 100.0, 50.0, 20.0, 10.0, 5.0), noises=(1.0, 2.0),
+                 duration: float = 20.0, engine: str = "analytic"):
+    """The velocity filter's cutoff [Hz] chosen by numbers: per cutoff, the default (lag-aware) design's w,
+    a noiseless run's chatter, peak V and errors, and whether σ = ``noises`` counts are feasible on
+    cases 1 and 2 (the w found, or the limit it would need)."""
+    from ..errors import ParameterError
+
+    rows = []
+    for fc in cutoffs:
+        c = CASES[case]
+        p = c.default_params()
+        law = make_controller("lab", p, reference=c.reference, start_pose=tuple(c.x0[0::2]), velocity_cutoff=fc)
+        r = simulate(case, law, engine=engine, params=p, duration=duration)
+        row = {"cutoff": fc, "w": law.lab_design.w, "limited_by": law.lab_design.limited_by, **run_metrics(r),
+               **chatter(r, law.lab_design.K), "v_end_max": r.info["v_end_max"], "noise": {}}
+        for other in ("case1", "case2"):
+            co = CASES[other]
+            for nz in noises:
+                try:
+                    d = make_controller("lab", co.default_params(), reference=co.reference, velocity_cutoff=fc,
+                                        noise=nz).lab_design
+                    row["noise"][f"{other} σ={nz:g}"] = f"w = {d.w:.3g}"
+                except ParameterError as exc:
+                    need = str(exc).split("so ")[1].split(" with")[0] if "so " in str(exc) else str(exc)
+                    row["noise"][f"{other} σ={nz:g}"] = f"infeasible ({need})"
+        rows.append(row)
     return rows
 
 
