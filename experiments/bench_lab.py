@@ -3,7 +3,8 @@
 Prints a table (best of ``--repeat``, measured in this process): wall time of the MuJoCo ``mj_step``
 run, of the bare C stepping alone (the same number of ``mj_step`` calls with no controller), of the
 analytic engine, and the largest |Δθ| between the two engines; also case 3 (motor 2 on its voltage
-source) and the simulated current loop (``DriveParams(lag=True)``), as ratios to the default run. Targets (issue 10): MuJoCo ≤ 1.0 s
+source) and the ideal current loop (``DriveParams(lag=False)``: one ``mj_step(nstep)`` call per sample
+instead of one call per physics step), as ratios to the default run (current loop simulated). Targets (issue 10): MuJoCo ≤ 1.0 s
 per 20 s run on 2 cores; within 1e-3 rad of the analytic engine. Say whether the machine was
 shared when you quote the numbers (``os.getloadavg()`` is printed).
 Usage: ``python experiments/bench_lab.py [--repeat 3]``.
@@ -31,8 +32,8 @@ def main(argv=None):
     print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     fm.simulate("case2", "lab", engine="mujoco", duration=0.01)       # imports, design cache
     rows = []
-    for label, case, opts in (("default encoders", "case2", {}), ("ideal sensors", "case2", {"encoder_counts": None}),
-                              ("current loop (lag)", "case2", {"drive": DriveParams(lag=True)}),
+    for label, case, opts in (("default", "case2", {}), ("ideal sensors", "case2", {"encoder_counts": None}),
+                              ("ideal current loop", "case2", {"drive": DriveParams(lag=False)}),
                               ("case 3 (source)", "case3", {})):
         mj = [fm.simulate(case, "lab", engine="mujoco", **opts) for _ in range(args.repeat)]
         an = fm.simulate(case, "lab", engine="analytic", **opts)
