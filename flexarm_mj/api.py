@@ -54,11 +54,17 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         the paper's Eqs. 12–13 as printed.
     **options
         Controller and engine options. For ``controller="lab"`` (a digital loop, run sample by
-        sample on both engines): ``rate`` [Hz] (1000), ``i_max`` [A] (30), ``V_max`` [V] (48), ``encoder_counts``
-        (2**18 per revolution; None: ideal sensors), ``noise`` [counts, σ] (0), ``seed`` (0),
-        ``start_time`` [s] (3: quintic blend from the rest pose), ``delay`` (False), ``drive``
-        (DriveParams), ``margin`` (0.1); MuJoCo's ``dt`` is then the physics step (default 5e-4 s
-        or the period/n below it; it must divide the control period). Otherwise: controller options when ``controller``
+        sample on both engines; cases 1, 2 and 3): ``rate`` [Hz] (1000), ``i_max`` [A] (30), ``V_max`` [V] (48),
+        ``encoder_counts`` (2**18 per revolution; None: ideal sensors), ``noise`` [counts, σ] (0), ``seed``
+        (0), ``velocity_cutoff`` [Hz] (10: the encoders' velocity filter), ``start_time`` [s] (3: quintic
+        blend from the rest pose), ``delay`` (False; not on case 3), ``drive`` (DriveParams: by default
+        its 2 kHz current loop through 2 mH is simulated, ``lag=True``, the voltage includes L di/dt and
+        the design budgets it; ``DriveParams(lag=False)`` is an ideal current loop), ``margin`` (0.1).
+        On case 3 motor 1 is the lab drive and motor 2 runs on the voltage source ``motor``
+        (DCMotorParams; its V_max, i_max); ``i_max``/``V_max`` then set motor 1's drive. MuJoCo's ``dt`` is
+        the physics step (default 5e-4 s or the period/n below it; it must divide the control period).
+        The result's ``voltage`` (N, 2) [V] and ``measured`` (N, 8) are filled, ``info`` carries the
+        setup and the design's margins. Otherwise: controller options when ``controller``
         is a name (``gain``, ``point``, ``design_params``, ``current_limit`` [A], and per controller ``feedforward``, ``integral_sign``, ``motor``:
         DCMotorParams) and the engine's declared options (``OPTIONS`` of the engine module:
         analytic ``solver``, ``rtol``, ``atol``, ``dt_out`` [s], ``method``, ``progress``; MuJoCo also

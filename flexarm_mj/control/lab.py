@@ -19,9 +19,9 @@ the ℓ1 gain of the sampled loop from reading errors to currents times the enco
 (:func:`noise_gain`, :meth:`Sensors.error_bound`) — the noise moves the arm, and the controller
 answers that motion too. w is the largest value
 in [1e-3, 1e6] (bisection on log w) for which planned + feedback ≤ (1 − margin) · limit for both
-i_max and V_max on both motors (with a simulated current loop, ``DriveParams(lag=True)``, the
-voltage bound also carries L ωc times the ℓ1 bound of the sample-to-sample current step the
-sensors cause: the current loop's L di/dt), and the loop is also stable (spectral radius < 1) on the ZOH
+i_max and V_max on both motors (with the current loop simulated, ``DriveParams(lag=True)``, the
+default, the voltage bound also carries L ωc times the ℓ1 bound of the sample-to-sample current
+step the sensors cause: the current loop's L di/dt), and the loop is also stable (spectral radius < 1) on the ZOH
 models linearised at the rest pose and with link 2 at 0, π, −π/2 (the design pose is π/2), and
 with M2, ks or bs off by ±10 % at θ2 = ±π/2: a high-gain design on one inertia M(θ2) or one
 stiffness oscillates at the sample rate on another. If even w → 0 does not fit, :class:`ParameterError` names the limit

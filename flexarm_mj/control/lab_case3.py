@@ -23,8 +23,8 @@ L = 0), and the speed link 2 reaches is what the motor and the arm settle to. Th
   and every θ2, at link 2's steady speed under the source's largest voltage over the horizon,
   ω = kt V/R / (ka + bv + kt ke/R); a transient overspeed is not in the bound) plus the encoders' worst-case feedback stays within (1 − margin) of
   motor 1's i_max and V_max, and the subsystem loop (with the velocity filter) is stable at
-  θ2 = 0, π/2, π, −π/2 and with M2, ks or bs off by ±10 %. With a simulated current loop
-  (``DriveParams(lag=True)``) the voltage bound includes L ωc × the sensors' per-sample current
+  θ2 = 0, π/2, π, −π/2 and with M2, ks or bs off by ±10 %. With the current loop simulated
+  (``DriveParams(lag=True)``, the default) the voltage bound includes L ωc × the sensors' per-sample current
   step, as in :func:`~flexarm_mj.control.lab.design_lab`. Without a one-sample delay only.
 """
 

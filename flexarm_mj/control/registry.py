@@ -199,8 +199,9 @@ def make_controller(name: str, params: ArmParams | None = None, model: str | Mod
         (gravity compensation), ``flat`` (stable-inversion tracking), ``voltage`` (case 3), ``lab``
         (the buildable digital controller; its options: ``rate`` [Hz], ``i_max`` [A], ``V_max``
         [V], ``encoder_counts`` (None: ideal sensors), ``noise`` [counts σ], ``seed``,
-        ``start_time`` [s], ``delay``, ``drive`` (DriveParams; ``lag=True`` simulates its current
-        loop), ``margin``, ``start_pose``; on case 3 also ``motor``, motor 2's voltage source).
+        ``velocity_cutoff`` [Hz] (the encoders' velocity filter, default 10), ``start_time`` [s],
+        ``delay``, ``drive`` (DriveParams; its current loop is simulated unless ``lag=False``),
+        ``margin``, ``start_pose``; on case 3 also ``motor``, motor 2's voltage source).
     params : ArmParams, optional
         Plant parameters (used by feedforwards). Default Table 1.
     model : "corrected", "printed" or ModelSpec
