@@ -243,15 +243,17 @@ def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000,
     G[:n] = Bd @ D
     G[n:n + npos] = np.eye(npos)
     G[n + npos:] = c * np.eye(npos)
-    total = np.abs(D)
-    # the impulse response in blocks of B samples: X_k = M^k G for k in a block, advanced by M^B
-    B = 64
-    Xb = np.empty((B,) + G.shape)
+    with np.errstate(over="ignore", invalid="ignore"):     # an unstable loop: inf/nan, its stability check says why
+        return _impulse_sum(np.abs(D), D, C, G, M, n_steps, increment)
+
+
+def _impulse_sum(total, last, C, G, M, n_steps, increment, B=64):
+    """|h₀| + Σₖ |hₖ| (or |hₖ − hₖ₋₁|) of :func:`noise_gain`, hₖ = C Mᵏ⁻¹ G, in blocks of B samples."""
+    Xb = np.empty((B,) + G.shape)      # X_k = M^k G for the k of a block, advanced by M^B
     Xb[0] = G
     for k in range(1, B):
         Xb[k] = M @ Xb[k - 1]
     MB = np.linalg.matrix_power(M, B)
-    last = D
     for start in range(0, n_steps, B):
         nb_ = min(B, n_steps - start)
         H = C @ Xb[:nb_]
