@@ -23,7 +23,7 @@ from flexarm_mj.control.drive import DriveParams
 from flexarm_mj.errors import ParameterError
 from flexarm_mj.control.sensors import DEFAULT_COUNTS, DEFAULT_CUTOFF
 from flexarm_mj.engines.mujoco_sampled import default_dt
-from flexarm_mj.fileio import write_text
+from flexarm_mj.fileio import save_figure, write_text
 from flexarm_mj.names import POS
 
 
@@ -33,6 +33,38 @@ def _f(v, fmt=".3g"):
 
 def _meets(value, bound):
     return "meets" if abs(value) <= bound else "does NOT meet"
+
+
+def _chatter_figure(rows, out: Path) -> Path:
+    """i1 [A] and V1 [V] over one second of the window for each setting (case 2, MuJoCo) → PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = DriveParams()
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    for r in rows:
+        if r["setting"].startswith(("lag-aware", "ideal current")):
+            continue
+        sr = r["series"]
+        ax[0].step(sr["t"], sr["i"][:, 0], where="post", lw=0.9, label=r["setting"])
+        if r["setting"].startswith("before"):     # an ideal loop: the voltage a 2 kHz loop through 2 mH would need
+            i, om = sr["i"][:, 0], sr["x"][:, 5]
+            need = d.R * i[1:] + d.L * 2 * np.pi * d.bandwidth * np.diff(i) + d.ke * om[1:]
+            ax[1].plot(sr["t"][1:], need, lw=0.9, label="before: V a 2 kHz current loop would need")
+        else:
+            ax[1].plot(sr["t"], sr["V"][:, 0], lw=0.9, label=f"{r['setting'].split(':')[0]}: V applied")
+    for v in (48.0, -48.0):
+        ax[1].axhline(v, color="k", ls="--", lw=0.8)
+    ax[0].set_ylabel("motor-1 current i1 [A]")
+    ax[1].set_ylabel("motor-1 voltage V1 [V] (just after each sample)")
+    ax[1].set_xlabel("time t [s]")
+    ax[0].legend(fontsize=7, loc="upper right")
+    ax[1].legend(fontsize=7, loc="upper right")
+    ax[0].set_title("Case 2 (L2 = 0.05 m, M2 = 1 kg), lab, MuJoCo: the per-sample command chatter (±48 V dashed)")
+    out.mkdir(parents=True, exist_ok=True)
+    return save_figure(fig, out / "lab_chatter.png")
 
 
 def main(argv=None):
@@ -393,6 +425,8 @@ def main(argv=None):
                  for r in defaults)
     w(f" Every default run (3 cases, both engines) {'keeps' if lim_ok else 'does NOT keep'} |i| ≤ 30 A and "
       "|V| ≤ 48 V on every output, inductive spike included.\n\n")
+    png = _chatter_figure([r for r in lag if "series" in r], out)
+    w(f"![motor-1 current and voltage, case 2, MuJoCo, before and after]({png.name})\n\n")
 
     w("The velocity filter's cutoff, chosen by numbers (case 2, the default lag-aware design at each cutoff, "
       "analytic engine, no noise; noise columns: is a design feasible with σ counts, and its w):\n\n"

@@ -292,6 +292,9 @@ def lag_effect(cases=("case1", "case2", "case3"), duration: float = 20.0, engine
                        "v_end_max": r.info["v_end_max"], "margins": law.lab_design.margins()}
                 if case == "case3":
                     row.update(case3_figures(r))
+                if case == "case2" and eng == "mujoco":       # for the report's figure: 0.1 s of the window
+                    m = (r.t >= 0.75 * duration) & (r.t <= 0.75 * duration + 0.1)
+                    row["series"] = {"t": r.t[m], "i": r.current[m], "V": r.voltage[m], "x": r.x[m]}
                 rows.append(row)
     return rows
 
