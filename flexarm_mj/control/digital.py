@@ -127,6 +127,7 @@ class SampledRun:
         self.i_cmd = np.zeros(2)
         self._at = (None, None, None)     # (x, i, V) at the last sample, reused by outputs(x)
         self.v_end = np.zeros(2)
+        self._decay = math.exp(-2.0 * math.pi * getattr(loop.drive, "bandwidth", 0.0) * loop.period)
 
     def sample(self, k: int, t: float, x: np.ndarray) -> Hold:
         """Read the sensors at the true state x (8,), compute and hold the next command."""
@@ -138,10 +139,10 @@ class SampledRun:
             prev = self.hold
             if prev.lag is None:
                 v = np.abs(drive.voltage(prev.current(om), om))
-            else:                                      # the current loop's state carries over
-                h = loop.period
-                start = prev.actual(om, h)
-                v = np.abs(drive.voltage(start, om, prev.rate(om, h)))
+            else:                 # the current loop's state carries over: = prev.actual(om, h), prev.rate(om, h)
+                e = self._decay                        # e^{−ωc h}
+                start = (prev.i0 if prev.const else prev.current(om)) + prev.jump * e
+                v = np.abs(drive.voltage(start, om, prev.jump * (-prev.wc * e)))
             self.v_end = np.maximum(self.v_end, v)
         xhat = self.sensors.measure(x)
         self.xhat = xhat
@@ -156,9 +157,9 @@ class SampledRun:
         if hold.lag is None:
             i = hold.current(om)
             self._at = (x, i, drive.voltage(i, om))
-        else:                                          # just after the sample: L di/dt at its largest
-            i = hold.actual(om, 0.0)
-            self._at = (x, i, drive.voltage(i, om, hold.rate(om, 0.0)))
+        else:                 # just after the sample: L di/dt at its largest (= hold.actual, hold.rate at 0)
+            i = (hold.i0 if hold.const else hold.current(om)) + hold.jump
+            self._at = (x, i, drive.voltage(i, om, hold.jump * -hold.wc))
         return hold
 
     def outputs(self, x: np.ndarray, tau: float | None = None) -> tuple[np.ndarray, np.ndarray]:

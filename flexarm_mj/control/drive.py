@@ -57,6 +57,8 @@ __all__ = ["DriveParams", "SplitDrive", "Hold", "DRIVE_MODES", "plain"]
 
 DRIVE_MODES = ("current", "voltage")
 _ZERO2 = np.zeros(2)
+_BOTH = np.array([True, True])
+_BOTH.flags.writeable = False
 
 
 def plain(v):
@@ -190,7 +192,7 @@ class DriveParams:
     @property
     def lag_mask(self):
         """Motors (2,) whose current lags (current mode with ``lag``), or None."""
-        return np.array([True, True]) if self.lag and self.mode == "current" else None
+        return _BOTH if self.lag and self.mode == "current" else None
 
     def hold(self, i_cmd, omega, omega_est=None, start=None) -> Hold:
         """The :class:`Hold` for a commanded current i_cmd (2,) [A].
@@ -201,23 +203,24 @@ class DriveParams:
         """
         if self.mode == "current":        # = clip(i_cmd, current_range(ω)), on floats (the hot path)
             R, Vm, ke, im = self.R, self.V_max, self.ke, self.i_max
-            out = np.empty(2)
+            om, ic = omega.tolist(), i_cmd.tolist()        # Python floats: ~10× faster than numpy scalars here
+            out = [0.0, 0.0]
             if self.lag:
                 wc = 2.0 * math.pi * self.bandwidth
                 start = np.zeros(2) if start is None else start
-                Lw = self.L * wc
+                Lw, st = self.L * wc, start.tolist()
             for k in range(2):
-                emf = ke * float(omega[k])
+                emf = ke * om[k]
                 lo = max((-Vm - emf) / R, -im)
                 hi = min((Vm - emf) / R, im)
                 if self.lag and Lw > 0.0:  # the bridge's V_max at the step: V(0) = R i0 + L ωc (i_c − i0) + ke ω
-                    i0 = float(start[k])
+                    i0 = st[k]
                     lo = max(lo, i0 + (-Vm - R * i0 - emf) / Lw)
                     hi = min(hi, i0 + (Vm - R * i0 - emf) / Lw)
-                out[k] = min(max(float(i_cmd[k]), lo), max(hi, lo))
+                out[k] = min(max(ic[k], lo), max(hi, lo))
             if self.lag:
-                return Hold(out, _ZERO2, im, self.lag_mask, start, wc)
-            return Hold(out, _ZERO2, im)
+                return Hold(np.array(out), _ZERO2, im, self.lag_mask, start, wc)
+            return Hold(np.array(out), _ZERO2, im)
         # voltage mode
         w = np.asarray(omega if omega_est is None else omega_est, float)
         V = np.clip(self.R * i_cmd + self.ke * w, -self.V_max, self.V_max)

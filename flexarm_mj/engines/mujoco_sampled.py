@@ -160,10 +160,10 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
             if j < sch.n:
                 if lag:         # ctrl: the lagged current's exact mean over each physics step
                     k0 = j % sch.sample_every
-                    if k0 == 0:
-                        base, jump = hold.i0 * scale, hold.jump * scale
+                    if k0 == 0:     # every physics step's ctrl of this sample (sample_every, 2), at once
+                        ctrls = (hold.i0 * scale) + lag_mean[:, None] * (hold.jump * scale)
                     for s in range(k0, k0 + chunk):
-                        d.ctrl[ci] = base + jump * lag_mean[s]
+                        d.ctrl[ci] = ctrls[s]
                         step(m, d)
                 else:
                     step(m, d, chunk)
