@@ -127,6 +127,7 @@ class SampledRun:
         self.i_cmd = np.zeros(2)
         self._at = (None, None, None)     # (x, i, V) at the last sample, reused by outputs(x)
         self.v_end = np.zeros(2)
+        self._decay = math.exp(-2.0 * math.pi * getattr(loop.drive, "bandwidth", 0.0) * loop.period)
 
     def sample(self, k: int, t: float, x: np.ndarray) -> Hold:
         """Read the sensors at the true state x (8,), compute and hold the next command."""
@@ -138,10 +139,10 @@ class SampledRun:
             prev = self.hold
             if prev.lag is None:
                 v = np.abs(drive.voltage(prev.current(om), om))
-            else:                                      # the current loop's state carries over
-                h = loop.period
-                start = prev.actual(om, h)
-                v = np.abs(drive.voltage(start, om, prev.rate(om, h)))
+            else:                 # the current loop's state carries over: = prev.actual(om, h), prev.rate(om, h)
+                e = self._decay                        # e^{−ωc h}
+                start = (prev.i0 if prev.const else prev.current(om)) + prev.jump * e
+                v = np.abs(drive.voltage(start, om, prev.jump * (-prev.wc * e)))
             self.v_end = np.maximum(self.v_end, v)
         xhat = self.sensors.measure(x)
         self.xhat = xhat
@@ -156,9 +157,9 @@ class SampledRun:
         if hold.lag is None:
             i = hold.current(om)
             self._at = (x, i, drive.voltage(i, om))
-        else:                                          # just after the sample: L di/dt at its largest
-            i = hold.actual(om, 0.0)
-            self._at = (x, i, drive.voltage(i, om, hold.rate(om, 0.0)))
+        else:                 # just after the sample: L di/dt at its largest (= hold.actual, hold.rate at 0)
+            i = (hold.i0 if hold.const else hold.current(om)) + hold.jump
+            self._at = (x, i, drive.voltage(i, om, hold.jump * -hold.wc))
         return hold
 
     def outputs(self, x: np.ndarray, tau: float | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -243,19 +244,31 @@ def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000,
     G[:n] = Bd @ D
     G[n:n + npos] = np.eye(npos)
     G[n + npos:] = c * np.eye(npos)
-    total = np.abs(D)
-    X = G
-    last = D
-    for k in range(n_steps):
-        hk = C @ X
-        h = np.abs(hk - last) if increment else np.abs(hk)
-        last = hk
-        total += h
+    with np.errstate(over="ignore", invalid="ignore"):     # an unstable loop: inf/nan, its stability check says why
+        return _impulse_sum(np.abs(D), D, C, G, M, n_steps, increment)
+
+
+def _impulse_sum(total, last, C, G, M, n_steps, increment, B=64):
+    """|h₀| + Σₖ |hₖ| (or |hₖ − hₖ₋₁|) of :func:`noise_gain`, hₖ = C Mᵏ⁻¹ G, in blocks of B samples."""
+    Xb = np.empty((B,) + G.shape)      # X_k = M^k G for the k of a block, advanced by M^B
+    Xb[0] = G
+    for k in range(1, B):
+        Xb[k] = M @ Xb[k - 1]
+    MB = np.linalg.matrix_power(M, B)
+    for start in range(0, n_steps, B):
+        nb_ = min(B, n_steps - start)
+        H = C @ Xb[:nb_]
+        if increment:
+            dH = np.abs(np.diff(np.concatenate([last[None], H]), axis=0))
+        else:
+            dH = np.abs(H)
+        last = H[-1]
+        total = total + dH.sum(axis=0)
         # the tail: once a term is below 1e-9 of the sum, what is left (a geometric tail of the
         # slowest mode, |z| < 0.9992) adds below 1.3e-6 relative
-        if k % 64 == 63 and h.max() < 1e-9 * total.max():
+        if dH[-1].max() < 1e-9 * total.max():
             break
-        X = M @ X
+        Xb = MB @ Xb
     return total
 
 
