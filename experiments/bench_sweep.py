@@ -17,7 +17,8 @@ Definitions (all measured in this run):
   trip worker → scheduler → worker, deserialisation); tail = its last task ends → the last result
   is received by the driver; in-task = inside a task but outside its points; "between and inside
   tasks" = (gaps + in-task) / compute Σ, the part that grows with the number of tasks, while head
-  and tail are paid once per sweep;
+  and tail are paid once per sweep: it is the per-point overhead that issue 11 bounds (≤ 10 %), the
+  whole-sweep idle (head and tail included) is printed beside it;
 - the ceiling: a plain `multiprocessing` pool running the same tasks (no Dask, no files), and a
   pure-Python loop in 1 vs 2 processes — what the machine offered at that moment.
 
@@ -247,18 +248,20 @@ def report(args, res, pool_res, serial, ceilings, loads, total_s) -> list[str]:
             f"{1e3 * _med(rows, 'head'):.0f} / {1e3 * _med(rows, 'gap'):.0f} / {1e3 * _med(rows, 'tail'):.0f} / "
             f"{1e3 * _med(rows, 'in_task'):.1f} | {1e3 * _med(rows, 'write_s'):.1f} ({_med(rows, 'writes'):.0f}) | "
             f"{100 * _med(rows, 'cpu_driver') / _med(rows, 'compute_s'):.0f} | {n / pw:.1f} | {100 * po:.1f} |")
-    lines += ["", "| grid | 2 workers / 1 worker, Dask (target ≥ 1.7) | plain pool | worst overhead, Dask "
-              "(target ≤ 10 %) | runs/s on 2 workers (issue 14: ≥ 100) | merge [s] | warm-up [s] |",
-              "|---|---|---|---|---|---|---|"]
+    lines += ["", "| grid | 2 workers / 1 worker, Dask (target ≥ 1.7) | plain pool | worst per-point overhead, Dask "
+              "(between and inside tasks; target ≤ 10 %) | worst whole-sweep idle (per-point + the sweep's head and "
+              "tail) | runs/s on 2 workers (issue 14: ≥ 100) | merge [s] | warm-up [s] |",
+              "|---|---|---|---|---|---|---|---|"]
     verdict = {}
     for n in GRIDS:
         r1, r2 = res[(n, 1)], res[(n, 2)]
         ratio = statistics.median(b["throughput"] / a["throughput"] for a, b in zip(r1, r2))
         pr = statistics.median(a[0] / b[0] for a, b in zip(pool_res[(n, 1)], pool_res[(n, 2)]))
-        worst = max(_med(r1, "overhead"), _med(r2, "overhead"))
+        worst = max(_med(r1, "per_task"), _med(r2, "per_task"))
+        idle = max(_med(r1, "overhead"), _med(r2, "overhead"))
         rate = _med(r2, "throughput")
-        verdict[n] = (ratio, worst, rate)
-        lines.append(f"| {n} | {ratio:.2f} | {pr:.2f} | {100 * worst:.1f} % | {rate:.0f} | "
+        verdict[n] = (ratio, worst, idle, rate)
+        lines.append(f"| {n} | {ratio:.2f} | {pr:.2f} | {100 * worst:.1f} % | {100 * idle:.1f} % | {rate:.0f} | "
                      f"{_med(r2, 'merge_s'):.2f} | {_med(r2, 'warmup_s'):.2f} |")
     # figures of the sweep = the same points run in this process
     t = res[(32, 2)][0]["table"]
@@ -271,10 +274,12 @@ def report(args, res, pool_res, serial, ceilings, loads, total_s) -> list[str]:
               f"{serial['run_many_vs_single']:.1e}).",
               f"Figures of the 2-worker sweep against these in-process runs: max |Δ| = {diff:.1e} over e1…e8, "
               "iae1…iae8, peak_i1, peak_i2.", ""]
-    for n, (ratio, worst, rate) in verdict.items():
+    for n, (ratio, worst, idle, rate) in verdict.items():
         lines.append(f"- {n} points: 2 workers / 1 = {ratio:.2f} ({'met' if ratio >= 1.7 else 'NOT met'}, "
-                     f"target 1.7); overhead ≤ {100 * worst:.1f} % ({'met' if worst <= 0.10 else 'NOT met'}, "
-                     f"target 10 %); {rate:.0f} runs/s ({'met' if rate >= 100 else 'NOT met'}, target 100).")
+                     f"target 1.7); per-point overhead ≤ {100 * worst:.1f} % ({'met' if worst <= 0.10 else 'NOT met'}, "
+                     f"target 10 %); whole-sweep idle, the sweep's one-time head and tail included, "
+                     f"{100 * idle:.1f} % ({'within' if idle <= 0.10 else 'above'} 10 %); {rate:.0f} runs/s "
+                     f"({'met' if rate >= 100 else 'NOT met'}, target 100).")
     return lines
 
 
