@@ -19,24 +19,9 @@ WINDOW = (0.75, 1.0)
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
-    import rerun.chunk as rc
-
     runs = [fm.simulate("case2", "pd", engine=g, duration=DURATION) for g in ("analytic", "mujoco")]
     path = rerun_log.write_recording(tmp_path_factory.mktemp("rrd") / "pd.rrd", runs, window=WINDOW)
-    reader = rc.RrdReader(str(path))
-    data = {}
-    for ch in reader.store().stream():
-        rb = ch.to_record_batch()
-        cols = {n: rb.column(n).to_pylist() for n in rb.schema.names if n not in ("time", "rerun.controls.RowId")}
-        if "time" in rb.schema.names:
-            cols["time"] = [v.total_seconds() for v in rb.column("time").to_pylist()]
-        data.setdefault(ch.entity_path, []).append(cols)
-    bp = {}
-    for ch in reader.store(store=reader.blueprints()[0]).stream():
-        rb = ch.to_record_batch()
-        for n in rb.schema.names:
-            if n.startswith(("ViewBlueprint", "ViewContents", "ScalarAxis")):
-                bp.setdefault(n, []).extend(rb.column(n).to_pylist())
+    data, bp = _read(path)
     return runs, data, bp
 
 

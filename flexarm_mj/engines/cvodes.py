@@ -42,7 +42,7 @@ from ..params import ArmParams
 from ..result import SimResult
 from .base import BLOWUP, failure, output_grid
 
-__all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "RATE_SCALE", "MAX_STEPS_PER_SAMPLE", "state_scale", "StepBudgetExceeded",
+__all__ = ["bind_buffers", "DEFAULT_RTOL", "DEFAULT_ATOL", "RATE_SCALE", "MAX_STEPS_PER_SAMPLE", "state_scale", "StepBudgetExceeded",
            "unsupported", "closed_loop_function", "integrator", "run", "run_many", "cache_clear", "reference_samples"]
 
 #: Default tolerances of the fast path. CVODES integrates ``ŵ = w / s`` (:func:`state_scale`), so
@@ -166,6 +166,17 @@ def _cvodes_failure(exc: Exception, buf, out: np.ndarray, case: Case, grid: np.n
     return failure(f"CVODES integration failed ({flag.group(0) if flag else msg})", t, x)
 
 
+def bind_buffers(integ, x0: np.ndarray, p: np.ndarray, out: np.ndarray):
+    """CasADi's copy-free call of ``integ``: x0 and p (contiguous float arrays) as inputs, the
+    output grid written straight into ``out`` (column-major (n_w, n_out), i.e. numpy (n_out, n_w)).
+    Returns ``(buf, trigger)``; the arrays must stay alive until ``trigger()`` returns."""
+    buf, trigger = integ.buffer()
+    buf.set_arg(integ.index_in("x0"), memoryview(x0))
+    buf.set_arg(integ.index_in("p"), memoryview(p))
+    buf.set_res(integ.index_out("xf"), memoryview(out.reshape(-1)))
+    return buf, trigger
+
+
 def _call(integ, w0: np.ndarray, P: np.ndarray, case: Case, grid: np.ndarray, n: int = 1):
     """Evaluate ``integ`` from ``w0`` (unscaled error coordinates, (8 + nz,) or (8 + nz, n)), writing
     straight into a numpy array (converting CasADi's output to numpy would cost ~8 ms for a 20 s
@@ -176,10 +187,7 @@ def _call(integ, w0: np.ndarray, P: np.ndarray, case: Case, grid: np.ndarray, n:
     w0s = np.asarray(w0, float) / (scale if w0.ndim == 1 else scale[:, None])
     x0 = w0s.ravel(order="F").copy()   # column-major, kept alive until trigger() returns
     p = np.asarray(P, float).ravel(order="F").copy()
-    buf, trigger = integ.buffer()
-    buf.set_arg(integ.index_in("x0"), memoryview(x0))
-    buf.set_arg(integ.index_in("p"), memoryview(p))
-    buf.set_res(integ.index_out("xf"), memoryview(out.reshape(-1)))
+    buf, trigger = bind_buffers(integ, x0, p, out)
     try:
         trigger()
     except RuntimeError as exc:

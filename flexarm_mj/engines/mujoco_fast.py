@@ -50,7 +50,7 @@ from ..cases import Case
 from ..dynamics import CORRECTED
 from ..errors import ParameterError, SimulationError
 from .base import BLOWUP, failure, output_grid
-from .cvodes import MAX_STEPS_PER_SAMPLE, StepBudgetExceeded, unsupported
+from .cvodes import MAX_STEPS_PER_SAMPLE, StepBudgetExceeded, bind_buffers, unsupported
 
 __all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "MujocoForward", "integrator", "run", "unsupported", "StepBudgetExceeded",
            "SolverFailed", "cache_clear"]
@@ -276,10 +276,7 @@ def run(arm, case: Case, law, duration: float, *, rtol: float | None = None, ato
     cb.bind(arm, duration, progress, budget)
     out = np.full((grid.size, w0.size), np.nan)   # = CasADi's column-major (n_w, n_out)
     p = P.copy()
-    buf, trigger = integ.buffer()
-    buf.set_arg(integ.index_in("x0"), memoryview(w0))
-    buf.set_arg(integ.index_in("p"), memoryview(p))
-    buf.set_res(integ.index_out("xf"), memoryview(out.reshape(-1)))
+    buf, trigger = bind_buffers(integ, w0, p, out)
     try:
         trigger()
     except RuntimeError as exc:
