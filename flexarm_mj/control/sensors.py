@@ -61,7 +61,9 @@ class Sensors:
     seed : int
         Seed of the noise generator (numpy ``default_rng``).
     velocity_cutoff : float
-        Cutoff of the velocity filter [Hz], > 0 (default :data:`DEFAULT_CUTOFF`).
+        Cutoff of the velocity filter [Hz], > 0 (default :data:`DEFAULT_CUTOFF`). A cutoff far above
+        the sample rate gives α → 0: the plain one-sample difference, unfiltered (the design still
+        checks the limits with it).
     """
 
     counts: int | None = DEFAULT_COUNTS
