@@ -25,7 +25,7 @@ from flexarm_mj.sweep import parse_spec, read_table, run  # noqa: E402
 from flexarm_mj.sweep.__main__ import main  # noqa: E402
 from flexarm_mj.sweep.keys import METRICS  # noqa: E402
 from flexarm_mj.sweep.runner import connect, dashboard_link  # noqa: E402
-from flexarm_mj.sweep.tasks import TASK_MAX_S, batch_plan  # noqa: E402
+from flexarm_mj.sweep.tasks import TASK_MAX_S, batch_plan, deal  # noqa: E402
 from flexarm_mj.sweep.table import CHUNKS, RESULTS, stored_rows  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,7 +108,22 @@ def test_batch_plan_covers_every_point_and_bounds_the_tasks(n, workers, point_s)
     assert max(sizes) * point_s <= max(TASK_MAX_S, point_s)        # what a killed worker loses at most
     assert len(sizes) >= min(n, workers)                            # every worker gets work
     assert sizes == sorted(sizes, reverse=True)                     # large first, small at the end
+    # rounds of one task per worker: every worker is dealt the same work at the start (two tasks
+    # each, the scheduler's look-ahead) and the last round differs by at most one point
+    rounds = [sizes[i:i + workers] for i in range(0, len(sizes), workers)]
+    assert all(len(set(r)) == 1 for r in rounds[:-1]) and max(rounds[-1]) - min(rounds[-1]) <= 1
     assert batch_plan(n, workers, point_s, requested=3) == [3] * (n // 3) + ([n % 3] if n % 3 else [])
+
+
+def test_deal_spreads_each_task_over_the_sweep():
+    items = list(range(32))
+    batches = deal(items, [8, 8, 8, 8])
+    assert sorted(i for b in batches for i in b) == items                  # each point exactly once
+    for b in batches:   # a task holds points from every quarter of the grid, not a block of neighbours
+        assert {i // 8 for i in b} == {0, 1, 2, 3}
+    assert deal(items, [8, 8, 8, 8]) == batches                            # deterministic
+    with pytest.raises(ValueError):
+        deal(items, [8, 8])
 
 
 def test_dashboard_address_when_the_scheduler_has_bokeh(cluster):

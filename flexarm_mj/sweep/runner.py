@@ -22,7 +22,7 @@ from ..fileio import write_json
 from .keys import METRICS, run_batch, warm_up
 from .spec import SweepSpec, load_spec, parse_spec
 from .table import CHUNKS, RESULTS, merge, stored_rows, write_chunk
-from .tasks import Progress, batch_plan
+from .tasks import Progress, batch_plan, deal
 
 __all__ = ["run", "SweepReport", "connect", "probe", "dashboard_link", "WORKER_ENV", "WORKER_CONFIG",
            "DEFAULT_TIMEOUT"]
@@ -313,10 +313,7 @@ def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict) -> int:
     bar = Progress(len(todo), sys.stderr if progress is True else None)
     ts = time.perf_counter()
     run_id = uuid.uuid4().hex[:8]
-    batches, i = [], 0
-    for n in sizes:
-        batches.append(todo[i:i + n])
-        i += n
+    batches = deal(todo, sizes)
     # one message for all the tasks (client.submit in a loop sends the first alone and the rest
     # ~10 ms later, Dask's batching interval, so the second worker started late); the scheduler runs
     # them in this order (large ones first)
