@@ -22,7 +22,7 @@ Definitions (all measured in this run):
 - the ceiling: a plain `multiprocessing` pool running the same tasks (no Dask, no files), and a
   pure-Python loop in 1 vs 2 processes — what the machine offered at that moment.
 
-    python experiments/bench_sweep.py [--repeat 3] [--duration 20] [--out renders/bench_sweep.md]
+    python experiments/bench_sweep.py [--repeat 7] [--duration 20] [--out renders/bench_sweep.md]
                                       [--quiet-load 1.0 --max-wait 900]
 """
 
@@ -75,11 +75,9 @@ def machine_ratio(pool, n: int = 2_000_000) -> float:
 def pool_sweep(pool, items: list, sizes: list[int]) -> tuple[float, float]:
     """The same tasks on a plain process pool: (wall [s], Σ wall_s of the points [s])."""
     from flexarm_mj.sweep.keys import run_batch
+    from flexarm_mj.sweep.tasks import deal
 
-    batches, i = [], 0
-    for n in sizes:
-        batches.append(items[i:i + n])
-        i += n
+    batches = deal(items, sizes)
     t = time.perf_counter()
     res = list(pool.imap_unordered(run_batch, batches))
     return time.perf_counter() - t, sum(r["compute_s"] for r in res)
@@ -148,7 +146,7 @@ def serial_reference(spec: dict) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=20.0, help="simulated time per point [s] (default 20)")
-    ap.add_argument("--repeat", type=int, default=3, help="sweeps per (grid, workers), interleaved (default 3)")
+    ap.add_argument("--repeat", type=int, default=7, help="sweeps per (grid, workers), interleaved (default 7)")
     ap.add_argument("--out", default=str(ROOT / "renders" / "bench_sweep.md"), help="the Markdown table")
     ap.add_argument("--quiet-load", type=float, default=None, help="first wait until the 1-minute load "
                     "average is at most this (the machine is shared)")
@@ -248,20 +246,21 @@ def report(args, res, pool_res, serial, ceilings, loads, total_s) -> list[str]:
             f"{1e3 * _med(rows, 'head'):.0f} / {1e3 * _med(rows, 'gap'):.0f} / {1e3 * _med(rows, 'tail'):.0f} / "
             f"{1e3 * _med(rows, 'in_task'):.1f} | {1e3 * _med(rows, 'write_s'):.1f} ({_med(rows, 'writes'):.0f}) | "
             f"{100 * _med(rows, 'cpu_driver') / _med(rows, 'compute_s'):.0f} | {n / pw:.1f} | {100 * po:.1f} |")
-    lines += ["", "| grid | 2 workers / 1 worker, Dask (target ≥ 1.7) | plain pool | worst per-point overhead, Dask "
+    lines += ["", "| grid | 2 workers / 1 worker, Dask (target ≥ 1.7) | the same, each pair (1 worker then 2, or 2 then 1) | plain pool | worst per-point overhead, Dask "
               "(between and inside tasks; target ≤ 10 %) | worst whole-sweep idle (per-point + the sweep's head and "
               "tail) | runs/s on 2 workers (issue 14: ≥ 100) | merge [s] | warm-up [s] |",
-              "|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|"]
     verdict = {}
     for n in GRIDS:
         r1, r2 = res[(n, 1)], res[(n, 2)]
-        ratio = statistics.median(b["throughput"] / a["throughput"] for a, b in zip(r1, r2))
+        pairs = sorted(b["throughput"] / a["throughput"] for a, b in zip(r1, r2))
+        ratio = statistics.median(pairs)
         pr = statistics.median(a[0] / b[0] for a, b in zip(pool_res[(n, 1)], pool_res[(n, 2)]))
         worst = max(_med(r1, "per_task"), _med(r2, "per_task"))
         idle = max(_med(r1, "overhead"), _med(r2, "overhead"))
         rate = _med(r2, "throughput")
         verdict[n] = (ratio, worst, idle, rate)
-        lines.append(f"| {n} | {ratio:.2f} | {pr:.2f} | {100 * worst:.1f} % | {100 * idle:.1f} % | {rate:.0f} | "
+        lines.append(f"| {n} | {ratio:.2f} | {', '.join(f'{x:.2f}' for x in pairs)} | {pr:.2f} | {100 * worst:.1f} % | {100 * idle:.1f} % | {rate:.0f} | "
                      f"{_med(r2, 'merge_s'):.2f} | {_med(r2, 'warmup_s'):.2f} |")
     # figures of the sweep = the same points run in this process
     t = res[(32, 2)][0]["table"]

@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 
 import flexarm_mj as fm
-from flexarm_mj.engines import load as load_engine
 from flexarm_mj.fileio import write_text
 from flexarm_mj.sweep import read_table, run
 from flexarm_mj.sweep.figures import cell_values, compare_heatmaps
@@ -26,8 +25,15 @@ from flexarm_mj.sweep.runner import connect
 
 L2_RANGE = (0.05, 0.8)   # [m]: the paper's variants (0.05, 0.10) up to Table 1's 0.8
 M2_RANGE = (0.05, 1.2)   # [kg]: the paper's variants (0.05 … 1) and a little beyond
-#: The solver's absolute tolerance of these runs (the analytic engine's default) [rad, rad/s].
-ATOL = float(load_engine("analytic").OPTIONS["atol"].default)
+
+
+def solver_atol(controller: str) -> float | None:
+    """The absolute tolerance [rad] the analytic engine's default path uses for ``controller`` on case 2.
+
+    Read off a short run (``SimResult.info``): CVODES at its default for the laws with a symbolic
+    form, scipy Radau's default for the others; None for a path without one (the sampled `lab`).
+    """
+    return fm.simulate("case2", controller, duration=0.01).info.get("atol")
 
 
 def controllers() -> list[str]:
@@ -46,7 +52,7 @@ def summary(tables: dict) -> dict:
     for name, t in tables.items():
         xs, ys, vals, failed = cell_values(t, "e3", "L2", "M2")
         j, i = np.unravel_index(np.nanargmax(vals), vals.shape)
-        out[name] = {"atol": ATOL, "worst": float(vals[j, i]), "worst_at": (float(xs[i]), float(ys[j])),
+        out[name] = {"atol": solver_atol(name), "worst": float(vals[j, i]), "worst_at": (float(xs[i]), float(ys[j])),
                      "median": float(np.nanmedian(vals)), "best": float(np.nanmin(vals)),
                      "failed_cells": int((failed > 0).sum()), "cells": int(vals.size), "vals": vals}
     return out
@@ -86,7 +92,7 @@ def report(s: dict, n: int, wall: float, computed: int, run_s: float, files: lis
         lines.append(f"- {c}: the worst cell is {spread:.3g} × the best one"
                      + (f"; {r['failed_cells']} cell(s) hold a failed run" if r["failed_cells"] else "")
                      + (f"; every cell is below the solver's absolute tolerance atol = {atol:g} rad, so its "
-                        "pattern over the map is integration noise, not physics" if r["worst"] < atol else "")
+                        "pattern over the map is integration noise, not physics" if atol and r["worst"] < atol else "")
                      + ".")
     lines += ["", "Files: " + ", ".join(f"`{f}`" for f in files), ""]
     return "\n".join(lines)
