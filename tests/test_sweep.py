@@ -190,6 +190,22 @@ def test_driver_sigkill_then_resume_recomputes_only_missing(cluster, reference32
     assert not (out / CHUNKS).exists()
 
 
+@pytest.mark.parametrize("controller, case", [(name, case) for name, e in sorted(flexarm_mj.REGISTRY.items())
+                                              for case in e.cases])
+def test_every_registered_controller_runs_as_a_sweep_point(controller, case):
+    """The sweep's task body on every (controller, case) of the registry: an ok row, the same
+    figures as the plain simulate call (a point's settings must be what simulate accepts there)."""
+    from flexarm_mj.sweep.keys import run_point
+
+    spec = parse_spec({"case": case, "controller": controller, "duration": 0.05, "window": [0.0, 0.05],
+                       "grid": {"M2": [get_case(case).default_params().M2]}})
+    (point,) = spec.points()
+    row = run_point(point.settings)
+    assert row["status"] == "ok", row["message"]
+    r = flexarm_mj.simulate(case, controller, duration=0.05)
+    assert row["peak_i1"] == pytest.approx(float(r.peak_current()[0]), rel=1e-12, abs=1e-12)
+
+
 def test_unstable_and_failing_points_are_rows_with_figures(cluster, tmp_path):
     spec = tmp_path / "spec.toml"
     spec.write_text('case = "case1"\ncontroller = "pd"\nduration = 0.3\nnpz = true\n'

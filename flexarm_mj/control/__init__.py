@@ -25,7 +25,7 @@ from .flat import FlatTracking
 from .gc import GravityCompensation
 from .linear import FEEDFORWARDS, Controller
 from .registry import (EXTRA_CONTROLLERS, PAPER_CONTROLLERS, REGISTRY, Entry, check_compatible,
-                       default_controllers, make_controller)
+                       default_controllers, make_controller, motor_applies)
 from .saturation import Saturated
 from .sensors import Sensors
 from .voltage import DCMotorParams, NativeVoltageDrive, VoltageDrive
@@ -34,5 +34,5 @@ __all__ = [
     "ControlLaw", "LawBase", "is_control_law", "Controller", "FEEDFORWARDS", "GravityCompensation",
     "FlatTracking", "Saturated", "DCMotorParams", "VoltageDrive", "NativeVoltageDrive", "REGISTRY", "Entry",
     "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible", "default_controllers",
-    "DriveParams", "Sensors", "DigitalLoop", "is_sampled", "LabLaw", "LabDesign",
+    "motor_applies", "DriveParams", "Sensors", "DigitalLoop", "is_sampled", "LabLaw", "LabDesign",
 ]

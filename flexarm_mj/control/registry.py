@@ -27,7 +27,7 @@ from .sensors import DEFAULT_COUNTS, Sensors
 from .voltage import DCMotorParams, VoltageDrive
 
 __all__ = ["Entry", "REGISTRY", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
-           "default_controllers"]
+           "default_controllers", "motor_applies"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,17 @@ class Entry:
     paper: bool = False
     summary: str = ""
     sampled: bool = False
+
+
+def motor_applies(controller: str, case: str) -> bool:
+    """Whether ``controller``'s ``motor`` option (motor 2's voltage source, a DCMotorParams) applies on ``case``.
+
+    It does on a case whose reference regulates link 1 only (case 3, where motor 2 runs from its
+    voltage source); elsewhere a controller that declares it (``lab``) refuses it.
+    """
+    from ..cases import RegulateLink1Reference, get_case
+
+    return "motor" in REGISTRY[controller].options and isinstance(get_case(case).reference, RegulateLink1Reference)
 
 
 def _integral_sign(K, integral_sign):

@@ -39,18 +39,19 @@ def point_settings(spec, values: dict) -> dict:
     dict
         ``version``, ``case``, ``controller``, ``engine``, ``model``, ``duration`` [s], ``window``
         [s], ``arm`` (every ArmParams field, SI), ``controller_options``, ``motor`` (every
-        DCMotorParams field, or None), ``engine_options`` (every declared engine option but
+        DCMotorParams field where motor 2 runs from a voltage source, see
+        :func:`flexarm_mj.control.motor_applies`; else None), ``engine_options`` (every declared engine option but
         ``progress``), ``npz``.
     """
     from .. import __version__, engines
     from ..cases import get_case
-    from ..control import REGISTRY, DCMotorParams
+    from ..control import DCMotorParams, motor_applies
 
     kinds = {k: spec.kind(k) for k in values}
     arm = get_case(spec.case).default_params().as_dict()
     arm.update({k: _plain(v) for k, v in values.items() if kinds[k] == "arm"})
     motor = None
-    if "motor" in REGISTRY[spec.controller].options:
+    if motor_applies(spec.controller, spec.case):
         motor = dataclasses.asdict(DCMotorParams())
         motor.update({k.split(".", 1)[1]: _plain(v) for k, v in values.items() if kinds[k] == "motor"})
     declared = engines.load(spec.engine).OPTIONS

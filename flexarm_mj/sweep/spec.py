@@ -113,7 +113,7 @@ class SweepSpec:
 
     def kind(self, key: str) -> str:
         """Kind of a key: "arm", "controller", "motor" or "engine" (ParameterError if unknown)."""
-        return classify(key, self.controller, self.engine)
+        return classify(key, self.controller, self.engine, self.case)
 
     def points(self) -> list[Point]:
         """Every point, in table order (the grid in the spec's key order, the draws fastest)."""
@@ -148,20 +148,21 @@ class SweepSpec:
         return out
 
 
-def classify(key: str, controller: str, engine: str) -> str:
+def classify(key: str, controller: str, engine: str, case: str) -> str:
     """Kind of a sweep key ("arm", "controller", "motor", "engine"); ParameterError if unknown."""
     from .. import engines
-    from ..control import REGISTRY, DCMotorParams
+    from ..control import REGISTRY, DCMotorParams, motor_applies
     from ..params import ArmParams
 
     arm = [f.name for f in fields(ArmParams)]
     ctrl = list(_COMMON_CONTROLLER) + [o for o in REGISTRY[controller].options if o != "motor"]
-    motor = [f"motor.{f.name}" for f in fields(DCMotorParams)] if "motor" in REGISTRY[controller].options else []
+    motor = [f"motor.{f.name}" for f in fields(DCMotorParams)] if motor_applies(controller, case) else []
     eng = [o for o in engines.load(engine).OPTIONS if o not in _NOT_SWEPT_ENGINE]
     for kind, names in (("arm", arm), ("controller", ctrl), ("motor", motor), ("engine", eng)):
         if key in names:
             return kind
-    hint = " (motor fields apply to controller 'voltage')" if key.startswith("motor.") else ""
+    hint = (" (motor fields: motor 2's voltage source, on case3 with controller 'voltage' or 'lab')"
+            if key.startswith("motor.") else "")
     raise ParameterError(f"unknown sweep key {key!r}{hint}; known: {', '.join(arm + ctrl + motor + eng)}")
 
 
