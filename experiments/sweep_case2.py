@@ -52,7 +52,8 @@ def summary(tables: dict) -> dict:
     for name, t in tables.items():
         xs, ys, vals, failed = cell_values(t, "e3", "L2", "M2")
         j, i = np.unravel_index(np.nanargmax(vals), vals.shape)
-        out[name] = {"atol": solver_atol(name), "worst": float(vals[j, i]), "worst_at": (float(xs[i]), float(ys[j])),
+        failures = [str(m) for m, st in zip(t["message"], t["status"]) if st != "ok"]
+        out[name] = {"atol": solver_atol(name), "failure": failures[0] if failures else "", "worst": float(vals[j, i]), "worst_at": (float(xs[i]), float(ys[j])),
                      "median": float(np.nanmedian(vals)), "best": float(np.nanmin(vals)),
                      "failed_cells": int((failed > 0).sum()), "cells": int(vals.size), "vals": vals}
     return out
@@ -90,7 +91,8 @@ def report(s: dict, n: int, wall: float, computed: int, run_s: float, files: lis
         spread = r["worst"] / r["best"] if r["best"] > 0 else float("inf")
         atol = r["atol"]
         lines.append(f"- {c}: the worst cell is {spread:.3g} × the best one"
-                     + (f"; {r['failed_cells']} cell(s) hold a failed run" if r["failed_cells"] else "")
+                     + (f"; {r['failed_cells']} cell(s) hold a failed run (the first: “{r['failure']}”)"
+                        if r["failed_cells"] else "")
                      + (f"; every cell is below the solver's absolute tolerance atol = {atol:g} rad, so its "
                         "pattern over the map is integration noise, not physics" if atol and r["worst"] < atol else "")
                      + ".")
