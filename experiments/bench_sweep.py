@@ -233,19 +233,20 @@ def report(args, res, pool_res, serial, ceilings, loads, total_s) -> list[str]:
              "(2.00 on 2 idle cores).", "",
              "| grid | workers | tasks (largest) | compute [s] | points/s | point [ms] | overhead [%] | "
              "of which between and inside tasks [%] | head / gaps / tail / in-task [ms, Σ over workers] | chunk writes [ms] (files) | driver+scheduler CPU "
-             "[% of compute] | plain pool points/s | plain pool overhead [%] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "[% of compute] | plain pool points/s | plain pool point [ms] | plain pool overhead [%] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for (n, w), rows in res.items():
         prow = pool_res[(n, w)]
         pw = statistics.median(t for t, _ in prow)
         po = statistics.median((w * t - c) / c for t, c in prow)
+        pp = statistics.median(c / n for _, c in prow)
         lines.append(
             f"| {n} | {w} | {_med(rows, 'tasks'):.0f} ({_med(rows, 'batch'):.0f}) | {_med(rows, 'compute_s'):.3f} | "
             f"{_med(rows, 'throughput'):.1f} | {_med(rows, 'point_ms'):.1f} | {100 * _med(rows, 'overhead'):.1f} | "
             f"{100 * _med(rows, 'per_task'):.1f} | "
             f"{1e3 * _med(rows, 'head'):.0f} / {1e3 * _med(rows, 'gap'):.0f} / {1e3 * _med(rows, 'tail'):.0f} / "
             f"{1e3 * _med(rows, 'in_task'):.1f} | {1e3 * _med(rows, 'write_s'):.1f} ({_med(rows, 'writes'):.0f}) | "
-            f"{100 * _med(rows, 'cpu_driver') / _med(rows, 'compute_s'):.0f} | {n / pw:.1f} | {100 * po:.1f} |")
+            f"{100 * _med(rows, 'cpu_driver') / _med(rows, 'compute_s'):.0f} | {n / pw:.1f} | {1e3 * pp:.1f} | {100 * po:.1f} |")
     lines += ["", "| grid | 2 workers / 1 worker, Dask (target ≥ 1.7) | the same, each pair (1 worker then 2, or 2 then 1) | plain pool | worst per-point overhead, Dask "
               "(between and inside tasks; target ≤ 10 %) | worst whole-sweep idle (per-point + the sweep's head and "
               "tail) | runs/s on 2 workers (issue 14: ≥ 100) | merge [s] | warm-up [s] |",
