@@ -88,7 +88,7 @@ def heatmap(table: dict, metric: str, x: str, y: str, path, title: str = ""):
             for i in range(xs.size):
                 if np.isfinite(vals[j, i]):
                     shade = im.norm(vals[j, i])
-                    ax.text(i, j, f"{vals[j, i]:.2g}" + (f"\n{failed[j, i]} failed" if failed[j, i] else ""),
+                    ax.text(i, j, f"{vals[j, i]:.3g}" + (f"\n{failed[j, i]} failed" if failed[j, i] else ""),
                             ha="center", va="center", fontsize=7, color="k" if shade > 0.6 else "w")
     step = max(1, xs.size // 10), max(1, ys.size // 10)
     ax.set_xticks(range(0, xs.size, step[0]), [f"{v:.3g}" for v in xs[::step[0]]])
