@@ -365,21 +365,17 @@ def main(argv=None) -> int:
         res_map, (th_bs, th_ka, theory) = maps
         L += ["## Maps", "", f"Simulated sweeps {MAP_V[0]:g} → {MAP_V[1]:g} → {MAP_V[0]:g} V (analytic engine, "
               f"{args.workers} processes); hysteresis = jump-up − jump-down voltage [V], 0 without capture. Theory: "
-              "width of the quasi-static bistable interval.", "", "![maps](sommerfeld_maps.png)", "",
-              "| bs [N m s/rad] | ka [N m s/rad] | capture [V] | hysteresis [V] | stall Ω [rad/s] | peak amplitude [rad] |",
-              "|---|---|---|---|---|---|"]
-        for bs in MAP_BS:
-            for ka in MAP_KA:
-                o = res_map[("bska", bs, ka)]
-                L.append(f"| {bs:g} | {ka:g} | {_fmt(o['capture_V'])} | {o['hysteresis_V']:.1f} | "
-                         f"{_fmt(o['stall_speed'], '{:.2f}')} | {o['peak_amplitude']:.3f} |")
-        L += ["", "| M2·L2 [kg m] | rate [V/s] | capture [V] | hysteresis [V] | stall Ω [rad/s] | peak amplitude [rad] |",
-              "|---|---|---|---|---|---|"]
-        for M2 in MAP_M2:
-            for r in MAP_RATE:
-                o = res_map[("m2rate", M2, r)]
-                L.append(f"| {M2 * light.L2:g} | {r:g} | {_fmt(o['capture_V'])} | {o['hysteresis_V']:.1f} | "
-                         f"{_fmt(o['stall_speed'], '{:.2f}')} | {o['peak_amplitude']:.3f} |")
+              "width of the quasi-static bistable interval.", "", "![maps](sommerfeld_maps.png)", ""]
+        tables = [("bs [N m s/rad] | ka [N m s/rad]", "bska", MAP_BS, MAP_KA, 1.0),
+                  ("M2·L2 [kg m] | rate [V/s]", "m2rate", MAP_M2, MAP_RATE, light.L2)]
+        for n, (head, kind, firsts, seconds, unit) in enumerate(tables):
+            L += ([""] if n else []) + [f"| {head} | capture [V] | hysteresis [V] | stall Ω [rad/s] | "
+                                         "peak amplitude [rad] |", "|---|---|---|---|---|---|"]
+            for a in firsts:
+                for b in seconds:
+                    o = res_map[(kind, a, b)]
+                    L.append(f"| {a * unit:g} | {b:g} | {_fmt(o['capture_V'])} | {o['hysteresis_V']:.1f} | "
+                             f"{_fmt(o['stall_speed'], '{:.2f}')} | {o['peak_amplitude']:.3f} |")
         hb = {k: v["hysteresis_V"] for k, v in res_map.items() if k[0] == "bska"}
         hm = {k: v["hysteresis_V"] for k, v in res_map.items() if k[0] == "m2rate"}
         zero_bs = sorted({k[1] for k, v in hb.items() if v == 0.0})

@@ -215,3 +215,23 @@ def test_lqr_designs_are_cached_as_independent_copies():
     assert np.array_equal(b.K, design.lqr(A, B)[0])
     c = design.design_lqr(fm.ArmParams(), "corrected", "printed_A_theta2_pi2", Q=2.0 * design.PAPER_Q)
     assert not np.allclose(c.K, b.K)      # another Q is another design
+
+
+def test_last_state_of_a_failed_run():
+    """Where a failed CVODES run got to: the last sample before the solver's time, in plain coordinates."""
+
+    class Buf:
+        def __init__(self, tcur):
+            self.tcur = tcur
+
+        def stats(self):
+            return {"tcur": self.tcur}
+
+    case, grid = get_case("case2"), np.linspace(0.0, 1.0, 11)
+    out, scale = np.arange(11 * 8, dtype=float).reshape(11, 8), np.full(8, 2.0)
+    t, x = cvodes.last_state(Buf(0.55), out, case, grid, scale)
+    assert t == 0.55
+    np.testing.assert_array_equal(x, out[5] * 2.0 + case.reference.value(0.5))
+    np.testing.assert_array_equal(cvodes.last_state(Buf(0.55), out, case, grid)[1], out[5] + case.reference.value(0.5))
+    t, x = cvodes.last_state(Buf(float("nan")), out, case, grid)          # time unknown: the initial state
+    assert np.isnan(t) and np.array_equal(x, np.asarray(case.x0, float))

@@ -42,7 +42,7 @@ from ..params import ArmParams
 from ..result import SimResult
 from .base import BLOWUP, failure, output_grid
 
-__all__ = ["bind_buffers", "DEFAULT_RTOL", "DEFAULT_ATOL", "RATE_SCALE", "MAX_STEPS_PER_SAMPLE", "state_scale", "StepBudgetExceeded",
+__all__ = ["bind_buffers", "last_state", "DEFAULT_RTOL", "DEFAULT_ATOL", "RATE_SCALE", "MAX_STEPS_PER_SAMPLE", "state_scale", "StepBudgetExceeded",
            "unsupported", "closed_loop_function", "integrator", "run", "run_many", "cache_clear", "reference_samples"]
 
 #: Default tolerances of the fast path. CVODES integrates ``ŵ = w / s`` (:func:`state_scale`), so
@@ -149,18 +149,28 @@ class StepBudgetExceeded(SimulationError):
     """CVODES took more than :data:`MAX_STEPS_PER_SAMPLE` steps within one output interval."""
 
 
-def _cvodes_failure(exc: Exception, buf, out: np.ndarray, case: Case, grid: np.ndarray, scale: np.ndarray):
-    """The engine's failure message for a CVODES error: its flag, the time reached, the last state
-    sampled before it."""
-    msg = str(exc).strip().splitlines()[-1]
-    flag = re.search(r"CV_[A-Z_]+", msg)
+def last_state(buf, out: np.ndarray, case: Case, grid: np.ndarray, scale: np.ndarray | None = None):
+    """Where a failed CVODES run got to: ``(t, x)``, the solver's time [s] (NaN if unknown) and the
+    last state sampled before it (the initial state if none), from the error-coordinate outputs
+    ``out`` (multiplied by ``scale`` when given) plus the reference."""
     try:
         t = float(buf.stats().get("tcur", float("nan")))
     except (RuntimeError, TypeError, ValueError):
         t = float("nan")
     k = int(np.searchsorted(grid, t, side="right")) - 1 if np.isfinite(t) else 0
     k = min(max(k, 0), grid.size - 1)
-    x = out[k, :8] * scale[:8] + case.reference.value(float(grid[k])) if k else np.asarray(case.x0, float)
+    if not k:
+        return t, np.asarray(case.x0, float)
+    e = out[k, :8] if scale is None else out[k, :8] * scale[:8]
+    return t, e + case.reference.value(float(grid[k]))
+
+
+def _cvodes_failure(exc: Exception, buf, out: np.ndarray, case: Case, grid: np.ndarray, scale: np.ndarray):
+    """The engine's failure message for a CVODES error: its flag, the time reached, the last state
+    sampled before it."""
+    msg = str(exc).strip().splitlines()[-1]
+    flag = re.search(r"CV_[A-Z_]+", msg)
+    t, x = last_state(buf, out, case, grid, scale)
     if flag and flag.group(0) == "CV_TOO_MUCH_WORK":
         return StepBudgetExceeded(f"CVODES needed more than {MAX_STEPS_PER_SAMPLE} steps in one output interval")
     return failure(f"CVODES integration failed ({flag.group(0) if flag else msg})", t, x)

@@ -50,7 +50,7 @@ from ..cases import Case
 from ..dynamics import CORRECTED
 from ..errors import ParameterError, SimulationError
 from .base import BLOWUP, failure, output_grid
-from .cvodes import MAX_STEPS_PER_SAMPLE, StepBudgetExceeded, bind_buffers, unsupported
+from .cvodes import MAX_STEPS_PER_SAMPLE, StepBudgetExceeded, bind_buffers, last_state, unsupported
 
 __all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "MujocoForward", "integrator", "run", "unsupported", "StepBudgetExceeded",
            "SolverFailed", "cache_clear"]
@@ -310,12 +310,6 @@ def _failure(exc: RuntimeError, cb: MujocoForward, buf, out, case, grid) -> Simu
     msg = str(exc).strip().splitlines()[-1]
     if "CV_TOO_MUCH_WORK" in msg:
         return StepBudgetExceeded(f"CVODES needed more than {MAX_STEPS_PER_SAMPLE} steps in one output interval")
-    try:
-        t = float(buf.stats().get("tcur", float("nan")))
-    except (RuntimeError, TypeError, ValueError):
-        t = float("nan")
-    k = int(np.searchsorted(grid, t, side="right")) - 1 if np.isfinite(t) else 0
-    k = min(max(k, 0), grid.size - 1)
-    x = out[k, :8] + case.reference.value(float(grid[k])) if k else np.asarray(case.x0, float)
+    t, x = last_state(buf, out, case, grid)
     flag = next((w for w in msg.replace('"', " ").split() if w.startswith("CV_")), msg)
     return SolverFailed(f"CVODES failed ({flag}) at t = {t:.6g} s; state x = {np.array2string(x, precision=4)}")
