@@ -6,7 +6,8 @@ from .control import (EXTRA_CONTROLLERS, REGISTRY, ControlLaw, Controller, DCMot
 from .control import PAPER_CONTROLLERS as CONTROLLERS
 from .design import design_lqr, linearize, lqr
 from .dynamics import CORRECTED, PRINTED, ModelSpec
-from .errors import DesignError, ParameterError, RenderUnavailable, SimulationError
+from .errors import (CliError, DesignError, Interrupted, ParameterError, RenderUnavailable, SimulationError,
+                     SolverFailed, StepBudgetExceeded, Terminated)
 from .params import VARIANTS, ArmParams, load_params, variant
 from .result import NPZ_KEYS, SimResult
 
@@ -16,5 +17,6 @@ __all__ = [
     "ArmParams", "ParameterError", "VARIANTS", "variant", "load_params", "ModelSpec", "CORRECTED",
     "PRINTED", "linearize", "lqr", "design_lqr", "DesignError", "Controller", "ControlLaw", "make_controller",
     "CONTROLLERS", "EXTRA_CONTROLLERS", "REGISTRY", "Case", "CASES", "get_case", "simulate", "ENGINES",
-    "SimResult", "NPZ_KEYS", "SimulationError", "RenderUnavailable", "DCMotorParams",
+    "SimResult", "NPZ_KEYS", "SimulationError", "RenderUnavailable", "DCMotorParams", "StepBudgetExceeded",
+    "SolverFailed", "CliError", "Interrupted", "Terminated",
 ]

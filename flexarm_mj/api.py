@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 from . import engines
-from .engines.base import check_options
 from .cases import Case, get_case
 from .control import REGISTRY, check_compatible, is_control_law, make_controller
 from .control.digital import is_sampled
@@ -17,7 +16,7 @@ from .result import SimResult
 __all__ = ["simulate", "ENGINES"]
 
 #: Engine names (see :mod:`flexarm_mj.engines`).
-ENGINES = tuple(engines.ENGINES)
+ENGINES = engines.ENGINES
 _CONTROLLER_OPTIONS = {"gain", "point", "design_params", "current_limit"} | {
     o for e in REGISTRY.values() for o in e.options}
 
@@ -38,12 +37,13 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         :func:`flexarm_mj.control.make_controller`); an object satisfying
         :class:`flexarm_mj.control.ControlLaw` is used as is.
     engine : {"analytic", "mujoco"}
-        ``"analytic"``: the equations of :mod:`flexarm_mj.dynamics`, by default in CVODES on the
-        compiled closed loop in tracking-error coordinates (``solver="cvodes"``; laws without a
-        symbolic form fall back to Radau, see ``info["fallback"]``), or in scipy's Radau with the
-        analytic Jacobian (``solver="radau"``). ``"mujoco"``: the MJCF arm generated from ``params`` (:mod:`flexarm_mj.mjcf`),
-        co-simulated with the same controller object (:mod:`flexarm_mj.engines.mujoco`); corrected
-        model only.
+        The plant: ``"analytic"``, the equations of :mod:`flexarm_mj.dynamics`; ``"mujoco"``, the
+        MJCF arm generated from ``params`` (:mod:`flexarm_mj.mjcf`), co-simulated with the same
+        controller object; corrected model only. How it is advanced is the option ``method``
+        (:mod:`flexarm_mj.engines`): by default CVODES on the compiled closed loop in
+        tracking-error coordinates for a law with a symbolic form (every registered continuous
+        law), the law's own sample-and-hold stepper for a sampled law (``lab``), scipy Radau
+        (with a warning) for a user law without a symbolic form.
     params : ArmParams, optional
         Plant parameters. Default: Table 1 for case 1, the variant L2 = 0.05 m, M2 = 1 kg for
         case 2 (Table 3).
@@ -62,13 +62,16 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         the design budgets it; ``DriveParams(lag=False)`` is an ideal current loop), ``margin`` (0.1).
         On case 3 motor 1 is the lab drive and motor 2 runs on the voltage source ``motor``
         (DCMotorParams; its V_max, i_max); ``i_max``/``V_max`` then set motor 1's drive. MuJoCo's ``dt`` is
-        the physics step (default 5e-4 s or the period/n below it; it must divide the control period).
+        the physics step (default: the largest period/n <= 5e-4 s; it must divide the control period).
         The result's ``voltage`` (N, 2) [V] and ``measured`` (N, 8) are filled, ``info`` carries the
         setup and the design's margins. Otherwise: controller options when ``controller``
         is a name (``gain``, ``point``, ``design_params``, ``current_limit`` [A], and per controller ``feedforward``, ``integral_sign``, ``motor``:
-        DCMotorParams) and the engine's declared options (``OPTIONS`` of the engine module:
-        analytic ``solver``, ``rtol``, ``atol``, ``dt_out`` [s], ``method``, ``progress``; MuJoCo also
-        ``dt`` [s], ``integrator``, ``arm``).
+        DCMotorParams) and the options of the run's path (``flexarm_mj.engines.options_of(engine,
+        method)``): ``method``; ``dt_out`` [s] and ``progress`` everywhere; ``rtol``, ``atol`` on
+        cvodes and the scipy methods; ``max_nfev`` on the scipy methods and MuJoCo's cvodes;
+        ``dt`` [s], ``integrator`` (MuJoCo's) on mj_step and MuJoCo's sampled loop, ``step_tol``
+        on mj_step; ``substeps``, ``scheme``, ``jac_every`` on the analytic sampled loop; ``arm``
+        on MuJoCo. An option the path does not use is a ParameterError naming it and the path.
 
     Returns
     -------
@@ -99,13 +102,9 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         params = case.default_params()
     elif not isinstance(params, ArmParams):
         raise ParameterError(f"params must be an ArmParams, got {type(params).__name__}")
-    eng = engines.load(engine)
-    if spec.name not in eng.MODELS:
-        raise ParameterError(f"engine {engine!r} integrates the {' or '.join(eng.MODELS)} model only, "
-                             f"not {spec.name!r}")
     ctrl_opts = {k: v for k, v in options.items() if k in _CONTROLLER_OPTIONS}
-    eng_opts = check_options(engine, eng.OPTIONS,
-                                          {k: v for k, v in options.items() if k not in _CONTROLLER_OPTIONS})
+    eng_opts = {k: v for k, v in options.items() if k not in _CONTROLLER_OPTIONS}
+    engines.plant_class(engine)            # an unknown engine is refused before any design
     if isinstance(controller, str):
         entry = check_compatible(controller, case.name, spec.name)
         if entry.sampled:
@@ -118,7 +117,4 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         law = controller
     else:
         raise ParameterError(f"controller must be a name or a ControlLaw, got {type(controller).__name__}")
-    if is_sampled(law) and engine == "mujoco" and "dt" not in options:
-        from .engines.mujoco_sampled import default_dt
-        eng_opts["dt"] = default_dt(law.period)   # the sampled loop's physics step (continuous mj_step: 2e-6)
-    return eng.run(case, law, params, spec, float(duration), **eng_opts)
+    return engines.run(case, law, engine, params, spec, float(duration), **eng_opts)

@@ -23,15 +23,11 @@ import traceback
 import uuid
 from pathlib import Path
 
-from .errors import (EXIT_CODES, DesignError, ParameterError, RenderUnavailable, SimulationError, Terminated,
+from .errors import (EXIT_CODES, CliError, DesignError, ParameterError, RenderUnavailable, SimulationError, Terminated,
                      signals_as_exceptions)
 from .fileio import TMP_PREFIX
 
-__all__ = ["CliError", "OneLineParser", "guarded", "prepare_out_dir", "remove_created_dirs"]
-
-
-class CliError(Exception):
-    """Bad input found by a command-line tool: one line on stderr, exit code 2."""
+__all__ = ["OneLineParser", "guarded", "prepare_out_dir", "remove_created_dirs"]
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from .cli import CliError
+from .errors import CliError
 
 __all__ = ["positive_float", "nonnegative_float", "integer", "encoder_counts", "parse_voltage_profile",
            "LAB_FLAGS", "lab_options", "add_lab_flags", "check_lab"]
@@ -140,5 +140,5 @@ def check_lab(args, fm, case, params, controllers) -> None:
     rate = opts.get("rate", 1000.0)
     schedule(args.duration, 1.0 / rate, 1e-3, step=args.dt)   # the MuJoCo physics step (None: min(period, dt_out))
     if args.dt is None:
-        from .engines.mujoco_sampled import default_dt
+        from .engines.mujoco import default_dt
         schedule(args.duration, 1.0 / rate, 1e-3, step=default_dt(1.0 / rate))

@@ -6,6 +6,8 @@ class                  base                    raised for
 ``ParameterError``     ``ValueError``          bad input: a parameter, option, file or name
 ``DesignError``        ``RuntimeError``        an LQR design that fails its checks
 ``SimulationError``    ``RuntimeError``        a run that diverges or whose solver fails
+``StepBudgetExceeded`` ``SimulationError``     CVODES needed too many steps in one output interval
+``SolverFailed``       ``SimulationError``     CVODES gave up on a run the plant evaluated fine
 ``RenderUnavailable``  ``RuntimeError``        no OpenGL back end for off-screen rendering
 ``Terminated``         ``BaseException``       SIGTERM received (inside :func:`signals_as_exceptions`)
 =====================  ======================  ==============================================
@@ -18,7 +20,7 @@ from __future__ import annotations
 import contextlib
 import signal
 
-__all__ = ["ParameterError", "DesignError", "SimulationError", "RenderUnavailable", "Interrupted", "Terminated",
+__all__ = ["ParameterError", "DesignError", "SimulationError", "StepBudgetExceeded", "SolverFailed", "CliError", "RenderUnavailable", "Interrupted", "Terminated",
            "signals_as_exceptions", "EXIT_CODES"]
 
 #: Exit codes of the command-line tools.
@@ -35,6 +37,22 @@ class DesignError(RuntimeError):
 
 class SimulationError(RuntimeError):
     """The integration failed or the state left the finite range (time and state in the message)."""
+
+
+class StepBudgetExceeded(SimulationError):
+    """CVODES took more than its step budget within one output interval: a run BDF handles badly
+    (a lightly damped fast mode outside the stability region of its higher orders); the engine
+    runs it on scipy Radau instead (``SimResult.info["fallback"]``)."""
+
+
+class SolverFailed(SimulationError):
+    """CVODES itself gave up (error-test or Newton failures, e.g. ``CV_ERR_FAILURE``) on a run that
+    the plant evaluated without complaint: a weakness of BDF on that run, not of the arm; the
+    engine runs scipy Radau instead (``SimResult.info["fallback"]``)."""
+
+
+class CliError(Exception):
+    """A command-line input that is wrong in a way argparse cannot see: one line, exit code 2."""
 
 
 class RenderUnavailable(RuntimeError):

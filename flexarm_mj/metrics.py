@@ -6,7 +6,7 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["window_mask", "metric_window", "max_error", "iae", "reduction", "PAPER_WINDOW"]
+__all__ = ["window_mask", "metric_window", "max_error", "iae", "reduction", "PAPER_WINDOW", "mean_link2_speed"]
 
 #: The paper's window for its "highest error" figures [s] (Tables 2-6: t = [15:20] s of a 20 s run).
 PAPER_WINDOW = (15.0, 20.0)
@@ -67,3 +67,10 @@ def reduction(reference, improved) -> np.ndarray:
     """Table 7's percentage reduction 100·(|ref| − |improved|)/|ref|."""
     reference = np.abs(np.asarray(reference, float))
     return 100.0 * (reference - np.abs(np.asarray(improved, float))) / reference
+
+
+def mean_link2_speed(r, window: tuple[float, float]) -> float:
+    """Mean link-2 speed θ̇2 [rad/s] of a run ``r`` (``r.t`` (N,) [s], ``r.x`` (N, 8)) over the samples in
+    the closed ``window`` [s] (case 3's outcome)."""
+    m = (r.t >= window[0]) & (r.t <= window[1])
+    return float(np.mean(r.x[m, 3]))

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis.summary import mean_link2_speed
+from .metrics import mean_link2_speed
 from .fileio import atomic_path
 from .names import POS, VEL
 from .params import BOUNDS

@@ -8,7 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from .cli import CliError, OneLineParser, guarded, prepare_out_dir, remove_created_dirs
+from .cli import OneLineParser, guarded, prepare_out_dir, remove_created_dirs
+from .errors import CliError
 from .cli_args import add_lab_flags, check_lab, lab_options, parse_voltage_profile, positive_float
 from .metrics import metric_window
 
@@ -40,9 +41,6 @@ exit codes: 0 ok; 1 a run went unstable or failed (time and state in the message
 (no temporary or partial file left). One line on stderr; a traceback only with --debug.
 """
 
-
-#: The metric-window rule lives in :mod:`flexarm_mj.metrics`; kept here under its old name.
-metrics_window = metric_window
 
 
 def build_parser() -> argparse.ArgumentParser:

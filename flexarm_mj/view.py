@@ -1,21 +1,21 @@
 """Live viewer: ``python -m flexarm_mj.view CASE --controller NAME`` opens MuJoCo's interactive viewer.
 
-The paper's controllers are stiff (closed-loop eigenvalues to about −2.9e6 1/s: ``mj_step`` needs
-dt ≈ 2e-6 s and runs far slower than real time), so they are shown by **playback**: the run is
-computed first (analytic engine, Radau, with progress), then replayed in real time
-(``--speed`` × wall clock) in ``mujoco.viewer.launch_passive``, looping until the window is closed.
-A controller soft enough to run ``mj_step`` in real time (the "lab" controller) is run **live**
-through the hook :data:`LIVE`: ``LIVE[name](model, data, case, params)`` returns a function
-``step(data, t_wall)`` that advances the closed loop to the wall time ``t_wall`` [s]; the viewer
-calls it before every frame (:func:`mj_step_live` builds one for any registered controller;
-``--mode live`` uses it for a controller without its own hook). Without a display: one line on
+Two modes. **Live** closes the loop on MuJoCo as the window runs
+(:class:`flexarm_mj.engines.mj_step.LiveLoop`, the engines' own loops): a sampled (digital) law —
+the lab controller — samples at its rate with its drive's hold and ``mj_step`` in between, in real
+time; a continuous law runs ``mj_step`` at the scene's timestep with the law before every step,
+which for the paper's stiff controllers (closed-loop eigenvalues to about −2.9e6 1/s: dt ≈ 2e-6 s)
+is far slower than real time (the overlay shows the rate). **Playback** computes the run first
+(analytic engine, with progress) and replays it in real time (``--speed`` × wall clock). ``auto``
+(default) is live for a sampled law, playback otherwise. ``--once`` closes the viewer when the
+simulated (live) or played-back time reaches ``--duration``. Without a display: one line on
 stderr, exit code 2.
 
 Examples::
 
     python -m flexarm_mj.view case2 --controller pd
-    python -m flexarm_mj.view case1 --controller gc --duration 5 --speed 0.5
-    xvfb-run -a python -m flexarm_mj.view case2      # a virtual display
+    python -m flexarm_mj.view case2 --controller lab --duration 5 --once
+    xvfb-run -a python -m flexarm_mj.view case1 --controller gc --mode live
 """
 
 from __future__ import annotations
@@ -23,57 +23,13 @@ from __future__ import annotations
 import os
 import sys
 import time
-from typing import Callable
 
 import numpy as np
 
-from .cli import CliError, OneLineParser, guarded
+from .cli import OneLineParser, guarded
+from .errors import CliError
 
-__all__ = ["LIVE", "main", "build_parser", "check_display", "playback_qpos", "mj_step_live"]
-
-#: Controllers run live with ``mj_step``: name → factory(model, data, case, params) → step(data, t_wall).
-#: Empty here: every registered controller is played back (a live controller registers itself).
-LIVE: dict[str, Callable] = {}
-
-
-def mj_step_live(name: str, frame_budget: float = 1 / 30, **options) -> Callable:
-    """A :data:`LIVE` factory: controller ``name`` (options as :func:`flexarm_mj.control.make_controller`)
-    closing the loop on MuJoCo with ``mj_step`` at the model's timestep, the controller's states z
-    integrated by explicit Euler. ``step(data, t_wall)`` steps until ``data.time`` reaches ``t_wall``
-    [s] or ``frame_budget`` [s] of wall time is spent, so a stiff controller (the paper's: dt 2e-6 s)
-    runs in slow motion rather than freezing the window; it returns the simulated time [s]."""
-
-    def factory(model, data, case, params):
-        import mujoco
-
-        from .control import make_controller
-        from .statemap import StateMap
-
-        law = make_controller(name, params, reference=case.reference, **options)
-        sm = StateMap.from_model(model)
-        ci = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in ("motor1", "motor2")]
-        data.qpos[:], data.qvel[:] = sm.qpos_qvel(np.asarray(case.x0, float))
-        data.time = 0.0
-        mujoco.mj_forward(model, data)
-        z = np.array(law.initial_state(), float)
-        dt = model.opt.timestep
-
-        def step(data, t_wall):
-            nonlocal z
-            w0 = time.perf_counter()
-            while data.time < t_wall and time.perf_counter() - w0 < frame_budget:
-                t = data.time
-                x = sm.x(data.qpos, data.qvel)
-                xr = case.reference.value(t)
-                data.ctrl[ci] = law.current(t, x, z, xr)
-                if law.n_states:
-                    z = z + dt * np.asarray(law.state_derivative(t, x, z, xr))
-                mujoco.mj_step(model, data)
-            return data.time
-
-        return step
-
-    return factory
+__all__ = ["main", "build_parser", "check_display", "playback_qpos"]
 
 
 def build_parser():
@@ -88,8 +44,9 @@ def build_parser():
     ap.add_argument("--speed", type=float, default=1.0, help="playback speed, × real time (default 1)")
     ap.add_argument("--once", action="store_true", help="close the viewer at the end instead of looping")
     ap.add_argument("--mode", choices=["auto", "playback", "live"], default="auto",
-                    help="auto: live if the controller has a live hook (flexarm_mj.view.LIVE), else playback; "
-                         "live: mj_step closed loop (the paper's stiff controllers run in slow motion)")
+                    help="auto: live for a sampled (digital) controller such as lab, else playback; "
+                         "live: the closed loop on MuJoCo as the window runs (the paper's stiff controllers "
+                         "run in slow motion)")
     return ap
 
 
@@ -118,8 +75,8 @@ def _body(argv: list[str]) -> int:
     import flexarm_mj as fm
     from .control import check_compatible
 
-    check_compatible(args.controller, args.case, "corrected")
-    live = args.mode == "live" or (args.mode == "auto" and args.controller in LIVE)
+    entry = check_compatible(args.controller, args.case, "corrected")
+    live = args.mode == "live" or (args.mode == "auto" and entry.sampled)
     check_display()
     os.environ["MUJOCO_GL"] = "glfw"       # the interactive viewer is a GLFW window
     case = fm.get_case(args.case)
@@ -137,11 +94,17 @@ def _body(argv: list[str]) -> int:
         import mujoco.viewer
     except Exception as exc:
         raise CliError(f"cannot start MuJoCo's viewer ({type(exc).__name__}: {exc})") from None
+    from .engines.mj_step import LiveLoop
+    from .engines.mujoco import MujocoArm
     from .mjcf import arm_xml, scene_xml
 
-    model = mujoco.MjModel.from_xml_string(scene_xml(params), {"flexarm.xml": arm_xml(params).encode()})
-    data = mujoco.MjData(model)
-    step = LIVE.get(args.controller, mj_step_live(args.controller))(model, data, case, params) if live else None
+    arm = MujocoArm(params, xml=scene_xml(params), assets={"flexarm.xml": arm_xml(params).encode()})
+    model, data = arm.model, arm.data
+    loop = None
+    if live:
+        law = fm.make_controller(args.controller, params, reference=case.reference,
+                                 **({"start_pose": tuple(float(a) for a in case.x0[0::2])} if entry.sampled else {}))
+        loop = LiveLoop(arm, case, law)
     try:
         handle = mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)
     except Exception as exc:   # no GLFW window on this display
@@ -155,10 +118,12 @@ def _body(argv: list[str]) -> int:
         while viewer.is_running():
             tw = (time.perf_counter() - t0) * args.speed
             if live:
-                ts = step(data, tw)
+                ts = loop.step(min(tw, args.duration))
                 viewer.set_texts((None, None, "case\ncontroller\nsim time\nrate",
                                   f"{args.case}\n{args.controller} (live, mj_step)\n{ts:8.4f} s\n"
                                   f"{ts / max(tw / args.speed, 1e-9):.2g} x real time"))
+                if args.once and ts >= args.duration - 1e-9:
+                    break
             else:
                 if tw > result.t[-1]:
                     if args.once:

@@ -22,9 +22,6 @@ def test_metric_window_rule():
     assert metric_window(20.0) == (15.0, 20.0)
     assert metric_window(4.0) == (3.0, 4.0)
     assert metric_window(40.0) == (30.0, 40.0)
-    from flexarm_mj import run
-
-    assert run.metrics_window is metric_window
 
 
 def test_eq18_signs_and_main_entries():

@@ -1,7 +1,9 @@
-"""The package's structure: no import cycle, no private name across modules, modules of a readable size.
+"""The package's structure: no import cycle, no private name across modules, no arrow upward.
 
 Imports are read from the source (every ``import``, module-level or inside a function), so a cycle
-hidden by a function-level import is found too.
+hidden by a function-level import is found too. Modules are split by concept, not by length: there
+is no line cap. The layers, from the bottom up, are :data:`LAYERS`; a module may import its own
+layer and the layers below, never one above (every module must belong to a layer).
 """
 
 import ast
@@ -10,7 +12,21 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "flexarm_mj"
-MAX_LINES = 400
+#: The layers of the package, bottom up: (name, module prefixes). The most specific prefix wins.
+LAYERS = (
+    ("foundation", ("errors", "names", "fileio", "paper")),
+    ("model", ("params", "dynamics", "cases", "metrics", "statemap", "result", "mjcf")),
+    ("forms", ("symbolic", "design")),
+    ("hardware", ("hardware",)),
+    ("control", ("control",)),
+    ("engines", ("engines",)),
+    ("api", ("api",)),
+    ("package face", ("",)),
+    ("presentation", ("render", "rerun_arm", "rerun_blueprint", "rerun_log")),
+    ("analysis", ("analysis",)),
+    ("batch", ("sweep",)),
+    ("command line", ("cli", "cli_args", "cli_boundary", "cli_flags", "run", "view", "sweep.__main__")),
+)
 
 
 def _modules():
@@ -111,21 +127,61 @@ def test_no_private_name_across_modules():
     assert not bad, "; ".join(bad)
 
 
-def test_modules_of_readable_size():
-    long = {m: n for m, p in MODULES.items() if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_LINES}
-    assert not long, f"modules over {MAX_LINES} lines: {long}"
+def layer_of(mod: str) -> int:
+    """Index in :data:`LAYERS` of a module ``flexarm_mj.<rest>``: its most specific (longest) prefix."""
+    rest = mod[len("flexarm_mj."):] if mod.startswith("flexarm_mj.") else ""
+    best, where = -1, None
+    for i, (_, prefixes) in enumerate(LAYERS):
+        for p in prefixes:
+            if (p == "" and rest == "") or (p and (rest == p or rest.startswith(p + "."))):
+                if len(p) > best:
+                    best, where = len(p), i
+    return where
+
+
+def test_every_module_has_a_layer():
+    missing = [m for m in MODULES if layer_of(m) is None]
+    assert not missing, f"modules in no layer of LAYERS: {missing}"
+
+
+def test_no_arrow_upward():
+    up = []
+    for m in MODULES:
+        lm = layer_of(m)
+        if lm is None:
+            continue
+        for target, names, alias in _imports(m):
+            if target not in MODULES or target == m or (target == "flexarm_mj" and not names and alias is None):
+                continue      # `from . import dynamics` imports the submodule (its own entry), not the face
+            lt = layer_of(target)
+            if lt is not None and lt > lm:
+                up.append(f"{m} ({LAYERS[lm][0]}) imports {target} ({LAYERS[lt][0]})")
+    assert not up, "arrows upward: " + "; ".join(up)
 
 
 def test_the_checks_can_fail(tmp_path, monkeypatch):
-    """A planted cycle and a planted private import are found."""
+    """A planted cycle, a planted private import, a planted upward arrow and a module in no layer are found."""
     pkg = tmp_path / "flexarm_mj"
     pkg.mkdir()
     (pkg / "__init__.py").write_text("")
-    (pkg / "a.py").write_text("from .b import thing\n")
-    (pkg / "b.py").write_text("def f():\n    from .a import _hidden\n")
-    monkeypatch.setattr(__import__(__name__), "ROOT", pkg)
-    monkeypatch.setattr(__import__(__name__), "MODULES", _modules())
+    (pkg / "errors.py").write_text("from .b import thing\n")            # foundation -> model layer: upward
+    (pkg / "b.py").write_text("def f():\n    from .errors import _hidden\n")
+    (pkg / "dynamics.py").write_text("from . import engines\n")       # model -> engines: upward
+    (pkg / "engines.py").write_text("")
+    me = __import__(__name__)
+    monkeypatch.setattr(me, "ROOT", pkg)
+    monkeypatch.setattr(me, "MODULES", _modules())
+    monkeypatch.setattr(me, "LAYERS", LAYERS[:1] + (("model", ("b", "dynamics")),) + LAYERS[2:])
     with pytest.raises(pytest.fail.Exception, match="cycle"):
         test_no_import_cycle()
     with pytest.raises(AssertionError, match="_hidden"):
         test_no_private_name_across_modules()
+    with pytest.raises(AssertionError, match=r"flexarm_mj\.errors \(foundation\) imports flexarm_mj\.b"):
+        test_no_arrow_upward()
+    with pytest.raises(AssertionError, match=r"flexarm_mj\.dynamics \(model\) imports flexarm_mj\.engines"):
+        test_no_arrow_upward()
+    (pkg / "stray.py").write_text("")
+    monkeypatch.setattr(me, "MODULES", _modules())
+    monkeypatch.setattr(me, "LAYERS", tuple(x for x in me.LAYERS if x[0] != "package face"))   # no catch-all
+    with pytest.raises(AssertionError, match="stray"):
+        test_every_module_has_a_layer()

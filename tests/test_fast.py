@@ -8,6 +8,7 @@ import flexarm_mj as fm
 from flexarm_mj import dynamics as d
 from flexarm_mj import symbolic as s
 from flexarm_mj.cases import get_case
+from flexarm_mj import engines
 from flexarm_mj.engines import analytic, cvodes
 
 RNG = np.random.default_rng(20261214)
@@ -84,35 +85,62 @@ def test_fast_path_case2_pd_within_3e8_of_a_tight_reference():
     r = fm.simulate("case2", "pd")
     assert r.info["solver"] == "cvodes" and "fallback" not in r.info
     law = fm.make_controller("pd", p)
-    tight = cvodes.run(case, law, p, d.CORRECTED, 20.0, rtol=1e-12, atol=1e-12)
+    tight = engines.run(case, law, "analytic", p, d.CORRECTED, 20.0, method="cvodes", rtol=1e-12, atol=1e-12)
     err = np.abs(r.x - tight.x)[:, POS].max()
     assert err <= 3e-8, err
-    looser = cvodes.run(case, law, p, d.CORRECTED, 20.0, rtol=1e-7, atol=1e-7)
+    looser = engines.run(case, law, "analytic", p, d.CORRECTED, 20.0, method="cvodes", rtol=1e-7, atol=1e-7)
     assert np.abs(looser.x - tight.x)[:, POS].max() > 3e-8   # the check can fail
 
 
 def test_radau_kept_as_the_reference_with_its_tolerances():
-    r = fm.simulate("case1", "pd", duration=0.3, solver="radau")
-    assert r.info["solver"] == "Radau" and r.info["rtol"] == 1e-6 and r.info["atol"] == 1e-6
-    r2 = fm.simulate("case1", "pd", duration=0.3, solver="radau", rtol=1e-7, atol=1e-9)
+    r = fm.simulate("case1", "pd", duration=0.3, method="radau")
+    assert r.info["solver"] == "scipy Radau" and r.info["rtol"] == 1e-6 and r.info["atol"] == 1e-6
+    r2 = fm.simulate("case1", "pd", duration=0.3, method="radau", rtol=1e-7, atol=1e-9)
     assert (r2.info["rtol"], r2.info["atol"]) == (1e-7, 1e-9)
     f = fm.simulate("case1", "pd", duration=0.3)
     assert f.info["solver"] == "cvodes" and f.t.shape == r.t.shape
     assert np.abs(f.x - r2.x)[:, POS].max() < 1e-6
 
 
-def test_fallback_for_a_law_without_symbolic_form_is_reported():
-    r = fm.simulate("case1", "flat", duration=0.05)
-    assert r.info["solver"] == "Radau"
-    assert "no symbolic form" in r.info["fallback"] and "flat" in r.info["fallback"]
-    r = fm.simulate("case1", "pd", duration=0.05, current_limit=50.0)
-    assert "fallback" in r.info
+class _Toy:
+    """A user law with the numeric contract only (no symbolic form): pd's currents, halved."""
+
+    name, n_states = "toy", 0
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def initial_state(self):
+        return np.zeros(0)
+
+    def current(self, t, x, z, xr):
+        return 0.5 * self.inner.current(t, x, z, xr)
+
+    def currents(self, t, X, Z, XR):
+        return 0.5 * self.inner.currents(t, X, Z, XR)
+
+    def state_derivative(self, t, x, z, xr):
+        return np.zeros(0)
+
+    def jacobians(self, t, x, z, xr):
+        du, *rest = self.inner.jacobians(t, x, z, xr)
+        return (0.5 * du, *rest)
 
 
-def test_solver_option_is_declared_and_checked():
-    assert "solver" in analytic.OPTIONS
-    with pytest.raises(fm.ParameterError, match="solver"):
-        fm.simulate("case1", "pd", duration=0.1, solver="idas")
+def test_a_user_law_without_symbolic_form_runs_on_radau_with_a_warning():
+    law = _Toy(fm.make_controller("pd", fm.ArmParams()))
+    with pytest.warns(UserWarning, match="no symbolic form.*scipy Radau"):
+        r = fm.simulate("case1", law, duration=0.05)
+    assert r.info["method"] == "radau" and "no symbolic form" in r.info["fallback"]
+    with pytest.raises(fm.ParameterError, match="method 'cvodes' cannot run this law"):
+        fm.simulate("case1", law, duration=0.05, method="cvodes")
+
+
+def test_method_option_is_checked():
+    with pytest.raises(fm.ParameterError, match="method"):
+        fm.simulate("case1", "pd", duration=0.1, method="idas")
+    with pytest.raises(fm.ParameterError, match="unknown option 'solver'"):
+        fm.simulate("case1", "pd", duration=0.1, solver="radau")
 
 
 def test_unstable_loop_fails_with_time_and_state():
@@ -121,7 +149,7 @@ def test_unstable_loop_fails_with_time_and_state():
     law = fm.make_controller("pd", p)
     law.K = -law.K
     with pytest.raises(fm.SimulationError, match="t ="):
-        cvodes.run(case, law, p, d.CORRECTED, 2.0)
+        engines.run(case, law, "analytic", p, d.CORRECTED, 2.0, method="cvodes")
 
 
 def test_batch_equals_single_runs_and_reuses_the_compiled_loop():
@@ -130,7 +158,7 @@ def test_batch_equals_single_runs_and_reuses_the_compiled_loop():
     laws = [fm.make_controller("pid_ff", p) for p in ps]
     batch = cvodes.run_many(case, laws, ps, d.CORRECTED, 2.0, threads=2)
     for law, p, b in zip(laws, ps, batch):
-        one = cvodes.run(case, law, p, d.CORRECTED, 2.0)
+        one = engines.run(case, law, "analytic", p, d.CORRECTED, 2.0, method="cvodes")
         assert one.info["build_s"] == 0.0            # the same compiled integrator as the batch
         assert np.abs(one.x - b.x)[:, POS].max() <= 1e-8
         assert np.array_equal(one.current, b.current) or np.allclose(one.current, b.current, rtol=1e-9)
@@ -142,10 +170,10 @@ def test_a_run_bdf_handles_badly_falls_back_to_radau():
     case = get_case("case2")
     p = fm.variant("L2_0.05_M2_0.1")
     law = fm.make_controller("pd", p, "printed")
-    with pytest.raises(cvodes.StepBudgetExceeded):
-        cvodes.run(case, law, p, d.PRINTED, 0.05)
-    r = analytic.run(case, law, p, d.PRINTED, 0.05)
-    assert r.info["solver"] == "Radau" and "steps" in r.info["fallback"]
+    with pytest.raises(fm.StepBudgetExceeded):
+        engines.run(case, law, "analytic", p, d.PRINTED, 0.05, method="cvodes")
+    r = engines.run(case, law, "analytic", p, d.PRINTED, 0.05)
+    assert r.info["solver"] == "scipy Radau" and "steps" in r.info["fallback"]
 
 
 def test_rates_scaled_tolerance_keeps_gc_cheap_and_accurate():
@@ -155,9 +183,9 @@ def test_rates_scaled_tolerance_keeps_gc_cheap_and_accurate():
     case = get_case("case2")
     p = case.default_params()
     law = fm.make_controller("gc", p, reference=case.reference)
-    r = cvodes.run(case, law, p, d.CORRECTED, 20.0)
-    assert r.info["atol_rates"] == pytest.approx(cvodes.RATE_SCALE * r.info["atol"])
-    tight = cvodes.run(case, law, p, d.CORRECTED, 20.0, rtol=1e-12, atol=1e-12)
+    r = engines.run(case, law, "analytic", p, d.CORRECTED, 20.0, method="cvodes")
+    assert r.info["atol_rates"] == pytest.approx(analytic.RATE_SCALE * r.info["atol"])
+    tight = engines.run(case, law, "analytic", p, d.CORRECTED, 20.0, method="cvodes", rtol=1e-12, atol=1e-12)
     assert np.abs(r.x - tight.x)[:, POS].max() <= 3e-8
     assert r.info["nsteps"] < 10_000, r.info["nsteps"]
 

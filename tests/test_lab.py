@@ -112,7 +112,7 @@ def test_case2_lab_both_engines_inside_limits_and_bounds():
         assert r.info["drive"]["lag"] is True and r.info["sensors"]["velocity_cutoff"] == 10.0   # the defaults
         step = np.diff(r.current[r.t >= 3.0, 0])        # the command chatter from the encoders (was 8 A RMS)
         assert np.sqrt(np.mean(step ** 2)) <= 0.3 and np.abs(np.diff(r.current[:, 0])).max() <= 1.0
-    assert res["mujoco"].info["method"] == "mj_step"
+    assert res["mujoco"].info["method"] == "sampled" and res["mujoco"].info["integrator"] == "implicitfast"
     assert np.abs(res["mujoco"].x - res["analytic"].x)[:, [0, 2, 4, 6]].max() <= 1e-3
 
 

@@ -15,7 +15,7 @@ from flexarm_mj.fileio import TMP_PREFIX
 from flexarm_mj.names import POS
 from flexarm_mj.statemap import GENERATED, StateMap
 from flexarm_mj.cases import get_case
-from flexarm_mj.engines import analytic
+from flexarm_mj import engines
 from flexarm_mj.engines import mujoco as mj
 
 RNG = np.random.default_rng(3)
@@ -258,8 +258,8 @@ def test_forward_dynamics_do_not_depend_on_timestep_or_integrator():
     case = get_case("case1")
     ctrl = fm.make_controller("pd", P)
     for method in ("cvodes", "radau"):
-        r1 = mj.run(case, ctrl, P, "corrected", 0.02, arm=a, method=method)    # the stiff start-up transient
-        r2 = mj.run(case, ctrl, P, "corrected", 0.02, arm=b, method=method)
+        r1 = engines.run(case, ctrl, "mujoco", P, "corrected", 0.02, arm=a, method=method)    # the stiff start-up transient
+        r2 = engines.run(case, ctrl, "mujoco", P, "corrected", 0.02, arm=b, method=method)
         assert np.array_equal(r1.x, r2.x)
 
 
@@ -333,8 +333,8 @@ def test_closed_loop_matches_analytic(case_name, ctrl_name, method):
     case = get_case(case_name)
     p = case.default_params()
     ctrl = fm.make_controller(ctrl_name, p)
-    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 20.0, rtol=1e-12, atol=1e-12)
-    rm = mj.run(case, ctrl, p, "corrected", 20.0, **({} if method == "cvodes" else {"method": method}))
+    ra = engines.run(case, ctrl, "analytic", p, fm.CORRECTED, 20.0, rtol=1e-12, atol=1e-12)
+    rm = engines.run(case, ctrl, "mujoco", p, "corrected", 20.0, **({} if method == "cvodes" else {"method": method}))
     assert rm.engine == "mujoco" and rm.x.shape == ra.x.shape and np.array_equal(rm.t, ra.t)
     assert rm.info["method"] == method and "fallback" not in rm.info
     assert rm.current.shape == ra.current.shape and rm.z.shape == ra.z.shape
@@ -356,9 +356,9 @@ def test_cvodes_solution_is_mujocos_not_the_analytic_models():
     p = case.default_params()
     ctrl = fm.make_controller("pd", p)
     arm = mj.MujocoArm(p, xml=mjcf.arm_xml(p, rotor2="body"))
-    rc = mj.run(case, ctrl, p, "corrected", 2.0, arm=arm)
-    rr = mj.run(case, ctrl, p, "corrected", 2.0, arm=arm, method="radau")
-    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 2.0, rtol=1e-12, atol=1e-12)
+    rc = engines.run(case, ctrl, "mujoco", p, "corrected", 2.0, arm=arm)
+    rr = engines.run(case, ctrl, "mujoco", p, "corrected", 2.0, arm=arm, method="radau")
+    ra = engines.run(case, ctrl, "analytic", p, fm.CORRECTED, 2.0, rtol=1e-12, atol=1e-12)
     assert rc.info["method"] == "cvodes" and rr.info["method"] == "radau"
     d_mujoco = np.abs(rc.x - rr.x)[:, POS].max()
     d_analytic = np.abs(rc.x - ra.x)[:, POS].max()
@@ -381,8 +381,8 @@ def test_start_up_transient_resolved_at_1us_sampling():
     case = get_case("case2")
     p = case.default_params()
     ctrl = fm.make_controller("pd", p)
-    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 0.02, rtol=1e-9, atol=1e-11, dt_out=1e-6)
-    rm = mj.run(case, ctrl, p, "corrected", 0.02, dt_out=1e-6)
+    ra = engines.run(case, ctrl, "analytic", p, fm.CORRECTED, 0.02, rtol=1e-9, atol=1e-11, dt_out=1e-6)
+    rm = engines.run(case, ctrl, "mujoco", p, "corrected", 0.02, dt_out=1e-6)
     assert np.max(np.abs(rm.peak_current())) > 1e5          # the transient is there
     assert np.abs(rm.x - ra.x)[:, POS].max() <= 1e-5
 
@@ -395,7 +395,7 @@ def test_cvodes_runs_in_threads_equal_serial_runs():
     points = [fm.variant("L2_0.05_M2_1"), fm.variant("L2_0.10_M2_0.05")]
 
     def one(p):
-        return mj.run(case, fm.make_controller("pd", p), p, "corrected", 1.0).x
+        return engines.run(case, fm.make_controller("pd", p), "mujoco", p, "corrected", 1.0).x
 
     serial = [one(p) for p in points]
     with ThreadPoolExecutor(2) as pool:
@@ -407,7 +407,7 @@ def test_cvodes_runs_in_threads_equal_serial_runs():
 def test_cvodes_giving_up_falls_back_to_radau(monkeypatch):
     """A CVODES failure that is not MuJoCo's (here: the right-hand side refusing from call 200 on,
     without a recorded reason) is a solver weakness: the run is redone on Radau, and says so."""
-    from flexarm_mj.engines import mujoco_fast
+    from flexarm_mj.engines import mujoco_forward as mujoco_fast
 
     honest = mujoco_fast.MujocoForward.eval_buffer
 
@@ -418,10 +418,10 @@ def test_cvodes_giving_up_falls_back_to_radau(monkeypatch):
     case = get_case("case2")
     p = case.default_params()
     ctrl = fm.make_controller("pd", p)
-    r = mj.run(case, ctrl, p, "corrected", 0.3)
+    r = engines.run(case, ctrl, "mujoco", p, "corrected", 0.3)
     assert r.info["method"] == "radau" and "CVODES failed (CV_" in r.info["fallback"], r.info.get("fallback")
     monkeypatch.setattr(mujoco_fast.MujocoForward, "eval_buffer", honest)
-    ref = mj.run(case, ctrl, p, "corrected", 0.3, method="radau")
+    ref = engines.run(case, ctrl, "mujoco", p, "corrected", 0.3, method="radau")
     assert np.array_equal(r.x, ref.x)           # the very Radau run, from a clean arm
 
 
@@ -429,8 +429,8 @@ def test_mj_step_method_short_run():
     case = get_case("case2")
     p = case.default_params()
     ctrl = fm.make_controller("pd", p)
-    ra = analytic.run(case, ctrl, p, fm.CORRECTED, 0.15, rtol=1e-8, atol=1e-10)
-    rm = mj.run(case, ctrl, p, "corrected", 0.15, method="mj_step", dt=2e-6)
+    ra = engines.run(case, ctrl, "analytic", p, fm.CORRECTED, 0.15, rtol=1e-8, atol=1e-10)
+    rm = engines.run(case, ctrl, "mujoco", p, "corrected", 0.15, method="mj_step", dt=2e-6)
     assert rm.info["nsteps"] == 75000
     dth = np.abs(rm.x - ra.x)[:, POS]
     # first order: ~1e-3 rad in the transient at dt = 2e-6, small once it has settled
@@ -446,9 +446,9 @@ def test_unstable_controller_raises(monkeypatch, tmp_path):
     good = fm.make_controller("pd", P)
     bad = fm.Controller(name="bad", K=-good.K)
     with pytest.raises(fm.SimulationError, match=r"t = .* s.*state x ="):
-        mj.run(case, bad, P, "corrected", 2.0)
+        engines.run(case, bad, "mujoco", P, "corrected", 2.0)
     with pytest.raises(fm.SimulationError, match=r"state x ="):
-        mj.run(case, bad, P, "corrected", 0.05, method="mj_step")
+        engines.run(case, bad, "mujoco", P, "corrected", 0.05, method="mj_step")
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
@@ -459,16 +459,16 @@ def test_too_large_step_raises_instead_of_resetting(monkeypatch, tmp_path):
     ctrl = fm.make_controller("pd", p)
     for integrator in ("implicit", "implicitfast"):
         with pytest.raises(fm.SimulationError, match="MuJoCo run failed"):
-            mj.run(case, ctrl, p, "corrected", 0.01, method="mj_step", dt=5e-6, integrator=integrator)
+            engines.run(case, ctrl, "mujoco", p, "corrected", 0.01, method="mj_step", dt=5e-6, integrator=integrator)
 
 
 def test_printed_model_is_refused():
     case = get_case("case1")
     ctrl = fm.make_controller("pd", P)
     with pytest.raises(fm.ParameterError, match="printed"):
-        mj.run(case, ctrl, P, "printed", 1.0)
+        engines.run(case, ctrl, "mujoco", P, "printed", 1.0)
     with pytest.raises(fm.ParameterError, match="method"):
-        mj.run(case, ctrl, P, "corrected", 1.0, method="rk45")
+        engines.run(case, ctrl, "mujoco", P, "corrected", 1.0, method="ode45")
 
 
 def test_rotor2_as_a_real_body_adds_the_dropped_kinetic_energy():

@@ -119,7 +119,7 @@ def test_cause3_implausible_stiffness_refused_at_once(tmp_path, capsys):
 
 def test_cause3_evaluation_budget_turns_a_endless_run_into_an_error():
     with pytest.raises(fm.SimulationError, match="budget"):
-        fm.simulate("case2", "pd", duration=2.0, max_nfev=500, solver="radau")
+        fm.simulate("case2", "pd", duration=2.0, max_nfev=500, method="radau")
     with pytest.raises(fm.SimulationError, match="budget"):
         fm.simulate("case2", "pd", engine="mujoco", duration=2.0, max_nfev=500)
 

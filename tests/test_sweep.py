@@ -20,7 +20,7 @@ pytest.importorskip("pyarrow")
 import flexarm_mj  # noqa: E402
 from flexarm_mj.cases import get_case  # noqa: E402
 from flexarm_mj.errors import ParameterError  # noqa: E402
-from flexarm_mj.run import metrics_window  # noqa: E402
+from flexarm_mj.metrics import metric_window  # noqa: E402
 from flexarm_mj.sweep import parse_spec, read_table, run  # noqa: E402
 from flexarm_mj.sweep.__main__ import main  # noqa: E402
 from flexarm_mj.sweep.keys import METRICS  # noqa: E402
@@ -227,7 +227,7 @@ def test_unstable_and_failing_points_are_rows_with_figures(cluster, tmp_path):
     ok = t["status"] == "ok"
     assert sorted(p.stem for p in (tmp_path / "o" / "npz").glob("*.npz")) == sorted(t["key"][ok])
     r = flexarm_mj.SimResult.load(tmp_path / "o" / "npz" / f"{t['key'][ok][0]}.npz")
-    np.testing.assert_array_equal(r.max_error(metrics_window(0.3)), [t[f"e{k}"][ok][0] for k in range(1, 9)])
+    np.testing.assert_array_equal(r.max_error(metric_window(0.3)), [t[f"e{k}"][ok][0] for k in range(1, 9)])
     for name in ("heatmap_e3_L2_M2.png", "histogram_e3.png"):
         assert (tmp_path / "o" / name).stat().st_size > 10_000
 

@@ -170,25 +170,45 @@ def test_render_bad_settings_are_parameter_errors(kw, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_live_mj_step_loop_follows_the_analytic_run():
-    """The live hook's closed loop (mj_step at the scene's 2e-6 s, the law's current into ctrl) lands
-    where the analytic engine does after 10 ms of the case-1 start-up (θ moves by ~1 rad)."""
-    import mujoco
-
+def _scene_arm(p):
+    from flexarm_mj.engines.mujoco import MujocoArm
     from flexarm_mj.mjcf import arm_xml, scene_xml
-    from flexarm_mj.statemap import StateMap
-    from flexarm_mj.view import mj_step_live
+
+    return MujocoArm(p, xml=scene_xml(p), assets={"flexarm.xml": arm_xml(p).encode()})
+
+
+def test_live_loop_of_a_continuous_law_follows_the_analytic_run():
+    """The viewer's live loop (mj_step at the scene's 2e-6 s, the law's current into ctrl) lands
+    where the analytic engine does after 10 ms of the case-1 start-up (θ moves by ~1 rad)."""
+    from flexarm_mj.engines.mj_step import LiveLoop
 
     case = fm.get_case("case1")
     p = case.default_params()
-    m = mujoco.MjModel.from_xml_string(scene_xml(p), {"flexarm.xml": arm_xml(p).encode()})
-    d = mujoco.MjData(m)
-    step = mj_step_live("pd", frame_budget=60.0)(m, d, case, p)
-    assert step(d, 0.01) == pytest.approx(0.01, abs=3e-6)
-    x = StateMap.from_model(m).x(d.qpos, d.qvel)
+    arm = _scene_arm(p)
+    loop = LiveLoop(arm, case, fm.make_controller("pd", p), frame_budget=60.0)
+    assert loop.step(0.01) == pytest.approx(0.01, abs=1e-4)
+    x = arm.x()
     r = fm.simulate("case1", "pd", duration=0.01, dt_out=0.0005)
+    i = int(round(arm.data.time / 0.0005))
     assert np.max(np.abs(r.x[-1, POS] - r.x[0, POS])) > 0.5
-    assert np.max(np.abs(x[POS] - r.x[-1, POS])) < 1e-3
+    assert np.max(np.abs(x[POS] - r.x[i, POS])) < 1e-3
+
+
+def test_live_loop_of_the_lab_law_is_the_engines_sampled_run():
+    """The viewer's live loop of the sampled lab law (its rate, its drive's hold, mj_step between
+    samples) is the MuJoCo engine's own sampled loop: the same states after 0.2 s."""
+    from flexarm_mj.engines.mj_step import LiveLoop
+
+    case = fm.get_case("case2")
+    p = case.default_params()
+    law = fm.make_controller("lab", p, reference=case.reference, start_pose=tuple(case.x0[0::2]))
+    arm = _scene_arm(p)
+    loop = LiveLoop(arm, case, law, frame_budget=60.0)
+    assert arm.model.opt.timestep == 5e-4          # the sampled loop's physics step, not the scene's 2e-6
+    t = loop.step(0.2)
+    assert t == pytest.approx(0.2, abs=1e-9)
+    r = fm.simulate("case2", "lab", engine="mujoco", duration=0.2)
+    np.testing.assert_allclose(arm.x(), r.x[-1], rtol=0, atol=1e-9)
 
 
 # ---------------------------------------------------------------- voltages (voltage-driven and lab runs)

@@ -16,7 +16,7 @@ from ..control import DCMotorParams
 from ..errors import SimulationError
 from ..names import PAPER_GROUPS
 from ..params import VARIANTS, ArmParams, variant
-from .summary import mean_link2_speed
+from ..metrics import mean_link2_speed
 
 __all__ = ["CONTROLLERS", "LOADS", "FLAT_REQUIRED", "GC_BOUND", "SPEED_WINDOW", "controller_runs", "controller_rows",
            "gc_sag", "flat_improvement", "steady_speed", "source_runs", "speed_trends", "saturation_runs",

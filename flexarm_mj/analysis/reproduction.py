@@ -55,7 +55,7 @@ def run_job(job: tuple) -> dict:
     "wall" s}`` (errors e = x̃ − x [rad], IAE [rad s]) or ``{"job", "error": message}``."""
     case, var, ctrl, col, ff, tol = job
     params = variant(var) if var else ArmParams()
-    kw = dict(COLUMNS[col], solver=REPRODUCTION_SOLVER)
+    kw = dict(COLUMNS[col], method=REPRODUCTION_SOLVER)
     if ctrl != "pd":
         kw["feedforward"] = ff
     if tol:

@@ -11,11 +11,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..metrics import metric_window
+from ..metrics import mean_link2_speed, metric_window
 from ..names import ERROR_NAMES, POS
 from ..result import SimResult
 
-__all__ = ["angle_difference", "engine_difference", "mean_link2_speed", "run_entry", "table_lines",
+__all__ = ["angle_difference", "engine_difference", "run_entry", "table_lines",
            "case3_lines", "engine_difference_lines", "build_summary"]
 
 
@@ -44,12 +44,6 @@ def engine_difference(a: SimResult, m: SimResult, window: tuple[float, float]) -
     d = angle_difference(a, m).max(axis=0)
     dm = a.max_error(window)[POS] - m.max_error(window)[POS]
     return {"controller": a.controller, "max_abs_dtheta_rad": list(d), "table_figure_difference": list(dm)}
-
-
-def mean_link2_speed(r: SimResult, window: tuple[float, float]) -> float:
-    """Mean link-2 speed θ̇2 [rad/s] over the samples in the closed ``window`` [s] (case 3's outcome)."""
-    m = (r.t >= window[0]) & (r.t <= window[1])
-    return float(np.mean(r.x[m, 3]))
 
 
 def run_entry(r: SimResult, window: tuple[float, float], npz: str | None = None) -> dict:

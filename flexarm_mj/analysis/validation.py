@@ -16,8 +16,8 @@ from ..cases import Case, ConstantReference, get_case
 from ..control import Controller, make_controller
 from ..control.voltage import DCMotorParams, NativeVoltageDrive
 from ..dynamics import CORRECTED
-from ..engines import analytic
-from ..engines import mujoco as mj_engine
+from .. import engines
+from ..engines.mujoco import MujocoArm
 from ..errors import ParameterError, SimulationError
 from ..metrics import PAPER_WINDOW, metric_window
 from ..names import POS
@@ -56,9 +56,9 @@ def engine_difference(case_name: str, ctrl_name: str, params: ArmParams | None =
     case = get_case(case_name)
     p = params or case.default_params()
     ctrl = make_controller(ctrl_name, p)
-    ref = analytic.run(case, ctrl, p, CORRECTED, duration, **REF_TOL)
-    ra = analytic.run(case, ctrl, p, CORRECTED, duration)
-    rm = mj_engine.run(case, ctrl, p, "corrected", duration)
+    ref = engines.run(case, ctrl, "analytic", p, CORRECTED, duration, **REF_TOL)
+    ra = engines.run(case, ctrl, "analytic", p, CORRECTED, duration)
+    rm = engines.run(case, ctrl, "mujoco", p, "corrected", duration)
     window = metric_window(duration)
     late, after = rm.t >= window[0], rm.t >= AFTER_S
     d, dr, da = angle_difference(rm, ra), angle_difference(rm, ref), angle_difference(ra, ref)
@@ -85,8 +85,8 @@ def variant_differences(controllers=("pd", "pd_ff", "pid_ff"), variants=tuple(VA
         p = variant(var)
         for c in controllers:
             ctrl = make_controller(c, p)
-            ra = analytic.run(case2, ctrl, p, CORRECTED, duration)
-            rm = mj_engine.run(case2, ctrl, p, "corrected", duration)
+            ra = engines.run(case2, ctrl, "analytic", p, CORRECTED, duration)
+            rm = engines.run(case2, ctrl, "mujoco", p, "corrected", duration)
             d = angle_difference(rm, ra)
             rows.append({"variant": var, "controller": c, "d_run": float(d.max()),
                          "d_after": float(d[rm.t >= AFTER_S].max()),
@@ -108,8 +108,8 @@ def mass_matrix_check(n: int = 200, seed: int = 0) -> list[dict]:
     rng = np.random.default_rng(seed)
     rows = []
     for label, p in [("Table 1", ArmParams())] + [(k, variant(k)) for k in VARIANTS]:
-        arm = mj_engine.MujocoArm(p)
-        body = mj_engine.MujocoArm(p, xml=mjcf.arm_xml(p, rotor2="body"))
+        arm = MujocoArm(p)
+        body = MujocoArm(p, xml=mjcf.arm_xml(p, rotor2="body"))
         e_l = e_m = e_c = extra = 0.0
         for _ in range(n):
             x = rng.uniform(-np.pi, np.pi, 8)
@@ -160,8 +160,8 @@ def rotor2_body_check(case_name: str, armature_run: SimResult, duration: float =
     p = armature_run.params
     case = get_case(case_name)
     ctrl = make_controller("pd", p)
-    body_arm = mj_engine.MujocoArm(p, xml=mjcf.arm_xml(p, rotor2="body"))
-    rb = mj_engine.run(case, ctrl, p, "corrected", duration, arm=body_arm)
+    body_arm = MujocoArm(p, xml=mjcf.arm_xml(p, rotor2="body"))
+    rb = engines.run(case, ctrl, "mujoco", p, "corrected", duration, arm=body_arm)
     d = angle_difference(rb, armature_run)
     return {"body": rb, "d_run": float(d.max()), "d_after": float(d[rb.t >= AFTER_S].max()),
             "figures_rel": float(figure_rel_difference(armature_run, rb, metric_window(duration)).max()),
@@ -185,13 +185,13 @@ def passive_swing(duration: float = 2.0, dts=(2e-6, 1e-5, 1e-4)) -> dict:
     p = ArmParams()
     case = Case("passive", "2 s passive swing, zero current", ConstantReference(0.0, 0.0), duration, PASSIVE_X0)
     zero = Controller(name="passive", K=np.zeros((2, 8)))
-    ref = analytic.run(case, zero, p, CORRECTED, duration, **REF_TOL)
-    runs = {"analytic Radau (rtol 1e-6)": analytic.run(case, zero, p, CORRECTED, duration),
-            "MuJoCo Radau (default)": mj_engine.run(case, zero, p, "corrected", duration)}
+    ref = engines.run(case, zero, "analytic", p, CORRECTED, duration, method="radau", **REF_TOL)
+    runs = {"analytic Radau (rtol 1e-6)": engines.run(case, zero, "analytic", p, CORRECTED, duration, method="radau"),
+            "MuJoCo Radau (default)": engines.run(case, zero, "mujoco", p, "corrected", duration, method="radau")}
     for dt in dts:
         label = f"MuJoCo mj_step implicitfast dt={dt:g}"
         try:
-            runs[label] = mj_engine.run(case, zero, p, "corrected", duration, method="mj_step", dt=dt,
+            runs[label] = engines.run(case, zero, "mujoco", p, "corrected", duration, method="mj_step", dt=dt,
                                         dt_out=max(1e-3, dt))
         except SimulationError as exc:
             runs[label] = exc
@@ -224,10 +224,10 @@ def native_dcmotor_check(params: ArmParams | None = None, motor: DCMotorParams |
         raise ParameterError("the native dcmotor cross-check needs L = 0")
     case = get_case("case3")
     base = make_controller("voltage", params, motor=motor)
-    cosim = mj_engine.run(case, base, params, "corrected", duration)
+    cosim = engines.run(case, base, "mujoco", params, "corrected", duration)
     native_ctrl = NativeVoltageDrive("voltage", base.K, motor, params, base.design)
-    arm = mj_engine.MujocoArm(params, xml=mjcf.arm_xml(params, motor2=motor))
-    native = mj_engine.run(case, native_ctrl, params, "corrected", duration, arm=arm)
+    arm = MujocoArm(params, xml=mjcf.arm_xml(params, motor2=motor))
+    native = engines.run(case, native_ctrl, "mujoco", params, "corrected", duration, arm=arm)
     # the native run's "current" column holds the voltage; report the armature current instead
     native.current[:, 1] = (np.array([motor.voltage(t) for t in native.t]) - motor.ke * native.x[:, 7]) / motor.R
     late = cosim.t >= 0.5 * duration

@@ -1,22 +1,236 @@
-"""Engines: the closed loop integrated on the analytic model or on MuJoCo (see :mod:`.base`).
+"""Engines: a plant (what is simulated) advanced by a stepper (how); contracts in :mod:`.base`.
 
-:data:`ENGINES` maps an engine name to its module path; a module is imported when first used
-(MuJoCo costs ~0.3 s to import).
+:data:`PLANTS` maps an engine name to a loader of its plant class and :data:`STEPPERS` a
+``method`` name to a loader of its stepper (MuJoCo costs ~0.3 s to import, CasADi ~0.2 s: each is
+imported when first used). :func:`plan` resolves a run's path — plant, stepper, options — and
+refuses, before any physics, every option that the path does not use; :func:`run` runs it.
+
+``method`` (one meaning on both engines) names the stepper: ``"cvodes"`` (compiled, tracking-error
+coordinates: every law with a symbolic form), ``"radau"``, ``"bdf"``, ``"lsoda"``, ``"rk45"``,
+``"dop853"`` (scipy ``solve_ivp``: any law), ``"mj_step"`` (MuJoCo's own integrator, MuJoCo only)
+and ``"sampled"`` (sample-and-hold: the sampled laws, and only them). Left out (None) it is
+``"sampled"`` for a sampled law, else ``"cvodes"`` where the law has a symbolic form, else
+``"radau"`` with a warning saying why; a run CVODES gives up on (:class:`~flexarm_mj.errors.StepBudgetExceeded`,
+:class:`~flexarm_mj.errors.SolverFailed`) is then redone on Radau, saying why in ``info["fallback"]``
+(asked for by name, CVODES's failure is raised instead). MuJoCo's own integrator is the option
+``integrator``.
 """
 
 from __future__ import annotations
 
-import importlib
+import time
+import warnings
+from dataclasses import dataclass
 
-__all__ = ["ENGINES", "load"]
+from ..errors import ParameterError, SolverFailed, StepBudgetExceeded
+from .base import Option, check_options, finish
 
-ENGINES = {"analytic": "flexarm_mj.engines.analytic", "mujoco": "flexarm_mj.engines.mujoco"}
+__all__ = ["PLANTS", "STEPPERS", "ENGINES", "METHODS", "plant_class", "stepper", "plan", "run", "Path",
+           "option_paths", "options_of",
+           "engine_options", "METHOD"]
 
 
-def load(name: str):
-    """The engine module for ``name`` (see :mod:`flexarm_mj.engines.base` for its contract)."""
-    from ..errors import ParameterError
+def _analytic():
+    from .analytic import AnalyticPlant
 
-    if name not in ENGINES:
-        raise ParameterError(f"unknown engine {name!r}; choose from {', '.join(ENGINES)}")
-    return importlib.import_module(ENGINES[name])
+    return AnalyticPlant
+
+
+def _mujoco():
+    from .mujoco import MujocoPlant
+
+    return MujocoPlant
+
+
+def _cvodes():
+    from .cvodes import CvodesStepper
+
+    return CvodesStepper()
+
+
+def _scipy(name):
+    def load():
+        from .scipy_ivp import ScipyStepper
+
+        return ScipyStepper(name)
+
+    return load
+
+
+def _mj_step():
+    from .mj_step import MjStepStepper
+
+    return MjStepStepper()
+
+
+def _sampled():
+    from .sampled import SampledStepper
+
+    return SampledStepper()
+
+
+#: Engine name → loader of its plant class.
+PLANTS = {"analytic": _analytic, "mujoco": _mujoco}
+#: ``method`` name → loader of its stepper.
+STEPPERS = {"cvodes": _cvodes, **{n: _scipy(n) for n in ("radau", "bdf", "lsoda", "rk45", "dop853")},
+            "mj_step": _mj_step, "sampled": _sampled}
+ENGINES = tuple(PLANTS)
+METHODS = tuple(STEPPERS)
+#: The reference stepper: runs any continuous law (a law without a symbolic form runs here).
+REFERENCE = "radau"
+_LOADED: dict = {}
+
+
+def _method(name, value):
+    if value is not None:
+        stepper(value)
+    return value
+
+
+#: The ``method`` option itself (None: chosen from the law, see the module docstring).
+METHOD = Option(None, _method, "the stepper: " + ", ".join(STEPPERS) + " (None: sampled, cvodes or radau by the law)")
+
+
+def plant_class(engine: str):
+    """The plant class of ``engine``; :class:`ParameterError` if unknown."""
+    if engine not in PLANTS:
+        raise ParameterError(f"unknown engine {engine!r}; choose from {', '.join(PLANTS)}")
+    return PLANTS[engine]()
+
+
+def stepper(method: str):
+    """The stepper named ``method``; :class:`ParameterError` if unknown."""
+    key = method.lower() if isinstance(method, str) else method
+    if key not in STEPPERS:
+        raise ParameterError(f"option 'method' must be one of {', '.join(map(repr, STEPPERS))}, got {method!r}")
+    if key not in _LOADED:
+        _LOADED[key] = STEPPERS[key]()
+    return _LOADED[key]
+
+
+def options_of(engine: str, method: str) -> dict:
+    """The options (name → :class:`~flexarm_mj.engines.base.Option`) that ``method`` accepts on ``engine``."""
+    cls = plant_class(engine)
+    st = stepper(method)
+    if st.NEEDS not in cls.CAPABILITIES:
+        return {}
+    return st.options(cls)
+
+
+def engine_options(engine: str) -> dict:
+    """Every option some method accepts on ``engine`` (name → Option; the first declaration's check)."""
+    out: dict = {}
+    for m in STEPPERS:
+        for k, o in options_of(engine, m).items():
+            out.setdefault(k, o)
+    return {"method": METHOD, **out}
+
+
+def option_paths() -> dict[str, list[str]]:
+    """Every option name → the paths ``engine/method`` that accept it (for the messages)."""
+    out: dict[str, list[str]] = {}
+    for e in PLANTS:
+        for m in STEPPERS:
+            for k in options_of(e, m):
+                out.setdefault(k, []).append(f"{e}/{m}")
+    return out
+
+
+@dataclass
+class Path:
+    """A resolved run: the plant class, the stepper, its checked options, why the method was chosen."""
+
+    engine: str
+    plant_class: type
+    stepper: object
+    options: dict
+    plant_options: dict
+    auto: bool
+    note: str = ""
+
+
+def plan(engine: str, law, case, model, options: dict) -> Path:
+    """Resolve the path of a run and check every option where it applies (:class:`ParameterError`).
+
+    ``options`` are the engine options the user gave (``method`` among them, or not).
+    """
+    from ..control.digital import is_sampled
+
+    cls = plant_class(engine)
+    if model.name not in cls.MODELS:
+        raise ParameterError(f"engine {engine!r} simulates the {' or '.join(cls.MODELS)} model only, not "
+                             f"{model.name!r}" + (getattr(cls, "MODEL_HINT", "")))
+    options = dict(options)
+    method = options.pop("method", None)
+    sampled = is_sampled(law)
+    note = ""
+    if method is None:
+        auto = True
+        if sampled:
+            method = "sampled"
+        else:
+            why = stepper("cvodes").unsupported(None, case, law)
+            method = "cvodes" if not why else REFERENCE
+            if why:
+                note = why
+    else:
+        auto = False
+    st = stepper(method)
+    if st.NEEDS not in cls.CAPABILITIES:
+        can = [m for m in STEPPERS if stepper(m).NEEDS in cls.CAPABILITIES]
+        raise ParameterError(f"method {st.NAME!r} does not run on engine {engine!r} (its methods: {', '.join(can)})")
+    if st.SAMPLED and not sampled:
+        raise ParameterError(f"method 'sampled' runs sampled (digital) laws only; controller {law.name!r} is "
+                             "continuous")
+    if sampled and not st.SAMPLED:
+        raise ParameterError(f"controller {law.name!r} is a sampled (digital) law: it runs on method 'sampled' "
+                             f"(its own sample-and-hold stepper), not {st.NAME!r}")
+    if not auto:
+        why = st.unsupported(None, case, law)
+        if why:
+            raise ParameterError(f"method {st.NAME!r} cannot run this law: {why}")
+    declared = st.options(cls)
+    path_name = f"engine {engine!r} with method {st.NAME!r}"
+    checked = check_options(path_name, declared, options, law, option_paths())
+    plant_opts = {k: checked.pop(k) for k in list(checked) if k in cls.OPTIONS}
+    return Path(engine, cls, st, checked, plant_opts, auto, note)
+
+
+def run(case, law, engine: str, params, model, duration: float, **options):
+    """Run ``law`` on ``case`` with ``engine``'s plant for ``params`` and ``model`` (a ModelSpec or
+    name) over [0, duration] [s]; ``options`` as :func:`flexarm_mj.simulate`'s engine options.
+    Returns a :class:`~flexarm_mj.result.SimResult`."""
+    import contextlib
+
+    from ..cases import get_case
+    from ..dynamics import resolve_model
+
+    case, model = get_case(case), resolve_model(model)
+    path = plan(engine, law, case, model, options)
+    if path.note:
+        warnings.warn(f"{path.note}: it runs on scipy Radau, ~10-60x slower than CVODES", stacklevel=3)
+    plant = path.plant_class(params, model, **path.plant_options)
+    st = path.stepper
+    messages = plant.messages() if hasattr(plant, "messages") else contextlib.nullcontext()
+    t0 = time.perf_counter()
+    fallback = path.note
+    with messages:
+        try:
+            traj = st.run(plant, case, law, duration, **path.options)
+        except (StepBudgetExceeded, SolverFailed) as exc:
+            if not path.auto:         # asked for CVODES by name: its failure is the answer
+                raise
+            fallback = str(exc)
+            if hasattr(plant, "reset"):
+                plant.reset()
+            ref = stepper(REFERENCE)
+            keep = {k: v for k, v in path.options.items() if k in ref.options(type(plant))}
+            st = ref
+            traj = st.run(plant, case, law, duration, **keep)
+    traj.info.setdefault("wall_s", time.perf_counter() - t0)
+    traj.info["method"] = st.NAME
+    if hasattr(plant, "info"):
+        traj.info.update(plant.info())
+    if fallback:
+        traj.info["fallback"] = f"{fallback}: ran scipy Radau instead of CVODES"
+    return finish(plant, case, law, traj)

@@ -1,162 +1,193 @@
-"""Analytic engine: the closed loop on the equations of :mod:`flexarm_mj.dynamics`.
+"""The analytic plant: the equations of :mod:`flexarm_mj.dynamics` (corrected or as printed).
 
-Two solvers (option ``solver``): ``"cvodes"`` (default) — CVODES on the compiled closed loop in
-tracking-error coordinates (:mod:`flexarm_mj.engines.cvodes`), for the laws and references with a
-symbolic form (``pd``, ``pd_ff``, ``pid_ff``, ``gc`` on cases 1 and 2); any other law runs on
-``"radau"`` instead, with the reason in ``SimResult.info["fallback"]``. ``"radau"`` — scipy's
-``solve_ivp`` (``method``, Radau by default) with the analytic Jacobian, the independent reference.
+It offers every capability but MuJoCo's own stepping:
 
-A sampled (digital) law (:func:`flexarm_mj.control.digital.is_sampled`) runs in
-:func:`run_sampled` instead, whatever the solver: the arm is integrated between samples with the
-drive's held input (L-stable ROS2 by default, or the exponential Rosenbrock–Euler step
-:func:`expo_step`); that path lives in :mod:`flexarm_mj.engines.analytic_sampled`.
+- ``"ivp"``: the closed loop ``F(t, y)`` with ``y = [x (8), z (nz)]`` and its Jacobian (the
+  model's analytic one chained with the law's), for scipy's ``solve_ivp``;
+- ``"symbolic"``: :func:`flexarm_mj.symbolic.model_function`, the same formulas on CasADi symbols,
+  for CVODES (rates integrated divided by :data:`RATE_SCALE`);
+- ``"held"``: one step under a drive's :class:`~flexarm_mj.hardware.drive.Hold` between the samples of
+  a digital law: the L-stable ROS2 W-method (default) or the exponential Rosenbrock–Euler step.
 """
 
 from __future__ import annotations
 
-import time
+import math
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.linalg import expm
 
 from .. import dynamics
-from ..cases import Case
-from ..control.base import ControlLaw
 from ..dynamics import ModelSpec
-from ..control.digital import is_sampled
-from ..errors import ParameterError
 from ..params import ArmParams
-from ..result import SimResult
-from .analytic_sampled import expo_step, run_sampled  # the sampled (digital) path
-from .base import (BudgetExceeded, Option, blowup_event, evaluation_budget, failure, one_of, optional_callable,
-                   optional_positive_int, output_grid, positive_float, with_budget, with_progress)
-from .base import law_voltages
+from .base import Option, Plant, one_of, positive_int
 
-__all__ = ["NAME", "MODELS", "OPTIONS", "closed_loop", "run", "expo_step", "run_sampled"]
+__all__ = ["AnalyticPlant", "RATE_SCALE", "hold_jacobian", "expo_step", "ros2_step"]
 
-NAME = "analytic"
-MODELS = ("corrected", "printed")
-
-
-def _optional_positive_float(name, value):
-    return None if value is None else positive_float(name, value)
+#: Rates [rad/s] are integrated by CVODES as ``rate / RATE_SCALE``: their absolute tolerance is
+#: RATE_SCALE × atol. With one tolerance for angles and rates some runs (``gc``, the Eq. 14
+#: feedforward) took 10⁵ steps chasing rate errors of ~1e-10 rad/s in lightly damped fast modes.
+RATE_SCALE = 100.0
+_MV = [5, 7]
+_SEL = np.eye(8)[_MV]
+_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 
 
-OPTIONS = {
-    "solver": Option("cvodes", one_of("cvodes", "radau"),
-                     "'cvodes' (compiled, tracking-error coordinates; falls back to 'radau' for a law without "
-                     "a symbolic form, see info['fallback']) or 'radau' (scipy solve_ivp with `method`)"),
-    "rtol": Option(None, _optional_positive_float, "relative tolerance (None: radau 1e-6, cvodes 3e-11)"),
-    "atol": Option(None, _optional_positive_float, "absolute tolerance [rad, rad/s] (None: radau 1e-6, cvodes 3e-11; "
-                   "cvodes applies RATE_SCALE × atol to the rates)"),
-    "dt_out": Option(1e-3, positive_float, "output sample interval [s]"),
-    "method": Option("Radau", one_of("Radau", "BDF", "LSODA", "RK45", "DOP853"),
-                     "scipy solve_ivp method (solver='radau' only)"),
-    "progress": Option(None, optional_callable, "callable receiving the fraction of simulated time done"),
-    "max_nfev": Option(None, optional_positive_int, "cap on right-hand-side evaluations of the scipy solver "
-                       "(default 5e5 + 5e4 per simulated second; CVODES has its own step budget)"),
-    "substeps": Option(1, lambda n, v: _positive_int(n, v), "integration steps per base step (sampled laws)"),
-    "scheme": Option("ros2", one_of("ros2", "expo"), "between-sample integrator (sampled laws)"),
-    "jac_every": Option(10, lambda n, v: _positive_int(n, v), "samples between Jacobian updates (sampled, ros2)"),
-}
+class AnalyticPlant(Plant):
+    """The arm of :mod:`flexarm_mj.dynamics` with parameters ``params`` and model ``model``."""
+
+    NAME = "analytic"
+    MODELS = ("corrected", "printed")
+    OPTIONS: dict = {}
+    CAPABILITIES = ("ivp", "symbolic", "held")
+    #: Default CVODES tolerances on the error coordinates (see ``docs/speed.md``): over the paper's
+    #: runs the worst error against CVODES at 1e-12 stays below 3e-8 rad with margin.
+    CVODES_TOL = 3e-11
+    #: Options of the sampled stepper on this plant.
+    HELD_OPTIONS = {
+        "substeps": Option(1, positive_int, "integration steps per base step (sampled laws)"),
+        "scheme": Option("ros2", one_of("ros2", "expo"), "between-sample integrator (sampled laws)"),
+        "jac_every": Option(10, positive_int, "samples between Jacobian updates (sampled, ros2)"),
+    }
+
+    def __init__(self, params: ArmParams, model: ModelSpec):
+        self.params, self.model = params, model
+
+    # -- ivp ---------------------------------------------------------------------------------------
+    def ivp_system(self, case, law):
+        """``(y0, rhs, jac, x_of)``: the closed loop on ``y = [x, z]``; ``x_of(Y)`` maps rows of y to x."""
+        ref, params, model = case.reference, self.params, self.model
+        nz = law.n_states
+
+        def rhs(t, y):
+            x, z = y[:8], y[8:]
+            xr = ref.value(t)
+            dx = dynamics.f(t, x, law.current(t, x, z, xr), params, model)
+            if nz:
+                return np.concatenate([dx, law.state_derivative(t, x, z, xr)])
+            return dx
+
+        def jac(t, y):
+            x, z = y[:8], y[8:]
+            xr = ref.value(t)
+            A, B = dynamics.jacobian(x, law.current(t, x, z, xr), params, model)
+            du_dx, du_dz, dzd_dx, dzd_dz = law.jacobians(t, x, z, xr)
+            Jm = np.zeros((8 + nz, 8 + nz))
+            Jm[:8, :8] = A + B @ du_dx
+            if nz:
+                Jm[:8, 8:] = B @ du_dz
+                Jm[8:, :8] = dzd_dx
+                Jm[8:, 8:] = dzd_dz
+            return Jm
+
+        y0 = np.concatenate([np.asarray(case.x0, float), law.initial_state()])
+        return y0, rhs, jac, lambda Y: Y[..., :8]
+
+    # -- symbolic (CVODES) ---------------------------------------------------------------------------
+    SYM = "SX"
+    RATE_SCALE = RATE_SCALE
+    SHORT_CIRCUIT = False
+    CVODES_BUDGET = False           # CVODES' own step budget bounds the work (no evaluation count)
+    CVODES_SOLVER = "cvodes"
+
+    def cvodes_key(self):
+        return ("analytic", self.model)
+
+    def symbolic_rhs(self):
+        """``(xdot(t, x, u, p), None)``: ẋ (8,) of the model on CasADi symbols."""
+        from .. import symbolic
+
+        F = symbolic.model_function(self.model)
+        return (lambda t, x, u, pa: F(x, u, pa)), None
+
+    def cvodes_bind(self, context, duration, progress, budget) -> None:
+        if progress is not None:
+            progress(0.0)       # one call into C (~10 ms for 20 s): no finer progress to give
+
+    def cvodes_stopped(self, context):
+        return None
+
+    def cvodes_unbind(self, context) -> None:
+        pass
+
+    def cvodes_finish(self, context, stats, grid, X) -> dict:
+        return {}
+
+    # -- held (sampled laws) ---------------------------------------------------------------------------
+    def held_stepper(self, law, sch, options):
+        return _HeldAnalytic(self, sch, **options)
 
 
-def _positive_int(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ParameterError(f"option {name!r} must be an integer >= 1, got {value!r}")
-    return int(value)
-_IMPLICIT = ("Radau", "BDF", "LSODA")
+class _HeldAnalytic:
+    """The analytic arm advanced between samples (see :class:`~flexarm_mj.engines.sampled.SampledStepper`)."""
+
+    def __init__(self, plant, sch, substeps=1, scheme="ros2", jac_every=10):
+        self.p, self.m = plant.params, plant.model
+        self.sch, self.substeps, self.scheme, self.jac_every = sch, substeps, scheme, jac_every
+        self.h = sch.step / substeps
+        self.lu = self.last_dj = None
+        self.x = None
+
+    def start(self, x0):
+        self.x = np.asarray(x0, float).copy()
+
+    def state(self):
+        return self.x
+
+    def apply(self, k, hold):
+        dj = hold.current_jacobian(self.x[_MV])      # a back-EMF term entering or leaving the Jacobian
+        if self.scheme == "ros2" and (self.lu is None or k % self.jac_every == 0
+                                      or not np.array_equal(dj, self.last_dj)):
+            self.lu = np.linalg.inv(np.eye(8) - _GAMMA * self.h * hold_jacobian(self.x, hold, self.p, self.m))
+            self.last_dj = dj
+        self.hold = hold
+
+    def advance(self, j, n):
+        """``n`` base steps from base step ``j`` (within one sample)."""
+        sch, h, hold = self.sch, self.h, self.hold
+        for jj in range(j, j + n):
+            tau = (jj % sch.sample_every) * sch.step          # time since the sample [s]
+            for s in range(self.substeps):
+                hs = hold if hold.lag is None else hold.over(tau + s * h, tau + (s + 1) * h)
+                self.x = (ros2_step(self.x, hs, h, self.lu, self.p, self.m) if self.scheme == "ros2"
+                          else expo_step(self.x, hs, h, self.p, self.m))
+
+    def info(self):
+        return {"solver": f"{self.scheme} between samples (analytic Jacobian)", "step": self.h,
+                "substeps": self.substeps, "jac_every": self.jac_every}
 
 
-def closed_loop(case: Case, law: ControlLaw, params: ArmParams, model: ModelSpec):
-    """Closed-loop right-hand side ``F(t, y)`` and Jacobian ``dF/dy`` with ``y = [x (8), z (nz)]``."""
-    ref = case.reference
-    nz = law.n_states
-
-    def rhs(t, y):
-        x, z = y[:8], y[8:]
-        xr = ref.value(t)
-        dx = dynamics.f(t, x, law.current(t, x, z, xr), params, model)
-        if nz:
-            return np.concatenate([dx, law.state_derivative(t, x, z, xr)])
-        return dx
-
-    def jac(t, y):
-        x, z = y[:8], y[8:]
-        xr = ref.value(t)
-        A, B = dynamics.jacobian(x, law.current(t, x, z, xr), params, model)
-        du_dx, du_dz, dzd_dx, dzd_dz = law.jacobians(t, x, z, xr)
-        Jm = np.zeros((8 + nz, 8 + nz))
-        Jm[:8, :8] = A + B @ du_dx
-        if nz:
-            Jm[:8, 8:] = B @ du_dz
-            Jm[8:, :8] = dzd_dx
-            Jm[8:, 8:] = dzd_dz
-        return Jm
-
-    return rhs, jac
+def hold_jacobian(x: np.ndarray, hold, params: ArmParams, model: ModelSpec) -> np.ndarray:
+    """∂f/∂x of the arm under a drive hold (8, 8): ∂f/∂x + ∂f/∂u ∂i/∂ω."""
+    om = x[_MV]
+    A, B = dynamics.jacobian(x, hold.current(om), params, model)
+    d = hold.current_jacobian(om)
+    return A + (B * d[None, :]) @ _SEL if np.any(d) else A
 
 
-def run(case: Case, law: ControlLaw, params: ArmParams, model: ModelSpec, duration: float,
-        *, rtol: float | None = None, atol: float | None = None, dt_out: float = 1e-3, method: str = "Radau",
-        progress=None, solver: str = "cvodes", max_nfev: int | None = None, substeps: int = 1,
-        scheme: str = "ros2", jac_every: int = 10) -> SimResult:
-    """Integrate the closed loop from ``case.x0`` over [0, duration] and sample it every ``dt_out``.
+def expo_step(x: np.ndarray, hold, h: float, params: ArmParams, model: ModelSpec) -> np.ndarray:
+    """One exponential Rosenbrock–Euler step under a drive hold over h [s].
 
-    A sampled law goes to :func:`run_sampled` (``substeps``, ``scheme``, ``jac_every`` apply
-    there; ``rtol``, ``atol``, ``method``, ``solver`` do not). Otherwise ``solver="cvodes"``
-    dispatches to :func:`flexarm_mj.engines.cvodes.run` when the law and the reference have a
-    symbolic form, else runs scipy (``info["fallback"]`` says why). ``rtol`` and ``atol`` default
-    to 1e-6 for scipy, :data:`~flexarm_mj.engines.cvodes.DEFAULT_RTOL` for CVODES.
-
-    Raises
-    ------
-    SimulationError
-        If the solver fails or the state becomes non-finite (the time and state are in the message).
+    x⁺ = x + h φ1(hJ) f(x) with the exact Jacobian J at x (one 9×9 ``expm``): exact for linear
+    dynamics with a constant input; the reference for :func:`ros2_step` (see ``docs/speed.md``).
     """
-    if is_sampled(law):
-        return run_sampled(case, law, params, model, duration, dt_out=dt_out, progress=progress,
-                           substeps=substeps, scheme=scheme, jac_every=jac_every)
-    fallback = ""
-    if solver == "cvodes":
-        from . import cvodes   # imports CasADi (~0.2 s) on first use only
+    f0 = dynamics.f(0.0, x, hold.current(x[_MV]), params, model)
+    Mx = np.zeros((9, 9))
+    Mx[:8, :8] = h * hold_jacobian(x, hold, params, model)
+    Mx[:8, 8] = h * f0
+    return x + expm(Mx)[:8, 8]
 
-        fallback = cvodes.unsupported(case, law)
-        if not fallback:
-            try:
-                return cvodes.run(case, law, params, model, duration, rtol=rtol, atol=atol, dt_out=dt_out,
-                                  progress=progress)
-            except cvodes.StepBudgetExceeded as exc:
-                fallback = str(exc)
-    rtol = 1e-6 if rtol is None else rtol
-    atol = 1e-6 if atol is None else atol
-    rhs, jac = closed_loop(case, law, params, model)
-    budget = max_nfev or evaluation_budget(duration)
-    rhs = with_budget(with_progress(rhs, duration, progress), budget)
-    y0 = np.concatenate([np.asarray(case.x0, float), law.initial_state()])
-    t_eval = output_grid(duration, dt_out)
-    t0 = time.perf_counter()
-    try:
-        sol = solve_ivp(rhs, (0.0, duration), y0, method=method, jac=jac if method in _IMPLICIT else None,
-                        t_eval=t_eval, rtol=rtol, atol=atol, events=blowup_event(lambda y: y[:8]))
-    except BudgetExceeded as exc:
-        raise failure(f"evaluation budget of {exc.n} exceeded: the run would take too long (raise max_nfev "
-                      "if it is meant)", float(exc.t), exc.y[:8]) from None
-    wall = time.perf_counter() - t0
-    if sol.status == 1:
-        raise failure("closed loop unstable: |x| exceeded the blow-up bound", float(sol.t_events[0][0]),
-                      sol.y_events[0][0][:8])
-    if sol.status != 0 or not np.all(np.isfinite(sol.y)):
-        t_fail = float(sol.t[-1]) if sol.t.size else 0.0
-        raise failure(f"analytic integration failed ({sol.message})", t_fail, sol.y[:8, -1] if sol.y.size else y0[:8])
-    Y = sol.y.T
-    x, z = Y[:, :8], Y[:, 8:]
-    x_ref = case.reference.values(sol.t)
-    current = law.currents(sol.t, x, z, x_ref)
-    info = {"solver": method, "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall,
-            "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu)}
-    if fallback:
-        info["fallback"] = f"{fallback}: ran scipy {method} instead of CVODES"
-    return SimResult(t=sol.t, x=x, x_ref=x_ref, current=current, z=z, case=case.name,
-                     controller=law.name, engine=NAME, model=model.name, params=params, info=info,
-                     voltage=law_voltages(law, sol.t, x, z, x_ref))
+
+def ros2_step(x: np.ndarray, hold, h: float, Winv, params: ArmParams, model: ModelSpec) -> np.ndarray:
+    """One ROS2 step (Verwer et al. 1999; γ = 1 + 1/√2) with ``Winv`` = (I − γhJ)⁻¹ (8, 8).
+
+    (I − γhJ) k1 = f(x);  (I − γhJ) k2 = f(x + h k1) − 2 k1;  x⁺ = x + h(3 k1 + k2)/2.
+    Second order for any J (a W-method, so J may be a few samples old) and L-stable with the
+    exact J: the passive mode bs/J = 2.55e6 1/s is damped, not resolved. The explicit 8×8 inverse
+    (a matrix product per solve) is used because scipy's ``lu_solve`` costs ~0.2 ms per call here.
+    """
+    f = dynamics.f
+    k1 = Winv @ f(0.0, x, hold.current(x[_MV]), params, model)
+    y = x + h * k1
+    k2 = Winv @ (f(0.0, y, hold.current(y[_MV]), params, model) - 2.0 * k1)
+    return x + h * (1.5 * k1 + 0.5 * k2)

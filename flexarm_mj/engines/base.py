@@ -1,35 +1,56 @@
-"""What every engine shares: the contract, declared options, the output grid, the blow-up guard,
-progress reporting and the failure message.
+"""What every run shares: the plant and stepper contracts, declared options, the output grid, the
+one blow-up guard, the one failure message, progress, budgets and the one place a
+:class:`~flexarm_mj.result.SimResult` is assembled.
 
-Contract of an engine module (``flexarm_mj/engines/<name>.py``; :data:`flexarm_mj.engines.ENGINES`
-maps the name to it):
+A run is a **plant** (what is simulated: the analytic equations, the MuJoCo arm) advanced by a
+**stepper** (how: scipy ``solve_ivp``, CVODES, MuJoCo's ``mj_step``, sample-and-hold). Steppers are
+written once and run any plant that offers what they need; :func:`flexarm_mj.engines.run`
+dispatches through the tables :data:`flexarm_mj.engines.PLANTS` and
+:data:`flexarm_mj.engines.STEPPERS`.
 
-1. ``NAME`` : str — the value of ``SimResult.engine``.
-2. ``MODELS`` : tuple of str — the models it integrates ("corrected", "printed").
-3. ``OPTIONS`` : dict[str, :class:`Option`] — every keyword option ``run`` accepts, with its
-   default and its check; :func:`flexarm_mj.simulate` validates the user's options against it
-   (unknown or ill-typed → :class:`~flexarm_mj.errors.ParameterError`) before any work.
-4. ``run(case, law, params, spec, duration, **options)`` → :class:`~flexarm_mj.result.SimResult`
-   sampled on :func:`output_grid`; ``law`` satisfies :class:`flexarm_mj.control.ControlLaw`.
-   It raises :class:`~flexarm_mj.errors.SimulationError` (via :func:`failure`) with the time and
-   state when the run diverges (:data:`BLOWUP`) or the solver fails, and calls ``progress(frac)``
-   (frac in [0, 1]) as simulated time advances when a ``progress`` callable is given.
+Contract of a plant class (:class:`Plant`):
+
+1. ``NAME`` : str — the engine name, ``SimResult.engine``.
+2. ``MODELS`` : tuple of str — the models it simulates ("corrected", "printed").
+3. ``OPTIONS`` : dict[str, :class:`Option`] — options of the plant itself (every stepper accepts them).
+4. ``Plant(params, model, **options)`` builds it; ``offers(capability)`` says whether it has one of
+   ``"ivp"`` (:meth:`Plant.ivp_system`), ``"symbolic"`` (a CasADi form of its accelerations, for
+   CVODES), ``"mj_step"`` (MuJoCo's fixed-step integrator) and ``"held"`` (advance under a drive's
+   hold, for sampled laws).
+
+Contract of a stepper (:class:`Stepper`):
+
+1. ``NAME`` : str — the value of the ``method`` option that selects it (scipy's methods: one
+   stepper each, in lower case).
+2. ``NEEDS`` : str — the plant capability it runs on.
+3. ``SAMPLED`` : bool — it runs sampled (digital) laws, and only those (the others run
+   continuous laws only).
+4. ``options(plant_class)`` → dict[str, :class:`Option`] — every option it accepts on that plant, with
+   its default and check. An option that a run's path does not use is a
+   :class:`~flexarm_mj.errors.ParameterError` naming the option and the path (checked before any
+   physics by :func:`check_options`).
+5. ``unsupported(plant, case, law)`` → str — why it cannot run this law ("" when it can).
+6. ``run(plant, case, law, duration, **options)`` → :class:`Trajectory`; it raises
+   :class:`~flexarm_mj.errors.SimulationError` through :func:`failure` / :func:`check_trajectory`
+   and reports progress through :class:`Progress`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 
 from ..errors import ParameterError, SimulationError
+from ..result import SimResult
 
 __all__ = [
-    "BLOWUP", "MAX_OUTPUT_BYTES", "Option", "check_options", "output_grid", "blowup_event", "with_progress",
-    "failure", "evaluation_budget", "BudgetExceeded", "with_budget", "optional_positive_int",
-    "positive_float", "one_of", "optional_callable", "law_voltages",
+    "BLOWUP", "MAX_OUTPUT_BYTES", "Option", "check_options", "output_grid", "blowup_event", "Progress",
+    "failure", "check_state", "check_trajectory", "evaluation_budget", "BudgetExceeded", "with_budget",
+    "optional_positive_int", "positive_int", "positive_float", "optional_positive_float", "one_of",
+    "optional_callable", "law_voltages", "Plant", "Stepper", "Trajectory", "finish", "DT_OUT", "PROGRESS",
 ]
 
 #: A state beyond this magnitude (rad, rad/s) is treated as a numerical blow-up.
@@ -38,12 +59,18 @@ BLOWUP = 1e6
 
 @dataclass(frozen=True)
 class Option:
-    """A declared engine option: its default, a check that returns the normalised value or raises
-    :class:`ParameterError`, and a one-line description with the unit."""
+    """A declared option: its default, a check that returns the normalised value or raises
+    :class:`ParameterError`, and a one-line description with the unit. A callable ``default``
+    is called with the law (a default that depends on it, e.g. a physics step dividing the
+    control period)."""
 
     default: Any
     check: Callable[[str, Any], Any]
     doc: str = ""
+    computed: bool = False
+
+    def default_for(self, law):
+        return self.default(law) if self.computed else self.default
 
 
 def positive_float(name: str, value) -> float:
@@ -55,13 +82,24 @@ def positive_float(name: str, value) -> float:
     return v
 
 
+def optional_positive_float(name: str, value):
+    return None if value is None else positive_float(name, value)
+
+
 def one_of(*choices):
     def check(name: str, value):
-        if value not in choices:
+        v = value.lower() if isinstance(value, str) else value
+        if v not in choices:
             raise ParameterError(f"option {name!r} must be one of {', '.join(map(repr, choices))}, got {value!r}")
-        return value
+        return v
 
     return check
+
+
+def positive_int(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ParameterError(f"option {name!r} must be an integer >= 1, got {value!r}")
+    return int(value)
 
 
 def optional_positive_int(name: str, value):
@@ -78,13 +116,27 @@ def optional_callable(name: str, value):
     return value
 
 
-def check_options(engine: str, declared: dict[str, Option], options: dict) -> dict:
-    """Validate ``options`` against ``declared``; return every declared option with its value."""
-    unknown = sorted(set(options) - set(declared))
-    if unknown:
-        raise ParameterError(f"unknown option(s) {', '.join(unknown)}: not a controller option nor an option "
-                             f"of engine {engine!r} ({', '.join(declared)})")
-    return {k: (o.check(k, options[k]) if k in options else o.default) for k, o in declared.items()}
+#: Options every stepper has (one definition, one default each).
+DT_OUT = Option(1e-3, positive_float, "output sample interval [s]")
+PROGRESS = Option(None, optional_callable, "callable receiving the fraction of simulated time done")
+
+
+def check_options(path: str, declared: dict[str, Option], options: dict, law=None, others: dict | None = None) -> dict:
+    """Validate ``options`` against ``declared``; return every declared option with its value.
+
+    ``path`` names the run's path (engine and method) in the message. ``others`` maps the name
+    of every option some other path accepts to those paths: such an option given here is refused
+    as not applying to this path (not as unknown).
+    """
+    bad = sorted(set(options) - set(declared))
+    if bad:
+        k = bad[0]
+        where = (others or {}).get(k)
+        if where:
+            raise ParameterError(f"option {k!r} does not apply to {path} (it applies to {', '.join(where)})")
+        raise ParameterError(f"unknown option {k!r}: not a controller option nor an option of {path} "
+                             f"({', '.join(declared)})")
+    return {k: (o.check(k, options[k]) if k in options else o.default_for(law)) for k, o in declared.items()}
 
 
 #: Memory the sampled outputs of one run may take [bytes] (the solver holds ~3 copies of them).
@@ -138,6 +190,10 @@ def with_budget(rhs, max_evals: int):
     return wrapped
 
 
+def budget_message(n: int) -> str:
+    return f"evaluation budget of {n} exceeded: the run would take too long (raise max_nfev if it is meant)"
+
+
 def blowup_event(state_of: Callable[[np.ndarray], np.ndarray]):
     """A terminal solve_ivp event that fires when max |x| reaches :data:`BLOWUP` (x = ``state_of(y)``)."""
 
@@ -148,24 +204,56 @@ def blowup_event(state_of: Callable[[np.ndarray], np.ndarray]):
     return blowup
 
 
-def with_progress(rhs, duration: float, progress):
-    """Wrap ``rhs`` so that ``progress(t / duration)`` is called at each 1 % of simulated time."""
-    if progress is None:
-        return rhs
-    nxt = [0.0]
+class Progress:
+    """Calls ``callback(t / duration)`` at each 1 % of simulated time (nothing when it is None)."""
 
-    def wrapped(t, y):
-        if t >= nxt[0]:
-            progress(min(t / duration, 1.0))
-            nxt[0] = t + 0.01 * duration
-        return rhs(t, y)
+    def __init__(self, callback, duration: float):
+        self.callback, self.duration, self.next = callback, duration, 0.0
 
-    return wrapped
+    def at(self, t: float) -> None:
+        if self.callback is not None and t >= self.next:
+            self.callback(min(t / self.duration, 1.0))
+            self.next = t + 0.01 * self.duration
+
+    def wrap(self, rhs):
+        """``rhs(t, y)`` reporting progress as it is called (identity without a callback)."""
+        if self.callback is None:
+            return rhs
+
+        def wrapped(t, y):
+            self.at(t)
+            return rhs(t, y)
+
+        return wrapped
+
+    def done(self) -> None:
+        if self.callback is not None:
+            self.callback(1.0)
 
 
-def failure(what: str, t: float, x) -> SimulationError:
-    """The one failure message: ``what`` at t = … s; state x = [...]."""
-    return SimulationError(f"{what} at t = {t:.6g} s; state x = {np.array2string(np.asarray(x), precision=4)}")
+_LABELS = {"mujoco": "MuJoCo"}
+
+
+def failure(what: str, t: float, x, engine: str | None = None) -> SimulationError:
+    """The one failure message: ``[<engine> run failed: ]what at t = … s; state x = [...]``."""
+    head = f"{_LABELS.get(engine, engine)} run failed: " if engine else ""
+    return SimulationError(f"{head}{what} at t = {t:.6g} s; state x = {np.array2string(np.asarray(x), precision=4)}")
+
+
+UNSTABLE = "closed loop unstable: |x| exceeded the blow-up bound"
+
+
+def check_state(t: float, x: np.ndarray, engine: str) -> None:
+    """The one blow-up guard on one state: :func:`failure` when x is non-finite or beyond :data:`BLOWUP`."""
+    if not np.max(np.abs(x)) <= BLOWUP:          # also catches NaN
+        raise failure(UNSTABLE, t, x, engine)
+
+
+def check_trajectory(t: np.ndarray, X: np.ndarray, engine: str) -> None:
+    """The blow-up guard over sampled states X (N, 8): the first bad sample is reported."""
+    if not max(X.max(), -X.min()) < BLOWUP:       # one pass; NaN fails the comparison
+        big = np.flatnonzero(~np.all(np.isfinite(X), axis=1) | (np.max(np.abs(X), axis=1) >= BLOWUP))
+        raise failure(UNSTABLE, float(t[big[0]]), X[big[0]], engine)
 
 
 def law_voltages(law, t: np.ndarray, X: np.ndarray, Z: np.ndarray, X_ref: np.ndarray) -> np.ndarray | None:
@@ -192,3 +280,61 @@ def law_voltages(law, t: np.ndarray, X: np.ndarray, Z: np.ndarray, X_ref: np.nda
         return None
     t = np.atleast_1d(np.asarray(t, float))
     return np.asarray(voltages(t, X, Z, X_ref), float).reshape(t.size, 2)
+
+
+@dataclass
+class Trajectory:
+    """What a stepper returns: samples ``t`` (N,) [s], states ``X`` (N, 8), the law's internal
+    states ``Z`` (N, nz) and ``info``; a sampled run also its currents, voltages, measured states
+    and reference (a continuous run's are computed from the law by :func:`finish`)."""
+
+    t: np.ndarray
+    X: np.ndarray
+    Z: np.ndarray
+    info: dict
+    x_ref: np.ndarray | None = None
+    current: np.ndarray | None = None
+    voltage: np.ndarray | None = None
+    measured: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def finish(plant, case, law, traj: Trajectory) -> SimResult:
+    """The one place a :class:`SimResult` is assembled from a stepper's :class:`Trajectory`."""
+    x_ref = case.reference.values(traj.t) if traj.x_ref is None else traj.x_ref
+    current = law.currents(traj.t, traj.X, traj.Z, x_ref) if traj.current is None else traj.current
+    voltage = law_voltages(law, traj.t, traj.X, traj.Z, x_ref) if traj.voltage is None and traj.current is None \
+        else traj.voltage
+    return SimResult(t=traj.t, x=traj.X, x_ref=x_ref, current=current, z=traj.Z, case=case.name, controller=law.name,
+                     engine=plant.NAME, model=plant.model.name, params=plant.params, info=traj.info,
+                     voltage=voltage, measured=traj.measured)
+
+
+class Plant:
+    """Base of the plants (contract in the module docstring)."""
+
+    NAME = ""
+    MODELS: tuple = ()
+    OPTIONS: dict = {}
+    CAPABILITIES: tuple = ()
+
+    def offers(self, capability: str) -> bool:
+        return capability in self.CAPABILITIES
+
+
+class Stepper:
+    """Base of the steppers (contract in the module docstring)."""
+
+    NAME = ""
+    NEEDS = ""
+    SAMPLED = False
+    OPTIONS: dict = {}
+
+    def options(self, plant_class) -> dict:
+        return {**self.OPTIONS, **plant_class.OPTIONS}
+
+    def unsupported(self, plant, case, law) -> str:
+        return ""
+
+    def run(self, plant, case, law, duration: float, **options) -> Trajectory:
+        raise NotImplementedError

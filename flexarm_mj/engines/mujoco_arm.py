@@ -38,6 +38,8 @@ class MujocoArm:
         Parameters the MJCF is generated from (:func:`flexarm_mj.mjcf.arm_xml`); default Table 1.
     xml : str, optional
         MJCF text to compile instead (must use the names of :mod:`flexarm_mj.mjcf`).
+    assets : dict, optional
+        Files the MJCF includes, name → bytes (the viewer's ``scene.xml`` includes the arm file).
 
     Attributes
     ----------
@@ -56,10 +58,11 @@ class MujocoArm:
         Generalized force per ampere of u [N m/A]: the gear kt on each motor dof.
     """
 
-    def __init__(self, params: ArmParams | None = None, xml: str | None = None) -> None:
+    def __init__(self, params: ArmParams | None = None, xml: str | None = None, assets: dict | None = None) -> None:
         self.params = params or ArmParams()
         try:
-            self.model = mujoco.MjModel.from_xml_string(xml if xml is not None else mjcf.arm_xml(self.params))
+            self.model = mujoco.MjModel.from_xml_string(xml if xml is not None else mjcf.arm_xml(self.params),
+                                                        assets or {})
         except ValueError as exc:   # MuJoCo's compiler refused the model
             raise ParameterError(f"MuJoCo cannot compile the arm for these parameters: {' '.join(str(exc).split())}") \
                 from None

@@ -40,8 +40,8 @@ def point_settings(spec, values: dict) -> dict:
         ``version``, ``case``, ``controller``, ``engine``, ``model``, ``duration`` [s], ``window``
         [s], ``arm`` (every ArmParams field, SI), ``controller_options``, ``motor`` (every
         DCMotorParams field where motor 2 runs from a voltage source, see
-        :func:`flexarm_mj.control.motor_applies`; else None), ``engine_options`` (every declared engine option but
-        ``progress``), ``npz``.
+        :func:`flexarm_mj.control.motor_applies`; else None), ``engine_options`` (the engine options the spec
+        sets; the others keep their defaults), ``npz``.
     """
     from .. import __version__, engines
     from ..cases import get_case
@@ -54,9 +54,8 @@ def point_settings(spec, values: dict) -> dict:
     if motor_applies(spec.controller, spec.case):
         motor = dataclasses.asdict(DCMotorParams())
         motor.update({k.split(".", 1)[1]: _plain(v) for k, v in values.items() if kinds[k] == "motor"})
-    declared = engines.load(spec.engine).OPTIONS
-    eng = {k: _plain(o.default) for k, o in declared.items() if k not in ("progress", "arm")}
-    eng.update({k: _plain(v) for k, v in values.items() if kinds[k] == "engine"})
+    declared = engines.engine_options(spec.engine)
+    eng = {k: _plain(v) for k, v in values.items() if kinds[k] == "engine"}
     for k, v in eng.items():     # an integer option (e.g. substeps) stays an integer for its check
         d = declared[k].default
         if isinstance(d, int) and not isinstance(d, bool) and isinstance(v, float) and v.is_integer():
@@ -153,7 +152,7 @@ def warm_up(engine: str, candidates: list | None = None) -> dict:
     if engine != "analytic":
         from .. import engines
 
-        engines.load(engine)
+        engines.plant_class(engine)
     simulate("case1", "pd", duration=0.01, dt_out=0.005)
     point_s, walls = float("nan"), []
     for settings in candidates or []:

@@ -157,7 +157,7 @@ def classify(key: str, controller: str, engine: str, case: str) -> str:
     arm = [f.name for f in fields(ArmParams)]
     ctrl = list(_COMMON_CONTROLLER) + [o for o in REGISTRY[controller].options if o != "motor"]
     motor = [f"motor.{f.name}" for f in fields(DCMotorParams)] if motor_applies(controller, case) else []
-    eng = [o for o in engines.load(engine).OPTIONS if o not in _NOT_SWEPT_ENGINE]
+    eng = [o for o in engines.engine_options(engine) if o not in _NOT_SWEPT_ENGINE]
     for kind, names in (("arm", arm), ("controller", ctrl), ("motor", motor), ("engine", eng)):
         if key in names:
             return kind
@@ -209,7 +209,7 @@ def parse_spec(data: dict) -> SweepSpec:
     from ..cases import get_case
     from ..control import check_compatible
     from ..dynamics import resolve_model
-    from ..run import metrics_window
+    from ..metrics import metric_window
 
     unknown = sorted(set(data) - _TOP)
     if unknown:
@@ -219,14 +219,14 @@ def parse_spec(data: dict) -> SweepSpec:
             raise ParameterError(f"the spec needs {req!r}")
     case = get_case(data["case"])
     engine = data.get("engine", "analytic")
-    eng = engines.load(engine)
+    plant = engines.plant_class(engine)
     model = resolve_model(data.get("model", "corrected")).name
-    if model not in eng.MODELS:
-        raise ParameterError(f"engine {engine!r} integrates the {' or '.join(eng.MODELS)} model only")
+    if model not in plant.MODELS:
+        raise ParameterError(f"engine {engine!r} integrates the {' or '.join(plant.MODELS)} model only")
     controller = data["controller"]
     check_compatible(controller, case.name, model)
     duration = _number("duration", data.get("duration", case.duration), "positive")
-    window = data.get("window", list(metrics_window(duration)))
+    window = data.get("window", list(metric_window(duration)))
     if not (isinstance(window, list) and len(window) == 2):
         raise ParameterError(f"window must be [start, end] in s, got {window!r}")
     window = tuple(_number("window", w, "nonnegative") for w in window)
@@ -305,9 +305,10 @@ def _check_values(spec: SweepSpec) -> None:
     from .. import engines
     from ..cases import get_case
     from ..control import DCMotorParams, make_controller
+    from ..dynamics import resolve_model
     from ..params import ArmParams
 
-    eng = engines.load(spec.engine)
+    eng = engines.engine_options(spec.engine)
     values = {k: [v] for k, v in spec.fixed.items()} | dict(spec.grid)
     ctrl_axes = {}
     for key, vals in values.items():
@@ -320,7 +321,7 @@ def _check_values(spec: SweepSpec) -> None:
                 elif kind == "motor":
                     DCMotorParams(**{key.split(".", 1)[1]: v})
                 elif kind == "engine":
-                    eng.OPTIONS[key].check(key, v)
+                    eng[key].check(key, v)
             except ParameterError as exc:
                 raise ParameterError(f"{where}: {exc}") from None
         if kind == "controller":
@@ -329,6 +330,10 @@ def _check_values(spec: SweepSpec) -> None:
     for combo in itertools.product(*ctrl_axes.values()):
         opts = dict(zip(ctrl_axes, combo))
         try:
-            make_controller(spec.controller, case.default_params(), spec.model, reference=case.reference, **opts)
+            law = make_controller(spec.controller, case.default_params(), spec.model, reference=case.reference,
+                                  **opts)
         except ParameterError as exc:
             raise ParameterError(f"controller options {opts}: {exc}") from None
+        # the engine options where the run's path uses them (an option of another method is refused)
+        eng_opts = {k: v[0] for k, v in values.items() if spec.kind(k) == "engine"}
+        engines.plan(spec.engine, law, case, resolve_model(spec.model), eng_opts)

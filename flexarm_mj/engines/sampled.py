@@ -1,0 +1,113 @@
+"""The sample-and-hold stepper: a sampled (digital) law on any plant that can advance under a held input.
+
+At each sample time t_k = k/rate the law reads its sensors at the true state and its drive turns
+the command into a :class:`~flexarm_mj.hardware.drive.Hold` (:mod:`flexarm_mj.control.digital`);
+between samples the plant advances under that hold (``plant.held_stepper``): the analytic plant
+with the L-stable ROS2 step (or the exponential Euler step), the MuJoCo plant with plain ``mj_step``
+(the drive as MuJoCo's actuator). The loop — sample, hold, advance, record — is written once here,
+in :class:`HeldLoop`, for the runs and for the live viewer.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..control.digital import is_sampled, schedule
+from .base import DT_OUT, PROGRESS, Progress, Stepper, Trajectory, check_state
+
+__all__ = ["SampledStepper", "HeldLoop"]
+
+
+class HeldLoop:
+    """One sampled run's loop state: the law's run (sensors, internal state, command), the plant's
+    held stepper and the base-step counter of the :class:`~flexarm_mj.control.digital.Schedule`."""
+
+    def __init__(self, held, law, sch, x0):
+        self.held, self.law, self.sch = held, law, sch
+        x0 = np.asarray(x0, float)
+        held.start(x0)
+        self.runner = law.start(x0)
+        self.j = 0
+        #: base steps taken between two visits of the loop (every sample and output falls on one)
+        self.chunk_steps = int(math.gcd(sch.sample_every, sch.out_every))
+
+    @classmethod
+    def on_mujoco(cls, arm, case, law, horizon: float = 3600.0):
+        """A loop on a compiled MuJoCo arm (the live viewer's), ``horizon`` [s] long, at the MuJoCo
+        engine's default physics step for the law (its ``model.opt.timestep`` is set to it)."""
+        from ..dynamics import CORRECTED
+        from .mujoco import MujocoPlant
+
+        plant = MujocoPlant.__new__(MujocoPlant)          # the viewer's arm as it is: no reset
+        plant.params, plant.model, plant.arm = arm.params, CORRECTED, arm
+        opts = {k: o.default_for(law) for k, o in MujocoPlant.HELD_OPTIONS.items()}
+        sch = schedule(horizon, law.period, opts["dt"], step=opts["dt"])
+        return cls(plant.held_stepper(law, sch, opts), law, sch, case.x0)
+
+    def sample_if_due(self, t: float, x: np.ndarray) -> None:
+        sch = self.sch
+        if self.j % sch.sample_every == 0 and self.j < sch.n:
+            k = self.j // sch.sample_every
+            self.held.apply(k, self.runner.sample(k, t, x))
+
+    def advance(self, n: int) -> None:
+        """``n`` base steps (a multiple of :attr:`chunk_steps`), sampling where due."""
+        for _ in range(n // self.chunk_steps):
+            self.sample_if_due(self.j * self.sch.step, self.held.state())
+            self.held.advance(self.j, self.chunk_steps)
+            self.j += self.chunk_steps
+
+
+class SampledStepper(Stepper):
+    """Sample, hold, advance, repeat (the module docstring); options: ``dt_out``, ``progress`` and
+    the plant's ``HELD_OPTIONS``."""
+
+    NAME = "sampled"
+    NEEDS = "held"
+    SAMPLED = True
+    OPTIONS = {"dt_out": DT_OUT, "progress": PROGRESS}
+
+    def options(self, plant_class) -> dict:
+        return {**self.OPTIONS, **plant_class.HELD_OPTIONS, **plant_class.OPTIONS}
+
+    def unsupported(self, plant, case, law) -> str:
+        return "" if is_sampled(law) else f"controller {law.name!r} is not a sampled (digital) law"
+
+    def run(self, plant, case, law, duration, *, dt_out=1e-3, progress=None, arm=None, **held_options) -> Trajectory:
+        sch = schedule(duration, law.period, dt_out, step=held_options.get("dt"))
+        held = plant.held_stepper(law, sch, held_options)
+        loop = HeldLoop(held, law, sch, case.x0)
+        runner = loop.runner
+        n_out = sch.n_out
+        T, X = np.empty(n_out), np.empty((n_out, 8))
+        I, V, XH = np.empty((n_out, 2)), np.empty((n_out, 2)), np.empty((n_out, 8))
+        report = Progress(progress, duration)
+        check = getattr(held, "check", None)
+        chunk = loop.chunk_steps
+        t0 = time.perf_counter()
+        for j in range(0, sch.n + 1, chunk):
+            x = held.state()
+            t = j * sch.step
+            check_state(t, x, plant.NAME)
+            loop.j = j
+            loop.sample_if_due(t, x)
+            if j % sch.out_every == 0:
+                o = j // sch.out_every
+                T[o], X[o], XH[o] = t, x, runner.xhat
+                I[o], V[o] = runner.outputs(x, (j % sch.sample_every or sch.sample_every) * sch.step)
+                if check is not None:
+                    check(t, x)
+                report.at(t)
+            if j == sch.n:
+                break
+            held.advance(j, chunk)
+        if hasattr(plant, "check_warnings"):
+            plant.check_warnings(T[-1], X[-1])
+        info = dict(law.setup())
+        info.update(held.info())
+        info.update({"dt_out": dt_out, "wall_s": time.perf_counter() - t0, "v_end_max": runner.v_end.tolist()})
+        return Trajectory(T, X, np.zeros((n_out, 0)), info, x_ref=law.reference.values(T), current=I, voltage=V,
+                          measured=XH)
