@@ -13,12 +13,18 @@ from .errors import ParameterError
 from .params import ArmParams
 from .result import SimResult
 
-__all__ = ["simulate", "ENGINES"]
+__all__ = ["simulate", "ENGINES", "split_options"]
 
 #: Engine names (see :mod:`flexarm_mj.engines`).
 ENGINES = engines.ENGINES
 _CONTROLLER_OPTIONS = {"gain", "point", "design_params", "current_limit"} | {
     o for e in REGISTRY.values() for o in e.options}
+
+
+def split_options(options: dict) -> tuple[dict, dict]:
+    """``simulate``'s keyword options split into (controller options, engine options)."""
+    ctrl = {k: v for k, v in options.items() if k in _CONTROLLER_OPTIONS}
+    return ctrl, {k: v for k, v in options.items() if k not in _CONTROLLER_OPTIONS}
 
 
 def simulate(case: str | Case, controller="pd", engine: str = "analytic",
@@ -102,8 +108,7 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         params = case.default_params()
     elif not isinstance(params, ArmParams):
         raise ParameterError(f"params must be an ArmParams, got {type(params).__name__}")
-    ctrl_opts = {k: v for k, v in options.items() if k in _CONTROLLER_OPTIONS}
-    eng_opts = {k: v for k, v in options.items() if k not in _CONTROLLER_OPTIONS}
+    ctrl_opts, eng_opts = split_options(options)
     engines.plant_class(engine)            # an unknown engine is refused before any design
     if isinstance(controller, str):
         entry = check_compatible(controller, case.name, spec.name)

@@ -12,7 +12,7 @@ import math
 from .errors import CliError
 
 __all__ = ["positive_float", "nonnegative_float", "integer", "encoder_counts", "parse_voltage_profile",
-           "LAB_FLAGS", "lab_options", "add_lab_flags", "check_lab"]
+           "LAB_FLAGS", "lab_options", "engine_options", "add_lab_flags", "check_lab"]
 
 
 def positive_float(name):
@@ -83,7 +83,7 @@ LAB_FLAGS = {"rate": "rate", "i_max": "i_max", "v_max": "V_max", "encoder_counts
 
 
 def lab_options(args, engine: str) -> dict:
-    """The ``simulate`` options of the lab flags that were given (plus MuJoCo's ``--dt``)."""
+    """The ``simulate`` options of the lab flags that were given."""
     opts = {LAB_FLAGS[k]: getattr(args, k) for k in LAB_FLAGS if getattr(args, k, None) is not None}
     if opts.get("encoder_counts") == "none":
         opts["encoder_counts"] = None          # ideal sensors
@@ -93,6 +93,13 @@ def lab_options(args, engine: str) -> dict:
         from .control.drive import DriveParams
 
         opts["drive"] = DriveParams(lag=False)     # an ideal current loop (the design may then chatter)
+    return opts
+
+
+def engine_options(args, engine: str) -> dict:
+    """The ``simulate`` engine options of the flags given: ``--method``, and ``--dt`` on MuJoCo (its
+    physics step, of mj_step or of a sampled law's loop; the analytic plant has none)."""
+    opts = {} if args.method is None else {"method": args.method}
     if engine == "mujoco" and args.dt is not None:
         opts["dt"] = args.dt
     return opts
@@ -116,15 +123,13 @@ def add_lab_flags(ap) -> None:
                    help="cutoff of the encoders' velocity filter [Hz] (default 10)")
     g.add_argument("--ideal-current-loop", action="store_true",
                    help="design for and simulate an ideal current loop (default: the 2 kHz loop through 2 mH)")
-    g.add_argument("--dt", type=positive_float("--dt"), metavar="S",
-                   help="MuJoCo physics step [s] of the lab loop (default 5e-4 or 1/(n·rate); must divide 1/rate)")
 
 
 def check_lab(args, fm, case, params, controllers) -> None:
     """Lab flags only with the lab controller; build its design now, so that unreachable limits,
     bad rates or a physics step not dividing the period fail before anything runs or is written."""
     shared = ("delay", "v_max") if args.case == "case3" else ("delay",)   # --v-max also sets case3's motor 2
-    given = [f"--{k.replace('_', '-')}" for k in (*LAB_FLAGS, "dt") if k not in shared and getattr(args, k) is not None]
+    given = [f"--{k.replace('_', '-')}" for k in LAB_FLAGS if k not in shared and getattr(args, k) is not None]
     given = [g for g in given if g != "--ideal-current-loop"]
     given += [f for f, on in (("--delay", args.delay), ("--ideal-current-loop", args.ideal_current_loop)) if on]
     if "lab" not in controllers:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from .cli import OneLineParser, guarded, prepare_out_dir, remove_created_dirs
 from .errors import CliError
-from .cli_args import add_lab_flags, check_lab, lab_options, parse_voltage_profile, positive_float
+from .cli_args import add_lab_flags, check_lab, engine_options, lab_options, parse_voltage_profile, positive_float
 from .metrics import metric_window
 
 EXAMPLES = """examples:
@@ -46,6 +46,7 @@ exit codes: 0 ok; 1 a run went unstable or failed (time and state in the message
 def build_parser() -> argparse.ArgumentParser:
     from .cases import CASES
     from .control import REGISTRY
+    from .engines import METHODS
     from .params import VARIANTS
 
     ap = OneLineParser(prog="python -m flexarm_mj.run", description=__doc__, epilog=EXAMPLES,
@@ -67,6 +68,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--engine", default="both", choices=["analytic", "mujoco", "both"], help="default: both")
     ap.add_argument("--model", default="corrected", choices=["corrected", "printed"],
                     help="equations: corrected physics (default) or the paper's as printed (analytic only)")
+    ap.add_argument("--method", choices=list(METHODS),
+                    help="how the engine advances the run: cvodes (compiled), radau/bdf/lsoda/rk45/dop853 "
+                         "(scipy), mj_step (MuJoCo's integrator), sampled (a digital law's loop); default: "
+                         "sampled for lab, else cvodes")
+    ap.add_argument("--dt", type=positive_float("--dt"), metavar="S",
+                    help="MuJoCo physics step [s]: of --method mj_step (default 2e-6) or of the lab loop "
+                         "(default 5e-4 or 1/(n·rate); must divide 1/rate)")
     ap.add_argument("--duration", type=positive_float("--duration"), default=20.0, help="simulated time [s]")
     ap.add_argument("--render", action="store_true", help="MP4 + PNG still of each MuJoCo run")
     ap.add_argument("--rerun", action="store_true", help="write a Rerun recording (.rrd)")
@@ -153,6 +161,7 @@ def resolve(args):
         else:
             raise CliError("--model printed runs on the analytic engine only (MuJoCo integrates physics)")
     check_lab(args, fm, case, params, controllers)
+    check_paths(args, fm, case, params, controllers, engines)
     if args.render and "mujoco" not in engines:
         raise CliError("--render needs the MuJoCo engine (--engine mujoco or both)")
     if "mujoco" in engines:
@@ -173,6 +182,39 @@ def resolve(args):
         parts.append(f"ilim_{args.current_limit:g}")
     name = "_".join([args.case, *parts, args.model])
     return params, controllers, engines, name
+
+
+def _options(args, ctrl: str, eng: str) -> dict:
+    """The ``simulate`` options of one (controller, engine) run of the command line."""
+    opts = {"current_limit": args.current_limit} if args.current_limit else {}
+    if args.motor is not None:
+        opts["motor"] = args.motor
+    if ctrl == "lab":
+        opts.update(lab_options(args, eng))
+    opts.update(engine_options(args, eng))
+    return opts
+
+
+def check_paths(args, fm, case, params, controllers, engines) -> None:
+    """Every (controller, engine) path with the flags given, checked before any run or output: a
+    flag that its path does not use is a ParameterError (one line, exit 2)."""
+    from . import engines as engine_table
+    from .api import split_options
+    from .dynamics import resolve_model
+
+    if args.method is None and args.dt is None:
+        return
+    for ctrl in controllers:
+        for eng in engines:
+            ctrl_opts, eng_opts = split_options(_options(args, ctrl, eng))
+            if ctrl == "lab":
+                ctrl_opts.setdefault("start_pose", tuple(float(a) for a in case.x0[0::2]))
+            law = fm.make_controller(ctrl, params, args.model, reference=case.reference, **ctrl_opts)
+            try:
+                engine_table.plan(eng, law, case, resolve_model(args.model), eng_opts)
+            except fm.ParameterError as exc:
+                raise CliError(f"{ctrl} on {eng}: {exc}".replace("option 'method'", "--method")
+                               .replace("option 'dt'", "--dt")) from None
 
 
 def main(argv=None) -> int:
@@ -217,11 +259,7 @@ def _run_and_write(args, args_list, fm, params, controllers, engines, name, out,
     for ctrl in controllers:
         for eng in engines:
             progress.start(f"{ctrl} / {eng}")
-            opts = {"current_limit": args.current_limit} if args.current_limit else {}
-            if args.motor is not None:
-                opts["motor"] = args.motor
-            if ctrl == "lab":
-                opts.update(lab_options(args, eng))
+            opts = _options(args, ctrl, eng)
             r = fm.simulate(args.case, ctrl, engine=eng, params=params, duration=args.duration,
                             model=args.model, progress=None if args.quiet else progress, **opts)
             progress(1.0)
