@@ -8,9 +8,9 @@ import sys
 import time
 from pathlib import Path
 
-from .cli import OneLineParser, guarded, prepare_out_dir, remove_created_dirs
+from .cli_boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs
 from .errors import CliError
-from .cli_args import add_lab_flags, check_lab, engine_options, lab_options, parse_voltage_profile, positive_float
+from .cli_flags import add_lab_flags, check_lab, engine_options, lab_options, parse_voltage_profile, positive_float
 from .metrics import metric_window
 
 EXAMPLES = """examples:
@@ -220,7 +220,7 @@ def check_paths(args, fm, case, params, controllers, engines) -> None:
 def main(argv=None) -> int:
     """Run the command line with ``argv`` (default ``sys.argv[1:]``); return the exit code.
 
-    Every expected failure is one line on stderr with the exit code of :mod:`flexarm_mj.cli`
+    Every expected failure is one line on stderr with the exit code of :mod:`flexarm_mj.cli_boundary`
     (2 bad input, 1 unstable run, 130/143 SIGINT/SIGTERM); a traceback only with ``--debug``.
     """
     args_list = sys.argv[1:] if argv is None else list(argv)

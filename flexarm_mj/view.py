@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from .cli import OneLineParser, guarded
+from .cli_boundary import OneLineParser, guarded
 from .errors import CliError
 
 __all__ = ["main", "build_parser", "check_display", "playback_qpos"]
@@ -142,7 +142,7 @@ def _body(argv: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: the error boundary of :func:`flexarm_mj.cli.guarded` around the viewer."""
+    """Entry point: the error boundary of :func:`flexarm_mj.cli_boundary.guarded` around the viewer."""
     return guarded("flexarm_mj.view", _body, sys.argv[1:] if argv is None else list(argv))
 
 

@@ -23,14 +23,14 @@ stderr, nothing written), 130/143 interrupted (finished points are kept; --resum
 
 
 def main(argv=None) -> int:
-    """Run the sweep CLI; return the exit code (flexarm_mj.cli's boundary: one line, 2/1/130/143)."""
-    from ..cli import guarded
+    """Run the sweep CLI; return the exit code (flexarm_mj.cli_boundary's boundary: one line, 2/1/130/143)."""
+    from ..cli_boundary import guarded
 
     return guarded("flexarm_mj.sweep", _main, sys.argv[1:] if argv is None else list(argv))
 
 
 def _main(argv) -> int:
-    from ..cli import OneLineParser
+    from ..cli_boundary import OneLineParser
     from ..errors import ParameterError
 
     ap = OneLineParser(prog="python -m flexarm_mj.sweep", description="Run a sweep / Monte-Carlo "
