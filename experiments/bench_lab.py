@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 import flexarm_mj as fm
-from flexarm_mj.control.drive import DriveParams
+from flexarm_mj.hardware.drive import DriveParams
 from flexarm_mj.engines.mujoco import MujocoArm
 from flexarm_mj.engines.mujoco_sampled import default_dt
 

@@ -19,9 +19,9 @@ import numpy as np
 from flexarm_mj.analysis import lab as L
 from flexarm_mj.cases import CASES
 from flexarm_mj.control import make_controller
-from flexarm_mj.control.drive import DriveParams
+from flexarm_mj.hardware.drive import DriveParams
 from flexarm_mj.errors import ParameterError
-from flexarm_mj.control.sensors import DEFAULT_COUNTS, DEFAULT_CUTOFF
+from flexarm_mj.hardware.sensors import DEFAULT_COUNTS, DEFAULT_CUTOFF
 from flexarm_mj.engines.mujoco_sampled import default_dt
 from flexarm_mj.fileio import save_figure, write_text
 from flexarm_mj.names import POS
@@ -87,7 +87,7 @@ def main(argv=None):
     agree1 = L.figure_agreement("case1", dts=(5e-4, 1e-4, 2.5e-5), duration=T, substeps=(4, 8))
     print("case 3 ...", flush=True)
     c3 = L.case3_comparison(duration=T)
-    from flexarm_mj.control.voltage import DCMotorParams
+    from flexarm_mj.hardware.motor import DCMotorParams
 
     somm_p = CASES["case3"].default_params().replace(bs=0.5, ka=0.05)
     somm_m = DCMotorParams(V=12.0, ramp=5.0, V_max=48.0, i_max=20.0)

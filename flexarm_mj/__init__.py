@@ -2,10 +2,11 @@
 
 from .api import ENGINES, simulate
 from .cases import CASES, Case, get_case
-from .control import (EXTRA_CONTROLLERS, REGISTRY, ControlLaw, Controller, DCMotorParams, make_controller)
+from .control import EXTRA_CONTROLLERS, REGISTRY, ControlLaw, Controller, make_controller
 from .control import PAPER_CONTROLLERS as CONTROLLERS
 from .design import design_lqr, linearize, lqr
 from .dynamics import CORRECTED, PRINTED, ModelSpec
+from .hardware import DCMotorParams
 from .errors import DesignError, ParameterError, RenderUnavailable, SimulationError
 from .params import VARIANTS, ArmParams, load_params, variant
 from .result import NPZ_KEYS, SimResult

@@ -90,7 +90,7 @@ def lab_options(args, engine: str) -> dict:
     if args.delay is False:
         opts.pop("delay", None)
     if opts.pop("drive", False):
-        from .control.drive import DriveParams
+        from .hardware.drive import DriveParams
 
         opts["drive"] = DriveParams(lag=False)     # an ideal current loop (the design may then chatter)
     if engine == "mujoco" and args.dt is not None:

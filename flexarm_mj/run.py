@@ -141,7 +141,7 @@ def resolve(args):
     if args.voltage_profile is not None or (args.v_max is not None and args.case == "case3"):
         if args.case != "case3":
             raise CliError("--voltage-profile drives case3's motor 2 only")
-        from .control.voltage import DCMotorParams
+        from .hardware.motor import DCMotorParams
 
         motor = DCMotorParams() if args.v_max is None else DCMotorParams(V_max=args.v_max)
         args.motor = motor.replace(profile=args.voltage_profile) if args.voltage_profile is not None else motor

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj.control import REGISTRY, ControlLaw, DCMotorParams, Saturated, make_controller
+from flexarm_mj.control import REGISTRY, ControlLaw, Saturated, make_controller
+from flexarm_mj.hardware import DCMotorParams
 
 RNG = np.random.default_rng(8)
 

@@ -8,8 +8,8 @@ from flexarm_mj import run
 from flexarm_mj.cases import CASES, quintic_blend, smooth_start
 from flexarm_mj.control import make_controller
 from flexarm_mj.control.digital import DigitalLoop
-from flexarm_mj.control.drive import DriveParams
-from flexarm_mj.control.sensors import Sensors
+from flexarm_mj.hardware.drive import DriveParams
+from flexarm_mj.hardware.sensors import Sensors
 from flexarm_mj.errors import ParameterError, SimulationError
 from flexarm_mj.result import SimResult
 
@@ -184,7 +184,7 @@ def test_must_show_20s(engine):
 def test_case3_lab_both_engines_limits_voltage_and_link1():
     """Case 3: motor 2 on its voltage source (V(t) held per sample, in SimResult.voltage), link 1 by the
     lab design within motor 1's limits; both engines agree."""
-    from flexarm_mj.control.voltage import DCMotorParams
+    from flexarm_mj.hardware.motor import DCMotorParams
 
     motor = DCMotorParams()
     res = {e: fm.simulate("case3", "lab", engine=e, duration=3.5) for e in ("analytic", "mujoco")}
@@ -203,7 +203,7 @@ def test_case3_lab_both_engines_limits_voltage_and_link1():
 
 
 def test_case3_lab_bad_options():
-    from flexarm_mj.control.voltage import DCMotorParams
+    from flexarm_mj.hardware.motor import DCMotorParams
 
     with pytest.raises(ParameterError, match="L = 0"):
         fm.simulate("case3", "lab", duration=0.01, motor=DCMotorParams(L=1e-3))

@@ -13,7 +13,7 @@ import flexarm_mj as fm
 from flexarm_mj import run
 from flexarm_mj.analysis import sommerfeld as S
 from flexarm_mj.cases import Case, RegulateLink1Reference
-from flexarm_mj.control.voltage import DCMotorParams
+from flexarm_mj.hardware.motor import DCMotorParams
 
 # ---------------------------------------------------------------- voltage profiles
 

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..api import simulate
-from ..control import DCMotorParams
+from ..hardware import DCMotorParams
 from ..errors import SimulationError
 from ..names import PAPER_GROUPS
 from ..params import VARIANTS, ArmParams, variant

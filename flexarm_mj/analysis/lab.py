@@ -16,7 +16,7 @@ from ..api import simulate
 from ..cases import CASES
 from ..control import make_controller
 from ..control.digital import DigitalLoop
-from ..control.drive import DriveParams
+from ..hardware.drive import DriveParams
 from ..errors import SimulationError
 from ..names import PAPER_GROUPS, POS
 from ..params import variant
@@ -346,7 +346,7 @@ def case3_comparison(engines=("analytic", "mujoco"), duration: float = 20.0, par
     ``params``, ``motor`` (DCMotorParams) and ``lab_options`` (e.g. ``{"i_max": 40.0}``) change the
     setting; a lab design that cannot be built is a row with ``"error"``.
     """
-    from ..control.voltage import DCMotorParams
+    from ..hardware.motor import DCMotorParams
     from ..errors import ParameterError
 
     motor = motor or DCMotorParams()

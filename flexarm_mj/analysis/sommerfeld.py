@@ -1,6 +1,6 @@
 """The Sommerfeld effect of the voltage-driven unbalanced link (case 3): sweeps, branches, theory.
 
-Motor 2 is a DC motor driven by a voltage V(t) (:class:`~flexarm_mj.control.voltage.DCMotorParams`
+Motor 2 is a DC motor driven by a voltage V(t) (:class:`~flexarm_mj.hardware.motor.DCMotorParams`
 with a piecewise-linear ``profile``), link 1 is regulated at θ̃1 = π/3 by the case-3 controller
 (:class:`~flexarm_mj.control.voltage.VoltageDrive`). The unbalance M2·L2 turning at Ω shakes
 link 1; near the resonance of the regulated link 1 the rotor's power goes into vibration rather
@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..api import simulate
-from ..control.voltage import DCMotorParams
+from ..hardware.motor import DCMotorParams
 from ..errors import ParameterError
 from ..params import ArmParams
 from ..result import SimResult

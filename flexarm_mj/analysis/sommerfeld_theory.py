@@ -10,7 +10,7 @@ import numpy as np
 from .. import dynamics
 from ..cases import get_case
 from ..control import make_controller
-from ..control.voltage import DCMotorParams
+from ..hardware.motor import DCMotorParams
 from ..errors import ParameterError
 from ..params import ArmParams, variant
 

@@ -14,7 +14,8 @@ import numpy as np
 from .. import dynamics, mjcf
 from ..cases import Case, ConstantReference, get_case
 from ..control import Controller, make_controller
-from ..control.voltage import DCMotorParams, NativeVoltageDrive
+from ..control.voltage import NativeVoltageDrive
+from ..hardware.motor import DCMotorParams
 from ..dynamics import CORRECTED
 from ..engines import analytic
 from ..engines import mujoco as mj_engine

@@ -2,9 +2,10 @@
 
 A *sampled law* is what the engines' sampled paths run (``is_sampled(law)``): at each sample time
 t_k = k/rate the engine calls ``run.sample(k, t_k, x)`` with the true state x; the law reads its
-sensors (:mod:`.sensors`), computes a current command, and the drive (:mod:`.drive`) turns it
-into the :class:`~flexarm_mj.control.drive.Hold` the engine applies until t_k+1. The engine
-integrates the arm between samples (analytic: exactly for the held input; MuJoCo: ``mj_step``).
+sensors (:mod:`flexarm_mj.hardware.sensors`), computes a current command, and the drive
+(:mod:`flexarm_mj.hardware.drive`) turns it into the :class:`~flexarm_mj.hardware.drive.Hold` the
+engine applies until t_k+1. The engine integrates the arm between samples (analytic: exactly for
+the held input; MuJoCo: ``mj_step``).
 
 :class:`DigitalLoop` puts any :class:`~flexarm_mj.control.base.ControlLaw` in this loop (the
 paper's controllers too): its internal states advance by one explicit Euler step per sample, as a
@@ -20,8 +21,8 @@ import numpy as np
 
 from ..errors import ParameterError, SimulationError
 from ..names import POS, VEL
-from .drive import DriveParams, Hold, plain
-from .sensors import Sensors
+from ..hardware.drive import DriveParams, Hold, plain
+from ..hardware.sensors import Sensors
 
 __all__ = ["DigitalLoop", "SampledRun", "is_sampled", "check_rate", "Schedule", "schedule", "loop_matrix",
            "noise_gain"]

@@ -43,9 +43,9 @@ from ..errors import DesignError, ParameterError
 from ..names import POS
 from ..params import ArmParams
 from .digital import DigitalLoop, loop_matrix, noise_gain
-from .drive import DriveParams
+from ..hardware.drive import DriveParams
 from .flat import FlatTracking
-from .sensors import Sensors
+from ..hardware.sensors import Sensors
 
 __all__ = ["Q0", "LabDesign", "Plan", "design_lab", "planned_design", "LabLaw", "W_RANGE", "CHECK_POSES"]
 

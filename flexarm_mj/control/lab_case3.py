@@ -1,7 +1,7 @@
 """``controller="lab"`` on case 3: link 1 regulated within motor 1's limits, motor 2 on the voltage source.
 
 Case 3 has no reference for link 2: motor 2 is the energy-limited source (a
-:class:`~flexarm_mj.control.voltage.DCMotorParams` voltage V(t), its armature R, ke, V_max, i_max,
+:class:`~flexarm_mj.hardware.motor.DCMotorParams` voltage V(t), its armature R, ke, V_max, i_max,
 L = 0), and the speed link 2 reaches is what the motor and the arm settle to. The lab version:
 
 - **Motor 2**: the source voltage V(t_k + h/2) (mid-interval, the second-order approximation of
@@ -42,9 +42,9 @@ from ..cases import quintic_blend
 from ..errors import ParameterError
 from ..params import ArmParams
 from .digital import DigitalLoop, loop_matrix, noise_gain
-from .drive import DriveParams, SplitDrive
+from ..hardware.drive import DriveParams, SplitDrive
 from .lab import LabDesign, W_RANGE
-from .sensors import Sensors
+from ..hardware.sensors import Sensors
 
 __all__ = ["Q1", "SUBSYSTEM", "design_link1", "LabCase3Law", "link1_start"]
 

@@ -18,13 +18,14 @@ from ..params import ArmParams
 from .flat import FlatTracking
 from .gc import GravityCompensation
 from .digital import check_rate
-from .drive import DriveParams, SplitDrive
+from ..hardware.drive import DriveParams, SplitDrive
 from .lab import LabLaw, planned_design
 from .lab_case3 import LabCase3Law, design_link1
 from .linear import Controller
 from .saturation import Saturated
-from .sensors import DEFAULT_COUNTS, Sensors
-from .voltage import DCMotorParams, VoltageDrive
+from ..hardware.sensors import DEFAULT_COUNTS, Sensors
+from ..hardware.motor import DCMotorParams
+from .voltage import VoltageDrive
 
 __all__ = ["Entry", "REGISTRY", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
            "default_controllers", "motor_applies"]

@@ -45,7 +45,8 @@ def point_settings(spec, values: dict) -> dict:
     """
     from .. import __version__, engines
     from ..cases import get_case
-    from ..control import DCMotorParams, motor_applies
+    from ..control import motor_applies
+    from ..hardware import DCMotorParams
 
     kinds = {k: spec.kind(k) for k in values}
     arm = get_case(spec.case).default_params().as_dict()
@@ -83,7 +84,7 @@ def run_point(settings: dict, npz_dir: str | None = None) -> dict:
     default path (CVODES on the compiled closed loop), the fastest per core (``docs/sweeps.md``).
     """
     from .. import metrics, simulate
-    from ..control import DCMotorParams
+    from ..hardware import DCMotorParams
     from ..errors import SimulationError
     from ..params import ArmParams
 

@@ -27,7 +27,7 @@ Keys of ``[fixed]``, ``[grid]`` and ``[random]`` (one naming, checked before any
 - a controller option: ``gain``, ``point``, ``current_limit`` [A] and the controller's own
   (:attr:`flexarm_mj.control.registry.Entry.options`, e.g. ``feedforward``, ``integral_sign``);
 - a motor field of the ``voltage`` controller as ``motor.<field>`` (a
-  :class:`~flexarm_mj.control.voltage.DCMotorParams` field: ``motor.V`` [V], ``motor.R`` [Ω], …);
+  :class:`~flexarm_mj.hardware.motor.DCMotorParams` field: ``motor.V`` [V], ``motor.R`` [Ω], …);
   in TOML write ``"motor.V" = [...]`` or the dotted key ``motor.V = [...]``;
 - an engine option (``rtol``, ``atol``, ``dt_out`` [s], ``method``; MuJoCo also ``dt`` [s] …).
 
@@ -151,7 +151,8 @@ class SweepSpec:
 def classify(key: str, controller: str, engine: str, case: str) -> str:
     """Kind of a sweep key ("arm", "controller", "motor", "engine"); ParameterError if unknown."""
     from .. import engines
-    from ..control import REGISTRY, DCMotorParams, motor_applies
+    from ..control import REGISTRY, motor_applies
+    from ..hardware import DCMotorParams
     from ..params import ArmParams
 
     arm = [f.name for f in fields(ArmParams)]
@@ -304,7 +305,8 @@ def _check_values(spec: SweepSpec) -> None:
     """
     from .. import engines
     from ..cases import get_case
-    from ..control import DCMotorParams, make_controller
+    from ..control import make_controller
+    from ..hardware import DCMotorParams
     from ..params import ArmParams
 
     eng = engines.load(spec.engine)

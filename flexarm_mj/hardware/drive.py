@@ -8,7 +8,7 @@ field       default   where the number comes from
 kt          0.8       the paper's Table 1 [N m/A] (taken from :class:`ArmParams`, not repeated here)
 ke          0.8       = kt: in SI units the back-EMF constant [V s/rad] equals kt for an ideal motor
 R           1.0 Ω     a representative armature resistance for a torque motor of this kt (the same
-                      value as :class:`~flexarm_mj.control.voltage.DCMotorParams`); user-settable
+                      value as :class:`~flexarm_mj.hardware.motor.DCMotorParams`); user-settable
 L           2e-3 H    a representative armature inductance (time constant L/R = 2 ms)
 i_max       30 A      must hold the case-1 pose with margin: ≥ 1.3 × 21.9 A = 28.5 A (issue 10)
 V_max       48 V      a common industrial DC bus; R·i_max = 30 V leaves 18 V for back-EMF
@@ -38,7 +38,7 @@ Modes (one hold interval [t_k, t_k+1) of the digital loop):
 Both are expressed as a :class:`Hold`: i(t) = clip(i0 + slope·ω(t), ±i_max) over the interval.
 
 :class:`SplitDrive` (case 3 of the lab): motor 1 through a :class:`DriveParams` drive, motor 2 fed
-by the voltage source of a :class:`~flexarm_mj.control.voltage.DCMotorParams` (the energy-limited
+by the voltage source of a :class:`~flexarm_mj.hardware.motor.DCMotorParams` (the energy-limited
 source: its own R, ke, V_max, i_max; L = 0). Its command is [i1 [A], V2 [V]].
 """
 
@@ -47,13 +47,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from ..errors import ParameterError
 from ..params import check_number
+from .armature import Armature
 
-__all__ = ["DriveParams", "SplitDrive", "Hold", "DRIVE_MODES", "plain"]
+__all__ = ["DriveParams", "SplitDrive", "Hold", "DRIVE_MODES", "plain", "lag_mean"]
 
 DRIVE_MODES = ("current", "voltage")
 _ZERO2 = np.zeros(2)
@@ -65,6 +67,26 @@ def plain(v):
     """A float, or a list of floats for an array (for ``SimResult.info``, which is JSON)."""
     a = np.asarray(v, float)
     return float(a) if a.ndim == 0 else a.tolist()
+
+
+def lag_mean(wc: float, a, b):
+    """Mean of e^{−ωc τ} over τ in [a, b] [s]: (e^{−ωc a} − e^{−ωc b}) / (ωc (b − a)).
+
+    The current loop's step response i(τ) = i_c + (i(t_k) − i_c) e^{−ωc τ} averages over [a, b]
+    to i_c + (i(t_k) − i_c) · lag_mean: what an engine applies as the constant current of a step
+    that spans [a, b] of a hold. Floats give a float (``math.exp``); arrays of one shape give an
+    array (``numpy.exp``), elementwise.
+
+    Parameters
+    ----------
+    wc : float
+        Current-loop bandwidth 2π f [rad/s], > 0.
+    a, b : float or ndarray
+        Interval ends after the sample [s], b > a.
+    """
+    if isinstance(a, float) and isinstance(b, float):
+        return (math.exp(-wc * a) - math.exp(-wc * b)) / (wc * (b - a))
+    return (np.exp(-wc * a) - np.exp(-wc * b)) / (wc * (b - a))
 
 
 class Hold:
@@ -129,14 +151,12 @@ class Hold:
         """The hold applied over [a, b] [s] after the sample: the lagged currents' exact mean there."""
         if self.lag is None:
             return self
-        w = self.wc
-        return Hold(self.i0 + self.jump * ((math.exp(-w * a) - math.exp(-w * b)) / (w * (b - a))), self.slope,
-                    self.i_max)
+        return Hold(self.i0 + self.jump * lag_mean(self.wc, a, b), self.slope, self.i_max)
 
 
 @dataclass(frozen=True)
-class DriveParams:
-    """Both motor drives (identical, as the paper's motors).
+class DriveParams(Armature):
+    """Both motor drives (identical, as the paper's motors): the motor's :class:`Armature` and its bridge.
 
     Parameters
     ----------
@@ -160,20 +180,19 @@ class DriveParams:
         ideal current loop; ``renders/lab_report.md`` gives what the lag changes).
     """
 
-    R: float = 1.0
     L: float = 2e-3
-    ke: float = 0.8
     i_max: float = 30.0
     V_max: float = 48.0
     mode: str = "current"
     bandwidth: float = 2000.0
     lag: bool = True
 
+    kind: ClassVar[str] = "drive parameter"
+
     def __post_init__(self):
-        rules = {"R": "positive", "L": "nonnegative", "ke": "positive", "i_max": "positive", "V_max": "positive",
-                 "bandwidth": "positive"}
-        for name, rule in rules.items():
-            object.__setattr__(self, name, check_number("drive parameter", name, getattr(self, name), rule))
+        super().__post_init__()
+        for name in ("i_max", "V_max", "bandwidth"):
+            object.__setattr__(self, name, check_number(self.kind, name, getattr(self, name), "positive"))
         if not isinstance(self.lag, bool):
             raise ParameterError(f"drive lag must be True or False, got {self.lag!r}")
         if self.mode not in DRIVE_MODES:
@@ -184,15 +203,22 @@ class DriveParams:
 
     def current_range(self, omega) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) currents [A] the drive can deliver at motor speeds ω (2,) [rad/s] (current mode)."""
-        emf = self.ke * omega
-        lo = np.maximum((-self.V_max - emf) / self.R, -self.i_max)
-        hi = np.minimum((self.V_max - emf) / self.R, self.i_max)
+        lo = np.maximum(self.current(-self.V_max, omega), -self.i_max)
+        hi = np.minimum(self.current(self.V_max, omega), self.i_max)
         return lo, np.maximum(hi, lo)
 
     @property
     def lag_mask(self):
         """Motors (2,) whose current lags (current mode with ``lag``), or None."""
         return _BOTH if self.lag and self.mode == "current" else None
+
+    @property
+    def step_volts(self) -> float:
+        """Volts per ampere of a command step the current loop needs at once: L ωc [V/A] (0 without a lag).
+
+        Just after a step Δi the current rises at ωc Δi, so the terminal voltage carries L ωc Δi.
+        """
+        return self.L * 2.0 * math.pi * self.bandwidth if self.lag_mask is not None else 0.0
 
     def hold(self, i_cmd, omega, omega_est=None, start=None) -> Hold:
         """The :class:`Hold` for a commanded current i_cmd (2,) [A].
@@ -202,7 +228,7 @@ class DriveParams:
         default ``omega``); ``start`` (2,) [A] the actual current at the sample (with ``lag``).
         """
         if self.mode == "current":        # = clip(i_cmd, current_range(ω)), on floats (the hot path)
-            R, Vm, ke, im = self.R, self.V_max, self.ke, self.i_max
+            Vm, im = self.V_max, self.i_max
             om, ic = omega.tolist(), i_cmd.tolist()        # Python floats: ~10× faster than numpy scalars here
             out = [0.0, 0.0]
             if self.lag:
@@ -210,26 +236,27 @@ class DriveParams:
                 start = np.zeros(2) if start is None else start
                 Lw, st = self.L * wc, start.tolist()
             for k in range(2):
-                emf = ke * om[k]
-                lo = max((-Vm - emf) / R, -im)
-                hi = min((Vm - emf) / R, im)
+                lo = max(self.current(-Vm, om[k]), -im)
+                hi = min(self.current(Vm, om[k]), im)
                 if self.lag and Lw > 0.0:  # the bridge's V_max at the step: V(0) = R i0 + L ωc (i_c − i0) + ke ω
                     i0 = st[k]
-                    lo = max(lo, i0 + (-Vm - R * i0 - emf) / Lw)
-                    hi = min(hi, i0 + (Vm - R * i0 - emf) / Lw)
+                    lo = max(lo, i0 + self.inductive_voltage(-Vm, i0, om[k]) / Lw)
+                    hi = min(hi, i0 + self.inductive_voltage(Vm, i0, om[k]) / Lw)
                 out[k] = min(max(ic[k], lo), max(hi, lo))
             if self.lag:
                 return Hold(np.array(out), _ZERO2, im, self.lag_mask, start, wc)
             return Hold(np.array(out), _ZERO2, im)
         # voltage mode
         w = np.asarray(omega if omega_est is None else omega_est, float)
-        V = np.clip(self.R * i_cmd + self.ke * w, -self.V_max, self.V_max)
-        return Hold(V / self.R, np.full(2, -self.ke / self.R), self.i_max)
+        V = np.clip(self.R * i_cmd + self.back_emf(w), -self.V_max, self.V_max)
+        i0, slope = self.current_affine(V)
+        return Hold(i0, np.full(2, slope), self.i_max)
 
     def voltage(self, i, omega, di=0.0) -> np.ndarray:
         """Terminal voltage R i + L di/dt + ke ω [V] for currents i [A], motor speeds ω [rad/s] and
-        di/dt [A/s] (..., 2) (di/dt = 0 in a hold without a current-loop lag)."""
-        return self.R * i + self.L * di + self.ke * omega
+        di/dt [A/s] (..., 2) (di/dt = 0 in a hold without a current-loop lag): the drive's
+        :meth:`Armature.terminal_voltage`."""
+        return self.terminal_voltage(i, omega, di)
 
     def actuators(self) -> tuple:
         """Per motor (mode, R [Ω], ke [V s/rad], i_max [A], V_max [V]): what MuJoCo's actuators are set from."""
@@ -290,6 +317,11 @@ class SplitDrive:
         return self._ke
 
     @property
+    def L(self) -> np.ndarray:
+        """Armature inductances (2,) [H] (motor 2: 0)."""
+        return self._L
+
+    @property
     def bandwidth(self) -> float:
         return self.drive.bandwidth
 
@@ -303,12 +335,14 @@ class SplitDrive:
         h1 = self.drive.hold(np.array([float(cmd[0]), 0.0]), omega, omega_est, start)
         m = self.motor
         V2 = min(max(float(cmd[1]), -m.V_max), m.V_max)
-        return Hold(np.array([h1.i0[0], V2 / m.R]), np.array([h1.slope[0], -m.ke / m.R]), self._i_max,
+        i2, slope2 = m.current_affine(V2)
+        return Hold(np.array([h1.i0[0], i2]), np.array([h1.slope[0], slope2]), self._i_max,
                     self.lag_mask, h1.start, h1.wc)
 
     def voltage(self, i, omega, di=0.0) -> np.ndarray:
-        """Terminal voltages R i + L di/dt + ke ω (..., 2) [V] (motor 2: L = 0)."""
-        return self._R * i + self._L * di + self._ke * omega
+        """Terminal voltages R i + L di/dt + ke ω (..., 2) [V] (motor 2: L = 0): the
+        :meth:`Armature.terminal_voltage` formula on the per-motor arrays :attr:`R`, :attr:`L`, :attr:`ke`."""
+        return Armature.terminal_voltage(self, i, omega, di)
 
     def actuators(self) -> tuple:
         m = self.motor

@@ -1,0 +1,146 @@
+"""Motor 2 as an energy-limited source: a DC motor fed a voltage V(t) (a ramp or a piecewise-linear profile).
+
+Case 3's motor 2 (controllers ``voltage`` and ``lab``): its :class:`~flexarm_mj.hardware.armature.Armature`
+R, L, ke, the voltage it is given, and the drive's voltage and current limits. The speed link 2
+reaches is what the motor and the arm settle to (:func:`~flexarm_mj.hardware.armature.steady_speed`
+on a light load).
+"""
+
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..params import check_number
+from .armature import Armature
+
+__all__ = ["DCMotorParams", "check_profile"]
+
+
+@dataclass(frozen=True)
+class DCMotorParams(Armature):
+    """Motor 2 on a voltage source: its :class:`Armature` (L di/dt = V − R i − ke θ̇M2, torque kt·i,
+    kt from ArmParams), the voltage V(t) and the drive's limits.
+
+    Parameters
+    ----------
+    R : float
+        Armature resistance [Ω], > 0.
+    L : float
+        Armature inductance [H], >= 0 (0: the current follows the voltage instantly).
+    ke : float
+        Back-EMF constant [V s/rad], > 0 (equal to kt [N m/A] for an ideal motor in SI units).
+    V : float
+        Supply voltage after the ramp [V].
+    ramp : float
+        Time to ramp the voltage from 0 to V [s], >= 0.
+    V_max : float
+        Voltage limit [V], > 0 (the applied voltage is clipped to ±V_max).
+    i_max : float
+        Current limit of the drive [A], > 0 (the armature current is clipped to ±i_max; with
+        L > 0 the drive clips the voltage so that the current stays within the limit).
+    profile : sequence of (t [s], V [V]) pairs, optional
+        A piecewise-linear voltage profile that replaces the ramp (``V`` and ``ramp`` are then
+        unused): V(t) is interpolated linearly between the points, held at the first voltage
+        before the first time and at the last voltage after the last time. At least two points;
+        times finite, >= 0 and strictly increasing; voltages finite with |V| <= V_max (else
+        :class:`~flexarm_mj.errors.ParameterError`). Stored as a tuple of float pairs.
+
+    Examples
+    --------
+    >>> m = DCMotorParams(profile=((0, 0), (100, 34), (200, 0)), V_max=34)
+    >>> m.voltage(50.0), m.voltage(150.0)
+    (17.0, 17.0)
+    """
+
+    V: float = 12.0
+    ramp: float = 1.0
+    V_max: float = 24.0
+    i_max: float = 20.0
+    profile: tuple | None = None
+
+    kind: ClassVar[str] = "motor parameter"
+
+    # ``voltage(t)`` is the source's voltage at a time; the circuit's is ``terminal_voltage(i, ω, di)``.
+
+    def __post_init__(self):
+        super().__post_init__()
+        for name, rule in (("V", "finite"), ("ramp", "nonnegative"), ("V_max", "positive"), ("i_max", "positive")):
+            object.__setattr__(self, name, check_number(self.kind, name, getattr(self, name), rule))
+        if self.profile is not None:
+            prof = check_profile(self.profile, self.V_max)
+            object.__setattr__(self, "profile", prof)
+            ts = tuple(p[0] for p in prof)
+            vs = tuple(p[1] for p in prof)
+            slopes = tuple((vs[k + 1] - vs[k]) / (ts[k + 1] - ts[k]) for k in range(len(ts) - 1))
+            object.__setattr__(self, "_prof", (ts, vs, slopes))
+
+    def voltage(self, t: float) -> float:
+        """Applied voltage at t [s] [V]: the profile if given, else the ramp then constant; clipped to ±V_max.
+
+        A scalar fast path (called in the right-hand side): a bisection over the profile times.
+        """
+        if self.profile is not None:
+            ts, vs, slopes = self._prof
+            if t <= ts[0]:
+                return vs[0]
+            k = bisect.bisect_right(ts, t) - 1
+            if k >= len(slopes):
+                return vs[-1]
+            return vs[k] + slopes[k] * (t - ts[k])
+        v = self.V if self.ramp == 0 or t >= self.ramp else self.V * t / self.ramp
+        return min(max(v, -self.V_max), self.V_max)
+
+    def voltages(self, t) -> np.ndarray:
+        """:meth:`voltage` at each time of ``t`` (N,) [s], shape (N,) [V]."""
+        t = np.atleast_1d(np.asarray(t, float))
+        if self.profile is not None:
+            ts, vs, _ = self._prof
+            return np.interp(t, ts, vs)
+        v = np.where((self.ramp == 0) | (t >= self.ramp), self.V, self.V * t / (self.ramp or 1.0))
+        return np.clip(v, -self.V_max, self.V_max)
+
+    def replace(self, **changes) -> "DCMotorParams":
+        return dataclasses.replace(self, **changes)
+
+
+def check_profile(profile, V_max: float = math.inf) -> tuple:
+    """Validate a piecewise-linear voltage profile; return it as a tuple of (t [s], V [V]) float pairs.
+
+    Raises
+    ------
+    ParameterError
+        Fewer than two points, a point that is not a (t, V) pair of real numbers, a time that is
+        negative, non-finite or not strictly after the previous one, or a voltage that is
+        non-finite or beyond ±V_max.
+    """
+    try:
+        pts = [tuple(p) for p in profile]
+    except TypeError:
+        raise ParameterError(f"voltage profile must be a sequence of (t [s], V [V]) pairs, got {profile!r}") from None
+    if len(pts) < 2:
+        raise ParameterError(f"voltage profile needs at least two (t, V) points, got {len(pts)}")
+    out = []
+    for k, p in enumerate(pts):
+        if len(p) != 2 or any(isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating))
+                              for v in p):
+            raise ParameterError(f"voltage profile point {k} must be a (t [s], V [V]) pair of numbers, got {p!r}")
+        t, v = float(p[0]), float(p[1])
+        if not (math.isfinite(t) and math.isfinite(v)):
+            raise ParameterError(f"voltage profile point {k} must be finite, got (t, V) = ({p[0]!r}, {p[1]!r})")
+        if t < 0:
+            raise ParameterError(f"voltage profile time {k} must be >= 0 s, got {t:g}")
+        if out and t <= out[-1][0]:
+            raise ParameterError(f"voltage profile times must be strictly increasing: point {k} at t = {t:g} s "
+                                 f"follows t = {out[-1][0]:g} s")
+        if abs(v) > V_max:
+            raise ParameterError(f"voltage profile point {k}: |V| = {abs(v):g} V exceeds V_max = {V_max:g} V "
+                                 "(raise V_max; --v-max on the command line)")
+        out.append((t, v))
+    return tuple(out)
