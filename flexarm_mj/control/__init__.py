@@ -11,6 +11,8 @@ module              what
 ``saturation``      current limit around any law (:class:`Saturated`)
 ``digital``         the sampled loop around any law (:class:`DigitalLoop`)
 ``lab``             the lab controller designed within the limits (:class:`LabLaw`)
+``lab_case3``       the lab controller on case 3: link 1 only, motor 2 on its source
+``lab_search``      the lab design search, one for every case (:class:`LabDesign`)
 ``registry``        :data:`REGISTRY`, :func:`make_controller`
 ==================  ===========================================================
 
@@ -20,7 +22,8 @@ voltage source) is :mod:`flexarm_mj.hardware`.
 
 from .base import ControlLaw, LawBase, is_control_law
 from .digital import DigitalLoop, is_sampled
-from .lab import LabDesign, LabLaw
+from .lab import LabLaw
+from .lab_search import LabDesign
 from .flat import FlatTracking
 from .gc import GravityCompensation
 from .linear import FEEDFORWARDS, Controller

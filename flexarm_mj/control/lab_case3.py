@@ -21,11 +21,12 @@ L = 0), and the speed link 2 reaches is what the motor and the arm settle to. Th
   states enter as the disturbance), Q = w·diag(1e5, 1, 1e3, 0.01) (the entries of the lab's Q0),
   R = 1. w is the largest value in [1e-3, 1e6] for which the planned current (τ* over the start
   and every θ2, at link 2's steady speed under the source's largest voltage over the horizon,
-  ω = kt V/R / (ka + bv + kt ke/R); a transient overspeed is not in the bound) plus the encoders' worst-case feedback stays within (1 − margin) of
-  motor 1's i_max and V_max, and the subsystem loop (with the velocity filter) is stable at
-  θ2 = 0, π/2, π, −π/2 and with M2, ks or bs off by ±10 %. With the current loop simulated
-  (``DriveParams(lag=True)``, the default) the voltage bound includes L ωc × the sensors' per-sample current
-  step, as in :func:`~flexarm_mj.control.lab.design_lab`. Without a one-sample delay only.
+  :func:`~flexarm_mj.hardware.armature.steady_speed`; a transient overspeed is not in the bound)
+  plus the encoders' worst-case feedback stays within (1 − margin) of motor 1's i_max and V_max,
+  and the subsystem loop (with the velocity filter) is stable at θ2 = 0, π/2, π, −π/2 and with M2,
+  ks or bs off by ±10 %. With the current loop simulated (``DriveParams(lag=True)``, the default)
+  the voltage bound includes L ωc × the sensors' per-sample current step. The search is the one of
+  :func:`~flexarm_mj.control.lab.design_lab` (:mod:`.lab_search`). Without a one-sample delay only.
 """
 
 from __future__ import annotations
@@ -34,17 +35,19 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm, solve_discrete_are
+from scipy.linalg import expm
 
 from .. import dynamics
-from ..design import linearize
 from ..cases import quintic_blend
+from ..design import linearize
 from ..errors import ParameterError
-from ..params import ArmParams
-from .digital import DigitalLoop, loop_matrix, noise_gain
+from ..hardware.armature import steady_speed
 from ..hardware.drive import DriveParams, SplitDrive
-from .lab import LabDesign, W_RANGE
 from ..hardware.sensors import Sensors
+from ..params import ArmParams
+from .digital import DigitalLoop
+from .lab import MISMATCH
+from .lab_search import Budget, LabDesign, LoopModel, search_weight
 
 __all__ = ["Q1", "SUBSYSTEM", "design_link1", "LabCase3Law", "link1_start"]
 
@@ -79,17 +82,6 @@ def _zoh(params: ArmParams, period: float, theta2: float, theta1: float = math.p
     return E[:4, :4], E[:4, 4:]
 
 
-def _dlqr(Ad, Bd, w):
-    P = solve_discrete_are(Ad, Bd, w * Q1, np.eye(1))
-    K = np.linalg.solve(np.eye(1) + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
-    return K, np.linalg.eigvals(Ad - Bd @ K)
-
-
-def steady_speed(params: ArmParams, motor, V: float) -> float:
-    """Link 2's steady speed [rad/s] under a source voltage V [V]: kt V/R = (ka + bv + kt ke/R) ω."""
-    return params.kt * V / motor.R / (params.ka + params.bv + params.kt * motor.ke / motor.R)
-
-
 def _torque(p, q1, q2, dq1, dq2, ddq1, xp=np):
     """τ* of the module docstring (link 1's transmission torque; θ̈2 = 0), elementwise in ``xp``."""
     m11, _, _ = dynamics.mass_terms(q2, p, xp)
@@ -102,7 +94,8 @@ def design_link1(params: ArmParams, reference, drive: DriveParams, motor, sensor
                  margin: float = 0.1, horizon: float = 20.0) -> LabDesign:
     """The largest weight w whose planned + worst-case feedback current fits motor 1's limits (module docstring).
 
-    Returns a :class:`~flexarm_mj.control.lab.LabDesign` whose K (2, 8) acts on θ1, θ̇1, θM1, θ̇M1
+    The search is :func:`~flexarm_mj.control.lab_search.search_weight` on the link-1/motor-1 block.
+    Returns a :class:`~flexarm_mj.control.lab_search.LabDesign` whose K (2, 8) acts on θ1, θ̇1, θM1, θ̇M1
     (row 2 is zero: motor 2 is not feedback-controlled); motor 2's entries are its source's worst
     case (the stall current min(V_max/R, i_max) and V_max). Raises :class:`ParameterError` when
     the planned motion alone does not fit, naming the limit and the value it would need.
@@ -115,74 +108,27 @@ def design_link1(params: ArmParams, reference, drive: DriveParams, motor, sensor
     th2 = np.linspace(-math.pi, math.pi, 73)[:, None]
     tau = np.abs(_torque(p, q1[None], th2, dq1[None], w2, ddq1[None])).max(axis=0)
     uff = (p.J * np.abs(ddq1) + p.bv * np.abs(dq1) + tau) / p.kt
-    planned_i, planned_v = float(uff.max()), float((drive.R * uff + drive.ke * np.abs(dq1)).max())
-    cap_i, cap_v = (1.0 - margin) * drive.i_max, (1.0 - margin) * drive.V_max
-    for name, need, cap, lim, unit in (("i_max", planned_i, cap_i, drive.i_max, "A"),
-                                       ("V_max", planned_v, cap_v, drive.V_max, "V")):
-        if need > cap:
-            raise ParameterError(f"{name} = {lim:g} {unit} cannot carry case 3's planned link-1 motion: motor 1 "
-                                 f"needs {need:.4g} {unit} before any feedback, so {name} >= "
-                                 f"{need / (1.0 - margin):.4g} {unit} with the {margin:.0%} margin")
+    budget = Budget(current=uff[:, None], emf=drive.back_emf(np.abs(dq1))[:, None], R=drive.R, i_max=drive.i_max,
+                    V_max=drive.V_max, margin=margin, step_volts=drive.step_volts, motors=(1,),
+                    what="case 3's planned link-1 motion")
+    budget.require()        # before the 29 models are built
     Ad, Bd = _zoh(p, h, math.pi / 2)
     checks = [_zoh(p, h, a) for a in _POSES2]
-    for name in ("M2", "ks", "bs"):
+    for name in MISMATCH:
         for f in (0.9, 1.1):
             pp = p.replace(**{name: f * getattr(p, name)})
             checks += [_zoh(pp, h, a) for a in _POSES2]
-    eps = sensors.error_bound(h)[[0, 4]]
-    sub = dict(pos=[0, 2], vel=[1, 3])
-
-    slew = drive.L * 2.0 * math.pi * drive.bandwidth if drive.lag_mask is not None else 0.0
-
-    def status(w):
-        K, E = _dlqr(Ad, Bd, w)
-        fb = float((noise_gain(Ad, Bd, K, sensors, h, **sub) @ eps)[0])
-        i_b, v_b = planned_i + fb, float((drive.R * (uff + fb) + drive.ke * np.abs(dq1)).max())
-        if slew:        # the current loop's L di/dt for the sensors' sample-to-sample steps
-            v_b += slew * float((noise_gain(Ad, Bd, K, sensors, h, increment=True, **sub) @ eps)[0])
-        if not np.all(np.abs(E) < 1.0):
-            reason = "stability"
-        elif i_b > cap_i:
-            reason = "i_max"
-        elif v_b > cap_v:
-            reason = "V_max"
-        elif not all(np.max(np.abs(np.linalg.eigvals(loop_matrix(A_, B_, K, sensors, h, **sub)))) < 1.0
-                     for A_, B_ in checks):
-            reason = "stability"
-        else:
-            reason = None
-        return reason, K, E, fb, i_b, v_b
-
-    lo, hi = math.log10(W_RANGE[0]), math.log10(W_RANGE[1])
-    g = hi
-    r = status(10 ** g)
-    limited = "w_max"
-    if r[0] is not None:
-        limited = r[0]
-        while r[0] is not None and g > lo:     # half decades down to the first that fits
-            g -= 0.5
-            r = status(10 ** g)
-        if r[0] is not None:
-            raise ParameterError(f"no weight w in [{W_RANGE[0]:g}, {W_RANGE[1]:g}] fits motor 1's limits at "
-                                 f"rate {rate:g} Hz ({r[0]} with the softest design; a finer encoder, less noise "
-                                 "or a higher rate)")
-        a, b = g, g + 0.5
-        while b - a > 0.02:
-            mid = 0.5 * (a + b)
-            rm = status(10 ** mid)
-            if rm[0] is None:
-                a, r = mid, rm
-            else:
-                b, limited = mid, rm[0]
-        g = a
-    _, K4, E, fb, i_b, v_b = r
+    loop = LoopModel(Ad, Bd, Q1, tuple(checks), sensors, h, sensors.error_bound(h)[[0, 4]], pos=(0, 2), vel=(1, 3))
+    d = search_weight(loop, budget, rate)
     K = np.zeros((2, 8))
-    K[0, SUBSYSTEM] = K4[0]
+    K[0, SUBSYSTEM] = d.K[0]
     stall = min(motor.V_max / motor.R, motor.i_max)
-    return LabDesign(K=K, w=float(10 ** g), eig=E, planned_current=np.array([planned_i, stall]),
-                     planned_voltage=np.array([planned_v, motor.V_max]), feedback_bound=np.array([fb, 0.0]),
-                     current_bound=np.array([i_b, stall]), voltage_bound=np.array([v_b, motor.V_max]),
-                     margin=margin, limited_by=limited, i_max=np.array([drive.i_max, motor.i_max]),
+    return LabDesign(K=K, w=d.w, eig=d.eig, planned_current=np.array([d.planned_current[0], stall]),
+                     planned_voltage=np.array([d.planned_voltage[0], motor.V_max]),
+                     feedback_bound=np.array([d.feedback_bound[0], 0.0]),
+                     current_bound=np.array([d.current_bound[0], stall]),
+                     voltage_bound=np.array([d.voltage_bound[0], motor.V_max]),
+                     margin=margin, limited_by=d.limited_by, i_max=np.array([drive.i_max, motor.i_max]),
                      V_max=np.array([drive.V_max, motor.V_max]))
 
 
