@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
+from flexarm_mj.hardware import steady_speed
 
 
 def test_gc_removes_the_gravity_sag_case1():
@@ -77,7 +78,7 @@ def test_energy_limited_source_speed_depends_on_load():
     assert speeds[1.0] < speeds[0.5] < speeds[0.05]
     # the free-running speed follows the motor balance kt(V − ke ω)/R = (ka + bv) ω for a light load
     p, m = fm.ArmParams(), fm.DCMotorParams()
-    w0 = p.kt * m.V / (m.R * (p.ka + p.bv) + p.kt * m.ke)
+    w0 = steady_speed(p, m, m.V)
     assert abs(speeds[0.05] / w0 - 1) < 0.01
 
 

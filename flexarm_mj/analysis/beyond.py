@@ -13,6 +13,7 @@ import numpy as np
 
 from ..api import simulate
 from ..hardware import DCMotorParams
+from ..hardware import steady_speed as motor_steady_speed
 from ..errors import SimulationError
 from ..names import PAPER_GROUPS
 from ..params import VARIANTS, ArmParams, variant
@@ -85,9 +86,10 @@ def flat_improvement(res: dict, engine: str, variants=tuple(VARIANTS)) -> dict:
 
 
 def steady_speed(params: ArmParams | None = None, motor: DCMotorParams | None = None) -> float:
-    """Light-load steady speed kt·V / (R(ka + bv) + kt·ke) of the voltage-driven link 2 [rad/s]."""
+    """Light-load steady speed kt·V / (R(ka + bv) + kt·ke) of the voltage-driven link 2 [rad/s] under
+    the source's final voltage ``motor.V`` (:func:`flexarm_mj.hardware.steady_speed`)."""
     p, m = params or ArmParams(), motor or DCMotorParams()
-    return p.kt * m.V / (m.R * (p.ka + p.bv) + p.kt * m.ke)
+    return motor_steady_speed(p, m, m.V)
 
 
 def source_runs(engines: Sequence[str], loads=LOADS) -> dict:

@@ -10,6 +10,7 @@ import numpy as np
 from .. import dynamics
 from ..cases import get_case
 from ..control import make_controller
+from ..hardware.armature import steady_speed
 from ..hardware.motor import DCMotorParams
 from ..errors import ParameterError
 from ..params import ArmParams, variant
@@ -61,9 +62,9 @@ def sweep_motor(V_hi: float = 34.0, rate: float = 0.34, V_lo: float = 0.0, settl
 
 
 def friction_only_speed(params: ArmParams, motor: DCMotorParams, V) -> np.ndarray:
-    """Steady rotor speed when only friction loads it [rad/s]: kt(V − ke Ω)/R = (ka + bv) Ω, V [V] (N,)."""
-    V = np.asarray(V, float)
-    return params.kt * V / (motor.R * (params.ka + params.bv) + params.kt * motor.ke)
+    """Steady rotor speed when only friction loads it [rad/s]: kt(V − ke Ω)/R = (ka + bv) Ω, V [V] (N,)
+    (:func:`flexarm_mj.hardware.steady_speed`: the Sommerfeld curve without the resonance)."""
+    return steady_speed(params, motor, np.asarray(V, float))
 
 
 def _closed_loop_matrices(params: ArmParams, motor: DCMotorParams, thetas, clamp_motor1: bool = False):

@@ -25,6 +25,7 @@ from ..cases import Case
 from ..control.digital import is_sampled, schedule
 from ..dynamics import ModelSpec, resolve_model
 from ..errors import ParameterError
+from ..hardware.drive import lag_mean as current_loop_mean
 from ..params import ArmParams
 from ..result import SimResult
 from .base import BLOWUP, failure
@@ -130,8 +131,8 @@ def run_sampled(case: Case, law, params: ArmParams, model: str | ModelSpec, dura
     chunk = int(np.gcd(sch.sample_every, sch.out_every))
     if lag:     # Hold.over's mean over physics step s of a sample: i0 + (start − i0) lag_mean[s]
         wc = 2.0 * np.pi * law.drive.bandwidth
-        edges = np.exp(-wc * dt * np.arange(sch.sample_every + 1))
-        lag_mean = (edges[:-1] - edges[1:]) / (wc * dt)
+        edges = dt * np.arange(sch.sample_every + 1)
+        lag_mean = current_loop_mean(wc, edges[:-1], edges[1:])
     step = mujoco.mj_step
     t0 = time.perf_counter()
     nxt = 0.0
