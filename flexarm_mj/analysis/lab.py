@@ -259,7 +259,8 @@ def chatter(r, K, window=None) -> dict:
 
     d = DriveParams()
     i, om = r.current, r.x[:, [5, 7]]          # a 2 kHz loop settles within the sample (80 µs ≪ 1 ms)
-    need = d.R * i[1:] + d.L * 2.0 * np.pi * d.bandwidth * np.diff(i, axis=0) + d.ke * om[1:]
+    # the terminal voltage R i + L di/dt + ke ω with each sample's step Δi taken at the loop's rate ωc Δi
+    need = d.terminal_voltage(i[1:], om[1:], 2.0 * np.pi * d.bandwidth * np.diff(i, axis=0))
     return {"step_rms_A": rms(di), "max_step_A": np.abs(di).max(axis=0).tolist(), "vel_share_A": rms(vel),
             "pos_share_A": rms(pos), "v_needed": np.abs(need).max(axis=0).tolist(),
             "at_V_limit": float(np.mean(np.abs(r.voltage).max(axis=1) >= 0.999 * d.V_max))}

@@ -179,7 +179,7 @@ def quasi_static(params: ArmParams | None = None, motor: DCMotorParams | None = 
     load = (params.ka + params.bv) * W + resp["drag"]
     pv, ps, pst, nstable = [], [], [], []
     for v in V:
-        g = params.kt * (v - motor.ke * W) / motor.R - load
+        g = params.kt * motor.current(v, W) - load
         k = np.flatnonzero(np.sign(g[:-1]) != np.sign(g[1:]))
         ws = W[k] - g[k] * (W[k + 1] - W[k]) / (g[k + 1] - g[k])
         st = g[k + 1] < g[k]

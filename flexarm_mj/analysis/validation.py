@@ -230,7 +230,7 @@ def native_dcmotor_check(params: ArmParams | None = None, motor: DCMotorParams |
     arm = mj_engine.MujocoArm(params, xml=mjcf.arm_xml(params, motor2=motor))
     native = mj_engine.run(case, native_ctrl, params, "corrected", duration, arm=arm)
     # the native run's "current" column holds the voltage; report the armature current instead
-    native.current[:, 1] = (np.array([motor.voltage(t) for t in native.t]) - motor.ke * native.x[:, 7]) / motor.R
+    native.current[:, 1] = motor.current(motor.voltages(native.t), native.x[:, 7])
     late = cosim.t >= 0.5 * duration
     return {"cosim": cosim, "native": native, "max_dtheta": np.max(np.abs(cosim.x[:, POS] - native.x[:, POS]), axis=0),
             "mean_speed": np.array([cosim.x[late, 3].mean(), native.x[late, 3].mean()])}

@@ -32,6 +32,7 @@ the value it would need.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,18 +48,57 @@ from .digital import DigitalLoop
 from .flat import FlatTracking
 from .lab_search import Budget, LabDesign, LoopModel, search_weight
 
-__all__ = ["Q0", "Plan", "design_lab", "planned_design", "LabLaw", "CHECK_POSES", "MISMATCH"]
+__all__ = ["Q0", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "LabLaw", "CHECK_POSES", "MISMATCH"]
 
 #: Relative state weights of the lab LQR (scaled by w).
 Q0 = np.diag([1e5, 1.0, 1e5, 1.0, 1e3, 0.01, 1e3, 0.01])
+
+
+@dataclass(frozen=True)
+class DeflectionStep:
+    """The planned transmission deflection, ks δ + bs δ̇ = τ, advanced exactly over one step h [s].
+
+    δ(t + h) = φ δ(t) + b0 τ(t) + b1 τ(t + h) for τ linear over the step (the plan's grid), with
+    φ = e^{−ks h/bs}; for τ held over the step (the case-3 law's sample) b0 + b1 = (1 − φ)/ks,
+    :meth:`held`. The time constant bs/ks is 1.1 s at Table 1, so the deflection is a filter, not a
+    static ratio.
+
+    Attributes
+    ----------
+    ks : float
+        Stiffness [N m/rad].
+    phi : float
+        e^{−ks h/bs}.
+    b0, b1 : float
+        Weights [rad/(N m)] of τ at the start and the end of the step (τ linear over it).
+    """
+
+    ks: float
+    phi: float
+    b0: float
+    b1: float
+
+    def held(self, d: float, tau: float) -> float:
+        """δ [rad] one step after δ = d [rad] with τ [N m] held over the step."""
+        return self.phi * d + (1.0 - self.phi) * tau / self.ks
+
+
+def deflection_step(ks: float, bs: float, h: float) -> DeflectionStep:
+    """The exact one-step discretisation of ks δ + bs δ̇ = τ (:class:`DeflectionStep`), ks [N m/rad],
+    bs [N m s/rad] > 0, h [s] > 0."""
+    a = ks / bs
+    i1 = -np.expm1(-a * h) / a               # ∫0^h e^{−a s} ds
+    i2 = 1.0 / a - i1 / (a * h)              # ∫0^h e^{−a (h − s)} s/h ds
+    return DeflectionStep(ks, math.exp(-a * h), (i1 - i2) / bs, i2 / bs)
 
 
 class Plan:
     """The planned motion: x*(t), the feedforward u*(t), from the flat inversion of ``reference``.
 
     The deflection obeys ks δ + bs δ̇ = τs*(t), δ(0) = τs*(0)/ks. It is integrated exactly for
-    τs* piecewise linear on a grid of ``step`` (5e-4 s; error O(step² τ̈s*/ks), ≈5e-10 rad on case 2) by one linear recursion (``scipy.signal.lfilter``) and interpolated linearly; the grid
-    is extended on demand.
+    τs* piecewise linear on a grid of ``step`` (5e-4 s; error O(step² τ̈s*/ks), ≈5e-10 rad on case
+    2; :func:`deflection_step`) by one linear recursion (``scipy.signal.lfilter``) and interpolated
+    linearly; the grid is extended on demand.
     """
 
     def __init__(self, reference, params: ArmParams, horizon: float = 20.0, step: float = 5e-4):
@@ -72,11 +112,8 @@ class Plan:
         p = self.params
         t = np.arange(0.0, T + 2 * self.step, self.step)
         tau = self.flat.link_torque(t)[3]
-        a = p.ks / p.bs
-        phi = np.exp(-a * self.step)
-        i1 = -np.expm1(-a * self.step) / a
-        i2 = 1.0 / a - i1 / (a * self.step)
-        b1, b0 = i2 / p.bs, (i1 - i2) / p.bs
+        ds = deflection_step(p.ks, p.bs, self.step)
+        phi, b0, b1 = ds.phi, ds.b0, ds.b1
         d0 = tau[0] / p.ks
         # δ[n+1] = φ δ[n] + b0 τ[n] + b1 τ[n+1]
         d = np.empty_like(tau)

@@ -46,7 +46,7 @@ from ..hardware.drive import DriveParams, SplitDrive
 from ..hardware.sensors import Sensors
 from ..params import ArmParams
 from .digital import DigitalLoop
-from .lab import MISMATCH
+from .lab import MISMATCH, deflection_step
 from .lab_search import Budget, LabDesign, LoopModel, search_weight
 
 __all__ = ["Q1", "SUBSYSTEM", "design_link1", "LabCase3Law", "link1_start"]
@@ -153,7 +153,7 @@ class LabCase3Law(DigitalLoop):
         self.design = self.lab_design
         p, h = self.params, self.period
         self._k4 = self.lab_design.K[0, SUBSYSTEM].copy()
-        self._phi = math.exp(-p.ks / p.bs * h)
+        self._deflection = deflection_step(p.ks, p.bs, h)
         self._block = (-1, None)
 
     _BLOCK = 4096
@@ -189,5 +189,5 @@ class LabCase3Law(DigitalLoop):
         uff = (p.J * (ddq1m - p.ks / p.bs * dd) + p.bv * (dq1m + dd) + tau) / p.kt
         i1 = uff + self._k4 @ (xs - xhat[SUBSYSTEM])
         # δ advanced exactly for τ* held over [t_k, t_k+1)
-        run.z = np.array([self._phi * d + (1.0 - self._phi) * tau / p.ks])
+        run.z = np.array([self._deflection.held(d, tau)])
         return np.array([i1, self.drive.motor.voltage(t + 0.5 * self.period)])
