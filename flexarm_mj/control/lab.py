@@ -48,7 +48,8 @@ from .digital import DigitalLoop
 from .flat import FlatTracking
 from .lab_search import Budget, LabDesign, LoopModel, search_weight
 
-__all__ = ["Q0", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "LabLaw", "CHECK_POSES", "MISMATCH"]
+__all__ = ["Q0", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "LabLaw", "CHECK_POSES",
+           "MISMATCH"]
 
 #: Relative state weights of the lab LQR (scaled by w).
 Q0 = np.diag([1e5, 1.0, 1e5, 1.0, 1e3, 0.01, 1e3, 0.01])
@@ -201,7 +202,7 @@ def design_lab(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Senso
     xs, uff = plan.at(t)
     budget = Budget(current=np.abs(uff), emf=drive.back_emf(np.abs(xs[:, [5, 7]])), R=drive.R, i_max=drive.i_max,
                     V_max=drive.V_max, margin=margin, step_volts=drive.step_volts, hint=" (or a longer start_time)")
-    budget.require()
+    budget.require()        # before the 17 models are built
     Ad, Bd = _zoh_model(params, h, delay)
     checks = [_zoh_model(params, h, delay, pose) for pose in CHECK_POSES]
     for name in MISMATCH:

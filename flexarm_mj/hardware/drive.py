@@ -1,5 +1,8 @@
 """The motor drives of a buildable arm: armature circuit, current and voltage limits, current or voltage mode.
 
+A :class:`DriveParams` is an :class:`~flexarm_mj.hardware.armature.Armature` (R, L, ke and its
+voltage equation) with a bridge of V_max, a current limit and a current loop.
+
 Defaults: a direct-drive (frameless) torque motor with the paper's kt = 0.8 N m/A on a 48 V bus.
 
 ==========  ========  ==========================================================================
@@ -10,7 +13,7 @@ ke          0.8       = kt: in SI units the back-EMF constant [V s/rad] equals k
 R           1.0 Ω     a representative armature resistance for a torque motor of this kt (the same
                       value as :class:`~flexarm_mj.hardware.motor.DCMotorParams`); user-settable
 L           2e-3 H    a representative armature inductance (time constant L/R = 2 ms)
-i_max       30 A      must hold the case-1 pose with margin: ≥ 1.3 × 21.9 A = 28.5 A (issue 10)
+i_max       30 A      must hold the case-1 pose with margin: ≥ 1.3 × 21.9 A = 28.5 A
 V_max       48 V      a common industrial DC bus; R·i_max = 30 V leaves 18 V for back-EMF
 bandwidth   2000 Hz   current-loop bandwidth of a typical servo amplifier
 ==========  ========  ==========================================================================

@@ -28,6 +28,9 @@ class DCMotorParams(Armature):
     """Motor 2 on a voltage source: its :class:`Armature` (L di/dt = V − R i − ke θ̇M2, torque kt·i,
     kt from ArmParams), the voltage V(t) and the drive's limits.
 
+    :meth:`voltage` (t) is the source's voltage at a time; the circuit's voltage for a current and
+    a speed is :meth:`~flexarm_mj.hardware.armature.Armature.terminal_voltage`.
+
     Parameters
     ----------
     R : float
@@ -66,8 +69,6 @@ class DCMotorParams(Armature):
     profile: tuple | None = None
 
     kind: ClassVar[str] = "motor parameter"
-
-    # ``voltage(t)`` is the source's voltage at a time; the circuit's is ``terminal_voltage(i, ω, di)``.
 
     def __post_init__(self):
         super().__post_init__()

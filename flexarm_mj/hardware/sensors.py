@@ -22,7 +22,7 @@ largest weight w on case 2 (w = 1.4e3, 1.8e3, 2.2e3, 1.8e3 at 3, 5, 10, 15 Hz; 1
 σ = 1 count of noise still feasible on cases 1 and 2 (infeasible at 300 and 50 Hz on case 1); at
 10 Hz the case-2 step RMS is 0.18 A (max 0.65 A) and the peak voltage 33.6 V. The price is the
 filter's lag 1/(2π f_c) = 16 ms, which the design carries: max |e1| over a case-2 run 1.7e-4 rad
-(3.9e-5 at 300 Hz), still 12× inside issue 10's bound. A steady-state Kalman filter on the ZOH
+(3.9e-5 at 300 Hz), still 12× inside the lab arm's error bound. A steady-state Kalman filter on the ZOH
 model would smooth further, but its model enters the estimate (a bias under the ±10 % mismatch and
 the θ2-dependent inertia the design must tolerate) and the design's loop model would have to carry
 it; not done.
