@@ -6,8 +6,8 @@ from .control import EXTRA_CONTROLLERS, REGISTRY, ControlLaw, Controller, make_c
 from .control import PAPER_CONTROLLERS as CONTROLLERS
 from .design import design_lqr, linearize, lqr
 from .dynamics import CORRECTED, PRINTED, ModelSpec
-from .hardware import DCMotorParams
 from .errors import DesignError, ParameterError, RenderUnavailable, SimulationError
+from .hardware import DCMotorParams
 from .params import VARIANTS, ArmParams, load_params, variant
 from .result import NPZ_KEYS, SimResult
 

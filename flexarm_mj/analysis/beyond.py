@@ -12,9 +12,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..api import simulate
+from ..errors import SimulationError
 from ..hardware import DCMotorParams
 from ..hardware import steady_speed as motor_steady_speed
-from ..errors import SimulationError
 from ..names import PAPER_GROUPS
 from ..params import VARIANTS, ArmParams, variant
 from .summary import mean_link2_speed

@@ -202,7 +202,7 @@ def design_lab(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Senso
     xs, uff = plan.at(t)
     budget = Budget(current=np.abs(uff), emf=drive.back_emf(np.abs(xs[:, [5, 7]])), R=drive.R, i_max=drive.i_max,
                     V_max=drive.V_max, margin=margin, step_volts=drive.step_volts, hint=" (or a longer start_time)")
-    budget.require()        # before the 17 models are built
+    budget.require()        # before the 18 models are built
     Ad, Bd = _zoh_model(params, h, delay)
     checks = [_zoh_model(params, h, delay, pose) for pose in CHECK_POSES]
     for name in MISMATCH:
