@@ -16,7 +16,7 @@ from ..api import simulate
 from ..cases import CASES
 from ..control import make_controller
 from ..control.digital import DigitalLoop
-from ..control.drive import DriveParams
+from ..hardware.drive import DriveParams
 from ..errors import SimulationError
 from ..names import PAPER_GROUPS, POS
 from ..params import variant
@@ -259,7 +259,8 @@ def chatter(r, K, window=None) -> dict:
 
     d = DriveParams()
     i, om = r.current, r.x[:, [5, 7]]          # a 2 kHz loop settles within the sample (80 µs ≪ 1 ms)
-    need = d.R * i[1:] + d.L * 2.0 * np.pi * d.bandwidth * np.diff(i, axis=0) + d.ke * om[1:]
+    # the terminal voltage R i + L di/dt + ke ω with each sample's step Δi taken at the loop's rate ωc Δi
+    need = d.terminal_voltage(i[1:], om[1:], 2.0 * np.pi * d.bandwidth * np.diff(i, axis=0))
     return {"step_rms_A": rms(di), "max_step_A": np.abs(di).max(axis=0).tolist(), "vel_share_A": rms(vel),
             "pos_share_A": rms(pos), "v_needed": np.abs(need).max(axis=0).tolist(),
             "at_V_limit": float(np.mean(np.abs(r.voltage).max(axis=1) >= 0.999 * d.V_max))}
@@ -346,7 +347,7 @@ def case3_comparison(engines=("analytic", "mujoco"), duration: float = 20.0, par
     ``params``, ``motor`` (DCMotorParams) and ``lab_options`` (e.g. ``{"i_max": 40.0}``) change the
     setting; a lab design that cannot be built is a row with ``"error"``.
     """
-    from ..control.voltage import DCMotorParams
+    from ..hardware.motor import DCMotorParams
     from ..errors import ParameterError
 
     motor = motor or DCMotorParams()

@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 
 from ..errors import ParameterError
+from ..hardware.drive import lag_mean as current_loop_mean
 from ..params import ArmParams
 from .base import Option, Plant, failure, positive_float
 from .mujoco_arm import INTEGRATORS, MujocoArm, mujoco_messages, prepare_arm
@@ -253,9 +254,8 @@ class _HeldMujoco:
         self.scale = configure_drive(arm, law.drive)
         self.lag = getattr(law.drive, "lag_mask", None) is not None
         if self.lag:     # Hold.over's mean over physics step s of a sample: i0 + (start − i0) lag_mean[s]
-            wc = 2.0 * np.pi * law.drive.bandwidth
-            edges = np.exp(-wc * dt * np.arange(sch.sample_every + 1))
-            self.lag_mean = (edges[:-1] - edges[1:]) / (wc * dt)
+            edges = dt * np.arange(sch.sample_every + 1)
+            self.lag_mean = current_loop_mean(2.0 * np.pi * law.drive.bandwidth, edges[:-1], edges[1:])
         self.y = np.empty(8)
         self.n_out = 0
 
