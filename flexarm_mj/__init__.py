@@ -14,6 +14,7 @@ from .result import NPZ_KEYS, SimResult
 
 __version__ = "0.1.0"
 
+
 __all__ = [
     "ArmParams", "ParameterError", "VARIANTS", "variant", "load_params", "ModelSpec", "CORRECTED",
     "PRINTED", "linearize", "lqr", "design_lqr", "DesignError", "Controller", "ControlLaw", "make_controller",

@@ -17,14 +17,19 @@ __all__ = ["simulate", "ENGINES", "split_options"]
 
 #: Engine names (see :mod:`flexarm_mj.engines`).
 ENGINES = engines.ENGINES
-_CONTROLLER_OPTIONS = {"gain", "point", "design_params", "current_limit"} | {
-    o for e in REGISTRY.values() for o in e.options}
+_COMMON_CONTROLLER_OPTIONS = {"gain", "point", "design_params", "current_limit"}
+
+
+def _controller_options() -> set:
+    """Every controller option name (the registry may grow: :func:`flexarm_mj.control.register`)."""
+    return _COMMON_CONTROLLER_OPTIONS | {o for e in REGISTRY.values() for o in e.options}
 
 
 def split_options(options: dict) -> tuple[dict, dict]:
     """``simulate``'s keyword options split into (controller options, engine options)."""
-    ctrl = {k: v for k, v in options.items() if k in _CONTROLLER_OPTIONS}
-    return ctrl, {k: v for k, v in options.items() if k not in _CONTROLLER_OPTIONS}
+    names = _controller_options()
+    ctrl = {k: v for k, v in options.items() if k in names}
+    return ctrl, {k: v for k, v in options.items() if k not in names}
 
 
 def simulate(case: str | Case, controller="pd", engine: str = "analytic",

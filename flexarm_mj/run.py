@@ -46,6 +46,9 @@ exit codes: 0 ok; 1 a run went unstable or failed (time and state in the message
 def build_parser() -> argparse.ArgumentParser:
     from .cases import CASES
     from .control import REGISTRY
+    from .control.registry import load_plugins
+
+    load_plugins()          # a user's own controllers are choices too
     from .engines import METHODS
     from .params import VARIANTS
 

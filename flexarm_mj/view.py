@@ -35,6 +35,9 @@ __all__ = ["main", "build_parser", "check_display", "playback_qpos"]
 def build_parser():
     from .cases import CASES
     from .control import REGISTRY
+    from .control.registry import load_plugins
+
+    load_plugins()          # a user's own controllers are choices too
 
     ap = OneLineParser(prog="python -m flexarm_mj.view", description=__doc__.split("\n\n")[0])
     ap.add_argument("case", choices=list(CASES))

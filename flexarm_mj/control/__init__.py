@@ -28,7 +28,7 @@ from .flat import FlatTracking
 from .gc import GravityCompensation
 from .linear import FEEDFORWARDS, Controller
 from .registry import (EXTRA_CONTROLLERS, PAPER_CONTROLLERS, REGISTRY, Entry, check_compatible,
-                       default_controllers, make_controller, motor_applies)
+                       default_controllers, make_controller, motor_applies, register)
 from .saturation import Saturated
 from .voltage import NativeVoltageDrive, VoltageDrive
 
@@ -36,5 +36,5 @@ __all__ = [
     "ControlLaw", "LawBase", "is_control_law", "Controller", "FEEDFORWARDS", "GravityCompensation",
     "FlatTracking", "Saturated", "VoltageDrive", "NativeVoltageDrive", "REGISTRY", "Entry",
     "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible", "default_controllers",
-    "motor_applies", "DigitalLoop", "is_sampled", "LabLaw", "LabDesign",
+    "motor_applies", "register", "DigitalLoop", "is_sampled", "LabLaw", "LabDesign",
 ]

@@ -27,7 +27,7 @@ from ..hardware.sensors import DEFAULT_COUNTS, Sensors
 from ..hardware.motor import DCMotorParams
 from .voltage import VoltageDrive
 
-__all__ = ["Entry", "REGISTRY", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
+__all__ = ["Entry", "REGISTRY", "register", "load_plugins", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
            "default_controllers", "motor_applies"]
 
 
@@ -175,18 +175,61 @@ REGISTRY: dict[str, Entry] = {e.name: e for e in (
                   "(case3: link 1 only, motor 2 on its voltage source)"),
 )}
 PAPER_CONTROLLERS = tuple(n for n, e in REGISTRY.items() if e.paper)
+
+
+_PLUGINS_LOADED: set = set()
+
+
+def load_plugins() -> None:
+    """Import the modules named in ``FLEXARM_MJ_PLUGINS`` (comma-separated), once each: laws of a
+    user's own that :func:`register` themselves, in every process that looks a controller up (the
+    command line, a sweep's workers). :class:`ParameterError` names a module that cannot be imported."""
+    import importlib
+    import os
+
+    for name in filter(None, (s.strip() for s in os.environ.get("FLEXARM_MJ_PLUGINS", "").split(","))):
+        if name in _PLUGINS_LOADED:
+            continue
+        try:
+            importlib.import_module(name)
+        except ImportError as exc:
+            raise ParameterError(f"FLEXARM_MJ_PLUGINS names {name!r}, which cannot be imported: {exc}") from None
+        _PLUGINS_LOADED.add(name)
+
+
+def register(entry: Entry) -> Entry:
+    """Add a controller of your own to :data:`REGISTRY` (``docs/extending.md``); returns ``entry``.
+
+    From then on it is a name like any other: ``simulate``, the command line (``--controller``),
+    sweeps and the contract tests see it. For processes the package starts itself (the sweep's
+    Dask workers, the command line), put the module that calls ``register`` in the environment
+    variable ``FLEXARM_MJ_PLUGINS`` (comma-separated module names, see :func:`load_plugins`).
+
+    Raises
+    ------
+    ParameterError
+        ``entry`` is not an :class:`Entry`, or its name is registered already.
+    """
+    if not isinstance(entry, Entry):
+        raise ParameterError(f"register needs an Entry, got {type(entry).__name__}")
+    if entry.name in REGISTRY:
+        raise ParameterError(f"controller {entry.name!r} is registered already")
+    REGISTRY[entry.name] = entry
+    return entry
 EXTRA_CONTROLLERS = tuple(n for n, e in REGISTRY.items() if not e.paper)
 _COMMON = ("gain", "point", "design_params", "reference", "current_limit")
 
 
 def default_controllers(case: str) -> list[str]:
     """The controllers run when the user names none: the paper's three, or those of a case they don't cover."""
+    load_plugins()
     paper = [n for n in PAPER_CONTROLLERS if case in REGISTRY[n].cases]
     return paper or [n for n, e in REGISTRY.items() if case in e.cases and not e.sampled]
 
 
 def check_compatible(name: str, case: str | None = None, model: str | None = None) -> Entry:
     """The :class:`Entry` of ``name``; :class:`ParameterError` if unknown or not for ``case``/``model``."""
+    load_plugins()
     if name not in REGISTRY:
         raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(REGISTRY)}")
     e = REGISTRY[name]
