@@ -19,6 +19,10 @@ g1 = −(M1+M2)gL1 sin θ1 − M2gL2 sin(θ1+θ2), g2 = −M2gL2 sin(θ1+θ2).
 
 The model "as printed" (Eqs. 12–13) differs by switchable slips, see :class:`ModelSpec` and
 ``docs/errata.md``.
+
+Each formula is written once over a namespace in :mod:`flexarm_mj.arm_terms` (re-exported here:
+``mass_terms``, ``gravity_terms``, ``gravity_setpoint_terms``, ``link_torque_terms``, …); the
+functions below are their numpy forms, vectorised over a batch shape, and the hand-written Jacobians.
 """
 
 from __future__ import annotations
@@ -28,13 +32,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .arm_terms import (coriolis_rate_terms, coriolis_terms, deflection_rate, gravity_rate_terms,
+                        gravity_setpoint_terms, gravity_terms, inverse_terms, link_torque_rate_terms,
+                        link_torque_terms, mass_terms, state_derivative_terms)
 from .params import ArmParams, ParameterError
 
 __all__ = [
     "ModelSpec", "CORRECTED", "PRINTED", "MODELS", "resolve_model", "mass_matrix", "mass_matrix_d2",
     "mass_matrix_inverse_used", "coriolis", "coriolis_rate", "potential", "gravity", "gravity_jacobian",
     "link_torque", "link_torque_rate", "spring_torque", "f", "jacobian", "energy", "static_state",
-    "mass_terms", "inverse_terms", "coriolis_terms", "gravity_terms", "state_derivative_terms",
+    "mass_terms", "inverse_terms", "coriolis_terms", "coriolis_rate_terms", "gravity_terms", "gravity_rate_terms",
+    "gravity_setpoint_terms", "deflection_rate", "link_torque_terms", "link_torque_rate_terms",
+    "state_derivative_terms",
 ]
 
 
@@ -90,72 +99,6 @@ def _arr(*a):
     return np.broadcast_arrays(*(np.asarray(v, float) for v in a))
 
 
-# --- The formulas of the arm, each written once over a namespace ``xp`` providing sin and cos:
-# ``math`` (floats: the fused fast path), ``numpy`` (arrays: the vectorised primitives) or
-# ``casadi`` (symbols: the compiled back end of :mod:`flexarm_mj.symbolic`). ``p`` is anything with
-# the attributes of :class:`ArmParams` (floats, or symbols).
-
-def mass_terms(theta2, p, xp=np):
-    """Entries (m11, m12, m22) of the mass matrix M(θ2) [kg m^2] (m21 = m12), elementwise in ``xp``."""
-    a = p.M2 * p.L1 * p.L2 * xp.cos(theta2)
-    m22 = p.M2 * p.L2 * p.L2
-    return (p.M1 + p.M2) * p.L1 * p.L1 + m22 + 2.0 * a, m22 + a, m22
-
-
-def inverse_terms(theta2, p, model: "ModelSpec", xp=np):
-    """Entries (p11, p12, p21, p22) of the matrix P the model multiplies forces by [1/(kg m^2)].
-
-    P = M⁻¹ for ``model.inverse == "true"``; the printed model negates its diagonal (Eq. 12).
-    """
-    m11, m12, m22 = mass_terms(theta2, p, xp)
-    det = m11 * m22 - m12 * m12
-    p11, p12, p22 = m22 / det, -m12 / det, m11 / det
-    if model.inverse == "printed":
-        p11, p22 = -p11, -p22
-    return p11, p12, p12, p22
-
-
-def coriolis_terms(theta2, dq1, dq2, p, xp=np):
-    """Entries (c1, c2) of the Coriolis/centrifugal vector [N m], elementwise in ``xp``."""
-    h = p.M2 * p.L1 * p.L2 * xp.sin(theta2)
-    return -h * (2.0 * dq1 * dq2 + dq2 * dq2), h * dq1 * dq1
-
-
-def gravity_terms(q1, q2, p, xp=np):
-    """Entries (g1, g2) of the gravity vector g = ∂V/∂θ [N m], elementwise in ``xp``."""
-    s12 = p.M2 * p.g * p.L2 * xp.sin(q1 + q2)
-    return -(p.M1 + p.M2) * p.g * p.L1 * xp.sin(q1) - s12, -s12
-
-
-def state_derivative_terms(x, u, p, model: "ModelSpec", xp=math):
-    """The eight entries of ẋ = f(x, u) (see :func:`f`), written once over the namespace ``xp``.
-
-    ``x`` is a sequence of 8 scalars (floats or symbols) [rad, rad/s], ``u`` of 2 currents [A];
-    returns a tuple of 8 [rad/s, rad/s²]. :func:`f` evaluates it with ``math``;
-    :func:`flexarm_mj.symbolic.model_function` with ``casadi`` symbols.
-    """
-    q1, dq1, q2, dq2, m1, dm1, m2, dm2 = (x[i] for i in range(8))
-    ks, bs = p.ks, p.bs
-    g1, g2 = gravity_terms(q1, q2, p, xp)
-    r1 = ks * (m1 - q1) + bs * (dm1 - dq1) - p.ka * dq1 - g1
-    r2 = ks * (m2 - q2) + bs * (dm2 - dq2) - p.ka * dq2 - g2
-    if model.coriolis == "physical":
-        c1, c2 = coriolis_terms(q2, dq1, dq2, p, xp)
-        r1, r2 = r1 - c1, r2 - c2
-    p11, p12, p21, p22 = inverse_terms(q2, p, model, xp)
-    a1 = p11 * r1 + p12 * r2
-    a2 = p21 * r1 + p22 * r2
-    if model.coriolis == "printed":
-        h = p.M2 * p.L1 * p.L2 * xp.sin(q2)
-        w = 2.0 * (2.0 * dq1 + dq2) * dq1
-        a1 = a1 + h * (p12 * w - p11 * dq2 * dq2)
-        a2 = a2 + h * (p22 * w + p21 * dq2 * dq2)
-    s = model.motor_spring_sign
-    am1 = (p.kt * u[0] - p.bv * dm1 - (ks * (m1 - s * q1) + bs * (dm1 - dq1))) / p.J
-    am2 = (p.kt * u[1] - p.bv * dm2 - (ks * (m2 - s * q2) + bs * (dm2 - dq2))) / p.J
-    return dq1, a1, dq2, a2, dm1, am1, dm2, am2
-
-
 def mass_matrix(theta2, p: ArmParams) -> np.ndarray:
     """Link mass matrix M(θ2), shape (..., 2, 2) [kg m^2] (symmetric positive definite).
 
@@ -207,13 +150,7 @@ def coriolis(theta2, dq1, dq2, p: ArmParams) -> np.ndarray:
 
 def coriolis_rate(theta2, dq1, dq2, ddq1, ddq2, p: ArmParams) -> np.ndarray:
     """Time derivative dc/dt along a motion with accelerations (ddq1, ddq2), shape (..., 2) [N m/s]."""
-    t2, dq1, dq2, ddq1, ddq2 = _arr(theta2, dq1, dq2, ddq1, ddq2)
-    hh = p.M2 * p.L1 * p.L2
-    h, dh = hh * np.sin(t2), hh * np.cos(t2) * dq2
-    out = np.empty(t2.shape + (2,))
-    out[..., 0] = -dh * (2.0 * dq1 * dq2 + dq2 * dq2) - 2.0 * h * (ddq1 * dq2 + dq1 * ddq2 + dq2 * ddq2)
-    out[..., 1] = dh * dq1 * dq1 + 2.0 * h * dq1 * ddq1
-    return out
+    return np.stack(_arr(*coriolis_rate_terms(*_arr(theta2, dq1, dq2, ddq1, ddq2), p)), axis=-1)
 
 
 def potential(q1, q2, p: ArmParams) -> np.ndarray:
@@ -240,34 +177,25 @@ def gravity_jacobian(q1, q2, p: ArmParams) -> np.ndarray:
     return out
 
 
-def _mv(A, v):
-    """Batched matrix–vector product: (..., 2, 2) @ (..., 2) → (..., 2)."""
-    return np.einsum("...ij,...j->...i", A, v)
-
-
 def link_torque(q, dq, ddq, p: ArmParams) -> np.ndarray:
     """Link-side inverse dynamics: the transmission torque τs that produces the motion, shape (..., 2) [N m].
 
-    τs = M(θ) θ̈ + c(θ, θ̇) + ka θ̇ + g(θ)   (the link rows of the corrected model)
+    τs = M(θ) θ̈ + c(θ, θ̇) + ka θ̇ + g(θ)   (the link rows of the corrected model;
+    :func:`~flexarm_mj.arm_terms.link_torque_terms`)
 
     Parameters
     ----------
     q, dq, ddq : array_like, shape (..., 2)
         Link angles [rad], rates [rad/s] and accelerations [rad/s²].
     """
-    q, dq, ddq = (np.asarray(v, float) for v in (q, dq, ddq))
-    return (_mv(mass_matrix(q[..., 1], p), ddq) + coriolis(q[..., 1], dq[..., 0], dq[..., 1], p)
-            + p.ka * dq + gravity(q[..., 0], q[..., 1], p))
+    a = _arr(q, dq, ddq)
+    return np.stack(_arr(*link_torque_terms(*(v[..., k] for v in a for k in (0, 1)), p)), axis=-1)
 
 
 def link_torque_rate(q, dq, ddq, d3q, p: ArmParams) -> np.ndarray:
     """dτs/dt of :func:`link_torque` along the motion, shape (..., 2) [N m/s]; d3q is the jerk [rad/s³]."""
-    q, dq, ddq, d3q = (np.asarray(v, float) for v in (q, dq, ddq, d3q))
-    dM = mass_matrix_d2(q[..., 1], p) * dq[..., 1, None, None]
-    G = gravity_jacobian(q[..., 0], q[..., 1], p)
-    return (_mv(dM, ddq) + _mv(mass_matrix(q[..., 1], p), d3q)
-            + coriolis_rate(q[..., 1], dq[..., 0], dq[..., 1], ddq[..., 0], ddq[..., 1], p)
-            + p.ka * ddq + _mv(G, dq))
+    a = _arr(q, dq, ddq, d3q)
+    return np.stack(_arr(*link_torque_rate_terms(*(v[..., k] for v in a for k in (0, 1)), p)), axis=-1)
 
 
 def spring_torque(x, p: ArmParams) -> np.ndarray:
@@ -387,10 +315,8 @@ def static_state(q1: float, q2: float, params: ArmParams, model: ModelSpec = COR
     """
     p = params
     model = resolve_model(model)
-    g = gravity(q1, q2, p)
-    # link rows: P (ks(θM − θ) − g) = 0  ⇒  θM − θ = g/ks for any invertible P
-    dm = g / p.ks
-    m = np.array([q1, q2]) + dm
+    m1, _, m2, _, _, _ = gravity_setpoint_terms(q1, 0.0, q2, 0.0, p)
+    m = np.array([m1, m2])
     s = model.motor_spring_sign
     u = p.ks * (m - s * np.array([q1, q2])) / p.kt
     x = np.array([q1, 0.0, q2, 0.0, m[0], 0.0, m[1], 0.0])
