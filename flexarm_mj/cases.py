@@ -9,17 +9,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .forms import NUMPY
 from .params import ArmParams, ParameterError, variant
 
-__all__ = ["Reference", "ConstantReference", "RotatingReference", "RegulateLink1Reference", "BlendedReference",
-           "quintic_blend", "smooth_start", "Case", "CASES", "get_case"]
+__all__ = ["Reference", "FormReference", "ConstantReference", "RotatingReference", "RegulateLink1Reference", "BlendedReference",
+           "quintic_blend", "quintic_terms", "smooth_start", "Case", "CASES", "get_case"]
 
 
 class Reference:
     """A reference trajectory for the four angles (θ1, θ2, θM1, θM2).
 
     Subclasses implement :meth:`angles` (the k-th time derivative of the four reference angles).
-    :meth:`value` gives the full 8-vector x̃ of the paper (positions and their rates).
+    :meth:`value` gives the full 8-vector x̃ of the paper (positions and their rates). A reference
+    with a symbolic form (what the compiled engines need) derives from :class:`FormReference`.
     """
 
     def angles(self, t: float, order: int = 0) -> np.ndarray:
@@ -41,68 +43,94 @@ class Reference:
         """x̃ at each time of ``t`` (N,), shape (N, 8)."""
         return np.array([self.value(float(ti)) for ti in np.atleast_1d(t)]).reshape(-1, 8)
 
+    def form_values(self) -> tuple:
+        """The numbers of :meth:`angle_terms` (none: this reference is evaluated through :meth:`angles`)."""
+        return ()
+
+    def form(self):
+        """``(key, values)`` of the symbolic form, or ``(None, reason)`` (see :class:`FormReference`)."""
+        return None, (f"reference {type(self).__name__} has no symbolic form: it defines no "
+                      "angle_terms(t, order, v, xp) (derive it from FormReference)")
+
+    def angle_terms(self, t, order: int, v, xp):
+        """The four angles' ``order``-th derivatives at t as entries; here numerically, through :meth:`angles_at`
+        (numpy only: ``v`` and ``xp`` are unused). A :class:`FormReference` writes them over ``xp``."""
+        a = self.angles_at(t, order)
+        return tuple(a[:, i] if np.ndim(t) else a[0, i] for i in range(4))
+
+
+class FormReference(Reference):
+    """A reference written once over a namespace: :meth:`angle_terms` (``order``-th time derivatives
+    of the four angles, from the numbers ``v`` = :meth:`form_values`, in ``xp``: numpy or
+    :data:`flexarm_mj.symbolic.CASADI`; see :mod:`flexarm_mj.forms`) is the single source of
+    :meth:`angles`, :meth:`angles_at`, :meth:`value`, :meth:`values` and of the compiled reference
+    (:func:`flexarm_mj.symbolic.reference_form`, whose rates are the CasADi derivatives of order 0).
+
+    A subclass defines ``angle_terms``, ``form_values`` and ``form_key`` (its structure, hashable).
+    """
+
+    form_key = ()
+
+    def form(self):
+        return (type(self).__name__, *self.form_key), self.form_values()
+
+    def angles(self, t: float, order: int = 0) -> np.ndarray:
+        return np.array([float(e) for e in self.angle_terms(float(t), order, list(self.form_values()), NUMPY)])
+
+    def angles_at(self, t, order: int = 0) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, float))
+        a = self.angle_terms(t, order, list(self.form_values()), NUMPY)
+        return np.column_stack([np.broadcast_to(np.asarray(e, float), t.shape) for e in a])
+
+    def value(self, t: float) -> np.ndarray:
+        out = np.empty(8)
+        out[0::2] = self.angles(t, 0)
+        out[1::2] = self.angles(t, 1)
+        return out
+
+    def values(self, t) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, float))
+        out = np.empty((t.size, 8))
+        out[:, 0::2] = self.angles_at(t, 0)
+        out[:, 1::2] = self.angles_at(t, 1)
+        return out
+
 
 @dataclass(frozen=True)
-class ConstantReference(Reference):
+class ConstantReference(FormReference):
     """Fixed set-points θ̃1 = θ̃M1 = ``link1``, θ̃2 = θ̃M2 = ``link2`` [rad]."""
 
     link1: float
     link2: float
 
-    def angles(self, t: float, order: int = 0) -> np.ndarray:
+    def form_values(self) -> tuple:
+        return (self.link1, self.link2)
+
+    def angle_terms(self, t, order: int, v, xp):
         if order == 0:
-            return np.array([self.link1, self.link2, self.link1, self.link2])
-        return np.zeros(4)
-
-    def angles_at(self, t, order: int = 0) -> np.ndarray:
-        n = np.size(t)
-        return np.tile(self.angles(0.0, order), (n, 1))
-
-    def value(self, t: float) -> np.ndarray:
-        return np.array([self.link1, 0.0, self.link2, 0.0, self.link1, 0.0, self.link2, 0.0])
-
-    def values(self, t: np.ndarray) -> np.ndarray:
-        return np.tile(self.value(0.0), (np.size(t), 1))
+            return v[0], v[1], v[0], v[1]
+        return 0.0, 0.0, 0.0, 0.0
 
 
 @dataclass(frozen=True)
-class RotatingReference(Reference):
+class RotatingReference(FormReference):
     """Case 2: θ̃1 = θ̃M1 = ``link1`` fixed, θ̃2 = θ̃M2 = sin(t) + t (the rotating unbalanced link)."""
 
     link1: float
 
-    def angles(self, t: float, order: int = 0) -> np.ndarray:
+    def form_values(self) -> tuple:
+        return (self.link1,)
+
+    def angle_terms(self, t, order: int, v, xp):
         if order < 0:
             raise ParameterError("derivative order must be >= 0")
         k = order % 4
-        s = (math.sin(t), math.cos(t), -math.sin(t), -math.cos(t))[k]
+        s = xp.sin(t) if k % 2 == 0 else xp.cos(t)
+        s = -s if k >= 2 else s
         r = s + (t if order == 0 else 1.0 if order == 1 else 0.0)
         if order == 0:
-            return np.array([self.link1, r, self.link1, r])
-        return np.array([0.0, r, 0.0, r])
-
-    def angles_at(self, t: np.ndarray, order: int = 0) -> np.ndarray:
-        t = np.atleast_1d(np.asarray(t, float))
-        k = order % 4
-        s = (np.sin(t), np.cos(t), -np.sin(t), -np.cos(t))[k]
-        r = s + (t if order == 0 else 1.0 if order == 1 else 0.0)
-        out = np.zeros((t.size, 4))
-        out[:, 1] = out[:, 3] = r
-        if order == 0:
-            out[:, 0] = out[:, 2] = self.link1
-        return out
-
-    def value(self, t: float) -> np.ndarray:
-        r, dr = math.sin(t) + t, math.cos(t) + 1.0
-        return np.array([self.link1, 0.0, r, dr, self.link1, 0.0, r, dr])
-
-    def values(self, t: np.ndarray) -> np.ndarray:
-        t = np.atleast_1d(np.asarray(t, float))
-        out = np.zeros((t.size, 8))
-        out[:, 0] = out[:, 4] = self.link1
-        out[:, 2] = out[:, 6] = np.sin(t) + t
-        out[:, 3] = out[:, 7] = np.cos(t) + 1.0
-        return out
+            return v[0], r, v[0], r
+        return 0.0, r, 0.0, r
 
 
 @dataclass(frozen=True)
@@ -123,26 +151,23 @@ class Case:
 
 
 @dataclass(frozen=True)
-class RegulateLink1Reference(Reference):
+class RegulateLink1Reference(FormReference):
     """Case 3: θ̃1 = θ̃M1 = ``link1`` fixed; link 2 has no reference (its entries are 0 and not errors)."""
 
     link1: float
 
-    def angles(self, t: float, order: int = 0) -> np.ndarray:
+    def form_values(self) -> tuple:
+        return (self.link1,)
+
+    def angle_terms(self, t, order: int, v, xp):
         if order == 0:
-            return np.array([self.link1, 0.0, self.link1, 0.0])
-        return np.zeros(4)
+            return v[0], 0.0, v[0], 0.0
+        return 0.0, 0.0, 0.0, 0.0
 
 
-def quintic_blend(t, duration: float, order: int = 0) -> np.ndarray:
-    """k-th time derivative of the quintic blend s(t) = 10τ³ − 15τ⁴ + 6τ⁵, τ = t/duration ∈ [0, 1].
-
-    s rises from 0 (t ≤ 0) to 1 (t ≥ duration) with zero velocity and acceleration at both ends;
-    shape of ``t`` [1/s^k]. Orders 0–3 (the jerk jumps by ±60/duration³ at the ends).
-    """
-    t = np.asarray(t, float)
-    tau = np.clip(t / duration, 0.0, 1.0)
-    inside = (t > 0.0) & (t < duration)
+def quintic_terms(t, duration, order: int, xp):
+    """:func:`quintic_blend` over the namespace ``xp`` (the clip by ``fmin``/``fmax``, the ends by ``where``)."""
+    tau = xp.fmin(xp.fmax(t / duration, 0.0), 1.0)
     if order == 0:
         return tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
     if order == 1:
@@ -153,11 +178,21 @@ def quintic_blend(t, duration: float, order: int = 0) -> np.ndarray:
         v = (60.0 - 360.0 * tau + 360.0 * tau * tau) / duration ** 3
     else:
         raise ParameterError(f"quintic_blend supports derivative orders 0..3, got {order}")
-    return np.where(inside, v, 0.0)
+    return xp.where(xp.logical_and(t > 0.0, t < duration), v, 0.0)
+
+
+def quintic_blend(t, duration: float, order: int = 0) -> np.ndarray:
+    """k-th time derivative of the quintic blend s(t) = 10τ³ − 15τ⁴ + 6τ⁵, τ = t/duration ∈ [0, 1].
+
+    s rises from 0 (t ≤ 0) to 1 (t ≥ duration) with zero velocity and acceleration at both ends;
+    shape of ``t`` [1/s^k]. Orders 0–3 (the jerk jumps by ±60/duration³ at the ends).
+    (:func:`quintic_terms` with numpy.)
+    """
+    return np.asarray(quintic_terms(np.asarray(t, float), duration, order, NUMPY), float)
 
 
 @dataclass(frozen=True)
-class BlendedReference(Reference):
+class BlendedReference(FormReference):
     """Smooth start: r(t) = (1 − s(t)) r0 + s(t) base(t) with the quintic blend s over [0, ``duration``].
 
     From the rest pose ``start`` (the four angles of x(0), held still) into the case's ``base``
@@ -183,32 +218,30 @@ class BlendedReference(Reference):
         if np.shape(self.start) != (4,):
             raise ParameterError(f"start must hold 4 angles [rad], got shape {np.shape(self.start)}")
 
-    def angles_at(self, t, order: int = 0) -> np.ndarray:
-        t = np.atleast_1d(np.asarray(t, float))
+    def form(self):
+        key, values = self.base.form()
+        if key is None:
+            return None, f"its base {values}"
+        return ("BlendedReference", key), self.form_values()
+
+    def form_values(self) -> tuple:
+        """v = [base's numbers, start (4) [rad], duration [s]]."""
+        return (*self.base.form_values(), *self.start, self.duration)
+
+    def angle_terms(self, t, order: int, v, xp):
         if not 0 <= order <= 3:
             raise ParameterError(f"BlendedReference supports derivative orders 0..3, got {order}")
-        r0 = np.asarray(self.start, float)
-        out = np.zeros((t.size, 4))
-        for j in range(min(order, 3) + 1):
-            base = self.base.angles_at(t, order - j)
-            diff = base - r0 if order == j else base
-            out += math.comb(order, j) * quintic_blend(t, self.duration, j)[:, None] * diff
+        nb = len(self.base.form_values())
+        vb, r0, duration = v[:nb], [v[nb + i] for i in range(4)], v[nb + 4]
+        out = [0.0, 0.0, 0.0, 0.0]
+        for j in range(order + 1):
+            s = quintic_terms(t, duration, j, xp)
+            base = self.base.angle_terms(t, order - j, vb, xp)
+            c = math.comb(order, j)
+            out = [o + c * s * (b - r if order == j else b) for o, b, r in zip(out, base, r0)]
         if order == 0:
-            out += r0
-        return out
-
-    def angles(self, t: float, order: int = 0) -> np.ndarray:
-        return self.angles_at(np.array([t]), order)[0]
-
-    def values(self, t) -> np.ndarray:
-        t = np.atleast_1d(np.asarray(t, float))
-        out = np.empty((t.size, 8))
-        out[:, 0::2] = self.angles_at(t, 0)
-        out[:, 1::2] = self.angles_at(t, 1)
-        return out
-
-    def value(self, t: float) -> np.ndarray:
-        return self.values(np.array([t]))[0]
+            out = [o + r for o, r in zip(out, r0)]
+        return tuple(out)
 
 
 def smooth_start(case: "Case", start_time: float) -> "Case":

@@ -7,22 +7,22 @@ Nothing here restates the arm: :func:`model_function` evaluates
 Jacobian (by automatic differentiation) equals the hand-written :func:`flexarm_mj.dynamics.jacobian`.
 
 Control laws and references get a symbolic form through :func:`law_form` and
-:func:`reference_form`: a structural key (what is compiled once and cached), the numbers that
-fill it (gains, parameters, set-points — inputs of the compiled function, so a new gain or
-parameter set costs no new compilation) and a builder. Covered: the paper's ``pd``, ``pd_ff``,
-``pid_ff`` (:class:`~flexarm_mj.control.linear.Controller`, every feedforward reading) and ``gc``
-(:class:`~flexarm_mj.control.gc.GravityCompensation`); the constant (case 1) and rotating (case 2)
-references. Anything else returns ``None`` and a reason, and the engine falls back to scipy Radau
-(``SimResult.info["fallback"]``). The builders use the gravity and mass-matrix term functions of
-:mod:`flexarm_mj.dynamics`, and CasADi's automatic differentiation for every derivative
-(∂g/∂θ of ``gc``, the reference rates), so no formula is written twice.
+:func:`reference_form`, which ask the object for it: a law's formula is written once, over a
+namespace (contract item 9 of :mod:`flexarm_mj.control.base`: ``terms``, ``form_values``,
+``form``), a reference's likewise (:class:`flexarm_mj.cases.FormReference`: ``angle_terms``), and
+evaluated here on CasADi symbols in :data:`CASADI`; the numeric law and reference evaluate the same
+function with numpy. A :class:`Form` holds a structural key (what is compiled once and cached), the
+numbers that fill it (gains, parameters, set-points — inputs of the compiled function, so a new gain
+or parameter set costs no new compilation) and a builder. A law or reference without a form gives
+``None`` and a reason, and the engine falls back to scipy Radau (``SimResult.info["fallback"]``).
+The reference rates are CasADi derivatives of its angles. This module imports nothing from
+:mod:`flexarm_mj.control`: the laws depend on it, not it on them.
 
 CasADi costs ~0.2 s to import; this module is imported only when the fast path is used.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
 from types import SimpleNamespace
@@ -32,28 +32,20 @@ import casadi as ca
 import numpy as np
 
 from . import dynamics
-from .cases import ConstantReference, Reference, RotatingReference
-from .control.gc import GravityCompensation
-from .control.linear import Controller
 from .dynamics import CORRECTED, ModelSpec
-from .names import POS
-from .params import ArmParams
+from .forms import ARM_FIELDS, arm_vector, arm_view
 
-__all__ = ["ARM_FIELDS", "arm_vector", "arm_symbols", "model_function", "Form", "law_form", "reference_form",
-           "law_function", "reference_function"]
+__all__ = ["ARM_FIELDS", "arm_vector", "arm_symbols", "CASADI", "model_function", "Form", "law_form",
+           "reference_form", "law_function", "reference_function"]
 
-#: Order of the arm parameters in the parameter vector of the compiled functions.
-ARM_FIELDS = tuple(f.name for f in dataclasses.fields(ArmParams))
-
-
-def arm_vector(params: ArmParams) -> np.ndarray:
-    """The parameters as a vector in :data:`ARM_FIELDS` order, shape (11,) [SI units]."""
-    return np.array([getattr(params, k) for k in ARM_FIELDS], float)
+#: The symbolic namespace of the formulas (:mod:`flexarm_mj.forms`), on CasADi SX symbols.
+CASADI = SimpleNamespace(sin=ca.sin, cos=ca.cos, fmin=ca.fmin, fmax=ca.fmax, where=ca.if_else,
+                         logical_and=ca.logic_and, logical_or=ca.logic_or)
 
 
 def arm_symbols(p: ca.SX) -> SimpleNamespace:
     """An object with the attributes of :class:`ArmParams` read from the symbol vector ``p`` (11,)."""
-    return SimpleNamespace(**{k: p[i] for i, k in enumerate(ARM_FIELDS)})
+    return arm_view(p)
 
 
 @lru_cache(maxsize=None)
@@ -78,7 +70,7 @@ class Form:
     values : ndarray, shape (n,)
         The numbers that fill the structure (gains, parameters, set-points).
     build : callable
-        Law: ``build(x, z, xr, v) → (u (2,), ż (nz,))`` on CasADi symbols; reference:
+        Law: ``build(t, x, z, xr, v) → (u (2,), ż (nz,))`` on CasADi symbols; reference:
         ``build(t, v) → x̃(t) (8,)``. ``v`` is the symbol vector matching ``values``.
     n_states : int
         Internal states of a law (0 for a reference).
@@ -90,83 +82,71 @@ class Form:
     n_states: int = 0
 
 
-def _linear_form(law: Controller) -> Form:
-    nz, ff = law.n_states, law.feedforward
-    ff_model = CORRECTED if ff == "eq14_minv" else law.model
-    values = [law.K.ravel()] + ([law.Ki.ravel()] if nz else []) + ([arm_vector(law.params)] if ff else [])
-
-    def build(x, z, xr, v):
-        K = ca.reshape(v[:16], 8, 2).T          # row-major (2, 8)
-        u = ca.mtimes(K, xr - x)
-        if ff is not None:
-            pf = arm_symbols(v[v.numel() - len(ARM_FIELDS):])
-            g = ca.vertcat(*dynamics.gravity_terms(x[0], x[2], pf, ca))
-            if ff == "physical":
-                u = u + g / pf.kt
-            else:
-                p11, p12, p21, p22 = dynamics.inverse_terms(x[2], pf, ff_model, ca)
-                u = u + ca.vertcat(p11 * g[0] + p12 * g[1], p21 * g[0] + p22 * g[1])
-        if not nz:
-            return u, ca.SX(0, 1)
-        Ki = ca.reshape(v[16:24], 4, 2).T
-        return u + z, ca.mtimes(Ki, xr[POS] - x[POS])
-
-    return Form(("linear", ff, nz, ff_model if ff in ("eq14", "eq14_minv") else None), np.concatenate(values),
-                build, nz)
+def _column(entries) -> ca.SX:
+    """A column of entries (symbols or numbers)."""
+    return ca.vertcat(*(e if isinstance(e, ca.SX) else ca.SX(float(e)) for e in entries))
 
 
-def _gc_form(law: GravityCompensation) -> Form:
-    def build(x, z, xr, v):
-        K = ca.reshape(v[:16], 8, 2).T
-        p = arm_symbols(v[16:])
-        g = ca.vertcat(*dynamics.gravity_terms(xr[0], xr[2], p, ca))
-        gdot = ca.mtimes(ca.jacobian(g, ca.vertcat(xr[0], xr[2])), ca.vertcat(xr[1], xr[3]))
-        xs = ca.vertcat(xr[0], xr[1], xr[2], xr[3], xr[0] + g[0] / p.ks, xr[1] + gdot[0] / p.ks,
-                        xr[2] + g[1] / p.ks, xr[3] + gdot[1] / p.ks)
-        return ca.mtimes(K, xs - x) + g / p.kt, ca.SX(0, 1)
-
-    return Form(("gc",), np.concatenate([law.K.ravel(), arm_vector(law.params)]), build, 0)
+def _kind(obj) -> str:
+    return f"{type(obj).__module__}.{type(obj).__qualname__}"
 
 
 def law_form(law) -> tuple[Form | None, str]:
-    """The symbolic :class:`Form` of a control law, or ``(None, reason)`` when it has none."""
-    if type(law) is Controller:
-        return _linear_form(law), ""
-    if type(law) is GravityCompensation:
-        return _gc_form(law), ""
-    return None, f"controller {getattr(law, 'name', type(law).__name__)!r} ({type(law).__name__}) has no symbolic form"
+    """The symbolic :class:`Form` of a control law, or ``(None, reason)`` when it has none.
+
+    The law gives it (contract item 9 of :mod:`flexarm_mj.control.base`): its ``terms`` evaluated
+    on symbols in :data:`CASADI`, its ``form()`` key (prefixed by the law's class) and numbers.
+    """
+    label = f"controller {getattr(law, 'name', type(law).__name__)!r} ({type(law).__name__}) has no symbolic form"
+    if not callable(getattr(law, "form", None)) or not callable(getattr(law, "terms", None)):
+        return None, f"{label}: it defines no form() and terms(t, x, z, xr, v, xp)"
+    key, values = law.form()
+    if key is None:
+        return None, f"{label}: {values}"
+    nz = int(law.n_states)
+
+    def build(t, x, z, xr, v):
+        u, zd = law.terms(t, x, z, xr, v, CASADI)
+        return _column(u), (_column(zd) if nz else ca.SX(0, 1))
+
+    return Form((_kind(law), key), np.asarray(values, float).reshape(-1), build, nz), ""
 
 
-def reference_form(ref: Reference) -> tuple[Form | None, str]:
-    """The symbolic :class:`Form` of a case reference x̃(t), or ``(None, reason)``."""
-    if type(ref) is ConstantReference:
-        def build(t, v):
-            return ca.vertcat(v[0], 0, v[1], 0, v[0], 0, v[1], 0)
+def reference_form(ref) -> tuple[Form | None, str]:
+    """The symbolic :class:`Form` of a case reference x̃(t), or ``(None, reason)``.
 
-        return Form(("constant",), np.array([ref.link1, ref.link2], float), build), ""
-    if type(ref) is RotatingReference:
-        def build(t, v):
-            r, dr = ca.sin(t) + t, ca.cos(t) + 1
-            return ca.vertcat(v[0], 0, r, dr, v[0], 0, r, dr)
+    The reference gives it (:class:`flexarm_mj.cases.FormReference`): its ``angle_terms`` of order 0
+    on symbols; the rates in x̃ are their CasADi derivatives with respect to t.
+    """
+    if not callable(getattr(ref, "form", None)) or not callable(getattr(ref, "angle_terms", None)):
+        return None, f"reference {type(ref).__name__} has no symbolic form: it defines no form() and angle_terms()"
+    key, values = ref.form()
+    if key is None:
+        return None, values
 
-        return Form(("rotating",), np.array([ref.link1], float), build), ""
-    return None, f"reference {type(ref).__name__} has no symbolic form"
+    def build(t, v):
+        a = _column(ref.angle_terms(t, 0, v, CASADI))
+        da = ca.jacobian(a, t)
+        return ca.vertcat(*(e for i in range(4) for e in (a[i], da[i])))
+
+    return Form((_kind(ref), key), np.asarray(values, float).reshape(-1), build), ""
 
 
 _LAWS: dict = {}
 
 
 def law_function(form: Form) -> ca.Function:
-    """CasADi function ``law(x (8), z (nz), x̃ (8), v) → (u (2) [A], ż (nz))`` of a law's :class:`Form`.
+    """CasADi function ``law(t, x (8), z (nz), x̃ (8), v) → (u (2) [A], ż (nz))`` of a law's :class:`Form`.
 
     Cached in-process by the form's key.
     """
     key = (form.key, form.values.size, form.n_states)
     if key not in _LAWS:
         nz = form.n_states
-        x, z, xr, v = ca.SX.sym("x", 8), ca.SX.sym("z", nz), ca.SX.sym("xr", 8), ca.SX.sym("v", form.values.size)
-        u, zd = form.build(x, z, xr, v)
-        _LAWS[key] = ca.Function("law", [x, z, xr, v], [u, zd], ["x", "z", "xr", "v"], ["u", "zdot"])
+        t, x, z, xr = ca.SX.sym("t"), ca.SX.sym("x", 8), ca.SX.sym("z", nz), ca.SX.sym("xr", 8)
+        v = ca.SX.sym("v", form.values.size)
+        u, zd = form.build(t, x, z, xr, v)
+        _LAWS[key] = ca.Function("law", [t, x, z, xr, v], [u, zd], ["t", "x", "z", "xr", "v"], ["u", "zdot"])
     return _LAWS[key]
 
 

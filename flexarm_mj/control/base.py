@@ -26,6 +26,25 @@ Contract (numbered; ``tests/test_control_contract.py`` checks it for every regis
    ``SimResult.voltage`` from it (:func:`flexarm_mj.engines.base.law_voltages`); a law without
    it leaves ``SimResult.voltage`` None. Sampled (digital) laws give their voltages through the
    drive instead (:mod:`flexarm_mj.control.digital`).
+9. Optional, the symbolic form — the law's formula written once, over a namespace, so that the
+   numeric law and the compiled one (what the CVODES engines run) are one definition:
+
+   - ``terms(t, x, z, xr, v, xp)`` → ``(u, ż)``, tuples of 2 entries [A] and nz entries [unit of
+     z per s]; t an entry [s], x and xr sequences of 8 entries, z of nz, ``v`` the law's numbers
+     (below) and ``xp`` the namespace (:data:`flexarm_mj.forms.NUMPY` on floats or on arrays of
+     one batch shape; :data:`flexarm_mj.symbolic.CASADI` on symbols). Structure (a feedforward
+     reading, an inductance, a profile's length) is read from the law's attributes, numbers from v.
+   - ``form_values()`` → sequence of floats (n,): v, the numbers the formula reads (gains,
+     parameters, set-points); inputs of the compiled function, so new numbers cost no compilation.
+   - ``form()`` → ``(key, values)``: a hashable key of the structure (laws with equal keys of one
+     class share one compiled function) and ``form_values()``; or ``(None, reason)`` when this
+     instance has no symbolic form (e.g. a wrapper of a law without one).
+
+   :class:`FormLaw` derives items 4–6 from ``terms`` with numpy (:data:`~flexarm_mj.forms.NUMPY`); :func:`flexarm_mj.symbolic.law_form`
+   compiles the same ``terms`` with CasADi (``tests/test_law_forms.py`` checks they agree to 1e-12).
+   A law without ``form`` still runs, on the scipy (Radau) paths, with the reason in
+   ``SimResult.info["fallback"]``. Item 7 (the Jacobians) stays hand-written: the contract test
+   checks it against finite differences, an independent check of the single formula.
 
 Laws depend on the arm only through :mod:`flexarm_mj.dynamics`' primitives, never on an engine.
 """
@@ -36,7 +55,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["ControlLaw", "LawBase", "is_control_law"]
+from ..forms import NUMPY, columns, entries, numeric_values
+
+__all__ = ["ControlLaw", "LawBase", "FormLaw", "is_control_law"]
 
 
 @runtime_checkable
@@ -79,3 +100,39 @@ class LawBase:
 
     def state_derivative(self, t, x, z, x_ref) -> np.ndarray:
         return np.zeros(0)
+
+
+class FormLaw(LawBase):
+    """A law whose items 4–6 are its ``terms`` (item 9) evaluated with numpy.
+
+    A subclass sets ``name`` and ``n_states`` and defines ``terms``, ``form_values``, ``form`` and
+    ``jacobians``. One sample is evaluated on Python floats (the scipy right-hand side calls it;
+    the last sample's (u, ż) is kept, as :meth:`current` and :meth:`state_derivative` are asked at
+    the same point in turn), N samples at once on the columns of the arrays.
+    """
+
+    def _at(self, t, x, z, x_ref):
+        v = numeric_values(self.form_values())
+        nz = self.n_states
+        key = (float(t), *entries(x, 8), *entries(z, nz), *entries(x_ref, 8), *v)
+        last = getattr(self, "_last_terms", None)
+        if last is not None and last[0] == key:
+            return last[1]
+        u, zd = self.terms(key[0], key[1:9], key[9:9 + nz], key[9 + nz:17 + nz], v, NUMPY)
+        out = (np.array([float(e) for e in u]), np.array([float(e) for e in zd]))
+        self._last_terms = (key, out)
+        return out
+
+    def current(self, t, x, z, x_ref) -> np.ndarray:
+        return self._at(t, x, z, x_ref)[0].copy()
+
+    def state_derivative(self, t, x, z, x_ref) -> np.ndarray:
+        return self._at(t, x, z, x_ref)[1].copy()
+
+    def currents(self, t, X, Z, X_ref) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, float))
+        n, nz = t.size, self.n_states
+        Z = np.zeros((n, nz)) if Z is None else Z
+        u, _ = self.terms(t, columns(X, n, 8), columns(Z, n, nz), columns(X_ref, n, 8),
+                          numeric_values(self.form_values()), NUMPY)
+        return np.column_stack([np.broadcast_to(np.asarray(e, float), (n,)) for e in u])

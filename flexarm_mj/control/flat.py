@@ -9,13 +9,45 @@ import numpy as np
 from .. import dynamics
 from ..design import LQRDesign
 from ..errors import ParameterError
+from ..forms import ARM_FIELDS, arm_vector, arm_view, matvec, rows
 from ..params import ArmParams
+from .base import FormLaw
 
-__all__ = ["FlatTracking"]
+__all__ = ["FlatTracking", "flat_setpoint_terms"]
+
+
+def flat_setpoint_terms(q, dq, ddq, tau, dtau, delta, p):
+    """The full reference and feedforward of the ``flat`` law from the link reference, as entries.
+
+    Parameters
+    ----------
+    q, dq, ddq : sequences of 2 entries
+        Link reference θ*, θ̇*, θ̈* [rad, rad/s, rad/s²].
+    tau, dtau : sequences of 2 entries
+        τs* and dτs*/dt [N m, N m/s] (:func:`flexarm_mj.arm_terms.link_torque_terms` and its rate).
+    delta : sequence of 2 entries
+        The deflection state δ [rad].
+    p : ArmParams-like (floats or symbols)
+
+    Returns
+    -------
+    xs : tuple of 8 entries
+        x*(t, δ): θM* = θ* + δ, θ̇M* = θ̇* + δ̇ with δ̇, δ̈ from ks δ + bs δ̇ = τs*
+        (:func:`flexarm_mj.arm_terms.deflection_rate`).
+    u_ff : tuple of 2 entries
+        (J θ̈M* + bv θ̇M* + τs*)/kt [A].
+    ddelta : tuple of 2 entries
+        δ̇ [rad/s] (the state derivative).
+    """
+    dd = tuple(dynamics.deflection_rate(tau[i], delta[i], p) for i in range(2))
+    ddd = tuple(dynamics.deflection_rate(dtau[i], dd[i], p) for i in range(2))
+    xs = (q[0], dq[0], q[1], dq[1], q[0] + delta[0], dq[0] + dd[0], q[1] + delta[1], dq[1] + dd[1])
+    u_ff = tuple((p.J * (ddq[i] + ddd[i]) + p.bv * (dq[i] + dd[i]) + tau[i]) / p.kt for i in range(2))
+    return xs, u_ff, dd
 
 
 @dataclass
-class FlatTracking:
+class FlatTracking(FormLaw):
     """Tracking feedforward from the inverse dynamics of the link reference, plus LQR on the error.
 
     From the link reference q*(t) and its derivatives (up to the third, given analytically by the
@@ -43,8 +75,9 @@ class FlatTracking:
     def __post_init__(self):
         if self.params.bs <= 0:
             raise ParameterError("the flat controller needs bs > 0 (the inversion divides by bs)")
-        if not hasattr(self.reference, "angles_at"):
-            raise ParameterError("the flat controller needs a Reference with analytic derivatives (angles_at(t, k))")
+        if not hasattr(self.reference, "angle_terms"):
+            raise ParameterError("the flat controller needs a Reference (flexarm_mj.cases.Reference) with analytic "
+                                 "derivatives (angles_at(t, k))")
         self._cache = (None, None)
 
     def link_torque(self, t):
@@ -65,30 +98,35 @@ class FlatTracking:
 
     def full_reference(self, t, z):
         """x*(t) (..., 8) and the feedforward current u* (..., 2) [A] for deflection state z = δ."""
-        p = self.params
-        q, dq, ddq, tau, dtau = self.link_torque(t)
-        z = np.asarray(z, float)
-        dd = (tau - p.ks * z) / p.bs
-        ddd = (dtau - p.ks * dd) / p.bs
-        xs = np.empty(np.shape(tau)[:-1] + (8,))
-        xs[..., [0, 2]] = q
-        xs[..., [1, 3]] = dq
-        xs[..., [4, 6]] = q + z
-        xs[..., [5, 7]] = dq + dd
-        u_ff = (p.J * (ddq + ddd) + p.bv * (dq + dd) + tau) / p.kt
-        return xs, u_ff
+        q, dq, ddq, tau, dtau = (np.moveaxis(np.asarray(a, float), -1, 0) for a in self.link_torque(t))
+        z = np.moveaxis(np.asarray(z, float), -1, 0)
+        xs, u_ff, _ = flat_setpoint_terms(q, dq, ddq, tau, dtau, z, self.params)
+        return np.stack(np.broadcast_arrays(*xs), axis=-1), np.stack(np.broadcast_arrays(*u_ff), axis=-1)
 
-    def current(self, t, x, z, x_ref):
-        xs, u_ff = self.full_reference(t, z)
-        return u_ff + self.K @ (xs - x)
+    def form_values(self) -> np.ndarray:
+        """v = [K (16, row-major), arm parameters (11), the reference's numbers]."""
+        return np.concatenate([np.asarray(self.K, float).ravel(), arm_vector(self.params),
+                               np.asarray(self.reference.form_values(), float)])
 
-    def currents(self, t, X, Z, X_ref):
-        """Vectorised :meth:`current`: t (N,), X (N, 8), Z (N, 2) → (N, 2) [A]."""
-        xs, u_ff = self.full_reference(np.atleast_1d(np.asarray(t, float)), Z)
-        return u_ff + (xs - np.asarray(X, float)) @ self.K.T
+    def form(self):
+        key, why = self.reference.form()
+        if key is None:
+            return None, f"its reference: {why}"
+        return ("flat", key), self.form_values()
 
-    def state_derivative(self, t, x, z, x_ref):
-        return (self.link_torque(t)[3] - self.params.ks * z) / self.params.bs
+    def terms(self, t, x, z, xr, v, xp):
+        """u = u*(t, δ) + K (x*(t, δ) − x), δ̇ = (τs*(t) − ks δ)/bs (contract item 9).
+
+        The link reference's derivatives up to the third come from the reference's own formula
+        (``angle_terms``, orders 0–3) at t, so the compiled law needs no sampled input.
+        """
+        p = arm_view(v, 16)
+        q, dq, ddq, d3q = (self.reference.angle_terms(t, k, v[16 + len(ARM_FIELDS):], xp)[:2] for k in range(4))
+        tau = dynamics.link_torque_terms(q[0], q[1], dq[0], dq[1], ddq[0], ddq[1], p, xp)
+        dtau = dynamics.link_torque_rate_terms(q[0], q[1], dq[0], dq[1], ddq[0], ddq[1], d3q[0], d3q[1], p, xp)
+        xs, u_ff, dd = flat_setpoint_terms(q, dq, ddq, tau, dtau, z, p)
+        u = matvec(rows(v, 0, 2, 8), [xs[j] - x[j] for j in range(8)])
+        return (u_ff[0] + u[0], u_ff[1] + u[1]), dd
 
     def jacobians(self, t, x, z, x_ref):
         p = self.params

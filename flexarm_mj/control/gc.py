@@ -8,8 +8,9 @@ import numpy as np
 
 from .. import dynamics
 from ..design import LQRDesign
+from ..forms import arm_vector, arm_view, matvec, rows
 from ..params import ArmParams
-from .base import LawBase
+from .base import FormLaw
 
 __all__ = ["GravityCompensation", "shifted_reference"]
 
@@ -17,20 +18,19 @@ __all__ = ["GravityCompensation", "shifted_reference"]
 def shifted_reference(x_ref, params: ArmParams):
     """x̃ with the motor set-points shifted by the static deflection g(q̃)/ks, shape (..., 8).
 
-    θ̃M = q̃ + g(q̃)/ks and θ̃̇M = q̃̇ + (∂g/∂q q̃̇)/ks; also returns g(q̃) (..., 2) [N m].
+    θ̃M = q̃ + g(q̃)/ks and θ̃̇M = q̃̇ + (∂g/∂q q̃̇)/ks
+    (:func:`flexarm_mj.arm_terms.gravity_setpoint_terms`); also returns g(q̃) (..., 2) [N m].
     """
-    p = params
     xr = np.asarray(x_ref, float)
-    g = dynamics.gravity(xr[..., 0], xr[..., 2], p)
-    gdot = np.einsum("...ij,...j->...i", dynamics.gravity_jacobian(xr[..., 0], xr[..., 2], p), xr[..., [1, 3]])
+    m1, dm1, m2, dm2, g1, g2 = np.broadcast_arrays(
+        *dynamics.gravity_setpoint_terms(xr[..., 0], xr[..., 1], xr[..., 2], xr[..., 3], params))
     xs = xr.copy()
-    xs[..., [4, 6]] = xr[..., [0, 2]] + g / p.ks
-    xs[..., [5, 7]] = xr[..., [1, 3]] + gdot / p.ks
-    return xs, g
+    xs[..., 4], xs[..., 5], xs[..., 6], xs[..., 7] = m1, dm1, m2, dm2
+    return xs, np.stack([g1, g2], axis=-1)
 
 
 @dataclass
-class GravityCompensation(LawBase):
+class GravityCompensation(FormLaw):
     """The motor set-point shifted by the deflection that gravity at the reference needs, plus the
     holding current g(q*)/kt::
 
@@ -50,15 +50,20 @@ class GravityCompensation(LawBase):
         """x̃ with the motor set-points shifted by the static deflection, shape (..., 8)."""
         return shifted_reference(x_ref, self.params)[0]
 
-    def _u(self, X, X_ref):
-        xs, g = shifted_reference(X_ref, self.params)
-        return (xs - np.asarray(X, float)) @ self.K.T + g / self.params.kt
+    def form_values(self) -> np.ndarray:
+        """v = [K (16, row-major), arm parameters (11)]."""
+        return np.concatenate([np.asarray(self.K, float).ravel(), arm_vector(self.params)])
 
-    def current(self, t, x, z, x_ref):
-        return self._u(x, x_ref)
+    def form(self):
+        return ("gc",), self.form_values()
 
-    def currents(self, t, X, Z, X_ref):
-        return self._u(X, X_ref)
+    def terms(self, t, x, z, xr, v, xp):
+        """u = K (x̃_gc − x) + g(q̃)/kt (contract item 9)."""
+        p = arm_view(v, 16)
+        m1, dm1, m2, dm2, g1, g2 = dynamics.gravity_setpoint_terms(xr[0], xr[1], xr[2], xr[3], p, xp)
+        xs = (xr[0], xr[1], xr[2], xr[3], m1, dm1, m2, dm2)
+        u = matvec(rows(v, 0, 2, 8), [xs[j] - x[j] for j in range(8)])
+        return (u[0] + g1 / p.kt, u[1] + g2 / p.kt), ()
 
     def jacobians(self, t, x, z, x_ref):
         return -self.K.copy(), np.zeros((2, 0)), np.zeros((0, 8)), np.zeros((0, 0))

@@ -15,13 +15,28 @@ from .. import dynamics
 from ..design import LQRDesign
 from ..dynamics import ModelSpec
 from ..errors import ParameterError
+from ..forms import arm_vector, arm_view, matvec, rows
 from ..names import POS
 from ..params import ArmParams
+from .base import FormLaw
 
-__all__ = ["Controller", "FEEDFORWARDS", "feedforward_current"]
+__all__ = ["Controller", "FEEDFORWARDS", "feedforward_current", "feedforward_terms"]
 
 #: Readings of the paper's feedforward (Eq. 14), see :class:`Controller`.
 FEEDFORWARDS = ("physical", "eq14", "eq14_minv")
+
+
+def feedforward_terms(kind: str, q1, q2, p, model: ModelSpec = dynamics.CORRECTED, xp=np):
+    """Entries (u_ff1, u_ff2) of the feedforward ``kind`` at link angles (q1, q2) [rad], in ``xp``.
+
+    ``"physical"``: g(θ)/kt [A]; ``"eq14"``: P(θ2) g(θ) with the p_ij of ``model``; ``"eq14_minv"``:
+    M⁻¹(θ2) g(θ) (see :class:`Controller`). ``p``: anything with the attributes of ArmParams.
+    """
+    g1, g2 = dynamics.gravity_terms(q1, q2, p, xp)
+    if kind == "physical":
+        return g1 / p.kt, g2 / p.kt
+    p11, p12, p21, p22 = dynamics.inverse_terms(q2, p, dynamics.CORRECTED if kind == "eq14_minv" else model, xp)
+    return p11 * g1 + p12 * g2, p21 * g1 + p22 * g2
 
 
 def feedforward_current(kind: str, x, params: ArmParams, model: ModelSpec = dynamics.CORRECTED):
@@ -30,23 +45,25 @@ def feedforward_current(kind: str, x, params: ArmParams, model: ModelSpec = dyna
     Returns
     -------
     u_ff : ndarray, shape (..., 2) [A]
+        :func:`feedforward_terms`.
     du_ff : ndarray, shape (..., 2, 2)
-        ∂u_ff/∂(θ1, θ2) [A/rad].
+        ∂u_ff/∂(θ1, θ2) [A/rad] (written by hand; the contract test checks it).
     """
     x = np.asarray(x, float)
     q1, q2 = x[..., 0], x[..., 2]
+    u_ff = np.stack(np.broadcast_arrays(*feedforward_terms(kind, q1, q2, params, model)), axis=-1)
     g = dynamics.gravity(q1, q2, params)
     G = dynamics.gravity_jacobian(q1, q2, params)
     if kind == "physical":
-        return g / params.kt, G / params.kt
+        return u_ff, G / params.kt
     P, dP = dynamics.mass_matrix_inverse_used(q2, params, dynamics.CORRECTED if kind == "eq14_minv" else model)
     d = P @ G
     d[..., :, 1] += np.einsum("...ij,...j->...i", dP, g)
-    return np.einsum("...ij,...j->...i", P, g), d
+    return u_ff, d
 
 
 @dataclass
-class Controller:
+class Controller(FormLaw):
     """State feedback with optional integral action and feedforward (the paper's ``pd``, ``pd_ff``, ``pid_ff``).
 
     ``u = K (x_ref − x) + w + u_ff(x)`` where ``w = Ki ∫(x_ref − x)[x1, x3, x5, x7] dt`` is the
@@ -106,24 +123,25 @@ class Controller:
             return np.zeros(x.shape[:-1] + (2,))
         return feedforward_current(self.feedforward, x, self.params, self.model)[0]
 
-    def _u(self, X, Z, X_ref):
-        U = (X_ref - X) @ self.K.T
+    def form_values(self) -> np.ndarray:
+        """v = [K (16, row-major), Ki (8, if integral), arm parameters (11, if feedforward)]."""
+        parts = [self.K.ravel()] + ([self.Ki.ravel()] if self.Ki is not None else [])
+        return np.concatenate(parts + ([arm_vector(self.params)] if self.feedforward is not None else []))
+
+    def form(self):
+        ff = self.feedforward
+        return ("linear", ff, self.n_states, self.model if ff == "eq14" else None), self.form_values()
+
+    def terms(self, t, x, z, xr, v, xp):
+        """u = K (x̃ − x) + u_ff(θ) + w and ẇ = Ki (x̃ − x)[θ1, θ2, θM1, θM2] (contract item 9)."""
+        u = matvec(rows(v, 0, 2, 8), [xr[j] - x[j] for j in range(8)])
+        k = 16 if self.Ki is None else 24
         if self.feedforward is not None:
-            U = U + self.feedforward_current(X)
-        if self.Ki is not None:
-            U = U + Z
-        return U
-
-    def current(self, t, x, z, x_ref) -> np.ndarray:
-        return self._u(np.asarray(x, float), z, np.asarray(x_ref, float))
-
-    def currents(self, t, X, Z, X_ref) -> np.ndarray:
-        return self._u(np.asarray(X, float), Z, np.asarray(X_ref, float))
-
-    def state_derivative(self, t, x, z, x_ref) -> np.ndarray:
+            f = feedforward_terms(self.feedforward, x[0], x[2], arm_view(v, k), self.model, xp)
+            u = (u[0] + f[0], u[1] + f[1])
         if self.Ki is None:
-            return np.zeros(0)
-        return self.Ki @ (x_ref[POS] - x[POS])
+            return u, ()
+        return (u[0] + z[0], u[1] + z[1]), matvec(rows(v, 16, 2, 4), [xr[j] - x[j] for j in POS])
 
     def jacobians(self, t, x, z, x_ref):
         du_dx = -self.K.copy()

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
+from ..forms import NUMPY, clip
 
 __all__ = ["Saturated"]
 
@@ -16,7 +17,9 @@ class Saturated:
     """Any control law with its currents clipped to ±``limit`` [A] (per motor).
 
     Jacobians: the inner law's, with the rows of a saturated motor set to zero (the clip is flat
-    there); the internal states are the inner law's and run unclipped.
+    there); the internal states are the inner law's and run unclipped. Its symbolic form (contract
+    item 9) is the inner law's with the same clip (:func:`flexarm_mj.forms.clip`), when the inner
+    law has one.
     """
 
     inner: object
@@ -34,10 +37,28 @@ class Saturated:
         return self.inner.initial_state()
 
     def current(self, t, x, z, x_ref):
-        return np.clip(self.inner.current(t, x, z, x_ref), -self.limit, self.limit)
+        return clip(self.inner.current(t, x, z, x_ref), -self.limit, self.limit, NUMPY)
 
     def currents(self, t, X, Z, X_ref):
-        return np.clip(self.inner.currents(t, X, Z, X_ref), -self.limit, self.limit)
+        return clip(self.inner.currents(t, X, Z, X_ref), -self.limit, self.limit, NUMPY)
+
+    def form_values(self) -> tuple:
+        """v = [limit (2) [A], the inner law's numbers]."""
+        return (*self.limit, *self.inner.form_values())
+
+    def form(self):
+        inner = getattr(self.inner, "form", None)
+        if inner is None or not hasattr(self.inner, "terms"):
+            return None, f"its law {self.inner.name!r} ({type(self.inner).__name__}) has none"
+        key, why = inner()
+        if key is None:
+            return None, f"its law {self.inner.name!r}: {why}"
+        return ("saturated", type(self.inner).__qualname__, key), self.form_values()
+
+    def terms(self, t, x, z, xr, v, xp):
+        """The inner law's (u, ż) with u clipped to ±limit (contract item 9)."""
+        u, zd = self.inner.terms(t, x, z, xr, v[2:], xp)
+        return (clip(u[0], -v[0], v[0], xp), clip(u[1], -v[1], v[1], xp)), zd
 
     def state_derivative(self, t, x, z, x_ref):
         return self.inner.state_derivative(t, x, z, x_ref)

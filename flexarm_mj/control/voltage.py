@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import math
 from dataclasses import dataclass, field
@@ -12,8 +11,9 @@ import numpy as np
 from .. import dynamics
 from ..design import LQRDesign
 from ..errors import ParameterError
+from ..forms import NUMPY, arm_vector, arm_view, clip
 from ..params import ArmParams, check_number
-from .base import LawBase
+from .base import FormLaw
 
 __all__ = ["DCMotorParams", "VoltageDrive", "NativeVoltageDrive", "check_profile"]
 
@@ -68,37 +68,39 @@ class DCMotorParams:
         for name, rule in rules.items():
             object.__setattr__(self, name, check_number("motor parameter", name, getattr(self, name), rule))
         if self.profile is not None:
-            prof = check_profile(self.profile, self.V_max)
-            object.__setattr__(self, "profile", prof)
-            ts = tuple(p[0] for p in prof)
-            vs = tuple(p[1] for p in prof)
-            slopes = tuple((vs[k + 1] - vs[k]) / (ts[k + 1] - ts[k]) for k in range(len(ts) - 1))
-            object.__setattr__(self, "_prof", (ts, vs, slopes))
+            object.__setattr__(self, "profile", check_profile(self.profile, self.V_max))
+
+    def form_values(self) -> tuple:
+        """The motor's numbers as a values vector (:mod:`flexarm_mj.forms`): (R, L, ke, V, ramp,
+        V_max, i_max, then the profile's n times [s] and n voltages [V] if there is a profile)."""
+        prof = self.profile or ()
+        return (self.R, self.L, self.ke, self.V, self.ramp, self.V_max, self.i_max,
+                *(p[0] for p in prof), *(p[1] for p in prof))
+
+    def supply_terms(self, t, v, xp):
+        """The applied voltage V(t) [V], written once over the namespace ``xp`` from the numbers
+        ``v`` (:meth:`form_values`): the profile if given (linear between its points, held before
+        the first and after the last), else the ramp then constant, clipped to ±V_max."""
+        if self.profile is not None:
+            n = len(self.profile)
+            ts, vs = v[7:7 + n], v[7 + n:7 + 2 * n]
+            out = vs[0]
+            for k in range(n - 1):
+                seg = vs[k] + (vs[k + 1] - vs[k]) / (ts[k + 1] - ts[k]) * (t - ts[k])
+                out = xp.where(t >= ts[k], seg, out)
+            return xp.where(t >= ts[n - 1], vs[n - 1], out)
+        V, ramp, V_max = v[3], v[4], v[5]
+        out = xp.where(t >= ramp, V, V * t / ramp) if self.ramp > 0 else V
+        return xp.fmin(xp.fmax(out, -V_max), V_max)
 
     def voltage(self, t: float) -> float:
-        """Applied voltage at t [s] [V]: the profile if given, else the ramp then constant; clipped to ±V_max.
-
-        A scalar fast path (called in the right-hand side): a bisection over the profile times.
-        """
-        if self.profile is not None:
-            ts, vs, slopes = self._prof
-            if t <= ts[0]:
-                return vs[0]
-            k = bisect.bisect_right(ts, t) - 1
-            if k >= len(slopes):
-                return vs[-1]
-            return vs[k] + slopes[k] * (t - ts[k])
-        v = self.V if self.ramp == 0 or t >= self.ramp else self.V * t / self.ramp
-        return min(max(v, -self.V_max), self.V_max)
+        """Applied voltage at t [s] [V] (:meth:`supply_terms` on a float)."""
+        return float(self.supply_terms(float(t), self.form_values(), NUMPY))
 
     def voltages(self, t) -> np.ndarray:
         """:meth:`voltage` at each time of ``t`` (N,) [s], shape (N,) [V]."""
         t = np.atleast_1d(np.asarray(t, float))
-        if self.profile is not None:
-            ts, vs, _ = self._prof
-            return np.interp(t, ts, vs)
-        v = np.where((self.ramp == 0) | (t >= self.ramp), self.V, self.V * t / (self.ramp or 1.0))
-        return np.clip(v, -self.V_max, self.V_max)
+        return np.broadcast_to(np.asarray(self.supply_terms(t, self.form_values(), NUMPY), float), t.shape).copy()
 
     def replace(self, **changes) -> "DCMotorParams":
         return dataclasses.replace(self, **changes)
@@ -141,7 +143,7 @@ def check_profile(profile, V_max: float = math.inf) -> tuple:
 
 
 @dataclass
-class VoltageDrive(LawBase):
+class VoltageDrive(FormLaw):
     """Link 1 regulated by LQR with gravity compensation; motor 2 driven by a voltage (not a current).
 
     u1 = K1 (x̃gc − x)[θ1, θ̇1, θM1, θ̇M1] + g1/kt, with θ̃M1 shifted by g1(θ̃1, θ2)/ks at the *measured*
@@ -160,12 +162,6 @@ class VoltageDrive(LawBase):
         self.K1 = np.asarray(self.K, float)[0, [0, 1, 4, 5]]
         self.n_states = 1 if self.motor.L > 0 else 0
 
-    def _u1(self, x, x_ref):
-        p = self.params
-        g = dynamics.gravity(x_ref[0], x[2], p)
-        xs = np.array([x_ref[0], x_ref[1], x_ref[0] + g[0] / p.ks, x_ref[1]])
-        return self.K1 @ (xs - x[[0, 1, 4, 5]]) + g[0] / p.kt
-
     def _du1_dx(self, x, x_ref):
         p = self.params
         G = dynamics.gravity_jacobian(x_ref[0], x[2], p)
@@ -178,26 +174,31 @@ class VoltageDrive(LawBase):
         m = self.motor
         return (m.voltage(t) - m.ke * x[7]) / m.R
 
-    def current(self, t, x, z, x_ref):
-        m = self.motor
-        i2 = z[0] if self.n_states else self._i2_free(t, x)
-        i2 = min(max(i2, -m.i_max), m.i_max)
-        return np.array([self._u1(x, x_ref), i2])
+    def form_values(self) -> np.ndarray:
+        """v = [K1 (4: gains on θ1, θ̇1, θM1, θ̇M1), arm parameters (11), the motor's numbers
+        (:meth:`DCMotorParams.form_values`)]."""
+        return np.concatenate([self.K1, arm_vector(self.params), np.asarray(self.motor.form_values(), float)])
 
-    def currents(self, t, X, Z, X_ref) -> np.ndarray:
-        """:meth:`current` for N samples at once (vectorised), shape (N, 2) [A]."""
-        p, m = self.params, self.motor
-        t = np.atleast_1d(np.asarray(t, float))
-        X = np.asarray(X, float).reshape(t.size, 8)
-        X_ref = np.asarray(X_ref, float).reshape(t.size, 8)
-        g = dynamics.gravity(X_ref[:, 0], X[:, 2], p)
-        xs = np.column_stack([X_ref[:, 0], X_ref[:, 1], X_ref[:, 0] + g[:, 0] / p.ks, X_ref[:, 1]])
-        u1 = (xs - X[:, [0, 1, 4, 5]]) @ self.K1 + g[:, 0] / p.kt
-        if self.n_states:
-            i2 = np.asarray(Z, float).reshape(t.size, -1)[:, 0]
-        else:
-            i2 = (m.voltages(t) - m.ke * X[:, 7]) / m.R
-        return np.column_stack([u1, np.clip(i2, -m.i_max, m.i_max)])
+    def form(self):
+        m = self.motor
+        return ("voltage", self.n_states, None if m.profile is None else len(m.profile), m.ramp > 0), \
+            self.form_values()
+
+    def terms(self, t, x, z, xr, v, xp):
+        """u1 by LQR on link 1 with gravity compensation, u2 = i2 from the armature circuit, and
+        L di2/dt = V(t) − R i2 − ke θ̇M2 held at 0 while the drive's limit binds (contract item 9)."""
+        p, m = arm_view(v, 4), v[15:]
+        R, L, ke, i_max = m[0], m[1], m[2], m[6]
+        m1, _, _, _, g1, _ = dynamics.gravity_setpoint_terms(xr[0], 0.0, x[2], 0.0, p, xp)   # at the measured θ2
+        e = (xr[0] - x[0], xr[1] - x[1], m1 - x[4], xr[1] - x[5])
+        u1 = v[0] * e[0] + v[1] * e[1] + v[2] * e[2] + v[3] * e[3] + g1 / p.kt
+        V = self.motor.supply_terms(t, m, xp)
+        if not self.n_states:
+            return (u1, clip((V - ke * x[7]) / R, -i_max, i_max, xp)), ()
+        di = (V - R * z[0] - ke * x[7]) / L
+        # the drive's current limit: it lowers the voltage to hold i at ±i_max
+        held = xp.logical_or(xp.logical_and(z[0] >= i_max, di > 0.0), xp.logical_and(z[0] <= -i_max, di < 0.0))
+        return (u1, clip(z[0], -i_max, i_max, xp)), (xp.where(held, 0.0, di),)
 
     def voltages(self, t, X, Z, X_ref) -> np.ndarray:
         """Motor terminal voltages for N samples (contract item 8), shape (N, 2) [V].
@@ -238,15 +239,6 @@ class VoltageDrive(LawBase):
         v2 = np.where(held, m.R * np.clip(z, -m.i_max, m.i_max) + m.ke * w, v)
         return np.column_stack([np.full(t.size, np.nan), v2])
 
-    def state_derivative(self, t, x, z, x_ref):
-        if not self.n_states:
-            return np.zeros(0)
-        m = self.motor
-        di = (m.voltage(t) - m.R * z[0] - m.ke * x[7]) / m.L
-        if (z[0] >= m.i_max and di > 0) or (z[0] <= -m.i_max and di < 0):
-            di = 0.0  # the drive's current limit: it lowers the voltage to hold i at ±i_max
-        return np.array([di])
-
     def jacobians(self, t, x, z, x_ref):
         m = self.motor
         du_dx = np.zeros((2, 8))
@@ -273,13 +265,14 @@ class NativeVoltageDrive(VoltageDrive):
     (:func:`flexarm_mj.analysis.validation.native_dcmotor_check`).
     """
 
-    def current(self, t, x, z, x_ref):
-        return np.array([self._u1(x, x_ref), self.motor.voltage(t)])
+    def form(self):
+        return None, ("its second output is the voltage of MuJoCo's dcmotor actuator, not a current (the "
+                      "compiled loops' Newton matrix assumes currents)")
 
-    def currents(self, t, X, Z, X_ref) -> np.ndarray:
-        t = np.atleast_1d(np.asarray(t, float))
-        Z = np.zeros((t.size, 0)) if Z is None else Z
-        return LawBase.currents(self, t, X, Z, X_ref)
+    def terms(self, t, x, z, xr, v, xp):
+        """[u1 of :class:`VoltageDrive`, V(t)] (its formula; not compiled, see :meth:`form`)."""
+        (u1, _), zd = super().terms(t, x, z, xr, v, xp)
+        return (u1, self.motor.supply_terms(t, v[15:], xp)), zd
 
     def voltages(self, t, X, Z, X_ref) -> np.ndarray:
         """Terminal voltages (N, 2) [V]: motor 1 NaN (ideal current source), motor 2 the supply V(t)

@@ -40,7 +40,7 @@ from ..dynamics import ModelSpec
 from ..errors import ParameterError, SimulationError
 from ..params import ArmParams
 from ..result import SimResult
-from .base import BLOWUP, failure, output_grid
+from .base import BLOWUP, failure, law_voltages, output_grid
 
 __all__ = ["bind_buffers", "last_state", "DEFAULT_RTOL", "DEFAULT_ATOL", "RATE_SCALE", "MAX_STEPS_PER_SAMPLE", "state_scale", "StepBudgetExceeded",
            "unsupported", "closed_loop_function", "integrator", "run", "run_many", "cache_clear", "reference_samples"]
@@ -103,7 +103,7 @@ def closed_loop_function(model: ModelSpec, law_form: symbolic.Form, ref_form: sy
     w = ws * S
     xr, xrd = R(t, pr)
     x = xr + w[:8]
-    u, zd = L(x, w[8:], xr, pl)
+    u, zd = L(t, x, w[8:], xr, pl)
     rhs = ca.vertcat(F(x, u, pa) - xrd, zd) / S
     # beyond the blow-up bound the state freezes (CVODES has no terminal event here); the output
     # check of run() then reports the first sample beyond the bound, as the Radau path does
@@ -231,7 +231,8 @@ def _result(case, law, params, model, grid, W, info, x_ref=None) -> SimResult:
         raise failure("closed loop unstable: |x| exceeded the blow-up bound", float(grid[big[0]]), x[big[0]])
     current = law.currents(grid, x, z, x_ref)
     return SimResult(t=grid, x=x, x_ref=x_ref, current=current, z=z, case=case.name, controller=law.name,
-                     engine="analytic", model=model.name, params=params, info=info)
+                     engine="analytic", model=model.name, params=params, info=info,
+                     voltage=law_voltages(law, grid, x, z, x_ref))
 
 
 def run(case: Case, law, params: ArmParams, model: ModelSpec, duration: float, *, rtol: float | None = None,

@@ -194,7 +194,7 @@ def _closed_loop(cb: MujocoForward, law_form, ref_form):
                                                 ("pr", ref_form.values.size)))
     xr, xrd = R(t, pr)
     x = xr + w[:8]
-    u, zd = L(x, w[8:], xr, pl)
+    u, zd = L(t, x, w[8:], xr, pl)
     S = ca.DM(cb.S)
     qv = ca.mtimes(ca.DM(np.linalg.inv(cb.S)), x)
     qacc = cb(ca.vertcat(qv, u, t), pa)
