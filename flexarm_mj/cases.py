@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .forms import NUMPY
+from .forms import MATH, NUMPY
 from .params import ArmParams, ParameterError, variant
 
 __all__ = ["Reference", "FormReference", "ConstantReference", "RotatingReference", "RegulateLink1Reference", "BlendedReference",
@@ -75,7 +75,7 @@ class FormReference(Reference):
         return (type(self).__name__, *self.form_key), self.form_values()
 
     def angles(self, t: float, order: int = 0) -> np.ndarray:
-        return np.array([float(e) for e in self.angle_terms(float(t), order, list(self.form_values()), NUMPY)])
+        return np.array([float(e) for e in self.angle_terms(float(t), order, list(self.form_values()), MATH)])
 
     def angles_at(self, t, order: int = 0) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, float))

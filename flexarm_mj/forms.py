@@ -5,8 +5,9 @@ A control law (contract item 9 of :mod:`flexarm_mj.control.base`) or a reference
 floats, numpy arrays of one batch shape, or CasADi symbols — and of ``v``, the vector of its
 numbers (gains, parameters, set-points), over a namespace ``xp``:
 
-- numeric: ``xp =`` :data:`NUMPY`, ``v`` a list of floats (:func:`numeric_values`), the entries floats (one
-  sample) or arrays of shape (N,) (N samples, e.g. the columns of an (N, 8) state array);
+- numeric: ``xp =`` :data:`MATH` on floats (one sample) or :data:`NUMPY` on arrays of shape (N,)
+  (N samples, e.g. the columns of an (N, 8) state array), ``v`` a list of floats
+  (:func:`numeric_values`);
 - symbolic: ``xp = flexarm_mj.symbolic.CASADI``, ``v`` and the entries CasADi symbols; ``v`` is then
   an input of the compiled function, so a new gain or parameter set costs no new compilation.
 
@@ -20,26 +21,45 @@ the object's attributes in plain Python and belongs in the form's key; numbers a
 from __future__ import annotations
 
 import dataclasses
+import math
+import operator
 from types import SimpleNamespace
 
 import numpy as np
 
 from .params import ArmParams
 
-__all__ = ["NUMPY", "ARM_FIELDS", "arm_vector", "arm_view", "rows", "matvec", "clip", "numeric_values", "entries",
+__all__ = ["NUMPY", "MATH", "ARM_FIELDS", "arm_vector", "arm_view", "rows", "matvec", "clip", "numeric_values", "entries",
            "columns"]
 
 #: The numeric namespace of the formulas (a NaN stays NaN through ``fmin``/``fmax``, as through ``np.clip``).
 NUMPY = SimpleNamespace(sin=np.sin, cos=np.cos, fmin=np.minimum, fmax=np.maximum, where=np.where,
                         logical_and=np.logical_and, logical_or=np.logical_or)
 
+
+def _fmin(a, b):
+    return b if b < a else a if a <= b else math.nan
+
+
+def _fmax(a, b):
+    return b if b > a else a if a >= b else math.nan
+
+
+#: The same on Python floats only, for one sample (the scipy right-hand side evaluates a law and a
+#: reference per call: numpy's ufuncs cost ~1 µs per call on a float, ``math`` ~50 ns).
+MATH = SimpleNamespace(sin=math.sin, cos=math.cos, fmin=_fmin, fmax=_fmax, where=lambda c, a, b: a if c else b,
+                       logical_and=lambda a, b: bool(a and b), logical_or=lambda a, b: bool(a or b))
+
 #: Order of the arm parameters in a values vector (and in the compiled functions' parameter input).
 ARM_FIELDS = tuple(f.name for f in dataclasses.fields(ArmParams))
 
 
+_ARM_GET = operator.attrgetter(*ARM_FIELDS)
+
+
 def arm_vector(params) -> np.ndarray:
     """The parameters as a vector in :data:`ARM_FIELDS` order, shape (11,) [SI units]."""
-    return np.array([getattr(params, k) for k in ARM_FIELDS], float)
+    return np.array(_ARM_GET(params), float)
 
 
 def arm_view(v, offset: int = 0) -> SimpleNamespace:
@@ -50,18 +70,14 @@ def arm_view(v, offset: int = 0) -> SimpleNamespace:
 
 def rows(v, offset: int, n: int, m: int) -> list:
     """An (n, m) matrix stored row-major in ``v[offset:offset + n·m]``, as n lists of m entries."""
+    if isinstance(v, list):
+        return [v[offset + i * m:offset + (i + 1) * m] for i in range(n)]
     return [[v[offset + i * m + j] for j in range(m)] for i in range(n)]
 
 
 def matvec(A, e) -> tuple:
     """A e for A given as rows of entries (:func:`rows`) and a sequence of entries e; a tuple."""
-    out = []
-    for row in A:
-        acc = row[0] * e[0]
-        for a, b in zip(row[1:], e[1:]):
-            acc = acc + a * b
-        out.append(acc)
-    return tuple(out)
+    return tuple(sum(map(operator.mul, row, e)) for row in A)
 
 
 def clip(a, lo, hi, xp):
@@ -75,10 +91,12 @@ def numeric_values(values) -> list:
 
 
 def entries(x, n: int) -> list:
-    """The n entries of one sample ``x`` (n,) as Python floats."""
-    return np.asarray(x, float).reshape(n).tolist()
+    """The n entries of one sample ``x`` (n,) as Python floats (NaN for ``x = None``: an input the
+    law does not read, e.g. the reference of ``flat``)."""
+    return [float("nan")] * n if x is None else np.asarray(x, float).reshape(n).tolist()
 
 
 def columns(X, N: int, n: int) -> np.ndarray:
-    """N samples ``X`` (N, n) as n entries of shape (N,) (the transposed array, indexed by entry)."""
-    return np.asarray(X, float).reshape(N, n).T
+    """N samples ``X`` (N, n) as n entries of shape (N,) (the transposed array, indexed by entry;
+    NaN for ``X = None``)."""
+    return np.full((n, N), np.nan) if X is None else np.asarray(X, float).reshape(N, n).T

@@ -68,7 +68,7 @@ def test_symbolic_laws_and_references_equal_the_numpy_ones(name, opts, case_name
             acc = np.zeros(8)
             acc[0::2], acc[1::2] = case.reference.angles(t, 1), case.reference.angles(t, 2)
             assert np.allclose(xrd, acc, rtol=0, atol=1e-14)
-            u, zd = (np.array(v).ravel() for v in L(x, z, xr, lf.values))
+            u, zd = (np.array(v).ravel() for v in L(t, x, z, xr, lf.values))
             u_np = law.current(t, x, z, xr)
             scale = np.abs(law.K).max() * np.abs(xr - x).max() + np.abs(u_np).max()
             assert np.max(np.abs(u - u_np)) <= 1e-12 * scale
@@ -102,11 +102,24 @@ def test_radau_kept_as_the_reference_with_its_tolerances():
 
 
 def test_fallback_for_a_law_without_symbolic_form_is_reported():
-    r = fm.simulate("case1", "flat", duration=0.05)
+    class Toy(fm.control.LawBase):            # a user's law: no terms/form (contract item 9)
+        name, n_states = "toy", 0
+
+        def current(self, t, x, z, xr):
+            return 5.0 * (xr - x)[[0, 2]]
+
+        def jacobians(self, t, x, z, xr):
+            du = np.zeros((2, 8))
+            du[0, 0] = du[1, 2] = -5.0
+            return du, np.zeros((2, 0)), np.zeros((0, 8)), np.zeros((0, 0))
+
+    case = get_case("case1")
+    p = case.default_params()
+    r = analytic.run(case, Toy(), p, d.CORRECTED, 0.05)
     assert r.info["solver"] == "Radau"
-    assert "no symbolic form" in r.info["fallback"] and "flat" in r.info["fallback"]
-    r = fm.simulate("case1", "pd", duration=0.05, current_limit=50.0)
-    assert "fallback" in r.info
+    assert "no symbolic form" in r.info["fallback"] and "toy" in r.info["fallback"]
+    r = analytic.run(case, fm.control.Saturated(Toy(), 50.0), p, d.CORRECTED, 0.05)
+    assert "fallback" in r.info and "toy" in r.info["fallback"]
 
 
 def test_solver_option_is_declared_and_checked():

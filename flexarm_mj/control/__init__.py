@@ -17,7 +17,7 @@ module              what
 ==================  ===========================================================
 """
 
-from .base import ControlLaw, LawBase, is_control_law
+from .base import ControlLaw, FormLaw, LawBase, is_control_law
 from .digital import DigitalLoop, is_sampled
 from .drive import DriveParams
 from .lab import LabDesign, LabLaw
@@ -31,7 +31,7 @@ from .sensors import Sensors
 from .voltage import DCMotorParams, NativeVoltageDrive, VoltageDrive
 
 __all__ = [
-    "ControlLaw", "LawBase", "is_control_law", "Controller", "FEEDFORWARDS", "GravityCompensation",
+    "ControlLaw", "LawBase", "FormLaw", "is_control_law", "Controller", "FEEDFORWARDS", "GravityCompensation",
     "FlatTracking", "Saturated", "DCMotorParams", "VoltageDrive", "NativeVoltageDrive", "REGISTRY", "Entry",
     "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible", "default_controllers",
     "motor_applies", "DriveParams", "Sensors", "DigitalLoop", "is_sampled", "LabLaw", "LabDesign",

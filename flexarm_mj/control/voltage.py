@@ -11,7 +11,7 @@ import numpy as np
 from .. import dynamics
 from ..design import LQRDesign
 from ..errors import ParameterError
-from ..forms import NUMPY, arm_vector, arm_view, clip
+from ..forms import MATH, NUMPY, arm_vector, arm_view, clip
 from ..params import ArmParams, check_number
 from .base import FormLaw
 
@@ -95,7 +95,7 @@ class DCMotorParams:
 
     def voltage(self, t: float) -> float:
         """Applied voltage at t [s] [V] (:meth:`supply_terms` on a float)."""
-        return float(self.supply_terms(float(t), self.form_values(), NUMPY))
+        return float(self.supply_terms(float(t), self.form_values(), MATH))
 
     def voltages(self, t) -> np.ndarray:
         """:meth:`voltage` at each time of ``t`` (N,) [s], shape (N,) [V]."""
