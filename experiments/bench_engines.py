@@ -1,12 +1,16 @@
 """Benchmark the engines on the 20 s case-2 closed loop: accuracy vs wall time (issue 14's table), sweep throughput, and (``--detail``) µs per step/evaluation vs the bare MuJoCo floor.
 
-Usage: ``python experiments/bench_engines.py [--quiet-load 1.0 --max-wait 600] [--detail [--quick]] [--out DIR]``.
+Usage: ``python experiments/bench_engines.py [--quiet-load 1.0 --max-wait 600] [--detail [--quick]] [--laws] [--out DIR]``.
 Prints the issue-14 table (case 2, L2 = 0.05, M2 = 1, ``pd`` with the package's K, 20 s, 1 ms output;
 the whole ``fm.simulate`` call and the engine paths; median of 21 runs for the CVODES rows, of 5 for
 Radau and MuJoCo, all measured in this one process, with the load average before and after;
 accuracy = max |Δθ| of θ1, θ2, θM1, θM2 against CVODES at 1e-12 in error coordinates) and the batched
 sweep throughput, and writes ``renders/bench_engines.md``. ``--quiet-load``/``--max-wait``: wait
 for a quiet machine before timing (the machine is shared).
+
+The law rows (``flat``, ``voltage``, ``pd`` with ``current_limit``: Radau against CVODES, in
+yardsticks of 10,000 ``mj_forward`` calls) follow the table; ``--laws`` runs them alone
+(``renders/bench_engines_laws.md``).
 
 ``--detail`` adds the per-integrator MuJoCo study of issue 3 (``renders/bench_engines_detail.md``):
 the reference there is the analytic engine's Radau at rtol 1e-8, atol 1e-10. The
@@ -410,6 +414,83 @@ def issue14(n_sweep: int = 40, max_load: float = 1.0, max_wait: float = 0.0) -> 
     return lines
 
 
+# --- the laws that moved from Radau to CVODES with their symbolic forms (contract item 9) ---------
+
+#: Repetitions of each law row (Radau ≈ 1–3 s per 20 s run).
+N_LAWS = 7
+#: (label, case, controller, make_controller options) of the law rows.
+LAW_ROWS = [("case 2, `flat`", "case2", "flat", {}),
+            ("case 3, `voltage` (L = 0, ramp)", "case3", "voltage", {}),
+            ("case 2, `pd`, `current_limit=30`", "case2", "pd", {"current_limit": 30.0})]
+
+
+def yardstick_s(n: int = 10_000, repeats: int = 3) -> float:
+    """The repository's time yardstick [s]: n ``mj_forward`` calls on ``models/flexarm.xml``, best of ``repeats``."""
+    m = mujoco.MjModel.from_xml_path(str(ROOT / "models" / "flexarm.xml"))
+    d = mujoco.MjData(m)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            mujoco.mj_forward(m, d)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def laws_table(max_load: float = 1.0, max_wait: float = 0.0, radau_check: bool = True) -> list[str]:
+    """The law rows (:data:`LAW_ROWS`), 20 s each, as markdown lines: scipy Radau at its default
+    tolerances (1e-6) against CVODES at its default, on the analytic engine, measured in this one
+    process (interleaved, median of :data:`N_LAWS` runs each); accuracy = max |Δθ| over θ1, θ2,
+    θM1, θM2 against CVODES at rtol = atol = 1e-12 (itself checked against Radau at 1e-10 when
+    ``radau_check``); wall times also in yardsticks (:func:`yardstick_s`)."""
+    from flexarm_mj.engines import cvodes
+
+    wait_quiet(max_load, max_wait)
+    load_before = os.getloadavg()
+    yard = yardstick_s()
+    out = []
+    for label, case_name, name, opts in LAW_ROWS:
+        case = get_case(case_name)
+        p = case.default_params()
+        law = fm.make_controller(name, p, reference=case.reference, **opts)
+
+        def radau():
+            return analytic.run(case, law, p, fm.CORRECTED, DURATION, solver="radau")
+
+        def fast():
+            return analytic.run(case, law, p, fm.CORRECTED, DURATION)
+
+        r_fast = fast()                                   # warm-up: builds the integrator (cached)
+        assert r_fast.info["solver"] == "cvodes" and "fallback" not in r_fast.info, r_fast.info
+        tight = cvodes.run(case, law, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12)
+        (rr, wr, _, _, wr_min), (rf, wf, _, _, wf_min) = _timed([radau, fast], N_LAWS)
+        check = float("nan")
+        if radau_check:
+            t0 = time.perf_counter()
+            rt = analytic.run(case, law, p, fm.CORRECTED, DURATION, solver="radau", rtol=1e-10, atol=1e-10)
+            check, check_s = _dtheta(tight, rt), time.perf_counter() - t0
+        row = (label, wr, wr_min, wf, wf_min, _dtheta(rr, tight), _dtheta(rf, tight), check, rf.info["nsteps"],
+               rf.info["build_s"] if "build_s" in rf.info else 0.0)
+        out.append(row)
+        print(f"{label:40s} radau {wr:.3f} s  cvodes {wf * 1e3:.1f} ms  ratio {wr / wf:.0f}  "
+              f"|Δθ| radau {row[5]:.1e} cvodes {row[6]:.1e}  tight vs radau 1e-10 {check:.1e}", flush=True)
+    load_after = os.getloadavg()
+    lines = ["## Laws that moved from Radau to CVODES (their formula written once, compiled)", "",
+             f"20 s runs on the analytic engine, case default parameters, measured in one process (load average "
+             f"1 / 5 / 15 min before {_load(load_before)}, after {_load(load_after)}; the machine is shared). "
+             f"Median (fastest) of {N_LAWS} runs each, Radau and CVODES interleaved. Yardstick: 10,000 `mj_forward` "
+             f"calls on `models/flexarm.xml`, best of 3 = {yard * 1e3:.1f} ms. Accuracy = max |Δθ| over θ1, θ2, "
+             "θM1, θM2 on the 1 ms grid against CVODES at rtol = atol = 1e-12; the last column checks that "
+             "reference against scipy Radau at rtol = atol = 1e-10.", "",
+             "| run | Radau 1e-6 wall [s] | ÷ yardstick | CVODES default wall [ms] | ÷ yardstick | speed ratio | "
+             "Radau \|Δθ\| [rad] | CVODES \|Δθ\| [rad] | CVODES steps | tight vs Radau 1e-10 [rad] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for label, wr, wr_min, wf, wf_min, er, ef, check, nsteps, _ in out:
+        lines.append(f"| {label} | {wr:.2f} ({wr_min:.2f}) | {wr / yard:.1f} | {wf * 1e3:.1f} ({wf_min * 1e3:.1f}) | "
+                     f"{wf / yard:.2f} | {wr / wf:.0f}× | {er:.1e} | {ef:.1e} | {nsteps} | {check:.1e} |")
+    return lines
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--detail", action="store_true", help="also run the per-integrator MuJoCo study (minutes)")
@@ -419,10 +500,18 @@ def main(argv=None) -> int:
     ap.add_argument("--quiet-load", type=float, default=1.0,
                     help="wait until the 1-minute load average is below this before timing (see --max-wait)")
     ap.add_argument("--max-wait", type=float, default=0.0, help="longest wait for --quiet-load [s] (0: no wait)")
+    ap.add_argument("--laws", action="store_true",
+                    help="only the rows of the laws moved from Radau to CVODES (renders/bench_engines_laws.md)")
     args = ap.parse_args(argv)
-    lines = issue14(args.sweep, args.quiet_load, args.max_wait)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.laws:
+        lines = laws_table(args.quiet_load, args.max_wait)
+        write_text(out / "bench_engines_laws.md", "\n".join(lines) + "\n")
+        print("\n".join(lines))
+        return 0
+    lines = issue14(args.sweep, args.quiet_load, args.max_wait)
+    lines += [""] + laws_table(args.quiet_load, 0.0)
     write_text(out / "bench_engines.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     if args.detail:
