@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1] / "flexarm_mj"
 #: The layers of the package, bottom up: (name, module prefixes). The most specific prefix wins.
 LAYERS = (
     ("foundation", ("errors", "names", "fileio", "paper")),
-    ("model", ("params", "dynamics", "cases", "metrics", "statemap", "result", "mjcf")),
+    ("model", ("params", "forms", "arm_terms", "dynamics", "cases", "metrics", "statemap", "result", "mjcf")),
     ("forms", ("symbolic", "design")),
     ("hardware", ("hardware",)),
     ("control", ("control",)),

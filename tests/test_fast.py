@@ -69,7 +69,7 @@ def test_symbolic_laws_and_references_equal_the_numpy_ones(name, opts, case_name
             acc = np.zeros(8)
             acc[0::2], acc[1::2] = case.reference.angles(t, 1), case.reference.angles(t, 2)
             assert np.allclose(xrd, acc, rtol=0, atol=1e-14)
-            u, zd = (np.array(v).ravel() for v in L(x, z, xr, lf.values))
+            u, zd = (np.array(v).ravel() for v in L(t, x, z, xr, lf.values))
             u_np = law.current(t, x, z, xr)
             scale = np.abs(law.K).max() * np.abs(xr - x).max() + np.abs(u_np).max()
             assert np.max(np.abs(u - u_np)) <= 1e-12 * scale
@@ -134,6 +134,9 @@ def test_a_user_law_without_symbolic_form_runs_on_radau_with_a_warning():
     assert r.info["method"] == "radau" and "no symbolic form" in r.info["fallback"]
     with pytest.raises(fm.ParameterError, match="method 'cvodes' cannot run this law"):
         fm.simulate("case1", law, duration=0.05, method="cvodes")
+    with pytest.warns(UserWarning, match="toy"):      # a saturated user law has no form either
+        r = fm.simulate("case1", fm.control.Saturated(law, 50.0), duration=0.05)
+    assert "toy" in r.info["fallback"]
 
 
 def test_method_option_is_checked():

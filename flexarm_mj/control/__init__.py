@@ -20,7 +20,7 @@ The hardware the laws act through (drives, sensors, the motors' armature circuit
 voltage source) is :mod:`flexarm_mj.hardware`.
 """
 
-from .base import ControlLaw, LawBase, is_control_law
+from .base import ControlLaw, FormLaw, LawBase, is_control_law
 from .digital import DigitalLoop, is_sampled
 from .lab import LabLaw
 from .lab_search import LabDesign
@@ -33,7 +33,7 @@ from .saturation import Saturated
 from .voltage import NativeVoltageDrive, VoltageDrive
 
 __all__ = [
-    "ControlLaw", "LawBase", "is_control_law", "Controller", "FEEDFORWARDS", "GravityCompensation",
+    "ControlLaw", "LawBase", "FormLaw", "is_control_law", "Controller", "FEEDFORWARDS", "GravityCompensation",
     "FlatTracking", "Saturated", "VoltageDrive", "NativeVoltageDrive", "REGISTRY", "Entry",
     "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible", "default_controllers",
     "motor_applies", "register", "DigitalLoop", "is_sampled", "LabLaw", "LabDesign",

@@ -8,15 +8,16 @@ import numpy as np
 
 from .. import dynamics
 from ..design import LQRDesign
+from ..forms import MATH, NUMPY, arm_vector, arm_view, clip
 from ..hardware.motor import DCMotorParams
 from ..params import ArmParams
-from .base import LawBase
+from .base import FormLaw
 
 __all__ = ["VoltageDrive", "NativeVoltageDrive"]
 
 
 @dataclass
-class VoltageDrive(LawBase):
+class VoltageDrive(FormLaw):
     """Link 1 regulated by LQR with gravity compensation; motor 2 driven by a voltage (not a current).
 
     u1 = K1 (x̃gc − x)[θ1, θ̇1, θM1, θ̇M1] + g1/kt, with θ̃M1 shifted by g1(θ̃1, θ2)/ks at the *measured*
@@ -35,12 +36,6 @@ class VoltageDrive(LawBase):
         self.K1 = np.asarray(self.K, float)[0, [0, 1, 4, 5]]
         self.n_states = 1 if self.motor.L > 0 else 0
 
-    def _u1(self, x, x_ref):
-        p = self.params
-        g = dynamics.gravity(x_ref[0], x[2], p)
-        xs = np.array([x_ref[0], x_ref[1], x_ref[0] + g[0] / p.ks, x_ref[1]])
-        return self.K1 @ (xs - x[[0, 1, 4, 5]]) + g[0] / p.kt
-
     def _du1_dx(self, x, x_ref):
         p = self.params
         G = dynamics.gravity_jacobian(x_ref[0], x[2], p)
@@ -53,26 +48,31 @@ class VoltageDrive(LawBase):
         m = self.motor
         return (m.voltage(t) - m.ke * x[7]) / m.R
 
-    def current(self, t, x, z, x_ref):
-        m = self.motor
-        i2 = z[0] if self.n_states else self._i2_free(t, x)
-        i2 = min(max(i2, -m.i_max), m.i_max)
-        return np.array([self._u1(x, x_ref), i2])
+    def form_values(self) -> np.ndarray:
+        """v = [K1 (4: gains on θ1, θ̇1, θM1, θ̇M1), arm parameters (11), the motor's numbers
+        (:meth:`DCMotorParams.form_values`)]."""
+        return np.concatenate([self.K1, arm_vector(self.params), np.asarray(self.motor.form_values(), float)])
 
-    def currents(self, t, X, Z, X_ref) -> np.ndarray:
-        """:meth:`current` for N samples at once (vectorised), shape (N, 2) [A]."""
-        p, m = self.params, self.motor
-        t = np.atleast_1d(np.asarray(t, float))
-        X = np.asarray(X, float).reshape(t.size, 8)
-        X_ref = np.asarray(X_ref, float).reshape(t.size, 8)
-        g = dynamics.gravity(X_ref[:, 0], X[:, 2], p)
-        xs = np.column_stack([X_ref[:, 0], X_ref[:, 1], X_ref[:, 0] + g[:, 0] / p.ks, X_ref[:, 1]])
-        u1 = (xs - X[:, [0, 1, 4, 5]]) @ self.K1 + g[:, 0] / p.kt
-        if self.n_states:
-            i2 = np.asarray(Z, float).reshape(t.size, -1)[:, 0]
-        else:
-            i2 = (m.voltages(t) - m.ke * X[:, 7]) / m.R
-        return np.column_stack([u1, np.clip(i2, -m.i_max, m.i_max)])
+    def form(self):
+        m = self.motor
+        return ("voltage", self.n_states, None if m.profile is None else len(m.profile), m.ramp > 0), \
+            self.form_values()
+
+    def terms(self, t, x, z, xr, v, xp):
+        """u1 by LQR on link 1 with gravity compensation, u2 = i2 from the armature circuit, and
+        L di2/dt = V(t) − R i2 − ke θ̇M2 held at 0 while the drive's limit binds (contract item 9)."""
+        p, m = arm_view(v, 4), v[15:]
+        R, L, ke, i_max = m[0], m[1], m[2], m[6]
+        m1, _, _, _, g1, _ = dynamics.gravity_setpoint_terms(xr[0], 0.0, x[2], 0.0, p, xp)   # at the measured θ2
+        e = (xr[0] - x[0], xr[1] - x[1], m1 - x[4], xr[1] - x[5])
+        u1 = v[0] * e[0] + v[1] * e[1] + v[2] * e[2] + v[3] * e[3] + g1 / p.kt
+        V = self.motor.supply_terms(t, m, xp)
+        if not self.n_states:
+            return (u1, clip((V - ke * x[7]) / R, -i_max, i_max, xp)), ()
+        di = (V - R * z[0] - ke * x[7]) / L
+        # the drive's current limit: it lowers the voltage to hold i at ±i_max
+        held = xp.logical_or(xp.logical_and(z[0] >= i_max, di > 0.0), xp.logical_and(z[0] <= -i_max, di < 0.0))
+        return (u1, clip(z[0], -i_max, i_max, xp)), (xp.where(held, 0.0, di),)
 
     def voltages(self, t, X, Z, X_ref) -> np.ndarray:
         """Motor terminal voltages for N samples (contract item 8), shape (N, 2) [V].
@@ -113,15 +113,6 @@ class VoltageDrive(LawBase):
         v2 = np.where(held, m.R * np.clip(z, -m.i_max, m.i_max) + m.ke * w, v)
         return np.column_stack([np.full(t.size, np.nan), v2])
 
-    def state_derivative(self, t, x, z, x_ref):
-        if not self.n_states:
-            return np.zeros(0)
-        m = self.motor
-        di = (m.voltage(t) - m.R * z[0] - m.ke * x[7]) / m.L
-        if (z[0] >= m.i_max and di > 0) or (z[0] <= -m.i_max and di < 0):
-            di = 0.0  # the drive's current limit: it lowers the voltage to hold i at ±i_max
-        return np.array([di])
-
     def jacobians(self, t, x, z, x_ref):
         m = self.motor
         du_dx = np.zeros((2, 8))
@@ -148,13 +139,14 @@ class NativeVoltageDrive(VoltageDrive):
     (:func:`flexarm_mj.analysis.validation.native_dcmotor_check`).
     """
 
-    def current(self, t, x, z, x_ref):
-        return np.array([self._u1(x, x_ref), self.motor.voltage(t)])
+    def form(self):
+        return None, ("its second output is the voltage of MuJoCo's dcmotor actuator, not a current (the "
+                      "compiled loops' Newton matrix assumes currents)")
 
-    def currents(self, t, X, Z, X_ref) -> np.ndarray:
-        t = np.atleast_1d(np.asarray(t, float))
-        Z = np.zeros((t.size, 0)) if Z is None else Z
-        return LawBase.currents(self, t, X, Z, X_ref)
+    def terms(self, t, x, z, xr, v, xp):
+        """[u1 of :class:`VoltageDrive`, V(t)] (its formula; not compiled, see :meth:`form`)."""
+        (u1, _), zd = super().terms(t, x, z, xr, v, xp)
+        return (u1, self.motor.supply_terms(t, v[15:], xp)), zd
 
     def voltages(self, t, X, Z, X_ref) -> np.ndarray:
         """Terminal voltages (N, 2) [V]: motor 1 NaN (ideal current source), motor 2 the supply V(t)

@@ -75,7 +75,7 @@ def closed_loop_function(plant, xdot, law_form, ref_form, scale: np.ndarray):
     w = ws * S
     xr, xrd = R(t, pr)
     x = xr + w[:8]
-    u, zd = L(x, w[8:], xr, pl)
+    u, zd = L(t, x, w[8:], xr, pl)
     rhs = ca.vertcat(xdot(t, x, u, pa) - xrd, zd) / S
     # beyond the blow-up bound the state freezes (CVODES has no terminal event here); the output
     # check then reports the first sample beyond the bound, as every stepper does

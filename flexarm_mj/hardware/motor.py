@@ -8,7 +8,6 @@ on a light load).
 
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -17,6 +16,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import ParameterError
+from ..forms import MATH, NUMPY
 from ..params import check_number
 from .armature import Armature
 
@@ -75,37 +75,39 @@ class DCMotorParams(Armature):
         for name, rule in (("V", "finite"), ("ramp", "nonnegative"), ("V_max", "positive"), ("i_max", "positive")):
             object.__setattr__(self, name, check_number(self.kind, name, getattr(self, name), rule))
         if self.profile is not None:
-            prof = check_profile(self.profile, self.V_max)
-            object.__setattr__(self, "profile", prof)
-            ts = tuple(p[0] for p in prof)
-            vs = tuple(p[1] for p in prof)
-            slopes = tuple((vs[k + 1] - vs[k]) / (ts[k + 1] - ts[k]) for k in range(len(ts) - 1))
-            object.__setattr__(self, "_prof", (ts, vs, slopes))
+            object.__setattr__(self, "profile", check_profile(self.profile, self.V_max))
+
+    def form_values(self) -> tuple:
+        """The motor's numbers as a values vector (:mod:`flexarm_mj.forms`): (R, L, ke, V, ramp,
+        V_max, i_max, then the profile's n times [s] and n voltages [V] if there is a profile)."""
+        prof = self.profile or ()
+        return (self.R, self.L, self.ke, self.V, self.ramp, self.V_max, self.i_max,
+                *(p[0] for p in prof), *(p[1] for p in prof))
+
+    def supply_terms(self, t, v, xp):
+        """The applied voltage V(t) [V], written once over the namespace ``xp`` from the numbers
+        ``v`` (:meth:`form_values`): the profile if given (linear between its points, held before
+        the first and after the last), else the ramp then constant, clipped to ±V_max."""
+        if self.profile is not None:
+            n = len(self.profile)
+            ts, vs = v[7:7 + n], v[7 + n:7 + 2 * n]
+            out = vs[0]
+            for k in range(n - 1):
+                seg = vs[k] + (vs[k + 1] - vs[k]) / (ts[k + 1] - ts[k]) * (t - ts[k])
+                out = xp.where(t >= ts[k], seg, out)
+            return xp.where(t >= ts[n - 1], vs[n - 1], out)
+        V, ramp, V_max = v[3], v[4], v[5]
+        out = xp.where(t >= ramp, V, V * t / ramp) if self.ramp > 0 else V
+        return xp.fmin(xp.fmax(out, -V_max), V_max)
 
     def voltage(self, t: float) -> float:
-        """Applied voltage at t [s] [V]: the profile if given, else the ramp then constant; clipped to ±V_max.
-
-        A scalar fast path (called in the right-hand side): a bisection over the profile times.
-        """
-        if self.profile is not None:
-            ts, vs, slopes = self._prof
-            if t <= ts[0]:
-                return vs[0]
-            k = bisect.bisect_right(ts, t) - 1
-            if k >= len(slopes):
-                return vs[-1]
-            return vs[k] + slopes[k] * (t - ts[k])
-        v = self.V if self.ramp == 0 or t >= self.ramp else self.V * t / self.ramp
-        return min(max(v, -self.V_max), self.V_max)
+        """Applied voltage at t [s] [V] (:meth:`supply_terms` on a float)."""
+        return float(self.supply_terms(float(t), self.form_values(), MATH))
 
     def voltages(self, t) -> np.ndarray:
         """:meth:`voltage` at each time of ``t`` (N,) [s], shape (N,) [V]."""
         t = np.atleast_1d(np.asarray(t, float))
-        if self.profile is not None:
-            ts, vs, _ = self._prof
-            return np.interp(t, ts, vs)
-        v = np.where((self.ramp == 0) | (t >= self.ramp), self.V, self.V * t / (self.ramp or 1.0))
-        return np.clip(v, -self.V_max, self.V_max)
+        return np.broadcast_to(np.asarray(self.supply_terms(t, self.form_values(), NUMPY), float), t.shape).copy()
 
     def replace(self, **changes) -> "DCMotorParams":
         return dataclasses.replace(self, **changes)
