@@ -365,9 +365,24 @@ def test_cvodes_solution_is_mujocos_not_the_analytic_models():
     assert d_mujoco <= 1e-7 and d_analytic >= 1e-5, (d_mujoco, d_analytic)
 
 
-def test_cvodes_falls_back_to_radau_without_a_symbolic_form_and_reports_progress():
+def test_a_law_without_a_symbolic_form_runs_on_radau_and_every_path_reports_progress():
+    class Halved(fm.control.LawBase):       # a user's law with the numeric contract only
+        name, n_states = "halved", 0
+
+        def __init__(self, inner):
+            self.inner = inner
+
+        def current(self, t, x, z, xr):
+            return 0.5 * self.inner.current(t, x, z, xr)
+
+        def jacobians(self, t, x, z, xr):
+            du, *rest = self.inner.jacobians(t, x, z, xr)
+            return (0.5 * du, *rest)
+
     seen = []
-    r = fm.simulate("case2", "flat", engine="mujoco", duration=0.5, progress=seen.append)
+    law = Halved(fm.make_controller("pd", get_case("case2").default_params()))
+    with pytest.warns(UserWarning, match="halved"):
+        r = fm.simulate("case2", law, engine="mujoco", duration=0.5, progress=seen.append)
     assert r.info["method"] == "radau" and "no symbolic form" in r.info["fallback"]
     assert seen[0] == 0.0 and seen[-1] == pytest.approx(1.0) and len(seen) >= 10   # Radau: every 1 % it reaches
     seen.clear()

@@ -67,7 +67,7 @@ def test_controller_jacobian_matches_fd():
         c = fm.make_controller(name, fm.ArmParams(), "printed", feedforward=ff)
         x = np.array([0.9, 0.1, 1.2, -0.3, 0.95, 0.0, 1.1, 0.2])
         xr = fm.get_case("case1").reference.value(0.0)
-        z = np.array([3.0, -2.0])
+        z = np.array([3.0, -2.0])[:c.n_states]          # z has shape (nz,): the integral states, if any
         du_dx = c.jacobians(0, x, z, xr)[0]
         fd = np.column_stack([(c.current(0, x + e, z, xr) - c.current(0, x - e, z, xr)) / 2e-6
                               for e in np.eye(8) * 1e-6])
