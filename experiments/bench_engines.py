@@ -33,8 +33,9 @@ import numpy as np
 
 import flexarm_mj as fm
 from flexarm_mj.cases import get_case
-from flexarm_mj.engines import analytic
-from flexarm_mj.engines import mujoco as mj
+from flexarm_mj import engines
+from flexarm_mj.engines.analytic import AnalyticPlant
+from flexarm_mj.engines.mujoco import INTEGRATORS, MujocoArm, MujocoPlant
 from flexarm_mj.fileio import write_text
 
 POS = [0, 2, 4, 6]
@@ -48,10 +49,10 @@ def _errors(r: fm.SimResult, ref: fm.SimResult):
     return d.max(), d[r.t >= 0.1].max()
 
 
-def _floor_us(arm: mj.MujocoArm, integrator: str, dt: float, n: int = 200_000):
+def _floor_us(arm: MujocoArm, integrator: str, dt: float, n: int = 200_000):
     """Bare MuJoCo cost on the same model: (mj_step from a Python loop, mj_step(nstep) in C, mj_forward) [µs]."""
     m, d = arm.model, arm.data
-    m.opt.integrator = mj.INTEGRATORS[integrator]
+    m.opt.integrator = INTEGRATORS[integrator]
     m.opt.timestep = dt
     m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
     mujoco.mj_resetDataKeyframe(m, d, m.key("case1_hold").id)
@@ -76,9 +77,9 @@ def _floor_us(arm: mj.MujocoArm, integrator: str, dt: float, n: int = 200_000):
 
 def _eval_us(case, ctrl, params, n: int = 20_000):
     """Cost of one closed-loop RHS and Jacobian evaluation, MuJoCo vs analytic [µs]."""
-    arm = mj.MujocoArm(params)
-    rhs, jac = mj.closed_loop(arm, case, ctrl)
-    q, v = mj.qpos_qvel_from_x(arm, np.array(case.x0, float) + 0.01)
+    arm = MujocoArm(params)
+    _, rhs, jac, _ = MujocoPlant(params, fm.CORRECTED, arm=arm).ivp_system(case, ctrl)
+    q, v = arm.statemap.qpos_qvel(np.array(case.x0, float) + 0.01)
     y = np.concatenate([q, v, ctrl.initial_state()])
     out = {}
     for name, fn, k in (("mujoco rhs", rhs, n), ("mujoco jac", jac, n // 20)):
@@ -86,7 +87,7 @@ def _eval_us(case, ctrl, params, n: int = 20_000):
         for i in range(k):
             fn(1e-3 * i, y)
         out[name] = (time.perf_counter() - t0) / k * 1e6
-    arhs, ajac = analytic.closed_loop(case, ctrl, params, fm.CORRECTED)
+    _, arhs, ajac, _ = AnalyticPlant(params, fm.CORRECTED).ivp_system(case, ctrl)
     ya = np.concatenate([np.array(case.x0, float) + 0.01, ctrl.initial_state()])
     for name, fn, k in (("analytic rhs", arhs, n), ("analytic jac", ajac, n // 20)):
         t0 = time.perf_counter()
@@ -102,7 +103,7 @@ def detail(args) -> None:
     p = case.default_params()
     ctrl = fm.make_controller("pd", p)
     t0 = time.perf_counter()
-    ref = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-8, atol=1e-10, solver="radau")
+    ref = engines.run(case, ctrl, "analytic", p, fm.CORRECTED, DURATION, rtol=1e-8, atol=1e-10, method="radau")
     ref_wall = time.perf_counter() - t0
     rows = []   # (engine, method, setting, err_run, err_after, wall_20s, note, us_per)
 
@@ -114,14 +115,14 @@ def detail(args) -> None:
     rows.append(("analytic", "Radau (reference)", "rtol 1e-8, atol 1e-10", 0.0, 0.0, ref_wall, "reference", ""))
     for rtol, atol in ((1e-6, 1e-6), (1e-7, 1e-9)):
         t0 = time.perf_counter()
-        r = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=rtol, atol=atol, solver="radau")
+        r = engines.run(case, ctrl, "analytic", p, fm.CORRECTED, DURATION, rtol=rtol, atol=atol, method="radau")
         w = time.perf_counter() - t0
         add("analytic", "Radau", f"rtol {rtol:g}, atol {atol:g}", r, w,
             "default" if rtol == 1e-6 else "", f"{r.info['wall_s'] / r.info['nfev'] * 1e6:.0f} µs/nfev")
-    arm = mj.MujocoArm(p)
+    arm = MujocoArm(p)
     for rtol, atol in ((1e-4, 1e-4), (1e-5, 1e-5), (1e-6, 1e-6), (1e-6, 1e-8), (1e-7, 1e-9)):
         t0 = time.perf_counter()
-        r = mj.run(case, ctrl, p, "corrected", DURATION, rtol=rtol, atol=atol, arm=arm, method="radau")
+        r = engines.run(case, ctrl, "mujoco", p, "corrected", DURATION, rtol=rtol, atol=atol, arm=arm, method="radau")
         w = time.perf_counter() - t0
         add("mujoco", "radau: mj_forward in Radau", f"rtol {rtol:g}, atol {atol:g}", r, w,
             "former default" if (rtol, atol) == (1e-6, 1e-6) else "",
@@ -133,7 +134,7 @@ def detail(args) -> None:
         dur = DURATION if full else 1.0
         t0 = time.perf_counter()
         try:
-            r = mj.run(case, ctrl, p, "corrected", dur, method="mj_step", dt=dt, integrator=integ, arm=arm)
+            r = engines.run(case, ctrl, "mujoco", p, "corrected", dur, method="mj_step", dt=dt, integrator=integ, arm=arm)
         except fm.SimulationError as exc:
             w = time.perf_counter() - t0
             msg = str(exc).split(";")[0]
@@ -153,17 +154,17 @@ def detail(args) -> None:
     # floors and per-evaluation costs
     # rk4 treats the transmission damping explicitly: bs/J * dt must stay below ~2.8, so dt = 1e-6
     floor_dt = {"implicitfast": 2e-6, "implicit": 2e-6, "euler": 2e-6, "rk4": 1e-6}
-    floors = {integ: _floor_us(mj.MujocoArm(p), integ, dt) for integ, dt in floor_dt.items()}
+    floors = {integ: _floor_us(MujocoArm(p), integ, dt) for integ, dt in floor_dt.items()}
     ev = _eval_us(case, ctrl, p)
     # the start-up transient, sampled every 1 µs (1 ms sampling can miss the peak error)
-    tr_ref = analytic.run(case, ctrl, p, fm.CORRECTED, 0.2, rtol=1e-10, atol=1e-12, dt_out=1e-6, solver="radau")
+    tr_ref = engines.run(case, ctrl, "analytic", p, fm.CORRECTED, 0.2, rtol=1e-10, atol=1e-12, dt_out=1e-6, method="radau")
     transient = []
     for label, kw in (("radau rtol 1e-6, atol 1e-6", dict(method="radau")),
                       ("radau rtol 1e-5, atol 1e-5", dict(rtol=1e-5, atol=1e-5, method="radau")),
                       ("mj_step implicitfast dt 2e-6", dict(method="mj_step", dt=2e-6, dt_out=2e-6)),
                       ("mj_step euler dt 2e-6", dict(method="mj_step", dt=2e-6, integrator="euler", dt_out=2e-6))):
         kw.setdefault("dt_out", 1e-6)
-        r = mj.run(case, ctrl, p, "corrected", 0.2, arm=arm, **kw)
+        r = engines.run(case, ctrl, "mujoco", p, "corrected", 0.2, arm=arm, **kw)
         k = np.rint(r.t / 1e-6).astype(int)
         dth = np.abs(r.x - tr_ref.x[k])[:, POS]
         i = int(np.argmax(dth.max(1)))
@@ -296,9 +297,9 @@ def issue14(n_sweep: int = 40, max_load: float = 1.0, max_wait: float = 0.0) -> 
     ctrl = fm.make_controller("pd", p)
     cvodes.cache_clear()
     t0 = time.perf_counter()
-    first = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION)
+    first = engines.run(case, ctrl, "analytic", p, fm.CORRECTED, DURATION)
     first_wall, build_s = time.perf_counter() - t0, first.info["build_s"]
-    ref = cvodes.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12)
+    ref = engines.run(case, ctrl, "analytic", p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12, method="cvodes")
     wait_quiet(max_load, max_wait)
     rows = []   # (label, result, wall per run, CPU per run, integrator wall, fastest wall)
 
@@ -310,37 +311,37 @@ def issue14(n_sweep: int = 40, max_load: float = 1.0, max_wait: float = 0.0) -> 
             print(f"{label:70s} {w * 1e3:8.1f} ms  cpu {c * 1e3:7.1f} ms  |Δθ| {_dtheta(r, ref):.1e}", flush=True)
 
     def previous_default():      # rates unscaled, 1e-10: the default before this benchmark's version
-        scale, cvodes.RATE_SCALE = cvodes.RATE_SCALE, 1.0
+        scale, AnalyticPlant.RATE_SCALE = AnalyticPlant.RATE_SCALE, 1.0
         try:
-            return analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-10, atol=1e-10)
+            return engines.run(case, ctrl, "analytic", p, fm.CORRECTED, DURATION, rtol=1e-10, atol=1e-10)
         finally:
-            cvodes.RATE_SCALE = scale
+            AnalyticPlant.RATE_SCALE = scale
 
     load_before = os.getloadavg()
     measure([
         ("**`fm.simulate(\"case2\", \"pd\")`: the whole call (LQR design, checks, CVODES, currents, SimResult)**",
          lambda: fm.simulate("case2", "pd")),
         ("analytic engine, default: CVODES in error coordinates, rates scaled 1/100, rtol = atol = 3e-11",
-         lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION)),
+         lambda: engines.run(case, ctrl, "analytic", p, fm.CORRECTED, DURATION)),
         ("analytic, CVODES in error coordinates, rates scaled 1/100, rtol = atol = 1e-9",
-         lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-9, atol=1e-9)),
+         lambda: engines.run(case, ctrl, "analytic", p, fm.CORRECTED, DURATION, rtol=1e-9, atol=1e-9)),
         ("analytic, previous default: CVODES in error coordinates, rates unscaled, rtol = atol = 1e-10",
          previous_default),
         ("analytic, CVODES in error coordinates, rates scaled 1/100, rtol = atol = 1e-12 (the reference)",
-         lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12)),
+         lambda: engines.run(case, ctrl, "analytic", p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12)),
     ], N_FAST)
-    arm = mj.MujocoArm(p)
+    arm = MujocoArm(p)
     measure([
-        ("analytic, `solver=\"radau\"`: scipy Radau, analytic Jacobian, rtol = atol = 1e-6",
-         lambda: analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, solver="radau")),
+        ("analytic, `method=\"radau\"`: scipy Radau, analytic Jacobian, rtol = atol = 1e-6",
+         lambda: engines.run(case, ctrl, "analytic", p, fm.CORRECTED, DURATION, method="radau")),
         ("MuJoCo, former default: mj_forward in scipy Radau, rtol = atol = 1e-6",
-         lambda: mj.run(case, ctrl, p, "corrected", DURATION, arm=arm, method="radau")),
+         lambda: engines.run(case, ctrl, "mujoco", p, "corrected", DURATION, arm=arm, method="radau")),
         ("**MuJoCo, default: mj_forward in CVODES, error coordinates, rtol = atol = 3e-10**",
-         lambda: mj.run(case, ctrl, p, "corrected", DURATION, arm=arm)),
+         lambda: engines.run(case, ctrl, "mujoco", p, "corrected", DURATION, arm=arm)),
     ], 5)
     load_after = os.getloadavg()
     t0 = time.perf_counter()
-    tight_radau = analytic.run(case, ctrl, p, fm.CORRECTED, DURATION, rtol=1e-8, atol=1e-10, solver="radau")
+    tight_radau = engines.run(case, ctrl, "analytic", p, fm.CORRECTED, DURATION, rtol=1e-8, atol=1e-10, method="radau")
     radau_tight_wall = time.perf_counter() - t0
 
     # sweep: n_sweep parameter sets (L2, M2 grid around the variant), one structure, mapped on threads
@@ -360,15 +361,15 @@ def issue14(n_sweep: int = 40, max_load: float = 1.0, max_wait: float = 0.0) -> 
         t0 = time.perf_counter()
         pool_figs = _pool_sweep(pool, ps, 2)
         pool_rate = len(ps) / (time.perf_counter() - t0)
-    singles = [analytic.run(case, ctrl, q, fm.CORRECTED, DURATION) for q in ps[:5]]
+    singles = [engines.run(case, ctrl, "analytic", q, fm.CORRECTED, DURATION) for q in ps[:5]]
     pool_same = max(float(np.max(np.abs(pool_figs[i] - s.max_error((15, 20)))[POS])) for i, s in enumerate(singles))
     same = max(_dtheta(a, b) for a, b in zip(singles, batch[:5]))
     t0 = time.perf_counter()
-    serial = [analytic.run(case, ctrl, q, fm.CORRECTED, DURATION) for q in ps[:10]]
+    serial = [engines.run(case, ctrl, "analytic", q, fm.CORRECTED, DURATION) for q in ps[:10]]
     serial_rate = len(serial) / (time.perf_counter() - t0)
     t0 = time.perf_counter()
     for q in ps[:5]:
-        analytic.run(case, ctrl, q, fm.CORRECTED, DURATION, solver="radau")
+        engines.run(case, ctrl, "analytic", q, fm.CORRECTED, DURATION, method="radau")
     radau_rate = 5 / (time.perf_counter() - t0)
 
     load = os.getloadavg()
@@ -407,7 +408,7 @@ def issue14(n_sweep: int = 40, max_load: float = 1.0, max_wait: float = 0.0) -> 
               f"| **2 worker processes, each `run_many` on 1 thread, returning the [15, 20] s figures** | "
               f"**{pool_rate:.1f}** | — |",
               f"| single default runs one after another | {serial_rate:.1f} | — |",
-              f"| single `solver=\"radau\"` runs one after another | {radau_rate:.1f} | — |", "",
+              f"| single `method=\"radau\"` runs one after another | {radau_rate:.1f} | — |", "",
               f"Batched runs against the same runs one at a time: max |Δθ| = {same:.1e} rad (the same compiled "
               f"integrator; issue 14 asks ≤ 1e-8); the process-pool figures against single runs' figures: "
               f"{pool_same:.1e} rad. Pool start-up, imports and builds are paid in a warm-up batch, not timed."]
@@ -455,19 +456,19 @@ def laws_table(max_load: float = 1.0, max_wait: float = 0.0, radau_check: bool =
         law = fm.make_controller(name, p, reference=case.reference, **opts)
 
         def radau():
-            return analytic.run(case, law, p, fm.CORRECTED, DURATION, solver="radau")
+            return engines.run(case, law, "analytic", p, fm.CORRECTED, DURATION, method="radau")
 
         def fast():
-            return analytic.run(case, law, p, fm.CORRECTED, DURATION)
+            return engines.run(case, law, "analytic", p, fm.CORRECTED, DURATION)
 
         r_fast = fast()                                   # warm-up: builds the integrator (cached)
         assert r_fast.info["solver"] == "cvodes" and "fallback" not in r_fast.info, r_fast.info
-        tight = cvodes.run(case, law, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12)
+        tight = engines.run(case, law, "analytic", p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12, method="cvodes")
         (rr, wr, _, _, wr_min), (rf, wf, _, _, wf_min) = _timed([radau, fast], N_LAWS)
         check = float("nan")
         if radau_check:
             t0 = time.perf_counter()
-            rt = analytic.run(case, law, p, fm.CORRECTED, DURATION, solver="radau", rtol=1e-10, atol=1e-10)
+            rt = engines.run(case, law, "analytic", p, fm.CORRECTED, DURATION, method="radau", rtol=1e-10, atol=1e-10)
             check, check_s = _dtheta(tight, rt), time.perf_counter() - t0
         row = (label, wr, wr_min, wf, wf_min, _dtheta(rr, tight), _dtheta(rf, tight), check, rf.info["nsteps"],
                rf.info["build_s"] if "build_s" in rf.info else 0.0)

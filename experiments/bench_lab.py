@@ -22,7 +22,7 @@ import numpy as np
 import flexarm_mj as fm
 from flexarm_mj.hardware.drive import DriveParams
 from flexarm_mj.engines.mujoco import MujocoArm
-from flexarm_mj.engines.mujoco_sampled import default_dt
+from flexarm_mj.engines.mujoco import default_dt
 
 
 def main(argv=None):

@@ -4,7 +4,7 @@ run at ≤ 1e-7 rad).
 Usage: ``python experiments/bench_mujoco_fast.py [--repeat 5] [--study]``.
 
 Case 2, L2 = 0.05 m, M2 = 1 kg, ``pd`` with the package's K, 20 s, 1 ms output. Every row is
-measured in this one process, wall time the median of ``--repeat`` runs (``mj.run`` as a user calls
+measured in this one process, wall time the median of ``--repeat`` runs (``engines.run`` as a user calls
 it: post-processing included), CPU time of the process beside it; accuracy = max |Δθ| of θ1, θ2,
 θM1, θM2 on the 1 ms grid against the analytic engine's CVODES at rtol = atol = 1e-12 (error
 coordinates). The load average of the machine is printed beside the table (other jobs share the
@@ -14,7 +14,7 @@ Rows:
 
 - ``radau`` — the former default: scipy Radau on mj_forward, rtol = atol = 1e-6, MuJoCo finite-
   difference Newton matrix (central differences since this branch).
-- ``cvodes`` — the new default (:mod:`flexarm_mj.engines.mujoco_fast`) at its default tolerance
+- ``cvodes`` — the new default (:mod:`flexarm_mj.engines.mujoco_forward`) at its default tolerance
   and at neighbouring ones.
 - ``radau, error coordinates`` — idea (b) of the brief: scipy Radau on mj_forward in y = x − x̃(t)
   with the analytic model's Jacobian as Newton matrix (built here only, to measure it).
@@ -44,9 +44,10 @@ from scipy.integrate import solve_ivp
 import flexarm_mj as fm
 from flexarm_mj import symbolic
 from flexarm_mj.cases import get_case
-from flexarm_mj.engines import analytic, cvodes
-from flexarm_mj.engines import mujoco as mj
-from flexarm_mj.engines import mujoco_fast
+from flexarm_mj import engines
+from flexarm_mj.engines import mujoco_forward
+from flexarm_mj.engines.analytic import AnalyticPlant
+from flexarm_mj.engines.mujoco import MujocoArm, MujocoPlant
 
 POS = [0, 2, 4, 6]
 DURATION = 20.0
@@ -68,8 +69,8 @@ def _timed(fn, repeat):
 
 def _radau_error_coordinates(arm, case, law, p, rtol, atol):
     """Idea (b): Radau on mj_forward in y = [qpos, qvel] − S⁻¹x̃(t), analytic Newton matrix (pd: nz = 0)."""
-    rhs_q, _ = mj.closed_loop(arm, case, law)
-    _, jac_x = analytic.closed_loop(case, law, p, fm.CORRECTED)
+    _, rhs_q, _, _ = MujocoPlant(p, fm.CORRECTED, arm=arm).ivp_system(case, law)
+    _, _, jac_x, _ = AnalyticPlant(p, fm.CORRECTED).ivp_system(case, law)
     S, Si, ref = arm.S, arm.S_inv, case.reference
 
     def yref(t):
@@ -96,7 +97,7 @@ def _radau_error_coordinates(arm, case, law, p, rtol, atol):
 
 def _per_call_us(arm, case, law, p, r_radau):
     """µs per call: bare mj_forward, the Radau path's RHS and Jacobian alone, the CasADi callback."""
-    rhs, jac = mj.closed_loop(arm, case, law)
+    _, rhs, jac, _ = MujocoPlant(p, fm.CORRECTED, arm=arm).ivp_system(case, law)
     y = np.concatenate(arm.statemap.qpos_qvel(np.asarray(case.x0, float) + 0.01))
     n = 20000
     t0 = time.perf_counter()
@@ -111,7 +112,7 @@ def _per_call_us(arm, case, law, p, r_radau):
     for i in range(n // 20):
         jac(1e-3 * i, y)
     jac_us = (time.perf_counter() - t0) / (n // 20) * 1e6
-    cb = mujoco_fast.MujocoForward(arm.S)
+    cb = mujoco_forward.MujocoForward(arm.S)
     cb.bind(arm, DURATION)
     a = np.concatenate([y, [1.0, 2.0, 0.5]])
     pv = symbolic.arm_vector(p)
@@ -125,7 +126,7 @@ def _per_call_us(arm, case, law, p, r_radau):
 
 def _callback_body_us(arm, case, law, p):
     """The Python body of the callback inside a default run [µs per call], and the run's calls."""
-    orig = mujoco_fast.MujocoForward.eval_buffer
+    orig = mujoco_forward.MujocoForward.eval_buffer
     spent = [0.0]
 
     def timed(self, arg, res):
@@ -134,11 +135,11 @@ def _callback_body_us(arm, case, law, p):
         spent[0] += time.perf_counter() - t0
         return rc
 
-    mujoco_fast.MujocoForward.eval_buffer = timed
+    mujoco_forward.MujocoForward.eval_buffer = timed
     try:
-        r = mj.run(case, law, p, "corrected", DURATION, arm=arm)
+        r = engines.run(case, law, "mujoco", p, "corrected", DURATION, arm=arm)
     finally:
-        mujoco_fast.MujocoForward.eval_buffer = orig
+        mujoco_forward.MujocoForward.eval_buffer = orig
     return spent[0] / r.info["nfev"] * 1e6, r.info["nfev"], r.info["wall_s"], spent[0]
 
 
@@ -151,18 +152,18 @@ def study() -> None:
         case = get_case(cn)
         for pt in ("paper", "L2_0.05_M2_1", "L2_0.10_M2_0.05", "L2_0.05_M2_0.1"):
             p = fm.ArmParams() if pt == "paper" else fm.variant(pt)
-            arm = mj.MujocoArm(p)
+            arm = MujocoArm(p)
             for ln in ("pd", "pd_ff", "pid_ff"):
                 law = fm.make_controller(ln, p)
-                ref = cvodes.run(case, law, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12)
+                ref = engines.run(case, law, "analytic", p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12, method="cvodes")
                 for tol in tols:
-                    r = mj.run(case, law, p, "corrected", DURATION, rtol=tol, atol=tol, arm=arm)
+                    r = engines.run(case, law, "mujoco", p, "corrected", DURATION, rtol=tol, atol=tol, arm=arm)
                     worst[tol] = max(worst[tol], _accuracy(r.x, ref))
                     calls[tol].append(r.info["nfev"])
     print("| rtol = atol | worst max abs dθ [rad] | mean MuJoCo calls per run |")
     print("|---|---|---|")
     for tol in tols:
-        mark = " (default)" if tol == mujoco_fast.DEFAULT_RTOL else ""
+        mark = " (default)" if tol == MujocoPlant.CVODES_TOL else ""
         print(f"| {tol:g}{mark} | {worst[tol]:.2g} | {np.mean(calls[tol]):.0f} |")
     print(f"load average after the study: {os.getloadavg()}")
 
@@ -175,10 +176,10 @@ def main(argv=None) -> None:
     case = get_case("case2")
     p = case.default_params()
     law = fm.make_controller("pd", p)
-    arm = mj.MujocoArm(p)
+    arm = MujocoArm(p)
     load0 = os.getloadavg()
-    ref = cvodes.run(case, law, p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12)
-    mj.run(case, law, p, "corrected", 0.1, arm=arm)      # imports CasADi, builds the default integrator
+    ref = engines.run(case, law, "analytic", p, fm.CORRECTED, DURATION, rtol=1e-12, atol=1e-12, method="cvodes")
+    engines.run(case, law, "mujoco", p, "corrected", 0.1, arm=arm)      # imports CasADi, builds the default integrator
     rows = []
 
     def add(name, fn, note=""):
@@ -187,14 +188,14 @@ def main(argv=None) -> None:
         rows.append((name, wall, cpu, _accuracy(x, ref), nfev, note))
         print(f"  {name}: {wall * 1e3:.1f} ms", flush=True)
 
-    r_radau = mj.run(case, law, p, "corrected", DURATION, arm=arm, method="radau")
-    add("radau (old default): scipy Radau on mj_forward, 1e-6", lambda: mj.run(
-        case, law, p, "corrected", DURATION, arm=arm, method="radau"))
-    add(f"**cvodes (new default), {mujoco_fast.DEFAULT_RTOL:g}**", lambda: mj.run(
-        case, law, p, "corrected", DURATION, arm=arm))
+    r_radau = engines.run(case, law, "mujoco", p, "corrected", DURATION, arm=arm, method="radau")
+    add("radau (old default): scipy Radau on mj_forward, 1e-6", lambda: engines.run(
+        case, law, "mujoco", p, "corrected", DURATION, arm=arm, method="radau"))
+    add(f"**cvodes (new default), {MujocoPlant.CVODES_TOL:g}**", lambda: engines.run(
+        case, law, "mujoco", p, "corrected", DURATION, arm=arm))
     for tol in (1e-9, 1e-10):
-        mj.run(case, law, p, "corrected", 0.1, arm=arm, rtol=tol, atol=tol)     # build outside the timing
-        add(f"cvodes, {tol:g}", lambda tol=tol: mj.run(case, law, p, "corrected", DURATION, arm=arm, rtol=tol, atol=tol))
+        engines.run(case, law, "mujoco", p, "corrected", 0.1, arm=arm, rtol=tol, atol=tol)     # build outside the timing
+        add(f"cvodes, {tol:g}", lambda tol=tol: engines.run(case, law, "mujoco", p, "corrected", DURATION, arm=arm, rtol=tol, atol=tol))
     add("radau, error coordinates, analytic Newton matrix, 1e-6 (idea b)",
         lambda: _radau_error_coordinates(arm, case, law, p, 1e-6, 1e-6), "built in this script only")
     fwd, rhs_us, jac_us, cb_dm, floor = _per_call_us(arm, case, law, p, r_radau)
