@@ -366,8 +366,14 @@ def test_cvodes_solution_is_mujocos_not_the_analytic_models():
 
 
 def test_cvodes_falls_back_to_radau_without_a_symbolic_form_and_reports_progress():
+    pd = fm.make_controller("pd", get_case("case2").default_params())
+
+    class Toy(fm.control.LawBase):         # a user's law without terms/form (contract item 9)
+        name, n_states = "toy", 0
+        current, jacobians = pd.current, pd.jacobians
+
     seen = []
-    r = fm.simulate("case2", "flat", engine="mujoco", duration=0.5, progress=seen.append)
+    r = fm.simulate("case2", Toy(), engine="mujoco", duration=0.5, progress=seen.append)
     assert r.info["method"] == "radau" and "no symbolic form" in r.info["fallback"]
     assert seen[0] == 0.0 and seen[-1] == pytest.approx(1.0) and len(seen) >= 10   # Radau: every 1 % it reaches
     seen.clear()

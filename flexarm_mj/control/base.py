@@ -112,7 +112,8 @@ class FormLaw(LawBase):
     """
 
     def _at(self, t, x, z, x_ref):
-        key = (float(t), entries(x, 8), entries(z, self.n_states), entries(x_ref, 8),
+        nz = self.n_states          # a stateless law ignores whatever z it is given
+        key = (float(t), entries(x, 8), entries(z, nz) if nz else [], entries(x_ref, 8),
                numeric_values(self.form_values()))
         last = getattr(self, "_last_terms", None)
         if last is not None and last[0] == key:
@@ -131,7 +132,6 @@ class FormLaw(LawBase):
     def currents(self, t, X, Z, X_ref) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, float))
         n, nz = t.size, self.n_states
-        Z = np.zeros((n, nz)) if Z is None else Z
-        u, _ = self.terms(t, columns(X, n, 8), columns(Z, n, nz), columns(X_ref, n, 8),
-                          numeric_values(self.form_values()), NUMPY)
+        Z = columns(Z, n, nz) if nz and Z is not None else np.zeros((nz, n))
+        u, _ = self.terms(t, columns(X, n, 8), Z, columns(X_ref, n, 8), numeric_values(self.form_values()), NUMPY)
         return np.column_stack([np.broadcast_to(np.asarray(e, float), (n,)) for e in u])
