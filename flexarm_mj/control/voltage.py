@@ -15,7 +15,7 @@ from ..forms import MATH, NUMPY, arm_vector, arm_view, clip
 from ..params import ArmParams, check_number
 from .base import FormLaw
 
-__all__ = ["DCMotorParams", "VoltageDrive", "NativeVoltageDrive", "check_profile"]
+__all__ = ["DCMotorParams", "VoltageDrive", "NativeVoltageDrive", "check_profile", "held_at_limit"]
 
 
 @dataclass(frozen=True)
@@ -142,6 +142,13 @@ def check_profile(profile, V_max: float = math.inf) -> tuple:
     return tuple(out)
 
 
+def held_at_limit(i, di, i_max, xp):
+    """Whether the drive holds the armature current i [A] at its limit ±i_max: at the limit with
+    L di/dt pushing beyond it (di [A/s] the free rate); the drive then lowers the voltage so that
+    di/dt = 0. Elementwise in ``xp`` (:mod:`flexarm_mj.forms`)."""
+    return xp.logical_or(xp.logical_and(i >= i_max, di > 0.0), xp.logical_and(i <= -i_max, di < 0.0))
+
+
 @dataclass
 class VoltageDrive(FormLaw):
     """Link 1 regulated by LQR with gravity compensation; motor 2 driven by a voltage (not a current).
@@ -196,8 +203,7 @@ class VoltageDrive(FormLaw):
         if not self.n_states:
             return (u1, clip((V - ke * x[7]) / R, -i_max, i_max, xp)), ()
         di = (V - R * z[0] - ke * x[7]) / L
-        # the drive's current limit: it lowers the voltage to hold i at ±i_max
-        held = xp.logical_or(xp.logical_and(z[0] >= i_max, di > 0.0), xp.logical_and(z[0] <= -i_max, di < 0.0))
+        held = held_at_limit(z[0], di, i_max, xp)
         return (u1, clip(z[0], -i_max, i_max, xp)), (xp.where(held, 0.0, di),)
 
     def voltages(self, t, X, Z, X_ref) -> np.ndarray:
@@ -232,7 +238,7 @@ class VoltageDrive(FormLaw):
         if self.n_states:
             z = np.asarray(Z, float).reshape(t.size, -1)[:, 0]
             di = v - m.R * z - m.ke * w
-            held = ((z >= m.i_max) & (di > 0)) | ((z <= -m.i_max) & (di < 0))
+            held = held_at_limit(z, di, m.i_max, NUMPY)
         else:
             z = (v - m.ke * w) / m.R
             held = np.abs(z) > m.i_max
