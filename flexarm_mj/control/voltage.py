@@ -13,7 +13,14 @@ from ..hardware.motor import DCMotorParams
 from ..params import ArmParams
 from .base import FormLaw
 
-__all__ = ["VoltageDrive", "NativeVoltageDrive"]
+__all__ = ["VoltageDrive", "NativeVoltageDrive", "held_at_limit"]
+
+
+def held_at_limit(i, di, i_max, xp):
+    """Whether the drive holds the armature current i [A] at its limit ±i_max: at the limit with
+    L di/dt pushing beyond it (di [A/s] the free rate); the drive then lowers the voltage so that
+    di/dt = 0. Elementwise in ``xp`` (:mod:`flexarm_mj.forms`)."""
+    return xp.logical_or(xp.logical_and(i >= i_max, di > 0.0), xp.logical_and(i <= -i_max, di < 0.0))
 
 
 @dataclass
@@ -70,8 +77,7 @@ class VoltageDrive(FormLaw):
         if not self.n_states:
             return (u1, clip((V - ke * x[7]) / R, -i_max, i_max, xp)), ()
         di = (V - R * z[0] - ke * x[7]) / L
-        # the drive's current limit: it lowers the voltage to hold i at ±i_max
-        held = xp.logical_or(xp.logical_and(z[0] >= i_max, di > 0.0), xp.logical_and(z[0] <= -i_max, di < 0.0))
+        held = held_at_limit(z[0], di, i_max, xp)
         return (u1, clip(z[0], -i_max, i_max, xp)), (xp.where(held, 0.0, di),)
 
     def voltages(self, t, X, Z, X_ref) -> np.ndarray:
@@ -106,7 +112,7 @@ class VoltageDrive(FormLaw):
         if self.n_states:
             z = np.asarray(Z, float).reshape(t.size, -1)[:, 0]
             di = v - m.R * z - m.ke * w
-            held = ((z >= m.i_max) & (di > 0)) | ((z <= -m.i_max) & (di < 0))
+            held = held_at_limit(z, di, m.i_max, NUMPY)
         else:
             z = (v - m.ke * w) / m.R
             held = np.abs(z) > m.i_max
