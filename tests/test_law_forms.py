@@ -214,3 +214,14 @@ def test_symbolic_does_not_import_control():
     names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
     names += [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
     assert not [m for m in names if "control" in m], names
+
+
+def test_no_registered_law_falls_back_on_either_engine():
+    """Every registered continuous law, on every case it runs with, on both engines: CVODES, no
+    ``info["fallback"]`` (the lab law runs on its own sampled stepper)."""
+    for name, entry in REGISTRY.items():
+        for case_name in entry.cases:
+            for engine in ("analytic", "mujoco"):
+                r = fm.simulate(case_name, name, engine=engine, duration=0.05)
+                want = "sampled" if entry.sampled else "cvodes"
+                assert r.info["method"] == want and "fallback" not in r.info, (name, case_name, engine, r.info)
