@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..mjcf import TIMESTEP
-from .base import DT_OUT, PROGRESS, Option, Stepper, Trajectory, check_state, failure, output_grid, positive_float
+from .base import DT_OUT, PROGRESS, Option, Progress, Stepper, Trajectory, check_state, failure, output_grid, positive_float
 from .mujoco import INTEGRATOR, INTEGRATORS
 
 __all__ = ["MjStepStepper", "LawStepper", "LiveLoop", "DEFAULT_DT"]
@@ -127,6 +127,7 @@ class MjStepStepper(Stepper):
         stepper = LawStepper(arm, d, case.reference, law, dt, z0)
         T, X, Z = np.empty(n_out), np.empty((n_out, 8)), np.empty((n_out, law.n_states))
         badqacc = d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)]
+        report = Progress(progress, duration)
         for k in range(n_out):
             x = stepper.x()
             t = t_eval[k]                      # = k * every * dt up to rounding
@@ -134,8 +135,7 @@ class MjStepStepper(Stepper):
             check_state(t, x, plant.NAME)
             if badqacc.number:
                 raise failure("MuJoCo warning mjWARN_BADQACC", t, x, plant.NAME)
-            if progress is not None and k % max(1, n_out // 100) == 0:
-                progress(k / (n_out - 1))
+            report.at(t)
             if k == n_out - 1:
                 break
             stepper.advance(every)

@@ -24,7 +24,7 @@ import numpy as np
 from .. import symbolic
 from ..dynamics import CORRECTED
 from ..errors import ParameterError
-from .base import budget_message, failure
+from .base import Progress, budget_message, failure
 
 __all__ = ["MujocoForward"]
 
@@ -93,7 +93,7 @@ class MujocoForward(ca.Callback):
         self.qpos, self.qvel, self.qacc = arm.data.qpos, arm.data.qvel, arm.data.qacc
         self.ctrl, self.ci = arm.data.ctrl, arm.ctrl_sel
         self.badqacc = arm.data.warning[_BADQACC]
-        self.duration, self.progress, self.next_report = duration, progress, 0.0
+        self.progress = Progress(progress, duration)
         self.budget = budget if budget is not None else np.inf
         self.n, self.stop = 0, None
 
@@ -115,9 +115,7 @@ class MujocoForward(ca.Callback):
             return self._refuse(a, "MuJoCo warning mjWARN_BADQACC (qacc = "
                                 f"{np.array2string(self.qacc, precision=3)})")
         np.frombuffer(res[0], dtype=np.float64)[:] = self.qacc
-        if self.progress is not None and a[10] >= self.next_report:
-            self.progress(min(a[10] / self.duration, 1.0))
-            self.next_report = a[10] + 0.01 * self.duration
+        self.progress.at(a[10])
         return 0
 
     def _refuse(self, a, why: str) -> int:

@@ -47,18 +47,27 @@ class HeldLoop:
         sch = schedule(horizon, law.period, opts["dt"], step=opts["dt"])
         return cls(plant.held_stepper(law, sch, opts), law, sch, case.x0)
 
-    def sample_if_due(self, t: float, x: np.ndarray) -> None:
-        sch = self.sch
+    def tick(self, engine: str, record=None) -> None:
+        """One visit of the loop at base step ``j``: the true state (the blow-up guard on it), a
+        new sample and hold when one is due, ``record(j, t, x)`` when given, then
+        :attr:`chunk_steps` base steps of the plant under the hold (none at the schedule's end)."""
+        sch, held = self.sch, self.held
+        x = held.state()
+        t = self.j * sch.step
+        check_state(t, x, engine)
         if self.j % sch.sample_every == 0 and self.j < sch.n:
             k = self.j // sch.sample_every
-            self.held.apply(k, self.runner.sample(k, t, x))
+            held.apply(k, self.runner.sample(k, t, x))
+        if record is not None:
+            record(self.j, t, x)
+        if self.j < sch.n:
+            held.advance(self.j, self.chunk_steps)
+            self.j += self.chunk_steps
 
-    def advance(self, n: int) -> None:
+    def advance(self, n: int, engine: str = "mujoco") -> None:
         """``n`` base steps (a multiple of :attr:`chunk_steps`), sampling where due."""
         for _ in range(n // self.chunk_steps):
-            self.sample_if_due(self.j * self.sch.step, self.held.state())
-            self.held.advance(self.j, self.chunk_steps)
-            self.j += self.chunk_steps
+            self.tick(engine)
 
 
 class SampledStepper(Stepper):
@@ -86,24 +95,21 @@ class SampledStepper(Stepper):
         I, V, XH = np.empty((n_out, 2)), np.empty((n_out, 2)), np.empty((n_out, 8))
         report = Progress(progress, duration)
         check = getattr(held, "check", None)
-        chunk = loop.chunk_steps
+
+        def record(j, t, x):
+            if j % sch.out_every:
+                return
+            o = j // sch.out_every
+            T[o], X[o], XH[o] = t, x, runner.xhat
+            I[o], V[o] = runner.outputs(x, (j % sch.sample_every or sch.sample_every) * sch.step)
+            if check is not None:
+                check(t, x)
+            report.at(t)
+
         t0 = time.perf_counter()
-        for j in range(0, sch.n + 1, chunk):
-            x = held.state()
-            t = j * sch.step
-            check_state(t, x, plant.NAME)
-            loop.j = j
-            loop.sample_if_due(t, x)
-            if j % sch.out_every == 0:
-                o = j // sch.out_every
-                T[o], X[o], XH[o] = t, x, runner.xhat
-                I[o], V[o] = runner.outputs(x, (j % sch.sample_every or sch.sample_every) * sch.step)
-                if check is not None:
-                    check(t, x)
-                report.at(t)
-            if j == sch.n:
-                break
-            held.advance(j, chunk)
+        while loop.j < sch.n:
+            loop.tick(plant.NAME, record)
+        loop.tick(plant.NAME, record)            # the last sample of the outputs
         if hasattr(plant, "check_warnings"):
             plant.check_warnings(T[-1], X[-1])
         info = dict(law.setup())
