@@ -444,8 +444,6 @@ def laws_table(max_load: float = 1.0, max_wait: float = 0.0, radau_check: bool =
     process (interleaved, median of :data:`N_LAWS` runs each); accuracy = max |Δθ| over θ1, θ2,
     θM1, θM2 against CVODES at rtol = atol = 1e-12 (itself checked against Radau at 1e-10 when
     ``radau_check``); wall times also in yardsticks (:func:`yardstick_s`)."""
-    from flexarm_mj.engines import cvodes
-
     wait_quiet(max_load, max_wait)
     load_before = os.getloadavg()
     yard = yardstick_s()

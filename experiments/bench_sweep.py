@@ -74,7 +74,7 @@ def machine_ratio(pool, n: int = 2_000_000) -> float:
 
 def pool_sweep(pool, items: list, sizes: list[int]) -> tuple[float, float]:
     """The same tasks on a plain process pool: (wall [s], Σ wall_s of the points [s])."""
-    from flexarm_mj.sweep.keys import run_batch
+    from flexarm_mj.sweep.worker import run_batch
     from flexarm_mj.sweep.tasks import deal
 
     batches = deal(items, sizes)
@@ -119,7 +119,7 @@ def serial_reference(spec: dict) -> dict:
     from flexarm_mj.dynamics import resolve_model
     from flexarm_mj.engines import cvodes
     from flexarm_mj.sweep import parse_spec
-    from flexarm_mj.sweep.keys import run_point
+    from flexarm_mj.sweep.worker import run_point
 
     pts = parse_spec(spec).points()
     case, model = get_case("case2"), resolve_model("corrected")
@@ -182,7 +182,7 @@ def main(argv=None) -> int:
     pools = {w: ctx.Pool(w) for w in (1, 2)}
     try:
         from flexarm_mj.sweep import parse_spec
-        from flexarm_mj.sweep.keys import warm_up
+        from flexarm_mj.sweep.worker import warm_up
 
         for w, pool in pools.items():
             pool.map(warm_up, ["analytic"] * w, chunksize=1)

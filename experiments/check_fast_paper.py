@@ -37,7 +37,6 @@ def tight(case_name, var, ctrl, ff, col, shifts=(0.0, 1e-12, -1e-12)):
     from flexarm_mj.cases import get_case
     from flexarm_mj.dynamics import resolve_model
     from flexarm_mj import engines
-    from flexarm_mj.engines.analytic import AnalyticPlant
 
     case0 = get_case(case_name)
     params = fm.variant(var) if var else fm.ArmParams()
@@ -81,7 +80,6 @@ def main(argv=None) -> int:
     ap.add_argument("--tight", action="store_true", help="also compare every fast-path run with CVODES at 1e-12 "
                     "(θ1(0) shifted by 0, ±1e-12 rad): the accuracy of the default tolerances")
     args = ap.parse_args(argv)
-    from flexarm_mj import engines
     from flexarm_mj.engines.analytic import AnalyticPlant
 
     lines = ["# The fast path against scipy Radau on every paper run", "",

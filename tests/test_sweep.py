@@ -195,7 +195,7 @@ def test_driver_sigkill_then_resume_recomputes_only_missing(cluster, reference32
 def test_every_registered_controller_runs_as_a_sweep_point(controller, case):
     """The sweep's task body on every (controller, case) of the registry: an ok row, the same
     figures as the plain simulate call (a point's settings must be what simulate accepts there)."""
-    from flexarm_mj.sweep.keys import run_point
+    from flexarm_mj.sweep.worker import run_point
 
     spec = parse_spec({"case": case, "controller": controller, "duration": 0.05, "window": [0.0, 0.05],
                        "grid": {"M2": [get_case(case).default_params().M2]}})

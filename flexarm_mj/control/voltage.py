@@ -8,7 +8,7 @@ import numpy as np
 
 from .. import dynamics
 from ..design import LQRDesign
-from ..forms import MATH, NUMPY, arm_vector, arm_view, clip
+from ..forms import NUMPY, arm_vector, arm_view, clip
 from ..hardware.motor import DCMotorParams
 from ..params import ArmParams
 from .base import FormLaw

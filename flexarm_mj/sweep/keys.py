@@ -1,15 +1,14 @@
-"""A point's full settings, its content key, and running it (the function the Dask workers call)."""
+"""A point's full settings and its content key (the workers' side is :mod:`flexarm_mj.sweep.worker`)."""
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
 import json
-import time
 
 import numpy as np
 
-__all__ = ["point_settings", "point_key", "run_point", "run_batch", "warm_up", "METRICS"]
+__all__ = ["point_settings", "point_key", "METRICS"]
 
 #: The metric columns of a row, with units: signed highest error in the window (as
 #: SimResult.max_error), IAE over the window, peak currents over the run, wall time of the run.
@@ -71,97 +70,3 @@ def point_key(settings: dict) -> str:
     """Content hash of a point's settings: the first 20 hex digits of SHA-256 of their sorted JSON."""
     text = json.dumps(settings, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
-
-
-def run_point(settings: dict, npz_dir: str | None = None) -> dict:
-    """Run one point; return its metrics, ``status`` and ``message`` (never raises for a bad run).
-
-    ``status`` is ``"ok"``, ``"unstable"`` (SimulationError: the run diverged or the solver failed)
-    or ``"error"`` (any other exception, e.g. a drawn parameter out of its range; message kept).
-    Metrics of a failed point are NaN; ``wall_s`` [s] is always the time spent (the run and its
-    metrics). The run is a plain :func:`flexarm_mj.simulate` call: on the analytic engine its
-    default path (CVODES on the compiled closed loop), the fastest per core (``docs/sweeps.md``).
-    """
-    from .. import metrics, simulate
-    from ..hardware import DCMotorParams
-    from ..errors import SimulationError
-    from ..params import ArmParams
-
-    row = {m: float("nan") for m in METRICS}
-    t0 = time.perf_counter()
-    try:
-        opts = dict(settings["controller_options"]) | dict(settings["engine_options"])
-        if settings["motor"] is not None:
-            opts["motor"] = DCMotorParams(**settings["motor"])
-        r = simulate(settings["case"], settings["controller"], settings["engine"],
-                     params=ArmParams(**settings["arm"]), duration=settings["duration"], model=settings["model"],
-                     **opts)
-        # SimResult.max_error and .iae on the window's samples only: the same arithmetic on the
-        # same numbers (bit for bit), without forming the error over the whole run twice
-        m = metrics.window_mask(r.t, tuple(settings["window"]))
-        t_w, e_w = r.t[m], r.x_ref[m] - r.x[m]
-        row.update(zip(METRICS[:8], map(float, metrics.max_error(t_w, e_w, None))))
-        row.update(zip(METRICS[8:16], map(float, metrics.iae(t_w, e_w, None))))
-        row.update(zip(("peak_i1", "peak_i2"), map(float, r.peak_current())))
-        if npz_dir is not None and settings.get("npz"):
-            from pathlib import Path
-
-            r.save(Path(npz_dir) / f"{point_key(settings)}.npz")
-        row["status"], row["message"] = "ok", ""
-    except SimulationError as exc:
-        row["status"], row["message"] = "unstable", str(exc).splitlines()[0] if str(exc) else "unstable"
-    except Exception as exc:  # noqa: BLE001 - a failing point is a row, never a crashed sweep
-        row["status"], row["message"] = "error", f"{type(exc).__name__}: {exc}".splitlines()[0]
-    row["wall_s"] = time.perf_counter() - t0
-    return row
-
-
-def run_batch(items: list, npz_dir: str | None = None) -> dict:
-    """Run several points in one Dask task: ``items`` = [(key, settings), …].
-
-    Returns
-    -------
-    dict
-        ``rows`` ([row with ``key``, …], in the order of ``items``); the task's timing on its
-        worker: ``start``, ``end`` (``time.time()`` [s], to line up with the driver's clock on one
-        machine), ``compute_s`` (Σ of the points' ``wall_s`` [s]) and ``pid``.
-    """
-    import os
-
-    start = time.time()
-    rows = [{"key": key, **run_point(settings, npz_dir)} for key, settings in items]
-    return {"rows": rows, "start": start, "end": time.time(), "compute_s": sum(r["wall_s"] for r in rows),
-            "pid": os.getpid()}
-
-
-def warm_up(engine: str, candidates: list | None = None) -> dict:
-    """Prepare a worker: import the package, python-control and the engine (a 10 ms case-1 run),
-    then time one of the sweep's points.
-
-    ``candidates`` are points' settings, tried in order until one runs ``ok``: its first run pays
-    the one-time costs (e.g. building the CVODES integrator of the sweep's structure), its second
-    run is timed. If none is ok, the slowest of their (failed) runs is the time.
-
-    Returns
-    -------
-    dict
-        ``version`` (the worker's package version) and ``point_s`` (the time of one point [s], NaN
-        without candidates): the driver sizes the tasks with it.
-    """
-    from .. import __version__, simulate
-
-    if engine != "analytic":
-        from .. import engines
-
-        engines.plant_class(engine)
-    simulate("case1", "pd", duration=0.01, dt_out=0.005)
-    point_s, walls = float("nan"), []
-    for settings in candidates or []:
-        row = run_point(settings)
-        walls.append(row["wall_s"])
-        if row["status"] == "ok":
-            point_s = run_point(settings)["wall_s"] if row["wall_s"] < 2.0 else row["wall_s"]
-            break
-    else:
-        point_s = max(walls, default=float("nan"))
-    return {"version": __version__, "point_s": point_s}

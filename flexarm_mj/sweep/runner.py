@@ -19,7 +19,8 @@ from pathlib import Path
 
 from ..errors import ParameterError
 from ..fileio import write_json
-from .keys import METRICS, run_batch, warm_up
+from .keys import METRICS
+from .worker import run_batch, warm_up
 from .spec import SweepSpec, load_spec, parse_spec
 from .table import CHUNKS, RESULTS, merge, stored_rows, write_chunk
 from .tasks import Progress, batch_plan, deal
@@ -79,7 +80,7 @@ class SweepReport:
         Dask tasks run.
     point_s : float
         Wall time of one point measured on the workers before the sweep [s] (the slowest worker's;
-        it sizes the tasks, see :func:`flexarm_mj.sweep.keys.warm_up`).
+        it sizes the tasks, see :func:`flexarm_mj.sweep.worker.warm_up`).
     timing : dict
         Where the driver's time went [s]: ``connect_s`` (cluster start or connection),
         ``warmup_s`` (imports and one-time costs on every worker), ``submit_s``, ``write_s``
