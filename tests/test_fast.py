@@ -142,7 +142,7 @@ def test_a_user_law_without_symbolic_form_runs_on_radau_with_a_warning():
 def test_method_option_is_checked():
     with pytest.raises(fm.ParameterError, match="method"):
         fm.simulate("case1", "pd", duration=0.1, method="idas")
-    with pytest.raises(fm.ParameterError, match="unknown option 'solver'"):
+    with pytest.raises(fm.ParameterError, match="option 'solver' is now 'method'"):
         fm.simulate("case1", "pd", duration=0.1, solver="radau")
 
 

@@ -121,6 +121,10 @@ DT_OUT = Option(1e-3, positive_float, "output sample interval [s]")
 PROGRESS = Option(None, optional_callable, "callable receiving the fraction of simulated time done")
 
 
+#: Options of earlier releases that are now another option (a message, not an alias).
+RENAMED = {"solver": "method"}
+
+
 def check_options(path: str, declared: dict[str, Option], options: dict, law=None, others: dict | None = None) -> dict:
     """Validate ``options`` against ``declared``; return every declared option with its value.
 
@@ -132,6 +136,9 @@ def check_options(path: str, declared: dict[str, Option], options: dict, law=Non
     if bad:
         k = bad[0]
         where = (others or {}).get(k)
+        if k in RENAMED:
+            raise ParameterError(f"option {k!r} is now {RENAMED[k]!r} (e.g. method='radau'): the integration "
+                                 "method has one name on both engines")
         if where:
             raise ParameterError(f"option {k!r} does not apply to {path} (it applies to {', '.join(where)})")
         raise ParameterError(f"unknown option {k!r}: not a controller option nor an option of {path} "
