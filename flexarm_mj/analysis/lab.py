@@ -1,4 +1,4 @@
-"""The lab arm's analyses as data (issue 10): paper's PD vs lab, case 3, sensitivity, the MuJoCo step's
+"""The lab arm's analyses as data: paper's PD vs lab, case 3, sensitivity, the MuJoCo step's
 figures against an accurate analytic reference, the current-loop lag.
 
 Every function returns plain rows (dicts of numbers and strings); ``experiments/lab_report.py``
@@ -26,7 +26,7 @@ __all__ = ["window_of", "run_metrics", "comparison", "paper_pd_digital", "sensit
            "chatter", "cutoff_sweep", "LAG_SETTINGS",
            "case3_comparison", "BOUNDS"]
 
-#: The bounds of issue 10's "Must show" [rad]: case 1 window errors; case 2 (default variant) max errors.
+#: The lab arm's required accuracy [rad]: case 1 window errors; case 2 (default variant) max errors.
 BOUNDS = {"case1": {"e1": 2e-3, "e3": 2e-3}, "case2": {"e1": 2e-3, "e3": 5e-3}}
 
 
