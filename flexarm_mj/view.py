@@ -1,7 +1,7 @@
 """Live viewer: ``python -m flexarm_mj.view CASE --controller NAME`` opens MuJoCo's interactive viewer.
 
 Two modes. **Live** closes the loop on MuJoCo as the window runs
-(:class:`flexarm_mj.engines.mj_step.LiveLoop`, the engines' own loops): a sampled (digital) law —
+(:class:`flexarm_mj.engines.live.LiveLoop`, the engines' own loops): a sampled (digital) law —
 the lab controller — samples at its rate with its drive's hold and ``mj_step`` in between, in real
 time; a continuous law runs ``mj_step`` at the scene's timestep with the law before every step,
 which for the paper's stiff controllers (closed-loop eigenvalues to about −2.9e6 1/s: dt ≈ 2e-6 s)
@@ -97,7 +97,7 @@ def _body(argv: list[str]) -> int:
         import mujoco.viewer
     except Exception as exc:
         raise CliError(f"cannot start MuJoCo's viewer ({type(exc).__name__}: {exc})") from None
-    from .engines.mj_step import LiveLoop
+    from .engines.live import LiveLoop
     from .engines.mujoco import MujocoArm
     from .mjcf import arm_xml, scene_xml
 

@@ -180,7 +180,7 @@ def _scene_arm(p):
 def test_live_loop_of_a_continuous_law_follows_the_analytic_run():
     """The viewer's live loop (mj_step at the scene's 2e-6 s, the law's current into ctrl) lands
     where the analytic engine does after 10 ms of the case-1 start-up (θ moves by ~1 rad)."""
-    from flexarm_mj.engines.mj_step import LiveLoop
+    from flexarm_mj.engines.live import LiveLoop
 
     case = fm.get_case("case1")
     p = case.default_params()
@@ -197,7 +197,7 @@ def test_live_loop_of_a_continuous_law_follows_the_analytic_run():
 def test_live_loop_of_the_lab_law_is_the_engines_sampled_run():
     """The viewer's live loop of the sampled lab law (its rate, its drive's hold, mj_step between
     samples) is the MuJoCo engine's own sampled loop: the same states after 0.2 s."""
-    from flexarm_mj.engines.mj_step import LiveLoop
+    from flexarm_mj.engines.live import LiveLoop
 
     case = fm.get_case("case2")
     p = case.default_params()

@@ -20,7 +20,7 @@ from ..mjcf import TIMESTEP
 from .base import DT_OUT, PROGRESS, Option, Progress, Stepper, Trajectory, check_state, failure, output_grid, positive_float
 from .mujoco import INTEGRATOR, INTEGRATORS
 
-__all__ = ["MjStepStepper", "LawStepper", "LiveLoop", "DEFAULT_DT"]
+__all__ = ["MjStepStepper", "LawStepper", "DEFAULT_DT"]
 
 #: Default physics step of a continuous law on mj_step [s]: the largest found stable with the paper's
 #: LQR (the value the viewer's ``scene.xml`` carries too).
@@ -144,38 +144,3 @@ class MjStepStepper(Stepper):
                 "warnings": {}, "step_error_estimate_rad": est, "step_error_window_s": n_window * dt,
                 "wall_s": time.perf_counter() - t0, "dt_out": dt_out}
         return Trajectory(T, X, Z, info)
-
-
-class LiveLoop:
-    """A closed loop on a viewer's ``(model, data)`` advanced to a wall-clock time, for any law.
-
-    A continuous law runs :class:`LawStepper` at the model's timestep; a sampled (digital) law
-    samples at its rate with the drive's hold in between (:class:`~flexarm_mj.engines.sampled.HeldLoop`).
-    ``step(t_wall)`` advances until the simulated time reaches ``t_wall`` [s] or ``frame_budget``
-    [s] of wall time is spent (a stiff law runs in slow motion rather than freezing the window) and
-    returns the simulated time [s].
-    """
-
-    def __init__(self, arm, case, law, frame_budget: float = 1 / 30):
-        from ..control.digital import is_sampled
-
-        self.arm, self.case, self.law, self.budget = arm, case, law, frame_budget
-        arm.set_x(np.asarray(case.x0, float))
-        arm.data.time = 0.0
-        mujoco.mj_forward(arm.model, arm.data)
-        if is_sampled(law):
-            from .sampled import HeldLoop
-
-            self.loop = HeldLoop.on_mujoco(arm, case, law)
-            self.chunk = self.loop.chunk_steps
-        else:
-            self.loop = LawStepper(arm, arm.data, case.reference, law, arm.model.opt.timestep, law.initial_state())
-            self.chunk = 50           # physics steps between two looks at the wall clock
-
-    def step(self, t_wall: float) -> float:
-        w0 = time.perf_counter()
-        d = self.arm.data
-        while d.time < t_wall and time.perf_counter() - w0 < self.budget:
-            self.loop.advance(self.chunk)
-            check_state(d.time, self.arm.x(), "mujoco")
-        return d.time

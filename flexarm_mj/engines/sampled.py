@@ -34,19 +34,6 @@ class HeldLoop:
         #: base steps taken between two visits of the loop (every sample and output falls on one)
         self.chunk_steps = int(math.gcd(sch.sample_every, sch.out_every))
 
-    @classmethod
-    def on_mujoco(cls, arm, case, law, horizon: float = 3600.0):
-        """A loop on a compiled MuJoCo arm (the live viewer's), ``horizon`` [s] long, at the MuJoCo
-        engine's default physics step for the law (its ``model.opt.timestep`` is set to it)."""
-        from ..dynamics import CORRECTED
-        from .mujoco import MujocoPlant
-
-        plant = MujocoPlant.__new__(MujocoPlant)          # the viewer's arm as it is: no reset
-        plant.params, plant.model, plant.arm = arm.params, CORRECTED, arm
-        opts = {k: o.default_for(law) for k, o in MujocoPlant.HELD_OPTIONS.items()}
-        sch = schedule(horizon, law.period, opts["dt"], step=opts["dt"])
-        return cls(plant.held_stepper(law, sch, opts), law, sch, case.x0)
-
     def tick(self, engine: str, record=None) -> None:
         """One visit of the loop at base step ``j``: the true state (the blow-up guard on it), a
         new sample and hold when one is due, ``record(j, t, x)`` when given, then
