@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import time
 
 import numpy as np
@@ -108,10 +109,26 @@ def _body(argv: list[str]) -> int:
         law = fm.make_controller(args.controller, params, reference=case.reference,
                                  **({"start_pose": tuple(float(a) for a in case.x0[0::2])} if entry.sampled else {}))
         loop = LiveLoop(arm, case, law)
+    before = set(threading.enumerate())
     try:
         handle = mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)
     except Exception as exc:   # no GLFW window on this display
         raise CliError(f"cannot open MuJoCo's viewer window: {' '.join(str(exc).split())}") from None
+    render_threads = set(threading.enumerate()) - before
+    try:
+        _show(handle, args, live, loop, result, model, data)
+    finally:
+        # the viewer renders in a daemon thread: let it tear its window down before the interpreter
+        # exits, or its last buffer swap hits a destroyed drawable (GLXBadDrawable) and the process hangs
+        for th in render_threads:
+            th.join(timeout=10.0)
+    return 0
+
+
+def _show(handle, args, live, loop, result, model, data) -> None:
+    """The viewer's frame loop, live or playback, until the window closes (or ``--once`` is done)."""
+    import mujoco
+
     with handle as viewer:
         viewer.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         viewer.cam.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "overview")
@@ -141,7 +158,6 @@ def _body(argv: list[str]) -> int:
                                   f"{e1:+.4f} rad\n{e3:+.4f} rad"))
             viewer.sync()
             time.sleep(1 / 60)
-    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
