@@ -1,0 +1,133 @@
+"""The reports' verdict logic on small hand-made rows (no simulation): the lab report's and the
+Sommerfeld report's derived numbers, and the template helpers."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from flexarm_mj.analysis import lab_report as LR
+from flexarm_mj.analysis import sommerfeld_report as SR
+from flexarm_mj.analysis.report import fmt, word
+
+
+def test_word_and_fmt():
+    assert word(True, "meets", "does NOT meet") == "meets" and word(0, "a", "b") == "b"
+    assert fmt(None) == "—" and fmt(float("nan")) == "—" and fmt(float("inf"), ".2f") == "—"
+    assert fmt((1.25, 2.5), ".3g") == "1.25–2.5" and fmt(0.012345) == "0.0123" and fmt(3, ".2f") == "3.00"
+
+
+def _comp_row(case, var, ctrl, eng, e_window, e_max, peak_i=(1.0, 2.0), wall=0.5, x=None):
+    r = {"case": case, "variant": var, "controller": ctrl, "engine": eng, "e_window": list(e_window),
+         "e_max": list(e_max), "peak_i": list(peak_i), "peak_V": [10.0, 12.0], "wall_s": wall, "load": 1.5,
+         "x": np.zeros((3, 8)) if x is None else x}
+    if ctrl == "lab":
+        r["v_end_max"] = [11.0, 50.0 if (case, eng) == ("case2", "mujoco") else 9.0]
+    return r
+
+
+def _lag_row(case, setting, eng, step, vel, pos, peak_i=(5.0, 5.0), v_end=(10.0, 10.0)):
+    return {"case": case, "setting": setting, "engine": eng, "step_rms_A": [step, step], "vel_share_A": [vel],
+            "pos_share_A": [pos], "peak_i": list(peak_i), "peak_V": [20.0, 20.0], "v_end_max": list(v_end)}
+
+
+def _lab_data():
+    comp = []
+    for eng in ("analytic", "mujoco"):
+        comp += [_comp_row("case1", "Table 1", "pd", eng, (1e-3, 1e-3), (1e-2, 1e-2), peak_i=(400.0, 3.0)),
+                 _comp_row("case1", "Table 1", "lab", eng, (1e-3, -3e-3), (1e-2, 1e-2)),
+                 _comp_row("case2", "L2_0.05_M2_1", "pd", eng, (2e-7, 2e-7), (1e-2, 1e-2)),
+                 _comp_row("case2", "L2_0.05_M2_1", "lab", eng, (1e-7, -3e-7), (1e-3, 6e-3), wall=1.2)]
+    agree = {"reference": [1e-7, 2e-7], "limit_rel": [0.001, 0.002],
+             "rows": [{"dt": dt, "fig": [1e-7 + 1e-4 * dt, 2e-7 + 2e-4 * dt], "rel": [100 * dt] * 2,
+                       "wall_s": 1e-4 / dt, "load": 1.0, "max_dtheta": 1e-4, "steps_per_sample": round(1e-3 / dt)}
+                      for dt in (1e-3, 5e-4, 2.5e-4, 1.25e-4)]}
+    case3 = [{"controller": "voltage", "engine": "analytic", "peak_i": [100.0, 5.0], "peak_V": [200.0, 12.0]},
+             {"controller": "lab", "engine": "analytic", "peak_i": [20.0, 10.0], "peak_V": [40.0, 25.0]}]
+    lag = [_lag_row("case2", "before (…)", "mujoco", 2.0, 1.5, 0.1), _lag_row("case2", "default", "mujoco", 0.1, 0.05, 0.01),
+           _lag_row("case2", "before (…)", "analytic", 2.0, 1.5, 0.1),
+           _lag_row("case2", "the same design on a plant …", "analytic", 2.0, 1.5, 0.1),
+           _lag_row("case2", "default", "analytic", 0.5, 0.2, 0.1, v_end=(47.0, 10.0))]
+    return {"comparison": comp, "agreement": agree, "case3": case3, "lag": lag}
+
+
+def test_must_show_checks_each_bound():
+    ms = LR.must_show(_lab_data(), mujoco_dt=5e-4)
+    assert ms["current"] == {"value": 2.0, "bound": 30.0, "ok": True}
+    assert ms["voltage"]["value"] == 50.0 and not ms["voltage"]["ok"]          # a hold end above 48 V
+    assert ms["pd_peak_i"] == 400.0
+    e = ms["engines"]["analytic"]
+    assert [c["ok"] for c in e["case1_window"]] == [True, False]              # |−3e-3| > 2e-3
+    assert [c["ok"] for c in e["case2_max"]] == [True, False]                 # 6e-3 > 5e-3
+    assert [c["better"] for c in e["case2_vs_pd"]] == [True, False]           # 3e-7 is not below 2e-7
+    assert not ms["wall"]["ok"] and ms["wall"]["load"] == 1.5
+    assert ms["agree_row"]["dt"] == 5e-4 and ms["wall_ideal"]["value"] == pytest.approx(0.2)
+    assert [c["ok"] for c in ms["case3"]] == [False]                          # V2 25 V > 24 V
+    assert ms["chatter"]["default"]["step_rms_A"][0] == 0.1
+
+
+def test_step_convergence_recognises_a_first_order_error():
+    agree = _lab_data()["agreement"]
+    agree1 = {"reference": [1e-9, 1e-9], "rows": [{"dt": 5e-4, "fig": [5e-9, 1e-9]}, {"dt": 1e-4, "fig": [2e-9, 1e-9]}]}
+    g = LR.step_convergence(agree, agree1)
+    assert g["ratios"] == pytest.approx([1.0]) and g["first_order"] and g["limit_ok"]
+    assert g["slope"] == pytest.approx([1e-4, 2e-4])
+    assert g["need"] == pytest.approx([0.02 * 1e-7 / 1e-4, 0.02 * 2e-7 / 2e-4])
+    assert g["meet"]["dt"] == 1.25e-4 and g["meet_fast"]                      # rel = 1.25 % ≤ 2 %, 0.8 s
+    assert g["best_fast"]["dt"] == 1.25e-4 and g["case1_shrinks"]
+    assert g["case1_max_diff"] == pytest.approx(4e-9)
+    slower = dict(agree, rows=[dict(r, fig=[f + 3e-8 for f in r["fig"]]) for r in agree["rows"]])
+    assert not LR.step_convergence(slower, agree1)["first_order"]             # an offset: not first order
+
+
+def test_digital_sensitivity_chatter_cutoff_lag_summaries():
+    data = _lab_data()
+    digital = [{"case": "case1", "variant": "Table 1", "outcome": "diverged", "t_fail": 3.0},
+               {"case": "case2", "variant": "L2_0.05_M2_1", "outcome": "ran", "e_window": [1e-3, 1e-3],
+                "at_limit": 0.4, "peak_i": [30.0, 30.0]}]
+    g = LR.digital_summary(digital, data["comparison"])
+    assert g["diverged"] == 1 and g["worse"] == 1 and g["lab_best"] == 3e-7 and g["all_above"]
+    assert g["at_limit"] == (0.4, 0.4) and g["pd"][0] == [1e-3, 1e-3]
+    sens = [{"e_max": [1e-3, 1e-3]}, {"e_max": [3e-3, 1e-3]}, {"error": "no design"}]
+    s = LR.sensitivity_summary(sens)
+    assert len(s["ok"]) == 2 and s["bad"] == [sens[1]] and s["infeasible"] == 1
+    c = LR.chatter_summary(data["lag"])
+    assert c["velocity_cause"] and c["reduction"] == pytest.approx(4.0) and c["limits_kept"]
+    assert c["default_peak_V"] == 47.0 and c["peak_V"][-1] == 47.0
+    sweep = [{"cutoff": 300.0, "w": 1.0, "noise": {"case1 σ=1": "w = 1", "case2 σ=1": "infeasible"}},
+             {"cutoff": 10.0, "w": 3.0, "noise": {"case1 σ=1": "w = 2", "case2 σ=1": "w = 2", "case2 σ=2": "no"}}]
+    assert LR.cutoff_summary(sweep) == {"best": sweep[1], "feasible": [10.0]}
+    eig = [{"rows": [{"no_lag": [0.9, 0.8], "lag": [0.9, 0.8003]}]}, {"rows": [{"no_lag": [0.5], "lag": [0.5001]}]}]
+    assert LR.lag_shift(eig) == pytest.approx(3e-4)
+
+
+def test_map_summary_and_power_rows():
+    res = {("bska", 0.25, 0.02): {"hysteresis_V": 0.0}, ("bska", 0.5, 0.02): {"hysteresis_V": 3.0},
+           ("bska", 1.0, 0.2): {"hysteresis_V": 3.0}, ("m2rate", 0.5, 0.25): {"hysteresis_V": 1.0},
+           ("m2rate", 2.0, 1.0): {"hysteresis_V": 5.0}}
+    m = SR.map_summary(res)
+    assert m["zero_bs"] == [0.25] and m["widest_bska"] == (("bska", 0.5, 0.02), 3.0)     # the first on a tie
+    assert m["widest_m2rate"] == (("m2rate", 2.0, 1.0), 5.0) and m["narrowest_m2rate"][1] == 1.0
+    V = np.array([15.25, 29.25])
+    fields = ("speed", "amplitude", "current", "p_elec", "p_ohm", "p_shaft", "p_friction", "p_damping", "p_motor1")
+    up = SimpleNamespace(**{f: np.array([1.0, 2.0]) for f in fields})
+    up.p_damping, up.current, up.speed = np.array([1.0, 1.5]), np.array([1.0, 4.0]), np.array([1.0, 10.0])
+    down = SimpleNamespace(**{f: np.array([1.0, 2.0]) for f in fields})
+    down.p_damping, down.current, down.speed = np.array([1.0, 0.2]), np.array([1.0, 2.0]), np.array([1.0, 20.0])
+    p = SR.power_rows(SimpleNamespace(V=V, up=up, down=down), voltages=(15.0, 29.0))
+    assert [(r["V"], r["branch"]) for r in p["rows"]] == [(15.25, "up"), (15.25, "down"), (29.25, "up"),
+                                                          (29.25, "down")]
+    assert p["V"] == 29.25 and p["share_up_pct"] == pytest.approx(75.0) and p["share_down_pct"] == pytest.approx(10.0)
+    assert p["current_ratio"] == 2.0 and p["slower"] == 0.5
+
+
+def test_map_jobs_cover_both_grids_in_order():
+    jobs = SR.map_jobs()
+    assert len(jobs) == len(SR.MAP_BS) * len(SR.MAP_KA) + len(SR.MAP_M2) * len(SR.MAP_RATE)
+    assert jobs[0] == ("bska", SR.MAP_BS[0], SR.MAP_KA[0]) and jobs[-1] == ("m2rate", SR.MAP_M2[-1], SR.MAP_RATE[-1])
+
+
+@pytest.mark.slow
+def test_theory_map_is_zero_without_bistability_at_heavy_damping():
+    bs, ka, width = SR.theory_map(bs=[3.0], ka=[1.0])
+    assert width.shape == (1, 1) and width[0, 0] == 0.0
