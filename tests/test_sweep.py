@@ -21,7 +21,7 @@ import flexarm_mj  # noqa: E402
 from flexarm_mj.cases import get_case  # noqa: E402
 from flexarm_mj.errors import ParameterError  # noqa: E402
 from flexarm_mj.run import metrics_window  # noqa: E402
-from flexarm_mj.sweep import parse_spec, read_table, run  # noqa: E402
+from flexarm_mj.sweep import map_tasks, parse_spec, read_table, run  # noqa: E402
 from flexarm_mj.sweep.__main__ import main  # noqa: E402
 from flexarm_mj.sweep.keys import METRICS  # noqa: E402
 from flexarm_mj.sweep.runner import connect, dashboard_link  # noqa: E402
@@ -137,6 +137,26 @@ def test_dashboard_address_when_the_scheduler_has_bokeh(cluster):
         assert link.startswith("http://") and link.endswith("/status")
         with urllib.request.urlopen(link, timeout=10) as page:
             assert page.status == 200 and b"bokeh" in page.read().lower()
+
+
+def test_map_tasks_returns_results_in_call_order(cluster):
+    import operator
+
+    seen = []
+    calls = [(k, 4) for k in range(7)]
+    out = map_tasks(operator.truediv, calls, scheduler=cluster[0].scheduler_address,
+                    on_result=lambda k, args, res: seen.append((k, args, res)))
+    assert out == [k / 4 for k in range(7)]
+    assert seen == [(k, (k, 4), k / 4) for k in range(7)]
+    assert map_tasks(operator.truediv, [], scheduler="tcp://unused:1") == []     # no call: no cluster
+
+
+@pytest.mark.slow
+def test_map_tasks_raises_a_calls_error(cluster):
+    import operator
+
+    with pytest.raises(ZeroDivisionError):
+        map_tasks(operator.truediv, [(1, 2), (1, 0)], scheduler=cluster[0].scheduler_address)
 
 
 def test_worker_killed_mid_sweep_completes_exactly_once(cluster, reference32, tmp_path):
