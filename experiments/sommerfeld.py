@@ -40,13 +40,12 @@ def _branch_plot(ax, br, c, label, style, color_up="C0", color_dn="C3"):
     ax.plot(br.V, c["down"], style, color=color_dn, label=f"{label}: down", ms=3, mfc="none")
 
 
-def _charts(s: dict, n: dict, out: Path) -> list:
-    """The report's PNG charts from :func:`sommerfeld_report.study`'s result; returns their paths."""
+def _speed_chart(s: dict, n: dict, out: Path) -> Path:
+    """Speed against voltage: both dampings, both engines, the quasi-static points → PNG."""
     light, table1, motor, br, c, br1, c1 = (s[k] for k in ("light", "table1", "motor", "branches", "capture",
                                                            "branches1", "capture1"))
-    res, q, q1, mj, cm, maps = (s[k] for k in ("resonance", "quasi", "quasi1", "mujoco", "mujoco_capture", "maps"))
+    res, q, q1, mj, cm = (s[k] for k in ("resonance", "quasi", "quasi1", "mujoco", "mujoco_capture"))
     cap_ok = n["capture_ok"]
-    files = []
     fig, axs = plt.subplots(1, 2, figsize=(13, 5))
     ax = axs[0]
     _branch_plot(ax, br, c, "analytic", "o-")
@@ -78,8 +77,12 @@ def _charts(s: dict, n: dict, out: Path) -> list:
     fig.suptitle(f"Speed against voltage, sweep 0 → 34 → 0 V at {br.info['rate_V_per_s']:.2f} V/s "
                  f"(bins {WIDTH:g} V / 1 V, means over whole turns)")
     fig.tight_layout()
-    files.append(save_figure(fig, out / "sommerfeld_speed.png"))
+    return save_figure(fig, out / "sommerfeld_speed.png")
 
+
+def _amplitude_current_chart(s: dict, out: Path) -> Path:
+    """Link-1 amplitude against speed, mean current against voltage → PNG."""
+    res, q, br, br1 = s["resonance"], s["quasi"], s["branches"], s["branches1"]
     fig, axs = plt.subplots(1, 2, figsize=(13, 4.8))
     ax = axs[0]
     ax.plot(br.up.speed, br.up.amplitude, "o-", ms=3, color="C0", label="up")
@@ -101,8 +104,12 @@ def _charts(s: dict, n: dict, out: Path) -> list:
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    files.append(save_figure(fig, out / "sommerfeld_amplitude_current.png"))
+    return save_figure(fig, out / "sommerfeld_amplitude_current.png")
 
+
+def _power_chart(s: dict, out: Path) -> Path:
+    """Where the power goes on both branches (light damping) → PNG."""
+    br = s["branches"]
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     for b, name, ls in ((br.up, "up", "-"), (br.down, "down", "--")):
         ax.plot(br.V, b.p_elec, ls, color="k", label=f"electrical V·i2 ({name})")
@@ -113,8 +120,12 @@ def _charts(s: dict, n: dict, out: Path) -> list:
     ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    files.append(save_figure(fig, out / "sommerfeld_power.png"))
+    return save_figure(fig, out / "sommerfeld_power.png")
 
+
+def _construction_chart(s: dict, out: Path) -> Path:
+    """The quasi-static construction: motor torque lines against the load curve → PNG."""
+    light, motor, q = s["light"], s["motor"], s["quasi"]
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     Wq = q["W"] <= 45
     for v in (24.0, 28.0, 32.0):
@@ -126,44 +137,52 @@ def _charts(s: dict, n: dict, out: Path) -> list:
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    files.append(save_figure(fig, out / "sommerfeld_construction.png"))
+    return save_figure(fig, out / "sommerfeld_construction.png")
 
-    if maps is not None:
-        res_map, (th_bs, th_ka, theory) = maps
-        fig, axs = plt.subplots(1, 3, figsize=(16, 4.6))
-        ax = axs[0]
-        im = ax.pcolormesh(th_ka, th_bs, theory, shading="nearest", cmap="viridis")
-        fig.colorbar(im, ax=ax, label="quasi-static bistable width [V]")
-        ax.set(xscale="log", yscale="log", xlabel="link friction ka [N m s/rad]",
-               ylabel="transmission damping bs [N m s/rad]", title="theory: where two speeds coexist")
-        for (kind, a, b), o in res_map.items():
-            if kind == "bska":
-                ax.annotate(f"{o['hysteresis_V']:.1f}", (b, a), color="w", ha="center", fontsize=8,
-                            bbox={"fc": "k", "alpha": 0.5, "pad": 1})
-        ax = axs[1]
-        H = np.array([[res_map[("bska", bs, ka)]["hysteresis_V"] for ka in MAP_KA] for bs in MAP_BS])
-        im = ax.imshow(H, origin="lower", cmap="magma", aspect="auto")
-        ax.set(xticks=range(len(MAP_KA)), xticklabels=[f"{v:g}" for v in MAP_KA], yticks=range(len(MAP_BS)),
-               yticklabels=[f"{v:g}" for v in MAP_BS], xlabel="ka [N m s/rad]", ylabel="bs [N m s/rad]",
-               title=f"simulated hysteresis width [V] ({MAP_RATE_BSKA:g} V/s)")
-        for i in range(H.shape[0]):
-            for j in range(H.shape[1]):
-                ax.text(j, i, f"{H[i, j]:.1f}", ha="center", va="center", color="c")
-        fig.colorbar(im, ax=ax, label="jump-up − jump-down voltage [V]")
-        ax = axs[2]
-        H2 = np.array([[res_map[("m2rate", M2, r)]["hysteresis_V"] for r in MAP_RATE] for M2 in MAP_M2])
-        im = ax.imshow(H2, origin="lower", cmap="magma", aspect="auto")
-        ax.set(xticks=range(len(MAP_RATE)), xticklabels=[f"{v:g}" for v in MAP_RATE], yticks=range(len(MAP_M2)),
-               yticklabels=[f"{v * light.L2:g}" for v in MAP_M2], xlabel="sweep rate [V/s]",
-               ylabel="unbalance M2·L2 [kg m]", title="simulated hysteresis width [V]")
-        for i in range(H2.shape[0]):
-            for j in range(H2.shape[1]):
-                ax.text(j, i, f"{H2[i, j]:.1f}", ha="center", va="center", color="c")
-        fig.colorbar(im, ax=ax, label="jump-up − jump-down voltage [V]")
-        fig.tight_layout()
-        files.append(save_figure(fig, out / "sommerfeld_maps.png"))
 
-    return files
+def _maps_chart(s: dict, out: Path) -> Path:
+    """The (bs, ka) theory and simulated maps, the (M2, rate) map → PNG."""
+    light = s["light"]
+    res_map, (th_bs, th_ka, theory) = s["maps"]
+    fig, axs = plt.subplots(1, 3, figsize=(16, 4.6))
+    ax = axs[0]
+    im = ax.pcolormesh(th_ka, th_bs, theory, shading="nearest", cmap="viridis")
+    fig.colorbar(im, ax=ax, label="quasi-static bistable width [V]")
+    ax.set(xscale="log", yscale="log", xlabel="link friction ka [N m s/rad]",
+           ylabel="transmission damping bs [N m s/rad]", title="theory: where two speeds coexist")
+    for (kind, a, b), o in res_map.items():
+        if kind == "bska":
+            ax.annotate(f"{o['hysteresis_V']:.1f}", (b, a), color="w", ha="center", fontsize=8,
+                        bbox={"fc": "k", "alpha": 0.5, "pad": 1})
+    ax = axs[1]
+    H = np.array([[res_map[("bska", bs, ka)]["hysteresis_V"] for ka in MAP_KA] for bs in MAP_BS])
+    im = ax.imshow(H, origin="lower", cmap="magma", aspect="auto")
+    ax.set(xticks=range(len(MAP_KA)), xticklabels=[f"{v:g}" for v in MAP_KA], yticks=range(len(MAP_BS)),
+           yticklabels=[f"{v:g}" for v in MAP_BS], xlabel="ka [N m s/rad]", ylabel="bs [N m s/rad]",
+           title=f"simulated hysteresis width [V] ({MAP_RATE_BSKA:g} V/s)")
+    for i in range(H.shape[0]):
+        for j in range(H.shape[1]):
+            ax.text(j, i, f"{H[i, j]:.1f}", ha="center", va="center", color="c")
+    fig.colorbar(im, ax=ax, label="jump-up − jump-down voltage [V]")
+    ax = axs[2]
+    H2 = np.array([[res_map[("m2rate", M2, r)]["hysteresis_V"] for r in MAP_RATE] for M2 in MAP_M2])
+    im = ax.imshow(H2, origin="lower", cmap="magma", aspect="auto")
+    ax.set(xticks=range(len(MAP_RATE)), xticklabels=[f"{v:g}" for v in MAP_RATE], yticks=range(len(MAP_M2)),
+           yticklabels=[f"{v * light.L2:g}" for v in MAP_M2], xlabel="sweep rate [V/s]",
+           ylabel="unbalance M2·L2 [kg m]", title="simulated hysteresis width [V]")
+    for i in range(H2.shape[0]):
+        for j in range(H2.shape[1]):
+            ax.text(j, i, f"{H2[i, j]:.1f}", ha="center", va="center", color="c")
+    fig.colorbar(im, ax=ax, label="jump-up − jump-down voltage [V]")
+    fig.tight_layout()
+    return save_figure(fig, out / "sommerfeld_maps.png")
+
+
+def _charts(s: dict, n: dict, out: Path) -> list:
+    """The report's PNG charts from :func:`sommerfeld_report.study`'s result; returns their paths."""
+    files = [_speed_chart(s, n, out)] + [f(s, out) for f in (_amplitude_current_chart, _power_chart,
+                                                            _construction_chart)]
+    return files + ([_maps_chart(s, out)] if s["maps"] is not None else [])
 
 
 def _video(light, out: Path) -> dict | None:
