@@ -142,7 +142,7 @@ def sensitivity(engine: str = "mujoco", duration: float = 20.0, rates=(250.0, 50
 def analytic_accuracy(duration: float = 5.0):
     """The analytic engine's between-sample schemes on case 2 (lab, ideal sensors) against ``expo``
     with 4 substeps (exact for the linear part; ≈2e-9 rad from scipy Radau at rtol 1e-9, see
-    :func:`flexarm_mj.engines.analytic.run_sampled`)."""
+    :class:`flexarm_mj.engines.sampled.SampledStepper`)."""
     ref = simulate("case2", "lab", duration=duration, encoder_counts=None, scheme="expo", substeps=4)
     rows = []
     for scheme, sub in (("ros2", 1), ("ros2", 2), ("ros2", 4), ("expo", 1)):
