@@ -140,7 +140,7 @@ def _show(handle, args, live, loop, result, model, data) -> None:
             if live:
                 ts = loop.step(min(tw, args.duration))
                 viewer.set_texts((None, None, "case\ncontroller\nsim time\nrate",
-                                  f"{args.case}\n{args.controller} (live, mj_step)\n{ts:8.4f} s\n"
+                                  f"{args.case}\n{args.controller} (live, {loop.label})\n{ts:8.4f} s\n"
                                   f"{ts / max(tw / args.speed, 1e-9):.2g} x real time"))
                 if args.once and ts >= args.duration - 1e-9:
                     break

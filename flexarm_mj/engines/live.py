@@ -51,9 +51,11 @@ class LiveLoop:
         if is_sampled(law):
             self.loop = held_loop(arm, case, law)
             self.chunk = self.loop.chunk_steps
+            self.label = f"{1.0 / law.period:g} Hz sampled, mj_step {arm.model.opt.timestep:g} s"
         else:
             self.loop = LawStepper(arm, arm.data, case.reference, law, arm.model.opt.timestep, law.initial_state())
             self.chunk = 50           # physics steps between two looks at the wall clock
+            self.label = f"mj_step {arm.model.opt.timestep:g} s"
 
     def step(self, t_wall: float) -> float:
         w0 = time.perf_counter()
