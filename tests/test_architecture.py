@@ -22,9 +22,9 @@ LAYERS = (
     ("engines", ("engines",)),
     ("api", ("api",)),
     ("package face", ("",)),
+    ("batch", ("sweep",)),
     ("presentation", ("render", "rerun_arm", "rerun_blueprint", "rerun_log")),
     ("analysis", ("analysis",)),
-    ("batch", ("sweep",)),
     ("command line", ("cli_boundary", "cli_flags", "run", "view", "sweep.__main__")),
 )
 

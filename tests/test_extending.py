@@ -3,7 +3,6 @@ engines on the fast path, in a sweep and from the command line."""
 
 import json
 import os
-import subprocess
 import sys
 import textwrap
 
@@ -79,19 +78,19 @@ def test_a_registered_toy_law_runs_on_both_engines_on_the_fast_path(toy):
     assert np.abs(ref.x - pd.x)[:, POS].max() < 3e-8
 
 
-def test_the_toy_law_in_a_sweep_and_on_the_command_line(toy, tmp_path):
-    spec = tmp_path / "toy.toml"
-    spec.write_text('case = "case1"\ncontroller = "toy"\nduration = 0.2\n[grid]\nks = [400.0, 450.0]\n')
-    p = subprocess.run([sys.executable, "-m", "flexarm_mj.sweep", str(spec), "--workers", "1", "--out",
-                        str(tmp_path / "sweep"), "--quiet"], capture_output=True, text=True, timeout=300, env=toy)
-    assert p.returncode == 0, p.stderr
-    from flexarm_mj.sweep import read_table
+def test_the_toy_law_in_a_sweep_and_on_the_command_line(toy, tmp_path, monkeypatch, capsys):
+    """A sweep on a new cluster (its worker processes register the toy through FLEXARM_MJ_PLUGINS)
+    and the command line's entry point."""
+    from flexarm_mj.run import main
+    from flexarm_mj.sweep import read_table, run
 
+    monkeypatch.setenv("PYTHONPATH", toy["PYTHONPATH"])          # the workers find toy_law.py
+    spec = {"case": "case1", "controller": "toy", "duration": 0.2, "grid": {"ks": [400.0, 450.0]}}
+    run(spec, tmp_path / "sweep", workers=1, progress=False, log=False)
     t = read_table(tmp_path / "sweep")
-    assert list(t["status"]) == ["ok", "ok"]
+    assert list(t["status"]) == ["ok", "ok"] and np.all(np.isfinite(t["e1"]))
     out = tmp_path / "cli"
-    p = subprocess.run([sys.executable, "-m", "flexarm_mj.run", "case1", "--controller", "toy", "--duration", "0.2",
-                        "--out", str(out), "--quiet"], capture_output=True, text=True, timeout=300, env=toy)
-    assert p.returncode == 0, p.stderr
+    assert main(["case1", "--controller", "toy", "--duration", "0.2", "--out", str(out), "--quiet"]) == 0, \
+        capsys.readouterr().err
     summary = json.loads(next(out.glob("*_summary.json")).read_text())
     assert [(r["controller"], r["engine"]) for r in summary["runs"]] == [("toy", "analytic"), ("toy", "mujoco")]

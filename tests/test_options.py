@@ -2,9 +2,6 @@
 option that a path does not use is refused — by :func:`flexarm_mj.simulate` and by the CLI —
 before any physics, with one line naming the option and the path."""
 
-import subprocess
-import sys
-
 import pytest
 
 import flexarm_mj as fm
@@ -113,11 +110,13 @@ def test_each_default_is_owned_once():
     (["case1", "--controller", "pd", "--engine", "analytic", "--method", "mj_step"], ["mj_step", "analytic"]),
     (["case2", "--controller", "lab", "--engine", "analytic", "--method", "cvodes"], ["sampled"]),
 ])
-def test_cli_refuses_a_flag_where_it_does_not_apply(argv, words, tmp_path):
+def test_cli_refuses_a_flag_where_it_does_not_apply(argv, words, tmp_path, capsys):
+    """The command line's own entry point, in this process (``tests/test_cli.py`` runs it as a subprocess)."""
+    from flexarm_mj.run import main
+
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "flexarm_mj.run", *argv, "--duration", "0.1", "--out", str(out)],
-                       capture_output=True, text=True, timeout=120)
-    lines = p.stderr.strip().splitlines()
-    assert p.returncode == 2 and len(lines) == 1 and lines[0].startswith("flexarm_mj.run: error:"), p.stderr
+    code = main([*argv, "--duration", "0.1", "--out", str(out)])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("flexarm_mj.run: error:"), lines
     assert all(w in lines[0] for w in words), lines[0]
     assert not out.exists()
