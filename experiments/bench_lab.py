@@ -4,7 +4,7 @@ Prints a table (best of ``--repeat``, measured in this process): wall time of th
 run, of the bare C stepping alone (the same number of ``mj_step`` calls with no controller), of the
 analytic engine, and the largest |Δθ| between the two engines; also case 3 (motor 2 on its voltage
 source) and the ideal current loop (``DriveParams(lag=False)``: one ``mj_step(nstep)`` call per sample
-instead of one call per physics step), as ratios to the default run (current loop simulated). Targets (issue 10): MuJoCo ≤ 1.0 s
+instead of one call per physics step), as ratios to the default run (current loop simulated). Targets: MuJoCo ≤ 1.0 s
 per 20 s run on 2 cores; within 1e-3 rad of the analytic engine. Say whether the machine was
 shared when you quote the numbers (``os.getloadavg()`` is printed).
 Usage: ``python experiments/bench_lab.py [--repeat 3]``.

@@ -1,4 +1,4 @@
-"""Benchmark the MuJoCo engine's stiff paths on the 20 s case-2 closed loop (issue 14: ≤ 100 ms per
+"""Benchmark the MuJoCo engine's stiff paths on the 20 s case-2 closed loop (target: ≤ 100 ms per
 run at ≤ 1e-7 rad).
 
 Usage: ``python experiments/bench_mujoco_fast.py [--repeat 5] [--study]``.

@@ -1,6 +1,6 @@
-"""Sweep throughput on Dask (issue 11, and issue 14's sweep row): case-2 grids (L2 × M2, `pd`, 20 s
+"""Sweep throughput on Dask: case-2 grids (L2 × M2, `pd`, 20 s
 per point, the analytic engine's default path) on 1 and 2 local workers, measured in one run,
-interleaved (1, 2, 2, 1, …; the median of each), on the 32-point grid of issue 11 and a 200-point
+interleaved (1, 2, 2, 1, …; the median of each), on a 32-point grid and a 200-point
 grid.
 
 Definitions (all measured in this run):
@@ -17,7 +17,7 @@ Definitions (all measured in this run):
   trip worker → scheduler → worker, deserialisation); tail = its last task ends → the last result
   is received by the driver; in-task = inside a task but outside its points; "between and inside
   tasks" = (gaps + in-task) / compute Σ, the part that grows with the number of tasks, while head
-  and tail are paid once per sweep: it is the per-point overhead that issue 11 bounds (≤ 10 %), the
+  and tail are paid once per sweep: it is the per-point overhead that the target bounds (≤ 10 %), the
   whole-sweep idle (head and tail included) is printed beside it;
 - the ceiling: a plain `multiprocessing` pool running the same tasks (no Dask, no files), and a
   pure-Python loop in 1 vs 2 processes — what the machine offered at that moment.
@@ -249,7 +249,7 @@ def report(args, res, pool_res, serial, ceilings, loads, total_s) -> list[str]:
             f"{100 * _med(rows, 'cpu_driver') / _med(rows, 'compute_s'):.0f} | {n / pw:.1f} | {1e3 * pp:.1f} | {100 * po:.1f} |")
     lines += ["", "| grid | 2 workers / 1 worker, Dask (target ≥ 1.7) | the same, each pair (1 worker then 2, or 2 then 1) | plain pool | worst per-point overhead, Dask "
               "(between and inside tasks; target ≤ 10 %) | worst whole-sweep idle (per-point + the sweep's head and "
-              "tail) | runs/s on 2 workers (issue 14: ≥ 100) | merge [s] | warm-up [s] |",
+              "tail) | runs/s on 2 workers (target ≥ 100) | merge [s] | warm-up [s] |",
               "|---|---|---|---|---|---|---|---|---|"]
     verdict = {}
     for n in GRIDS:

@@ -33,7 +33,7 @@ from flexarm_mj.names import POS  # noqa: E402
 ANGLES = ["θ1", "θ2", "θM1", "θM2"]
 CTRL = ["pd", "pd_ff", "pid_ff"]
 ROOT = Path(__file__).resolve().parent.parent
-#: The bound of issue 3 on the relative difference of a [15, 20] figure between the engines.
+#: The bound on the relative difference of a [15, 20] figure between the engines.
 FIGURE_BOUND = 1e-2
 #: The residuals of the mass-matrix check come from placeholder masses of this order (mjMINVAL = 1e-15).
 PLACEHOLDER = 1e-14

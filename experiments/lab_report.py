@@ -1,4 +1,4 @@
-"""The lab arm (issue 10): paper's PD vs the buildable lab controller, sensitivity, MuJoCo convergence.
+"""The lab arm: paper's PD vs the buildable lab controller, sensitivity, MuJoCo convergence.
 
 Writes ``renders/lab_report.md`` (or under ``--out``). Every verdict is chosen from computed numbers.
 Usage: ``python experiments/lab_report.py [--out DIR] [--duration 20]``. Takes ≈ 4 min on 2 shared cores (≈ 100 runs).

@@ -1,4 +1,4 @@
-"""The Sommerfeld effect of the voltage-driven unbalanced link (issue 12): report and charts.
+"""The Sommerfeld effect of the voltage-driven unbalanced link: report and charts.
 
 Writes ``renders/sommerfeld.md``, ``renders/sommerfeld_*.png`` and, with MuJoCo rendering,
 ``renders/sommerfeld_capture.mp4/.png`` (or under ``--out``). Every verdict sentence is chosen

@@ -135,7 +135,7 @@ def render(s: dict, numbers: dict, video: bool, elapsed_s: float) -> str:
         Wall time of the report's runs [s] (its last line states it).
     """
     light, motor, br = s["light"], s["motor"], s["branches"]
-    L = ["# The Sommerfeld effect of the voltage-driven unbalanced link (issue 12)", "",
+    L = ["# The Sommerfeld effect of the voltage-driven unbalanced link", "",
          f"Case 3: link 1 regulated at π/3 by the case-3 controller (LQR + gravity compensation), motor 2 "
          f"driven by a voltage through its armature (R = {motor.R:g} Ω, ke = {motor.ke:g} V s/rad, L = 0), "
          f"L2 = {light.L2:g} m, M2 = {light.M2:g} kg (unbalance M2·L2 = {light.M2 * light.L2:g} kg m). "
