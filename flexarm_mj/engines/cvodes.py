@@ -255,6 +255,9 @@ def run_many(case, laws, params_list, model, duration: float, *, rtol: float | N
              atol: float | None = None, dt_out: float = 1e-3, threads: int = 2):
     """Many analytic runs of one structure at once: CVODES mapped over the parameter sets on ``threads`` threads.
 
+    The engine's own batch primitive, measured against the sweep runner by the benchmarks; the
+    package's way to run many points is :mod:`flexarm_mj.sweep` (``sweep.run``, ``sweep.map_tasks``).
+
     ``laws`` and ``params_list`` are sequences of equal length N (law i runs on params i); every law
     must have the same symbolic structure (same kind, feedforward, internal states). The runs are
     the very computation a single run does (same integrator), so each equals its single run.
