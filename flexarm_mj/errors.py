@@ -8,6 +8,8 @@ class                  base                    raised for
 ``SimulationError``    ``RuntimeError``        a run that diverges or whose solver fails
 ``StepBudgetExceeded`` ``SimulationError``     CVODES needed too many steps in one output interval
 ``SolverFailed``       ``SimulationError``     CVODES gave up on a run the plant evaluated fine
+``BudgetExceeded``     ``Exception``           inside a solver only: its evaluation budget ran out
+``CliError``           ``Exception``           a command-line input argparse cannot check
 ``RenderUnavailable``  ``RuntimeError``        no OpenGL back end for off-screen rendering
 ``Terminated``         ``BaseException``       SIGTERM received (inside :func:`signals_as_exceptions`)
 =====================  ======================  ==============================================
@@ -20,7 +22,7 @@ from __future__ import annotations
 import contextlib
 import signal
 
-__all__ = ["ParameterError", "DesignError", "SimulationError", "StepBudgetExceeded", "SolverFailed", "CliError", "RenderUnavailable", "Interrupted", "Terminated",
+__all__ = ["ParameterError", "DesignError", "SimulationError", "StepBudgetExceeded", "SolverFailed", "BudgetExceeded", "CliError", "RenderUnavailable", "Interrupted", "Terminated",
            "signals_as_exceptions", "EXIT_CODES"]
 
 #: Exit codes of the command-line tools.
@@ -49,6 +51,16 @@ class SolverFailed(SimulationError):
     """CVODES itself gave up (error-test or Newton failures, e.g. ``CV_ERR_FAILURE``) on a run that
     the plant evaluated without complaint: a weakness of BDF on that run, not of the arm; the
     engine runs scipy Radau instead (``SimResult.info["fallback"]``)."""
+
+
+class BudgetExceeded(Exception):
+    """A solver's evaluation budget ran out (raised inside the solver, carrying the time ``t``, the
+    state ``y`` and the budget ``n``); the stepper turns it into a :class:`SimulationError` that
+    says so: it never reaches a caller of the package."""
+
+    def __init__(self, t, y, n):
+        super().__init__(n)
+        self.t, self.y, self.n = t, y, n
 
 
 class CliError(Exception):

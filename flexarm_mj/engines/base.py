@@ -43,7 +43,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..errors import ParameterError, SimulationError
+from ..errors import BudgetExceeded, ParameterError, SimulationError
 from ..result import SimResult
 
 __all__ = [
@@ -174,14 +174,6 @@ def evaluation_budget(duration: float) -> int:
     """Default cap on right-hand-side evaluations of one run: 5e5 + 5e4 per simulated second
     (~100× what a paper case needs), so that a run that would take for ever fails clearly."""
     return int(5e5 + 5e4 * duration)
-
-
-class BudgetExceeded(Exception):
-    """Raised inside a solver by :func:`with_budget`; carries the time and state reached."""
-
-    def __init__(self, t, y, n):
-        super().__init__(n)
-        self.t, self.y, self.n = t, y, n
 
 
 def with_budget(rhs, max_evals: int):
