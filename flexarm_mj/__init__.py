@@ -1,5 +1,6 @@
 """flexarm_mj: a two-link flexible-joint arm with DC motors and a rotating unbalanced link (Tusset et al. 2023)."""
 
+from .analysis.loop import LoopAnalysis, analyze
 from .api import ENGINES, simulate
 from .cases import CASES, Case, get_case
 from .control import EXTRA_CONTROLLERS, REGISTRY, ControlLaw, Controller, make_controller
@@ -20,5 +21,5 @@ __all__ = [
     "PRINTED", "linearize", "lqr", "design_lqr", "DesignError", "Controller", "ControlLaw", "make_controller",
     "CONTROLLERS", "EXTRA_CONTROLLERS", "REGISTRY", "Case", "CASES", "get_case", "simulate", "ENGINES",
     "SimResult", "NPZ_KEYS", "SimulationError", "RenderUnavailable", "DCMotorParams", "StepBudgetExceeded",
-    "SolverFailed", "CliError", "Interrupted", "Terminated",
+    "SolverFailed", "CliError", "Interrupted", "Terminated", "analyze", "LoopAnalysis",
 ]

@@ -21,6 +21,7 @@ LAYERS = (
     ("control", ("control",)),
     ("engines", ("engines",)),
     ("api", ("api",)),
+    ("linear analysis", ("analysis.loop", "analysis.loop_margins")),    # below the face, which exports analyze
     ("package face", ("",)),
     ("presentation", ("render", "rerun_arm", "rerun_blueprint", "rerun_log")),
     ("analysis", ("analysis",)),
