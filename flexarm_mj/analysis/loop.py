@@ -35,10 +35,11 @@ Operating points:
 
 - case 1: the closed-loop equilibrium the simulation settles to (Newton on f(x, u(x, z)) = 0,
   ż = 0 from the reference pose; a law without gravity compensation sags);
-- case 2 (link 2 rotating): frozen-time linearisations at the times ``at`` (default six times over
-  one period 2π s of the reference's sin t, after 15 s), about the reference with the motor angles
-  shifted by the static deflection (the arm's A does not depend on the motor angles, only on the
-  link angles and rates); each is a :class:`LoopAnalysis` in ``frozen``, and the reported margins
+- case 2 (link 2 rotating): frozen-time linearisations at the times ``at`` (default four times over
+  one period 2π s of the reference's sin t, after 15 s), about the state and current that track
+  the reference exactly (the stable inversion of ``flat``, its deflection taken quasi-static; the
+  arm's A depends on the link angles and rates only, not on the motor angles); the current there
+  is what a saturated law is checked against; each is a :class:`LoopAnalysis` in ``frozen``, and the reported margins
   are the worst over them (a frozen-time analysis of a time-varying loop: indicative, not a proof).
 - case 3 has no operating point (link 2 spins at the speed its voltage source settles to, motor 2
   has no feedback loop): :class:`~flexarm_mj.errors.ParameterError`.
@@ -58,7 +59,7 @@ from .. import dynamics
 from ..cases import Case, RegulateLink1Reference, get_case
 from ..control import REGISTRY, check_compatible, is_control_law, make_controller
 from ..control.digital import is_sampled, loop_matrix
-from ..control.gc import shifted_reference
+from ..control.flat import FlatTracking
 from ..control.lab import LabLaw
 from ..control.saturation import Saturated
 from ..dynamics import ModelSpec, resolve_model
@@ -70,8 +71,8 @@ __all__ = ["LOOPS", "Mode", "LoopAnalysis", "analyze", "modes_of", "state_group"
 
 #: The loops, one per motor (the input broken).
 LOOPS = ("motor1", "motor2")
-#: Default frozen times of case 2 [s]: six over one period 2π of sin t, after the transient.
-CASE2_TIMES = tuple(15.0 + 2.0 * math.pi * k / 6.0 for k in range(6))
+#: Default frozen times of case 2 [s]: four over one period 2π of sin t, after the transient.
+CASE2_TIMES = tuple(15.0 + 2.0 * math.pi * k / 4.0 for k in range(4))
 _CASE1_TIME = 20.0           # case 1's reference is constant: any time after the start is the same
 
 
@@ -231,16 +232,23 @@ def _open_loop_continuous(law, params, model, t, x, z, xr):
     return A_o, B_o, C_o, u
 
 
-def _check_unsaturated(law, t, x, z, xr):
-    if isinstance(law, Saturated):
-        u = law.inner.current(t, x, z, xr)
-        hit = np.flatnonzero(np.abs(u) >= law.limit)
-        if hit.size:
-            i = int(hit[0])
-            raise ParameterError(
-                f"controller {law.name!r} is saturated at the operating point: motor {i + 1} commands "
-                f"{u[i]:.4g} A against the limit ±{law.limit[i]:.4g} A, so its loop is open there (no linear margin)")
-        _check_unsaturated(law.inner, t, x, z, xr)
+def _unsaturated(law):
+    """The law inside any :class:`Saturated` wrappers, and the tightest limit (2,) [A] (inf: none)."""
+    limit = np.full(2, np.inf)
+    while isinstance(law, Saturated):
+        limit = np.minimum(limit, law.limit)
+        law = law.inner
+    return law, limit
+
+
+def _check_unsaturated(name, u, limit):
+    """:class:`ParameterError` when the current u (2,) [A] the loop needs reaches the limit (2,) [A]."""
+    hit = np.flatnonzero(np.abs(u) >= limit)
+    if hit.size:
+        i = int(hit[0])
+        raise ParameterError(
+            f"controller {name!r} is saturated at the operating point: motor {i + 1} needs "
+            f"{u[i]:.4g} A against the limit ±{limit[i]:.4g} A, so its loop is open there (no linear margin)")
 
 
 def _equilibrium(law, params, model, t, x0, z0, xr, tol=1e-12, iterations=50):
@@ -433,20 +441,25 @@ def analyze(case: str | Case, controller="pd", params: ArmParams | None = None, 
         t = times[0]
         xr = case.reference.value(t)
         x0, _ = dynamics.static_state(xr[0], xr[2], params, spec)
-        x, z = _equilibrium(law, params, spec, t, x0, law.initial_state(), xr)
-        _check_unsaturated(law, t, x, z, xr)
+        inner, limit = _unsaturated(law)          # the equilibrium inside the limits is the inner law's
+        x, z = _equilibrium(inner, params, spec, t, x0, inner.initial_state(), xr)
+        _check_unsaturated(law.name, inner.current(t, x, z, xr), limit)
         A_o, B_o, C_o, u = _open_loop_continuous(law, params, spec, t, x, z, xr)
         return _one(name, law, A_o + B_o @ C_o, A_o, B_o, C_o, x, u, t, None,
                     notes + ("about the closed-loop equilibrium the simulation settles to",))
     results = []
+    inner, limit = _unsaturated(law)
+    track = FlatTracking("track", np.zeros((2, 8)), case.reference, params)
     for t in times:
         xr = case.reference.value(t)
-        x = shifted_reference(xr, params)[0]
-        z = np.asarray(law.initial_state(), float)
-        _check_unsaturated(law, t, x, z, xr)
-        A_o, B_o, C_o, u = _open_loop_continuous(law, params, spec, t, x, z, xr)
+        # the state and current that track the reference exactly, the deflection quasi-static
+        x, u = (a[0] for a in track.full_reference(np.array([t]), track.link_torque(np.array([t]))[3] / params.ks))
+        z = np.asarray(inner.initial_state(), float)
+        _check_unsaturated(law.name, u, limit)
+        A_o, B_o, C_o, _ = _open_loop_continuous(inner, params, spec, t, x, z, xr)
         results.append(_one(name, law, A_o + B_o @ C_o, A_o, B_o, C_o, x, u, t, None,
-                            notes + ("about the reference with the static deflection (frozen time)",)))
+                            notes + ("frozen time, about the state and current that track the reference exactly "
+                                     "(the deflection quasi-static)",)))
     return _worst(results)
 
 

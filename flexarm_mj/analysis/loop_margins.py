@@ -5,11 +5,13 @@ The loop is given in state space, L(s) = k (sI − A)⁻¹ b (continuous) or L(z
 margins are what a gain g or a delay τ inserted at the break point may take before the closed
 loop A − g b k (or the loop with L e^{−sτ}) loses stability.
 
-Why the gain interval is found from eigenvalues and not from the phase crossovers alone: the
-loops of this arm carry gains up to 1e6 A/rad and their transfer functions' coefficients span
-many decades, so the polynomial crossover search of ``control.stability_margins`` can miss or
-invent a crossing; the eigenvalues of A − g b k on a grid of g, bisected at each change of
-stability, are the definition itself. The phase and delay margins, and the peaks Ms and Mt,
+Why the gain interval is checked by eigenvalues and not read from the phase crossovers alone:
+the loops of this arm carry gains up to 1e6 A/rad and their transfer functions' coefficients
+span many decades, so the polynomial crossover search of ``control.stability_margins`` (it
+converts to a transfer function) can miss or invent a crossing, and with an open loop that is
+itself unstable (an arm held against gravity) not every crossing bounds the stable gains. The
+crossovers here give the candidate gains, the eigenvalues of A − g b k decide which bound the
+interval around g = 1 (the definition itself). The phase and delay margins, and the peaks Ms and Mt,
 come from the frequency response on a dense grid (:func:`frequency_response`, the transfer
 function python-control's ``control.ss(A, b, k, 0, dt)`` evaluates), each crossover refined by
 root finding.
@@ -96,34 +98,64 @@ def frequency_response(A, b, k, w, dt=None) -> np.ndarray:
     return (np.linalg.solve(M, rhs)[..., 0] @ k.astype(complex))
 
 
-def _gain_interval(A, b, k, dt):
-    """(g_lo, g_hi) of the stable interval of A − g b k around g = 1 (0 / inf beyond the scan)."""
+def _scan_interval(A, b, k, dt):
+    """(g_lo, g_hi) of the stable interval of A − g b k around g = 1 by a scan of :data:`GAIN_RANGE`
+    (0.02 decade) bisected at each end (0 / inf beyond the scan)."""
     bk = np.outer(b, k)
-    def margin(g):
-        return _abscissa(A - g * bk, dt)
 
-    def edge(g_in, g_out):            # bisection on log g between a stable and an unstable gain
-        a, c = math.log(g_in), math.log(g_out)
-        for _ in range(50):
-            m = 0.5 * (a + c)
-            if margin(math.exp(m)) < 0.0:
-                a = m
-            else:
-                c = m
-        return math.exp(0.5 * (a + c))
+    def stable(g):
+        return _abscissa(A - g * bk, dt) < 0.0
 
-    up = np.geomspace(1.0, GAIN_RANGE[1], _N_GAIN // 2 + 1)[1:]
-    down = np.geomspace(1.0, GAIN_RANGE[0], _N_GAIN // 2 + 1)[1:]
     out = []
-    for grid, beyond in ((down, 0.0), (up, math.inf)):
+    for grid, beyond in ((np.geomspace(1.0, GAIN_RANGE[0], _N_GAIN // 2 + 1)[1:], 0.0),
+                         (np.geomspace(1.0, GAIN_RANGE[1], _N_GAIN // 2 + 1)[1:], math.inf)):
         prev, found = 1.0, beyond
         for g in grid:
-            if margin(g) >= 0.0:
-                found = edge(prev, g)
+            if not stable(g):
+                lo, hi = math.log(prev), math.log(g)
+                for _ in range(50):
+                    m = 0.5 * (lo + hi)
+                    lo, hi = (m, hi) if stable(math.exp(m)) else (lo, m)
+                found = math.exp(0.5 * (lo + hi))
                 break
             prev = g
         out.append(found)
     return tuple(out)
+
+
+def _gain_interval(A, b, k, dt, w, Lw, resp):
+    """(g_lo, g_hi): the stable interval of A − g b k around g = 1 (0 / inf beyond :data:`GAIN_RANGE`).
+
+    The closed loop with gain g has a pole on the stability boundary exactly where 1 + g L = 0, so
+    the candidates are g = −1/L at the frequencies where L is real and negative (the phase
+    crossovers, found as sign changes of Im L on the grid w and refined; ω = 0 and, for a discrete
+    loop, the Nyquist frequency included). The nearest candidates below and above 1 at which the
+    eigenvalues of A − g b k do change stability are the bounds; if the eigenvalues just inside a
+    bound are not stable (a crossover the grid missed) the interval is found by :func:`_scan_interval`.
+    """
+    bk = np.outer(b, k)
+
+    def stable(g):
+        return _abscissa(A - g * bk, dt) < 0.0
+
+    im = Lw.imag
+    cands = []
+    for i in np.flatnonzero(np.sign(im[:-1]) != np.sign(im[1:])):
+        wr = brentq(lambda lw: float(resp(math.exp(lw))[0].imag), math.log(w[i]), math.log(w[i + 1]), xtol=1e-13)
+        cands.append(complex(resp(math.exp(wr))[0]).real)
+    ends = [1e-12 * w[0]] + ([math.pi / dt] if dt is not None else [])
+    cands += [float(resp(np.array([we]))[0].real) for we in ends]
+    gains = sorted({-1.0 / c for c in cands if c < 0.0 and np.isfinite(c)})
+    eps = 1e-7
+    hi = next((g for g in gains if g > 1.0 and not stable(g * (1 + eps))), math.inf)
+    lo = next((g for g in reversed(gains) if g < 1.0 and not stable(g * (1 - eps))), 0.0)
+    lo = 0.0 if lo < GAIN_RANGE[0] else lo
+    hi = math.inf if hi > GAIN_RANGE[1] else hi
+    inside = [g for g in ((lo * (1 + eps)) if lo > 0 else GAIN_RANGE[0],
+                          (hi * (1 - eps)) if math.isfinite(hi) else GAIN_RANGE[1])]
+    if all(stable(g) for g in inside):
+        return lo, hi
+    return _scan_interval(A, b, k, dt)
 
 
 def _frequency_grid(A, dt):
@@ -161,13 +193,13 @@ def loop_margins(A: np.ndarray, b: np.ndarray, k: np.ndarray, dt: float | None =
     if not spectral_stable(A - np.outer(b, k), dt):
         nan = math.nan
         return LoopMargins((nan, nan), nan, nan, nan, nan, nan, False)
-    g_lo, g_hi = _gain_interval(A, b, k, dt)
 
     def resp(w):
         return frequency_response(A, b, k, w, dt)
 
     w = _frequency_grid(A, dt)
     Lw = resp(w)
+    g_lo, g_hi = _gain_interval(A, b, k, dt, w, Lw, resp)
     mag = np.abs(Lw)
     logm = np.log(np.maximum(mag, 1e-300))
     pms, taus, wcs = [], [], []
