@@ -1,0 +1,180 @@
+"""fm.analyze: closed-loop poles, modes and per-motor margins, checked against independent linear algebra
+and against the nonlinear simulation."""
+
+import copy
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import flexarm_mj as fm
+from flexarm_mj import dynamics
+from flexarm_mj.analysis.loop import LOOPS, registered
+from flexarm_mj.analysis.loop_margins import loop_margins
+from flexarm_mj.cases import get_case
+
+POSE = (math.pi / 3, math.pi / 2, math.pi / 3, math.pi / 2)
+
+
+def test_pd_case1_poles_are_eig_of_A_minus_BK_at_the_settled_equilibrium():
+    r = fm.analyze("case1", "pd")
+    law = fm.make_controller("pd", get_case("case1").default_params())
+    xr = get_case("case1").reference.value(20.0)
+    x = r.x_op
+    # the equilibrium: f(x, u(x)) = 0 with the law's current (a PD sags under gravity)
+    u = law.current(20.0, x, np.zeros(0), xr)
+    p = get_case("case1").default_params()
+    assert np.max(np.abs(dynamics.f(0.0, x, u, p))) < 1e-6
+    assert abs(x[0] - xr[0]) > 1e-3                  # it did sag: not the reference itself
+    A, B = dynamics.jacobian(x, u, p)
+    want = np.linalg.eigvals(A - B @ law.K)
+    got = r.poles
+    assert got.shape == want.shape == (8,)
+    # every pole matched to its nearest, to 1e-6 relative
+    for w in want:
+        assert np.min(np.abs(got - w)) <= 1e-6 * abs(w)
+    assert r.stable and not r.discrete and r.poles_z is None
+    assert {m.group for m in r.modes} <= {"link", "motor", "deflection", "controller"}
+    assert all(m.frequency_hz >= 0 and -1 <= m.damping <= 1 for m in r.modes)
+
+
+def test_pd_case1_settles_where_analyze_linearises():
+    """The equilibrium is the one the simulation settles to (not the reference)."""
+    r = fm.analyze("case1", "pd")
+    res = fm.simulate("case1", "pd", duration=12.0, dt_out=0.5)
+    assert np.max(np.abs(res.x[-1] - r.x_op)) < 1e-4
+
+
+def test_margins_of_a_known_loop():
+    """L(s) = 2/(s + 1)³: phase crossover at ω = √3 where |L| = 1/4, so the upper gain margin is 4 (12.04 dB)."""
+    A = np.array([[-1.0, 1, 0], [0, -1, 1], [0, 0, -1]])
+    b = np.array([0.0, 0, 1])
+    k = np.array([2.0, 0, 0])
+    m = loop_margins(A, b, k)
+    assert m.gain_db[0] == -math.inf
+    assert m.gain_db[1] == pytest.approx(20 * math.log10(4.0), abs=1e-6)
+    wc = math.sqrt(2.0 ** (2 / 3) - 1)                 # |L(jw)| = 1
+    pm = 180 - 3 * math.degrees(math.atan(wc))
+    assert m.phase_deg == pytest.approx(pm, abs=1e-6)
+    assert m.delay_s == pytest.approx(math.radians(pm) / wc, rel=1e-6)
+    assert m.crossover_hz == pytest.approx(wc / (2 * math.pi), rel=1e-6)
+    assert m.sensitivity_peak > 1 and m.complementary_peak > 0
+
+
+def _lab(**options):
+    """The lab law at rest at the case-1 pose (no start motion), limits raised so the run stays linear."""
+    case = get_case("case1")
+    law = fm.make_controller("lab", case.default_params(), reference=case.reference, start_pose=POSE, **options)
+    law.drive = law.drive.replace(i_max=1e4, V_max=1e6)     # the design (K) is kept
+    return law
+
+
+def test_lab_poles_inside_unit_circle_and_margins_positive_finite():
+    r = fm.analyze("case1", "lab")
+    assert r.discrete and r.period == pytest.approx(1e-3)
+    assert np.all(np.abs(r.poles_z) < 1.0)
+    assert np.allclose(np.exp(r.poles * r.period), r.poles_z)
+    for name in LOOPS:
+        m = r.margins[name]
+        lo, hi = m["gain_db"]
+        assert 0 < hi < math.inf and lo < 0
+        assert 0 < m["phase_deg"] < 180 and 0 < m["delay_s"] < math.inf and m["crossover_hz"] > 0
+        assert 1 <= r.sensitivity_peak[name] < math.inf and 0 < r.complementary_peak[name] < math.inf
+    assert any("velocity estimate" in n for n in r.notes)
+
+
+def test_lab_margins_agree_with_python_control_and_eigenvalues():
+    """The phase margin equals python-control's (``stability_margins(method="frd")``) on the same
+    sampled loop; the gain bound is where the eigenvalues of A − g b k leave the unit circle.
+
+    (python-control's default polynomial method gives gm 1.60 and pm 74.0° on motor 1's loop here,
+    while A − 8 b k is stable: the coefficients of these loops span too many decades; its "frd"
+    method misses the phase crossover at the Nyquist frequency. Hence the eigenvalue check.)
+    """
+    import control
+
+    r = fm.analyze("case1", "lab", encoder_counts=None)
+    for name in LOOPS:
+        A, b, k = r.open_loops[name]
+        L = control.ss(A, b[:, None], k[None, :], 0, r.period)
+        _, pm, *_ = control.stability_margins(L, returnall=True, method="frd")
+        assert np.min(np.abs(np.atleast_1d(pm) - r.margins[name]["phase_deg"])) < 1e-3
+        g = 10 ** (r.margins[name]["gain_db"][1] / 20)
+        radius = [np.abs(np.linalg.eigvals(A - f * g * np.outer(b, k))).max() for f in (0.999, 1.001)]
+        assert radius[0] < 1.0 < radius[1]
+
+
+@pytest.mark.parametrize("motor", [1, 2])
+def test_simulation_brackets_the_lab_gain_margin(motor):
+    """Motor i's feedback current scaled by 0.95·GM stays stable, by 1.05·GM diverges.
+
+    Why the lab loop: a continuous full-state LQR (pd) has no finite upper gain margin; the
+    sampled lab loop has (its hold and current loop). Why ideal sensors: with encoders the loop's
+    growing mode at 1.05·GM (42 Hz) has an e-folding time of 1.2 s under a quantisation chatter
+    floor, a run of many seconds; without them it is the Nyquist-frequency mode, e-folding in
+    10 ms, and 0.95·GM decays as clearly. The drive's limits are raised (the design kept) so that
+    the run is the linear loop the margin describes.
+    """
+    law = _lab(encoder_counts=None)
+    r = fm.analyze("case1", law)
+    gm = 10 ** (r.margins[f"motor{motor}"]["gain_db"][1] / 20)
+    assert 1.5 < gm < 100
+    x0 = r.x_op.copy()
+    x0[0] += 1e-4
+    x0[4] += 1e-4
+    case = dataclasses.replace(get_case("case1"), x0=tuple(x0))
+    i = motor - 1
+
+    def scaled(g):
+        s = copy.copy(law)
+
+        def command(k, t, xhat, run):
+            u = np.array(law.command(k, t, xhat, run), float)
+            uff = law.planned(k)[1]
+            u[i] = uff[i] + g * (u[i] - uff[i])          # the feedback part only: the loop's gain
+            return u
+        s.command = command
+        return s
+
+    rms = {}
+    for f in (0.95, 1.05):
+        res = fm.simulate(case, scaled(f * gm), duration=0.6, dt_out=0.001)
+        v = res.x[-100:, [1, 3, 5, 7]]
+        rms[f] = float(np.sqrt((v ** 2).mean()))
+    assert rms[0.95] < 1e-4          # decayed from ~1e-2 rad/s
+    assert rms[1.05] > 1.0           # grew
+
+
+@pytest.mark.parametrize("name,case", registered())
+def test_every_registered_controller_and_case(name, case):
+    try:
+        r = fm.analyze(case, name)
+    except fm.ParameterError as exc:
+        msg = str(exc)
+        assert "\n" not in msg and len(msg) > 20
+        return
+    assert r.stable
+    assert set(r.margins) == set(LOOPS)
+    for m in r.margins.values():
+        assert set(m) == {"gain_db", "phase_deg", "delay_s", "crossover_hz"}
+        assert m["gain_db"][0] < 0 < m["gain_db"][1]
+    if case == "case2":
+        assert len(r.frozen) == len(r.at) > 1
+
+
+def test_no_linear_analysis_is_a_parameter_error():
+    with pytest.raises(fm.ParameterError, match="no operating point"):
+        fm.analyze("case3", "voltage")
+    with pytest.raises(fm.ParameterError, match="saturated at the operating point: motor 1"):
+        fm.analyze("case1", "pd", current_limit=5.0)
+    r = fm.analyze("case1", "pd", current_limit=50.0)     # unsaturated at its equilibrium: the pd's loop
+    assert np.allclose(np.sort_complex(r.poles), np.sort_complex(fm.analyze("case1", "pd").poles))
+    with pytest.raises(fm.ParameterError, match="at must be"):
+        fm.analyze("case2", "pd", at=[-1.0])
+
+
+def test_paper_gain_on_corrected_model_is_reported_unstable():
+    r = fm.analyze("case1", "pd", gain="paper")
+    assert not r.stable
+    assert math.isnan(r.margins["motor1"]["phase_deg"])
