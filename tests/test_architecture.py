@@ -26,7 +26,7 @@ LAYERS = (
     ("presentation", ("render", "rerun_arm", "rerun_blueprint", "rerun_log")),
     ("analysis", ("analysis",)),
     ("batch", ("sweep",)),
-    ("command line", ("cli_boundary", "cli_flags", "run", "view", "sweep.__main__")),
+    ("command line", ("cli_boundary", "cli_flags", "run", "view", "sweep.__main__", "analyze")),
 )
 
 
