@@ -1,6 +1,7 @@
 """fm.analyze: closed-loop poles, modes and per-motor margins, checked against independent linear algebra
 and against the nonlinear simulation."""
 
+import collections
 import copy
 import dataclasses
 import math
@@ -60,6 +61,17 @@ def test_margins_of_a_known_loop():
     assert m.delay_s == pytest.approx(math.radians(pm) / wc, rel=1e-6)
     assert m.crossover_hz == pytest.approx(wc / (2 * math.pi), rel=1e-6)
     assert m.sensitivity_peak > 1 and m.complementary_peak > 0
+
+
+@pytest.mark.slow
+def test_lab_with_delay_and_velocity_filter():
+    """With the one-sample delay the loop has the held command as states; stable, finite margins
+    (slow: the delay design's search takes ~2 s)."""
+    r = fm.analyze("case1", "lab", delay=True)
+    assert np.all(np.abs(r.poles_z) < 1.0)
+    assert any("computation delay (the held command" in n for n in r.notes)
+    for name in LOOPS:
+        assert 0 < r.margins[name]["gain_db"][1] < math.inf and r.margins[name]["delay_s"] > 0
 
 
 def _lab(**options):
@@ -144,6 +156,48 @@ def test_simulation_brackets_the_lab_gain_margin(motor):
         rms[f] = float(np.sqrt((v ** 2).mean()))
     assert rms[0.95] < 1e-4          # decayed from ~1e-2 rad/s
     assert rms[1.05] > 1.0           # grew
+
+
+@pytest.mark.parametrize("motor", [pytest.param(1, marks=pytest.mark.slow), 2])
+def test_simulation_brackets_the_lab_delay_margin_in_whole_samples(motor):
+    """floor(delay margin / h) extra samples of delay on motor i's feedback stay stable, ceil(...) grow.
+
+    On a sampled loop a delay of n samples is z⁻ⁿ = e^{−jωnh} on the unit circle, so the
+    continuous-time delay margin is exact for whole samples. Ideal sensors and raised limits as
+    in the gain bracket (motor 1: 3.99 samples, its 4-sample run grows slowly and needs 1.5 s,
+    marked slow; motor 2: 1.78).
+    """
+    law = _lab(encoder_counts=None)
+    r = fm.analyze("case1", law)
+    d = r.margins[f"motor{motor}"]["delay_s"] / r.period
+    assert 1 < d < 10 and d % 1 > 0.05
+    x0 = r.x_op.copy()
+    x0[0] += 1e-4
+    x0[4] += 1e-4
+    case = dataclasses.replace(get_case("case1"), x0=tuple(x0))
+    i = motor - 1
+
+    def delayed(n):
+        s = copy.copy(law)
+        fifo = collections.deque([0.0] * n)
+
+        def command(k, t, xhat, run):
+            u = np.array(law.command(k, t, xhat, run), float)
+            uff = law.planned(k)[1]
+            fifo.append(u[i] - uff[i])          # the feedback part, n samples late
+            u[i] = uff[i] + fifo.popleft()
+            return u
+        s.command = command
+        return s
+
+    rms = {}
+    for n in (math.floor(d), math.ceil(d)):
+        v = fm.simulate(case, delayed(n), duration=1.5 if motor == 1 else 0.6, dt_out=0.001).x[:, [1, 3, 5, 7]]
+        rms[n] = (float(np.sqrt((v[:100] ** 2).mean())), float(np.sqrt((v[-100:] ** 2).mean())))
+    first, last = rms[math.floor(d)]
+    assert last < 1e-3 * first                  # decays
+    first, last = rms[math.ceil(d)]
+    assert last > 1.5 * first                   # grows
 
 
 @pytest.mark.parametrize("name,case", registered())
