@@ -100,3 +100,25 @@ def test_analytic_run_outputs_and_rerun_readback(tmp_path):
     assert np.array_equal(cur, r.current[:, 0])
     assert "/params" in cols and "/arm/pd/analytic/link1" in cols
     assert not list(out.glob(".tmp-*"))
+
+
+def test_analyze_cli_writes_report_and_figures(tmp_path, capsys):
+    """``python -m flexarm_mj.analyze``: analysis.md, bode.png, poles.png; a case with no linear analysis is exit 2."""
+    from flexarm_mj.analyze import main
+
+    out = tmp_path / "a" / "b"
+    assert main(["case1", "--controller", "pd", "--out", str(out)]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["analysis.md", "bode.png", "poles.png"]
+    text = (out / "analysis.md").read_text()
+    assert "| motor1 |" in text and "phase margin [deg]" in text
+    for png in ("bode.png", "poles.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # importing the module bound it to the package attribute; fm.analyze still analyses
+    assert fm.analyze("case1", "gc").stable
+    # no linear analysis: one line, exit 2, nothing written (the folder it would have made removed)
+    bad = tmp_path / "c"
+    assert main(["case3", "--controller", "voltage", "--out", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no operating point" in err[0]
+    assert not bad.exists()

@@ -232,3 +232,4 @@ def test_paper_gain_on_corrected_model_is_reported_unstable():
     r = fm.analyze("case1", "pd", gain="paper")
     assert not r.stable
     assert math.isnan(r.margins["motor1"]["phase_deg"])
+
