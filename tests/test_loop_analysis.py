@@ -12,7 +12,7 @@ import pytest
 import flexarm_mj as fm
 from flexarm_mj import dynamics
 from flexarm_mj.analysis.loop import LOOPS, registered
-from flexarm_mj.analysis.loop_margins import loop_margins
+from flexarm_mj.analysis.loop_margins import disk_margin, loop_margins
 from flexarm_mj.cases import get_case
 
 POSE = (math.pi / 3, math.pi / 2, math.pi / 3, math.pi / 2)
@@ -72,6 +72,17 @@ def test_lab_with_delay_and_velocity_filter():
     assert any("computation delay (the held command" in n for n in r.notes)
     for name in LOOPS:
         assert 0 < r.margins[name]["gain_db"][1] < math.inf and r.margins[name]["delay_s"] > 0
+
+
+def test_disk_margin_of_known_loops():
+    """L = k/s: S − T = (s − k)/(s + k) has |·| = 1, so α = 2 (any gain, ±90°); two such loops,
+    decoupled, the same; coupling them makes it smaller."""
+    d = disk_margin(np.zeros((1, 1)), np.eye(1), np.array([[3.0]]))
+    assert d["alpha"] == pytest.approx(2.0, rel=1e-9)
+    assert d["gain_db"] == (-math.inf, math.inf) and d["phase_deg"] == pytest.approx(90.0)
+    assert disk_margin(np.zeros((2, 2)), np.eye(2), np.diag([3.0, 5.0]))["alpha"] == pytest.approx(2.0, rel=1e-9)
+    coupled = disk_margin(np.zeros((2, 2)), np.eye(2), np.array([[3.0, 2.5], [-2.5, 3.0]]))
+    assert coupled["alpha"] < 1.9 and coupled["gain_db"][1] < math.inf
 
 
 def _lab(**options):
@@ -209,9 +220,10 @@ def test_every_registered_controller_and_case(name, case):
         assert "\n" not in msg and len(msg) > 20
         return
     assert r.stable
-    assert set(r.margins) == set(LOOPS)
-    for m in r.margins.values():
-        assert set(m) == {"gain_db", "phase_deg", "delay_s", "crossover_hz"}
+    assert set(r.margins) == {*LOOPS, "disk"}
+    assert 0 < r.margins["disk"]["alpha"] < math.inf
+    for key, m in r.margins.items():
+        assert set(m) == {"gain_db", "phase_deg", "delay_s", "crossover_hz"} | ({"alpha"} if key == "disk" else set())
         assert m["gain_db"][0] < 0 < m["gain_db"][1]
     if case == "case2":
         assert len(r.frozen) == len(r.at) > 1

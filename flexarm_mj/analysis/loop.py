@@ -65,7 +65,7 @@ from ..control.saturation import Saturated
 from ..dynamics import ModelSpec, resolve_model
 from ..errors import ParameterError
 from ..params import ArmParams
-from .loop_margins import LoopMargins, loop_margins, spectral_stable
+from .loop_margins import LoopMargins, disk_margin, loop_margins, spectral_stable
 
 __all__ = ["LOOPS", "Mode", "LoopAnalysis", "analyze", "modes_of", "state_group", "CASE2_TIMES", "registered"]
 
@@ -171,9 +171,11 @@ class LoopAnalysis:
         Closed-loop poles z of a discrete loop (|z| < 1: stable).
     modes : tuple of Mode
     margins : dict
-        ``{"motor1": {...}, "motor2": {...}}``, each ``{"gain_db": (lower, upper) [dB],
+        ``{"motor1": {...}, "motor2": {...}, "disk": {...}}``, each ``{"gain_db": (lower, upper) [dB],
         "phase_deg" [deg], "delay_s" [s], "crossover_hz" [Hz]}`` (:class:`~.loop_margins.LoopMargins`);
-        the loop of that motor broken at its plant input, the other closed. Case 2: the worst of
+        "motor1"/"motor2": the loop of that motor broken at its plant input, the other closed;
+        "disk": both inputs perturbed at once, the balanced disk margin (conservative; also
+        ``"alpha"``, no delay margin: NaN; :func:`~.loop_margins.disk_margin`). Case 2: the worst of
         each entry over ``frozen`` (the largest lower and smallest upper gain bound, the smallest
         phase and delay margins; crossover_hz is that of the smallest phase margin).
     sensitivity_peak, complementary_peak : dict
@@ -333,6 +335,7 @@ def _one(case_name, law, A_cl, A_o, B_o, C_o, x_op, u_op, t, dt, notes):
         lm = loop_margins(A_i, b, k, dt)
         margins[name], ms[name], mt[name] = lm.as_dict(), lm.sensitivity_peak, lm.complementary_peak
         loops[name] = (A_i, b, k)
+    margins["disk"] = disk_margin(A_o, B_o, -C_o, dt)
     return LoopAnalysis(case=case_name, controller=law.name, discrete=dt is not None, period=dt, at=(float(t),),
                         x_op=np.asarray(x_op, float), u_op=np.asarray(u_op, float), poles=poles, poles_z=poles_z,
                         modes=modes_of(poles, V), margins=margins, sensitivity_peak=ms, complementary_peak=mt,
@@ -354,6 +357,7 @@ def _worst(results: list) -> LoopAnalysis:
                          "crossover_hz": ms_[jp]["crossover_hz"]}
         ms[name] = max(r.sensitivity_peak[name] for r in results)
         mt[name] = max(r.complementary_peak[name] for r in results)
+    margins["disk"] = min((r.margins["disk"] for r in results), key=lambda d: d["alpha"])
     notes = least.notes + ("frozen-time linearisations along the reference; margins: the worst over the times",)
     return LoopAnalysis(case=least.case, controller=least.controller, discrete=least.discrete, period=least.period,
                         at=tuple(r.at[0] for r in results), x_op=least.x_op, u_op=least.u_op, poles=least.poles,

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-__all__ = ["GAIN_RANGE", "LoopMargins", "loop_margins", "spectral_stable", "frequency_response"]
+__all__ = ["GAIN_RANGE", "LoopMargins", "loop_margins", "disk_margin", "spectral_stable", "frequency_response"]
 
 #: The gains g scanned for the gain interval: 1e-4 … 1e4 (±80 dB); a bound beyond is reported as
 #: −inf / +inf dB (the loop tolerates any gain change in that direction the scan can see).
@@ -228,3 +228,61 @@ def loop_margins(A: np.ndarray, b: np.ndarray, k: np.ndarray, dt: float | None =
     Mt = peak(lambda x: np.abs(x / (1.0 + x)))
     db = (20.0 * math.log10(g_lo) if g_lo > 0 else -math.inf, 20.0 * math.log10(g_hi) if math.isfinite(g_hi) else math.inf)
     return LoopMargins(db, phase, delay, crossover, Ms, Mt, True)
+
+
+def disk_margin(A: np.ndarray, B: np.ndarray, K: np.ndarray, dt: float | None = None) -> dict:
+    """The balanced disk margin of all loops at once: L(s) = K (sI − A)⁻¹ B (m × m), closed by u = −L.
+
+    α = 2 / max over ω of σ̄(S − T), S = (I + L)⁻¹, T = L S: every input may be multiplied at once by
+    any complex factor in the disk through [(1 − α/2)/(1 + α/2), (1 + α/2)/(1 − α/2)] (the balanced
+    disk, symmetric in dB) without losing stability. The bound treats the perturbation as a full
+    m × m matrix, so for independent per-motor factors it is sufficient, not exact (conservative).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        State matrix with every loop open.
+    B : ndarray, shape (n, m)
+        Plant inputs (the currents).
+    K : ndarray, shape (m, n)
+        The controller's effective gain −∂u/∂ξ (closed loop A − B K).
+    dt : float or None
+        Sample period [s] of a discrete loop.
+
+    Returns
+    -------
+    dict
+        ``{"gain_db": (lower, upper) [dB], "phase_deg": ±2 atan(α/2) [deg], "delay_s": NaN (a disk
+        margin has none), "crossover_hz": the frequency of the peak [Hz], "alpha": α}``; NaN
+        everywhere for an unstable closed loop.
+    """
+    A, B, K = (np.asarray(a, float) for a in (A, B, K))
+    nan = math.nan
+    if not spectral_stable(A - B @ K, dt):
+        return {"gain_db": (nan, nan), "phase_deg": nan, "delay_s": nan, "crossover_hz": nan, "alpha": nan}
+    m = B.shape[1]
+    eye = np.eye(m)
+
+    def peak(w):
+        w = np.atleast_1d(np.asarray(w, float))
+        s = np.exp(1j * w * dt) if dt is not None else 1j * w
+        X = np.linalg.solve(s[:, None, None] * np.eye(A.shape[0]) - A, np.broadcast_to(B.astype(complex), (w.size,) + B.shape))
+        L = K @ X
+        D = np.linalg.solve(np.swapaxes(eye + L, -1, -2), np.swapaxes(eye - L, -1, -2))   # ((I − L)(I + L)⁻¹)ᵀ
+        return np.linalg.svd(D, compute_uv=False)[:, 0]
+
+    w = _frequency_grid(A, dt)
+    v = peak(w)
+    i = int(np.argmax(v))
+    lo, hi = math.log(w[max(i - 1, 0)]), math.log(w[min(i + 1, w.size - 1)])
+    r = minimize_scalar(lambda lw: -float(peak(math.exp(lw))[0]), bounds=(lo, hi), method="bounded",
+                        options={"xatol": 1e-10})
+    top, wp = (float(v[i]), float(w[i])) if v[i] >= -r.fun else (-float(r.fun), math.exp(float(r.x)))
+    alpha = 2.0 / top
+    if alpha >= 2.0 * (1.0 - 1e-9):        # the disk reaches 0 and ∞ (to rounding): any gain
+        gain = (-math.inf, math.inf)
+    else:
+        g = 20.0 * math.log10((1.0 + alpha / 2.0) / (1.0 - alpha / 2.0))
+        gain = (-g, g)
+    return {"gain_db": gain, "phase_deg": math.degrees(2.0 * math.atan(alpha / 2.0)), "delay_s": nan,
+            "crossover_hz": wp / (2.0 * math.pi), "alpha": alpha}

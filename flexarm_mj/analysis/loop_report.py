@@ -49,6 +49,10 @@ def report_markdown(r: LoopAnalysis, title: str | None = None) -> str:
         row += (f" {_f(m['crossover_hz'], '.4g')} | {_f(r.sensitivity_peak[name], '.3f')} "
                 f"| {_f(r.complementary_peak[name], '.3f')} |")
         lines.append(row)
+    d = r.margins["disk"]
+    lines += ["", f"Disk margin (both motors at once, balanced, conservative): α = {_f(d['alpha'], '.3f')}, gain "
+                  f"{_f(d['gain_db'][0], '.2f')} / {_f(d['gain_db'][1], '.2f')} dB and phase ±{_f(d['phase_deg'], '.1f')}° "
+                  f"together, peak at {_f(d['crossover_hz'], '.4g')} Hz."]
     lines += ["", "## Modes", "", "| frequency [Hz] | damping ratio | dominant group | pole s [1/s] |", "|---|---|---|---|"]
     for md in r.modes:
         lines.append(f"| {md.frequency_hz:.4g} | {md.damping:.4f} | {md.group} | {md.pole.real:.5g} "
