@@ -245,3 +245,18 @@ def test_paper_gain_on_corrected_model_is_reported_unstable():
     assert not r.stable
     assert math.isnan(r.margins["motor1"]["phase_deg"])
 
+
+
+def test_robustness_rows_vary_the_plant_not_the_design():
+    from flexarm_mj.analysis.loop_robustness import robustness, table
+
+    rows = robustness("case1", "pd", names=("M2",))
+    assert [(r["parameter"], r["factor"]) for r in rows] == [("M2", 0.7), ("M2", 1.0), ("M2", 1.3)]
+    nominal = fm.analyze("case1", "pd")
+    assert rows[1]["margins"]["motor2"]["phase_deg"] == pytest.approx(nominal.margins["motor2"]["phase_deg"])
+    # a heavier link 2 on the same gains: a slower least-damped mode
+    assert rows[0]["least_damped_hz"] > rows[1]["least_damped_hz"] > rows[2]["least_damped_hz"]
+    assert all(r["stable"] for r in rows)
+    assert table(rows).count("\n") == 4
+    with pytest.raises(fm.ParameterError, match="unknown parameter"):
+        robustness("case1", "pd", names=("nope",))
