@@ -260,3 +260,31 @@ def test_robustness_rows_vary_the_plant_not_the_design():
     assert table(rows).count("\n") == 4
     with pytest.raises(fm.ParameterError, match="unknown parameter"):
         robustness("case1", "pd", names=("nope",))
+
+
+def test_least_damped_mode_matches_a_small_step_response():
+    """The lab loop's least-damped mode (27.7 Hz, ζ = 0.062 with the encoders' filter) is what a
+    small step of link 2 rings at: a damped cosine fitted to θ̇2 over 30–400 ms agrees to 2 % in
+    frequency and 10 % in damping (measured: 27.60 Hz, ζ 0.0618)."""
+    from scipy.optimize import curve_fit
+
+    from flexarm_mj.analysis.loop_robustness import least_damped
+
+    law = _lab()
+    r = fm.analyze("case1", law)
+    hz, zeta = least_damped(r)
+    x0 = r.x_op.copy()
+    x0[2] += 1e-3
+    x0[6] += 1e-3
+    res = fm.simulate(dataclasses.replace(get_case("case1"), x0=tuple(x0)), law, duration=0.45, dt_out=5e-4)
+    t, y = res.t, res.x[:, 3]
+    m = (t > 0.03) & (t < 0.4)
+
+    def ring(t, a, s, w, ph, c):
+        return a * np.exp(-s * t) * np.cos(w * t + ph) + c
+
+    w0 = 2 * np.pi * hz
+    p, _ = curve_fit(ring, t[m], y[m], p0=[y[m].max(), zeta * w0, w0 * np.sqrt(1 - zeta ** 2), 0.0, 0.0], maxfev=20000)
+    wn = math.hypot(p[1], p[2])
+    assert wn / (2 * np.pi) == pytest.approx(hz, rel=0.02)
+    assert p[1] / wn == pytest.approx(zeta, rel=0.10)
