@@ -302,6 +302,21 @@ def tail_sections(w, runs):
       "with the sign of K's diagonal (`integral_sign='auto'`); the opposite sign is unstable on either model.\n")
 
 
+def loop_section(w):
+    """Closed-loop margins of the paper's controllers (``fm.analyze``; ``docs/loop_analysis.md``)."""
+    from flexarm_mj import CONTROLLERS
+    from flexarm_mj.analysis.loop_report import margin_rows, margin_table
+
+    pairs = [(c, case) for c in CONTROLLERS for case in ("case1", "case2")]
+    w("\n## Loop margins of the paper's controllers\n\nEach motor's loop broken at its current command, the "
+      "other closed (`fm.analyze`, `docs/loop_analysis.md`): case 1 at the equilibrium the run settles to, case 2 "
+      "frozen at four times over one period (the worst reported). Corrected model, the LQR gain.\n\n")
+    w(margin_table(margin_rows(pairs)) + "\n\n")
+    w("The full-state LQR keeps its unbounded gain interval (−inf / +inf dB), but its gains of ~7e5 A/rad put the "
+      "crossovers at hundreds of hertz, and on case 2's light link 2 (L2 = 0.05 m) motor 2's loop crosses over near "
+      "95 kHz: a delay of a few microseconds destabilises it, which no sampled implementation can meet.\n")
+
+
 def report(runs: R.Runs, cmp: eq18.Eq18Comparison) -> tuple[str, list]:
     """The markdown report and the CSV rows from finished runs and the Eq. 18 comparison."""
     buf = io.StringIO()
@@ -325,6 +340,7 @@ def report(runs: R.Runs, cmp: eq18.Eq18Comparison) -> tuple[str, list]:
     table8_section(w, runs, rows)
     table9_section(w, runs, rows)
     tail_sections(w, runs)
+    loop_section(w)
     return buf.getvalue(), rows
 
 

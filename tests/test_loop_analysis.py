@@ -288,3 +288,13 @@ def test_least_damped_mode_matches_a_small_step_response():
     wn = math.hypot(p[1], p[2])
     assert wn / (2 * np.pi) == pytest.approx(hz, rel=0.02)
     assert p[1] / wn == pytest.approx(zeta, rel=0.10)
+
+
+def test_margin_table_for_the_paper_report():
+    from flexarm_mj.analysis.loop_report import margin_rows, margin_table
+
+    rows = margin_rows([("pd", "case1")])
+    assert [r["loop"] for r in rows] == list(LOOPS)
+    assert rows[0]["phase_deg"] == pytest.approx(fm.analyze("case1", "pd").margins["motor1"]["phase_deg"])
+    text = margin_table(rows)
+    assert text.count("\n") == 3 and "| pd | case1 | motor2 | −inf / +inf |" in text

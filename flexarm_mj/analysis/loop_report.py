@@ -13,7 +13,7 @@ import numpy as np
 from .loop import LOOPS, LoopAnalysis
 from .loop_margins import frequency_response
 
-__all__ = ["report_markdown", "bode_data", "bode_figure", "poles_figure"]
+__all__ = ["report_markdown", "bode_data", "bode_figure", "poles_figure", "margin_rows", "margin_table"]
 
 
 def _f(v, spec=".4g"):
@@ -68,6 +68,35 @@ def report_markdown(r: LoopAnalysis, title: str | None = None) -> str:
                          f"| {_f(b['gain_db'][1], '.2f')} | {_f(b['phase_deg'], '.2f')} |")
     lines += ["", "## What the model includes", ""] + [f"- {n}" for n in r.notes] + [""]
     return "\n".join(lines)
+
+
+def margin_rows(pairs) -> list[dict]:
+    """One row per (controller, case) of ``pairs`` and loop: the margins of :func:`~.loop.analyze` with its
+    defaults (for the paper report). Keys: controller, case, loop, gain_db, phase_deg, delay_s,
+    crossover_hz, Ms, Mt, disk_alpha, stable."""
+    from .loop import analyze
+
+    rows = []
+    for controller, case in pairs:
+        r = analyze(case, controller)
+        for name in LOOPS:
+            m = r.margins[name]
+            rows.append({"controller": controller, "case": case, "loop": name, "stable": r.stable, **m,
+                         "Ms": r.sensitivity_peak[name], "Mt": r.complementary_peak[name],
+                         "disk_alpha": r.margins["disk"]["alpha"]})
+    return rows
+
+
+def margin_table(rows: list[dict]) -> str:
+    """:func:`margin_rows` as a Markdown table."""
+    out = ["| controller | case | loop | gain margin [dB] | phase margin [deg] | delay margin [ms] | crossover [Hz] "
+           "| Ms | Mt | disk α |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['controller']} | {r['case']} | {r['loop']} | {_f(r['gain_db'][0], '.1f')} / "
+                   f"{_f(r['gain_db'][1], '.1f')} | {_f(r['phase_deg'], '.1f')} | {_f(r['delay_s'] * 1e3, '.3g')} "
+                   f"| {_f(r['crossover_hz'], '.4g')} | {_f(r['Ms'], '.3f')} | {_f(r['Mt'], '.3f')} "
+                   f"| {_f(r['disk_alpha'], '.3f')} |")
+    return "\n".join(out)
 
 
 def bode_data(r: LoopAnalysis, loop: str, n: int = 2000) -> tuple[np.ndarray, np.ndarray]:
