@@ -108,7 +108,8 @@ def state_group(right: np.ndarray, left: np.ndarray, pole: complex = 0.0) -> str
     motor states (θM, θ̇M) and the rest (the law's or the loop's own states): "controller" when
     the rest holds half or more. Between link and motor, the mode is "deflection" when the motor
     and its link move against each other, ‖δ‖ = ‖r_θM − r_θ‖ (rates over |s|) above 1.25 times both
-    ‖r_θ‖ and ‖r_θM‖ (2 for equal and opposite motion, 1 for one of them alone); otherwise the larger of the two participations ("link" or "motor").
+    ‖r_θ‖ and ‖r_θM‖ (2 for equal and opposite motion, 1 for one of them alone); otherwise the larger
+    of the two participations ("link" or "motor").
     """
     r, l = np.asarray(right, complex), np.asarray(left, complex)
     p = np.abs(l * r)
@@ -212,7 +213,7 @@ class LoopAnalysis:
     notes: tuple = ()
     frozen: tuple = field(default=())
 
-    def worst(self, loop: str) -> LoopMargins:
+    def margins_of(self, loop: str) -> LoopMargins:
         """The :class:`~.loop_margins.LoopMargins` of ``loop`` ("motor1" or "motor2") as reported."""
         m = self.margins[loop]
         return LoopMargins(m["gain_db"], m["phase_deg"], m["delay_s"], m["crossover_hz"],
@@ -255,7 +256,6 @@ def _check_unsaturated(name, u, limit):
 
 def _equilibrium(law, params, model, t, x0, z0, xr, tol=1e-12, iterations=50):
     """The closed-loop equilibrium (x (8,), z (nz,)) near (x0, z0): Newton on [f(x, u), ż] = 0."""
-    nz = law.n_states
     xi = np.concatenate([np.asarray(x0, float), np.asarray(z0, float)])
     scale = 1.0
     for _ in range(iterations):
