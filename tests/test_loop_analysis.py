@@ -133,10 +133,10 @@ def test_simulation_brackets_the_lab_gain_margin(motor):
     """Motor i's feedback current scaled by 0.95·GM stays stable, by 1.05·GM diverges.
 
     Why the lab loop: a continuous full-state LQR (pd) has no finite upper gain margin; the
-    sampled lab loop has (its hold and current loop). Why ideal sensors: with encoders the loop's
-    growing mode at 1.05·GM (42 Hz) has an e-folding time of 1.2 s under a quantisation chatter
-    floor, a run of many seconds; without them it is the Nyquist-frequency mode, e-folding in
-    10 ms, and 0.95·GM decays as clearly. The drive's limits are raised (the design kept) so that
+    sampled lab loop has (its hold and current loop). Why ideal sensors here: with encoders the
+    loop's growing mode at 1.05·GM (42 Hz) e-folds in 1.2 s under a quantisation chatter floor,
+    5 s runs (that version is marked slow, below); without them it is the Nyquist-frequency mode,
+    e-folding in 10 ms, and 0.95·GM decays as clearly. The drive's limits are raised (the design kept) so that
     the run is the linear loop the margin describes.
     """
     law = _lab(encoder_counts=None)
@@ -167,6 +167,40 @@ def test_simulation_brackets_the_lab_gain_margin(motor):
         rms[f] = float(np.sqrt((v ** 2).mean()))
     assert rms[0.95] < 1e-4          # decayed from ~1e-2 rad/s
     assert rms[1.05] > 1.0           # grew
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("motor", [1, 2])
+def test_simulation_brackets_the_lab_gain_margin_with_encoders(motor):
+    """As the lab loop runs (encoders, 10 Hz velocity filter): 0.95·GM decays to the quantisation
+    floor, 1.05·GM keeps growing (its 42 Hz mode e-folds in ~1.2 s, hence 5 s runs: slow)."""
+    law = _lab()
+    r = fm.analyze("case1", law)
+    gm = 10 ** (r.margins[f"motor{motor}"]["gain_db"][1] / 20)
+    x0 = r.x_op.copy()
+    x0[0] += 1e-2
+    x0[4] += 1e-2
+    case = dataclasses.replace(get_case("case1"), x0=tuple(x0))
+    i = motor - 1
+
+    def scaled(g):
+        s = copy.copy(law)
+
+        def command(k, t, xhat, run):
+            u = np.array(law.command(k, t, xhat, run), float)
+            uff = law.planned(k)[1]
+            u[i] = uff[i] + g * (u[i] - uff[i])
+            return u
+        s.command = command
+        return s
+
+    rms = {}
+    for f in (0.95, 1.05):
+        v = fm.simulate(case, scaled(f * gm), duration=5.0, dt_out=0.001).x[1:, [1, 3, 5, 7]]
+        w = np.sqrt((v.reshape(10, -1, 4) ** 2).mean(axis=1)).max(axis=1)       # per 0.5 s window
+        rms[f] = (w[0], w[-1])
+    assert rms[0.95][1] < 0.1 * rms[0.95][0]
+    assert rms[1.05][1] > 1.5 * rms[1.05][0]
 
 
 @pytest.mark.parametrize("motor", [pytest.param(1, marks=pytest.mark.slow), 2])
