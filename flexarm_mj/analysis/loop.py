@@ -21,7 +21,9 @@ the other motor's loop closed: A_i = A_o + B_o[:, j] C_o[j] (j ≠ i) and
     L_i(s) = K_i (sI − A_i)⁻¹ B_i,   K_i = −C_o[i],   B_i = B_o[:, i],
 
 closed by negative feedback (A_i − B_i K_i = A_cl). A gain g on u_i multiplies L_i; a delay τ on
-u_i multiplies it by e^{−sτ} (:mod:`.loop_margins`).
+u_i multiplies it by e^{−sτ} (:mod:`.loop_margins`). ``margins["disk"]`` breaks both inputs at
+once, L = −C_o (sI − A_o)⁻¹ B_o (2 × 2), and reports the balanced disk margin
+(:func:`~.loop_margins.disk_margin`).
 
 The sampled lab law (:class:`~flexarm_mj.control.lab.LabLaw`) is analysed as it runs: the zero-order
 hold of the arm (``control.sample_system``, "zoh"), with the drive's current loop (a first-order
@@ -39,8 +41,9 @@ Operating points:
   one period 2π s of the reference's sin t, after 15 s), about the state and current that track
   the reference exactly (the stable inversion of ``flat``, its deflection taken quasi-static; the
   arm's A depends on the link angles and rates only, not on the motor angles); the current there
-  is what a saturated law is checked against; each is a :class:`LoopAnalysis` in ``frozen``, and the reported margins
-  are the worst over them (a frozen-time analysis of a time-varying loop: indicative, not a proof).
+  is what a saturated law is checked against; each is a :class:`LoopAnalysis` in ``frozen``, and
+  the reported margins are the worst over them (a frozen-time analysis of a time-varying loop:
+  indicative, not a proof).
 - case 3 has no operating point (link 2 spins at the speed its voltage source settles to, motor 2
   has no feedback loop): :class:`~flexarm_mj.errors.ParameterError`.
 
