@@ -332,3 +332,19 @@ def test_margin_table_for_the_paper_report():
     assert rows[0]["phase_deg"] == pytest.approx(fm.analyze("case1", "pd").margins["motor1"]["phase_deg"])
     text = margin_table(rows)
     assert text.count("\n") == 3 and "| pd | case1 | motor2 | −inf / +inf |" in text
+
+
+@pytest.mark.parametrize("name,case", [("pd", "case1"), ("lab", "case1"), ("pid_ff", "case2")])
+def test_gain_bounds_equal_a_brute_force_eigenvalue_scan(name, case):
+    """The bounds from the phase crossovers equal those of scanning g over ±80 dB (0.02 decade) and
+    bisecting the eigenvalues of A − g b k (measured equal on every registered controller × case)."""
+    from flexarm_mj.analysis.loop_margins import scan_gain_interval
+
+    r = fm.analyze(case, name)
+    for f in (r.frozen or (r,)):
+        for loop, (A, b, k) in f.open_loops.items():
+            lo, hi = scan_gain_interval(A, b, k, f.period)
+            want = (20 * math.log10(lo) if lo > 0 else -math.inf, 20 * math.log10(hi) if math.isfinite(hi) else math.inf)
+            got = f.margins[loop]["gain_db"]
+            for g, w in zip(got, want):
+                assert g == w or abs(g - w) < 1e-3

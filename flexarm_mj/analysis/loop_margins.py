@@ -25,7 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-__all__ = ["GAIN_RANGE", "LoopMargins", "loop_margins", "disk_margin", "spectral_stable", "frequency_response"]
+__all__ = ["GAIN_RANGE", "LoopMargins", "loop_margins", "disk_margin", "scan_gain_interval", "spectral_stable",
+           "frequency_response"]
 
 #: The gains g scanned for the gain interval: 1e-4 … 1e4 (±80 dB); a bound beyond is reported as
 #: −inf / +inf dB (the loop tolerates any gain change in that direction the scan can see).
@@ -98,9 +99,10 @@ def frequency_response(A, b, k, w, dt=None) -> np.ndarray:
     return (np.linalg.solve(M, rhs)[..., 0] @ k.astype(complex))
 
 
-def _scan_interval(A, b, k, dt):
-    """(g_lo, g_hi) of the stable interval of A − g b k around g = 1 by a scan of :data:`GAIN_RANGE`
-    (0.02 decade) bisected at each end (0 / inf beyond the scan)."""
+def scan_gain_interval(A, b, k, dt=None) -> tuple[float, float]:
+    """(g_lo, g_hi) of the stable interval of A − g b k around g = 1 by brute force: a scan of
+    :data:`GAIN_RANGE` (0.02 decade) bisected at each end (0 / inf beyond the scan). The slow
+    reference of the crossover method (~0.2 s a loop); shapes as :func:`loop_margins`."""
     bk = np.outer(b, k)
 
     def stable(g):
@@ -131,7 +133,7 @@ def _gain_interval(A, b, k, dt, w, Lw, resp):
     crossovers, found as sign changes of Im L on the grid w and refined; ω = 0 and, for a discrete
     loop, the Nyquist frequency included). The nearest candidates below and above 1 at which the
     eigenvalues of A − g b k do change stability are the bounds; if the eigenvalues just inside a
-    bound are not stable (a crossover the grid missed) the interval is found by :func:`_scan_interval`.
+    bound are not stable (a crossover the grid missed) the interval is found by :func:`scan_gain_interval`.
     """
     bk = np.outer(b, k)
 
@@ -155,7 +157,7 @@ def _gain_interval(A, b, k, dt, w, Lw, resp):
                           (hi * (1 - eps)) if math.isfinite(hi) else GAIN_RANGE[1])]
     if all(stable(g) for g in inside):
         return lo, hi
-    return _scan_interval(A, b, k, dt)
+    return scan_gain_interval(A, b, k, dt)
 
 
 def _frequency_grid(A, dt):
