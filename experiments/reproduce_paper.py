@@ -311,10 +311,19 @@ def loop_section(w):
     w("\n## Loop margins of the paper's controllers\n\nEach motor's loop broken at its current command, the "
       "other closed (`fm.analyze`, `docs/loop_analysis.md`): case 1 at the equilibrium the run settles to, case 2 "
       "frozen at four times over one period (the worst reported). Corrected model, the LQR gain.\n\n")
-    w(margin_table(margin_rows(pairs)) + "\n\n")
-    w("The full-state LQR keeps its unbounded gain interval (−inf / +inf dB), but its gains of ~7e5 A/rad put the "
-      "crossovers at hundreds of hertz, and on case 2's light link 2 (L2 = 0.05 m) motor 2's loop crosses over near "
-      "95 kHz: a delay of a few microseconds destabilises it, which no sampled implementation can meet.\n")
+    rows = margin_rows(pairs)
+    w(margin_table(rows) + "\n\n")
+    ok = [r for r in rows if r["stable"] and r["crossover_hz"] == r["crossover_hz"]]
+    if ok:
+        fast = max(ok, key=lambda r: r["crossover_hz"])
+        tight = min(ok, key=lambda r: r["delay_s"])
+        unbounded = all(r["gain_db"][1] == float("inf") for r in ok)
+        w(f"{'Every' if unbounded else 'Not every'} loop keeps the full-state LQR's unbounded upper gain margin; the "
+          f"fastest crossover is {fast['crossover_hz']:.3g} Hz ({fast['controller']}, {fast['case']}, {fast['loop']}) and "
+          f"the smallest delay margin {tight['delay_s'] * 1e6:.3g} µs ({tight['controller']}, {tight['case']}, "
+          f"{tight['loop']}), against the 1 ms period of a 1 kHz digital controller: "
+          + ("below one sample, so the paper's gains need a continuous implementation.\n" if tight["delay_s"] < 1e-3
+             else "at least one sample, so a 1 kHz implementation can hold them.\n"))
 
 
 def report(runs: R.Runs, cmp: eq18.Eq18Comparison) -> tuple[str, list]:
