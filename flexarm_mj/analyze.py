@@ -1,7 +1,8 @@
 """Command line: ``python -m flexarm_mj.analyze case2 --controller lab --out DIR`` — loop poles and margins.
 
-Writes ``analysis.md`` (margins per motor, modes, what the model includes), ``bode.png`` (the loop
-transfer of each motor, margins marked) and ``poles.png`` into DIR; without ``--out`` prints the
+Writes ``analysis.md`` (margins per motor, modes, what the model includes, the ±30 % robustness
+table), ``bode.png`` (the loop transfer of each motor, margins marked), ``poles.png`` and
+``robustness.png`` (margins against each parameter) into DIR; without ``--out`` prints the
 Markdown. Exit codes as every tool of the package (:mod:`flexarm_mj.cli_boundary`): 0 ok, 2 bad
 input or a controller/case with no linear analysis (one line on stderr, nothing written), 130/143
 interrupted.
@@ -44,7 +45,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--at", type=float, nargs="+", help="case 2: frozen times [s] (default four over 2π s after 15 s)")
     ap.add_argument("--delay", action="store_true", help="lab: the one-sample computation delay")
     ap.add_argument("--ideal-sensors", action="store_true", help="lab: the true state, no encoders' velocity filter")
-    ap.add_argument("--out", help="folder for analysis.md, bode.png, poles.png (default: print the Markdown)")
+    ap.add_argument("--no-robustness", action="store_true",
+                    help="skip the ±30 %% parameter study (ks, bs, M2; L2 on case 2) and robustness.png")
+    ap.add_argument("--out", help="folder for analysis.md, bode.png, poles.png, robustness.png (default: print "
+                                  "the Markdown)")
     return ap
 
 
@@ -63,9 +67,15 @@ def _body(argv: list[str]) -> int:
         out, created = prepare_out_dir(args.out)      # checked before any work
     try:
         result = analyze(args.case, args.controller, at=args.at, **opts)
-        from .analysis.loop_report import bode_figure, poles_figure, report_markdown
+        from .analysis.loop_report import bode_figure, poles_figure, report_markdown, robustness_figure
+        from .analysis.loop_robustness import robustness, table
 
         text = report_markdown(result)
+        rows = None
+        if not args.no_robustness:
+            rows = robustness(args.case, args.controller, at=args.at, **opts)
+            text += ("\n## Robustness: one parameter at a time, ±30 %, the controller on its nominal design\n\n"
+                     + table(rows) + "\n")
         if out is None:
             print(text)
             return 0
@@ -73,6 +83,10 @@ def _body(argv: list[str]) -> int:
 
         files = [write_text(out / "analysis.md", text), save_figure(bode_figure(result), out / "bode.png"),
                  save_figure(poles_figure(result), out / "poles.png")]
+        if rows is not None:
+            files.append(save_figure(robustness_figure(rows, f"{args.controller} on {args.case}: margins as one "
+                                                             "parameter varies (nominal design)"),
+                                     out / "robustness.png"))
     except BaseException:
         if created:
             remove_created_dirs(created)

@@ -109,10 +109,11 @@ def test_analyze_cli_writes_report_and_figures(tmp_path, capsys):
     out = tmp_path / "a" / "b"
     assert main(["case1", "--controller", "pd", "--out", str(out)]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["analysis.md", "bode.png", "poles.png"]
+    assert names == ["analysis.md", "bode.png", "poles.png", "robustness.png"]
     text = (out / "analysis.md").read_text()
     assert "| motor1 |" in text and "phase margin [deg]" in text
-    for png in ("bode.png", "poles.png"):
+    assert "## Robustness" in text and text.count("| ks | ") == 3 and text.count("| M2 | ") == 3
+    for png in ("bode.png", "poles.png", "robustness.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # importing the module bound it to the package attribute; fm.analyze still analyses
     assert fm.analyze("case1", "gc").stable

@@ -206,3 +206,36 @@ def poles_figure(r: LoopAnalysis):
     fig.suptitle(f"Closed-loop poles: {r.controller} on {r.case}, {where}", fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def robustness_figure(rows: list[dict], title: str = ""):
+    """The rows of :func:`~.loop_robustness.robustness`: per motor, the upper gain margin [dB] and the
+    phase margin [deg] against each parameter's factor (one line per parameter; a point the
+    perturbed loop has no analysis for, or an unstable one, is left out)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, len(LOOPS), figsize=(11, 6.5), sharex=True, squeeze=False)
+    params = list(dict.fromkeys(r["parameter"] for r in rows))
+    for j, loop in enumerate(LOOPS):
+        for p in params:
+            pts = [r for r in rows if r["parameter"] == p and "error" not in r and r["stable"]]
+            f = [r["factor"] for r in pts]
+            gm = [r["margins"][loop]["gain_db"][1] for r in pts]
+            pm = [r["margins"][loop]["phase_deg"] for r in pts]
+            axes[0, j].plot(f, np.where(np.isfinite(gm), gm, np.nan), "o-", label=p)
+            axes[1, j].plot(f, pm, "o-", label=p)
+        axes[0, j].set_title(f"{loop}: upper gain margin")
+        axes[1, j].set_title(f"{loop}: phase margin")
+        axes[0, j].set_ylabel("gain margin [dB]")
+        axes[1, j].set_ylabel("phase margin [deg]")
+        axes[1, j].set_xlabel("parameter / nominal [-]")
+        for ax in axes[:, j]:
+            ax.axvline(1.0, color="0.6", lw=0.8)
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=8)
+    fig.suptitle(title or "Margins as one parameter varies (the controller on its nominal design)")
+    fig.tight_layout()
+    return fig

@@ -17,8 +17,8 @@ from .loop import LOOPS, analyze
 
 __all__ = ["robustness", "least_damped", "table", "DEFAULT_PARAMETERS"]
 
-#: The parameters varied by default, per case (case 2: the link length instead of the mass).
-DEFAULT_PARAMETERS = {"case1": ("ks", "bs", "M2"), "case2": ("ks", "bs", "L2")}
+#: The parameters varied by default, per case (case 2: also the link length).
+DEFAULT_PARAMETERS = {"case1": ("ks", "bs", "M2"), "case2": ("ks", "bs", "M2", "L2")}
 
 
 def least_damped(result) -> tuple[float, float]:
