@@ -228,7 +228,7 @@ def native_dcmotor_check(params: ArmParams | None = None, motor: DCMotorParams |
     cosim = engines.run(case, base, "mujoco", params, "corrected", duration)
     native_ctrl = NativeVoltageDrive("voltage", base.K, motor, params, base.design)
     arm = MujocoArm(params, xml=mjcf.arm_xml(params, motor2=motor))
-    native = engines.run(case, native_ctrl, "mujoco", params, "corrected", duration, arm=arm)
+    native = engines.run(case, native_ctrl, "mujoco", params, "corrected", duration, arm=arm, method="radau")
     # the native run's "current" column holds the voltage; report the armature current instead
     native.current[:, 1] = motor.current(motor.voltages(native.t), native.x[:, 7])
     late = cosim.t >= 0.5 * duration
