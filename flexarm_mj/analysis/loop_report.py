@@ -202,7 +202,8 @@ def poles_figure(r: LoopAnalysis):
         ax.set_xlabel("Re s [1/s] (symlog)")
         ax.set_ylabel("Im s [1/s] (symlog)")
         ax.set_title("poles in s", fontsize=9)
-    axes[0].legend(fontsize=8, loc="best")
+    # beside the axes, not over them: "best" still covered the poles near z = 0
+    axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.12), ncol=4, frameon=False)
     fig.suptitle(f"Closed-loop poles: {r.controller} on {r.case}, {where}", fontsize=10)
     fig.tight_layout()
     return fig
