@@ -191,19 +191,15 @@ def reference_samples(reference, grid: np.ndarray) -> np.ndarray:
     return hit[1].copy()
 
 
-def _tolerance(name, value):
-    return optional_positive_float(name, value)
-
-
 class CvodesStepper(Stepper):
     """CVODES in tracking-error coordinates on a plant's symbolic form (the module docstring)."""
 
     NAME = "cvodes"
     NEEDS = "symbolic"
     OPTIONS = {
-        "rtol": Option(None, _tolerance, "relative tolerance on the error coordinates (None: the plant's, "
+        "rtol": Option(None, optional_positive_float, "relative tolerance on the error coordinates (None: the plant's, "
                        "analytic 3e-11, MuJoCo 3e-10)"),
-        "atol": Option(None, _tolerance, "absolute tolerance [rad] on the error coordinates (the rates get "
+        "atol": Option(None, optional_positive_float, "absolute tolerance [rad] on the error coordinates (the rates get "
                        "RATE_SCALE × atol on the analytic plant)"),
         "dt_out": DT_OUT,
         "progress": PROGRESS,

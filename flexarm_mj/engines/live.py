@@ -26,8 +26,7 @@ __all__ = ["LiveLoop", "held_loop"]
 def held_loop(arm, case, law, horizon: float = 3600.0) -> HeldLoop:
     """A sampled law's loop on a compiled MuJoCo arm (the viewer's, as it is: not reset), ``horizon``
     [s] long, at the MuJoCo engine's default physics step for the law (``model.opt.timestep`` is set to it)."""
-    plant = MujocoPlant.__new__(MujocoPlant)
-    plant.params, plant.model, plant.arm = arm.params, CORRECTED, arm
+    plant = MujocoPlant.on_arm(arm, CORRECTED)
     opts = {k: o.default_for(law) for k, o in MujocoPlant.HELD_OPTIONS.items()}
     sch = schedule(horizon, law.period, opts["dt"], step=opts["dt"])
     return HeldLoop(plant.held_stepper(law, sch, opts), law, sch, case.x0)

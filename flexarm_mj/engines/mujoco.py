@@ -89,6 +89,13 @@ class MujocoPlant(Plant):
     MODEL_HINT = ("; the printed model's slips (negated M^-1 diagonal, -ks*x1 in the motor rows, printed "
                   "Coriolis) are not a rigid-body model: use engine='analytic' for it")
 
+    @classmethod
+    def on_arm(cls, arm: MujocoArm, model) -> "MujocoPlant":
+        """The plant on a compiled arm as it is (the live viewer's: not reset, its options kept)."""
+        plant = cls.__new__(cls)
+        plant.params, plant.model, plant.arm = arm.params, model, arm
+        return plant
+
     def info(self) -> dict:
         return {"mujoco_version": mujoco.__version__}
 
