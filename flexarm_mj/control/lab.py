@@ -48,7 +48,7 @@ from .digital import DigitalLoop
 from .flat import FlatTracking
 from .lab_search import Budget, LabDesign, LoopModel, search_weight
 
-__all__ = ["Q0", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "LabLaw", "CHECK_POSES",
+__all__ = ["Q0", "command_form", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "LabLaw", "CHECK_POSES",
            "MISMATCH"]
 
 #: Relative state weights of the lab LQR (scaled by w).
@@ -213,6 +213,19 @@ def design_lab(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Senso
     return search_weight(loop, budget, rate)
 
 
+def command_form(delay: bool, K, xs, uff, xhat, z, ns):
+    """:meth:`LabLaw.command` on symbols (the compiled loop): (i_cmd (2,) [A], z after the sample).
+
+    ``K`` is the gain as a symbol matrix (2, 8), with the delay (2, 10); ``xs`` = x*(t_k), ``uff`` the
+    held feedforward, ``xhat``, ``z`` (the delayed current deviation) symbols; ``ns`` has ``mtimes``
+    (CasADi). The same formula as :meth:`LabLaw.command`, which ``tests/test_compiled_loop.py`` checks.
+    """
+    if not delay:
+        return uff + ns.mtimes(K, xs - xhat), z
+    nu = ns.mtimes(K[:, :8], xs - xhat) - ns.mtimes(K[:, 8:], z)
+    return uff + nu, nu
+
+
 @dataclass
 class LabLaw(DigitalLoop):
     """The lab controller in the digital loop (see the module docstring).
@@ -247,6 +260,19 @@ class LabLaw(DigitalLoop):
             self._block = (b, xs, uff)
         j = k - b * self._BLOCK
         return self._block[1][j], self._block[2][j]
+
+    def sample_inputs(self, k0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """x*(t_k) (n, 8) and the held feedforward (n, 2) [A] for samples k0 … k0 + n − 1: the values
+        :meth:`planned` gives, from the same blocks (the compiled loop's inputs)."""
+        xs, uff = np.empty((n, 8)), np.empty((n, 2))
+        k = k0
+        while k < k0 + n:
+            b = k // self._BLOCK
+            self.planned(k)
+            j0, j1 = k - b * self._BLOCK, min(self._BLOCK, k0 + n - b * self._BLOCK)
+            xs[k - k0:k - k0 + j1 - j0], uff[k - k0:k - k0 + j1 - j0] = self._block[1][j0:j1], self._block[2][j0:j1]
+            k = b * self._BLOCK + j1
+        return xs, uff
 
     def initial_state(self) -> np.ndarray:
         return np.zeros(2 if self.delay else 0)

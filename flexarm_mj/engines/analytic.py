@@ -117,6 +117,24 @@ class AnalyticPlant(Plant):
     def held_stepper(self, law, sch, options):
         return _HeldAnalytic(self, sch, **options)
 
+    def compiled_unsupported(self, law, sch, options) -> str:
+        """Why the sampled run has no compiled loop here ("" when it has one)."""
+        from .compiled_loop import compiled_unsupported
+
+        why = compiled_unsupported(law, options.get("scheme", "ros2"))
+        if not why and sch.n % sch.sample_every:
+            why = "the duration is not a whole number of control periods"
+        return why
+
+    def compiled_run(self, law, sch, x0, options):
+        """The compiled loop on this arm (:func:`~flexarm_mj.engines.compiled_loop.run_analytic`) and its info."""
+        from .compiled_loop import run_analytic
+
+        substeps, jac_every = options.get("substeps", 1), options.get("jac_every", 10)
+        run = run_analytic(self, law, sch, x0, substeps, jac_every)
+        return run, {"solver": "ros2 between samples (analytic Jacobian, compiled)", "step": sch.step / substeps,
+                     "substeps": substeps, "jac_every": jac_every}
+
 
 class _HeldAnalytic:
     """The analytic arm advanced between samples (see :class:`~flexarm_mj.engines.sampled.SampledStepper`)."""

@@ -6,6 +6,12 @@ between samples the plant advances under that hold (``plant.held_stepper``): the
 with the L-stable ROS2 step (or the exponential Euler step), the MuJoCo plant with plain ``mj_step``
 (the drive as MuJoCo's actuator). The loop — sample, hold, advance, record — is written once here,
 in :class:`HeldLoop`, for the runs and for the live viewer.
+
+Option ``loop``: ``"compiled"`` runs the loop without Python per sample where the law and the plant
+have a compiled form (:mod:`flexarm_mj.engines.compiled_loop`: the ``lab`` law on both plants),
+``"python"`` runs :class:`HeldLoop` (the reference the compiled loop is tested against; every
+sampled law), ``"auto"`` (default) the compiled loop where there is one, else the Python loop.
+``info["loop"]`` says which ran.
 """
 
 from __future__ import annotations
@@ -16,9 +22,14 @@ import time
 import numpy as np
 
 from ..control.digital import is_sampled, schedule
-from .base import DT_OUT, PROGRESS, Progress, Stepper, Trajectory, check_state
+from ..errors import ParameterError
+from .base import DT_OUT, PROGRESS, Option, Progress, Stepper, Trajectory, check_state, one_of
 
-__all__ = ["SampledStepper", "HeldLoop"]
+__all__ = ["SampledStepper", "HeldLoop", "LOOP"]
+
+#: Which loop runs the samples (the module docstring).
+LOOP = Option("auto", one_of("auto", "compiled", "python"),
+              "sample loop: compiled (CasADi VM, no Python per sample), python (the reference loop), auto")
 
 
 class HeldLoop:
@@ -64,7 +75,7 @@ class SampledStepper(Stepper):
     NAME = "sampled"
     NEEDS = "held"
     SAMPLED = True
-    OPTIONS = {"dt_out": DT_OUT, "progress": PROGRESS}
+    OPTIONS = {"dt_out": DT_OUT, "progress": PROGRESS, "loop": LOOP}
 
     def options(self, plant_class) -> dict:
         return {**self.OPTIONS, **plant_class.HELD_OPTIONS, **plant_class.OPTIONS}
@@ -72,8 +83,15 @@ class SampledStepper(Stepper):
     def unsupported(self, plant, case, law) -> str:
         return "" if is_sampled(law) else f"controller {law.name!r} is not a sampled (digital) law"
 
-    def run(self, plant, case, law, duration, *, dt_out=1e-3, progress=None, arm=None, **held_options) -> Trajectory:
+    def run(self, plant, case, law, duration, *, dt_out=1e-3, progress=None, arm=None, loop="auto",
+            **held_options) -> Trajectory:
         sch = schedule(duration, law.period, dt_out, step=held_options.get("dt"))
+        if loop != "python":
+            why = plant.compiled_unsupported(law, sch, held_options)
+            if why and loop == "compiled":
+                raise ParameterError(f"loop='compiled' cannot run this: {why} (loop='python' runs it)")
+            if not why:
+                return self._compiled(plant, case, law, sch, dt_out, progress, held_options)
         held = plant.held_stepper(law, sch, held_options)
         loop = HeldLoop(held, law, sch, case.x0)
         runner = loop.runner
@@ -101,6 +119,24 @@ class SampledStepper(Stepper):
             plant.check_warnings(T[-1], X[-1])
         info = dict(law.setup())
         info.update(held.info())
-        info.update({"dt_out": dt_out, "wall_s": time.perf_counter() - t0, "v_end_max": runner.v_end.tolist()})
+        info.update({"dt_out": dt_out, "wall_s": time.perf_counter() - t0, "v_end_max": runner.v_end.tolist(),
+                     "loop": "python"})
         return Trajectory(T, X, np.zeros((n_out, 0)), info, x_ref=law.reference.values(T), current=I, voltage=V,
+                          measured=XH)
+
+    def _compiled(self, plant, case, law, sch, dt_out, progress, held_options) -> Trajectory:
+        """The compiled loop (:mod:`.compiled_loop`) on ``plant``: the records the Python loop makes."""
+        from .compiled_loop import LOOP_NOTE, outputs
+
+        report = Progress(progress, sch.n * sch.step)
+        report.at(0.0)
+        t0 = time.perf_counter()
+        run, held_info = plant.compiled_run(law, sch, case.x0, held_options)
+        T, X, I, V, XH = outputs(run, law, sch)
+        report.done()
+        info = dict(law.setup())
+        info.update(held_info)
+        info.update({"dt_out": dt_out, "wall_s": time.perf_counter() - t0, "v_end_max": run["acc"][12:14].tolist(),
+                     "loop": LOOP_NOTE})
+        return Trajectory(T, X, np.zeros((T.size, 0)), info, x_ref=law.reference.values(T), current=I, voltage=V,
                           measured=XH)

@@ -58,7 +58,7 @@ from ..errors import ParameterError
 from ..params import check_number
 from .armature import Armature
 
-__all__ = ["DriveParams", "SplitDrive", "Hold", "DRIVE_MODES", "plain", "lag_mean"]
+__all__ = ["DriveParams", "SplitDrive", "Hold", "DRIVE_MODES", "plain", "lag_mean", "hold_form"]
 
 DRIVE_MODES = ("current", "voltage")
 _ZERO2 = np.zeros(2)
@@ -356,3 +356,25 @@ class SplitDrive:
         return {"motor1": self.drive.as_dict(),
                 "motor2": {"source": "voltage", "R": m.R, "ke": m.ke, "V_max": m.V_max, "i_max": m.i_max,
                            "V": m.V, "ramp": m.ramp, "profile": m.profile}}
+
+
+def hold_form(step_limit: bool, i_cmd, omega, start, R, L, ke, V_max, i_max, Lw, ns):
+    """:meth:`DriveParams.hold` in current mode on symbols (the compiled loop): the target i0 (2,) [A].
+
+    The same limits, per motor: the command clipped to ±i_max, to the currents the bridge can push
+    against the back-EMF, (±V_max − ke ω)/R, and with the current loop simulated and L > 0
+    (``step_limit``, L ωc = ``Lw``) to the step whose inductive voltage the bridge can drive at the sample,
+    start + (±V_max − R start − ke ω)/(L ωc). ``ns`` has ``fmin``, ``fmax``, ``vertcat`` (CasADi).
+    Arguments are symbols: i_cmd, omega, start (2,) [A, rad/s, A], the drive's numbers scalars.
+    """
+    out = []
+    for k in range(2):
+        om = omega[k]
+        lo = ns.fmax((-V_max - ke * om) / R, -i_max)
+        hi = ns.fmin((V_max - ke * om) / R, i_max)
+        if step_limit:
+            i0 = start[k]
+            lo = ns.fmax(lo, i0 + (-V_max - R * i0 - ke * om) / Lw)
+            hi = ns.fmin(hi, i0 + (V_max - R * i0 - ke * om) / Lw)
+        out.append(ns.fmin(ns.fmax(i_cmd[k], lo), ns.fmax(hi, lo)))
+    return ns.vertcat(*out)

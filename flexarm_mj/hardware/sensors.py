@@ -40,7 +40,7 @@ from ..errors import ParameterError
 from ..names import POS, VEL
 from ..params import check_number
 
-__all__ = ["Sensors", "SensorRun", "DEFAULT_COUNTS", "DEFAULT_CUTOFF"]
+__all__ = ["Sensors", "SensorRun", "DEFAULT_COUNTS", "DEFAULT_CUTOFF", "measure_form"]
 
 #: A 18-bit encoder (262144 counts per revolution; q = 2.4e-5 rad), typical of direct-drive axes.
 DEFAULT_COUNTS = 2 ** 18
@@ -151,3 +151,38 @@ class SensorRun:
         out[0::2] = pos                  # POS
         out[1::2] = self.vel             # VEL
         return out
+
+
+def measure_form(ideal: bool, x, prev, vel, noise, first, q, alpha, gain, ns):
+    """:meth:`SensorRun.measure` on symbols (the compiled loop, :mod:`flexarm_mj.engines.compiled_loop`).
+
+    The same formula, written for a namespace ``ns`` with ``floor``, ``if_else``, ``vertcat`` (CasADi):
+    reading = ⌊θ/q + σn + ½⌋ q, v̂ = α v̂ + (1 − α)/h (reading − previous reading) except at the first
+    sample (``first`` = 1), where v̂ keeps its initial value. ⌊c + ½⌋ is ``np.round`` except at exact
+    ties c = k + ½ (half up, not half to even; a true state lands on one with probability 0).
+
+    Parameters
+    ----------
+    ideal : bool
+        Ideal sensors: x̂ = x (the other arguments are unused).
+    x : symbol (8,)
+        True state [rad, rad/s].
+    prev, vel : symbols (4,)
+        Previous readings [rad] and the filtered velocities [rad/s] (θ1, θ2, θM1, θM2).
+    noise : symbol (4,)
+        σ n for this sample [counts] (drawn up front from the seed, in the order :class:`SensorRun` draws).
+    first : symbol
+        1 at the run's first sample, else 0.
+    q, alpha, gain : symbols
+        Quantum 2π/counts [rad], α = e^{−2π f_c h}, (1 − α)/h [1/s].
+
+    Returns
+    -------
+    (xhat (8,), readings (4,), velocities (4,))
+    """
+    if ideal:
+        return x, prev, vel
+    pos = ns.vertcat(*[ns.floor(x[2 * m] / q + noise[m] + 0.5) * q for m in range(4)])
+    v = ns.if_else(first, vel, alpha * vel + gain * (pos - prev))
+    xhat = ns.vertcat(*[e for m in range(4) for e in (pos[m], v[m])])
+    return xhat, pos, v
