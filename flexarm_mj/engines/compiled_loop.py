@@ -306,7 +306,7 @@ def run_analytic(plant, law, sch: Schedule, x0, substeps: int, jac_every: int, b
         done += m
     X = np.vstack(Xs + [s[None, :8]])
     check_trajectory(np.arange(X.shape[0]) * sch.step, X, plant.NAME)
-    return {"X": X, "Y": np.vstack(Ys) if len(Ys) > 1 else Ys[0], "acc": s[8:], "structure": st}
+    return {"X": X, "Y": np.vstack(Ys) if len(Ys) > 1 else Ys[0], "acc": s[8:], "structure": st, "base": 8 * st.every}
 
 
 def _check(X, Y, st, sch, j0, engine):
@@ -325,15 +325,17 @@ def _check(X, Y, st, sch, j0, engine):
 
 def outputs(run: dict, law, sch: Schedule):
     """The sampled stepper's records from a compiled run: (T, X, I, V, XH) at the output steps, as the
-    Python loop records them (current and voltage just after a sample at a sample, else τ after it)."""
-    st, X, Y = run["structure"], run["X"], run["Y"]
+    Python loop records them (current and voltage just after a sample at a sample, else τ after it).
+
+    ``run``: "structure", "Y" (per-sample records, x̂ at column "base" then i0, jump, i_cmd) and
+    "X" (states at every physics step) or "X_samples" (at every sample, and the end)."""
+    st, Y, base = run["structure"], run["Y"], run["base"]
     d = law.drive
     e = st.every
     j = np.arange(sch.n_out) * sch.out_every
     k = np.minimum(j // e, Y.shape[0] - 1)          # the hold in force at step j (the last at j = n)
-    base = 8 * e
     xhat, i0, jump = Y[k, base:base + 8], Y[k, base + 8:base + 10], Y[k, base + 10:base + 12]
-    Xo = X[j]
+    Xo = run["X"][j] if "X" in run else run["X_samples"][j // e]     # MuJoCo: outputs on samples only
     om = Xo[:, [5, 7]]
     at_sample = (j % e == 0) & (j < sch.n)
     tau = np.where(at_sample, 0.0, np.where(j % e == 0, e, j % e) * sch.step)

@@ -212,6 +212,33 @@ class MujocoPlant(Plant):
     def held_stepper(self, law, sch, options):
         return _HeldMujoco(self, law, sch, **options)
 
+    def compiled_unsupported(self, law, sch, options) -> str:
+        """Why the sampled run has no compiled law here ("" when it has one)."""
+        from .compiled_loop import compiled_unsupported
+
+        why = compiled_unsupported(law)
+        if not why and (sch.n % sch.sample_every or sch.out_every % sch.sample_every):
+            why = "the duration and dt_out must be whole numbers of control periods"
+        if not why and (list(self.arm.ctrl_idx) != [0, 1] or self.arm.model.nu != 2):
+            why = "the arm's motor actuators are not ctrl[0:2]"
+        return why
+
+    def compiled_run(self, law, sch, x0, options):
+        """The compiled law between ``mj_step`` calls (:class:`~flexarm_mj.engines.compiled_mujoco.CompiledMujocoLoop`)."""
+        from .compiled_mujoco import CompiledMujocoLoop
+
+        integrator = options.get("integrator", "implicitfast")
+        loop = CompiledMujocoLoop(self.arm, law, sch.step, sch.sample_every, x0, integrator)
+        out = loop.run(sch.n // sch.sample_every)
+        rec = out["rec"]
+        run = {"structure": loop.st, "Y": rec, "base": 8 + 2 * (sch.sample_every - 1), "acc": loop.acc[loop.k % 2],
+               "X_samples": np.vstack([rec[:, :8], out["x_end"][None]])}
+        self.check_warnings(sch.n * sch.step, out["x_end"])
+        info = {"solver": f"mj_step ({integrator}), {sch.sample_every} steps per sample, law compiled",
+                "dt": sch.step, "integrator": integrator, "nsteps": sch.n, "mujoco_version": mujoco.__version__,
+                "warnings": self.arm.warnings()}
+        return run, info
+
 
 def configure_drive(arm: MujocoArm, drive) -> np.ndarray:
     """Set the motor actuators of ``arm`` to the drive's modes and limits.
