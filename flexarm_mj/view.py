@@ -8,8 +8,9 @@ which for the paper's stiff controllers (closed-loop eigenvalues to about −2.9
 is far slower than real time (the overlay shows the rate). **Playback** computes the run first
 (analytic engine, with progress) and replays it in real time (``--speed`` × wall clock). ``auto``
 (default) is live for a sampled law, playback otherwise. ``--once`` closes the viewer when the
-simulated (live) or played-back time reaches ``--duration``. Without a display: one line on
-stderr, exit code 2.
+simulated (live) or played-back time reaches ``--duration``, and in live mode prints the achieved
+real-time factor (paced to the wall clock, so at most 1) and the loop's capacity (simulated time over
+the wall time spent stepping). Without a display: one line on stderr, exit code 2.
 
 Examples::
 
@@ -143,6 +144,10 @@ def _show(handle, args, live, loop, result, model, data) -> None:
                                   f"{args.case}\n{args.controller} (live, {loop.label})\n{ts:8.4f} s\n"
                                   f"{ts / max(tw / args.speed, 1e-9):.2g} x real time"))
                 if args.once and ts >= args.duration - 1e-9:
+                    wall = time.perf_counter() - t0
+                    print(f"live: {ts:.3f} s simulated in {wall:.3f} s of wall time = {ts / wall:.2f}x real time "
+                          f"(paced); the loop stepped {loop.busy:.3f} s of it: capacity "
+                          f"{ts / max(loop.busy, 1e-9):.1f}x real time", file=sys.stderr, flush=True)
                     break
             else:
                 if tw > result.t[-1]:

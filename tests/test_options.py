@@ -12,7 +12,7 @@ from flexarm_mj.dynamics import CORRECTED
 # a value each option's check accepts (the refusal comes before the check; the acceptance test needs it)
 VALUES = {"rtol": 1e-6, "atol": 1e-6, "dt_out": 1e-3, "progress": None, "max_nfev": 10 ** 6, "dt": 5e-4,
           "integrator": "implicitfast", "step_tol": 1e-2, "substeps": 1, "scheme": "ros2", "jac_every": 10,
-          "arm": None}
+          "arm": None, "loop": "auto"}
 
 
 @pytest.fixture(scope="module")

@@ -2,12 +2,16 @@
 
 The loops are the engines' own: a continuous law runs the ``mj_step`` stepper's
 :class:`~flexarm_mj.engines.mj_step.LawStepper` at the model's timestep; a sampled (digital) law
-runs the sampled stepper's :class:`~flexarm_mj.engines.sampled.HeldLoop` on the MuJoCo plant's
-held stepper (its rate, its drive's hold, ``mj_step`` at the engine's default physics step).
+runs the sampled stepper's loop on the MuJoCo plant (its rate, its drive's hold, ``mj_step`` at the
+engine's default physics step): the compiled law of :class:`~flexarm_mj.engines.compiled_mujoco.CompiledMujocoLoop`
+where the law has one (``lab``; ≈ 10 µs a sample, far above real time), else
+:class:`~flexarm_mj.engines.sampled.HeldLoop`. :attr:`LiveLoop.busy` is the wall time spent
+stepping, so that the viewer can report the loop's real-time capacity beside the paced rate.
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 import mujoco
@@ -23,12 +27,18 @@ from .sampled import HeldLoop
 __all__ = ["LiveLoop", "held_loop"]
 
 
-def held_loop(arm, case, law, horizon: float = 3600.0) -> HeldLoop:
+def held_loop(arm, case, law, horizon: float = 3600.0):
     """A sampled law's loop on a compiled MuJoCo arm (the viewer's, as it is: not reset), ``horizon``
-    [s] long, at the MuJoCo engine's default physics step for the law (``model.opt.timestep`` is set to it)."""
+    [s] long, at the MuJoCo engine's default physics step for the law (``model.opt.timestep`` is set to
+    it): the compiled law where there is one, else :class:`HeldLoop`. Both have ``advance(n)``,
+    ``chunk_steps`` and ``j``."""
     plant = MujocoPlant.on_arm(arm, CORRECTED)
     opts = {k: o.default_for(law) for k, o in MujocoPlant.HELD_OPTIONS.items()}
-    sch = schedule(horizon, law.period, opts["dt"], step=opts["dt"])
+    sch = schedule(horizon, law.period, law.period, step=opts["dt"])       # nothing is recorded: visits per sample
+    if not plant.compiled_unsupported(law, sch, opts):
+        from .compiled_mujoco import CompiledMujocoLoop
+
+        return CompiledMujocoLoop(arm, law, opts["dt"], sch.sample_every, case.x0, opts["integrator"], block=1024)
     return HeldLoop(plant.held_stepper(law, sch, opts), law, sch, case.x0)
 
 
@@ -44,22 +54,30 @@ class LiveLoop:
 
     def __init__(self, arm, case, law, frame_budget: float = 1 / 30):
         self.arm, self.case, self.law, self.budget = arm, case, law, frame_budget
+        self.busy = 0.0
         arm.set_x(np.asarray(case.x0, float))
         arm.data.time = 0.0
         mujoco.mj_forward(arm.model, arm.data)
         if is_sampled(law):
             self.loop = held_loop(arm, case, law)
             self.chunk = self.loop.chunk_steps
-            self.label = f"{1.0 / law.period:g} Hz sampled, mj_step {arm.model.opt.timestep:g} s"
+            #: samples advanced between two looks at the wall clock (a compiled sample is ~10 µs)
+            self.per_look = 10 if hasattr(self.loop, "samples") else 1
+            kind = "compiled" if hasattr(self.loop, "samples") else "python"
+            self.label = f"{1.0 / law.period:g} Hz sampled ({kind}), mj_step {arm.model.opt.timestep:g} s"
         else:
             self.loop = LawStepper(arm, arm.data, case.reference, law, arm.model.opt.timestep, law.initial_state())
             self.chunk = 50           # physics steps between two looks at the wall clock
+            self.per_look = 1
             self.label = f"mj_step {arm.model.opt.timestep:g} s"
 
     def step(self, t_wall: float) -> float:
         w0 = time.perf_counter()
         d = self.arm.data
+        span = self.chunk * self.arm.model.opt.timestep          # simulated time of one chunk [s]
         while d.time < t_wall and time.perf_counter() - w0 < self.budget:
-            self.loop.advance(self.chunk)
+            n = max(1, min(self.per_look, math.ceil((t_wall - d.time) / span - 1e-9)))
+            self.loop.advance(n * self.chunk)
             check_state(d.time, self.arm.x(), "mujoco")
+        self.busy += time.perf_counter() - w0
         return d.time

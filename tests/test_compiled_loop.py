@@ -1,0 +1,164 @@
+"""The compiled lab loop (:mod:`flexarm_mj.engines.compiled_loop`, :mod:`flexarm_mj.engines.compiled_mujoco`)
+against the Python loop it replaces (``loop="python"``, :class:`~flexarm_mj.engines.sampled.HeldLoop`).
+
+The two loops differ only in the order of floating-point operations, so a reading may land one
+encoder count apart at some sample and the runs then differ by about a count: the comparisons are
+within one count q = 2π/2^18 (the issue's bound), never bit for bit; a rerun of the compiled loop
+with the same seed is bit-identical.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import flexarm_mj as fm
+from flexarm_mj.hardware.drive import DriveParams
+from flexarm_mj.hardware.sensors import Sensors
+from flexarm_mj.names import POS
+
+Q = 2 * math.pi / 2 ** 18          # one count of the default encoders [rad]
+
+
+def _pair(engine, duration, **kw):
+    return (fm.simulate("case2", "lab", engine=engine, duration=duration, loop="python", **kw),
+            fm.simulate("case2", "lab", engine=engine, duration=duration, loop="compiled", **kw))
+
+
+def _same_run(a, b, count_bound=1.0):
+    """The two loops' records agree: the same grid and reference, states within a count, and (with
+    encoders) the readings equal or one count apart where one flipped."""
+    np.testing.assert_array_equal(a.t, b.t)
+    np.testing.assert_array_equal(a.x_ref, b.x_ref)
+    assert np.abs(a.x[:, POS] - b.x[:, POS]).max() <= count_bound * Q
+    if a.info["sensors"]["counts"] is not None:
+        assert np.abs(np.round((a.measured[:, POS] - b.measured[:, POS]) / Q)).max() <= 1
+        assert np.mean(np.all(a.measured[:, POS] == b.measured[:, POS], axis=1)) >= 0.99
+
+
+@pytest.mark.parametrize("engine", ["analytic", "mujoco"])
+def test_compiled_loop_is_the_python_loop_on_a_short_run(engine):
+    a, b = _pair(engine, 0.5, noise=1.0, seed=3)
+    assert a.info["loop"] == "python" and b.info["loop"].startswith("compiled")
+    _same_run(a, b)
+    same = np.all(a.measured[:, POS] == b.measured[:, POS], axis=1)
+    assert same.all()          # over 0.5 s no reading flips (measured): the loops take the same samples
+    np.testing.assert_allclose(b.current, a.current, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.voltage, a.voltage, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(b.info["v_end_max"], a.info["v_end_max"], rtol=0, atol=1e-8)
+
+
+def test_compiled_loop_records_between_samples():
+    """dt_out finer than the control period: the states, currents and voltages inside a hold."""
+    a, b = _pair("analytic", 0.3, dt_out=5e-4)
+    _same_run(a, b)
+    np.testing.assert_allclose(b.current, a.current, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.voltage, a.voltage, rtol=0, atol=1e-8)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine", ["analytic", "mujoco"])
+@pytest.mark.parametrize("kw", [{"delay": True}, {"encoder_counts": None}, {"drive": DriveParams(lag=False)}],
+                         ids=["delay", "ideal-sensors", "ideal-current-loop"])
+def test_compiled_loop_variants(engine, kw):
+    """The structural variants: one-sample delay, ideal sensors, no current-loop lag (each its own design)."""
+    a, b = _pair(engine, 0.3, **kw)
+    _same_run(a, b)
+    np.testing.assert_allclose(b.current, a.current, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.voltage, a.voltage, rtol=0, atol=1e-8)
+
+
+def test_compiled_loop_is_bit_identical_per_seed_and_the_seed_matters():
+    r = [fm.simulate("case2", "lab", duration=0.5, noise=1.0, seed=s) for s in (7, 7, 8)]
+    for name in ("x", "current", "voltage", "measured"):
+        np.testing.assert_array_equal(getattr(r[0], name), getattr(r[1], name))
+    assert not np.array_equal(r[0].measured, r[2].measured)
+
+
+def test_loop_option_is_checked_and_says_what_ran():
+    with pytest.raises(fm.ParameterError, match="loop"):
+        fm.simulate("case2", "lab", duration=0.01, loop="fast")
+    # a paper law in the digital loop has no compiled form: asked for by name, refused; auto: Python
+    from flexarm_mj.control.digital import DigitalLoop
+
+    case = fm.get_case("case1")
+    loop = DigitalLoop(fm.make_controller("pd", case.default_params()), case.reference, rate=1000.0)
+    with pytest.raises(fm.ParameterError, match="loop='compiled'"):
+        fm.simulate("case1", loop, duration=0.01, loop="compiled")
+    assert fm.simulate("case1", loop, duration=0.01).info["loop"] == "python"
+    with pytest.raises(fm.ParameterError, match="loop='compiled'"):
+        fm.simulate("case2", "lab", duration=0.01, loop="compiled", scheme="expo")
+    with pytest.raises(fm.ParameterError):          # not an option of a continuous law's path
+        fm.simulate("case2", "pd", duration=0.01, loop="python")
+
+
+def test_symbolic_drive_limits_are_the_drive_hold_where_they_bind():
+    """:func:`hold_form` against :meth:`DriveParams.hold` at commands, speeds and start currents
+    that hit every limit (the lab runs never reach them)."""
+    import casadi as ca
+
+    from flexarm_mj.hardware.drive import hold_form
+
+    rng = np.random.default_rng(0)
+    for d in (DriveParams(), DriveParams(lag=False), DriveParams(L=0.0)):
+        i_c, om, st = ca.SX.sym("i", 2), ca.SX.sym("w", 2), ca.SX.sym("s", 2)
+        lag = d.lag_mask is not None
+        f = ca.Function("h", [i_c, om, st], [hold_form(lag and d.step_volts > 0, i_c, om, st, d.R, d.L, d.ke,
+                                                       d.V_max, d.i_max, d.step_volts, ca)])
+        for _ in range(200):
+            i_cmd, w, s = rng.uniform(-60, 60, 2), rng.uniform(-80, 80, 2), rng.uniform(-30, 30, 2)
+            h = d.hold(i_cmd, w, w, s if lag else None)
+            np.testing.assert_allclose(np.asarray(f(i_cmd, w, s)).ravel(), h.i0, rtol=0, atol=1e-12)
+
+
+def test_symbolic_sensors_are_the_sensor_run():
+    import casadi as ca
+
+    from flexarm_mj.hardware.sensors import measure_form
+
+    s = Sensors(noise=2.0, seed=4)
+    h = 1e-3
+    x0 = np.zeros(8)
+    run = s.start(x0, h)
+    x, prev, vel, noise, first = (ca.SX.sym(n, k) for n, k in (("x", 8), ("p", 4), ("v", 4), ("n", 4), ("f", 1)))
+    alpha = math.exp(-2 * math.pi * s.velocity_cutoff * h)
+    f = ca.Function("m", [x, prev, vel, noise, first],
+                    list(measure_form(False, x, prev, vel, noise, first, s.quantum, alpha, (1 - alpha) / h, ca)))
+    rng = np.random.default_rng(1)
+    draws = np.random.default_rng(4)
+    p, v = np.zeros(4), x0[1::2].copy()
+    for k in range(300):
+        xt = rng.uniform(-3, 3, 8)
+        ref = run.measure(xt)
+        xh, p, v = (np.asarray(o).ravel() for o in f(xt, p, v, 2.0 * draws.standard_normal(4), float(k == 0)))
+        np.testing.assert_array_equal(xh[POS], ref[POS])
+        np.testing.assert_allclose(xh, ref, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine", ["analytic", "mujoco"])
+def test_compiled_20s_lab_run_has_the_python_loops_figures_within_one_count(engine):
+    """The issue's check: max |e1|, |e3| over [15, 20] within one count of the Python loop, peak |i|
+    and |V| as close as a count in the readings makes them, every sample inside i_max and V_max."""
+    a, b = _pair(engine, 20.0)
+    ea, eb = a.max_error((15.0, 20.0)), b.max_error((15.0, 20.0))
+    assert abs(ea[0] - eb[0]) <= Q and abs(ea[2] - eb[2]) <= Q
+    assert np.abs(a.x[:, POS] - b.x[:, POS]).max() <= Q
+    ia, ib = np.abs(a.current).max(), np.abs(b.current).max()
+    va, vb = np.abs(a.voltage).max(), np.abs(b.voltage).max()
+    assert abs(ia - ib) <= 0.01 * ia and abs(va - vb) <= 0.01 * va
+    assert ib <= b.info["i_max"] and vb <= b.info["V_max"]
+    assert max(b.info["v_end_max"]) <= b.info["V_max"]
+
+
+@pytest.mark.slow
+def test_engines_agree_within_one_count_with_encoders():
+    """Item 6 of the issue: with encoders, MuJoCo within one count of the analytic engine after the
+    start-up and on the [15, 20] figures (``docs/speed.md``, engine agreement)."""
+    for kw in ({}, {"noise": 1.0}):
+        a = fm.simulate("case2", "lab", engine="analytic", **kw)
+        m = fm.simulate("case2", "lab", engine="mujoco", **kw)
+        d = np.abs(a.x[:, POS] - m.x[:, POS]).max(axis=1)
+        assert d.max() <= Q, (kw, d.max() / Q)
+        ea, em = a.max_error((15.0, 20.0)), m.max_error((15.0, 20.0))
+        assert abs(ea[0] - em[0]) <= Q and abs(ea[2] - em[2]) <= Q
