@@ -109,7 +109,9 @@ def _body(argv: list[str]) -> int:
     if live:
         law = fm.make_controller(args.controller, params, reference=case.reference,
                                  **({"start_pose": tuple(float(a) for a in case.x0[0::2])} if entry.sampled else {}))
-        loop = LiveLoop(arm, case, law)
+        # a sampled law's loop runs faster than real time (compiled: ~10 µs a sample): a frame may spend up
+        # to 0.25 s catching up after a slow render; a stiff continuous law keeps the window responsive
+        loop = LiveLoop(arm, case, law, frame_budget=0.25 if entry.sampled else 1 / 30)
     before = set(threading.enumerate())
     try:
         handle = mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)
