@@ -35,9 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import flexarm_mj as fm  # noqa: E402
 from bench_engines import yardstick_s  # noqa: E402
-from flexarm_mj.engines.live import LiveLoop  # noqa: E402
+from flexarm_mj.engines.live import LiveLoop, viewer_arm  # noqa: E402
 from flexarm_mj.engines.mujoco import MujocoArm, default_dt  # noqa: E402
-from flexarm_mj.mjcf import arm_xml, scene_xml  # noqa: E402
 
 Q = 2 * math.pi / 2 ** 18
 DURATION = 20.0
@@ -89,7 +88,7 @@ def main(argv=None):
     rows.append((f"{n // 2} Python mj_step(nstep=2) calls", _best(lambda: [mujoco.mj_step(m, d, 2) for _ in range(n // 2)],
                                                                   args.repeat)[0]))
     law = fm.make_controller("lab", p, reference=case.reference, start_pose=tuple(float(a) for a in case.x0[0::2]))
-    live_arm = MujocoArm(p, xml=scene_xml(p), assets={"flexarm.xml": arm_xml(p).encode()})
+    live_arm = viewer_arm(p, law)            # the viewer's own scene for this law
 
     def live():
         loop = LiveLoop(live_arm, case, law, frame_budget=3600.0)

@@ -99,17 +99,16 @@ def _body(argv: list[str]) -> int:
         import mujoco.viewer
     except Exception as exc:
         raise CliError(f"cannot start MuJoCo's viewer ({type(exc).__name__}: {exc})") from None
-    from .engines.live import LiveLoop
-    from .engines.mujoco import MujocoArm
-    from .mjcf import arm_xml, scene_xml
+    from .engines.live import LiveLoop, viewer_arm
 
-    arm = MujocoArm(params, xml=scene_xml(params), assets={"flexarm.xml": arm_xml(params).encode()})
-    model, data = arm.model, arm.data
-    loop = None
+    law = loop = None
     if live:
         law = fm.make_controller(args.controller, params, reference=case.reference,
                                  **({"start_pose": tuple(float(a) for a in case.x0[0::2])} if entry.sampled else {}))
-        # a sampled law's loop runs faster than real time (compiled: ~10 µs a sample): a frame may spend up
+    arm = viewer_arm(params, law)
+    model, data = arm.model, arm.data
+    if live:
+        # a sampled law's loop runs faster than real time (docs/speed.md): a frame may spend up
         # to 0.25 s catching up after a slow render; a stiff continuous law keeps the window responsive
         loop = LiveLoop(arm, case, law, frame_budget=0.25 if entry.sampled else 1 / 30)
     before = set(threading.enumerate())

@@ -166,3 +166,23 @@ def test_engines_agree_within_one_count_with_encoders():
         assert d.max() <= Q, (kw, d.max() / Q)
         ea, em = a.max_error((15.0, 20.0)), m.max_error((15.0, 20.0))
         assert abs(ea[0] - em[0]) <= Q and abs(ea[2] - em[2]) <= Q
+
+
+def test_the_viewers_arm_carries_the_current_loop_and_runs_the_engines_loop():
+    """The live viewer's scene for the lab law has the drive's current loop as actuator filter
+    dynamics (one mj_step call a sample); its live loop lands where the MuJoCo engine's run does."""
+    from flexarm_mj.engines.live import LiveLoop, viewer_arm
+
+    case = fm.get_case("case2")
+    p = case.default_params()
+    law = fm.make_controller("lab", p, reference=case.reference, start_pose=tuple(case.x0[0::2]))
+    arm = viewer_arm(p, law)
+    assert arm.model.na == 2 and viewer_arm(p).model.na == 0
+    loop = LiveLoop(arm, case, law, frame_budget=60.0)
+    assert loop.loop.filtered and "compiled" in loop.label
+    assert loop.step(0.2) == pytest.approx(0.2, abs=1e-9)
+    r = fm.simulate("case2", "lab", engine="mujoco", duration=0.2)
+    assert "filter" in r.info["solver"]
+    np.testing.assert_allclose(arm.x(), r.x[-1], rtol=0, atol=1e-9)
+    with pytest.raises(fm.ParameterError, match="current_loop"):      # the engine's paths write ctrl
+        fm.simulate("case2", "pd", engine="mujoco", duration=0.01, arm=arm)

@@ -20,11 +20,13 @@ What is compiled, and why this way:
   chunks it is the same one). The per-sample inputs x*(t_k), u*(t_k + h/2) (the law's plan,
   :meth:`~flexarm_mj.control.lab.LabLaw.sample_inputs`) and the noise, drawn from the seed with the
   Python loop's generator in its order, are an input matrix computed up front in numpy.
-- **No C compiler**: the VM interprets the SX algorithm (≈ 2–3 ns an operation here); generating C
-  would need a compiler on the user's machine at run time, which the package does not require.
+- **No C compiler**: the VM interprets the SX algorithm; generating C would need a compiler on the
+  user's machine at run time, which the package does not require.
 - **MuJoCo** (:mod:`.compiled_mujoco`): the same sample function, called once per sample through a
-  CasADi ``FunctionBuffer`` (≈ 1.5 µs; a plain call costs ~20 µs of Python wrapping), between
-  ``mj_step`` calls.
+  CasADi ``FunctionBuffer`` (a plain call from Python wraps its arguments at every call, several
+  times the cost of the sample itself), between ``mj_step`` calls.
+
+``docs/speed.md`` (the lab loop compiled) has the measured costs.
 
 Results are bit-identical per seed (the VM is deterministic). Against the Python loop
 (:class:`~flexarm_mj.engines.sampled.HeldLoop`, option ``loop="python"``) they differ only in the

@@ -4,11 +4,14 @@ The sample — encoders, law, drive, the current loop's per-step means — is th
 :func:`~flexarm_mj.engines.compiled_loop.sample_terms` (the analytic plant's compiled loop uses the
 same one), evaluated in CasADi's virtual machine through a ``FunctionBuffer``: its inputs are bound
 once to MuJoCo's own ``qpos``/``qvel`` memory and its first output to ``ctrl``, so a sample is one
-≈ 1.5 µs call (a plain CasADi call from Python costs ~20 µs of argument wrapping) and its
-``mj_step`` calls. MuJoCo's stepping itself cannot move into the VM (it is C called from Python, and
+call without argument conversion, two small copies (its inputs in, its record out: binding a new
+buffer costs more than copying into a bound one) and its ``mj_step`` calls. MuJoCo's stepping itself cannot move into the VM (it is C called from Python, and
 a CasADi callback into Python would cost more than the law), so the floor of this loop is the
-Python call overhead of ``mj_step`` — one call per physics step when the current loop's lag gives
-each step its own mean current (``docs/speed.md`` has the measured split).
+Python call overhead of ``mj_step``: one call per physics step when the current loop's lag gives
+each step its own mean current through ``ctrl``, one ``mj_step(nstep)`` call per sample when the arm
+carries the current loop as its actuators' exact filter dynamics (``MujocoArm(current_loop=f)``:
+the activation starts each hold at the first step's mean and decays as the later steps' means do,
+the same currents up to rounding). ``docs/speed.md`` has the measured split.
 
 :class:`CompiledMujocoLoop` serves the sampled stepper's runs (:meth:`run`) and the live viewer
 (:meth:`advance`, the interface of :class:`~flexarm_mj.engines.sampled.HeldLoop`).
@@ -25,16 +28,20 @@ from ..errors import SimulationError
 from ..hardware.drive import lag_mean
 from .base import check_trajectory, failure
 from .compiled_loop import N_IN, SampleInputs, Structure, constants, initial_acc, sample_terms, structure
-from .mujoco import configure_drive
-from .mujoco_arm import INTEGRATORS
+from .mujoco_arm import INTEGRATORS, configure_drive
 
 __all__ = ["CompiledMujocoLoop"]
 
 
 @lru_cache(maxsize=32)
-def _sample_function(st: Structure, S_bytes: bytes):
+def _sample_function(st: Structure, S_bytes: bytes, filtered: bool = False):
     """(qpos (4), qvel (4), acc, w (N_IN), c) → (ctrl of the first physics step (2), acc after,
-    record: x (8), the later steps' ctrl (2·(every − 1)), x̂ (8), i0 (2), jump (2), i_cmd (2))."""
+    record: x (8), the later steps' ctrl (2·(every − 1)), x̂ (8), i0 (2), jump (2), i_cmd (2)).
+
+    ``filtered`` (the actuators carry the current loop as exact filter dynamics): ctrl is the target
+    i0 and a fourth output the activation to start the hold from, i0 + (start − i0)·m0 with m0 the
+    first step's mean factor; MuJoCo's filter then gives every later step its mean too (the
+    activation decays by e^{−ωc dt} a step, as the means do), so a sample is one ``mj_step(nstep)``."""
     import casadi as ca
 
     S = ca.DM(np.frombuffer(S_bytes).reshape(8, 8))
@@ -47,6 +54,8 @@ def _sample_function(st: Structure, S_bytes: bytes):
     lm_at = sum(n for k, n in st.consts().items() if k != "lm")
     ctrl = [i0 + jump * c[lm_at + s] if st.lag else i0 for s in range(st.every)]
     rec = ca.vertcat(x, *ctrl[1:], xhat, i0, jump, i_law)
+    if filtered:
+        return ca.Function("lab_sample_filtered", [qp, qv, acc, w, c], [i0, acc2, rec, ctrl[0]])
     return ca.Function("lab_sample", [qp, qv, acc, w, c], [ctrl[0], acc2, rec])
 
 
@@ -66,7 +75,12 @@ class CompiledMujocoLoop:
         m.opt.integrator = INTEGRATORS[integrator]
         configure_drive(arm, law.drive)
         self.st = st = structure(law, every)
-        self.f = _sample_function(st, np.ascontiguousarray(arm.S, float).tobytes())
+        #: the arm's actuators carry the drive's current loop (MujocoArm(current_loop=bandwidth)):
+        #: one mj_step(nstep) call a sample instead of one per physics step
+        self.filtered = st.lag and getattr(arm, "current_loop", None) == law.drive.bandwidth
+        if st.lag and not self.filtered and m.na:
+            raise SimulationError("the arm's actuators have dynamics that are not this drive's current loop")
+        self.f = _sample_function(st, np.ascontiguousarray(arm.S, float).tobytes(), self.filtered)
         c = constants(st, law, arm.params, dt)
         if st.lag:     # the means of the MuJoCo held stepper, formed as it forms them
             edges = dt * np.arange(every + 1)
@@ -77,8 +91,8 @@ class CompiledMujocoLoop:
         arm.set_x(np.asarray(x0, float))
         arm.data.time = 0.0
         self.acc = [initial_acc(st, x0), np.zeros(st.n_acc)]
-        self.w, self.r = np.zeros(N_IN), np.zeros(self.n_rec)   # copied in and out (binding a new
-        d = arm.data                                             # memoryview costs ~5 µs, a copy ~0.5)
+        self.w, self.r = np.zeros(N_IN), np.zeros(self.n_rec)   # copied in and out at each sample
+        d = arm.data
         self.bufs = []
         for a, b in ((0, 1), (1, 0)):        # the carried state ping-pongs between two arrays
             buf, ev = self.f.buffer()
@@ -90,6 +104,8 @@ class CompiledMujocoLoop:
             buf.set_res(2, memoryview(self.r))
             buf.set_res(0, memoryview(d.ctrl))
             buf.set_res(1, memoryview(self.acc[b]))
+            if self.filtered:
+                buf.set_res(3, memoryview(d.act))
             self.bufs.append((buf, ev))
         self.k = 0                 # samples taken
         self.j = 0                 # physics steps taken (HeldLoop's counter)
@@ -109,7 +125,7 @@ class CompiledMujocoLoop:
     def samples(self, n: int, rec: np.ndarray) -> None:
         """``n`` samples, each followed by its physics steps; their records into ``rec`` (n, n_rec)."""
         m, d = self.arm.model, self.arm.data
-        ctrl, step, every, lag = d.ctrl, mujoco.mj_step, self.every, self.st.lag
+        ctrl, step, every, lag = d.ctrl, mujoco.mj_step, self.every, self.st.lag and not self.filtered
         done = 0
         while done < n:
             W = self._inputs_for(self.k)

@@ -4,7 +4,7 @@ The loops are the engines' own: a continuous law runs the ``mj_step`` stepper's
 :class:`~flexarm_mj.engines.mj_step.LawStepper` at the model's timestep; a sampled (digital) law
 runs the sampled stepper's loop on the MuJoCo plant (its rate, its drive's hold, ``mj_step`` at the
 engine's default physics step): the compiled law of :class:`~flexarm_mj.engines.compiled_mujoco.CompiledMujocoLoop`
-where the law has one (``lab``; ≈ 10 µs a sample, far above real time), else
+where the law has one (``lab``), else
 :class:`~flexarm_mj.engines.sampled.HeldLoop`. :attr:`LiveLoop.busy` is the wall time spent
 stepping, so that the viewer can report the loop's real-time capacity beside the paced rate.
 """
@@ -24,7 +24,21 @@ from .mj_step import LawStepper
 from .mujoco import MujocoPlant
 from .sampled import HeldLoop
 
-__all__ = ["LiveLoop", "held_loop"]
+__all__ = ["LiveLoop", "held_loop", "viewer_arm"]
+
+
+def viewer_arm(params, law=None):
+    """The viewer's compiled scene (``scene.xml`` including the arm file) for ``law``: with the drive's
+    current loop as the actuators' filter dynamics when the law runs compiled with a lagging current
+    loop (one ``mj_step`` call a sample, :mod:`.compiled_mujoco`), else with ``ctrl`` as the current."""
+    from ..mjcf import arm_xml, scene_xml
+    from .compiled_loop import compiled_unsupported
+    from .mujoco import MujocoArm
+
+    bw = None
+    if law is not None and is_sampled(law) and not compiled_unsupported(law) and law.drive.lag_mask is not None:
+        bw = law.drive.bandwidth
+    return MujocoArm(params, xml=scene_xml(params), assets={"flexarm.xml": arm_xml(params).encode()}, current_loop=bw)
 
 
 def held_loop(arm, case, law, horizon: float = 3600.0):
@@ -61,7 +75,7 @@ class LiveLoop:
         if is_sampled(law):
             self.loop = held_loop(arm, case, law)
             self.chunk = self.loop.chunk_steps
-            #: samples advanced between two looks at the wall clock (a compiled sample is ~10 µs)
+            #: samples advanced between two looks at the wall clock (a compiled sample is cheap)
             self.per_look = 10 if hasattr(self.loop, "samples") else 1
             kind = "compiled" if hasattr(self.loop, "samples") else "python"
             self.label = f"{1.0 / law.period:g} Hz sampled ({kind}), mj_step {arm.model.opt.timestep:g} s"

@@ -31,7 +31,7 @@ from ..errors import ParameterError
 from ..hardware.drive import lag_mean as current_loop_mean
 from ..params import ArmParams
 from .base import Option, Plant, failure, positive_float
-from .mujoco_arm import INTEGRATORS, MujocoArm, mujoco_messages, prepare_arm
+from .mujoco_arm import INTEGRATORS, MujocoArm, configure_drive, mujoco_messages, prepare_arm
 
 __all__ = ["MujocoPlant", "MujocoArm", "INTEGRATORS", "DEFAULT_DT", "default_dt", "configure_drive",
            "x_from_qpos_qvel", "qpos_qvel_from_x"]
@@ -84,6 +84,9 @@ class MujocoPlant(Plant):
 
     def __init__(self, params: ArmParams, model, arm: MujocoArm | None = None):
         self.params, self.model = params, model
+        if arm is not None and getattr(arm, "current_loop", None) is not None:
+            raise ParameterError("option 'arm': an arm built with current_loop= filters ctrl through its actuators; "
+                                 "the engine's paths write the current into ctrl (pass an arm without it)")
         self.arm = prepare_arm(params, arm)
 
     MODEL_HINT = ("; the printed model's slips (negated M^-1 diagonal, -ks*x1 in the motor rows, printed "
@@ -228,49 +231,24 @@ class MujocoPlant(Plant):
         from .compiled_mujoco import CompiledMujocoLoop
 
         integrator = options.get("integrator", "implicitfast")
-        loop = CompiledMujocoLoop(self.arm, law, sch.step, sch.sample_every, x0, integrator)
+        arm = self.arm
+        lag = law.drive.lag_mask is not None
+        if lag and getattr(arm, "current_loop", None) != law.drive.bandwidth:
+            # the drive's current loop as the actuators' filter dynamics: one mj_step call a sample
+            arm = prepare_arm(self.params, MujocoArm(self.params, current_loop=law.drive.bandwidth))
+        loop = CompiledMujocoLoop(arm, law, sch.step, sch.sample_every, x0, integrator)
         out = loop.run(sch.n // sch.sample_every)
         rec = out["rec"]
         run = {"structure": loop.st, "Y": rec, "base": 8 + 2 * (sch.sample_every - 1), "acc": loop.acc[loop.k % 2],
                "X_samples": np.vstack([rec[:, :8], out["x_end"][None]])}
-        self.check_warnings(sch.n * sch.step, out["x_end"])
-        info = {"solver": f"mj_step ({integrator}), {sch.sample_every} steps per sample, law compiled",
+        warn = arm.warnings()
+        if warn:
+            raise failure(f"MuJoCo warnings {warn}", sch.n * sch.step, out["x_end"], self.NAME)
+        info = {"solver": f"mj_step ({integrator}), {sch.sample_every} steps per sample, law compiled"
+                          + (", current loop as actuator filter dynamics" if loop.filtered else ""),
                 "dt": sch.step, "integrator": integrator, "nsteps": sch.n, "mujoco_version": mujoco.__version__,
-                "warnings": self.arm.warnings()}
+                "warnings": warn}
         return run, info
-
-
-def configure_drive(arm: MujocoArm, drive) -> np.ndarray:
-    """Set the motor actuators of ``arm`` to the drive's modes and limits.
-
-    Current mode: ``ctrl`` is the held current [A] (``ctrlrange`` and ``forcerange`` ±i_max).
-    Voltage mode: ``ctrl`` is the held voltage [V] (``ctrlrange`` ±V_max) with the affine actuator
-    i = V/R − ke θ̇M/R (gain 1/R, velocity bias −ke/(R kt) on the actuator velocity kt θ̇M,
-    implicit in implicitfast) and ``forcerange`` ±i_max. ``drive`` gives per motor
-    ``drive.actuators()``. Returns the scale (2,) from a hold's ``i0`` [A] to ``ctrl``: 1 (current)
-    or R [Ω] (voltage: ctrl = R i0 = V).
-    """
-    m = arm.model
-    scale = np.ones(2)
-    for k, (a, (mode, R, ke, i_max, V_max)) in enumerate(zip(arm.ctrl_idx, drive.actuators())):
-        kt = float(m.actuator_gear[a, 0])
-        m.actuator_ctrllimited[a] = 1
-        m.actuator_forcelimited[a] = 1
-        m.actuator_forcerange[a] = (-i_max, i_max)
-        m.actuator_gainprm[a, :] = 0.0
-        m.actuator_biasprm[a, :] = 0.0
-        m.actuator_gaintype[a] = mujoco.mjtGain.mjGAIN_FIXED
-        if mode == "current":
-            m.actuator_gainprm[a, 0] = 1.0
-            m.actuator_biastype[a] = mujoco.mjtBias.mjBIAS_NONE
-            m.actuator_ctrlrange[a] = (-i_max, i_max)
-        else:
-            m.actuator_gainprm[a, 0] = 1.0 / R
-            m.actuator_biastype[a] = mujoco.mjtBias.mjBIAS_AFFINE
-            m.actuator_biasprm[a, 2] = -ke / (R * kt)
-            m.actuator_ctrlrange[a] = (-V_max, V_max)
-            scale[k] = R
-    return scale
 
 
 class _HeldMujoco:
@@ -281,6 +259,9 @@ class _HeldMujoco:
 
     def __init__(self, plant, law, sch, dt, integrator="implicitfast"):
         arm = self.arm = plant.arm
+        if arm.model.na:
+            raise ParameterError("the Python sampled loop writes the current into ctrl; this arm's actuators "
+                                 "have dynamics (MujocoArm(current_loop=...)): use an arm without them")
         self.plant, self.sch, self.dt, self.integrator = plant, sch, dt, integrator
         m = arm.model
         m.opt.timestep = dt

@@ -15,7 +15,8 @@ from ..errors import ParameterError, SimulationError
 from ..params import ArmParams
 from ..statemap import StateMap
 
-__all__ = ["MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x", "WARNINGS", "INTEGRATORS", "mujoco_messages", "prepare_arm"]
+__all__ = ["MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x", "WARNINGS", "INTEGRATORS", "mujoco_messages", "prepare_arm",
+           "configure_drive"]
 
 #: MuJoCo's integrators by name (``mj_step`` methods of both MuJoCo drivers).
 INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -40,6 +41,11 @@ class MujocoArm:
         MJCF text to compile instead (must use the names of :mod:`flexarm_mj.mjcf`).
     assets : dict, optional
         Files the MJCF includes, name → bytes (the viewer's ``scene.xml`` includes the arm file).
+    current_loop : float, optional
+        Bandwidth f [Hz] of a first-order current loop given to the motor actuators as MuJoCo's
+        exact filter dynamics (``dyntype="filterexact"``, τ = 1/(2π f); the force follows the
+        activation, not ``ctrl``): the compiled lab loop's drive (:mod:`flexarm_mj.engines.compiled_mujoco`).
+        Default None: ``ctrl`` is the current.
 
     Attributes
     ----------
@@ -58,11 +64,21 @@ class MujocoArm:
         Generalized force per ampere of u [N m/A]: the gear kt on each motor dof.
     """
 
-    def __init__(self, params: ArmParams | None = None, xml: str | None = None, assets: dict | None = None) -> None:
+    def __init__(self, params: ArmParams | None = None, xml: str | None = None, assets: dict | None = None,
+                 current_loop: float | None = None) -> None:
         self.params = params or ArmParams()
+        self.current_loop = current_loop
+        text = xml if xml is not None else mjcf.arm_xml(self.params)
         try:
-            self.model = mujoco.MjModel.from_xml_string(xml if xml is not None else mjcf.arm_xml(self.params),
-                                                        assets or {})
+            if current_loop is None:
+                self.model = mujoco.MjModel.from_xml_string(text, assets or {})
+            else:
+                spec = mujoco.MjSpec.from_string(text, include=assets or None)
+                for name in mjcf.ACTUATORS:
+                    a = spec.actuator(name)
+                    a.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
+                    a.dynprm[0] = 1.0 / (2.0 * np.pi * float(current_loop))
+                self.model = spec.compile()
         except ValueError as exc:   # MuJoCo's compiler refused the model
             raise ParameterError(f"MuJoCo cannot compile the arm for these parameters: {' '.join(str(exc).split())}") \
                 from None
@@ -216,3 +232,36 @@ def prepare_arm(params: ArmParams, arm: "MujocoArm | None" = None) -> "MujocoArm
     mujoco.mj_resetData(arm.model, arm.data)
     arm.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET) | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     return arm
+
+
+def configure_drive(arm: "MujocoArm", drive) -> np.ndarray:
+    """Set the motor actuators of ``arm`` to the drive's modes and limits.
+
+    Current mode: ``ctrl`` is the held current [A] (``ctrlrange`` and ``forcerange`` ±i_max).
+    Voltage mode: ``ctrl`` is the held voltage [V] (``ctrlrange`` ±V_max) with the affine actuator
+    i = V/R − ke θ̇M/R (gain 1/R, velocity bias −ke/(R kt) on the actuator velocity kt θ̇M,
+    implicit in implicitfast) and ``forcerange`` ±i_max. ``drive`` gives per motor
+    ``drive.actuators()``. Returns the scale (2,) from a hold's ``i0`` [A] to ``ctrl``: 1 (current)
+    or R [Ω] (voltage: ctrl = R i0 = V).
+    """
+    m = arm.model
+    scale = np.ones(2)
+    for k, (a, (mode, R, ke, i_max, V_max)) in enumerate(zip(arm.ctrl_idx, drive.actuators())):
+        kt = float(m.actuator_gear[a, 0])
+        m.actuator_ctrllimited[a] = 1
+        m.actuator_forcelimited[a] = 1
+        m.actuator_forcerange[a] = (-i_max, i_max)
+        m.actuator_gainprm[a, :] = 0.0
+        m.actuator_biasprm[a, :] = 0.0
+        m.actuator_gaintype[a] = mujoco.mjtGain.mjGAIN_FIXED
+        if mode == "current":
+            m.actuator_gainprm[a, 0] = 1.0
+            m.actuator_biastype[a] = mujoco.mjtBias.mjBIAS_NONE
+            m.actuator_ctrlrange[a] = (-i_max, i_max)
+        else:
+            m.actuator_gainprm[a, 0] = 1.0 / R
+            m.actuator_biastype[a] = mujoco.mjtBias.mjBIAS_AFFINE
+            m.actuator_biasprm[a, 2] = -ke / (R * kt)
+            m.actuator_ctrlrange[a] = (-V_max, V_max)
+            scale[k] = R
+    return scale
