@@ -110,7 +110,9 @@ def main(argv=None):
         fc, fp = _figures(runs[engine, "compiled"]), _figures(runs[engine, "python"])
         r = runs[engine, "compiled"]
         inside = np.abs(r.current).max() <= r.info["i_max"] and np.abs(r.voltage).max() <= r.info["V_max"]
-        print(f"  {engine:8}: {(fc[0] - fp[0]) / Q:+.3f}, {(fc[1] - fp[1]) / Q:+.3f} counts; peak |i| {fc[2]:.3f} "
+        dth = np.abs(r.x[:, 0::2] - runs[engine, "python"].x[:, 0::2]).max() / Q
+        print(f"  {engine:8}: {(fc[0] - fp[0]) / Q:+.3f}, {(fc[1] - fp[1]) / Q:+.3f} counts; max |Δθ| {dth:.2f} counts; "
+              f"peak |i| {fc[2]:.3f} "
               f"(Python {fp[2]:.3f}), |V| {fc[3]:.3f} (Python {fp[3]:.3f}); every sample inside i_max, V_max: {inside}")
     a, mj = runs["analytic", "compiled"], runs["mujoco", "compiled"]
     dd = np.abs(a.x[:, 0::2] - mj.x[:, 0::2]).max()
