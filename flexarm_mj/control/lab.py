@@ -107,6 +107,8 @@ class Plan:
         self.params = params
         self.step = step
         self._t = self._d = None
+        #: blocks of samples evaluated by the laws on this plan (:meth:`LabLaw.planned`)
+        self.sampled: dict = {}
         self._extend(horizon)
 
     def _extend(self, T):
@@ -244,20 +246,30 @@ class LabLaw(DigitalLoop):
         self._block = (-1, None, None)
 
     _BLOCK = 4096
+    #: Plan blocks kept per (period, delay): 64 blocks of 4096 samples, 262 s at 1 kHz (21 MB).
+    _CACHED = 64
 
     def planned(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """x*(t_k) (8,) and the held feedforward (2,) [A] for the command computed at sample k.
 
         The plan is evaluated in vectorised blocks of samples (a Python loop per sample would cost
-        more than MuJoCo's stepping).
+        more than MuJoCo's stepping), kept on the :class:`Plan` (the last :attr:`_CACHED` blocks):
+        the laws of one cached design (:func:`planned_design`: every seed and every plant of a
+        Monte-Carlo with the design on nominal parameters) evaluate it once.
         """
         b = k // self._BLOCK
         if self._block[0] != b:
             h = self.period
-            t = (b * self._BLOCK + np.arange(self._BLOCK)) * h
-            xs, _ = self.plan.at(t)
-            _, uff = self.plan.at(t + (1.5 if self.delay else 0.5) * h)
-            self._block = (b, xs, uff)
+            key = (h, self.delay, b)
+            cache = self.plan.sampled          # the plan is shared by its design's laws
+            if key not in cache:
+                t = (b * self._BLOCK + np.arange(self._BLOCK)) * h
+                xs, _ = self.plan.at(t)
+                _, uff = self.plan.at(t + (1.5 if self.delay else 0.5) * h)
+                if len(cache) >= self._CACHED:
+                    cache.pop(next(iter(cache)))
+                cache[key] = (xs, uff)
+            self._block = (b, *cache[key])
         j = k - b * self._BLOCK
         return self._block[1][j], self._block[2][j]
 

@@ -22,6 +22,7 @@ steppers set ``timestep`` and ``integrator``. ``mj_forward``'s qacc depends on n
 
 from __future__ import annotations
 
+import functools
 import threading
 
 import mujoco
@@ -235,7 +236,7 @@ class MujocoPlant(Plant):
         lag = law.drive.lag_mask is not None
         if lag and getattr(arm, "current_loop", None) != law.drive.bandwidth:
             # the drive's current loop as the actuators' filter dynamics: one mj_step call a sample
-            arm = prepare_arm(self.params, MujocoArm(self.params, current_loop=law.drive.bandwidth))
+            arm = prepare_arm(self.params, _filtered_arm(self.params, law.drive.bandwidth, threading.get_ident()))
         loop = CompiledMujocoLoop(arm, law, sch.step, sch.sample_every, x0, integrator)
         out = loop.run(sch.n // sch.sample_every)
         rec = out["rec"]
@@ -309,6 +310,13 @@ class _HeldMujoco:
         return {"solver": f"mj_step ({self.integrator}), {self.sch.sample_every} steps per sample", "dt": self.dt,
                 "integrator": self.integrator, "nsteps": self.sch.n, "mujoco_version": mujoco.__version__,
                 "warnings": self.arm.warnings()}
+
+
+@functools.lru_cache(maxsize=8)
+def _filtered_arm(params: ArmParams, bandwidth: float, thread: int) -> MujocoArm:
+    """The arm with the drive's current loop as actuator dynamics, compiled once per parameters and
+    thread (``prepare_arm`` resets it for each run; a thread's runs are sequential)."""
+    return MujocoArm(params, current_loop=bandwidth)
 
 
 def x_from_qpos_qvel(arm: MujocoArm, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
