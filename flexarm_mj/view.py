@@ -9,8 +9,9 @@ is far slower than real time (the overlay shows the rate). **Playback** computes
 (analytic engine, with progress) and replays it in real time (``--speed`` × wall clock). ``auto``
 (default) is live for a sampled law, playback otherwise. ``--once`` closes the viewer when the
 simulated (live) or played-back time reaches ``--duration``, and in live mode prints the achieved
-real-time factor (paced to the wall clock, so at most 1) and the loop's capacity (simulated time over
-the wall time spent stepping). Without a display: one line on stderr, exit code 2.
+real-time factor (the loop is paced to the wall clock: simulated time against the clock each frame
+asked for, after the first second, 1.00 when it keeps up, and the largest lag) and the loop's
+capacity (simulated time over the wall time spent stepping). Without a display: one line on stderr, exit code 2.
 
 Examples::
 
@@ -135,20 +136,24 @@ def _show(handle, args, live, loop, result, model, data) -> None:
         viewer.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         viewer.cam.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "overview")
         t0 = time.perf_counter()
+        mark, lag = None, 0.0
         print(f"{'live' if live else 'playback'}: {args.case} {args.controller} at {args.speed:g}× real time; "
               "close the window to quit", file=sys.stderr, flush=True)
         while viewer.is_running():
-            tw = (time.perf_counter() - t0) * args.speed
+            frame = time.perf_counter()
+            tw = (frame - t0) * args.speed
             if live:
                 ts = loop.step(min(tw, args.duration))
                 viewer.set_texts((None, None, "case\ncontroller\nsim time\nrate",
                                   f"{args.case}\n{args.controller} (live, {loop.label})\n{ts:8.4f} s\n"
                                   f"{ts / max(tw / args.speed, 1e-9):.2g} x real time"))
+                target = min(tw, args.duration)
+                if mark is None and tw >= 1.0:
+                    mark = (ts, target)        # the steady rate leaves the window's start-up out
+                elif mark is not None:
+                    lag = max(lag, target - ts)
                 if args.once and ts >= args.duration - 1e-9:
-                    wall = time.perf_counter() - t0
-                    print(f"live: {ts:.3f} s simulated in {wall:.3f} s of wall time = {ts / wall:.2f}x real time "
-                          f"(paced); the loop stepped {loop.busy:.3f} s of it: capacity "
-                          f"{ts / max(loop.busy, 1e-9):.1f}x real time", file=sys.stderr, flush=True)
+                    _report(ts, time.perf_counter() - t0, mark, target, lag, loop.busy)
                     break
             else:
                 if tw > result.t[-1]:
@@ -163,7 +168,18 @@ def _show(handle, args, live, loop, result, model, data) -> None:
                                   f"{args.case}\n{args.controller} (playback)\n{tw:6.2f} s\n"
                                   f"{e1:+.4f} rad\n{e3:+.4f} rad"))
             viewer.sync()
-            time.sleep(1 / 60)
+            time.sleep(max(0.0, 1 / 60 - (time.perf_counter() - frame)))      # 60 frames a second at most
+
+
+def _report(ts: float, wall: float, mark, target: float, lag: float, busy: float) -> None:
+    """The live run's real-time factor on stderr: simulated time against the clock each frame asked
+    for (after the first second: 1.00 when the loop keeps up), the largest lag behind it, and the
+    capacity, simulated time over the wall time spent stepping."""
+    steady = ""
+    if mark is not None and target > mark[1]:
+        steady = f", {(ts - mark[0]) / (target - mark[1]):.2f}x after the first second (largest lag {lag * 1e3:.0f} ms)"
+    print(f"live: {ts:.3f} s simulated in {wall:.3f} s of wall time{steady}; the loop stepped {busy:.3f} s of it: "
+          f"capacity {ts / max(busy, 1e-9):.1f}x real time", file=sys.stderr, flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -122,8 +122,9 @@ class CompiledMujocoLoop:
             self._w0, self._W = k, self.inputs.next(self.block)
         return self._W
 
-    def samples(self, n: int, rec: np.ndarray) -> None:
-        """``n`` samples, each followed by its physics steps; their records into ``rec`` (n, n_rec)."""
+    def samples(self, n: int, rec: np.ndarray, check: bool = True) -> None:
+        """``n`` samples, each followed by its physics steps; their records into ``rec`` (n, n_rec),
+        checked (:meth:`_check`) unless ``check`` is False."""
         m, d = self.arm.model, self.arm.data
         ctrl, step, every, lag = d.ctrl, mujoco.mj_step, self.every, self.st.lag and not self.filtered
         done = 0
@@ -148,7 +149,8 @@ class CompiledMujocoLoop:
             self.k += cnt
             self.j += cnt * every
             done += cnt
-            self._check(rec[done - cnt:done])
+            if check:
+                self._check(rec[done - cnt:done])
 
     def _check(self, rec) -> None:
         """The Python loop's guards, once per block: blow-up, a non-finite command, MuJoCo's warnings."""
@@ -170,7 +172,8 @@ class CompiledMujocoLoop:
         ns = n // self.every
         if not hasattr(self, "_rec") or self._rec.shape[0] < ns:
             self._rec = np.empty((max(ns, 1), self.n_rec))
-        self.samples(ns, self._rec)
+        # the viewer checks the state at every look; the records and MuJoCo's warnings once a second
+        self.samples(ns, self._rec, check=self.k // 1000 != (self.k + ns) // 1000)
 
     def run(self, ns: int) -> dict:
         """``ns`` samples from the start: {"rec": records (ns, n_rec), "x_end": the state after them}."""
