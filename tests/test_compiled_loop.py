@@ -186,3 +186,17 @@ def test_the_viewers_arm_carries_the_current_loop_and_runs_the_engines_loop():
     np.testing.assert_allclose(arm.x(), r.x[-1], rtol=0, atol=1e-9)
     with pytest.raises(fm.ParameterError, match="current_loop"):      # the engine's paths write ctrl
         fm.simulate("case2", "pd", engine="mujoco", duration=0.01, arm=arm)
+
+
+def test_a_law_with_its_command_overridden_runs_the_python_loop():
+    """The compiled form is LabLaw.command's formula: a law whose command is replaced (as the margin
+    tests of tests/test_loop_analysis.py do) must not run it."""
+    import copy
+
+    case = fm.get_case("case2")
+    law = fm.make_controller("lab", case.default_params(), reference=case.reference, start_pose=tuple(case.x0[0::2]))
+    s = copy.copy(law)
+    s.command = lambda k, t, xhat, run: np.zeros(2)
+    assert fm.simulate("case2", s, duration=0.01).info["loop"] == "python"
+    with pytest.raises(fm.ParameterError, match="overridden"):
+        fm.simulate("case2", s, duration=0.01, loop="compiled")

@@ -55,7 +55,7 @@ from ..control.lab import command_form
 from ..errors import SimulationError
 from ..forms import ARM_FIELDS, arm_vector
 from ..hardware.drive import DriveParams, hold_form, lag_mean
-from ..hardware.sensors import measure_form
+from ..hardware.sensors import Sensors, measure_form
 from .base import check_trajectory
 
 __all__ = ["compiled_unsupported", "Structure", "structure", "constants", "sample_terms", "SampleInputs",
@@ -74,8 +74,13 @@ def compiled_unsupported(law, scheme: str = "ros2") -> str:
 
     if not isinstance(law, LabLaw):
         return f"controller {law.name!r} ({type(law).__name__}) has no compiled sample form (only 'lab' on cases 1, 2)"
-    if not isinstance(law.drive, DriveParams) or law.drive.mode != "current":
+    for name in ("command", "planned", "start"):     # the compiled form is these methods' formula, not an override's
+        if getattr(getattr(law, name, None), "__func__", None) is not getattr(LabLaw, name):
+            return f"the law's {name}() is not LabLaw's (overridden): its compiled form would not be the law"
+    if type(law.drive) is not DriveParams or law.drive.mode != "current":
         return "the compiled loop runs the current-mode drive only"
+    if type(law.sensors) is not Sensors:
+        return f"the compiled loop reads the package's Sensors only, not {type(law.sensors).__name__}"
     if scheme != "ros2":
         return f"the compiled loop integrates with ros2 only, not {scheme!r}"
     return ""
