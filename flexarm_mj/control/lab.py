@@ -48,8 +48,8 @@ from .digital import DigitalLoop
 from .flat import FlatTracking
 from .lab_search import Budget, LabDesign, LoopModel, search_weight
 
-__all__ = ["Q0", "command_form", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "LabLaw", "CHECK_POSES",
-           "MISMATCH"]
+__all__ = ["Q0", "command_form", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "LabLaw",
+           "CHECK_POSES", "MISMATCH"]
 
 #: Relative state weights of the lab LQR (scaled by w).
 Q0 = np.diag([1e5, 1.0, 1e5, 1.0, 1e3, 0.01, 1e3, 0.01])

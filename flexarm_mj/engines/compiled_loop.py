@@ -44,7 +44,6 @@ the case-3 law with its voltage source, a voltage-mode drive) run the Python loo
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from functools import lru_cache
 

@@ -5,13 +5,14 @@ The sample — encoders, law, drive, the current loop's per-step means — is th
 same one), evaluated in CasADi's virtual machine through a ``FunctionBuffer``: its inputs are bound
 once to MuJoCo's own ``qpos``/``qvel`` memory and its first output to ``ctrl``, so a sample is one
 call without argument conversion, two small copies (its inputs in, its record out: binding a new
-buffer costs more than copying into a bound one) and its ``mj_step`` calls. MuJoCo's stepping itself cannot move into the VM (it is C called from Python, and
-a CasADi callback into Python would cost more than the law), so the floor of this loop is the
-Python call overhead of ``mj_step``: one call per physics step when the current loop's lag gives
-each step its own mean current through ``ctrl``, one ``mj_step(nstep)`` call per sample when the arm
-carries the current loop as its actuators' exact filter dynamics (``MujocoArm(current_loop=f)``:
-the activation starts each hold at the first step's mean and decays as the later steps' means do,
-the same currents up to rounding). ``docs/speed.md`` has the measured split.
+buffer costs more than copying into a bound one) and its ``mj_step`` calls. MuJoCo's stepping
+itself cannot move into the VM (it is C called from Python, and a CasADi callback into Python
+would cost more than the law), so the floor of this loop is the Python call overhead of
+``mj_step``: one call per physics step when the current loop's lag gives each step its own mean
+current through ``ctrl``, one ``mj_step(nstep)`` call per sample when the arm carries the current
+loop as its actuators' exact filter dynamics (``MujocoArm(current_loop=f)``: the activation starts
+each hold at the first step's mean and decays as the later steps' means do, the same currents up
+to rounding). ``docs/speed.md`` has the measured split.
 
 :class:`CompiledMujocoLoop` serves the sampled stepper's runs (:meth:`run`) and the live viewer
 (:meth:`advance`, the interface of :class:`~flexarm_mj.engines.sampled.HeldLoop`).

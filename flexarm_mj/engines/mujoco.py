@@ -228,7 +228,8 @@ class MujocoPlant(Plant):
         return why
 
     def compiled_run(self, law, sch, x0, options):
-        """The compiled law between ``mj_step`` calls (:class:`~flexarm_mj.engines.compiled_mujoco.CompiledMujocoLoop`)."""
+        """The compiled law between ``mj_step`` calls
+        (:class:`~flexarm_mj.engines.compiled_mujoco.CompiledMujocoLoop`) and the run's info."""
         from .compiled_mujoco import CompiledMujocoLoop
 
         integrator = options.get("integrator", "implicitfast")
