@@ -29,7 +29,7 @@ from flexarm_mj.sweep.tasks import TASK_MAX_S, batch_plan, deal  # noqa: E402
 from flexarm_mj.sweep.table import CHUNKS, RESULTS, stored_rows  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-FIGURES = [m for m in METRICS if m != "wall_s"]
+FIGURES = METRICS[:METRICS.index("wall_s")]   # the windowed errors, IAEs and peak currents
 # Loose solver tolerances keep the runs short (~0.03 s); the sweep must reproduce them exactly all the same.
 FAST = {"rtol": 1e-3, "atol": 1e-3, "dt_out": 0.01}
 # 32 points of case 1 (0.5 s each): the worker-kill and driver-kill sweeps.

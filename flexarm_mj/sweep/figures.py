@@ -37,7 +37,10 @@ def metric_label(metric: str, absolute: bool = False) -> str:
         name = f"|{metric}|" if absolute else metric
         what = "highest error in the window" if metric[0] == "e" else "IAE over the window"
         return f"{what} {name} ({STATE_NAMES[k]}) [{unit}]"
-    return {"peak_i1": "peak |i1| [A]", "peak_i2": "peak |i2| [A]", "wall_s": "wall time per run [s]"}[metric]
+    return {"peak_i1": "peak |i1| [A]", "peak_i2": "peak |i2| [A]", "wall_s": "wall time per run [s]",
+            "peak_V1": "peak |V1| [V]", "peak_V2": "peak |V2| [V]", "i_max1": "drive limit i_max of motor 1 [A]",
+            "i_max2": "drive limit i_max of motor 2 [A]", "V_max1": "drive limit V_max of motor 1 [V]",
+            "V_max2": "drive limit V_max of motor 2 [V]"}[metric]
 
 
 def cell_values(table: dict, metric: str, x: str, y: str):

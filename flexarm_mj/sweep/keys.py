@@ -11,8 +11,12 @@ import numpy as np
 __all__ = ["point_settings", "point_key", "METRICS"]
 
 #: The metric columns of a row, with units: signed highest error in the window (as
-#: SimResult.max_error), IAE over the window, peak currents over the run, wall time of the run.
-METRICS = ([f"e{k}" for k in range(1, 9)] + [f"iae{k}" for k in range(1, 9)] + ["peak_i1", "peak_i2", "wall_s"])
+#: SimResult.max_error), IAE over the window, peak currents over the run, wall time of the run,
+#: then the drive columns: peak |V| per motor over the run [V] (NaN without a voltage trace) and the
+#: drive limits of the run, i_max [A] and V_max [V] per motor (NaN for a run without a drive: the
+#: continuous laws).
+METRICS = ([f"e{k}" for k in range(1, 9)] + [f"iae{k}" for k in range(1, 9)] + ["peak_i1", "peak_i2", "wall_s"]
+           + ["peak_V1", "peak_V2", "i_max1", "i_max2", "V_max1", "V_max2"])
 
 
 def _plain(v):

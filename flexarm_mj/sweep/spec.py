@@ -47,12 +47,17 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ParameterError
+from .montecarlo import check_design_applies, parse_design, parse_requirements, relative_nominal
 
 __all__ = ["SweepSpec", "Point", "DISTRIBUTIONS", "load_spec", "parse_spec"]
 
 #: Distributions of ``[random]`` and their parameters.
-DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "sd"), "loguniform": ("low", "high")}
-_TOP = {"case", "controller", "engine", "model", "duration", "window", "batch", "npz", "fixed", "grid", "random"}
+#: ``uniform_rel``: nominal × U(1 − rel, 1 + rel), 0 < rel < 1, the nominal being the case's default
+#: parameter (:func:`flexarm_mj.sweep.montecarlo.relative_nominal`).
+DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "sd"), "loguniform": ("low", "high"),
+                 "uniform_rel": ("rel",)}
+_TOP = {"case", "controller", "engine", "model", "duration", "window", "batch", "npz", "fixed", "grid", "random",
+        "design", "requirements"}
 _COMMON_CONTROLLER = ("gain", "point", "current_limit")
 _NOT_SWEPT_ENGINE = ("progress", "arm")
 _DRAWABLE = ("current_limit", "rtol", "atol", "dt_out", "dt")
@@ -100,11 +105,28 @@ class SweepSpec:
     random: dict = field(default_factory=dict)
     n: int = 0
     seed: int = 0
+    design: dict | None = None
+    requirements: dict = field(default_factory=dict)
 
     @property
     def inputs(self) -> list[str]:
-        """Names of the input columns: the grid keys, then the random keys."""
-        return list(self.grid) + list(self.random)
+        """Names of the input columns: the grid keys, the random keys, then ``noise_seed`` when the
+        points get derived noise seeds (:mod:`flexarm_mj.sweep.montecarlo`)."""
+        from .montecarlo import NOISE_SEED
+
+        return list(self.grid) + list(self.random) + ([NOISE_SEED] if self.derives_noise_seeds else [])
+
+    @property
+    def derives_noise_seeds(self) -> bool:
+        """Whether each point with sensor noise gets its own seed (``noise`` set, ``seed`` not)."""
+        from .montecarlo import derives_noise_seeds
+
+        return derives_noise_seeds(self.fixed, self.grid)
+
+    @property
+    def monte_carlo(self) -> bool:
+        """A spec with ``[random]`` draws (the sweep then writes the robustness report)."""
+        return self.n > 0
 
     @property
     def size(self) -> int:
@@ -118,6 +140,7 @@ class SweepSpec:
     def points(self) -> list[Point]:
         """Every point, in table order (the grid in the spec's key order, the draws fastest)."""
         from .keys import point_key, point_settings
+        from .montecarlo import NOISE_SEED, point_noise_seed
 
         draws = self.draws()
         out = []
@@ -127,7 +150,14 @@ class SweepSpec:
             for s in samples:
                 inputs = dict(zip(self.grid, combo))
                 inputs.update({k: float(v[s]) for k, v in draws.items()})
-                settings = point_settings(self, {**self.fixed, **inputs})
+                values = {**self.fixed, **inputs}
+                if self.derives_noise_seeds:
+                    inputs[NOISE_SEED] = point_noise_seed(self, values, len(out), s)
+                    if inputs[NOISE_SEED] >= 0:
+                        values["seed"] = inputs[NOISE_SEED]
+                settings = point_settings(self, values)
+                if self.design is not None:     # only then: the keys of other sweeps stay as they were
+                    settings["design"] = dict(self.design)
                 out.append(Point(len(out), s, inputs, settings, point_key(settings)))
         return out
 
@@ -143,6 +173,8 @@ class SweepSpec:
                 out[key] = rng.uniform(d["low"], d["high"], self.n)
             elif d["dist"] == "normal":
                 out[key] = rng.normal(d["mean"], d["sd"], self.n)
+            elif d["dist"] == "uniform_rel":
+                out[key] = d["nominal"] * rng.uniform(1.0 - d["rel"], 1.0 + d["rel"], self.n)
             else:
                 out[key] = np.exp(rng.uniform(math.log(d["low"]), math.log(d["high"]), self.n))
         return out
@@ -242,6 +274,7 @@ def parse_spec(data: dict) -> SweepSpec:
         raise ParameterError(f"npz must be true or false, got {npz!r}")
     fixed = _flatten(data.get("fixed", {}), "fixed", lambda v: False)
     grid = _flatten(data.get("grid", {}), "grid", lambda v: False)
+    design = parse_design(data, fixed, case.name, controller, grid)
     rnd = _flatten(data.get("random", {}), "random", lambda v: "dist" in v)
     if "grid" in data and not grid:
         raise ParameterError("[grid] is empty: list at least one key with values")
@@ -260,19 +293,24 @@ def parse_spec(data: dict) -> SweepSpec:
         if not rnd:
             raise ParameterError("[random] lists no key to draw")
         dists = {k: _distribution(k, d) for k, d in rnd.items()}
+        for k, d in dists.items():
+            if d["dist"] == "uniform_rel":
+                d["nominal"] = relative_nominal(k, case.name)
     if not grid and not dists:
         raise ParameterError("nothing to sweep: give a [grid] or a [random] table")
     both = sorted((set(grid) & set(dists)) | (set(fixed) & (set(grid) | set(dists))))
     if both:
         raise ParameterError(f"key {both[0]!r} is given in more than one of [fixed], [grid], [random]")
+    requirements = parse_requirements(data, bool(dists))
     spec = SweepSpec(case.name, controller, engine, model, duration, window, batch, npz, fixed, grid, dists,
-                     n, seed)
+                     n, seed, design, requirements)
     for key in list(fixed) + list(grid) + list(dists):
         kind = spec.kind(key)
         if key in dists and kind not in ("arm", "motor") and key not in _DRAWABLE:
             raise ParameterError(f"[random] {key!r}: only numeric settings can be drawn (ArmParams and motor "
                                  f"fields, {', '.join(_DRAWABLE)})")
     _check_values(spec)
+    check_design_applies(spec)
     return spec
 
 
@@ -288,6 +326,8 @@ def _distribution(key: str, d) -> dict:
         raise ParameterError(f"[random] {key!r}: distribution {name!r} takes exactly "
                              f"{', '.join(DISTRIBUTIONS[name])}, got {', '.join(sorted(set(d) - {'dist'}))}")
     out = {"dist": name} | {p: _number(f"{key}.{p}", d[p]) for p in DISTRIBUTIONS[name]}
+    if name == "uniform_rel" and not 0 < out["rel"] < 1:
+        raise ParameterError(f"[random] {key!r}: rel must be in (0, 1) (a fraction of the nominal), got {out['rel']!r}")
     if name == "normal" and not out["sd"] > 0:
         raise ParameterError(f"[random] {key!r}: sd must be > 0, got {out['sd']!r}")
     if name in ("uniform", "loguniform") and not out["low"] < out["high"]:

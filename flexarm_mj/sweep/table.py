@@ -28,6 +28,7 @@ import numpy as np
 
 from ..fileio import TMP_PREFIX, atomic_path
 from .keys import METRICS
+from .montecarlo import NOISE_SEED
 
 __all__ = ["RESULTS", "CHUNKS", "columns", "write_chunk", "stored_rows", "merge", "read_table", "schema"]
 
@@ -47,6 +48,9 @@ def schema(spec):
 
     cols = [("point", pa.int64()), ("sample", pa.int64())]
     for k in spec.inputs:
+        if k == NOISE_SEED:           # the derived noise seed of each point (flexarm_mj.sweep.montecarlo)
+            cols.append((k, pa.int64()))
+            continue
         numeric = k in spec.random or _numeric(spec.grid[k])
         cols.append((k, pa.float64() if numeric else pa.string()))
     cols += [("status", pa.string()), ("message", pa.string())]

@@ -31,9 +31,11 @@ def run_point(settings: dict, npz_dir: str | None = None) -> dict:
     row = {m: float("nan") for m in METRICS}
     t0 = time.perf_counter()
     try:
-        opts = dict(settings["controller_options"]) | dict(settings["engine_options"])
+        opts = _integers(settings["controller"], settings["controller_options"]) | dict(settings["engine_options"])
         if settings["motor"] is not None:
             opts["motor"] = DCMotorParams(**settings["motor"])
+        if settings.get("design") is not None:      # the spec's design parameters (docs/sweeps.md)
+            opts["design_params"] = ArmParams(**settings["design"])
         r = simulate(settings["case"], settings["controller"], settings["engine"],
                      params=ArmParams(**settings["arm"]), duration=settings["duration"], model=settings["model"],
                      **opts)
@@ -44,6 +46,7 @@ def run_point(settings: dict, npz_dir: str | None = None) -> dict:
         row.update(zip(METRICS[:8], map(float, metrics.max_error(t_w, e_w, None))))
         row.update(zip(METRICS[8:16], map(float, metrics.iae(t_w, e_w, None))))
         row.update(zip(("peak_i1", "peak_i2"), map(float, r.peak_current())))
+        row.update(_drive_columns(r))
         if npz_dir is not None and settings.get("npz"):
             from pathlib import Path
 
@@ -55,6 +58,40 @@ def run_point(settings: dict, npz_dir: str | None = None) -> dict:
         row["status"], row["message"] = "error", f"{type(exc).__name__}: {exc}".splitlines()[0]
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def _drive_columns(r) -> dict:
+    """peak |V| per motor [V] and the run's drive limits i_max [A], V_max [V] per motor (from
+    ``SimResult.info``, where a sampled run records its drive; NaN where the run has none)."""
+    import numpy as np
+
+    nan2 = (float("nan"), float("nan"))
+    peak_v = r.peak_voltage()
+    out = dict(zip(("peak_V1", "peak_V2"), nan2 if peak_v is None else map(float, peak_v)))
+    for name in ("i_max", "V_max"):
+        lim = r.info.get(name)
+        vals = nan2 if lim is None else np.broadcast_to(np.asarray(lim, float), (2,))
+        out.update({f"{name}1": float(vals[0]), f"{name}2": float(vals[1])})
+    return out
+
+
+def _integers(controller: str, options: dict) -> dict:
+    """The controller options with an integer default (e.g. the ``lab`` noise ``seed``) back as
+    integers: the settings hold every number as a float (so that 400 and 400.0 are one key)."""
+    import inspect
+
+    from ..control import REGISTRY
+
+    out = dict(options)
+    try:
+        defaults = inspect.signature(REGISTRY[controller].factory).parameters
+    except (KeyError, TypeError, ValueError):
+        return out
+    for k, v in out.items():
+        d = defaults[k].default if k in defaults else None
+        if isinstance(d, int) and not isinstance(d, bool) and isinstance(v, float) and v.is_integer():
+            out[k] = int(v)
+    return out
 
 
 def run_batch(items: list, npz_dir: str | None = None) -> dict:
