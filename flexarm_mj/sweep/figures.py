@@ -135,7 +135,8 @@ def histogram(table: dict, metric: str, path, by: str | None = None, title: str 
 def write_figures(out, spec, metrics=("e3",)) -> list[Path]:
     """The standard figures of a finished sweep in ``out``: heatmaps when the grid has two or more
     axes of ≥ 2 values (the first two; worst case over the others and the draws), histograms when
-    ``[random]`` draws ≥ 2 runs per grid point. Returns the paths written."""
+    ``[random]`` draws ≥ 2 runs per grid point, and for a Monte-Carlo spec the robustness
+    report's histograms and ECDFs. Returns the paths written."""
     out = Path(out)
     table = read_table(out)
     axes = [k for k, v in spec.grid.items() if len(v) >= 2 and k in table and table[k].dtype != object]
@@ -147,6 +148,10 @@ def write_figures(out, spec, metrics=("e3",)) -> list[Path]:
         if spec.n >= 2:
             by = axes[0] if axes else (next(iter(spec.grid)) if spec.grid else None)
             paths.append(histogram(table, m, out / f"histogram_{m}.png", by=by, title=title))
+    if spec.monte_carlo:           # the robustness report's figures (flexarm_mj.sweep.robustness_figures)
+        from .robustness_figures import write_robustness_figures
+
+        paths += write_robustness_figures(out, spec)
     return paths
 
 

@@ -293,6 +293,11 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
         if cluster is not None:
             cluster.close()
     counts = _counts(out)
+    if spec.monte_carlo:       # the robustness report beside the table (flexarm_mj.sweep.robustness)
+        from .robustness import write_report
+
+        for path in write_report(out, spec):
+            say(f"robustness: {path}")
     say(f"sweep: {n_rows} rows ({', '.join(f'{k} {v}' for k, v in counts.items())}), computed {len(todo)}, "
         f"reused {reused}, {failed} failed this run → {out / RESULTS}")
     return SweepReport(out / RESULTS, len(points), len(todo), reused, counts, time.perf_counter() - t0,
@@ -366,4 +371,5 @@ def _counts(out: Path) -> dict:
 def _spec_dict(spec: SweepSpec) -> dict:
     return {"case": spec.case, "controller": spec.controller, "engine": spec.engine, "model": spec.model,
             "duration": spec.duration, "window": list(spec.window), "batch": spec.batch, "npz": spec.npz,
-            "fixed": spec.fixed, "grid": spec.grid, "random": spec.random, "n": spec.n, "seed": spec.seed}
+            "fixed": spec.fixed, "grid": spec.grid, "random": spec.random, "n": spec.n, "seed": spec.seed,
+            "design": spec.design, "requirements": spec.requirements}
