@@ -11,20 +11,9 @@ from ..fileio import save_figure
 from ..names import POS, STATE_NAMES
 from .keys import METRICS
 from .table import read_table
+from .units import UNITS, label
 
 __all__ = ["UNITS", "label", "metric_label", "cell_values", "heatmap", "histogram", "write_figures", "compare_heatmaps"]
-
-#: Units of the sweepable settings (axis labels).
-UNITS = {"M1": "kg", "M2": "kg", "L1": "m", "L2": "m", "g": "m/s²", "kt": "N m/A", "ks": "N m/rad",
-         "bs": "N m s/rad", "ka": "N m s/rad", "bv": "N m s/rad", "J": "kg m²", "current_limit": "A",
-         "motor.R": "Ω", "motor.L": "H", "motor.ke": "V s/rad", "motor.V": "V", "motor.ramp": "s",
-         "motor.V_max": "V", "motor.i_max": "A", "dt_out": "s", "dt": "s", "rtol": "1", "atol": "rad, rad/s"}
-
-
-def label(key: str) -> str:
-    """Axis label of a setting with its unit, e.g. ``"L2 [m]"``."""
-    return f"{key} [{UNITS[key]}]" if key in UNITS else key
-
 
 def metric_label(metric: str, absolute: bool = False) -> str:
     """Label of a metric column with its unit, e.g. ``"|e3| (θ2) [rad]"``."""

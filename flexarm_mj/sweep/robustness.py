@@ -129,7 +129,7 @@ def robustness(table: dict, spec) -> dict:
 
 
 def _unit(key: str) -> str:
-    from .figures import UNITS
+    from .units import UNITS
 
     return f" {UNITS[key]}" if key in UNITS and UNITS[key] != "1" else ""
 
