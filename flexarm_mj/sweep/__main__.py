@@ -15,6 +15,8 @@ outputs (in --out, default sweeps/<spec name>):
   results.parquet              one row per point (docs/sweeps.md lists the columns and units)
   spec.json                    the validated spec
   heatmap_<metric>_<x>_<y>.png with a grid of >= 2 axes;  histogram_<metric>.png with [random]
+  robustness.json, .md         with [random]: the robustness report and its verdict; with its
+  robustness_histograms.png, robustness_ecdf.png   figures
   npz/<key>.npz                with npz = true in the spec
 
 exit codes: 0 done (unstable or failed points are rows of the table), 2 bad input (one line on

@@ -34,6 +34,12 @@ Keys of ``[fixed]``, ``[grid]`` and ``[random]`` (one naming, checked before any
 The arm of a point is the case's default parameters (``Case.default_params``: Table 1, or the
 L2 = 0.05 m, M2 = 1 kg variant for cases 2–3 — what :func:`flexarm_mj.simulate` uses) with the
 point's ArmParams fields replaced.
+
+Monte-Carlo entries (:mod:`flexarm_mj.sweep.montecarlo`): ``design = "nominal"`` under
+``[fixed]`` or a ``[design]`` table (the parameters the controller is designed on), derived noise
+seeds when ``noise`` is set without ``seed``, ``[requirements]`` (``e1_max``, ``e3_max`` [rad],
+``yield``) for the robustness report, and ``dist = "uniform_rel"`` (``rel``: ±rel around the
+nominal value).
 """
 
 from __future__ import annotations

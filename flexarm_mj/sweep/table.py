@@ -9,12 +9,16 @@ point           int64      index of the point in the sweep
 sample          int64      Monte-Carlo draw 0 … n−1 (−1 without ``[random]``)
 <inputs>        float64    each ``[grid]``/``[random]`` key, named as in the spec, SI units
                 or string  (a string column for non-numeric settings such as ``gain``)
+noise_seed      int64      the point's derived ``lab`` noise seed (−1: no noise), only when the
+                           spec derives them (:mod:`flexarm_mj.sweep.montecarlo`)
 status          string     ``ok``, ``unstable`` (the run diverged) or ``error`` (message kept)
 message         string     first line of the failure ("" when ok)
 e1 … e8         float64    signed highest error x̃ − x in the window [rad, rad/s]
 iae1 … iae8     float64    ∫|e| dt over the window [rad·s, rad]
 peak_i1, _i2    float64    max |i| of motor 1, 2 over the run [A]
 wall_s          float64    wall time of the run on its worker [s]
+peak_V1, _V2    float64    max |V| of motor 1, 2 over the run [V] (NaN without voltages)
+i_max1 … V_max2 float64    the run's drive limits per motor [A], [V] (NaN without a drive)
 key             string     content hash of the point's full settings (package version included)
 ==============  =========  ==============================================================
 """
