@@ -265,7 +265,7 @@ def report(args, res, pool_res, serial, ceilings, loads, total_s) -> list[str]:
                      f"{_med(r2, 'merge_s'):.2f} | {_med(r2, 'warmup_s'):.2f} |")
     # figures of the sweep = the same points run in this process
     t = res[(32, 2)][0]["table"]
-    figs = [m for m in METRICS if m != "wall_s"]
+    figs = METRICS[:METRICS.index("wall_s")]       # e1…e8, iae1…iae8, peak_i1, peak_i2 (pd has no drive columns)
     diff = max(abs(float(t[m][i]) - serial["rows"][i][m]) for m in figs for i in range(len(t["key"])))
     lines += ["", f"Per point in this process, one thread (32-point grid): the sweep's task body (`run_point`: run "
               f"+ row) {1e3 * serial['point']:.1f} ms, the plain `simulate` call {1e3 * serial['simulate']:.1f} ms, "

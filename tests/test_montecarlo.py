@@ -141,6 +141,7 @@ def test_verdict_follows_the_computed_fractions():
     pd = parse_spec({"case": "case2", "controller": "pd", "random": RANDOM})
     free = _table(["ok"] * 2, [0.0] * 2, [0.0] * 2, i_max=np.nan) | {"i_max2": np.full(2, np.nan)}
     assert robustness(free, pd)["verdict"] == "distributions only"
+    assert robustness(_table(["error"] * 2, [np.nan] * 2, [np.nan] * 2), pd)["verdict"] == "no run ok"
 
 
 @pytest.fixture(scope="module")

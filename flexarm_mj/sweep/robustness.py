@@ -17,7 +17,7 @@ Definitions (over all n runs of the table; a run that is not ``ok`` counts as ou
   ``[requirements]``).
 - verdict: ``meets`` when the fraction of runs inside both is at least ``yield`` (default 1:
   every run), ``misses`` otherwise, ``distributions only`` when neither limits nor requirements
-  apply.
+  apply, ``no run ok`` when no run finished ``ok``.
 """
 
 from __future__ import annotations
@@ -48,6 +48,7 @@ _VERDICT_TEXT = {
     "meets": "meets the stated yield: {inside:.1%} of {n} runs inside {what} (≥ {yield_:.1%} required)",
     "misses": "misses the stated yield: {inside:.1%} of {n} runs inside {what} (< {yield_:.1%} required)",
     "distributions only": "distributions only: no drive limits and no [requirements] to check",
+    "no run ok": "no run finished ok: {n} runs, none with figures to check",
 }
 
 
@@ -113,7 +114,9 @@ def robustness(table: dict, spec) -> dict:
     both = inside_limits & meets
     yield_ = float(req.get("yield", 1.0))
     frac = (lambda m: float(m.sum()) / n if n else 0.0)
-    if not (has_limits or has_req):
+    if not ok.any():
+        verdict = "no run ok"
+    elif not (has_limits or has_req):
         verdict = "distributions only"
     else:
         verdict = "meets" if frac(both) >= yield_ else "misses"
@@ -190,7 +193,7 @@ def render(rep: dict, spec) -> str:
     for col, q in rep["quantities"].items():
         what = q["what"].replace("|", "\\|")       # a literal bar inside a Markdown table cell
         if not q["runs"]:
-            lines.append(f"| {what} | {q['unit']} | no ok run with this quantity |||||||| ")
+            lines.append(f"| {what} | {q['unit']} | no ok run with this quantity |" + " – |" * 7)
             continue
         lines.append(f"| {what} | {q['unit']} | {_fmt(q['min'])} | {_fmt(q['p5'])} | {_fmt(q['p50'])} | "
                      f"{_fmt(q['p95'])} | {_fmt(q['p99'])} | {_fmt(q['max'])} | {_fmt(q.get('limit'))} | "
