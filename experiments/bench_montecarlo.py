@@ -4,11 +4,13 @@ Runs ``python -m flexarm_mj.sweep`` on ``experiments/specs/lab_montecarlo.toml``
 controller on case 2, 20 s runs, design on the nominal parameters, plant ks, bs, M2 uniform ±10 %,
 σ = 1 count of noise with a seed per draw) with its ``n`` cut to two sizes, on 2 local workers, as
 a child process timed from this one (the whole command: start-up, cluster, warm-up, the runs, the
-merge, the report and its figures). With wall(n) = fixed + n × per run:
+merge, the report and its figures). With wall(n) = fixed + n × per run, two estimates:
 
-- per run = (wall(n_large) − wall(n_small)) / (n_large − n_small), the 2-worker sweep's cost of
-  one more run;
-- fixed = wall(n_small) − n_small × per run, what any sweep of this spec pays once;
+- from the workers' clocks, on each sweep: per run = Σ ``wall_s`` / (2 n) (the rows' run times
+  shared by the 2 workers), fixed = wall − Σ ``wall_s`` / 2 (every second not spent running a
+  point on both workers: start-up, cluster, warm-up, idle tail, merge, report, figures);
+- from the two sizes: per run = (wall(n_large) − wall(n_small)) / (n_large − n_small), fixed =
+  wall(n_small) − n_small × per run (only meaningful when the machine's load was the same for both);
 - the 1000-run projection = fixed + 1000 × per run, against the issue's 3000 yardsticks.
 
 The yardstick is measured in this process before and after (10,000 ``mj_forward`` calls on
@@ -53,8 +55,9 @@ def sweep_wall(n: int, folder: Path) -> dict:
     if proc.returncode:
         raise SystemExit(f"the sweep failed ({proc.returncode}): {proc.stderr.strip()}")
     tab = read_table(out)
-    return {"n": n, "wall": wall, "point_s": float(np.mean(tab["wall_s"])), "ok": int((tab["status"] == "ok").sum()),
-            "files": sorted(p.name for p in out.iterdir())}
+    return {"n": n, "wall": wall, "point_s": float(np.mean(tab["wall_s"])), "sum_s": float(np.sum(tab["wall_s"])),
+            "ok": int((tab["status"] == "ok").sum()), "files": sorted(p.name for p in out.iterdir()),
+            "load": os.getloadavg()[0]}
 
 
 def main(argv=None) -> int:
@@ -78,14 +81,16 @@ def main(argv=None) -> int:
     lines = [f"# Lab Monte-Carlo through `python -m flexarm_mj.sweep` on 2 workers ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})",
              "", f"Yardstick (10k `mj_forward`, best of 3, this process): {1e3 * y0:.1f} ms before, {1e3 * y1:.1f} ms after; "
              f"1-minute load {load0:.2f} at the start, {os.getloadavg()[0]:.2f} at the end.", "",
-             "| draws | wall [s] | wall [yardsticks] | ok runs | a run on its worker (mean `wall_s`) [yardsticks] |",
-             "|---|---|---|---|---|"]
+             "| draws | wall [s] | wall [yardsticks] | ok runs | a run on its worker (mean `wall_s`) [yardsticks] "
+             "| per run, 2 workers [yardsticks] | fixed = wall − Σ `wall_s` / 2 [yardsticks] | 1000 runs projected [yardsticks] | load at the end |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in (small, large):
-        lines.append(f"| {r['n']} | {r['wall']:.1f} | {r['wall'] / y:.0f} | {r['ok']} | {r['point_s'] / y:.1f} |")
-    lines += ["", f"- per run (2 workers): {per:.2f} s = **{per / y:.1f} yardsticks**; fixed: {fixed:.1f} s = "
-              f"**{fixed / y:.0f} yardsticks** (start-up, cluster, warm-up, merge, report, figures)",
-              f"- 1000 runs projected: {proj:.0f} s = {proj / y:.0f} yardsticks "
-              f"({'within' if proj / y <= 3000 else 'above'} the issue's 3000)",
+        f = r["wall"] - r["sum_s"] / 2
+        lines.append(f"| {r['n']} | {r['wall']:.1f} | {r['wall'] / y:.0f} | {r['ok']} | {r['point_s'] / y:.1f} | "
+                     f"{r['point_s'] / 2 / y:.1f} | {f / y:.0f} | {(f + 500 * r['point_s']) / y:.0f} | {r['load']:.2f} |")
+    lines += ["", f"- from the two sizes: per run (2 workers) {per:.2f} s = **{per / y:.1f} yardsticks**; fixed "
+              f"{fixed:.1f} s = **{fixed / y:.0f} yardsticks**; 1000 runs projected: {proj:.0f} s = {proj / y:.0f} "
+              f"yardsticks ({'within' if proj / y <= 3000 else 'above'} the issue's 3000)",
               f"- written beside the table: {', '.join(large['files'])}", ""]
     text = "\n".join(lines)
     print(text)
