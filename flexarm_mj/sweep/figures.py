@@ -11,20 +11,9 @@ from ..fileio import save_figure
 from ..names import POS, STATE_NAMES
 from .keys import METRICS
 from .table import read_table
+from .units import UNITS, label
 
 __all__ = ["UNITS", "label", "metric_label", "cell_values", "heatmap", "histogram", "write_figures", "compare_heatmaps"]
-
-#: Units of the sweepable settings (axis labels).
-UNITS = {"M1": "kg", "M2": "kg", "L1": "m", "L2": "m", "g": "m/s²", "kt": "N m/A", "ks": "N m/rad",
-         "bs": "N m s/rad", "ka": "N m s/rad", "bv": "N m s/rad", "J": "kg m²", "current_limit": "A",
-         "motor.R": "Ω", "motor.L": "H", "motor.ke": "V s/rad", "motor.V": "V", "motor.ramp": "s",
-         "motor.V_max": "V", "motor.i_max": "A", "dt_out": "s", "dt": "s", "rtol": "1", "atol": "rad, rad/s"}
-
-
-def label(key: str) -> str:
-    """Axis label of a setting with its unit, e.g. ``"L2 [m]"``."""
-    return f"{key} [{UNITS[key]}]" if key in UNITS else key
-
 
 def metric_label(metric: str, absolute: bool = False) -> str:
     """Label of a metric column with its unit, e.g. ``"|e3| (θ2) [rad]"``."""
@@ -37,7 +26,10 @@ def metric_label(metric: str, absolute: bool = False) -> str:
         name = f"|{metric}|" if absolute else metric
         what = "highest error in the window" if metric[0] == "e" else "IAE over the window"
         return f"{what} {name} ({STATE_NAMES[k]}) [{unit}]"
-    return {"peak_i1": "peak |i1| [A]", "peak_i2": "peak |i2| [A]", "wall_s": "wall time per run [s]"}[metric]
+    return {"peak_i1": "peak |i1| [A]", "peak_i2": "peak |i2| [A]", "wall_s": "wall time per run [s]",
+            "peak_V1": "peak |V1| [V]", "peak_V2": "peak |V2| [V]", "i_max1": "drive limit i_max of motor 1 [A]",
+            "i_max2": "drive limit i_max of motor 2 [A]", "V_max1": "drive limit V_max of motor 1 [V]",
+            "V_max2": "drive limit V_max of motor 2 [V]"}[metric]
 
 
 def cell_values(table: dict, metric: str, x: str, y: str):
@@ -132,7 +124,8 @@ def histogram(table: dict, metric: str, path, by: str | None = None, title: str 
 def write_figures(out, spec, metrics=("e3",)) -> list[Path]:
     """The standard figures of a finished sweep in ``out``: heatmaps when the grid has two or more
     axes of ≥ 2 values (the first two; worst case over the others and the draws), histograms when
-    ``[random]`` draws ≥ 2 runs per grid point. Returns the paths written."""
+    ``[random]`` draws ≥ 2 runs per grid point, and for a Monte-Carlo spec the robustness
+    report's histograms and ECDFs. Returns the paths written."""
     out = Path(out)
     table = read_table(out)
     axes = [k for k, v in spec.grid.items() if len(v) >= 2 and k in table and table[k].dtype != object]
@@ -144,6 +137,10 @@ def write_figures(out, spec, metrics=("e3",)) -> list[Path]:
         if spec.n >= 2:
             by = axes[0] if axes else (next(iter(spec.grid)) if spec.grid else None)
             paths.append(histogram(table, m, out / f"histogram_{m}.png", by=by, title=title))
+    if spec.monte_carlo:           # the robustness report's figures (flexarm_mj.sweep.robustness_figures)
+        from .robustness_figures import write_robustness_figures
+
+        paths += write_robustness_figures(out, spec)
     return paths
 
 

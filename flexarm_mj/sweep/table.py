@@ -9,12 +9,16 @@ point           int64      index of the point in the sweep
 sample          int64      Monte-Carlo draw 0 … n−1 (−1 without ``[random]``)
 <inputs>        float64    each ``[grid]``/``[random]`` key, named as in the spec, SI units
                 or string  (a string column for non-numeric settings such as ``gain``)
+noise_seed      int64      the point's derived ``lab`` noise seed (−1: no noise), only when the
+                           spec derives them (:mod:`flexarm_mj.sweep.montecarlo`)
 status          string     ``ok``, ``unstable`` (the run diverged) or ``error`` (message kept)
 message         string     first line of the failure ("" when ok)
 e1 … e8         float64    signed highest error x̃ − x in the window [rad, rad/s]
 iae1 … iae8     float64    ∫|e| dt over the window [rad·s, rad]
 peak_i1, _i2    float64    max |i| of motor 1, 2 over the run [A]
 wall_s          float64    wall time of the run on its worker [s]
+peak_V1, _V2    float64    max |V| of motor 1, 2 over the run [V] (NaN without voltages)
+i_max1 … V_max2 float64    the run's drive limits per motor [A], [V] (NaN without a drive)
 key             string     content hash of the point's full settings (package version included)
 ==============  =========  ==============================================================
 """
@@ -28,6 +32,7 @@ import numpy as np
 
 from ..fileio import TMP_PREFIX, atomic_path
 from .keys import METRICS
+from .montecarlo import NOISE_SEED
 
 __all__ = ["RESULTS", "CHUNKS", "columns", "write_chunk", "stored_rows", "merge", "read_table", "schema"]
 
@@ -47,6 +52,9 @@ def schema(spec):
 
     cols = [("point", pa.int64()), ("sample", pa.int64())]
     for k in spec.inputs:
+        if k == NOISE_SEED:           # the derived noise seed of each point (flexarm_mj.sweep.montecarlo)
+            cols.append((k, pa.int64()))
+            continue
         numeric = k in spec.random or _numeric(spec.grid[k])
         cols.append((k, pa.float64() if numeric else pa.string()))
     cols += [("status", pa.string()), ("message", pa.string())]
