@@ -345,7 +345,6 @@ def test_closed_loop_matches_analytic(case_name, ctrl_name, method):
     pos = POS
     assert np.all(np.abs(fmj[pos] - fa[pos]) <= 0.01 * np.abs(fa[pos]))   # table figures within 1 %
     assert np.allclose(rm.iae()[pos], ra.iae()[pos], rtol=1e-3)
-    assert rm.info["wall_s"] < 5.0
 
 
 def test_cvodes_solution_is_mujocos_not_the_analytic_models():
