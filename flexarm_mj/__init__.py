@@ -10,6 +10,7 @@ from .dynamics import CORRECTED, PRINTED, ModelSpec
 from .errors import (CliError, DesignError, Interrupted, ParameterError, RenderUnavailable, SimulationError,
                      SolverFailed, StepBudgetExceeded, Terminated)
 from .hardware import DCMotorParams
+from .ident import IdentResult, LabLog, identify, read_log, write_log
 from .params import VARIANTS, ArmParams, load_params, variant
 from .result import NPZ_KEYS, SimResult
 
@@ -22,4 +23,5 @@ __all__ = [
     "CONTROLLERS", "EXTRA_CONTROLLERS", "REGISTRY", "Case", "CASES", "get_case", "simulate", "ENGINES",
     "SimResult", "NPZ_KEYS", "SimulationError", "RenderUnavailable", "DCMotorParams", "StepBudgetExceeded",
     "SolverFailed", "CliError", "Interrupted", "Terminated", "analyze", "LoopAnalysis",
+    "write_log", "read_log", "identify", "IdentResult", "LabLog",
 ]

@@ -21,12 +21,13 @@ LAYERS = (
     ("control", ("control",)),
     ("engines", ("engines",)),
     ("api", ("api",)),
+    ("identification", ("ident",)),     # the lab log, the fit and its report (the face exports them)
     ("linear analysis", ("analysis.loop", "analysis.loop_margins")),    # below the face, which exports analyze
     ("package face", ("",)),
     ("batch", ("sweep",)),
     ("presentation", ("render", "rerun_arm", "rerun_blueprint", "rerun_log")),
     ("analysis", ("analysis",)),
-    ("command line", ("cli_boundary", "cli_flags", "run", "view", "sweep.__main__", "analyze")),
+    ("command line", ("cli_boundary", "cli_flags", "run", "view", "sweep.__main__", "analyze", "identify")),
 )
 
 

@@ -1,0 +1,13 @@
+"""Identification of the arm from a lab log (issue 24): the log format, the fit, its result and report.
+
+:mod:`.log` (the lab log: write from a lab run, read validated), :mod:`.model` (the replay with
+sensitivities), :mod:`.fit` (:func:`identify`), :mod:`.result` (:class:`IdentResult`,
+identifiability), :mod:`.report` (markdown and figure), :mod:`.excitation` (recording an
+experiment). ``docs/identification.md`` documents the format and the method.
+"""
+
+from .fit import DEFAULT_FREE, identify
+from .log import LOG_VERSION, LabLog, read_log, write_log
+from .result import IdentResult
+
+__all__ = ["identify", "DEFAULT_FREE", "LabLog", "read_log", "write_log", "LOG_VERSION", "IdentResult"]

@@ -1,0 +1,410 @@
+"""The lab log: what a lab records from the arm, written from any lab run and read back validated.
+
+Format version :data:`LOG_VERSION` (``docs/identification.md``). One row per control sample, at a
+constant sample rate:
+
+==========  =========  ========================================================================
+column      unit       meaning
+==========  =========  ========================================================================
+t           s          sample time t_k = k / rate (uniform)
+th1_counts  counts     encoder reading of θ1 (link 1), an integer
+th2_counts  counts     encoder reading of θ2 (link 2, relative to link 1), an integer
+thM1_counts counts     encoder reading of θM1 (rotor 1)
+thM2_counts counts     encoder reading of θM2 (rotor 2)
+i1_cmd      A          current commanded to drive 1 at t_k, held until t_k+1
+i2_cmd      A          current commanded to drive 2
+i1, i2      A          optional: measured motor currents at t_k
+V1, V2      V          optional: measured terminal voltages at t_k
+==========  =========  ========================================================================
+
+The header carries ``version``, ``counts_per_rev`` (encoder resolution, all four encoders),
+``rate_hz`` and, optionally, ``current_loop_hz`` (the drive's current-loop bandwidth from its data
+sheet: the actual current then follows the command as a first-order lag; absent or 0: an ideal
+current loop) and ``source`` (free text). CSV: ``# key = value`` lines, then one header row of
+column names, then the rows. NPZ: one array per column plus a JSON string ``header``.
+
+Why counts and commanded currents: they are what the lab's controller itself has (the encoder
+registers and its own output), so a simulated and a real experiment give the same file; the
+identification replays the commands through the model and compares angles in counts.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..fileio import atomic_path
+
+__all__ = ["LOG_VERSION", "COUNT_COLUMNS", "COMMAND_COLUMNS", "OPTIONAL_COLUMNS", "LabLog", "write_log", "read_log",
+           "log_from_result", "commanded_currents"]
+
+#: Version of the log format this module writes and reads.
+LOG_VERSION = 1
+#: Encoder columns, in the order of the state's positions θ1, θ2, θM1, θM2.
+COUNT_COLUMNS = ("th1_counts", "th2_counts", "thM1_counts", "thM2_counts")
+#: Commanded-current columns [A].
+COMMAND_COLUMNS = ("i1_cmd", "i2_cmd")
+#: Optional measured columns: currents [A], voltages [V].
+OPTIONAL_COLUMNS = ("i1", "i2", "V1", "V2")
+_REQUIRED = ("t",) + COUNT_COLUMNS + COMMAND_COLUMNS
+#: Relative tolerance on the sample spacing (a log whose t is not uniform to this is refused).
+T_TOL = 1e-6
+#: Largest log read [bytes] (a 20 s log at 1 kHz in CSV is ~1.5 MB; 10 minutes fit).
+MAX_LOG_BYTES = 512 * 1024 ** 2
+
+
+@dataclass(frozen=True)
+class LabLog:
+    """A validated lab log.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Sample times [s], uniform at ``rate``.
+    counts : ndarray of int64, shape (N, 4)
+        Encoder readings of θ1, θ2, θM1, θM2 [counts].
+    i_cmd : ndarray, shape (N, 2)
+        Commanded currents [A], each held over [t_k, t_k+1).
+    counts_per_rev : int
+        Encoder resolution [counts per revolution].
+    rate : float
+        Sample rate [Hz].
+    current_loop_hz : float
+        Current-loop bandwidth of the drives [Hz]; 0: an ideal current loop.
+    current, voltage : ndarray, shape (N, 2), or None
+        Measured currents [A] and terminal voltages [V], when logged.
+    source : str
+        Free text: where the log comes from.
+    path : str
+        The file read ("" for a log built in memory).
+    """
+
+    t: np.ndarray
+    counts: np.ndarray
+    i_cmd: np.ndarray
+    counts_per_rev: int
+    rate: float
+    current_loop_hz: float = 0.0
+    current: np.ndarray | None = None
+    voltage: np.ndarray | None = None
+    source: str = ""
+    path: str = ""
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def quantum(self) -> float:
+        """Encoder resolution q = 2π / counts_per_rev [rad]."""
+        return 2.0 * math.pi / self.counts_per_rev
+
+    @property
+    def angles(self) -> np.ndarray:
+        """The encoder readings as angles (N, 4) [rad]."""
+        return self.counts * self.quantum
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def header(self) -> dict:
+        h = {"version": LOG_VERSION, "counts_per_rev": int(self.counts_per_rev), "rate_hz": float(self.rate),
+             "current_loop_hz": float(self.current_loop_hz), "source": self.source}
+        return h
+
+    def columns(self) -> dict:
+        cols = {"t": self.t}
+        for j, name in enumerate(COUNT_COLUMNS):
+            cols[name] = self.counts[:, j]
+        for j, name in enumerate(COMMAND_COLUMNS):
+            cols[name] = self.i_cmd[:, j]
+        if self.current is not None:
+            cols["i1"], cols["i2"] = self.current[:, 0], self.current[:, 1]
+        if self.voltage is not None:
+            cols["V1"], cols["V2"] = self.voltage[:, 0], self.voltage[:, 1]
+        return cols
+
+    def slice(self, t0: float, t1: float) -> "LabLog":
+        """The rows with t0 ≤ t ≤ t1 [s] (a shorter log of the same experiment)."""
+        m = (self.t >= t0 - 0.5 / self.rate) & (self.t <= t1 + 0.5 / self.rate)
+        pick = (lambda a: None if a is None else a[m])
+        return LabLog(self.t[m], self.counts[m], self.i_cmd[m], self.counts_per_rev, self.rate,
+                      self.current_loop_hz, pick(self.current), pick(self.voltage), self.source, self.path, self.meta)
+
+
+def commanded_currents(current: np.ndarray, rate: float, current_loop_hz: float) -> np.ndarray:
+    """The commands c_k (N, 2) [A] of a drive whose actual current at the samples was ``current``.
+
+    With a current loop of bandwidth f (ωc = 2πf) the current over hold k is
+    i(τ) = c_k + (i_k − c_k) e^{−ωc τ}, so i_k+1 = c_k + (i_k − c_k) E with E = e^{−ωc/rate}, and
+    c_k = (i_k+1 − E i_k) / (1 − E) exactly (E = 3.5e-6 at 2 kHz and 1 kHz). The last command, which
+    acts after the last sample, is not determined and is repeated. f = 0: c_k = i_k.
+    """
+    current = np.asarray(current, float)
+    if current_loop_hz <= 0:
+        return current.copy()
+    E = math.exp(-2.0 * math.pi * current_loop_hz / rate)
+    c = np.empty_like(current)
+    c[:-1] = (current[1:] - E * current[:-1]) / (1.0 - E)
+    c[-1] = c[-2]
+    return c
+
+
+def log_from_result(result) -> LabLog:
+    """The :class:`LabLog` a lab would have recorded during a sampled run ``result`` (SimResult).
+
+    The counts are the readings the controller's encoders gave (``result.measured`` / q: noise and
+    quantisation included, integers by construction); the commands are the drive's set-points
+    recovered from the recorded currents (:func:`commanded_currents`). Raises
+    :class:`ParameterError` for a run that is not a sampled lab run with encoders, or whose output
+    interval is not the control period (one row per sample).
+    """
+    info = result.info or {}
+    if result.measured is None or not info.get("digital"):
+        raise ParameterError(f"write_log needs a sampled (digital) run such as controller 'lab'; "
+                             f"got controller {result.controller!r}, which records no encoder readings")
+    sensors = info.get("sensors") or {}
+    counts = sensors.get("counts")
+    if counts is None:
+        raise ParameterError("write_log needs encoders: this run used ideal sensors (encoder_counts=None)")
+    rate = float(info["rate"])
+    dt = np.diff(result.t)
+    if dt.size == 0 or abs(float(np.median(dt)) * rate - 1.0) > 1e-9:
+        raise ParameterError(f"write_log needs one output per control sample (dt_out = 1/rate = {1 / rate:g} s); "
+                             f"this run has dt_out = {float(np.median(dt)) if dt.size else float('nan'):g} s")
+    drive = info.get("drive") or {}
+    if "motor1" in drive:
+        raise ParameterError("write_log: case 3's split drive (motor 2 on a voltage source) has no current "
+                             "command for motor 2; log a case-1 or case-2 lab run")
+    if drive.get("mode", "current") != "current":
+        raise ParameterError("write_log needs current-mode drives (a voltage-mode drive has no current command)")
+    f_c = float(drive.get("bandwidth", 0.0)) if drive.get("lag", False) else 0.0
+    q = 2.0 * math.pi / counts
+    c = result.measured[:, 0::2] / q
+    ci = np.round(c)
+    if not np.all(np.abs(c - ci) < 1e-6):
+        raise ParameterError("write_log: the measured angles are not whole encoder counts (not a lab run?)")
+    i_cmd = commanded_currents(result.current, rate, f_c)
+    src = f"simulated: {result.case}, controller {result.controller}, engine {result.engine}"
+    return LabLog(np.asarray(result.t, float), ci.astype(np.int64), i_cmd, int(counts), rate, f_c,
+                  np.asarray(result.current, float), None if result.voltage is None else np.asarray(result.voltage, float),
+                  src, "", {"params": result.params.as_dict(), "sensors": sensors})
+
+
+def write_log(result, path: str | os.PathLike) -> Path:
+    """Write the lab log of ``result`` (a lab run's SimResult, or a :class:`LabLog`) to ``path``.
+
+    ``.csv`` or ``.npz`` by the suffix (format in the module docstring, ``docs/identification.md``);
+    written atomically (a temporary file renamed into place: never a half-written log). Returns
+    the path. Raises :class:`ParameterError` for another suffix or a run that is not a lab run.
+    """
+    path = Path(path)
+    log = result if isinstance(result, LabLog) else log_from_result(result)
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".npz"):
+        raise ParameterError(f"log file {str(path)!r}: the name must end in .csv or .npz")
+    cols = log.columns()
+    if suffix == ".npz":
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez_compressed(fh, header=np.array(json.dumps(log.header())), **cols)
+        return path
+    buf = io.StringIO()
+    for k, v in log.header().items():
+        buf.write(f"# {k} = {v}\n")
+    names = list(cols)
+    buf.write(",".join(names) + "\n")
+    fmt = []
+    for n in names:
+        fmt.append("%d" if n in COUNT_COLUMNS else ("%.9f" if n == "t" else "%.17g"))
+    np.savetxt(buf, np.column_stack([cols[n] for n in names]), fmt=fmt, delimiter=",")
+    with atomic_path(path) as tmp:
+        tmp.write_text(buf.getvalue(), encoding="utf-8")
+    return path
+
+
+def _fail(where: str, what: str) -> ParameterError:
+    return ParameterError(f"log file {where}: {what}")
+
+
+def read_log(path: str | os.PathLike, counts_per_rev: int | None = None) -> LabLog:
+    """Read and validate a lab log (.csv or .npz).
+
+    Parameters
+    ----------
+    path : str or PathLike
+    counts_per_rev : int, optional
+        The resolution the caller expects; a log of another resolution is refused.
+
+    Raises
+    ------
+    ParameterError
+        One error naming the file (and the line, for CSV) for: a missing, empty or unreadable
+        file, another format version, a missing header key or column, a NaN or non-numeric value,
+        counts that are not integers, t not increasing or not uniform at the header's rate, a
+        resolution other than ``counts_per_rev``.
+    """
+    path = Path(path)
+    where = repr(str(path))
+    try:
+        if path.is_dir():
+            raise _fail(where, "is a folder, not a file")
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise _fail(where, "does not exist") from None
+    except OSError as exc:
+        raise _fail(where, f"cannot be read: {exc}") from None
+    if size == 0:
+        raise _fail(where, "is empty")
+    if size > MAX_LOG_BYTES:
+        raise _fail(where, f"is {size} bytes (more than {MAX_LOG_BYTES} bytes)")
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        header, cols, lines = _read_npz(path, where)
+    elif suffix == ".csv":
+        header, cols, lines = _read_csv(path, where)
+    else:
+        raise _fail(where, "the name must end in .csv or .npz")
+    return _validate(header, cols, lines, where, str(path), counts_per_rev)
+
+
+def _read_npz(path, where):
+    try:
+        with np.load(path, allow_pickle=False) as d:
+            if "header" not in d:
+                raise _fail(where, "has no 'header' (not a lab log)")
+            header = json.loads(str(d["header"]))
+            cols = {k: np.asarray(d[k]) for k in d.files if k != "header"}
+    except ParameterError:
+        raise
+    except Exception as exc:           # zip, JSON or pickle refusal: one line
+        raise _fail(where, f"is not a readable .npz lab log ({type(exc).__name__}: {exc})") from None
+    if not isinstance(header, dict):
+        raise _fail(where, "its header is not a table")
+    return header, cols, None
+
+
+def _read_csv(path, where):
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise _fail(where, "is not UTF-8 text") from None
+    except OSError as exc:
+        raise _fail(where, f"cannot be read: {exc}") from None
+    header: dict = {}
+    names = None
+    rows, lines = [], []
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith("#"):
+            if names is not None:
+                raise _fail(f"{where} line {lineno}", "a header line after the column names")
+            key, sep, value = s[1:].partition("=")
+            if not sep:
+                raise _fail(f"{where} line {lineno}", f"header line {s!r} is not '# key = value'")
+            header[key.strip()] = value.strip()
+            continue
+        if names is None:
+            names = [n.strip() for n in s.split(",")]
+            if len(set(names)) != len(names):
+                raise _fail(f"{where} line {lineno}", "a column name appears twice")
+            continue
+        fields = s.split(",")
+        if len(fields) != len(names):
+            raise _fail(f"{where} line {lineno}", f"{len(fields)} values for {len(names)} columns")
+        try:
+            rows.append([float(v) for v in fields])
+        except ValueError:
+            raise _fail(f"{where} line {lineno}", f"a value is not a number: {s[:80]!r}") from None
+        lines.append(lineno)
+    if names is None:
+        raise _fail(where, "has no column names (not a lab log)")
+    if not rows:
+        raise _fail(where, "has no data rows")
+    data = np.array(rows, float)
+    return header, {n: data[:, j] for j, n in enumerate(names)}, np.array(lines)
+
+
+def _num(header, key, where, kind=float, required=True):
+    if key not in header:
+        if required:
+            raise _fail(where, f"its header has no {key!r}")
+        return None
+    try:
+        v = kind(float(header[key])) if kind is float else int(str(header[key]).strip())
+    except (TypeError, ValueError):
+        raise _fail(where, f"header {key!r} = {header[key]!r} is not a number") from None
+    return v
+
+
+def _validate(header, cols, lines, where, path, counts_per_rev):
+    version = _num(header, "version", where, int)
+    if version != LOG_VERSION:
+        raise _fail(where, f"format version {version}; this package reads version {LOG_VERSION}")
+    cpr = _num(header, "counts_per_rev", where, int)
+    if cpr < 2:
+        raise _fail(where, f"counts_per_rev = {cpr} must be an integer >= 2")
+    if counts_per_rev is not None and cpr != counts_per_rev:
+        raise _fail(where, f"resolution {cpr} counts per revolution; expected {counts_per_rev}")
+    rate = _num(header, "rate_hz", where)
+    if not (math.isfinite(rate) and rate > 0):
+        raise _fail(where, f"rate_hz = {rate!r} must be a finite number > 0")
+    f_c = _num(header, "current_loop_hz", where, required=False) or 0.0
+    if not (math.isfinite(f_c) and f_c >= 0):
+        raise _fail(where, f"current_loop_hz = {f_c!r} must be a finite number >= 0")
+    missing = [c for c in _REQUIRED if c not in cols]
+    if missing:
+        raise _fail(where, f"missing column(s) {', '.join(missing)} (needs {', '.join(_REQUIRED)})")
+    unknown = [c for c in cols if c not in _REQUIRED + OPTIONAL_COLUMNS]
+    if unknown:
+        raise _fail(where, f"unknown column(s) {', '.join(unknown)}")
+    for pair in (("i1", "i2"), ("V1", "V2")):
+        if (pair[0] in cols) != (pair[1] in cols):
+            raise _fail(where, f"column {pair[0] if pair[0] in cols else pair[1]} without its pair")
+    n = len(cols["t"])
+    arrays = {}
+    for name, a in cols.items():
+        a = np.asarray(a)
+        if a.ndim != 1 or a.shape[0] != n:
+            raise _fail(where, f"column {name} has shape {a.shape}; expected ({n},)")
+        if not np.issubdtype(a.dtype, np.number):
+            raise _fail(where, f"column {name} is not numeric")
+        arrays[name] = a.astype(float) if name not in COUNT_COLUMNS else a
+
+    def at(i):      # "line L" for CSV, "row i" for NPZ
+        return f"{where} line {int(lines[i])}" if lines is not None else f"{where} row {int(i)}"
+
+    for name, a in arrays.items():
+        bad = np.flatnonzero(~np.isfinite(np.asarray(a, float)))
+        if bad.size:
+            raise _fail(at(bad[0]), f"{name} is not a finite number")
+    if n < 3:
+        raise _fail(where, f"{n} rows; a log needs at least 3 samples")
+    for name in COUNT_COLUMNS:
+        a = np.asarray(arrays[name], float)
+        bad = np.flatnonzero(a != np.round(a))
+        if bad.size:
+            raise _fail(at(bad[0]), f"{name} = {float(a[bad[0]])!r} is not a whole number of counts")
+        if np.max(np.abs(a)) >= 2.0 ** 53:
+            raise _fail(where, f"{name} beyond 2^53 counts")
+    t = arrays["t"]
+    dt = np.diff(t)
+    bad = np.flatnonzero(dt <= 0)
+    if bad.size:
+        raise _fail(at(bad[0] + 1), f"t = {float(t[bad[0] + 1])!r} s does not increase (previous {float(t[bad[0]])!r} s)")
+    h = 1.0 / rate
+    bad = np.flatnonzero(np.abs(dt - h) > T_TOL * h + 1e-9)
+    if bad.size:
+        raise _fail(at(bad[0] + 1), f"t = {float(t[bad[0] + 1])!r} s: sample spacing {dt[bad[0]]:.6g} s is not "
+                                    f"1/rate_hz = {h:.6g} s (the log must be uniform)")
+    counts = np.column_stack([np.asarray(arrays[c], float) for c in COUNT_COLUMNS]).astype(np.int64)
+    i_cmd = np.column_stack([arrays[c] for c in COMMAND_COLUMNS])
+    cur = np.column_stack([arrays["i1"], arrays["i2"]]) if "i1" in arrays else None
+    vol = np.column_stack([arrays["V1"], arrays["V2"]]) if "V1" in arrays else None
+    return LabLog(t, counts, i_cmd, cpr, rate, f_c, cur, vol, str(header.get("source", "")), path)

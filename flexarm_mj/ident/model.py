@@ -1,0 +1,206 @@
+"""The model a lab log is fitted to: the analytic arm replayed under the logged commands, with
+exact sensitivities, over windows that each start from a free state.
+
+One sample of the replay is ``substeps`` ROS2 steps (the analytic engine's L-stable W-method,
+:func:`flexarm_mj.engines.analytic.ros2_step`; its W from the Jacobian at the measured state of each
+sample, an input of the map: ROS2 is second order for any W) of
+:func:`flexarm_mj.symbolic.model_function` under the current the drive delivers: the command held
+over the sample (zero-order hold) reached through the drive's first-order current loop, applied as
+its exact mean over each step (:func:`applied_currents`), as the engines apply it. The
+sensitivities of the four encoder angles to the window's initial state and to the free
+parameters are propagated with the state (forward sensitivities of the discrete map, built by
+CasADi's automatic differentiation), so the Gauss–Newton Jacobian is exact for the discretised
+model, not a finite difference.
+
+Why a fixed-step discrete map and not CVODES: the map and its derivatives are one CasADi
+expression graph evaluated for all windows in one call (``Function.map``), compiled to C once,
+with no per-window solver set-up; its discretisation error is far below the intervals at 2
+substeps per 1 ms sample (measured in ``docs/identification.md``). CVODES with forward
+sensitivities was not tried.
+
+Why the rotor rates are not free: a rotor rate that differs from its link's relaxes at
+bs/J = 2.55e6 1/s and moves the rotor angle by Δω·J/bs (4e-7 s × Δω): invisible to the
+encoders. Each window's free state is θ1, θ̇1, θ2, θ̇2, θM1, θM2 with θ̇Mi = θ̇i at its start.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ..forms import ARM_FIELDS
+from ..hardware.drive import lag_mean
+from ..symbolic import model_function
+
+__all__ = ["FREE_STATES", "window_function", "sample_function", "jacobian_function", "w_inverses", "call", "COMPILE_ABOVE", "applied_currents", "initial_state_map", "GAMMA"]
+
+#: ROS2's γ = 1 + 1/√2 (L-stable).
+GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+#: Names of a window's free initial state.
+FREE_STATES = ("θ1", "θ̇1", "θ2", "θ̇2", "θM1", "θM2")
+
+
+def initial_state_map() -> np.ndarray:
+    """E (8, 6): the full initial state x0 = E s of a window's free state s (θ̇Mi = θ̇i)."""
+    E = np.zeros((8, 6))
+    for j, rows in enumerate(((0,), (1, 5), (2,), (3, 7), (4,), (6,))):
+        for r in rows:
+            E[r, j] = 1.0
+    return E
+
+
+def applied_currents(i_cmd: np.ndarray, rate: float, current_loop_hz: float, substeps: int) -> np.ndarray:
+    """The mean current over each step (N, substeps, 2) [A] of the commands i_cmd (N, 2) [A].
+
+    Over sample k the drive's current is i(τ) = c_k + (a_k − c_k) e^{−ωc τ} from a_0 = 0 (a drive
+    starts at rest), a_k+1 = c_k + (a_k − c_k) e^{−ωc/rate}; step j of the sample applies its mean
+    over [j h, (j+1) h], h = 1/(rate·substeps) (:func:`~flexarm_mj.hardware.drive.lag_mean`).
+    ``current_loop_hz`` = 0: the command itself.
+    """
+    c = np.asarray(i_cmd, float)
+    n = c.shape[0]
+    if current_loop_hz <= 0:
+        return np.repeat(c[:, None, :], substeps, axis=1)
+    wc = 2.0 * math.pi * current_loop_hz
+    period = 1.0 / rate
+    E = math.exp(-wc * period)
+    a = np.empty_like(c)
+    a[0] = 0.0
+    for k in range(n - 1):              # a recursion of two floats per sample (E ≈ 3.5e-6: it forgets at once)
+        a[k + 1] = c[k] + (a[k] - c[k]) * E
+    h = period / substeps
+    means = np.array([lag_mean(wc, j * h, (j + 1) * h) for j in range(substeps)])
+    return c[:, None, :] + (a - c)[:, None, :] * means[None, :, None]
+
+
+#: CasADi options of the per-sample map: compiled to C (once per process and structure; the cost and
+#: the gain are in ``docs/identification.md``). Without a C compiler CasADi's virtual machine is used
+#: (:func:`_step_function`), and for logs shorter than :data:`COMPILE_ABOVE`.
+_JIT = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
+
+
+#: Samples of a log above which the per-sample map is compiled: below it the compilation costs more
+#: than it saves over a fit's evaluations (``docs/identification.md``).
+COMPILE_ABOVE = 5000
+
+
+@lru_cache(maxsize=16)
+def jacobian_function() -> ca.Function:
+    """CasADi ``fx(x (8), u (2), p (11)) → ∂f/∂x (8, 8)`` of the analytic model (by AD)."""
+    f = model_function()
+    x, u, p = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(ARM_FIELDS))
+    return ca.Function("fx", [x, u, p], [ca.densify(ca.jacobian(f(x, u, p), x))])
+
+
+@lru_cache(maxsize=16)
+def _jacobian_map(n: int) -> ca.Function:
+    return jacobian_function().map("ident_fx", "serial", n, [2], [])
+
+
+def call(F: ca.Function, inputs, outputs) -> None:
+    """Evaluate ``F`` copy-free: ``inputs``/``outputs`` are numpy arrays whose C order is CasADi's
+    column-major order of each argument (a CasADi (r, c) argument is a numpy (c, r) array);
+    converting CasADi's outputs to numpy instead costs more than the evaluation here."""
+    keep = [np.ascontiguousarray(a, dtype=float) for a in inputs]
+    buf, trigger = F.buffer()
+    for i, a in enumerate(keep):
+        buf.set_arg(i, memoryview(a.reshape(-1)))
+    for i, a in enumerate(outputs):
+        buf.set_res(i, memoryview(a.reshape(-1)))
+    trigger()
+
+
+def w_inverses(x: np.ndarray, u: np.ndarray, params_vec: np.ndarray, h: float) -> np.ndarray:
+    """(I − γ h J)⁻¹ (K, 8, 8) at the states x (K, 8) and currents u (K, 2) (the W of ROS2)."""
+    n = x.shape[0]
+    J = np.empty((n, 8, 8))                   # column-major 8×8 per sample: J[k].T is ∂f/∂x
+    call(_jacobian_map(n), [x, u, params_vec], [J])
+    return np.linalg.inv(np.eye(8)[None] - GAMMA * h * J.transpose(0, 2, 1))
+
+
+@lru_cache(maxsize=16)
+def sample_function(free: tuple, substeps: int, period: float, compiled: bool = True) -> ca.Function:
+    """The compiled map of one sample with its sensitivities (cached per free set, substeps and period).
+
+    ``(x (8), S (8·nd), u (2·substeps), W (64), p (11)) → (x⁺, S⁺)``, nd = 6 + len(free): S is the
+    sensitivity of x to [free state, free parameters] (column-major 8 × nd); ``W`` is the ROS2
+    matrix (I − γhJ)⁻¹ (column-major): any J keeps ROS2 second order (a W-method), so W is an input,
+    computed from the measured states, and is not differentiated. ``compiled``: compiled to C
+    (:data:`_JIT`), else CasADi's virtual machine.
+    """
+    f = model_function()
+    npf = len(free)
+    nd = 6 + npf
+    idx = [ARM_FIELDS.index(k) for k in free]
+    x = ca.SX.sym("x", 8)
+    S = ca.SX.sym("S", 8, nd)
+    u = ca.SX.sym("u", 2 * substeps)
+    Wv = ca.SX.sym("W", 64)
+    p = ca.SX.sym("p", len(ARM_FIELDS))
+    Wi = ca.reshape(Wv, 8, 8)
+    h = period / substeps
+    xs = x
+    for j in range(substeps):
+        uj = u[2 * j:2 * j + 2]
+        k1 = ca.mtimes(Wi, f(xs, uj, p))
+        k2 = ca.mtimes(Wi, f(xs + h * k1, uj, p) - 2.0 * k1)
+        xs = xs + h * (1.5 * k1 + 0.5 * k2)
+    Jx = ca.jacobian(xs, x)
+    Sn = ca.mtimes(Jx, S)
+    if npf:
+        Jp = ca.jacobian(xs, p)[:, idx]
+        Sn[:, 6:] = Sn[:, 6:] + Jp
+    return _step_function([x, ca.reshape(S, -1, 1), u, Wv, p], [ca.densify(xs), ca.densify(ca.reshape(Sn, -1, 1))],
+                          compiled)
+
+
+def window_function(free: tuple, substeps: int, period: float, n_samples: int, n_windows: int,
+                    compiled: bool = True) -> ca.Function:
+    """CasADi function of ``n_windows`` windows of ``n_samples`` samples, mapped in one call.
+
+    Inputs (per window, columns side by side): ``x0`` (8), ``S0`` (8·nd): the sensitivity of x0,
+    ``U`` (2·substeps × (n_samples − 1)) the applied currents [A] of each step, ``W``
+    (64 × (n_samples − 1)) the ROS2 matrices of each sample; shared by all windows: ``p`` (11) the
+    arm (:data:`~flexarm_mj.forms.ARM_FIELDS`). Outputs: ``X`` (8 × (n_samples − 1)) the states
+    after each sample and ``S`` (8·nd × (n_samples − 1)) their sensitivities
+    (:func:`sample_function`, compiled once; the maps around it cost milliseconds).
+    """
+    step = sample_function(free, substeps, period, compiled)
+    nd = 6 + len(free)
+    n = n_samples - 1
+    acc = step.mapaccum("ident_acc", n, [0, 1], [0, 1])
+    X0, S0 = ca.MX.sym("x0", 8), ca.MX.sym("S0", 8 * nd)
+    U, W, P = ca.MX.sym("U", 2 * substeps, n), ca.MX.sym("W", 64, n), ca.MX.sym("p", len(ARM_FIELDS))
+    Xo, So = acc(X0, S0, U, W, ca.repmat(P, 1, n))
+    win = ca.Function("ident_window", [X0, S0, U, W, P], [ca.densify(Xo), ca.densify(So)])
+    return win.map("ident_windows", "thread", n_windows, [4], [])
+
+
+@lru_cache(maxsize=1)
+def _jit_dir() -> str:
+    """The folder for CasADi's generated C and objects (CasADi writes them to the working directory
+    otherwise): one folder of the user's in the system's temporary folder, reused; CasADi gives its
+    files unique names and removes them when the compiled function is freed."""
+    import os
+    import tempfile
+
+    d = os.path.join(tempfile.gettempdir(), f"flexarm_ident_jit_{os.getuid() if hasattr(os, 'getuid') else 0}")
+    os.makedirs(d, mode=0o700, exist_ok=True)
+    return d
+
+
+def _step_function(inputs, outputs, compiled: bool) -> ca.Function:
+    if not compiled:
+        return ca.Function("ident_sample", inputs, outputs)
+    import os
+
+    d = _jit_dir()
+    opts = {**_JIT, "jit_name": "ident_sample",
+            "jit_options": {**_JIT["jit_options"], "directory": d + os.sep}}
+    try:
+        return ca.Function("ident_sample", inputs, outputs, opts)
+    except RuntimeError:            # no C compiler: CasADi's virtual machine (same numbers, slower)
+        return ca.Function("ident_sample", inputs, outputs)
