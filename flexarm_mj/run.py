@@ -26,12 +26,13 @@ EXAMPLES = """examples:
   python -m flexarm_mj.run case2 --controller lab           # buildable: 1 kHz, 30 A / 48 V, encoders
   python -m flexarm_mj.run case1 --controller lab --rate 500 --i-max 28 --encoder-counts 65536 --noise 0.5
 
-outputs (in --out, default renders/):
-  <name>_<controller>_<engine>.npz   t, x, x_ref, error, current, torque, z, meta (JSON)
-  <name>_summary.json                metrics of every run, engine differences, files written
-  <name>_<controller>.mp4/.png       with --render (MuJoCo runs)
-  <name>.rrd                         with --rerun; open with `rerun <file>`
-  <name> = <case>[_<variant>]_<model>
+outputs (in --out, default renders/); nothing replaces the files of a command with other settings:
+  <name>_<controller>_<engine>.npz       t, x, x_ref, error, current, torque, z, meta (JSON)
+  <name>_<controller>.mp4/.png           with --render (MuJoCo runs)
+  <stem>_summary.json                    metrics of every run, engine differences, files written
+  <stem>.rrd                             with --rerun; open with `rerun <file>`
+  <name> = <case>[_<variant>][_<params file>][_<flag>_<value>...][_T<duration>]_<model>
+  <stem> = <name>_<--controller>[_<--engine> unless both], e.g. case2_L2_0.05_M2_1_corrected_all
 
 metrics: the highest error (signed) in t ∈ [15, 20] s for 20 s runs, in the last quarter of the run
 otherwise; IAE over the whole run. Errors e = x̃ − x.
@@ -173,6 +174,30 @@ def resolve(args):
         except Exception as exc:  # RuntimeError, ImportError, AttributeError from PyOpenGL
             raise CliError(f"cannot import mujoco with MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} "
                            f"({type(exc).__name__}: {exc}); set MUJOCO_GL=egl") from None
+    name = output_name(args, case, changes)
+    return params, controllers, engines, name
+
+
+#: Flags that change the physics of a run, beyond the case, variant, parameters and model: each one
+#: given goes into the output name (so that a run with other settings never replaces this one).
+NAME_FLAGS = ("current_limit", "method", "dt", "rate", "i_max", "v_max", "encoder_counts", "noise", "seed",
+              "start_time", "velocity_cutoff")
+#: The default ``--duration`` [s]; another duration goes into the output name.
+DEFAULT_DURATION = 20.0
+
+
+def _tag(value) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def output_name(args, case, changes: dict) -> str:
+    """The stem of a command's per-run files, ``<case>[_<variant>][_<params file>][_<flag>_<value>…]_<model>``:
+    every option that changes the physics is in it (``L2``, ``M2``, the flags of :data:`NAME_FLAGS`,
+    ``--voltage-profile`` as a short digest, ``--delay``, ``--ideal-current-loop``, a duration other
+    than :data:`DEFAULT_DURATION` as ``T<s>``), so that two commands with different settings never
+    write the same file. The runs' files add ``_<controller>_<engine>``; see :func:`run_stem`."""
+    import hashlib
+
     parts = []
     if args.variant:
         parts.append(args.variant)
@@ -181,10 +206,21 @@ def resolve(args):
     if args.params:
         parts.append(Path(args.params).stem)
     parts += [f"{k}_{v:g}" for k, v in changes.items()]
-    if args.current_limit:
-        parts.append(f"ilim_{args.current_limit:g}")
-    name = "_".join([args.case, *parts, args.model])
-    return params, controllers, engines, name
+    labels = {"current_limit": "ilim", "encoder_counts": "counts", "velocity_cutoff": "fv"}
+    parts += [f"{labels.get(k, k)}_{_tag(getattr(args, k))}" for k in NAME_FLAGS if getattr(args, k, None) is not None]
+    if getattr(args, "voltage_profile", None) is not None:
+        parts.append("vprofile_" + hashlib.sha1(repr(args.voltage_profile).encode()).hexdigest()[:6])
+    parts += [flag for flag in ("delay", "ideal_current_loop") if getattr(args, flag, False)]
+    if args.duration != DEFAULT_DURATION:
+        parts.append(f"T{args.duration:g}")
+    return "_".join([args.case, *parts, args.model])
+
+
+def run_stem(name: str, args) -> str:
+    """The stem of a command's shared files (summary JSON, ``.rrd``): :func:`output_name` plus the
+    controller (``all`` for the default set) and the engine when only one ran, e.g.
+    ``case2_L2_0.05_M2_1_corrected_lab`` or ``case1_corrected_pd_analytic``."""
+    return "_".join([name, args.controller] + ([] if args.engine == "both" else [args.engine]))
 
 
 def _options(args, ctrl: str, eng: str) -> dict:
@@ -254,6 +290,7 @@ def _main(args_list: list[str]) -> int:
 
 def _run_and_write(args, args_list, fm, params, controllers, engines, name, out, written, build_summary) -> int:
     progress = Progress(args.quiet)
+    before = {p.name for p in out.iterdir()}     # files this command replaces are marked as such
     if args.model == "printed" and args.engine == "both":
         _say(args, "note: --model printed runs on the analytic engine only; MuJoCo skipped")
     _say(args, f"{args.case} ({fm.get_case(args.case).description}); model {args.model}; "
@@ -295,15 +332,16 @@ def _run_and_write(args, args_list, fm, params, controllers, engines, name, out,
     if args.rerun or args.rerun_spawn:
         from .rerun_log import write_recording
 
-        rrd = write_recording(out / f"{name}.rrd", results, videos=videos,
+        rrd = write_recording(out / f"{run_stem(name, args)}.rrd", results, videos=videos,
                               extra={"argv": args_list, "window_s": metric_window(args.duration)},
                               spawn=args.rerun_spawn)
         files.append(rrd)
     summary["files"] = [str(f) for f in files]
-    sp = out / f"{name}_summary.json"
+    sp = out / f"{run_stem(name, args)}_summary.json"
     _write_json(sp, summary)
     files.append(sp)
-    _say(args, "\nfiles written:", *[f"  {f}" for f in files])
+    _say(args, "\nfiles written:", *[f"  {f}" + ("  (replaced the earlier one of the same command)"
+                                                 if Path(f).name in before else "") for f in files])
     return code
 
 

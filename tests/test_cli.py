@@ -75,9 +75,9 @@ def test_analytic_run_outputs_and_rerun_readback(tmp_path):
     out = tmp_path / "o"
     p = cli("case2", "--engine", "analytic", "--controller", "pd", "--duration", "2", "--rerun", "--out", str(out))
     assert p.returncode == 0, p.stderr
-    name = "case2_L2_0.05_M2_1_corrected"
+    name = "case2_L2_0.05_M2_1_T2_corrected"
     npz = out / f"{name}_pd_analytic.npz"
-    summary = json.loads((out / f"{name}_summary.json").read_text())
+    summary = json.loads((out / f"{name}_pd_analytic_summary.json").read_text())
     assert str(npz) in p.stdout and summary["runs"][0]["engine"] == "analytic"
     r = fm.SimResult.load(npz)
     assert r.t[-1] == pytest.approx(2.0)
@@ -86,7 +86,7 @@ def test_analytic_run_outputs_and_rerun_readback(tmp_path):
     # the recording, read back with rerun's own reader, holds exactly the npz data
     import rerun.chunk as rc
 
-    store = rc.RrdReader(str(out / f"{name}.rrd")).store()
+    store = rc.RrdReader(str(out / f"{name}_pd_analytic.rrd")).store()
     cols = {}
     for ch in store.stream():
         rb = ch.to_record_batch().to_pydict()

@@ -13,7 +13,7 @@ import pytest
 import flexarm_mj as fm
 from flexarm_mj.statemap import StateMap
 
-NAME = "case2_L2_0.05_M2_1_corrected"
+NAME = "case2_L2_0.05_M2_1_T2_corrected"
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +131,7 @@ def test_rrd_reads_back_equal_to_npz(run_dir):
     import rerun.chunk as rc
 
     out, p = run_dir
-    store = rc.RrdReader(str(out / f"{NAME}.rrd")).store()
+    store = rc.RrdReader(str(out / f"{NAME}_pd.rrd")).store()
     data = {}
     for ch in store.stream():
         rb = ch.to_record_batch()
@@ -154,8 +154,8 @@ def test_rrd_reads_back_equal_to_npz(run_dir):
     vid = [b for b in data["/video/pd"] if "VideoFrameReference:timestamp" in b]
     assert sum(len(b["VideoFrameReference:timestamp"]) for b in vid) == 61
     assert "/params" in data
-    assert len(rc.RrdReader(str(out / f"{NAME}.rrd")).blueprints()) == 1
-    assert str(out / f"{NAME}.rrd") in p.stdout
+    assert len(rc.RrdReader(str(out / f"{NAME}_pd.rrd")).blueprints()) == 1
+    assert str(out / f"{NAME}_pd.rrd") in p.stdout
 
 
 def test_no_gl_exits_2_with_physics_saved(tmp_path):
@@ -166,5 +166,5 @@ def test_no_gl_exits_2_with_physics_saved(tmp_path):
                        timeout=300, env=env)
     assert p.returncode == 2
     assert "MUJOCO_GL=egl" in p.stderr and len(p.stderr.strip().splitlines()) == 1
-    assert (tmp_path / f"{NAME}_pd_mujoco.npz").exists() and not list(tmp_path.glob("*.mp4"))
+    assert (tmp_path / "case2_L2_0.05_M2_1_T0.5_corrected_pd_mujoco.npz").exists() and not list(tmp_path.glob("*.mp4"))
     assert not list(tmp_path.glob(".tmp-*"))
