@@ -3,6 +3,10 @@
 Entity layout (``{c}`` controller, ``{g}`` engine), all on the ``time`` timeline (duration, s)::
 
     errors/{c}/{g}/e1..e8       e = x̃ − x                                   [rad, rad/s]
+    errors_urad/{c}/{g}/e1, e3  the link errors × 1e6, when they are far below the motor-side ones
+                                (a lab run: ~1e-5 rad against a ~0.03 rad spring deflection)  [µrad]
+    window/{c}/el_*, em_*       the metric window box of those two panels        [µrad, rad]
+    figures/{c}                 TextDocument (static): per run the window maxima, peaks and their times
     window/{c}/e_hi, e_lo       ± steady max |e1,e3,e5,e7| drawn over the metric window  [rad]
     window/{c}/i_hi, i_lo       ± steady max |i| drawn over the metric window            [A]
     diff/{c}/dtheta1..4         θ(analytic) − θ(MuJoCo) of θ1, θ2, θM1, θM2 on the analytic grid  [µrad]
@@ -19,7 +23,8 @@ Entity layout (``{c}`` controller, ``{g}`` engine), all on the ``time`` timeline
     params                      TextDocument (static): parameter table and run settings
 
 Colours: e1/e3/e5/e7 (and e2/e4/e6/e8, i1/i2, Δθ1..4) have one hue each (:data:`HUES`); the
-analytic engine is drawn full-colour and thick, MuJoCo lighter and thin on top of it (:func:`series_color`).
+analytic engine is drawn full-colour and thick, MuJoCo lighter and thin on top of it (:func:`series_color`);
+the panel titles name the colours (the plots have no legend: :mod:`flexarm_mj.rerun_blueprint`).
 Open a recording with ``rerun renders/<name>.rrd``.
 """
 
@@ -37,19 +42,24 @@ from .names import POS, VEL
 from .params import BOUNDS
 from .result import SimResult
 from .rerun_arm import ARM_SPACING, arm_eye, log_arm, log_video, time_column
-from .rerun_blueprint import BAND_MARGIN, axis_range, blueprint
+from .rerun_blueprint import axis_range, blueprint
 
 __all__ = ["write_recording", "blueprint", "series_color", "steady_band", "engine_difference", "HUES",
            "ENGINE_STYLE", "DIFF_SCALE", "time_column", "free_link2", "log_errors", "log_difference", "log_current", "log_arm", "log_video",
-           "log_params", "log_voltage", "voltage_motors", "arm_eye", "axis_range", "BAND_MARGIN",
+           "log_params", "log_voltage", "figures_markdown", "SPLIT_RATIO", "voltage_motors", "arm_eye", "axis_range", "diff_unit",
            "steady_range"]
 
 #: One hue per quantity index 0..3 (θ1, θ2, θM1, θM2 and their velocities; i1, i2 use 0, 1) [RGB].
 HUES = ([31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40])
 #: Per engine: (fraction mixed towards white, line width [ui points]).
 ENGINE_STYLE = {"analytic": (0.0, 3.0), "mujoco": (0.55, 1.2)}
-#: The difference panel's unit: µrad per rad.
+#: µrad per rad: the unit of the link-error panel of a lab run and of the difference panel.
 DIFF_SCALE = 1e6
+#: The difference panel's units, coarsest first: the first in which the largest |Δ| is ≥ 1.
+DIFF_UNITS = (("µrad", 1e6), ("nrad", 1e9), ("prad", 1e12))
+#: The link errors get their own µrad panel when their steady maximum is below this fraction of the
+#: motor-side errors' (one shared axis would draw them as a flat line).
+SPLIT_RATIO = 0.1
 #: Legend names (the viewer's font drops combining dots: dθ/dt, not θ̇).
 _ERR_NAMES = ["e1 θ1", "e2 dθ1/dt", "e3 θ2", "e4 dθ2/dt", "e5 θM1", "e6 dθM1/dt", "e7 θM2", "e8 dθM2/dt"]
 _THETA = ["θ1", "θ2", "θM1", "θM2"]
@@ -109,14 +119,19 @@ def steady_band(results: list[SimResult], values, window: tuple[float, float]) -
     return amp
 
 
-def log_errors(rec, r: SimResult) -> None:
-    """errors/{controller}/{engine}/e1..e8 [rad, rad/s]."""
+def log_errors(rec, r: SimResult, urad: tuple[int, ...] = ()) -> None:
+    """errors/{controller}/{engine}/e1..e8 [rad, rad/s]; the state indices ``urad`` also as
+    errors_urad/{controller}/{engine}/e{k+1} [µrad]."""
     base = f"errors/{r.controller}/{r.engine}"
     E = r.error
     for k in range(8):
         _style(rec, f"{base}/e{k + 1}", f"{_ERR_NAMES[k]} · {r.engine}", series_color(k // 2, r.engine),
                _width(r.engine))
         _scalars(rec, f"{base}/e{k + 1}", r.t, E[:, k])
+    for k in urad:
+        p = f"errors_urad/{r.controller}/{r.engine}/e{k + 1}"
+        _style(rec, p, f"{_ERR_NAMES[k]} · {r.engine} [µrad]", series_color(k // 2, r.engine), _width(r.engine))
+        _scalars(rec, p, r.t, E[:, k] * DIFF_SCALE)
 
 
 def log_reference(rec, r: SimResult) -> None:
@@ -170,15 +185,18 @@ def log_voltage(rec, r: SimResult) -> None:
 def log_window(rec, controller: str, window: tuple[float, float], lo: float, hi: float, label: str,
                tag: str) -> None:
     """window/{controller}/{tag}_hi, _lo: the metric window drawn as a light box from ``lo`` to ``hi``
-    (the steady band) over ``window`` [s]: edges at t0 and t1, top at hi and bottom at lo; the
-    legend of the top edge reads "metric window [t0, t1] s, ``label``"."""
+    (the steady band) over ``window`` [s]: edges at t0 and t1, top at hi and bottom at lo (a flat
+    band, e.g. a constant supply voltage, gets ±2 % of its magnitude, the pad of :func:`axis_range`,
+    so that the box stays visible); the top edge is named "metric window [t0, t1] s, ``label``"."""
     eps = 1e-4 * (window[1] - window[0])    # distinct times: the viewer averages samples at one time
     t = np.array([window[0], window[0] + eps, window[1] - eps, window[1]], float)
     mid = 0.5 * (lo + hi)
+    if hi - lo < 1e-9 * max(abs(mid), 1e-12):
+        lo, hi = mid - max(0.02 * abs(mid), 1e-12), mid + max(0.02 * abs(mid), 1e-12)
     for side, edge in (("hi", hi), ("lo", lo)):
         p = f"window/{controller}/{tag}_{side}"
         _style(rec, p, f"metric window [{window[0]:g}, {window[1]:g}] s, {label}" if side == "hi"
-               else "metric window (bottom)", [200, 200, 200], 1.5, aggregate=False)
+               else f"metric window [{window[0]:g}, {window[1]:g}] s, bottom edge", [200, 200, 200], 1.5, aggregate=False)
         _scalars(rec, p, t, np.array([mid, edge, edge, mid]))
 
 
@@ -189,12 +207,26 @@ def engine_difference(a: SimResult, m: SimResult) -> np.ndarray:
     return a.x[:, POS] - np.column_stack([np.interp(a.t, m.t, m.x[:, k]) for k in POS])
 
 
-def log_difference(rec, a: SimResult, m: SimResult) -> np.ndarray:
-    """diff/{controller}/dtheta1..4 = (analytic − MuJoCo) × :data:`DIFF_SCALE` [µrad]; returns it (N, 4)."""
-    d = engine_difference(a, m) * DIFF_SCALE
+def diff_unit(d_rad: np.ndarray) -> tuple[str, float]:
+    """(name, per rad) of the difference panel's unit for differences ``d_rad`` [rad]: µrad, or
+    nrad / prad when the largest |Δ| is below 1 µrad / 1 nrad (so that the axis reads 3.3, not
+    0.0033, whose labels the viewer clips)."""
+    top = float(np.max(np.abs(d_rad))) if np.size(d_rad) else 0.0
+    for name, scale in DIFF_UNITS:
+        if top * scale >= 1.0:
+            return name, scale
+    return DIFF_UNITS[-1]
+
+
+def log_difference(rec, a: SimResult, m: SimResult, unit: tuple[str, float] | None = None) -> np.ndarray:
+    """diff/{controller}/dtheta1..4 = (analytic − MuJoCo) in ``unit`` (name, per rad; default
+    :func:`diff_unit` of the difference); returns it (N, 4) in that unit."""
+    d = engine_difference(a, m)
+    name, scale = unit or diff_unit(d)
+    d = d * scale
     for k in range(4):
         p = f"diff/{a.controller}/dtheta{k + 1}"
-        _style(rec, p, f"Δ{_THETA[k]} = {a.engine} − {m.engine} (max |Δ| {np.max(np.abs(d[:, k])):.3g} µrad)",
+        _style(rec, p, f"Δ{_THETA[k]} = {a.engine} − {m.engine} (max |Δ| {np.max(np.abs(d[:, k])):.3g} {name})",
                HUES[k], 3.0 if k < 2 else 1.2)   # θM1, θM2 thin over θ1, θ2 (they nearly coincide)
         _scalars(rec, p, a.t, d[:, k])
     return d
@@ -212,6 +244,37 @@ def params_markdown(results: list[SimResult], extra: dict | None = None) -> str:
     if extra:
         lines += ["", "## Settings", "", "| | |", "|---|---|"]
         lines += [f"| {k} | `{json.dumps(v, default=str)}` |" for k, v in extra.items()]
+    return "\n".join(lines)
+
+
+def figures_markdown(results: list[SimResult], window: tuple[float, float]) -> str:
+    """The ``figures/{controller}`` panel (markdown): per run, the highest errors e1, e3, e5, e7 in
+    ``window`` (signed, e = x̃ − x [rad]), the peak |i| and |V| per motor over the run with their
+    times, and case 3's mean link-2 speed over the window: the numbers a legend would carry."""
+    def peak(v, t, unit):
+        j = int(np.nanargmax(np.abs(v)))
+        return f"{abs(v[j]):.3g} {unit} at {t[j]:.3g} s"
+
+    r0 = results[0]
+    lines = [f"## {r0.controller}: figures", "", f"Highest error in [{window[0]:g}, {window[1]:g}] s, "
+             "e = x̃ − x [rad]; peaks over the whole run.", "",
+             "| | " + " | ".join(r.engine for r in results) + " |", "|---|" + "---:|" * len(results)]
+    for k in POS:
+        lines.append(f"| e{k + 1} | " + " | ".join(f"{r.max_error(window)[k]:.3g}" for r in results) + " |")
+    for k in range(2):
+        lines.append(f"| peak \\|i{k + 1}\\| | " + " | ".join(peak(r.current[:, k], r.t, "A") for r in results) + " |")
+    for k in range(2):
+        lines.append(f"| i{k + 1} in the window | " + " | ".join(
+            "{:.3g} … {:.3g} A".format(*steady_range([r], lambda r, k=k: r.current[:, [k]], window)) for r in results) + " |")
+    for k in range(2):
+        if any(k in voltage_motors(r) for r in results):
+            lines.append(f"| peak \\|V{k + 1}\\| | " + " | ".join(peak(r.voltage[:, k], r.t, "V") if k in voltage_motors(r)
+                                                               else "—" for r in results) + " |")
+    if free_link2(r0.case):
+        lines.append("| mean dθ2/dt | " + " | ".join(f"{mean_link2_speed(r, window):.4g} rad/s" for r in results) + " |")
+    counts = (r0.info.get("sensors") or {}).get("counts")
+    if counts:
+        lines += ["", f"Encoders: {counts} counts per revolution, 1 count = {2e6 * np.pi / counts:.3g} µrad."]
     return "\n".join(lines)
 
 
@@ -268,7 +331,23 @@ def write_recording(path: str | os.PathLike, results: list[SimResult], videos: d
         b = bands[c] = {"e": steady_band(rs, lambda r: r.error[:, pos], window),
                         "i": steady_range(rs, lambda r: r.current, window),
                         "v": steady_band(rs, lambda r: r.error[:, vel], window),
-                        "s": steady_range(rs, lambda r: r.x[:, [3]], window)}
+                        "s": steady_range(rs, lambda r: r.x[:, [3]], window),
+                        "window": window, "t_end": t_end}
+        links, motor_side = pos[:len(pos) // 2], pos[len(pos) // 2:]
+        el = steady_band(rs, lambda r: r.error[:, links], window)
+        em = steady_band(rs, lambda r: r.error[:, motor_side], window)
+        if 0 < el < SPLIT_RATIO * em:          # the link errors get their own µrad panel
+            b.update(split=True, links=tuple(links), el=el * DIFF_SCALE,
+                     em=steady_range(rs, lambda r: r.error[:, motor_side], window))
+            counts = (rs[0].info.get("sensors") or {}).get("counts")
+            if counts:
+                b["count_urad"] = 2 * np.pi / counts * DIFF_SCALE
+        a = [r for r in rs if r.engine == "analytic"]
+        m = [r for r in rs if r.engine == "mujoco"]
+        if a and m:
+            d = engine_difference(a[0], m[0])
+            b["diff_unit"] = diff_unit(d)
+            b["diff"] = tuple(float(v) * b["diff_unit"][1] for v in (d.min(), d.max()))
         motors = sorted({k for r in rs for k in voltage_motors(r)})
         if motors:
             b["motors"] = motors
@@ -285,11 +364,16 @@ def write_recording(path: str | os.PathLike, results: list[SimResult], videos: d
             log_reference(rec, rs[0])
             b = bands[c]
             log_window(rec, c, window, -b["e"], b["e"], f"max |e| = {b['e']:.4g} rad", "e")
+            if b.get("split"):
+                log_window(rec, c, window, -b["el"], b["el"], f"max |e| = {b['el']:.4g} µrad", "el")
+                log_window(rec, c, window, *b["em"], f"e in [{b['em'][0]:.4g}, {b['em'][1]:.4g}] rad", "em")
+            rec.log(f"figures/{c}", rr.TextDocument(figures_markdown(rs, window), media_type="text/markdown"),
+                    static=True)
             log_window(rec, c, window, *b["i"], f"i in [{b['i'][0]:.4g}, {b['i'][1]:.4g}] A", "i")
             if "motors" in b:
                 log_window(rec, c, window, *b["u"], f"V in [{b['u'][0]:.4g}, {b['u'][1]:.4g}] V", "u")
             for j, r in enumerate(rs):
-                log_errors(rec, r)
+                log_errors(rec, r, b.get("links", ()))
                 log_state(rec, r, {3: f"dθ2/dt · {r.engine} ({window[0]:g}–{window[1]:g} s mean "
                                       f"{mean_link2_speed(r, window):.4g} rad/s)"} if free else None)
                 log_current(rec, r)
@@ -298,7 +382,7 @@ def write_recording(path: str | os.PathLike, results: list[SimResult], videos: d
             a = [r for r in rs if r.engine == "analytic"]
             m = [r for r in rs if r.engine == "mujoco"]
             if a and m:
-                log_difference(rec, a[0], m[0])
+                log_difference(rec, a[0], m[0], b["diff_unit"])
         for c, mp4 in (videos or {}).items():
             log_video(rec, c, Path(mp4))
         rec.flush()

@@ -159,7 +159,7 @@ def test_validation_functions_on_short_runs():
     rt = V.rotor_term(r, r.params)
     assert 0 < rt["dK_after"] <= rt["dK_max"] and rt["K_after"] <= rt["K_max"]
     ps = V.passive_swing(duration=0.05, dts=(1e-4,))
-    assert ps["monotone"] and ps["dmax"]["MuJoCo Radau (default)"] < 1e-5
+    assert ps["monotone"] and ps["dmax"][V.PASSIVE_MUJOCO] < 1e-5
     assert set(ps["dmax"]) == set(ps["runs"])
 
 

@@ -73,15 +73,21 @@ def test_position_error_y_range_is_on_the_steady_band(recording):
     assert transient > 10 * steady      # (so the autoscaled axis would have hidden the steady errors)
 
 
-def test_difference_series_is_the_engines_difference_in_microrad(recording):
-    runs, data, _ = recording
+def test_difference_series_is_the_engines_difference_in_its_unit(recording):
+    """The difference panel holds analytic − MuJoCo in the unit its title names (µrad, or nrad when
+    every |Δ| is below 1 µrad, so that the axis labels are not clipped decimals)."""
+    runs, data, bp = recording
     a, m = runs
-    for j, k in enumerate(POS):
+    d_rad = np.column_stack([a.x[:, k] - np.interp(a.t, m.t, m.x[:, k]) for k in POS])
+    name, scale = rerun_log.diff_unit(d_rad)
+    assert 1.0 <= np.max(np.abs(d_rad)) * scale < 1000.0
+    for j in range(4):
         d = _scalars(data, f"/diff/pd/dtheta{j + 1}")
-        want = (a.x[:, k] - np.column_stack([np.interp(a.t, m.t, m.x[:, k])])[:, 0]) * 1e6
-        assert d.size == a.t.size and np.allclose(d, want, rtol=0, atol=1e-12)
+        assert d.size == a.t.size and np.allclose(d, d_rad[:, j] * scale, rtol=1e-12, atol=0)
+    assert any(f"analytic − MuJoCo [{name}]" in n for n in _names(bp))
     # not a zero series: both engines on CVODES (MuJoCo's default since issue 14) differ by ~1e-10 rad
-    assert np.max(np.abs(_scalars(data, "/diff/pd/dtheta2"))) > 1e-5
+    assert np.max(np.abs(d_rad)) > 1e-11
+    assert rerun_log.diff_unit(np.array([2e-5])) == ("µrad", 1e6)
 
 
 def test_window_box_spans_the_metric_window_at_the_steady_maximum(recording):
@@ -265,7 +271,7 @@ def _read(path):
     for ch in reader.store(store=reader.blueprints()[0]).stream():
         rb = ch.to_record_batch()
         for n in rb.schema.names:
-            if n.startswith(("ViewBlueprint", "ViewContents", "ScalarAxis")):
+            if n.startswith(("ViewBlueprint", "ViewContents", "ScalarAxis", "PlotLegend")):
                 bp.setdefault(n, []).extend(rb.column(n).to_pylist())
     return data, bp
 
@@ -320,13 +326,55 @@ def test_voltage_y_range_is_on_the_steady_band(case3_recording):
     assert box.max() == pytest.approx(hi)
 
 
-def test_lab_recording_has_both_motor_voltages_in_their_own_colours(tmp_path):
+def test_lab_recording_has_both_motor_voltages_in_their_own_colours(tmp_path, monkeypatch):
     r = fm.simulate("case2", "lab", engine="mujoco", duration=0.3)
+    m = (r.t >= 0.2) & (r.t <= 0.3)
+    ratio = np.abs(r.error[m][:, [0, 2]]).max() / np.abs(r.error[m][:, [4, 6]]).max()
+    # 0.3 s into the smooth start the spring deflection is still small (ratio ~0.3; ~1e-3 at 20 s):
+    # the split threshold is moved above it, the panels are those a 20 s run gets
+    assert rerun_log.SPLIT_RATIO < ratio < 0.5
+    monkeypatch.setattr(rerun_log, "SPLIT_RATIO", 0.5)
     data, bp = _read(rerun_log.write_recording(tmp_path / "lab.rrd", [r], window=(0.2, 0.3)))
     assert any("terminal voltages V1 V2 [V]" in n for n in _names(bp))
     for k in range(2):
         assert np.array_equal(_scalars(data, f"/voltage/lab/mujoco/v{k + 1}"), r.voltage[:, k])
     assert _packed(data, "/voltage/lab/mujoco/v1") != _packed(data, "/voltage/lab/mujoco/v2")
+    # the link errors (~1e-5 rad) on their own µrad panel, the spring deflection beside on its own scale
+    for k in (1, 3):
+        assert np.allclose(_scalars(data, f"/errors_urad/lab/mujoco/e{k}"), r.error[:, k - 1] * 1e6, rtol=1e-12, atol=0)
+    names = _names(bp)
+    assert any("link errors e1 blue, e3 orange [µrad], 1 count 24 µrad" in n for n in names), names
+    assert any("e5 green, e7 red [rad]: spring deflection" in n for n in names), names
+    queries = [q for qs in bp["ViewContents:query"] for q in (qs or [])]
+    assert "+ /errors_urad/lab/mujoco/e3" in queries and "+ /errors/lab/mujoco/e7" in queries
+    text = "".join(_col(data, "/figures/lab", "TextDocument:text")[0])
+    j = int(np.argmax(np.abs(r.voltage[:, 0])))
+    assert f"| peak \\|V1\\| | {abs(r.voltage[j, 0]):.3g} V at {r.t[j]:.3g} s |" in text
+
+
+def test_no_plot_has_a_legend_over_its_traces(recording, case3_recording):
+    """Every time-series panel hides its legend (Rerun draws it inside the plot, over the traces);
+    the titles name the colours and the figures panel holds the peaks."""
+    for bp in (recording[2], case3_recording[2]):
+        assert bp["PlotLegend:visible"] and not any(v[0] if isinstance(v, list) else v for v in bp["PlotLegend:visible"])
+    names = _names(recording[2])
+    assert any("position errors e1 blue, e3 orange, e5 green, e7 red [rad]" in n for n in names), names
+    assert any("currents [A]: i1 blue, i2 orange" in n for n in names)
+
+
+def test_a_flat_window_band_still_draws_a_box():
+    """Case 3's supply is a constant 12 V over the window: the box gets ±2 % of it, not zero height."""
+    import rerun as rr
+
+    rec = rr.RecordingStream("flat-box-test")
+    logged = {}
+    orig = rerun_log._scalars
+    try:
+        rerun_log._scalars = lambda rec, path, t, v: logged.__setitem__(path, np.asarray(v))
+        rerun_log.log_window(rec, "c", (15.0, 20.0), 12.0, 12.0, "V", "u")
+    finally:
+        rerun_log._scalars = orig
+    assert logged["window/c/u_hi"].max() == pytest.approx(12.24) and logged["window/c/u_lo"].min() == pytest.approx(11.76)
 
 
 def test_current_driven_recording_has_no_voltage_panel(recording):
@@ -336,16 +384,21 @@ def test_current_driven_recording_has_no_voltage_panel(recording):
 
 
 @pytest.mark.parametrize("band", [(12.0, 12.0), (-24.8, 14.67), (1.40, 1.46), (-17.9, 15.0), (5.0, 5.3), (-1e-3, 2e-3),
-                                  (380.0, 393.0), (0.0, 0.96)])
+                                  (380.0, 393.0), (0.0, 0.96), (-33.6, 17.7), (-3.3, 3.3)])
 def test_axis_range_holds_the_band_between_labelled_powers_of_ten(band):
+    from flexarm_mj.rerun_blueprint import EDGE, MAX_STEPS
+
     lo, hi = rerun_log.axis_range(*band)
-    assert lo < band[0] and hi > band[1]
-    step = 10.0 ** math.floor(math.log10((hi - lo) / 2 + 1e-15))       # the labelled grid step
-    n = (hi - lo) / step
-    assert 2 - 1e-9 <= n <= 5 + 1e-9                                       # 2-5 labelled steps
-    assert abs(lo / step - round(lo / step)) < 1e-6 and abs(hi / step - round(hi / step)) < 1e-6
+    g0, g1 = lo + EDGE * (hi - lo) / (1 + 2 * EDGE), hi - EDGE * (hi - lo) / (1 + 2 * EDGE)   # outer grid lines
+    assert lo < g0 <= band[0] and band[1] <= g1 < hi
+    step = 10.0 ** math.floor(math.log10((g1 - g0) / 2 + 1e-15))       # the labelled grid step
+    n = (g1 - g0) / step
+    assert 2 - 1e-9 <= n <= MAX_STEPS + 1e-9                                # 2–7 labelled steps
+    assert abs(g0 / step - round(g0 / step)) < 1e-6 and abs(g1 / step - round(g1 / step)) < 1e-6
     if band[1] > band[0]:
         assert (band[1] - band[0]) / (hi - lo) >= 0.1                       # the band is not a sliver
+    if band == (-33.6, 17.7):                 # the lab run's voltages: −40 … 30 V, not ±100 V
+        assert (g0, g1) == pytest.approx((-40.0, 30.0))
 
 
 def test_video_overlay_of_case3_shows_speed_current_and_voltage(case3_runs):

@@ -47,11 +47,13 @@ def engine_difference(a: SimResult, m: SimResult, window: tuple[float, float]) -
 
 
 def run_entry(r: SimResult, window: tuple[float, float], npz: str | None = None) -> dict:
-    """One run's summary-JSON entry: highest errors in ``window`` [rad], IAE [rad s], peaks [A, N m]
-    (and [V] for runs that carry voltages, e.g. the lab controller)."""
+    """One run's summary-JSON entry: highest errors in ``window`` [rad]; the IAE ∫|e| dt over the whole
+    run (``iae_run``) and over ``window`` (``iae_window``, the sweep table's ``iae1..8``) [rad s, rad];
+    peaks [A, N m] (and [V] for runs that carry voltages, e.g. the lab controller)."""
     entry = {"controller": r.controller, "engine": r.engine, "npz": npz,
              "max_error": dict(zip(ERROR_NAMES, r.max_error(window))),
-             "iae": dict(zip(ERROR_NAMES, r.iae())),
+             "iae_run": dict(zip(ERROR_NAMES, r.iae())),
+             "iae_window": dict(zip(ERROR_NAMES, r.iae(window))),
              "peak_current_A": list(r.peak_current()), "peak_torque_Nm": list(r.peak_torque()),
              "wall_s": r.info.get("wall_s")}
     if getattr(r, "voltage", None) is not None and np.size(r.voltage):
@@ -59,15 +61,27 @@ def run_entry(r: SimResult, window: tuple[float, float], npz: str | None = None)
     return entry
 
 
+def _g(v: float, width: int) -> str:
+    """``v`` in 3 significant digits, right-aligned (``-1.7e-05``, ``0.0306``, ``33.6``); — for NaN."""
+    return f"{'—' if not np.isfinite(v) else f'{v:.3g}':>{width}}"
+
+
 def table_lines(results: Sequence[SimResult], window: tuple[float, float]) -> list[str]:
-    """The paper-style table the CLI prints: e1, e3, e5, e7 in ``window``, their IAE and peak currents."""
-    lines = [f"\nhighest error in t ∈ [{window[0]:g}, {window[1]:g}] s (e = x̃ − x) and IAE over the run [rad·s]:",
-             f"{'controller':10} {'engine':9} " + " ".join(f"{'e' + str(k + 1):>10}" for k in POS)
-             + "  " + " ".join(f"{'IAE e' + str(k + 1):>9}" for k in POS) + f"  {'peak |i| [A]':>20}"]
-    for r in results:
+    """The paper-style table the CLI prints, in 3 significant digits: e1, e3, e5, e7 in ``window``
+    [rad], their IAE over the whole run [rad·s], peak |i| [A] and, for runs with voltages, peak |V|
+    [V] per motor (— where not modelled)."""
+    peak_v = [r.peak_voltage() if getattr(r, "voltage", None) is not None and np.size(r.voltage)
+              else np.full(2, np.nan) for r in results]
+    lines = [f"\nhighest error in t ∈ [{window[0]:g}, {window[1]:g}] s (e = x̃ − x) [rad], IAE over the whole run "
+             "[rad·s], peaks over the run:",
+             f"{'controller':10} {'engine':9} " + " ".join(f"{'e' + str(k + 1):>9}" for k in POS)
+             + "  " + " ".join(f"{'IAE e' + str(k + 1):>8}" for k in POS)
+             + f"  {'|i1| [A]':>9} {'|i2| [A]':>9}  {'|V1| [V]':>9} {'|V2| [V]':>9}"]
+    for r, pv in zip(results, peak_v):
         me, ia, ip = r.max_error(window), r.iae(), r.peak_current()
-        lines.append(f"{r.controller:10} {r.engine:9} " + " ".join(f"{me[k]:10.5f}" for k in POS) + "  "
-                     + " ".join(f"{ia[k]:9.4f}" for k in POS) + f"  {ip[0]:9.3g} {ip[1]:9.3g}")
+        lines.append(f"{r.controller:10} {r.engine:9} " + " ".join(_g(me[k], 9) for k in POS) + "  "
+                     + " ".join(_g(ia[k], 8) for k in POS) + f"  {_g(ip[0], 9)} {_g(ip[1], 9)}"
+                     + f"  {_g(pv[0], 9)} {_g(pv[1], 9)}")
     return lines
 
 

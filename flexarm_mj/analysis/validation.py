@@ -27,12 +27,20 @@ from ..result import SimResult
 from .summary import angle_difference
 
 __all__ = ["REF_TOL", "AFTER_S", "engine_difference", "variant_differences", "mass_matrix_check", "rotor_term",
-           "rotor2_body_check", "passive_swing", "native_dcmotor_check", "figure_rel_difference"]
+           "rotor2_body_check", "passive_swing", "PASSIVE_MUJOCO", "solver_of", "native_dcmotor_check", "figure_rel_difference"]
 
 #: Tolerances of the analytic reference run.
 REF_TOL = {"rtol": 1e-8, "atol": 1e-10}
 #: The start-up transient [s]: differences are also reported after it.
 AFTER_S = 0.1
+
+
+def solver_of(r: SimResult) -> str:
+    """How run ``r`` was integrated, from its own ``info``: e.g. "cvodes, rtol 3e-11, atol 3e-11"."""
+    info = r.info
+    parts = [str(info.get("solver", info.get("method", "?")))]
+    parts += [f"{k} {info[k]:g}" for k in ("rtol", "atol", "dt") if isinstance(info.get(k), (int, float))]
+    return ", ".join(parts)
 
 
 def figure_rel_difference(a: SimResult, b: SimResult, window=PAPER_WINDOW) -> np.ndarray:
@@ -169,6 +177,8 @@ def rotor2_body_check(case_name: str, armature_run: SimResult, duration: float =
             **rotor_term(armature_run, p)}
 
 
+#: The passive swing's MuJoCo run (its label in the report and the figure: scipy Radau, asked for by name).
+PASSIVE_MUJOCO = "MuJoCo Radau (rtol 1e-6)"
 #: The passive swing's initial state x0 [rad, rad/s].
 PASSIVE_X0 = (0.6, 0.0, -0.9, 0.0, 0.62, 0.0, -0.88, 0.0)
 
@@ -188,7 +198,7 @@ def passive_swing(duration: float = 2.0, dts=(2e-6, 1e-5, 1e-4)) -> dict:
     zero = Controller(name="passive", K=np.zeros((2, 8)))
     ref = engines.run(case, zero, "analytic", p, CORRECTED, duration, method="radau", **REF_TOL)
     runs = {"analytic Radau (rtol 1e-6)": engines.run(case, zero, "analytic", p, CORRECTED, duration, method="radau"),
-            "MuJoCo Radau (default)": engines.run(case, zero, "mujoco", p, "corrected", duration, method="radau")}
+            PASSIVE_MUJOCO: engines.run(case, zero, "mujoco", p, "corrected", duration, method="radau")}
     for dt in dts:
         label = f"MuJoCo mj_step implicitfast dt={dt:g}"
         try:

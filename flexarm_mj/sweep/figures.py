@@ -97,7 +97,10 @@ def heatmap(table: dict, metric: str, x: str, y: str, path, title: str = ""):
     ax.set_ylabel(label(y))
     fig.colorbar(im, ax=ax, label=metric_label(metric, absolute=True) + ", worst run of the cell")
     n_fail, n_empty = int(failed.sum()), int((~np.isfinite(vals)).sum())
-    ax.set_title((title + "\n" if title else "") + f"{len(table['status'])} runs, {n_fail} failed (not in the map)"
+    per = np.array([[int(((table[x] == xv) & (table[y] == yv)).sum()) for xv in xs] for yv in ys])
+    per_cell = f"{per.min()}" if per.min() == per.max() else f"{per.min()}–{per.max()}"
+    ax.set_title((title + "\n" if title else "") + f"{len(table['status'])} runs, {n_fail} failed (not in the map); "
+                 f"{per_cell} per cell (random draws × other axes), the worst shown"
                  + (f"; {n_empty} cell(s) without an ok run hatched" if n_empty else ""), fontsize=9)
     return save_figure(fig, path)
 
@@ -123,6 +126,7 @@ def histogram(table: dict, metric: str, path, by: str | None = None, title: str 
         ax.legend(fontsize=8)
     ax.set_xlabel(metric_label(metric))
     ax.set_ylabel("runs [count]")
+    ax.yaxis.set_major_locator(plt.MaxNLocator(integer=True))     # counts are whole numbers
     bad = int((~ok).sum())
     ax.set_title((title + "\n" if title else "") + f"{int(ok.sum())} ok runs" + (f", {bad} failed (not shown)"
                                                                                   if bad else ""), fontsize=9)
