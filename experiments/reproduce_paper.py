@@ -37,6 +37,36 @@ def pct(v):
     return f"{v:+.2f}%" if np.isfinite(v) else "—"
 
 
+#: Said beside every table of figures: the paper's sign, not the package's.
+SIGN_NOTE = "values in the paper's sign, x − x̃ (the CLI, `SimResult.error` and the sweep table use e = x̃ − x)"
+
+
+def summary_section(w, runs: R.Runs, cmp: eq18.Eq18Comparison) -> None:
+    """The report's summary at the top: how closely the printed model reproduces Tables 2–6, what
+    the corrected physics changes, and Eq. 18's sign verdict, every number computed from the runs."""
+    rows = R.table_rows(runs)
+    caption = {t: var for t, (_, var) in paper.TABLE_CASE.items()}
+    own = [r for r in rows if r["variant"] == caption[r["table"]]]
+    printed = np.array([abs(r["rel_pct"]) for r in own if r["column"] == "printed" and np.isfinite(r["rel_pct"])])
+    pv = {(r["table"], r["controller"], r["error"]): r["ours"] for r in own if r["column"] == "printed"}
+    change = np.array([abs(r["ours"] / pv[(r["table"], r["controller"], r["error"])] - 1) * 100
+                       for r in own if r["column"] == "corrected" and pv[(r["table"], r["controller"], r["error"])]])
+    sim = cmp.row(PRINTED_PI2)
+    w("## Summary\n\n")
+    w(f"- **Tables 2–6** ({printed.size} figures, highest errors in [15, 20] s, {SIGN_NOTE}): the paper's "
+      f"equations as printed reproduce {int((printed <= 1).sum())} within 1 % and {int((printed <= 5).sum())} "
+      f"within 5 % (median gap {np.median(printed):.2g} %, largest {printed.max():.3g} %); the gaps are listed "
+      "under each table.\n")
+    w(f"- **Corrected physics** (the package's default): the same figures change by a median "
+      f"{np.median(change):.2g} % (up to {change.max():.3g} %) from the printed model's: the paper's numbers are "
+      "those of its printed equations, slips included (`docs/errata.md`).\n")
+    w(f"- **Eq. 18**: our LQR on the printed model has Eq. 18's sign in {sim['signs_equal']}/16 entries; "
+      + ("Eq. 18 itself destabilises the corrected model." if cmp.corrected_eq18_unstable
+         else "Eq. 18 itself keeps the corrected model stable.") + "\n")
+    w("- **Sign**: the paper's text defines e = x̃ − x but its tables hold x − x̃; every table below is in the "
+      "tables' sign (x − x̃), the package's outputs in e = x̃ − x.\n\n")
+
+
 def k_section(w, cmp: eq18.Eq18Comparison):
     pr = [r for r in cmp.rows if r["model"] == "printed"]
     co = [r for r in cmp.rows if r["model"] == "corrected"]
@@ -98,6 +128,7 @@ def tables_2_6(w, runs, rows_csv):
     for table, (case, var) in paper.TABLE_CASE.items():
         label = "case 1 (Table 1 parameters)" if var is None else f"case 2, {var}"
         w(f"## {table}: highest error in t ∈ [15, 20] s — {label}\n\n")
+        w(f"[rad], {SIGN_NOTE}; Δ relative to the paper.\n\n")
         alt = paper.TABLE_ALT.get(table)
         w("| error | controller | paper | printed | Δ | printed + Eq. 18 | Δ | corrected | Δ |"
           + (f" printed, {alt} | Δ |" if alt else "") + "\n|---|---|---|---|---|---|---|---|---|"
@@ -342,6 +373,7 @@ def report(runs: R.Runs, cmp: eq18.Eq18Comparison) -> tuple[str, list]:
       "links) unless said otherwise. Integration: scipy Radau with the analytic Jacobian, rtol = atol = 1e-6 "
       "(converged: see the last section). LQR linearised at θ2 = π/2 with Table 1 parameters (one K for "
       "all runs, as the paper reports one).\n\n")
+    summary_section(w, runs, cmp)
     k_section(w, cmp)
     tables_2_6(w, runs, rows)
     feedforward_section(w, runs)

@@ -49,7 +49,8 @@ INTEGRATOR = "implicitfast"
 
 #: MuJoCo rejects a moving body whose mass or inertia is below mjMINVAL = 1e-15. The rotor bodies
 #: (whose inertia is the joint armature J) get this placeholder mass [kg] on the axis, and every
-#: body gets :data:`EPS_INERTIA` [kg m^2] about its centre of mass. Their effect on the mass
+#: body gets :data:`EPS_INERTIA` [kg m^2] about its centre of mass; so does the welded ``base``,
+#: which MuJoCo does not need but Drake's parser refuses without an inertial. Their effect on the mass
 #: matrix is below 1e-9 relative for every variant of the paper (checked by the tests).
 EPS_MASS = 1e-14
 EPS_INERTIA = 1e-14
@@ -189,6 +190,8 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
 
   <worldbody>
     <body name="base" pos="0 0 {_n(z0)}" childclass="flexarm">
+      <!-- Welded to the world (no joint): its inertial changes nothing in MuJoCo; other parsers (Drake) need one. -->
+      <inertial pos="0 0 0" mass="{_n(EPS_MASS)}" diaginertia="{_v(e, e, e)}"/>
       <geom name="base_post" type="box" size="{_g(hub, hub, 0.5 * z0)}" pos="{_g(0, 3 * hub, -0.5 * z0)}" material="base"/>
       <geom name="motor1_housing" class="motor" size="{_g(hub, 1.2 * hub)}" pos="{_g(0, 1.5 * hub, 0)}" euler="1.5707963267948966 0 0"/>
       <body name="rotor1">

@@ -85,8 +85,10 @@ class ArmParams:
     bs : float
         Transmission (joint) damping [N m s/rad].
     ka : float
-        Viscous friction on the absolute link velocities [N m s/rad] (Table 1 prints the unit
-        N m/rad; Eq. 8 multiplies it by a velocity).
+        Viscous friction of the link joints [N m s/rad]: ka·θ̇1 on link 1 and ka·θ̇2 on link 2, where
+        θ̇2 is link 2's rate relative to link 1 (both engines; θ2 is a relative angle), so link 2's
+        friction acts in its own joint. Table 1 prints the unit N m/rad; Eq. 8 multiplies it by a
+        velocity.
     bv : float
         Motor viscous friction [N m s/rad].
     J : float

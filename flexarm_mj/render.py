@@ -23,7 +23,8 @@ from .result import SimResult
 from .rerun_log import voltage_motors
 from .statemap import StateMap
 
-__all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT", "CODECS", "CLOSEUP_CAMERA", "overlay", "overlay_lines"]
+__all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT", "CODECS", "CLOSEUP_CAMERA", "overlay", "overlay_lines",
+           "angle_unit", "format_angle", "MICRO_BELOW"]
 
 GL_HINT = "set MUJOCO_GL=egl (software EGL) before starting Python"
 #: The arm file's camera that follows the elbow (see :func:`flexarm_mj.mjcf.arm_xml`).
@@ -70,18 +71,44 @@ def _font(size: int):
     return ImageFont.load_default(size=size)
 
 
+#: Below this steady |e1|, |e3| [rad] the overlays print the link errors in µrad (a lab run: ~1e-5
+#: rad, which "+0.0000 rad" would hide).
+MICRO_BELOW = 1e-3
+
+
+def angle_unit(result: SimResult) -> tuple[str, float]:
+    """(name, per rad) of the unit in which the overlays print ``result``'s link errors: µrad when
+    the highest |e1|, |e3| over the run's metric window (:func:`flexarm_mj.metrics.metric_window`)
+    is below :data:`MICRO_BELOW`, else rad; one unit for the whole run, so that it never switches
+    between frames."""
+    from .metrics import metric_window
+
+    t0, t1 = metric_window(float(result.t[-1]))
+    m = (result.t >= t0) & (result.t <= t1)
+    top = float(np.max(np.abs(result.error[m][:, [0, 2]]))) if m.any() else float(np.max(np.abs(result.error[:, [0, 2]])))
+    return ("µrad", 1e6) if top < MICRO_BELOW else ("rad", 1.0)
+
+
+def format_angle(value: float, unit: tuple[str, float]) -> str:
+    """``value`` [rad] in ``unit`` (of :func:`angle_unit`): ``"+8.5 µrad"`` or ``"+0.0155 rad"``."""
+    name, scale = unit
+    return f"{value * scale:+.1f} {name}" if scale != 1.0 else f"{value:+.4f} {name}"
+
+
 def overlay_lines(result: SimResult, t: float) -> list[str]:
     """The overlay text of the frame at time ``t`` [s]: case, controller, engine and t; the live e1,
-    e3 [rad]; in case 3 (link 2 has no reference) e1 and dθ2/dt [rad/s], then i2 [A] and, when the
-    run has it (``SimResult.voltage``), motor 2's terminal voltage V2 [V] (values interpolated at t)."""
+    e3 (in :func:`angle_unit`: µrad when small); in case 3 (link 2 has no reference) e1 and dθ2/dt
+    [rad/s], then i2 [A] and, when the run has it (``SimResult.voltage``), motor 2's terminal
+    voltage V2 [V] (values interpolated at t)."""
     def at(v):
         return float(np.interp(t, result.t, v))
 
+    unit = angle_unit(result)
     head = f"{result.case} · {result.controller} · {result.engine}   t = {t:6.2f} s"
     if result.case != "case3":
-        return [head, f"e1 = {at(result.error[:, 0]):+.4f} rad  e3 = {at(result.error[:, 2]):+.4f} rad"]
+        return [head, f"e1 = {format_angle(at(result.error[:, 0]), unit)}  e3 = {format_angle(at(result.error[:, 2]), unit)}"]
     v2 = f"  V2 = {at(result.voltage[:, 1]):5.2f} V" if 1 in voltage_motors(result) else ""
-    return [head, f"e1 = {at(result.error[:, 0]):+.4f} rad  dθ2/dt = {at(result.x[:, 3]):5.2f} rad/s",
+    return [head, f"e1 = {format_angle(at(result.error[:, 0]), unit)}  dθ2/dt = {at(result.x[:, 3]):5.2f} rad/s",
             f"i2 = {at(result.current[:, 1]):5.2f} A" + v2]
 
 

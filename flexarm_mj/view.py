@@ -30,7 +30,7 @@ import numpy as np
 from .cli_boundary import OneLineParser, guarded
 from .errors import CliError
 
-__all__ = ["main", "build_parser", "check_display", "playback_qpos"]
+__all__ = ["main", "build_parser", "check_display", "playback_qpos", "playback_text"]
 
 
 def build_parser():
@@ -125,6 +125,16 @@ def _body(argv: list[str]) -> int:
     return 0
 
 
+def playback_text(case: str, controller: str, result, tw: float) -> tuple:
+    """The playback overlay (MuJoCo viewer ``set_texts``) at time ``tw`` [s]: case, controller, t
+    and the live e1, e3 in the unit of :func:`flexarm_mj.render.angle_unit` (µrad when small)."""
+    from .render import angle_unit, format_angle
+
+    unit = angle_unit(result)
+    e1, e3 = (format_angle(float(np.interp(tw, result.t, result.error[:, k])), unit) for k in (0, 2))
+    return (None, None, "case\ncontroller\nt\ne1\ne3", f"{case}\n{controller} (playback)\n{tw:6.2f} s\n{e1}\n{e3}")
+
+
 def _show(handle, args, live, loop, result, model, data) -> None:
     """The viewer's frame loop, live or playback, until the window closes (or ``--once`` is done)."""
     import mujoco
@@ -152,10 +162,7 @@ def _show(handle, args, live, loop, result, model, data) -> None:
                 data.qpos[:] = playback_qpos(result, model, tw)
                 data.time = tw
                 mujoco.mj_forward(model, data)
-                e1, e3 = (np.interp(tw, result.t, result.error[:, k]) for k in (0, 2))
-                viewer.set_texts((None, None, "case\ncontroller\nt\ne1\ne3",
-                                  f"{args.case}\n{args.controller} (playback)\n{tw:6.2f} s\n"
-                                  f"{e1:+.4f} rad\n{e3:+.4f} rad"))
+                viewer.set_texts(playback_text(args.case, args.controller, result, tw))
             viewer.sync()
             time.sleep(1 / 60)
 

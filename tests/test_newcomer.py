@@ -64,3 +64,35 @@ def test_readme_table_of_outputs_matches_the_names():
         args = run.build_parser().parse_args(argv)
         assert run.run_stem(run.output_name(args, fm.get_case(args.case), {}), args) == stem
         assert f"{stem}_summary.json" in README, stem
+
+
+def test_paper_report_opens_with_a_summary_and_states_its_sign():
+    """reproduce_paper's report on a store of synthetic runs (no physics): the summary comes first,
+    its counts follow the data, and every table of figures says it is in the paper's sign x − x̃."""
+    import importlib.util
+
+    from flexarm_mj import paper
+    from flexarm_mj.analysis import eq18, reproduction as R
+    from flexarm_mj.names import POS
+
+    spec = importlib.util.spec_from_file_location("reproduce_paper", ROOT / "experiments" / "reproduce_paper.py")
+    rp = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rp)
+    rng = np.random.default_rng(0)
+    runs = R.Runs()
+    for job in R.all_jobs():
+        runs.results[job] = {"job": job, "max": rng.uniform(-0.03, 0.03, 8), "iae": rng.uniform(0.1, 1, 8),
+                             "iae15": rng.uniform(0.01, 0.1, 8), "ipk": rng.uniform(1, 2, 2), "tpk": rng.uniform(1, 2, 2)}
+    exact = 0
+    for table, (case, var) in paper.TABLE_CASE.items():     # the printed PD rows reproduce the paper exactly
+        runs.results[(case, var, "pd", "printed", "physical", None)]["max"][POS] = -np.array(paper.ERRORS[table]["pd"])
+        exact += 4
+    md, _ = rp.report(runs, eq18.eq18_comparison(n_scan=3))
+    sections = re.findall(r"^## (.+)$", md, flags=re.M)
+    assert sections[0] == "Summary"
+    n = int(re.search(r"\*\*Tables 2–6\*\* \((\d+) figures", md).group(1))
+    within1 = int(re.search(r"reproduce (\d+) within 1 %", md).group(1))
+    assert n == 3 * 4 * len(paper.TABLE_CASE) and exact <= within1 < n
+    for table in paper.TABLE_CASE:
+        head = md.index(f"## {table}: highest error")
+        assert "paper's sign, x − x̃" in md[head:head + 300]
