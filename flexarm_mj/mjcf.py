@@ -25,7 +25,7 @@ from .params import ArmParams, load_params, variant
 from .statemap import GENERATED, JOINTS
 
 __all__ = [
-    "JOINTS", "ACTUATORS", "TENDONS", "SITES", "CAMERAS", "EPS_MASS", "EPS_INERTIA", "TIMESTEP", "INTEGRATOR",
+    "JOINTS", "ACTUATORS", "TENDONS", "SITES", "CAMERAS", "EPS_MASS", "EPS_INERTIA", "BASE_MASS", "TIMESTEP", "INTEGRATOR",
     "arm_xml", "scene_xml", "write_models", "default_models_dir", "MODELS_DIR", "main",
 ]
 
@@ -49,11 +49,18 @@ INTEGRATOR = "implicitfast"
 
 #: MuJoCo rejects a moving body whose mass or inertia is below mjMINVAL = 1e-15. The rotor bodies
 #: (whose inertia is the joint armature J) get this placeholder mass [kg] on the axis, and every
-#: body gets :data:`EPS_INERTIA` [kg m^2] about its centre of mass; so does the welded ``base``,
-#: which MuJoCo does not need but Drake's parser refuses without an inertial. Their effect on the mass
+#: body gets :data:`EPS_INERTIA` [kg m^2] about its centre of mass. Their effect on the mass
 #: matrix is below 1e-9 relative for every variant of the paper (checked by the tests).
 EPS_MASS = 1e-14
 EPS_INERTIA = 1e-14
+#: The welded ``base`` body's placeholder mass [kg] (and inertia [kg m^2]), at the world origin.
+#: MuJoCo needs none (the body has no joint); Drake's parser refuses a body without an inertial.
+#: Why so small and there: MuJoCo expresses its com-based quantities about the subtree centre of
+#: mass of the tree's root (the base), so any mass that shifts that centre changes the last bits of
+#: every result (4e-12 relative with EPS_MASS at the base's origin, which the lab loop's encoder
+#: quantisation turns into a one-count difference); a mass below rounding of the arm's total
+#: (~1e-16 relative), at the origin, leaves that centre and so every MuJoCo result bit for bit.
+BASE_MASS = 1e-20
 
 #: The checkout's ``models/`` folder (the committed files; it exists only in a source checkout).
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -190,8 +197,9 @@ def arm_xml(params: ArmParams | None = None, rotor2: str = "armature", motor2=No
 
   <worldbody>
     <body name="base" pos="0 0 {_n(z0)}" childclass="flexarm">
-      <!-- Welded to the world (no joint): its inertial changes nothing in MuJoCo; other parsers (Drake) need one. -->
-      <inertial pos="0 0 0" mass="{_n(EPS_MASS)}" diaginertia="{_v(e, e, e)}"/>
+      <!-- Welded to the world (no joint): MuJoCo needs no inertial here, other parsers (Drake) do. A
+           placeholder at the world origin, far below rounding of the arm's mass: MuJoCo's results stay bit for bit. -->
+      <inertial pos="0 0 {_n(-z0)}" mass="{_n(BASE_MASS)}" diaginertia="{_v(BASE_MASS, BASE_MASS, BASE_MASS)}"/>
       <geom name="base_post" type="box" size="{_g(hub, hub, 0.5 * z0)}" pos="{_g(0, 3 * hub, -0.5 * z0)}" material="base"/>
       <geom name="motor1_housing" class="motor" size="{_g(hub, 1.2 * hub)}" pos="{_g(0, 1.5 * hub, 0)}" euler="1.5707963267948966 0 0"/>
       <body name="rotor1">

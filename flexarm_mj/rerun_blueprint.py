@@ -127,7 +127,7 @@ def _controller_tab(c: str, engines: list[str], with_video: bool, band: dict, wi
     right.append(rrb.Tabs(rrb.TextDocumentView(name=f"{c}: figures", origin=f"/figures/{c}"),
                           rrb.TextDocumentView(name="parameters", origin="/params"), *behind, active_tab=0))
     return rrb.Horizontal(rrb.Vertical(*left, row_shares=[3] + [2] * (len(left) - 1)),
-                          rrb.Vertical(*right, row_shares=[3, 3, 4] if with_video else [1, 1]),
+                          rrb.Vertical(*right, row_shares=[2, 3, 4] if with_video else [1, 1]),
                           column_shares=[3, 2], name=c)
 
 

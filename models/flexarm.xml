@@ -47,8 +47,9 @@
 
   <worldbody>
     <body name="base" pos="0 0 1.85" childclass="flexarm">
-      <!-- Welded to the world (no joint): its inertial changes nothing in MuJoCo; other parsers (Drake) need one. -->
-      <inertial pos="0 0 0" mass="1e-14" diaginertia="1e-14 1e-14 1e-14"/>
+      <!-- Welded to the world (no joint): MuJoCo needs no inertial here, other parsers (Drake) do. A
+           placeholder at the world origin, far below rounding of the arm's mass: MuJoCo's results stay bit for bit. -->
+      <inertial pos="0 0 -1.85" mass="1e-20" diaginertia="1e-20 1e-20 1e-20"/>
       <geom name="base_post" type="box" size="0.0352 0.0352 0.925" pos="0 0.1056 -0.925" material="base"/>
       <geom name="motor1_housing" class="motor" size="0.0352 0.04224" pos="0 0.0528 0" euler="1.5707963267948966 0 0"/>
       <body name="rotor1">

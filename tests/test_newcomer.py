@@ -96,3 +96,64 @@ def test_paper_report_opens_with_a_summary_and_states_its_sign():
     for table in paper.TABLE_CASE:
         head = md.index(f"## {table}: highest error")
         assert "paper's sign, x − x̃" in md[head:head + 300]
+
+
+def test_the_mjcf_loads_in_drake_with_the_same_mass_matrix_and_gravity():
+    """pydrake's Parser loads ``models/flexarm.xml`` unmodified (the welded base has an inertial) and
+    its mass matrix and gravity forces equal MuJoCo's at random states (Drake ignores the tendons,
+    springs and sites, which carry no inertia). Drake is not a dependency: skipped without it."""
+    pydrake = pytest.importorskip("pydrake", reason="pydrake (pip install drake) is not installed; "
+                                                    "Drake is not a dependency of flexarm_mj")
+    del pydrake
+    import mujoco
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    path = ROOT / "models" / "flexarm.xml"
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(str(path))
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    names = ("motor1_joint", "link1_joint", "motor2_joint", "link2_joint")
+    joints = {plant.get_joint(j).name(): plant.get_joint(j) for j in plant.GetJointIndices()}
+    assert plant.num_velocities() == 4 and set(names) <= set(joints)
+    m = mujoco.MjModel.from_xml_path(str(path))
+    d = mujoco.MjData(m)
+    dof = [int(m.joint(n).dofadr[0]) for n in names]
+    v = [joints[n].velocity_start() for n in names]
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        q = rng.uniform(-3, 3, 4)
+        d.qpos[:] = 0.0
+        for n, qi in zip(names, q):
+            joints[n].set_angle(ctx, qi)
+            d.qpos[m.joint(n).qposadr[0]] = qi
+        mujoco.mj_forward(m, d)
+        F = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, F)
+        Mm, Md = F[np.ix_(dof, dof)], plant.CalcMassMatrix(ctx)[np.ix_(v, v)]
+        assert np.max(np.abs(Md - Mm)) <= 1e-12 * np.max(np.abs(Mm))
+        gm, gd = -d.qfrc_bias[dof], plant.CalcGravityGeneralizedForces(ctx)[v]
+        assert np.max(np.abs(gd - gm)) <= 1e-12 * np.max(np.abs(gm))
+
+
+def test_the_base_inertial_leaves_mujoco_bit_for_bit():
+    """The welded base's placeholder inertial (for Drake) changes no MuJoCo result: accelerations and
+    bias forces at random states equal, bit for bit, those of the model without it."""
+    import mujoco
+
+    from flexarm_mj import mjcf
+
+    xml = mjcf.arm_xml(fm.variant("L2_0.05_M2_1"))
+    line = next(ln for ln in xml.splitlines() if "<inertial" in ln and f'mass="{mjcf.BASE_MASS:g}"' in ln)
+    bare = xml.replace(line + "\n", "")
+    assert bare != xml and bare.count("<inertial") == xml.count("<inertial") - 1
+    a, b = mujoco.MjModel.from_xml_string(xml), mujoco.MjModel.from_xml_string(bare)
+    da, db = mujoco.MjData(a), mujoco.MjData(b)
+    rng = np.random.default_rng(2)
+    for _ in range(100):
+        q, v, u = rng.uniform(-3, 3, a.nq), rng.uniform(-5, 5, a.nv), rng.uniform(-10, 10, a.nu)
+        for m, d in ((a, da), (b, db)):
+            d.qpos[:], d.qvel[:], d.ctrl[:] = q, v, u
+            mujoco.mj_forward(m, d)
+        assert np.array_equal(da.qacc, db.qacc) and np.array_equal(da.qfrc_bias, db.qfrc_bias)
