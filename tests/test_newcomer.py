@@ -157,3 +157,73 @@ def test_the_base_inertial_leaves_mujoco_bit_for_bit():
             d.qpos[:], d.qvel[:], d.ctrl[:] = q, v, u
             mujoco.mj_forward(m, d)
         assert np.array_equal(da.qacc, db.qacc) and np.array_equal(da.qfrc_bias, db.qfrc_bias)
+
+
+def _num(text: str) -> float:
+    return float(text.replace("−", "-"))
+
+
+def test_the_readme_sweep_example_spec_loads():
+    """The README's ``python -m flexarm_mj.sweep experiments/specs/example.toml`` names a spec that
+    exists and is valid (16 points: a 2 × 2 grid × 4 draws)."""
+    from flexarm_mj.sweep.spec import load_spec
+
+    assert "python -m flexarm_mj.sweep experiments/specs/example.toml" in README
+    assert "python -m flexarm_mj.sweep spec.toml" not in README
+    spec = load_spec(ROOT / "experiments" / "specs" / "example.toml")
+    assert spec.case == "case2" and spec.controller == "pd" and spec.n == 4
+    assert {k: len(v) for k, v in spec.grid.items()} == {"L2": 2, "M2": 2}
+
+
+def test_no_stale_statement_is_left():
+    """Statements issue 22 found stale are gone from the README, docs and generators."""
+    texts = {p: p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
+                                        ROOT / "experiments" / "cross_validate.py",
+                                        ROOT / "flexarm_mj" / "analysis" / "validation.py", ROOT / "pyproject.toml"]}
+    for p, t in texts.items():
+        for stale in ("24.8 V", "17.7 V", "−24.8 … −8.8 A", "Radau (default)", "0.01–0.1 × real time",
+                      "stays under 60 s", "metric window (bottom)"):
+            assert stale not in t, (p.name, stale)
+
+
+def test_seeing_a_run_numbers_match_fresh_runs():
+    """docs/seeing_a_run.md quotes case-2 pd and case-3 figures: each one equals a fresh run's."""
+    from flexarm_mj.analysis.summary import angle_difference
+    from flexarm_mj.metrics import mean_link2_speed
+
+    doc = (ROOT / "docs" / "seeing_a_run.md").read_text()
+    a, m = (fm.simulate("case2", "pd", engine=g) for g in ("analytic", "mujoco"))
+    w = (a.t >= 15) & (a.t <= 20)
+    assert re.search(r"max \|e\| = ([\d.]+) rad in \[15, 20\] s", doc).group(1) == f"{np.abs(a.error[w][:, [0, 2, 4, 6]]).max():.3g}"
+    assert re.search(r"at most ([\d.]+) nrad over the run", doc).group(1) == f"{angle_difference(a, m).max() * 1e9:.2g}"
+    lo, hi = re.search(r"i in \[([−\d.]+), ([−\d.]+)\] A in \[15, 20\] s", doc).groups()
+    assert (lo, hi) == (f"{a.current[w].min():.1f}".replace("-", "−"), f"{a.current[w].max():.1f}")
+    assert re.search(r"start-up\s+peak of i1 is ([\d.e+]+) A", doc).group(1) == f"{np.abs(a.current[:, 0]).max():.3g}".replace("+0", "")
+    c = fm.simulate("case3", "voltage")
+    assert re.search(r"in the figures panel: ([\d.]+) rad/s", doc).group(1) == f"{mean_link2_speed(c, (15, 20)):.4g}"
+    s_lo, s_hi = re.search(r"swings between ([\d.]+) and\s+([\d.]+) rad/s", doc).groups()
+    assert (s_lo, s_hi) == (f"{c.x[w][:, 3].min():.2f}", f"{c.x[w][:, 3].max():.2f}")
+    j = int(np.nanargmax(np.abs(c.voltage[:, 1])))
+    assert re.search(r"up to (\d+) V at t = ([\d.]+) s", doc).groups() == (f"{c.voltage[j, 1]:.0f}", f"{c.t[j]:.3g}")
+
+
+@pytest.mark.slow
+def test_readme_lab_numbers_match_a_fresh_lab_run():
+    """The README's lab paragraph (peak |V|, peak |i|, the i1 range and the figures in [15, 20] s)
+    equals a fresh 20 s case-2 lab run on the analytic engine, and MuJoCo's to 3 digits (~8 s)."""
+    text = re.sub(r"\s+", " ", README)
+    para = text[text.index("What `python -m flexarm_mj.run case2 --controller lab --rerun` gives"):]
+    r = fm.simulate("case2", "lab")
+    w = (r.t >= 15) & (r.t <= 20)
+    pv, pi = r.peak_voltage(), r.peak_current()
+    assert re.search(r"peak \|V\| ([\d.]+) V and ([\d.]+) V", para).groups() == (f"{pv[0]:.3g}", f"{pv[1]:#.3g}")
+    assert re.search(r"peak \|i\| ([\d.]+) A and ([\d.]+) A", para).groups() == (f"{pi[0]:#.3g}", f"{pi[1]:#.3g}")
+    lo, hi = (_num(v) for v in re.search(r"i1 stays in ([−\d.]+) … ([−\d.]+) A", para).groups())
+    assert (lo, hi) == (round(r.current[w, 0].min(), 1), round(r.current[w, 0].max(), 1))
+    me = r.max_error((15, 20))
+    e1, e3 = (_num(v) for v in re.search(r"e1 = ([−\d.e-]+) rad and e3 = ([−\d.e-]+) rad", para).groups())
+    assert (f"{e1:.2g}", f"{e3:.3g}") == (f"{me[0]:.2g}", f"{me[2]:.3g}")
+    assert _num(re.search(r"e5 = ([\d.]+) rad", para).group(1)) == float(f"{me[4]:.3g}")
+    assert float(re.search(r"max \|e1\| over the run is ([\d.e-]+) rad", para).group(1)) == float(f"{np.abs(r.error[:, 0]).max():.2g}")
+    m = fm.simulate("case2", "lab", engine="mujoco")
+    assert f"{m.peak_voltage()[0]:.3g}" == f"{pv[0]:.3g}" and f"{m.peak_current()[1]:.3g}" == f"{pi[1]:.3g}"
