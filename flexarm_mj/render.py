@@ -78,14 +78,16 @@ MICRO_BELOW = 1e-3
 
 def angle_unit(result: SimResult) -> tuple[str, float]:
     """(name, per rad) of the unit in which the overlays print ``result``'s link errors: µrad when
-    the highest |e1|, |e3| over the run's metric window (:func:`flexarm_mj.metrics.metric_window`)
+    the highest |e1|, |e3| (case 3: |e1|; link 2 has no reference) over the run's metric window (:func:`flexarm_mj.metrics.metric_window`)
     is below :data:`MICRO_BELOW`, else rad; one unit for the whole run, so that it never switches
     between frames."""
     from .metrics import metric_window
+    from .rerun_log import free_link2
 
+    links = [0] if free_link2(result.case) else [0, 2]      # case 3: link 2 has no reference
     t0, t1 = metric_window(float(result.t[-1]))
     m = (result.t >= t0) & (result.t <= t1)
-    top = float(np.max(np.abs(result.error[m][:, [0, 2]]))) if m.any() else float(np.max(np.abs(result.error[:, [0, 2]])))
+    top = float(np.max(np.abs(result.error[m][:, links] if m.any() else result.error[:, links])))
     return ("µrad", 1e6) if top < MICRO_BELOW else ("rad", 1.0)
 
 

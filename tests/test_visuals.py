@@ -412,3 +412,24 @@ def test_video_overlay_of_case3_shows_speed_current_and_voltage(case3_runs):
     assert "V2 = " in lines[2] and abs(np.interp(t, r.t, r.voltage[:, 1]) - 7.857142857) < 1e-6   # the profile at 0.75 s
     pd = fm.simulate("case2", "pd", duration=0.05)
     assert len(overlay_lines(pd, 0.02)) == 2 and "e3 = " in overlay_lines(pd, 0.02)[1]
+
+
+def test_overlays_print_small_link_errors_in_microrad(case3_runs):
+    """A run whose link errors stay below 1e-3 rad (a lab run, case 3's e1) gets µrad in the video
+    and viewer overlays ("+0.0000 rad" would hide them); the paper's PD keeps rad."""
+    from flexarm_mj.render import angle_unit, format_angle, overlay_lines
+    from flexarm_mj.view import playback_text
+
+    pd = fm.simulate("case2", "pd", duration=0.2)
+    assert angle_unit(pd) == ("rad", 1.0) and " rad" in overlay_lines(pd, 0.1)[1]
+    import dataclasses
+
+    lab = dataclasses.replace(pd, x=pd.x_ref - 1e-3 * pd.error)      # errors a thousand times smaller
+    assert angle_unit(lab) == ("µrad", 1e6)
+    e1 = float(np.interp(0.1, lab.t, lab.error[:, 0]))
+    assert f"e1 = {e1 * 1e6:+.1f} µrad" in overlay_lines(lab, 0.1)[1]
+    assert f"{e1 * 1e6:+.1f} µrad" in playback_text("case2", "lab", lab, 0.1)[3]
+    assert format_angle(-1.23e-5, ("µrad", 1e6)) == "-12.3 µrad"
+    _, (c3, _) = case3_runs                      # e3 = −θ2 is large in case 3, but it is no error
+    m = (c3.t >= 0.75 * c3.t[-1])
+    assert angle_unit(c3) == (("µrad", 1e6) if np.abs(c3.error[m, 0]).max() < 1e-3 else ("rad", 1.0))
