@@ -227,3 +227,40 @@ def test_readme_lab_numbers_match_a_fresh_lab_run():
     assert float(re.search(r"max \|e1\| over the run is ([\d.e-]+) rad", para).group(1)) == float(f"{np.abs(r.error[:, 0]).max():.2g}")
     m = fm.simulate("case2", "lab", engine="mujoco")
     assert f"{m.peak_voltage()[0]:.3g}" == f"{pv[0]:.3g}" and f"{m.peak_current()[1]:.3g}" == f"{pi[1]:.3g}"
+
+
+def test_sweep_figures_say_what_was_drawn(monkeypatch, tmp_path):
+    """The heatmap's title gives the runs per cell (draws × other axes); the histogram's count axis
+    has whole-number ticks only."""
+    from flexarm_mj.sweep import figures as F
+
+    figs = []
+    monkeypatch.setattr(F, "save_figure", lambda fig, path: figs.append(fig) or path)
+    rng = np.random.default_rng(0)
+    n = 3
+    table = {"L2": np.repeat([0.05, 0.1, 0.05, 0.1], n), "M2": np.repeat([0.1, 0.1, 1.0, 1.0], n),
+             "status": np.array(["ok"] * 4 * n, dtype=object), "e3": rng.uniform(0.01, 0.02, 4 * n)}
+    F.heatmap(table, "e3", "L2", "M2", tmp_path / "h.png", "t")
+    assert f"{n} per cell (random draws × other axes)" in figs[-1].axes[0].get_title()
+    F.histogram(table, "e3", tmp_path / "hist.png")
+    ax = figs[-1].axes[0]
+    figs[-1].canvas.draw()
+    ticks = [t for t in ax.get_yticks() if ax.get_ylim()[0] <= t <= ax.get_ylim()[1]]
+    assert ticks and all(float(t).is_integer() for t in ticks)
+
+
+def test_cli_table_in_significant_digits_with_peak_voltage():
+    """The table the CLI prints: 3 significant digits (a 1e-5 rad error reads 1.2e-05, not 0.00001),
+    peak |V| per motor (— where a motor's voltage is not modelled)."""
+    import dataclasses
+
+    from flexarm_mj.analysis.summary import table_lines
+
+    r = fm.simulate("case3", "voltage", duration=0.4)
+    small = dataclasses.replace(r, x=r.x_ref - 1e-4 * r.error)
+    lines = table_lines([r, small], (0.3, 0.4))
+    assert "|V1| [V]" in lines[1] and "|V2| [V]" in lines[1] and "IAE over the whole run" in lines[0]
+    row, row_small = lines[2].split(), lines[3].split()
+    me = small.max_error((0.3, 0.4))
+    assert row_small[2] == f"{me[0]:.3g}" and "e-" in row_small[2]
+    assert row[-2] == "—" and row[-1] == f"{r.peak_voltage()[1]:.3g}"

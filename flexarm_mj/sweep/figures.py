@@ -99,7 +99,7 @@ def heatmap(table: dict, metric: str, x: str, y: str, path, title: str = ""):
     n_fail, n_empty = int(failed.sum()), int((~np.isfinite(vals)).sum())
     per = np.array([[int(((table[x] == xv) & (table[y] == yv)).sum()) for xv in xs] for yv in ys])
     per_cell = f"{per.min()}" if per.min() == per.max() else f"{per.min()}–{per.max()}"
-    ax.set_title((title + "\n" if title else "") + f"{len(table['status'])} runs, {n_fail} failed (not in the map); "
+    ax.set_title((title + "\n" if title else "") + f"{len(table['status'])} runs, {n_fail} failed (not in the map)\n"
                  f"{per_cell} per cell (random draws × other axes), the worst shown"
                  + (f"; {n_empty} cell(s) without an ok run hatched" if n_empty else ""), fontsize=9)
     return save_figure(fig, path)
