@@ -25,7 +25,7 @@ Entity layout (``{c}`` controller, ``{g}`` engine), all on the ``time`` timeline
 Colours: e1/e3/e5/e7 (and e2/e4/e6/e8, i1/i2, Δθ1..4) have one hue each (:data:`HUES`); the
 analytic engine is drawn full-colour and thick, MuJoCo lighter and thin on top of it (:func:`series_color`);
 the panel titles name the colours (the plots have no legend: :mod:`flexarm_mj.rerun_blueprint`).
-Open a recording with ``rerun renders/<name>.rrd``.
+Open a recording with ``rerun renders/<stem>.rrd`` (the names: ``python -m flexarm_mj.run --help``).
 """
 
 from __future__ import annotations
