@@ -264,3 +264,30 @@ def test_cli_table_in_significant_digits_with_peak_voltage():
     me = small.max_error((0.3, 0.4))
     assert row_small[2] == f"{me[0]:.3g}" and "e-" in row_small[2]
     assert row[-2] == "—" and row[-1] == f"{r.peak_voltage()[1]:.3g}"
+
+
+def test_the_readme_commands_write_distinct_files():
+    """Every ``run …`` command of the README's command table has its own summary/recording stem, and
+    no two of them write a run file (npz, mp4) of the same name: run in order, none replaces another's."""
+    import shlex
+
+    from flexarm_mj.control import default_controllers
+
+    rows = re.findall(r"^\| `run (case\d[^`]*)` \|", README, flags=re.M)
+    rows = [r for r in rows if "…" not in r]
+    assert len(rows) >= 6
+    stems, files = [], []
+    for row in rows:
+        args = run.build_parser().parse_args(shlex.split(row))
+        case = fm.get_case(args.case)
+        changes = {k: getattr(args, k) for k in ("L2", "M2") if getattr(args, k) is not None}
+        name = run.output_name(args, case, changes)
+        stems.append(run.run_stem(name, args))
+        ctrls = default_controllers(args.case) if args.controller == "all" else [args.controller]
+        engines = ["analytic", "mujoco"] if args.engine == "both" else [args.engine]
+        if args.model == "printed":
+            engines = ["analytic"]
+        files += [f"{name}_{c}_{g}.npz" for c in ctrls for g in engines]
+        files += [f"{name}_{c}.mp4" for c in ctrls if args.render]
+    assert len(set(stems)) == len(stems), stems
+    assert len(set(files)) == len(files), sorted(f for f in files if files.count(f) > 1)
