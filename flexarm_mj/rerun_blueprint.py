@@ -147,7 +147,9 @@ def blueprint(controllers: Iterable[str], with_video: bool = False, *, engines: 
     ``"s"`` [rad/s]); the engine difference (two engines only; in ``"diff_unit"`` = (name, per rad),
     y on ``"diff"``); the currents (y on the steady
     band ``"i"`` = (min, max) [A], :func:`axis_range`); the terminal voltages of the motors
-    ``"motors"`` that have them (y on ``"u"`` [V]); the velocity errors (± ``"v"`` [rad/s]). Right: the 3D arms (seen from ``eye``, :func:`flexarm_mj.rerun_arm.arm_eye`),
+    ``"motors"`` that have them (y on ``"u"`` [V]); the velocity errors (± ``"v"`` [rad/s]). Only
+    the first :data:`LEFT_ROWS` of :data:`ROW_PRIORITY` stay on the left, the others become tabs.
+    Right: the 3D arms (seen from ``eye``, :func:`flexarm_mj.rerun_arm.arm_eye`),
     the video, and the figures (peaks, window maxima: ``/figures/{c}``) in a tab before the
     parameters. The time panel selects ``window`` and follows the end of the recording.
     """

@@ -9,13 +9,14 @@ Entity layout (``{c}`` controller, ``{g}`` engine), all on the ``time`` timeline
     figures/{c}                 TextDocument (static): per run the window maxima, peaks and their times
     window/{c}/e_hi, e_lo       ± steady max |e1,e3,e5,e7| drawn over the metric window  [rad]
     window/{c}/i_hi, i_lo       ± steady max |i| drawn over the metric window            [A]
-    diff/{c}/dtheta1..4         θ(analytic) − θ(MuJoCo) of θ1, θ2, θM1, θM2 on the analytic grid  [µrad]
+    diff/{c}/dtheta1..4         θ(analytic) − θ(MuJoCo) of θ1, θ2, θM1, θM2 on the analytic grid  [µrad, or
+                                nrad / prad when smaller: :func:`diff_unit`]
     reference/{c}/x1..x8        x̃                                           [rad, rad/s]
     state/{c}/{g}/x1..x8        x                                            [rad, rad/s]
-    current/{c}/{g}/i1, i2      motor currents (legend: peak |i| and its time)  [A]
+    current/{c}/{g}/i1, i2      motor currents (series name, shown on hover: peak |i| and its time)  [A]
     voltage/{c}/{g}/v1, v2      motor terminal voltages, for runs that have them (lab runs, case 3's
                                 ``voltage``; a motor whose voltage is not modelled, NaN, is left out)
-                                (legend: peak |V| and its time)  [V]
+                                (series name: peak |V| and its time)  [V]
     window/{c}/u_hi, u_lo       ± steady max |V| drawn over the metric window              [V]
     arm/{c}/{g}/{body}          Transform3D of each MuJoCo body (world pose, m) at the video frame times;
     arm/{c}/{g}/{body}/{geom}   the MJCF's own geoms (type, size, local pose, colour from MuJoCo)
@@ -142,7 +143,7 @@ def log_reference(rec, r: SimResult) -> None:
 
 
 def log_state(rec, r: SimResult, names: dict | None = None) -> None:
-    """state/{controller}/{engine}/x1..x8; ``names`` (index 0..7 → legend name) replaces "x{k} · engine"."""
+    """state/{controller}/{engine}/x1..x8; ``names`` (index 0..7 → series name) replaces "x{k} · engine"."""
     for k in range(8):
         p = f"state/{r.controller}/{r.engine}/x{k + 1}"
         _style(rec, p, (names or {}).get(k, f"x{k + 1} · {r.engine}"), series_color(k // 2, r.engine),
@@ -151,7 +152,7 @@ def log_state(rec, r: SimResult, names: dict | None = None) -> None:
 
 
 def log_current(rec, r: SimResult) -> None:
-    """current/{controller}/{engine}/i1, i2 [A]; the legend names carry the peak |i| and its time (where
+    """current/{controller}/{engine}/i1, i2 [A]; the series names (shown on hover) carry the peak |i| and its time (where
     samples are denser than pixels: :func:`_envelope`)."""
     for k in range(2):
         p = f"current/{r.controller}/{r.engine}/i{k + 1}"
@@ -171,7 +172,7 @@ def voltage_motors(r: SimResult) -> list[int]:
 
 
 def log_voltage(rec, r: SimResult) -> None:
-    """voltage/{controller}/{engine}/v1, v2 [V] of the motors in :func:`voltage_motors`; the legend
+    """voltage/{controller}/{engine}/v1, v2 [V] of the motors in :func:`voltage_motors`; the series
     names carry the peak |V| and its time (the hues of i1, i2)."""
     for k in voltage_motors(r):
         p = f"voltage/{r.controller}/{r.engine}/v{k + 1}"
