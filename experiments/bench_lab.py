@@ -66,7 +66,7 @@ def main(argv=None):
     p = case.default_params()
     for engine in ("analytic", "mujoco"):        # imports, the design cache, the compiled functions
         fm.simulate("case2", "lab", engine=engine, duration=0.05)
-    yard = yardstick_s()
+    yards = [yardstick_s()]
 
     def lab(engine, loop):
         return lambda: fm.simulate("case2", "lab", engine=engine, duration=DURATION, loop=loop)
@@ -77,6 +77,7 @@ def main(argv=None):
             t, r = _best(lab(engine, loop), rep)
             runs[engine, loop] = r
             rows.append((f"lab, {engine}, {loop} loop", t))
+            yards.append(yardstick_s())
     arm = MujocoArm(p)
     m, d = arm.model, arm.data
     m.opt.timestep = default_dt(1e-3)
@@ -97,9 +98,13 @@ def main(argv=None):
 
     t_live, loop = _best(live, args.repeat)
     rows.append((f"live viewer loop ({loop.label})", t_live))
-    yard_after = yardstick_s()
+    yards.append(yardstick_s())
+    # the rows are best-of times, so the yardstick is too: the fastest of its measurements between
+    # the rows (a shared machine slows some of them; the fastest gives the largest, safe ratio)
+    yard = min(yards)
     print(f"\n20 s case-2 lab run, 1 kHz, MuJoCo dt = {m.opt.timestep:g} s; best of {args.repeat} "
-          f"(Python loops: {args.python_repeat}); yardstick {yard * 1e3:.1f} ms (after: {yard_after * 1e3:.1f} ms)\n")
+          f"(Python loops: {args.python_repeat}); yardstick {yard * 1e3:.1f} ms, the fastest of "
+          f"{len(yards)} measurements between the rows ({', '.join(f'{y * 1e3:.1f}' for y in yards)} ms)\n")
     print(f"| {'run':52} | {'wall [s]':>8} | {'yardsticks':>10} |")
     print(f"|{'-' * 54}|{'-' * 10}:|{'-' * 12}:|")
     for label, t in rows:

@@ -39,7 +39,7 @@ def _same_run(a, b, count_bound=1.0):
 @pytest.mark.parametrize("engine", ["analytic", "mujoco"])
 def test_compiled_loop_is_the_python_loop_on_a_short_run(engine):
     a, b = _pair(engine, 0.5, noise=1.0, seed=3)
-    assert a.info["loop"] == "python" and b.info["loop"].startswith("compiled")
+    assert a.info["loop"] == "python" and b.info["loop"] == "compiled"
     _same_run(a, b)
     same = np.all(a.measured[:, POS] == b.measured[:, POS], axis=1)
     assert same.all()          # over 0.5 s no reading flips (measured): the loops take the same samples

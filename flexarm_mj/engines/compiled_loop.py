@@ -63,8 +63,10 @@ __all__ = ["compiled_unsupported", "Structure", "structure", "constants", "sampl
 _GAMMA = 1.0 + 1.0 / math.sqrt(2.0)       # ROS2's γ (= engines.analytic)
 #: Rows of the per-sample input matrix: x*(t_k) (8), the held feedforward (2), σn (4), first sample (1).
 N_IN = 15
-#: ``info["loop"]`` of a compiled run.
-LOOP_NOTE = "compiled (CasADi SX virtual machine; analytic: mapaccum over chunks of jac_every samples)"
+#: ``info["loop"]`` of a compiled run: the value of the ``loop`` option that names this path (how
+#: each plant runs it — CasADi's SX virtual machine; on the analytic plant ``mapaccum`` over chunks of
+#: ``jac_every`` samples — is in its ``info["solver"]``).
+LOOP_NOTE = "compiled"
 
 
 def compiled_unsupported(law, scheme: str = "ros2") -> str:
