@@ -1,20 +1,34 @@
-"""flexarm_mj: a two-link flexible-joint arm with DC motors and a rotating unbalanced link (Tusset et al. 2023)."""
+"""flexarm_mj: a two-link flexible-joint arm with DC motors and a rotating unbalanced link (Tusset et al. 2023).
 
-from .analysis.loop import LoopAnalysis, analyze
-from .api import ENGINES, simulate
-from .cases import CASES, Case, get_case
-from .control import EXTRA_CONTROLLERS, REGISTRY, ControlLaw, Controller, make_controller
-from .control import PAPER_CONTROLLERS as CONTROLLERS
-from .design import design_lqr, linearize, lqr
-from .dynamics import CORRECTED, PRINTED, ModelSpec
-from .errors import (CliError, DesignError, Interrupted, ParameterError, RenderUnavailable, SimulationError,
-                     SolverFailed, StepBudgetExceeded, Terminated)
-from .hardware import DCMotorParams
-from .params import VARIANTS, ArmParams, load_params, variant
-from .result import NPZ_KEYS, SimResult
+The public names (:data:`__all__`) are imported on first use (PEP 562 ``__getattr__``): importing
+the package costs almost nothing, so that the command-line tools install their signal and error
+boundary (:mod:`flexarm_mj.cli_boundary`) and print ``--help`` before SciPy, CasADi or MuJoCo
+load. ``from flexarm_mj import simulate`` and ``flexarm_mj.simulate`` work as with eager imports;
+a submodule (``flexarm_mj.control``) is imported when its attribute is first read.
+"""
+
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
 
+#: Public name → the module that defines it (and the name there, when it differs).
+_EXPORTS = {
+    "LoopAnalysis": "analysis.loop", "analyze": "analysis.loop",
+    "ENGINES": "api", "simulate": "api",
+    "CASES": "cases", "Case": "cases", "get_case": "cases",
+    "EXTRA_CONTROLLERS": "control", "REGISTRY": "control", "ControlLaw": "control", "Controller": "control",
+    "make_controller": "control", "CONTROLLERS": ("control", "PAPER_CONTROLLERS"),
+    "design_lqr": "design", "linearize": "design", "lqr": "design",
+    "CORRECTED": "dynamics", "PRINTED": "dynamics", "ModelSpec": "dynamics",
+    "CliError": "errors", "DesignError": "errors", "Interrupted": "errors", "ParameterError": "errors",
+    "RenderUnavailable": "errors", "SimulationError": "errors", "SolverFailed": "errors",
+    "StepBudgetExceeded": "errors", "Terminated": "errors",
+    "DCMotorParams": "hardware",
+    "VARIANTS": "params", "ArmParams": "params", "load_params": "params", "variant": "params",
+    "NPZ_KEYS": "result", "SimResult": "result",
+}
 
 __all__ = [
     "ArmParams", "ParameterError", "VARIANTS", "variant", "load_params", "ModelSpec", "CORRECTED",
@@ -23,3 +37,24 @@ __all__ = [
     "SimResult", "NPZ_KEYS", "SimulationError", "RenderUnavailable", "DCMotorParams", "StepBudgetExceeded",
     "SolverFailed", "CliError", "Interrupted", "Terminated", "analyze", "LoopAnalysis",
 ]
+
+
+def __getattr__(name: str):
+    """A public name from its module, or a submodule, imported on first use (then cached)."""
+    where = _EXPORTS.get(name)
+    if where is not None:
+        module, attr = where if isinstance(where, tuple) else (where, name)
+        value = getattr(importlib.import_module(f".{module}", __name__), attr)
+        globals()[name] = value          # (importing the module flexarm_mj.analyze replaces it: callable too)
+        return value
+    if not name.startswith("__"):
+        try:
+            return importlib.import_module(f".{name}", __name__)
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted({*globals(), *__all__})

@@ -14,12 +14,17 @@ that function (``fm.analyze(case, controller, ...)`` works whichever the attribu
 
 from __future__ import annotations
 
+if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli_boundary: phase 1)
+    from flexarm_mj.cli_boundary import install
+
+    install("flexarm_mj.analyze")
+
 import argparse
 import sys
 import types
 
-from .analysis.loop import analyze
-from .cli_boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs
+from .cli_boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
+from .cli_flags import controllers
 from .errors import CliError
 
 __all__ = ["main", "build_parser"]
@@ -34,14 +39,11 @@ EXAMPLES = """examples:
 
 def build_parser() -> argparse.ArgumentParser:
     from .cases import CASES
-    from .control import REGISTRY
-    from .control.registry import load_plugins
 
-    load_plugins()
     ap = OneLineParser(prog="python -m flexarm_mj.analyze", description=__doc__.split("\n\n")[0], epilog=EXAMPLES,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("case", choices=list(CASES))
-    ap.add_argument("--controller", default="pd", choices=list(REGISTRY))
+    ap.add_argument("--controller", default="pd", choices=list(controllers()))
     ap.add_argument("--at", type=float, nargs="+", help="case 2: frozen times [s] (default four over 2π s after 15 s)")
     ap.add_argument("--delay", action="store_true", help="lab: the one-sample computation delay")
     ap.add_argument("--ideal-sensors", action="store_true", help="lab: the true state, no encoders' velocity filter")
@@ -66,6 +68,8 @@ def _body(argv: list[str]) -> int:
     if args.out is not None:
         out, created = prepare_out_dir(args.out)      # checked before any work
     try:
+        from .analysis.loop import analyze
+
         result = analyze(args.case, args.controller, at=args.at, **opts)
         from .analysis.loop_report import bode_figure, poles_figure, report_markdown, robustness_figure
         from .analysis.loop_robustness import robustness, table
@@ -104,10 +108,12 @@ class _CallableModule(types.ModuleType):
     """This module, callable as :func:`flexarm_mj.analysis.loop.analyze` (see the module docstring)."""
 
     def __call__(self, *args, **kwargs):
+        from .analysis.loop import analyze
+
         return analyze(*args, **kwargs)
 
 
 sys.modules[__name__].__class__ = _CallableModule
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_cli("flexarm_mj.analyze", _body)

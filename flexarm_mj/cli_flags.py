@@ -1,18 +1,38 @@
 """Argument types and option groups of the command line (``python -m flexarm_mj.run``).
 
 Each converter turns a bad value into one ``argparse`` error line (exit 2); the lab group's flags
-are checked against the lab controller before any run (:func:`check_lab`).
+are checked against the lab controller before any run (:func:`check_lab`). Nothing here imports
+more than the standard library at module level: the parsers are built before the package's
+heavy parts load (:func:`controllers` reads :mod:`flexarm_mj.catalogue`, not the registry).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+from types import SimpleNamespace
 
 from .errors import CliError
 
 __all__ = ["positive_float", "nonnegative_float", "integer", "encoder_counts", "parse_voltage_profile",
-           "LAB_FLAGS", "lab_options", "engine_options", "add_lab_flags", "check_lab"]
+           "LAB_FLAGS", "lab_options", "engine_options", "add_lab_flags", "check_lab", "controllers"]
+
+
+def controllers() -> dict:
+    """Controller name → its description (``summary``, ``cases``, ``sampled``, ...) for a parser's
+    choices and help: :mod:`flexarm_mj.catalogue` (no heavy import), or, when ``FLEXARM_MJ_PLUGINS``
+    names a user's controllers, the registry with them loaded."""
+    if os.environ.get("FLEXARM_MJ_PLUGINS", "").strip():
+        from .control import REGISTRY
+        from .control.registry import load_plugins
+
+        load_plugins()
+        return dict(REGISTRY)
+    from .catalogue import CONTROLLERS
+
+    return {name: SimpleNamespace(name=name, **{"options": (), "paper": False, "sampled": False, **info})
+            for name, info in CONTROLLERS.items()}
 
 
 def positive_float(name):

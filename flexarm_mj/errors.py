@@ -15,15 +15,24 @@ class                  base                    raised for
 =====================  ======================  ==============================================
 
 Command-line tools map them to exit codes with :data:`EXIT_CODES`.
+
+Signals: every SIGINT or SIGTERM the package's handlers see is recorded (:func:`signal_mark`,
+:func:`raise_signalled`), so that a signal caught inside compiled code — CasADi runs Python's
+signal handlers in the middle of CVODES and reports the exception as a failed right-hand side —
+is raised as the interrupt it is once the compiled call returns (:func:`compiled_call`), never as
+a solver failure or a fallback.
 """
 
 from __future__ import annotations
 
 import contextlib
 import signal
+import sys
+import threading
 
 __all__ = ["ParameterError", "DesignError", "SimulationError", "StepBudgetExceeded", "SolverFailed", "BudgetExceeded", "CliError", "RenderUnavailable", "Interrupted", "Terminated",
-           "signals_as_exceptions", "EXIT_CODES"]
+           "signals_as_exceptions", "signal_exception", "signal_mark", "record_signal", "raise_signalled",
+           "compiled_call", "EXIT_CODES"]
 
 #: Exit codes of the command-line tools.
 EXIT_CODES = {"ok": 0, "failed": 1, "bad_input": 2, "sigint": 130, "sigterm": 143}
@@ -89,6 +98,80 @@ class Terminated(BaseException):
         self.signum = signum
 
 
+#: Every SIGINT/SIGTERM seen by the package's handlers, in order (signal numbers).
+_RECEIVED: list[int] = []
+
+
+def signal_exception(signum: int) -> BaseException:
+    """The exception a signal stands for: :class:`Interrupted` for SIGINT, :class:`Terminated` else."""
+    return Interrupted() if signum == signal.SIGINT else Terminated(signum)
+
+
+def record_signal(signum: int) -> BaseException:
+    """Record that ``signum`` arrived (see :func:`raise_signalled`); return its exception."""
+    _RECEIVED.append(int(signum))
+    return signal_exception(signum)
+
+
+def signal_mark() -> int:
+    """A mark of the signals recorded so far, for :func:`raise_signalled`."""
+    return len(_RECEIVED)
+
+
+def raise_signalled(mark: int) -> None:
+    """Raise the first signal recorded since ``mark`` (:func:`signal_mark`) as its exception, if any."""
+    if len(_RECEIVED) > mark:
+        raise signal_exception(_RECEIVED[mark])
+
+
+class _QuietAfterSignal:
+    """sys.stderr during a compiled call: CasADi writes through it; once a signal has arrived,
+    its complaints about the interrupted evaluation ("rhs failed: KeyboardInterrupt") are dropped."""
+
+    def __init__(self, stream, mark: int):
+        self._stream, self._mark = stream, mark
+
+    def write(self, text):
+        return len(text) if len(_RECEIVED) > self._mark else self._stream.write(text)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def compiled_call():
+    """Around a call into compiled code that evaluates Python (CasADi's CVODES, its integrator
+    construction): a SIGINT or SIGTERM that arrives inside leaves as :class:`Interrupted` /
+    :class:`Terminated` when the call returns — whether the solver then failed (its right-hand
+    side "failed" with the interrupt), retried the step and finished, or is still fine.
+
+    With Python's own SIGINT handler in place (a library user, not the CLI), SIGINT is recorded
+    for the block's duration too. Outside the main thread only recorded signals are seen.
+    """
+    mark = signal_mark()
+    swapped = None
+    if threading.current_thread() is threading.main_thread():
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            def on_int(signum, frame):
+                raise record_signal(signum)
+
+            swapped = signal.signal(signal.SIGINT, on_int)
+        real, sys.stderr = sys.stderr, _QuietAfterSignal(sys.stderr, mark)
+    else:
+        real = None
+    try:
+        yield
+    except Exception:
+        raise_signalled(mark)        # the solver's failure was the signal
+        raise
+    finally:
+        if real is not None:
+            sys.stderr = real
+        if swapped is not None:
+            signal.signal(signal.SIGINT, swapped)
+    raise_signalled(mark)            # caught and swallowed inside (CVODES retried the step)
+
+
 @contextlib.contextmanager
 def signals_as_exceptions():
     """Within the block, SIGTERM raises :class:`Terminated` and SIGINT :class:`Interrupted`.
@@ -97,10 +180,9 @@ def signals_as_exceptions():
     Only the main thread can install a handler; elsewhere the block runs unchanged.
     """
     def on_term(signum, frame):
-        raise Terminated(signum)
+        raise record_signal(signum)
 
-    def on_int(signum, frame):
-        raise Interrupted()
+    on_int = on_term
 
     try:
         previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, on_term)}

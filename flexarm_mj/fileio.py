@@ -15,10 +15,42 @@ import tempfile
 import threading
 from pathlib import Path
 
-__all__ = ["atomic_path", "write_text", "write_bytes", "write_json", "save_figure", "deferred_signals", "TMP_PREFIX"]
+__all__ = ["atomic_path", "write_text", "write_bytes", "write_json", "save_figure", "deferred_signals", "TMP_PREFIX",
+           "check_input_file", "INPUT_MAX_BYTES"]
 
 #: Prefix of the temporary files (a test checks none is left behind).
 TMP_PREFIX = ".tmp-"
+
+
+#: Largest text input (a parameter file, a sweep spec) read [bytes]: they are a few kB; a larger
+#: file is not one of them (and ``/dev/zero`` would be read until memory ran out).
+INPUT_MAX_BYTES = 1 << 20
+
+
+def check_input_file(path, what: str, max_bytes: int = INPUT_MAX_BYTES) -> Path:
+    """Refuse, before it is opened, an input that is not a regular file of at most ``max_bytes``.
+
+    A FIFO would block the read forever, a device (``/dev/zero``) never end: both are refused by
+    their type, from ``os.stat`` (which does not open them). Raises
+    :class:`flexarm_mj.errors.ParameterError` naming ``what`` (e.g. ``"--params"``).
+    """
+    import stat
+
+    from .errors import ParameterError
+
+    if not isinstance(path, (str, os.PathLike)) or not str(path).strip():
+        raise ParameterError(f"{what} must be a file path, got {path!r}")
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        raise ParameterError(f"{what} {str(path)!r}: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ParameterError(f"{what} {str(path)!r} is a folder, not a file")
+    if not stat.S_ISREG(st.st_mode):
+        raise ParameterError(f"{what} {str(path)!r} is not a regular file (a FIFO, socket or device)")
+    if st.st_size > max_bytes:
+        raise ParameterError(f"{what} {str(path)!r} is {st.st_size} bytes; an input file is at most {max_bytes}")
+    return Path(path)
 
 
 def _umask() -> int:

@@ -13,14 +13,17 @@ writes ``flexarm.xml`` and ``scene.xml`` atomically into ``DIR`` (default: the c
 
 from __future__ import annotations
 
-import argparse
+if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli_boundary: phase 1)
+    from flexarm_mj.cli_boundary import install
+
+    install("flexarm_mj.mjcf")
+
 import math
-import sys
 from pathlib import Path
 
 from . import dynamics
 from .errors import ParameterError
-from .fileio import write_text
+from .fileio import atomic_path
 from .params import ArmParams, load_params, variant
 from .statemap import GENERATED, JOINTS
 
@@ -344,41 +347,53 @@ def write_models(params: ArmParams | None = None, directory: str | Path | None =
     directory = Path(directory) if directory is not None else default_models_dir()
     arm, scene = directory / "flexarm.xml", directory / "scene.xml"
     arm_text, scene_text = arm_xml(params), scene_xml(params)    # generate both before writing either
-    write_text(arm, arm_text)
-    write_text(scene, scene_text)
+    directory.mkdir(parents=True, exist_ok=True)
+    with atomic_path(arm) as tmp_arm, atomic_path(scene) as tmp_scene:     # both complete, or neither
+        tmp_arm.write_text(arm_text, encoding="utf-8")
+        tmp_scene.write_text(scene_text, encoding="utf-8")
     return arm, scene
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line on stderr, no usage dump
-        print(f"error: {message}", file=sys.stderr)
-        raise SystemExit(2)
-
-
 def main(argv: list[str] | None = None) -> int:
-    """``python -m flexarm_mj.mjcf [--out DIR] [--variant NAME | --params FILE.toml]``.
+    """``python -m flexarm_mj.mjcf [--out DIR] [--variant NAME | --params FILE.toml]``; returns the exit code.
 
-    Bad input: one line on stderr, exit status 2, nothing written.
+    The boundary of every tool (:mod:`flexarm_mj.cli_boundary`): bad input or an ``--out`` that
+    cannot be written is one line and exit 2 with nothing written; SIGINT/SIGTERM 130/143; the two
+    files are written together or not at all.
     """
-    ap = _Parser(prog="python -m flexarm_mj.mjcf",
-                 description="Write the MJCF arm (flexarm.xml) and its scene (scene.xml).")
-    ap.add_argument("--out", type=Path, default=None,
+    from .cli_boundary import guarded
+
+    return guarded("flexarm_mj.mjcf", _main, argv)
+
+
+def _main(argv: list[str]) -> int:
+    from .cli_boundary import OneLineParser, prepare_out_dir, remove_created_dirs
+    from .fileio import check_input_file
+
+    ap = OneLineParser(prog="python -m flexarm_mj.mjcf",
+                       description="Write the MJCF arm (flexarm.xml) and its scene (scene.xml).")
+    ap.add_argument("--out", default=None,
                     help="output folder (default: the checkout's models/ when run from the repository, else ./models)")
     group = ap.add_mutually_exclusive_group()
     group.add_argument("--variant", help="a case-2 variant of Tables 3-6, e.g. L2_0.05_M2_1 (default Table 1)")
-    group.add_argument("--params", type=Path, help="a TOML file of ArmParams overrides")
+    group.add_argument("--params", help="a TOML file of ArmParams overrides")
+    ap.add_argument("--debug", action="store_true", help="print the traceback of an unexpected error")
     args = ap.parse_args(argv)
+    if args.params is not None:
+        check_input_file(args.params, "--params")
+    params = variant(args.variant) if args.variant else load_params(args.params) if args.params else ArmParams()
+    out, created = prepare_out_dir(str(default_models_dir() if args.out is None else args.out))
     try:
-        params = variant(args.variant) if args.variant else load_params(args.params) if args.params else ArmParams()
-        if args.out is not None and args.out.exists() and not args.out.is_dir():
-            raise ParameterError(f"--out {args.out} is not a folder")
-    except ParameterError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    for path in write_models(params, args.out):
+        paths = write_models(params, out)
+    except BaseException:
+        remove_created_dirs(created)
+        raise
+    for path in paths:
         print(f"wrote {path}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from flexarm_mj.cli_boundary import run_cli
+
+    run_cli("flexarm_mj.mjcf", _main)

@@ -185,6 +185,8 @@ def load_params(path: str | Path, base: ArmParams | None = None) -> ArmParams:
     try:
         if path.is_dir():
             raise ParameterError(f"{where} is a folder, not a file")
+        if path.exists() and not path.is_file():      # a FIFO would block the read, a device never end
+            raise ParameterError(f"{where} is not a regular file (a FIFO, socket or device)")
         size = path.stat().st_size
         if size > MAX_PARAMS_FILE:
             raise ParameterError(f"{where} is {size} bytes; a parameter file is at most {MAX_PARAMS_FILE} bytes")

@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli_boundary: phase 1)
+    from flexarm_mj.cli_boundary import install
+
+    install("flexarm_mj.run")
+
 import argparse
 import os
 import sys
 import time
 from pathlib import Path
 
-from .cli_boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs
+from .cli_boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
 from .errors import CliError
-from .cli_flags import add_lab_flags, check_lab, engine_options, lab_options, parse_voltage_profile, positive_float
-from .metrics import metric_window
+from .cli_flags import (add_lab_flags, check_lab, controllers, engine_options, lab_options, parse_voltage_profile,
+                        positive_float)
 
 EXAMPLES = """examples:
   python -m flexarm_mj.run case2 --render              # all controllers, both engines, MP4s
@@ -45,10 +50,6 @@ exit codes: 0 ok; 1 a run went unstable or failed (time and state in the message
 
 def build_parser() -> argparse.ArgumentParser:
     from .cases import CASES
-    from .control import REGISTRY
-    from .control.registry import load_plugins
-
-    load_plugins()          # a user's own controllers are choices too
     from .engines import METHODS
     from .params import VARIANTS
 
@@ -61,8 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--L2", type=positive_float("--L2"), help="link-2 length [m] (overrides the variant)")
     ap.add_argument("--M2", type=positive_float("--M2"), help="link-2 tip mass [kg] (overrides the variant)")
     ap.add_argument("--params", metavar="FILE.toml", help="parameter overrides (name = value; variant = ...)")
-    ap.add_argument("--controller", default="all", choices=[*REGISTRY, "all"],
-                    help="; ".join(f"{n}: {e.summary} ({'/'.join(e.cases)})" for n, e in REGISTRY.items())
+    laws = controllers()    # a user's own (FLEXARM_MJ_PLUGINS) are choices too
+    ap.add_argument("--controller", default="all", choices=[*laws, "all"],
+                    help="; ".join(f"{n}: {e.summary} ({'/'.join(e.cases)})" for n, e in laws.items())
                          + "; default all = the paper's three (case3: voltage)")
     ap.add_argument("--current-limit", type=positive_float("--current-limit"), metavar="A",
                     help="clip every motor current to ±A (default: no limit, as in the paper)")
@@ -226,15 +228,14 @@ def main(argv=None) -> int:
     Every expected failure is one line on stderr with the exit code of :mod:`flexarm_mj.cli_boundary`
     (2 bad input, 1 unstable run, 130/143 SIGINT/SIGTERM); a traceback only with ``--debug``.
     """
-    args_list = sys.argv[1:] if argv is None else list(argv)
-    return guarded("flexarm_mj.run", _main, args_list)
+    return guarded("flexarm_mj.run", _main, argv)
 
 
 def _main(args_list: list[str]) -> int:
+    args = build_parser().parse_args(args_list)      # --help and argument errors: no heavy import yet
     from .analysis.summary import build_summary
     from .engines.base import output_grid
 
-    args = build_parser().parse_args(args_list)
     if args.render:
         os.environ.setdefault("MUJOCO_GL", "egl")
     import flexarm_mj as fm
@@ -253,6 +254,8 @@ def _main(args_list: list[str]) -> int:
 
 
 def _run_and_write(args, args_list, fm, params, controllers, engines, name, out, written, build_summary) -> int:
+    from .metrics import metric_window
+
     progress = Progress(args.quiet)
     if args.model == "printed" and args.engine == "both":
         _say(args, "note: --model printed runs on the analytic engine only; MuJoCo skipped")
@@ -308,4 +311,4 @@ def _run_and_write(args, args_list, fm, params, controllers, engines, name, out,
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_cli("flexarm_mj.run", _main)

@@ -20,14 +20,18 @@ Examples::
 
 from __future__ import annotations
 
+if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli_boundary: phase 1)
+    from flexarm_mj.cli_boundary import install
+
+    install("flexarm_mj.view")
+
 import os
 import sys
 import threading
 import time
 
-import numpy as np
-
-from .cli_boundary import OneLineParser, guarded
+from .cli_boundary import OneLineParser, guarded, run_cli
+from .cli_flags import controllers, positive_float
 from .errors import CliError
 
 __all__ = ["main", "build_parser", "check_display", "playback_qpos"]
@@ -35,17 +39,13 @@ __all__ = ["main", "build_parser", "check_display", "playback_qpos"]
 
 def build_parser():
     from .cases import CASES
-    from .control import REGISTRY
-    from .control.registry import load_plugins
-
-    load_plugins()          # a user's own controllers are choices too
 
     ap = OneLineParser(prog="python -m flexarm_mj.view", description=__doc__.split("\n\n")[0])
     ap.add_argument("case", choices=list(CASES))
-    ap.add_argument("--controller", default="pd", choices=list(REGISTRY), help="default pd")
+    ap.add_argument("--controller", default="pd", choices=list(controllers()), help="default pd")
     ap.add_argument("--variant", help="case-2 parameter variant (default: the case's)")
-    ap.add_argument("--duration", type=float, default=20.0, help="simulated time played back [s] (default 20)")
-    ap.add_argument("--speed", type=float, default=1.0, help="playback speed, × real time (default 1)")
+    ap.add_argument("--duration", type=positive_float("--duration"), default=20.0, help="simulated time played back [s] (default 20)")
+    ap.add_argument("--speed", type=positive_float("--speed"), default=1.0, help="playback speed, × real time (default 1)")
     ap.add_argument("--once", action="store_true", help="close the viewer at the end instead of looping")
     ap.add_argument("--mode", choices=["auto", "playback", "live"], default="auto",
                     help="auto: live for a sampled (digital) controller such as lab, else playback; "
@@ -55,15 +55,34 @@ def build_parser():
 
 
 def check_display() -> None:
-    """Raise :class:`CliError` (one line) if there is no display for an interactive window."""
+    """Raise :class:`CliError` (one line) if there is no display for an interactive window: none
+    named, or one named that GLFW (the viewer's window library) cannot open — checked before any
+    run is computed."""
+    hint = ("run it under `xvfb-run -a python -m flexarm_mj.view ...`, or write a video with "
+            "`python -m flexarm_mj.run CASE --render`")
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise CliError("no display (DISPLAY is not set): the interactive viewer needs one; run it under "
-                       "`xvfb-run -a python -m flexarm_mj.view ...`, or write a video with "
-                       "`python -m flexarm_mj.run CASE --render`")
+        raise CliError(f"no display (DISPLAY is not set): the interactive viewer needs one; {hint}")
+    try:
+        import glfw
+    except Exception as exc:  # noqa: BLE001 - no GLFW library: no window either
+        raise CliError(f"cannot load GLFW for the viewer window ({type(exc).__name__}: {exc})") from None
+    reporting, glfw.ERROR_REPORTING = getattr(glfw, "ERROR_REPORTING", "warn"), "ignore"
+    try:
+        ok = glfw.init()
+    except Exception:  # noqa: BLE001 - GLFWError and the like: the display cannot be opened
+        ok = False
+    finally:
+        glfw.ERROR_REPORTING = reporting
+    if not ok:
+        where = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        raise CliError(f"cannot open the display {where!r} (no X or Wayland server answers); {hint}")
+    glfw.terminate()
 
 
-def playback_qpos(result, model, t: float) -> np.ndarray:
-    """qpos of ``model`` at time ``t`` [s] of ``result`` (linear interpolation of x; shape (nq,) [rad])."""
+def playback_qpos(result, model, t: float):
+    """qpos of ``model`` at time ``t`` [s] of ``result`` (linear interpolation of x; ndarray (nq,) [rad])."""
+    import numpy as np
+
     from .statemap import StateMap
 
     x = np.array([np.interp(t, result.t, result.x[:, k]) for k in range(8)])
@@ -72,19 +91,25 @@ def playback_qpos(result, model, t: float) -> np.ndarray:
 
 def _body(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
-    for name in ("duration", "speed"):
-        v = getattr(args, name)
-        if not np.isfinite(v) or v <= 0:
-            raise CliError(f"--{name} must be a finite number > 0, got {v:g}")
     import flexarm_mj as fm
     from .control import check_compatible
 
     entry = check_compatible(args.controller, args.case, "corrected")
     live = args.mode == "live" or (args.mode == "auto" and entry.sampled)
-    check_display()
-    os.environ["MUJOCO_GL"] = "glfw"       # the interactive viewer is a GLFW window
     case = fm.get_case(args.case)
     params = fm.variant(args.variant) if args.variant else case.default_params()
+    if live:       # a law the live loop cannot run is refused now, not with the window open
+        from . import engines
+        from .dynamics import CORRECTED
+
+        law = fm.make_controller(args.controller, params, reference=case.reference,
+                                 **({"start_pose": tuple(float(a) for a in case.x0[0::2])} if entry.sampled else {}))
+        try:
+            engines.plan("mujoco", law, case, CORRECTED, {"method": "sampled" if entry.sampled else "mj_step"})
+        except fm.ParameterError as exc:
+            raise CliError(f"--mode live: {args.controller} cannot run live on MuJoCo: {exc}") from None
+    check_display()
+    os.environ["MUJOCO_GL"] = "glfw"       # the interactive viewer is a GLFW window
     result = None
     if not live:
         from .run import Progress
@@ -106,8 +131,6 @@ def _body(argv: list[str]) -> int:
     model, data = arm.model, arm.data
     loop = None
     if live:
-        law = fm.make_controller(args.controller, params, reference=case.reference,
-                                 **({"start_pose": tuple(float(a) for a in case.x0[0::2])} if entry.sampled else {}))
         loop = LiveLoop(arm, case, law)
     before = set(threading.enumerate())
     try:
@@ -128,6 +151,7 @@ def _body(argv: list[str]) -> int:
 def _show(handle, args, live, loop, result, model, data) -> None:
     """The viewer's frame loop, live or playback, until the window closes (or ``--once`` is done)."""
     import mujoco
+    import numpy as np
 
     with handle as viewer:
         viewer.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
@@ -162,8 +186,8 @@ def _show(handle, args, live, loop, result, model, data) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: the error boundary of :func:`flexarm_mj.cli_boundary.guarded` around the viewer."""
-    return guarded("flexarm_mj.view", _body, sys.argv[1:] if argv is None else list(argv))
+    return guarded("flexarm_mj.view", _body, argv)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_cli("flexarm_mj.view", _body)

@@ -14,7 +14,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "flexarm_mj"
 #: The layers of the package, bottom up: (name, module prefixes). The most specific prefix wins.
 LAYERS = (
-    ("foundation", ("errors", "names", "fileio", "paper")),
+    ("foundation", ("errors", "names", "fileio", "paper", "catalogue", "cli_boundary")),
     ("model", ("params", "forms", "arm_terms", "dynamics", "cases", "metrics", "statemap", "result", "mjcf")),
     ("forms", ("symbolic", "design")),
     ("hardware", ("hardware",)),
@@ -26,7 +26,7 @@ LAYERS = (
     ("batch", ("sweep",)),
     ("presentation", ("render", "rerun_arm", "rerun_blueprint", "rerun_log")),
     ("analysis", ("analysis",)),
-    ("command line", ("cli_boundary", "cli_flags", "run", "view", "sweep.__main__", "analyze")),
+    ("command line", ("cli_flags", "run", "view", "sweep.__main__", "analyze")),
 )
 
 

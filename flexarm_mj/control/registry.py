@@ -11,6 +11,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..catalogue import CONTROLLERS
 from ..design import PAPER_K, PAPER_KI, design_lqr
 from ..dynamics import ModelSpec, resolve_model
 from ..errors import ParameterError
@@ -153,27 +154,10 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
                   lab_design=lab_design)
 
 
-_LAB_OPTIONS = ("rate", "i_max", "V_max", "encoder_counts", "noise", "seed", "start_time", "delay", "drive",
-                "margin", "start_pose", "motor", "velocity_cutoff")
-_PAPER_CASES = ("case1", "case2")
-#: Every controller, by name.
-REGISTRY: dict[str, Entry] = {e.name: e for e in (
-    Entry("pd", _pd, _PAPER_CASES, ("corrected", "printed"), paper=True,
-          summary="the paper's PD: LQR state feedback"),
-    Entry("pd_ff", _pd_ff, _PAPER_CASES, ("corrected", "printed"), ("feedforward",), paper=True,
-          summary="PD + feedforward (Eq. 14; reading set by feedforward=)"),
-    Entry("pid_ff", _pid_ff, _PAPER_CASES, ("corrected", "printed"), ("feedforward", "integral_sign"), paper=True,
-          summary="PID + feedforward (the paper's integral gains)"),
-    Entry("gc", _gc, _PAPER_CASES, ("corrected",),
-          summary="LQR with elastic-joint gravity compensation (no steady sag)"),
-    Entry("flat", _flat, _PAPER_CASES, ("corrected",),
-          summary="stable-inversion tracking feedforward + LQR"),
-    Entry("voltage", _voltage, ("case3",), ("corrected",), ("motor",),
-          summary="case 3: link 1 regulated, motor 2 voltage-driven (energy-limited source)"),
-    Entry("lab", _lab, (*_PAPER_CASES, "case3"), ("corrected",), _LAB_OPTIONS, sampled=True,
-          summary="buildable: 1 kHz digital LQR within i_max/V_max, encoders, smooth start, flat feedforward "
-                  "(case3: link 1 only, motor 2 on its voltage source)"),
-)}
+_FACTORIES = {"pd": _pd, "pd_ff": _pd_ff, "pid_ff": _pid_ff, "gc": _gc, "flat": _flat, "voltage": _voltage,
+              "lab": _lab}
+#: Every controller, by name (the built-in ones described in :mod:`flexarm_mj.catalogue`).
+REGISTRY: dict[str, Entry] = {n: Entry(n, _FACTORIES[n], **info) for n, info in CONTROLLERS.items()}
 PAPER_CONTROLLERS = tuple(n for n, e in REGISTRY.items() if e.paper)
 
 

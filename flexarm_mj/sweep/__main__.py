@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli_boundary: phase 1)
+    from flexarm_mj.cli_boundary import install
+
+    install("flexarm_mj.sweep")
+
 import argparse
 import sys
 from pathlib import Path
@@ -26,7 +31,7 @@ def main(argv=None) -> int:
     """Run the sweep CLI; return the exit code (flexarm_mj.cli_boundary's boundary: one line, 2/1/130/143)."""
     from ..cli_boundary import guarded
 
-    return guarded("flexarm_mj.sweep", _main, sys.argv[1:] if argv is None else list(argv))
+    return guarded("flexarm_mj.sweep", _main, argv)
 
 
 def _main(argv) -> int:
@@ -74,4 +79,6 @@ def _main(argv) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from flexarm_mj.cli_boundary import run_cli
+
+    run_cli("flexarm_mj.sweep", _main)
