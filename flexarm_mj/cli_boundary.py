@@ -34,30 +34,33 @@ its own imports.
 
 from __future__ import annotations
 
-import argparse
-import atexit
 import os
 import signal
 import sys
 import threading
-import traceback
-import uuid
 from pathlib import Path
 
 from .errors import (EXIT_CODES, CliError, DesignError, ParameterError, RenderUnavailable, SimulationError, Terminated,
                      record_signal)
-from .fileio import TMP_PREFIX
 
 __all__ = ["OneLineParser", "guarded", "install", "run_cli", "prepare_out_dir", "remove_created_dirs"]
 
 _SIGNALS = {signal.SIGINT: ("interrupted (SIGINT)", "sigint"), signal.SIGTERM: ("terminated (SIGTERM)", "sigterm")}
 
 
-class OneLineParser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one :class:`CliError` line (no usage dump)."""
+def __getattr__(name):        # OneLineParser: argparse is imported when a parser is built, not at install()
+    if name == "OneLineParser":
+        import argparse
 
-    def error(self, message):
-        raise CliError(message)
+        class OneLineParser(argparse.ArgumentParser):
+            """An ArgumentParser whose errors are one :class:`CliError` line (no usage dump)."""
+
+            def error(self, message):
+                raise CliError(message)
+
+        globals()["OneLineParser"] = OneLineParser
+        return OneLineParser
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _one_line(exc: BaseException) -> str:
@@ -133,6 +136,8 @@ def _report(prog: str, exc: BaseException, debug: bool) -> int:
     def say(kind: str, text: str | None = None) -> None:
         print(f"{prog}: {kind}: {text or _one_line(exc)}", file=sys.stderr, flush=True)
         if debug:
+            import traceback
+
             traceback.print_exception(exc)
 
     if isinstance(exc, (CliError, ParameterError, DesignError, RenderUnavailable)):
@@ -167,6 +172,8 @@ def run_cli(prog: str, body) -> None:
     skipped: every output is complete and flushed by then). Never returns."""
     install(prog)
     code = guarded(prog, body, keep=True)
+    import atexit
+
     try:
         atexit._run_exitfuncs()
     except BaseException:               # noqa: BLE001 - a library's hook failing at exit changes no output
@@ -181,6 +188,8 @@ def prepare_out_dir(out: str) -> tuple[Path, list[Path]]:
     Returns the folder and the list of folders created (so that they can be removed again if the
     run fails: :func:`remove_created_dirs`). Raises :class:`CliError` with the reason.
     """
+    from .fileio import TMP_PREFIX
+
     if out is None or not str(out).strip():
         raise CliError("--out is empty; give a folder")
     path = Path(out)
@@ -192,7 +201,7 @@ def prepare_out_dir(out: str) -> tuple[Path, list[Path]]:
             if not parent.exists():
                 parent.mkdir()
                 created.append(parent)
-        probe = path / f"{TMP_PREFIX}probe-{uuid.uuid4().hex[:8]}"
+        probe = path / f"{TMP_PREFIX}probe-{os.getpid()}-{id(created):x}"
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as exc:

@@ -16,7 +16,8 @@ from types import SimpleNamespace
 from .errors import CliError
 
 __all__ = ["positive_float", "nonnegative_float", "integer", "encoder_counts", "parse_voltage_profile",
-           "LAB_FLAGS", "lab_options", "engine_options", "add_lab_flags", "check_lab", "controllers"]
+           "LAB_FLAGS", "lab_options", "engine_options", "add_lab_flags", "check_lab", "controllers", "check_budget",
+           "MAX_RATE", "MAX_PHYSICS_STEPS"]
 
 
 def controllers() -> dict:
@@ -86,14 +87,47 @@ def encoder_counts(text):
     return v
 
 
-def integer(name):
+def integer(name, low: int | None = None):
+    """An integer (``>= low`` when given)."""
     def conv(text):
         try:
-            return int(text)
+            v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if low is not None and v < low:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {low}, got {text!r}")
+        return v
 
     return conv
+
+
+#: Highest lab sample rate [Hz] the command line accepts: 20× the drives' 2 kHz current loop.
+#: The lab design's cost grows with the rate (a 1 MHz design ran for minutes) and a digital law
+#: sampled far above its current loop changes nothing the loop can follow.
+MAX_RATE = 40_000.0
+#: Most physics steps (duration / --dt) one MuJoCo run may take: 1e8 steps are ~3 min of bare
+#: ``mj_step`` here; ``--dt 1e-9`` over 20 s (2e10 steps) would run for days.
+MAX_PHYSICS_STEPS = 1e8
+
+
+def rate(text):
+    v = positive_float("--rate")(text)
+    if v > MAX_RATE:
+        raise argparse.ArgumentTypeError(f"--rate must be at most {MAX_RATE:g} Hz, got {text!r}")
+    return v
+
+
+def check_budget(args, engines) -> None:
+    """``--dt`` applies where it is used and within the step budget: the MuJoCo engine's physics
+    step (the analytic plant has none: with ``--engine analytic`` it is an error, not ignored)."""
+    if args.dt is None:
+        return
+    if "mujoco" not in engines:
+        raise CliError("--dt is the MuJoCo physics step; the analytic engine has none (use --engine mujoco or both)")
+    steps = args.duration / args.dt
+    if steps > MAX_PHYSICS_STEPS:
+        raise CliError(f"--duration {args.duration:g} s at --dt {args.dt:g} s is {steps:.3g} physics steps; "
+                       f"at most {MAX_PHYSICS_STEPS:.0e} (raise --dt or shorten the run)")
 
 
 #: CLI flag → option of controller "lab" (parsed value, or None when not given).
@@ -127,7 +161,7 @@ def engine_options(args, engine: str) -> dict:
 
 def add_lab_flags(ap) -> None:
     g = ap.add_argument_group("lab controller (--controller lab)")
-    g.add_argument("--rate", type=positive_float("--rate"), metavar="HZ", help="sample rate [Hz] (default 1000)")
+    g.add_argument("--rate", type=rate, metavar="HZ", help=f"sample rate [Hz] (default 1000; at most {MAX_RATE:g})")
     g.add_argument("--i-max", type=positive_float("--i-max"), metavar="A", help="drive current limit [A] (30)")
     g.add_argument("--v-max", type=positive_float("--v-max"), metavar="V",
                    help="voltage limit [V]: of the lab drives (48), or of case3's motor 2 (24; the profile must stay within it)")
@@ -135,7 +169,7 @@ def add_lab_flags(ap) -> None:
                    help="encoder counts per revolution, or 'none' for ideal sensors (default 262144)")
     g.add_argument("--noise", type=nonnegative_float("--noise"), metavar="COUNTS",
                    help="encoder noise σ [counts] (default 0)")
-    g.add_argument("--seed", type=integer("--seed"), help="noise seed (default 0)")
+    g.add_argument("--seed", type=integer("--seed", 0), help="noise seed (default 0)")
     g.add_argument("--start-time", type=positive_float("--start-time"), metavar="S",
                    help="smooth start: blend from rest into the reference over S seconds (default 3)")
     g.add_argument("--delay", action="store_true", help="one-sample computation delay")

@@ -15,8 +15,8 @@ from pathlib import Path
 
 from .cli_boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
 from .errors import CliError
-from .cli_flags import (add_lab_flags, check_lab, controllers, engine_options, lab_options, parse_voltage_profile,
-                        positive_float)
+from .cli_flags import (add_lab_flags, check_budget, check_lab, controllers, engine_options, lab_options,
+                        parse_voltage_profile, positive_float)
 
 EXAMPLES = """examples:
   python -m flexarm_mj.run case2 --render              # all controllers, both engines, MP4s
@@ -165,10 +165,13 @@ def resolve(args):
             engines = ["analytic"]
         else:
             raise CliError("--model printed runs on the analytic engine only (MuJoCo integrates physics)")
+    check_budget(args, engines)
     check_lab(args, fm, case, params, controllers)
     check_paths(args, fm, case, params, controllers, engines)
     if args.render and "mujoco" not in engines:
         raise CliError("--render needs the MuJoCo engine (--engine mujoco or both)")
+    if args.rerun_spawn:
+        check_viewer()
     if "mujoco" in engines:
         try:
             import mujoco  # noqa: F401  (MUJOCO_GL is read here; a bad value breaks the import)
@@ -187,6 +190,18 @@ def resolve(args):
         parts.append(f"ilim_{args.current_limit:g}")
     name = "_".join([args.case, *parts, args.model])
     return params, controllers, engines, name
+
+
+def check_viewer() -> None:
+    """``--rerun-spawn`` opens the Rerun viewer: it needs the ``rerun`` executable and a display,
+    checked before any run (a failure after the physics would cost the run)."""
+    import shutil
+
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise CliError("--rerun-spawn opens the Rerun viewer, which needs a display (DISPLAY is not set); use --rerun "
+                       "and open the .rrd later with `rerun FILE.rrd`")
+    if shutil.which("rerun") is None:
+        raise CliError("--rerun-spawn: the Rerun viewer executable `rerun` is not on PATH (pip install rerun-sdk)")
 
 
 def _options(args, ctrl: str, eng: str) -> dict:
@@ -246,9 +261,10 @@ def _main(args_list: list[str]) -> int:
     written = []
     try:
         code = _run_and_write(args, args_list, fm, params, controllers, engines, name, out, written, build_summary)
-    except BaseException:
-        if not written:
-            remove_created_dirs(created)
+    except BaseException:      # a failure after some files were written (a full disk, the viewer): none left
+        for f in written:
+            Path(f).unlink(missing_ok=True)
+        remove_created_dirs(created)
         raise
     return code
 

@@ -22,7 +22,7 @@ import time
 import warnings
 from dataclasses import dataclass
 
-from ..errors import ParameterError, SolverFailed, StepBudgetExceeded
+from ..errors import ParameterError, SolverFailed, StepBudgetExceeded, raise_signalled, signal_mark
 from .base import Option, check_options, finish
 
 __all__ = ["PLANTS", "STEPPERS", "ENGINES", "METHODS", "plant_class", "stepper", "plan", "run", "Path",
@@ -214,10 +214,12 @@ def run(case, law, engine: str, params, model, duration: float, **options):
     messages = plant.messages() if hasattr(plant, "messages") else contextlib.nullcontext()
     t0 = time.perf_counter()
     fallback = path.note
+    mark = signal_mark()
     with messages:
         try:
             traj = st.run(plant, case, law, duration, **path.options)
         except (StepBudgetExceeded, SolverFailed) as exc:
+            raise_signalled(mark)     # a failure a signal caused is that signal: never a fallback
             if not path.auto:         # asked for CVODES by name: its failure is the answer
                 raise
             fallback = str(exc)

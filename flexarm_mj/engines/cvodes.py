@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 from .. import symbolic
-from ..errors import ParameterError, SolverFailed, StepBudgetExceeded
+from ..errors import ParameterError, SolverFailed, StepBudgetExceeded, compiled_call
 from .base import (DT_OUT, PROGRESS, BLOWUP, Option, Stepper, Trajectory, check_trajectory, optional_positive_float,
                    optional_positive_int, output_grid)
 
@@ -99,8 +99,9 @@ def integrator(plant, law_form, ref_form, grid: np.ndarray, rtol: float, atol: f
     # other step rejected) on the printed model with the Eq. 14 feedforward, L2 = 0.1, M2 = 0.1
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": MAX_STEPS_PER_SAMPLE,
             "disable_internal_warnings": True, "linear_solver": "csparse"}
-    integ = ca.integrator(f"{plant.NAME}_closed_loop", "cvodes", {"x": w, "t": t, "p": P, "ode": rhs}, 0.0, grid,
-                          opts)
+    with compiled_call():       # a signal during construction is the interrupt, not "internal error"
+        integ = ca.integrator(f"{plant.NAME}_closed_loop", "cvodes", {"x": w, "t": t, "p": P, "ode": rhs}, 0.0, grid,
+                              opts)
     if len(_CACHE) >= _CACHE_MAX:
         _CACHE.pop(next(iter(_CACHE)))
     _CACHE[key] = (integ, context)
@@ -167,10 +168,14 @@ def _call(integ, w0: np.ndarray, P: np.ndarray, case, grid: np.ndarray, rate_sca
     x0 = w0s.ravel(order="F").copy()   # column-major, kept alive until trigger() returns
     p = np.asarray(P, float).ravel(order="F").copy()
     buf, trigger = bind_buffers(integ, x0, p, out)
-    try:
-        trigger()
-    except RuntimeError as exc:
-        raise _failure(exc, stopped(), buf, out, case, grid, scale) from None
+    # CasADi runs Python's signal handlers inside CVODES and reports their exception as a failed
+    # right-hand side (CV_RHSFUNC_FAIL), or CVODES retries the step and the signal vanishes:
+    # compiled_call raises the signal itself once the call returns, never a solver failure
+    with compiled_call():
+        try:
+            trigger()
+        except RuntimeError as exc:
+            raise _failure(exc, stopped(), buf, out, case, grid, scale) from None
     out *= scale
     return out, buf.stats()
 
@@ -288,7 +293,8 @@ def run_many(case, laws, params_list, model, duration: float, *, rtol: float | N
     if mkey not in _MAPS:        # building a map costs ~0.1–1 s: once per (structure, n, threads)
         if len(_MAPS) >= _CACHE_MAX:
             _MAPS.pop(next(iter(_MAPS)))
-        _MAPS[mkey] = (integ, integ.map(n, "thread", threads))
+        with compiled_call():
+            _MAPS[mkey] = (integ, integ.map(n, "thread", threads))
     mapped = _MAPS[mkey][1]
     t0 = time.perf_counter()
     out, _ = _call(mapped, W0, P, case, grid, plant.RATE_SCALE, n)    # rows: run 0 samples, run 1 samples, …

@@ -103,6 +103,13 @@ class MujocoForward(ca.Callback):
     def eval_buffer(self, arg, res):
         if self.stop is not None:
             return 1
+        try:
+            return self._eval(arg, res)
+        except BaseException as exc:   # noqa: BLE001 - a signal (KeyboardInterrupt, Terminated) mid-evaluation:
+            self.stop = _Stop(exc)     # refuse from now on; CVODES returns and errors.compiled_call raises the
+            return 1                   # signal (recorded by its handler), not an RHS failure or a fallback
+
+    def _eval(self, arg, res):
         a = np.frombuffer(arg[0], dtype=np.float64)
         self.n += 1
         if self.n > self.budget:

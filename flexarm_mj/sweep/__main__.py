@@ -8,6 +8,7 @@ if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli_b
     install("flexarm_mj.sweep")
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -27,6 +28,26 @@ stderr, nothing written), 130/143 interrupted (finished points are kept; --resum
 """
 
 
+def _workers(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--workers must be an integer >= 1, got {text!r}") from None
+    if not 1 <= n <= 1024:
+        raise argparse.ArgumentTypeError(f"--workers must be an integer in [1, 1024], got {text!r}")
+    return n
+
+
+def _timeout(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--timeout must be a number of seconds, got {text!r}") from None
+    if not 0 < v <= 3600:          # inf or 1e300 would overflow Dask's timers
+        raise argparse.ArgumentTypeError(f"--timeout must be in (0, 3600] s, got {text!r}")
+    return v
+
+
 def main(argv=None) -> int:
     """Run the sweep CLI; return the exit code (flexarm_mj.cli_boundary's boundary: one line, 2/1/130/143)."""
     from ..cli_boundary import guarded
@@ -43,33 +64,35 @@ def _main(argv) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("spec", help="the sweep spec (TOML; see docs/sweeps.md)")
     where = ap.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=None, help="processes of a local Dask cluster "
+    where.add_argument("--workers", type=_workers, default=None, help="processes of a local Dask cluster "
                        "(default: the number of CPUs)")
     where.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler, "
                        "e.g. tcp://host:8786")
     ap.add_argument("--out", default=None, help="output folder (default sweeps/<spec name>)")
     ap.add_argument("--resume", action="store_true", help="continue the sweep in --out: compute only "
                     "the points not stored yet")
-    ap.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for --scheduler (default 10)")
+    ap.add_argument("--timeout", type=_timeout, default=10.0, help="seconds to wait for --scheduler (default 10; "
+                    "at most 3600)")
     ap.add_argument("--metric", action="append", default=None, help="metric column for the figures "
                     "(repeatable; default e3)")
     ap.add_argument("--no-figures", action="store_true", help="write the table only")
     ap.add_argument("--quiet", action="store_true", help="no progress line")
     ap.add_argument("--debug", action="store_true", help="print the traceback of an unexpected error")
     args = ap.parse_args(argv)
+    if args.out is not None and not args.out.strip():
+        raise ParameterError("--out is empty; give a folder")
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")   # Dask's own logs stay off stderr (and
+    from ..fileio import check_input_file                           # the workers', which inherit it)
     from .figures import metric_label, write_figures
     from .runner import run
     from .spec import load_spec
 
+    check_input_file(args.spec, "spec")
     spec = load_spec(args.spec)
     metrics = args.metric or ["e3"]
     for m in metrics:
         metric_label(m)
-    if args.workers is not None and args.workers < 1:
-        raise ParameterError(f"--workers must be >= 1, got {args.workers}")
-    if not args.timeout > 0:
-        raise ParameterError(f"--timeout must be > 0 s, got {args.timeout}")
-    out = Path(args.out) if args.out else Path("sweeps") / Path(args.spec).stem
+    out = Path(args.out) if args.out is not None else Path("sweeps") / Path(args.spec).stem
     run(spec, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
         timeout=args.timeout, progress=not args.quiet)
     if not args.no_figures:

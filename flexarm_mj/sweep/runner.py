@@ -22,11 +22,11 @@ from ..fileio import write_json
 from .keys import METRICS
 from .worker import run_batch, warm_up
 from .spec import SweepSpec, load_spec, parse_spec
-from .table import CHUNKS, RESULTS, merge, stored_rows, write_chunk
+from .table import CHUNKS, LOST, RESULTS, is_lost, merge, stored_rows, write_chunk
 from .tasks import Progress, batch_plan, deal
 
-__all__ = ["run", "SweepReport", "connect", "probe", "dashboard_link", "WORKER_ENV", "WORKER_CONFIG",
-           "DEFAULT_TIMEOUT"]
+__all__ = ["run", "SweepReport", "connect", "probe", "dashboard_link", "check_out", "check_bound", "WORKER_ENV",
+           "WORKER_CONFIG", "DEFAULT_TIMEOUT", "SPEC_FILE", "ATTEMPTS"]
 
 #: Seconds to wait for a scheduler given by address.
 DEFAULT_TIMEOUT = 10.0
@@ -205,6 +205,63 @@ def _as_spec(spec) -> SweepSpec:
     raise ParameterError(f"spec must be a SweepSpec, a dict or a TOML path, got {type(spec).__name__}")
 
 
+#: File of the validated spec inside the output folder: it binds the folder to its spec.
+SPEC_FILE = "spec.json"
+#: Attempts at starting the cluster and at the warm-up when a worker is lost in them.
+ATTEMPTS = 3
+#: Names of the exceptions that say a worker (or its connection) was lost, not that it cannot run.
+_LOST_ERRORS = ("CommClosedError", "KilledWorker", "StreamClosedError", "TimeoutError", "CancelledError",
+                "FutureCancelledError", "ConnectionResetError", "BrokenPipeError", "EOFError")
+
+
+def _worker_lost(exc: BaseException) -> bool:
+    """Whether ``exc`` (from starting the cluster or a call on its workers) is a lost worker."""
+    names = {c.__name__ for c in type(exc).__mro__}
+    return bool(names & set(_LOST_ERRORS)) or "Nanny failed to start" in str(exc) or (
+        isinstance(exc, OSError) and not isinstance(exc, (FileNotFoundError, PermissionError)))
+
+
+def check_out(out) -> tuple[Path, list[Path]]:
+    """``out`` as a writable output folder, created if missing (with the folders created, for
+    :func:`flexarm_mj.cli_boundary.remove_created_dirs`): checked before any cluster starts.
+    Raises :class:`ParameterError` ('' , a file, a read-only folder)."""
+    from ..cli_boundary import prepare_out_dir
+    from ..errors import CliError
+
+    if not isinstance(out, (str, os.PathLike)) or not str(out).strip():
+        raise ParameterError(f"out must be a folder path, got {out!r}")
+    try:
+        return prepare_out_dir(str(out))
+    except CliError as exc:
+        raise ParameterError(str(exc).replace("--out", "output folder", 1)) from None
+
+
+def _bound_spec(spec, points) -> dict:
+    """What ``spec.json`` holds for ``spec``, as JSON reads it back (tuples as lists)."""
+    import json
+
+    return json.loads(json.dumps({"spec": _spec_dict(spec), "points": len(points)}, default=float))
+
+
+def check_bound(out: Path, spec, points) -> None:
+    """Refuse to continue a sweep in ``out`` with another spec than the one it was started with
+    (``spec.json``): its stored rows would be discarded at the merge. :class:`ParameterError`."""
+    import json
+
+    path = Path(out) / SPEC_FILE
+    try:
+        stored = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ParameterError(f"{str(out)!r} holds sweep results but no {SPEC_FILE}: it cannot be told which spec "
+                             "they belong to; choose another output folder") from None
+    except (OSError, ValueError) as exc:
+        raise ParameterError(f"{path} is damaged ({type(exc).__name__}); the folder's spec is unknown: choose "
+                             "another output folder") from None
+    if stored != _bound_spec(spec, points):
+        raise ParameterError(f"{str(out)!r} holds a sweep of another spec ({path} differs): --resume continues "
+                             "the same spec only; choose another output folder (nothing was changed)")
+
+
 def run(spec, out, workers: int | None = None, scheduler: str | None = None, resume: bool = False, *,
         timeout: float = DEFAULT_TIMEOUT, progress=True, log=None) -> SweepReport:
     """Run a sweep and write ``out/results.parquet`` (see :mod:`flexarm_mj.sweep.table` for the columns).
@@ -214,14 +271,16 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
     spec : SweepSpec, dict or path
         The sweep (a TOML file path, its parsed dict, or a :class:`SweepSpec`).
     out : path
-        Output folder: ``results.parquet``, ``spec.json``, ``chunks/`` while running, ``npz/``.
+        Output folder: ``results.parquet``, ``spec.json`` (the spec the folder is bound to),
+        ``chunks/`` while running, ``npz/``.
     workers : int, optional
         Processes of a new LocalCluster (default: the number of CPUs).
     scheduler : str, optional
         Address of an existing Dask scheduler (``tcp://host:8786``) instead of a LocalCluster.
     resume : bool
-        Continue a sweep in ``out``: compute only the points whose key is not stored. Without it,
-        an ``out`` that already holds a sweep is refused.
+        Continue a sweep in ``out`` with the same spec: compute the points not stored, the points
+        whose worker was lost (:func:`flexarm_mj.sweep.table.is_lost`) and those of damaged files
+        (each named on the log). Without it, an ``out`` that already holds a sweep is refused.
     timeout : float
         Seconds to wait for ``scheduler`` to answer.
     progress : bool or callable
@@ -236,37 +295,113 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
     Raises
     ------
     ParameterError
-        A bad spec, a busy ``out`` without ``resume``, or a scheduler that does not answer — found
-        before anything is written.
+        A bad spec or ``out``, a busy ``out`` without ``resume``, a resume with another spec, or a
+        scheduler that does not answer — found before any cluster starts or anything is written.
+        A fresh sweep that fails or is interrupted before its first chunk leaves nothing behind;
+        one that fails on the file system (a full disk) removes what it wrote.
     """
     t0 = time.perf_counter()
     spec = _as_spec(spec)
-    out = Path(out)
     say = (lambda *a: None) if log is False else (lambda msg: print(msg, file=log or sys.stdout, flush=True))
     points = spec.points()
     if len({p.key for p in points}) != len(points):
         raise ParameterError("two points of the spec have identical settings (a value listed twice?)")
-    busy = (out / RESULTS).exists() or (out / CHUNKS).is_dir()
+    if not (isinstance(timeout, (int, float)) and not isinstance(timeout, bool) and 0 < timeout <= 3600):
+        raise ParameterError(f"timeout must be a number of seconds in (0, 3600], got {timeout!r}")
+    if out is not None and Path(str(out)).exists() and not Path(str(out)).is_dir():
+        raise ParameterError(f"output folder {str(out)!r} exists and is not a folder")
+    out_given = Path(out) if isinstance(out, (str, os.PathLike)) and str(out).strip() else None
+    busy = out_given is not None and ((out_given / RESULTS).exists() or (out_given / CHUNKS).is_dir())
     if busy and not resume:
         raise ParameterError(f"{str(out)!r} already holds a sweep: pass resume (--resume) to continue it, or "
                              "choose another output folder")
+    out, created = check_out(out)
+    damaged: list = []
+    if busy:
+        check_bound(out, spec, points)
+        stored = stored_rows(out, damaged)
+    else:
+        stored = {}
+    todo = [p for p in points if p.key not in stored or is_lost(stored[p.key])]
+    lost = sum(p.key in stored for p in todo)
+    reused = len(points) - len(todo)
+    for path, why in damaged:
+        say(f"resume: {path} is damaged ({why}); its points are computed again")
+    if resume:
+        say(f"resume: {reused} of {len(points)} points already stored; recomputing {len(todo)}"
+            + (f" ({lost} lost with their workers)" if lost else ""))
+    fresh = not busy
+    try:
+        if fresh:
+            write_json(out / SPEC_FILE, _bound_spec(spec, points))
+        return _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress, say, t0)
+    except BaseException as exc:
+        if fresh and (isinstance(exc, OSError) or not _chunk_count(out)):
+            _remove_partial(out, created)       # nothing stored, or a full disk: leave nothing
+        raise
+
+
+def _chunk_count(out: Path) -> int:
+    d = out / CHUNKS
+    return sum(1 for _ in d.glob("*.json")) if d.is_dir() else 0
+
+
+def _remove_partial(out: Path, created: list) -> None:
+    """Remove what a fresh sweep wrote into ``out`` (spec, chunks, table) and the folders it created."""
+    import shutil
+
+    from ..cli_boundary import remove_created_dirs
+
+    for name in (RESULTS, SPEC_FILE):
+        (out / name).unlink(missing_ok=True)
+    shutil.rmtree(out / CHUNKS, ignore_errors=True)
+    remove_created_dirs(created)
+
+
+def _start(workers, scheduler, timeout, say):
+    """``connect`` with retries: a worker lost while the cluster starts is tried again."""
+    for attempt in range(1, ATTEMPTS + 1):
+        try:
+            return connect(workers, scheduler, timeout)
+        except ParameterError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - "Nanny failed to start", a closed comm, ...
+            if not _worker_lost(exc) or attempt == ATTEMPTS:
+                raise RuntimeError(f"the Dask cluster did not start ({type(exc).__name__}: {exc})") from None
+            say(f"dask: a worker was lost while the cluster started ({type(exc).__name__}); starting again")
+
+
+def _warm(client, spec, todo, n_workers, say) -> list:
+    """The warm-up on every worker, again on the workers there are when one was lost in it."""
+    probes = [p.settings for p in todo[::max(1, len(todo) // 3)][:3]]   # spread over the sweep
+    for attempt in range(1, ATTEMPTS + 1):
+        try:    # imports, one-time costs (the sweep's integrator) and a timed point, on every worker
+            return list(client.run(warm_up, spec.engine, probes).values())
+        except Exception as exc:  # noqa: BLE001 - e.g. the workers lack flexarm_mj
+            if not _worker_lost(exc):
+                raise ParameterError(f"the Dask workers cannot run flexarm_mj ({type(exc).__name__}: {exc})") \
+                    from None
+            if attempt == ATTEMPTS:
+                raise RuntimeError(f"Dask workers were lost in {ATTEMPTS} warm-ups in a row "
+                                   f"({type(exc).__name__})") from None
+            say(f"dask: a worker was lost during the warm-up ({type(exc).__name__}); warming up again")
+            try:
+                client.wait_for_workers(max(1, n_workers), timeout=60)
+            except Exception:  # noqa: BLE001 - fewer workers came back: warm up those there are
+                pass
+
+
+def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress, say, t0):
     tk = time.perf_counter()
-    client, cluster = connect(workers, scheduler, timeout)
+    client, cluster = _start(workers, scheduler, timeout, say)
     timing = {"connect_s": time.perf_counter() - tk}
     try:
         n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
         dashboard = dashboard_link(client)
         say(f"dask: {client.scheduler.address}, {n_workers} worker(s); dashboard: "
             + (dashboard or "unavailable (install bokeh to enable it: pip install 'flexarm_mj[dashboard]')"))
-        stored = stored_rows(out) if resume else {}
-        todo = [p for p in points if p.key not in stored]
-        reused = len(points) - len(todo)
         tw = time.perf_counter()
-        probes = [p.settings for p in todo[::max(1, len(todo) // 3)][:3]]   # spread over the sweep
-        try:    # imports, one-time costs (the sweep's integrator) and a timed point, on every worker
-            warm = client.run(warm_up, spec.engine, probes).values()
-        except Exception as exc:  # noqa: BLE001 - e.g. the workers lack flexarm_mj
-            raise ParameterError(f"the Dask workers cannot run flexarm_mj ({type(exc).__name__}: {exc})") from None
+        warm = _warm(client, spec, todo, n_workers, say)
         timing["warmup_s"] = time.perf_counter() - tw
         from .. import __version__ as version
 
@@ -275,9 +410,6 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
             raise ParameterError(f"the Dask workers run flexarm_mj {', '.join(sorted(versions))}, this driver "
                                  f"{version}: install the same version on both")
         point_s = max((w["point_s"] for w in warm), default=float("nan"))
-        if resume:
-            say(f"resume: {reused} of {len(points)} points already stored; recomputing {len(todo)}")
-        write_json(out / "spec.json", {"spec": _spec_dict(spec), "points": len(points)})
         npz_dir = str(out / "npz") if spec.npz else None
         sizes = batch_plan(len(todo), n_workers, point_s, spec.batch)
         tc = time.perf_counter()
@@ -289,14 +421,25 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
         if missing:
             raise RuntimeError(f"{len(missing)} point(s) missing after the sweep (first key {missing[0].key})")
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        _close(client, cluster)
     counts = _counts(out)
     say(f"sweep: {n_rows} rows ({', '.join(f'{k} {v}' for k, v in counts.items())}), computed {len(todo)}, "
         f"reused {reused}, {failed} failed this run → {out / RESULTS}")
     return SweepReport(out / RESULTS, len(points), len(todo), reused, counts, time.perf_counter() - t0,
                        n_workers, max(sizes, default=0), dashboard, compute_s, len(sizes), point_s, timing)
+
+
+def _close(client, cluster) -> None:
+    """Close the client and a LocalCluster; what Dask says while closing stays off stderr."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stderr(io.StringIO()):
+        try:
+            client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
 
 
 def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict) -> int:
@@ -334,8 +477,8 @@ def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict) -> int:
             if not (isinstance(res, dict) and "rows" in res):   # e.g. KilledWorker: the task took down its workers
                 exc = res[1] if isinstance(res, tuple) else res
                 msg = f"{type(exc).__name__}: {exc}".splitlines()[0]
-                rows += [{**{m: float("nan") for m in METRICS}, "key": p.key, "status": "error", "message": msg}
-                         for p in batch]
+                rows += [{**{m: float("nan") for m in METRICS}, "key": p.key, "status": "error",
+                          "message": LOST + msg} for p in batch]      # --resume computes these again
                 continue
             rows += res["rows"]
             timing["task_log"].append({"points": len(batch), "pid": res["pid"], "submitted": submitted,

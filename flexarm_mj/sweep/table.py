@@ -29,7 +29,8 @@ import numpy as np
 from ..fileio import TMP_PREFIX, atomic_path
 from .keys import METRICS
 
-__all__ = ["RESULTS", "CHUNKS", "columns", "write_chunk", "stored_rows", "merge", "read_table", "schema"]
+__all__ = ["RESULTS", "CHUNKS", "LOST", "columns", "write_chunk", "stored_rows", "is_lost", "merge", "read_table",
+           "schema"]
 
 #: File name of the merged table inside the output folder.
 RESULTS = "results.parquet"
@@ -99,19 +100,68 @@ def _chunk_files(out: Path) -> list[Path]:
     return sorted(p for p in d.glob("*.json") if not p.name.startswith(TMP_PREFIX)) if d.is_dir() else []
 
 
-def stored_rows(out: Path) -> dict[str, dict]:
-    """Rows already stored in ``out`` (the merged table, then the chunk files), by key; the first wins."""
+#: Message prefix of the rows of a task whose worker was lost (Dask gave up on it): not a result
+#: of the point, so a resumed sweep computes the point again.
+LOST = "lost worker: "
+_LOST_OLD = ("KilledWorker", "CommClosedError", "FutureCancelledError", "CancelledError")
+
+
+def is_lost(row: dict) -> bool:
+    """Whether a stored row records a lost worker rather than the point's own outcome."""
+    msg = str(row.get("message") or "")
+    return row.get("status") == "error" and (msg.startswith(LOST) or msg.startswith(_LOST_OLD))
+
+
+def _check_row(r) -> None:
+    if not isinstance(r, dict) or not isinstance(r.get("key"), str) or not r["key"]:
+        raise ValueError("a row without a key")
+    if r.get("status") not in ("ok", "unstable", "error") or not isinstance(r.get("message", ""), (str, type(None))):
+        raise ValueError(f"a row with status {r.get('status')!r}")
+    for m in METRICS:
+        v = r.get(m)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+            raise ValueError(f"a row whose {m} is {type(v).__name__}")
+
+
+def _read_rows(path: Path, parquet: bool) -> list[dict]:
     import json
 
-    import pyarrow.parquet as pq
+    if parquet:
+        import pyarrow.parquet as pq
 
+        rows = pq.read_table(path).to_pylist()
+    else:
+        rows = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(rows, list):
+            raise ValueError("not a list of rows")
+    for r in rows:
+        _check_row(r)
+    return rows
+
+
+def stored_rows(out: Path, damaged: list | None = None) -> dict[str, dict]:
+    """Rows already stored in ``out`` (the merged table, then the chunk files), by key.
+
+    The first row of a key wins, except that a point's own outcome replaces a :func:`is_lost`
+    row. A file that cannot be read as rows (truncated, not JSON or Parquet, rows without a key
+    or with the wrong types) raises ``ValueError`` naming it; with ``damaged`` (a list), it is
+    skipped instead and ``(path, reason)`` appended, so that its points count as not stored.
+    """
     rows: dict[str, dict] = {}
-    if (Path(out) / RESULTS).exists():
-        for r in pq.read_table(Path(out) / RESULTS).to_pylist():
-            rows.setdefault(r["key"], r)
-    for f in _chunk_files(out):
-        for r in json.loads(f.read_text()):
-            rows.setdefault(r["key"], r)
+    files = ([(Path(out) / RESULTS, True)] if (Path(out) / RESULTS).exists() else []) + \
+        [(f, False) for f in _chunk_files(out)]
+    for path, parquet in files:
+        try:
+            found = _read_rows(path, parquet)
+        except Exception as exc:  # noqa: BLE001 - ArrowInvalid, JSONDecodeError, UnicodeDecodeError, OSError...
+            why = " ".join(f"{type(exc).__name__}: {exc}".split())[:200]
+            if damaged is None:
+                raise ValueError(f"{path} is damaged ({why})") from None
+            damaged.append((path, why))
+            continue
+        for r in found:
+            if r["key"] not in rows or (is_lost(rows[r["key"]]) and not is_lost(r)):
+                rows[r["key"]] = r
     return rows
 
 
@@ -128,7 +178,7 @@ def merge(out: Path, spec, points: list) -> tuple[int, list]:
     """
     import pyarrow.parquet as pq
 
-    stored = stored_rows(out)
+    stored = stored_rows(out, damaged=[])     # damaged files: their points were computed again
     rows, missing = [], []
     for p in points:
         if p.key in stored:
