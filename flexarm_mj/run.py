@@ -94,7 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
 class Progress:
     """A bar on a terminal, plain lines otherwise, nothing when quiet."""
 
-    def __init__(self, quiet: bool, stream=sys.stderr):
+    def __init__(self, quiet: bool, stream=None):
+        stream = sys.stderr if stream is None else stream     # the stderr of now, not of the import
         self.quiet, self.stream = quiet, stream
         self.tty = hasattr(stream, "isatty") and stream.isatty()
         self._last = -1.0
