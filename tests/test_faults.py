@@ -439,3 +439,120 @@ def test_cause7_a_fresh_sweep_that_fails_leaves_nothing(tmp_path):
     with pytest.raises(fm.ParameterError):
         run(SPEC_A, out, scheduler=NOWHERE, timeout=0.5, progress=False, log=False)
     assert not (tmp_path / "new").exists()
+
+
+# -- causes 8, 9: the spec validator ----------------------------------------------------------------
+@pytest.mark.parametrize("body,match", [
+    ('case = "case1"\ncontroller = ["pd"]\n[grid]\nL2 = [0.1]\n', "controller must be a name"),
+    ('case = "case1"\ncontroller = "pd"\nmodel = ["corrected"]\n[grid]\nL2 = [0.1]\n', "model must be a name"),
+    ('case = "case1"\ncontroller = "pd"\n[random]\nn = 2\nL2 = { dist = "uniform", low = -1e308, high = 1e308 }\n',
+     "overflows"),
+    ('case = "case3"\ncontroller = "voltage"\n[grid]\n"motor.V" = [20.0]\nmotor.V = [30.0]\n', "twice"),
+    ('case = "case1"\ncontroller = "pd"\nduration = 1e7\n[grid]\nL2 = [0.1]\n', "GiB"),
+    ('case = "case1"\ncontroller = "pd"\n[fixed]\ndt_out = 1e-12\n[grid]\nL2 = [0.1]\n', "GiB"),
+    ('case = "case1"\ncontroller = "pd"\n[grid]\nL2 = [' + ", ".join(f"0.{k:04d}1" for k in range(1000))
+     + ']\nM2 = [' + ", ".join(f"1.{k:04d}" for k in range(1000)) + ']\n', "at most"),
+])
+def test_causes_8_9_spec_validator_refuses(tmp_path, body, match):
+    from flexarm_mj.sweep import load_spec
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(body)
+    t0 = time.monotonic()
+    with pytest.raises(fm.ParameterError, match=match):
+        load_spec(spec)
+    assert time.monotonic() - t0 < 10
+
+
+# -- causes 3, 16: a worker lost, or a signal, in each phase of a sweep (real LocalCluster) ---------
+SPEC_CLI = """case = "case1"
+controller = "pd"
+duration = 0.5
+batch = 2
+[fixed]
+rtol = 1e-3
+atol = 1e-3
+dt_out = 0.01
+[grid]
+L2 = [0.05, 0.1, 0.2, 0.4]
+M2 = [0.05, 0.1, 0.2, 0.4, 0.6, 0.8]
+"""
+
+
+def _workers_of(pid: int) -> list[int]:
+    """PIDs of the Dask worker processes the driver ``pid`` spawned."""
+    out = []
+    children = []
+    for task in Path(f"/proc/{pid}/task").iterdir():       # spawned by Dask's event-loop thread, not the main one
+        try:
+            children += (task / "children").read_text().split()
+        except OSError:
+            pass
+    for child in children:
+        try:
+            if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
+                out.append(int(child))
+        except OSError:
+            pass
+    return out
+
+
+def _sweep_proc(tmp_path, *extra):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC_CLI)
+    out = tmp_path / "s"
+    p = popen(["-m", "flexarm_mj.sweep", str(spec), "--workers", "2", "--out", str(out), "--no-figures", *extra],
+              tmp_path, start_new_session=True)
+    return p, out
+
+
+def _rows(out: Path) -> dict:
+    from flexarm_mj.sweep import read_table
+
+    return read_table(out)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("phase", ["cluster start", "warm-up", "compute"])
+def test_cause3_a_worker_lost_in_any_phase_is_retried(tmp_path, phase):
+    p, out = _sweep_proc(tmp_path, "--quiet")
+    t0 = time.monotonic()
+    if phase == "cluster start":
+        while not _workers_of(p.pid) and time.monotonic() - t0 < 120:
+            time.sleep(0.005)
+    elif phase == "warm-up":
+        wait_line(p.stdout, "dask: ")
+    else:
+        while not (out / "chunks").is_dir() and time.monotonic() - t0 < 300:
+            time.sleep(0.01)
+    victims = _workers_of(p.pid)
+    assert victims, "no worker to kill"
+    os.kill(victims[0], signal.SIGKILL)
+    _, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err
+    assert "Traceback" not in err and "distributed" not in err, err         # cause 16: Dask's logs stay off
+    t = _rows(out)
+    assert len(t["key"]) == 24 and set(t["status"]) == {"ok"}, t["message"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("phase", ["warm-up", "compute"])
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_cause16_signal_to_the_process_group_in_a_sweep(tmp_path, phase, sig, code):
+    p, out = _sweep_proc(tmp_path, "--quiet")
+    t0 = time.monotonic()
+    if phase == "warm-up":
+        wait_line(p.stdout, "dask: ")
+    else:
+        while not (out / "chunks").is_dir() and time.monotonic() - t0 < 300:
+            time.sleep(0.01)
+    os.killpg(p.pid, sig)                  # Ctrl-C reaches the driver and its workers alike
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == code, err
+    assert one_line(err), err
+    if phase == "warm-up":
+        assert not out.exists()            # a fresh sweep with nothing stored leaves nothing
+    else:
+        from flexarm_mj.sweep.table import stored_rows
+
+        assert stored_rows(out) and not any(n.startswith(".tmp-") for n in files_in(out))

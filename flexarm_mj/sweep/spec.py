@@ -48,7 +48,7 @@ import numpy as np
 
 from ..errors import ParameterError
 
-__all__ = ["SweepSpec", "Point", "DISTRIBUTIONS", "load_spec", "parse_spec"]
+__all__ = ["SweepSpec", "Point", "DISTRIBUTIONS", "MAX_POINTS", "load_spec", "parse_spec"]
 
 #: Distributions of ``[random]`` and their parameters.
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "sd"), "loguniform": ("low", "high")}
@@ -168,8 +168,13 @@ def classify(key: str, controller: str, engine: str, case: str) -> str:
 
 
 def load_spec(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep spec from a TOML file (ParameterError on any problem)."""
+    """Read and validate a sweep spec from a TOML file (ParameterError on any problem; a FIFO,
+    device or file over :data:`flexarm_mj.fileio.INPUT_MAX_BYTES` is refused unread)."""
+    from ..fileio import check_input_file
+
     path = Path(path)
+    if path.exists():
+        check_input_file(path, "spec file")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -190,11 +195,12 @@ def _flatten(table: dict, what: str, is_leaf) -> dict:
         raise ParameterError(f"[{what}] must be a table, got {table!r}")
     out = {}
     for k, v in table.items():
-        if isinstance(v, dict) and not is_leaf(v):
-            for k2, v2 in _flatten(v, what, is_leaf).items():
-                out[f"{k}.{k2}"] = v2
-        else:
-            out[k] = v
+        items = ({f"{k}.{k2}": v2 for k2, v2 in _flatten(v, what, is_leaf).items()}
+                 if isinstance(v, dict) and not is_leaf(v) else {k: v})
+        for key, val in items.items():
+            if key in out:      # "motor.V" quoted and motor.V dotted: one would silently replace the other
+                raise ParameterError(f"[{what}] gives {key!r} twice (a quoted and a dotted key?)")
+            out[key] = val
     return out
 
 
@@ -218,6 +224,9 @@ def parse_spec(data: dict) -> SweepSpec:
     for req in ("case", "controller"):
         if req not in data:
             raise ParameterError(f"the spec needs {req!r}")
+    for k in ("case", "controller", "engine", "model"):
+        if k in data and not isinstance(data[k], str):
+            raise ParameterError(f"{k} must be a name (a string), got {data[k]!r}")
     case = get_case(data["case"])
     engine = data.get("engine", "analytic")
     plant = engines.plant_class(engine)
@@ -267,6 +276,9 @@ def parse_spec(data: dict) -> SweepSpec:
         raise ParameterError(f"key {both[0]!r} is given in more than one of [fixed], [grid], [random]")
     spec = SweepSpec(case.name, controller, engine, model, duration, window, batch, npz, fixed, grid, dists,
                      n, seed)
+    if spec.size > MAX_POINTS:      # counted, not enumerated
+        raise ParameterError(f"the spec has {spec.size:.4g} points; a sweep holds at most {MAX_POINTS} (split it)")
+    _check_output_budget(spec)
     for key in list(fixed) + list(grid) + list(dists):
         kind = spec.kind(key)
         if key in dists and kind not in ("arm", "motor") and key not in _DRAWABLE:
@@ -274,6 +286,25 @@ def parse_spec(data: dict) -> SweepSpec:
                                  f"fields, {', '.join(_DRAWABLE)})")
     _check_values(spec)
     return spec
+
+
+#: Most points of one sweep: a table of 1e5 rows is ~50 MB; a grid of 1e6 points took minutes just to enumerate.
+MAX_POINTS = 100_000
+
+
+def _check_output_budget(spec: SweepSpec) -> None:
+    """Every point's output grid within the budget a single run has (as ``python -m flexarm_mj.run``
+    refuses up front): ``duration = 1e7`` or ``dt_out = 1e-12`` is a ParameterError, not a table of
+    ``error`` rows."""
+    from ..engines.base import output_grid
+
+    values = spec.fixed.get("dt_out", spec.grid.get("dt_out"))
+    dts = (values if isinstance(values, list) else [values]) if values is not None else [1e-3]
+    if "dt_out" in spec.random:
+        dts = [spec.random["dt_out"].get("low", spec.random["dt_out"].get("mean"))]
+    for dt in dts:
+        if isinstance(dt, (int, float)) and not isinstance(dt, bool) and dt > 0:
+            output_grid(spec.duration, float(dt))
 
 
 def _distribution(key: str, d) -> dict:
@@ -292,6 +323,8 @@ def _distribution(key: str, d) -> dict:
         raise ParameterError(f"[random] {key!r}: sd must be > 0, got {out['sd']!r}")
     if name in ("uniform", "loguniform") and not out["low"] < out["high"]:
         raise ParameterError(f"[random] {key!r}: low must be < high, got {out['low']!r}, {out['high']!r}")
+    if name == "uniform" and not math.isfinite(out["high"] - out["low"]):
+        raise ParameterError(f"[random] {key!r}: high − low overflows ({out['low']!r} … {out['high']!r})")
     if name == "loguniform" and not out["low"] > 0:
         raise ParameterError(f"[random] {key!r}: loguniform needs low > 0, got {out['low']!r}")
     return out
