@@ -48,6 +48,15 @@ def _timeout(text: str) -> float:
     return v
 
 
+def _quiet_dask() -> None:
+    """Dask's, Tornado's and asyncio's own log records (a closed comm while the cluster stops on an
+    interrupt, a worker restarted) stay off stderr: the tool's outcome is its one line and exit
+    code, a lost worker is retried (``runner``), a task's error is a row of the table."""
+    import logging
+
+    logging.disable(logging.CRITICAL)       # every logger of this process: the tool itself prints, never logs
+
+
 def main(argv=None) -> int:
     """Run the sweep CLI; return the exit code (flexarm_mj.cli_boundary's boundary: one line, 2/1/130/143)."""
     from ..cli_boundary import guarded
@@ -93,6 +102,7 @@ def _main(argv) -> int:
     for m in metrics:
         metric_label(m)
     out = Path(args.out) if args.out is not None else Path("sweeps") / Path(args.spec).stem
+    _quiet_dask()
     run(spec, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
         timeout=args.timeout, progress=not args.quiet)
     if not args.no_figures:

@@ -133,7 +133,7 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
 
     with dask.config.set(WORKER_CONFIG):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               env=WORKER_ENV)
+                               env=WORKER_ENV, preload=["flexarm_mj.sweep.worker_signals"])
     return Client(cluster, set_as_default=False), cluster
 
 
