@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 
 from . import engines
 from .cases import Case, get_case
@@ -106,8 +107,11 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
     """
     case = get_case(case)
     spec = resolve_model(model)
-    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not math.isfinite(duration) \
-            or duration <= 0:
+    if not isinstance(engine, str):
+        raise ParameterError(f"engine must be a name ({', '.join(ENGINES)}), got {engine!r}")
+    # numpy scalars (np.int64, np.float32) are numbers too; arrays, bools and strings are not
+    if isinstance(duration, bool) or not isinstance(duration, numbers.Real) or type(duration).__name__ == "bool_" \
+            or not math.isfinite(duration) or duration <= 0:
         raise ParameterError(f"duration must be a finite number > 0 [s], got {duration!r}")
     if params is None:
         params = case.default_params()

@@ -268,6 +268,6 @@ def get_case(case: str | Case) -> Case:
     """Look a case up by name (a key of :data:`CASES`: ``"case1"``, ``"case2"``, ``"case3"``) or pass a :class:`Case` through."""
     if isinstance(case, Case):
         return case
-    if case not in CASES:
+    if not isinstance(case, str) or case not in CASES:
         raise ParameterError(f"unknown case {case!r}; choose from {', '.join(CASES)}")
     return CASES[case]

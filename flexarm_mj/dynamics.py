@@ -89,7 +89,7 @@ def resolve_model(model: str | ModelSpec) -> ModelSpec:
     """Return the :class:`ModelSpec` for ``"corrected"``, ``"printed"`` or a spec itself."""
     if isinstance(model, ModelSpec):
         return model
-    if model not in MODELS:
+    if not isinstance(model, str) or model not in MODELS:
         raise ParameterError(f"unknown model {model!r}; choose 'corrected' or 'printed'")
     return MODELS[model]
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .errors import ParameterError
@@ -17,8 +19,13 @@ def window_mask(t: np.ndarray, window: tuple[float, float] | None) -> np.ndarray
     t = np.asarray(t)
     if window is None:
         return np.ones(t.shape, bool)
-    lo, hi = window
-    if not lo <= hi:
+    try:
+        lo, hi = (float(w) for w in window)
+        if isinstance(window, (str, bytes, dict)) or any(isinstance(w, (bool, str)) for w in window):
+            raise TypeError
+    except (TypeError, ValueError):
+        raise ParameterError(f"window must be (start, end) in s, two numbers, got {window!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)) or not lo <= hi:
         raise ParameterError(f"window must be (start, end) with start <= end, got {window!r}")
     m = (t >= lo - 1e-12) & (t <= hi + 1e-12)
     if not m.any():

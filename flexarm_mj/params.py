@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -49,7 +50,7 @@ def check_number(kind: str, name: str, value, rule: str, bounds: tuple | None = 
 
     Returns the value as float; raises :class:`ParameterError` naming ``kind`` ``name`` and the rule.
     """
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or type(value).__name__ == "bool_":
         raise ParameterError(f"{kind} {name!r} {_RULE_TEXT[rule]}, got {value!r} ({type(value).__name__})")
     try:
         v = float(value)
@@ -162,7 +163,7 @@ VARIANTS: dict[str, dict[str, float]] = {
 
 def variant(name: str, base: ArmParams | None = None) -> ArmParams:
     """Parameters of a named case-2 variant (see ``VARIANTS``) applied to ``base`` (Table 1)."""
-    if name not in VARIANTS:
+    if not isinstance(name, str) or name not in VARIANTS:
         raise ParameterError(f"unknown variant {name!r}; known variants: {', '.join(VARIANTS)}")
     return (base or ArmParams()).replace(**VARIANTS[name])
 

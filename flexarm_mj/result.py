@@ -119,7 +119,11 @@ class SimResult:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the result to ``path`` (.npz, keys :data:`NPZ_KEYS`) atomically; returns the path."""
+        from .errors import ParameterError
+
         path = Path(path)
+        if path.is_dir():           # never a file beside it under another name
+            raise ParameterError(f"{str(path)!r} is a folder: give the .npz file's path")
         if path.suffix != ".npz":
             path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
         extra = {k: (np.zeros((0, n)) if getattr(self, k) is None else getattr(self, k))
@@ -132,14 +136,28 @@ class SimResult:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "SimResult":
-        """Read a result written by :meth:`save`."""
-        with np.load(path, allow_pickle=False) as d:
-            meta = json.loads(str(d["meta"]))
-            return cls(t=d["t"], x=d["x"], x_ref=d["x_ref"], current=d["current"], z=d["z"],
-                       case=meta["case"], controller=meta["controller"], engine=meta["engine"],
-                       model=meta["model"], params=ArmParams(**meta["params"]), info=meta["info"],
-                       voltage=d["voltage"] if "voltage" in d and d["voltage"].size else None,
-                       measured=d["measured"] if "measured" in d and d["measured"].size else None)
+        """Read a result written by :meth:`save`.
+
+        Raises :class:`flexarm_mj.errors.ParameterError` naming the file when it is missing, a
+        folder, not a readable .npz of a result (truncated, foreign, pickled data) or its contents
+        do not make a result."""
+        from .errors import ParameterError
+        from .fileio import check_input_file
+
+        check_input_file(path, "result file", max_bytes=1 << 40)
+        try:
+            with np.load(path, allow_pickle=False) as d:
+                meta = json.loads(str(d["meta"]))
+                return cls(t=d["t"], x=d["x"], x_ref=d["x_ref"], current=d["current"], z=d["z"],
+                           case=meta["case"], controller=meta["controller"], engine=meta["engine"],
+                           model=meta["model"], params=ArmParams(**meta["params"]), info=meta["info"],
+                           voltage=d["voltage"] if "voltage" in d and d["voltage"].size else None,
+                           measured=d["measured"] if "measured" in d and d["measured"].size else None)
+        except ParameterError as exc:
+            raise ParameterError(f"result file {str(path)!r}: {exc}") from None
+        except Exception as exc:  # noqa: BLE001 - BadZipFile, ValueError (pickled), KeyError, TypeError, ...
+            raise ParameterError(f"result file {str(path)!r} is not a saved SimResult "
+                                 f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]})") from None
 
 
 def _json_default(obj):

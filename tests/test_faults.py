@@ -556,3 +556,43 @@ def test_cause16_signal_to_the_process_group_in_a_sweep(tmp_path, phase, sig, co
         from flexarm_mj.sweep.table import stored_rows
 
         assert stored_rows(out) and not any(n.startswith(".tmp-") for n in files_in(out))
+
+
+# -- cause 11: the Python API raises the package's errors, accepts numpy scalars -------------------
+def test_cause11_api_bad_arguments_are_parameter_errors(tmp_path):
+    import numpy as np
+
+    bad = [
+        lambda: fm.simulate(["case1"], duration=0.05),
+        lambda: fm.simulate({"case": 1}, duration=0.05),
+        lambda: fm.simulate("case1", "pd", engine=["analytic"], duration=0.05),
+        lambda: fm.simulate("case1", "pd", model=["corrected"], duration=0.05),
+        lambda: fm.simulate("case1", "pd", duration=np.array([0.05])),
+        lambda: fm.simulate("case1", "pd", duration=0.05, bogus=1),
+        lambda: fm.simulate("case1", "lab", duration=0.05, seed=-1),
+        lambda: fm.simulate("case1", "pd", duration=0.05, current_limit="10"),
+        lambda: fm.ArmParams(L2=[0.1]),
+        lambda: fm.make_controller(["pd"]),
+        lambda: fm.variant({"x": 1}),
+    ]
+    for k, call in enumerate(bad):
+        with pytest.raises(fm.ParameterError):
+            call()
+    r = fm.simulate("case1", "pd", duration=np.int64(1), params=fm.ArmParams().replace(L2=np.float32(0.1)),
+                    dt_out=0.01)
+    for window in ("x", {}, (1,), (0.0, float("nan"))):
+        with pytest.raises(fm.ParameterError, match="window"):
+            r.iae(window=window)
+        with pytest.raises(fm.ParameterError, match="window"):
+            r.max_error(window=window)
+    garbage = tmp_path / "g.npz"
+    garbage.write_bytes(b"garbage")
+    for path in (garbage, tmp_path / "none.npz", tmp_path):
+        with pytest.raises(fm.ParameterError, match="result file"):
+            fm.SimResult.load(path)
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    with pytest.raises(fm.ParameterError, match="folder"):
+        r.save(folder)
+    assert sorted(os.listdir(tmp_path)) == ["g.npz", "runs"]            # nothing written beside it
+    np.testing.assert_array_equal(fm.SimResult.load(r.save(tmp_path / "ok.npz")).x, r.x)

@@ -214,7 +214,7 @@ def default_controllers(case: str) -> list[str]:
 def check_compatible(name: str, case: str | None = None, model: str | None = None) -> Entry:
     """The :class:`Entry` of ``name``; :class:`ParameterError` if unknown or not for ``case``/``model``."""
     load_plugins()
-    if name not in REGISTRY:
+    if not isinstance(name, str) or name not in REGISTRY:
         raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(REGISTRY)}")
     e = REGISTRY[name]
     if case is not None and case not in e.cases:

@@ -26,7 +26,15 @@ class Saturated:
     limit: np.ndarray
 
     def __post_init__(self):
-        self.limit = np.broadcast_to(np.asarray(self.limit, float), (2,)).copy()
+        if isinstance(self.limit, (str, bytes, bool)) or (isinstance(self.limit, (list, tuple)) and any(
+                isinstance(v, (str, bytes, bool)) for v in self.limit)):
+            raise ParameterError(f"current limit must be a finite number > 0 [A] (or one per motor), got "
+                                 f"{self.limit!r}")
+        try:
+            self.limit = np.broadcast_to(np.asarray(self.limit, float), (2,)).copy()
+        except (TypeError, ValueError):
+            raise ParameterError(f"current limit must be a finite number > 0 [A] (or one per motor), got "
+                                 f"{self.limit!r}") from None
         if not np.all(np.isfinite(self.limit)) or np.any(self.limit <= 0):
             raise ParameterError(f"current limit must be a finite number > 0 [A], got {self.limit}")
         self.name = self.inner.name

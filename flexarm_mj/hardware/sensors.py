@@ -77,8 +77,8 @@ class Sensors:
                 raise ParameterError(f"encoder_counts must be an integer >= 2 (counts per revolution) or None, "
                                      f"got {self.counts!r}")
         object.__setattr__(self, "noise", check_number("sensor parameter", "noise", self.noise, "nonnegative"))
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
-            raise ParameterError(f"seed must be an integer, got {self.seed!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
         object.__setattr__(self, "velocity_cutoff",
                            check_number("sensor parameter", "velocity_cutoff", self.velocity_cutoff, "positive"))
         if self.counts is None and self.noise > 0:
