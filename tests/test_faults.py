@@ -596,3 +596,17 @@ def test_cause11_api_bad_arguments_are_parameter_errors(tmp_path):
         r.save(folder)
     assert sorted(os.listdir(tmp_path)) == ["g.npz", "runs"]            # nothing written beside it
     np.testing.assert_array_equal(fm.SimResult.load(r.save(tmp_path / "ok.npz")).x, r.x)
+
+
+@pytest.mark.slow
+def test_cause7_disk_full_mid_sweep_leaves_nothing(tmp_path, monkeypatch):
+    from flexarm_mj.sweep import run, runner
+
+    def full(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(runner, "write_chunk", full)
+    out = tmp_path / "new" / "s"
+    with pytest.raises(OSError, match="No space"):
+        run(SPEC_A, out, workers=1, progress=False, log=False)
+    assert not (tmp_path / "new").exists()
