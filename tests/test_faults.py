@@ -610,3 +610,30 @@ def test_cause7_disk_full_mid_sweep_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="No space"):
         run(SPEC_A, out, workers=1, progress=False, log=False)
     assert not (tmp_path / "new").exists()
+
+
+# -- cause 14: an interrupt with the viewer's window open (under Xvfb) -----------------------------
+@pytest.mark.slow
+@pytest.mark.skipif(not __import__("shutil").which("xvfb-run"), reason="needs xvfb-run (apt: xvfb)")
+@pytest.mark.parametrize("controller", ["lab", "pd"])          # live, playback
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_cause14_signal_with_the_viewer_window_open(tmp_path, controller, sig, code):
+    p = subprocess.Popen(["xvfb-run", "-a", "-s", "-screen 0 1024x768x24", sys.executable, "-m", "flexarm_mj.view",
+                          "case1", "--controller", controller, "--duration", "3"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=ENV, cwd=tmp_path, start_new_session=True)
+    try:
+        wait_line(p.stderr, "close the window to quit", timeout=300)
+        time.sleep(1.0)                     # frames drawn
+        viewer = [int(k) for k in subprocess.run(["pgrep", "-s", str(p.pid), "-f", "flexarm_mj.view"],
+                                                 capture_output=True, text=True).stdout.split()
+                  if Path(f"/proc/{k}/cmdline").read_bytes().split(b"\0")[0].endswith(b"python3")
+                  or b"python" in Path(f"/proc/{k}/cmdline").read_bytes().split(b"\0")[0]]
+        assert viewer
+        for pid in viewer:
+            os.kill(pid, sig)
+        _, err = p.communicate(timeout=60)  # no hang on an X error
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == code, err
+    assert one_line(err), err
