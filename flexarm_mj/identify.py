@@ -17,10 +17,15 @@ written (the log is read and checked before the output folder is touched). Exit 
 
 from __future__ import annotations
 
+if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli_boundary: phase 1)
+    from flexarm_mj.cli_boundary import install
+
+    install("flexarm_mj.identify")
+
 import sys
 import types
 
-from .cli_boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs
+from .cli_boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
 from .cli_flags import integer, nonnegative_float, positive_float
 from .errors import CliError
 
@@ -156,4 +161,4 @@ sys.modules[__name__].__class__ = _CallableModule
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_cli("flexarm_mj.identify", _main)
