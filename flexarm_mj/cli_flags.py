@@ -13,6 +13,7 @@ import math
 import os
 from types import SimpleNamespace
 
+from .budgets import MAX_PHYSICS_STEPS, MAX_RATE, rate_problem, steps_problem
 from .errors import CliError
 
 __all__ = ["positive_float", "nonnegative_float", "integer", "encoder_counts", "parse_voltage_profile",
@@ -101,19 +102,13 @@ def integer(name, low: int | None = None):
     return conv
 
 
-#: Highest lab sample rate [Hz] the command line accepts: 20× the drives' 2 kHz current loop.
-#: The lab design's cost grows with the rate (a 1 MHz design ran for minutes) and a digital law
-#: sampled far above its current loop changes nothing the loop can follow.
-MAX_RATE = 40_000.0
-#: Most physics steps (duration / --dt) one MuJoCo run may take: 1e8 steps are ~3 min of bare
-#: ``mj_step`` here; ``--dt 1e-9`` over 20 s (2e10 steps) would run for days.
-MAX_PHYSICS_STEPS = 1e8
 
 
 def rate(text):
     v = positive_float("--rate")(text)
-    if v > MAX_RATE:
-        raise argparse.ArgumentTypeError(f"--rate must be at most {MAX_RATE:g} Hz, got {text!r}")
+    problem = rate_problem(v, "--rate")
+    if problem:
+        raise argparse.ArgumentTypeError(problem)
     return v
 
 
@@ -124,10 +119,9 @@ def check_budget(args, engines) -> None:
         return
     if "mujoco" not in engines:
         raise CliError("--dt is the MuJoCo physics step; the analytic engine has none (use --engine mujoco or both)")
-    steps = args.duration / args.dt
-    if steps > MAX_PHYSICS_STEPS:
-        raise CliError(f"--duration {args.duration:g} s at --dt {args.dt:g} s is {steps:.3g} physics steps; "
-                       f"at most {MAX_PHYSICS_STEPS:.0e} (raise --dt or shorten the run)")
+    problem = steps_problem(args.duration, args.dt, "raise --dt or shorten --duration")
+    if problem:
+        raise CliError(problem)
 
 
 #: CLI flag → option of controller "lab" (parsed value, or None when not given).

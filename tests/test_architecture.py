@@ -14,7 +14,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "flexarm_mj"
 #: The layers of the package, bottom up: (name, module prefixes). The most specific prefix wins.
 LAYERS = (
-    ("foundation", ("errors", "names", "fileio", "paper", "catalogue", "cli_boundary")),
+    ("foundation", ("errors", "names", "fileio", "paper", "catalogue", "cli_boundary", "budgets")),
     ("model", ("params", "forms", "arm_terms", "dynamics", "cases", "metrics", "statemap", "result", "mjcf")),
     ("forms", ("symbolic", "design")),
     ("hardware", ("hardware",)),

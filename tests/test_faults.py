@@ -209,6 +209,18 @@ def test_causes_8_15_18_run_flags_refused_up_front(tmp_path, capsys, args, match
     assert not out.exists()
 
 
+@pytest.mark.parametrize("call,match", [
+    (dict(controller="lab", rate=1e6), "at most 40000 Hz"),
+    (dict(controller="pd", engine="mujoco", method="mj_step", dt=1e-9), "physics steps"),
+    (dict(controller="lab", engine="mujoco", dt=1e-9 / 1e3, rate=1000.0), "physics steps"),
+])
+def test_cause_15_the_api_has_the_command_lines_budgets(call, match):
+    """The budgets hold where the numbers are used, so fm.simulate refuses what the CLI refuses
+    (at once: neither the 1 MHz design nor the 2e10 steps are started)."""
+    with pytest.raises(fm.ParameterError, match=match):
+        fm.simulate("case2", duration=20.0, **call)
+
+
 @pytest.mark.parametrize("flag", [["--timeout", "inf"], ["--timeout", "1e300"], ["--workers", "0"], ["--out", ""]])
 def test_cause_7_8_sweep_flags_refused_up_front(tmp_path, capsys, flag):
     from flexarm_mj.sweep.__main__ import main

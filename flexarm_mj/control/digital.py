@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..budgets import rate_problem, steps_problem
 from ..errors import ParameterError, SimulationError
 from ..names import POS, VEL
 from ..hardware.drive import DriveParams, Hold, plain
@@ -38,6 +39,9 @@ def check_rate(rate) -> float:
     if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)) \
             or not math.isfinite(rate) or rate <= 0:
         raise ParameterError(f"rate must be a finite number > 0 [Hz], got {rate!r}")
+    problem = rate_problem(float(rate))
+    if problem:
+        raise ParameterError(problem)
     return float(rate)
 
 
@@ -310,6 +314,9 @@ def schedule(duration: float, period: float, dt_out: float, step: float | None =
                                  f"(rate {1 / period:g} Hz)")
     out = _ratio(dt_out, step, f"dt_out = {dt_out:g} s must be a multiple of the step {step:g} s "
                                f"(the control period {period:g} s or a divisor of it)")
+    problem = steps_problem(duration, step, "a longer physics step or a shorter run")
+    if problem:
+        raise ParameterError(problem)
     n = _ratio(duration, step, f"duration = {duration:g} s must be a multiple of the step {step:g} s")
     if n % out:
         raise ParameterError(f"duration = {duration:g} s must be a multiple of dt_out = {dt_out:g} s")

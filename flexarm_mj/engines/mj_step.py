@@ -15,6 +15,7 @@ import time
 import mujoco
 import numpy as np
 
+from ..budgets import steps_problem
 from ..errors import ParameterError
 from ..mjcf import TIMESTEP
 from .base import DT_OUT, PROGRESS, Option, Progress, Stepper, Trajectory, check_state, failure, output_grid, positive_float
@@ -100,6 +101,9 @@ class MjStepStepper(Stepper):
 
     def run(self, plant, case, law, duration, *, dt=DEFAULT_DT, integrator="implicitfast", step_tol=1e-2,
             dt_out=1e-3, progress=None, **_plant_options) -> Trajectory:
+        problem = steps_problem(duration, dt, "a longer dt or a shorter run")
+        if problem:
+            raise ParameterError(problem)
         t_eval = output_grid(duration, dt_out)
         every = int(round(dt_out / dt))
         if every < 1 or abs(every * dt - dt_out) > 1e-9 * dt_out:
