@@ -133,7 +133,7 @@ def test_cause17_signal_at_exit(tmp_path, sig, code):
 # -- cause 2: signals inside CasADi/CVODES, on both engines -----------------------------------------
 @pytest.mark.slow
 @pytest.mark.parametrize("engine,args,marker", [
-    ("analytic", ["--duration", "300"], "pd / analytic: 0%"),
+    ("analytic", ["--duration", "3000"], "pd / analytic: 0%"),      # ~4 s inside CVODES on 2 idle cores
     ("mujoco", ["--duration", "60"], "pd / mujoco: 2"),        # 25 %: MuJoCo's callback inside CVODES
 ])
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
@@ -143,7 +143,7 @@ def test_cause2_signal_inside_cvodes_is_the_interrupt(tmp_path, engine, args, ma
               tmp_path)
     wait_line(p.stderr, marker)
     if engine == "analytic":
-        time.sleep(1.0)                    # past the integrator's construction, inside the 300 s run
+        time.sleep(1.0)                    # past the integrator's construction, inside the 3000 s run
     p.send_signal(sig)
     _, err = p.communicate(timeout=300)
     assert p.returncode == code, err

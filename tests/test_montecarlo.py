@@ -4,6 +4,7 @@ the robustness report, bad Monte-Carlo specs, resume (a real Dask LocalCluster, 
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -184,6 +185,7 @@ def test_small_monte_carlo_rows_report_figures_and_resume(cluster, tmp_path, cap
     part = tmp_path / "part"
     part.mkdir()
     pq.write_table(pq.read_table(out / RESULTS).slice(0, 2), part / RESULTS)
+    shutil.copy(out / "spec.json", part / "spec.json")          # the folder stays bound to its spec
     capsys.readouterr()
     assert main([str(SMALL), "--scheduler", cluster[0].scheduler_address, "--out", str(part), "--resume",
                  "--quiet", "--no-figures"]) == 0
