@@ -134,6 +134,9 @@ def test_verdict_follows_the_computed_fractions():
     assert rep["inside_requirements"] == 0.5 and rep["inside_limits"] == 0.75 and rep["inside_both"] == 0.5
     assert rep["verdict"] == "meets" and rep["quantities"]["e1"]["max"] == 3e-5
     assert rep["worst"]["e3"] == {"point": 2, "value": 3e-5}
+    # the requirement stands in the table's limit columns: e3's, with the one ok run over it
+    assert (rep["quantities"]["e3"]["limit"], rep["quantities"]["e3"]["at_limit"]) == (2e-5, 1)
+    assert "limit" not in rep["quantities"]["e1"] or rep["quantities"]["e1"]["limit"] is None
     strict = parse_spec(LAB | {"random": RANDOM, "requirements": {"e3_max": 2e-5}})
     assert robustness(_table(["ok"] * 3, [0.0] * 3, [1e-5, 1e-5, 3e-5]), strict)["verdict"] == "misses"
     # a run at its current limit was saturated: outside the limits

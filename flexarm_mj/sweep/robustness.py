@@ -108,7 +108,11 @@ def robustness(table: dict, spec) -> dict:
     meets = ok.copy()
     for col, key in (("e1", "e1_max"), ("e3", "e3_max")):
         if key in req:
-            meets &= np.abs(np.asarray(table[col], float)) <= req[key]
+            within = np.abs(np.asarray(table[col], float)) <= req[key]
+            meets &= within
+            if col in quantities:         # the requirement in the table's limit columns
+                quantities[col]["limit"] = float(req[key])
+                quantities[col]["at_limit"] = int((ok & ~within).sum())
     has_req = "e1_max" in req or "e3_max" in req
     inside_limits = ok & limited
     both = inside_limits & meets
@@ -188,7 +192,8 @@ def render(rep: dict, spec) -> str:
              f"Window {rep['window'][0]:g}–{rep['window'][1]:g} s.", "",
              f"Runs: {rep['runs']} ({', '.join(f'{k} {v}' for k, v in rep['counts'].items())}).", "",
              f"**Verdict: {rep['verdict_text']}.**", "",
-             "| quantity | unit | min | p5 | median | p95 | p99 | max | limit | runs at the limit |",
+             "| quantity | unit | min | p5 | median | p95 | p99 | max | limit (errors: requirement) "
+             "| runs at the limit (errors: over the requirement) |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for col, q in rep["quantities"].items():
         what = q["what"].replace("|", "\\|")       # a literal bar inside a Markdown table cell
