@@ -30,7 +30,13 @@ TRUTH = NOMINAL.replace(ks=NOMINAL.ks * 1.08, bs=NOMINAL.bs * 0.88, ka=NOMINAL.k
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--log", help="the log to record (if absent) and identify (.csv or .npz)")
+    ap.add_argument("--vm", action="store_true",
+                    help="never compile the replay to C: CasADi's virtual machine, as on a machine without a C compiler")
     args = ap.parse_args(argv)
+    if args.vm:
+        import flexarm_mj.ident.model as model
+
+        model.COMPILE_ABOVE = float("inf")
     path = Path(args.log) if args.log else Path(tempfile.gettempdir()) / "flexarm_bench_identify_case2_20s.npz"
     if not path.exists():
         r = fm.simulate("case2", "lab", engine="mujoco", params=TRUTH, duration=20.0, noise=1.0, seed=3,
@@ -48,8 +54,9 @@ def main(argv=None):
     y = min(y0, y1)
     print(f"yardstick (10k mj_forward, best of 3): {y * 1e3:.1f} ms (before {y0 * 1e3:.1f}, after {y1 * 1e3:.1f})")
     print(f"identification of a {log.duration:g} s log, {res.windows} windows, {res.iterations} iterations:")
-    print(f"  first (compiles the replay): {times[0]:.2f} s = {times[0] / y:.0f} yardsticks")
-    print(f"  second (compiled):           {times[1]:.2f} s = {times[1] / y:.0f} yardsticks  (target <= 600)")
+    how = ("virtual machine", "virtual machine") if args.vm else ("compiles the replay", "compiled")
+    print(f"  first ({how[0]}): {times[0]:.2f} s = {times[0] / y:.0f} yardsticks")
+    print(f"  second ({how[1]}): {times[1]:.2f} s = {times[1] / y:.0f} yardsticks  (target <= 600)")
     for k in res.free:
         t = getattr(TRUTH, k)
         print(f"  {k}: {res.values[k]:.8g} (truth {t:.8g}, error {(res.values[k] - t) / t:+.2e}, "
