@@ -12,8 +12,6 @@ It offers every capability but MuJoCo's own stepping:
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.linalg import expm
 
@@ -21,6 +19,7 @@ from .. import dynamics
 from ..dynamics import ModelSpec
 from ..params import ArmParams
 from .base import Option, Plant, one_of, positive_int
+from .ros2 import ROS2_GAMMA, ros2_update
 
 __all__ = ["AnalyticPlant", "RATE_SCALE", "hold_jacobian", "expo_step", "ros2_step"]
 
@@ -30,7 +29,6 @@ __all__ = ["AnalyticPlant", "RATE_SCALE", "hold_jacobian", "expo_step", "ros2_st
 RATE_SCALE = 100.0
 _MV = [5, 7]
 _SEL = np.eye(8)[_MV]
-_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 
 
 class AnalyticPlant(Plant):
@@ -156,7 +154,7 @@ class _HeldAnalytic:
         dj = hold.current_jacobian(self.x[_MV])      # a back-EMF term entering or leaving the Jacobian
         if self.scheme == "ros2" and (self.lu is None or k % self.jac_every == 0
                                       or not np.array_equal(dj, self.last_dj)):
-            self.lu = np.linalg.inv(np.eye(8) - _GAMMA * self.h * hold_jacobian(self.x, hold, self.p, self.m))
+            self.lu = np.linalg.inv(np.eye(8) - ROS2_GAMMA * self.h * hold_jacobian(self.x, hold, self.p, self.m))
             self.last_dj = dj
         self.hold = hold
 
@@ -205,7 +203,5 @@ def ros2_step(x: np.ndarray, hold, h: float, Winv, params: ArmParams, model: Mod
     (a matrix product per solve) is used because scipy's ``lu_solve`` costs ~0.2 ms per call here.
     """
     f = dynamics.f
-    k1 = Winv @ f(0.0, x, hold.current(x[_MV]), params, model)
-    y = x + h * k1
-    k2 = Winv @ (f(0.0, y, hold.current(y[_MV]), params, model) - 2.0 * k1)
-    return x + h * (1.5 * k1 + 0.5 * k2)
+    return ros2_update(x, lambda y: f(0.0, y, hold.current(y[_MV]), params, model), h, lambda v: Winv @ v)
+

@@ -55,12 +55,12 @@ from ..errors import SimulationError
 from ..forms import ARM_FIELDS, arm_vector
 from ..hardware.drive import DriveParams, hold_form, lag_mean
 from ..hardware.sensors import Sensors, measure_form
+from .ros2 import ROS2_GAMMA, ros2_update
 from .base import check_trajectory
 
 __all__ = ["compiled_unsupported", "Structure", "structure", "constants", "sample_terms", "SampleInputs",
            "run_analytic", "outputs", "initial_acc", "LOOP_NOTE"]
 
-_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)       # ROS2's γ (= engines.analytic)
 #: Rows of the per-sample input matrix: x*(t_k) (8), the held feedforward (2), σn (4), first sample (1).
 N_IN = 15
 #: ``info["loop"]`` of a compiled run: the value of the ``loop`` option that names this path (how
@@ -136,7 +136,7 @@ def constants(st: Structure, law, params, step: float) -> np.ndarray:
     parts = {"p": arm_vector(params), "K": np.asarray(law.lab_design.K, float).reshape(-1, order="F"),
              "q": s.quantum, "alpha": alpha, "gain": (1.0 - alpha) / h, "R": d.R, "L": d.L, "ke": d.ke,
              "V_max": d.V_max, "i_max": d.i_max, "Lw": d.L * wc if st.lag else 0.0,
-             "e": math.exp(-2.0 * math.pi * d.bandwidth * h), "wc": wc, "gh": _GAMMA * hs, "h": hs, "lm": lm}
+             "e": math.exp(-2.0 * math.pi * d.bandwidth * h), "wc": wc, "gh": ROS2_GAMMA * hs, "h": hs, "lm": lm}
     return np.concatenate([np.atleast_1d(np.asarray(parts[k], float)) for k in st.consts()])
 
 
@@ -245,10 +245,7 @@ def _chunk(st: Structure, model, n: int):
             col.append(x)
             for s in range(st.substeps):
                 u = i0 + jump * lm[b * st.substeps + s] if st.lag else i0
-                k1 = ca.mtimes(Winv, F(x, u, p))
-                y = x + h * k1
-                k2 = ca.mtimes(Winv, F(y, u, p) - 2.0 * k1)
-                x = x + h * (1.5 * k1 + 0.5 * k2)
+                x = ros2_update(x, lambda y, u=u: F(y, u, p), h, lambda v, W=Winv: ca.mtimes(W, v))
         Y.append(ca.vertcat(*col, xhat, i0, jump, i_law))
     return ca.Function(f"lab_chunk{n}", [s0, W, c], [ca.vertcat(x, acc), ca.horzcat(*Y)])
 

@@ -31,6 +31,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from ..engines.ros2 import ROS2_GAMMA, ros2_update
 from ..forms import ARM_FIELDS
 from ..hardware.drive import lag_mean
 from ..symbolic import model_function
@@ -38,7 +39,7 @@ from ..symbolic import model_function
 __all__ = ["FREE_STATES", "window_function", "sample_function", "jacobian_function", "w_inverses", "call", "COMPILE_ABOVE", "applied_currents", "initial_state_map", "GAMMA"]
 
 #: ROS2's γ = 1 + 1/√2 (L-stable).
-GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+GAMMA = ROS2_GAMMA
 #: Names of a window's free initial state.
 FREE_STATES = ("θ1", "θ̇1", "θ2", "θ̇2", "θM1", "θM2")
 
@@ -145,9 +146,7 @@ def sample_function(free: tuple, substeps: int, period: float, compiled: bool = 
     xs = x
     for j in range(substeps):
         uj = u[2 * j:2 * j + 2]
-        k1 = ca.mtimes(Wi, f(xs, uj, p))
-        k2 = ca.mtimes(Wi, f(xs + h * k1, uj, p) - 2.0 * k1)
-        xs = xs + h * (1.5 * k1 + 0.5 * k2)
+        xs = ros2_update(xs, lambda y, u=uj: f(y, u, p), h, lambda v: ca.mtimes(Wi, v))
     Jx = ca.jacobian(xs, x)
     Sn = ca.mtimes(Jx, S)
     if npf:
