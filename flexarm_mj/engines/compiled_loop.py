@@ -128,15 +128,15 @@ def structure(law, every: int, substeps: int = 1) -> Structure:
 def constants(st: Structure, law, params, step: float) -> np.ndarray:
     """The constants vector of a run (layout :meth:`Structure.consts`); ``step`` = the physics step [s]."""
     d, s, h = law.drive, law.sensors, law.period
-    alpha = math.exp(-2.0 * math.pi * s.velocity_cutoff * h)       # = SensorRun
-    wc = 2.0 * math.pi * d.bandwidth                                 # = DriveParams.hold
+    alpha, gain = s.velocity_filter(h)
+    wc = d.wc
     hs = step / st.substeps
     lm = [lag_mean(wc, j * step + k * hs, j * step + (k + 1) * hs) if st.lag else 0.0
           for j in range(st.every) for k in range(st.substeps)]      # = Hold.over's mean, as the Python loop forms it
     parts = {"p": arm_vector(params), "K": np.asarray(law.lab_design.K, float).reshape(-1, order="F"),
-             "q": s.quantum, "alpha": alpha, "gain": (1.0 - alpha) / h, "R": d.R, "L": d.L, "ke": d.ke,
+             "q": s.quantum, "alpha": alpha, "gain": gain, "R": d.R, "L": d.L, "ke": d.ke,
              "V_max": d.V_max, "i_max": d.i_max, "Lw": d.L * wc if st.lag else 0.0,
-             "e": math.exp(-2.0 * math.pi * d.bandwidth * h), "wc": wc, "gh": ROS2_GAMMA * hs, "h": hs, "lm": lm}
+             "e": math.exp(-wc * h), "wc": wc, "gh": ROS2_GAMMA * hs, "h": hs, "lm": lm}
     return np.concatenate([np.atleast_1d(np.asarray(parts[k], float)) for k in st.consts()])
 
 
@@ -345,7 +345,7 @@ def outputs(run: dict, law, sch: Schedule):
     at_sample = (j % e == 0) & (j < sch.n)
     tau = np.where(at_sample, 0.0, np.where(j % e == 0, e, j % e) * sch.step)
     if st.lag:
-        wc = 2.0 * math.pi * d.bandwidth
+        wc = d.wc
         ex = np.where(at_sample, 1.0, np.exp(-wc * tau))[:, None]
         I = i0 + jump * ex
         di = jump * np.where(at_sample, -wc, -wc * ex[:, 0])[:, None]

@@ -216,6 +216,11 @@ class DriveParams(Armature):
         return _BOTH if self.lag and self.mode == "current" else None
 
     @property
+    def wc(self) -> float:
+        """The current loop's corner ωc = 2π·bandwidth [rad/s]."""
+        return 2.0 * math.pi * self.bandwidth
+
+    @property
     def step_volts(self) -> float:
         """Volts per ampere of a command step the current loop needs at once: L ωc [V/A] (0 without a lag).
 
@@ -235,7 +240,7 @@ class DriveParams(Armature):
             om, ic = omega.tolist(), i_cmd.tolist()        # Python floats: ~10× faster than numpy scalars here
             out = [0.0, 0.0]
             if self.lag:
-                wc = 2.0 * math.pi * self.bandwidth
+                wc = self.wc
                 start = np.zeros(2) if start is None else start
                 Lw, st = self.L * wc, start.tolist()
             for k in range(2):

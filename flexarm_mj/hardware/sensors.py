@@ -108,6 +108,12 @@ class Sensors:
         e[VEL] = 2.0 * pos / period
         return e
 
+    def velocity_filter(self, period: float) -> tuple[float, float]:
+        """The velocity filter's coefficients at sample period ``period`` [s]: (α, gain), with
+        v⁺ = α v + gain (pos⁺ − pos), α = e^{−2π f_c period}, gain = (1 − α)/period."""
+        alpha = math.exp(-2.0 * math.pi * self.velocity_cutoff * period)
+        return alpha, (1.0 - alpha) / period
+
     def start(self, x0, period: float) -> "SensorRun":
         """Fresh sensor state for a run starting at rest in x0 (8,)."""
         return SensorRun(self, np.asarray(x0, float), period)
@@ -124,11 +130,10 @@ class SensorRun:
         self.s = sensors
         self.h = period
         self.rng = np.random.default_rng(sensors.seed)
-        self.alpha = math.exp(-2.0 * math.pi * sensors.velocity_cutoff * period)
+        self.alpha, self.gain = sensors.velocity_filter(period)
         self.prev = None
         self.vel = np.asarray(x0, float)[VEL].copy()
         self.q = sensors.quantum
-        self.gain = (1.0 - self.alpha) / period
 
     def read_positions(self, x: np.ndarray) -> np.ndarray:
         """Encoder readings of θ1, θ2, θM1, θM2 (4,) [rad]."""
