@@ -4,7 +4,7 @@ Usage: ``python experiments/arm_sketch.py [--out docs/img/arm_sketch.png]``.
 
 The sketch is drawn in the arm's plane as the MJCF places it (x to the right, z up, hinges about
 +y): an angle is positive from +z towards +x, θ1 and θM1 from the upward vertical, θ2 and θM2
-relative to link 1 (as in the paper's Eqs. 1–3 and ``flexarm_mj.mjcf``). The pose is schematic and
+relative to link 1 (as in the paper's Eqs. 1–3 and ``flexarm_mj.model.mjcf``). The pose is schematic and
 the spring deflections θM − θ are exaggerated; the lengths are labelled, not to scale.
 """
 
@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from flexarm_mj.fileio import save_figure  # noqa: E402
+from flexarm_mj.model.fileio import save_figure  # noqa: E402
 from flexarm_mj.names import STATE_NAMES  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent

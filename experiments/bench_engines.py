@@ -32,11 +32,11 @@ import mujoco
 import numpy as np
 
 import flexarm_mj as fm
-from flexarm_mj.cases import get_case
+from flexarm_mj.model.cases import get_case
 from flexarm_mj import engines
 from flexarm_mj.engines.analytic import AnalyticPlant
 from flexarm_mj.engines.mujoco import INTEGRATORS, MujocoArm, MujocoPlant
-from flexarm_mj.fileio import write_text
+from flexarm_mj.model.fileio import write_text
 
 POS = [0, 2, 4, 6]
 ROOT = Path(__file__).resolve().parent.parent

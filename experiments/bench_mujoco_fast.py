@@ -42,8 +42,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import flexarm_mj as fm
-from flexarm_mj import symbolic
-from flexarm_mj.cases import get_case
+from flexarm_mj.model import symbolic
+from flexarm_mj.model.cases import get_case
 from flexarm_mj import engines
 from flexarm_mj.engines import mujoco_forward
 from flexarm_mj.engines.analytic import AnalyticPlant

@@ -15,8 +15,8 @@ import sys
 import time
 from pathlib import Path
 
-from flexarm_mj.analysis import sommerfeld as S
-from flexarm_mj.fileio import write_text
+from flexarm_mj.studies import sommerfeld as S
+from flexarm_mj.model.fileio import write_text
 
 
 def main(argv=None) -> int:

@@ -18,7 +18,7 @@ import sys
 import time
 
 YARDSTICK = ["-c", "import numpy, argparse"]
-TOOLS = ("flexarm_mj.run", "flexarm_mj.sweep", "flexarm_mj.mjcf", "flexarm_mj.view", "flexarm_mj.analyze")
+TOOLS = ("flexarm_mj.run", "flexarm_mj.sweep", "flexarm_mj.mjcf", "flexarm_mj.view", "flexarm_mj.cli.analyze", "flexarm_mj.cli.identify")
 LIMIT = 3.0
 
 

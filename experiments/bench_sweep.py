@@ -114,9 +114,9 @@ def serial_reference(spec: dict) -> dict:
     """In this process, one thread: the points as `run_point` (the sweep's task body) and the plain
     `simulate` calls, and `cvodes.run_many` (one mapped integrator) on the same points."""
     from flexarm_mj import simulate
-    from flexarm_mj.cases import get_case
+    from flexarm_mj.model.cases import get_case
     from flexarm_mj.control import make_controller
-    from flexarm_mj.dynamics import resolve_model
+    from flexarm_mj.model.dynamics import resolve_model
     from flexarm_mj.engines import cvodes
     from flexarm_mj.sweep import parse_spec
     from flexarm_mj.sweep.worker import run_point
@@ -164,7 +164,7 @@ def main(argv=None) -> int:
     import dask
     from distributed import LocalCluster
 
-    from flexarm_mj.fileio import write_text
+    from flexarm_mj.model.fileio import write_text
     from flexarm_mj.sweep.runner import WORKER_CONFIG, WORKER_ENV
     from flexarm_mj.sweep.tasks import batch_plan
 

@@ -3,7 +3,7 @@
 Writes ``renders/beyond_report.md``, ``renders/beyond_table.csv`` and PNG plots (or under ``--out``).
 Usage: ``python experiments/beyond_paper.py [--out DIR] [--engines analytic,mujoco]``.
 
-A template: numbers and verdicts come from :mod:`flexarm_mj.analysis.beyond` and
+A template: numbers and verdicts come from :mod:`flexarm_mj.studies.beyond` and
 :func:`flexarm_mj.analysis.validation.native_dcmotor_check`.
 """
 
@@ -22,8 +22,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import flexarm_mj as fm  # noqa: E402
-from flexarm_mj.analysis import beyond as B  # noqa: E402
-from flexarm_mj.fileio import save_figure, write_text  # noqa: E402
+from flexarm_mj.studies import beyond as B  # noqa: E402
+from flexarm_mj.model.fileio import save_figure, write_text  # noqa: E402
 
 
 def section_controllers(w, engines, rows_csv, t0):

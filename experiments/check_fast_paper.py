@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import flexarm_mj as fm
-from flexarm_mj.fileio import write_text
+from flexarm_mj.model.fileio import write_text
 
 ROOT = Path(__file__).resolve().parent.parent
 POS = [0, 2, 4, 6]
@@ -34,8 +34,8 @@ def tight(case_name, var, ctrl, ff, col, shifts=(0.0, 1e-12, -1e-12)):
     θ1, θ2, θM1, θM2 and the shifts [rad], min and max CVODES steps)."""
     import dataclasses
 
-    from flexarm_mj.cases import get_case
-    from flexarm_mj.dynamics import resolve_model
+    from flexarm_mj.model.cases import get_case
+    from flexarm_mj.model.dynamics import resolve_model
     from flexarm_mj import engines
 
     case0 = get_case(case_name)

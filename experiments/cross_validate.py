@@ -26,8 +26,8 @@ import numpy as np  # noqa: E402
 
 import flexarm_mj as fm  # noqa: E402
 from flexarm_mj.analysis import validation as V  # noqa: E402
-from flexarm_mj.fileio import save_figure, write_text  # noqa: E402
-from flexarm_mj.metrics import PAPER_WINDOW  # noqa: E402
+from flexarm_mj.model.fileio import save_figure, write_text  # noqa: E402
+from flexarm_mj.model.metrics import PAPER_WINDOW  # noqa: E402
 from flexarm_mj.names import POS  # noqa: E402
 
 ANGLES = ["θ1", "θ2", "θM1", "θM2"]
@@ -166,7 +166,7 @@ def main(argv=None) -> int:
         lines.append(f"| {case_name} | {rt['dK_max']:.3e} | {rt['K_max']:.3e} | {rt['dK_after']:.3e} | "
                      f"{rt['K_after']:.3e} | {rt['d_run']:.1e} | {rt['d_after']:.1e} | {rt['figures_rel']:.1e} |")
     p = fm.ArmParams()
-    m11_min = float(np.min(fm.dynamics.mass_matrix(np.linspace(0, 2 * np.pi, 721), p)[:, 0, 0]))
+    m11_min = float(np.min(fm.model.dynamics.mass_matrix(np.linspace(0, 2 * np.pi, 721), p)[:, 0, 0]))
     lines += ["", f"The term {'is negligible' if worst_rotor < FIGURE_BOUND else 'is not negligible'} for the paper's "
               f"figures (they change by at most {worst_rotor:.1e}): J = {p.J:g} kg m² against M11 ≥ {m11_min:.2f} kg m².", ""]
 

@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 
 import flexarm_mj as fm  # noqa: E402
 from flexarm_mj.analysis.summary import angle_difference  # noqa: E402
-from flexarm_mj.fileio import save_figure  # noqa: E402
+from flexarm_mj.model.fileio import save_figure  # noqa: E402
 from flexarm_mj.names import ERROR_NAMES, POS  # noqa: E402
 
 FIGURES = {  # figure: (case, variant as captioned)

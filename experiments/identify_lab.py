@@ -18,7 +18,7 @@ import argparse
 import numpy as np
 
 import flexarm_mj as fm
-from flexarm_mj.fileio import write_text
+from flexarm_mj.model.fileio import write_text
 from flexarm_mj.ident.closed_loop import compare_designs
 
 FREE = ("ks", "bs", "ka", "bv", "M2")

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from flexarm_mj.analysis import lab_report as LR
-from flexarm_mj.analysis.lab_report_text import render
+from flexarm_mj.studies import lab_report as LR
+from flexarm_mj.studies.lab_report_text import render
 from flexarm_mj.hardware.drive import DriveParams
-from flexarm_mj.fileio import save_figure, write_text
+from flexarm_mj.model.fileio import save_figure, write_text
 
 
 def _chatter_figure(rows, out: Path) -> Path:

@@ -3,8 +3,8 @@
 Writes ``renders/paper_report.md`` and ``renders/paper_tables.csv`` (or under ``--out``).
 Usage: ``python experiments/reproduce_paper.py [--out DIR] [--workers N]``.
 
-A template: the numbers and verdicts come from :mod:`flexarm_mj.analysis.reproduction`,
-:mod:`~flexarm_mj.analysis.tables` and :mod:`~flexarm_mj.analysis.eq18`; every verdict sentence is
+A template: the numbers and verdicts come from :mod:`flexarm_mj.studies.reproduction`,
+:mod:`~flexarm_mj.studies.tables` and :mod:`~flexarm_mj.studies.eq18`; every verdict sentence is
 chosen from a computed field.
 """
 
@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from flexarm_mj import paper
-from flexarm_mj.analysis import eq18, reproduction as R, tables as T
-from flexarm_mj.fileio import write_text
+from flexarm_mj.model import paper
+from flexarm_mj.studies import eq18, reproduction as R, tables as T
+from flexarm_mj.model.fileio import write_text
 
 CTRL = R.CONTROLLERS
 ERR = R.ERRORS_TABULATED

@@ -23,12 +23,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import flexarm_mj as fm  # noqa: E402
-from flexarm_mj.analysis import sommerfeld as S  # noqa: E402
-from flexarm_mj.analysis import sommerfeld_report as SR  # noqa: E402
-from flexarm_mj.analysis.sommerfeld_report import MAP_BS, MAP_KA, MAP_M2, MAP_RATE, MAP_RATE_BSKA, WIDTH  # noqa: E402
-from flexarm_mj.analysis.sommerfeld_text import render  # noqa: E402
-from flexarm_mj.cases import Case, RegulateLink1Reference  # noqa: E402
-from flexarm_mj.fileio import save_figure, write_text  # noqa: E402
+from flexarm_mj.studies import sommerfeld as S  # noqa: E402
+from flexarm_mj.studies import sommerfeld_report as SR  # noqa: E402
+from flexarm_mj.studies.sommerfeld_report import MAP_BS, MAP_KA, MAP_M2, MAP_RATE, MAP_RATE_BSKA, WIDTH  # noqa: E402
+from flexarm_mj.studies.sommerfeld_text import render  # noqa: E402
+from flexarm_mj.model.cases import Case, RegulateLink1Reference  # noqa: E402
+from flexarm_mj.model.fileio import save_figure, write_text  # noqa: E402
 
 
 def _say(*a):
@@ -189,7 +189,7 @@ def _video(light, out: Path) -> dict | None:
     """MuJoCo, 29 V held on the captured branch for 6 s → ``sommerfeld_capture.mp4/.png`` (None if no renderer)."""
     _say("capture video (MuJoCo, 29 V held on the captured branch) ...")
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from flexarm_mj.render import RenderUnavailable, render_run
+    from flexarm_mj.visuals.render import RenderUnavailable, render_run
 
     m29 = fm.DCMotorParams(V=29.0, ramp=0.0, V_max=34.0, i_max=40.0)
     case = Case("case3", "captured rotor at 29 V", RegulateLink1Reference(math.pi / 3),

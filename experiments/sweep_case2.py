@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import flexarm_mj as fm
-from flexarm_mj.fileio import write_text
+from flexarm_mj.model.fileio import write_text
 from flexarm_mj.sweep import read_table, run
 from flexarm_mj.sweep.figures import cell_values, compare_heatmaps
 from flexarm_mj.sweep.runner import connect

@@ -2,7 +2,7 @@
 
 The public names (:data:`__all__`) are imported on first use (PEP 562 ``__getattr__``): importing
 the package costs almost nothing, so that the command-line tools install their signal and error
-boundary (:mod:`flexarm_mj.cli_boundary`) and print ``--help`` before SciPy, CasADi or MuJoCo
+boundary (:mod:`flexarm_mj.cli.boundary`) and print ``--help`` before SciPy, CasADi or MuJoCo
 load. ``from flexarm_mj import simulate`` and ``flexarm_mj.simulate`` work as with eager imports;
 a submodule (``flexarm_mj.control``) is imported when its attribute is first read.
 """
@@ -17,17 +17,17 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "LoopAnalysis": "analysis.loop", "analyze": "analysis.loop",
     "ENGINES": "api", "simulate": "api",
-    "CASES": "cases", "Case": "cases", "get_case": "cases",
+    "CASES": "model.cases", "Case": "model.cases", "get_case": "model.cases",
     "EXTRA_CONTROLLERS": "control", "REGISTRY": "control", "ControlLaw": "control", "Controller": "control",
     "make_controller": "control", "CONTROLLERS": ("control", "PAPER_CONTROLLERS"),
-    "design_lqr": "design", "linearize": "design", "lqr": "design",
-    "CORRECTED": "dynamics", "PRINTED": "dynamics", "ModelSpec": "dynamics",
+    "design_lqr": "control.design", "linearize": "control.design", "lqr": "control.design",
+    "CORRECTED": "model.dynamics", "PRINTED": "model.dynamics", "ModelSpec": "model.dynamics",
     "CliError": "errors", "DesignError": "errors", "Interrupted": "errors", "ParameterError": "errors",
     "RenderUnavailable": "errors", "SimulationError": "errors", "SolverFailed": "errors",
     "StepBudgetExceeded": "errors", "Terminated": "errors",
     "DCMotorParams": "hardware",
-    "VARIANTS": "params", "ArmParams": "params", "load_params": "params", "variant": "params",
-    "NPZ_KEYS": "result", "SimResult": "result",
+    "VARIANTS": "model.params", "ArmParams": "model.params", "load_params": "model.params", "variant": "model.params",
+    "NPZ_KEYS": "model.result", "SimResult": "model.result",
     "write_log": "ident", "read_log": "ident", "identify": "ident", "IdentResult": "ident", "LabLog": "ident",
 }
 

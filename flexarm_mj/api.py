@@ -5,14 +5,14 @@ from __future__ import annotations
 import math
 import numbers
 
-from . import engines
-from .cases import Case, get_case
-from .control import REGISTRY, check_compatible, is_control_law, make_controller
-from .control.digital import is_sampled
-from .dynamics import ModelSpec, resolve_model
-from .errors import ParameterError
-from .params import ArmParams
-from .result import SimResult
+from flexarm_mj import engines
+from flexarm_mj.model.cases import Case, get_case
+from flexarm_mj.control import REGISTRY, check_compatible, is_control_law, make_controller
+from flexarm_mj.control.digital import is_sampled
+from flexarm_mj.model.dynamics import ModelSpec, resolve_model
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.model.result import SimResult
 
 __all__ = ["simulate", "ENGINES", "split_options"]
 
@@ -49,8 +49,8 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         :func:`flexarm_mj.control.make_controller`); an object satisfying
         :class:`flexarm_mj.control.ControlLaw` is used as is.
     engine : {"analytic", "mujoco"}
-        The plant: ``"analytic"``, the equations of :mod:`flexarm_mj.dynamics`; ``"mujoco"``, the
-        MJCF arm generated from ``params`` (:mod:`flexarm_mj.mjcf`), co-simulated with the same
+        The plant: ``"analytic"``, the equations of :mod:`flexarm_mj.model.dynamics`; ``"mujoco"``, the
+        MJCF arm generated from ``params`` (:mod:`flexarm_mj.model.mjcf`), co-simulated with the same
         controller object; corrected model only. How it is advanced is the option ``method``
         (:mod:`flexarm_mj.engines`): by default CVODES on the compiled closed loop in
         tracking-error coordinates for a law with a symbolic form (every registered continuous

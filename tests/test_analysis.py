@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import paper
-from flexarm_mj.analysis import eq18, reproduction as R, summary as S, tables as T
-from flexarm_mj.metrics import metric_window
+from flexarm_mj.model import paper
+from flexarm_mj.studies import eq18, reproduction as R, tables as T
+from flexarm_mj.analysis import summary as S
+from flexarm_mj.model.metrics import metric_window
 from flexarm_mj.names import POS
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -14,9 +14,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "flexarm_mj"
 #: The layers of the package, bottom up: (name, module prefixes). The most specific prefix wins.
 LAYERS = (
-    ("foundation", ("errors", "names", "fileio", "paper", "catalogue", "cli_boundary", "budgets")),
-    ("model", ("params", "forms", "arm_terms", "dynamics", "cases", "metrics", "statemap", "result", "mjcf")),
-    ("forms", ("symbolic", "design")),
+    ("foundation", ("errors", "names", "model.paper", "model.fileio", "model.budgets", "control.catalogue",
+                    "cli.boundary", "control.targets")),
+    ("model", ("model",)),
+    ("forms", ("model.symbolic", "control.design")),
     ("hardware", ("hardware",)),
     ("control", ("control",)),
     ("engines", ("engines",)),
@@ -25,9 +26,9 @@ LAYERS = (
     ("linear analysis", ("analysis.loop", "analysis.loop_margins")),    # below the face, which exports analyze
     ("package face", ("",)),
     ("batch", ("sweep",)),
-    ("presentation", ("render", "rerun_arm", "rerun_blueprint", "rerun_log")),
-    ("analysis", ("analysis",)),
-    ("command line", ("cli_flags", "run", "view", "sweep.__main__", "analyze", "identify")),
+    ("presentation", ("visuals",)),
+    ("analysis", ("analysis", "studies")),
+    ("command line", ("cli", "run", "view", "mjcf", "__main__", "sweep.__main__")),
 )
 
 
@@ -187,3 +188,15 @@ def test_the_checks_can_fail(tmp_path, monkeypatch):
     monkeypatch.setattr(me, "LAYERS", tuple(x for x in me.LAYERS if x[0] != "package face"))   # no catch-all
     with pytest.raises(AssertionError, match="stray"):
         test_every_module_has_a_layer()
+
+
+def test_the_root_holds_few_modules_and_no_module_shadows_a_public_name():
+    """At most 8 modules directly in ``flexarm_mj/``, and no module named as a public name of the face
+    (``import flexarm_mj.<name>`` would rebind ``flexarm_mj.<name>`` to the module)."""
+    import flexarm_mj
+
+    root = sorted(p.stem for p in ROOT.glob("*.py"))
+    assert len(root) <= 8, f"{len(root)} modules at the root: {root}"
+    subs = {p.stem for p in ROOT.glob("*.py")} | {p.name for p in ROOT.iterdir() if (p / "__init__.py").exists()}
+    shadowed = sorted(subs & set(flexarm_mj.__all__))
+    assert not shadowed, f"modules named as public names: {shadowed}"

@@ -52,7 +52,7 @@ def test_flat_feedforward_alone_reproduces_the_reference():
         h = 1e-6
         zp = z + h * c.state_derivative(t, xs, z, None)
         xs2, _ = c.full_reference(t + h, zp)
-        assert np.allclose(fm.dynamics.f(t, xs, uff, p), (xs2 - xs) / h, rtol=1e-4, atol=1e-3)
+        assert np.allclose(fm.model.dynamics.f(t, xs, uff, p), (xs2 - xs) / h, rtol=1e-4, atol=1e-3)
 
 
 def test_saturation_limits_current_and_reports_peak():

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import run
+from flexarm_mj.cli import run
 
 
 def cli(*args):
@@ -103,8 +103,8 @@ def test_analytic_run_outputs_and_rerun_readback(tmp_path):
 
 
 def test_analyze_cli_writes_report_and_figures(tmp_path, capsys):
-    """``python -m flexarm_mj.analyze``: analysis.md, bode.png, poles.png; a case with no linear analysis is exit 2."""
-    from flexarm_mj.analyze import main
+    """``python -m flexarm_mj analyze``: analysis.md, bode.png, poles.png; a case with no linear analysis is exit 2."""
+    from flexarm_mj.cli.analyze import main
 
     out = tmp_path / "a" / "b"
     assert main(["case1", "--controller", "pd", "--out", str(out)]) == 0

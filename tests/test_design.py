@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import design as D
+from flexarm_mj.control import design as D
 
 
 @pytest.mark.parametrize("model", ["corrected", "printed"])

@@ -5,7 +5,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import flexarm_mj as fm
-from flexarm_mj import dynamics as d
+from flexarm_mj.model import dynamics as d
 
 RNG = np.random.default_rng(20231251)
 P = fm.ArmParams()

@@ -19,7 +19,7 @@ TOY = textwrap.dedent('''
     import numpy as np
 
     from flexarm_mj.control import Entry, FormLaw, register
-    from flexarm_mj.design import design_lqr
+    from flexarm_mj.control.design import design_lqr
 
 
     class Toy(FormLaw):
@@ -81,7 +81,7 @@ def test_a_registered_toy_law_runs_on_both_engines_on_the_fast_path(toy):
 def test_the_toy_law_in_a_sweep_and_on_the_command_line(toy, tmp_path, monkeypatch, capsys):
     """A sweep on a new cluster (its worker processes register the toy through FLEXARM_MJ_PLUGINS)
     and the command line's entry point."""
-    from flexarm_mj.run import main
+    from flexarm_mj.cli.run import main
     from flexarm_mj.sweep import read_table, run
 
     monkeypatch.setenv("PYTHONPATH", toy["PYTHONPATH"])          # the workers find toy_law.py

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import dynamics as d
-from flexarm_mj import symbolic as s
-from flexarm_mj.cases import get_case
+from flexarm_mj.model import dynamics as d
+from flexarm_mj.model import symbolic as s
+from flexarm_mj.model.cases import get_case
 from flexarm_mj import engines
 from flexarm_mj.engines import analytic, cvodes
 
@@ -224,7 +224,7 @@ def test_lqr_design_leaves_no_blas_thread_spinning():
                     pass
         return tot
 
-    from flexarm_mj import design
+    from flexarm_mj.control import design
 
     A, B = design.linearize(fm.variant("L2_0.05_M2_1"))
     time.sleep(0.15)                      # let any earlier BLAS worker fall asleep
@@ -236,7 +236,7 @@ def test_lqr_design_leaves_no_blas_thread_spinning():
 
 
 def test_lqr_designs_are_cached_as_independent_copies():
-    from flexarm_mj import design
+    from flexarm_mj.control import design
 
     a = design.design_lqr(fm.ArmParams(), "corrected", "printed_A_theta2_pi2")
     a.K[:] = 0.0                          # a caller writing into its design

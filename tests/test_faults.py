@@ -24,7 +24,7 @@ import flexarm_mj as fm
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""), MUJOCO_GL="egl")
 HEAVY = ("scipy", "casadi", "mujoco", "matplotlib", "distributed", "dask", "pyarrow", "rerun", "mediapy")
-CLIS = ("flexarm_mj.run", "flexarm_mj.sweep", "flexarm_mj.mjcf", "flexarm_mj.view", "flexarm_mj.analyze")
+CLIS = ("flexarm_mj.cli.run", "flexarm_mj.sweep", "flexarm_mj.model.mjcf", "flexarm_mj.cli.view", "flexarm_mj.cli.analyze")
 
 
 def files_in(folder: Path) -> list[str]:
@@ -200,7 +200,7 @@ def test_signal_during_render(tmp_path, sig, code):
     (["case1", "--controller", "pd", "--engine", "analytic", "--dt", "1e-4"], "--dt"),
 ])
 def test_causes_8_15_18_run_flags_refused_up_front(tmp_path, capsys, args, match):
-    from flexarm_mj import run
+    from flexarm_mj.cli import run
 
     out = tmp_path / "o"
     assert run.main([*args, "--out", str(out)]) == 2
@@ -235,7 +235,8 @@ def test_cause_7_8_sweep_flags_refused_up_front(tmp_path, capsys, flag):
 # -- cause 10: FIFOs, devices and huge files as inputs ----------------------------------------------
 @pytest.mark.parametrize("kind", ["fifo", "device", "huge"])
 def test_cause10_inputs_that_are_not_small_regular_files(tmp_path, capsys, kind):
-    from flexarm_mj import mjcf, run
+    from flexarm_mj.model import mjcf
+    from flexarm_mj.cli import run
     from flexarm_mj.sweep.__main__ import main as sweep_main
 
     if kind == "fifo":
@@ -256,7 +257,7 @@ def test_cause10_inputs_that_are_not_small_regular_files(tmp_path, capsys, kind)
 
 # -- cause 12: mjcf's boundary ----------------------------------------------------------------------
 def test_cause12_mjcf_out_that_cannot_be_written(tmp_path, capsys):
-    from flexarm_mj import mjcf
+    from flexarm_mj.model import mjcf
 
     a_file = tmp_path / "f"
     a_file.write_text("x")
@@ -269,7 +270,7 @@ def test_cause12_mjcf_out_that_cannot_be_written(tmp_path, capsys):
 
 
 def test_cause12_mjcf_writes_both_files_or_neither(tmp_path, monkeypatch, capsys):
-    from flexarm_mj import mjcf
+    from flexarm_mj.model import mjcf
 
     real = Path.write_text
 
@@ -286,8 +287,8 @@ def test_cause12_mjcf_writes_both_files_or_neither(tmp_path, monkeypatch, capsys
 
 # -- cause 13: run leaves no file when a step after the physics fails -------------------------------
 def test_cause13_run_leaves_no_file_when_writing_fails_after_the_physics(tmp_path, monkeypatch, capsys):
-    from flexarm_mj import run
-    from flexarm_mj import rerun_log
+    from flexarm_mj.cli import run
+    from flexarm_mj.visuals import rerun_log
 
     def no_room(*a, **k):
         raise OSError(28, "No space left on device")
@@ -301,7 +302,7 @@ def test_cause13_run_leaves_no_file_when_writing_fails_after_the_physics(tmp_pat
 
 
 def test_cause13_rerun_spawn_without_a_viewer_refused_before_the_physics(tmp_path, monkeypatch, capsys):
-    from flexarm_mj import run
+    from flexarm_mj.cli import run
 
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
@@ -314,7 +315,7 @@ def test_cause13_rerun_spawn_without_a_viewer_refused_before_the_physics(tmp_pat
 
 # -- cause 14: view with DISPLAY set but no X server -----------------------------------------------
 def test_cause14_view_display_without_a_server_refused_before_computing(monkeypatch, capsys):
-    from flexarm_mj import view
+    from flexarm_mj.cli import view
 
     monkeypatch.setenv("DISPLAY", ":97")
     monkeypatch.setattr(fm, "simulate", lambda *a, **k: pytest.fail("computed the run first"))
@@ -340,7 +341,7 @@ def _stored_sweep(out: Path, spec: dict, rows: list[dict] | None = None) -> list
     s = parse_spec(spec)
     points = s.points()
     out.mkdir(parents=True)
-    from flexarm_mj.fileio import write_json
+    from flexarm_mj.model.fileio import write_json
     from flexarm_mj.sweep import runner
 
     write_json(out / SPEC_FILE, runner._bound_spec(s, points))

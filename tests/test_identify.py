@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj.fileio import TMP_PREFIX
+from flexarm_mj.model.fileio import TMP_PREFIX
 from flexarm_mj.ident.log import LabLog, commanded_currents, log_from_result
 from flexarm_mj.ident.result import identifiability
-from flexarm_mj.identify import main as identify_main
+from flexarm_mj.cli.identify import main as identify_main
 
 from pathlib import Path
 
@@ -211,7 +211,7 @@ def test_quick_identification_of_a_short_lab_log_through_the_cli(tmp_path, capsy
 
 
 def test_fm_identify_stays_the_function_once_the_command_line_is_imported():
-    import flexarm_mj.identify  # noqa: F401  (rebinds the package attribute to the module)
+    import flexarm_mj.cli.identify  # noqa: F401  (rebinds the package attribute to the module)
 
     with pytest.raises(fm.ParameterError, match="unknown parameter 'nope'"):
         fm.identify(QUICK_LOG, free=("nope",))

@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import run
-from flexarm_mj.cases import CASES, quintic_blend, smooth_start
+from flexarm_mj.cli import run
+from flexarm_mj.model.cases import CASES, quintic_blend, smooth_start
 from flexarm_mj.control import make_controller
 from flexarm_mj.control.digital import DigitalLoop
 from flexarm_mj.hardware.drive import DriveParams
 from flexarm_mj.hardware.sensors import Sensors
 from flexarm_mj.errors import ParameterError, SimulationError
-from flexarm_mj.result import SimResult
+from flexarm_mj.model.result import SimResult
 
 
 def _within_limits(r, i_max=30.0, V_max=48.0):

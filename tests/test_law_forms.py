@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import symbolic as s
-from flexarm_mj.cases import BlendedReference, get_case
+from flexarm_mj.model import symbolic as s
+from flexarm_mj.model.cases import BlendedReference, get_case
 from flexarm_mj import engines
 from flexarm_mj.control import REGISTRY, LawBase, Saturated, make_controller
 from flexarm_mj.hardware import DCMotorParams
@@ -142,7 +142,7 @@ def _near_reference(case, law):
         x0 = law.full_reference(0.0, law.initial_state())[0] + 0.002
     else:
         xr = case.reference.value(0.0)
-        x0 = fm.dynamics.static_state(xr[0], xr[2], case.default_params())[0] + xr * [0, 1, 0, 1, 0, 1, 0, 1]
+        x0 = fm.model.dynamics.static_state(xr[0], xr[2], case.default_params())[0] + xr * [0, 1, 0, 1, 0, 1, 0, 1]
     return dataclasses.replace(case, x0=tuple(x0))
 
 

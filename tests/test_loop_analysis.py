@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import dynamics
+from flexarm_mj.model import dynamics
 from flexarm_mj.analysis.loop import LOOPS, registered
 from flexarm_mj.analysis.loop_margins import disk_margin, loop_margins
-from flexarm_mj.cases import get_case
+from flexarm_mj.model.cases import get_case
 
 POSE = (math.pi / 3, math.pi / 2, math.pi / 3, math.pi / 2)
 

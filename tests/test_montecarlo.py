@@ -14,7 +14,7 @@ pytest.importorskip("distributed")
 pytest.importorskip("pyarrow")
 
 import flexarm_mj  # noqa: E402
-from flexarm_mj.cases import get_case  # noqa: E402
+from flexarm_mj.model.cases import get_case  # noqa: E402
 from flexarm_mj.sweep import load_spec, parse_spec, read_table  # noqa: E402
 from flexarm_mj.sweep.__main__ import main  # noqa: E402
 from flexarm_mj.sweep.keys import METRICS  # noqa: E402

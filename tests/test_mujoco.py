@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import dynamics, mjcf
-from flexarm_mj.fileio import TMP_PREFIX
+from flexarm_mj.model import dynamics, mjcf
+from flexarm_mj.model.fileio import TMP_PREFIX
 from flexarm_mj.names import POS
-from flexarm_mj.statemap import GENERATED, StateMap
-from flexarm_mj.cases import get_case
+from flexarm_mj.model.statemap import GENERATED, StateMap
+from flexarm_mj.model.cases import get_case
 from flexarm_mj import engines
 from flexarm_mj.engines import mujoco as mj
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import run
+from flexarm_mj.cli import run
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
@@ -71,8 +71,8 @@ def test_paper_report_opens_with_a_summary_and_states_its_sign():
     its counts follow the data, and every table of figures says it is in the paper's sign x − x̃."""
     import importlib.util
 
-    from flexarm_mj import paper
-    from flexarm_mj.analysis import eq18, reproduction as R
+    from flexarm_mj.model import paper
+    from flexarm_mj.studies import eq18, reproduction as R
     from flexarm_mj.names import POS
 
     spec = importlib.util.spec_from_file_location("reproduce_paper", ROOT / "experiments" / "reproduce_paper.py")
@@ -142,7 +142,7 @@ def test_the_base_inertial_leaves_mujoco_bit_for_bit():
     bias forces at random states equal, bit for bit, those of the model without it."""
     import mujoco
 
-    from flexarm_mj import mjcf
+    from flexarm_mj.model import mjcf
 
     xml = mjcf.arm_xml(fm.variant("L2_0.05_M2_1"))
     line = next(ln for ln in xml.splitlines() if "<inertial" in ln and f'mass="{mjcf.BASE_MASS:g}"' in ln)
@@ -189,7 +189,7 @@ def test_no_stale_statement_is_left():
 def test_seeing_a_run_numbers_match_fresh_runs():
     """docs/seeing_a_run.md quotes case-2 pd and case-3 figures: each one equals a fresh run's."""
     from flexarm_mj.analysis.summary import angle_difference
-    from flexarm_mj.metrics import mean_link2_speed
+    from flexarm_mj.model.metrics import mean_link2_speed
 
     doc = (ROOT / "docs" / "seeing_a_run.md").read_text()
     a, m = (fm.simulate("case2", "pd", engine=g) for g in ("analytic", "mujoco"))

@@ -6,8 +6,8 @@ import pytest
 
 import flexarm_mj as fm
 from flexarm_mj import engines
-from flexarm_mj.cases import get_case
-from flexarm_mj.dynamics import CORRECTED
+from flexarm_mj.model.cases import get_case
+from flexarm_mj.model.dynamics import CORRECTED
 
 # a value each option's check accepts (the refusal comes before the check; the acceptance test needs it)
 VALUES = {"rtol": 1e-6, "atol": 1e-6, "dt_out": 1e-3, "progress": None, "max_nfev": 10 ** 6, "dt": 5e-4,
@@ -95,7 +95,7 @@ def test_one_meaning_per_name_on_both_engines():
 
 def test_each_default_is_owned_once():
     """dt_out and progress are one Option object on every path; mj_step's default dt is the scene's."""
-    from flexarm_mj import mjcf
+    from flexarm_mj.model import mjcf
     from flexarm_mj.engines import base
 
     pairs, _ = _paths()
@@ -112,7 +112,7 @@ def test_each_default_is_owned_once():
 ])
 def test_cli_refuses_a_flag_where_it_does_not_apply(argv, words, tmp_path, capsys):
     """The command line's own entry point, in this process (``tests/test_cli.py`` runs it as a subprocess)."""
-    from flexarm_mj.run import main
+    from flexarm_mj.cli.run import main
 
     out = tmp_path / "out"
     code = main([*argv, "--duration", "0.1", "--out", str(out)])

@@ -5,7 +5,7 @@ import math
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj.params import ArmParams, ParameterError, load_params
+from flexarm_mj.model.params import ArmParams, ParameterError, load_params
 
 
 def test_defaults_are_table1():
@@ -134,7 +134,7 @@ def test_plausibility_bounds(changes, match):
 def test_bounds_table_covers_every_parameter_and_holds_table1():
     from dataclasses import fields
 
-    from flexarm_mj.params import BOUNDS
+    from flexarm_mj.model.params import BOUNDS
 
     assert set(BOUNDS) == {f.name for f in fields(ArmParams)}
     for name, value in ArmParams().as_dict().items():

@@ -9,8 +9,8 @@ from pathlib import Path
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from flexarm_mj import run
-from flexarm_mj.params import BOUNDS
+from flexarm_mj.cli import run
+from flexarm_mj.model.params import BOUNDS
 
 NUMBERS = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),

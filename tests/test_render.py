@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj.statemap import StateMap
+from flexarm_mj.model.statemap import StateMap
 
 NAME = "case2_L2_0.05_M2_1_T2_corrected"
 
@@ -39,7 +39,7 @@ def _frames(path):
 def video(run_dir):
     import mujoco
 
-    from flexarm_mj.mjcf import arm_xml, scene_xml
+    from flexarm_mj.model.mjcf import arm_xml, scene_xml
 
     out, _ = run_dir
     meta, frames = _frames(out / f"{NAME}_pd.mp4")

@@ -6,8 +6,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from flexarm_mj.analysis import lab_report as LR
-from flexarm_mj.analysis import sommerfeld_report as SR
+from flexarm_mj.studies import lab_report as LR
+from flexarm_mj.studies import sommerfeld_report as SR
 from flexarm_mj.analysis.report import fmt, word
 
 

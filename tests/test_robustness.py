@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import run
+from flexarm_mj.cli import run
 
 ROOT = Path(__file__).resolve().parents[1]
 

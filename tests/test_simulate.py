@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import dynamics as d
+from flexarm_mj.model import dynamics as d
 
 PAPER_T2_PD = np.array([0.02022, 0.005444, -0.01863, -0.002884])   # Table 2, PD column
 PAPER_T3_PD = np.array([0.01611, 0.009913, -0.01453, 0.02739])     # Table 3, PD column

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import run
-from flexarm_mj.analysis import sommerfeld as S
-from flexarm_mj.cases import Case, RegulateLink1Reference
+from flexarm_mj.cli import run
+from flexarm_mj.studies import sommerfeld as S
+from flexarm_mj.model.cases import Case, RegulateLink1Reference
 from flexarm_mj.hardware.motor import DCMotorParams
 
 # ---------------------------------------------------------------- voltage profiles

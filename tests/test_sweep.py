@@ -18,9 +18,9 @@ pytest.importorskip("distributed")
 pytest.importorskip("pyarrow")
 
 import flexarm_mj  # noqa: E402
-from flexarm_mj.cases import get_case  # noqa: E402
+from flexarm_mj.model.cases import get_case  # noqa: E402
 from flexarm_mj.errors import ParameterError  # noqa: E402
-from flexarm_mj.metrics import metric_window  # noqa: E402
+from flexarm_mj.model.metrics import metric_window  # noqa: E402
 from flexarm_mj.sweep import map_tasks, parse_spec, read_table, run  # noqa: E402
 from flexarm_mj.sweep.__main__ import main  # noqa: E402
 from flexarm_mj.sweep.keys import METRICS  # noqa: E402

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj import rerun_log
+from flexarm_mj.visuals import rerun_log
 from flexarm_mj.names import POS
 
 DURATION = 1.0
@@ -131,7 +131,7 @@ def test_viewer_without_display_is_one_line_exit_2(tmp_path):
 @pytest.mark.parametrize("args,why", [(["case9"], "invalid choice"), (["case2", "--speed", "0"], "--speed"),
                                       (["case2", "--controller", "voltage"], "case")])
 def test_viewer_bad_input_is_one_line_exit_2(args, why):
-    from flexarm_mj import view
+    from flexarm_mj.cli import view
 
     env_display = os.environ.get("DISPLAY")
     try:
@@ -148,8 +148,8 @@ def test_viewer_bad_input_is_one_line_exit_2(args, why):
 def test_viewer_playback_pose_matches_the_result():
     import mujoco
 
-    from flexarm_mj.mjcf import arm_xml, scene_xml
-    from flexarm_mj.view import playback_qpos
+    from flexarm_mj.model.mjcf import arm_xml, scene_xml
+    from flexarm_mj.cli.view import playback_qpos
 
     r = fm.simulate("case1", "pd", duration=0.2)
     p = r.params
@@ -168,7 +168,7 @@ def test_case3_has_no_link2_errors_in_the_position_panel():
 
 @pytest.mark.parametrize("kw", [{"codec": "mpeg1"}, {"width": 641}, {"height": 4000}, {"start": -1.0}])
 def test_render_bad_settings_are_parameter_errors(kw, tmp_path):
-    from flexarm_mj.render import render_run
+    from flexarm_mj.visuals.render import render_run
 
     r = fm.simulate("case1", "pd", duration=0.05)
     with pytest.raises(fm.ParameterError):
@@ -178,7 +178,7 @@ def test_render_bad_settings_are_parameter_errors(kw, tmp_path):
 
 def _scene_arm(p):
     from flexarm_mj.engines.mujoco import MujocoArm
-    from flexarm_mj.mjcf import arm_xml, scene_xml
+    from flexarm_mj.model.mjcf import arm_xml, scene_xml
 
     return MujocoArm(p, xml=scene_xml(p), assets={"flexarm.xml": arm_xml(p).encode()})
 
@@ -386,7 +386,7 @@ def test_current_driven_recording_has_no_voltage_panel(recording):
 @pytest.mark.parametrize("band", [(12.0, 12.0), (-24.8, 14.67), (1.40, 1.46), (-17.9, 15.0), (5.0, 5.3), (-1e-3, 2e-3),
                                   (380.0, 393.0), (0.0, 0.96), (-33.6, 17.7), (-3.3, 3.3)])
 def test_axis_range_holds_the_band_between_labelled_powers_of_ten(band):
-    from flexarm_mj.rerun_blueprint import EDGE, MAX_STEPS
+    from flexarm_mj.visuals.rerun_blueprint import EDGE, MAX_STEPS
 
     lo, hi = rerun_log.axis_range(*band)
     g0, g1 = lo + EDGE * (hi - lo) / (1 + 2 * EDGE), hi - EDGE * (hi - lo) / (1 + 2 * EDGE)   # outer grid lines
@@ -402,7 +402,7 @@ def test_axis_range_holds_the_band_between_labelled_powers_of_ten(band):
 
 
 def test_video_overlay_of_case3_shows_speed_current_and_voltage(case3_runs):
-    from flexarm_mj.render import overlay_lines
+    from flexarm_mj.visuals.render import overlay_lines
 
     _, (r, _) = case3_runs
     t = 0.75
@@ -417,8 +417,8 @@ def test_video_overlay_of_case3_shows_speed_current_and_voltage(case3_runs):
 def test_overlays_print_small_link_errors_in_microrad(case3_runs):
     """A run whose link errors stay below 1e-3 rad (a lab run, case 3's e1) gets µrad in the video
     and viewer overlays ("+0.0000 rad" would hide them); the paper's PD keeps rad."""
-    from flexarm_mj.render import angle_unit, format_angle, overlay_lines
-    from flexarm_mj.view import playback_text
+    from flexarm_mj.visuals.render import angle_unit, format_angle, overlay_lines
+    from flexarm_mj.cli.view import playback_text
 
     pd = fm.simulate("case2", "pd", duration=0.2)
     assert angle_unit(pd) == ("rad", 1.0) and " rad" in overlay_lines(pd, 0.1)[1]

@@ -58,17 +58,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import dynamics
-from ..cases import Case, RegulateLink1Reference, get_case
-from ..control import REGISTRY, check_compatible, is_control_law, make_controller
-from ..control.digital import is_sampled, loop_matrix
-from ..control.flat import FlatTracking
-from ..control.lab import LabLaw
-from ..control.saturation import Saturated
-from ..dynamics import ModelSpec, resolve_model
-from ..errors import ParameterError
-from ..params import ArmParams
-from .loop_margins import LoopMargins, disk_margin, loop_margins, spectral_stable
+from flexarm_mj.model import dynamics
+from flexarm_mj.model.cases import Case, RegulateLink1Reference, get_case
+from flexarm_mj.control import REGISTRY, check_compatible, is_control_law, make_controller
+from flexarm_mj.control.digital import is_sampled, loop_matrix
+from flexarm_mj.control.flat import FlatTracking
+from flexarm_mj.control.lab import LabLaw
+from flexarm_mj.control.saturation import Saturated
+from flexarm_mj.model.dynamics import ModelSpec, resolve_model
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.analysis.loop_margins import LoopMargins, disk_margin, loop_margins, spectral_stable
 
 __all__ = ["LOOPS", "Mode", "LoopAnalysis", "analyze", "modes_of", "state_group", "CASE2_TIMES", "registered"]
 

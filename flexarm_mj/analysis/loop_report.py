@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from .loop import LOOPS, LoopAnalysis
-from .loop_margins import frequency_response
+from flexarm_mj.analysis.loop import LOOPS, LoopAnalysis
+from flexarm_mj.analysis.loop_margins import frequency_response
 
 __all__ = ["report_markdown", "bode_data", "bode_figure", "poles_figure", "margin_rows", "margin_table"]
 
@@ -74,7 +74,7 @@ def margin_rows(pairs) -> list[dict]:
     """One row per (controller, case) of ``pairs`` and loop: the margins of :func:`~.loop.analyze` with its
     defaults (for the paper report). Keys: controller, case, loop, gain_db, phase_deg, delay_s,
     crossover_hz, Ms, Mt, disk_alpha, stable."""
-    from .loop import analyze
+    from flexarm_mj.analysis.loop import analyze
 
     rows = []
     for controller, case in pairs:

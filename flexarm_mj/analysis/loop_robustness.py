@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import math
 
-from ..cases import Case, get_case
-from ..control import check_compatible, make_controller
-from ..errors import ParameterError
-from ..params import ArmParams
-from .loop import LOOPS, analyze
+from flexarm_mj.model.cases import Case, get_case
+from flexarm_mj.control import check_compatible, make_controller
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.analysis.loop import LOOPS, analyze
 
 __all__ = ["robustness", "least_damped", "table", "DEFAULT_PARAMETERS"]
 

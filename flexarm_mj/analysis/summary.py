@@ -1,7 +1,7 @@
 """The command line's summary, built by functions: the paper-style table, the engine differences,
 the case-3 mean speed and the summary JSON of ``python -m flexarm_mj.run``.
 
-Every function takes finished :class:`~flexarm_mj.result.SimResult` runs and returns data (dicts,
+Every function takes finished :class:`~flexarm_mj.model.result.SimResult` runs and returns data (dicts,
 arrays) or the text lines the CLI prints; none runs physics or writes files.
 """
 
@@ -11,9 +11,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..metrics import mean_link2_speed, metric_window
-from ..names import ERROR_NAMES, POS
-from ..result import SimResult
+from flexarm_mj.model.metrics import mean_link2_speed, metric_window
+from flexarm_mj.names import ERROR_NAMES, POS
+from flexarm_mj.model.result import SimResult
 
 __all__ = ["angle_difference", "engine_difference", "run_entry", "table_lines",
            "case3_lines", "engine_difference_lines", "build_summary"]
@@ -111,7 +111,7 @@ def build_summary(case: str, name: str, model: str, duration: float, params, res
     case, name, model : str
         Case name, output stem, model name ("corrected" or "printed").
     duration : float
-        Simulated time [s]; the metric window is :func:`flexarm_mj.metrics.metric_window` of it.
+        Simulated time [s]; the metric window is :func:`flexarm_mj.model.metrics.metric_window` of it.
     params : ArmParams
     results : sequence of SimResult
         In the order run (controllers outer, engines inner).

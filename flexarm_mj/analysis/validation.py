@@ -11,20 +11,20 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .. import dynamics, mjcf
-from ..cases import Case, ConstantReference, get_case
-from ..control import Controller, make_controller
-from ..control.voltage import NativeVoltageDrive
-from ..hardware.motor import DCMotorParams
-from ..dynamics import CORRECTED
-from .. import engines
-from ..engines.mujoco import MujocoArm
-from ..errors import ParameterError, SimulationError
-from ..metrics import PAPER_WINDOW, metric_window
-from ..names import POS
-from ..params import VARIANTS, ArmParams, variant
-from ..result import SimResult
-from .summary import angle_difference
+from flexarm_mj.model import dynamics, mjcf
+from flexarm_mj.model.cases import Case, ConstantReference, get_case
+from flexarm_mj.control import Controller, make_controller
+from flexarm_mj.control.voltage import NativeVoltageDrive
+from flexarm_mj.hardware.motor import DCMotorParams
+from flexarm_mj.model.dynamics import CORRECTED
+from flexarm_mj import engines
+from flexarm_mj.engines.mujoco import MujocoArm
+from flexarm_mj.errors import ParameterError, SimulationError
+from flexarm_mj.model.metrics import PAPER_WINDOW, metric_window
+from flexarm_mj.names import POS
+from flexarm_mj.model.params import VARIANTS, ArmParams, variant
+from flexarm_mj.model.result import SimResult
+from flexarm_mj.analysis.summary import angle_difference
 
 __all__ = ["REF_TOL", "AFTER_S", "engine_difference", "variant_differences", "mass_matrix_check", "rotor_term",
            "rotor2_body_check", "passive_swing", "PASSIVE_MUJOCO", "solver_of", "native_dcmotor_check", "figure_rel_difference"]

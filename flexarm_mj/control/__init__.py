@@ -14,23 +14,29 @@ module              what
 ``lab_case3``       the lab controller on case 3: link 1 only, motor 2 on its source
 ``lab_search``      the lab design search, one for every case (:class:`LabDesign`)
 ``registry``        :data:`REGISTRY`, :func:`make_controller`
+``design``          the linearisation and the LQR designs (:func:`design_lqr`)
+``catalogue``       what each built-in law is, without its code (the CLI's start-up)
 ==================  ===========================================================
 
 The hardware the laws act through (drives, sensors, the motors' armature circuit, motor 2's
 voltage source) is :mod:`flexarm_mj.hardware`.
 """
 
-from .base import ControlLaw, FormLaw, LawBase, is_control_law
-from .digital import DigitalLoop, is_sampled
-from .lab import LabLaw
-from .lab_search import LabDesign
-from .flat import FlatTracking
-from .gc import GravityCompensation
-from .linear import FEEDFORWARDS, Controller
-from .registry import (EXTRA_CONTROLLERS, PAPER_CONTROLLERS, REGISTRY, Entry, check_compatible,
-                       default_controllers, make_controller, motor_applies, register)
-from .saturation import Saturated
-from .voltage import NativeVoltageDrive, VoltageDrive
+from __future__ import annotations
+
+import importlib
+
+#: Public name → the submodule that defines it (imported on first use, PEP 562: importing
+#: :mod:`.catalogue` or :mod:`.design` alone does not load every law).
+_EXPORTS = {
+    "ControlLaw": "base", "FormLaw": "base", "LawBase": "base", "is_control_law": "base",
+    "DigitalLoop": "digital", "is_sampled": "digital", "LabLaw": "lab", "LabDesign": "lab_search",
+    "FlatTracking": "flat", "GravityCompensation": "gc", "FEEDFORWARDS": "linear", "Controller": "linear",
+    "EXTRA_CONTROLLERS": "registry", "PAPER_CONTROLLERS": "registry", "REGISTRY": "registry",
+    "Entry": "registry", "check_compatible": "registry", "default_controllers": "registry",
+    "make_controller": "registry", "motor_applies": "registry", "register": "registry",
+    "Saturated": "saturation", "NativeVoltageDrive": "voltage", "VoltageDrive": "voltage",
+}
 
 __all__ = [
     "ControlLaw", "LawBase", "FormLaw", "is_control_law", "Controller", "FEEDFORWARDS", "GravityCompensation",
@@ -38,3 +44,17 @@ __all__ = [
     "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible", "default_controllers",
     "motor_applies", "register", "DigitalLoop", "is_sampled", "LabLaw", "LabDesign",
 ]
+
+
+def __getattr__(name: str):
+    """A public name from its submodule, or a submodule, imported on first use (then cached)."""
+    where = _EXPORTS.get(name)
+    if where is not None:
+        value = getattr(importlib.import_module(f".{where}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted({*globals(), *__all__})

@@ -31,8 +31,8 @@ Contract (numbered; ``tests/test_control_contract.py`` checks it for every regis
 
    - ``terms(t, x, z, xr, v, xp)`` → ``(u, ż)``, tuples of 2 entries [A] and nz entries [unit of
      z per s]; t an entry [s], x and xr sequences of 8 entries, z of nz, ``v`` the law's numbers
-     (below) and ``xp`` the namespace (:data:`flexarm_mj.forms.MATH` on floats, :data:`~flexarm_mj.forms.NUMPY`
-     on arrays of one batch shape; :data:`flexarm_mj.symbolic.CASADI` on symbols). Structure (a feedforward
+     (below) and ``xp`` the namespace (:data:`flexarm_mj.model.forms.MATH` on floats, :data:`~flexarm_mj.model.forms.NUMPY`
+     on arrays of one batch shape; :data:`flexarm_mj.model.symbolic.CASADI` on symbols). Structure (a feedforward
      reading, an inductance, a profile's length) is read from the law's attributes, numbers from v.
    - ``form_values()`` → sequence of floats (n,): v, the numbers the formula reads (gains,
      parameters, set-points); inputs of the compiled function, so new numbers cost no compilation.
@@ -40,13 +40,13 @@ Contract (numbered; ``tests/test_control_contract.py`` checks it for every regis
      class share one compiled function) and ``form_values()``; or ``(None, reason)`` when this
      instance has no symbolic form (e.g. a wrapper of a law without one).
 
-   :class:`FormLaw` derives items 4–6 from ``terms`` on numbers; :func:`flexarm_mj.symbolic.law_form`
+   :class:`FormLaw` derives items 4–6 from ``terms`` on numbers; :func:`flexarm_mj.model.symbolic.law_form`
    compiles the same ``terms`` with CasADi (``tests/test_law_forms.py`` checks they agree to 1e-12).
    A law without ``form`` still runs, on the scipy (Radau) paths, with the reason in
    ``SimResult.info["fallback"]``. Item 7 (the Jacobians) stays hand-written: the contract test
    checks it against finite differences, an independent check of the single formula.
 
-Laws depend on the arm only through :mod:`flexarm_mj.dynamics`' primitives, never on an engine.
+Laws depend on the arm only through :mod:`flexarm_mj.model.dynamics`' primitives, never on an engine.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..forms import MATH, NUMPY, columns, entries, numeric_values
+from flexarm_mj.model.forms import MATH, NUMPY, columns, entries, numeric_values
 
 __all__ = ["ControlLaw", "LawBase", "FormLaw", "is_control_law"]
 

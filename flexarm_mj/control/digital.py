@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..budgets import rate_problem, steps_problem
-from ..errors import ParameterError, SimulationError
-from ..names import POS, VEL
-from ..hardware.drive import DriveParams, Hold, plain
-from ..hardware.sensors import Sensors
+from flexarm_mj.model.budgets import rate_problem, steps_problem
+from flexarm_mj.errors import ParameterError, SimulationError
+from flexarm_mj.names import POS, VEL
+from flexarm_mj.hardware.drive import DriveParams, Hold, plain
+from flexarm_mj.hardware.sensors import Sensors
 
 __all__ = ["DigitalLoop", "SampledRun", "is_sampled", "check_rate", "Schedule", "schedule", "loop_matrix",
            "noise_gain"]

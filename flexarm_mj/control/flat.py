@@ -6,12 +6,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import dynamics
-from ..design import LQRDesign
-from ..errors import ParameterError
-from ..forms import ARM_FIELDS, arm_vector, arm_view, matvec, rows
-from ..params import ArmParams
-from .base import FormLaw
+from flexarm_mj.model import dynamics
+from flexarm_mj.control.design import LQRDesign
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.forms import ARM_FIELDS, arm_vector, arm_view, matvec, rows
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.control.base import FormLaw
 
 __all__ = ["FlatTracking", "flat_setpoint_terms"]
 
@@ -24,7 +24,7 @@ def flat_setpoint_terms(q, dq, ddq, tau, dtau, delta, p):
     q, dq, ddq : sequences of 2 entries
         Link reference θ*, θ̇*, θ̈* [rad, rad/s, rad/s²].
     tau, dtau : sequences of 2 entries
-        τs* and dτs*/dt [N m, N m/s] (:func:`flexarm_mj.arm_terms.link_torque_terms` and its rate).
+        τs* and dτs*/dt [N m, N m/s] (:func:`flexarm_mj.model.arm_terms.link_torque_terms` and its rate).
     delta : sequence of 2 entries
         The deflection state δ [rad].
     p : ArmParams-like (floats or symbols)
@@ -33,7 +33,7 @@ def flat_setpoint_terms(q, dq, ddq, tau, dtau, delta, p):
     -------
     xs : tuple of 8 entries
         x*(t, δ): θM* = θ* + δ, θ̇M* = θ̇* + δ̇ with δ̇, δ̈ from ks δ + bs δ̇ = τs*
-        (:func:`flexarm_mj.arm_terms.deflection_rate`).
+        (:func:`flexarm_mj.model.arm_terms.deflection_rate`).
     u_ff : tuple of 2 entries
         (J θ̈M* + bv θ̇M* + τs*)/kt [A].
     ddelta : tuple of 2 entries
@@ -51,8 +51,8 @@ class FlatTracking(FormLaw):
     """Tracking feedforward from the inverse dynamics of the link reference, plus LQR on the error.
 
     From the link reference q*(t) and its derivatives (up to the third, given analytically by the
-    case's :class:`~flexarm_mj.cases.Reference`), the link equation gives the transmission torque
-    τs*(t) = M(q*)q̈* + c(q*, q̇*) + ka q̇* + g(q*) (:func:`flexarm_mj.dynamics.link_torque`).
+    case's :class:`~flexarm_mj.model.cases.Reference`), the link equation gives the transmission torque
+    τs*(t) = M(q*)q̈* + c(q*, q̇*) + ka q̇* + g(q*) (:func:`flexarm_mj.model.dynamics.link_torque`).
     Because the transmission has damping, the deflection δ = θM* − q* that delivers it solves
     ks δ + bs δ̇ = τs*(t): a stable first-order system (time constant bs/ks ≈ 1.1 s) integrated as
     the controller's state z = δ (shape (2,), rad), not an algebraic map. The motor equation then
@@ -76,7 +76,7 @@ class FlatTracking(FormLaw):
         if self.params.bs <= 0:
             raise ParameterError("the flat controller needs bs > 0 (the inversion divides by bs)")
         if not hasattr(self.reference, "angle_terms"):
-            raise ParameterError("the flat controller needs a Reference (flexarm_mj.cases.Reference) with analytic "
+            raise ParameterError("the flat controller needs a Reference (flexarm_mj.model.cases.Reference) with analytic "
                                  "derivatives (angles_at(t, k))")
         self._cache = (None, None)
 

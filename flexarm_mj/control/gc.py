@@ -6,11 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import dynamics
-from ..design import LQRDesign
-from ..forms import arm_vector, arm_view, matvec, rows
-from ..params import ArmParams
-from .base import FormLaw
+from flexarm_mj.model import dynamics
+from flexarm_mj.control.design import LQRDesign
+from flexarm_mj.model.forms import arm_vector, arm_view, matvec, rows
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.control.base import FormLaw
 
 __all__ = ["GravityCompensation", "shifted_reference"]
 
@@ -19,7 +19,7 @@ def shifted_reference(x_ref, params: ArmParams):
     """x̃ with the motor set-points shifted by the static deflection g(q̃)/ks, shape (..., 8).
 
     θ̃M = q̃ + g(q̃)/ks and θ̃̇M = q̃̇ + (∂g/∂q q̃̇)/ks
-    (:func:`flexarm_mj.arm_terms.gravity_setpoint_terms`); also returns g(q̃) (..., 2) [N m].
+    (:func:`flexarm_mj.model.arm_terms.gravity_setpoint_terms`); also returns g(q̃) (..., 2) [N m].
     """
     xr = np.asarray(x_ref, float)
     m1, dm1, m2, dm2, g1, g2 = np.broadcast_arrays(

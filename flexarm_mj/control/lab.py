@@ -38,15 +38,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter
 
-from .. import dynamics
-from ..design import linearize
-from ..hardware.drive import DriveParams
-from ..hardware.sensors import Sensors
-from ..names import POS
-from ..params import ArmParams
-from .digital import DigitalLoop
-from .flat import FlatTracking
-from .lab_search import Budget, LabDesign, LoopModel, search_weight
+from flexarm_mj.model import dynamics
+from flexarm_mj.control.design import linearize
+from flexarm_mj.hardware.drive import DriveParams
+from flexarm_mj.hardware.sensors import Sensors
+from flexarm_mj.names import POS
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.control.digital import DigitalLoop
+from flexarm_mj.control.flat import FlatTracking
+from flexarm_mj.control.lab_search import Budget, LabDesign, LoopModel, search_weight
 
 __all__ = ["Q0", "command_form", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "LabLaw",
            "CHECK_POSES", "MISMATCH"]

@@ -37,17 +37,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from .. import dynamics
-from ..cases import quintic_blend
-from ..design import linearize
-from ..errors import ParameterError
-from ..hardware.armature import steady_speed
-from ..hardware.drive import DriveParams, SplitDrive
-from ..hardware.sensors import Sensors
-from ..params import ArmParams
-from .digital import DigitalLoop
-from .lab import MISMATCH, deflection_step
-from .lab_search import Budget, LabDesign, LoopModel, search_weight
+from flexarm_mj.model import dynamics
+from flexarm_mj.model.cases import quintic_blend
+from flexarm_mj.control.design import linearize
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.hardware.armature import steady_speed
+from flexarm_mj.hardware.drive import DriveParams, SplitDrive
+from flexarm_mj.hardware.sensors import Sensors
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.control.digital import DigitalLoop
+from flexarm_mj.control.lab import MISMATCH, deflection_step
+from flexarm_mj.control.lab_search import Budget, LabDesign, LoopModel, search_weight
 
 __all__ = ["Q1", "SUBSYSTEM", "design_link1", "LabCase3Law", "link1_start"]
 
@@ -61,7 +61,7 @@ _POSES2 = (0.0, math.pi / 2, math.pi, -math.pi / 2)
 def link1_start(reference, order: int, t) -> np.ndarray:
     """k-th time derivative of the blended link-1 reference θ1*(t) (N,) [rad/s^k] (orders 0–3).
 
-    ``reference`` is the :class:`~flexarm_mj.cases.BlendedReference` of case 3 (a constant link-1
+    ``reference`` is the :class:`~flexarm_mj.model.cases.BlendedReference` of case 3 (a constant link-1
     set-point): θ1* = a + (θ̃1 − a) s(t) with the quintic blend s, vectorised.
     """
     t = np.atleast_1d(np.asarray(t, float))

@@ -29,10 +29,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from ..errors import DesignError, ParameterError
-from ..hardware.sensors import Sensors
-from ..names import POS, VEL
-from .digital import loop_matrix, noise_gain
+from flexarm_mj.errors import DesignError, ParameterError
+from flexarm_mj.hardware.sensors import Sensors
+from flexarm_mj.names import POS, VEL
+from flexarm_mj.control.digital import loop_matrix, noise_gain
 
 __all__ = ["W_RANGE", "LabDesign", "LoopModel", "Budget", "Trial", "dlqr", "search_weight"]
 

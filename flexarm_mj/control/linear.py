@@ -11,14 +11,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import dynamics
-from ..design import LQRDesign
-from ..dynamics import ModelSpec
-from ..errors import ParameterError
-from ..forms import arm_vector, arm_view, matvec, rows
-from ..names import POS
-from ..params import ArmParams
-from .base import FormLaw
+from flexarm_mj.model import dynamics
+from flexarm_mj.control.design import LQRDesign
+from flexarm_mj.model.dynamics import ModelSpec
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.forms import arm_vector, arm_view, matvec, rows
+from flexarm_mj.names import POS
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.control.base import FormLaw
 
 __all__ = ["Controller", "FEEDFORWARDS", "feedforward_current", "feedforward_terms"]
 

@@ -11,22 +11,22 @@ from typing import Callable
 
 import numpy as np
 
-from ..catalogue import CONTROLLERS
-from ..design import PAPER_K, PAPER_KI, design_lqr
-from ..dynamics import ModelSpec, resolve_model
-from ..errors import ParameterError
-from ..params import ArmParams
-from .flat import FlatTracking
-from .gc import GravityCompensation
-from .digital import check_rate
-from ..hardware.drive import DriveParams, SplitDrive
-from .lab import LabLaw, planned_design
-from .lab_case3 import LabCase3Law, design_link1
-from .linear import Controller
-from .saturation import Saturated
-from ..hardware.sensors import DEFAULT_COUNTS, Sensors
-from ..hardware.motor import DCMotorParams
-from .voltage import VoltageDrive
+from flexarm_mj.control.catalogue import CONTROLLERS
+from flexarm_mj.control.design import PAPER_K, PAPER_KI, design_lqr
+from flexarm_mj.model.dynamics import ModelSpec, resolve_model
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.control.flat import FlatTracking
+from flexarm_mj.control.gc import GravityCompensation
+from flexarm_mj.control.digital import check_rate
+from flexarm_mj.hardware.drive import DriveParams, SplitDrive
+from flexarm_mj.control.lab import LabLaw, planned_design
+from flexarm_mj.control.lab_case3 import LabCase3Law, design_link1
+from flexarm_mj.control.linear import Controller
+from flexarm_mj.control.saturation import Saturated
+from flexarm_mj.hardware.sensors import DEFAULT_COUNTS, Sensors
+from flexarm_mj.hardware.motor import DCMotorParams
+from flexarm_mj.control.voltage import VoltageDrive
 
 __all__ = ["Entry", "REGISTRY", "register", "load_plugins", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
            "default_controllers", "motor_applies"]
@@ -72,7 +72,7 @@ def motor_applies(controller: str, case: str) -> bool:
     It does on a case whose reference regulates link 1 only (case 3, where motor 2 runs from its
     voltage source); elsewhere a controller that declares it (``lab``) refuses it.
     """
-    from ..cases import RegulateLink1Reference, get_case
+    from flexarm_mj.model.cases import RegulateLink1Reference, get_case
 
     return "motor" in REGISTRY[controller].options and isinstance(get_case(case).reference, RegulateLink1Reference)
 
@@ -119,7 +119,7 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
          start_pose=(0.0, 0.0, 0.0, 0.0), motor=None, velocity_cutoff=None, **_):
     """The lab controller (:mod:`flexarm_mj.control.lab`; case 3: :mod:`flexarm_mj.control.lab_case3`, motor 2
     on the voltage source ``motor``): options in SI units (rate [Hz], limits [A], [V])."""
-    from ..cases import BlendedReference, RegulateLink1Reference
+    from flexarm_mj.model.cases import BlendedReference, RegulateLink1Reference
 
     if reference is None:
         raise ParameterError("controller 'lab' needs the case reference (reference=...)")
@@ -156,7 +156,7 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
 
 _FACTORIES = {"pd": _pd, "pd_ff": _pd_ff, "pid_ff": _pid_ff, "gc": _gc, "flat": _flat, "voltage": _voltage,
               "lab": _lab}
-#: Every controller, by name (the built-in ones described in :mod:`flexarm_mj.catalogue`).
+#: Every controller, by name (the built-in ones described in :mod:`flexarm_mj.control.catalogue`).
 REGISTRY: dict[str, Entry] = {n: Entry(n, _FACTORIES[n], **info) for n, info in CONTROLLERS.items()}
 PAPER_CONTROLLERS = tuple(n for n, e in REGISTRY.items() if e.paper)
 
@@ -246,12 +246,12 @@ def make_controller(name: str, params: ArmParams | None = None, model: str | Mod
     model : "corrected", "printed" or ModelSpec
         Model the LQR is designed on and whose p_ij the Eq. 14 feedforward uses.
     gain : {"lqr", "paper"}
-        ``"lqr"``: design K with :func:`flexarm_mj.design.design_lqr` (checked). ``"paper"``:
+        ``"lqr"``: design K with :func:`flexarm_mj.control.design.design_lqr` (checked). ``"paper"``:
         Eq. 18 as printed, in the paper's own law U = K e with e = x_ref − x (K = PAPER_K); it
         stabilises the printed model only (see ``docs/errata.md``). Beyond-the-paper controllers
         take ``"lqr"`` only.
     point : str
-        Linearisation point (see :data:`flexarm_mj.design.OPERATING_POINTS`).
+        Linearisation point (see :data:`flexarm_mj.control.design.OPERATING_POINTS`).
     design_params : ArmParams, optional
         Parameters the LQR is designed with (default Table 1, as the paper reports one K).
     reference : Reference, optional

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..forms import NUMPY, clip
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.forms import NUMPY, clip
 
 __all__ = ["Saturated"]
 
@@ -18,7 +18,7 @@ class Saturated:
 
     Jacobians: the inner law's, with the rows of a saturated motor set to zero (the clip is flat
     there); the internal states are the inner law's and run unclipped. Its symbolic form (contract
-    item 9) is the inner law's with the same clip (:func:`flexarm_mj.forms.clip`), when the inner
+    item 9) is the inner law's with the same clip (:func:`flexarm_mj.model.forms.clip`), when the inner
     law has one.
     """
 

@@ -6,12 +6,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import dynamics
-from ..design import LQRDesign
-from ..forms import NUMPY, arm_vector, arm_view, clip
-from ..hardware.motor import DCMotorParams
-from ..params import ArmParams
-from .base import FormLaw
+from flexarm_mj.model import dynamics
+from flexarm_mj.control.design import LQRDesign
+from flexarm_mj.model.forms import NUMPY, arm_vector, arm_view, clip
+from flexarm_mj.hardware.motor import DCMotorParams
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.control.base import FormLaw
 
 __all__ = ["VoltageDrive", "NativeVoltageDrive", "held_at_limit"]
 
@@ -19,7 +19,7 @@ __all__ = ["VoltageDrive", "NativeVoltageDrive", "held_at_limit"]
 def held_at_limit(i, di, i_max, xp):
     """Whether the drive holds the armature current i [A] at its limit ±i_max: at the limit with
     L di/dt pushing beyond it (di [A/s] the free rate); the drive then lowers the voltage so that
-    di/dt = 0. Elementwise in ``xp`` (:mod:`flexarm_mj.forms`)."""
+    di/dt = 0. Elementwise in ``xp`` (:mod:`flexarm_mj.model.forms`)."""
     return xp.logical_or(xp.logical_and(i >= i_max, di > 0.0), xp.logical_and(i <= -i_max, di < 0.0))
 
 

@@ -22,8 +22,8 @@ import time
 import warnings
 from dataclasses import dataclass
 
-from ..errors import ParameterError, SolverFailed, StepBudgetExceeded, raise_signalled, signal_mark
-from .base import Option, check_options, finish
+from flexarm_mj.errors import ParameterError, SolverFailed, StepBudgetExceeded, raise_signalled, signal_mark
+from flexarm_mj.engines.base import Option, check_options, finish
 
 __all__ = ["PLANTS", "STEPPERS", "ENGINES", "METHODS", "plant_class", "stepper", "plan", "run", "Path",
            "option_paths", "options_of",
@@ -31,26 +31,26 @@ __all__ = ["PLANTS", "STEPPERS", "ENGINES", "METHODS", "plant_class", "stepper",
 
 
 def _analytic():
-    from .analytic import AnalyticPlant
+    from flexarm_mj.engines.analytic import AnalyticPlant
 
     return AnalyticPlant
 
 
 def _mujoco():
-    from .mujoco import MujocoPlant
+    from flexarm_mj.engines.mujoco import MujocoPlant
 
     return MujocoPlant
 
 
 def _cvodes():
-    from .cvodes import CvodesStepper
+    from flexarm_mj.engines.cvodes import CvodesStepper
 
     return CvodesStepper()
 
 
 def _scipy(name):
     def load():
-        from .scipy_ivp import ScipyStepper
+        from flexarm_mj.engines.scipy_ivp import ScipyStepper
 
         return ScipyStepper(name)
 
@@ -58,13 +58,13 @@ def _scipy(name):
 
 
 def _mj_step():
-    from .mj_step import MjStepStepper
+    from flexarm_mj.engines.mj_step import MjStepStepper
 
     return MjStepStepper()
 
 
 def _sampled():
-    from .sampled import SampledStepper
+    from flexarm_mj.engines.sampled import SampledStepper
 
     return SampledStepper()
 
@@ -154,7 +154,7 @@ def plan(engine: str, law, case, model, options: dict) -> Path:
 
     ``options`` are the engine options the user gave (``method`` among them, or not).
     """
-    from ..control.digital import is_sampled
+    from flexarm_mj.control.digital import is_sampled
 
     cls = plant_class(engine)
     if model.name not in cls.MODELS:
@@ -199,11 +199,11 @@ def plan(engine: str, law, case, model, options: dict) -> Path:
 def run(case, law, engine: str, params, model, duration: float, **options):
     """Run ``law`` on ``case`` with ``engine``'s plant for ``params`` and ``model`` (a ModelSpec or
     name) over [0, duration] [s]; ``options`` as :func:`flexarm_mj.simulate`'s engine options.
-    Returns a :class:`~flexarm_mj.result.SimResult`."""
+    Returns a :class:`~flexarm_mj.model.result.SimResult`."""
     import contextlib
 
-    from ..cases import get_case
-    from ..dynamics import resolve_model
+    from flexarm_mj.model.cases import get_case
+    from flexarm_mj.model.dynamics import resolve_model
 
     case, model = get_case(case), resolve_model(model)
     path = plan(engine, law, case, model, options)

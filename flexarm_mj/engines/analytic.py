@@ -1,10 +1,10 @@
-"""The analytic plant: the equations of :mod:`flexarm_mj.dynamics` (corrected or as printed).
+"""The analytic plant: the equations of :mod:`flexarm_mj.model.dynamics` (corrected or as printed).
 
 It offers every capability but MuJoCo's own stepping:
 
 - ``"ivp"``: the closed loop ``F(t, y)`` with ``y = [x (8), z (nz)]`` and its Jacobian (the
   model's analytic one chained with the law's), for scipy's ``solve_ivp``;
-- ``"symbolic"``: :func:`flexarm_mj.symbolic.model_function`, the same formulas on CasADi symbols,
+- ``"symbolic"``: :func:`flexarm_mj.model.symbolic.model_function`, the same formulas on CasADi symbols,
   for CVODES (rates integrated divided by :data:`RATE_SCALE`);
 - ``"held"``: one step under a drive's :class:`~flexarm_mj.hardware.drive.Hold` between the samples of
   a digital law: the L-stable ROS2 W-method (default) or the exponential Rosenbrock–Euler step.
@@ -15,11 +15,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
-from .. import dynamics
-from ..dynamics import ModelSpec
-from ..params import ArmParams
-from .base import Option, Plant, one_of, positive_int
-from .ros2 import ROS2_GAMMA, ros2_update
+from flexarm_mj.model import dynamics
+from flexarm_mj.model.dynamics import ModelSpec
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.engines.base import Option, Plant, one_of, positive_int
+from flexarm_mj.engines.ros2 import ROS2_GAMMA, ros2_update
 
 __all__ = ["AnalyticPlant", "RATE_SCALE", "hold_jacobian", "expo_step", "ros2_step"]
 
@@ -32,7 +32,7 @@ _SEL = np.eye(8)[_MV]
 
 
 class AnalyticPlant(Plant):
-    """The arm of :mod:`flexarm_mj.dynamics` with parameters ``params`` and model ``model``."""
+    """The arm of :mod:`flexarm_mj.model.dynamics` with parameters ``params`` and model ``model``."""
 
     NAME = "analytic"
     MODELS = ("corrected", "printed")
@@ -93,7 +93,7 @@ class AnalyticPlant(Plant):
 
     def symbolic_rhs(self):
         """``(xdot(t, x, u, p), None)``: ẋ (8,) of the model on CasADi symbols."""
-        from .. import symbolic
+        from flexarm_mj.model import symbolic
 
         F = symbolic.model_function(self.model)
         return (lambda t, x, u, pa: F(x, u, pa)), None
@@ -117,7 +117,7 @@ class AnalyticPlant(Plant):
 
     def compiled_unsupported(self, law, sch, options) -> str:
         """Why the sampled run has no compiled loop here ("" when it has one)."""
-        from .compiled_loop import compiled_unsupported
+        from flexarm_mj.engines.compiled_loop import compiled_unsupported
 
         why = compiled_unsupported(law, options.get("scheme", "ros2"))
         if not why and sch.n % sch.sample_every:
@@ -126,7 +126,7 @@ class AnalyticPlant(Plant):
 
     def compiled_run(self, law, sch, x0, options):
         """The compiled loop on this arm (:func:`~flexarm_mj.engines.compiled_loop.run_analytic`) and its info."""
-        from .compiled_loop import run_analytic
+        from flexarm_mj.engines.compiled_loop import run_analytic
 
         substeps, jac_every = options.get("substeps", 1), options.get("jac_every", 10)
         run = run_analytic(self, law, sch, x0, substeps, jac_every)

@@ -1,6 +1,6 @@
 """What every run shares: the plant and stepper contracts, declared options, the output grid, the
 one blow-up guard, the one failure message, progress, budgets and the one place a
-:class:`~flexarm_mj.result.SimResult` is assembled.
+:class:`~flexarm_mj.model.result.SimResult` is assembled.
 
 A run is a **plant** (what is simulated: the analytic equations, the MuJoCo arm) advanced by a
 **stepper** (how: scipy ``solve_ivp``, CVODES, MuJoCo's ``mj_step``, sample-and-hold). Steppers are
@@ -43,8 +43,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..errors import BudgetExceeded, ParameterError, SimulationError
-from ..result import SimResult
+from flexarm_mj.errors import BudgetExceeded, ParameterError, SimulationError
+from flexarm_mj.model.result import SimResult
 
 __all__ = [
     "BLOWUP", "MAX_OUTPUT_BYTES", "Option", "check_options", "output_grid", "blowup_event", "Progress",

@@ -49,14 +49,14 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..control.digital import Schedule
-from ..control.lab import command_form
-from ..errors import SimulationError
-from ..forms import ARM_FIELDS, arm_vector
-from ..hardware.drive import DriveParams, hold_form, lag_mean
-from ..hardware.sensors import Sensors, measure_form
-from .ros2 import ROS2_GAMMA, ros2_update
-from .base import check_trajectory
+from flexarm_mj.control.digital import Schedule
+from flexarm_mj.control.lab import command_form
+from flexarm_mj.errors import SimulationError
+from flexarm_mj.model.forms import ARM_FIELDS, arm_vector
+from flexarm_mj.hardware.drive import DriveParams, hold_form, lag_mean
+from flexarm_mj.hardware.sensors import Sensors, measure_form
+from flexarm_mj.engines.ros2 import ROS2_GAMMA, ros2_update
+from flexarm_mj.engines.base import check_trajectory
 
 __all__ = ["compiled_unsupported", "Structure", "structure", "constants", "sample_terms", "SampleInputs",
            "run_analytic", "outputs", "initial_acc", "LOOP_NOTE"]
@@ -71,7 +71,7 @@ LOOP_NOTE = "compiled"
 
 def compiled_unsupported(law, scheme: str = "ros2") -> str:
     """Why ``law`` has no compiled loop ("" when it has one)."""
-    from ..control.lab import LabLaw
+    from flexarm_mj.control.lab import LabLaw
 
     if not isinstance(law, LabLaw):
         return f"controller {law.name!r} ({type(law).__name__}) has no compiled sample form (only 'lab' on cases 1, 2)"
@@ -222,7 +222,7 @@ def _chunk(st: Structure, model, n: int):
     (x ++ acc at the end, Y (8·every + 14, n): the states at the chunk's physics steps, x̂, i0, jump, i_cmd)."""
     import casadi as ca
 
-    from ..symbolic import model_function
+    from flexarm_mj.model.symbolic import model_function
 
     F = model_function(model)
     xa, ua, pa = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(ARM_FIELDS))

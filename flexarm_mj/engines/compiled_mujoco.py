@@ -25,11 +25,11 @@ from functools import lru_cache
 import mujoco
 import numpy as np
 
-from ..errors import SimulationError
-from ..hardware.drive import lag_mean
-from .base import check_trajectory, failure
-from .compiled_loop import N_IN, SampleInputs, Structure, constants, initial_acc, sample_terms, structure
-from .mujoco_arm import INTEGRATORS, configure_drive
+from flexarm_mj.errors import SimulationError
+from flexarm_mj.hardware.drive import lag_mean
+from flexarm_mj.engines.base import check_trajectory, failure
+from flexarm_mj.engines.compiled_loop import N_IN, SampleInputs, Structure, constants, initial_acc, sample_terms, structure
+from flexarm_mj.engines.mujoco_arm import INTEGRATORS, configure_drive
 
 __all__ = ["CompiledMujocoLoop"]
 

@@ -8,7 +8,7 @@ The state integrated is ``w = [y, z]`` with ``y = x − x̃(t)`` (the tracking e
 
 ``f`` is the plant's (:meth:`symbolic_xdot`: the analytic model on CasADi symbols, or MuJoCo's
 ``mj_forward`` through a callback); the law and the reference are their own symbolic forms
-(:func:`flexarm_mj.symbolic.law_form`, :func:`~flexarm_mj.symbolic.reference_form`). In these
+(:func:`flexarm_mj.model.symbolic.law_form`, :func:`~flexarm_mj.model.symbolic.reference_form`). In these
 coordinates the solution is small and smooth, and CVODES' variable-order BDF (Newton, sparse LU)
 takes ~2.2k steps for a 20 s case-2 run, where it runs at order 1–2 with tiny steps in x
 coordinates. The rates are integrated divided by the plant's ``RATE_SCALE``.
@@ -27,9 +27,9 @@ import time
 import casadi as ca
 import numpy as np
 
-from .. import symbolic
-from ..errors import ParameterError, SolverFailed, StepBudgetExceeded, compiled_call
-from .base import (DT_OUT, PROGRESS, BLOWUP, Option, Stepper, Trajectory, check_trajectory, optional_positive_float,
+from flexarm_mj.model import symbolic
+from flexarm_mj.errors import ParameterError, SolverFailed, StepBudgetExceeded, compiled_call
+from flexarm_mj.engines.base import (DT_OUT, PROGRESS, BLOWUP, Option, Stepper, Trajectory, check_trajectory, optional_positive_float,
                    optional_positive_int, output_grid)
 
 __all__ = ["CvodesStepper", "MAX_STEPS_PER_SAMPLE", "state_scale", "integrator", "run_many", "cache_clear",
@@ -268,8 +268,8 @@ def run_many(case, laws, params_list, model, duration: float, *, rtol: float | N
     list of SimResult, length N
         ``info["batch"]`` = N, ``wall_s`` the wall time of the whole batch.
     """
-    from .analytic import AnalyticPlant
-    from .base import finish
+    from flexarm_mj.engines.analytic import AnalyticPlant
+    from flexarm_mj.engines.base import finish
 
     laws, params_list = list(laws), list(params_list)
     if len(laws) != len(params_list) or not laws:

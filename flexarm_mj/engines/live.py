@@ -17,12 +17,12 @@ import time
 import mujoco
 import numpy as np
 
-from ..control.digital import is_sampled, schedule
-from ..dynamics import CORRECTED
-from .base import check_state
-from .mj_step import LawStepper
-from .mujoco import MujocoPlant
-from .sampled import HeldLoop
+from flexarm_mj.control.digital import is_sampled, schedule
+from flexarm_mj.model.dynamics import CORRECTED
+from flexarm_mj.engines.base import check_state
+from flexarm_mj.engines.mj_step import LawStepper
+from flexarm_mj.engines.mujoco import MujocoPlant
+from flexarm_mj.engines.sampled import HeldLoop
 
 __all__ = ["LiveLoop", "held_loop", "viewer_arm"]
 
@@ -31,9 +31,9 @@ def viewer_arm(params, law=None):
     """The viewer's compiled scene (``scene.xml`` including the arm file) for ``law``: with the drive's
     current loop as the actuators' filter dynamics when the law runs compiled with a lagging current
     loop (one ``mj_step`` call a sample, :mod:`.compiled_mujoco`), else with ``ctrl`` as the current."""
-    from ..mjcf import arm_xml, scene_xml
-    from .compiled_loop import compiled_unsupported
-    from .mujoco import MujocoArm
+    from flexarm_mj.model.mjcf import arm_xml, scene_xml
+    from flexarm_mj.engines.compiled_loop import compiled_unsupported
+    from flexarm_mj.engines.mujoco import MujocoArm
 
     bw = None
     if law is not None and is_sampled(law) and not compiled_unsupported(law) and law.drive.lag_mask is not None:
@@ -50,7 +50,7 @@ def held_loop(arm, case, law, horizon: float = 3600.0):
     opts = {k: o.default_for(law) for k, o in MujocoPlant.HELD_OPTIONS.items()}
     sch = schedule(horizon, law.period, law.period, step=opts["dt"])       # nothing is recorded: visits per sample
     if not plant.compiled_unsupported(law, sch, opts):
-        from .compiled_mujoco import CompiledMujocoLoop
+        from flexarm_mj.engines.compiled_mujoco import CompiledMujocoLoop
 
         return CompiledMujocoLoop(arm, law, opts["dt"], sch.sample_every, case.x0, opts["integrator"], block=1024)
     return HeldLoop(plant.held_stepper(law, sch, opts), law, sch, case.x0)

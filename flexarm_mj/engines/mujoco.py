@@ -5,7 +5,7 @@ It offers:
 - ``"ivp"``: ``y = [qpos (4), qvel (4), z (nz)]`` with qacc from ``mj_forward`` for the law's
   current, and a Newton matrix ∂qacc/∂(q, v) (central differences of ``mj_forward``) + M⁻¹B·∂u/∂x·S
   (``mj_solveM`` on the actuator gear, the law's Jacobian, the constant map x = S y of
-  :mod:`flexarm_mj.statemap`), so that the law is implicit in scipy's Radau;
+  :mod:`flexarm_mj.model.statemap`), so that the law is implicit in scipy's Radau;
 - ``"symbolic"``: MuJoCo's forward dynamics as a CasADi callback
   (:class:`~flexarm_mj.engines.mujoco_forward.MujocoForward`) for CVODES;
 - ``"mj_step"``: MuJoCo's own fixed-step integrators (:mod:`flexarm_mj.engines.mj_step`);
@@ -28,11 +28,11 @@ import threading
 import mujoco
 import numpy as np
 
-from ..errors import ParameterError
-from ..hardware.drive import lag_mean as current_loop_mean
-from ..params import ArmParams
-from .base import Option, Plant, failure, positive_float
-from .mujoco_arm import INTEGRATORS, MujocoArm, configure_drive, mujoco_messages, prepare_arm
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.hardware.drive import lag_mean as current_loop_mean
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.engines.base import Option, Plant, failure, positive_float
+from flexarm_mj.engines.mujoco_arm import INTEGRATORS, MujocoArm, configure_drive, mujoco_messages, prepare_arm
 
 __all__ = ["MujocoPlant", "MujocoArm", "INTEGRATORS", "DEFAULT_DT", "default_dt", "configure_drive",
            "x_from_qpos_qvel", "qpos_qvel_from_x"]
@@ -184,7 +184,7 @@ class MujocoPlant(Plant):
         [qpos, qvel] = S⁻¹ x, through a new :class:`MujocoForward` (kept alive with the integrator)."""
         import casadi as ca
 
-        from .mujoco_forward import MujocoForward
+        from flexarm_mj.engines.mujoco_forward import MujocoForward
 
         cb = MujocoForward(self.arm.S)
         S, S_inv = ca.DM(cb.S), ca.DM(np.linalg.inv(cb.S))
@@ -196,7 +196,7 @@ class MujocoPlant(Plant):
         return xdot, cb
 
     def cvodes_bind(self, cb, duration, progress, budget) -> None:
-        from .base import evaluation_budget
+        from flexarm_mj.engines.base import evaluation_budget
 
         cb.bind(self.arm, duration, progress, budget or evaluation_budget(duration))
 
@@ -218,7 +218,7 @@ class MujocoPlant(Plant):
 
     def compiled_unsupported(self, law, sch, options) -> str:
         """Why the sampled run has no compiled law here ("" when it has one)."""
-        from .compiled_loop import compiled_unsupported
+        from flexarm_mj.engines.compiled_loop import compiled_unsupported
 
         why = compiled_unsupported(law)
         if not why and (sch.n % sch.sample_every or sch.out_every % sch.sample_every):
@@ -230,7 +230,7 @@ class MujocoPlant(Plant):
     def compiled_run(self, law, sch, x0, options):
         """The compiled law between ``mj_step`` calls
         (:class:`~flexarm_mj.engines.compiled_mujoco.CompiledMujocoLoop`) and the run's info."""
-        from .compiled_mujoco import CompiledMujocoLoop
+        from flexarm_mj.engines.compiled_mujoco import CompiledMujocoLoop
 
         integrator = options.get("integrator", "implicitfast")
         arm = self.arm

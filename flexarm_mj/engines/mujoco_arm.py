@@ -10,10 +10,10 @@ import contextlib
 import mujoco
 import numpy as np
 
-from .. import mjcf
-from ..errors import ParameterError, SimulationError
-from ..params import ArmParams
-from ..statemap import StateMap
+from flexarm_mj.model import mjcf
+from flexarm_mj.errors import ParameterError, SimulationError
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.model.statemap import StateMap
 
 __all__ = ["MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x", "WARNINGS", "INTEGRATORS", "mujoco_messages", "prepare_arm",
            "configure_drive"]
@@ -36,9 +36,9 @@ class MujocoArm:
     Parameters
     ----------
     params : ArmParams, optional
-        Parameters the MJCF is generated from (:func:`flexarm_mj.mjcf.arm_xml`); default Table 1.
+        Parameters the MJCF is generated from (:func:`flexarm_mj.model.mjcf.arm_xml`); default Table 1.
     xml : str, optional
-        MJCF text to compile instead (must use the names of :mod:`flexarm_mj.mjcf`).
+        MJCF text to compile instead (must use the names of :mod:`flexarm_mj.model.mjcf`).
     assets : dict, optional
         Files the MJCF includes, name → bytes (the viewer's ``scene.xml`` includes the arm file).
     current_loop : float, optional
@@ -51,9 +51,9 @@ class MujocoArm:
     ----------
     model, data : mujoco.MjModel, mujoco.MjData
     statemap : StateMap
-        x ↔ (qpos, qvel) by joint name (:mod:`flexarm_mj.statemap`).
+        x ↔ (qpos, qvel) by joint name (:mod:`flexarm_mj.model.statemap`).
     qadr, vadr : dict[str, int]
-        qpos / qvel address of each joint of :data:`flexarm_mj.mjcf.JOINTS`.
+        qpos / qvel address of each joint of :data:`flexarm_mj.model.mjcf.JOINTS`.
     S : ndarray, shape (8, nq + nv)
         x = S @ [qpos, qvel] (``statemap.S``).
     S_inv : ndarray, shape (nq + nv, 8)

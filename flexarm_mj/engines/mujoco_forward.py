@@ -8,7 +8,7 @@ interface (called with CasADi matrices, a call costs ~40 µs instead of ~6).
 
 **Newton matrix.** CVODES' Newton iteration needs ∂ẇ/∂w. MuJoCo's own Jacobian would cost 8–16
 ``mj_forward`` calls by finite differences; instead the callback declares as its Jacobian the
-analytic model's (:func:`flexarm_mj.symbolic.model_function`, by automatic differentiation),
+analytic model's (:func:`flexarm_mj.model.symbolic.model_function`, by automatic differentiation),
 mapped to (qpos, qvel). The Newton matrix only steers the iteration (CVODES' modified Newton
 already reuses an old one over many steps); the residual it drives to zero, and the local-error
 test, use MuJoCo's ``qacc``, so the solution is MuJoCo's (``tests/test_mujoco.py`` checks this on
@@ -21,10 +21,10 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-from .. import symbolic
-from ..dynamics import CORRECTED
-from ..errors import ParameterError
-from .base import Progress, budget_message, failure
+from flexarm_mj.model import symbolic
+from flexarm_mj.model.dynamics import CORRECTED
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.engines.base import Progress, budget_message, failure
 
 __all__ = ["MujocoForward"]
 
@@ -43,11 +43,11 @@ class MujocoForward(ca.Callback):
     """MuJoCo's forward dynamics as a CasADi function ``qacc(a, p)``.
 
     Inputs: ``a = [qpos (4) [rad], qvel (4) [rad/s], u (2) [A], t [s]]`` and ``p`` (11,), the arm
-    parameters in :data:`flexarm_mj.symbolic.ARM_FIELDS` order. Output: ``qacc`` (4,) [rad/s²] from
+    parameters in :data:`flexarm_mj.model.symbolic.ARM_FIELDS` order. Output: ``qacc`` (4,) [rad/s²] from
     ``mj_forward`` of the arm bound by :meth:`bind` (``p`` and ``t`` are not used by the
     evaluation: ``t`` drives progress reports, ``p`` the Jacobian).
 
-    The declared Jacobian is the analytic model's (:func:`flexarm_mj.symbolic.model_function` of
+    The declared Jacobian is the analytic model's (:func:`flexarm_mj.model.symbolic.model_function` of
     the corrected model at ``p``) in MuJoCo's coordinates through the constant state map ``S``:
     the Newton matrix of the integrator, not a model of the arm.
 

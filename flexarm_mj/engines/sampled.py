@@ -21,9 +21,9 @@ import time
 
 import numpy as np
 
-from ..control.digital import is_sampled, schedule
-from ..errors import ParameterError
-from .base import DT_OUT, PROGRESS, Option, Progress, Stepper, Trajectory, check_state, one_of
+from flexarm_mj.control.digital import is_sampled, schedule
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.engines.base import DT_OUT, PROGRESS, Option, Progress, Stepper, Trajectory, check_state, one_of
 
 __all__ = ["SampledStepper", "HeldLoop", "LOOP"]
 
@@ -126,7 +126,7 @@ class SampledStepper(Stepper):
 
     def _compiled(self, plant, case, law, sch, dt_out, progress, held_options) -> Trajectory:
         """The compiled loop (:mod:`.compiled_loop`) on ``plant``: the records the Python loop makes."""
-        from .compiled_loop import LOOP_NOTE, outputs
+        from flexarm_mj.engines.compiled_loop import LOOP_NOTE, outputs
 
         report = Progress(progress, sch.n * sch.step)
         report.at(0.0)

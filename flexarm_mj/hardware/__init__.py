@@ -14,10 +14,10 @@ The control laws (:mod:`flexarm_mj.control`) read the sensors and command the dr
 here depends on a law.
 """
 
-from .armature import Armature, steady_speed
-from .drive import DRIVE_MODES, DriveParams, Hold, SplitDrive, lag_mean
-from .motor import DCMotorParams, check_profile
-from .sensors import DEFAULT_COUNTS, DEFAULT_CUTOFF, Sensors
+from flexarm_mj.hardware.armature import Armature, steady_speed
+from flexarm_mj.hardware.drive import DRIVE_MODES, DriveParams, Hold, SplitDrive, lag_mean
+from flexarm_mj.hardware.motor import DCMotorParams, check_profile
+from flexarm_mj.hardware.sensors import DEFAULT_COUNTS, DEFAULT_CUTOFF, Sensors
 
 __all__ = ["Armature", "steady_speed", "DriveParams", "SplitDrive", "Hold", "DRIVE_MODES", "lag_mean",
            "DCMotorParams", "check_profile", "Sensors", "DEFAULT_COUNTS", "DEFAULT_CUTOFF"]

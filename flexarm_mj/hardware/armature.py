@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ..params import check_number
+from flexarm_mj.model.params import check_number
 
 __all__ = ["Armature", "steady_speed"]
 

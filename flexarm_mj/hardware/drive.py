@@ -54,9 +54,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..params import check_number
-from .armature import Armature
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.params import check_number
+from flexarm_mj.hardware.armature import Armature
 
 __all__ = ["DriveParams", "SplitDrive", "Hold", "DRIVE_MODES", "plain", "lag_mean", "hold_form"]
 

@@ -15,10 +15,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..forms import MATH, NUMPY
-from ..params import check_number
-from .armature import Armature
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.forms import MATH, NUMPY
+from flexarm_mj.model.params import check_number
+from flexarm_mj.hardware.armature import Armature
 
 __all__ = ["DCMotorParams", "check_profile"]
 
@@ -78,7 +78,7 @@ class DCMotorParams(Armature):
             object.__setattr__(self, "profile", check_profile(self.profile, self.V_max))
 
     def form_values(self) -> tuple:
-        """The motor's numbers as a values vector (:mod:`flexarm_mj.forms`): (R, L, ke, V, ramp,
+        """The motor's numbers as a values vector (:mod:`flexarm_mj.model.forms`): (R, L, ke, V, ramp,
         V_max, i_max, then the profile's n times [s] and n voltages [V] if there is a profile)."""
         prof = self.profile or ()
         return (self.R, self.L, self.ke, self.V, self.ramp, self.V_max, self.i_max,

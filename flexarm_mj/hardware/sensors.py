@@ -36,9 +36,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..names import POS, VEL
-from ..params import check_number
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.names import POS, VEL
+from flexarm_mj.model.params import check_number
 
 __all__ = ["Sensors", "SensorRun", "DEFAULT_COUNTS", "DEFAULT_CUTOFF", "measure_form"]
 

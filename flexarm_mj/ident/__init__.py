@@ -6,8 +6,8 @@ identifiability), :mod:`.report` (markdown and figure), :mod:`.excitation` (reco
 experiment). ``docs/identification.md`` documents the format and the method.
 """
 
-from .fit import DEFAULT_FREE, identify
-from .log import LOG_VERSION, LabLog, read_log, write_log
-from .result import IdentResult
+from flexarm_mj.ident.fit import DEFAULT_FREE, identify
+from flexarm_mj.ident.log import LOG_VERSION, LabLog, read_log, write_log
+from flexarm_mj.ident.result import IdentResult
 
 __all__ = ["identify", "DEFAULT_FREE", "LabLog", "read_log", "write_log", "LOG_VERSION", "IdentResult"]

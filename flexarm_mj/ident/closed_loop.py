@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..api import simulate
-from ..cases import get_case
-from ..params import ArmParams
-from .excitation import run_experiment
-from .fit import DEFAULT_FREE, identify
-from .log import log_from_result
+from flexarm_mj.api import simulate
+from flexarm_mj.model.cases import get_case
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.ident.excitation import run_experiment
+from flexarm_mj.ident.fit import DEFAULT_FREE, identify
+from flexarm_mj.ident.log import log_from_result
 
 __all__ = ["DesignComparison", "compare_designs", "tracking_errors", "METRIC_WINDOW"]
 

@@ -16,13 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..api import simulate
-from ..cases import get_case
-from ..control import make_controller
-from ..control.lab import LabLaw
-from ..errors import ParameterError
-from ..params import ArmParams
-from .log import write_log
+from flexarm_mj.api import simulate
+from flexarm_mj.model.cases import get_case
+from flexarm_mj.control import make_controller
+from flexarm_mj.control.lab import LabLaw
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.ident.log import write_log
 
 __all__ = ["run_experiment", "record_log", "Multisine", "ExcitedLab", "MULTISINE_HZ"]
 

@@ -31,11 +31,11 @@ import time
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..forms import ARM_FIELDS, arm_vector
-from ..params import ArmParams
-from .log import LabLog, read_log
-from .result import IdentResult, identifiability
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.forms import ARM_FIELDS, arm_vector
+from flexarm_mj.model.params import ArmParams
+from flexarm_mj.ident.log import LabLog, read_log
+from flexarm_mj.ident.result import IdentResult, identifiability
 
 __all__ = ["identify", "check_setup", "DEFAULT_FREE", "DEFAULT_WINDOW", "DEFAULT_SUBSTEPS"]
 
@@ -90,7 +90,7 @@ class _Problem:
     """Windows of one log (every ``stride``-th of the whole windows), their data and the compiled replay."""
 
     def __init__(self, log: LabLog, free: tuple, M: int, substeps: int, stride: int = 1):
-        from .model import COMPILE_ABOVE, applied_currents, initial_state_map, window_function    # CasADi: when fitting
+        from flexarm_mj.ident.model import COMPILE_ABOVE, applied_currents, initial_state_map, window_function    # CasADi: when fitting
 
         self.log, self.free, self.substeps = log, free, substeps
         self.q = log.quantum
@@ -121,7 +121,7 @@ class _Problem:
 
     def evaluate(self, s: np.ndarray, pvec: np.ndarray):
         """Residuals r (nw, M, 4) [counts] and Jacobians (nw, M·4, 6), (nw, M·4, n_p) per window."""
-        from .model import call, w_inverses
+        from flexarm_mj.ident.model import call, w_inverses
 
         nw, M, nd = self.nw, self.M, self.nd
         x0 = s @ self.E.T                                        # (nw, 8)

@@ -39,8 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..fileio import atomic_path
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.fileio import atomic_path
 
 __all__ = ["LOG_VERSION", "COUNT_COLUMNS", "COMMAND_COLUMNS", "OPTIONAL_COLUMNS", "LabLog", "write_log", "read_log",
            "log_from_result", "commanded_currents"]

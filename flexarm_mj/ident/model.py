@@ -4,7 +4,7 @@ exact sensitivities, over windows that each start from a free state.
 One sample of the replay is ``substeps`` ROS2 steps (the analytic engine's L-stable W-method,
 :func:`flexarm_mj.engines.analytic.ros2_step`; its W from the Jacobian at the measured state of each
 sample, an input of the map: ROS2 is second order for any W) of
-:func:`flexarm_mj.symbolic.model_function` under the current the drive delivers: the command held
+:func:`flexarm_mj.model.symbolic.model_function` under the current the drive delivers: the command held
 over the sample (zero-order hold) reached through the drive's first-order current loop, applied as
 its exact mean over each step (:func:`applied_currents`), as the engines apply it. The
 sensitivities of the four encoder angles to the window's initial state and to the free
@@ -31,10 +31,10 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from ..engines.ros2 import ROS2_GAMMA, ros2_update
-from ..forms import ARM_FIELDS
-from ..hardware.drive import lag_mean
-from ..symbolic import model_function
+from flexarm_mj.engines.ros2 import ROS2_GAMMA, ros2_update
+from flexarm_mj.model.forms import ARM_FIELDS
+from flexarm_mj.hardware.drive import lag_mean
+from flexarm_mj.model.symbolic import model_function
 
 __all__ = ["FREE_STATES", "window_function", "sample_function", "jacobian_function", "w_inverses", "call", "COMPILE_ABOVE", "applied_currents", "initial_state_map", "GAMMA"]
 
@@ -163,7 +163,7 @@ def window_function(free: tuple, substeps: int, period: float, n_samples: int, n
     Inputs (per window, columns side by side): ``x0`` (8), ``S0`` (8·nd): the sensitivity of x0,
     ``U`` (2·substeps × (n_samples − 1)) the applied currents [A] of each step, ``W``
     (64 × (n_samples − 1)) the ROS2 matrices of each sample; shared by all windows: ``p`` (11) the
-    arm (:data:`~flexarm_mj.forms.ARM_FIELDS`). Outputs: ``X`` (8 × (n_samples − 1)) the states
+    arm (:data:`~flexarm_mj.model.forms.ARM_FIELDS`). Outputs: ``X`` (8 × (n_samples − 1)) the states
     after each sample and ``S`` (8·nd × (n_samples − 1)) their sensitivities
     (:func:`sample_function`, compiled once; the maps around it cost milliseconds).
     """

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fileio import save_figure
-from ..params import BOUNDS
+from flexarm_mj.model.fileio import save_figure
+from flexarm_mj.model.params import BOUNDS
 
 __all__ = ["report_markdown", "fit_figure", "ENCODERS"]
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..params import BOUNDS, ArmParams
+from flexarm_mj.model.params import BOUNDS, ArmParams
 
 __all__ = ["IdentResult", "identifiability", "NULL_DIRECTION_SD", "NULL_COMPONENT"]
 
@@ -161,13 +161,13 @@ class IdentResult:
 
     def report(self) -> str:
         """A markdown report: estimates, intervals, correlations, what is not identifiable and why."""
-        from .report import report_markdown
+        from flexarm_mj.ident.report import report_markdown
 
         return report_markdown(self)
 
     def figure(self, path):
         """Write the fit figure (measured vs replayed angles, residuals in counts) to ``path`` (PNG)."""
-        from .report import fit_figure
+        from flexarm_mj.ident.report import fit_figure
 
         return fit_figure(self, path)
 

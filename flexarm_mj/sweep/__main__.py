@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli_boundary: phase 1)
-    from flexarm_mj.cli_boundary import install
+if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli.boundary: phase 1)
+    from flexarm_mj.cli.boundary import install
 
     install("flexarm_mj.sweep")
 
@@ -60,15 +60,15 @@ def _quiet_dask() -> None:
 
 
 def main(argv=None) -> int:
-    """Run the sweep CLI; return the exit code (flexarm_mj.cli_boundary's boundary: one line, 2/1/130/143)."""
-    from ..cli_boundary import guarded
+    """Run the sweep CLI; return the exit code (flexarm_mj.cli.boundary's boundary: one line, 2/1/130/143)."""
+    from flexarm_mj.cli.boundary import guarded
 
     return guarded("flexarm_mj.sweep", _main, argv)
 
 
 def _main(argv) -> int:
-    from ..cli_boundary import OneLineParser
-    from ..errors import ParameterError
+    from flexarm_mj.cli.boundary import OneLineParser
+    from flexarm_mj.errors import ParameterError
 
     ap = OneLineParser(prog="python -m flexarm_mj.sweep", description="Run a sweep / Monte-Carlo "
                                  "spec on Dask distributed into a Parquet table.", epilog=EPILOG,
@@ -93,10 +93,10 @@ def _main(argv) -> int:
     if args.out is not None and not args.out.strip():
         raise ParameterError("--out is empty; give a folder")
     os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")   # Dask's own logs stay off stderr (and
-    from ..fileio import check_input_file                           # the workers', which inherit it)
-    from .figures import metric_label, write_figures
-    from .runner import run
-    from .spec import load_spec
+    from flexarm_mj.model.fileio import check_input_file                           # the workers', which inherit it)
+    from flexarm_mj.sweep.figures import metric_label, write_figures
+    from flexarm_mj.sweep.runner import run
+    from flexarm_mj.sweep.spec import load_spec
 
     check_input_file(args.spec, "spec")
     spec = load_spec(args.spec)
@@ -114,6 +114,6 @@ def _main(argv) -> int:
 
 
 if __name__ == "__main__":
-    from flexarm_mj.cli_boundary import run_cli
+    from flexarm_mj.cli.boundary import run_cli
 
     run_cli("flexarm_mj.sweep", _main)

@@ -6,12 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..fileio import save_figure
-from ..names import POS, STATE_NAMES
-from .keys import METRICS
-from .table import read_table
-from .units import UNITS, label
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.fileio import save_figure
+from flexarm_mj.names import POS, STATE_NAMES
+from flexarm_mj.sweep.keys import METRICS
+from flexarm_mj.sweep.table import read_table
+from flexarm_mj.sweep.units import UNITS, label
 
 __all__ = ["UNITS", "label", "metric_label", "cell_values", "heatmap", "histogram", "write_figures", "compare_heatmaps"]
 
@@ -142,7 +142,7 @@ def write_figures(out, spec, metrics=("e3",)) -> list[Path]:
             by = axes[0] if axes else (next(iter(spec.grid)) if spec.grid else None)
             paths.append(histogram(table, m, out / f"histogram_{m}.png", by=by, title=title))
     if spec.monte_carlo:           # the robustness report's figures (flexarm_mj.sweep.robustness_figures)
-        from .robustness_figures import write_robustness_figures
+        from flexarm_mj.sweep.robustness_figures import write_robustness_figures
 
         paths += write_robustness_figures(out, spec)
     return paths

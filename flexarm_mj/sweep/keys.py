@@ -46,10 +46,10 @@ def point_settings(spec, values: dict) -> dict:
         :func:`flexarm_mj.control.motor_applies`; else None), ``engine_options`` (the engine options the spec
         sets; the others keep their defaults), ``npz``.
     """
-    from .. import __version__, engines
-    from ..cases import get_case
-    from ..control import motor_applies
-    from ..hardware import DCMotorParams
+    from flexarm_mj import __version__, engines
+    from flexarm_mj.model.cases import get_case
+    from flexarm_mj.control import motor_applies
+    from flexarm_mj.hardware import DCMotorParams
 
     kinds = {k: spec.kind(k) for k in values}
     arm = get_case(spec.case).default_params().as_dict()

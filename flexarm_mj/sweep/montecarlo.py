@@ -24,7 +24,7 @@ from dataclasses import fields
 
 import numpy as np
 
-from ..errors import ParameterError
+from flexarm_mj.errors import ParameterError
 
 __all__ = ["DESIGN_NOMINAL", "NOISE_SEED", "REQUIREMENTS", "noise_seed", "parse_design", "check_design_applies",
            "parse_requirements", "derives_noise_seeds", "point_noise_seed", "relative_nominal"]
@@ -75,7 +75,7 @@ def point_noise_seed(spec, values: dict, index: int, sample: int) -> int:
 
 
 def _arm_fields() -> list[str]:
-    from ..params import ArmParams
+    from flexarm_mj.model.params import ArmParams
 
     return [f.name for f in fields(ArmParams)]
 
@@ -89,7 +89,7 @@ def parse_design(data: dict, fixed: dict, case: str, controller: str, grid: dict
     ``[grid]``/``[random]``, or a controller that is not designed on parameters (``gain = "paper"``:
     the paper's printed K).
     """
-    from ..cases import get_case
+    from flexarm_mj.model.cases import get_case
 
     if "design" in grid or "design" in data.get("random", {}):
         raise ParameterError("'design' is one setting of every point: give it under [fixed] (or as a [design] "
@@ -127,9 +127,9 @@ def parse_design(data: dict, fixed: dict, case: str, controller: str, grid: dict
 
 def check_design_applies(spec) -> None:
     """Build the controller once on the design parameters (a design its procedure refuses is bad input)."""
-    from ..cases import get_case
-    from ..control import make_controller
-    from ..params import ArmParams
+    from flexarm_mj.model.cases import get_case
+    from flexarm_mj.control import make_controller
+    from flexarm_mj.model.params import ArmParams
 
     if spec.design is None:
         return
@@ -149,7 +149,7 @@ def parse_requirements(data: dict, monte_carlo: bool) -> dict:
     Only a Monte-Carlo spec (``[random]``) writes the robustness report, so elsewhere the table is
     an error.
     """
-    from ..params import check_number
+    from flexarm_mj.model.params import check_number
 
     table = data.get("requirements")
     if table is None:
@@ -174,8 +174,8 @@ def relative_nominal(key: str, case: str) -> float:
     parameter (an ArmParams field) or the default motor field (``motor.<field>``)."""
     import dataclasses
 
-    from ..cases import get_case
-    from ..hardware import DCMotorParams
+    from flexarm_mj.model.cases import get_case
+    from flexarm_mj.hardware import DCMotorParams
 
     if key in _arm_fields():
         return float(getattr(get_case(case).default_params(), key))

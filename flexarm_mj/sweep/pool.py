@@ -12,7 +12,7 @@ address), one Dask task per call, and returns the results in the order of the ca
 
 from __future__ import annotations
 
-from .runner import DEFAULT_TIMEOUT, connect
+from flexarm_mj.sweep.runner import DEFAULT_TIMEOUT, connect
 
 __all__ = ["map_tasks"]
 

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fileio import write_json, write_text
-from .table import read_table
+from flexarm_mj.model.fileio import write_json, write_text
+from flexarm_mj.sweep.table import read_table
 
 __all__ = ["QUANTITIES", "AT_LIMIT", "REPORT_JSON", "REPORT_MD", "robustness", "describe", "render",
            "write_report"]
@@ -136,7 +136,7 @@ def robustness(table: dict, spec) -> dict:
 
 
 def _unit(key: str) -> str:
-    from .units import UNITS
+    from flexarm_mj.sweep.units import UNITS
 
     return f" {UNITS[key]}" if key in UNITS and UNITS[key] != "1" else ""
 
@@ -165,7 +165,7 @@ def describe(spec) -> dict:
     if noise or "noise" in spec.grid:
         noise_text += (", one noise seed per draw" if spec.derives_noise_seeds
                        else f", seed {spec.fixed.get('seed', 'per grid value')}")
-    from ..cases import get_case
+    from flexarm_mj.model.cases import get_case
 
     nominal = get_case(spec.case).default_params().as_dict()
     if spec.design is None:

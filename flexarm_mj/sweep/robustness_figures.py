@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fileio import save_figure
-from .robustness import QUANTITIES, describe
+from flexarm_mj.model.fileio import save_figure
+from flexarm_mj.sweep.robustness import QUANTITIES, describe
 
 __all__ = ["HISTOGRAMS", "ECDF", "histograms", "ecdfs", "write_robustness_figures"]
 
@@ -108,7 +108,7 @@ def ecdfs(table: dict, spec, path) -> Path:
 
 def write_robustness_figures(out, spec) -> list[Path]:
     """Both figures of a finished Monte-Carlo sweep in ``out``. Returns the paths."""
-    from .table import read_table
+    from flexarm_mj.sweep.table import read_table
 
     out = Path(out)
     table = read_table(out)

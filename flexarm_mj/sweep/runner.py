@@ -17,13 +17,13 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import ParameterError
-from ..fileio import write_json
-from .keys import METRICS
-from .worker import run_batch, warm_up
-from .spec import SweepSpec, load_spec, parse_spec
-from .table import CHUNKS, LOST, RESULTS, is_lost, merge, stored_rows, write_chunk
-from .tasks import Progress, batch_plan, deal
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.fileio import write_json
+from flexarm_mj.sweep.keys import METRICS
+from flexarm_mj.sweep.worker import run_batch, warm_up
+from flexarm_mj.sweep.spec import SweepSpec, load_spec, parse_spec
+from flexarm_mj.sweep.table import CHUNKS, LOST, RESULTS, is_lost, merge, stored_rows, write_chunk
+from flexarm_mj.sweep.tasks import Progress, batch_plan, deal
 
 __all__ = ["run", "SweepReport", "connect", "probe", "dashboard_link", "check_out", "check_bound", "WORKER_ENV",
            "WORKER_CONFIG", "DEFAULT_TIMEOUT", "SPEC_FILE", "ATTEMPTS"]
@@ -223,10 +223,10 @@ def _worker_lost(exc: BaseException) -> bool:
 
 def check_out(out) -> tuple[Path, list[Path]]:
     """``out`` as a writable output folder, created if missing (with the folders created, for
-    :func:`flexarm_mj.cli_boundary.remove_created_dirs`): checked before any cluster starts.
+    :func:`flexarm_mj.cli.boundary.remove_created_dirs`): checked before any cluster starts.
     Raises :class:`ParameterError` ('' , a file, a read-only folder)."""
-    from ..cli_boundary import prepare_out_dir
-    from ..errors import CliError
+    from flexarm_mj.cli.boundary import prepare_out_dir
+    from flexarm_mj.errors import CliError
 
     if not isinstance(out, (str, os.PathLike)) or not str(out).strip():
         raise ParameterError(f"out must be a folder path, got {out!r}")
@@ -350,7 +350,7 @@ def _remove_partial(out: Path, created: list) -> None:
     """Remove what a fresh sweep wrote into ``out`` (spec, chunks, table) and the folders it created."""
     import shutil
 
-    from ..cli_boundary import remove_created_dirs
+    from flexarm_mj.cli.boundary import remove_created_dirs
 
     for name in (RESULTS, SPEC_FILE):
         (out / name).unlink(missing_ok=True)
@@ -403,7 +403,7 @@ def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress,
         tw = time.perf_counter()
         warm = _warm(client, spec, todo, n_workers, say)
         timing["warmup_s"] = time.perf_counter() - tw
-        from .. import __version__ as version
+        from flexarm_mj import __version__ as version
 
         versions = {w["version"] for w in warm}
         if versions - {version}:
@@ -424,7 +424,7 @@ def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress,
         _close(client, cluster)
     counts = _counts(out)
     if spec.monte_carlo:       # the robustness report beside the table (flexarm_mj.sweep.robustness)
-        from .robustness import write_report
+        from flexarm_mj.sweep.robustness import write_report
 
         for path in write_report(out, spec):
             say(f"robustness: {path}")
@@ -505,7 +505,7 @@ def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict) -> int:
 
 
 def _counts(out: Path) -> dict:
-    from .table import read_table
+    from flexarm_mj.sweep.table import read_table
 
     status = read_table(out / RESULTS)["status"]
     return {s: int((status == s).sum()) for s in ("ok", "unstable", "error")}

@@ -23,7 +23,7 @@ Spec format (see ``docs/sweeps.md``)::
 
 Keys of ``[fixed]``, ``[grid]`` and ``[random]`` (one naming, checked before anything runs):
 
-- an :class:`~flexarm_mj.params.ArmParams` field (``M1 M2 L1 L2 g kt ks bs ka bv J``, SI units);
+- an :class:`~flexarm_mj.model.params.ArmParams` field (``M1 M2 L1 L2 g kt ks bs ka bv J``, SI units);
 - a controller option: ``gain``, ``point``, ``current_limit`` [A] and the controller's own
   (:attr:`flexarm_mj.control.registry.Entry.options`, e.g. ``feedforward``, ``integral_sign``);
 - a motor field of the ``voltage`` controller as ``motor.<field>`` (a
@@ -52,8 +52,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ParameterError
-from .montecarlo import check_design_applies, parse_design, parse_requirements, relative_nominal
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.sweep.montecarlo import check_design_applies, parse_design, parse_requirements, relative_nominal
 
 __all__ = ["SweepSpec", "Point", "DISTRIBUTIONS", "MAX_POINTS", "load_spec", "parse_spec"]
 
@@ -118,14 +118,14 @@ class SweepSpec:
     def inputs(self) -> list[str]:
         """Names of the input columns: the grid keys, the random keys, then ``noise_seed`` when the
         points get derived noise seeds (:mod:`flexarm_mj.sweep.montecarlo`)."""
-        from .montecarlo import NOISE_SEED
+        from flexarm_mj.sweep.montecarlo import NOISE_SEED
 
         return list(self.grid) + list(self.random) + ([NOISE_SEED] if self.derives_noise_seeds else [])
 
     @property
     def derives_noise_seeds(self) -> bool:
         """Whether each point with sensor noise gets its own seed (``noise`` set, ``seed`` not)."""
-        from .montecarlo import derives_noise_seeds
+        from flexarm_mj.sweep.montecarlo import derives_noise_seeds
 
         return derives_noise_seeds(self.fixed, self.grid)
 
@@ -145,8 +145,8 @@ class SweepSpec:
 
     def points(self) -> list[Point]:
         """Every point, in table order (the grid in the spec's key order, the draws fastest)."""
-        from .keys import point_key, point_settings
-        from .montecarlo import NOISE_SEED, point_noise_seed
+        from flexarm_mj.sweep.keys import point_key, point_settings
+        from flexarm_mj.sweep.montecarlo import NOISE_SEED, point_noise_seed
 
         draws = self.draws()
         out = []
@@ -188,10 +188,10 @@ class SweepSpec:
 
 def classify(key: str, controller: str, engine: str, case: str) -> str:
     """Kind of a sweep key ("arm", "controller", "motor", "engine"); ParameterError if unknown."""
-    from .. import engines
-    from ..control import REGISTRY, motor_applies
-    from ..hardware import DCMotorParams
-    from ..params import ArmParams
+    from flexarm_mj import engines
+    from flexarm_mj.control import REGISTRY, motor_applies
+    from flexarm_mj.hardware import DCMotorParams
+    from flexarm_mj.model.params import ArmParams
 
     arm = [f.name for f in fields(ArmParams)]
     ctrl = list(_COMMON_CONTROLLER) + [o for o in REGISTRY[controller].options if o != "motor"]
@@ -207,8 +207,8 @@ def classify(key: str, controller: str, engine: str, case: str) -> str:
 
 def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a sweep spec from a TOML file (ParameterError on any problem; a FIFO,
-    device or file over :data:`flexarm_mj.fileio.INPUT_MAX_BYTES` is refused unread)."""
-    from ..fileio import check_input_file
+    device or file over :data:`flexarm_mj.model.fileio.INPUT_MAX_BYTES` is refused unread)."""
+    from flexarm_mj.model.fileio import check_input_file
 
     path = Path(path)
     if path.exists():
@@ -243,18 +243,18 @@ def _flatten(table: dict, what: str, is_leaf) -> dict:
 
 
 def _number(what: str, v, rule: str = "finite") -> float:
-    from ..params import check_number
+    from flexarm_mj.model.params import check_number
 
     return check_number("sweep setting", what, v, rule)
 
 
 def parse_spec(data: dict) -> SweepSpec:
     """Validate a spec given as a dict (the parsed TOML); return the :class:`SweepSpec`."""
-    from .. import engines
-    from ..cases import get_case
-    from ..control import check_compatible
-    from ..dynamics import resolve_model
-    from ..metrics import metric_window
+    from flexarm_mj import engines
+    from flexarm_mj.model.cases import get_case
+    from flexarm_mj.control import check_compatible
+    from flexarm_mj.model.dynamics import resolve_model
+    from flexarm_mj.model.metrics import metric_window
 
     unknown = sorted(set(data) - _TOP)
     if unknown:
@@ -340,7 +340,7 @@ def _check_output_budget(spec: SweepSpec) -> None:
     """Every point's output grid within the budget a single run has (as ``python -m flexarm_mj.run``
     refuses up front): ``duration = 1e7`` or ``dt_out = 1e-12`` is a ParameterError, not a table of
     ``error`` rows."""
-    from ..engines.base import output_grid
+    from flexarm_mj.engines.base import output_grid
 
     values = spec.fixed.get("dt_out", spec.grid.get("dt_out"))
     dts = (values if isinstance(values, list) else [values]) if values is not None else [1e-3]
@@ -382,12 +382,12 @@ def _check_values(spec: SweepSpec) -> None:
     Values drawn in ``[random]`` are not checked here: a draw outside a parameter's range becomes a
     row with status ``error``.
     """
-    from .. import engines
-    from ..cases import get_case
-    from ..control import make_controller
-    from ..dynamics import resolve_model
-    from ..hardware import DCMotorParams
-    from ..params import ArmParams
+    from flexarm_mj import engines
+    from flexarm_mj.model.cases import get_case
+    from flexarm_mj.control import make_controller
+    from flexarm_mj.model.dynamics import resolve_model
+    from flexarm_mj.hardware import DCMotorParams
+    from flexarm_mj.model.params import ArmParams
 
     eng = engines.engine_options(spec.engine)
     values = {k: [v] for k, v in spec.fixed.items()} | dict(spec.grid)

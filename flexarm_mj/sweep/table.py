@@ -30,9 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fileio import TMP_PREFIX, atomic_path
-from .keys import METRICS
-from .montecarlo import NOISE_SEED
+from flexarm_mj.model.fileio import TMP_PREFIX, atomic_path
+from flexarm_mj.sweep.keys import METRICS
+from flexarm_mj.sweep.montecarlo import NOISE_SEED
 
 __all__ = ["RESULTS", "CHUNKS", "LOST", "columns", "write_chunk", "stored_rows", "is_lost", "merge", "read_table",
            "schema"]

@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 
 
-from .keys import METRICS, point_key
+from flexarm_mj.sweep.keys import METRICS, point_key
 
 __all__ = ["run_point", "run_batch", "warm_up"]
 
@@ -23,10 +23,11 @@ def run_point(settings: dict, npz_dir: str | None = None) -> dict:
     metrics). The run is a plain :func:`flexarm_mj.simulate` call: on the analytic engine its
     default path (CVODES on the compiled closed loop), the fastest per core (``docs/sweeps.md``).
     """
-    from .. import metrics, simulate
-    from ..hardware import DCMotorParams
-    from ..errors import SimulationError
-    from ..params import ArmParams
+    from flexarm_mj.model import metrics
+    from flexarm_mj import simulate
+    from flexarm_mj.hardware import DCMotorParams
+    from flexarm_mj.errors import SimulationError
+    from flexarm_mj.model.params import ArmParams
 
     row = {m: float("nan") for m in METRICS}
     t0 = time.perf_counter()
@@ -80,7 +81,7 @@ def _integers(controller: str, options: dict) -> dict:
     integers: the settings hold every number as a float (so that 400 and 400.0 are one key)."""
     import inspect
 
-    from ..control import REGISTRY
+    from flexarm_mj.control import REGISTRY
 
     out = dict(options)
     try:
@@ -126,10 +127,10 @@ def warm_up(engine: str, candidates: list | None = None) -> dict:
         ``version`` (the worker's package version) and ``point_s`` (the time of one point [s], NaN
         without candidates): the driver sizes the tasks with it.
     """
-    from .. import __version__, simulate
+    from flexarm_mj import __version__, simulate
 
     if engine != "analytic":
-        from .. import engines
+        from flexarm_mj import engines
 
         engines.plant_class(engine)
     simulate("case1", "pd", duration=0.01, dt_out=0.005)

@@ -1,0 +1,197 @@
+"""Argument types and option groups of the command line (``python -m flexarm_mj.run``).
+
+Each converter turns a bad value into one ``argparse`` error line (exit 2); the lab group's flags
+are checked against the lab controller before any run (:func:`check_lab`). Nothing here imports
+more than the standard library at module level: the parsers are built before the package's
+heavy parts load (:func:`controllers` reads :mod:`flexarm_mj.control.catalogue`, not the registry).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from types import SimpleNamespace
+
+from flexarm_mj.model.budgets import MAX_PHYSICS_STEPS, MAX_RATE, rate_problem, steps_problem
+from flexarm_mj.errors import CliError
+
+__all__ = ["positive_float", "nonnegative_float", "integer", "encoder_counts", "parse_voltage_profile",
+           "LAB_FLAGS", "lab_options", "engine_options", "add_lab_flags", "check_lab", "controllers", "check_budget",
+           "MAX_RATE", "MAX_PHYSICS_STEPS"]
+
+
+def controllers() -> dict:
+    """Controller name → its description (``summary``, ``cases``, ``sampled``, ...) for a parser's
+    choices and help: :mod:`flexarm_mj.control.catalogue` (no heavy import), or, when ``FLEXARM_MJ_PLUGINS``
+    names a user's controllers, the registry with them loaded."""
+    if os.environ.get("FLEXARM_MJ_PLUGINS", "").strip():
+        from flexarm_mj.control import REGISTRY
+        from flexarm_mj.control.registry import load_plugins
+
+        load_plugins()
+        return dict(REGISTRY)
+    from flexarm_mj.control.catalogue import CONTROLLERS
+
+    return {name: SimpleNamespace(name=name, **{"options": (), "paper": False, "sampled": False, **info})
+            for name, info in CONTROLLERS.items()}
+
+
+def positive_float(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {text!r}")
+        return v
+
+    return conv
+
+
+def parse_voltage_profile(text: str) -> tuple:
+    """``"t0:V0,t1:V1,..."`` → ((t0, V0), (t1, V1), ...) [s, V] (checked later against V_max)."""
+    pts = []
+    for item in text.split(","):
+        t, sep, v = item.strip().partition(":")
+        try:
+            if not sep:
+                raise ValueError
+            pts.append((float(t), float(v)))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--voltage-profile must be 't:V' pairs separated by commas "
+                                             f"(e.g. 0:0,60:34), got {item.strip()!r}") from None
+    return tuple(pts)
+def nonnegative_float(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v) or v < 0:
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number >= 0, got {text!r}")
+        return v
+
+    return conv
+
+
+def encoder_counts(text):
+    if text.lower() in ("none", "ideal"):
+        return "none"
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--encoder-counts must be an integer >= 2 or 'none', got {text!r}") from None
+    if v < 2:
+        raise argparse.ArgumentTypeError(f"--encoder-counts must be an integer >= 2 or 'none', got {text!r}")
+    return v
+
+
+def integer(name, low: int | None = None):
+    """An integer (``>= low`` when given)."""
+    def conv(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if low is not None and v < low:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {low}, got {text!r}")
+        return v
+
+    return conv
+
+
+
+
+def rate(text):
+    v = positive_float("--rate")(text)
+    problem = rate_problem(v, "--rate")
+    if problem:
+        raise argparse.ArgumentTypeError(problem)
+    return v
+
+
+def check_budget(args, engines) -> None:
+    """``--dt`` applies where it is used and within the step budget: the MuJoCo engine's physics
+    step (the analytic plant has none: with ``--engine analytic`` it is an error, not ignored)."""
+    if args.dt is None:
+        return
+    if "mujoco" not in engines:
+        raise CliError("--dt is the MuJoCo physics step; the analytic engine has none (use --engine mujoco or both)")
+    problem = steps_problem(args.duration, args.dt, "raise --dt or shorten --duration")
+    if problem:
+        raise CliError(problem)
+
+
+#: CLI flag → option of controller "lab" (parsed value, or None when not given).
+LAB_FLAGS = {"rate": "rate", "i_max": "i_max", "v_max": "V_max", "encoder_counts": "encoder_counts",
+             "noise": "noise", "seed": "seed", "start_time": "start_time", "delay": "delay",
+             "velocity_cutoff": "velocity_cutoff", "ideal_current_loop": "drive"}
+
+
+def lab_options(args, engine: str) -> dict:
+    """The ``simulate`` options of the lab flags that were given."""
+    opts = {LAB_FLAGS[k]: getattr(args, k) for k in LAB_FLAGS if getattr(args, k, None) is not None}
+    if opts.get("encoder_counts") == "none":
+        opts["encoder_counts"] = None          # ideal sensors
+    if args.delay is False:
+        opts.pop("delay", None)
+    if opts.pop("drive", False):
+        from flexarm_mj.hardware.drive import DriveParams
+
+        opts["drive"] = DriveParams(lag=False)     # an ideal current loop (the design may then chatter)
+    return opts
+
+
+def engine_options(args, engine: str) -> dict:
+    """The ``simulate`` engine options of the flags given: ``--method``, and ``--dt`` on MuJoCo (its
+    physics step, of mj_step or of a sampled law's loop; the analytic plant has none)."""
+    opts = {} if args.method is None else {"method": args.method}
+    if engine == "mujoco" and args.dt is not None:
+        opts["dt"] = args.dt
+    return opts
+
+
+def add_lab_flags(ap) -> None:
+    g = ap.add_argument_group("lab controller (--controller lab)")
+    g.add_argument("--rate", type=rate, metavar="HZ", help=f"sample rate [Hz] (default 1000; at most {MAX_RATE:g})")
+    g.add_argument("--i-max", type=positive_float("--i-max"), metavar="A", help="drive current limit [A] (30)")
+    g.add_argument("--v-max", type=positive_float("--v-max"), metavar="V",
+                   help="voltage limit [V]: of the lab drives (48), or of case3's motor 2 (24; the profile must stay within it)")
+    g.add_argument("--encoder-counts", type=encoder_counts, metavar="N",
+                   help="encoder counts per revolution, or 'none' for ideal sensors (default 262144)")
+    g.add_argument("--noise", type=nonnegative_float("--noise"), metavar="COUNTS",
+                   help="encoder noise σ [counts] (default 0)")
+    g.add_argument("--seed", type=integer("--seed", 0), help="noise seed (default 0)")
+    g.add_argument("--start-time", type=positive_float("--start-time"), metavar="S",
+                   help="smooth start: blend from rest into the reference over S seconds (default 3)")
+    g.add_argument("--delay", action="store_true", help="one-sample computation delay")
+    g.add_argument("--velocity-cutoff", type=positive_float("--velocity-cutoff"), metavar="HZ",
+                   help="cutoff of the encoders' velocity filter [Hz] (default 10)")
+    g.add_argument("--ideal-current-loop", action="store_true",
+                   help="design for and simulate an ideal current loop (default: the 2 kHz loop through 2 mH)")
+
+
+def check_lab(args, fm, case, params, controllers) -> None:
+    """Lab flags only with the lab controller; build its design now, so that unreachable limits,
+    bad rates or a physics step not dividing the period fail before anything runs or is written."""
+    shared = ("delay", "v_max") if args.case == "case3" else ("delay",)   # --v-max also sets case3's motor 2
+    given = [f"--{k.replace('_', '-')}" for k in LAB_FLAGS if k not in shared and getattr(args, k) is not None]
+    given = [g for g in given if g != "--ideal-current-loop"]
+    given += [f for f, on in (("--delay", args.delay), ("--ideal-current-loop", args.ideal_current_loop)) if on]
+    if "lab" not in controllers:
+        if given:
+            raise CliError(f"{', '.join(given)}: for --controller lab only")
+        return
+    from flexarm_mj.control.digital import schedule
+
+    opts = lab_options(args, "analytic")
+    if getattr(args, "motor", None) is not None:          # case 3: motor 2's source (--voltage-profile, --v-max)
+        opts["motor"] = args.motor
+    fm.make_controller("lab", params, reference=case.reference, start_pose=tuple(case.x0[0::2]), **opts)
+    rate = opts.get("rate", 1000.0)
+    schedule(args.duration, 1.0 / rate, 1e-3, step=args.dt)   # the MuJoCo physics step (None: min(period, dt_out))
+    if args.dt is None:
+        from flexarm_mj.engines.mujoco import default_dt
+        schedule(args.duration, 1.0 / rate, 1e-3, step=default_dt(1.0 / rate))

@@ -1,0 +1,164 @@
+"""Command line: identify the arm from a lab log, or record one.
+
+Identify (writes ``identified.toml``, loadable with ``run --params``, ``report.md`` and ``fit.png``)::
+
+  python -m flexarm_mj identify LOG.csv --free ks,bs,ka,bv,M2 --params known.toml --out DIR
+
+Record an experiment (the lab controller designed on the nominal arm, run on a plant)::
+
+  python -m flexarm_mj identify --record case2 --engine mujoco --noise 1 --seed 3 --out log.csv \\
+      [--plant truth.toml] [--duration 20] [--multisine 2]
+
+A bad log (missing column, t not increasing or not uniform, NaN, counts that are not integers,
+another resolution with ``--counts``, an empty file) is one line on stderr, exit 2, and nothing is
+written (the log is read and checked before the output folder is touched). Exit codes:
+:mod:`flexarm_mj.cli.boundary`.
+"""
+
+from __future__ import annotations
+
+if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli.boundary: phase 1)
+    from flexarm_mj.cli.boundary import install
+
+    install("flexarm_mj identify")
+
+import sys
+import types
+
+from flexarm_mj.cli.boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
+from flexarm_mj.cli.flags import integer, nonnegative_float, positive_float
+from flexarm_mj.errors import CliError
+
+__all__ = ["main", "build_parser"]
+
+
+def build_parser() -> OneLineParser:
+    ap = OneLineParser(prog="python -m flexarm_mj identify",
+                       description="Identify the arm's parameters from a lab log (or record a log with --record).")
+    ap.add_argument("log", nargs="?", metavar="LOG", help="the lab log (.csv or .npz; docs/identification.md)")
+    ap.add_argument("--out", required=True, metavar="DIR|FILE",
+                    help="output folder (identify) or log file .csv/.npz (--record)")
+    ap.add_argument("--free", default="ks,bs,ka,bv,M2", metavar="NAMES",
+                    help="parameters to identify, comma-separated (default ks,bs,ka,bv,M2)")
+    ap.add_argument("--params", metavar="FILE.toml",
+                    help="known parameters and starting point (name = value; variant = ...; default Table 1)")
+    ap.add_argument("--window", type=positive_float("--window"), metavar="S", help="window length [s] (default 0.5)")
+    ap.add_argument("--counts", type=integer("--counts"), metavar="N",
+                    help="the encoder resolution expected [counts per revolution]; a log of another is refused")
+    g = ap.add_argument_group("recording (--record)")
+    g.add_argument("--record", choices=("case1", "case2"), help="record a log of this case instead of identifying")
+    g.add_argument("--engine", choices=("mujoco", "analytic"), help="the plant's engine (default mujoco)")
+    g.add_argument("--plant", metavar="FILE.toml", help="the plant's parameters (default: the case's nominal arm)")
+    g.add_argument("--noise", type=nonnegative_float("--noise"), metavar="COUNTS",
+                   help="encoder noise σ [counts] (default 1)")
+    g.add_argument("--seed", type=integer("--seed"), help="noise seed (default 0)")
+    g.add_argument("--duration", type=positive_float("--duration"), metavar="S", help="length of the record [s] (20)")
+    g.add_argument("--multisine", type=nonnegative_float("--multisine"), metavar="A",
+                   help="add a multisine of this peak [A] to the commands after the start (default 0: none)")
+    ap.add_argument("--quiet", action="store_true", help="print nothing on success")
+    return ap
+
+
+def main(argv=None) -> int:
+    """Run the command line with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
+    return guarded("flexarm_mj identify", _main, sys.argv[1:] if argv is None else list(argv))
+
+
+_RECORD_ONLY = ("engine", "plant", "noise", "seed", "duration", "multisine")
+_IDENTIFY_ONLY = ("window", "counts")
+
+
+def _main(argv: list[str]) -> int:
+    args = build_parser().parse_args(argv)
+    if args.record:
+        if args.log is not None:
+            raise CliError("give either a LOG to identify or --record CASE, not both")
+        bad = [f"--{k}" for k in _IDENTIFY_ONLY if getattr(args, k) is not None]
+        if bad or args.free != "ks,bs,ka,bv,M2":
+            raise CliError(f"{', '.join(bad) or '--free'} does not apply to --record")
+        return _record(args)
+    if args.log is None:
+        raise CliError("give a LOG to identify (or --record CASE to record one)")
+    bad = [f"--{k}" for k in _RECORD_ONLY if getattr(args, k) is not None]
+    if bad:
+        raise CliError(f"{', '.join(bad)} applies to --record only")
+    return _identify(args)
+
+
+def _say(args, *lines) -> None:
+    if not args.quiet:
+        print(*lines, sep="\n", flush=True)
+
+
+def _record(args) -> int:
+    from pathlib import Path
+
+    import flexarm_mj as fm
+    from flexarm_mj.ident.excitation import record_log
+
+    out = Path(args.out)
+    if out.suffix.lower() not in (".csv", ".npz"):
+        raise CliError(f"--out {args.out!r}: with --record, the log file must end in .csv or .npz")
+    if out.is_dir():
+        raise CliError(f"--out {args.out!r} is a folder; with --record give a log file name")
+    case = fm.get_case(args.record)
+    nominal = case.default_params()
+    design = fm.load_params(args.params, nominal) if args.params else nominal
+    plant = fm.load_params(args.plant, nominal) if args.plant else design
+    path = record_log(out, args.record, engine=args.engine or "mujoco", plant=plant, design=design,
+                      duration=args.duration or 20.0, noise=1.0 if args.noise is None else args.noise,
+                      seed=args.seed or 0, multisine=args.multisine or 0.0)
+    _say(args, f"log written: {path}")
+    return 0
+
+
+def _identify(args) -> int:
+    import flexarm_mj as fm
+    from flexarm_mj.model.fileio import write_json, write_text
+    from flexarm_mj.ident import identify, read_log
+
+    log = read_log(args.log, counts_per_rev=args.counts)       # every check before any output
+    params0 = fm.load_params(args.params) if args.params else fm.ArmParams()
+    free = tuple(s.strip() for s in args.free.split(",") if s.strip())
+    opts = {} if args.window is None else {"window": args.window}
+    from flexarm_mj.ident.fit import check_setup
+
+    check_setup(log, free, params0, **opts)
+    out, created = prepare_out_dir(args.out)
+    written = []
+    try:
+        res = identify(log, free, params0, **opts)
+        written.append(write_text(out / "identified.toml", res.to_toml()))
+        written.append(write_text(out / "report.md", res.report()))
+        written.append(res.figure(out / "fit.png"))
+        written.append(write_json(out / "identification.json", res.as_dict()))
+    except BaseException:
+        if not written:
+            remove_created_dirs(created)
+        raise
+    _say(args, res.verdict(), *[f"  {k} = {res.values[k]:.8g} ± {res.stderr[k]:.3g}"
+                                f"{'' if res.identifiable[k] else '  (not identifiable)'}" for k in res.free],
+         "files written:", *[f"  {p}" for p in written])
+    return 0
+
+
+class _CallableModule(types.ModuleType):
+    """This module, callable as :func:`flexarm_mj.ident.identify`.
+
+    Why: ``flexarm_mj.identify`` names both the function (the package's face) and this command
+    line (``python -m flexarm_mj identify``); importing a submodule rebinds the package attribute to
+    the module, so the module forwards a call to the function and ``fm.identify(log, ...)`` works
+    whichever of the two the attribute holds.
+    """
+
+    def __call__(self, *args, **kwargs):
+        from flexarm_mj.ident import identify
+
+        return identify(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
+
+
+if __name__ == "__main__":
+    run_cli("flexarm_mj identify", _main)
