@@ -47,7 +47,7 @@ def __getattr__(name: str):
     if where is not None:
         module, attr = where if isinstance(where, tuple) else (where, name)
         value = getattr(importlib.import_module(f".{module}", __name__), attr)
-        globals()[name] = value          # (importing the module flexarm_mj.analyze replaces it: callable too)
+        globals()[name] = value
         return value
     if not name.startswith("__"):
         try:

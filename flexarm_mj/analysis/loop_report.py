@@ -1,6 +1,6 @@
 """A :class:`~.loop.LoopAnalysis` as a Markdown report and two figures (Bode per loop, poles).
 
-Data in, text and matplotlib figures out: the command line (:mod:`flexarm_mj.analyze`) writes
+Data in, text and matplotlib figures out: the command line (:mod:`flexarm_mj.cli.analyze`) writes
 them (atomically) and nothing here touches the file system.
 """
 

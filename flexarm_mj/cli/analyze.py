@@ -6,10 +6,6 @@ table), ``bode.png`` (the loop transfer of each motor, margins marked), ``poles.
 Markdown. Exit codes as every tool of the package (:mod:`flexarm_mj.cli.boundary`): 0 ok, 2 bad
 input or a controller/case with no linear analysis (one line on stderr, nothing written), 130/143
 interrupted.
-
-Importing this module as ``flexarm_mj.analyze`` binds it as the package attribute of that name,
-where the function :func:`flexarm_mj.analysis.loop.analyze` lives; so the module is callable as
-that function (``fm.analyze(case, controller, ...)`` works whichever the attribute holds).
 """
 
 from __future__ import annotations
@@ -21,7 +17,6 @@ if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli.b
 
 import argparse
 import sys
-import types
 
 from flexarm_mj.cli.boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
 from flexarm_mj.cli.flags import controllers
@@ -103,17 +98,6 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point: the error boundary of :func:`flexarm_mj.cli.boundary.guarded` around the analysis."""
     return guarded("flexarm_mj analyze", _body, sys.argv[1:] if argv is None else list(argv))
 
-
-class _CallableModule(types.ModuleType):
-    """This module, callable as :func:`flexarm_mj.analysis.loop.analyze` (see the module docstring)."""
-
-    def __call__(self, *args, **kwargs):
-        from flexarm_mj.analysis.loop import analyze
-
-        return analyze(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
 
 if __name__ == "__main__":
     run_cli("flexarm_mj analyze", _body)

@@ -23,7 +23,6 @@ if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli.b
     install("flexarm_mj identify")
 
 import sys
-import types
 
 from flexarm_mj.cli.boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
 from flexarm_mj.cli.flags import integer, nonnegative_float, positive_float
@@ -140,24 +139,6 @@ def _identify(args) -> int:
                                 f"{'' if res.identifiable[k] else '  (not identifiable)'}" for k in res.free],
          "files written:", *[f"  {p}" for p in written])
     return 0
-
-
-class _CallableModule(types.ModuleType):
-    """This module, callable as :func:`flexarm_mj.ident.identify`.
-
-    Why: ``flexarm_mj.identify`` names both the function (the package's face) and this command
-    line (``python -m flexarm_mj identify``); importing a submodule rebinds the package attribute to
-    the module, so the module forwards a call to the function and ``fm.identify(log, ...)`` works
-    whichever of the two the attribute holds.
-    """
-
-    def __call__(self, *args, **kwargs):
-        from flexarm_mj.ident import identify
-
-        return identify(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
 
 
 if __name__ == "__main__":
