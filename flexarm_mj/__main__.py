@@ -9,7 +9,7 @@ import sys
 #: Command name → the module whose ``__main__`` block runs it.
 COMMANDS = {
     "run": "flexarm_mj.cli.run", "analyze": "flexarm_mj.cli.analyze", "identify": "flexarm_mj.cli.identify",
-    "view": "flexarm_mj.cli.view", "sweep": "flexarm_mj.sweep", "mjcf": "flexarm_mj.model.mjcf",
+    "view": "flexarm_mj.cli.view", "sweep": "flexarm_mj.sweep", "mjcf": "flexarm_mj.cli.mjcf",
 }
 USAGE = "usage: python -m flexarm_mj {" + ",".join(COMMANDS) + "} [ARGS ...]   (COMMAND --help for its options)"
 

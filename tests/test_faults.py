@@ -24,7 +24,7 @@ import flexarm_mj as fm
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""), MUJOCO_GL="egl")
 HEAVY = ("scipy", "casadi", "mujoco", "matplotlib", "distributed", "dask", "pyarrow", "rerun", "mediapy")
-CLIS = ("flexarm_mj.cli.run", "flexarm_mj.sweep", "flexarm_mj.model.mjcf", "flexarm_mj.cli.view", "flexarm_mj.cli.analyze")
+CLIS = ("flexarm_mj.cli.run", "flexarm_mj.sweep", "flexarm_mj.cli.mjcf", "flexarm_mj.cli.view", "flexarm_mj.cli.analyze")
 
 
 def files_in(folder: Path) -> list[str]:
@@ -235,7 +235,7 @@ def test_cause_7_8_sweep_flags_refused_up_front(tmp_path, capsys, flag):
 # -- cause 10: FIFOs, devices and huge files as inputs ----------------------------------------------
 @pytest.mark.parametrize("kind", ["fifo", "device", "huge"])
 def test_cause10_inputs_that_are_not_small_regular_files(tmp_path, capsys, kind):
-    from flexarm_mj.model import mjcf
+    from flexarm_mj.cli import mjcf
     from flexarm_mj.cli import run
     from flexarm_mj.sweep.__main__ import main as sweep_main
 
@@ -257,7 +257,7 @@ def test_cause10_inputs_that_are_not_small_regular_files(tmp_path, capsys, kind)
 
 # -- cause 12: mjcf's boundary ----------------------------------------------------------------------
 def test_cause12_mjcf_out_that_cannot_be_written(tmp_path, capsys):
-    from flexarm_mj.model import mjcf
+    from flexarm_mj.cli import mjcf
 
     a_file = tmp_path / "f"
     a_file.write_text("x")
@@ -270,7 +270,7 @@ def test_cause12_mjcf_out_that_cannot_be_written(tmp_path, capsys):
 
 
 def test_cause12_mjcf_writes_both_files_or_neither(tmp_path, monkeypatch, capsys):
-    from flexarm_mj.model import mjcf
+    from flexarm_mj.cli import mjcf
 
     real = Path.write_text
 

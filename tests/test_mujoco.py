@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
+from flexarm_mj.cli import mjcf as mjcf_cli
 from flexarm_mj.model import dynamics, mjcf
 from flexarm_mj.model.fileio import TMP_PREFIX
 from flexarm_mj.names import POS
@@ -88,20 +89,20 @@ def test_current_motor_class_is_not_named_like_the_native_dcmotor():
 
 def test_write_models_cli_out_dir_atomic(tmp_path, capsys):
     out = tmp_path / "models"
-    assert mjcf.main(["--out", str(out)]) == 0
+    assert mjcf_cli.main(["--out", str(out)]) == 0
     assert (out / "flexarm.xml").read_text(encoding="utf-8") == mjcf.arm_xml(P)
     assert (out / "scene.xml").read_text(encoding="utf-8") == mjcf.scene_xml(P)
     assert not list(out.glob(TMP_PREFIX + "*"))
     assert str(out / "flexarm.xml") in capsys.readouterr().out
     v = tmp_path / "v"
-    assert mjcf.main(["--out", str(v), "--variant", "L2_0.05_M2_1"]) == 0
+    assert mjcf_cli.main(["--out", str(v), "--variant", "L2_0.05_M2_1"]) == 0
     assert (v / "flexarm.xml").read_text(encoding="utf-8") == mjcf.arm_xml(fm.variant("L2_0.05_M2_1"))
     # bad input: one line on stderr, exit 2, nothing written
     bad = tmp_path / "bad"
     for argv in (["--out", str(bad), "--variant", "nope"], ["--out", str(bad), "--bogus"],
                  ["--out", str(bad), "--params", str(tmp_path / "missing.toml")]):
         try:
-            code = mjcf.main(argv)
+            code = mjcf_cli.main(argv)
         except SystemExit as exc:
             code = exc.code
         err = capsys.readouterr().err
