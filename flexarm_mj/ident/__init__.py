@@ -1,4 +1,4 @@
-"""Identification of the arm from a lab log (issue 24): the log format, the fit, its result and report.
+"""Identification of the arm from a lab log: the log format, the fit, its result and report.
 
 :mod:`.log` (the lab log: write from a lab run, read validated), :mod:`.model` (the replay with
 sensitivities), :mod:`.fit` (:func:`identify`), :mod:`.result` (:class:`IdentResult`,
