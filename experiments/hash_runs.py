@@ -6,6 +6,7 @@ the runs bit-identical.
     PYTHONPATH=. python3 experiments/hash_runs.py > after.txt && diff before.txt after.txt
 """
 
+import argparse
 import dataclasses
 import hashlib
 
@@ -32,7 +33,8 @@ def fingerprint(result) -> str:
     return h.hexdigest()[:16]
 
 
-def main():
+def main(argv=None):
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args(argv)
     for case, law, engine, method in RUNS:
         kw = {} if method is None else {"method": method}
         try:

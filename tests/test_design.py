@@ -26,15 +26,14 @@ def test_lqr_refuses_uncontrollable_unstable():
 
 
 def test_lqr_refuses_bad_residual(monkeypatch):
-    import control
+    import scipy.linalg
 
     d = fm.design_lqr(model="corrected")
 
-    def wrong(A, B, Q, R, method=None):
-        n = A.shape[0]
-        return None, np.eye(n), None
+    def wrong(A, B, Q, R):
+        return np.eye(A.shape[0])
 
-    monkeypatch.setattr(control, "lqr", wrong)
+    monkeypatch.setattr(scipy.linalg, "solve_continuous_are", wrong)
     with pytest.raises(fm.DesignError, match="residual"):
         fm.lqr(d.A, d.B)
 

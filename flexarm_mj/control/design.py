@@ -94,9 +94,10 @@ def one_blas_thread():
 def lqr(A, B, Q=PAPER_Q, R=PAPER_R, *, residual_tol: float = 1e-6):
     """Continuous-time LQR, solved and checked.
 
-    Solves with ``control.lqr(A, B, Q, R, method="scipy")`` (python-control's scipy CARE path;
-    its default slycot path failed or returned a wrong K without an error on these badly
-    conditioned problems, see FIELD-NOTES), then
+    Solves with ``scipy.linalg.solve_continuous_are`` — what python-control's
+    ``control.lqr(A, B, Q, R, method="scipy")`` calls, without its ~1 s import (its default slycot
+    path failed or returned a wrong K without an error on these badly conditioned problems, see
+    FIELD-NOTES) — then
     checks the relative Riccati residual ‖AᵀS + SA − SBR⁻¹BᵀS + Q‖/‖Q‖ and that every closed-loop
     eigenvalue of A − BK has a negative real part (float64). Raises :class:`DesignError` otherwise.
 
@@ -113,12 +114,15 @@ def lqr(A, B, Q=PAPER_Q, R=PAPER_R, *, residual_tol: float = 1e-6):
     B = np.asarray(B, float)
     Q = np.asarray(Q, float)
     R = np.asarray(R, float)
-    import control  # imported here: it costs ~2 s at start-up
+    from scipy.linalg import solve_continuous_are
 
+    for name, M in (("Q", Q), ("R", R)):
+        if M.ndim != 2 or M.shape[0] != M.shape[1] or not np.allclose(M, M.T):
+            raise DesignError(f"CARE solve failed: {name} must be a symmetric square matrix")
     try:
         with one_blas_thread():
-            _, S, _ = control.lqr(A, B, Q, R, method="scipy")
-    except (np.linalg.LinAlgError, ValueError, control.ControlArgument) as exc:
+            S = solve_continuous_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
         raise DesignError(f"CARE solve failed: {exc}") from None
     S = np.asarray(S, float)
     K = np.linalg.solve(R, B.T @ S)

@@ -20,8 +20,6 @@ from flexarm_mj.control.flat import FlatTracking
 from flexarm_mj.control.gc import GravityCompensation
 from flexarm_mj.control.digital import check_rate
 from flexarm_mj.hardware.drive import DriveParams, SplitDrive
-from flexarm_mj.control.lab import LabLaw, planned_design
-from flexarm_mj.control.lab_case3 import LabCase3Law, design_link1
 from flexarm_mj.control.linear import Controller
 from flexarm_mj.control.saturation import Saturated
 from flexarm_mj.hardware.sensors import DEFAULT_COUNTS, Sensors
@@ -119,6 +117,8 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
          start_pose=(0.0, 0.0, 0.0, 0.0), motor=None, velocity_cutoff=None, **_):
     """The lab controller (:mod:`flexarm_mj.control.lab`; case 3: :mod:`flexarm_mj.control.lab_case3`, motor 2
     on the voltage source ``motor``): options in SI units (rate [Hz], limits [A], [V])."""
+    from flexarm_mj.control.lab import LabLaw, planned_design     # scipy.signal, python-control: ~0.7 s
+    from flexarm_mj.control.lab_case3 import LabCase3Law, design_link1
     from flexarm_mj.model.cases import BlendedReference, RegulateLink1Reference
 
     if reference is None:

@@ -191,7 +191,7 @@ def plan(engine: str, law, case, model, options: dict) -> Path:
             raise ParameterError(f"method {st.NAME!r} cannot run this law: {why}")
     declared = st.options(cls)
     path_name = f"engine {engine!r} with method {st.NAME!r}"
-    checked = check_options(path_name, declared, options, law, option_paths())
+    checked = check_options(path_name, declared, options, law, option_paths)
     plant_opts = {k: checked.pop(k) for k in list(checked) if k in cls.OPTIONS}
     return Path(engine, cls, st, checked, plant_opts, auto, note)
 

@@ -125,17 +125,19 @@ PROGRESS = Option(None, optional_callable, "callable receiving the fraction of s
 RENAMED = {"solver": "method"}
 
 
-def check_options(path: str, declared: dict[str, Option], options: dict, law=None, others: dict | None = None) -> dict:
+def check_options(path: str, declared: dict[str, Option], options: dict, law=None,
+                  others: dict | Callable[[], dict] | None = None) -> dict:
     """Validate ``options`` against ``declared``; return every declared option with its value.
 
     ``path`` names the run's path (engine and method) in the message. ``others`` maps the name
     of every option some other path accepts to those paths: such an option given here is refused
-    as not applying to this path (not as unknown).
+    as not applying to this path (not as unknown). It may be a callable returning that dict, called
+    only for such an option (it loads every plant and stepper, MuJoCo among them).
     """
     bad = sorted(set(options) - set(declared))
     if bad:
         k = bad[0]
-        where = (others or {}).get(k)
+        where = ((others() if callable(others) else others) or {}).get(k)
         if k in RENAMED:
             raise ParameterError(f"option {k!r} is now {RENAMED[k]!r} (e.g. method='radau'): the integration "
                                  "method has one name on both engines")
