@@ -23,7 +23,7 @@ import warnings
 from dataclasses import dataclass
 
 from flexarm_mj.errors import ParameterError, SolverFailed, StepBudgetExceeded, raise_signalled, signal_mark
-from flexarm_mj.engines.base import Option, check_options, finish
+from flexarm_mj.engines.base import PROTOCOLS, Option, Stepper, check_options, finish
 
 __all__ = ["PLANTS", "STEPPERS", "ENGINES", "METHODS", "plant_class", "stepper", "plan", "run", "Path",
            "option_paths", "options_of",
@@ -88,7 +88,8 @@ def _method(name, value):
 
 
 #: The ``method`` option itself (None: chosen from the law, see the module docstring).
-METHOD = Option(None, _method, "the stepper: " + ", ".join(STEPPERS) + " (None: sampled, cvodes or radau by the law)")
+METHOD = Option(None, _method, "the stepper: " + ", ".join(STEPPERS) + ", or a Stepper class (None: sampled, cvodes "
+                "or radau by the law)")
 
 
 def plant_class(engine: str):
@@ -98,14 +99,33 @@ def plant_class(engine: str):
     return PLANTS[engine]()
 
 
-def stepper(method: str):
-    """The stepper named ``method``; :class:`ParameterError` if unknown."""
+def stepper(method):
+    """The stepper ``method`` names: a key of :data:`STEPPERS`, a :class:`~flexarm_mj.engines.base.Stepper`
+    subclass (built without arguments, once) or instance; :class:`ParameterError` otherwise."""
+    if isinstance(method, Stepper):
+        return _checked_stepper(method)
+    if isinstance(method, type) and issubclass(method, Stepper):
+        if method not in _LOADED:
+            try:
+                _LOADED[method] = _checked_stepper(method())
+            except TypeError as exc:
+                raise ParameterError(f"option 'method': stepper class {method.__name__} cannot be built without "
+                                     f"arguments ({exc}); pass an instance") from None
+        return _LOADED[method]
     key = method.lower() if isinstance(method, str) else method
-    if key not in STEPPERS:
-        raise ParameterError(f"option 'method' must be one of {', '.join(map(repr, STEPPERS))}, got {method!r}")
+    if not isinstance(key, str) or key not in STEPPERS:
+        raise ParameterError(f"option 'method' must be one of {', '.join(map(repr, STEPPERS))} or a Stepper class, "
+                             f"got {method!r}")
     if key not in _LOADED:
         _LOADED[key] = STEPPERS[key]()
     return _LOADED[key]
+
+
+def _checked_stepper(st):
+    if st.NEEDS not in PROTOCOLS:
+        raise ParameterError(f"option 'method': stepper {type(st).__name__} needs capability {st.NEEDS!r}, "
+                             f"not one of {', '.join(PROTOCOLS)}")
+    return st
 
 
 def options_of(engine: str, method: str) -> dict:
@@ -200,8 +220,6 @@ def run(case, law, engine: str, params, model, duration: float, **options):
     """Run ``law`` on ``case`` with ``engine``'s plant for ``params`` and ``model`` (a ModelSpec or
     name) over [0, duration] [s]; ``options`` as :func:`flexarm_mj.simulate`'s engine options.
     Returns a :class:`~flexarm_mj.model.result.SimResult`."""
-    import contextlib
-
     from flexarm_mj.model.cases import get_case
     from flexarm_mj.model.dynamics import resolve_model
 
@@ -211,7 +229,7 @@ def run(case, law, engine: str, params, model, duration: float, **options):
         warnings.warn(f"{path.note}: it runs on scipy Radau, ~10-60x slower than CVODES", stacklevel=3)
     plant = path.plant_class(params, model, **path.plant_options)
     st = path.stepper
-    messages = plant.messages() if hasattr(plant, "messages") else contextlib.nullcontext()
+    messages = plant.messages()
     t0 = time.perf_counter()
     fallback = path.note
     mark = signal_mark()
@@ -223,16 +241,14 @@ def run(case, law, engine: str, params, model, duration: float, **options):
             if not path.auto:         # asked for CVODES by name: its failure is the answer
                 raise
             fallback = str(exc)
-            if hasattr(plant, "reset"):
-                plant.reset()
+            plant.reset()
             ref = stepper(REFERENCE)
             keep = {k: v for k, v in path.options.items() if k in ref.options(type(plant))}
             st = ref
             traj = st.run(plant, case, law, duration, **keep)
     traj.info.setdefault("wall_s", time.perf_counter() - t0)
     traj.info["method"] = st.NAME
-    if hasattr(plant, "info"):
-        traj.info.update(plant.info())
+    traj.info.update(plant.info())
     if fallback:
         traj.info["fallback"] = f"{fallback}: ran scipy Radau instead of CVODES"
     return finish(plant, case, law, traj)

@@ -13,16 +13,22 @@ Contract of a plant class (:class:`Plant`):
 1. ``NAME`` : str — the engine name, ``SimResult.engine``.
 2. ``MODELS`` : tuple of str — the models it simulates ("corrected", "printed").
 3. ``OPTIONS`` : dict[str, :class:`Option`] — options of the plant itself (every stepper accepts them).
-4. ``Plant(params, model, **options)`` builds it; ``offers(capability)`` says whether it has one of
-   ``"ivp"`` (:meth:`Plant.ivp_system`), ``"symbolic"`` (a CasADi form of its accelerations, for
-   CVODES), ``"mj_step"`` (MuJoCo's fixed-step integrator) and ``"held"`` (advance under a drive's
-   hold, for sampled laws).
+4. ``CAPABILITIES`` : tuple of str — what it offers, each a declared protocol listing every member
+   a stepper may use (:data:`PROTOCOLS`): ``"ivp"`` (:class:`IvpPlant`, for scipy ``solve_ivp``),
+   ``"symbolic"`` (:class:`SymbolicPlant`, a CasADi form of its accelerations, for CVODES),
+   ``"mj_step"`` (:class:`MjStepPlant`, MuJoCo's fixed-step integrator) and ``"held"``
+   (:class:`HeldPlant`, advance under a drive's hold, for sampled laws). A plant class that
+   declares a capability without one of its members is a ``TypeError`` when the class is defined.
+5. ``Plant(params, model, **options)`` builds it, with attributes ``params`` and ``model``;
+   ``offers(capability)`` says whether it has a capability. The hooks ``info()``, ``messages()``,
+   ``check_warnings(t, x)`` and ``reset()`` have do-nothing defaults on :class:`Plant`.
 
 Contract of a stepper (:class:`Stepper`):
 
 1. ``NAME`` : str — the value of the ``method`` option that selects it (scipy's methods: one
    stepper each, in lower case).
-2. ``NEEDS`` : str — the plant capability it runs on.
+2. ``NEEDS`` : str — the plant capability it runs on (its protocol: ``PROTOCOLS[NEEDS]``; the
+   stepper uses no member of the plant beyond it and :class:`Plant`'s).
 3. ``SAMPLED`` : bool — it runs sampled (digital) laws, and only those (the others run
    continuous laws only).
 4. ``options(plant_class)`` → dict[str, :class:`Option`] — every option it accepts on that plant, with
@@ -37,9 +43,10 @@ Contract of a stepper (:class:`Stepper`):
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, ClassVar, Protocol
 
 import numpy as np
 
@@ -50,7 +57,8 @@ __all__ = [
     "BLOWUP", "MAX_OUTPUT_BYTES", "Option", "check_options", "output_grid", "blowup_event", "Progress",
     "failure", "check_state", "check_trajectory", "evaluation_budget", "BudgetExceeded", "with_budget",
     "optional_positive_int", "positive_int", "positive_float", "optional_positive_float", "one_of",
-    "optional_callable", "law_voltages", "Plant", "Stepper", "Trajectory", "finish", "DT_OUT", "PROGRESS",
+    "optional_callable", "law_voltages", "Plant", "Stepper", "IvpPlant", "SymbolicPlant", "MjStepPlant", "HeldPlant",
+    "PROTOCOLS", "protocol_members", "Trajectory", "finish", "DT_OUT", "PROGRESS",
 ]
 
 #: A state beyond this magnitude (rad, rad/s) is treated as a numerical blow-up.
@@ -311,6 +319,96 @@ def finish(plant, case, law, traj: Trajectory) -> SimResult:
                      voltage=voltage, measured=traj.measured)
 
 
+class IvpPlant(Protocol):
+    """Capability ``"ivp"``: the closed loop as an ODE for scipy ``solve_ivp`` (``method`` radau, bdf,
+    lsoda, rk45, dop853)."""
+
+    def ivp_system(self, case, law) -> tuple:
+        """``(y0, rhs, jac, x_of)``: the initial integrated state y0 (n,), ``rhs(t, y)`` → dy/dt (n,),
+        ``jac(t, y)`` → ∂rhs/∂y (n, n) (used by the implicit methods) and ``x_of(Y)`` mapping rows of y
+        (..., n) to the arm state x (..., 8) [rad, rad/s]."""
+
+
+class SymbolicPlant(Protocol):
+    """Capability ``"symbolic"``: the accelerations as a CasADi expression, for CVODES
+    (:mod:`flexarm_mj.engines.cvodes`)."""
+
+    #: CasADi symbol class the closed loop is built on: ``"SX"`` (pure expressions) or ``"MX"``
+    #: (needed around a callback such as MuJoCo's ``mj_forward``).
+    SYM: ClassVar[str]
+    #: Rates [rad/s] are integrated as ``rate / RATE_SCALE`` (their absolute tolerance is
+    #: RATE_SCALE × atol).
+    RATE_SCALE: ClassVar[float]
+    #: Beyond the blow-up bound, evaluate only the frozen branch (True: the plant's form must not be
+    #: called there, e.g. MuJoCo on a blown-up state).
+    SHORT_CIRCUIT: ClassVar[bool]
+    #: Default rtol = atol of CVODES on this plant's error coordinates (the accuracy its form supports).
+    CVODES_TOL: ClassVar[float]
+    #: True when the plant counts its evaluations, so that CVODES accepts the option ``max_nfev``.
+    CVODES_BUDGET: ClassVar[bool]
+    #: ``info["solver"]`` of a CVODES run on this plant.
+    CVODES_SOLVER: ClassVar[str]
+
+    def cvodes_key(self) -> tuple:
+        """Hashable key of the plant's symbolic structure (the integrator cache's)."""
+
+    def symbolic_rhs(self) -> tuple:
+        """``(xdot, context)``: ``xdot(t, x, u, pa)`` → ẋ (8,) on CasADi symbols (pa: the 11 arm
+        parameters of :data:`flexarm_mj.model.symbolic.ARM_FIELDS`); ``context`` lives as long as
+        the integrator (None, or e.g. MuJoCo's callback)."""
+
+    def cvodes_bind(self, context, duration: float, progress, budget) -> None:
+        """Before a run of ``duration`` [s]: bind ``context`` to this plant, its progress callback and
+        evaluation budget (None: the default)."""
+
+    def cvodes_stopped(self, context):
+        """The plant's own error if it stopped the run (e.g. its evaluation budget), else None."""
+
+    def cvodes_unbind(self, context) -> None:
+        """After the run, success or not."""
+
+    def cvodes_finish(self, context, stats: dict, grid, X) -> dict:
+        """Entries the plant adds to ``info`` from CVODES' ``stats``, the grid (N,) and states (N, 8)."""
+
+
+class MjStepPlant(Protocol):
+    """Capability ``"mj_step"``: MuJoCo's own stepping (:mod:`flexarm_mj.engines.mj_step`)."""
+
+    #: The compiled :class:`~flexarm_mj.engines.mujoco_arm.MujocoArm` (model, data, state map S, ctrl_sel).
+    arm: Any
+
+
+class HeldPlant(Protocol):
+    """Capability ``"held"``: advance under a drive's hold between the samples of a sampled law
+    (:mod:`flexarm_mj.engines.sampled`)."""
+
+    #: Options of the plant's between-sample integrator (name → :class:`Option`), accepted by the
+    #: ``sampled`` stepper on this plant.
+    HELD_OPTIONS: ClassVar[dict]
+
+    def held_stepper(self, law, sch, options: dict):
+        """The Python loop's held stepper: ``start(x0)``, ``state()``, ``apply(k, hold)``,
+        ``advance(j, n)``, ``info()`` (optional ``check(t, x)``)."""
+
+    def compiled_unsupported(self, law, sch, options: dict) -> str:
+        """Why the run has no compiled loop on this plant ("" when it has one)."""
+
+    def compiled_run(self, law, sch, x0, options: dict) -> tuple:
+        """``(run, info)``: the compiled loop's records (see :mod:`flexarm_mj.engines.compiled_loop`)
+        and its info entries."""
+
+
+#: Capability name → its protocol.
+PROTOCOLS = {"ivp": IvpPlant, "symbolic": SymbolicPlant, "mj_step": MjStepPlant, "held": HeldPlant}
+
+
+def protocol_members(protocol) -> tuple:
+    """Every member a protocol declares (its annotated attributes, then its methods), in order."""
+    names = list(protocol.__dict__.get("__annotations__", {}))
+    names += [k for k, v in vars(protocol).items() if callable(v) and not k.startswith("_")]
+    return tuple(dict.fromkeys(names))
+
+
 class Plant:
     """Base of the plants (contract in the module docstring)."""
 
@@ -319,8 +417,34 @@ class Plant:
     OPTIONS: dict = {}
     CAPABILITIES: tuple = ()
 
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        for cap in cls.CAPABILITIES:
+            if cap not in PROTOCOLS:
+                raise TypeError(f"plant {cls.__name__}: unknown capability {cap!r} (known: {', '.join(PROTOCOLS)})")
+            # instance attributes set in __init__ (e.g. ``arm``) are declared by annotation on the class
+            missing = [m for m in protocol_members(PROTOCOLS[cap])
+                       if not hasattr(cls, m) and m not in getattr(cls, "__annotations__", {})]
+            if missing:
+                raise TypeError(f"plant {cls.__name__} offers {cap!r} without {', '.join(missing)} "
+                                f"(protocol {PROTOCOLS[cap].__name__})")
+
     def offers(self, capability: str) -> bool:
         return capability in self.CAPABILITIES
+
+    def info(self) -> dict:
+        """Entries the plant adds to every run's ``info``."""
+        return {}
+
+    def messages(self):
+        """Context manager around a run (e.g. a plant's own warning text joining an error)."""
+        return contextlib.nullcontext()
+
+    def check_warnings(self, t: float, x) -> None:
+        """Raise :func:`failure` if the plant warned during the run (t [s], x (8,) the last state)."""
+
+    def reset(self) -> None:
+        """Forget a failed run's state before a fallback reruns it."""
 
 
 class Stepper:

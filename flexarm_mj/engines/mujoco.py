@@ -72,6 +72,8 @@ class MujocoPlant(Plant):
     MODELS = ("corrected",)
     OPTIONS = {"arm": Option(None, _arm_or_none, "a compiled MujocoArm to reuse (built from params)")}
     CAPABILITIES = ("ivp", "symbolic", "mj_step", "held")
+    #: The compiled arm the run steps (set by ``__init__``; :class:`~flexarm_mj.engines.base.MjStepPlant`).
+    arm: MujocoArm
     #: Default CVODES tolerances on the error coordinates [-, rad and rad/s]; the study behind the
     #: choice (3e-10: the loosest with a 10× margin to the engines' 1e-7 agreement) is in ``docs/speed.md``.
     CVODES_TOL = 3e-10

@@ -115,8 +115,7 @@ class SampledStepper(Stepper):
         while loop.j < sch.n:
             loop.tick(plant.NAME, record)
         loop.tick(plant.NAME, record)            # the last sample of the outputs
-        if hasattr(plant, "check_warnings"):
-            plant.check_warnings(T[-1], X[-1])
+        plant.check_warnings(T[-1], X[-1])
         info = dict(law.setup())
         info.update(held.info())
         info.update({"dt_out": dt_out, "wall_s": time.perf_counter() - t0, "v_end_max": runner.v_end.tolist(),

@@ -67,8 +67,7 @@ class ScipyStepper(Stepper):
             t_fail = float(sol.t[-1]) if sol.t.size else 0.0
             raise failure(f"scipy {method} failed ({sol.message})", t_fail, x_of(Y[-1] if Y.size else y0), plant.NAME)
         X = x_of(Y)
-        if hasattr(plant, "check_warnings"):
-            plant.check_warnings(float(sol.t[-1]), X[-1])
+        plant.check_warnings(float(sol.t[-1]), X[-1])
         info = {"solver": f"scipy {method}", "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall,
                 "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu)}
         return Trajectory(sol.t, X, Y[:, 8:], info)
