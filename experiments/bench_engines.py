@@ -35,7 +35,8 @@ import flexarm_mj as fm
 from flexarm_mj.model.cases import get_case
 from flexarm_mj import engines
 from flexarm_mj.engines.analytic import AnalyticPlant
-from flexarm_mj.engines.mujoco import INTEGRATORS, MujocoArm, MujocoPlant
+from flexarm_mj.engines.mujoco import MujocoPlant
+from flexarm_mj.engines.mujoco_arm import INTEGRATORS, MujocoArm
 from flexarm_mj.model.fileio import write_text
 
 POS = [0, 2, 4, 6]

@@ -36,7 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import flexarm_mj as fm  # noqa: E402
 from bench_engines import yardstick_s  # noqa: E402
 from flexarm_mj.engines.live import LiveLoop, viewer_arm  # noqa: E402
-from flexarm_mj.engines.mujoco import MujocoArm, default_dt  # noqa: E402
+from flexarm_mj.engines.mujoco import default_dt  # noqa: E402
+from flexarm_mj.engines.mujoco_arm import MujocoArm  # noqa: E402
 
 Q = 2 * math.pi / 2 ** 18
 DURATION = 20.0

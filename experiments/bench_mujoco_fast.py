@@ -43,11 +43,13 @@ from scipy.integrate import solve_ivp
 
 import flexarm_mj as fm
 from flexarm_mj.model import symbolic
+from flexarm_mj.model.forms import arm_vector
 from flexarm_mj.model.cases import get_case
 from flexarm_mj import engines
 from flexarm_mj.engines import mujoco_forward
 from flexarm_mj.engines.analytic import AnalyticPlant
-from flexarm_mj.engines.mujoco import MujocoArm, MujocoPlant
+from flexarm_mj.engines.mujoco import MujocoPlant
+from flexarm_mj.engines.mujoco_arm import MujocoArm
 
 POS = [0, 2, 4, 6]
 DURATION = 20.0
@@ -115,7 +117,7 @@ def _per_call_us(arm, case, law, p, r_radau):
     cb = mujoco_forward.MujocoForward(arm.S)
     cb.bind(arm, DURATION)
     a = np.concatenate([y, [1.0, 2.0, 0.5]])
-    pv = symbolic.arm_vector(p)
+    pv = arm_vector(p)
     t0 = time.perf_counter()
     for _ in range(n // 4):
         cb(a, pv)

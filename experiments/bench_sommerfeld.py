@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from flexarm_mj.studies import sommerfeld as S
+from flexarm_mj.studies import sommerfeld_theory as ST
 from flexarm_mj.model.fileio import write_text
 
 
@@ -27,11 +28,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     engines = [e.strip() for e in args.engines.split(",") if e.strip()]
     # 0 → 34 → 0 V at 0.34 V/s: 200 s of sweep (+ 5 s at 0 V while link 1 settles)
-    motor = S.sweep_motor(V_hi=34.0, rate=0.34, settle=5.0)
+    motor = ST.sweep_motor(V_hi=34.0, rate=0.34, settle=5.0)
     rows = []
-    S.resonance()  # warm-up: imports and the LQR design are not part of the sweep
+    ST.resonance()  # warm-up: imports and the LQR design are not part of the sweep
     for eng in engines:
-        for label, p in (("light (bs 0.5, ka 0.05)", S.light_params()), ("Table 1 (bs 510, ka 6)", S.table1_params())):
+        for label, p in (("light (bs 0.5, ka 0.05)", ST.light_params()), ("Table 1 (bs 510, ka 6)", ST.table1_params())):
             load0 = os.getloadavg()[0]
             t0, c0 = time.perf_counter(), time.process_time()
             sw = S.run_sweep(p, motor, engine=eng)

@@ -24,6 +24,7 @@ import numpy as np  # noqa: E402
 
 import flexarm_mj as fm  # noqa: E402
 from flexarm_mj.studies import sommerfeld as S  # noqa: E402
+from flexarm_mj.studies import sommerfeld_theory as ST  # noqa: E402
 from flexarm_mj.studies import sommerfeld_report as SR  # noqa: E402
 from flexarm_mj.studies.sommerfeld_report import MAP_BS, MAP_KA, MAP_M2, MAP_RATE, MAP_RATE_BSKA, WIDTH  # noqa: E402
 from flexarm_mj.studies.sommerfeld_text import render  # noqa: E402
@@ -57,7 +58,7 @@ def _speed_chart(s: dict, n: dict, out: Path) -> Path:
             label="quasi-static: stable")
     ax.plot(pts["V"][~pts["stable"]], pts["speed"][~pts["stable"]], ".", color="C1", ms=3, zorder=5,
             label="quasi-static: unstable")
-    ax.plot(br.V, S.friction_only_speed(light, motor, br.V), ":", color="gray", label="friction only")
+    ax.plot(br.V, ST.friction_only_speed(light, motor, br.V), ":", color="gray", label="friction only")
     ax.axhline(res["omega_mean"], color="C4", lw=0.8, ls="--", label=f"link-1 resonance {res['omega_mean']:.1f} rad/s")
     if cap_ok:
         ax.axvspan(*c["interval"], color="C3", alpha=0.08, label="capture (down ≥ 1.1 × up)")
@@ -69,7 +70,7 @@ def _speed_chart(s: dict, n: dict, out: Path) -> Path:
     _branch_plot(ax, br1, c1, "analytic", "o-")
     p1 = q1["points"]
     ax.plot(p1["V"], p1["speed"], ".", color="C2", ms=3, label="quasi-static")
-    ax.plot(br1.V, S.friction_only_speed(table1, motor, br1.V), ":", color="gray", label="friction only")
+    ax.plot(br1.V, ST.friction_only_speed(table1, motor, br1.V), ":", color="gray", label="friction only")
     ax.set(xlabel="motor-2 voltage V [V]", ylabel="mean rotor speed Ω [rad/s]",
            title=f"Table 1 damping (bs = {table1.bs:g}, ka = {table1.ka:g} N m s/rad)")
     ax.legend(fontsize=7)
@@ -189,11 +190,11 @@ def _video(light, out: Path) -> dict | None:
     """MuJoCo, 29 V held on the captured branch for 6 s → ``sommerfeld_capture.mp4/.png`` (None if no renderer)."""
     _say("capture video (MuJoCo, 29 V held on the captured branch) ...")
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from flexarm_mj.visuals.render import RenderUnavailable, render_run
+    from flexarm_mj.errors import RenderUnavailable, render_run
 
     m29 = fm.DCMotorParams(V=29.0, ramp=0.0, V_max=34.0, i_max=40.0)
     case = Case("case3", "captured rotor at 29 V", RegulateLink1Reference(math.pi / 3),
-                x0=tuple(S.forced_state(light, m29, 25.8)))
+                x0=tuple(ST.forced_state(light, m29, 25.8)))
     rv = fm.simulate(case, "voltage", engine="mujoco", params=light, motor=m29, duration=6.0)
     try:
         return render_run(rv, out / "sommerfeld_capture.mp4", out / "sommerfeld_capture.png")

@@ -7,6 +7,7 @@ import pytest
 import flexarm_mj as fm
 from flexarm_mj.model import dynamics as d
 from flexarm_mj.model import symbolic as s
+from flexarm_mj.model.forms import arm_vector
 from flexarm_mj.model.cases import get_case
 from flexarm_mj import engines
 from flexarm_mj.engines import analytic, cvodes
@@ -27,7 +28,7 @@ def test_numpy_and_casadi_models_agree_to_1e12(model):
     for p in PARAMS:
         F = s.model_function(model)
         a = np.array([d.f(0.0, x, u, p, model) for x, u in zip(X, U)])
-        b = np.array(F.map(len(X))(X.T, U.T, s.arm_vector(p))).T
+        b = np.array(F.map(len(X))(X.T, U.T, arm_vector(p))).T
         assert np.max(np.abs(a - b) / (1.0 + np.abs(a))) < 1e-12
 
 
@@ -43,7 +44,7 @@ def test_casadi_jacobian_equals_the_hand_written_one(model):
     p = PARAMS[1]
     for xi, ui in zip(X, U):
         A, B = d.jacobian(xi, ui, p, model)
-        Aa, Ba = (np.array(m) for m in J(xi, ui, s.arm_vector(p)))
+        Aa, Ba = (np.array(m) for m in J(xi, ui, arm_vector(p)))
         assert np.allclose(Aa, A, rtol=1e-10, atol=1e-10 * np.abs(A).max())
         assert np.allclose(Ba, B, rtol=1e-12, atol=0)
 

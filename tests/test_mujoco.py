@@ -11,12 +11,14 @@ import pytest
 
 import flexarm_mj as fm
 from flexarm_mj.model import dynamics, mjcf
+from flexarm_mj.model import statemap
 from flexarm_mj.model.fileio import TMP_PREFIX
 from flexarm_mj.names import POS
 from flexarm_mj.model.statemap import GENERATED, StateMap
 from flexarm_mj.model.cases import get_case
 from flexarm_mj import engines
 from flexarm_mj.engines import mujoco as mj
+from flexarm_mj.engines import mujoco_arm as mja
 
 RNG = np.random.default_rng(3)
 P = fm.ArmParams()
@@ -25,7 +27,7 @@ PARAMS = [P, fm.variant("L2_0.05_M2_1"), fm.variant("L2_0.10_M2_0.05"), fm.varia
 
 @pytest.fixture(scope="module")
 def arm():
-    return mj.MujocoArm(P)
+    return mja.MujocoArm(P)
 
 
 def _rel(a, b):
@@ -51,7 +53,7 @@ def test_scene_compiles_with_camera_and_offscreen_size():
     assert m.geom("floor").id >= 0
     # the arm file alone also compiles, with the API names
     a = mujoco.MjModel.from_xml_path(str(mjcf.MODELS_DIR / "flexarm.xml"))
-    assert [a.joint(i).name for i in range(a.njnt)] == list(mjcf.JOINTS)
+    assert [a.joint(i).name for i in range(a.njnt)] == list(statemap.JOINTS)
     assert [a.actuator(i).name for i in range(a.nu)] == list(mjcf.ACTUATORS)
     assert sorted(a.site(i).name for i in range(a.nsite)) == sorted(mjcf.SITES)
 
@@ -142,7 +144,7 @@ def test_steps_one_second_with_random_currents_without_warning():
 
 @pytest.mark.parametrize("params", PARAMS[1:])
 def test_params_change_the_compiled_model(params):
-    a = mj.MujocoArm(params)
+    a = mja.MujocoArm(params)
     m = a.model
     assert m.body("link2").mass[0] == pytest.approx(params.M2)
     assert m.body("link1").mass[0] == pytest.approx(params.M1)
@@ -168,12 +170,12 @@ def test_params_change_the_compiled_model(params):
 
 def test_x_qpos_qvel_round_trip(arm):
     X = RNG.uniform(-3, 3, size=(50, 8))
-    q, v = mj.qpos_qvel_from_x(arm, X)
+    q, v = mja.qpos_qvel_from_x(arm, X)
     assert q.shape == (50, 4) and v.shape == (50, 4)
-    assert np.allclose(mj.x_from_qpos_qvel(arm, q, v), X, rtol=0, atol=1e-14)
+    assert np.allclose(mja.x_from_qpos_qvel(arm, q, v), X, rtol=0, atol=1e-14)
     q2, v2 = RNG.uniform(-3, 3, size=(2, 4))
-    x = mj.x_from_qpos_qvel(arm, q2, v2)
-    qb, vb = mj.qpos_qvel_from_x(arm, x)
+    x = mja.x_from_qpos_qvel(arm, q2, v2)
+    qb, vb = mja.qpos_qvel_from_x(arm, x)
     assert np.allclose(qb, q2, atol=1e-14) and np.allclose(vb, v2, atol=1e-14)
     # the meaning: θ1 = motor + deflection, θM2 is the motor-2 joint itself
     assert x[0] == pytest.approx(q2[arm.qadr["motor1_joint"]] + q2[arm.qadr["link1_joint"]])
@@ -203,7 +205,7 @@ def test_x_matches_the_geometry(arm):
 
 def test_state_map_by_name_any_model():
     """One map for the arm, the scene and a model whose arm joints sit at other addresses."""
-    arm = mj.MujocoArm(P)
+    arm = mja.MujocoArm(P)
     for m in (arm.model, _scene_model()):
         sm = StateMap.from_model(m)
         assert np.array_equal(sm.S, GENERATED.S) and np.array_equal(sm.S_inv, GENERATED.S_inv)
@@ -229,7 +231,7 @@ def test_state_map_by_name_any_model():
     for name in mjcf.SITES:
         assert np.allclose(d.site(name).xpos, arm.data.site(name).xpos, atol=1e-12)
     with pytest.raises(fm.ParameterError, match="link2_joint"):
-        StateMap({n: i for i, n in enumerate(mjcf.JOINTS[:3])}, {n: i for i, n in enumerate(mjcf.JOINTS[:3])}, 3, 3)
+        StateMap({n: i for i, n in enumerate(statemap.JOINTS[:3])}, {n: i for i, n in enumerate(statemap.JOINTS[:3])}, 3, 3)
 
 
 def test_keyframe_case1_hold_is_the_static_equilibrium():
@@ -247,7 +249,7 @@ def test_keyframe_case1_hold_is_the_static_equilibrium():
 
 def test_forward_dynamics_do_not_depend_on_timestep_or_integrator():
     """``cvodes`` and ``radau`` use mj_forward only: qacc is bit-identical whatever timestep and integrator the model has."""
-    a, b = mj.MujocoArm(P), mj.MujocoArm(P)
+    a, b = mja.MujocoArm(P), mja.MujocoArm(P)
     b.model.opt.timestep, b.model.opt.integrator = 0.01, mujoco.mjtIntegrator.mjINT_EULER
     a.model.opt.timestep, a.model.opt.integrator = 2e-6, mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     rng = np.random.default_rng(12)
@@ -265,7 +267,7 @@ def test_forward_dynamics_do_not_depend_on_timestep_or_integrator():
 
 @pytest.mark.parametrize("params", PARAMS)
 def test_mass_matrix_equals_analytic(params):
-    a = mj.MujocoArm(params)
+    a = mja.MujocoArm(params)
     for _ in range(10):
         x = RNG.uniform(-3, 3, 8)
         a.set_x(x)
@@ -280,13 +282,13 @@ def test_mass_matrix_equals_analytic(params):
 
 @pytest.mark.parametrize("params", PARAMS[:2])
 def test_accelerations_equal_analytic(params):
-    a = mj.MujocoArm(params)
+    a = mja.MujocoArm(params)
     for _ in range(20):
         x = RNG.uniform(-3, 3, 8)
         u = RNG.uniform(-1e3, 1e3, 2)
-        q, v = mj.qpos_qvel_from_x(a, x)
+        q, v = mja.qpos_qvel_from_x(a, x)
         qacc = a.qacc(q, v, u)
-        xdot_mj = mj.x_from_qpos_qvel(a, v, qacc)       # the same linear map on (qvel, qacc)
+        xdot_mj = mja.x_from_qpos_qvel(a, v, qacc)       # the same linear map on (qvel, qacc)
         xdot = dynamics.f(0.0, x, u, params)
         assert np.allclose(xdot_mj, xdot, rtol=1e-8, atol=1e-8 * np.max(np.abs(xdot)))
 
@@ -318,7 +320,7 @@ def _jacobian_mismatch(arm, params, seed, n=20):
 def test_forward_jacobian_against_analytic(arm):
     assert _jacobian_mismatch(arm, P, seed=5) <= 1.0
     # the check has power: a MuJoCo arm with the link stiffness 1e-5 off fails it
-    off = mj.MujocoArm(dataclasses.replace(P, ks=P.ks * (1 + 1e-5)))
+    off = mja.MujocoArm(dataclasses.replace(P, ks=P.ks * (1 + 1e-5)))
     assert _jacobian_mismatch(off, P, seed=5) > 1.0
 
 
@@ -354,7 +356,7 @@ def test_cvodes_solution_is_mujocos_not_the_analytic_models():
     case = get_case("case2")
     p = case.default_params()
     ctrl = fm.make_controller("pd", p)
-    arm = mj.MujocoArm(p, xml=mjcf.arm_xml(p, rotor2="body"))
+    arm = mja.MujocoArm(p, xml=mjcf.arm_xml(p, rotor2="body"))
     rc = engines.run(case, ctrl, "mujoco", p, "corrected", 2.0, arm=arm)
     rr = engines.run(case, ctrl, "mujoco", p, "corrected", 2.0, arm=arm, method="radau")
     ra = engines.run(case, ctrl, "analytic", p, fm.CORRECTED, 2.0, rtol=1e-12, atol=1e-12)
@@ -487,7 +489,7 @@ def test_printed_model_is_refused():
 
 def test_rotor2_as_a_real_body_adds_the_dropped_kinetic_energy():
     """Rotor 2 mounted on link 1 as a body: K gains ½J(θ̇1 + θ̇M2)² − ½Jθ̇M2² (Spong's model drops it)."""
-    a = mj.MujocoArm(P, xml=mjcf.arm_xml(P, rotor2="body"))
+    a = mja.MujocoArm(P, xml=mjcf.arm_xml(P, rotor2="body"))
     x = RNG.uniform(-2, 2, 8)
     a.set_x(x)
     mujoco.mj_forward(a.model, a.data)
@@ -500,7 +502,7 @@ def test_rotor2_as_a_real_body_adds_the_dropped_kinetic_energy():
     assert _rel(Mx[:2, :2], expected[:2, :2]) < 1e-9
     assert np.allclose(Mx[:, 2:], expected[:, 2:], rtol=0, atol=1e-9 * P.J)
     # the default model (the paper's) has no such term
-    b = mj.MujocoArm(P)
+    b = mja.MujocoArm(P)
     b.set_x(x)
     mujoco.mj_forward(b.model, b.data)
     assert abs(b.mass_matrix_x()[0, 3]) < 1e-9 * P.J

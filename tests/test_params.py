@@ -5,7 +5,8 @@ import math
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj.model.params import ArmParams, ParameterError, load_params
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.params import ArmParams, load_params
 
 
 def test_defaults_are_table1():

@@ -12,6 +12,7 @@ import pytest
 import flexarm_mj as fm
 from flexarm_mj.cli import run
 from flexarm_mj.studies import sommerfeld as S
+from flexarm_mj.studies import sommerfeld_theory as ST
 from flexarm_mj.model.cases import Case, RegulateLink1Reference
 from flexarm_mj.hardware.motor import DCMotorParams
 
@@ -87,8 +88,8 @@ def test_table1_damping_branches_coincide_and_follow_friction():
     """Friction-dominated (ka = 6): the up and down branches agree within 1 % and the speed is the
     friction-only kt(V − keΩ)/R = (ka + bv)Ω, on every bin the rotor resolves (a turn short
     against the sweep)."""
-    p = S.table1_params()
-    sw = S.run_sweep(p, S.sweep_motor(V_hi=34.0, rate=1.0, settle=2.0))
+    p = ST.table1_params()
+    sw = S.run_sweep(p, ST.sweep_motor(V_hi=34.0, rate=1.0, settle=2.0))
     br = S.bin_branches(sw, width=1.0)
     c = S.capture(br)
     assert c["interval"] is None and c["jump_up_V"] is None
@@ -96,7 +97,7 @@ def test_table1_damping_branches_coincide_and_follow_friction():
     assert c["max_rel_diff"] < 0.01
     for b in (br.up, br.down):
         ok = c["resolved"] & np.isfinite(b.speed)
-        w0 = S.friction_only_speed(p, sw.motor, b.voltage[ok])
+        w0 = ST.friction_only_speed(p, sw.motor, b.voltage[ok])
         assert ok.sum() >= 12 and np.max(np.abs(b.speed[ok] / w0 - 1)) < 0.01
         assert np.nanmax(b.amplitude[ok]) < 0.01  # link 1 stays put
 
@@ -105,7 +106,7 @@ def test_table1_damping_branches_coincide_and_follow_friction():
 
 
 def test_resonance_of_regulated_link1_from_the_closed_loop():
-    res = S.resonance()
+    res = ST.resonance()
     # the regulator stiffens link 1: its mode is well above the clamped-motor one (≈ √(ks/I))
     assert res["omega_clamped_mean"] == pytest.approx(res["omega_rigid"], rel=0.05)
     assert res["omega_mean"] > 1.25 * res["omega_clamped_mean"]
@@ -115,7 +116,7 @@ def test_resonance_of_regulated_link1_from_the_closed_loop():
 def _hold(p, V, speed, duration=3.0):
     """A run at constant V from the linearised branch state at ``speed``; mean speed and amplitude after 1 s."""
     m = DCMotorParams(V=V, ramp=0.0, V_max=34.0, i_max=40.0)
-    case = Case("case3", "held voltage", RegulateLink1Reference(math.pi / 3), x0=tuple(S.forced_state(p, m, speed)))
+    case = Case("case3", "held voltage", RegulateLink1Reference(math.pi / 3), x0=tuple(ST.forced_state(p, m, speed)))
     r = fm.simulate(case, "voltage", params=p, motor=m, duration=duration, dt_out=2e-3, rtol=1e-5, atol=1e-5)
     k = r.t >= 1.0
     return ((r.x[k, 6][-1] - r.x[k, 6][0]) / (r.t[k][-1] - r.t[k][0]), 0.5 * np.ptp(r.x[k, 0]))
@@ -125,8 +126,8 @@ def test_light_damping_two_stable_speeds_at_one_voltage():
     """The cheap consequence of hysteresis: at 27.5 and 29 V (1.5 V apart) a rotor started on the
     captured branch stays near the resonance with link 1 vibrating hard, one started above it stays
     ≥ 10 % faster with a calm link 1; the captured speed is within 10 % of the linearised resonance."""
-    p = S.light_params()
-    res = S.resonance(p)
+    p = ST.light_params()
+    res = ST.resonance(p)
     for V in (27.5, 29.0):
         w_lo, a_lo = _hold(p, V, 25.8)
         w_hi, a_hi = _hold(p, V, 31.0)
@@ -136,35 +137,35 @@ def test_light_damping_two_stable_speeds_at_one_voltage():
 
 
 def test_quasi_static_construction_is_bistable_near_the_resonance():
-    p = S.light_params()
-    q = S.quasi_static(p, V=np.arange(20.0, 34.01, 0.25), W=np.linspace(1.0, 50.0, 981), n_theta=8)
-    res = S.resonance(p)
+    p = ST.light_params()
+    q = ST.quasi_static(p, V=np.arange(20.0, 34.01, 0.25), W=np.linspace(1.0, 50.0, 981), n_theta=8)
+    res = ST.resonance(p)
     assert q["bistable"] is not None and q["bistable"][1] - q["bistable"][0] >= 1.0
     pts = q["points"]
     unstable = pts["speed"][~pts["stable"]]
     assert unstable.size and np.all(np.abs(unstable / res["omega_mean"] - 1) < 0.15)
     # below the resonance one stable speed, a little under the friction-only one (the drag adds)
-    w = S.friction_only_speed(p, S.sweep_motor(), 20.0)
+    w = ST.friction_only_speed(p, ST.sweep_motor(), 20.0)
     first = pts["speed"][pts["V"] == 20.0]
     assert first.size == 1 and 0.9 * w < first[0] < w
 
 
 def test_table1_damping_has_no_bistability_in_theory():
-    p = S.table1_params()
-    q = S.quasi_static(p, V=np.arange(0.0, 34.01, 0.5), W=np.linspace(0.05, 10.0, 996), n_theta=8)
+    p = ST.table1_params()
+    q = ST.quasi_static(p, V=np.arange(0.0, 34.01, 0.5), W=np.linspace(0.05, 10.0, 996), n_theta=8)
     assert q["bistable"] is None
     pts = q["points"]
-    w0 = S.friction_only_speed(p, S.sweep_motor(), pts["V"])
+    w0 = ST.friction_only_speed(p, ST.sweep_motor(), pts["V"])
     assert np.allclose(pts["speed"][pts["V"] > 0], w0[pts["V"] > 0], rtol=0.01)
 
 
 def test_sweep_helpers_reject_bad_input():
     with pytest.raises(fm.ParameterError):
-        S.sweep_motor(rate=0.0)
+        ST.sweep_motor(rate=0.0)
     with pytest.raises(fm.ParameterError):
-        S.sweep_motor(V_hi=1.0, V_lo=2.0)
+        ST.sweep_motor(V_hi=1.0, V_lo=2.0)
     with pytest.raises(fm.ParameterError, match="profile"):
-        S.run_sweep(S.light_params(), DCMotorParams())
+        S.run_sweep(ST.light_params(), DCMotorParams())
 
 
 # ---------------------------------------------------------------- the full sweeps (slow)
@@ -172,14 +173,14 @@ def test_sweep_helpers_reject_bad_input():
 
 @pytest.fixture(scope="module")
 def light_sweep():
-    return S.run_sweep(S.light_params(), S.sweep_motor())  # 0 → 34 → 0 V at 0.34 V/s, 205 s
+    return S.run_sweep(ST.light_params(), ST.sweep_motor())  # 0 → 34 → 0 V at 0.34 V/s, 205 s
 
 
 @pytest.mark.slow
 def test_light_damping_full_sweep_must_show(light_sweep):
     br = S.bin_branches(light_sweep, 0.5)
     c = S.capture(br)
-    res = S.resonance(light_sweep.result.params)
+    res = ST.resonance(light_sweep.result.params)
     assert c["interval"] is not None and c["width"] >= 1.0                # down ≥ 10 % faster over ≥ 1 V
     a, b = c["interval"]
     assert a <= c["peak_amplitude_V"] <= b                                 # vibration peaks in the capture
@@ -191,7 +192,7 @@ def test_light_damping_full_sweep_must_show(light_sweep):
 
 @pytest.mark.slow
 def test_mujoco_branches_match_analytic(light_sweep):
-    mj = S.run_sweep(S.light_params(), light_sweep.motor, engine="mujoco")
+    mj = S.run_sweep(ST.light_params(), light_sweep.motor, engine="mujoco")
     ca, cm = S.capture(S.bin_branches(light_sweep, 0.5)), S.capture(S.bin_branches(mj, 0.5))
     V = S.bin_branches(light_sweep, 0.5).V
     outside = (V < ca["jump_down_V"] - 0.5) | (V > ca["jump_up_V"] + 0.5) | \
@@ -204,7 +205,7 @@ def test_mujoco_branches_match_analytic(light_sweep):
 @pytest.mark.parametrize("L", [0.0, 1e-3])
 def test_voltage_drive_batch_currents_equal_pointwise(L):
     m = DCMotorParams(L=L, i_max=5.0, V_max=30.0, profile=((0, 0), (2, 30), (4, 10)))
-    law = fm.make_controller("voltage", S.light_params(), motor=m)
+    law = fm.make_controller("voltage", ST.light_params(), motor=m)
     rng = np.random.default_rng(12)
     t = np.array([0.0, 0.5, 1.7, 3.1, 9.0])
     X = rng.normal(size=(5, 8)) * [0.1, 1, 3, 30, 0.1, 1, 3, 30] + [1, 0, 0, 0, 1, 0, 0, 0]

@@ -11,6 +11,7 @@ import pytest
 
 import flexarm_mj as fm
 from flexarm_mj.visuals import rerun_log
+from flexarm_mj.visuals import rerun_blueprint
 from flexarm_mj.names import POS
 
 DURATION = 1.0
@@ -177,7 +178,7 @@ def test_render_bad_settings_are_parameter_errors(kw, tmp_path):
 
 
 def _scene_arm(p):
-    from flexarm_mj.engines.mujoco import MujocoArm
+    from flexarm_mj.engines.mujoco_arm import MujocoArm
     from flexarm_mj.model.mjcf import arm_xml, scene_xml
 
     return MujocoArm(p, xml=scene_xml(p), assets={"flexarm.xml": arm_xml(p).encode()})
@@ -319,7 +320,7 @@ def test_voltage_y_range_is_on_the_steady_band(case3_recording):
     lo, hi = min(r.voltage[k, 1].min() for r, k in zip(runs, m)), max(r.voltage[k, 1].max() for r, k in zip(runs, m))
     peak = max(np.max(np.abs(r.voltage[:, 1])) for r in runs)
     ranges = [tuple(v[0] if isinstance(v, list) and len(v) == 1 else v) for v in bp["ScalarAxis:range"]]
-    want = rerun_log.axis_range(lo, hi)
+    want = rerun_blueprint.axis_range(lo, hi)
     assert any(a == pytest.approx(want[0]) and b == pytest.approx(want[1]) for a, b in ranges), (want, ranges)
     assert lo > want[0] and hi < want[1] and peak > want[1]      # the start-up peak leaves the axis
     box = _scalars(data, "/window/voltage/u_hi")
@@ -388,7 +389,7 @@ def test_current_driven_recording_has_no_voltage_panel(recording):
 def test_axis_range_holds_the_band_between_labelled_powers_of_ten(band):
     from flexarm_mj.visuals.rerun_blueprint import EDGE, MAX_STEPS
 
-    lo, hi = rerun_log.axis_range(*band)
+    lo, hi = rerun_blueprint.axis_range(*band)
     g0, g1 = lo + EDGE * (hi - lo) / (1 + 2 * EDGE), hi - EDGE * (hi - lo) / (1 + 2 * EDGE)   # outer grid lines
     assert lo < g0 <= band[0] and band[1] <= g1 < hi
     step = 10.0 ** math.floor(math.log10((g1 - g0) / 2 + 1e-15))       # the labelled grid step

@@ -18,7 +18,7 @@ from flexarm_mj.control.voltage import NativeVoltageDrive
 from flexarm_mj.hardware.motor import DCMotorParams
 from flexarm_mj.model.dynamics import CORRECTED
 from flexarm_mj import engines
-from flexarm_mj.engines.mujoco import MujocoArm
+from flexarm_mj.engines.mujoco_arm import MujocoArm
 from flexarm_mj.errors import ParameterError, SimulationError
 from flexarm_mj.model.metrics import PAPER_WINDOW, metric_window
 from flexarm_mj.names import POS

@@ -16,9 +16,8 @@ from types import SimpleNamespace
 from flexarm_mj.model.budgets import MAX_PHYSICS_STEPS, MAX_RATE, rate_problem, steps_problem
 from flexarm_mj.errors import CliError
 
-__all__ = ["positive_float", "nonnegative_float", "integer", "encoder_counts", "parse_voltage_profile",
-           "LAB_FLAGS", "lab_options", "engine_options", "add_lab_flags", "check_lab", "controllers", "check_budget",
-           "MAX_RATE", "MAX_PHYSICS_STEPS"]
+__all__ = ["positive_float", "nonnegative_float", "integer", "encoder_counts", "parse_voltage_profile", "LAB_FLAGS",
+           "lab_options", "engine_options", "add_lab_flags", "check_lab", "controllers", "check_budget"]
 
 
 def controllers() -> dict:

@@ -335,7 +335,7 @@ def _run_and_write(args, args_list, fm, params, controllers, engines, name, out,
     code = 0
     videos = {}
     if args.render:
-        from flexarm_mj.visuals.render import RenderUnavailable, render_run
+        from flexarm_mj.errors import RenderUnavailable, render_run
 
         try:
             for r in results:

@@ -19,10 +19,8 @@ from flexarm_mj.model.dynamics import ModelSpec, resolve_model
 from flexarm_mj.errors import DesignError, ParameterError
 from flexarm_mj.model.params import ArmParams
 
-__all__ = [
-    "PAPER_Q", "PAPER_R", "PAPER_K", "PAPER_KI", "DesignError", "linearize", "lqr",
-    "LQRDesign", "design_lqr", "OPERATING_POINTS", "operating_point", "one_blas_thread",
-]
+__all__ = ["PAPER_Q", "PAPER_R", "PAPER_K", "PAPER_KI", "linearize", "lqr", "LQRDesign", "design_lqr",
+           "OPERATING_POINTS", "operating_point", "one_blas_thread"]
 
 #: Q and R of Section 4 (weights on x1..x8 and on the two currents).
 PAPER_Q = np.diag([1e9, 1e2, 1e9, 1e2, 1e9, 1e2, 1e9, 1e2])

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexarm_mj.model import dynamics
+from flexarm_mj.model import arm_terms
 from flexarm_mj.control.design import LQRDesign
 from flexarm_mj.errors import ParameterError
 from flexarm_mj.model.forms import ARM_FIELDS, arm_vector, arm_view, matvec, rows
@@ -39,8 +40,8 @@ def flat_setpoint_terms(q, dq, ddq, tau, dtau, delta, p):
     ddelta : tuple of 2 entries
         δ̇ [rad/s] (the state derivative).
     """
-    dd = tuple(dynamics.deflection_rate(tau[i], delta[i], p) for i in range(2))
-    ddd = tuple(dynamics.deflection_rate(dtau[i], dd[i], p) for i in range(2))
+    dd = tuple(arm_terms.deflection_rate(tau[i], delta[i], p) for i in range(2))
+    ddd = tuple(arm_terms.deflection_rate(dtau[i], dd[i], p) for i in range(2))
     xs = (q[0], dq[0], q[1], dq[1], q[0] + delta[0], dq[0] + dd[0], q[1] + delta[1], dq[1] + dd[1])
     u_ff = tuple((p.J * (ddq[i] + ddd[i]) + p.bv * (dq[i] + dd[i]) + tau[i]) / p.kt for i in range(2))
     return xs, u_ff, dd
@@ -122,8 +123,8 @@ class FlatTracking(FormLaw):
         """
         p = arm_view(v, 16)
         q, dq, ddq, d3q = (self.reference.angle_terms(t, k, v[16 + len(ARM_FIELDS):], xp)[:2] for k in range(4))
-        tau = dynamics.link_torque_terms(q[0], q[1], dq[0], dq[1], ddq[0], ddq[1], p, xp)
-        dtau = dynamics.link_torque_rate_terms(q[0], q[1], dq[0], dq[1], ddq[0], ddq[1], d3q[0], d3q[1], p, xp)
+        tau = arm_terms.link_torque_terms(q[0], q[1], dq[0], dq[1], ddq[0], ddq[1], p, xp)
+        dtau = arm_terms.link_torque_rate_terms(q[0], q[1], dq[0], dq[1], ddq[0], ddq[1], d3q[0], d3q[1], p, xp)
         xs, u_ff, dd = flat_setpoint_terms(q, dq, ddq, tau, dtau, z, p)
         u = matvec(rows(v, 0, 2, 8), [xs[j] - x[j] for j in range(8)])
         return (u_ff[0] + u[0], u_ff[1] + u[1]), dd

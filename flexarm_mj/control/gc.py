@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexarm_mj.model import dynamics
+from flexarm_mj.model import arm_terms
 from flexarm_mj.control.design import LQRDesign
 from flexarm_mj.model.forms import arm_vector, arm_view, matvec, rows
 from flexarm_mj.model.params import ArmParams
@@ -23,7 +24,7 @@ def shifted_reference(x_ref, params: ArmParams):
     """
     xr = np.asarray(x_ref, float)
     m1, dm1, m2, dm2, g1, g2 = np.broadcast_arrays(
-        *dynamics.gravity_setpoint_terms(xr[..., 0], xr[..., 1], xr[..., 2], xr[..., 3], params))
+        *arm_terms.gravity_setpoint_terms(xr[..., 0], xr[..., 1], xr[..., 2], xr[..., 3], params))
     xs = xr.copy()
     xs[..., 4], xs[..., 5], xs[..., 6], xs[..., 7] = m1, dm1, m2, dm2
     return xs, np.stack([g1, g2], axis=-1)
@@ -60,7 +61,7 @@ class GravityCompensation(FormLaw):
     def terms(self, t, x, z, xr, v, xp):
         """u = K (x̃_gc − x) + g(q̃)/kt (contract item 9)."""
         p = arm_view(v, 16)
-        m1, dm1, m2, dm2, g1, g2 = dynamics.gravity_setpoint_terms(xr[0], xr[1], xr[2], xr[3], p, xp)
+        m1, dm1, m2, dm2, g1, g2 = arm_terms.gravity_setpoint_terms(xr[0], xr[1], xr[2], xr[3], p, xp)
         xs = (xr[0], xr[1], xr[2], xr[3], m1, dm1, m2, dm2)
         u = matvec(rows(v, 0, 2, 8), [xs[j] - x[j] for j in range(8)])
         return (u[0] + g1 / p.kt, u[1] + g2 / p.kt), ()

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexarm_mj.model import dynamics
+from flexarm_mj.model import arm_terms
 from flexarm_mj.control.design import LQRDesign
 from flexarm_mj.model.dynamics import ModelSpec
 from flexarm_mj.errors import ParameterError
@@ -32,10 +33,10 @@ def feedforward_terms(kind: str, q1, q2, p, model: ModelSpec = dynamics.CORRECTE
     ``"physical"``: g(θ)/kt [A]; ``"eq14"``: P(θ2) g(θ) with the p_ij of ``model``; ``"eq14_minv"``:
     M⁻¹(θ2) g(θ) (see :class:`Controller`). ``p``: anything with the attributes of ArmParams.
     """
-    g1, g2 = dynamics.gravity_terms(q1, q2, p, xp)
+    g1, g2 = arm_terms.gravity_terms(q1, q2, p, xp)
     if kind == "physical":
         return g1 / p.kt, g2 / p.kt
-    p11, p12, p21, p22 = dynamics.inverse_terms(q2, p, dynamics.CORRECTED if kind == "eq14_minv" else model, xp)
+    p11, p12, p21, p22 = arm_terms.inverse_terms(q2, p, dynamics.CORRECTED if kind == "eq14_minv" else model, xp)
     return p11 * g1 + p12 * g2, p21 * g1 + p22 * g2
 
 

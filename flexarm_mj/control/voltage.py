@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexarm_mj.model import dynamics
+from flexarm_mj.model import arm_terms
 from flexarm_mj.control.design import LQRDesign
 from flexarm_mj.model.forms import NUMPY, arm_vector, arm_view, clip
 from flexarm_mj.hardware.motor import DCMotorParams
@@ -70,7 +71,7 @@ class VoltageDrive(FormLaw):
         L di2/dt = V(t) − R i2 − ke θ̇M2 held at 0 while the drive's limit binds (contract item 9)."""
         p, m = arm_view(v, 4), v[15:]
         R, L, ke, i_max = m[0], m[1], m[2], m[6]
-        m1, _, _, _, g1, _ = dynamics.gravity_setpoint_terms(xr[0], 0.0, x[2], 0.0, p, xp)   # at the measured θ2
+        m1, _, _, _, g1, _ = arm_terms.gravity_setpoint_terms(xr[0], 0.0, x[2], 0.0, p, xp)   # at the measured θ2
         e = (xr[0] - x[0], xr[1] - x[1], m1 - x[4], xr[1] - x[5])
         u1 = v[0] * e[0] + v[1] * e[1] + v[2] * e[2] + v[3] * e[3] + g1 / p.kt
         V = self.motor.supply_terms(t, m, xp)

@@ -53,13 +53,11 @@ import numpy as np
 from flexarm_mj.errors import BudgetExceeded, ParameterError, SimulationError
 from flexarm_mj.model.result import SimResult
 
-__all__ = [
-    "BLOWUP", "MAX_OUTPUT_BYTES", "Option", "check_options", "output_grid", "blowup_event", "Progress",
-    "failure", "check_state", "check_trajectory", "evaluation_budget", "BudgetExceeded", "with_budget",
-    "optional_positive_int", "positive_int", "positive_float", "optional_positive_float", "one_of",
-    "optional_callable", "law_voltages", "Plant", "Stepper", "IvpPlant", "SymbolicPlant", "MjStepPlant", "HeldPlant",
-    "PROTOCOLS", "protocol_members", "Trajectory", "finish", "DT_OUT", "PROGRESS",
-]
+__all__ = ["BLOWUP", "MAX_OUTPUT_BYTES", "Option", "check_options", "output_grid", "blowup_event", "Progress",
+           "failure", "check_state", "check_trajectory", "evaluation_budget", "with_budget", "optional_positive_int",
+           "positive_int", "positive_float", "optional_positive_float", "one_of", "optional_callable",
+           "law_voltages", "Plant", "Stepper", "IvpPlant", "SymbolicPlant", "MjStepPlant", "HeldPlant", "PROTOCOLS",
+           "protocol_members", "Trajectory", "finish", "DT_OUT", "PROGRESS"]
 
 #: A state beyond this magnitude (rad, rad/s) is treated as a numerical blow-up.
 BLOWUP = 1e6
@@ -354,7 +352,7 @@ class SymbolicPlant(Protocol):
 
     def symbolic_rhs(self) -> tuple:
         """``(xdot, context)``: ``xdot(t, x, u, pa)`` → ẋ (8,) on CasADi symbols (pa: the 11 arm
-        parameters of :data:`flexarm_mj.model.symbolic.ARM_FIELDS`); ``context`` lives as long as
+        parameters of :data:`flexarm_mj.model.forms.ARM_FIELDS`); ``context`` lives as long as
         the integrator (None, or e.g. MuJoCo's callback)."""
 
     def cvodes_bind(self, context, duration: float, progress, budget) -> None:

@@ -28,6 +28,7 @@ import casadi as ca
 import numpy as np
 
 from flexarm_mj.model import symbolic
+from flexarm_mj.model.forms import ARM_FIELDS, arm_vector
 from flexarm_mj.errors import ParameterError, SolverFailed, StepBudgetExceeded, compiled_call
 from flexarm_mj.engines.base import (DT_OUT, PROGRESS, BLOWUP, Option, Stepper, Trajectory, check_trajectory, optional_positive_float,
                    optional_positive_int, output_grid)
@@ -70,7 +71,7 @@ def closed_loop_function(plant, xdot, law_form, ref_form, scale: np.ndarray):
     nz = law_form.n_states
     S = ca.DM(scale)
     t, ws = X.sym("t"), X.sym("w", 8 + nz)
-    pa, pl, pr = (X.sym(n, k) for n, k in (("pa", len(symbolic.ARM_FIELDS)), ("pl", law_form.values.size),
+    pa, pl, pr = (X.sym(n, k) for n, k in (("pa", len(ARM_FIELDS)), ("pl", law_form.values.size),
                                            ("pr", ref_form.values.size)))
     w = ws * S
     xr, xrd = R(t, pr)
@@ -230,7 +231,7 @@ class CvodesStepper(Stepper):
         grid = output_grid(duration, dt_out)
         lf, rf = _forms(case, law)
         integ, context, build = integrator(plant, lf, rf, grid, rtol, atol)
-        P = np.concatenate([symbolic.arm_vector(plant.params), lf.values, rf.values])
+        P = np.concatenate([arm_vector(plant.params), lf.values, rf.values])
         w0 = np.concatenate([np.asarray(case.x0, float) - case.reference.value(0.0), law.initial_state()])
         plant.cvodes_bind(context, duration, progress, max_nfev)
         t0 = time.perf_counter()
@@ -284,7 +285,7 @@ def run_many(case, laws, params_list, model, duration: float, *, rtol: float | N
         raise ParameterError("run_many needs laws of one symbolic structure")
     integ, _, build = integrator(plant, lf, rf, grid, rtol, atol)
     n = len(laws)
-    P = np.column_stack([np.concatenate([symbolic.arm_vector(p), f[0].values, f[1].values])
+    P = np.column_stack([np.concatenate([arm_vector(p), f[0].values, f[1].values])
                          for p, f in zip(params_list, forms)])
     W0 = np.column_stack([np.concatenate([np.asarray(case.x0, float) - case.reference.value(0.0), law.initial_state()])
                           for law in laws])

@@ -33,7 +33,7 @@ def viewer_arm(params, law=None):
     loop (one ``mj_step`` call a sample, :mod:`.compiled_mujoco`), else with ``ctrl`` as the current."""
     from flexarm_mj.model.mjcf import arm_xml, scene_xml
     from flexarm_mj.engines.compiled_loop import compiled_unsupported
-    from flexarm_mj.engines.mujoco import MujocoArm
+    from flexarm_mj.engines.mujoco_arm import MujocoArm
 
     bw = None
     if law is not None and is_sampled(law) and not compiled_unsupported(law) and law.drive.lag_mask is not None:

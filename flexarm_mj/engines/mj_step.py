@@ -19,7 +19,8 @@ from flexarm_mj.model.budgets import steps_problem
 from flexarm_mj.errors import ParameterError
 from flexarm_mj.model.mjcf import TIMESTEP
 from flexarm_mj.engines.base import DT_OUT, PROGRESS, Option, Progress, Stepper, Trajectory, check_state, failure, output_grid, positive_float
-from flexarm_mj.engines.mujoco import INTEGRATOR, INTEGRATORS
+from flexarm_mj.engines.mujoco import INTEGRATOR
+from flexarm_mj.engines.mujoco_arm import INTEGRATORS
 
 __all__ = ["MjStepStepper", "LawStepper", "DEFAULT_DT"]
 

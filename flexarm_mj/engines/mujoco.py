@@ -34,8 +34,7 @@ from flexarm_mj.model.params import ArmParams
 from flexarm_mj.engines.base import Option, Plant, failure, positive_float
 from flexarm_mj.engines.mujoco_arm import INTEGRATORS, MujocoArm, configure_drive, mujoco_messages, prepare_arm
 
-__all__ = ["MujocoPlant", "MujocoArm", "INTEGRATORS", "DEFAULT_DT", "default_dt", "configure_drive",
-           "x_from_qpos_qvel", "qpos_qvel_from_x"]
+__all__ = ["MujocoPlant", "DEFAULT_DT", "default_dt"]
 
 _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 #: Largest default physics step of a sampled (digital) law's loop [s]: 2 steps per 1 kHz sample.
@@ -320,13 +319,3 @@ def _filtered_arm(params: ArmParams, bandwidth: float, thread: int) -> MujocoArm
     """The arm with the drive's current loop as actuator dynamics, compiled once per parameters and
     thread (``prepare_arm`` resets it for each run; a thread's runs are sequential)."""
     return MujocoArm(params, current_loop=bandwidth)
-
-
-def x_from_qpos_qvel(arm: MujocoArm, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-    """The paper's x (8,) or (N, 8) [rad, rad/s] from qpos, qvel (4,) or (N, 4): ``arm.statemap.x``."""
-    return arm.statemap.x(qpos, qvel)
-
-
-def qpos_qvel_from_x(arm: MujocoArm, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse of :func:`x_from_qpos_qvel`: x (8,) or (N, 8) → (qpos, qvel), each (4,) or (N, 4)."""
-    return arm.statemap.qpos_qvel(x)

@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 
 from flexarm_mj.model import symbolic
+from flexarm_mj.model.forms import ARM_FIELDS
 from flexarm_mj.model.dynamics import CORRECTED
 from flexarm_mj.errors import ParameterError
 from flexarm_mj.engines.base import Progress, budget_message, failure
@@ -43,7 +44,7 @@ class MujocoForward(ca.Callback):
     """MuJoCo's forward dynamics as a CasADi function ``qacc(a, p)``.
 
     Inputs: ``a = [qpos (4) [rad], qvel (4) [rad/s], u (2) [A], t [s]]`` and ``p`` (11,), the arm
-    parameters in :data:`flexarm_mj.model.symbolic.ARM_FIELDS` order. Output: ``qacc`` (4,) [rad/s²] from
+    parameters in :data:`flexarm_mj.model.forms.ARM_FIELDS` order. Output: ``qacc`` (4,) [rad/s²] from
     ``mj_forward`` of the arm bound by :meth:`bind` (``p`` and ``t`` are not used by the
     evaluation: ``t`` drives progress reports, ``p`` the Jacobian).
 
@@ -78,7 +79,7 @@ class MujocoForward(ca.Callback):
         return "qacc"
 
     def get_sparsity_in(self, i):
-        return ca.Sparsity.dense((11, len(symbolic.ARM_FIELDS))[i], 1)
+        return ca.Sparsity.dense((11, len(ARM_FIELDS))[i], 1)
 
     def get_sparsity_out(self, i):
         return ca.Sparsity.dense(4, 1)
@@ -134,7 +135,7 @@ class MujocoForward(ca.Callback):
         return True
 
     def get_jacobian(self, name, inames, onames, opts):
-        a, p = ca.SX.sym("a", 11), ca.SX.sym("p", len(symbolic.ARM_FIELDS))
+        a, p = ca.SX.sym("a", 11), ca.SX.sym("p", len(ARM_FIELDS))
         S, S_inv = ca.DM(self.S), ca.DM(np.linalg.inv(self.S))
         xdot = symbolic.model_function(CORRECTED)(ca.mtimes(S, a[:8]), a[8:10], p)
         qacc = ca.mtimes(S_inv, xdot)[4:]

@@ -13,7 +13,8 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from flexarm_mj.engines.base import (DT_OUT, PROGRESS, UNSTABLE, BudgetExceeded, Option, Progress, Stepper, Trajectory, blowup_event,
+from flexarm_mj.errors import BudgetExceeded
+from flexarm_mj.engines.base import (DT_OUT, PROGRESS, UNSTABLE, Option, Progress, Stepper, Trajectory, blowup_event,
                    budget_message, evaluation_budget, failure, optional_positive_float, optional_positive_int,
                    output_grid, with_budget)
 

@@ -9,8 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexarm_mj.errors import ParameterError
 from flexarm_mj.model.forms import MATH, NUMPY
-from flexarm_mj.model.params import ArmParams, ParameterError, variant
+from flexarm_mj.model.params import ArmParams, variant
 
 __all__ = ["Reference", "FormReference", "ConstantReference", "RotatingReference", "RegulateLink1Reference", "BlendedReference",
            "quintic_blend", "quintic_terms", "smooth_start", "Case", "CASES", "get_case"]

@@ -35,16 +35,12 @@ import numpy as np
 from flexarm_mj.model.arm_terms import (coriolis_rate_terms, coriolis_terms, deflection_rate, gravity_rate_terms,
                         gravity_setpoint_terms, gravity_terms, inverse_terms, link_torque_rate_terms,
                         link_torque_terms, mass_terms, state_derivative_terms)
-from flexarm_mj.model.params import ArmParams, ParameterError
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.params import ArmParams
 
-__all__ = [
-    "ModelSpec", "CORRECTED", "PRINTED", "MODELS", "resolve_model", "mass_matrix", "mass_matrix_d2",
-    "mass_matrix_inverse_used", "coriolis", "coriolis_rate", "potential", "gravity", "gravity_jacobian",
-    "link_torque", "link_torque_rate", "spring_torque", "f", "jacobian", "energy", "static_state",
-    "mass_terms", "inverse_terms", "coriolis_terms", "coriolis_rate_terms", "gravity_terms", "gravity_rate_terms",
-    "gravity_setpoint_terms", "deflection_rate", "link_torque_terms", "link_torque_rate_terms",
-    "state_derivative_terms",
-]
+__all__ = ["ModelSpec", "CORRECTED", "PRINTED", "MODELS", "resolve_model", "mass_matrix", "mass_matrix_d2",
+           "mass_matrix_inverse_used", "coriolis", "coriolis_rate", "potential", "gravity", "gravity_jacobian",
+           "link_torque", "link_torque_rate", "spring_torque", "f", "jacobian", "energy", "static_state"]
 
 
 @dataclass(frozen=True)

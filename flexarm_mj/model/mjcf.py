@@ -27,10 +27,8 @@ from flexarm_mj.model.fileio import atomic_path
 from flexarm_mj.model.params import ArmParams, load_params, variant
 from flexarm_mj.model.statemap import GENERATED, JOINTS
 
-__all__ = [
-    "JOINTS", "ACTUATORS", "TENDONS", "SITES", "CAMERAS", "EPS_MASS", "EPS_INERTIA", "BASE_MASS", "TIMESTEP", "INTEGRATOR",
-    "arm_xml", "scene_xml", "write_models", "default_models_dir", "MODELS_DIR", "main",
-]
+__all__ = ["ACTUATORS", "TENDONS", "SITES", "CAMERAS", "EPS_MASS", "EPS_INERTIA", "BASE_MASS", "TIMESTEP",
+           "INTEGRATOR", "arm_xml", "scene_xml", "write_models", "default_models_dir", "MODELS_DIR", "main"]
 
 # Joint names (the API), re-exported from flexarm_mj.model.statemap: ``motorN_joint`` is the rotor angle
 # θMN (motor 1 from the world, motor 2 relative to link 1, as the paper's θM2); ``linkN_joint`` is

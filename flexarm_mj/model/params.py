@@ -12,7 +12,7 @@ from typing import Any, Mapping
 
 from flexarm_mj.errors import ParameterError
 
-__all__ = ["ArmParams", "ParameterError", "VARIANTS", "BOUNDS", "DERIVED_BOUNDS", "variant", "load_params",
+__all__ = ["ArmParams", "VARIANTS", "BOUNDS", "DERIVED_BOUNDS", "variant", "load_params",
            "check_number"]
 
 

@@ -1,7 +1,7 @@
 """The compiled (CasADi) back end of the analytic model and of the closed loop.
 
 Nothing here restates the arm: :func:`model_function` evaluates
-:func:`flexarm_mj.model.dynamics.state_derivative_terms` (the same source as the numpy fast path
+:func:`flexarm_mj.model.arm_terms.state_derivative_terms` (the same source as the numpy fast path
 :func:`flexarm_mj.model.dynamics.f`) on CasADi symbols, so the two back ends are one definition;
 ``tests/test_fast.py`` checks that they agree to 1e-12 at random states, and that the CasADi
 Jacobian (by automatic differentiation) equals the hand-written :func:`flexarm_mj.model.dynamics.jacobian`.
@@ -32,11 +32,12 @@ import casadi as ca
 import numpy as np
 
 from flexarm_mj.model import dynamics
+from flexarm_mj.model import arm_terms
 from flexarm_mj.model.dynamics import CORRECTED, ModelSpec
 from flexarm_mj.model.forms import ARM_FIELDS, arm_vector, arm_view
 
-__all__ = ["ARM_FIELDS", "arm_vector", "arm_symbols", "CASADI", "model_function", "Form", "law_form",
-           "reference_form", "law_function", "reference_function"]
+__all__ = ["arm_symbols", "CASADI", "model_function", "Form", "law_form", "reference_form", "law_function",
+           "reference_function"]
 
 #: The symbolic namespace of the formulas (:mod:`flexarm_mj.model.forms`), on CasADi SX symbols.
 CASADI = SimpleNamespace(sin=ca.sin, cos=ca.cos, fmin=ca.fmin, fmax=ca.fmax, where=ca.if_else,
@@ -55,7 +56,7 @@ def model_function(model: ModelSpec = CORRECTED) -> ca.Function:
     ``p`` is :func:`arm_vector` of the parameters. Built once per model (≈1 ms) and cached.
     """
     x, u, p = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(ARM_FIELDS))
-    xd = ca.vertcat(*dynamics.state_derivative_terms(x, u, arm_symbols(p), model, ca))
+    xd = ca.vertcat(*arm_terms.state_derivative_terms(x, u, arm_symbols(p), model, ca))
     return ca.Function(f"f_{model.name}", [x, u, p], [xd], ["x", "u", "p"], ["xdot"])
 
 

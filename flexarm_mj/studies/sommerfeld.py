@@ -32,11 +32,8 @@ from flexarm_mj.studies.sommerfeld_theory import (LIGHT_DAMPING, closed_loop_res
                                 forced_state, quasi_static, resonance, sweep_motor,
                                 table1_params)
 
-__all__ = [
-    "LIGHT_DAMPING", "light_params", "table1_params", "sweep_motor", "Sweep", "run_sweep", "Branch",
-    "Branches", "bin_branches", "speed_at", "capture", "friction_only_speed", "resonance", "closed_loop_response",
-    "quasi_static", "forced_state", "summarise", "sweep_summary",
-]
+__all__ = ["Sweep", "run_sweep", "Branch", "Branches", "bin_branches", "speed_at", "capture", "summarise",
+           "sweep_summary"]
 
 @dataclass
 class Sweep:

@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from flexarm_mj.studies import sommerfeld as S
+from flexarm_mj.studies import sommerfeld_theory as ST
 
 __all__ = ["WIDTH", "MAP_BS", "MAP_KA", "MAP_M2", "MAP_RATE", "MAP_V", "MAP_RATE_BSKA", "POWER_V", "map_jobs",
            "map_job", "theory_map", "run_maps", "study", "verdict_numbers", "power_rows", "map_summary"]
@@ -43,9 +44,9 @@ def map_job(kind: str, a: float, b: float) -> dict:
     M2 [kg], ``b`` = the rate [V/s]; both between the voltages :data:`MAP_V`.
     """
     if kind == "bska":
-        p, m = S.light_params(bs=a, ka=b), S.sweep_motor(V_hi=MAP_V[1], V_lo=MAP_V[0], rate=MAP_RATE_BSKA)
+        p, m = ST.light_params(bs=a, ka=b), ST.sweep_motor(V_hi=MAP_V[1], V_lo=MAP_V[0], rate=MAP_RATE_BSKA)
     else:
-        p, m = S.light_params(M2=a), S.sweep_motor(V_hi=MAP_V[1], V_lo=MAP_V[0], rate=b)
+        p, m = ST.light_params(M2=a), ST.sweep_motor(V_hi=MAP_V[1], V_lo=MAP_V[0], rate=b)
     t0 = time.perf_counter()
     out = S.sweep_summary(p, m, WIDTH)
     out["job_wall_s"] = time.perf_counter() - t0
@@ -55,17 +56,17 @@ def map_job(kind: str, a: float, b: float) -> dict:
 def theory_map(bs=None, ka=None, V_hi: float = 60.0) -> tuple:
     """The quasi-static bistable width over a (bs, ka) grid: ``(bs (nb,), ka (nk,), width (nb, nk) [V])``.
 
-    The width is that of :func:`.sommerfeld.quasi_static`'s bistable interval plus one 0.25 V step
+    The width is that of :func:`.sommerfeld_theory.quasi_static`'s bistable interval plus one 0.25 V step
     (0 where none is predicted); defaults: 8 log-spaced values each over 0.1–3 and 0.01–1 N m s/rad.
     """
     th_bs = np.geomspace(0.1, 3.0, 8) if bs is None else np.asarray(bs, float)
     th_ka = np.geomspace(0.01, 1.0, 8) if ka is None else np.asarray(ka, float)
-    m = S.sweep_motor(V_hi=V_hi)
+    m = ST.sweep_motor(V_hi=V_hi)
     V, W = np.arange(0.0, V_hi + 0.01, 0.25), np.linspace(0.5, 70.0, 700)
     theory = np.zeros((th_bs.size, th_ka.size))
     for i, b in enumerate(th_bs):
         for j, k in enumerate(th_ka):
-            q = S.quasi_static(S.light_params(bs=b, ka=k), m, V=V, W=W, n_theta=8)
+            q = ST.quasi_static(ST.light_params(bs=b, ka=k), m, V=V, W=W, n_theta=8)
             theory[i, j] = 0.0 if q["bistable"] is None else q["bistable"][1] - q["bistable"][0] + 0.25
     return th_bs, th_ka, theory
 
@@ -98,8 +99,8 @@ def study(mujoco: bool = True, maps: bool = True, workers: int = 2, say=print) -
         ``mujoco_capture`` (None without ``mujoco``); ``maps`` (:func:`run_maps`, None without
         ``maps``); ``workers``.
     """
-    light, table1 = S.light_params(), S.table1_params()
-    motor = S.sweep_motor()  # 0 → 34 → 0 V at 0.34 V/s after 5 s at 0 V
+    light, table1 = ST.light_params(), ST.table1_params()
+    motor = ST.sweep_motor()  # 0 → 34 → 0 V at 0.34 V/s after 5 s at 0 V
     say("light sweep (analytic) ...")
     sw = S.run_sweep(light, motor)
     br = S.bin_branches(sw, WIDTH)
@@ -111,8 +112,8 @@ def study(mujoco: bool = True, maps: bool = True, workers: int = 2, say=print) -
     sw1 = S.run_sweep(table1, motor)
     br1 = S.bin_branches(sw1, 1.0)
     out = {"light": light, "table1": table1, "motor": motor, "sweep": sw, "branches": br, "capture": c,
-           "sweep1": sw1, "branches1": br1, "capture1": S.capture(br1), "resonance": S.resonance(light, motor),
-           "quasi": S.quasi_static(light, motor), "quasi1": S.quasi_static(table1, motor, V=np.arange(0.0, 34.01, 0.5)),
+           "sweep1": sw1, "branches1": br1, "capture1": S.capture(br1), "resonance": ST.resonance(light, motor),
+           "quasi": ST.quasi_static(light, motor), "quasi1": ST.quasi_static(table1, motor, V=np.arange(0.0, 34.01, 0.5)),
            "mujoco_sweep": None, "mujoco": None, "mujoco_capture": None, "maps": None, "workers": workers}
     if mujoco:
         say("light sweep (MuJoCo) ...")
@@ -152,7 +153,7 @@ def verdict_numbers(s: dict) -> dict:
     q, mj, cm = s["quasi"], s["mujoco"], s["mujoco_capture"]
     res_t1 = c1["resolved"]
     t1_fric = max(float(np.max(np.abs(b.speed[res_t1 & np.isfinite(b.speed)]
-                                      / S.friction_only_speed(table1, motor, b.voltage[res_t1 & np.isfinite(b.speed)])
+                                      / ST.friction_only_speed(table1, motor, b.voltage[res_t1 & np.isfinite(b.speed)])
                                       - 1))) for b in (br1.up, br1.down))
     cap_ok = c["interval"] is not None and c["width"] >= 1.0
     peak_in = cap_ok and c["interval"][0] <= c["peak_amplitude_V"] <= c["interval"][1]

@@ -23,7 +23,7 @@ from flexarm_mj.model.result import SimResult
 from flexarm_mj.visuals.rerun_log import voltage_motors
 from flexarm_mj.model.statemap import StateMap
 
-__all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT", "CODECS", "CLOSEUP_CAMERA", "overlay", "overlay_lines",
+__all__ = ["render_run", "frame_times", "GL_HINT", "CODECS", "CLOSEUP_CAMERA", "overlay", "overlay_lines",
            "angle_unit", "format_angle", "MICRO_BELOW"]
 
 GL_HINT = "set MUJOCO_GL=egl (software EGL) before starting Python"

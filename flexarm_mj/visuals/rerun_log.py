@@ -45,10 +45,9 @@ from flexarm_mj.model.result import SimResult
 from flexarm_mj.visuals.rerun_arm import ARM_SPACING, arm_eye, log_arm, log_video, time_column
 from flexarm_mj.visuals.rerun_blueprint import axis_range, blueprint
 
-__all__ = ["write_recording", "blueprint", "series_color", "steady_band", "engine_difference", "HUES",
-           "ENGINE_STYLE", "DIFF_SCALE", "time_column", "free_link2", "log_errors", "log_difference", "log_current", "log_arm", "log_video",
-           "log_params", "log_voltage", "figures_markdown", "SPLIT_RATIO", "voltage_motors", "arm_eye", "axis_range", "diff_unit",
-           "steady_range"]
+__all__ = ["write_recording", "series_color", "steady_band", "engine_difference", "HUES", "ENGINE_STYLE",
+           "DIFF_SCALE", "free_link2", "log_errors", "log_difference", "log_current", "log_params", "log_voltage",
+           "figures_markdown", "SPLIT_RATIO", "voltage_motors", "diff_unit", "steady_range"]
 
 #: One hue per quantity index 0..3 (θ1, θ2, θM1, θM2 and their velocities; i1, i2 use 0, 1) [RGB].
 HUES = ([31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40])
