@@ -26,7 +26,7 @@ from flexarm_mj.hardware.sensors import DEFAULT_COUNTS, Sensors
 from flexarm_mj.hardware.motor import DCMotorParams
 from flexarm_mj.control.voltage import VoltageDrive
 
-__all__ = ["Entry", "REGISTRY", "register", "load_plugins", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
+__all__ = ["Entry", "REGISTRY", "LAB_RATE", "register", "load_plugins", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
            "default_controllers", "motor_applies"]
 
 
@@ -112,7 +112,11 @@ def _voltage(K, design, params, spec, reference, motor=None, **_):
     return VoltageDrive("voltage", K, motor or DCMotorParams(), params, design)
 
 
-def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None, encoder_counts=DEFAULT_COUNTS,
+#: The lab controller's sample rate [Hz] (the default of its option ``rate``).
+LAB_RATE = 1000.0
+
+
+def _lab(K, design, params, spec, reference, rate=LAB_RATE, i_max=None, V_max=None, encoder_counts=DEFAULT_COUNTS,
          noise=0.0, seed=0, start_time=3.0, delay=False, drive=None, design_params=None, margin=0.1,
          start_pose=(0.0, 0.0, 0.0, 0.0), motor=None, velocity_cutoff=None, **_):
     """The lab controller (:mod:`flexarm_mj.control.lab`; case 3: :mod:`flexarm_mj.control.lab_case3`, motor 2

@@ -224,7 +224,7 @@ class CvodesStepper(Stepper):
         _, why = symbolic.reference_form(case.reference)
         return why
 
-    def run(self, plant, case, law, duration, *, rtol=None, atol=None, dt_out=1e-3, progress=None, max_nfev=None,
+    def run(self, plant, case, law, duration, *, rtol=None, atol=None, dt_out=DT_OUT.default, progress=None, max_nfev=None,
             **_plant_options) -> Trajectory:
         rtol = plant.CVODES_TOL if rtol is None else rtol
         atol = plant.CVODES_TOL if atol is None else atol
@@ -254,7 +254,7 @@ class CvodesStepper(Stepper):
 
 
 def run_many(case, laws, params_list, model, duration: float, *, rtol: float | None = None,
-             atol: float | None = None, dt_out: float = 1e-3, threads: int = 2):
+             atol: float | None = None, dt_out: float = DT_OUT.default, threads: int = 2):
     """Many analytic runs of one structure at once: CVODES mapped over the parameter sets on ``threads`` threads.
 
     The engine's own batch primitive, measured against the sweep runner by the benchmarks; the

@@ -101,7 +101,7 @@ class MjStepStepper(Stepper):
     }
 
     def run(self, plant, case, law, duration, *, dt=DEFAULT_DT, integrator="implicitfast", step_tol=1e-2,
-            dt_out=1e-3, progress=None, **_plant_options) -> Trajectory:
+            dt_out=DT_OUT.default, progress=None, **_plant_options) -> Trajectory:
         problem = steps_problem(duration, dt, "a longer dt or a shorter run")
         if problem:
             raise ParameterError(problem)

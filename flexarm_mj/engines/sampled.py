@@ -83,7 +83,7 @@ class SampledStepper(Stepper):
     def unsupported(self, plant, case, law) -> str:
         return "" if is_sampled(law) else f"controller {law.name!r} is not a sampled (digital) law"
 
-    def run(self, plant, case, law, duration, *, dt_out=1e-3, progress=None, arm=None, loop="auto",
+    def run(self, plant, case, law, duration, *, dt_out=DT_OUT.default, progress=None, arm=None, loop="auto",
             **held_options) -> Trajectory:
         sch = schedule(duration, law.period, dt_out, step=held_options.get("dt"))
         if loop != "python":

@@ -45,7 +45,7 @@ class ScipyStepper(Stepper):
         self.NAME = name
         self.scipy_method = METHODS[name]
 
-    def run(self, plant, case, law, duration, *, rtol=None, atol=None, dt_out=1e-3, progress=None, max_nfev=None,
+    def run(self, plant, case, law, duration, *, rtol=None, atol=None, dt_out=DT_OUT.default, progress=None, max_nfev=None,
             **_plant_options) -> Trajectory:
         rtol = DEFAULT_TOL if rtol is None else rtol
         atol = DEFAULT_TOL if atol is None else atol

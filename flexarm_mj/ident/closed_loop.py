@@ -18,15 +18,13 @@ from flexarm_mj.model.cases import get_case
 from flexarm_mj.model.params import ArmParams
 from flexarm_mj.ident.excitation import run_experiment
 from flexarm_mj.ident.fit import DEFAULT_FREE, identify
+from flexarm_mj.model.metrics import PAPER_WINDOW
 from flexarm_mj.ident.log import log_from_result
 
-__all__ = ["DesignComparison", "compare_designs", "tracking_errors", "METRIC_WINDOW"]
-
-#: The window of the paper's tables [s].
-METRIC_WINDOW = (15.0, 20.0)
+__all__ = ["DesignComparison", "compare_designs", "tracking_errors"]
 
 
-def tracking_errors(result, window=METRIC_WINDOW) -> dict:
+def tracking_errors(result, window=PAPER_WINDOW) -> dict:
     """max |e1| and max |e3| over ``window`` [rad] of a run (the link errors of the tables)."""
     e = np.abs(result.max_error(window))
     return {"e1": float(e[0]), "e3": float(e[2])}
@@ -34,7 +32,7 @@ def tracking_errors(result, window=METRIC_WINDOW) -> dict:
 
 @dataclass
 class DesignComparison:
-    """Errors (max |e1|, |e3| over :data:`METRIC_WINDOW` [rad]) of the lab controller on one plant,
+    """Errors (max |e1|, |e3| over :data:`PAPER_WINDOW` [rad]) of the lab controller on one plant,
     designed on: ``nominal`` (Table 1 / the case's default), ``identified``, ``truth``."""
 
     truth: ArmParams

@@ -86,7 +86,7 @@ class SimResult:
         """Motor torques kt·i, shape (N, 2) [N m]."""
         return self.params.kt * self.current
 
-    def max_error(self, window=(15.0, 20.0)) -> np.ndarray:
+    def max_error(self, window=metrics.PAPER_WINDOW) -> np.ndarray:
         """Signed error of largest magnitude in ``window`` per state, shape (8,) (Tables 2–6)."""
         return metrics.max_error(self.t, self.error, window)
 

@@ -16,9 +16,11 @@ from flexarm_mj.api import simulate
 from flexarm_mj.model.cases import CASES
 from flexarm_mj.control import make_controller
 from flexarm_mj.control.digital import DigitalLoop
+from flexarm_mj.control.registry import LAB_RATE
 from flexarm_mj.hardware.drive import DriveParams
 from flexarm_mj.errors import SimulationError
 from flexarm_mj.names import PAPER_GROUPS, POS
+from flexarm_mj.model.metrics import metric_window
 from flexarm_mj.model.params import variant
 
 __all__ = ["window_of", "run_metrics", "comparison", "paper_pd_digital", "sensitivity",
@@ -36,8 +38,7 @@ def _params(case: str, var: str | None):
 
 def window_of(r) -> tuple[float, float]:
     """The paper's [15, 20] s for a 20 s run; the last quarter of a shorter or longer run."""
-    T = float(r.t[-1])
-    return (15.0, 20.0) if abs(T - 20.0) < 1e-9 else (0.75 * T, T)
+    return metric_window(float(r.t[-1]))
 
 
 def run_metrics(r, window=None, drive: DriveParams | None = None) -> dict:
@@ -79,7 +80,7 @@ def comparison(groups=PAPER_GROUPS, engines=("analytic", "mujoco"), duration: fl
     return rows
 
 
-def paper_pd_digital(groups=PAPER_GROUPS, rate: float = 1000.0, duration: float = 20.0, engine="analytic"):
+def paper_pd_digital(groups=PAPER_GROUPS, rate: float = LAB_RATE, duration: float = 20.0, engine="analytic"):
     """The paper's PD (Eq. 18-style LQR gains) inside the 1 kHz loop with the lab drives and encoders.
 
     Returns rows with ``"outcome"``: "diverged" (with the time) or "ran" and its figures.

@@ -53,6 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.metrics import PAPER_WINDOW
 from flexarm_mj.sweep.montecarlo import check_design_applies, parse_design, parse_requirements, relative_nominal
 
 __all__ = ["SweepSpec", "Point", "DISTRIBUTIONS", "MAX_POINTS", "load_spec", "parse_spec"]
@@ -103,7 +104,7 @@ class SweepSpec:
     engine: str = "analytic"
     model: str = "corrected"
     duration: float = 20.0
-    window: tuple = (15.0, 20.0)
+    window: tuple = PAPER_WINDOW
     batch: int = 0
     npz: bool = False
     fixed: dict = field(default_factory=dict)
