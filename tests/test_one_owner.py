@@ -48,3 +48,26 @@ def test_numbers_and_helpers_are_spelled_by_their_owner_only():
             if rel != owner and rx.search(p.read_text(encoding="utf-8")):
                 hits.append(f"{rel}: {pat}")
     assert not hits, hits
+
+
+def test_one_xp_namespace_for_physics_and_laws():
+    import inspect
+    import math
+
+    import numpy as np
+
+    from flexarm_mj.model import arm_terms
+    from flexarm_mj.model.forms import MATH, NUMPY
+    from flexarm_mj.model.symbolic import CASADI
+
+    assert vars(MATH).keys() == vars(NUMPY).keys() == vars(CASADI).keys()
+    with_xp = [n for n in arm_terms.__all__ if "xp" in inspect.signature(getattr(arm_terms, n)).parameters]
+    assert len(with_xp) >= 10
+    for name in with_xp:
+        assert inspect.signature(getattr(arm_terms, name)).parameters["xp"].default in (MATH, NUMPY), name
+    a = np.array([-2.0, -0.0, 0.0, 0.5, np.nan])
+    for f in ("sign", "tanh"):
+        assert np.array_equal([getattr(MATH, f)(float(v)) for v in a], getattr(NUMPY, f)(a), equal_nan=True), f
+        assert np.allclose([float(getattr(CASADI, f)(float(v))) for v in a[:4]], getattr(NUMPY, f)(a[:4]), rtol=0,
+                           atol=1e-15), f
+    assert MATH.sign(math.nan) != MATH.sign(math.nan)

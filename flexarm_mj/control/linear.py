@@ -16,7 +16,7 @@ from flexarm_mj.model import arm_terms
 from flexarm_mj.control.design import LQRDesign
 from flexarm_mj.model.dynamics import ModelSpec
 from flexarm_mj.errors import ParameterError
-from flexarm_mj.model.forms import arm_vector, arm_view, matvec, rows
+from flexarm_mj.model.forms import NUMPY, arm_vector, arm_view, matvec, rows
 from flexarm_mj.names import POS
 from flexarm_mj.model.params import ArmParams
 from flexarm_mj.control.base import FormLaw
@@ -27,7 +27,7 @@ __all__ = ["Controller", "FEEDFORWARDS", "feedforward_current", "feedforward_ter
 FEEDFORWARDS = ("physical", "eq14", "eq14_minv")
 
 
-def feedforward_terms(kind: str, q1, q2, p, model: ModelSpec = dynamics.CORRECTED, xp=np):
+def feedforward_terms(kind: str, q1, q2, p, model: ModelSpec = dynamics.CORRECTED, xp=NUMPY):
     """Entries (u_ff1, u_ff2) of the feedforward ``kind`` at link angles (q1, q2) [rad], in ``xp``.
 
     ``"physical"``: g(θ)/kt [A]; ``"eq14"``: P(θ2) g(θ) with the p_ij of ``model``; ``"eq14_minv"``:

@@ -1,34 +1,32 @@
 """The formulas of the arm, each written once over a namespace ``xp``.
 
-``xp`` provides ``sin`` and ``cos`` (and, for the control laws built on these terms, ``fmin``,
-``fmax``, ``where``, ``logical_and``, ``logical_or``): ``math`` (floats: the fused fast path of
-:func:`flexarm_mj.model.dynamics.f`), ``numpy`` (arrays: the vectorised primitives of
-:mod:`flexarm_mj.model.dynamics`, the numeric control laws) or :data:`flexarm_mj.model.symbolic.CASADI`
-(symbols: the compiled back end). ``p`` is anything with the attributes of
+``xp`` is one of the namespaces the control laws get too (:mod:`flexarm_mj.model.forms`):
+:data:`~flexarm_mj.model.forms.MATH` (floats: the fused fast path of
+:func:`flexarm_mj.model.dynamics.f`), :data:`~flexarm_mj.model.forms.NUMPY` (arrays: the vectorised
+primitives of :mod:`flexarm_mj.model.dynamics`, the numeric control laws) or
+:data:`flexarm_mj.model.symbolic.CASADI` (symbols: the compiled back end). ``p`` is anything with the attributes of
 :class:`~flexarm_mj.model.params.ArmParams` (floats, or symbols). Every function returns a tuple of
-entries, elementwise over any batch shape of its arguments. :mod:`flexarm_mj.model.dynamics` re-exports
-them; the state and the symbols are as documented there.
+entries, elementwise over any batch shape of its arguments; the state and the symbols are as
+documented in :mod:`flexarm_mj.model.dynamics`.
 """
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
+from flexarm_mj.model.forms import MATH, NUMPY
 
 __all__ = ["mass_terms", "inverse_terms", "coriolis_terms", "coriolis_rate_terms", "gravity_terms",
            "gravity_rate_terms", "gravity_setpoint_terms", "deflection_rate", "link_torque_terms",
            "link_torque_rate_terms", "state_derivative_terms"]
 
 
-def mass_terms(theta2, p, xp=np):
+def mass_terms(theta2, p, xp=NUMPY):
     """Entries (m11, m12, m22) of the mass matrix M(θ2) [kg m^2] (m21 = m12), elementwise in ``xp``."""
     a = p.M2 * p.L1 * p.L2 * xp.cos(theta2)
     m22 = p.M2 * p.L2 * p.L2
     return (p.M1 + p.M2) * p.L1 * p.L1 + m22 + 2.0 * a, m22 + a, m22
 
 
-def inverse_terms(theta2, p, model, xp=np):
+def inverse_terms(theta2, p, model, xp=NUMPY):
     """Entries (p11, p12, p21, p22) of the matrix P the model multiplies forces by [1/(kg m^2)].
 
     P = M⁻¹ for ``model.inverse == "true"``; the printed model negates its diagonal (Eq. 12).
@@ -41,19 +39,19 @@ def inverse_terms(theta2, p, model, xp=np):
     return p11, p12, p12, p22
 
 
-def coriolis_terms(theta2, dq1, dq2, p, xp=np):
+def coriolis_terms(theta2, dq1, dq2, p, xp=NUMPY):
     """Entries (c1, c2) of the Coriolis/centrifugal vector [N m], elementwise in ``xp``."""
     h = p.M2 * p.L1 * p.L2 * xp.sin(theta2)
     return -h * (2.0 * dq1 * dq2 + dq2 * dq2), h * dq1 * dq1
 
 
-def gravity_terms(q1, q2, p, xp=np):
+def gravity_terms(q1, q2, p, xp=NUMPY):
     """Entries (g1, g2) of the gravity vector g = ∂V/∂θ [N m], elementwise in ``xp``."""
     s12 = p.M2 * p.g * p.L2 * xp.sin(q1 + q2)
     return -(p.M1 + p.M2) * p.g * p.L1 * xp.sin(q1) - s12, -s12
 
 
-def coriolis_rate_terms(theta2, dq1, dq2, ddq1, ddq2, p, xp=np):
+def coriolis_rate_terms(theta2, dq1, dq2, ddq1, ddq2, p, xp=NUMPY):
     """Entries of dc/dt along a motion with accelerations (ddq1, ddq2) [N m/s], elementwise in ``xp``."""
     hh = p.M2 * p.L1 * p.L2
     h, dh = hh * xp.sin(theta2), hh * xp.cos(theta2) * dq2
@@ -61,13 +59,13 @@ def coriolis_rate_terms(theta2, dq1, dq2, ddq1, ddq2, p, xp=np):
             dh * dq1 * dq1 + 2.0 * h * dq1 * ddq1)
 
 
-def gravity_rate_terms(q1, q2, dq1, dq2, p, xp=np):
+def gravity_rate_terms(q1, q2, dq1, dq2, p, xp=NUMPY):
     """Entries of dg/dt = (∂g/∂θ) θ̇ along a motion [N m/s], elementwise in ``xp``."""
     c12 = -p.M2 * p.g * p.L2 * xp.cos(q1 + q2) * (dq1 + dq2)
     return -(p.M1 + p.M2) * p.g * p.L1 * xp.cos(q1) * dq1 + c12, c12
 
 
-def gravity_setpoint_terms(q1, dq1, q2, dq2, p, xp=np):
+def gravity_setpoint_terms(q1, dq1, q2, dq2, p, xp=NUMPY):
     """Motor set-points that hold the links at θ* against gravity, followed along a motion θ*(t).
 
     θM* = θ* + g(θ*)/ks and θ̇M* = θ̇* + (∂g/∂θ θ̇*)/ks: the static deflection (the link rows of
@@ -94,7 +92,7 @@ def deflection_rate(tau, delta, p):
     return (tau - p.ks * delta) / p.bs
 
 
-def link_torque_terms(q1, q2, dq1, dq2, ddq1, ddq2, p, xp=np):
+def link_torque_terms(q1, q2, dq1, dq2, ddq1, ddq2, p, xp=NUMPY):
     """Entries (τ1, τ2) of the transmission torque τs = M(θ) θ̈ + c(θ, θ̇) + ka θ̇ + g(θ) that
     produces a link motion [N m] (the link rows of the corrected model), elementwise in ``xp``."""
     m11, m12, m22 = mass_terms(q2, p, xp)
@@ -103,7 +101,7 @@ def link_torque_terms(q1, q2, dq1, dq2, ddq1, ddq2, p, xp=np):
     return m11 * ddq1 + m12 * ddq2 + c1 + p.ka * dq1 + g1, m12 * ddq1 + m22 * ddq2 + c2 + p.ka * dq2 + g2
 
 
-def link_torque_rate_terms(q1, q2, dq1, dq2, ddq1, ddq2, d3q1, d3q2, p, xp=np):
+def link_torque_rate_terms(q1, q2, dq1, dq2, ddq1, ddq2, d3q1, d3q2, p, xp=NUMPY):
     """Entries of dτs/dt of :func:`link_torque_terms` along the motion (d3q: the jerk [rad/s³]) [N m/s]."""
     m11, m12, m22 = mass_terms(q2, p, xp)
     da = -p.M2 * p.L1 * p.L2 * xp.sin(q2) * dq2          # d/dt of the cos θ2 part of M
@@ -113,7 +111,7 @@ def link_torque_rate_terms(q1, q2, dq1, dq2, ddq1, ddq2, d3q1, d3q2, p, xp=np):
             da * ddq1 + m12 * d3q1 + m22 * d3q2 + dc2 + p.ka * ddq2 + r2)
 
 
-def state_derivative_terms(x, u, p, model, xp=math):
+def state_derivative_terms(x, u, p, model, xp=MATH):
     """The eight entries of ẋ = f(x, u) (see :func:`f`), written once over the namespace ``xp``.
 
     ``x`` is a sequence of 8 scalars (floats or symbols) [rad, rad/s], ``u`` of 2 currents [A];

@@ -20,9 +20,10 @@ g1 = −(M1+M2)gL1 sin θ1 − M2gL2 sin(θ1+θ2), g2 = −M2gL2 sin(θ1+θ2).
 The model "as printed" (Eqs. 12–13) differs by switchable slips, see :class:`ModelSpec` and
 ``docs/errata.md``.
 
-Each formula is written once over a namespace in :mod:`flexarm_mj.model.arm_terms` (re-exported here:
-``mass_terms``, ``gravity_terms``, ``gravity_setpoint_terms``, ``link_torque_terms``, …); the
-functions below are their numpy forms, vectorised over a batch shape, and the hand-written Jacobians.
+Each formula is written once over a namespace in :mod:`flexarm_mj.model.arm_terms` (``mass_terms``,
+``gravity_terms``, ``gravity_setpoint_terms``, ``link_torque_terms``, …: import them from there);
+the functions below are their numpy forms, vectorised over a batch shape, and the hand-written
+Jacobians.
 """
 
 from __future__ import annotations

@@ -11,8 +11,9 @@ numbers (gains, parameters, set-points), over a namespace ``xp``:
 - symbolic: ``xp = flexarm_mj.model.symbolic.CASADI``, ``v`` and the entries CasADi symbols; ``v`` is then
   an input of the compiled function, so a new gain or parameter set costs no new compilation.
 
-``xp`` provides ``sin``, ``cos``, ``fmin``, ``fmax``, ``where(cond, a, b)``, ``logical_and`` and
-``logical_or`` (:data:`NUMPY` maps them to numpy, with NaN-propagating ``minimum``/``maximum`` as
+``xp`` provides ``sin``, ``cos``, ``tanh``, ``sign``, ``fmin``, ``fmax``, ``where(cond, a, b)``,
+``logical_and`` and ``logical_or``; the arm's formulas (:mod:`flexarm_mj.model.arm_terms`) take the
+same namespaces (:data:`NUMPY` maps them to numpy, with NaN-propagating ``minimum``/``maximum`` as
 ``np.clip`` has; the CasADi namespace to ``fmin``, ``if_else``, ``logic_and``, …).
 Structure (which feedforward, whether there is an inductance, how many profile points) is read from
 the object's attributes in plain Python and belongs in the form's key; numbers are read from ``v``.
@@ -33,8 +34,8 @@ __all__ = ["NUMPY", "MATH", "ARM_FIELDS", "arm_vector", "arm_view", "rows", "mat
            "columns"]
 
 #: The numeric namespace of the formulas (a NaN stays NaN through ``fmin``/``fmax``, as through ``np.clip``).
-NUMPY = SimpleNamespace(sin=np.sin, cos=np.cos, fmin=np.minimum, fmax=np.maximum, where=np.where,
-                        logical_and=np.logical_and, logical_or=np.logical_or)
+NUMPY = SimpleNamespace(sin=np.sin, cos=np.cos, tanh=np.tanh, sign=np.sign, fmin=np.minimum, fmax=np.maximum,
+                        where=np.where, logical_and=np.logical_and, logical_or=np.logical_or)
 
 
 def _fmin(a, b):
@@ -45,9 +46,14 @@ def _fmax(a, b):
     return b if b > a else a if a >= b else math.nan
 
 
+def _sign(a):
+    return 1.0 if a > 0 else -1.0 if a < 0 else a * 0.0          # 0 → 0, NaN → NaN (as np.sign)
+
+
 #: The same on Python floats only, for one sample (the scipy right-hand side evaluates a law and a
 #: reference per call: numpy's ufuncs cost ~1 µs per call on a float, ``math`` ~50 ns).
-MATH = SimpleNamespace(sin=math.sin, cos=math.cos, fmin=_fmin, fmax=_fmax, where=lambda c, a, b: a if c else b,
+MATH = SimpleNamespace(sin=math.sin, cos=math.cos, tanh=math.tanh, sign=_sign, fmin=_fmin, fmax=_fmax,
+                       where=lambda c, a, b: a if c else b,
                        logical_and=lambda a, b: bool(a and b), logical_or=lambda a, b: bool(a or b))
 
 #: Order of the arm parameters in a values vector (and in the compiled functions' parameter input).

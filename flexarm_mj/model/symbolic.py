@@ -40,7 +40,7 @@ __all__ = ["arm_symbols", "CASADI", "model_function", "Form", "law_form", "refer
            "reference_function"]
 
 #: The symbolic namespace of the formulas (:mod:`flexarm_mj.model.forms`), on CasADi SX symbols.
-CASADI = SimpleNamespace(sin=ca.sin, cos=ca.cos, fmin=ca.fmin, fmax=ca.fmax, where=ca.if_else,
+CASADI = SimpleNamespace(sin=ca.sin, cos=ca.cos, tanh=ca.tanh, sign=ca.sign, fmin=ca.fmin, fmax=ca.fmax, where=ca.if_else,
                          logical_and=ca.logic_and, logical_or=ca.logic_or)
 
 
@@ -56,7 +56,7 @@ def model_function(model: ModelSpec = CORRECTED) -> ca.Function:
     ``p`` is :func:`arm_vector` of the parameters. Built once per model (≈1 ms) and cached.
     """
     x, u, p = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(ARM_FIELDS))
-    xd = ca.vertcat(*arm_terms.state_derivative_terms(x, u, arm_symbols(p), model, ca))
+    xd = ca.vertcat(*arm_terms.state_derivative_terms(x, u, arm_symbols(p), model, CASADI))
     return ca.Function(f"f_{model.name}", [x, u, p], [xd], ["x", "u", "p"], ["xdot"])
 
 
