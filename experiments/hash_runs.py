@@ -4,15 +4,21 @@ the runs bit-identical.
 
     PYTHONPATH=. python3 experiments/hash_runs.py > before.txt   # ... change ...
     PYTHONPATH=. python3 experiments/hash_runs.py > after.txt && diff before.txt after.txt
+
+``--figures F.json`` also writes every run's figures (max error in the metric window and IAE of
+the 8 states); ``--against F.json`` prints, per run, the largest difference of its figures from
+those of F.json [rad, rad s] (to name the size of a difference that is not bit-identical).
 """
 
 import argparse
 import dataclasses
 import hashlib
+import json
 
 import numpy as np
 
 import flexarm_mj as fm
+from flexarm_mj.model.metrics import metric_window
 
 RUNS = [(case, law, engine, None)
         for case, laws in (("case1", ("pd", "pd_ff", "pid_ff", "gc", "flat", "lab")),
@@ -34,14 +40,28 @@ def fingerprint(result) -> str:
 
 
 def main(argv=None):
-    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args(argv)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--figures", help="write every run's figures to this JSON file")
+    ap.add_argument("--against", help="print the largest difference of each run's figures from this JSON file")
+    args = ap.parse_args(argv)
+    before = json.load(open(args.against)) if args.against else {}
+    figures = {}
     for case, law, engine, method in RUNS:
         kw = {} if method is None else {"method": method}
+        key = f"{case} {law} {engine} {method or '-'}"
         try:
-            out = fingerprint(fm.simulate(case, law, engine=engine, duration=5.0, **kw))
+            r = fm.simulate(case, law, engine=engine, duration=5.0, **kw)
+            out = fingerprint(r)
+            figures[key] = [*r.max_error(metric_window(5.0)).tolist(), *r.iae().tolist()]
         except Exception as exc:            # a failure is a fingerprint too
             out = f"ERR {type(exc).__name__}: {exc}"
-        print(case, law, engine, method or "-", out, flush=True)
+        diff = ""
+        if key in before and key in figures:
+            diff = f" max|d figure| {max(abs(a - b) for a, b in zip(figures[key], before[key])):.3g}"
+        print(key, out + diff, flush=True)
+    if args.figures:
+        with open(args.figures, "w") as fh:
+            json.dump(figures, fh)
 
 
 if __name__ == "__main__":
