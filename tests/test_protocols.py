@@ -114,3 +114,27 @@ def test_method_takes_a_stepper_class_and_refuses_other_objects():
         fm.simulate("case1", "pd", duration=0.05, method=object)
     with pytest.raises(fm.ParameterError, match="'rtol'.*linearly_implicit_euler"):
         fm.simulate("case1", "pd", duration=0.05, method=LinearlyImplicitEuler, rtol=1e-6)
+
+
+@pytest.mark.parametrize("loop", ["python", "compiled"])
+def test_the_sampled_stepper_uses_only_the_held_protocol(loop):
+    case = get_case("case1")
+    p = case.default_params()
+    law = fm.make_controller("lab", p, reference=case.reference, start_pose=tuple(case.x0[0::2]))
+    path = engines.plan("analytic", law, case, CORRECTED, {"loop": loop})
+    plant = path.plant_class(p, CORRECTED, **path.plant_options)
+    full = path.stepper.run(plant, case, law, 0.1, **path.options)
+    seen = path.stepper.run(Restricted(plant, "held"), case, law, 0.1, **path.options)
+    assert seen.info["loop"] == full.info["loop"] and (loop == "python") == (full.info["loop"] == "python")
+    assert np.array_equal(full.X, seen.X) and np.array_equal(full.current, seen.current)
+
+
+def test_the_mj_step_stepper_uses_only_its_protocol():
+    case = get_case("case1")
+    law = fm.make_controller("pd", case.default_params(), reference=case.reference)
+    path = engines.plan("mujoco", law, case, CORRECTED, {"method": "mj_step"})
+    plant = path.plant_class(case.default_params(), CORRECTED, **path.plant_options)
+    full = path.stepper.run(plant, case, law, 0.005, **path.options)
+    plant.reset()
+    seen = path.stepper.run(Restricted(plant, "mj_step"), case, law, 0.005, **path.options)
+    assert np.array_equal(full.X, seen.X)
