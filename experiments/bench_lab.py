@@ -14,7 +14,7 @@ best of 3, :func:`bench_engines.yardstick_s`), every row measured in this one pr
   window) over 20 s, with its real-time capacity (simulated over wall time).
 
 Also the [15, 20] figures of the compiled runs against the Python loop's (in encoder counts) and
-whether every sample stayed inside i_max and V_max. Targets (issue 20): analytic ≤ 5, MuJoCo ≤ 8
+whether every sample stayed inside i_max and V_max. Targets: analytic ≤ 5, MuJoCo ≤ 8
 yardsticks. Say whether the machine was shared when you quote the numbers (the load average is
 printed before and after). Usage: ``python experiments/bench_lab.py [--repeat 3] [--python-repeat 1]``.
 """

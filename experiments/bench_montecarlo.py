@@ -1,4 +1,4 @@
-"""Cost of the lab Monte-Carlo through the sweep command line (issue 20), in yardsticks.
+"""Cost of the lab Monte-Carlo through the sweep command line, in yardsticks.
 
 Runs ``python -m flexarm_mj.sweep`` on ``experiments/specs/lab_montecarlo.toml`` (the lab
 controller on case 2, 20 s runs, design on the nominal parameters, plant ks, bs, M2 uniform ±10 %,

@@ -3,7 +3,7 @@ against the yardstick ``python -c "import numpy, argparse"`` measured in the sam
 
 The commands run in turn (yardstick, then each tool, round after round), so that a drift of the
 machine's speed hits all of them alike; the table gives each one's median wall time over the
-rounds and its median ratio to the yardstick of the same round. Issue 22 asks for a ratio ≤ 3.
+rounds and its median ratio to the yardstick of the same round. The target is a ratio ≤ 3.
 
     python experiments/bench_startup.py            # 7 rounds
     python experiments/bench_startup.py --rounds 15
