@@ -190,7 +190,8 @@ def _video(light, out: Path) -> dict | None:
     """MuJoCo, 29 V held on the captured branch for 6 s → ``sommerfeld_capture.mp4/.png`` (None if no renderer)."""
     _say("capture video (MuJoCo, 29 V held on the captured branch) ...")
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from flexarm_mj.errors import RenderUnavailable, render_run
+    from flexarm_mj.errors import RenderUnavailable
+    from flexarm_mj.visuals.render import render_run
 
     m29 = fm.DCMotorParams(V=29.0, ramp=0.0, V_max=34.0, i_max=40.0)
     case = Case("case3", "captured rotor at 29 V", RegulateLink1Reference(math.pi / 3),

@@ -335,7 +335,8 @@ def _run_and_write(args, args_list, fm, params, controllers, engines, name, out,
     code = 0
     videos = {}
     if args.render:
-        from flexarm_mj.errors import RenderUnavailable, render_run
+        from flexarm_mj.errors import RenderUnavailable
+        from flexarm_mj.visuals.render import render_run
 
         try:
             for r in results:
