@@ -19,10 +19,8 @@ from flexarm_mj.model.dynamics import ModelSpec, resolve_model
 from flexarm_mj.errors import DesignError, ParameterError
 from flexarm_mj.model.params import ArmParams
 
-__all__ = [
-    "PAPER_Q", "PAPER_R", "PAPER_K", "PAPER_KI", "DesignError", "linearize", "lqr",
-    "LQRDesign", "design_lqr", "OPERATING_POINTS", "operating_point", "one_blas_thread",
-]
+__all__ = ["PAPER_Q", "PAPER_R", "PAPER_K", "PAPER_KI", "linearize", "lqr", "LQRDesign", "design_lqr",
+           "OPERATING_POINTS", "operating_point", "one_blas_thread"]
 
 #: Q and R of Section 4 (weights on x1..x8 and on the two currents).
 PAPER_Q = np.diag([1e9, 1e2, 1e9, 1e2, 1e9, 1e2, 1e9, 1e2])
@@ -94,9 +92,10 @@ def one_blas_thread():
 def lqr(A, B, Q=PAPER_Q, R=PAPER_R, *, residual_tol: float = 1e-6):
     """Continuous-time LQR, solved and checked.
 
-    Solves with ``control.lqr(A, B, Q, R, method="scipy")`` (python-control's scipy CARE path;
-    its default slycot path failed or returned a wrong K without an error on these badly
-    conditioned problems, see FIELD-NOTES), then
+    Solves with ``scipy.linalg.solve_continuous_are`` — what python-control's
+    ``control.lqr(A, B, Q, R, method="scipy")`` calls, without its ~1 s import (its default slycot
+    path failed or returned a wrong K without an error on these badly conditioned problems, see
+    FIELD-NOTES) — then
     checks the relative Riccati residual ‖AᵀS + SA − SBR⁻¹BᵀS + Q‖/‖Q‖ and that every closed-loop
     eigenvalue of A − BK has a negative real part (float64). Raises :class:`DesignError` otherwise.
 
@@ -113,12 +112,15 @@ def lqr(A, B, Q=PAPER_Q, R=PAPER_R, *, residual_tol: float = 1e-6):
     B = np.asarray(B, float)
     Q = np.asarray(Q, float)
     R = np.asarray(R, float)
-    import control  # imported here: it costs ~2 s at start-up
+    from scipy.linalg import solve_continuous_are
 
+    for name, M in (("Q", Q), ("R", R)):
+        if M.ndim != 2 or M.shape[0] != M.shape[1] or not np.allclose(M, M.T):
+            raise DesignError(f"CARE solve failed: {name} must be a symmetric square matrix")
     try:
         with one_blas_thread():
-            _, S, _ = control.lqr(A, B, Q, R, method="scipy")
-    except (np.linalg.LinAlgError, ValueError, control.ControlArgument) as exc:
+            S = solve_continuous_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
         raise DesignError(f"CARE solve failed: {exc}") from None
     S = np.asarray(S, float)
     K = np.linalg.solve(R, B.T @ S)

@@ -12,10 +12,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexarm_mj.model import dynamics
+from flexarm_mj.model import arm_terms
 from flexarm_mj.control.design import LQRDesign
 from flexarm_mj.model.dynamics import ModelSpec
 from flexarm_mj.errors import ParameterError
-from flexarm_mj.model.forms import arm_vector, arm_view, matvec, rows
+from flexarm_mj.model.forms import NUMPY, arm_vector, arm_view, matvec, rows
 from flexarm_mj.names import POS
 from flexarm_mj.model.params import ArmParams
 from flexarm_mj.control.base import FormLaw
@@ -26,16 +27,16 @@ __all__ = ["Controller", "FEEDFORWARDS", "feedforward_current", "feedforward_ter
 FEEDFORWARDS = ("physical", "eq14", "eq14_minv")
 
 
-def feedforward_terms(kind: str, q1, q2, p, model: ModelSpec = dynamics.CORRECTED, xp=np):
+def feedforward_terms(kind: str, q1, q2, p, model: ModelSpec = dynamics.CORRECTED, xp=NUMPY):
     """Entries (u_ff1, u_ff2) of the feedforward ``kind`` at link angles (q1, q2) [rad], in ``xp``.
 
     ``"physical"``: g(θ)/kt [A]; ``"eq14"``: P(θ2) g(θ) with the p_ij of ``model``; ``"eq14_minv"``:
     M⁻¹(θ2) g(θ) (see :class:`Controller`). ``p``: anything with the attributes of ArmParams.
     """
-    g1, g2 = dynamics.gravity_terms(q1, q2, p, xp)
+    g1, g2 = arm_terms.gravity_terms(q1, q2, p, xp)
     if kind == "physical":
         return g1 / p.kt, g2 / p.kt
-    p11, p12, p21, p22 = dynamics.inverse_terms(q2, p, dynamics.CORRECTED if kind == "eq14_minv" else model, xp)
+    p11, p12, p21, p22 = arm_terms.inverse_terms(q2, p, dynamics.CORRECTED if kind == "eq14_minv" else model, xp)
     return p11 * g1 + p12 * g2, p21 * g1 + p22 * g2
 
 

@@ -20,15 +20,13 @@ from flexarm_mj.control.flat import FlatTracking
 from flexarm_mj.control.gc import GravityCompensation
 from flexarm_mj.control.digital import check_rate
 from flexarm_mj.hardware.drive import DriveParams, SplitDrive
-from flexarm_mj.control.lab import LabLaw, planned_design
-from flexarm_mj.control.lab_case3 import LabCase3Law, design_link1
 from flexarm_mj.control.linear import Controller
 from flexarm_mj.control.saturation import Saturated
 from flexarm_mj.hardware.sensors import DEFAULT_COUNTS, Sensors
 from flexarm_mj.hardware.motor import DCMotorParams
 from flexarm_mj.control.voltage import VoltageDrive
 
-__all__ = ["Entry", "REGISTRY", "register", "load_plugins", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
+__all__ = ["Entry", "REGISTRY", "LAB_RATE", "register", "load_plugins", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
            "default_controllers", "motor_applies"]
 
 
@@ -114,11 +112,17 @@ def _voltage(K, design, params, spec, reference, motor=None, **_):
     return VoltageDrive("voltage", K, motor or DCMotorParams(), params, design)
 
 
-def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None, encoder_counts=DEFAULT_COUNTS,
+#: The lab controller's sample rate [Hz] (the default of its option ``rate``).
+LAB_RATE = 1000.0
+
+
+def _lab(K, design, params, spec, reference, rate=LAB_RATE, i_max=None, V_max=None, encoder_counts=DEFAULT_COUNTS,
          noise=0.0, seed=0, start_time=3.0, delay=False, drive=None, design_params=None, margin=0.1,
          start_pose=(0.0, 0.0, 0.0, 0.0), motor=None, velocity_cutoff=None, **_):
     """The lab controller (:mod:`flexarm_mj.control.lab`; case 3: :mod:`flexarm_mj.control.lab_case3`, motor 2
     on the voltage source ``motor``): options in SI units (rate [Hz], limits [A], [V])."""
+    from flexarm_mj.control.lab import LabLaw, planned_design     # scipy.signal, python-control: ~0.7 s
+    from flexarm_mj.control.lab_case3 import LabCase3Law, design_link1
     from flexarm_mj.model.cases import BlendedReference, RegulateLink1Reference
 
     if reference is None:

@@ -19,7 +19,8 @@ from flexarm_mj.model.budgets import steps_problem
 from flexarm_mj.errors import ParameterError
 from flexarm_mj.model.mjcf import TIMESTEP
 from flexarm_mj.engines.base import DT_OUT, PROGRESS, Option, Progress, Stepper, Trajectory, check_state, failure, output_grid, positive_float
-from flexarm_mj.engines.mujoco import INTEGRATOR, INTEGRATORS
+from flexarm_mj.engines.mujoco import INTEGRATOR
+from flexarm_mj.engines.mujoco_arm import INTEGRATORS
 
 __all__ = ["MjStepStepper", "LawStepper", "DEFAULT_DT"]
 
@@ -100,7 +101,7 @@ class MjStepStepper(Stepper):
     }
 
     def run(self, plant, case, law, duration, *, dt=DEFAULT_DT, integrator="implicitfast", step_tol=1e-2,
-            dt_out=1e-3, progress=None, **_plant_options) -> Trajectory:
+            dt_out=DT_OUT.default, progress=None, **_plant_options) -> Trajectory:
         problem = steps_problem(duration, dt, "a longer dt or a shorter run")
         if problem:
             raise ParameterError(problem)

@@ -83,7 +83,7 @@ class SampledStepper(Stepper):
     def unsupported(self, plant, case, law) -> str:
         return "" if is_sampled(law) else f"controller {law.name!r} is not a sampled (digital) law"
 
-    def run(self, plant, case, law, duration, *, dt_out=1e-3, progress=None, arm=None, loop="auto",
+    def run(self, plant, case, law, duration, *, dt_out=DT_OUT.default, progress=None, arm=None, loop="auto",
             **held_options) -> Trajectory:
         sch = schedule(duration, law.period, dt_out, step=held_options.get("dt"))
         if loop != "python":
@@ -115,8 +115,7 @@ class SampledStepper(Stepper):
         while loop.j < sch.n:
             loop.tick(plant.NAME, record)
         loop.tick(plant.NAME, record)            # the last sample of the outputs
-        if hasattr(plant, "check_warnings"):
-            plant.check_warnings(T[-1], X[-1])
+        plant.check_warnings(T[-1], X[-1])
         info = dict(law.setup())
         info.update(held.info())
         info.update({"dt_out": dt_out, "wall_s": time.perf_counter() - t0, "v_end_max": runner.v_end.tolist(),

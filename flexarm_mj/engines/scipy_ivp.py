@@ -13,7 +13,8 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from flexarm_mj.engines.base import (DT_OUT, PROGRESS, UNSTABLE, BudgetExceeded, Option, Progress, Stepper, Trajectory, blowup_event,
+from flexarm_mj.errors import BudgetExceeded
+from flexarm_mj.engines.base import (DT_OUT, PROGRESS, UNSTABLE, Option, Progress, Stepper, Trajectory, blowup_event,
                    budget_message, evaluation_budget, failure, optional_positive_float, optional_positive_int,
                    output_grid, with_budget)
 
@@ -44,7 +45,7 @@ class ScipyStepper(Stepper):
         self.NAME = name
         self.scipy_method = METHODS[name]
 
-    def run(self, plant, case, law, duration, *, rtol=None, atol=None, dt_out=1e-3, progress=None, max_nfev=None,
+    def run(self, plant, case, law, duration, *, rtol=None, atol=None, dt_out=DT_OUT.default, progress=None, max_nfev=None,
             **_plant_options) -> Trajectory:
         rtol = DEFAULT_TOL if rtol is None else rtol
         atol = DEFAULT_TOL if atol is None else atol
@@ -67,8 +68,7 @@ class ScipyStepper(Stepper):
             t_fail = float(sol.t[-1]) if sol.t.size else 0.0
             raise failure(f"scipy {method} failed ({sol.message})", t_fail, x_of(Y[-1] if Y.size else y0), plant.NAME)
         X = x_of(Y)
-        if hasattr(plant, "check_warnings"):
-            plant.check_warnings(float(sol.t[-1]), X[-1])
+        plant.check_warnings(float(sol.t[-1]), X[-1])
         info = {"solver": f"scipy {method}", "rtol": rtol, "atol": atol, "dt_out": dt_out, "wall_s": wall,
                 "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu)}
         return Trajectory(sol.t, X, Y[:, 8:], info)

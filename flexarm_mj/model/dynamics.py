@@ -20,9 +20,10 @@ g1 = −(M1+M2)gL1 sin θ1 − M2gL2 sin(θ1+θ2), g2 = −M2gL2 sin(θ1+θ2).
 The model "as printed" (Eqs. 12–13) differs by switchable slips, see :class:`ModelSpec` and
 ``docs/errata.md``.
 
-Each formula is written once over a namespace in :mod:`flexarm_mj.model.arm_terms` (re-exported here:
-``mass_terms``, ``gravity_terms``, ``gravity_setpoint_terms``, ``link_torque_terms``, …); the
-functions below are their numpy forms, vectorised over a batch shape, and the hand-written Jacobians.
+Each formula is written once over a namespace in :mod:`flexarm_mj.model.arm_terms` (``mass_terms``,
+``gravity_terms``, ``gravity_setpoint_terms``, ``link_torque_terms``, …: import them from there);
+the functions below are their numpy forms, vectorised over a batch shape, and the hand-written
+Jacobians.
 """
 
 from __future__ import annotations
@@ -35,16 +36,12 @@ import numpy as np
 from flexarm_mj.model.arm_terms import (coriolis_rate_terms, coriolis_terms, deflection_rate, gravity_rate_terms,
                         gravity_setpoint_terms, gravity_terms, inverse_terms, link_torque_rate_terms,
                         link_torque_terms, mass_terms, state_derivative_terms)
-from flexarm_mj.model.params import ArmParams, ParameterError
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.params import ArmParams
 
-__all__ = [
-    "ModelSpec", "CORRECTED", "PRINTED", "MODELS", "resolve_model", "mass_matrix", "mass_matrix_d2",
-    "mass_matrix_inverse_used", "coriolis", "coriolis_rate", "potential", "gravity", "gravity_jacobian",
-    "link_torque", "link_torque_rate", "spring_torque", "f", "jacobian", "energy", "static_state",
-    "mass_terms", "inverse_terms", "coriolis_terms", "coriolis_rate_terms", "gravity_terms", "gravity_rate_terms",
-    "gravity_setpoint_terms", "deflection_rate", "link_torque_terms", "link_torque_rate_terms",
-    "state_derivative_terms",
-]
+__all__ = ["ModelSpec", "CORRECTED", "PRINTED", "MODELS", "resolve_model", "mass_matrix", "mass_matrix_d2",
+           "mass_matrix_inverse_used", "coriolis", "coriolis_rate", "potential", "gravity", "gravity_jacobian",
+           "link_torque", "link_torque_rate", "spring_torque", "f", "jacobian", "energy", "static_state"]
 
 
 @dataclass(frozen=True)
