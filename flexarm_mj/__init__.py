@@ -24,7 +24,7 @@ _EXPORTS = {
     "CORRECTED": "model.dynamics", "PRINTED": "model.dynamics", "ModelSpec": "model.dynamics",
     "CliError": "errors", "DesignError": "errors", "Interrupted": "errors", "ParameterError": "errors",
     "RenderUnavailable": "errors", "SimulationError": "errors", "SolverFailed": "errors",
-    "StepBudgetExceeded": "errors", "Terminated": "errors",
+    "StepBudgetExceeded": "errors", "Terminated": "errors", "IncompleteSweep": "errors",
     "DCMotorParams": "hardware",
     "VARIANTS": "model.params", "ArmParams": "model.params", "load_params": "model.params", "variant": "model.params",
     "NPZ_KEYS": "model.result", "SimResult": "model.result",
@@ -36,7 +36,7 @@ __all__ = [
     "PRINTED", "linearize", "lqr", "design_lqr", "DesignError", "Controller", "ControlLaw", "make_controller",
     "CONTROLLERS", "EXTRA_CONTROLLERS", "REGISTRY", "Case", "CASES", "get_case", "simulate", "ENGINES",
     "SimResult", "NPZ_KEYS", "SimulationError", "RenderUnavailable", "DCMotorParams", "StepBudgetExceeded",
-    "SolverFailed", "CliError", "Interrupted", "Terminated", "analyze", "LoopAnalysis",
+    "SolverFailed", "CliError", "Interrupted", "Terminated", "IncompleteSweep", "analyze", "LoopAnalysis",
     "write_log", "read_log", "identify", "IdentResult", "LabLog",
 ]
 

@@ -11,6 +11,7 @@ class                  base                    raised for
 ``BudgetExceeded``     ``Exception``           inside a solver only: its evaluation budget ran out
 ``CliError``           ``Exception``           a command-line input argparse cannot check
 ``RenderUnavailable``  ``RuntimeError``        no OpenGL back end for off-screen rendering
+``IncompleteSweep``    ``RuntimeError``        a sweep whose table holds points lost with their workers
 ``Terminated``         ``BaseException``       SIGTERM received (inside :func:`signals_as_exceptions`)
 =====================  ======================  ==============================================
 
@@ -30,12 +31,12 @@ import signal
 import sys
 import threading
 
-__all__ = ["ParameterError", "DesignError", "SimulationError", "StepBudgetExceeded", "SolverFailed", "BudgetExceeded", "CliError", "RenderUnavailable", "Interrupted", "Terminated",
+__all__ = ["ParameterError", "DesignError", "SimulationError", "StepBudgetExceeded", "SolverFailed", "BudgetExceeded", "CliError", "RenderUnavailable", "IncompleteSweep", "Interrupted", "Terminated",
            "signals_as_exceptions", "signal_exception", "signal_mark", "record_signal", "raise_signalled",
            "compiled_call", "EXIT_CODES"]
 
 #: Exit codes of the command-line tools.
-EXIT_CODES = {"ok": 0, "failed": 1, "bad_input": 2, "sigint": 130, "sigterm": 143}
+EXIT_CODES = {"ok": 0, "failed": 1, "bad_input": 2, "incomplete": 3, "sigint": 130, "sigterm": 143}
 
 
 class ParameterError(ValueError):
@@ -78,6 +79,20 @@ class CliError(Exception):
 
 class RenderUnavailable(RuntimeError):
     """No working OpenGL backend for off-screen rendering."""
+
+
+class IncompleteSweep(RuntimeError):
+    """A sweep that ended with points not computed because their worker or the scheduler was lost.
+
+    The table is written (its lost points are ``error`` rows that a resumed sweep computes again),
+    but it is not a result: exit code 3 (``EXIT_CODES["incomplete"]``), and no report is computed
+    from it. ``report`` is the :class:`flexarm_mj.sweep.runner.SweepReport`, ``missing`` the count.
+    """
+
+    def __init__(self, message: str, report=None, missing: int = 0):
+        super().__init__(message)
+        self.report = report
+        self.missing = missing
 
 
 class Interrupted(KeyboardInterrupt):

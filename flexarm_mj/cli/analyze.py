@@ -27,7 +27,11 @@ from flexarm_mj.cli.boundary import OneLineParser, guarded, prepare_out_dir, rem
 from flexarm_mj.cli.flags import controllers
 from flexarm_mj.errors import CliError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "OUTPUTS"]
+
+#: The files this command writes into ``--out`` (those of an earlier analysis not written again
+#: are removed at the commit, e.g. ``robustness.png`` after ``--no-robustness``).
+OUTPUTS = ("analysis.md", "bode.png", "poles.png", "robustness.png")
 
 EXAMPLES = """examples:
   python -m flexarm_mj analyze case1 --controller pd
@@ -83,19 +87,22 @@ def _body(argv: list[str]) -> int:
         if out is None:
             print(text)
             return 0
-        from flexarm_mj.model.fileio import save_figure, write_text
+        from flexarm_mj.model.fileio import save_figure, staged_output, write_text
 
-        files = [write_text(out / "analysis.md", text), save_figure(bode_figure(result), out / "bode.png"),
-                 save_figure(poles_figure(result), out / "poles.png")]
-        if rows is not None:
-            files.append(save_figure(robustness_figure(rows, f"{args.controller} on {args.case}: margins as one "
-                                                             "parameter varies (nominal design)"),
-                                     out / "robustness.png"))
+        with staged_output(out, OUTPUTS) as st:      # the one commit point: all four files or none
+            write_text(st.path("analysis.md"), text)
+            save_figure(bode_figure(result), st.path("bode.png"))
+            save_figure(poles_figure(result), st.path("poles.png"))
+            if rows is not None:
+                save_figure(robustness_figure(rows, f"{args.controller} on {args.case}: margins as one "
+                                                    "parameter varies (nominal design)"), st.path("robustness.png"))
     except BaseException:
         if created:
             remove_created_dirs(created)
         raise
-    print("\n".join(str(f) for f in files))
+    print("\n".join(f"{f}  (replaced the earlier one)" if f.name in st.replaced else str(f) for f in st.files))
+    if st.removed:
+        print(f"removed from the earlier analysis (not written by this one): {', '.join(st.removed)}")
     return 0
 
 

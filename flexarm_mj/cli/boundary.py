@@ -7,6 +7,8 @@ code    meaning
 1       a run went unstable or failed (the message gives the time and the state)
 2       bad input or environment (one line on stderr; nothing written), or no OpenGL for
         rendering (physics results saved: the one documented exception)
+3       a sweep lost points with its workers or its scheduler (the table is written; the line
+        says how many; ``--resume`` completes them)
 130     interrupted by SIGINT (Ctrl-C); no temporary or partial file left
 143     terminated by SIGTERM; no temporary or partial file left
 ======  ==================================================================================
@@ -40,8 +42,8 @@ import sys
 import threading
 from pathlib import Path
 
-from flexarm_mj.errors import (EXIT_CODES, CliError, DesignError, ParameterError, RenderUnavailable, SimulationError, Terminated,
-                     record_signal)
+from flexarm_mj.errors import (EXIT_CODES, CliError, DesignError, IncompleteSweep, ParameterError, RenderUnavailable,
+                               SimulationError, Terminated, record_signal)
 
 __all__ = ["OneLineParser", "guarded", "install", "run_cli", "prepare_out_dir", "remove_created_dirs"]
 
@@ -143,6 +145,9 @@ def _report(prog: str, exc: BaseException, debug: bool) -> int:
     if isinstance(exc, (CliError, ParameterError, DesignError, RenderUnavailable)):
         say("error")
         return EXIT_CODES["bad_input"]
+    if isinstance(exc, IncompleteSweep):
+        say("incomplete")
+        return EXIT_CODES["incomplete"]
     if isinstance(exc, SimulationError):
         say("unstable")
         return EXIT_CODES["failed"]

@@ -29,7 +29,11 @@ from flexarm_mj.cli.boundary import OneLineParser, guarded, prepare_out_dir, rem
 from flexarm_mj.cli.flags import integer, nonnegative_float, positive_float
 from flexarm_mj.errors import CliError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "OUTPUTS"]
+
+#: The files an identification writes into ``--out``: written together, replacing those of an
+#: earlier identification in the folder (so a folder never mixes two fits).
+OUTPUTS = ("identified.toml", "report.md", "fit.png", "identification.json")
 
 
 def build_parser() -> OneLineParser:
@@ -125,20 +129,23 @@ def _identify(args) -> int:
 
     check_setup(log, free, params0, **opts)
     out, created = prepare_out_dir(args.out)
-    written = []
+    from flexarm_mj.model.fileio import staged_output
+
     try:
         res = identify(log, free, params0, **opts)
-        written.append(write_text(out / "identified.toml", res.to_toml()))
-        written.append(write_text(out / "report.md", res.report()))
-        written.append(res.figure(out / "fit.png"))
-        written.append(write_json(out / "identification.json", res.as_dict()))
+        with staged_output(out, OUTPUTS) as st:      # the one commit point: the four files or none
+            write_text(st.path("identified.toml"), res.to_toml())
+            write_text(st.path("report.md"), res.report())
+            res.figure(st.path("fit.png"))
+            write_json(st.path("identification.json"), res.as_dict())
     except BaseException:
-        if not written:
-            remove_created_dirs(created)
+        remove_created_dirs(created)
         raise
     _say(args, res.verdict(), *[f"  {k} = {res.values[k]:.8g} ± {res.stderr[k]:.3g}"
                                 f"{'' if res.identifiable[k] else '  (not identifiable)'}" for k in res.free],
-         "files written:", *[f"  {p}" for p in written])
+         "files written:", *[f"  {p}" + ("  (replaced the earlier one)" if p.name in st.replaced else "")
+                             for p in st.files],
+         *([f"removed from the earlier identification: {', '.join(st.removed)}"] if st.removed else []))
     return 0
 
 

@@ -295,22 +295,39 @@ def _main(args_list: list[str]) -> int:
     params, controllers, engines, name = resolve(args)
     output_grid(args.duration, 1e-3)          # the outputs fit in memory and hold a sample (ParameterError)
     out, created = prepare_out_dir(args.out)  # created, written to and cleaned before any physics
-    written = []
-    try:
-        code = _run_and_write(args, args_list, fm, params, controllers, engines, name, out, written, build_summary)
-    except BaseException:      # a failure after some files were written (a full disk, the viewer): none left
-        for f in written:
-            Path(f).unlink(missing_ok=True)
+    from flexarm_mj.model.fileio import staged_output
+
+    try:       # the one commit point: the run's files are written into a stage and moved in together
+        with staged_output(out) as st:
+            code, lines = _run_and_write(args, args_list, fm, params, controllers, engines, name, out, st,
+                                         build_summary)
+    except BaseException:      # a failure before the commit (a full disk, the viewer): none left
         remove_created_dirs(created)
         raise
+    _say(args, *lines, *[f"  {f}" + ("  (replaced the earlier one of the same command)"
+                                     if f.name in st.replaced else "") for f in st.files],
+         *([f"removed from the earlier run (not written by this one): {', '.join(st.removed)}"] if st.removed else []))
     return code
 
 
-def _run_and_write(args, args_list, fm, params, controllers, engines, name, out, written, build_summary) -> int:
+def _run_and_write(args, args_list, fm, params, controllers, engines, name, out, st, build_summary):
+    """Run and write every output into the stage ``st`` (under their final names in ``out``);
+    return the exit code and the lines to print after the commit."""
     from flexarm_mj.model.metrics import metric_window
 
     progress = Progress(args.quiet)
-    before = {p.name for p in out.iterdir()}     # files this command replaces are marked as such
+    final = {}          # staged path -> the path it gets at the commit
+    stage = st.dir
+
+    def at(fname: str) -> Path:
+        final[str(stage / fname)] = out / fname
+        return stage / fname
+
+    # the files this command can write: those an earlier run of it left and this one does not
+    # write (a video, a recording) are removed at the commit
+    st.owned = (f"{run_stem(name, args)}.rrd", f"{run_stem(name, args)}_summary.json",
+                *[f"{name}_{c}_{e}.npz" for c in controllers for e in engines],
+                *[f"{name}_{c}.{x}" for c in controllers if "mujoco" in engines for x in ("mp4", "png")])
     if args.model == "printed" and args.engine == "both":
         _say(args, "note: --model printed runs on the analytic engine only; MuJoCo skipped")
     _say(args, f"{args.case} ({fm.get_case(args.case).description}); model {args.model}; "
@@ -325,11 +342,11 @@ def _run_and_write(args, args_list, fm, params, controllers, engines, name, out,
             progress(1.0)
             results.append(r)
 
-    files = written
+    files = []
     for r in results:
-        files.append(r.save(out / f"{name}_{r.controller}_{r.engine}.npz"))
+        files.append(r.save(at(f"{name}_{r.controller}_{r.engine}.npz")))
     summary, lines = build_summary(args.case, name, args.model, args.duration, params, results,
-                                   [str(p) for p in files])
+                                   [str(final[str(p)]) for p in files])
     _say(args, *lines)
 
     code = 0
@@ -342,7 +359,7 @@ def _run_and_write(args, args_list, fm, params, controllers, engines, name, out,
                 if r.engine != "mujoco":
                     continue
                 progress.start(f"render {r.controller}")
-                info = render_run(r, out / f"{name}_{r.controller}.mp4", out / f"{name}_{r.controller}.png",
+                info = render_run(r, at(f"{name}_{r.controller}.mp4"), at(f"{name}_{r.controller}.png"),
                                   progress=progress)
                 videos[r.controller] = info["mp4"]
                 files += [info["mp4"], info["png"]]
@@ -352,17 +369,13 @@ def _run_and_write(args, args_list, fm, params, controllers, engines, name, out,
     if args.rerun or args.rerun_spawn:
         from flexarm_mj.visuals.rerun_log import write_recording
 
-        rrd = write_recording(out / f"{run_stem(name, args)}.rrd", results, videos=videos,
+        rrd = write_recording(at(f"{run_stem(name, args)}.rrd"), results, videos=videos,
                               extra={"argv": args_list, "window_s": metric_window(args.duration)},
                               spawn=args.rerun_spawn)
         files.append(rrd)
-    summary["files"] = [str(f) for f in files]
-    sp = out / f"{run_stem(name, args)}_summary.json"
-    _write_json(sp, summary)
-    files.append(sp)
-    _say(args, "\nfiles written:", *[f"  {f}" + ("  (replaced the earlier one of the same command)"
-                                                 if Path(f).name in before else "") for f in files])
-    return code
+    summary["files"] = [str(final.get(str(f), f)) for f in files]
+    _write_json(at(f"{run_stem(name, args)}_summary.json"), summary)
+    return code, ["\nfiles written:"]
 
 
 if __name__ == "__main__":

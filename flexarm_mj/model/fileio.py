@@ -16,7 +16,7 @@ import threading
 from pathlib import Path
 
 __all__ = ["atomic_path", "write_text", "write_bytes", "write_json", "save_figure", "deferred_signals", "TMP_PREFIX",
-           "check_input_file", "INPUT_MAX_BYTES"]
+           "check_input_file", "INPUT_MAX_BYTES", "Staged", "staged_output"]
 
 #: Prefix of the temporary files (a test checks none is left behind).
 TMP_PREFIX = ".tmp-"
@@ -131,3 +131,94 @@ def save_figure(fig, path: str | os.PathLike, dpi: int = 110) -> Path:
         fig.savefig(tmp, dpi=dpi, format="png")
     plt.close(fig)
     return Path(path)
+
+
+class Staged:
+    """A set of output files written into a hidden folder inside ``folder`` and moved into place
+    together by :meth:`commit` (the command's one commit point).
+
+    Why: a command that writes several files (a table and its report, a fit and its figure) must
+    leave either the complete new set or the previous set untouched; a signal or a full disk
+    between two files must not leave a mix. The files are written under :meth:`path` (in
+    ``folder/.tmp-stage-*``, so on the same file system: the moves are renames, which cannot
+    run out of space), and :meth:`commit` renames them all with SIGINT and SIGTERM held back
+    (:func:`deferred_signals`): a signal during the commit takes effect after it, so it leaves
+    the complete set.
+
+    Parameters
+    ----------
+    folder : path
+        The output folder (it must exist).
+    owned : iterable of str
+        File names this command writes into ``folder``: those of an earlier run that this one did
+        not write are removed at the commit, so that the folder never mixes two runs.
+    """
+
+    def __init__(self, folder, owned=()):
+        self.folder = Path(folder)
+        self.owned = tuple(owned)
+        self.dir = Path(tempfile.mkdtemp(prefix=TMP_PREFIX + "stage-", dir=self.folder))
+        #: Names of files of an earlier run that the commit replaced or removed.
+        self.replaced: list[str] = []
+        #: Final paths moved into place by the commit, in name order.
+        self.files: list[Path] = []
+
+    def path(self, name: str) -> Path:
+        """Where to write the output ``name`` before the commit (a path inside the stage)."""
+        return self.dir / name
+
+    def commit(self) -> list[Path]:
+        """Move every staged file into ``folder`` and remove the owned files not staged; all
+        with the signals deferred. Returns the final paths."""
+        with deferred_signals():
+            staged = sorted(p.name for p in self.dir.iterdir() if not p.name.startswith(TMP_PREFIX))
+            for name in staged:
+                target = self.folder / name
+                if target.exists():
+                    self.replaced.append(name)
+                os.replace(self.dir / name, target)
+                self.files.append(target)
+            for name in self.owned:
+                if name not in staged and (self.folder / name).is_file():
+                    (self.folder / name).unlink()
+                    self.replaced.append(name)
+            self.discard()
+        return self.files
+
+    @property
+    def removed(self) -> list[str]:
+        """Names of the earlier run's files that the commit removed (this run did not write them)."""
+        written = {p.name for p in self.files}
+        return [n for n in self.replaced if n not in written]
+
+    def discard(self) -> None:
+        """Remove the stage and whatever is still in it."""
+        import shutil
+
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def staged_output(folder, owned=()):
+    """Yield a :class:`Staged` output set in ``folder``; commit it when the block ends normally.
+
+    On any exception (an interrupt, a full disk) the stage is removed and ``folder`` is left as
+    it was. The commit's paths are ``stage.files``; the earlier files it replaced
+    ``stage.replaced``.
+    """
+    stage = Staged(folder, owned)
+    try:
+        yield stage
+    except OSError as exc:      # a full disk: name the output folder, not the stage's temporary file
+        stage.discard()
+        if exc.errno is None or (exc.filename and not str(exc.filename).startswith(str(stage.dir))):
+            raise
+        raise OSError(exc.errno, f"{exc.strerror or exc} while writing the outputs into {str(stage.folder)!r}; "
+                                 "none of them was kept") from None
+    except BaseException:
+        stage.discard()
+        raise
+    try:
+        stage.commit()
+    finally:
+        stage.discard()

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from flexarm_mj.model import dynamics
 from flexarm_mj.errors import ParameterError
-from flexarm_mj.model.fileio import atomic_path
+from flexarm_mj.model.fileio import staged_output
 from flexarm_mj.model.params import ArmParams, load_params, variant
 from flexarm_mj.model.statemap import GENERATED, JOINTS
 
@@ -340,8 +340,8 @@ def default_models_dir() -> Path:
 
 
 def write_models(params: ArmParams | None = None, directory: str | Path | None = None) -> tuple[Path, Path]:
-    """Write ``flexarm.xml`` and ``scene.xml`` for ``params`` into ``directory``, atomically
-    (:mod:`flexarm_mj.model.fileio`: a file under its final name is always complete).
+    """Write ``flexarm.xml`` and ``scene.xml`` for ``params`` into ``directory``, together
+    (:func:`flexarm_mj.model.fileio.staged_output`: both new files, or the previous pair untouched).
 
     Parameters
     ----------
@@ -359,9 +359,9 @@ def write_models(params: ArmParams | None = None, directory: str | Path | None =
     arm, scene = directory / "flexarm.xml", directory / "scene.xml"
     arm_text, scene_text = arm_xml(params), scene_xml(params)    # generate both before writing either
     directory.mkdir(parents=True, exist_ok=True)
-    with atomic_path(arm) as tmp_arm, atomic_path(scene) as tmp_scene:     # both complete, or neither
-        tmp_arm.write_text(arm_text, encoding="utf-8")
-        tmp_scene.write_text(scene_text, encoding="utf-8")
+    with staged_output(directory) as st:      # both moved into place together, or neither
+        st.path(arm.name).write_text(arm_text, encoding="utf-8")
+        st.path(scene.name).write_text(scene_text, encoding="utf-8")
     return arm, scene
 
 

@@ -26,7 +26,9 @@ outputs (in --out, default sweeps/<spec name>):
   npz/<key>.npz                with npz = true in the spec
 
 exit codes: 0 done (unstable or failed points are rows of the table), 2 bad input (one line on
-stderr, nothing written), 130/143 interrupted (finished points are kept; --resume continues)
+stderr, nothing written; also a scheduler with no worker within --timeout), 3 points lost with
+their workers or the scheduler (the table is written, no report; --resume completes them),
+130/143 interrupted (finished points are kept; --resume continues)
 """
 
 
@@ -105,11 +107,15 @@ def _main(argv) -> int:
         metric_label(m)
     out = Path(args.out) if args.out is not None else Path("sweeps") / Path(args.spec).stem
     _quiet_dask()
+    figures = []
+
+    def finish(folder):         # the figures are committed with the table (one commit point)
+        figures.extend(write_figures(folder, spec, metrics))
+
     run(spec, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-        timeout=args.timeout, progress=not args.quiet)
-    if not args.no_figures:
-        for p in write_figures(out, spec, metrics):
-            print(f"figure: {p}")
+        timeout=args.timeout, progress=not args.quiet, finish=None if args.no_figures else finish)
+    for p in figures:
+        print(f"figure: {out / Path(p).name}")
     return 0
 
 

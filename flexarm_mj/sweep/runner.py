@@ -17,12 +17,12 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from flexarm_mj.errors import ParameterError
+from flexarm_mj.errors import IncompleteSweep, ParameterError
 from flexarm_mj.model.fileio import write_json
 from flexarm_mj.sweep.keys import METRICS
 from flexarm_mj.sweep.worker import run_batch, warm_up
 from flexarm_mj.sweep.spec import SweepSpec, load_spec, parse_spec
-from flexarm_mj.sweep.table import CHUNKS, LOST, RESULTS, is_lost, merge, stored_rows, write_chunk
+from flexarm_mj.sweep.table import CHUNKS, LOST, RESULTS, is_lost, merge, remove_chunks, stored_rows, write_chunk
 from flexarm_mj.sweep.tasks import Progress, batch_plan, deal
 
 __all__ = ["run", "SweepReport", "connect", "probe", "dashboard_link", "check_out", "check_bound", "WORKER_ENV",
@@ -263,7 +263,7 @@ def check_bound(out: Path, spec, points) -> None:
 
 
 def run(spec, out, workers: int | None = None, scheduler: str | None = None, resume: bool = False, *,
-        timeout: float = DEFAULT_TIMEOUT, progress=True, log=None) -> SweepReport:
+        timeout: float = DEFAULT_TIMEOUT, progress=True, log=None, finish=None) -> SweepReport:
     """Run a sweep and write ``out/results.parquet`` (see :mod:`flexarm_mj.sweep.table` for the columns).
 
     Parameters
@@ -282,11 +282,15 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
         whose worker was lost (:func:`flexarm_mj.sweep.table.is_lost`) and those of damaged files
         (each named on the log). Without it, an ``out`` that already holds a sweep is refused.
     timeout : float
-        Seconds to wait for ``scheduler`` to answer.
+        Seconds to wait for ``scheduler`` to answer, and then for a first worker to register with
+        it (a scheduler without workers is a :class:`ParameterError` after that long).
     progress : bool or callable
         True: a progress line on stderr; a callable gets ``(done, failed, total)`` after each batch.
     log : file, optional
         Where the summary lines go (default stdout; ``progress=False`` and ``log=False`` silence all).
+    finish : callable, optional
+        ``finish(folder)`` writes further outputs derived from ``folder/results.parquet`` into
+        ``folder`` (the command line's figures): they are committed with the table, together.
 
     Returns
     -------
@@ -298,7 +302,11 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
         A bad spec or ``out``, a busy ``out`` without ``resume``, a resume with another spec, or a
         scheduler that does not answer — found before any cluster starts or anything is written.
         A fresh sweep that fails or is interrupted before its first chunk leaves nothing behind;
-        one that fails on the file system (a full disk) removes what it wrote.
+        one that fails on the file system (a full disk) removes what it wrote; once the table is
+        committed nothing removes it.
+    IncompleteSweep
+        Points lost with their workers or the scheduler (``error`` rows the table holds, that
+        ``resume=True`` computes again): the table is written, no report is computed from it.
     """
     t0 = time.perf_counter()
     spec = _as_spec(spec)
@@ -334,10 +342,12 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
     try:
         if fresh:
             write_json(out / SPEC_FILE, _bound_spec(spec, points))
-        return _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress, say, t0)
+        return _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress, say, t0, finish)
     except BaseException as exc:
-        if fresh and (isinstance(exc, OSError) or not _chunk_count(out)):
-            _remove_partial(out, created)       # nothing stored, or a full disk: leave nothing
+        # a fresh sweep that stored nothing, or met a full disk, leaves nothing; once its table is
+        # committed (the chunks consumed by the merge) the table is kept whatever comes after
+        if fresh and not (out / RESULTS).exists() and (isinstance(exc, OSError) or not _chunk_count(out)):
+            _remove_partial(out, created)
         raise
 
 
@@ -391,12 +401,20 @@ def _warm(client, spec, todo, n_workers, say) -> list:
                 pass
 
 
-def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress, say, t0):
+def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress, say, t0, finish=None):
     tk = time.perf_counter()
     client, cluster = _start(workers, scheduler, timeout, say)
     timing = {"connect_s": time.perf_counter() - tk}
     try:
         n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+        if not n_workers and todo:          # a scheduler without workers: refused, never a silent wait
+            try:
+                client.wait_for_workers(1, timeout=timeout)
+            except (TimeoutError, OSError):
+                raise ParameterError(f"scheduler {client.scheduler.address} has no worker (none registered within "
+                                     f"{timeout:g} s, the --timeout): start one with 'dask worker "
+                                     f"{client.scheduler.address}'; nothing was computed") from None
+            n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
         dashboard = dashboard_link(client)
         say(f"dask: {client.scheduler.address}, {n_workers} worker(s); dashboard: "
             + (dashboard or "unavailable (install bokeh to enable it: pip install 'flexarm_mj[dashboard]')"))
@@ -415,23 +433,55 @@ def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress,
         tc = time.perf_counter()
         failed = _compute(client, out, todo, sizes, npz_dir, progress, timing)
         compute_s = time.perf_counter() - tc
-        tm = time.perf_counter()
-        n_rows, missing = merge(out, spec, points)
-        timing["merge_s"] = time.perf_counter() - tm
-        if missing:
-            raise RuntimeError(f"{len(missing)} point(s) missing after the sweep (first key {missing[0].key})")
     finally:
         _close(client, cluster)
-    counts = _counts(out)
-    if spec.monte_carlo:       # the robustness report beside the table (flexarm_mj.sweep.robustness)
-        from flexarm_mj.sweep.robustness import write_report
-
-        for path in write_report(out, spec):
-            say(f"robustness: {path}")
+    tm = time.perf_counter()
+    n_rows, counts, lost = _finish(out, spec, points, say, finish)
+    timing["merge_s"] = time.perf_counter() - tm
     say(f"sweep: {n_rows} rows ({', '.join(f'{k} {v}' for k, v in counts.items())}), computed {len(todo)}, "
         f"reused {reused}, {failed} failed this run → {out / RESULTS}")
-    return SweepReport(out / RESULTS, len(points), len(todo), reused, counts, time.perf_counter() - t0,
-                       n_workers, max(sizes, default=0), dashboard, compute_s, len(sizes), point_s, timing)
+    report = SweepReport(out / RESULTS, len(points), len(todo), reused, counts, time.perf_counter() - t0,
+                         n_workers, max(sizes, default=0), dashboard, compute_s, len(sizes), point_s, timing)
+    if lost:
+        raise IncompleteSweep(f"{lost} of {len(points)} point(s) were not computed: their worker or the scheduler "
+                              f"was lost; the table {out / RESULTS} holds them as error rows and no report was "
+                              "computed; --resume completes them", report, lost)
+    return report
+
+
+def _finish(out: Path, spec, points, say, finish=None) -> tuple[int, dict, int]:
+    """The sweep's one commit point: the merged table, its robustness report (Monte-Carlo) and
+    what ``finish(stage_dir)`` writes (the command line's figures) are written into a stage and
+    moved into ``out`` together (:func:`flexarm_mj.model.fileio.staged_output`); the chunks are
+    removed only after that. A report is never computed from a table with lost points (their
+    metrics are not results). Returns the rows, the counts per status and the lost points."""
+    from flexarm_mj.model.fileio import staged_output
+    from flexarm_mj.sweep.robustness import REPORT_JSON, REPORT_MD, write_report
+
+    with staged_output(out, (RESULTS, REPORT_JSON, REPORT_MD)) as st:
+        n_rows, missing = merge(out, spec, points, into=st.dir)
+        if missing:
+            raise RuntimeError(f"{len(missing)} point(s) missing after the sweep (first key {missing[0].key})")
+        lost = _lost(st.dir)
+        counts = _counts(st.dir)
+        if not lost:
+            if spec.monte_carlo:       # the robustness report beside the table (flexarm_mj.sweep.robustness)
+                write_report(st.dir, spec)
+            if finish is not None:
+                finish(st.dir)
+    remove_chunks(out)
+    for path in st.files:
+        if path.name in (REPORT_JSON, REPORT_MD):
+            say(f"robustness: {path}")
+    return n_rows, counts, lost
+
+
+def _lost(folder: Path) -> int:
+    """Rows of ``folder/results.parquet`` that record a lost worker (:func:`~flexarm_mj.sweep.table.is_lost`)."""
+    from flexarm_mj.sweep.table import read_table
+
+    t = read_table(Path(folder) / RESULTS)
+    return sum(is_lost({"status": s, "message": m}) for s, m in zip(t["status"], t["message"]))
 
 
 def _close(client, cluster) -> None:

@@ -34,7 +34,7 @@ from flexarm_mj.model.fileio import TMP_PREFIX, atomic_path
 from flexarm_mj.sweep.keys import METRICS
 from flexarm_mj.sweep.montecarlo import NOISE_SEED
 
-__all__ = ["RESULTS", "CHUNKS", "LOST", "columns", "write_chunk", "stored_rows", "is_lost", "merge", "read_table",
+__all__ = ["RESULTS", "CHUNKS", "LOST", "columns", "write_chunk", "stored_rows", "is_lost", "merge", "remove_chunks", "read_table",
            "schema"]
 
 #: File name of the merged table inside the output folder.
@@ -173,11 +173,14 @@ def stored_rows(out: Path, damaged: list | None = None) -> dict[str, dict]:
     return rows
 
 
-def merge(out: Path, spec, points: list) -> tuple[int, list]:
-    """Merge the stored rows of ``points`` into ``out/results.parquet`` (atomic); remove the chunks.
+def merge(out: Path, spec, points: list, into: Path | None = None) -> tuple[int, list]:
+    """Merge the stored rows of ``points`` into ``results.parquet`` (atomic).
 
     Rows of keys not in ``points`` (another spec, another package version) are left out. Input
-    columns come from the points themselves, metrics from the stored rows.
+    columns come from the points themselves, metrics from the stored rows. The table is written
+    into ``into`` (a stage of :func:`flexarm_mj.model.fileio.staged_output`, moved into ``out`` at
+    the sweep's commit; the chunks stay until :func:`remove_chunks` after it), or, without it,
+    straight into ``out``, the chunks removed at once.
 
     Returns
     -------
@@ -194,8 +197,15 @@ def merge(out: Path, spec, points: list) -> tuple[int, list]:
             rows.append(_row(p, {k: r[k] for k in ("status", "message", *METRICS)}))
         else:
             missing.append(p)
-    with atomic_path(Path(out) / RESULTS) as tmp:
+    with atomic_path(Path(into if into is not None else out) / RESULTS) as tmp:
         pq.write_table(_to_table(spec, rows), tmp)
+    if into is None:
+        remove_chunks(out)
+    return len(rows), missing
+
+
+def remove_chunks(out: Path) -> None:
+    """Remove the chunk files (and their folder) once the merged table holds their rows."""
     for f in _chunk_files(out):
         f.unlink(missing_ok=True)
     for f in (Path(out) / CHUNKS).glob(TMP_PREFIX + "*"):  # left by a driver killed mid-write
@@ -204,7 +214,6 @@ def merge(out: Path, spec, points: list) -> tuple[int, list]:
         os.rmdir(Path(out) / CHUNKS)
     except OSError:
         pass
-    return len(rows), missing
 
 
 def read_table(path: str | os.PathLike) -> dict[str, np.ndarray]:
