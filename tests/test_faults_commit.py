@@ -1,0 +1,346 @@
+"""Nothing lost at the last second: every command has one commit point (its outputs staged beside
+the target and moved in together), a sweep's committed table survives its own clean-up, lost
+points are never a success, a scheduler without workers is refused.
+
+A signal is stood in for by ``KeyboardInterrupt`` raised at the chosen step (in-process, default
+suite) or sent to a real process at a marker (``slow``); a full disk by a write raising ENOSPC.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import signal
+import types
+from pathlib import Path
+
+import pytest
+
+import flexarm_mj as fm
+from flexarm_mj.model.fileio import TMP_PREFIX, staged_output
+from flexarm_mj.sweep import parse_spec
+
+from test_faults import NOWHERE, SPEC_A, _stored_sweep, files_in, one_line
+
+DATA = Path(__file__).parent / "data"
+QUICK_LOG = DATA / "ident_case2_mujoco_1s.csv"
+QUICK_ARGS = ["--free", "ks,bs,ka", "--window", "0.2"]
+
+
+def _snapshot(folder: Path) -> dict:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())} if folder.exists() else {}
+
+
+def _no_temporaries(folder: Path) -> bool:
+    return not any(TMP_PREFIX in n for n in files_in(folder))
+
+
+# -- the mechanism ---------------------------------------------------------------------------------
+def test_staged_output_is_all_or_none(tmp_path):
+    (tmp_path / "a.txt").write_text("old a")
+    (tmp_path / "b.txt").write_text("old b")
+    (tmp_path / "mine.txt").write_text("earlier run")
+    (tmp_path / "user.txt").write_text("not ours")
+    before = _snapshot(tmp_path)
+    with pytest.raises(KeyboardInterrupt):
+        with staged_output(tmp_path, ("a.txt", "b.txt", "mine.txt")) as st:
+            st.path("a.txt").write_text("new a")
+            raise KeyboardInterrupt          # a signal between the two files
+    assert _snapshot(tmp_path) == before and _no_temporaries(tmp_path)
+    with staged_output(tmp_path, ("a.txt", "b.txt", "mine.txt")) as st:
+        st.path("a.txt").write_text("new a")
+        st.path("b.txt").write_text("new b")
+    assert _snapshot(tmp_path) == {"a.txt": b"new a", "b.txt": b"new b", "user.txt": b"not ours"}
+    assert sorted(st.replaced) == ["a.txt", "b.txt", "mine.txt"] and st.removed == ["mine.txt"]
+    assert [p.name for p in st.files] == ["a.txt", "b.txt"] and _no_temporaries(tmp_path)
+
+
+def test_a_signal_during_the_commit_takes_effect_after_it(tmp_path, monkeypatch):
+    real = os.replace
+    sent = []
+
+    def replace(a, b):
+        if not sent:
+            sent.append(1)
+            signal.raise_signal(signal.SIGINT)     # arrives between the first and the second move
+        return real(a, b)
+
+    monkeypatch.setattr(os, "replace", replace)
+    with pytest.raises(KeyboardInterrupt):
+        with staged_output(tmp_path) as st:
+            st.path("a.txt").write_text("a")
+            st.path("b.txt").write_text("b")
+    assert sent and _snapshot(tmp_path) == {"a.txt": b"a", "b.txt": b"b"}     # the complete set
+
+
+def test_a_full_disk_in_a_stage_names_the_folder(tmp_path):
+    with pytest.raises(OSError, match=f"No space left.*{tmp_path.name}.*none of them was kept"):
+        with staged_output(tmp_path):
+            raise OSError(errno.ENOSPC, "No space left on device")
+    assert _snapshot(tmp_path) == {}
+
+
+# -- identify: a signal or a full disk between its files (causes 2 and 6) -------------------------
+@pytest.fixture(scope="module")
+def known(tmp_path_factory):
+    path = tmp_path_factory.mktemp("known") / "known.toml"
+    path.write_text('variant = "L2_0.05_M2_1"\n')          # the quick log's nominal arm
+    return str(path)
+
+
+def _identify(out, capsys, known):
+    from flexarm_mj.cli.identify import main
+
+    code = main([str(QUICK_LOG), *QUICK_ARGS, "--params", known, "--out", str(out)])
+    return code, capsys.readouterr()
+
+
+@pytest.fixture(scope="module")
+def earlier_identification(tmp_path_factory, known):
+    """A folder holding a complete identification, on other windows than :data:`QUICK_ARGS` (its bytes)."""
+    from flexarm_mj.cli.identify import OUTPUTS, main
+
+    out = tmp_path_factory.mktemp("id") / "earlier"
+    assert main([str(QUICK_LOG), "--free", "ks,bs,ka", "--window", "0.15", "--params", known, "--out", str(out),
+                 "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUTS)
+    return _snapshot(out)
+
+
+def _refill(out: Path, snapshot: dict) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    for name, data in snapshot.items():
+        (out / name).write_bytes(data)
+
+
+@pytest.mark.parametrize("fault", ["sigint", "enospc"])
+def test_identify_signal_or_full_disk_between_files_keeps_the_earlier_set(tmp_path, monkeypatch, capsys, known,
+                                                                          earlier_identification, fault):
+    from flexarm_mj.ident.result import IdentResult
+
+    out = tmp_path / "id"
+    _refill(out, earlier_identification)
+
+    def figure(self, path):           # identified.toml and report.md are written by then
+        if fault == "sigint":
+            raise KeyboardInterrupt
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(IdentResult, "figure", figure)
+    code, cap = _identify(out, capsys, known)
+    assert code == (130 if fault == "sigint" else 2), cap.err
+    assert one_line(cap.err)
+    if fault == "enospc":
+        assert str(out) in cap.err and "No space left" in cap.err      # the folder named, not a temporary
+    assert _snapshot(out) == earlier_identification and _no_temporaries(out)
+    if fault == "sigint":
+        fresh = tmp_path / "new" / "id"
+        code, cap = _identify(fresh, capsys, known)
+        assert code == 130 and not (tmp_path / "new").exists()      # a fresh folder: nothing at all
+
+
+def test_identify_rerun_replaces_the_whole_set_and_says_so(tmp_path, capsys, known, earlier_identification):
+    import json
+
+    out = tmp_path / "id"
+    _refill(out, earlier_identification)
+    (out / "notes.txt").write_text("the user's")
+    code, cap = _identify(out, capsys, known)
+    assert code == 0, cap.err
+    assert cap.out.count("(replaced the earlier one)") == 4
+    res = json.loads((out / "identification.json").read_text())
+    for name in earlier_identification:                              # every file is this run's
+        assert (out / name).read_bytes() != earlier_identification[name], name
+    assert fm.load_params(out / "identified.toml").ka == pytest.approx(res["values"]["ka"], rel=1e-6)
+    assert (out / "notes.txt").read_text() == "the user's" and _no_temporaries(out)
+
+
+# -- analyze: a signal or a full disk between its files (causes 3 and 6) ---------------------------
+@pytest.mark.parametrize("fault", ["sigint", "enospc"])
+def test_analyze_signal_or_full_disk_between_files_writes_nothing(tmp_path, monkeypatch, capsys, fault):
+    from flexarm_mj.cli import analyze
+    from flexarm_mj.model import fileio
+
+    out = tmp_path / "a"
+    out.mkdir()
+    earlier = {"analysis.md": b"earlier", "bode.png": b"earlier png"}
+    _refill(out, earlier)
+    real = fileio.save_figure
+
+    def save_figure(fig, path, *a, **k):
+        if Path(path).name == "poles.png":      # analysis.md and bode.png are written by then
+            if fault == "sigint":
+                raise KeyboardInterrupt
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(fig, path, *a, **k)
+
+    monkeypatch.setattr(fileio, "save_figure", save_figure)
+    code = analyze.main(["case1", "--controller", "pd", "--no-robustness", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == (130 if fault == "sigint" else 2) and one_line(err), err
+    assert _snapshot(out) == earlier and _no_temporaries(out)
+
+
+def test_analyze_rerun_removes_what_it_no_longer_writes(tmp_path, capsys):
+    from flexarm_mj.cli import analyze
+
+    out = tmp_path / "a"
+    _refill(out, {"robustness.png": b"from an earlier analysis with robustness", "analysis.md": b"old"})
+    assert analyze.main(["case1", "--controller", "pd", "--no-robustness", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == ["analysis.md", "bode.png", "poles.png"]
+    assert "analysis.md  (replaced the earlier one)" in text and "robustness.png" in text
+
+
+# -- run: a re-run of a command removes its earlier files it no longer writes ----------------------
+def test_run_rerun_without_rerun_removes_the_earlier_recording(tmp_path, capsys):
+    from flexarm_mj.cli import run
+
+    args = ["case1", "--controller", "pd", "--engine", "analytic", "--duration", "0.05", "--quiet", "--out",
+            str(tmp_path)]
+    assert run.main(args + ["--rerun"]) == 0
+    rrd = [p.name for p in tmp_path.glob("*.rrd")]
+    assert len(rrd) == 1
+    (tmp_path / "other_command.npz").write_bytes(b"x")
+    assert run.main(args) == 0
+    assert not list(tmp_path.glob("*.rrd")) and (tmp_path / "other_command.npz").exists()
+    assert _no_temporaries(tmp_path)
+
+
+# -- the sweep's final step (cause 1) --------------------------------------------------------------
+def _fake_run(stored_rows, fail_at=None):
+    """A ``runner._run`` whose compute stores ``stored_rows`` as chunks, then the real final step."""
+    from flexarm_mj.sweep import runner
+    from flexarm_mj.sweep.keys import METRICS
+    from flexarm_mj.sweep.table import write_chunk
+
+    def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress, say, t0, finish=None):
+        for p, r in zip(points, stored_rows):
+            write_chunk(out, [{"key": p.key, **{m: 0.5 for m in METRICS}, **r}], p.key)
+        if fail_at == "before commit":
+            raise KeyboardInterrupt
+        n_rows, counts, lost = runner._finish(out, spec, points, say, finish)
+        if fail_at == "after commit":
+            raise KeyboardInterrupt          # the report, the cluster's close: the last second
+        return n_rows, counts, lost
+
+    return _run
+
+
+@pytest.mark.parametrize("when", ["before commit", "after commit"])
+def test_cause1_a_signal_in_the_last_second_of_a_fresh_sweep(tmp_path, monkeypatch, when):
+    from flexarm_mj.sweep import runner
+    from flexarm_mj.sweep.runner import SPEC_FILE
+    from flexarm_mj.sweep.table import CHUNKS, RESULTS, read_table
+
+    monkeypatch.setattr(runner, "_run", _fake_run([{"status": "ok", "message": ""}] * 2, when))
+    out = tmp_path / "s"
+    with pytest.raises(KeyboardInterrupt):
+        runner.run(SPEC_A, out, workers=1, progress=False, log=False)
+    assert _no_temporaries(out)
+    if when == "after commit":     # the table is complete and kept; the chunks it consumed are gone
+        assert sorted(p.name for p in out.iterdir()) == [RESULTS, SPEC_FILE]
+        assert list(read_table(out)["status"]) == ["ok", "ok"]
+    else:                          # the chunks are kept for --resume; no table
+        assert (out / CHUNKS).is_dir() and not (out / RESULTS).exists() and (out / SPEC_FILE).exists()
+
+
+def test_cause1_an_interrupted_final_step_keeps_the_earlier_table(tmp_path, monkeypatch):
+    from flexarm_mj.sweep import runner
+    from flexarm_mj.sweep.table import RESULTS
+
+    out = tmp_path / "s"
+    points = _stored_sweep(out, SPEC_A)
+    spec = parse_spec(SPEC_A)
+    runner._finish(out, spec, points, lambda m: None)
+    before = (out / RESULTS).read_bytes()
+
+    def finish(folder):
+        (Path(folder) / "figure.png").write_bytes(b"half")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        runner._finish(out, spec, points, lambda m: None, finish)
+    assert (out / RESULTS).read_bytes() == before and not (out / "figure.png").exists() and _no_temporaries(out)
+
+
+# -- lost points and a scheduler without workers (causes 4 and 7), on a stand-in client -------------
+class _Client:
+    """The parts of ``distributed.Client`` the driver uses, with ``n`` workers that answer at once."""
+
+    def __init__(self, n):
+        self.n = n
+        self.scheduler = types.SimpleNamespace(address="tcp://127.0.0.1:0")
+        self.dashboard_link = ""
+
+    def scheduler_info(self, n_workers=-1):
+        return {"workers": {f"w{k}": {} for k in range(self.n)}}
+
+    def wait_for_workers(self, n, timeout=None):
+        if self.n < n:
+            raise TimeoutError("no worker")
+
+    def run(self, fn, *a, **k):
+        return {f"w{k}": {"version": fm.__version__, "point_s": 0.01} for k in range(self.n)}
+
+    def close(self):
+        pass
+
+
+def _stand_in(monkeypatch, n_workers, rows):
+    from flexarm_mj.sweep import runner
+    from flexarm_mj.sweep.keys import METRICS
+    from flexarm_mj.sweep.table import write_chunk
+
+    def compute(client, out, todo, sizes, npz_dir, progress, timing):
+        for p, r in zip(todo, rows):
+            write_chunk(out, [{"key": p.key, **{m: 0.5 for m in METRICS}, **r}], p.key)
+        return sum(r["status"] != "ok" for r in rows)
+
+    monkeypatch.setattr(runner, "_start", lambda *a: (_Client(n_workers), None))
+    monkeypatch.setattr(runner, "_compute", compute)
+
+
+def test_cause4_lost_points_are_exit_3_with_no_report(tmp_path, monkeypatch, capsys):
+    from flexarm_mj.sweep import __main__ as cli
+    from flexarm_mj.sweep.table import LOST, RESULTS
+
+    _stand_in(monkeypatch, 1, [{"status": "ok", "message": ""}] * 3
+              + [{"status": "error", "message": LOST + "scheduler-connection-lost"}])
+    spec = tmp_path / "spec.toml"
+    spec.write_text('case = "case1"\ncontroller = "pd"\nduration = 0.5\n[grid]\nL2 = [0.05, 0.1]\nM2 = [1, 2]\n')
+    out = tmp_path / "s"
+    code = cli.main([str(spec), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == fm.errors.EXIT_CODES["incomplete"] == 3, err
+    assert one_line(err) and "1 of 4 point(s) were not computed" in err and "--resume" in err
+    assert sorted(p.name for p in out.iterdir()) == [RESULTS, "spec.json"]      # no figure, no report
+    # resumed with every point computed: exit 0, the figures committed with the table
+    _stand_in(monkeypatch, 1, [{"status": "ok", "message": ""}])
+    assert cli.main([str(spec), "--out", str(out), "--quiet", "--resume"]) == 0, capsys.readouterr().err
+    assert any(p.name.endswith(".png") for p in out.iterdir())
+
+
+def test_cause4_the_robustness_report_is_never_computed_from_lost_rows(tmp_path, monkeypatch):
+    from flexarm_mj.sweep import runner
+    from flexarm_mj.sweep.robustness import REPORT_JSON, REPORT_MD
+    from flexarm_mj.sweep.table import LOST
+
+    calls = []
+    monkeypatch.setattr("flexarm_mj.sweep.robustness.write_report", lambda *a: calls.append(a) or [])
+    out = tmp_path / "s"
+    points = _stored_sweep(out, SPEC_A, [{"status": "ok", "message": ""}, {"status": "error", "message": LOST + "x"}])
+    spec = parse_spec(SPEC_A)
+    monkeypatch.setattr(type(spec), "monte_carlo", property(lambda self: True))     # a report is due
+    n, counts, lost = runner._finish(out, spec, points, lambda m: None)
+    assert lost == 1 and calls == [] and not (out / REPORT_JSON).exists() and not (out / REPORT_MD).exists()
+
+
+def test_cause7_a_scheduler_without_workers_is_exit_2_not_a_wait(tmp_path, monkeypatch):
+    from flexarm_mj.sweep import runner
+
+    _stand_in(monkeypatch, 0, [])
+    out = tmp_path / "s"
+    with pytest.raises(fm.ParameterError, match="has no worker .*within 0.5 s.*dask worker"):
+        runner.run(SPEC_A, out, scheduler="tcp://127.0.0.1:0", timeout=0.5, progress=False, log=False)
+    assert not out.exists()
