@@ -344,3 +344,106 @@ def test_cause7_a_scheduler_without_workers_is_exit_2_not_a_wait(tmp_path, monke
     with pytest.raises(fm.ParameterError, match="has no worker .*within 0.5 s.*dask worker"):
         runner.run(SPEC_A, out, scheduler="tcp://127.0.0.1:0", timeout=0.5, progress=False, log=False)
     assert not out.exists()
+
+
+# -- a real `dask scheduler` + `dask worker` pair on 127.0.0.1 (causes 4 and 7) ---------------------
+def _dask(kind: str, *args, tmp_path):
+    import subprocess
+    import sys
+
+    from test_faults import ENV
+
+    env = dict(ENV, DASK_LOGGING__DISTRIBUTED="critical", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    return subprocess.Popen([sys.executable, "-m", f"distributed.cli.dask_{kind}", *args], cwd=tmp_path, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+
+
+def _scheduler(tmp_path, name):
+    import json
+    import time
+
+    sf = tmp_path / f"{name}.json"
+    proc = _dask("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file", str(sf),
+                 tmp_path=tmp_path)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 120:
+        try:
+            return proc, json.loads(sf.read_text())["address"]
+        except (OSError, ValueError, KeyError):
+            time.sleep(0.1)
+    proc.kill()
+    raise AssertionError("the dask scheduler did not start")
+
+
+def _stop(*procs):
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+        p.wait(timeout=60)
+
+
+def _sweep(tmp_path, spec, out, address, *extra):
+    from test_faults import popen
+
+    return popen(["-m", "flexarm_mj.sweep", str(spec), "--scheduler", address, "--out", str(out), "--no-figures",
+                  "--quiet", *extra], tmp_path, start_new_session=True)
+
+
+@pytest.mark.slow
+def test_cause4_7_a_real_scheduler_without_workers_then_killed_then_resumed(tmp_path):
+    import time
+
+    from test_faults import SPEC_CLI
+
+    from flexarm_mj.sweep import read_table
+    from flexarm_mj.sweep.table import CHUNKS
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC_CLI)
+    sched, address = _scheduler(tmp_path, "s1")
+    workers = []
+    try:
+        # no worker: one line, exit 2, after --timeout, nothing written
+        p = _sweep(tmp_path, spec, tmp_path / "none", address, "--timeout", "3")
+        _, err = p.communicate(timeout=120)
+        assert p.returncode == 2 and one_line(err) and "has no worker" in err, err
+        assert not (tmp_path / "none").exists()
+        # a worker, then the scheduler SIGKILLed once the first chunk is stored: exit 3, the table
+        # written, its missing points counted, no success
+        workers.append(_dask("worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard",
+                             tmp_path=tmp_path))
+        out = tmp_path / "s"
+        p = _sweep(tmp_path, spec, out, address)
+        t0 = time.monotonic()
+        while not (out / CHUNKS).is_dir() and p.poll() is None and time.monotonic() - t0 < 300:
+            time.sleep(0.01)
+        assert p.poll() is None, "the sweep ended before the scheduler could be killed"
+        os.kill(sched.pid, signal.SIGKILL)
+        _, err = p.communicate(timeout=300)
+        assert p.returncode == 3 and one_line(err) and "--resume" in err, err
+        t = read_table(out)
+        lost = sum(str(m).startswith("lost worker") for m in t["message"])
+        assert 0 < lost < 24 and f"{lost} of 24 point(s)" in err, (lost, err)
+    finally:
+        _stop(sched, *workers)
+    # a fresh scheduler and worker: the resume completes it, bit-identical to an uninterrupted run
+    sched, address = _scheduler(tmp_path, "s2")
+    workers = [_dask("worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard", tmp_path=tmp_path)]
+    try:
+        p = _sweep(tmp_path, spec, out, address, "--resume", "--timeout", "60")
+        _, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err
+        ref = tmp_path / "ref"
+        p = _sweep(tmp_path, spec, ref, address, "--timeout", "60")
+        _, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err
+    finally:
+        _stop(sched, *workers)
+    a, b = read_table(out), read_table(ref)
+    assert sorted(a) == sorted(b)
+    order_a, order_b = a["key"].argsort(), b["key"].argsort()
+    for col in a:
+        if col in ("wall_s",):          # a timing, not a result
+            continue
+        x, y = a[col][order_a], b[col][order_b]
+        assert (x.tobytes() == y.tobytes()) if x.dtype != object else list(x) == list(y), col
