@@ -14,6 +14,7 @@ import signal
 import types
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import flexarm_mj as fm
@@ -447,3 +448,72 @@ def test_cause4_7_a_real_scheduler_without_workers_then_killed_then_resumed(tmp_
             continue
         x, y = a[col][order_a], b[col][order_b]
         assert (x.tobytes() == y.tobytes()) if x.dtype != object else list(x) == list(y), col
+
+
+# -- checks before physics, exact types, numpy scalars (causes 9-12) --------------------------------
+def test_cause9_record_into_an_unwritable_folder_refused_before_the_physics(tmp_path, monkeypatch, capsys):
+    from flexarm_mj.cli.identify import main
+    from flexarm_mj.ident import excitation
+
+    monkeypatch.setattr(excitation, "run_experiment", lambda *a, **k: pytest.fail("the physics ran"))
+    for out in ("/proc/log.csv", "/proc/sub/log.csv", str(tmp_path / "f" / "log.csv")):
+        (tmp_path / "f").write_text("a file")
+        assert main(["--record", "case1", "--out", out]) == 2, out
+        err = capsys.readouterr().err
+        assert one_line(err) and f"--out {out!r}" in err and TMP_PREFIX not in err, err
+
+
+def test_cause6_record_on_a_full_disk_names_the_file_and_leaves_no_folder(tmp_path, monkeypatch, capsys):
+    from flexarm_mj.cli.identify import main
+
+    real = Path.write_text
+
+    def full(self, *a, **k):
+        if self.name.startswith(TMP_PREFIX):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(Path, "write_text", full)
+    out = tmp_path / "new" / "deeper" / "log.csv"
+    assert main(["--record", "case1", "--duration", "0.1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert one_line(err) and "No space left" in err and str(out) in err and TMP_PREFIX not in err, err
+    assert not (tmp_path / "new").exists()
+
+
+@pytest.mark.parametrize("call,match", [
+    (lambda: fm.read_log(None), "path must be"),
+    (lambda: fm.read_log(123), "path must be"),
+    (lambda: fm.identify(123), "log must be"),
+    (lambda: fm.identify(QUICK_LOG, free=5), "free must be"),
+    (lambda: fm.identify(QUICK_LOG, free=None), "free must be"),
+    (lambda: fm.identify(QUICK_LOG, max_iter="x"), "max_iter"),
+    (lambda: fm.identify(QUICK_LOG, max_iter=-1), "max_iter"),
+    (lambda: fm.identify(QUICK_LOG, tol=float("nan")), "tol"),
+    (lambda: fm.identify(QUICK_LOG, window=np.bool_(True)), "window"),
+    (lambda: fm.write_log("abc", "x.csv"), "result must be"),
+    (lambda: fm.analyze("case1", "pd", at=True), "at must be"),
+    (lambda: fm.analyze("case1", "pd", at="1"), "at must be"),
+])
+def test_cause10_11_api_types_are_package_errors(call, match):
+    with pytest.raises(fm.ParameterError, match=match):
+        call()
+
+
+def test_cause13_a_fifo_is_not_an_empty_log(tmp_path):
+    fifo = tmp_path / "log.csv"
+    os.mkfifo(fifo)
+    with pytest.raises(fm.ParameterError, match="not a regular file"):
+        fm.read_log(fifo)
+
+
+def test_cause12_numpy_scalars_are_accepted():
+    from flexarm_mj.ident.fit import check_setup
+
+    log = fm.read_log(QUICK_LOG)
+    _, _, _, m = check_setup(log, "ks,bs,ka", fm.variant("L2_0.05_M2_1"), window=np.float32(0.2),
+                             substeps=np.int64(2))
+    assert m == 200
+    with_np = fm.analyze("case1", "lab", delay=np.bool_(True))
+    assert np.array_equal(with_np.poles, fm.analyze("case1", "lab", delay=True).poles)
+    assert not np.array_equal(with_np.poles, fm.analyze("case1", "lab", delay=False).poles)

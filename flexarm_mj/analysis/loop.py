@@ -428,6 +428,8 @@ def analyze(case: str | Case, controller="pd", params: ArmParams | None = None, 
     # a constant reference (case 1) has one operating point; a moving one is frozen at times
     constant = not any(np.any(case.reference.angles(t, 1)) for t in (1.0, 2.7, 15.3))
     try:
+        if at is not None and np.asarray(at).dtype.kind not in "iuf":     # a bool, a string, a complex
+            raise TypeError
         times = tuple(float(t) for t in np.atleast_1d(np.asarray(
             at if at is not None else ((_CASE1_TIME,) if constant else CASE2_TIMES), float)))
     except (TypeError, ValueError):

@@ -109,9 +109,17 @@ def _record(args) -> int:
     nominal = case.default_params()
     design = fm.load_params(args.params, nominal) if args.params else nominal
     plant = fm.load_params(args.plant, nominal) if args.plant else design
-    path = record_log(out, args.record, engine=args.engine or "mujoco", plant=plant, design=design,
-                      duration=args.duration or 20.0, noise=1.0 if args.noise is None else args.noise,
-                      seed=args.seed or 0, multisine=args.multisine or 0.0)
+    try:        # the log's folder is created and probed before the physics (removed again on failure)
+        _, created = prepare_out_dir(str(out.parent))
+    except CliError as exc:
+        raise CliError(f"--out {args.out!r}: {str(exc).replace('--out ', 'its folder ', 1)}") from None
+    try:
+        path = record_log(out, args.record, engine=args.engine or "mujoco", plant=plant, design=design,
+                          duration=args.duration or 20.0, noise=1.0 if args.noise is None else args.noise,
+                          seed=args.seed or 0, multisine=args.multisine or 0.0)
+    except BaseException:
+        remove_created_dirs(created)
+        raise
     _say(args, f"log written: {path}")
     return 0
 

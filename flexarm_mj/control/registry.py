@@ -129,8 +129,9 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
     drive = drive or DriveParams()
     changes = {k: v for k, v in (("i_max", i_max), ("V_max", V_max)) if v is not None}
     drive = drive.replace(**changes) if changes else drive
-    if isinstance(delay, bool) is False:
+    if not isinstance(delay, (bool, np.bool_)):
         raise ParameterError(f"delay must be True or False, got {delay!r}")
+    delay = bool(delay)
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < 1:
         raise ParameterError(f"margin must be a number in [0, 1), got {margin!r}")
     sensors = Sensors(counts=encoder_counts, noise=noise, seed=seed)

@@ -27,6 +27,7 @@ Student's t with n_w − n_p degrees of freedom.
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -59,9 +60,22 @@ COARSE_DROP_SD = 0.05
 COARSE_TOL = 0.1
 
 
+def _is_int(v) -> bool:
+    """An integer, a NumPy one included (not a bool)."""
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def _is_real(v) -> bool:
+    """A real number, a NumPy scalar included (not a bool)."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
 def _check_free(free) -> tuple:
     if isinstance(free, str):
         free = tuple(s.strip() for s in free.split(",") if s.strip())
+    if not isinstance(free, (tuple, list)) or not all(isinstance(k, str) for k in free):
+        raise ParameterError(f"identify: free must be parameter names (a comma-separated string or a list of "
+                             f"strings), got {free!r}")
     free = tuple(free)
     if not free:
         raise ParameterError("identify: free must name at least one parameter")
@@ -202,10 +216,13 @@ def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, win
     params0 = ArmParams() if params0 is None else params0
     if not isinstance(params0, ArmParams):
         raise ParameterError(f"identify: params0 must be an ArmParams, got {type(params0).__name__}")
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+    if not _is_int(substeps) or substeps < 1:
         raise ParameterError(f"identify: substeps must be an integer >= 1, got {substeps!r}")
-    if isinstance(window, bool) or not isinstance(window, (int, float)) or not math.isfinite(window) or window <= 0:
+    if not _is_real(window) or not math.isfinite(window) or window <= 0:
         raise ParameterError(f"identify: window must be a finite number > 0 [s], got {window!r}")
+    substeps, window = int(substeps), float(window)
+    if not isinstance(log, (LabLog, str, os.PathLike)):
+        raise ParameterError(f"identify: log must be a LabLog or a log file path, got {type(log).__name__}")
     zero = [k for k in free if getattr(params0, k) == 0.0]
     if zero:
         raise ParameterError(f"identify: free parameter(s) {', '.join(zero)} start at 0 in params0; give a starting "
@@ -259,7 +276,13 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
         fewer windows than needed for the robust covariance (n_p + 2).
     """
     t0 = time.perf_counter()
+    if not _is_int(max_iter) or max_iter < 1:
+        raise ParameterError(f"identify: max_iter must be an integer >= 1, got {max_iter!r}")
+    if not _is_real(tol) or not math.isfinite(tol) or tol <= 0:
+        raise ParameterError(f"identify: tol must be a finite number > 0, got {tol!r}")
+    max_iter, tol = int(max_iter), float(tol)
     log, free, params0, M = check_setup(log, free, params0, window=window, substeps=substeps)
+    substeps, window = int(substeps), float(window)
     npf = len(free)
     p = arm_vector(params0).astype(float)
     it = 0

@@ -203,6 +203,13 @@ def write_log(result, path: str | os.PathLike) -> Path:
     written atomically (a temporary file renamed into place: never a half-written log). Returns
     the path. Raises :class:`ParameterError` for another suffix or a run that is not a lab run.
     """
+    from flexarm_mj.model.result import SimResult
+
+    if not isinstance(path, (str, os.PathLike)) or not str(path).strip():
+        raise ParameterError(f"write_log: path must be a file path, got {path!r}")
+    if not isinstance(result, (LabLog, SimResult)):
+        raise ParameterError(f"write_log: result must be a lab run's SimResult or a LabLog, got "
+                             f"{type(result).__name__}")
     path = Path(path)
     log = result if isinstance(result, LabLog) else log_from_result(result)
     suffix = path.suffix.lower()
@@ -248,12 +255,19 @@ def read_log(path: str | os.PathLike, counts_per_rev: int | None = None) -> LabL
         counts that are not integers, t not increasing or not uniform at the header's rate, a
         resolution other than ``counts_per_rev``.
     """
+    import stat
+
+    if not isinstance(path, (str, os.PathLike)) or not str(path).strip():
+        raise ParameterError(f"read_log: path must be a log file path, got {path!r}")
     path = Path(path)
     where = repr(str(path))
     try:
         if path.is_dir():
             raise _fail(where, "is a folder, not a file")
-        size = path.stat().st_size
+        st = path.stat()
+        if not stat.S_ISREG(st.st_mode):
+            raise _fail(where, "is not a regular file (a FIFO, socket or device)")
+        size = st.st_size
     except FileNotFoundError:
         raise _fail(where, "does not exist") from None
     except OSError as exc:

@@ -66,16 +66,24 @@ def atomic_path(path: str | os.PathLike):
     On any exception the temporary file is removed and ``path`` is left untouched.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp)
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=path.suffix, dir=path.parent)
+        os.close(fd)
+        tmp = Path(tmp)
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
+    except OSError as exc:      # a full or read-only disk: name the file meant, not the temporary one
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
+        if exc.errno is None or (exc.filename and TMP_PREFIX not in Path(str(exc.filename)).name):
+            raise
+        raise OSError(exc.errno, f"{exc.strerror or exc}: writing {str(path)!r}") from None
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
         raise
 
 
