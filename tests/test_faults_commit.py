@@ -517,3 +517,79 @@ def test_cause12_numpy_scalars_are_accepted():
     with_np = fm.analyze("case1", "lab", delay=np.bool_(True))
     assert np.array_equal(with_np.poles, fm.analyze("case1", "lab", delay=True).poles)
     assert not np.array_equal(with_np.poles, fm.analyze("case1", "lab", delay=False).poles)
+
+
+# -- identify's C compile: interrupts and temporaries (causes 5 and 8) ------------------------------
+def _descendants(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        for task in Path(f"/proc/{p}/task").glob("*"):
+            try:
+                kids = [int(k) for k in (task / "children").read_text().split()]
+            except OSError:
+                continue
+            out += kids
+            todo += kids
+    return out
+
+
+def _jit_files() -> set[Path]:
+    """Everything in the compile folders of the system's temporary folder (every user, every process)."""
+    import tempfile
+
+    return set(Path(tempfile.gettempdir()).glob("flexarm_ident_jit_*/**/*"))
+
+
+@pytest.fixture(scope="module")
+def long_log(tmp_path_factory):
+    """A lab log over :data:`~flexarm_mj.ident.model.COMPILE_ABOVE` samples (its replay is compiled)."""
+    from flexarm_mj.ident.model import COMPILE_ABOVE
+
+    path = tmp_path_factory.mktemp("long") / "long.csv"
+    log = fm.write_log(fm.simulate("case2", "lab", engine="analytic", duration=6.0, noise=1.0, seed=1), path)
+    assert fm.read_log(log).t.size > COMPILE_ABOVE
+    return path
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("to_group", [False, True])
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_cause5_8_a_signal_during_the_compile_is_its_exit_code_and_leaves_nothing(tmp_path, long_log, to_group,
+                                                                                 sig, code):
+    import time
+
+    from test_faults import popen
+
+    out = tmp_path / "id"
+    before = _jit_files()
+    p = popen(["-m", "flexarm_mj", "identify", str(long_log), "--free", "ks,bs,ka", "--out", str(out)], tmp_path,
+              start_new_session=True)
+    t0, compiler = time.monotonic(), None
+    while p.poll() is None and time.monotonic() - t0 < 300 and compiler is None:
+        for k in _descendants(p.pid):
+            try:
+                if Path(f"/proc/{k}/comm").read_text().strip() in ("cc", "cc1", "gcc", "as", "ld", "collect2"):
+                    compiler = k
+            except OSError:
+                pass
+        time.sleep(0.005)
+    assert compiler is not None, "no compiler was seen"
+    (os.killpg if to_group else os.kill)(p.pid, sig)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == code, err
+    assert one_line(err) and not out.exists() and not (_jit_files() - before), err
+
+
+@pytest.mark.slow
+def test_cause8_a_compiled_identification_leaves_no_temporary(tmp_path, long_log):
+    from test_faults import popen
+
+    before = _jit_files()
+    p = popen(["-m", "flexarm_mj", "identify", str(long_log), "--free", "ks,bs,ka", "--out", str(tmp_path / "id"),
+               "--quiet"], tmp_path)
+    _, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err
+    assert not (_jit_files() - before)
+    assert sorted(q.name for q in (tmp_path / "id").iterdir()) == ["fit.png", "identification.json",
+                                                                  "identified.toml", "report.md"]

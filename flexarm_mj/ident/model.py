@@ -80,7 +80,6 @@ def applied_currents(i_cmd: np.ndarray, rate: float, current_loop_hz: float, sub
 #: CasADi options of the per-sample map: compiled to C (once per process and structure; the cost and
 #: the gain are in ``docs/identification.md``). Without a C compiler CasADi's virtual machine is used
 #: (:func:`_step_function`), and for logs shorter than :data:`COMPILE_ABOVE`.
-_JIT = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
 
 
 #: Samples of a log above which the per-sample map is compiled: below it the compilation costs more
@@ -130,7 +129,7 @@ def sample_function(free: tuple, substeps: int, period: float, compiled: bool = 
     sensitivity of x to [free state, free parameters] (column-major 8 × nd); ``W`` is the ROS2
     matrix (I − γhJ)⁻¹ (column-major): any J keeps ROS2 second order (a W-method), so W is an input,
     computed from the measured states, and is not differentiated. ``compiled``: compiled to C
-    (:data:`_JIT`), else CasADi's virtual machine.
+    (:func:`_compile`), else CasADi's virtual machine.
     """
     f = model_function()
     npf = len(free)
@@ -180,26 +179,65 @@ def window_function(free: tuple, substeps: int, period: float, n_samples: int, n
 
 @lru_cache(maxsize=1)
 def _jit_dir() -> str:
-    """The folder for CasADi's generated C and objects (CasADi writes them to the working directory
-    otherwise): one folder of the user's in the system's temporary folder, reused; CasADi gives its
-    files unique names and removes them when the compiled function is freed."""
+    """This process's folder for the generated C, its object and library: ``flexarm_ident_jit_<uid>/
+    <pid>-*`` in the system's temporary folder, removed at exit (an ``atexit`` hook, which the
+    command lines run before their ``os._exit``), so no compile cache is kept; the folders of
+    processes that died without their hook (SIGKILL) are removed by the next one (~600 kB each)."""
+    import atexit
     import os
+    import shutil
     import tempfile
 
-    d = os.path.join(tempfile.gettempdir(), f"flexarm_ident_jit_{os.getuid() if hasattr(os, 'getuid') else 0}")
-    os.makedirs(d, mode=0o700, exist_ok=True)
+    root = os.path.join(tempfile.gettempdir(), f"flexarm_ident_jit_{os.getuid() if hasattr(os, 'getuid') else 0}")
+    os.makedirs(root, mode=0o700, exist_ok=True)
+    for name in os.listdir(root):            # left by a process that is gone
+        pid = name.split("-", 1)[0]
+        if "-" in name and pid.isdigit() and not os.path.exists(f"/proc/{pid}"):
+            shutil.rmtree(os.path.join(root, name), ignore_errors=True)
+    d = tempfile.mkdtemp(prefix=f"{os.getpid()}-", dir=root)
+    atexit.register(shutil.rmtree, d, True)
     return d
 
 
-def _step_function(inputs, outputs, compiled: bool) -> ca.Function:
-    if not compiled:
-        return ca.Function("ident_sample", inputs, outputs)
-    import os
+#: The C compiler and its flags for the per-sample map (the flags CasADi's shell JIT used).
+CC, CFLAGS = "cc", ("-O1", "-fPIC")
 
+
+def _compile(f: ca.Function) -> ca.Function | None:
+    """``f`` compiled to C in :func:`_jit_dir` and loaded (``ca.external``), or None without a C compiler.
+
+    Why not CasADi's own JIT: it runs the compiler through ``system()``, which ignores SIGINT in
+    the caller while the compiler runs (a Ctrl-C to the process is lost) and turns a compiler
+    killed by a signal into an error that read as "no compiler" (a silent fallback). Here the
+    compiler is a child of Python's ``subprocess``: a signal interrupts the command as anywhere
+    else, and a compiler that died of a signal re-raises it (never a fallback).
+    """
+    import os
+    import shutil
+    import signal
+    import subprocess
+
+    from flexarm_mj.errors import signal_exception
+
+    if shutil.which(CC) is None:
+        return None
     d = _jit_dir()
-    opts = {**_JIT, "jit_name": "ident_sample",
-            "jit_options": {**_JIT["jit_options"], "directory": d + os.sep}}
-    try:
-        return ca.Function("ident_sample", inputs, outputs, opts)
-    except RuntimeError:            # no C compiler: CasADi's virtual machine (same numbers, slower)
-        return ca.Function("ident_sample", inputs, outputs)
+    name = f"{f.name()}_{len(os.listdir(d))}"
+    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+    gen.add(f)
+    gen.generate(d + os.sep)
+    lib = os.path.join(d, f"{name}.so")
+    proc = subprocess.run([CC, *CFLAGS, "-shared", os.path.join(d, f"{name}.c"), "-o", lib],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    if proc.returncode < 0 and -proc.returncode in (signal.SIGINT, signal.SIGTERM):
+        raise signal_exception(-proc.returncode)
+    if proc.returncode != 0:
+        return None
+    return ca.external(f.name(), lib)
+
+
+def _step_function(inputs, outputs, compiled: bool) -> ca.Function:
+    f = ca.Function("ident_sample", inputs, outputs)
+    if not compiled:
+        return f
+    return _compile(f) or f       # no C compiler: CasADi's virtual machine (same numbers, slower)
