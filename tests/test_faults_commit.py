@@ -534,11 +534,17 @@ def _descendants(pid: int) -> list[int]:
     return out
 
 
-def _jit_files() -> set[Path]:
-    """Everything in the compile folders of the system's temporary folder (every user, every process)."""
-    import tempfile
+def _private_tmp(tmp_path):
+    """An environment whose temporary folder is the test's own (other processes' compiles stay out)."""
+    from test_faults import ENV
 
-    return set(Path(tempfile.gettempdir()).glob("flexarm_ident_jit_*/**/*"))
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    return tmp, dict(ENV, TMPDIR=str(tmp))
+
+
+def _jit_files(tmp: Path) -> list[Path]:
+    return sorted(tmp.glob("flexarm_ident_jit_*/**/*"))
 
 
 @pytest.fixture(scope="module")
@@ -562,9 +568,9 @@ def test_cause5_8_a_signal_during_the_compile_is_its_exit_code_and_leaves_nothin
     from test_faults import popen
 
     out = tmp_path / "id"
-    before = _jit_files()
+    tmp, env = _private_tmp(tmp_path)
     p = popen(["-m", "flexarm_mj", "identify", str(long_log), "--free", "ks,bs,ka", "--out", str(out)], tmp_path,
-              start_new_session=True)
+              start_new_session=True, env=env)
     t0, compiler = time.monotonic(), None
     while p.poll() is None and time.monotonic() - t0 < 300 and compiler is None:
         for k in _descendants(p.pid):
@@ -578,18 +584,18 @@ def test_cause5_8_a_signal_during_the_compile_is_its_exit_code_and_leaves_nothin
     (os.killpg if to_group else os.kill)(p.pid, sig)
     _, err = p.communicate(timeout=120)
     assert p.returncode == code, err
-    assert one_line(err) and not out.exists() and not (_jit_files() - before), err
+    assert one_line(err) and not out.exists() and not _jit_files(tmp), err
 
 
 @pytest.mark.slow
 def test_cause8_a_compiled_identification_leaves_no_temporary(tmp_path, long_log):
     from test_faults import popen
 
-    before = _jit_files()
+    tmp, env = _private_tmp(tmp_path)
     p = popen(["-m", "flexarm_mj", "identify", str(long_log), "--free", "ks,bs,ka", "--out", str(tmp_path / "id"),
-               "--quiet"], tmp_path)
+               "--quiet"], tmp_path, env=env)
     _, err = p.communicate(timeout=600)
     assert p.returncode == 0, err
-    assert not (_jit_files() - before)
+    assert (tmp / f"flexarm_ident_jit_{os.getuid()}").is_dir() and not _jit_files(tmp)     # it compiled, then cleaned
     assert sorted(q.name for q in (tmp_path / "id").iterdir()) == ["fit.png", "identification.json",
                                                                   "identified.toml", "report.md"]
