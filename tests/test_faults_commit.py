@@ -599,3 +599,23 @@ def test_cause8_a_compiled_identification_leaves_no_temporary(tmp_path, long_log
     assert (tmp / f"flexarm_ident_jit_{os.getuid()}").is_dir() and not _jit_files(tmp)     # it compiled, then cleaned
     assert sorted(q.name for q in (tmp_path / "id").iterdir()) == ["fit.png", "identification.json",
                                                                   "identified.toml", "report.md"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_cause1_a_real_sweep_signalled_as_its_table_appears_keeps_it(tmp_path, sig, code):
+    """The signal sent the moment ``results.parquet`` exists (the report, the figures, the exit)."""
+    import time
+
+    from test_faults import _rows, _sweep_proc
+
+    p, out = _sweep_proc(tmp_path, "--quiet")
+    t0 = time.monotonic()
+    while not (out / "results.parquet").exists() and p.poll() is None and time.monotonic() - t0 < 600:
+        time.sleep(0.001)
+    os.killpg(p.pid, sig)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode in (0, code), err
+    t = _rows(out)
+    assert len(t["key"]) == 24 and set(t["status"]) == {"ok"}
+    assert (out / "spec.json").exists() and _no_temporaries(out)
