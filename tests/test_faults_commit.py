@@ -604,7 +604,11 @@ def test_cause8_a_compiled_identification_leaves_no_temporary(tmp_path, long_log
 @pytest.mark.slow
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_cause1_a_real_sweep_signalled_as_its_table_appears_keeps_it(tmp_path, sig, code):
-    """The signal sent the moment ``results.parquet`` exists (the report, the figures, the exit)."""
+    """The signal sent the moment ``results.parquet`` exists (the report, the figures, the exit).
+
+    A regression guard on a real process: the race is not reproduced reliably enough for it to
+    fail on the earlier clean-up (``test_cause1_a_signal_in_the_last_second_of_a_fresh_sweep`` does).
+    """
     import time
 
     from test_faults import _rows, _sweep_proc
@@ -613,7 +617,10 @@ def test_cause1_a_real_sweep_signalled_as_its_table_appears_keeps_it(tmp_path, s
     t0 = time.monotonic()
     while not (out / "results.parquet").exists() and p.poll() is None and time.monotonic() - t0 < 600:
         time.sleep(0.001)
-    os.killpg(p.pid, sig)
+    try:
+        os.killpg(p.pid, sig)
+    except ProcessLookupError:          # it had ended already: what it left is checked all the same
+        pass
     _, err = p.communicate(timeout=300)
     assert p.returncode in (0, code), err
     t = _rows(out)
