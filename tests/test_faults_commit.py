@@ -626,3 +626,18 @@ def test_cause1_a_real_sweep_signalled_as_its_table_appears_keeps_it(tmp_path, s
     t = _rows(out)
     assert len(t["key"]) == 24 and set(t["status"]) == {"ok"}
     assert (out / "spec.json").exists() and _no_temporaries(out)
+
+
+@pytest.mark.parametrize("change,match", [
+    (lambda c: {**c, "t": np.asarray(0.0)}, "'t' has shape"),
+    (lambda c: {**c, "i1_cmd": c["i1_cmd"] + 0.5j}, "'i1_cmd' holds complex"),
+    (lambda c: {**c, "th1_counts": c["th1_counts"] > 0}, "'th1_counts' holds bool"),
+])
+def test_cause10_11_npz_columns_of_another_shape_or_kind_are_refused_naming_the_file(tmp_path, change, match):
+    import json
+
+    good = fm.read_log(QUICK_LOG)
+    path = tmp_path / "bad.npz"
+    np.savez(path, header=np.array(json.dumps(good.header())), **change(good.columns()))
+    with pytest.raises(fm.ParameterError, match=f"{path.name}.*{match}"):
+        fm.read_log(path)

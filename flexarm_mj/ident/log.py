@@ -299,6 +299,11 @@ def _read_npz(path, where):
         raise _fail(where, f"is not a readable .npz lab log ({type(exc).__name__}: {exc})") from None
     if not isinstance(header, dict):
         raise _fail(where, "its header is not a table")
+    for k, v in cols.items():         # real numbers in one dimension (a complex part is not dropped silently)
+        if v.dtype.kind not in "iuf":
+            raise _fail(where, f"column {k!r} holds {v.dtype} values; a log column holds real numbers")
+        if v.ndim != 1:
+            raise _fail(where, f"column {k!r} has shape {v.shape}; a log column is one-dimensional")
     return header, cols, None
 
 
