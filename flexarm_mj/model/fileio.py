@@ -80,7 +80,7 @@ def atomic_path(path: str | os.PathLike):
             tmp.unlink(missing_ok=True)
         if exc.errno is None or (exc.filename and TMP_PREFIX not in Path(str(exc.filename)).name):
             raise
-        raise OSError(exc.errno, f"{exc.strerror or exc}: writing {str(path)!r}") from None
+        raise type(exc)(exc.errno, f"{exc.strerror or exc}: writing {str(path)!r}") from None
     except BaseException:
         if tmp is not None:
             tmp.unlink(missing_ok=True)
@@ -221,7 +221,7 @@ def staged_output(folder, owned=()):
         stage.discard()
         if exc.errno is None or (exc.filename and not str(exc.filename).startswith(str(stage.dir))):
             raise
-        raise OSError(exc.errno, f"{exc.strerror or exc} while writing the outputs into {str(stage.folder)!r}; "
+        raise type(exc)(exc.errno, f"{exc.strerror or exc} while writing the outputs into {str(stage.folder)!r}; "
                                  "none of them was kept") from None
     except BaseException:
         stage.discard()
