@@ -3,6 +3,9 @@ folder, then rename, so that a file under its final name is always complete.
 
 A temporary file is named ``.tmp-*<suffix>`` beside the target and is removed on any exception
 (including ``KeyboardInterrupt``); the final file gets mode ``0666 & ~umask``.
+
+A command that writes several files has one commit point, :func:`staged_output`: its files are
+written into a hidden folder beside them and moved into place together (all or none).
 """
 
 from __future__ import annotations
