@@ -641,3 +641,12 @@ def test_cause10_11_npz_columns_of_another_shape_or_kind_are_refused_naming_the_
     np.savez(path, header=np.array(json.dumps(good.header())), **change(good.columns()))
     with pytest.raises(fm.ParameterError, match=f"{path.name}.*{match}"):
         fm.read_log(path)
+
+
+def test_cause13_too_few_windows_names_the_log(tmp_path, capsys):
+    from flexarm_mj.cli.identify import main
+
+    assert main([str(QUICK_LOG), "--window", "0.5", "--out", str(tmp_path / "id")]) == 2
+    err = capsys.readouterr().err
+    assert one_line(err) and "whole windows" in err and str(QUICK_LOG) in err, err
+    assert not (tmp_path / "id").exists()

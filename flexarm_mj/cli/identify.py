@@ -135,7 +135,12 @@ def _identify(args) -> int:
     opts = {} if args.window is None else {"window": args.window}
     from flexarm_mj.ident.fit import check_setup
 
-    check_setup(log, free, params0, **opts)
+    from flexarm_mj.errors import ParameterError
+
+    try:
+        check_setup(log, free, params0, **opts)
+    except ParameterError as exc:       # e.g. too few windows: the message names the log
+        raise ParameterError(f"{str(exc).replace('identify: ', '', 1)} (log {args.log!r})") from None
     out, created = prepare_out_dir(args.out)
     from flexarm_mj.model.fileio import staged_output
 
