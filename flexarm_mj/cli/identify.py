@@ -9,6 +9,10 @@ Record an experiment (the lab controller designed on the nominal arm, run on a p
   python -m flexarm_mj identify --record case2 --engine mujoco --noise 1 --seed 3 --out log.csv \\
       [--plant truth.toml] [--duration 20] [--multisine 2]
 
+A fit the model does not explain (the adequacy test of :mod:`flexarm_mj.ident.adequacy` fails,
+or the fit does not converge) writes ``report.md`` (its first line says so, with the figures),
+``fit.png`` and ``identification.json``, no ``identified.toml``, and exits with 1.
+
 A bad log (missing column, t not increasing or not uniform, NaN, counts that are not integers,
 another resolution with ``--counts``, an empty file) is one line on stderr, exit 2, and nothing is
 written (the log is read and checked before the output folder is touched). Exit codes:
@@ -27,7 +31,7 @@ import types
 
 from flexarm_mj.cli.boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
 from flexarm_mj.cli.flags import integer, nonnegative_float, positive_float
-from flexarm_mj.errors import CliError
+from flexarm_mj.errors import EXIT_CODES, CliError
 
 __all__ = ["main", "build_parser"]
 
@@ -45,6 +49,11 @@ def build_parser() -> OneLineParser:
     ap.add_argument("--window", type=positive_float("--window"), metavar="S", help="window length [s] (default 0.5)")
     ap.add_argument("--counts", type=integer("--counts"), metavar="N",
                     help="the encoder resolution expected [counts per revolution]; a log of another is refused")
+    ap.add_argument("--delay", type=integer("--delay"), metavar="N",
+                    help="computation delay [samples] replayed (default the log header's delay_samples, else 0)")
+    ap.add_argument("--sigma", type=nonnegative_float("--sigma"), metavar="COUNTS",
+                    help="encoder noise σ of the adequacy test (default the log header's noise_counts, else "
+                         "estimated)")
     g = ap.add_argument_group("recording (--record)")
     g.add_argument("--record", choices=("case1", "case2"), help="record a log of this case instead of identifying")
     g.add_argument("--engine", choices=("mujoco", "analytic"), help="the plant's engine (default mujoco)")
@@ -65,7 +74,7 @@ def main(argv=None) -> int:
 
 
 _RECORD_ONLY = ("engine", "plant", "noise", "seed", "duration", "multisine")
-_IDENTIFY_ONLY = ("window", "counts")
+_IDENTIFY_ONLY = ("window", "counts", "delay", "sigma")
 
 
 def _main(argv: list[str]) -> int:
@@ -118,17 +127,27 @@ def _identify(args) -> int:
     from flexarm_mj.ident import identify, read_log
 
     log = read_log(args.log, counts_per_rev=args.counts)       # every check before any output
-    params0 = fm.load_params(args.params) if args.params else fm.ArmParams()
     free = tuple(s.strip() for s in args.free.split(",") if s.strip())
-    opts = {} if args.window is None else {"window": args.window}
-    from flexarm_mj.ident.fit import check_setup
+    from flexarm_mj.ident.fit import _check_free, check_setup, start_params
 
+    params0, note, warning = start_params(log, fm.load_params(args.params) if args.params else None,
+                                          _check_free(free))
+    opts = {} if args.window is None else {"window": args.window}
+    if args.delay is not None:
+        opts["delay"] = args.delay
+    if args.sigma is not None:
+        opts["noise"] = args.sigma
     check_setup(log, free, params0, **opts)
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
+    if note:
+        _say(args, note)
     out, created = prepare_out_dir(args.out)
     written = []
     try:
         res = identify(log, free, params0, **opts)
-        written.append(write_text(out / "identified.toml", res.to_toml()))
+        if res.adequate:
+            written.append(write_text(out / "identified.toml", res.to_toml()))
         written.append(write_text(out / "report.md", res.report()))
         written.append(res.figure(out / "fit.png"))
         written.append(write_json(out / "identification.json", res.as_dict()))
@@ -139,6 +158,10 @@ def _identify(args) -> int:
     _say(args, res.verdict(), *[f"  {k} = {res.values[k]:.8g} ± {res.stderr[k]:.3g}"
                                 f"{'' if res.identifiable[k] else '  (not identifiable)'}" for k in res.free],
          "files written:", *[f"  {p}" for p in written])
+    if not res.adequate:
+        if args.quiet:
+            print(res.verdict(), file=sys.stderr, flush=True)
+        return EXIT_CODES["failed"]
     return 0
 
 

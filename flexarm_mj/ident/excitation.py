@@ -119,5 +119,11 @@ def run_experiment(case: str = "case2", engine: str = "mujoco", plant: ArmParams
 
 
 def record_log(path: str | os.PathLike, case: str = "case2", **options) -> Path:
-    """Run :func:`run_experiment` with ``options`` and write its lab log to ``path`` (.csv or .npz)."""
-    return write_log(run_experiment(case, **options), path)
+    """Run :func:`run_experiment` with ``options`` and write its lab log to ``path`` (.csv or .npz).
+
+    The header's ``known_params`` are the arm the controller was designed on (``design``, default
+    the case's nominal arm): what the recorder knew, never the plant's parameters.
+    """
+    design = options.get("design")
+    known = get_case(case).default_params() if design is None else design
+    return write_log(run_experiment(case, **options), path, known=known)

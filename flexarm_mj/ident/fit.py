@@ -21,7 +21,14 @@ of a still encoder are a deterministic pattern, and a model error (an engine's s
 correlated one: such intervals are several times too narrow (measured in ``docs/identification.md``). The covariance used is the cluster-robust sandwich over windows
 (each window's score after eliminating its states, Sred⁻¹ Σ_w g_w g_wᵀ Sred⁻¹ with the
 n_w/(n_w − n_p) correction), never smaller than the classic one on the diagonal; 95 % intervals use
-Student's t with n_w − n_p degrees of freedom.
+Student's t with n_w − n_p degrees of freedom. Each standard error is then combined with the
+replay's own discretisation bias (:func:`_integration_bias`: one Gauss–Newton step at twice the
+substeps, ×4/3 for a second-order method) as √(σ² + b²), so that no interval is narrower than the
+model's own integration error.
+
+Adequacy (:mod:`flexarm_mj.ident.adequacy`): every fit tests its residuals against the sensor
+model (size and whiteness per encoder) and its convergence; a fit that fails is returned with
+``adequate = False``, every parameter marked not identifiable and its intervals invalid.
 """
 
 from __future__ import annotations
@@ -34,10 +41,11 @@ import numpy as np
 from flexarm_mj.errors import ParameterError
 from flexarm_mj.model.forms import ARM_FIELDS, arm_vector
 from flexarm_mj.model.params import ArmParams
+from flexarm_mj.ident.adequacy import adequacy
 from flexarm_mj.ident.log import LabLog, read_log
 from flexarm_mj.ident.result import IdentResult, identifiability
 
-__all__ = ["identify", "check_setup", "DEFAULT_FREE", "DEFAULT_WINDOW", "DEFAULT_SUBSTEPS"]
+__all__ = ["identify", "check_setup", "start_params", "delayed_commands", "DEFAULT_FREE", "DEFAULT_WINDOW", "DEFAULT_SUBSTEPS"]
 
 #: Parameters freed by default: those a lab knows only to 10–30 % (kt, L1, L2, M1 from data sheets).
 DEFAULT_FREE = ("ks", "bs", "ka", "bv", "M2")
@@ -89,7 +97,7 @@ def _velocity(y: np.ndarray, rate: float) -> np.ndarray:
 class _Problem:
     """Windows of one log (every ``stride``-th of the whole windows), their data and the compiled replay."""
 
-    def __init__(self, log: LabLog, free: tuple, M: int, substeps: int, stride: int = 1):
+    def __init__(self, log: LabLog, free: tuple, M: int, substeps: int, stride: int = 1, delay: int = 0):
         from flexarm_mj.ident.model import COMPILE_ABOVE, applied_currents, initial_state_map, window_function    # CasADi: when fitting
 
         self.log, self.free, self.substeps = log, free, substeps
@@ -103,7 +111,7 @@ class _Problem:
         vel = _velocity(ang_all, log.rate)[rows]
         self.xm = np.empty((rows.size, 8))
         self.xm[:, 0::2], self.xm[:, 1::2] = ang_all[rows], vel
-        U = applied_currents(log.i_cmd, log.rate, log.current_loop_hz, substeps)[rows]    # (nw·M, ns, 2)
+        U = applied_currents(delayed_commands(log.i_cmd, delay), log.rate, log.current_loop_hz, substeps)[rows]
         self.U_flat = U.reshape(rows.size, 2 * substeps)
         self.period = 1.0 / log.rate
         self.F = window_function(free, substeps, self.period, M, self.nw, compiled=log.t.size > COMPILE_ABOVE)
@@ -149,6 +157,19 @@ class _Problem:
         return r, Jfull[:, :, :6], Jfull[:, :, 6:]
 
 
+def delayed_commands(i_cmd: np.ndarray, delay: int) -> np.ndarray:
+    """The commands (N, 2) [A] the drive receives when the one logged at t_k reaches it at t_k+delay.
+
+    Before the first logged command the drive is at rest (0 A): a log starts from rest.
+    """
+    c = np.asarray(i_cmd, float)
+    if delay <= 0:
+        return c
+    out = np.zeros_like(c)
+    out[delay:] = c[:-delay]
+    return out
+
+
 def _normal(r, Jx, Jp, prel):
     """Block-arrow normal equations with the parameter columns in relative units (× p)."""
     Jp = Jp * prel[None, None, :]
@@ -191,15 +212,49 @@ def _solve(A, B, C, gx, gp, lam, s2=None, drop_sd=None):
     return ds, dp
 
 
+def start_params(log: LabLog, params0: ArmParams | None, free=()) -> tuple:
+    """(params0, note, warning): the known arm and starting point, and what to tell the user.
+
+    Without ``params0``: the log header's ``known_params`` over its case's nominal arm (else over
+    Table 1); ``note`` says which. With ``params0``: kept, and ``warning`` is one line naming the
+    fixed (not free) parameters on which it contradicts the header's ``known_params`` ("" if none).
+    """
+    from flexarm_mj.model.cases import get_case
+
+    known = log.known_params or {}
+    if params0 is None:
+        base, what = ArmParams(), "Table 1"
+        if log.case:
+            try:
+                base, what = get_case(log.case).default_params(), f"case {log.case}'s nominal arm"
+            except ParameterError:
+                pass
+        if known:
+            try:
+                return (base.replace(**known),
+                        f"no --params: starting from the log header's known parameters (over {what})", "")
+            except ParameterError as exc:
+                raise ParameterError(f"identify: the log header's known_params are not a valid arm: {exc}") from None
+        return base, f"no --params and no known parameters in the log header: starting from {what}", ""
+    bad = [k for k, v in known.items() if k not in free and k != "g"
+           and not math.isclose(getattr(params0, k), v, rel_tol=1e-9, abs_tol=0.0)]
+    warning = ("warning: --params contradicts the log header's known parameters on fixed "
+               + ", ".join(f"{k} ({getattr(params0, k):.6g} against {known[k]:.6g})" for k in bad)) if bad else ""
+    return params0, "", warning
+
+
 def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window: float = DEFAULT_WINDOW,
-                substeps: int = DEFAULT_SUBSTEPS):
+                substeps: int = DEFAULT_SUBSTEPS, delay: int | None = None, noise: float | None = None):
     """Validate the inputs of :func:`identify` without fitting; returns (log, free, params0, samples per window).
 
     Raises :class:`ParameterError` for every case :func:`identify` refuses (so that a command line
     can refuse before it writes anything).
     """
     free = _check_free(free)
-    params0 = ArmParams() if params0 is None else params0
+    if not isinstance(log, LabLog):
+        log = read_log(log)
+    if params0 is None:
+        params0 = start_params(log, None)[0]
     if not isinstance(params0, ArmParams):
         raise ParameterError(f"identify: params0 must be an ArmParams, got {type(params0).__name__}")
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
@@ -210,8 +265,14 @@ def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, win
     if zero:
         raise ParameterError(f"identify: free parameter(s) {', '.join(zero)} start at 0 in params0; give a starting "
                              "value of the expected size (the fit steps in log p: a parameter at 0 cannot move)")
-    if not isinstance(log, LabLog):
-        log = read_log(log)
+    if delay is not None and (isinstance(delay, bool) or not isinstance(delay, int) or delay < 0):
+        raise ParameterError(f"identify: delay must be an integer >= 0 [samples], got {delay!r}")
+    if noise is not None and (isinstance(noise, bool) or not isinstance(noise, (int, float))
+                              or not math.isfinite(noise) or noise < 0):
+        raise ParameterError(f"identify: noise must be a finite number >= 0 [counts], got {noise!r}")
+    if delay is not None and log.delay_samples and delay != log.delay_samples:
+        raise ParameterError(f"identify: delay = {delay} samples contradicts the log's delay_samples = "
+                             f"{log.delay_samples}")
     M = int(round(window * log.rate))
     if M < 10:
         raise ParameterError(f"identify: window = {window:g} s holds {M} samples at {log.rate:g} Hz; give >= 10")
@@ -224,7 +285,8 @@ def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, win
 
 
 def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window: float = DEFAULT_WINDOW,
-             substeps: int = DEFAULT_SUBSTEPS, max_iter: int = 40, tol: float = 1e-3) -> IdentResult:
+             substeps: int = DEFAULT_SUBSTEPS, max_iter: int = 40, tol: float = 1e-3, delay: int | None = None,
+             noise: float | None = None) -> IdentResult:
     """Identify the free parameters of the arm from a lab log.
 
     Parameters
@@ -235,7 +297,8 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
         Parameters to identify (names of :class:`ArmParams`, or "ks,bs,..."); the others are held
         at ``params0`` (a lab knows kt, L1, L2, M1 from data sheets and drawings).
     params0 : ArmParams, optional
-        Known parameters and the starting point of the free ones (default Table 1).
+        Known parameters and the starting point of the free ones (default: the log header's
+        ``known_params`` over its case's nominal arm, else Table 1: :func:`start_params`).
     window : float
         Length of each window [s] (default :data:`DEFAULT_WINDOW`); the log is cut into whole
         windows, each starting from its own free state.
@@ -246,11 +309,18 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
     tol : float
         Convergence: the undamped Gauss–Newton step of every parameter below ``tol`` times its
         standard error.
+    delay : int, optional
+        Computation delay [samples]: the command logged at t_k reaches the drive at t_k+delay
+        (default the log's ``delay_samples``; another value than a declared one is refused).
+    noise : float, optional
+        Encoder noise σ [counts] of the adequacy test (default the log's ``noise_counts``; neither:
+        estimated from the residuals, :mod:`~flexarm_mj.ident.adequacy`).
 
     Returns
     -------
     IdentResult
-        Estimates, intervals, correlation, identifiability with reasons, residuals.
+        Estimates, intervals, correlation, identifiability with reasons, residuals, the adequacy
+        test (``adequate``; when False nothing is identifiable and the intervals are invalid).
 
     Raises
     ------
@@ -259,7 +329,9 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
         fewer windows than needed for the robust covariance (n_p + 2).
     """
     t0 = time.perf_counter()
-    log, free, params0, M = check_setup(log, free, params0, window=window, substeps=substeps)
+    log, free, params0, M = check_setup(log, free, params0, window=window, substeps=substeps, delay=delay, noise=noise)
+    delay = log.delay_samples if delay is None else delay
+    noise = log.noise_counts if noise is None else float(noise)
     npf = len(free)
     p = arm_vector(params0).astype(float)
     it = 0
@@ -271,22 +343,28 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
         if Mc >= M or Mc < 10:
             continue
         stride = max(1, (log.t.size // Mc) // n_win)
-        coarse = _Problem(log, free, Mc, substeps, stride)
+        coarse = _Problem(log, free, Mc, substeps, stride, delay)
         p, _, _, _, n, _, h = _levenberg_marquardt(coarse, p, coarse.initial_states(), max_iter, COARSE_TOL,
                                                    COARSE_DROP_SD)
         it += n
         history += h
-    prob = _Problem(log, free, M, substeps)
+    prob = _Problem(log, free, M, substeps, 1, delay)
     p, s, ev, cost, n, converged, h = _levenberg_marquardt(prob, p, prob.initial_states(), max_iter, tol)
     it += n
     history += h
     r, Jx, Jp = ev
     out = _covariance(r, Jx, Jp, p[prob.idx], npf, prob)
+    bias = _integration_bias(log, free, M, substeps, delay, p, s)
+    sd_rel = np.sqrt(out["stderr_rel"] ** 2 + bias ** 2)
     est = _to_params(p)
     rms = np.sqrt(np.mean(r.reshape(-1, 4) ** 2, axis=0))
-    ident = identifiability(free, p[prob.idx], out["stderr_rel"], out["t95"], out["fisher_rel"])
+    adq = adequacy(r.reshape(-1, 4), M, noise, converged)
+    ident = identifiability(free, p[prob.idx], sd_rel, out["t95"], out["fisher_rel"])
+    if not adq.ok:
+        why = "the model does not explain the log: " + "; ".join(adq.failures)
+        ident = ({k: False for k in free}, {k: why for k in free})
     return IdentResult(params=est, params0=params0, free=free, values=dict(zip(free, p[prob.idx].tolist())),
-                       stderr={k: float(v) for k, v in zip(free, out["stderr_rel"] * p[prob.idx])},
+                       stderr={k: float(v) for k, v in zip(free, sd_rel * p[prob.idx])},
                        stderr_classic={k: float(v) for k, v in zip(free, out["stderr_cls"] * p[prob.idx])},
                        t95=out["t95"], correlation=out["correlation"], identifiable=ident[0], reasons=ident[1],
                        residual_rms_counts=rms, noise_variance_counts2=out["s2"], windows=prob.nw,
@@ -294,7 +372,25 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
                        cost_history=history, log_path=log.path, log_source=log.source, duration_s=log.duration,
                        counts_per_rev=log.counts_per_rev, rate=log.rate, substeps=substeps,
                        wall_s=time.perf_counter() - t0, window_states=s, fisher_rel=out["fisher_rel"],
-                       trace={"t": log.t[:prob.nw * M], "counts": prob.y, "residual": r.reshape(-1, 4), "M": M})
+                       trace={"t": log.t[:prob.nw * M], "counts": prob.y, "residual": r.reshape(-1, 4), "M": M},
+                       adequacy=adq, integration_bias={k: float(v) for k, v in zip(free, bias * p[prob.idx])},
+                       delay_samples=delay)
+
+
+def _integration_bias(log, free, M, substeps, delay, p, s) -> np.ndarray:
+    """The replay's discretisation bias of the estimates, relative (n_p,).
+
+    One undamped Gauss–Newton step of the same fit replayed at 2·``substeps`` from the estimate
+    (p, s) moves the parameters by δ ≈ e(h) − e(h/2) = ¾ e(h) for ROS2's second order: the bias of
+    the estimate at ``substeps`` is e(h) ≈ (4/3) δ. Not finite (a replay that fails): infinite.
+    """
+    fine = _Problem(log, free, M, 2 * substeps, 1, delay)
+    ev = fine.evaluate(s, p)
+    if ev is None:
+        return np.full(len(free), math.inf)
+    A, B, C, gx, gp = _normal(*ev, p[fine.idx])
+    _, dp = _solve(A, B, C, gx, gp, 0.0)
+    return np.abs(dp) * 4.0 / 3.0
 
 
 def _levenberg_marquardt(prob, p, s, max_iter, tol, drop_sd=None):

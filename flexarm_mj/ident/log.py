@@ -20,7 +20,13 @@ V1, V2      V          optional: measured terminal voltages at t_k
 The header carries ``version``, ``counts_per_rev`` (encoder resolution, all four encoders),
 ``rate_hz`` and, optionally, ``current_loop_hz`` (the drive's current-loop bandwidth from its data
 sheet: the actual current then follows the command as a first-order lag; absent or 0: an ideal
-current loop) and ``source`` (free text). CSV: ``# key = value`` lines, then one header row of
+current loop) and ``source`` (free text), and what the recorder knew (each optional):
+``case`` (the case run), ``known_params`` (a JSON table of the arm parameters known when the log
+was taken, e.g. those the controller was designed on: the identification starts from them),
+``drive`` (the drive model: ``lag``, the first-order current loop above), ``delay_samples``
+(computation delay: the command logged at t_k reaches the drive at t_k+d; the replay applies it)
+and ``noise_counts`` (the encoder noise σ [counts] beyond quantisation: the adequacy test compares
+the residuals with it). CSV: ``# key = value`` lines, then one header row of
 column names, then the rows. NPZ: one array per column plus a JSON string ``header``.
 
 Why counts and commanded currents: they are what the lab's controller itself has (the encoder
@@ -97,6 +103,11 @@ class LabLog:
     source: str = ""
     path: str = ""
     meta: dict = field(default_factory=dict)
+    case: str = ""
+    known_params: dict | None = None
+    drive: str = "lag"
+    delay_samples: int = 0
+    noise_counts: float | None = None
 
     @property
     def quantum(self) -> float:
@@ -115,6 +126,14 @@ class LabLog:
     def header(self) -> dict:
         h = {"version": LOG_VERSION, "counts_per_rev": int(self.counts_per_rev), "rate_hz": float(self.rate),
              "current_loop_hz": float(self.current_loop_hz), "source": self.source}
+        if self.case:
+            h["case"] = self.case
+        if self.known_params:
+            h["known_params"] = json.dumps({k: float(v) for k, v in self.known_params.items()})
+        h["drive"] = self.drive
+        h["delay_samples"] = int(self.delay_samples)
+        if self.noise_counts is not None:
+            h["noise_counts"] = float(self.noise_counts)
         return h
 
     def columns(self) -> dict:
@@ -134,7 +153,8 @@ class LabLog:
         m = (self.t >= t0 - 0.5 / self.rate) & (self.t <= t1 + 0.5 / self.rate)
         pick = (lambda a: None if a is None else a[m])
         return LabLog(self.t[m], self.counts[m], self.i_cmd[m], self.counts_per_rev, self.rate,
-                      self.current_loop_hz, pick(self.current), pick(self.voltage), self.source, self.path, self.meta)
+                      self.current_loop_hz, pick(self.current), pick(self.voltage), self.source, self.path, self.meta,
+                      self.case, self.known_params, self.drive, self.delay_samples, self.noise_counts)
 
 
 def commanded_currents(current: np.ndarray, rate: float, current_loop_hz: float) -> np.ndarray:
@@ -155,8 +175,13 @@ def commanded_currents(current: np.ndarray, rate: float, current_loop_hz: float)
     return c
 
 
-def log_from_result(result) -> LabLog:
+def log_from_result(result, known=None) -> LabLog:
     """The :class:`LabLog` a lab would have recorded during a sampled run ``result`` (SimResult).
+
+    ``known`` (ArmParams or dict, optional): the arm parameters the recorder knew (those the
+    controller was designed on), written as the header's ``known_params``; never the plant's
+    (a simulated log must not carry its truth). The header also gets the case, the drive model,
+    delay 0 (the commands are recovered from the currents the drive delivered) and the noise σ.
 
     The counts are the readings the controller's encoders gave (``result.measured`` / q: noise and
     quantisation included, integers by construction); the commands are the drive's set-points
@@ -191,20 +216,29 @@ def log_from_result(result) -> LabLog:
         raise ParameterError("write_log: the measured angles are not whole encoder counts (not a lab run?)")
     i_cmd = commanded_currents(result.current, rate, f_c)
     src = f"simulated: {result.case}, controller {result.controller}, engine {result.engine}"
+    if known is not None and not isinstance(known, dict):
+        known = known.as_dict()
+    noise = sensors.get("noise")
     return LabLog(np.asarray(result.t, float), ci.astype(np.int64), i_cmd, int(counts), rate, f_c,
                   np.asarray(result.current, float), None if result.voltage is None else np.asarray(result.voltage, float),
-                  src, "", {"params": result.params.as_dict(), "sensors": sensors})
+                  src, "", {"params": result.params.as_dict(), "sensors": sensors}, str(result.case or ""),
+                  None if known is None else {k: float(v) for k, v in known.items()}, "lag", 0,
+                  None if noise is None else float(noise))
 
 
-def write_log(result, path: str | os.PathLike) -> Path:
+def write_log(result, path: str | os.PathLike, known=None) -> Path:
     """Write the lab log of ``result`` (a lab run's SimResult, or a :class:`LabLog`) to ``path``.
+
+    ``known``: the arm parameters the recorder knew (:func:`log_from_result`; a SimResult only).
 
     ``.csv`` or ``.npz`` by the suffix (format in the module docstring, ``docs/identification.md``);
     written atomically (a temporary file renamed into place: never a half-written log). Returns
     the path. Raises :class:`ParameterError` for another suffix or a run that is not a lab run.
     """
     path = Path(path)
-    log = result if isinstance(result, LabLog) else log_from_result(result)
+    if isinstance(result, LabLog) and known is not None:
+        raise ParameterError("write_log: known applies to a SimResult; a LabLog carries its own known_params")
+    log = result if isinstance(result, LabLog) else log_from_result(result, known)
     suffix = path.suffix.lower()
     if suffix not in (".csv", ".npz"):
         raise ParameterError(f"log file {str(path)!r}: the name must end in .csv or .npz")
@@ -358,6 +392,7 @@ def _validate(header, cols, lines, where, path, counts_per_rev):
     f_c = _num(header, "current_loop_hz", where, required=False) or 0.0
     if not (math.isfinite(f_c) and f_c >= 0):
         raise _fail(where, f"current_loop_hz = {f_c!r} must be a finite number >= 0")
+    extra = _recorder_header(header, where)
     missing = [c for c in _REQUIRED if c not in cols]
     if missing:
         raise _fail(where, f"missing column(s) {', '.join(missing)} (needs {', '.join(_REQUIRED)})")
@@ -407,4 +442,46 @@ def _validate(header, cols, lines, where, path, counts_per_rev):
     i_cmd = np.column_stack([arrays[c] for c in COMMAND_COLUMNS])
     cur = np.column_stack([arrays["i1"], arrays["i2"]]) if "i1" in arrays else None
     vol = np.column_stack([arrays["V1"], arrays["V2"]]) if "V1" in arrays else None
-    return LabLog(t, counts, i_cmd, cpr, rate, f_c, cur, vol, str(header.get("source", "")), path)
+    return LabLog(t, counts, i_cmd, cpr, rate, f_c, cur, vol, str(header.get("source", "")), path, {}, **extra)
+
+
+#: Drive models a log may declare (``drive``): the first-order current loop of ``current_loop_hz``.
+DRIVE_MODELS = ("lag",)
+
+
+def _recorder_header(header, where) -> dict:
+    """The optional keys of what the recorder knew (module docstring), validated."""
+    from flexarm_mj.model.forms import ARM_FIELDS
+
+    out = {"case": str(header.get("case", "")).strip()}
+    kp = header.get("known_params")
+    if kp is not None and str(kp).strip():
+        try:
+            d = json.loads(kp) if isinstance(kp, str) else dict(kp)
+        except (TypeError, ValueError):
+            raise _fail(where, f"header 'known_params' is not a JSON table: {str(kp)[:60]!r}") from None
+        if not isinstance(d, dict):
+            raise _fail(where, "header 'known_params' is not a JSON table")
+        bad = [k for k in d if k not in ARM_FIELDS]
+        if bad:
+            raise _fail(where, f"header 'known_params' names unknown parameter(s) {', '.join(map(str, bad))}")
+        try:
+            d = {k: float(v) for k, v in d.items()}
+        except (TypeError, ValueError):
+            raise _fail(where, "header 'known_params' has a value that is not a number") from None
+        if not all(math.isfinite(v) for v in d.values()):
+            raise _fail(where, "header 'known_params' has a value that is not finite")
+        out["known_params"] = d
+    drive = str(header.get("drive", "lag")).strip()
+    if drive not in DRIVE_MODELS:
+        raise _fail(where, f"header drive = {drive!r}: known drive models {', '.join(DRIVE_MODELS)}")
+    out["drive"] = drive
+    d = _num(header, "delay_samples", where, int, required=False)
+    if d is not None and d < 0:
+        raise _fail(where, f"delay_samples = {d} must be an integer >= 0")
+    out["delay_samples"] = d or 0
+    sig = _num(header, "noise_counts", where, required=False)
+    if sig is not None and not (math.isfinite(sig) and sig >= 0):
+        raise _fail(where, f"noise_counts = {sig!r} must be a finite number >= 0")
+    out["noise_counts"] = sig
+    return out

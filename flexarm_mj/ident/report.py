@@ -29,7 +29,10 @@ def report_markdown(res) -> str:
     """The markdown report of an identification (estimates, intervals, correlations, identifiability)."""
     q = 1.0 / 12.0
     noise = math.sqrt(max(res.noise_variance_counts2 - q, 0.0))
-    lines = ["# Identification of the arm from a lab log", "",
+    adq = res.adequacy
+    lines = ([f"**The model does not explain the log:** {'; '.join(adq.failures) if adq is not None else 'not converged'}."
+              " No parameter is identified; the intervals below are invalid.", ""] if not res.adequate else [])
+    lines += ["# Identification of the arm from a lab log", "",
              f"**Verdict:** {res.verdict()}", "",
              f"- log: `{res.log_path or '(in memory)'}` — {res.log_source or 'no source given'}",
              f"- {res.duration_s:g} s at {res.rate:g} Hz, encoders {res.counts_per_rev} counts per revolution",
@@ -40,15 +43,28 @@ def report_markdown(res) -> str:
              f"- residual variance s² = {res.noise_variance_counts2:.4g} counts² "
              f"(quantisation alone gives 1/12 = {q:.4g}; implied noise σ ≈ {noise:.3g} counts)",
              "- intervals: cluster-robust (sandwich over windows; never below the classic s²(JᵀJ)⁻¹), "
-             f"Student t = {res.t95:.3g} with {res.windows - len(res.free)} degrees of freedom", "",
-             "## Estimates", "",
-             "| parameter | unit | start | estimate | σ | σ (classic) | σ / value | 95 % interval | identifiable |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             f"Student t = {res.t95:.3g} with {res.windows - len(res.free)} degrees of freedom; σ includes the "
+             "replay's integration bias (a replay at twice the substeps)",
+             f"- computation delay replayed: {res.delay_samples} samples", ""]
+    if adq is not None:
+        lines += ["## Model adequacy", "",
+                  f"**{'passed' if res.adequate else 'FAILED'}** — {adq.summary()}", "",
+                  "| encoder | RMS [counts] | RMS / √(1/12 + σ²) | Ljung–Box median Q | windows over the bound |",
+                  "|---|---|---|---|---|"]
+        lines += [f"| {e} | {adq.rms[j]:.4g} | {adq.ratio[j]:.3g} | {adq.lb_median[j]:.3g} | {adq.lb_reject[j]:.0%} |"
+                  for j, e in enumerate(ENCODERS)]
+        lines.append("")
+    head = "95 % interval" if res.adequate else "95 % interval (invalid)"
+    lines += ["## Estimates", "",
+              f"| parameter | unit | start | estimate | σ | σ (classic) | integration bias | σ / value | {head} | identifiable |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for k in res.free:
         lo, hi = res.ci95[k]
         lines.append(f"| {k} | {BOUNDS[k][2]} | {_g(getattr(res.params0, k))} | {_g(res.values[k], 8)} | "
-                     f"{_g(res.stderr[k], 3)} | {_g(res.stderr_classic[k], 3)} | {res.relative_stderr[k]:.2e} | "
-                     f"[{_g(lo, 8)}, {_g(hi, 8)}] | {'yes' if res.identifiable[k] else '**no**'} |")
+                     f"{_g(res.stderr[k], 3)} | {_g(res.stderr_classic[k], 3)} | "
+                     f"{_g(res.integration_bias.get(k, float('nan')), 3)} | {res.relative_stderr[k]:.2e} | "
+                     f"[{_g(lo, 8)}, {_g(hi, 8)}]{'' if res.adequate else ' (invalid)'} | "
+                     f"{'yes' if res.identifiable[k] else '**no**'} |")
     lines += ["", "## Correlations", "", "| | " + " | ".join(res.free) + " |",
               "|---|" + "---|" * len(res.free)]
     C = np.asarray(res.correlation)

@@ -118,6 +118,17 @@ class IdentResult:
     fisher_rel: np.ndarray | None = None
     #: the fit over the log: ``t`` (n,) [s], ``counts`` (n, 4) measured, ``residual`` (n, 4) [counts], ``M`` samples per window
     trace: dict = field(default_factory=dict, repr=False)
+    #: the adequacy test of the fit (:class:`~flexarm_mj.ident.adequacy.Adequacy`); None: not run
+    adequacy: object = None
+    #: the replay's discretisation bias per free parameter [SI units], included in ``stderr``
+    integration_bias: dict = field(default_factory=dict)
+    #: computation delay replayed [samples]
+    delay_samples: int = 0
+
+    @property
+    def adequate(self) -> bool:
+        """The model explains the log (the adequacy test passed, the fit converged): the intervals are valid."""
+        return self.converged and (self.adequacy is None or self.adequacy.ok)
 
     @property
     def ci95(self) -> dict:
@@ -136,8 +147,10 @@ class IdentResult:
     def verdict(self) -> str:
         """One line chosen from the computed fields."""
         bad = [k for k in self.free if not self.identifiable[k]]
-        if not self.converged:
-            return f"not converged after {self.iterations} iterations: the estimates are not a minimum"
+        if not self.adequate:
+            figures = ("; ".join(self.adequacy.failures) if self.adequacy is not None
+                       else f"not converged after {self.iterations} iterations")
+            return f"the model does not explain the log: {figures}; no parameter identified, intervals invalid"
         if bad:
             return (f"identified {len(self.free) - len(bad)} of {len(self.free)} parameters; not identifiable "
                     f"from this log: {', '.join(bad)}")
@@ -145,7 +158,15 @@ class IdentResult:
         return f"all {len(self.free)} free parameters identified (largest relative standard error {worst:.2g})"
 
     def to_toml(self) -> str:
-        """The identified arm as a parameter file (every parameter; ``run --params`` loads it)."""
+        """The identified arm as a parameter file (every parameter; ``run --params`` loads it).
+
+        Raises :class:`~flexarm_mj.errors.ParameterError` for a fit the model does not explain
+        (:attr:`adequate` False): its estimates are no arm to run.
+        """
+        if not self.adequate:
+            from flexarm_mj.errors import ParameterError
+
+            raise ParameterError(f"no parameter file from this fit: {self.verdict()}")
         lines = ["# Arm parameters identified from a lab log by flexarm_mj.identify",
                  f"# log: {self.log_path or '(in memory)'} ({self.log_source})",
                  f"# verdict: {self.verdict()}",
@@ -180,4 +201,7 @@ class IdentResult:
                 "residual_rms_counts": np.asarray(self.residual_rms_counts).tolist(),
                 "noise_variance_counts2": self.noise_variance_counts2, "windows": self.windows,
                 "window_s": self.window_s, "iterations": self.iterations, "converged": self.converged,
-                "params": self.params.as_dict(), "verdict": self.verdict(), "wall_s": self.wall_s}
+                "params": self.params.as_dict(), "verdict": self.verdict(), "wall_s": self.wall_s,
+                "adequate": self.adequate, "intervals_valid": self.adequate,
+                "adequacy": None if self.adequacy is None else self.adequacy.as_dict(),
+                "integration_bias": self.integration_bias, "delay_samples": self.delay_samples}
