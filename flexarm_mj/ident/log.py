@@ -26,7 +26,7 @@ was taken, e.g. those the controller was designed on: the identification starts 
 ``drive`` (the drive model: ``lag``, the first-order current loop above), ``delay_samples``
 (computation delay: the command logged at t_k reaches the drive at t_k+d; the replay applies it)
 and ``noise_counts`` (the encoder noise σ [counts] beyond quantisation: the adequacy test compares
-the residuals with it). CSV: ``# key = value`` lines, then one header row of
+the residuals with it). Absent ``drive`` and ``delay_samples`` mean ``lag`` and 0. CSV: ``# key = value`` lines, then one header row of
 column names, then the rows. NPZ: one array per column plus a JSON string ``header``.
 
 Why counts and commanded currents: they are what the lab's controller itself has (the encoder
@@ -130,8 +130,10 @@ class LabLog:
             h["case"] = self.case
         if self.known_params:
             h["known_params"] = json.dumps({k: float(v) for k, v in self.known_params.items()})
-        h["drive"] = self.drive
-        h["delay_samples"] = int(self.delay_samples)
+        if self.drive != "lag":                 # absent: the format's default, lag
+            h["drive"] = self.drive
+        if self.delay_samples:                   # absent: 0
+            h["delay_samples"] = int(self.delay_samples)
         if self.noise_counts is not None:
             h["noise_counts"] = float(self.noise_counts)
         return h
