@@ -128,10 +128,9 @@ def _identify(args) -> int:
 
     log = read_log(args.log, counts_per_rev=args.counts)       # every check before any output
     free = tuple(s.strip() for s in args.free.split(",") if s.strip())
-    from flexarm_mj.ident.fit import _check_free, check_setup, start_params
+    from flexarm_mj.ident.fit import check_setup, start_params
 
-    params0, note, warning = start_params(log, fm.load_params(args.params) if args.params else None,
-                                          _check_free(free))
+    params0, note, warning = start_params(log, fm.load_params(args.params) if args.params else None, free)
     opts = {} if args.window is None else {"window": args.window}
     if args.delay is not None:
         opts["delay"] = args.delay

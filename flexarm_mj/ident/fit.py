@@ -221,6 +221,7 @@ def start_params(log: LabLog, params0: ArmParams | None, free=()) -> tuple:
     """
     from flexarm_mj.model.cases import get_case
 
+    free = _check_free(free) if free else ()
     known = log.known_params or {}
     if params0 is None:
         base, what = ArmParams(), "Table 1"
