@@ -120,3 +120,26 @@ def test_foreign_logs_either_hold_every_interval_or_end_with_the_misfit_verdict(
         assert code == 1 and not res["adequate"] and not (out / "identified.toml").exists()
     if FOREIGN[kind] is not None:          # lag: the package's model, must be explained; friction, delay: must not
         assert res["adequate"] is FOREIGN[kind], res["adequacy"]
+
+
+def test_coulomb_friction_freed_on_the_friction_log_comes_back_and_explains_it(tmp_path):
+    out = tmp_path / "fc"
+    code = identify_main([str(DATA / "foreign_friction.csv"), "--free", "ks,bs,ka,fc1,fc2", "--window", "0.1",
+                          "--coulomb", "0.2,0.2", "--params", str(_known(tmp_path)), "--out", str(out), "--quiet"])
+    res = json.loads((out / "identification.json").read_text())
+    assert code == 0 and res["adequate"], res["adequacy"]
+    truth = {**QUICK_TRUTH.as_dict(), "fc1": 0.4, "fc2": 0.15}       # experiments/foreign_logs.py's friction log
+    for k in ("fc1", "fc2"):
+        assert abs(res["values"][k] / truth[k] - 1) < 0.15, (k, res["values"][k])
+    for k in res["free"]:
+        assert res["ci95"][k][0] <= truth[k] <= res["ci95"][k][1], (k, res["ci95"][k], truth[k])
+    assert "fc1 =" in (out / "identified.toml").read_text()       # a comment: not an arm parameter
+
+
+def test_coulomb_option_refusals(tmp_path, capsys):
+    code = identify_main([str(QUICK_LOG), "--free", "ks,fc1", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "fc1" in err and "start at 0" in err
+    code = identify_main([str(QUICK_LOG), "--coulomb", "0.1", "--out", str(tmp_path / "o")])
+    assert code == 2 and "coulomb" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -51,6 +51,9 @@ def build_parser() -> OneLineParser:
                     help="the encoder resolution expected [counts per revolution]; a log of another is refused")
     ap.add_argument("--delay", type=integer("--delay"), metavar="N",
                     help="computation delay [samples] replayed (default the log header's delay_samples, else 0)")
+    ap.add_argument("--coulomb", metavar="FC1,FC2",
+                    help="Coulomb friction on the link joints in the replay [N m]: known, or the start of a freed "
+                         "fc1/fc2 (default 0,0: none)")
     ap.add_argument("--sigma", type=nonnegative_float("--sigma"), metavar="COUNTS",
                     help="encoder noise σ of the adequacy test (default the log header's noise_counts, else "
                          "estimated)")
@@ -74,7 +77,7 @@ def main(argv=None) -> int:
 
 
 _RECORD_ONLY = ("engine", "plant", "noise", "seed", "duration", "multisine")
-_IDENTIFY_ONLY = ("window", "counts", "delay", "sigma")
+_IDENTIFY_ONLY = ("window", "counts", "delay", "sigma", "coulomb")
 
 
 def _main(argv: list[str]) -> int:
@@ -136,6 +139,12 @@ def _identify(args) -> int:
         opts["delay"] = args.delay
     if args.sigma is not None:
         opts["noise"] = args.sigma
+    if args.coulomb is not None:
+        parts = [v.strip() for v in args.coulomb.split(",")]
+        try:
+            opts["coulomb"] = tuple(float(v) for v in parts)
+        except ValueError:
+            raise CliError(f"--coulomb {args.coulomb!r}: give two numbers FC1,FC2 [N m]") from None
     check_setup(log, free, params0, **opts)
     if warning:
         print(warning, file=sys.stderr, flush=True)

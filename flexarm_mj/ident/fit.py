@@ -42,6 +42,7 @@ from flexarm_mj.errors import ParameterError
 from flexarm_mj.model.forms import ARM_FIELDS, arm_vector
 from flexarm_mj.model.params import ArmParams
 from flexarm_mj.ident.adequacy import adequacy
+from flexarm_mj.ident.model import COULOMB_FIELDS, REPLAY_FIELDS
 from flexarm_mj.ident.log import LabLog, read_log
 from flexarm_mj.ident.result import IdentResult, identifiability
 
@@ -74,8 +75,8 @@ def _check_free(free) -> tuple:
     if not free:
         raise ParameterError("identify: free must name at least one parameter")
     for k in free:
-        if k not in ARM_FIELDS:
-            raise ParameterError(f"identify: unknown parameter {k!r} in free; known: {', '.join(ARM_FIELDS)}")
+        if k not in REPLAY_FIELDS:
+            raise ParameterError(f"identify: unknown parameter {k!r} in free; known: {', '.join(REPLAY_FIELDS)}")
         if k == "g":
             raise ParameterError("identify: g is not a property of the arm; it cannot be freed")
     if len(set(free)) != len(free):
@@ -120,7 +121,7 @@ class _Problem:
         # the steps of each window start at all its samples but the last
         k = np.arange(rows.size).reshape(self.nw, M)
         self.step_rows = k[:, :-1].reshape(-1)
-        self.idx = [ARM_FIELDS.index(f) for f in free]
+        self.idx = [REPLAY_FIELDS.index(f) for f in free]
 
     def initial_states(self) -> np.ndarray:
         """Starting guesses s_w (nw, 6) from the measured angles and their smoothed rates."""
@@ -244,8 +245,26 @@ def start_params(log: LabLog, params0: ArmParams | None, free=()) -> tuple:
     return params0, "", warning
 
 
+def _coulomb(coulomb) -> tuple:
+    if coulomb is None:
+        return (0.0, 0.0)
+    try:
+        c = tuple(float(v) for v in coulomb)
+    except (TypeError, ValueError):
+        raise ParameterError(f"identify: coulomb must be two numbers (fc1, fc2) [N m], got {coulomb!r}") from None
+    if len(c) != 2 or not all(math.isfinite(v) and v >= 0 for v in c):
+        raise ParameterError(f"identify: coulomb must be two finite numbers >= 0 (fc1, fc2) [N m], got {coulomb!r}")
+    return c
+
+
+def replay_vector(params0: ArmParams, coulomb=None) -> np.ndarray:
+    """The replay's parameters (13,): the arm's vector, then the Coulomb friction fc1, fc2 [N m]."""
+    return np.concatenate([arm_vector(params0).astype(float), np.array(_coulomb(coulomb))])
+
+
 def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window: float = DEFAULT_WINDOW,
-                substeps: int = DEFAULT_SUBSTEPS, delay: int | None = None, noise: float | None = None):
+                substeps: int = DEFAULT_SUBSTEPS, delay: int | None = None, noise: float | None = None,
+                coulomb=None):
     """Validate the inputs of :func:`identify` without fitting; returns (log, free, params0, samples per window).
 
     Raises :class:`ParameterError` for every case :func:`identify` refuses (so that a command line
@@ -262,9 +281,10 @@ def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, win
         raise ParameterError(f"identify: substeps must be an integer >= 1, got {substeps!r}")
     if isinstance(window, bool) or not isinstance(window, (int, float)) or not math.isfinite(window) or window <= 0:
         raise ParameterError(f"identify: window must be a finite number > 0 [s], got {window!r}")
-    zero = [k for k in free if getattr(params0, k) == 0.0]
+    start = dict(zip(REPLAY_FIELDS, replay_vector(params0, coulomb)))
+    zero = [k for k in free if start[k] == 0.0]
     if zero:
-        raise ParameterError(f"identify: free parameter(s) {', '.join(zero)} start at 0 in params0; give a starting "
+        raise ParameterError(f"identify: free parameter(s) {', '.join(zero)} start at 0 in params0 (or coulomb); give a starting "
                              "value of the expected size (the fit steps in log p: a parameter at 0 cannot move)")
     if delay is not None and (isinstance(delay, bool) or not isinstance(delay, int) or delay < 0):
         raise ParameterError(f"identify: delay must be an integer >= 0 [samples], got {delay!r}")
@@ -287,7 +307,7 @@ def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, win
 
 def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window: float = DEFAULT_WINDOW,
              substeps: int = DEFAULT_SUBSTEPS, max_iter: int = 40, tol: float = 1e-3, delay: int | None = None,
-             noise: float | None = None) -> IdentResult:
+             noise: float | None = None, coulomb=None) -> IdentResult:
     """Identify the free parameters of the arm from a lab log.
 
     Parameters
@@ -316,6 +336,11 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
     noise : float, optional
         Encoder noise σ [counts] of the adequacy test (default the log's ``noise_counts``; neither:
         estimated from the residuals, :mod:`~flexarm_mj.ident.adequacy`).
+    coulomb : (float, float), optional
+        Coulomb friction (fc1, fc2) [N m] on the link joints in the replay
+        (:func:`~flexarm_mj.ident.model.replay_function`): known values, or the start of freed
+        ``fc1``/``fc2`` (default 0: none; a freed one needs a start > 0). Not an ArmParams field:
+        the estimate is in ``values`` and ``coulomb`` of the result, not in ``params``.
 
     Returns
     -------
@@ -330,11 +355,12 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
         fewer windows than needed for the robust covariance (n_p + 2).
     """
     t0 = time.perf_counter()
-    log, free, params0, M = check_setup(log, free, params0, window=window, substeps=substeps, delay=delay, noise=noise)
+    log, free, params0, M = check_setup(log, free, params0, window=window, substeps=substeps, delay=delay, noise=noise,
+                                        coulomb=coulomb)
     delay = log.delay_samples if delay is None else delay
     noise = log.noise_counts if noise is None else float(noise)
     npf = len(free)
-    p = arm_vector(params0).astype(float)
+    p = replay_vector(params0, coulomb)
     it = 0
     history = []
     # continuation: short windows first (the replay of a far-off arm stays near the record over a
@@ -375,7 +401,8 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
                        wall_s=time.perf_counter() - t0, window_states=s, fisher_rel=out["fisher_rel"],
                        trace={"t": log.t[:prob.nw * M], "counts": prob.y, "residual": r.reshape(-1, 4), "M": M},
                        adequacy=adq, integration_bias={k: float(v) for k, v in zip(free, bias * p[prob.idx])},
-                       delay_samples=delay)
+                       delay_samples=delay, coulomb=dict(zip(COULOMB_FIELDS, p[len(ARM_FIELDS):].tolist())),
+                       coulomb_start=dict(zip(COULOMB_FIELDS, _coulomb(coulomb))))
 
 
 def _integration_bias(log, free, M, substeps, delay, p, s) -> np.ndarray:
@@ -444,7 +471,7 @@ def _levenberg_marquardt(prob, p, s, max_iter, tol, drop_sd=None):
 
 
 def _to_params(p: np.ndarray) -> ArmParams:
-    return ArmParams(**{k: float(v) for k, v in zip(ARM_FIELDS, p)})
+    return ArmParams(**{k: float(v) for k, v in zip(ARM_FIELDS, p[:len(ARM_FIELDS)])})
 
 
 def _covariance(r, Jx, Jp, prel, npf, prob) -> dict:

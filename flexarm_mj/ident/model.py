@@ -32,16 +32,45 @@ import casadi as ca
 import numpy as np
 
 from flexarm_mj.engines.ros2 import ROS2_GAMMA, ros2_update
-from flexarm_mj.model.forms import ARM_FIELDS
+from flexarm_mj.model.arm_terms import inverse_terms
+from flexarm_mj.model.dynamics import CORRECTED
+from flexarm_mj.model.forms import ARM_FIELDS, arm_view
 from flexarm_mj.hardware.drive import lag_mean
 from flexarm_mj.model.symbolic import model_function
 
-__all__ = ["FREE_STATES", "window_function", "sample_function", "jacobian_function", "w_inverses", "call", "COMPILE_ABOVE", "applied_currents", "initial_state_map", "GAMMA"]
+__all__ = ["FREE_STATES", "COULOMB_FIELDS", "REPLAY_FIELDS", "COULOMB_OMEGA_EPS", "replay_function", "window_function", "sample_function", "jacobian_function", "w_inverses", "call", "COMPILE_ABOVE", "applied_currents", "initial_state_map", "GAMMA"]
 
 #: ROS2's γ = 1 + 1/√2 (L-stable).
 GAMMA = ROS2_GAMMA
 #: Names of a window's free initial state.
 FREE_STATES = ("θ1", "θ̇1", "θ2", "θ̇2", "θM1", "θM2")
+
+
+#: Coulomb friction on the link joints 1, 2 [N m]: parameters of the replay beyond the arm's
+#: (:func:`replay_function`); not fields of ArmParams, so no engine simulates them.
+COULOMB_FIELDS = ("fc1", "fc2")
+#: The replay's parameter vector: the arm's (:data:`~flexarm_mj.model.forms.ARM_FIELDS`), then the Coulomb friction.
+REPLAY_FIELDS = ARM_FIELDS + COULOMB_FIELDS
+#: Velocity scale ω_ε [rad/s] of the smooth Coulomb friction fc·tanh(ω/ω_ε) of the replay.
+COULOMB_OMEGA_EPS = 0.01
+
+
+@lru_cache(maxsize=1)
+def replay_function() -> ca.Function:
+    """CasADi ``f(x (8), u (2), p (13)) → ẋ (8)``: the analytic arm plus Coulomb friction on the links.
+
+    p is the arm's vector (11) then fc1, fc2 [N m]; the friction torques −fc_i·tanh(θ̇i/ω_ε) act on
+    the link joints (P = M⁻¹ times them added to the link accelerations). fc = 0 adds exact zeros.
+    """
+    f = model_function()
+    x, u, p = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(REPLAY_FIELDS))
+    n = len(ARM_FIELDS)
+    xd = f(x, u, p[:n])
+    p11, p12, p21, p22 = inverse_terms(x[2], arm_view(p[:n]), CORRECTED, ca)
+    t1 = -p[n] * ca.tanh(x[1] / COULOMB_OMEGA_EPS)
+    t2 = -p[n + 1] * ca.tanh(x[3] / COULOMB_OMEGA_EPS)
+    add = ca.vertcat(0, p11 * t1 + p12 * t2, 0, p21 * t1 + p22 * t2, 0, 0, 0, 0)
+    return ca.Function("f_replay", [x, u, p], [xd + add])
 
 
 def initial_state_map() -> np.ndarray:
@@ -90,9 +119,9 @@ COMPILE_ABOVE = 5000
 
 @lru_cache(maxsize=16)
 def jacobian_function() -> ca.Function:
-    """CasADi ``fx(x (8), u (2), p (11)) → ∂f/∂x (8, 8)`` of the analytic model (by AD)."""
-    f = model_function()
-    x, u, p = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(ARM_FIELDS))
+    """CasADi ``fx(x (8), u (2), p (13)) → ∂f/∂x (8, 8)`` of the replay's model (by AD)."""
+    f = replay_function()
+    x, u, p = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(REPLAY_FIELDS))
     return ca.Function("fx", [x, u, p], [ca.densify(ca.jacobian(f(x, u, p), x))])
 
 
@@ -126,21 +155,21 @@ def w_inverses(x: np.ndarray, u: np.ndarray, params_vec: np.ndarray, h: float) -
 def sample_function(free: tuple, substeps: int, period: float, compiled: bool = True) -> ca.Function:
     """The compiled map of one sample with its sensitivities (cached per free set, substeps and period).
 
-    ``(x (8), S (8·nd), u (2·substeps), W (64), p (11)) → (x⁺, S⁺)``, nd = 6 + len(free): S is the
+    ``(x (8), S (8·nd), u (2·substeps), W (64), p (13)) → (x⁺, S⁺)``, nd = 6 + len(free): S is the
     sensitivity of x to [free state, free parameters] (column-major 8 × nd); ``W`` is the ROS2
     matrix (I − γhJ)⁻¹ (column-major): any J keeps ROS2 second order (a W-method), so W is an input,
     computed from the measured states, and is not differentiated. ``compiled``: compiled to C
     (:data:`_JIT`), else CasADi's virtual machine.
     """
-    f = model_function()
+    f = replay_function()
     npf = len(free)
     nd = 6 + npf
-    idx = [ARM_FIELDS.index(k) for k in free]
+    idx = [REPLAY_FIELDS.index(k) for k in free]
     x = ca.SX.sym("x", 8)
     S = ca.SX.sym("S", 8, nd)
     u = ca.SX.sym("u", 2 * substeps)
     Wv = ca.SX.sym("W", 64)
-    p = ca.SX.sym("p", len(ARM_FIELDS))
+    p = ca.SX.sym("p", len(REPLAY_FIELDS))
     Wi = ca.reshape(Wv, 8, 8)
     h = period / substeps
     xs = x
@@ -162,8 +191,8 @@ def window_function(free: tuple, substeps: int, period: float, n_samples: int, n
 
     Inputs (per window, columns side by side): ``x0`` (8), ``S0`` (8·nd): the sensitivity of x0,
     ``U`` (2·substeps × (n_samples − 1)) the applied currents [A] of each step, ``W``
-    (64 × (n_samples − 1)) the ROS2 matrices of each sample; shared by all windows: ``p`` (11) the
-    arm (:data:`~flexarm_mj.model.forms.ARM_FIELDS`). Outputs: ``X`` (8 × (n_samples − 1)) the states
+    (64 × (n_samples − 1)) the ROS2 matrices of each sample; shared by all windows: ``p`` (13) the
+    arm and its Coulomb friction (:data:`REPLAY_FIELDS`). Outputs: ``X`` (8 × (n_samples − 1)) the states
     after each sample and ``S`` (8·nd × (n_samples − 1)) their sensitivities
     (:func:`sample_function`, compiled once; the maps around it cost milliseconds).
     """
@@ -172,7 +201,7 @@ def window_function(free: tuple, substeps: int, period: float, n_samples: int, n
     n = n_samples - 1
     acc = step.mapaccum("ident_acc", n, [0, 1], [0, 1])
     X0, S0 = ca.MX.sym("x0", 8), ca.MX.sym("S0", 8 * nd)
-    U, W, P = ca.MX.sym("U", 2 * substeps, n), ca.MX.sym("W", 64, n), ca.MX.sym("p", len(ARM_FIELDS))
+    U, W, P = ca.MX.sym("U", 2 * substeps, n), ca.MX.sym("W", 64, n), ca.MX.sym("p", len(REPLAY_FIELDS))
     Xo, So = acc(X0, S0, U, W, ca.repmat(P, 1, n))
     win = ca.Function("ident_window", [X0, S0, U, W, P], [ca.densify(Xo), ca.densify(So)])
     return win.map("ident_windows", "thread", n_windows, [4], [])

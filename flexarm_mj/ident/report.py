@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 from flexarm_mj.model.fileio import save_figure
-from flexarm_mj.model.params import BOUNDS
 
 __all__ = ["report_markdown", "fit_figure", "ENCODERS"]
 
@@ -60,7 +59,8 @@ def report_markdown(res) -> str:
               "|---|---|---|---|---|---|---|---|---|---|"]
     for k in res.free:
         lo, hi = res.ci95[k]
-        lines.append(f"| {k} | {BOUNDS[k][2]} | {_g(getattr(res.params0, k))} | {_g(res.values[k], 8)} | "
+        start = getattr(res.params0, k) if k not in res.coulomb else res.coulomb_start.get(k, float("nan"))
+        lines.append(f"| {k} | {res.unit(k)} | {_g(start)} | {_g(res.values[k], 8)} | "
                      f"{_g(res.stderr[k], 3)} | {_g(res.stderr_classic[k], 3)} | "
                      f"{_g(res.integration_bias.get(k, float('nan')), 3)} | {res.relative_stderr[k]:.2e} | "
                      f"[{_g(lo, 8)}, {_g(hi, 8)}]{'' if res.adequate else ' (invalid)'} | "
@@ -83,6 +83,9 @@ def report_markdown(res) -> str:
         lines.append("Every free parameter is identifiable from this log (criteria in `docs/identification.md`).")
     lines += ["", "## Residuals", "", "| encoder | RMS [counts] |", "|---|---|"]
     lines += [f"| {e} | {v:.4g} |" for e, v in zip(ENCODERS, res.residual_rms_counts)]
+    fixed_c = {k: v for k, v in res.coulomb.items() if k not in res.free and v}
+    if fixed_c:
+        lines += ["", "Coulomb friction of the replay (known): " + ", ".join(f"{k} = {_g(v)} N m" for k, v in fixed_c.items())]
     lines += ["", "Fixed (not identified): " + ", ".join(f"{k} = {_g(v)}" for k, v in res.params.as_dict().items()
                                                        if k not in res.free), ""]
     return "\n".join(lines)

@@ -22,13 +22,18 @@ import numpy as np
 
 from flexarm_mj.model.params import BOUNDS, ArmParams
 
-__all__ = ["IdentResult", "identifiability", "NULL_DIRECTION_SD", "NULL_COMPONENT"]
+__all__ = ["IdentResult", "identifiability", "unit", "NULL_DIRECTION_SD", "NULL_COMPONENT"]
 
 #: Relative standard deviation along a Fisher eigenvector beyond which the direction is near-null
 #: (the same size as criterion 1: 2 · 1.96 · 0.25 ≈ 1).
 NULL_DIRECTION_SD = 0.25
 #: Component of a parameter on a near-null direction for it to be flagged.
 NULL_COMPONENT = 0.3
+
+
+def unit(name: str) -> str:
+    """The unit of a parameter of the replay (the arm's, or a Coulomb friction [N m])."""
+    return BOUNDS[name][2] if name in BOUNDS else "N m"
 
 
 def identifiability(free, values, sd_rel, t95, fisher_rel):
@@ -124,6 +129,12 @@ class IdentResult:
     integration_bias: dict = field(default_factory=dict)
     #: computation delay replayed [samples]
     delay_samples: int = 0
+    #: Coulomb friction of the replay (fc1, fc2) [N m] (fixed or estimated; not in ``params``)
+    coulomb: dict = field(default_factory=dict)
+    #: its starting (or known) values [N m]
+    coulomb_start: dict = field(default_factory=dict)
+
+    unit = staticmethod(lambda name: unit(name))
 
     @property
     def adequate(self) -> bool:
@@ -174,7 +185,10 @@ class IdentResult:
         for k in self.free:
             lo, hi = self.ci95[k]
             lines.append(f"#   {k} = {self.values[k]:.10g} ± {self.stderr[k]:.3g} [{lo:.8g}, {hi:.8g}] "
-                         f"{BOUNDS[k][2]}, identifiable = {str(self.identifiable[k]).lower()}")
+                         f"{unit(k)}, identifiable = {str(self.identifiable[k]).lower()}")
+        if any(self.coulomb.values()):
+            lines.append("# Coulomb friction of the fit (not an arm parameter; no engine simulates it): "
+                         + ", ".join(f"{k} = {v:.6g} N m" for k, v in self.coulomb.items()))
         lines.append("[params]")
         for k, v in self.params.as_dict().items():
             lines.append(f"{k} = {v!r}")
@@ -204,4 +218,5 @@ class IdentResult:
                 "params": self.params.as_dict(), "verdict": self.verdict(), "wall_s": self.wall_s,
                 "adequate": self.adequate, "intervals_valid": self.adequate,
                 "adequacy": None if self.adequacy is None else self.adequacy.as_dict(),
-                "integration_bias": self.integration_bias, "delay_samples": self.delay_samples}
+                "integration_bias": self.integration_bias, "delay_samples": self.delay_samples,
+                "coulomb": self.coulomb}
