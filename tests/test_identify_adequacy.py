@@ -143,3 +143,17 @@ def test_coulomb_option_refusals(tmp_path, capsys):
     code = identify_main([str(QUICK_LOG), "--coulomb", "0.1", "--out", str(tmp_path / "o")])
     assert code == 2 and "coulomb" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_a_case2_log_without_params_or_header_parameters_ends_as_a_misfit(tmp_path, capsys):
+    """The quick log carries no case and no known parameters: the fit starts from Table 1 (L2 = 0.8 m
+    against the arm's 0.05 m) and must not hand back a parameter file."""
+    out = tmp_path / "t1"
+    code = identify_main([str(QUICK_LOG), "--free", "ks,bs,ka,bv,M2", "--window", "0.1", "--out", str(out)])
+    cap = capsys.readouterr()
+    assert code == 1, cap.err
+    assert "no known parameters in the log header: starting from Table 1" in cap.out
+    assert not (out / "identified.toml").exists() and (out / "report.md").exists()
+    res = json.loads((out / "identification.json").read_text())
+    assert not res["intervals_valid"] and not any(res["identifiable"].values())
