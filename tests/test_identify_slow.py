@@ -86,8 +86,11 @@ def test_J_flagged_not_identifiable_on_a_case1_log(tmp_path):
     r = fm.simulate("case1", "lab", engine="mujoco", params=truth, duration=LOG_S, noise=1.0, seed=5, design_params=base)
     res = fm.identify(fm.write_log(r, tmp_path / "case1.npz"), ("ks", "bs", "ka", "J"), base)
     assert not res.identifiable["J"] and res.reasons["J"]
-    assert res.identifiable["ks"] and res.identifiable["bs"]
+    # J drifts to its bound (the cost still falls as J → 0: 150 iterations reach J/J_true = 4e-4), so
+    # the fit does not converge and, as any fit that is not a minimum, marks nothing identifiable
+    assert not res.converged and not res.adequate and not any(res.identifiable.values())
     assert "J" in res.report() and "**no**" in res.report()
+    assert res.report().startswith("**The model does not explain the log:** the fit did not converge")
 
 
 def test_redesign_on_identified_parameters_within_2x_of_the_known_plant():

@@ -228,7 +228,7 @@ def start_params(log: LabLog, params0: ArmParams | None, free=()) -> tuple:
         base, what = ArmParams(), "Table 1"
         if log.case:
             try:
-                base, what = get_case(log.case).default_params(), f"case {log.case}'s nominal arm"
+                base, what = get_case(log.case).default_params(), f"{log.case}'s nominal arm"
             except ParameterError:
                 pass
         if known:
