@@ -2,7 +2,8 @@
 
 :mod:`.log` (the lab log: write from a lab run, read validated), :mod:`.model` (the replay with
 sensitivities), :mod:`.fit` (:func:`identify`), :mod:`.result` (:class:`IdentResult`,
-identifiability), :mod:`.report` (markdown and figure), :mod:`.excitation` (recording an
+identifiability), :mod:`.adequacy` (does the model explain the log: residuals against the sensor
+model), :mod:`.report` (markdown and figure), :mod:`.excitation` (recording an
 experiment). ``docs/identification.md`` documents the format and the method.
 """
 
