@@ -7,6 +7,7 @@ scipy.s LSODA (rtol 1e-9) over each 0.5 ms, with, as options,
   motor's back-EMF ke·θ̇M entering the armature, no feedforward, voltage limited to V_max) instead
   of the package's first-order lag; ``ke = 0`` gives exactly that lag, a check of this generator;
 - Coulomb friction fc·tanh(ω/ω_ε) on the two link joints (ω_ε = 0.01 rad/s);
+- a slower current loop (``pi200``: the PI loop at 200 Hz, its back-EMF response 10× the 2 kHz one's);
 - ``delay`` extra samples of computation delay (the command logged at t_k reaches the drive at
   t_k+delay; the log does not say so).
 
@@ -39,12 +40,16 @@ OMEGA_EPS = 0.01
 
 
 def foreign_log(reference: LabLog, truth: fm.ArmParams, *, drive="pi", ke=None, fc=(0.0, 0.0), delay=0,
-                noise=1.0, seed=7, source=""):
-    """A :class:`LabLog` of the foreign plant tracking the run ``reference`` (module docstring)."""
+                noise=1.0, seed=7, source="", current_loop_hz=None):
+    """A :class:`LabLog` of the foreign plant tracking the run ``reference`` (module docstring).
+
+    ``current_loop_hz``: the drive's bandwidth (default the reference's), written to the header.
+    """
     rng = np.random.default_rng(seed)
     rate, cpr = reference.rate, reference.counts_per_rev
     q = 2 * math.pi / cpr
-    wc = 2 * math.pi * reference.current_loop_hz
+    f_c = reference.current_loop_hz if current_loop_hz is None else current_loop_hz
+    wc = 2 * math.pi * f_c
     R, L, Vmax = 1.0, 0.002, 48.0
     ke = truth.kt if ke is None else ke
     ref = reference.counts * q
@@ -91,7 +96,7 @@ def foreign_log(reference: LabLog, truth: fm.ArmParams, *, drive="pi", ke=None, 
         if k < n - 1:
             sol = solve_ivp(rhs, (0.0, 1 / rate), z, method="LSODA", rtol=1e-9, atol=1e-12, args=(applied,))
             z = sol.y[:, -1]
-    return LabLog(reference.t.copy(), counts, logged, cpr, rate, reference.current_loop_hz, source=source,
+    return LabLog(reference.t.copy(), counts, logged, cpr, rate, f_c, source=source,
                   case="case2", drive="lag", delay_samples=0, noise_counts=noise)
 
 
@@ -103,7 +108,7 @@ def main(out_dir):
 
     ref = fm.read_log(QUICK_LOG)
     kinds = {"lag": dict(drive="lag"), "pi": dict(drive="pi"), "friction": dict(drive="lag", fc=(0.4, 0.15)),
-             "delay": dict(drive="lag", delay=1)}
+             "delay": dict(drive="lag", delay=1), "pi200": dict(drive="pi", current_loop_hz=200.0)}
     for name, kw in kinds.items():
         log = foreign_log(ref, QUICK_TRUTH, source=f"foreign plant (experiments/foreign_logs.py): {name}", **kw)
         fm.write_log(log, out / f"foreign_{name}.csv")

@@ -157,3 +157,27 @@ def test_a_case2_log_without_params_or_header_parameters_ends_as_a_misfit(tmp_pa
     assert not (out / "identified.toml").exists() and (out / "report.md").exists()
     res = json.loads((out / "identification.json").read_text())
     assert not res["intervals_valid"] and not any(res["identifiable"].values())
+
+
+def test_the_pi_drive_modelled_on_a_slow_pi_loop_log_holds_every_interval(tmp_path):
+    """``foreign_pi200.csv``: the PI loop at 200 Hz (its back-EMF response 10× the 2 kHz one's).
+    With ``--drive pi`` every interval holds and the fit is better than the lag model's."""
+    path = DATA / "foreign_pi200.csv"
+    res = {d: fm.identify(path, FREE3, NOMINAL, window=0.2, drive=d) for d in ("lag", "pi")}
+    pi = res["pi"]
+    assert pi.adequate and pi.drive == "pi", pi.adequacy.failures
+    for k in FREE3:
+        assert pi.ci95[k][0] <= getattr(QUICK_TRUTH, k) <= pi.ci95[k][1], (k, pi.ci95[k])
+    assert pi.cost < res["lag"].cost
+    assert abs(pi.values["ka"] / QUICK_TRUTH.ka - 1) < abs(res["lag"].values["ka"] / QUICK_TRUTH.ka - 1)
+
+
+def test_drive_refusals(tmp_path, capsys):
+    log = fm.read_log(QUICK_LOG)
+    ideal = LabLog(log.t, log.counts, log.i_cmd, log.counts_per_rev, log.rate, 0.0)
+    path = fm.write_log(ideal, tmp_path / "ideal.csv")
+    code = identify_main([str(path), "--drive", "pi", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "current_loop_hz > 0" in err and not (tmp_path / "o").exists()
+    with pytest.raises(fm.ParameterError, match="drive must be one of lag, pi"):
+        fm.identify(QUICK_LOG, FREE3, NOMINAL, drive="pid")

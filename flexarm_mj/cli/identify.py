@@ -51,6 +51,9 @@ def build_parser() -> OneLineParser:
                     help="the encoder resolution expected [counts per revolution]; a log of another is refused")
     ap.add_argument("--delay", type=integer("--delay"), metavar="N",
                     help="computation delay [samples] replayed (default the log header's delay_samples, else 0)")
+    ap.add_argument("--drive", choices=("lag", "pi"),
+                    help="drive model of the replay: the first-order current loop (lag) or a PI loop with back-EMF "
+                         "(pi); default the log header's drive, else lag")
     ap.add_argument("--coulomb", metavar="FC1,FC2",
                     help="Coulomb friction on the link joints in the replay [N m]: known, or the start of a freed "
                          "fc1/fc2 (default 0,0: none)")
@@ -77,7 +80,7 @@ def main(argv=None) -> int:
 
 
 _RECORD_ONLY = ("engine", "plant", "noise", "seed", "duration", "multisine")
-_IDENTIFY_ONLY = ("window", "counts", "delay", "sigma", "coulomb")
+_IDENTIFY_ONLY = ("window", "counts", "delay", "sigma", "coulomb", "drive")
 
 
 def _main(argv: list[str]) -> int:
@@ -139,6 +142,8 @@ def _identify(args) -> int:
         opts["delay"] = args.delay
     if args.sigma is not None:
         opts["noise"] = args.sigma
+    if args.drive is not None:
+        opts["drive"] = args.drive
     if args.coulomb is not None:
         parts = [v.strip() for v in args.coulomb.split(",")]
         try:

@@ -98,10 +98,10 @@ def _velocity(y: np.ndarray, rate: float) -> np.ndarray:
 class _Problem:
     """Windows of one log (every ``stride``-th of the whole windows), their data and the compiled replay."""
 
-    def __init__(self, log: LabLog, free: tuple, M: int, substeps: int, stride: int = 1, delay: int = 0):
+    def __init__(self, log: LabLog, free: tuple, M: int, substeps: int, stride: int = 1, delay: int = 0, pi=None):
         from flexarm_mj.ident.model import COMPILE_ABOVE, applied_currents, initial_state_map, window_function    # CasADi: when fitting
 
-        self.log, self.free, self.substeps = log, free, substeps
+        self.log, self.free, self.substeps, self.pi = log, free, substeps, pi
         self.q = log.quantum
         nw_all = log.t.size // M
         starts = np.arange(0, nw_all, stride) * M
@@ -110,13 +110,17 @@ class _Problem:
         self.y = log.counts[rows].astype(float)                               # (nw·M, 4) counts
         ang_all = log.counts.astype(float) * self.q
         vel = _velocity(ang_all, log.rate)[rows]
-        self.xm = np.empty((rows.size, 8))
-        self.xm[:, 0::2], self.xm[:, 1::2] = ang_all[rows], vel
+        nx = 8 if pi is None else 12
+        self.xm = np.zeros((rows.size, nx))
+        self.xm[:, 0:8:2], self.xm[:, 1:8:2] = ang_all[rows], vel
+        if pi is not None:                       # the PI drive's δ = 0, η = k θ̇M (initial_state_map)
+            self.xm[:, 9], self.xm[:, 11] = pi[2] * vel[:, 2], pi[2] * vel[:, 3]
+        self.nx = nx
         U = applied_currents(delayed_commands(log.i_cmd, delay), log.rate, log.current_loop_hz, substeps)[rows]
         self.U_flat = U.reshape(rows.size, 2 * substeps)
         self.period = 1.0 / log.rate
-        self.F = window_function(free, substeps, self.period, M, self.nw, compiled=log.t.size > COMPILE_ABOVE)
-        self.E = initial_state_map()
+        self.F = window_function(free, substeps, self.period, M, self.nw, compiled=log.t.size > COMPILE_ABOVE, pi=pi)
+        self.E = initial_state_map(pi)
         self.nd = 6 + len(free)
         # the steps of each window start at all its samples but the last
         k = np.arange(rows.size).reshape(self.nw, M)
@@ -132,17 +136,17 @@ class _Problem:
         """Residuals r (nw, M, 4) [counts] and Jacobians (nw, M·4, 6), (nw, M·4, n_p) per window."""
         from flexarm_mj.ident.model import call, w_inverses
 
-        nw, M, nd = self.nw, self.M, self.nd
-        x0 = s @ self.E.T                                        # (nw, 8)
-        S0 = np.zeros((8, nd))
+        nw, M, nd, nx = self.nw, self.M, self.nd, self.nx
+        x0 = s @ self.E.T                                        # (nw, nx)
+        S0 = np.zeros((nx, nd))
         S0[:, :6] = self.E
         S0 = np.repeat(S0.reshape(-1, order="F")[:, None], nw, axis=1)
         xs = self.xm[self.step_rows]
         us = self.U_flat[self.step_rows]
-        Wi = w_inverses(xs, us[:, :2], pvec, self.period / self.substeps)
+        Wi = w_inverses(xs, us[:, :2], pvec, self.period / self.substeps, self.pi)
         W = Wi.transpose(0, 2, 1)                                 # column-major per sample
-        X = np.empty((nw, M - 1, 8))
-        S = np.empty((nw, M - 1, nd, 8))                         # [w, k, column, state]
+        X = np.empty((nw, M - 1, nx))
+        S = np.empty((nw, M - 1, nd, nx))                        # [w, k, column, state]
         call(self.F, [x0, S0.T, us, W, pvec], [X, S])
         theta = np.empty((nw, M, 4))
         theta[:, 0] = x0[:, _POS]
@@ -156,6 +160,25 @@ class _Problem:
         Jfull /= self.q
         Jfull = Jfull.reshape(nw, M * 4, nd)
         return r, Jfull[:, :, :6], Jfull[:, :, 6:]
+
+
+#: Drive models of the replay.
+DRIVES = ("lag", "pi")
+
+
+def drive_model(drive: str, log: LabLog):
+    """None (the lag drive) or the PI drive's (a, b, k) (:func:`~flexarm_mj.ident.model.pi_drive`) for ``log``."""
+    if drive not in DRIVES:
+        raise ParameterError(f"identify: drive must be one of {', '.join(DRIVES)}, got {drive!r}")
+    if drive == "lag":
+        return None
+    if log.current_loop_hz <= 0:
+        raise ParameterError("identify: drive 'pi' needs the log's current_loop_hz > 0 (the PI loop's bandwidth)")
+    from flexarm_mj.hardware.drive import DriveParams
+    from flexarm_mj.ident.model import pi_drive
+
+    d = DriveParams()
+    return pi_drive(d.R, d.L, d.ke, log.current_loop_hz)
 
 
 def delayed_commands(i_cmd: np.ndarray, delay: int) -> np.ndarray:
@@ -264,7 +287,7 @@ def replay_vector(params0: ArmParams, coulomb=None) -> np.ndarray:
 
 def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window: float = DEFAULT_WINDOW,
                 substeps: int = DEFAULT_SUBSTEPS, delay: int | None = None, noise: float | None = None,
-                coulomb=None):
+                coulomb=None, drive: str | None = None):
     """Validate the inputs of :func:`identify` without fitting; returns (log, free, params0, samples per window).
 
     Raises :class:`ParameterError` for every case :func:`identify` refuses (so that a command line
@@ -291,6 +314,7 @@ def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, win
     if noise is not None and (isinstance(noise, bool) or not isinstance(noise, (int, float))
                               or not math.isfinite(noise) or noise < 0):
         raise ParameterError(f"identify: noise must be a finite number >= 0 [counts], got {noise!r}")
+    drive_model(log.drive if drive is None else drive, log)
     if delay is not None and log.delay_samples and delay != log.delay_samples:
         raise ParameterError(f"identify: delay = {delay} samples contradicts the log's delay_samples = "
                              f"{log.delay_samples}")
@@ -307,7 +331,7 @@ def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, win
 
 def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window: float = DEFAULT_WINDOW,
              substeps: int = DEFAULT_SUBSTEPS, max_iter: int = 40, tol: float = 1e-3, delay: int | None = None,
-             noise: float | None = None, coulomb=None) -> IdentResult:
+             noise: float | None = None, coulomb=None, drive: str | None = None) -> IdentResult:
     """Identify the free parameters of the arm from a lab log.
 
     Parameters
@@ -341,6 +365,11 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
         (:func:`~flexarm_mj.ident.model.replay_function`): known values, or the start of freed
         ``fc1``/``fc2`` (default 0: none; a freed one needs a start > 0). Not an ArmParams field:
         the estimate is in ``values`` and ``coulomb`` of the result, not in ``params``.
+    drive : {"lag", "pi"}, optional
+        The drive model of the replay (default the log's ``drive``): ``lag``, the first-order
+        current loop of ``current_loop_hz``; ``pi``, a PI current loop of that bandwidth with the
+        motor's back-EMF (Kp = L·ωc, Ki = R·ωc, no feedforward; R, L, ke of
+        :class:`~flexarm_mj.hardware.drive.DriveParams`): :func:`~flexarm_mj.ident.model.pi_drive`.
 
     Returns
     -------
@@ -356,9 +385,11 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
     """
     t0 = time.perf_counter()
     log, free, params0, M = check_setup(log, free, params0, window=window, substeps=substeps, delay=delay, noise=noise,
-                                        coulomb=coulomb)
+                                        coulomb=coulomb, drive=drive)
     delay = log.delay_samples if delay is None else delay
     noise = log.noise_counts if noise is None else float(noise)
+    drive = log.drive if drive is None else drive
+    pi = drive_model(drive, log)
     npf = len(free)
     p = replay_vector(params0, coulomb)
     it = 0
@@ -370,18 +401,18 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
         if Mc >= M or Mc < 10:
             continue
         stride = max(1, (log.t.size // Mc) // n_win)
-        coarse = _Problem(log, free, Mc, substeps, stride, delay)
+        coarse = _Problem(log, free, Mc, substeps, stride, delay, pi)
         p, _, _, _, n, _, h = _levenberg_marquardt(coarse, p, coarse.initial_states(), max_iter, COARSE_TOL,
                                                    COARSE_DROP_SD)
         it += n
         history += h
-    prob = _Problem(log, free, M, substeps, 1, delay)
+    prob = _Problem(log, free, M, substeps, 1, delay, pi)
     p, s, ev, cost, n, converged, h = _levenberg_marquardt(prob, p, prob.initial_states(), max_iter, tol)
     it += n
     history += h
     r, Jx, Jp = ev
     out = _covariance(r, Jx, Jp, p[prob.idx], npf, prob)
-    bias = _integration_bias(log, free, M, substeps, delay, p, s)
+    bias = _integration_bias(log, free, M, substeps, delay, p, s, pi)
     sd_rel = np.sqrt(out["stderr_rel"] ** 2 + bias ** 2)
     est = _to_params(p)
     rms = np.sqrt(np.mean(r.reshape(-1, 4) ** 2, axis=0))
@@ -401,18 +432,18 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
                        wall_s=time.perf_counter() - t0, window_states=s, fisher_rel=out["fisher_rel"],
                        trace={"t": log.t[:prob.nw * M], "counts": prob.y, "residual": r.reshape(-1, 4), "M": M},
                        adequacy=adq, integration_bias={k: float(v) for k, v in zip(free, bias * p[prob.idx])},
-                       delay_samples=delay, coulomb=dict(zip(COULOMB_FIELDS, p[len(ARM_FIELDS):].tolist())),
+                       delay_samples=delay, drive=drive, coulomb=dict(zip(COULOMB_FIELDS, p[len(ARM_FIELDS):].tolist())),
                        coulomb_start=dict(zip(COULOMB_FIELDS, _coulomb(coulomb))))
 
 
-def _integration_bias(log, free, M, substeps, delay, p, s) -> np.ndarray:
+def _integration_bias(log, free, M, substeps, delay, p, s, pi=None) -> np.ndarray:
     """The replay's discretisation bias of the estimates, relative (n_p,).
 
     One undamped Gauss–Newton step of the same fit replayed at 2·``substeps`` from the estimate
     (p, s) moves the parameters by δ ≈ e(h) − e(h/2) = ¾ e(h) for ROS2's second order: the bias of
     the estimate at ``substeps`` is e(h) ≈ (4/3) δ. Not finite (a replay that fails): infinite.
     """
-    fine = _Problem(log, free, M, 2 * substeps, 1, delay)
+    fine = _Problem(log, free, M, 2 * substeps, 1, delay, pi)
     ev = fine.evaluate(s, p)
     if ev is None:
         return np.full(len(free), math.inf)

@@ -23,7 +23,8 @@ sheet: the actual current then follows the command as a first-order lag; absent 
 current loop) and ``source`` (free text), and what the recorder knew (each optional):
 ``case`` (the case run), ``known_params`` (a JSON table of the arm parameters known when the log
 was taken, e.g. those the controller was designed on: the identification starts from them),
-``drive`` (the drive model: ``lag``, the first-order current loop above), ``delay_samples``
+``drive`` (the drive model: ``lag``, the first-order current loop above, or ``pi``, a PI current
+loop of that bandwidth with the motor's back-EMF), ``delay_samples``
 (computation delay: the command logged at t_k reaches the drive at t_k+d; the replay applies it)
 and ``noise_counts`` (the encoder noise σ [counts] beyond quantisation: the adequacy test compares
 the residuals with it). Absent ``drive`` and ``delay_samples`` mean ``lag`` and 0. CSV: ``# key = value`` lines, then one header row of
@@ -447,8 +448,9 @@ def _validate(header, cols, lines, where, path, counts_per_rev):
     return LabLog(t, counts, i_cmd, cpr, rate, f_c, cur, vol, str(header.get("source", "")), path, {}, **extra)
 
 
-#: Drive models a log may declare (``drive``): the first-order current loop of ``current_loop_hz``.
-DRIVE_MODELS = ("lag",)
+#: Drive models a log may declare (``drive``): the first-order current loop of ``current_loop_hz``
+#: (``lag``), or a PI current loop of that bandwidth with the motor's back-EMF (``pi``).
+DRIVE_MODELS = ("lag", "pi")
 
 
 def _recorder_header(header, where) -> dict:

@@ -38,7 +38,7 @@ from flexarm_mj.model.forms import ARM_FIELDS, arm_view
 from flexarm_mj.hardware.drive import lag_mean
 from flexarm_mj.model.symbolic import model_function
 
-__all__ = ["FREE_STATES", "COULOMB_FIELDS", "REPLAY_FIELDS", "COULOMB_OMEGA_EPS", "replay_function", "window_function", "sample_function", "jacobian_function", "w_inverses", "call", "COMPILE_ABOVE", "applied_currents", "initial_state_map", "GAMMA"]
+__all__ = ["FREE_STATES", "pi_drive", "augmented", "COULOMB_FIELDS", "REPLAY_FIELDS", "COULOMB_OMEGA_EPS", "replay_function", "window_function", "sample_function", "jacobian_function", "w_inverses", "call", "COMPILE_ABOVE", "applied_currents", "initial_state_map", "GAMMA"]
 
 #: ROS2's γ = 1 + 1/√2 (L-stable).
 GAMMA = ROS2_GAMMA
@@ -73,12 +73,52 @@ def replay_function() -> ca.Function:
     return ca.Function("f_replay", [x, u, p], [xd + add])
 
 
-def initial_state_map() -> np.ndarray:
-    """E (8, 6): the full initial state x0 = E s of a window's free state s (θ̇Mi = θ̇i)."""
-    E = np.zeros((8, 6))
+def pi_drive(R: float, L: float, ke: float, current_loop_hz: float) -> tuple:
+    """(a, b, k) of the PI current loop's response to back-EMF (Kp = L·ωc, Ki = R·ωc, no feedforward).
+
+    The loop gives i = ωc/(s + ωc)·c + δ with δ = −ke·s/((Ls + R)(s + ωc))·θ̇M: the first-order lag of
+    the command (:func:`applied_currents`) plus δ'' + a δ' + b δ = −k θ̇M', a = R/L + ωc, b = R·ωc/L,
+    k = ke/L; states δ and η = δ' + k θ̇M (δ' = η − k θ̇M, η' = −a η + a k θ̇M − b δ).
+    """
+    if not (R > 0 and L > 0 and ke >= 0 and current_loop_hz > 0):
+        raise ValueError("pi_drive needs R > 0, L > 0, ke >= 0 and a current-loop bandwidth > 0")
+    wc = 2.0 * math.pi * current_loop_hz
+    return (R / L + wc, R * wc / L, ke / L)
+
+
+def _state_size(pi) -> int:
+    return 8 if pi is None else 12
+
+
+def augmented(f, pi):
+    """The right-hand side ``(x, u, p) → ẋ`` of the replay: the arm (8 states), or with the PI drive's
+    back-EMF response δ, η per motor (12: x, δ1, η1, δ2, η2; :func:`pi_drive`), δ added to the current."""
+    if pi is None:
+        return f
+    a, b, k = pi
+
+    def rhs(x, u, p):
+        d = ca.vertcat(x[8], x[10])
+        xd = f(x[:8], u + d, p)
+        extra = []
+        for i, w in ((8, x[5]), (10, x[7])):
+            extra += [x[i + 1] - k * w, -a * x[i + 1] + a * k * w - b * x[i]]
+        return ca.vertcat(xd, *extra)
+    return rhs
+
+
+def initial_state_map(pi=None) -> np.ndarray:
+    """E (n, 6): the full initial state x0 = E s of a window's free state s (θ̇Mi = θ̇i).
+
+    With the PI drive (n = 12): δ = 0 and η = k θ̇Mi at the start (δ' = 0; δ relaxes in L/R = 2 ms).
+    """
+    E = np.zeros((_state_size(pi), 6))
     for j, rows in enumerate(((0,), (1, 5), (2,), (3, 7), (4,), (6,))):
         for r in rows:
             E[r, j] = 1.0
+    if pi is not None:
+        E[9, 1] = pi[2]
+        E[11, 3] = pi[2]
     return E
 
 
@@ -118,16 +158,17 @@ COMPILE_ABOVE = 5000
 
 
 @lru_cache(maxsize=16)
-def jacobian_function() -> ca.Function:
-    """CasADi ``fx(x (8), u (2), p (13)) → ∂f/∂x (8, 8)`` of the replay's model (by AD)."""
-    f = replay_function()
-    x, u, p = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(REPLAY_FIELDS))
+def jacobian_function(pi=None) -> ca.Function:
+    """CasADi ``fx(x (n), u (2), p (13)) → ∂f/∂x (n, n)`` of the replay's model (by AD; n = 8, or 12 with the PI drive)."""
+    f = augmented(replay_function(), pi)
+    n = _state_size(pi)
+    x, u, p = ca.SX.sym("x", n), ca.SX.sym("u", 2), ca.SX.sym("p", len(REPLAY_FIELDS))
     return ca.Function("fx", [x, u, p], [ca.densify(ca.jacobian(f(x, u, p), x))])
 
 
 @lru_cache(maxsize=16)
-def _jacobian_map(n: int) -> ca.Function:
-    return jacobian_function().map("ident_fx", "serial", n, [2], [])
+def _jacobian_map(n: int, pi=None) -> ca.Function:
+    return jacobian_function(pi).map("ident_fx", "serial", n, [2], [])
 
 
 def call(F: ca.Function, inputs, outputs) -> None:
@@ -143,34 +184,36 @@ def call(F: ca.Function, inputs, outputs) -> None:
     trigger()
 
 
-def w_inverses(x: np.ndarray, u: np.ndarray, params_vec: np.ndarray, h: float) -> np.ndarray:
-    """(I − γ h J)⁻¹ (K, 8, 8) at the states x (K, 8) and currents u (K, 2) (the W of ROS2)."""
-    n = x.shape[0]
-    J = np.empty((n, 8, 8))                   # column-major 8×8 per sample: J[k].T is ∂f/∂x
-    call(_jacobian_map(n), [x, u, params_vec], [J])
-    return np.linalg.inv(np.eye(8)[None] - GAMMA * h * J.transpose(0, 2, 1))
+def w_inverses(x: np.ndarray, u: np.ndarray, params_vec: np.ndarray, h: float, pi=None) -> np.ndarray:
+    """(I − γ h J)⁻¹ (K, n, n) at the states x (K, n) and currents u (K, 2) (the W of ROS2)."""
+    n, nx = x.shape
+    J = np.empty((n, nx, nx))                 # column-major per sample: J[k].T is ∂f/∂x
+    call(_jacobian_map(n, pi), [x, u, params_vec], [J])
+    return np.linalg.inv(np.eye(nx)[None] - GAMMA * h * J.transpose(0, 2, 1))
 
 
 @lru_cache(maxsize=16)
-def sample_function(free: tuple, substeps: int, period: float, compiled: bool = True) -> ca.Function:
+def sample_function(free: tuple, substeps: int, period: float, compiled: bool = True, pi=None) -> ca.Function:
     """The compiled map of one sample with its sensitivities (cached per free set, substeps and period).
 
     ``(x (8), S (8·nd), u (2·substeps), W (64), p (13)) → (x⁺, S⁺)``, nd = 6 + len(free): S is the
     sensitivity of x to [free state, free parameters] (column-major 8 × nd); ``W`` is the ROS2
     matrix (I − γhJ)⁻¹ (column-major): any J keeps ROS2 second order (a W-method), so W is an input,
     computed from the measured states, and is not differentiated. ``compiled``: compiled to C
-    (:data:`_JIT`), else CasADi's virtual machine.
+    (:data:`_JIT`), else CasADi's virtual machine. ``pi``: the PI drive's (a, b, k)
+    (:func:`pi_drive`): 12 states (x, δ1, η1, δ2, η2) instead of 8, W (144).
     """
-    f = replay_function()
+    f = augmented(replay_function(), pi)
+    nx = _state_size(pi)
     npf = len(free)
     nd = 6 + npf
     idx = [REPLAY_FIELDS.index(k) for k in free]
-    x = ca.SX.sym("x", 8)
-    S = ca.SX.sym("S", 8, nd)
+    x = ca.SX.sym("x", nx)
+    S = ca.SX.sym("S", nx, nd)
     u = ca.SX.sym("u", 2 * substeps)
-    Wv = ca.SX.sym("W", 64)
+    Wv = ca.SX.sym("W", nx * nx)
     p = ca.SX.sym("p", len(REPLAY_FIELDS))
-    Wi = ca.reshape(Wv, 8, 8)
+    Wi = ca.reshape(Wv, nx, nx)
     h = period / substeps
     xs = x
     for j in range(substeps):
@@ -186,7 +229,7 @@ def sample_function(free: tuple, substeps: int, period: float, compiled: bool = 
 
 
 def window_function(free: tuple, substeps: int, period: float, n_samples: int, n_windows: int,
-                    compiled: bool = True) -> ca.Function:
+                    compiled: bool = True, pi=None) -> ca.Function:
     """CasADi function of ``n_windows`` windows of ``n_samples`` samples, mapped in one call.
 
     Inputs (per window, columns side by side): ``x0`` (8), ``S0`` (8·nd): the sensitivity of x0,
@@ -196,12 +239,13 @@ def window_function(free: tuple, substeps: int, period: float, n_samples: int, n
     after each sample and ``S`` (8·nd × (n_samples − 1)) their sensitivities
     (:func:`sample_function`, compiled once; the maps around it cost milliseconds).
     """
-    step = sample_function(free, substeps, period, compiled)
+    step = sample_function(free, substeps, period, compiled, pi)
+    nx = _state_size(pi)
     nd = 6 + len(free)
     n = n_samples - 1
     acc = step.mapaccum("ident_acc", n, [0, 1], [0, 1])
-    X0, S0 = ca.MX.sym("x0", 8), ca.MX.sym("S0", 8 * nd)
-    U, W, P = ca.MX.sym("U", 2 * substeps, n), ca.MX.sym("W", 64, n), ca.MX.sym("p", len(REPLAY_FIELDS))
+    X0, S0 = ca.MX.sym("x0", nx), ca.MX.sym("S0", nx * nd)
+    U, W, P = ca.MX.sym("U", 2 * substeps, n), ca.MX.sym("W", nx * nx, n), ca.MX.sym("p", len(REPLAY_FIELDS))
     Xo, So = acc(X0, S0, U, W, ca.repmat(P, 1, n))
     win = ca.Function("ident_window", [X0, S0, U, W, P], [ca.densify(Xo), ca.densify(So)])
     return win.map("ident_windows", "thread", n_windows, [4], [])

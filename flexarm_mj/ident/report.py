@@ -44,7 +44,7 @@ def report_markdown(res) -> str:
              "- intervals: cluster-robust (sandwich over windows; never below the classic s²(JᵀJ)⁻¹), "
              f"Student t = {res.t95:.3g} with {res.windows - len(res.free)} degrees of freedom; σ includes the "
              "replay's integration bias (a replay at twice the substeps)",
-             f"- computation delay replayed: {res.delay_samples} samples", ""]
+             f"- drive model of the replay: {res.drive}; computation delay replayed: {res.delay_samples} samples", ""]
     if adq is not None:
         lines += ["## Model adequacy", "",
                   f"**{'passed' if res.adequate else 'FAILED'}** — {adq.summary()}", "",

@@ -129,6 +129,8 @@ class IdentResult:
     integration_bias: dict = field(default_factory=dict)
     #: computation delay replayed [samples]
     delay_samples: int = 0
+    #: drive model of the replay ("lag" or "pi")
+    drive: str = "lag"
     #: Coulomb friction of the replay (fc1, fc2) [N m] (fixed or estimated; not in ``params``)
     coulomb: dict = field(default_factory=dict)
     #: its starting (or known) values [N m]
@@ -218,5 +220,5 @@ class IdentResult:
                 "params": self.params.as_dict(), "verdict": self.verdict(), "wall_s": self.wall_s,
                 "adequate": self.adequate, "intervals_valid": self.adequate,
                 "adequacy": None if self.adequacy is None else self.adequacy.as_dict(),
-                "integration_bias": self.integration_bias, "delay_samples": self.delay_samples,
+                "integration_bias": self.integration_bias, "delay_samples": self.delay_samples, "drive": self.drive,
                 "coulomb": self.coulomb}
