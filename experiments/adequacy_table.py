@@ -23,7 +23,8 @@ from test_identify import NOMINAL, QUICK_TRUTH  # noqa: E402
 TRUTH = {**QUICK_TRUTH.as_dict(), "fc1": 0.4, "fc2": 0.15}
 ROWS = (("lag", ("ks", "bs", "ka"), {}), ("pi", ("ks", "bs", "ka"), {}), ("friction", ("ks", "bs", "ka"), {}),
         ("friction", ("ks", "bs", "ka", "fc1", "fc2"), {"window": 0.1, "coulomb": (0.2, 0.2)}),
-        ("delay", ("ks", "bs", "ka"), {}), ("delay", ("ks", "bs", "ka"), {"delay": 1}))
+        ("delay", ("ks", "bs", "ka"), {}), ("delay", ("ks", "bs", "ka"), {"delay": 1}),
+        ("pi200", ("ks", "bs", "ka"), {}), ("pi200", ("ks", "bs", "ka"), {"drive": "pi"}))
 
 
 def main():
