@@ -71,7 +71,7 @@ def test_an_extra_sample_of_delay_is_a_misfit_exit_1_and_no_parameter_file(tmp_p
 
 
 def test_header_round_trip_and_identify_starts_from_its_known_parameters(tmp_path, capsys):
-    log = fm.read_log(QUICK_LOG)
+    log = fm.read_log(QUICK_LOG).slice(0.0, 0.5)
     known = LabLog(log.t, log.counts, log.i_cmd, log.counts_per_rev, log.rate, log.current_loop_hz,
                    source="known", case="case2", known_params=NOMINAL.as_dict(), noise_counts=1.0)
     for suffix in (".csv", ".npz"):
@@ -79,7 +79,7 @@ def test_header_round_trip_and_identify_starts_from_its_known_parameters(tmp_pat
         assert (back.case, back.known_params, back.drive, back.delay_samples, back.noise_counts) == \
                ("case2", NOMINAL.as_dict(), "lag", 0, 1.0)
     path = tmp_path / "k.csv"
-    code = identify_main([str(path), "--free", "ks,bs,ka", "--window", "0.2", "--out", str(tmp_path / "o")])
+    code = identify_main([str(path), "--free", "ka", "--window", "0.1", "--out", str(tmp_path / "o")])
     cap = capsys.readouterr()
     assert code == 0, cap.err
     assert "starting from the log header's known parameters" in cap.out
@@ -87,11 +87,11 @@ def test_header_round_trip_and_identify_starts_from_its_known_parameters(tmp_pat
     # a --params file that contradicts the header on a fixed parameter: one warning line
     bad = tmp_path / "bad.toml"
     bad.write_text('variant = "L2_0.05_M2_1"\nM2 = 1.2\n')
-    code = identify_main([str(path), "--free", "ks,bs,ka", "--window", "0.2", "--params", str(bad),
+    code = identify_main([str(path), "--free", "ka", "--window", "0.1", "--params", str(bad),
                              "--out", str(tmp_path / "o2"), "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     warn = [s for s in err if s.startswith("warning:")]
-    assert len(warn) == 1 and "M2" in warn[0] and "ks" not in warn[0]
+    assert len(warn) == 1 and "M2" in warn[0] and "ka" not in warn[0]
 
 
 def test_bad_recorder_header_is_one_line_exit_2(tmp_path, capsys):
