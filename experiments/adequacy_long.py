@@ -35,8 +35,12 @@ def row(name, path, truth, params0):
           f"{held} of 5{'' if res.adequate else ' (invalid)'} | {err} |", flush=True)
 
 
-def main(out):
-    out = Path(out)
+def main(argv=None):
+    import argparse
+
+    ap = argparse.ArgumentParser(description="The 5 s rows of the adequacy table (docs/identification.md).")
+    ap.add_argument("out_dir", nargs="?", default="foreign_long", help="folder for the logs")
+    out = Path(ap.parse_args(argv).out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(2024)
     print("| log (5 s) | explained | RMS [counts] | Ljung–Box median Q | intervals holding | errors |")
@@ -59,4 +63,4 @@ def main(out):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "foreign_long")
+    main()

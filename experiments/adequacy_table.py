@@ -27,7 +27,11 @@ ROWS = (("lag", ("ks", "bs", "ka"), {}), ("pi", ("ks", "bs", "ka"), {}), ("frict
         ("pi200", ("ks", "bs", "ka"), {}), ("pi200", ("ks", "bs", "ka"), {"drive": "pi"}))
 
 
-def main():
+def main(argv=None):
+    import argparse
+
+    argparse.ArgumentParser(description="The adequacy test on the foreign logs of tests/data (a markdown table).") \
+        .parse_args(argv)
     print("| log | free | options | adequate | RMS / √(1/12+σ²) | Ljung–Box median Q | intervals holding | errors |")
     print("|---|---|---|---|---|---|---|---|")
     for kind, free, kw in ROWS:

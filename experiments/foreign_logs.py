@@ -100,8 +100,12 @@ def foreign_log(reference: LabLog, truth: fm.ArmParams, *, drive="pi", ke=None, 
                   case="case2", drive="lag", delay_samples=0, noise_counts=noise)
 
 
-def main(out_dir):
-    out = Path(out_dir)
+def main(argv=None):
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Write the foreign-plant logs of tests/data (foreign_*.csv).")
+    ap.add_argument("out_dir", nargs="?", default="tests/data", help="output folder (default tests/data)")
+    out = Path(ap.parse_args(argv).out_dir)
     out.mkdir(parents=True, exist_ok=True)
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from test_identify import QUICK_LOG, QUICK_TRUTH
@@ -116,4 +120,4 @@ def main(out_dir):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "tests/data")
+    main()
