@@ -9,6 +9,10 @@ Record an experiment (the lab controller designed on the nominal arm, run on a p
   python -m flexarm_mj identify --record case2 --engine mujoco --noise 1 --seed 3 --out log.csv \\
       [--plant truth.toml] [--duration 20] [--multisine 2]
 
+A fit the model does not explain (the adequacy test of :mod:`flexarm_mj.ident.adequacy` fails,
+or the fit does not converge) writes ``report.md`` (its first line says so, with the figures),
+``fit.png`` and ``identification.json``, no ``identified.toml``, and exits with 1.
+
 A bad log (missing column, t not increasing or not uniform, NaN, counts that are not integers,
 another resolution with ``--counts``, an empty file) is one line on stderr, exit 2, and nothing is
 written (the log is read and checked before the output folder is touched). Exit codes:
@@ -26,7 +30,7 @@ import sys
 
 from flexarm_mj.cli.boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
 from flexarm_mj.cli.flags import integer, nonnegative_float, positive_float
-from flexarm_mj.errors import CliError
+from flexarm_mj.errors import EXIT_CODES, CliError
 
 __all__ = ["main", "build_parser", "OUTPUTS"]
 
@@ -48,6 +52,17 @@ def build_parser() -> OneLineParser:
     ap.add_argument("--window", type=positive_float("--window"), metavar="S", help="window length [s] (default 0.5)")
     ap.add_argument("--counts", type=integer("--counts"), metavar="N",
                     help="the encoder resolution expected [counts per revolution]; a log of another is refused")
+    ap.add_argument("--delay", type=integer("--delay"), metavar="N",
+                    help="computation delay [samples] replayed (default the log header's delay_samples, else 0)")
+    ap.add_argument("--drive", choices=("lag", "pi"),
+                    help="drive model of the replay: the first-order current loop (lag) or a PI loop with back-EMF "
+                         "(pi); default the log header's drive, else lag")
+    ap.add_argument("--coulomb", metavar="FC1,FC2",
+                    help="Coulomb friction on the link joints in the replay [N m]: known, or the start of a freed "
+                         "fc1/fc2 (default 0,0: none)")
+    ap.add_argument("--sigma", type=nonnegative_float("--sigma"), metavar="COUNTS",
+                    help="encoder noise σ of the adequacy test (default the log header's noise_counts, else "
+                         "estimated)")
     g = ap.add_argument_group("recording (--record)")
     g.add_argument("--record", choices=("case1", "case2"), help="record a log of this case instead of identifying")
     g.add_argument("--engine", choices=("mujoco", "analytic"), help="the plant's engine (default mujoco)")
@@ -68,7 +83,7 @@ def main(argv=None) -> int:
 
 
 _RECORD_ONLY = ("engine", "plant", "noise", "seed", "duration", "multisine")
-_IDENTIFY_ONLY = ("window", "counts")
+_IDENTIFY_ONLY = ("window", "counts", "delay", "sigma", "coulomb", "drive")
 
 
 def _main(argv: list[str]) -> int:
@@ -129,24 +144,41 @@ def _identify(args) -> int:
     from flexarm_mj.ident import identify, read_log
 
     log = read_log(args.log, counts_per_rev=args.counts)       # every check before any output
-    params0 = fm.load_params(args.params) if args.params else fm.ArmParams()
     free = tuple(s.strip() for s in args.free.split(",") if s.strip())
-    opts = {} if args.window is None else {"window": args.window}
-    from flexarm_mj.ident.fit import check_setup
+    from flexarm_mj.ident.fit import check_setup, start_params
 
+    params0, note, warning = start_params(log, fm.load_params(args.params) if args.params else None, free)
+    opts = {} if args.window is None else {"window": args.window}
+    if args.delay is not None:
+        opts["delay"] = args.delay
+    if args.sigma is not None:
+        opts["noise"] = args.sigma
+    if args.drive is not None:
+        opts["drive"] = args.drive
+    if args.coulomb is not None:
+        parts = [v.strip() for v in args.coulomb.split(",")]
+        try:
+            opts["coulomb"] = tuple(float(v) for v in parts)
+        except ValueError:
+            raise CliError(f"--coulomb {args.coulomb!r}: give two numbers FC1,FC2 [N m]") from None
     from flexarm_mj.errors import ParameterError
 
     try:
         check_setup(log, free, params0, **opts)
     except ParameterError as exc:       # e.g. too few windows: the message names the log
         raise ParameterError(f"{str(exc).replace('identify: ', '', 1)} (log {args.log!r})") from None
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
+    if note:
+        _say(args, note)
     out, created = prepare_out_dir(args.out)
     from flexarm_mj.model.fileio import staged_output
 
     try:
         res = identify(log, free, params0, **opts)
-        with staged_output(out, OUTPUTS) as st:      # the one commit point: the four files or none
-            write_text(st.path("identified.toml"), res.to_toml())
+        with staged_output(out, OUTPUTS) as st:      # the one commit point: the files or none
+            if res.adequate:                          # a misfit writes no loadable parameters
+                write_text(st.path("identified.toml"), res.to_toml())
             write_text(st.path("report.md"), res.report())
             res.figure(st.path("fit.png"))
             write_json(st.path("identification.json"), res.as_dict())
@@ -158,6 +190,10 @@ def _identify(args) -> int:
          "files written:", *[f"  {p}" + ("  (replaced the earlier one)" if p.name in st.replaced else "")
                              for p in st.files],
          *([f"removed from the earlier identification: {', '.join(st.removed)}"] if st.removed else []))
+    if not res.adequate:
+        if args.quiet:
+            print(res.verdict(), file=sys.stderr, flush=True)
+        return EXIT_CODES["failed"]
     return 0
 
 

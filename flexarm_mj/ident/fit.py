@@ -21,7 +21,14 @@ of a still encoder are a deterministic pattern, and a model error (an engine's s
 correlated one: such intervals are several times too narrow (measured in ``docs/identification.md``). The covariance used is the cluster-robust sandwich over windows
 (each window's score after eliminating its states, Sred⁻¹ Σ_w g_w g_wᵀ Sred⁻¹ with the
 n_w/(n_w − n_p) correction), never smaller than the classic one on the diagonal; 95 % intervals use
-Student's t with n_w − n_p degrees of freedom.
+Student's t with n_w − n_p degrees of freedom. Each standard error is then combined with the
+replay's own discretisation bias (:func:`_integration_bias`: one Gauss–Newton step at twice the
+substeps, ×4/3 for a second-order method) as √(σ² + b²), so that no interval is narrower than the
+model's own integration error.
+
+Adequacy (:mod:`flexarm_mj.ident.adequacy`): every fit tests its residuals against the sensor
+model (size and whiteness per encoder) and its convergence; a fit that fails is returned with
+``adequate = False``, every parameter marked not identifiable and its intervals invalid.
 """
 
 from __future__ import annotations
@@ -35,10 +42,12 @@ import numpy as np
 from flexarm_mj.errors import ParameterError
 from flexarm_mj.model.forms import ARM_FIELDS, arm_vector
 from flexarm_mj.model.params import ArmParams
+from flexarm_mj.ident.adequacy import adequacy
+from flexarm_mj.ident.model import COULOMB_FIELDS, REPLAY_FIELDS
 from flexarm_mj.ident.log import LabLog, read_log
 from flexarm_mj.ident.result import IdentResult, identifiability
 
-__all__ = ["identify", "check_setup", "DEFAULT_FREE", "DEFAULT_WINDOW", "DEFAULT_SUBSTEPS"]
+__all__ = ["identify", "check_setup", "start_params", "delayed_commands", "DEFAULT_FREE", "DEFAULT_WINDOW", "DEFAULT_SUBSTEPS"]
 
 #: Parameters freed by default: those a lab knows only to 10–30 % (kt, L1, L2, M1 from data sheets).
 DEFAULT_FREE = ("ks", "bs", "ka", "bv", "M2")
@@ -80,8 +89,8 @@ def _check_free(free) -> tuple:
     if not free:
         raise ParameterError("identify: free must name at least one parameter")
     for k in free:
-        if k not in ARM_FIELDS:
-            raise ParameterError(f"identify: unknown parameter {k!r} in free; known: {', '.join(ARM_FIELDS)}")
+        if k not in REPLAY_FIELDS:
+            raise ParameterError(f"identify: unknown parameter {k!r} in free; known: {', '.join(REPLAY_FIELDS)}")
         if k == "g":
             raise ParameterError("identify: g is not a property of the arm; it cannot be freed")
     if len(set(free)) != len(free):
@@ -103,10 +112,10 @@ def _velocity(y: np.ndarray, rate: float) -> np.ndarray:
 class _Problem:
     """Windows of one log (every ``stride``-th of the whole windows), their data and the compiled replay."""
 
-    def __init__(self, log: LabLog, free: tuple, M: int, substeps: int, stride: int = 1):
+    def __init__(self, log: LabLog, free: tuple, M: int, substeps: int, stride: int = 1, delay: int = 0, pi=None):
         from flexarm_mj.ident.model import COMPILE_ABOVE, applied_currents, initial_state_map, window_function    # CasADi: when fitting
 
-        self.log, self.free, self.substeps = log, free, substeps
+        self.log, self.free, self.substeps, self.pi = log, free, substeps, pi
         self.q = log.quantum
         nw_all = log.t.size // M
         starts = np.arange(0, nw_all, stride) * M
@@ -115,18 +124,22 @@ class _Problem:
         self.y = log.counts[rows].astype(float)                               # (nw·M, 4) counts
         ang_all = log.counts.astype(float) * self.q
         vel = _velocity(ang_all, log.rate)[rows]
-        self.xm = np.empty((rows.size, 8))
-        self.xm[:, 0::2], self.xm[:, 1::2] = ang_all[rows], vel
-        U = applied_currents(log.i_cmd, log.rate, log.current_loop_hz, substeps)[rows]    # (nw·M, ns, 2)
+        nx = 8 if pi is None else 12
+        self.xm = np.zeros((rows.size, nx))
+        self.xm[:, 0:8:2], self.xm[:, 1:8:2] = ang_all[rows], vel
+        if pi is not None:                       # the PI drive's δ = 0, η = k θ̇M (initial_state_map)
+            self.xm[:, 9], self.xm[:, 11] = pi[2] * vel[:, 2], pi[2] * vel[:, 3]
+        self.nx = nx
+        U = applied_currents(delayed_commands(log.i_cmd, delay), log.rate, log.current_loop_hz, substeps)[rows]
         self.U_flat = U.reshape(rows.size, 2 * substeps)
         self.period = 1.0 / log.rate
-        self.F = window_function(free, substeps, self.period, M, self.nw, compiled=log.t.size > COMPILE_ABOVE)
-        self.E = initial_state_map()
+        self.F = window_function(free, substeps, self.period, M, self.nw, compiled=log.t.size > COMPILE_ABOVE, pi=pi)
+        self.E = initial_state_map(pi)
         self.nd = 6 + len(free)
         # the steps of each window start at all its samples but the last
         k = np.arange(rows.size).reshape(self.nw, M)
         self.step_rows = k[:, :-1].reshape(-1)
-        self.idx = [ARM_FIELDS.index(f) for f in free]
+        self.idx = [REPLAY_FIELDS.index(f) for f in free]
 
     def initial_states(self) -> np.ndarray:
         """Starting guesses s_w (nw, 6) from the measured angles and their smoothed rates."""
@@ -137,17 +150,17 @@ class _Problem:
         """Residuals r (nw, M, 4) [counts] and Jacobians (nw, M·4, 6), (nw, M·4, n_p) per window."""
         from flexarm_mj.ident.model import call, w_inverses
 
-        nw, M, nd = self.nw, self.M, self.nd
-        x0 = s @ self.E.T                                        # (nw, 8)
-        S0 = np.zeros((8, nd))
+        nw, M, nd, nx = self.nw, self.M, self.nd, self.nx
+        x0 = s @ self.E.T                                        # (nw, nx)
+        S0 = np.zeros((nx, nd))
         S0[:, :6] = self.E
         S0 = np.repeat(S0.reshape(-1, order="F")[:, None], nw, axis=1)
         xs = self.xm[self.step_rows]
         us = self.U_flat[self.step_rows]
-        Wi = w_inverses(xs, us[:, :2], pvec, self.period / self.substeps)
+        Wi = w_inverses(xs, us[:, :2], pvec, self.period / self.substeps, self.pi)
         W = Wi.transpose(0, 2, 1)                                 # column-major per sample
-        X = np.empty((nw, M - 1, 8))
-        S = np.empty((nw, M - 1, nd, 8))                         # [w, k, column, state]
+        X = np.empty((nw, M - 1, nx))
+        S = np.empty((nw, M - 1, nd, nx))                        # [w, k, column, state]
         call(self.F, [x0, S0.T, us, W, pvec], [X, S])
         theta = np.empty((nw, M, 4))
         theta[:, 0] = x0[:, _POS]
@@ -161,6 +174,38 @@ class _Problem:
         Jfull /= self.q
         Jfull = Jfull.reshape(nw, M * 4, nd)
         return r, Jfull[:, :, :6], Jfull[:, :, 6:]
+
+
+#: Drive models of the replay.
+DRIVES = ("lag", "pi")
+
+
+def drive_model(drive: str, log: LabLog):
+    """None (the lag drive) or the PI drive's (a, b, k) (:func:`~flexarm_mj.ident.model.pi_drive`) for ``log``."""
+    if drive not in DRIVES:
+        raise ParameterError(f"identify: drive must be one of {', '.join(DRIVES)}, got {drive!r}")
+    if drive == "lag":
+        return None
+    if log.current_loop_hz <= 0:
+        raise ParameterError("identify: drive 'pi' needs the log's current_loop_hz > 0 (the PI loop's bandwidth)")
+    from flexarm_mj.hardware.drive import DriveParams
+    from flexarm_mj.ident.model import pi_drive
+
+    d = DriveParams()
+    return pi_drive(d.R, d.L, d.ke, log.current_loop_hz)
+
+
+def delayed_commands(i_cmd: np.ndarray, delay: int) -> np.ndarray:
+    """The commands (N, 2) [A] the drive receives when the one logged at t_k reaches it at t_k+delay.
+
+    Before the first logged command the drive is at rest (0 A): a log starts from rest.
+    """
+    c = np.asarray(i_cmd, float)
+    if delay <= 0:
+        return c
+    out = np.zeros_like(c)
+    out[delay:] = c[:-delay]
+    return out
 
 
 def _normal(r, Jx, Jp, prel):
@@ -205,15 +250,70 @@ def _solve(A, B, C, gx, gp, lam, s2=None, drop_sd=None):
     return ds, dp
 
 
+def start_params(log: LabLog, params0: ArmParams | None, free=()) -> tuple:
+    """(params0, note, warning): the known arm and starting point, and what to tell the user.
+
+    Without ``params0``: the log header's ``known_params`` over its case's nominal arm (else over
+    Table 1); ``note`` says which. With ``params0``: kept, and ``warning`` is one line naming the
+    fixed (not free) parameters on which it contradicts the header's ``known_params`` ("" if none).
+    """
+    from flexarm_mj.model.cases import get_case
+
+    free = _check_free(free) if free else ()
+    known = log.known_params or {}
+    if params0 is None:
+        base, what = ArmParams(), "Table 1"
+        if log.case:
+            try:
+                base, what = get_case(log.case).default_params(), f"{log.case}'s nominal arm"
+            except ParameterError:
+                pass
+        if known:
+            try:
+                return (base.replace(**known),
+                        f"no --params: starting from the log header's known parameters (over {what})", "")
+            except ParameterError as exc:
+                raise ParameterError(f"identify: the log header's known_params are not a valid arm: {exc}") from None
+        return base, f"no --params and no known parameters in the log header: starting from {what}", ""
+    bad = [k for k, v in known.items() if k not in free and k != "g"
+           and not math.isclose(getattr(params0, k), v, rel_tol=1e-9, abs_tol=0.0)]
+    warning = ("warning: --params contradicts the log header's known parameters on fixed "
+               + ", ".join(f"{k} ({getattr(params0, k):.6g} against {known[k]:.6g})" for k in bad)) if bad else ""
+    return params0, "", warning
+
+
+def _coulomb(coulomb) -> tuple:
+    if coulomb is None:
+        return (0.0, 0.0)
+    try:
+        c = tuple(float(v) for v in coulomb)
+    except (TypeError, ValueError):
+        raise ParameterError(f"identify: coulomb must be two numbers (fc1, fc2) [N m], got {coulomb!r}") from None
+    if len(c) != 2 or not all(math.isfinite(v) and v >= 0 for v in c):
+        raise ParameterError(f"identify: coulomb must be two finite numbers >= 0 (fc1, fc2) [N m], got {coulomb!r}")
+    return c
+
+
+def replay_vector(params0: ArmParams, coulomb=None) -> np.ndarray:
+    """The replay's parameters (13,): the arm's vector, then the Coulomb friction fc1, fc2 [N m]."""
+    return np.concatenate([arm_vector(params0).astype(float), np.array(_coulomb(coulomb))])
+
+
 def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window: float = DEFAULT_WINDOW,
-                substeps: int = DEFAULT_SUBSTEPS):
+                substeps: int = DEFAULT_SUBSTEPS, delay: int | None = None, noise: float | None = None,
+                coulomb=None, drive: str | None = None):
     """Validate the inputs of :func:`identify` without fitting; returns (log, free, params0, samples per window).
 
     Raises :class:`ParameterError` for every case :func:`identify` refuses (so that a command line
     can refuse before it writes anything).
     """
     free = _check_free(free)
-    params0 = ArmParams() if params0 is None else params0
+    if not isinstance(log, (LabLog, str, os.PathLike)):
+        raise ParameterError(f"identify: log must be a LabLog or a log file path, got {type(log).__name__}")
+    if not isinstance(log, LabLog):
+        log = read_log(log)
+    if params0 is None:
+        params0 = start_params(log, None)[0]
     if not isinstance(params0, ArmParams):
         raise ParameterError(f"identify: params0 must be an ArmParams, got {type(params0).__name__}")
     if not _is_int(substeps) or substeps < 1:
@@ -221,14 +321,19 @@ def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, win
     if not _is_real(window) or not math.isfinite(window) or window <= 0:
         raise ParameterError(f"identify: window must be a finite number > 0 [s], got {window!r}")
     substeps, window = int(substeps), float(window)
-    if not isinstance(log, (LabLog, str, os.PathLike)):
-        raise ParameterError(f"identify: log must be a LabLog or a log file path, got {type(log).__name__}")
-    zero = [k for k in free if getattr(params0, k) == 0.0]
+    start = dict(zip(REPLAY_FIELDS, replay_vector(params0, coulomb)))
+    zero = [k for k in free if start[k] == 0.0]
     if zero:
-        raise ParameterError(f"identify: free parameter(s) {', '.join(zero)} start at 0 in params0; give a starting "
+        raise ParameterError(f"identify: free parameter(s) {', '.join(zero)} start at 0 in params0 (or coulomb); give a starting "
                              "value of the expected size (the fit steps in log p: a parameter at 0 cannot move)")
-    if not isinstance(log, LabLog):
-        log = read_log(log)
+    if delay is not None and (not _is_int(delay) or delay < 0):
+        raise ParameterError(f"identify: delay must be an integer >= 0 [samples], got {delay!r}")
+    if noise is not None and (not _is_real(noise) or not math.isfinite(noise) or noise < 0):
+        raise ParameterError(f"identify: noise must be a finite number >= 0 [counts], got {noise!r}")
+    drive_model(log.drive if drive is None else drive, log)
+    if delay is not None and log.delay_samples and delay != log.delay_samples:
+        raise ParameterError(f"identify: delay = {delay} samples contradicts the log's delay_samples = "
+                             f"{log.delay_samples}")
     M = int(round(window * log.rate))
     if M < 10:
         raise ParameterError(f"identify: window = {window:g} s holds {M} samples at {log.rate:g} Hz; give >= 10")
@@ -241,7 +346,8 @@ def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, win
 
 
 def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window: float = DEFAULT_WINDOW,
-             substeps: int = DEFAULT_SUBSTEPS, max_iter: int = 40, tol: float = 1e-3) -> IdentResult:
+             substeps: int = DEFAULT_SUBSTEPS, max_iter: int = 40, tol: float = 1e-3, delay: int | None = None,
+             noise: float | None = None, coulomb=None, drive: str | None = None) -> IdentResult:
     """Identify the free parameters of the arm from a lab log.
 
     Parameters
@@ -252,7 +358,8 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
         Parameters to identify (names of :class:`ArmParams`, or "ks,bs,..."); the others are held
         at ``params0`` (a lab knows kt, L1, L2, M1 from data sheets and drawings).
     params0 : ArmParams, optional
-        Known parameters and the starting point of the free ones (default Table 1).
+        Known parameters and the starting point of the free ones (default: the log header's
+        ``known_params`` over its case's nominal arm, else Table 1: :func:`start_params`).
     window : float
         Length of each window [s] (default :data:`DEFAULT_WINDOW`); the log is cut into whole
         windows, each starting from its own free state.
@@ -263,11 +370,28 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
     tol : float
         Convergence: the undamped Gauss–Newton step of every parameter below ``tol`` times its
         standard error.
+    delay : int, optional
+        Computation delay [samples]: the command logged at t_k reaches the drive at t_k+delay
+        (default the log's ``delay_samples``; another value than a declared one is refused).
+    noise : float, optional
+        Encoder noise σ [counts] of the adequacy test (default the log's ``noise_counts``; neither:
+        estimated from the residuals, :mod:`~flexarm_mj.ident.adequacy`).
+    coulomb : (float, float), optional
+        Coulomb friction (fc1, fc2) [N m] on the link joints in the replay
+        (:func:`~flexarm_mj.ident.model.replay_function`): known values, or the start of freed
+        ``fc1``/``fc2`` (default 0: none; a freed one needs a start > 0). Not an ArmParams field:
+        the estimate is in ``values`` and ``coulomb`` of the result, not in ``params``.
+    drive : {"lag", "pi"}, optional
+        The drive model of the replay (default the log's ``drive``): ``lag``, the first-order
+        current loop of ``current_loop_hz``; ``pi``, a PI current loop of that bandwidth with the
+        motor's back-EMF (Kp = L·ωc, Ki = R·ωc, no feedforward; R, L, ke of
+        :class:`~flexarm_mj.hardware.drive.DriveParams`): :func:`~flexarm_mj.ident.model.pi_drive`.
 
     Returns
     -------
     IdentResult
-        Estimates, intervals, correlation, identifiability with reasons, residuals.
+        Estimates, intervals, correlation, identifiability with reasons, residuals, the adequacy
+        test (``adequate``; when False nothing is identifiable and the intervals are invalid).
 
     Raises
     ------
@@ -281,10 +405,15 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
     if not _is_real(tol) or not math.isfinite(tol) or tol <= 0:
         raise ParameterError(f"identify: tol must be a finite number > 0, got {tol!r}")
     max_iter, tol = int(max_iter), float(tol)
-    log, free, params0, M = check_setup(log, free, params0, window=window, substeps=substeps)
+    log, free, params0, M = check_setup(log, free, params0, window=window, substeps=substeps, delay=delay, noise=noise,
+                                        coulomb=coulomb, drive=drive)
     substeps, window = int(substeps), float(window)
+    delay = log.delay_samples if delay is None else int(delay)
+    noise = log.noise_counts if noise is None else float(noise)
+    drive = log.drive if drive is None else drive
+    pi = drive_model(drive, log)
     npf = len(free)
-    p = arm_vector(params0).astype(float)
+    p = replay_vector(params0, coulomb)
     it = 0
     history = []
     # continuation: short windows first (the replay of a far-off arm stays near the record over a
@@ -294,22 +423,28 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
         if Mc >= M or Mc < 10:
             continue
         stride = max(1, (log.t.size // Mc) // n_win)
-        coarse = _Problem(log, free, Mc, substeps, stride)
+        coarse = _Problem(log, free, Mc, substeps, stride, delay, pi)
         p, _, _, _, n, _, h = _levenberg_marquardt(coarse, p, coarse.initial_states(), max_iter, COARSE_TOL,
                                                    COARSE_DROP_SD)
         it += n
         history += h
-    prob = _Problem(log, free, M, substeps)
+    prob = _Problem(log, free, M, substeps, 1, delay, pi)
     p, s, ev, cost, n, converged, h = _levenberg_marquardt(prob, p, prob.initial_states(), max_iter, tol)
     it += n
     history += h
     r, Jx, Jp = ev
     out = _covariance(r, Jx, Jp, p[prob.idx], npf, prob)
+    bias = _integration_bias(log, free, M, substeps, delay, p, s, pi)
+    sd_rel = np.sqrt(out["stderr_rel"] ** 2 + bias ** 2)
     est = _to_params(p)
     rms = np.sqrt(np.mean(r.reshape(-1, 4) ** 2, axis=0))
-    ident = identifiability(free, p[prob.idx], out["stderr_rel"], out["t95"], out["fisher_rel"])
+    adq = adequacy(r.reshape(-1, 4), M, noise, converged)
+    ident = identifiability(free, p[prob.idx], sd_rel, out["t95"], out["fisher_rel"])
+    if not adq.ok:
+        why = "the model does not explain the log: " + "; ".join(adq.failures)
+        ident = ({k: False for k in free}, {k: why for k in free})
     return IdentResult(params=est, params0=params0, free=free, values=dict(zip(free, p[prob.idx].tolist())),
-                       stderr={k: float(v) for k, v in zip(free, out["stderr_rel"] * p[prob.idx])},
+                       stderr={k: float(v) for k, v in zip(free, sd_rel * p[prob.idx])},
                        stderr_classic={k: float(v) for k, v in zip(free, out["stderr_cls"] * p[prob.idx])},
                        t95=out["t95"], correlation=out["correlation"], identifiable=ident[0], reasons=ident[1],
                        residual_rms_counts=rms, noise_variance_counts2=out["s2"], windows=prob.nw,
@@ -317,7 +452,26 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
                        cost_history=history, log_path=log.path, log_source=log.source, duration_s=log.duration,
                        counts_per_rev=log.counts_per_rev, rate=log.rate, substeps=substeps,
                        wall_s=time.perf_counter() - t0, window_states=s, fisher_rel=out["fisher_rel"],
-                       trace={"t": log.t[:prob.nw * M], "counts": prob.y, "residual": r.reshape(-1, 4), "M": M})
+                       trace={"t": log.t[:prob.nw * M], "counts": prob.y, "residual": r.reshape(-1, 4), "M": M},
+                       adequacy=adq, integration_bias={k: float(v) for k, v in zip(free, bias * p[prob.idx])},
+                       delay_samples=delay, drive=drive, coulomb=dict(zip(COULOMB_FIELDS, p[len(ARM_FIELDS):].tolist())),
+                       coulomb_start=dict(zip(COULOMB_FIELDS, _coulomb(coulomb))))
+
+
+def _integration_bias(log, free, M, substeps, delay, p, s, pi=None) -> np.ndarray:
+    """The replay's discretisation bias of the estimates, relative (n_p,).
+
+    One undamped Gauss–Newton step of the same fit replayed at 2·``substeps`` from the estimate
+    (p, s) moves the parameters by δ ≈ e(h) − e(h/2) = ¾ e(h) for ROS2's second order: the bias of
+    the estimate at ``substeps`` is e(h) ≈ (4/3) δ. Not finite (a replay that fails): infinite.
+    """
+    fine = _Problem(log, free, M, 2 * substeps, 1, delay, pi)
+    ev = fine.evaluate(s, p)
+    if ev is None:
+        return np.full(len(free), math.inf)
+    A, B, C, gx, gp = _normal(*ev, p[fine.idx])
+    _, dp = _solve(A, B, C, gx, gp, 0.0)
+    return np.abs(dp) * 4.0 / 3.0
 
 
 def _levenberg_marquardt(prob, p, s, max_iter, tol, drop_sd=None):
@@ -370,7 +524,7 @@ def _levenberg_marquardt(prob, p, s, max_iter, tol, drop_sd=None):
 
 
 def _to_params(p: np.ndarray) -> ArmParams:
-    return ArmParams(**{k: float(v) for k, v in zip(ARM_FIELDS, p)})
+    return ArmParams(**{k: float(v) for k, v in zip(ARM_FIELDS, p[:len(ARM_FIELDS)])})
 
 
 def _covariance(r, Jx, Jp, prel, npf, prob) -> dict:

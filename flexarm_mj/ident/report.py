@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 from flexarm_mj.model.fileio import save_figure
-from flexarm_mj.model.params import BOUNDS
 
 __all__ = ["report_markdown", "fit_figure", "ENCODERS"]
 
@@ -29,7 +28,10 @@ def report_markdown(res) -> str:
     """The markdown report of an identification (estimates, intervals, correlations, identifiability)."""
     q = 1.0 / 12.0
     noise = math.sqrt(max(res.noise_variance_counts2 - q, 0.0))
-    lines = ["# Identification of the arm from a lab log", "",
+    adq = res.adequacy
+    lines = ([f"**The model does not explain the log:** {'; '.join(adq.failures) if adq is not None else 'not converged'}."
+              " No parameter is identified; the intervals below are invalid.", ""] if not res.adequate else [])
+    lines += ["# Identification of the arm from a lab log", "",
              f"**Verdict:** {res.verdict()}", "",
              f"- log: `{res.log_path or '(in memory)'}` — {res.log_source or 'no source given'}",
              f"- {res.duration_s:g} s at {res.rate:g} Hz, encoders {res.counts_per_rev} counts per revolution",
@@ -40,15 +42,29 @@ def report_markdown(res) -> str:
              f"- residual variance s² = {res.noise_variance_counts2:.4g} counts² "
              f"(quantisation alone gives 1/12 = {q:.4g}; implied noise σ ≈ {noise:.3g} counts)",
              "- intervals: cluster-robust (sandwich over windows; never below the classic s²(JᵀJ)⁻¹), "
-             f"Student t = {res.t95:.3g} with {res.windows - len(res.free)} degrees of freedom", "",
-             "## Estimates", "",
-             "| parameter | unit | start | estimate | σ | σ (classic) | σ / value | 95 % interval | identifiable |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             f"Student t = {res.t95:.3g} with {res.windows - len(res.free)} degrees of freedom; σ includes the "
+             "replay's integration bias (a replay at twice the substeps)",
+             f"- drive model of the replay: {res.drive}; computation delay replayed: {res.delay_samples} samples", ""]
+    if adq is not None:
+        lines += ["## Model adequacy", "",
+                  f"**{'passed' if res.adequate else 'FAILED'}** — {adq.summary()}", "",
+                  "| encoder | RMS [counts] | RMS / √(1/12 + σ²) | Ljung–Box median Q | windows over the bound |",
+                  "|---|---|---|---|---|"]
+        lines += [f"| {e} | {adq.rms[j]:.4g} | {adq.ratio[j]:.3g} | {adq.lb_median[j]:.3g} | {adq.lb_reject[j]:.0%} |"
+                  for j, e in enumerate(ENCODERS)]
+        lines.append("")
+    head = "95 % interval" if res.adequate else "95 % interval (invalid)"
+    lines += ["## Estimates", "",
+              f"| parameter | unit | start | estimate | σ | σ (classic) | integration bias | σ / value | {head} | identifiable |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for k in res.free:
         lo, hi = res.ci95[k]
-        lines.append(f"| {k} | {BOUNDS[k][2]} | {_g(getattr(res.params0, k))} | {_g(res.values[k], 8)} | "
-                     f"{_g(res.stderr[k], 3)} | {_g(res.stderr_classic[k], 3)} | {res.relative_stderr[k]:.2e} | "
-                     f"[{_g(lo, 8)}, {_g(hi, 8)}] | {'yes' if res.identifiable[k] else '**no**'} |")
+        start = getattr(res.params0, k) if k not in res.coulomb else res.coulomb_start.get(k, float("nan"))
+        lines.append(f"| {k} | {res.unit(k)} | {_g(start)} | {_g(res.values[k], 8)} | "
+                     f"{_g(res.stderr[k], 3)} | {_g(res.stderr_classic[k], 3)} | "
+                     f"{_g(res.integration_bias.get(k, float('nan')), 3)} | {res.relative_stderr[k]:.2e} | "
+                     f"[{_g(lo, 8)}, {_g(hi, 8)}]{'' if res.adequate else ' (invalid)'} | "
+                     f"{'yes' if res.identifiable[k] else '**no**'} |")
     lines += ["", "## Correlations", "", "| | " + " | ".join(res.free) + " |",
               "|---|" + "---|" * len(res.free)]
     C = np.asarray(res.correlation)
@@ -67,6 +83,9 @@ def report_markdown(res) -> str:
         lines.append("Every free parameter is identifiable from this log (criteria in `docs/identification.md`).")
     lines += ["", "## Residuals", "", "| encoder | RMS [counts] |", "|---|---|"]
     lines += [f"| {e} | {v:.4g} |" for e, v in zip(ENCODERS, res.residual_rms_counts)]
+    fixed_c = {k: v for k, v in res.coulomb.items() if k not in res.free and v}
+    if fixed_c:
+        lines += ["", "Coulomb friction of the replay (known): " + ", ".join(f"{k} = {_g(v)} N m" for k, v in fixed_c.items())]
     lines += ["", "Fixed (not identified): " + ", ".join(f"{k} = {_g(v)}" for k, v in res.params.as_dict().items()
                                                        if k not in res.free), ""]
     return "\n".join(lines)

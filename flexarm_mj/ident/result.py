@@ -22,13 +22,18 @@ import numpy as np
 
 from flexarm_mj.model.params import BOUNDS, ArmParams
 
-__all__ = ["IdentResult", "identifiability", "NULL_DIRECTION_SD", "NULL_COMPONENT"]
+__all__ = ["IdentResult", "identifiability", "unit", "NULL_DIRECTION_SD", "NULL_COMPONENT"]
 
 #: Relative standard deviation along a Fisher eigenvector beyond which the direction is near-null
 #: (the same size as criterion 1: 2 · 1.96 · 0.25 ≈ 1).
 NULL_DIRECTION_SD = 0.25
 #: Component of a parameter on a near-null direction for it to be flagged.
 NULL_COMPONENT = 0.3
+
+
+def unit(name: str) -> str:
+    """The unit of a parameter of the replay (the arm's, or a Coulomb friction [N m])."""
+    return BOUNDS[name][2] if name in BOUNDS else "N m"
 
 
 def identifiability(free, values, sd_rel, t95, fisher_rel):
@@ -118,6 +123,25 @@ class IdentResult:
     fisher_rel: np.ndarray | None = None
     #: the fit over the log: ``t`` (n,) [s], ``counts`` (n, 4) measured, ``residual`` (n, 4) [counts], ``M`` samples per window
     trace: dict = field(default_factory=dict, repr=False)
+    #: the adequacy test of the fit (:class:`~flexarm_mj.ident.adequacy.Adequacy`); None: not run
+    adequacy: object = None
+    #: the replay's discretisation bias per free parameter [SI units], included in ``stderr``
+    integration_bias: dict = field(default_factory=dict)
+    #: computation delay replayed [samples]
+    delay_samples: int = 0
+    #: drive model of the replay ("lag" or "pi")
+    drive: str = "lag"
+    #: Coulomb friction of the replay (fc1, fc2) [N m] (fixed or estimated; not in ``params``)
+    coulomb: dict = field(default_factory=dict)
+    #: its starting (or known) values [N m]
+    coulomb_start: dict = field(default_factory=dict)
+
+    unit = staticmethod(lambda name: unit(name))
+
+    @property
+    def adequate(self) -> bool:
+        """The model explains the log (the adequacy test passed, the fit converged): the intervals are valid."""
+        return self.converged and (self.adequacy is None or self.adequacy.ok)
 
     @property
     def ci95(self) -> dict:
@@ -136,8 +160,10 @@ class IdentResult:
     def verdict(self) -> str:
         """One line chosen from the computed fields."""
         bad = [k for k in self.free if not self.identifiable[k]]
-        if not self.converged:
-            return f"not converged after {self.iterations} iterations: the estimates are not a minimum"
+        if not self.adequate:
+            figures = ("; ".join(self.adequacy.failures) if self.adequacy is not None
+                       else f"not converged after {self.iterations} iterations")
+            return f"the model does not explain the log: {figures}; no parameter identified, intervals invalid"
         if bad:
             return (f"identified {len(self.free) - len(bad)} of {len(self.free)} parameters; not identifiable "
                     f"from this log: {', '.join(bad)}")
@@ -145,7 +171,15 @@ class IdentResult:
         return f"all {len(self.free)} free parameters identified (largest relative standard error {worst:.2g})"
 
     def to_toml(self) -> str:
-        """The identified arm as a parameter file (every parameter; ``run --params`` loads it)."""
+        """The identified arm as a parameter file (every parameter; ``run --params`` loads it).
+
+        Raises :class:`~flexarm_mj.errors.ParameterError` for a fit the model does not explain
+        (:attr:`adequate` False): its estimates are no arm to run.
+        """
+        if not self.adequate:
+            from flexarm_mj.errors import ParameterError
+
+            raise ParameterError(f"no parameter file from this fit: {self.verdict()}")
         lines = ["# Arm parameters identified from a lab log by flexarm_mj.identify",
                  f"# log: {self.log_path or '(in memory)'} ({self.log_source})",
                  f"# verdict: {self.verdict()}",
@@ -153,7 +187,10 @@ class IdentResult:
         for k in self.free:
             lo, hi = self.ci95[k]
             lines.append(f"#   {k} = {self.values[k]:.10g} ± {self.stderr[k]:.3g} [{lo:.8g}, {hi:.8g}] "
-                         f"{BOUNDS[k][2]}, identifiable = {str(self.identifiable[k]).lower()}")
+                         f"{unit(k)}, identifiable = {str(self.identifiable[k]).lower()}")
+        if any(self.coulomb.values()):
+            lines.append("# Coulomb friction of the fit (not an arm parameter; no engine simulates it): "
+                         + ", ".join(f"{k} = {v:.6g} N m" for k, v in self.coulomb.items()))
         lines.append("[params]")
         for k, v in self.params.as_dict().items():
             lines.append(f"{k} = {v!r}")
@@ -180,4 +217,8 @@ class IdentResult:
                 "residual_rms_counts": np.asarray(self.residual_rms_counts).tolist(),
                 "noise_variance_counts2": self.noise_variance_counts2, "windows": self.windows,
                 "window_s": self.window_s, "iterations": self.iterations, "converged": self.converged,
-                "params": self.params.as_dict(), "verdict": self.verdict(), "wall_s": self.wall_s}
+                "params": self.params.as_dict(), "verdict": self.verdict(), "wall_s": self.wall_s,
+                "adequate": self.adequate, "intervals_valid": self.adequate,
+                "adequacy": None if self.adequacy is None else self.adequacy.as_dict(),
+                "integration_bias": self.integration_bias, "delay_samples": self.delay_samples, "drive": self.drive,
+                "coulomb": self.coulomb}
