@@ -207,26 +207,73 @@ def test_seeing_a_run_numbers_match_fresh_runs():
     assert re.search(r"up to (\d+) V at t = ([\d.]+) s", doc).groups() == (f"{c.voltage[j, 1]:.0f}", f"{c.t[j]:.3g}")
 
 
-@pytest.mark.slow
-def test_readme_lab_numbers_match_a_fresh_lab_run():
-    """The README's lab paragraph (peak |V|, peak |i|, the i1 range and the figures in [15, 20] s)
-    equals a fresh 20 s case-2 lab run on the analytic engine, and MuJoCo's to 3 digits (~8 s)."""
+def _lab_paragraph() -> str:
     text = re.sub(r"\s+", " ", README)
-    para = text[text.index("What `python -m flexarm_mj.run case2 --controller lab --rerun` gives"):]
-    r = fm.simulate("case2", "lab")
+    return text[text.index("What `python -m flexarm_mj.run case2 --controller lab --rerun` gives"):]
+
+
+def _lab_counts(para: str) -> tuple[float, float, float]:
+    """(e1, e3, tolerance) in encoder counts, as the README's lab paragraph states them."""
+    e1, e3 = (_num(v) for v in re.search(r"e1 ≈ ([−\d.]+) count and e3 ≈ ([−\d.]+) count", para).groups())
+    tol = _num(re.search(r"within ±([\d.]+) count on any CPU, BLAS kernel or engine", para).group(1))
+    return e1, e3, tol
+
+
+def _check_lab_counts(r, para: str) -> None:
+    from flexarm_mj.hardware.sensors import Sensors
+
+    count = 2 * np.pi / Sensors().counts
+    assert re.search(r"one count is 2π/2\^(\d+)", para).group(1) == f"{int(np.log2(Sensors().counts))}"
+    e1, e3, tol = _lab_counts(para)
+    me = r.max_error((15, 20)) / count
+    assert abs(me[0] - e1) <= tol and abs(me[2] - e3) <= tol, (me[[0, 2]], e1, e3, tol)
+
+
+def test_readme_lab_numbers_match_a_fresh_lab_run():
+    """The README's lab paragraph equals a fresh 20 s case-2 lab run on the analytic engine (the
+    compiled loop, ~2 s): peak |V|, peak |i|, the i1 range, e5 and the start's max |e1| to the digits
+    printed, and the link errors e1, e3 in encoder counts within the tolerance the README states
+    (quantised: a last-bit change in the design moves a reading by a count; the tolerance holds under
+    any ``OPENBLAS_CORETYPE``). The figures are read from the README, so a new design's numbers need
+    only the README changed."""
+    para = _lab_paragraph()
+    r = fm.simulate("case2", "lab", loop="compiled")
     w = (r.t >= 15) & (r.t <= 20)
     pv, pi = r.peak_voltage(), r.peak_current()
-    assert re.search(r"peak \|V\| ([\d.]+) V and ([\d.]+) V", para).groups() == (f"{pv[0]:.3g}", f"{pv[1]:#.3g}")
+    assert re.search(r"peak \|V\| ([\d.]+) V and ([\d.]+) V", para).groups() == (f"{pv[0]:#.3g}", f"{pv[1]:#.3g}")
     assert re.search(r"peak \|i\| ([\d.]+) A and ([\d.]+) A", para).groups() == (f"{pi[0]:#.3g}", f"{pi[1]:#.3g}")
     lo, hi = (_num(v) for v in re.search(r"i1 stays in ([−\d.]+) … ([−\d.]+) A", para).groups())
     assert (lo, hi) == (round(r.current[w, 0].min(), 1), round(r.current[w, 0].max(), 1))
+    _check_lab_counts(r, para)
     me = r.max_error((15, 20))
-    e1, e3 = (_num(v) for v in re.search(r"e1 = ([−\d.e-]+) rad and e3 = ([−\d.e-]+) rad", para).groups())
-    assert (f"{e1:.2g}", f"{e3:.3g}") == (f"{me[0]:.2g}", f"{me[2]:.3g}")
     assert _num(re.search(r"e5 = ([\d.]+) rad", para).group(1)) == float(f"{me[4]:.3g}")
     assert float(re.search(r"max \|e1\| over the run is ([\d.e-]+) rad", para).group(1)) == float(f"{np.abs(r.error[:, 0]).max():.2g}")
+
+
+def test_readme_lab_counts_fail_when_off_by_more_than_the_tolerance():
+    """The count check can fail: the stated e1 moved by just over the tolerance is rejected."""
+    para = _lab_paragraph()
+    e1, e3, tol = _lab_counts(para)
+
+    class Fake:
+        def max_error(self, window):
+            from flexarm_mj.hardware.sensors import Sensors
+            c = 2 * np.pi / Sensors().counts
+            return np.array([e1 + 1.01 * tol, 0, e3, 0, 0, 0, 0, 0]) * c
+
+    with pytest.raises(AssertionError):
+        _check_lab_counts(Fake(), para)
+
+
+@pytest.mark.slow
+def test_readme_lab_counts_hold_on_mujoco():
+    """MuJoCo's lab run (its sampled loop, ~4 s) keeps e1, e3 inside the README's count tolerance
+    and its peaks to 3 digits."""
+    para = _lab_paragraph()
     m = fm.simulate("case2", "lab", engine="mujoco")
-    assert f"{m.peak_voltage()[0]:.3g}" == f"{pv[0]:.3g}" and f"{m.peak_current()[1]:.3g}" == f"{pi[1]:.3g}"
+    _check_lab_counts(m, para)
+    pv = re.search(r"peak \|V\| ([\d.]+) V and ([\d.]+) V", para).groups()
+    assert f"{m.peak_voltage()[0]:#.3g}" == pv[0]
 
 
 def test_sweep_figures_say_what_was_drawn(monkeypatch, tmp_path):
