@@ -338,3 +338,28 @@ def test_the_readme_commands_write_distinct_files():
         files += [f"{name}_{c}.mp4" for c in ctrls if args.render]
     assert len(set(stems)) == len(stems), stems
     assert len(set(files)) == len(files), sorted(f for f in files if files.count(f) > 1)
+
+
+def test_two_params_files_of_one_name_keep_both_outputs(tmp_path):
+    """Two ``identified.toml`` with other values write under other names (a digest of the values
+    beside the file's name), both kept in one folder; the same values, spelt otherwise, give the
+    same name."""
+    (tmp_path / "a").mkdir(), (tmp_path / "b").mkdir(), (tmp_path / "c").mkdir()
+    (tmp_path / "a" / "identified.toml").write_text("ks = 450.0\nbs = 510.0\n")
+    (tmp_path / "b" / "identified.toml").write_text("ks = 451.0\nbs = 510.0\n")
+    (tmp_path / "c" / "identified.toml").write_text("[params]\nbs = 510\nks = 4.5e2\n")
+
+    def stem(folder):
+        args = run.build_parser().parse_args(["case1", "--controller", "pd", "--engine", "analytic",
+                                              "--params", str(tmp_path / folder / "identified.toml")])
+        return run.run_stem(run.output_name(args, fm.get_case(args.case), {}), args)
+
+    a, b, c = stem("a"), stem("b"), stem("c")
+    assert a != b and a == c
+    assert re.fullmatch(r"case1_identified_[0-9a-f]{6}_corrected_pd_analytic", a), a
+    out = tmp_path / "out"
+    common = ["case1", "--controller", "pd", "--engine", "analytic", "--duration", "0.2", "--quiet", "--out", str(out)]
+    for folder in ("a", "b"):
+        assert run.main([*common, "--params", str(tmp_path / folder / "identified.toml")]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {f"{stem(f).replace('_corrected', '_T0.2_corrected')}_summary.json" for f in ("a", "b")} <= names, names
