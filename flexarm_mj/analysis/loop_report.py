@@ -12,8 +12,10 @@ import numpy as np
 
 from flexarm_mj.analysis.loop import LOOPS, LoopAnalysis
 from flexarm_mj.analysis.loop_margins import frequency_response
+from flexarm_mj.control.targets import LAB_TARGETS, LoopTargets
 
-__all__ = ["report_markdown", "bode_data", "bode_figure", "poles_figure", "margin_rows", "margin_table"]
+__all__ = ["report_markdown", "verdicts", "fast_mode", "bode_time", "bode_data", "bode_figure", "poles_figure",
+           "margin_rows", "margin_table"]
 
 
 def _f(v, spec=".4g"):
@@ -24,10 +26,81 @@ def _f(v, spec=".4g"):
     return format(v, spec)
 
 
+def _lab_period() -> float:
+    """The lab loop's default sample period [s] (:class:`~flexarm_mj.control.digital.DigitalLoop`'s rate),
+    the yardstick of a continuous loop's delay margin in samples."""
+    import dataclasses
+
+    from flexarm_mj.control.digital import DigitalLoop
+
+    return 1.0 / next(f.default for f in dataclasses.fields(DigitalLoop) if f.name == "rate")
+
+
+def verdicts(r: LoopAnalysis, targets: LoopTargets = LAB_TARGETS) -> list[str]:
+    """Every margin of ``r`` that misses ``targets`` (default: the lab design's,
+    :data:`~flexarm_mj.control.targets.LAB_TARGETS`), one sentence each with its value and the
+    target; an unstable loop first. Empty when every margin meets its target.
+
+    Per motor: the phase margin, the gain margin on each finite side (the lower one is a gain
+    reduction, negative dB), the delay margin in samples (a continuous loop's in samples of the lab
+    loop's default period, since a computer would have to run it), the peak sensitivity Ms; then the
+    disk margin α of both motors at once. A continuous loop's crossover above the Nyquist frequency
+    of that period is named too: no 1 kHz loop can implement it."""
+    out = [] if r.stable else ["the closed loop is UNSTABLE (a pole outside the stability region)"]
+    h = r.period if r.discrete else _lab_period()
+    per = "" if r.discrete else f" of the {1 / h:g} Hz lab loop"
+    for name in LOOPS:
+        m = r.margins[name]
+        lo, hi = m["gain_db"]
+        if m["phase_deg"] < targets.phase_margin_deg:
+            out.append(f"{name}: phase margin {m['phase_deg']:.1f}° < {targets.phase_margin_deg:g}°")
+        if math.isfinite(hi) and hi < targets.gain_margin_db:
+            out.append(f"{name}: upper gain margin {hi:.2f} dB < {targets.gain_margin_db:g} dB")
+        if math.isfinite(lo) and -lo < targets.gain_margin_db:
+            out.append(f"{name}: lower gain margin {lo:.2f} dB > −{targets.gain_margin_db:g} dB")
+        d = m["delay_s"] / h
+        if d < targets.delay_margin_samples:
+            out.append(f"{name}: delay margin {_f(m['delay_s'] * 1e3, '.3g')} ms = {_f(d, '.3g')} samples{per} "
+                       f"< {targets.delay_margin_samples:g} samples")
+        if r.sensitivity_peak[name] > targets.ms_max:
+            out.append(f"{name}: peak sensitivity Ms {r.sensitivity_peak[name]:.2f} > {targets.ms_max:g}")
+        fc = m["crossover_hz"]
+        if not r.discrete and math.isfinite(fc) and fc > 0.5 / h:
+            out.append(f"{name}: crossover {fc:.3g} Hz, above the {0.5 / h:g} Hz Nyquist frequency{per}")
+    disk = r.margins["disk"]
+    if disk["alpha"] < targets.disk_alpha:
+        out.append(f"disk margin α {disk['alpha']:.3f} < {targets.disk_alpha:g} (gain ±{abs(disk['gain_db'][1]):.2f} dB, "
+                   f"phase ±{disk['phase_deg']:.1f}° together)")
+    return out
+
+
+def fast_mode(r: LoopAnalysis, md) -> float | None:
+    """|z| of a sampled loop's mode whose s = ln(z)/h lies beyond the Nyquist frequency (a pole near
+    z = 0: it decays by |z| each sample, and its "frequency" has no meaning); None otherwise."""
+    if not r.discrete or md.frequency_hz <= 0.5 / r.period:
+        return None
+    return float(abs(np.exp(md.pole * r.period)))
+
+
+def bode_time(r: LoopAnalysis, loop: str) -> LoopAnalysis:
+    """The analysis :func:`bode_figure` draws for ``loop``: with frozen times, the time of its
+    smallest phase margin (the margins table gives the worst of each margin over all times)."""
+    return min(r.frozen, key=lambda x: x.margins[loop]["phase_deg"]) if r.frozen else r
+
+
 def report_markdown(r: LoopAnalysis, title: str | None = None) -> str:
-    """The analysis as Markdown: setting, margins per loop, modes, notes."""
+    """The analysis as Markdown: the verdicts against :data:`~flexarm_mj.control.targets.LAB_TARGETS`
+    first, then the setting, margins per loop, modes, notes."""
     kind = f"discrete, h = {r.period * 1e3:g} ms" if r.discrete else "continuous"
+    t = LAB_TARGETS
+    found = verdicts(r)
+    head = (f"Against the lab design's targets (phase margin ≥ {t.phase_margin_deg:g}°, gain margin ≥ "
+            f"{t.gain_margin_db:g} dB, delay margin ≥ {t.delay_margin_samples:g} samples, Ms ≤ {t.ms_max:g}, "
+            f"disk α ≥ {t.disk_alpha:g}; `flexarm_mj/control/targets.py`):")
     lines = [f"# Loop analysis: {r.controller} on {r.case}" if title is None else f"# {title}", "",
+             "## Verdict", "", head + (f" **{len(found)} missed**" if found else " **every margin met**"), ""]
+    lines += [f"- {v}" for v in found] + ([""] if found else [])
+    lines += ["## Setting", "",
              f"- loop: {kind}; closed loop {'stable' if r.stable else 'UNSTABLE'}",
              f"- linearised at t = {', '.join(f'{t:.4g}' for t in r.at)} s"
              + (" (frozen times; margins: the worst over them)" if r.frozen else ""),
@@ -36,6 +109,9 @@ def report_markdown(r: LoopAnalysis, title: str | None = None) -> str:
              "- each loop broken at that motor's plant input (current command), the other loop closed;"
              " sign convention u = K e + …, e = x_ref − x", "",
              "## Margins", "",
+             *([f"The worst of each margin over the frozen times. `bode.png` draws each loop at its time of smallest "
+                f"phase margin ({', '.join(f'{n} t = {bode_time(r, n).at[0]:.4g} s' for n in LOOPS)}), with that "
+                "time's gain margins (see the frozen-times table).", ""] if r.frozen else []),
              "| loop | gain margin lower [dB] | upper [dB] | phase margin [deg] | delay margin [ms] |"
              + (" [samples] |" if r.discrete else "") + " crossover [Hz] | Ms | Mt |",
              "|---|---|---|---|---|" + ("---|" if r.discrete else "") + "---|---|---|"]
@@ -54,11 +130,22 @@ def report_markdown(r: LoopAnalysis, title: str | None = None) -> str:
                   f"{_f(d['gain_db'][0], '.2f')} / {_f(d['gain_db'][1], '.2f')} dB and phase ±{_f(d['phase_deg'], '.1f')}° "
                   f"together, peak at {_f(d['crossover_hz'], '.4g')} Hz."]
     lines += ["", "## Modes", "", "| frequency [Hz] | damping ratio | dominant group | pole s [1/s] |", "|---|---|---|---|"]
+    fast = []
     for md in r.modes:
+        z = fast_mode(r, md)
+        if z is not None:
+            fast.append((z, md))
+            continue
         lines.append(f"| {md.frequency_hz:.4g} | {md.damping:.4f} | {md.group} | {md.pole.real:.5g} "
                      f"{'+' if md.pole.imag >= 0 else '−'} {abs(md.pole.imag):.5g}j |")
+    if fast:
+        lines += ["", f"Fast modes (poles near z = 0, beyond the {0.5 / r.period:g} Hz Nyquist frequency: each decays "
+                      "by |z| per sample; no frequency is meaningful for them):", "",
+                  "| \\|z\\| | dominant group |", "|---|---|"]
+        lines += [f"| {z:.3g} | {md.group} |" for z, md in sorted(fast, key=lambda p: -p[0])]
     if r.discrete:
-        lines += ["", f"max |z| = {np.max(np.abs(r.poles_z)):.6f} (inside the unit circle: stable)"]
+        lines += ["", f"max |z| = {np.max(np.abs(r.poles_z)):.6f} "
+                      + ("(inside the unit circle: stable)" if r.stable else "(UNSTABLE)")]
     if r.frozen:
         lines += ["", "## Frozen times", "", "| t [s] | motor1 upper GM [dB] | motor1 PM [deg] | motor2 upper GM [dB] "
                   "| motor2 PM [deg] |", "|---|---|---|---|---|"]
@@ -120,7 +207,7 @@ def bode_figure(r: LoopAnalysis):
     fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex="col")
     for j, name in enumerate(LOOPS):
         # frozen times: each loop at the time of its smallest phase margin (the reported one)
-        one = min(r.frozen, key=lambda x: x.margins[name]["phase_deg"]) if r.frozen else r
+        one = bode_time(r, name)
         f, L = bode_data(one, name)
         m = one.margins[name]
         mag, ph = 20 * np.log10(np.abs(L)), np.degrees(np.unwrap(np.angle(L)))
@@ -142,7 +229,9 @@ def bode_figure(r: LoopAnalysis):
             am.axhline(-hi, color="C2", ls=":", lw=1.0, label=f"−(upper GM) = {-hi:.1f} dB")
         if math.isfinite(lo):
             am.axhline(-lo, color="C4", ls=":", lw=1.0, label=f"−(lower GM) = {-lo:.1f} dB")
-        am.set_title(f"{name} at t = {one.at[0]:.4g} s: broken at motor {j + 1}'s current ({text})", fontsize=9)
+        when = " (its smallest PM; analysis.md: worst over all times)" if r.frozen else ""
+        am.set_title(f"{name} at t = {one.at[0]:.4g} s{when}: broken at motor {j + 1}'s current\n({text} at this time)",
+                     fontsize=9)
         am.set_ylabel("magnitude [dB]")
         ap.set_ylabel("phase [deg]")
         ap.set_xlabel("frequency [Hz]" + (f" (Nyquist {0.5 / r.period:g} Hz)" if r.discrete else ""))
