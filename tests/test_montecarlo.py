@@ -19,7 +19,7 @@ from flexarm_mj.sweep import load_spec, parse_spec, read_table  # noqa: E402
 from flexarm_mj.sweep.__main__ import main  # noqa: E402
 from flexarm_mj.sweep.keys import METRICS  # noqa: E402
 from flexarm_mj.sweep.montecarlo import NOISE_SEED, noise_seed, point_noise_seed  # noqa: E402
-from flexarm_mj.sweep.robustness import REPORT_JSON, REPORT_MD, robustness  # noqa: E402
+from flexarm_mj.sweep.robustness import REPORT_JSON, REPORT_MD, render, robustness  # noqa: E402
 from flexarm_mj.sweep.runner import connect  # noqa: E402
 from flexarm_mj.sweep.table import RESULTS  # noqa: E402
 from flexarm_mj.sweep.worker import run_point  # noqa: E402
@@ -135,8 +135,9 @@ def test_verdict_follows_the_computed_fractions():
     assert rep["verdict"] == "meets" and rep["quantities"]["e1"]["max"] == 3e-5
     assert rep["worst"]["e3"] == {"point": 2, "value": 3e-5}
     # the requirement stands in the table's limit columns: e3's, with the one ok run over it
-    assert (rep["quantities"]["e3"]["limit"], rep["quantities"]["e3"]["at_limit"]) == (2e-5, 1)
-    assert "limit" not in rep["quantities"]["e1"] or rep["quantities"]["e1"]["limit"] is None
+    assert (rep["quantities"]["e3"]["requirement"], rep["quantities"]["e3"]["over_requirement"]) == (2e-5, 1)
+    assert not {"limit", "at_limit", "requirement"} & set(rep["quantities"]["e1"])
+    assert "at_limit" not in rep["quantities"]["e3"] and "over_requirement" not in rep["quantities"]["peak_i1"]
     strict = parse_spec(LAB | {"random": RANDOM, "requirements": {"e3_max": 2e-5}})
     assert robustness(_table(["ok"] * 3, [0.0] * 3, [1e-5, 1e-5, 3e-5]), strict)["verdict"] == "misses"
     # a run at its current limit was saturated: outside the limits
@@ -144,7 +145,10 @@ def test_verdict_follows_the_computed_fractions():
     assert at["inside_limits"] == 0.0 and at["quantities"]["peak_i1"]["at_limit"] == 2
     pd = parse_spec({"case": "case2", "controller": "pd", "random": RANDOM})
     free = _table(["ok"] * 2, [0.0] * 2, [0.0] * 2, i_max=np.nan) | {"i_max2": np.full(2, np.nan)}
-    assert robustness(free, pd)["verdict"] == "distributions only"
+    only = robustness(free, pd)
+    assert only["verdict"] == "distributions only" and only["inside_both"] is None
+    text = render(only, pd)
+    assert "inside both: – (no limits" in text and "100.0%" not in text
     assert robustness(_table(["error"] * 2, [np.nan] * 2, [np.nan] * 2), pd)["verdict"] == "no run ok"
 
 

@@ -17,7 +17,10 @@ Definitions (over all n runs of the table; a run that is not ``ok`` counts as ou
   ``[requirements]``).
 - verdict: ``meets`` when the fraction of runs inside both is at least ``yield`` (default 1:
   every run), ``misses`` otherwise, ``distributions only`` when neither limits nor requirements
-  apply, ``no run ok`` when no run finished ``ok``.
+  apply (then no fraction "inside" is stated: there is nothing to be inside of), ``no run ok`` when
+  no run finished ``ok``.
+- names: a peak has a ``limit`` (the drive's) and ``at_limit`` (ok runs that reached it); an error
+  has a ``requirement`` and ``over_requirement`` (ok runs above it), never ``at_limit``.
 """
 
 from __future__ import annotations
@@ -75,10 +78,12 @@ def robustness(table: dict, spec) -> dict:
     dict
         ``runs``, ``counts`` (per status), ``drawn`` (:func:`describe`), ``window`` [s],
         ``quantities`` (per column: ``what``, ``unit``, statistics over the ok runs — ``min``,
-        ``mean``, ``p5``, ``p50``, ``p95``, ``p99``, ``max`` — and ``limit`` [unit] when every ok
-        run shares one), ``worst`` (per column: ``point``, ``value``), ``requirements`` (as
-        stated), the fractions of all runs ``inside_limits`` (None without drive limits),
-        ``inside_requirements`` (None without requirements), ``inside_both``, ``yield`` and
+        ``mean``, ``p5``, ``p50``, ``p95``, ``p99``, ``max`` — a peak's ``limit`` [unit] when every
+        ok run shares one and ``at_limit`` [runs], an error's ``requirement`` [rad] and
+        ``over_requirement`` [runs]), ``worst`` (per column: ``point``, ``value``), ``requirements``
+        (as stated), the fractions of all runs ``inside_limits`` (None without drive limits),
+        ``inside_requirements`` (None without requirements), ``inside_both`` (None when neither
+        applies), ``yield`` and
         ``verdict`` (a key of the verdict texts) with its ``verdict_text``.
     """
     status = np.asarray(table["status"], dtype=object)
@@ -111,8 +116,8 @@ def robustness(table: dict, spec) -> dict:
             within = np.abs(np.asarray(table[col], float)) <= req[key]
             meets &= within
             if col in quantities:         # the requirement in the table's limit columns
-                quantities[col]["limit"] = float(req[key])
-                quantities[col]["at_limit"] = int((ok & ~within).sum())
+                quantities[col]["requirement"] = float(req[key])
+                quantities[col]["over_requirement"] = int((ok & ~within).sum())
     has_req = "e1_max" in req or "e3_max" in req
     inside_limits = ok & limited
     both = inside_limits & meets
@@ -130,7 +135,7 @@ def robustness(table: dict, spec) -> dict:
             "worst": worst, "requirements": req,
             "inside_limits": frac(inside_limits) if has_limits else None,
             "inside_requirements": frac(meets) if has_req else None,
-            "inside_both": frac(both), "yield": yield_, "verdict": verdict,
+            "inside_both": frac(both) if (has_limits or has_req) else None, "yield": yield_, "verdict": verdict,
             "verdict_text": _VERDICT_TEXT[verdict].format(inside=frac(both), n=n, what=what or "-",
                                                           yield_=yield_)}
 
@@ -201,14 +206,16 @@ def render(rep: dict, spec) -> str:
             lines.append(f"| {what} | {q['unit']} | no ok run with this quantity |" + " – |" * 7)
             continue
         lines.append(f"| {what} | {q['unit']} | {_fmt(q['min'])} | {_fmt(q['p5'])} | {_fmt(q['p50'])} | "
-                     f"{_fmt(q['p95'])} | {_fmt(q['p99'])} | {_fmt(q['max'])} | {_fmt(q.get('limit'))} | "
-                     f"{q.get('at_limit', '–')} |")
+                     f"{_fmt(q['p95'])} | {_fmt(q['p99'])} | {_fmt(q['max'])} | "
+                     f"{_fmt(q.get('limit', q.get('requirement')))} | {q.get('at_limit', q.get('over_requirement', '–'))} |")
     req = rep["requirements"]
     stated = ", ".join(f"|e{k[1]}| ≤ {req[k]:g} rad" for k in ("e1_max", "e3_max") if k in req)
     pct = (lambda v: "–" if v is None else f"{v:.1%}")
     lines += ["", f"- inside the drive limits (never saturated): {pct(rep['inside_limits'])} of the runs",
               f"- inside the requirements ({stated or 'none stated'}): {pct(rep['inside_requirements'])}",
-              f"- inside both: {pct(rep['inside_both'])} (required yield {rep['yield']:.1%})", ""]
+              (f"- inside both: {pct(rep['inside_both'])} (required yield {rep['yield']:.1%})"
+               if rep["inside_both"] is not None else "- inside both: – (no limits and no requirements to be inside of)"),
+              ""]
     for col, w in rep["worst"].items():
         lines.append(f"- largest {rep['quantities'][col]['what']}: {w['value']:.3g} "
                      f"{rep['quantities'][col]['unit']} at point {w['point']}")
