@@ -90,7 +90,7 @@ def test_cli_summary_builder_short_runs():
     runs = [fm.simulate("case1", "pd", engine=e, duration=0.2) for e in ("analytic", "mujoco")]
     summary, lines = S.build_summary("case1", "case1_corrected", "corrected", 0.2, fm.ArmParams(), runs, ["a", "b"])
     assert list(summary) == ["case", "name", "model", "duration_s", "window_s", "params", "runs",
-                             "engine_difference"]
+                             "engine_difference", "units"]
     assert summary["window_s"] == pytest.approx([0.15, 0.2])
     e = summary["runs"][0]
     assert e["npz"] == "a" and list(e["max_error"]) == [f"e{k}" for k in range(1, 9)]

@@ -363,3 +363,25 @@ def test_two_params_files_of_one_name_keep_both_outputs(tmp_path):
         assert run.main([*common, "--params", str(tmp_path / folder / "identified.toml")]) == 0
     names = {p.name for p in out.iterdir()}
     assert {f"{stem(f).replace('_corrected', '_T0.2_corrected')}_summary.json" for f in ("a", "b")} <= names, names
+
+
+def test_summary_json_carries_units_and_the_lab_settings():
+    """Every unsuffixed field of the summary JSON has a unit in ``units`` (errors, IAE, params, the
+    lab loop's settings), and a lab run's ``loop`` holds the settings it ran with."""
+    from flexarm_mj.analysis.summary import build_summary
+
+    r = fm.simulate("case1", "lab", duration=0.2, rate=500, noise=1, seed=3, i_max=28)
+    s, _ = build_summary("case1", "x", "corrected", 0.2, fm.get_case("case1").default_params(), [r])
+    u = s["units"]
+    entry = s["runs"][0]
+    for key in ("max_error", "iae_run", "iae_window"):
+        assert set(u[key]) == set(entry[key]) and {u[key]["e1"], u[key]["e2"]} <= {"rad", "rad/s", "rad s"}
+    assert u["max_error"]["e1"] == "rad" and u["max_error"]["e2"] == "rad/s" and u["iae_run"]["e1"] == "rad s"
+    assert set(u["params"]) == set(s["params"])
+    loop = entry["loop"]
+    assert set(u["loop"]) == set(loop) and set(u["loop"]["drive"]) == set(loop["drive"])
+    assert (loop["rate"], loop["seed"], loop["noise"], loop["i_max"], loop["delay"]) == (500.0, 3, 1.0, 28.0, 0)
+    assert "loop" not in s["runs"][0] or r.info["digital"]
+    pd, _ = build_summary("case1", "x", "corrected", 0.2, fm.get_case("case1").default_params(),
+                          [fm.simulate("case1", "pd", duration=0.2)])
+    assert "loop" not in pd["runs"][0]

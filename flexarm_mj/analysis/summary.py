@@ -16,7 +16,40 @@ from flexarm_mj.names import ERROR_NAMES, POS
 from flexarm_mj.model.result import SimResult
 
 __all__ = ["angle_difference", "engine_difference", "run_entry", "table_lines",
-           "case3_lines", "engine_difference_lines", "build_summary"]
+           "case3_lines", "engine_difference_lines", "build_summary", "summary_units", "loop_settings"]
+
+
+def summary_units() -> dict:
+    """The units of the summary JSON's unsuffixed fields: per error of ``max_error`` (e1, e3, e5, e7
+    angles [rad], e2, e4, e6, e8 rates [rad/s]), of ``iae_run`` and ``iae_window`` (∫|e| dt: [rad s]
+    and [rad]), of ``params`` (:data:`flexarm_mj.sweep.units.UNITS`), and of a sampled run's
+    ``loop`` (:func:`loop_settings`). Fields whose name ends in a unit (``_A``, ``_V``, ``_s``, …)
+    carry it there."""
+    from flexarm_mj.model.params import ArmParams
+    from flexarm_mj.sweep.units import UNITS
+
+    angle = {e: ("rad" if k in POS else "rad/s") for k, e in enumerate(ERROR_NAMES)}
+    iae = {e: ("rad s" if k in POS else "rad") for k, e in enumerate(ERROR_NAMES)}
+    return {"max_error": angle, "iae_run": iae, "iae_window": iae,
+            "params": {k: UNITS[k] for k in ArmParams().as_dict()},
+            "loop": {"rate": "Hz", "delay": "samples", "i_max": "A", "V_max": "V", "encoder_counts": "counts/rev",
+                     "noise": "counts (σ)", "seed": "-", "velocity_cutoff": "Hz",
+                     "drive": {"R": "Ω", "L": "H", "ke": "V s/rad", "i_max": "A", "V_max": "V", "mode": "-",
+                               "bandwidth": "Hz", "lag": "-"}}}
+
+
+def loop_settings(r: SimResult) -> dict | None:
+    """A sampled (lab) run's settings, as :func:`summary_units` names them: the loop's rate, its
+    computation delay, the drive limits, the encoders (counts, noise σ, seed, velocity cutoff) and
+    the drive; None for a continuous run."""
+    info = r.info
+    if not info.get("digital"):
+        return None
+    sensors = info.get("sensors") or {}
+    return {"rate": info.get("rate"), "delay": int(bool(info.get("delay"))), "i_max": info.get("i_max"),
+            "V_max": info.get("V_max"), "encoder_counts": sensors.get("counts"), "noise": sensors.get("noise"),
+            "seed": sensors.get("seed"), "velocity_cutoff": sensors.get("velocity_cutoff"),
+            "drive": info.get("drive")}
 
 
 def angle_difference(a: SimResult, b: SimResult) -> np.ndarray:
@@ -56,6 +89,9 @@ def run_entry(r: SimResult, window: tuple[float, float], npz: str | None = None)
              "iae_window": dict(zip(ERROR_NAMES, r.iae(window))),
              "peak_current_A": list(r.peak_current()), "peak_torque_Nm": list(r.peak_torque()),
              "wall_s": r.info.get("wall_s")}
+    loop = loop_settings(r)
+    if loop is not None:
+        entry["loop"] = loop
     if getattr(r, "voltage", None) is not None and np.size(r.voltage):
         entry["peak_voltage_V"] = [float(v) if np.isfinite(v) else None for v in r.peak_voltage()]  # NaN: not modelled
     return entry
@@ -121,15 +157,17 @@ def build_summary(case: str, name: str, model: str, duration: float, params, res
     Returns
     -------
     (dict, list of str)
-        Keys ``case, name, model, duration_s, window_s, params, runs, engine_difference`` (the CLI adds
-        ``files``); case 3 runs get ``mean_link2_speed_rad_s``. The engine differences are listed when
+        Keys ``case, name, model, duration_s, window_s, params, runs, engine_difference, units``
+        (:func:`summary_units`; the CLI adds ``files``); a sampled run's entry has ``loop``
+        (:func:`loop_settings`); case 3 runs get ``mean_link2_speed_rad_s``. The engine differences are listed when
         every controller ran on both the analytic and the MuJoCo engine.
     """
     window = metric_window(duration)
     npz = list(npz) if npz is not None else [None] * len(results)
     summary = {"case": case, "name": name, "model": model, "duration_s": duration,
                "window_s": list(window), "params": params.as_dict(),
-               "runs": [run_entry(r, window, p) for r, p in zip(results, npz)], "engine_difference": []}
+               "runs": [run_entry(r, window, p) for r, p in zip(results, npz)], "engine_difference": [],
+               "units": summary_units()}
     lines = table_lines(results, window)
     if case == "case3":
         extra, speeds = case3_lines(results, window)
