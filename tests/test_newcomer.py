@@ -385,3 +385,13 @@ def test_summary_json_carries_units_and_the_lab_settings():
     pd, _ = build_summary("case1", "x", "corrected", 0.2, fm.get_case("case1").default_params(),
                           [fm.simulate("case1", "pd", duration=0.2)])
     assert "loop" not in pd["runs"][0]
+
+
+def test_an_explicit_scipy_method_runs_without_the_jac_warning():
+    """``method="rk45"`` (no Jacobian) passes none to scipy, so scipy says nothing about one."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = fm.simulate("case3", "voltage", duration=0.01, method="rk45")
+    assert r.t[-1] == pytest.approx(0.01)

@@ -55,8 +55,10 @@ class ScipyStepper(Stepper):
         t_eval = output_grid(duration, dt_out)
         t0 = time.perf_counter()
         try:
-            sol = solve_ivp(rhs, (0.0, duration), y0, method=method, jac=jac if method in _IMPLICIT else None,
-                            t_eval=t_eval, rtol=rtol, atol=atol, events=blowup_event(x_of))
+            # jac only where it applies: solve_ivp warns about any jac (even None) on an explicit method
+            extra = {"jac": jac} if method in _IMPLICIT else {}
+            sol = solve_ivp(rhs, (0.0, duration), y0, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
+                            events=blowup_event(x_of), **extra)
         except BudgetExceeded as exc:
             raise failure(budget_message(exc.n), float(exc.t), x_of(exc.y), plant.NAME) from None
         wall = time.perf_counter() - t0
