@@ -319,3 +319,21 @@ def test_monte_carlo_draws_are_seeded_and_shared_by_grid_points():
     assert ((bs >= 100) & (bs <= 1000)).all() and len(set(bs[0])) == 5
     other = parse_spec(spec | {"random": {**spec["random"], "seed": 8}}).points()
     assert other[0].inputs["bs"] != p1[0].inputs["bs"]
+
+
+def test_a_short_sweep_runs_in_this_process_and_a_long_one_on_dask(tmp_path, monkeypatch):
+    """No worker count asked for: the 16-point example (~1 s of work) runs here, without starting
+    Dask (report.workers 0, every row ok); with the threshold below its work it goes to the cluster."""
+    from flexarm_mj.sweep import runner
+    from flexarm_mj.sweep.spec import load_spec
+
+    spec = load_spec(ROOT / "experiments" / "specs" / "example.toml")
+    started = []
+    monkeypatch.setattr(runner, "_start", lambda *a: started.append(a) or (_ for _ in ()).throw(KeyboardInterrupt))
+    rep = run(spec, tmp_path / "a", progress=False, log=False)
+    assert started == [] and rep.workers == 0 and rep.counts == {"ok": 16, "unstable": 0, "error": 0}
+    assert rep.point_s * 16 <= runner.IN_PROCESS_WORK_S
+    monkeypatch.setattr(runner, "IN_PROCESS_WORK_S", 0.0)
+    with pytest.raises(KeyboardInterrupt):
+        run(spec, tmp_path / "b", progress=False, log=False)
+    assert len(started) == 1

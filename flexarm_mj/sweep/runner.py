@@ -30,6 +30,11 @@ __all__ = ["run", "SweepReport", "connect", "probe", "dashboard_link", "check_ou
 
 #: Seconds to wait for a scheduler given by address.
 DEFAULT_TIMEOUT = 10.0
+#: A sweep whose whole work (points × the time of one, measured in this process) is at most this
+#: [s] runs here, without Dask, when no worker count or scheduler was asked for: starting even one
+#: local worker (its process, imports and warm-up) took 3–7 s on 2 cores at load 3–9, more than
+#: such a sweep's work (the 16-point example: ~1.2 s).
+IN_PROCESS_WORK_S = 5.0
 #: Environment of the local workers: one BLAS thread per process (the workers are the parallelism).
 #: The BLAS thread count changes the last bits of a run (5.6e-11 rad/s measured on a case-2 point
 #: at rtol = 1e-3), so results are bit-reproducible between processes of the same configuration.
@@ -67,7 +72,7 @@ class SweepReport:
     wall_s : float
         Wall time of the call [s].
     workers : int
-        Dask workers seen at the start.
+        Dask workers seen at the start (0: run in this process, see :data:`IN_PROCESS_WORK_S`).
     batch : int
         Points in the largest Dask task (the tasks shrink towards the end, see
         :func:`flexarm_mj.sweep.tasks.batch_plan`).
@@ -274,7 +279,9 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
         Output folder: ``results.parquet``, ``spec.json`` (the spec the folder is bound to),
         ``chunks/`` while running, ``npz/``.
     workers : int, optional
-        Processes of a new LocalCluster (default: the number of CPUs).
+        Processes of a new LocalCluster (default: the number of CPUs, unless the sweep's whole
+        work, timed on one point here, is at most :data:`IN_PROCESS_WORK_S`: then it runs in this
+        process, without Dask, and the report's ``workers`` is 0).
     scheduler : str, optional
         Address of an existing Dask scheduler (``tcp://host:8786``) instead of a LocalCluster.
     resume : bool
@@ -373,7 +380,7 @@ def _start(workers, scheduler, timeout, say):
 
 def _warm(client, spec, todo, n_workers, say) -> list:
     """The warm-up on every worker, again on the workers there are when one was lost in it."""
-    probes = [p.settings for p in todo[::max(1, len(todo) // 3)][:3]]   # spread over the sweep
+    probes = _probes(todo)
     for attempt in range(1, ATTEMPTS + 1):
         try:    # imports, one-time costs (the sweep's integrator) and a timed point, on every worker
             return list(client.run(warm_up, spec.engine, probes).values())
@@ -391,7 +398,78 @@ def _warm(client, spec, todo, n_workers, say) -> list:
                 pass
 
 
+def _probes(todo) -> list:
+    return [p.settings for p in todo[::max(1, len(todo) // 3)][:3]]   # spread over the sweep
+
+
+def _in_process(spec, out, points, todo, reused, progress, say, t0):
+    """Run a small sweep in this process when it is short (see :data:`IN_PROCESS_WORK_S`); None
+    (nothing run, nothing written) when its work is longer and Dask workers are worth starting."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):       # the workers' one BLAS thread (WORKER_ENV): the same bits
+        return _in_process_one_thread(spec, out, points, todo, reused, progress, say, t0)
+
+
+def _in_process_one_thread(spec, out, points, todo, reused, progress, say, t0):
+    tw = time.perf_counter()
+    point_s = warm_up(spec.engine, _probes(todo))["point_s"]
+    timing = {"connect_s": 0.0, "warmup_s": time.perf_counter() - tw}
+    work = len(todo) * point_s
+    if not work <= IN_PROCESS_WORK_S:       # NaN (no point ran ok) also goes to the workers
+        return None
+    say(f"sweep: {len(todo)} points × {point_s:.3g} s = {work:.2g} s of work, under the {IN_PROCESS_WORK_S:g} s "
+        "a Dask worker takes to start: run in this process (--workers N to use a cluster)")
+    npz_dir = str(out / "npz") if spec.npz else None
+    tc = time.perf_counter()
+    timing.update(submit_s=0.0, write_s=0.0, writes=0, progress_s=0.0, driver_cpu_s=0.0, task_log=[])
+    bar = Progress(len(todo), sys.stderr if progress is True else None)
+    done = failed = 0
+    cpu0 = time.process_time()
+    sizes = batch_plan(len(todo), 2, point_s, spec.batch)      # a chunk written now and then, as the workers do
+    for batch in deal(todo, sizes):
+        res = run_batch([(p.key, p.settings) for p in batch], npz_dir=npz_dir)
+        timing["task_log"].append({"points": len(batch), "pid": res["pid"], "submitted": res["start"],
+                                   "start": res["start"], "end": res["end"], "received": res["end"],
+                                   "compute_s": res["compute_s"]})
+        tw = time.perf_counter()
+        write_chunk(out, res["rows"], batch[0].key)
+        timing["write_s"] += time.perf_counter() - tw
+        timing["writes"] += 1
+        done += len(batch)
+        failed += sum(r["status"] != "ok" for r in res["rows"])
+        if callable(progress):
+            progress(done, failed, len(todo))
+        bar.update(done, failed, final=done == len(todo))
+    timing["driver_cpu_s"] = time.process_time() - cpu0
+    compute_s = time.perf_counter() - tc
+    tm = time.perf_counter()
+    n_rows, missing = merge(out, spec, points)
+    timing["merge_s"] = time.perf_counter() - tm
+    if missing:
+        raise RuntimeError(f"{len(missing)} point(s) missing after the sweep (first key {missing[0].key})")
+    return _finish(spec, out, points, todo, reused, failed, n_rows, t0, 0, sizes, None, compute_s, point_s, timing, say)
+
+
+def _finish(spec, out, points, todo, reused, failed, n_rows, t0, n_workers, sizes, dashboard, compute_s, point_s,
+            timing, say) -> SweepReport:
+    counts = _counts(out)
+    if spec.monte_carlo:       # the robustness report beside the table (flexarm_mj.sweep.robustness)
+        from flexarm_mj.sweep.robustness import write_report
+
+        for path in write_report(out, spec):
+            say(f"robustness: {path}")
+    say(f"sweep: {n_rows} rows ({', '.join(f'{k} {v}' for k, v in counts.items())}), computed {len(todo)}, "
+        f"reused {reused}, {failed} failed this run → {out / RESULTS}")
+    return SweepReport(out / RESULTS, len(points), len(todo), reused, counts, time.perf_counter() - t0,
+                       n_workers, max(sizes, default=0), dashboard, compute_s, len(sizes), point_s, timing)
+
+
 def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress, say, t0):
+    if workers is None and scheduler is None and todo:
+        small = _in_process(spec, out, points, todo, reused, progress, say, t0)
+        if small is not None:
+            return small
     tk = time.perf_counter()
     client, cluster = _start(workers, scheduler, timeout, say)
     timing = {"connect_s": time.perf_counter() - tk}
@@ -422,16 +500,8 @@ def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress,
             raise RuntimeError(f"{len(missing)} point(s) missing after the sweep (first key {missing[0].key})")
     finally:
         _close(client, cluster)
-    counts = _counts(out)
-    if spec.monte_carlo:       # the robustness report beside the table (flexarm_mj.sweep.robustness)
-        from flexarm_mj.sweep.robustness import write_report
-
-        for path in write_report(out, spec):
-            say(f"robustness: {path}")
-    say(f"sweep: {n_rows} rows ({', '.join(f'{k} {v}' for k, v in counts.items())}), computed {len(todo)}, "
-        f"reused {reused}, {failed} failed this run → {out / RESULTS}")
-    return SweepReport(out / RESULTS, len(points), len(todo), reused, counts, time.perf_counter() - t0,
-                       n_workers, max(sizes, default=0), dashboard, compute_s, len(sizes), point_s, timing)
+    return _finish(spec, out, points, todo, reused, failed, n_rows, t0, n_workers, sizes, dashboard, compute_s,
+                   point_s, timing, say)
 
 
 def _close(client, cluster) -> None:
