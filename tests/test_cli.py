@@ -119,7 +119,23 @@ def test_analyze_cli_writes_report_and_figures(tmp_path, capsys):
     assert fm.analyze("case1", "gc").stable
     # no linear analysis: one line, exit 2, nothing written (the folder it would have made removed)
     bad = tmp_path / "c"
+    capsys.readouterr()                 # the good run's progress lines; the bad run's stderr alone below
     assert main(["case3", "--controller", "voltage", "--out", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no operating point" in err[0]
     assert not bad.exists()
+
+
+def test_analyze_progress_on_stderr_unless_quiet(tmp_path, capsys):
+    """``analyze`` says each step on stderr (the design, each robustness analysis, the files);
+    stdout keeps the list of files; ``--quiet`` says nothing on stderr."""
+    from flexarm_mj.cli.analyze import main
+
+    assert main(["case1", "--controller", "pd", "--out", str(tmp_path / "a")]) == 0
+    cap = capsys.readouterr()
+    err = cap.err.splitlines()
+    assert err[0].startswith("analyze: [") and "pd on case1" in err[0]
+    assert sum("robustness " in ln and "/9:" in ln for ln in err) == 9 and "writing analysis.md" in err[-1]
+    assert "analyze: [" not in cap.out and "analysis.md" in cap.out
+    assert main(["case1", "--controller", "pd", "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""

@@ -230,3 +230,18 @@ def test_multisine_excitation_starts_after_the_blend_and_stays_within_its_peak()
     assert abs(np.corrcoef(v[1000:, 0], v[1000:, 1])[0, 1]) < 0.5
     with pytest.raises(fm.ParameterError, match="multisine must be a finite number >= 0"):
         run_experiment("case2", multisine=-1.0)
+
+
+def test_identify_says_what_it_does_on_stderr_unless_quiet(tmp_path, capsys):
+    """Progress lines on stderr (each pass, each accepted step), stdout keeps the results; --quiet: none."""
+    params = tmp_path / "known.toml"
+    params.write_text('variant = "L2_0.05_M2_1"\n')
+    argv = [str(QUICK_LOG), "--free", "ks,bs,ka", "--window", "0.2", "--params", str(params)]
+    assert identify_main([*argv, "--out", str(tmp_path / "a")]) == 0
+    cap = capsys.readouterr()
+    lines = cap.err.splitlines()
+    assert lines[0].startswith("identify: [") and "fitting ks, bs, ka" in lines[0]
+    assert any("full pass:" in ln for ln in lines) and any("step 1: cost" in ln for ln in lines)
+    assert "identify: [" not in cap.out and "files written:" in cap.out
+    assert identify_main([*argv, "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""

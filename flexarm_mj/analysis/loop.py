@@ -70,7 +70,15 @@ from flexarm_mj.errors import ParameterError
 from flexarm_mj.model.params import ArmParams
 from flexarm_mj.analysis.loop_margins import LoopMargins, disk_margin, loop_margins, spectral_stable
 
-__all__ = ["LOOPS", "Mode", "LoopAnalysis", "analyze", "modes_of", "state_group", "CASE2_TIMES", "registered"]
+__all__ = ["LOOPS", "Mode", "LoopAnalysis", "analyze", "check_analysable", "modes_of", "state_group", "CASE2_TIMES", "registered"]
+
+def check_analysable(case) -> None:
+    """ParameterError when ``case`` has no operating point to linearise about (case 3), before any work."""
+    case = get_case(case)
+    if isinstance(case.reference, RegulateLink1Reference):
+        raise ParameterError(f"{case.name} has no operating point to linearise about: link 2 spins at the speed its "
+                             "voltage source settles to and motor 2 has no feedback loop (no linear margin)")
+
 
 #: The loops, one per motor (the input broken).
 LOOPS = ("motor1", "motor2")
@@ -420,9 +428,7 @@ def analyze(case: str | Case, controller="pd", params: ArmParams | None = None, 
         params = case.default_params()
     elif not isinstance(params, ArmParams):
         raise ParameterError(f"params must be an ArmParams, got {type(params).__name__}")
-    if isinstance(case.reference, RegulateLink1Reference):
-        raise ParameterError(f"{case.name} has no operating point to linearise about: link 2 spins at the speed its "
-                             "voltage source settles to and motor 2 has no feedback loop (no linear margin)")
+    check_analysable(case)
     law = _build(case, controller, params, spec, controller_options)
     name = case.name
     # a constant reference (case 1) has one operating point; a moving one is frozen at times

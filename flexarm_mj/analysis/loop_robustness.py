@@ -32,7 +32,7 @@ def least_damped(result) -> tuple[float, float]:
 
 
 def robustness(case: str | Case, controller: str = "pd", params: ArmParams | None = None, names=None,
-               factors=(0.7, 1.0, 1.3), at=None, **controller_options) -> list[dict]:
+               factors=(0.7, 1.0, 1.3), at=None, progress=None, **controller_options) -> list[dict]:
     """Margins per motor, the disk margin and the least-damped mode with each parameter of ``names``
     scaled by each of ``factors`` (one at a time), the controller designed on ``params``.
 
@@ -50,6 +50,9 @@ def robustness(case: str | Case, controller: str = "pd", params: ArmParams | Non
         Multipliers of each parameter (default ±30 % and nominal).
     at : optional
         Frozen times of case 2 (:func:`~.loop.analyze`).
+    progress : callable, optional
+        Called as ``progress(done, total, parameter, factor)`` after each analysis (the command
+        line's progress lines).
 
     Returns
     -------
@@ -71,6 +74,7 @@ def robustness(case: str | Case, controller: str = "pd", params: ArmParams | Non
         opts.setdefault("design_params", params)
     law = make_controller(controller, params, reference=case.reference, **opts)
     rows = []
+    total = len(names) * len(factors)
     for n in names:
         for f in factors:
             value = f * getattr(params, n)
@@ -80,11 +84,15 @@ def robustness(case: str | Case, controller: str = "pd", params: ArmParams | Non
             except ParameterError as exc:
                 row["error"] = " ".join(str(exc).split())
                 rows.append(row)
+                if progress is not None:
+                    progress(len(rows), total, n, f)
                 continue
             hz, zeta = least_damped(r)
             row.update(stable=r.stable, margins=r.margins, least_damped_hz=hz, least_damped_ratio=zeta,
                        sensitivity_peak={k: r.sensitivity_peak[k] for k in LOOPS})
             rows.append(row)
+            if progress is not None:
+                progress(len(rows), total, n, f)
     return rows
 
 

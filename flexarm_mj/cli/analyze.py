@@ -49,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--ideal-sensors", action="store_true", help="lab: the true state, no encoders' velocity filter")
     ap.add_argument("--no-robustness", action="store_true",
                     help="skip the ±30 %% parameter study (ks, bs, M2; L2 on case 2) and robustness.png")
+    ap.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     ap.add_argument("--out", help="folder for analysis.md, bode.png, poles.png, robustness.png (default: print "
                                   "the Markdown)")
     return ap
@@ -67,8 +68,12 @@ def _body(argv: list[str]) -> int:
     out = created = None
     if args.out is not None:
         out, created = prepare_out_dir(args.out)      # checked before any work
+    say = _progress(args.quiet)
     try:
-        from flexarm_mj.analysis.loop import analyze
+        from flexarm_mj.analysis.loop import analyze, check_analysable
+
+        check_analysable(args.case)                  # a bad case: its one line, no progress line before it
+        say(f"designing and linearising {args.controller} on {args.case}")
 
         result = analyze(args.case, args.controller, at=args.at, **opts)
         from flexarm_mj.analysis.loop_report import bode_figure, poles_figure, report_markdown, robustness_figure
@@ -77,7 +82,9 @@ def _body(argv: list[str]) -> int:
         text = report_markdown(result)
         rows = None
         if not args.no_robustness:
-            rows = robustness(args.case, args.controller, at=args.at, **opts)
+            say("robustness: one parameter at a time, ±30 %")
+            rows = robustness(args.case, args.controller, at=args.at,
+                              progress=lambda k, n, p, f: say(f"robustness {k}/{n}: {p} × {f:g}"), **opts)
             text += ("\n## Robustness: one parameter at a time, ±30 %, the controller on its nominal design\n\n"
                      + table(rows) + "\n")
         if out is None:
@@ -85,6 +92,7 @@ def _body(argv: list[str]) -> int:
             return 0
         from flexarm_mj.model.fileio import save_figure, write_text
 
+        say("writing analysis.md and the figures")
         files = [write_text(out / "analysis.md", text), save_figure(bode_figure(result), out / "bode.png"),
                  save_figure(poles_figure(result), out / "poles.png")]
         if rows is not None:
@@ -97,6 +105,18 @@ def _body(argv: list[str]) -> int:
         raise
     print("\n".join(str(f) for f in files))
     return 0
+
+
+def _progress(quiet: bool):
+    """``say(msg)``: one progress line on stderr, ``analyze: [elapsed s] msg`` (nothing when quiet)."""
+    import time
+
+    t0 = time.perf_counter()
+
+    def say(msg: str) -> None:
+        if not quiet:
+            print(f"analyze: [{time.perf_counter() - t0:5.1f} s] {msg}", file=sys.stderr, flush=True)
+    return say
 
 
 def main(argv: list[str] | None = None) -> int:

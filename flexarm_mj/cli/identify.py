@@ -105,6 +105,9 @@ def _record(args) -> int:
     nominal = case.default_params()
     design = fm.load_params(args.params, nominal) if args.params else nominal
     plant = fm.load_params(args.plant, nominal) if args.plant else design
+    if not args.quiet:
+        print(f"identify: recording {args.record} on {args.engine or 'mujoco'} (a closed-loop run, then the log)",
+              file=sys.stderr, flush=True)
     path = record_log(out, args.record, engine=args.engine or "mujoco", plant=plant, design=design,
                       duration=args.duration or 20.0, noise=1.0 if args.noise is None else args.noise,
                       seed=args.seed or 0, multisine=args.multisine or 0.0)
@@ -126,8 +129,16 @@ def _identify(args) -> int:
     check_setup(log, free, params0, **opts)
     out, created = prepare_out_dir(args.out)
     written = []
+    import time
+
+    t0 = time.perf_counter()
+
+    def progress(msg: str) -> None:
+        if not args.quiet:
+            print(f"identify: [{time.perf_counter() - t0:5.1f} s] {msg}", file=sys.stderr, flush=True)
     try:
-        res = identify(log, free, params0, **opts)
+        progress(f"fitting {', '.join(free)} to {args.log}")
+        res = identify(log, free, params0, progress=progress, **opts)
         written.append(write_text(out / "identified.toml", res.to_toml()))
         written.append(write_text(out / "report.md", res.report()))
         written.append(res.figure(out / "fit.png"))

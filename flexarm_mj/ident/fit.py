@@ -224,7 +224,7 @@ def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, win
 
 
 def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window: float = DEFAULT_WINDOW,
-             substeps: int = DEFAULT_SUBSTEPS, max_iter: int = 40, tol: float = 1e-3) -> IdentResult:
+             substeps: int = DEFAULT_SUBSTEPS, max_iter: int = 40, tol: float = 1e-3, progress=None) -> IdentResult:
     """Identify the free parameters of the arm from a lab log.
 
     Parameters
@@ -257,8 +257,12 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
     ParameterError
         A bad log (see :func:`read_log`), an unknown free parameter, a log shorter than a window,
         fewer windows than needed for the robust covariance (n_p + 2).
+
+    ``progress`` (optional): called with one line of text at each pass and each accepted step
+    (the command line's progress lines on stderr).
     """
     t0 = time.perf_counter()
+    say = progress or (lambda msg: None)
     log, free, params0, M = check_setup(log, free, params0, window=window, substeps=substeps)
     npf = len(free)
     p = arm_vector(params0).astype(float)
@@ -272,12 +276,15 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
             continue
         stride = max(1, (log.t.size // Mc) // n_win)
         coarse = _Problem(log, free, Mc, substeps, stride)
+        say(f"coarse pass: {coarse.nw} windows of {1e3 * Mc / log.rate:g} ms")
         p, _, _, _, n, _, h = _levenberg_marquardt(coarse, p, coarse.initial_states(), max_iter, COARSE_TOL,
-                                                   COARSE_DROP_SD)
+                                                   COARSE_DROP_SD, say)
         it += n
         history += h
     prob = _Problem(log, free, M, substeps)
-    p, s, ev, cost, n, converged, h = _levenberg_marquardt(prob, p, prob.initial_states(), max_iter, tol)
+    say(f"full pass: {prob.nw} windows of {1e3 * M / log.rate:g} ms")
+    p, s, ev, cost, n, converged, h = _levenberg_marquardt(prob, p, prob.initial_states(), max_iter, tol, None, say)
+    say("covariance and identifiability")
     it += n
     history += h
     r, Jx, Jp = ev
@@ -297,7 +304,7 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
                        trace={"t": log.t[:prob.nw * M], "counts": prob.y, "residual": r.reshape(-1, 4), "M": M})
 
 
-def _levenberg_marquardt(prob, p, s, max_iter, tol, drop_sd=None):
+def _levenberg_marquardt(prob, p, s, max_iter, tol, drop_sd=None, say=None):
     """Levenberg–Marquardt from (p, s); returns (p, s, evaluation, cost, iterations, converged, costs).
 
     The parameters are stepped in log p (positive by construction; the Jacobian columns × p),
@@ -342,6 +349,8 @@ def _levenberg_marquardt(prob, p, s, max_iter, tol, drop_sd=None):
             break
         p, s, ev, cost = p_new, s + ds, ev_new, c_new
         history.append(cost)
+        if say is not None:
+            say(f"  step {it}: cost {cost:.4g}")
         lam = max(lam / 10.0, 1e-12)
     return p, s, ev, cost, it, converged, history
 
