@@ -395,3 +395,33 @@ def test_an_explicit_scipy_method_runs_without_the_jac_warning():
         warnings.simplefilter("error")
         r = fm.simulate("case3", "voltage", duration=0.01, method="rk45")
     assert r.t[-1] == pytest.approx(0.01)
+
+
+def test_pictures_read_as_a_person_reads_them(monkeypatch, tmp_path):
+    """A heatmap of a 3 % spread is coloured by the deviation (%), not min..max of the values; the
+    requirement is a histogram bin edge; a far drive limit is named in the title, not drawn."""
+    import matplotlib.pyplot as plt
+
+    from flexarm_mj.sweep import figures as F
+    from flexarm_mj.sweep import robustness_figures as RF
+
+    figs = []
+    monkeypatch.setattr(F, "save_figure", lambda fig, path: figs.append(fig) or path)
+    table = {"L2": np.array([0.05, 0.1, 0.05, 0.1]), "M2": np.array([0.1, 0.1, 1.0, 1.0]),
+             "status": np.array(["ok"] * 4, dtype=object), "e3": np.array([0.0114, 0.0116, 0.0117, 0.01172])}
+    F.heatmap(table, "e3", "L2", "M2", tmp_path / "h.png")
+    cbar = figs[-1].axes[1]
+    assert "above the smallest cell (0.0114) [%]" in cbar.get_ylabel()
+    assert cbar.get_ylim()[1] == pytest.approx(100 * (0.01172 / 0.0114 - 1))
+    wide = dict(table, e3=np.array([0.001, 0.01, 0.02, 0.04]))
+    F.heatmap(wide, "e3", "L2", "M2", tmp_path / "h2.png")
+    assert "above the smallest" not in figs[-1].axes[1].get_ylabel()
+    v = np.linspace(28.0, 76.0, 16)
+    edges = RF._bins(v, 50.0)
+    assert np.any(np.isclose(edges, 50.0)) and 10 <= len(edges) - 1 <= 41
+    fig, ax = plt.subplots()
+    note = RF._marks(ax, np.array([17.2, 18.8]), None, 30.0, "A")
+    assert "drive limit 30 A (right of the axis" in note and not ax.lines
+    note = RF._marks(ax, v, 50.0, None, "µrad")
+    assert f"{int((v <= 50).sum())} of 16 within" in note and len(ax.lines) == 1
+    plt.close(fig)

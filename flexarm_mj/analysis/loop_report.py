@@ -298,34 +298,63 @@ def poles_figure(r: LoopAnalysis):
     return fig
 
 
-def robustness_figure(rows: list[dict], title: str = ""):
+#: The smallest y-span of a robustness panel [dB for gain, deg for phase]: a 0.2° change drawn over
+#: the full height would read as a large one.
+MIN_SPAN = {"gain": 6.0, "phase": 20.0}
+
+
+def robustness_figure(rows: list[dict], title: str = "", targets: LoopTargets = LAB_TARGETS):
     """The rows of :func:`~.loop_robustness.robustness`: per motor, the upper gain margin [dB] and the
-    phase margin [deg] against each parameter's factor (one line per parameter; a point the
-    perturbed loop has no analysis for, or an unstable one, is left out)."""
+    phase margin [deg] against each parameter's factor (one line per parameter, each its own marker
+    and dash so that lines on top of each other still show; a point the perturbed loop has no
+    analysis for, or an unstable one, is left out). The y-axis comes from the data, at least
+    :data:`MIN_SPAN` tall; the target (``targets``) is a red line when it falls inside, else the
+    panel's title says where it lies. The legend sits below the panels, outside the data."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, len(LOOPS), figsize=(11, 6.5), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(2, len(LOOPS), figsize=(11, 7.0), sharex=True, squeeze=False)
     params = list(dict.fromkeys(r["parameter"] for r in rows))
+    styles = [("o", "-", 9), ("s", "--", 7), ("^", ":", 6), ("D", "-.", 5), ("v", (0, (5, 1)), 5)]
     for j, loop in enumerate(LOOPS):
-        for p in params:
+        data = {0: [], 1: []}
+        for k, p in enumerate(params):
             pts = [r for r in rows if r["parameter"] == p and "error" not in r and r["stable"]]
             f = [r["factor"] for r in pts]
-            gm = [r["margins"][loop]["gain_db"][1] for r in pts]
-            pm = [r["margins"][loop]["phase_deg"] for r in pts]
-            axes[0, j].plot(f, np.where(np.isfinite(gm), gm, np.nan), "o-", label=p)
-            axes[1, j].plot(f, pm, "o-", label=p)
-        axes[0, j].set_title(f"{loop}: upper gain margin")
-        axes[1, j].set_title(f"{loop}: phase margin")
-        axes[0, j].set_ylabel("gain margin [dB]")
-        axes[1, j].set_ylabel("phase margin [deg]")
-        axes[1, j].set_xlabel("parameter / nominal [-]")
-        for ax in axes[:, j]:
+            gm = np.array([r["margins"][loop]["gain_db"][1] for r in pts], float)
+            pm = np.array([r["margins"][loop]["phase_deg"] for r in pts], float)
+            mk, ls, ms = styles[k % len(styles)]
+            for i, v in ((0, np.where(np.isfinite(gm), gm, np.nan)), (1, pm)):
+                axes[i, j].plot(f, v, marker=mk, ls=ls, ms=ms, lw=1.6, mfc="none" if k else None, label=p,
+                                zorder=3 + k)      # the hollow, dashed ones over the filled first
+                data[i] += [x for x in v if np.isfinite(x)]
+        for i, (kind, name, unit, target) in enumerate((("gain", "upper gain margin", "dB", targets.gain_margin_db),
+                                                        ("phase", "phase margin", "deg", targets.phase_margin_deg))):
+            ax = axes[i, j]
+            note = ""
+            if data[i]:
+                lo, hi = min(data[i]), max(data[i])
+                mid, half = 0.5 * (lo + hi), max(0.5 * (hi - lo) * 1.15, 0.5 * MIN_SPAN[kind])
+                ax.set_ylim(mid - half, mid + half)
+                if mid - half <= target <= mid + half:
+                    ax.axhline(target, color="C3", lw=1.2, ls=(0, (6, 3)), label="target")
+                else:
+                    note = f" (target ≥ {target:g} {unit}: {'above' if target > mid else 'below'} the axis)"
+            ax.set_title(f"{loop}: {name}{note}", fontsize=9)
+            ax.set_ylabel(f"{name} [{unit}]")
             ax.axvline(1.0, color="0.6", lw=0.8)
             ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8)
+        axes[1, j].set_xlabel("parameter / nominal [-]")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    for ax in axes.flat:      # the target line, wherever it was drawn
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, [f"margin with {lab} varied" if lab in params else f"the lab design's {lab}" for lab in labels],
+               loc="lower center", ncol=len(labels), fontsize=9, frameon=False)
     fig.suptitle(title or "Margins as one parameter varies (the controller on its nominal design)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     return fig

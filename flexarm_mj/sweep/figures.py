@@ -13,7 +13,13 @@ from flexarm_mj.sweep.keys import METRICS
 from flexarm_mj.sweep.table import read_table
 from flexarm_mj.sweep.units import UNITS, label
 
-__all__ = ["UNITS", "label", "metric_label", "cell_values", "heatmap", "histogram", "write_figures", "compare_heatmaps"]
+__all__ = ["UNITS", "label", "metric_label", "cell_values", "heatmap", "histogram", "write_figures", "compare_heatmaps",
+           "RELATIVE_SPREAD"]
+
+#: A heatmap whose cells span less than this fraction of their largest value is coloured by the
+#: deviation from the smallest cell [%] (each cell still prints its value): on an absolute scale
+#: from 0 the cells would look alike, on one from min to max a 3 % spread would look like a factor.
+RELATIVE_SPREAD = 0.2
 
 def metric_label(metric: str, absolute: bool = False) -> str:
     """Label of a metric column with its unit, e.g. ``"|e3| (θ2) [rad]"``."""
@@ -69,9 +75,11 @@ def heatmap(table: dict, metric: str, x: str, y: str, path, title: str = ""):
     xs, ys, vals, failed = cell_values(table, metric, x, y)
     fin = vals[np.isfinite(vals)]
     log = fin.size and fin.min() > 0 and fin.max() / fin.min() > 30
+    relative = bool(fin.size and fin.min() > 0 and not log and (fin.max() - fin.min()) < RELATIVE_SPREAD * fin.max())
     fig, ax = plt.subplots(figsize=(6.4, 5.0), constrained_layout=True)
     norm = LogNorm(fin.min(), fin.max()) if log else None
-    im = ax.imshow(vals, origin="lower", aspect="auto", norm=norm, cmap="viridis",
+    shown = 100.0 * (vals / fin.min() - 1.0) if relative else vals
+    im = ax.imshow(shown, origin="lower", aspect="auto", norm=norm, cmap="viridis",
                    extent=(-0.5, xs.size - 0.5, -0.5, ys.size - 0.5))
     for j, i in zip(*np.nonzero(~np.isfinite(vals))):  # no ok run in the cell
         ax.add_patch(plt.Rectangle((i - 0.5, j - 0.5), 1, 1, fill=False, hatch="xx", edgecolor="red", lw=0))
@@ -79,15 +87,19 @@ def heatmap(table: dict, metric: str, x: str, y: str, path, title: str = ""):
         for j in range(ys.size):
             for i in range(xs.size):
                 if np.isfinite(vals[j, i]):
-                    shade = im.norm(vals[j, i])
-                    ax.text(i, j, f"{vals[j, i]:.3g}" + (f"\n{failed[j, i]} failed" if failed[j, i] else ""),
+                    shade = im.norm(shown[j, i])
+                    rel = f"\n+{shown[j, i]:.1f} %" if relative else ""
+                    ax.text(i, j, f"{vals[j, i]:.4g}{rel}" + (f"\n{failed[j, i]} failed" if failed[j, i] else ""),
                             ha="center", va="center", fontsize=7, color="k" if shade > 0.6 else "w")
     step = max(1, xs.size // 10), max(1, ys.size // 10)
     ax.set_xticks(range(0, xs.size, step[0]), [f"{v:.3g}" for v in xs[::step[0]]])
     ax.set_yticks(range(0, ys.size, step[1]), [f"{v:.3g}" for v in ys[::step[1]]])
     ax.set_xlabel(label(x))
     ax.set_ylabel(label(y))
-    fig.colorbar(im, ax=ax, label=metric_label(metric, absolute=True) + ", worst run of the cell")
+    what = metric_label(metric, absolute=True) + ", worst run of the cell"
+    if relative:       # the spread is small: the colour is the deviation from the smallest cell
+        what = f"above the smallest cell ({fin.min():.4g}) [%]\n" + what
+    fig.colorbar(im, ax=ax, label=what)
     n_fail, n_empty = int(failed.sum()), int((~np.isfinite(vals)).sum())
     per = np.array([[int(((table[x] == xv) & (table[y] == yv)).sum()) for xv in xs] for yv in ys])
     per_cell = f"{per.min()}" if per.min() == per.max() else f"{per.min()}–{per.max()}"
@@ -110,15 +122,17 @@ def histogram(table: dict, metric: str, path, by: str | None = None, title: str 
     groups = [(None, ok)]
     if by is not None and 1 < np.unique(table[by]).size <= 6:
         groups = [(g, ok & (table[by] == g)) for g in np.unique(table[by])]
-    bins = np.histogram_bin_edges(v[ok], bins=min(40, max(5, int(np.sqrt(ok.sum()))))) if ok.any() else 10
-    for g, sel in groups:
-        ax.hist(v[sel], bins=bins, histtype="step" if g is not None else "stepfilled", lw=1.5,
-                alpha=1.0 if g is not None else 0.7, label=f"{by} = {g:.3g} {UNITS.get(by, '')}".rstrip() if g is not None else None)
-    if groups[0][0] is not None:
-        ax.legend(fontsize=8)
+    bins = np.histogram_bin_edges(v[ok], bins=min(40, max(8, int(np.sqrt(ok.sum()))))) if ok.any() else 10
+    if groups[0][0] is None:
+        ax.hist(v[ok], bins=bins, histtype="stepfilled", alpha=0.7)
+    else:      # side-by-side bars, one colour per group: no outline hides under another
+        ax.hist([v[sel] for _, sel in groups], bins=bins, histtype="bar", rwidth=0.9,
+                label=[f"{by} = {g:.3g} {UNITS.get(by, '')}".rstrip() + f" ({int(sel.sum())} runs)" for g, sel in groups])
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)   # outside the bars
     ax.set_xlabel(metric_label(metric))
     ax.set_ylabel("runs [count]")
     ax.yaxis.set_major_locator(plt.MaxNLocator(integer=True))     # counts are whole numbers
+    ax.xaxis.set_major_locator(plt.MaxNLocator(5))                # tick labels that do not touch
     bad = int((~ok).sum())
     ax.set_title((title + "\n" if title else "") + f"{int(ok.sum())} ok runs" + (f", {bad} failed (not shown)"
                                                                                   if bad else ""), fontsize=9)

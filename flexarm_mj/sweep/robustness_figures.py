@@ -2,9 +2,12 @@
 CDFs of max |e1|, |e3| over the window and of the peak |i|, |V| per motor, over the ok runs.
 
 Errors are drawn in µrad (the link errors of the lab controller are a few encoder counts,
-2π/2¹⁸ = 24 µrad each). A requirement is a dashed line; a drive limit is a dotted line when it lies
-within twice the largest value (else the panel's title states it), so that a 30 A limit does not
-squash a histogram of 2 A peaks to one bar.
+2π/2¹⁸ = 24 µrad each). The axes come from the data: a requirement (red, dashed) or a drive limit
+(black, dotted) is drawn when it lies within :data:`NEAR` of the data's span beyond the largest
+value, else the panel's title states it and where it lies, so that a 30 A limit does not squash a
+histogram of 16–18 A peaks to a hairline. The titles say what the lines are (no legend over the
+bars) and how many runs are within the requirement; the histogram's bins have an edge on the
+requirement, so that the bars left of it count the runs that pass.
 """
 
 from __future__ import annotations
@@ -21,6 +24,9 @@ __all__ = ["HISTOGRAMS", "ECDF", "histograms", "ecdfs", "write_robustness_figure
 #: File names of the two figures in the sweep's folder.
 HISTOGRAMS, ECDF = "robustness_histograms.png", "robustness_ecdf.png"
 _SCALE = {"rad": (1e6, "µrad")}
+#: A requirement or limit more than this many data spans beyond the largest value is named in the
+#: title instead of drawn (it would set the scale).
+NEAR = 0.5
 
 
 def _panels(table: dict, spec):
@@ -48,16 +54,41 @@ def _title(spec, n_ok: int, n: int) -> str:
             f"{spec.window[0]:g}–{spec.window[1]:g} s\ndrawn: {'; '.join(d['draws'])}\n{d['noise']}; {d['design']}")
 
 
+def _near(v, x) -> bool:
+    span = max(float(v.max() - v.min()), 1e-12 * abs(float(v.max())))
+    return x <= v.max() + NEAR * span
+
+
 def _marks(ax, v, r, lim, unit) -> str:
-    """Draw the requirement and a near drive limit; return the title's note of a far limit."""
+    """Draw the requirement and the drive limit when near the data; return the title's note of each."""
+    notes = []
     if r is not None:
-        ax.axvline(r, color="C3", ls="--", lw=1.2, label=f"requirement {r:.3g} {unit}")
-    if lim is None:
-        return ""
-    if lim <= 2.0 * (v.max() if v.size else 0.0):
-        ax.axvline(lim, color="k", ls=":", lw=1.2, label=f"drive limit {lim:.3g} {unit}")
-        return ""
-    return f"; drive limit {lim:.3g} {unit}"
+        within = int((v <= r).sum())
+        if _near(v, r):
+            ax.axvline(r, color="C3", ls="--", lw=1.4)
+            notes.append(f"red dashed: requirement {r:.3g} {unit}, {within} of {v.size} within")
+        else:
+            notes.append(f"requirement {r:.3g} {unit} (right of the axis): {within} of {v.size} within")
+    if lim is not None:
+        if _near(v, lim):
+            ax.axvline(lim, color="k", ls=":", lw=1.4)
+            notes.append(f"dotted: drive limit {lim:.3g} {unit}")
+        else:
+            notes.append(f"drive limit {lim:.3g} {unit} (right of the axis; max {100 * v.max() / lim:.0f} % of it)")
+    return ("\n" + "; ".join(notes)) if notes else ""
+
+
+def _bins(v, r):
+    """Histogram edges: 10–40 bins over the data, with an edge on the requirement ``r`` when it is inside."""
+    nb = min(40, max(10, int(np.sqrt(v.size))))
+    lo, hi = float(v.min()), float(v.max())
+    if hi <= lo:
+        return nb
+    w = (hi - lo) / nb
+    if r is not None and lo < r < hi:
+        k0 = np.floor((lo - r) / w)
+        return r + w * np.arange(k0, np.ceil((hi - r) / w) + 1)
+    return np.linspace(lo, hi, nb + 1)
 
 
 def _figure(table: dict, spec, path, kind: str) -> Path:
@@ -76,7 +107,7 @@ def _figure(table: dict, spec, path, kind: str) -> Path:
             ax.set_yticks([])
             continue
         if kind == "hist":
-            ax.hist(v, bins=min(40, max(5, int(np.sqrt(v.size)))), color="C0", alpha=0.8)
+            ax.hist(v, bins=_bins(v, r), color="C0", alpha=0.85, edgecolor="white", lw=0.5)
             ax.set_ylabel("runs [count]")
             ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         else:
@@ -86,10 +117,10 @@ def _figure(table: dict, spec, path, kind: str) -> Path:
             ax.set_ylim(0.0, 1.02)
             y = spec.requirements.get("yield")
             if y is not None and y < 1:
-                ax.axhline(y, color="0.5", lw=0.8, ls="-.", label=f"yield {y:.3g}")
+                ax.axhline(y, color="0.5", lw=0.8, ls="-.")
         note = _marks(ax, v, r, lim, unit)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7, loc="center right")
+        if kind != "hist" and y is not None and y < 1:
+            note += f"; grey: required yield {y:.3g}"
         ax.set_title(f"{col}: median {np.median(v):.3g}, max {v.max():.3g} {unit}{note}", fontsize=8)
     fig.suptitle(("Histograms" if kind == "hist" else "Empirical CDFs") + " — " + _title(spec, n_ok, n),
                  fontsize=9)
