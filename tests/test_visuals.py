@@ -433,3 +433,32 @@ def test_overlays_print_small_link_errors_in_microrad(case3_runs):
     _, (c3, _) = case3_runs                      # e3 = −θ2 is large in case 3, but it is no error
     m = (c3.t >= 0.75 * c3.t[-1])
     assert angle_unit(c3) == (("µrad", 1e6) if np.abs(c3.error[m, 0]).max() < 1e-3 else ("rad", 1.0))
+
+
+def test_a_link_error_transient_beyond_the_panel_is_marked_clipped():
+    """The µrad panel's range is the steady band; a start-up peak beyond it is named in the panel's
+    title (at its start: a narrow panel cuts the end), and not when the peak fits."""
+    import rerun.blueprint as rrb  # noqa: F401
+
+    from flexarm_mj.visuals.rerun_blueprint import axis_range, blueprint
+
+    def title(peak):
+        band = {"e": 0.03, "i": (-18.0, 16.0), "v": 0.1, "s": (0.0, 1.0), "window": (15.0, 20.0), "t_end": 20.0,
+                "split": True, "links": (0, 2), "el": 25.0, "em": (-0.03, 0.03), "el_peak": peak, "count_urad": 24.0}
+        bp = blueprint(["lab"], with_video=False, engines=["analytic"], bands={"lab": band}, window=(15.0, 20.0))
+        return next(n for n in _view_names(bp) if "link errors" in n)
+
+    top = max(abs(v) for v in axis_range(-25.0, 25.0))
+    assert "link errors, start clipped (to 168 µrad) e1 blue" in title(168.0)
+    assert "clipped" not in title(0.9 * top)
+
+
+def _view_names(obj, depth: int = 0) -> list[str]:
+    """The names of a blueprint's containers and views, walked from the object tree."""
+    out = [obj.name] if isinstance(getattr(obj, "name", None), str) else []
+    for attr in ("root_container", "contents"):
+        c = getattr(obj, attr, None)
+        for x in (c if isinstance(c, (list, tuple)) else [c] if c is not None and not isinstance(c, str) else []):
+            if depth < 12:
+                out += _view_names(x, depth + 1)
+    return out

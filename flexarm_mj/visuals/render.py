@@ -4,7 +4,7 @@ The default frame (1280 × 720) is two views side by side: the whole arm (camera
 scene.xml) and a close-up that follows the elbow (camera ``elbow_closeup`` of the arm file, MuJoCo
 ``mode="track"``), so that the short unbalanced link 2 (L2 = 0.05 m in case 2) fills half the
 picture. An overlay gives the case, controller, time and the live errors e1, e3. The yellow
-markers on the rotors turn with θM1, θM2. The MP4 is AV1 (``libaom-av1`` of the ffmpeg that
+markers on the rotors turn with θM1, θM2; a line at the foot of each frame says so (:data:`ROTOR_KEY`). The MP4 is AV1 (``libaom-av1`` of the ffmpeg that
 imageio-ffmpeg ships), which the Rerun viewer decodes by itself (it decodes H.264 only through a
 system ffmpeg).
 """
@@ -23,7 +23,7 @@ from flexarm_mj.model.result import SimResult
 from flexarm_mj.visuals.rerun_log import voltage_motors
 from flexarm_mj.model.statemap import StateMap
 
-__all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT", "CODECS", "CLOSEUP_CAMERA", "overlay", "overlay_lines",
+__all__ = ["RenderUnavailable", "render_run", "frame_times", "GL_HINT", "CODECS", "CLOSEUP_CAMERA", "overlay", "overlay_lines", "ROTOR_KEY",
            "angle_unit", "format_angle", "MICRO_BELOW"]
 
 GL_HINT = "set MUJOCO_GL=egl (software EGL) before starting Python"
@@ -95,6 +95,10 @@ def format_angle(value: float, unit: tuple[str, float]) -> str:
     """``value`` [rad] in ``unit`` (of :func:`angle_unit`): ``"+8.5 µrad"`` or ``"+0.0155 rad"``."""
     name, scale = unit
     return f"{value * scale:+.1f} {name}" if scale != 1.0 else f"{value:+.4f} {name}"
+
+
+#: The key to the yellow bars, at the foot of every frame (they are not part of the arm's links).
+ROTOR_KEY = "yellow bars: the motor rotors (they turn with the motor angles)"
 
 
 def overlay_lines(result: SimResult, t: float) -> list[str]:
@@ -241,6 +245,7 @@ def render_run(result: SimResult, mp4: str | os.PathLike, png: str | os.PathLike
                             ren.scene.flags[f] = v
                         frame[:, x0:x1] = ren.render()
                     out = overlay(frame, overlay_lines(result, t), size=18)
+                    out = overlay(out, [ROTOR_KEY], xy=(10, height - 30), size=16)
                     if len(views) > 1:
                         out = overlay(out, [f"close-up: elbow, link 2 (L2 = {result.params.L2:g} m, "
                                             f"M2 = {result.params.M2:g} kg)"], xy=(views[1][1] + 10, 8), size=18)

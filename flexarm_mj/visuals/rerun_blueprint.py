@@ -89,9 +89,13 @@ def _controller_tab(c: str, engines: list[str], with_video: bool, band: dict, wi
         links, motors_e = pe[:len(pe) // 2], pe[len(pe) // 2:]
         count = band.get("count_urad")
         unit = f"[µrad], 1 count {count:.3g} µrad" if count else "[µrad]"
+        el_axis, clipped = rng(band.get("el")), ""
+        peak = band.get("el_peak")
+        if el_axis is not None and peak is not None and peak > max(abs(v) for v in axis_range(-band["el"], band["el"])):
+            clipped = f", start clipped (to {peak:.3g} µrad)"      # first: a narrow panel cuts its title's end
         first = rrb.Horizontal(
-            plot(f"link errors {colour_key(links, [hue[k] for k in links])} {unit}",
-                 paths("errors_urad", links) + box("el"), rng(band.get("el"))),
+            plot(f"link errors{clipped} {colour_key(links, [hue[k] for k in links])} {unit}",
+                 paths("errors_urad", links) + box("el"), el_axis),
             plot(f"{colour_key(motors_e, [hue[k] for k in motors_e])} [rad]: spring deflection",
                  paths("errors", motors_e) + box("em"), rng(band.get("em"))),
             column_shares=[1, 1])

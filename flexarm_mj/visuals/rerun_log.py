@@ -339,7 +339,8 @@ def write_recording(path: str | os.PathLike, results: list[SimResult], videos: d
         em = steady_band(rs, lambda r: r.error[:, motor_side], window)
         if 0 < el < SPLIT_RATIO * em:          # the link errors get their own µrad panel
             b.update(split=True, links=tuple(links), el=el * DIFF_SCALE,
-                     em=steady_range(rs, lambda r: r.error[:, motor_side], window))
+                     em=steady_range(rs, lambda r: r.error[:, motor_side], window),
+                     el_peak=float(max(np.abs(r.error[:, links]).max() for r in rs)) * DIFF_SCALE)
             counts = (rs[0].info.get("sensors") or {}).get("counts")
             if counts:
                 b["count_urad"] = 2 * np.pi / counts * DIFF_SCALE
