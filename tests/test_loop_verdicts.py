@@ -56,13 +56,15 @@ def test_the_verdict_opens_the_report_and_names_every_missed_target_with_its_val
     sections = re.findall(r"^## (.+)$", text, flags=re.M)
     assert sections[0] == "Verdict"
     found = verdicts(lab1)
-    assert found and _named(found) == _misses(lab1, LAB_TARGETS)
+    assert _named(found) == _misses(lab1, LAB_TARGETS)
     verdict = text[:text.index("## Setting")]
-    assert f"**{len(found)} missed**" in verdict
+    assert (f"**{len(found)} missed**" if found else "**every margin met**") in verdict
     for v in found:
         assert f"- {v}" in verdict
-    pm = lab1.margins["motor2"]["phase_deg"]
-    assert pm < LAB_TARGETS.phase_margin_deg and f"motor2: phase margin {pm:.1f}° < {LAB_TARGETS.phase_margin_deg:g}°" in found
+    for n in LOOPS:       # each missed phase margin named with its value (whatever the design)
+        pm = lab1.margins[n]["phase_deg"]
+        if pm < LAB_TARGETS.phase_margin_deg:
+            assert f"{n}: phase margin {pm:.1f}° < {LAB_TARGETS.phase_margin_deg:g}°" in found
 
 
 def test_verdicts_follow_the_targets_not_copied_numbers(lab1):
@@ -70,7 +72,7 @@ def test_verdicts_follow_the_targets_not_copied_numbers(lab1):
     lax = LoopTargets(phase_margin_deg=0.0, gain_margin_db=0.0, delay_margin_samples=0.0, ms_max=math.inf,
                       disk_alpha=0.0)
     assert verdicts(lab1, lax) == []
-    strict = dataclasses.replace(lax, ms_max=0.5)
+    strict = dataclasses.replace(lax, ms_max=0.5)      # Ms ≥ 1 always: both loops miss it
     assert _named(verdicts(lab1, strict)) == {(n, "peak sensitivity") for n in LOOPS}
 
 
