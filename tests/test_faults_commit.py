@@ -23,6 +23,11 @@ from flexarm_mj.sweep import parse_spec
 
 from test_faults import NOWHERE, SPEC_A, _stored_sweep, files_in, one_line
 
+
+def one_error_line(err: str) -> bool:
+    """One error line once the progress lines (``identify: …``, ``analyze: …``) are set aside."""
+    return one_line("\n".join(line for line in err.splitlines() if not line.startswith(("identify: ", "analyze: "))))
+
 DATA = Path(__file__).parent / "data"
 QUICK_LOG = DATA / "ident_case2_mujoco_1s.csv"
 QUICK_ARGS = ["--free", "ks,bs,ka", "--window", "0.2"]
@@ -130,7 +135,7 @@ def test_identify_signal_or_full_disk_between_files_keeps_the_earlier_set(tmp_pa
     monkeypatch.setattr(IdentResult, "figure", figure)
     code, cap = _identify(out, capsys, known)
     assert code == (130 if fault == "sigint" else 2), cap.err
-    assert one_line(cap.err)
+    assert one_error_line(cap.err)
     if fault == "enospc":
         assert str(out) in cap.err and "No space left" in cap.err      # the folder named, not a temporary
     assert _snapshot(out) == earlier_identification and _no_temporaries(out)
@@ -178,7 +183,7 @@ def test_analyze_signal_or_full_disk_between_files_writes_nothing(tmp_path, monk
     monkeypatch.setattr(fileio, "save_figure", save_figure)
     code = analyze.main(["case1", "--controller", "pd", "--no-robustness", "--out", str(out)])
     err = capsys.readouterr().err
-    assert code == (130 if fault == "sigint" else 2) and one_line(err), err
+    assert code == (130 if fault == "sigint" else 2) and one_error_line(err), err
     assert _snapshot(out) == earlier and _no_temporaries(out)
 
 
@@ -311,14 +316,14 @@ def test_cause4_lost_points_are_exit_3_with_no_report(tmp_path, monkeypatch, cap
     spec = tmp_path / "spec.toml"
     spec.write_text('case = "case1"\ncontroller = "pd"\nduration = 0.5\n[grid]\nL2 = [0.05, 0.1]\nM2 = [1, 2]\n')
     out = tmp_path / "s"
-    code = cli.main([str(spec), "--out", str(out), "--quiet"])
+    code = cli.main([str(spec), "--out", str(out), "--quiet", "--workers", "1"])    # the Dask path
     err = capsys.readouterr().err
     assert code == fm.errors.EXIT_CODES["incomplete"] == 3, err
     assert one_line(err) and "1 of 4 point(s) were not computed" in err and "--resume" in err
     assert sorted(p.name for p in out.iterdir()) == [RESULTS, "spec.json"]      # no figure, no report
     # resumed with every point computed: exit 0, the figures committed with the table
     _stand_in(monkeypatch, 1, [{"status": "ok", "message": ""}])
-    assert cli.main([str(spec), "--out", str(out), "--quiet", "--resume"]) == 0, capsys.readouterr().err
+    assert cli.main([str(spec), "--out", str(out), "--quiet", "--resume", "--workers", "1"]) == 0, capsys.readouterr().err
     assert any(p.name.endswith(".png") for p in out.iterdir())
 
 
@@ -477,7 +482,7 @@ def test_cause6_record_on_a_full_disk_names_the_file_and_leaves_no_folder(tmp_pa
     out = tmp_path / "new" / "deeper" / "log.csv"
     assert main(["--record", "case1", "--duration", "0.1", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert one_line(err) and "No space left" in err and str(out) in err and TMP_PREFIX not in err, err
+    assert one_error_line(err) and "No space left" in err and str(out) in err and TMP_PREFIX not in err, err
     assert not (tmp_path / "new").exists()
 
 

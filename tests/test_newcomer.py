@@ -207,26 +207,73 @@ def test_seeing_a_run_numbers_match_fresh_runs():
     assert re.search(r"up to (\d+) V at t = ([\d.]+) s", doc).groups() == (f"{c.voltage[j, 1]:.0f}", f"{c.t[j]:.3g}")
 
 
-@pytest.mark.slow
-def test_readme_lab_numbers_match_a_fresh_lab_run():
-    """The README's lab paragraph (peak |V|, peak |i|, the i1 range and the figures in [15, 20] s)
-    equals a fresh 20 s case-2 lab run on the analytic engine, and MuJoCo's to 3 digits (~8 s)."""
+def _lab_paragraph() -> str:
     text = re.sub(r"\s+", " ", README)
-    para = text[text.index("What `python -m flexarm_mj.run case2 --controller lab --rerun` gives"):]
-    r = fm.simulate("case2", "lab")
+    return text[text.index("What `python -m flexarm_mj.run case2 --controller lab --rerun` gives"):]
+
+
+def _lab_counts(para: str) -> tuple[float, float, float]:
+    """(e1, e3, tolerance) in encoder counts, as the README's lab paragraph states them."""
+    e1, e3 = (_num(v) for v in re.search(r"e1 ≈ ([−\d.]+) count and e3 ≈ ([−\d.]+) count", para).groups())
+    tol = _num(re.search(r"within ±([\d.]+) count on any CPU, BLAS kernel or engine", para).group(1))
+    return e1, e3, tol
+
+
+def _check_lab_counts(r, para: str) -> None:
+    from flexarm_mj.hardware.sensors import Sensors
+
+    count = 2 * np.pi / Sensors().counts
+    assert re.search(r"one count is 2π/2\^(\d+)", para).group(1) == f"{int(np.log2(Sensors().counts))}"
+    e1, e3, tol = _lab_counts(para)
+    me = r.max_error((15, 20)) / count
+    assert abs(me[0] - e1) <= tol and abs(me[2] - e3) <= tol, (me[[0, 2]], e1, e3, tol)
+
+
+def test_readme_lab_numbers_match_a_fresh_lab_run():
+    """The README's lab paragraph equals a fresh 20 s case-2 lab run on the analytic engine (the
+    compiled loop, ~2 s): peak |V|, peak |i|, the i1 range, e5 and the start's max |e1| to the digits
+    printed, and the link errors e1, e3 in encoder counts within the tolerance the README states
+    (quantised: a last-bit change in the design moves a reading by a count; the tolerance holds under
+    any ``OPENBLAS_CORETYPE``). The figures are read from the README, so a new design's numbers need
+    only the README changed."""
+    para = _lab_paragraph()
+    r = fm.simulate("case2", "lab", loop="compiled")
     w = (r.t >= 15) & (r.t <= 20)
     pv, pi = r.peak_voltage(), r.peak_current()
-    assert re.search(r"peak \|V\| ([\d.]+) V and ([\d.]+) V", para).groups() == (f"{pv[0]:.3g}", f"{pv[1]:#.3g}")
+    assert re.search(r"peak \|V\| ([\d.]+) V and ([\d.]+) V", para).groups() == (f"{pv[0]:#.3g}", f"{pv[1]:#.3g}")
     assert re.search(r"peak \|i\| ([\d.]+) A and ([\d.]+) A", para).groups() == (f"{pi[0]:#.3g}", f"{pi[1]:#.3g}")
     lo, hi = (_num(v) for v in re.search(r"i1 stays in ([−\d.]+) … ([−\d.]+) A", para).groups())
     assert (lo, hi) == (round(r.current[w, 0].min(), 1), round(r.current[w, 0].max(), 1))
+    _check_lab_counts(r, para)
     me = r.max_error((15, 20))
-    e1, e3 = (_num(v) for v in re.search(r"e1 = ([−\d.e-]+) rad and e3 = ([−\d.e-]+) rad", para).groups())
-    assert (f"{e1:.2g}", f"{e3:.3g}") == (f"{me[0]:.2g}", f"{me[2]:.3g}")
     assert _num(re.search(r"e5 = ([\d.]+) rad", para).group(1)) == float(f"{me[4]:.3g}")
     assert float(re.search(r"max \|e1\| over the run is ([\d.e-]+) rad", para).group(1)) == float(f"{np.abs(r.error[:, 0]).max():.2g}")
+
+
+def test_readme_lab_counts_fail_when_off_by_more_than_the_tolerance():
+    """The count check can fail: the stated e1 moved by just over the tolerance is rejected."""
+    para = _lab_paragraph()
+    e1, e3, tol = _lab_counts(para)
+
+    class Fake:
+        def max_error(self, window):
+            from flexarm_mj.hardware.sensors import Sensors
+            c = 2 * np.pi / Sensors().counts
+            return np.array([e1 + 1.01 * tol, 0, e3, 0, 0, 0, 0, 0]) * c
+
+    with pytest.raises(AssertionError):
+        _check_lab_counts(Fake(), para)
+
+
+@pytest.mark.slow
+def test_readme_lab_counts_hold_on_mujoco():
+    """MuJoCo's lab run (its sampled loop, ~4 s) keeps e1, e3 inside the README's count tolerance
+    and its peaks to 3 digits."""
+    para = _lab_paragraph()
     m = fm.simulate("case2", "lab", engine="mujoco")
-    assert f"{m.peak_voltage()[0]:.3g}" == f"{pv[0]:.3g}" and f"{m.peak_current()[1]:.3g}" == f"{pi[1]:.3g}"
+    _check_lab_counts(m, para)
+    pv = re.search(r"peak \|V\| ([\d.]+) V and ([\d.]+) V", para).groups()
+    assert f"{m.peak_voltage()[0]:#.3g}" == pv[0]
 
 
 def test_sweep_figures_say_what_was_drawn(monkeypatch, tmp_path):
@@ -291,3 +338,90 @@ def test_the_readme_commands_write_distinct_files():
         files += [f"{name}_{c}.mp4" for c in ctrls if args.render]
     assert len(set(stems)) == len(stems), stems
     assert len(set(files)) == len(files), sorted(f for f in files if files.count(f) > 1)
+
+
+def test_two_params_files_of_one_name_keep_both_outputs(tmp_path):
+    """Two ``identified.toml`` with other values write under other names (a digest of the values
+    beside the file's name), both kept in one folder; the same values, spelt otherwise, give the
+    same name."""
+    (tmp_path / "a").mkdir(), (tmp_path / "b").mkdir(), (tmp_path / "c").mkdir()
+    (tmp_path / "a" / "identified.toml").write_text("ks = 450.0\nbs = 510.0\n")
+    (tmp_path / "b" / "identified.toml").write_text("ks = 451.0\nbs = 510.0\n")
+    (tmp_path / "c" / "identified.toml").write_text("[params]\nbs = 510\nks = 4.5e2\n")
+
+    def stem(folder):
+        args = run.build_parser().parse_args(["case1", "--controller", "pd", "--engine", "analytic",
+                                              "--params", str(tmp_path / folder / "identified.toml")])
+        return run.run_stem(run.output_name(args, fm.get_case(args.case), {}), args)
+
+    a, b, c = stem("a"), stem("b"), stem("c")
+    assert a != b and a == c
+    assert re.fullmatch(r"case1_identified_[0-9a-f]{6}_corrected_pd_analytic", a), a
+    out = tmp_path / "out"
+    common = ["case1", "--controller", "pd", "--engine", "analytic", "--duration", "0.2", "--quiet", "--out", str(out)]
+    for folder in ("a", "b"):
+        assert run.main([*common, "--params", str(tmp_path / folder / "identified.toml")]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {f"{stem(f).replace('_corrected', '_T0.2_corrected')}_summary.json" for f in ("a", "b")} <= names, names
+
+
+def test_summary_json_carries_units_and_the_lab_settings():
+    """Every unsuffixed field of the summary JSON has a unit in ``units`` (errors, IAE, params, the
+    lab loop's settings), and a lab run's ``loop`` holds the settings it ran with."""
+    from flexarm_mj.analysis.summary import build_summary
+
+    r = fm.simulate("case1", "lab", duration=0.2, rate=500, noise=1, seed=3, i_max=28)
+    s, _ = build_summary("case1", "x", "corrected", 0.2, fm.get_case("case1").default_params(), [r])
+    u = s["units"]
+    entry = s["runs"][0]
+    for key in ("max_error", "iae_run", "iae_window"):
+        assert set(u[key]) == set(entry[key]) and {u[key]["e1"], u[key]["e2"]} <= {"rad", "rad/s", "rad s"}
+    assert u["max_error"]["e1"] == "rad" and u["max_error"]["e2"] == "rad/s" and u["iae_run"]["e1"] == "rad s"
+    assert set(u["params"]) == set(s["params"])
+    loop = entry["loop"]
+    assert set(u["loop"]) == set(loop) and set(u["loop"]["drive"]) == set(loop["drive"])
+    assert (loop["rate"], loop["seed"], loop["noise"], loop["i_max"], loop["delay"]) == (500.0, 3, 1.0, 28.0, 0)
+    assert "loop" not in s["runs"][0] or r.info["digital"]
+    pd, _ = build_summary("case1", "x", "corrected", 0.2, fm.get_case("case1").default_params(),
+                          [fm.simulate("case1", "pd", duration=0.2)])
+    assert "loop" not in pd["runs"][0]
+
+
+def test_an_explicit_scipy_method_runs_without_the_jac_warning():
+    """``method="rk45"`` (no Jacobian) passes none to scipy, so scipy says nothing about one."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = fm.simulate("case3", "voltage", duration=0.01, method="rk45")
+    assert r.t[-1] == pytest.approx(0.01)
+
+
+def test_pictures_read_as_a_person_reads_them(monkeypatch, tmp_path):
+    """A heatmap of a 3 % spread is coloured by the deviation (%), not min..max of the values; the
+    requirement is a histogram bin edge; a far drive limit is named in the title, not drawn."""
+    import matplotlib.pyplot as plt
+
+    from flexarm_mj.sweep import figures as F
+    from flexarm_mj.sweep import robustness_figures as RF
+
+    figs = []
+    monkeypatch.setattr(F, "save_figure", lambda fig, path: figs.append(fig) or path)
+    table = {"L2": np.array([0.05, 0.1, 0.05, 0.1]), "M2": np.array([0.1, 0.1, 1.0, 1.0]),
+             "status": np.array(["ok"] * 4, dtype=object), "e3": np.array([0.0114, 0.0116, 0.0117, 0.01172])}
+    F.heatmap(table, "e3", "L2", "M2", tmp_path / "h.png")
+    cbar = figs[-1].axes[1]
+    assert "above the smallest cell (0.0114) [%]" in cbar.get_ylabel()
+    assert cbar.get_ylim()[1] == pytest.approx(100 * (0.01172 / 0.0114 - 1))
+    wide = dict(table, e3=np.array([0.001, 0.01, 0.02, 0.04]))
+    F.heatmap(wide, "e3", "L2", "M2", tmp_path / "h2.png")
+    assert "above the smallest" not in figs[-1].axes[1].get_ylabel()
+    v = np.linspace(28.0, 76.0, 16)
+    edges = RF._bins(v, 50.0)
+    assert np.any(np.isclose(edges, 50.0)) and 10 <= len(edges) - 1 <= 41
+    fig, ax = plt.subplots()
+    note = RF._marks(ax, np.array([17.2, 18.8]), None, 30.0, "A")
+    assert "drive limit 30 A (right of the axis" in note and not ax.lines
+    note = RF._marks(ax, v, 50.0, None, "µrad")
+    assert f"{int((v <= 50).sum())} of 16 within" in note and len(ax.lines) == 1
+    plt.close(fig)

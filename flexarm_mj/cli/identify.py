@@ -127,6 +127,9 @@ def _record(args) -> int:
         _, created = prepare_out_dir(str(out.parent))
     except CliError as exc:
         raise CliError(f"--out {args.out!r}: {str(exc).replace('--out ', 'its folder ', 1)}") from None
+    if not args.quiet:
+        print(f"identify: recording {args.record} on {args.engine or 'mujoco'} (a closed-loop run, then the log)",
+              file=sys.stderr, flush=True)
     try:
         path = record_log(out, args.record, engine=args.engine or "mujoco", plant=plant, design=design,
                           duration=args.duration or 20.0, noise=1.0 if args.noise is None else args.noise,
@@ -173,9 +176,16 @@ def _identify(args) -> int:
         _say(args, note)
     out, created = prepare_out_dir(args.out)
     from flexarm_mj.model.fileio import staged_output
+    import time
 
+    t0 = time.perf_counter()
+
+    def progress(msg: str) -> None:
+        if not args.quiet:
+            print(f"identify: [{time.perf_counter() - t0:5.1f} s] {msg}", file=sys.stderr, flush=True)
     try:
-        res = identify(log, free, params0, **opts)
+        progress(f"fitting {', '.join(free)} to {args.log}")
+        res = identify(log, free, params0, progress=progress, **opts)
         with staged_output(out, OUTPUTS) as st:      # the one commit point: the files or none
             if res.adequate:                          # a misfit writes no loadable parameters
                 write_text(st.path("identified.toml"), res.to_toml())
