@@ -13,7 +13,7 @@ __all__ = ["CONTROLLERS", "LAB_OPTIONS", "PAPER_CASES"]
 
 PAPER_CASES = ("case1", "case2")
 #: Keyword options of ``make_controller("lab", ...)`` beyond the common ones.
-LAB_OPTIONS = ("rate", "i_max", "V_max", "encoder_counts", "noise", "seed", "start_time", "delay", "drive",
+LAB_OPTIONS = ("rate", "i_max", "V_max", "encoder_counts", "noise", "seed", "start_time", "delay", "structure", "drive",
                "margin", "start_pose", "motor", "velocity_cutoff")
 
 #: Built-in controller name → the descriptive fields of its :class:`flexarm_mj.control.Entry`.

@@ -48,8 +48,12 @@ from flexarm_mj.control.digital import DigitalLoop
 from flexarm_mj.control.flat import FlatTracking
 from flexarm_mj.control.lab_search import Budget, LabDesign, LoopModel, search_weight
 
-__all__ = ["Q0", "command_form", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "LabLaw",
+__all__ = ["Q0", "STRUCTURES", "command_form", "observer_form", "NUMPY_OPS", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "LabLaw",
            "CHECK_POSES", "MISMATCH"]
+
+#: The law's structures: "integral" (Kalman filter, link-error integrals, anti-windup;
+#: :mod:`.lab_observer`), the default, and "static" (the filtered-difference LQR of this module).
+STRUCTURES = ("integral", "static")
 
 #: Relative state weights of the lab LQR (scaled by w).
 Q0 = np.diag([1e5, 1.0, 1e5, 1.0, 1e3, 0.01, 1e3, 0.01])
@@ -168,10 +172,33 @@ def _zoh_model(params: ArmParams, period: float, delay: bool, pose=(np.pi / 3, n
 
 @functools.lru_cache(maxsize=32)
 def planned_design(params: ArmParams, reference, drive: DriveParams, sensors: Sensors, rate: float,
-                   delay: bool = False, margin: float = 0.1) -> tuple[Plan, LabDesign]:
-    """(:class:`Plan`, :func:`design_lab`) for hashable settings, cached (the report reuses designs)."""
+                   delay: bool = False, margin: float = 0.1, structure: str = "static"):
+    """(:class:`Plan`, the design) for hashable settings, cached (the report reuses designs):
+    :func:`design_lab` for ``structure="static"``, :func:`design_observer` for "integral"."""
     plan = Plan(reference, params)
+    if structure == "integral":
+        return plan, design_observer(params, plan, drive, sensors, rate, delay, margin)
     return plan, design_lab(params, plan, drive, sensors, rate, delay, margin)
+
+
+def _budget(plan, drive, h, margin, horizon):
+    t = np.arange(0.0, horizon + 0.5 * h, h) + 0.5 * h
+    xs, uff = plan.at(t)
+    return Budget(current=np.abs(uff), emf=drive.back_emf(np.abs(xs[:, [5, 7]])), R=drive.R, i_max=drive.i_max,
+                  V_max=drive.V_max, margin=margin, step_volts=drive.step_volts, hint=" (or a longer start_time)")
+
+
+def design_observer(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Sensors, rate: float,
+                    delay: bool = True, margin: float = 0.1, horizon: float = 20.0):
+    """The ``structure="integral"`` design (:func:`flexarm_mj.control.lab_observer.search`): the
+    targets of :data:`~flexarm_mj.control.targets.LAB_TARGETS` on the nominal model at the design
+    pose and at :data:`CHECK_POSES`, and at the corners of the ±20 % box on ks, bs, M2, ka, bv;
+    the drive budget of :func:`design_lab`. Arguments as :func:`design_lab`."""
+    from flexarm_mj.control.lab_observer import search
+
+    h = 1.0 / rate
+    budget = _budget(plan, drive, h, margin, horizon)
+    return search(params, Q0, h, drive, delay, sensors, budget, poses=CHECK_POSES[:-1])
 
 
 def design_lab(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Sensors, rate: float,
@@ -200,10 +227,7 @@ def design_lab(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Senso
         (i_max or V_max) and the value it would need.
     """
     h = 1.0 / rate
-    t = np.arange(0.0, horizon + 0.5 * h, h) + 0.5 * h
-    xs, uff = plan.at(t)
-    budget = Budget(current=np.abs(uff), emf=drive.back_emf(np.abs(xs[:, [5, 7]])), R=drive.R, i_max=drive.i_max,
-                    V_max=drive.V_max, margin=margin, step_volts=drive.step_volts, hint=" (or a longer start_time)")
+    budget = _budget(plan, drive, h, margin, horizon)
     budget.require()        # before the 18 models are built
     Ad, Bd = _zoh_model(params, h, delay)
     checks = [_zoh_model(params, h, delay, pose) for pose in CHECK_POSES]
@@ -228,6 +252,51 @@ def command_form(delay: bool, K, xs, uff, xhat, z, ns):
     return uff + nu, nu
 
 
+class _NumpyOps:
+    """The few CasADi operations :func:`observer_form` uses, on numpy arrays."""
+
+    mtimes = staticmethod(np.dot)
+    fmin = staticmethod(np.minimum)
+    fmax = staticmethod(np.maximum)
+
+
+#: :func:`observer_form`'s operations on numpy (the Python loop).
+NUMPY_OPS = _NumpyOps()
+
+
+def observer_form(Ac, Bc, Cc, Dc, Ew, i_max, xs, uff, xhat, z, ns):
+    """One sample of the ``structure="integral"`` law (:class:`~.lab_observer.Controller`): the
+    contract shared by the Python loop (``ns`` = :data:`NUMPY_OPS`) and the compiled loops (``ns`` =
+    casadi).
+
+    Parameters
+    ----------
+    Ac (nz, nz), Bc (nz, 8), Cc (2, nz), Dc (2, 8), Ew (nz, 2)
+        The controller's matrices.
+    i_max : float
+        The current limit [A] the delivered command is clipped to.
+    xs : (8,)
+        The plan x*(t_k) [rad, rad/s].
+    uff : (2,)
+        The held feedforward [A] (u* at mid-interval of the hold the command acts over).
+    xhat : (8,)
+        The measured state (only the four encoder angles are used: the rows of Bc, Dc on the
+        velocities are zero).
+    z : (nz,)
+        The controller state ζ_k: the estimator's prior deviation and the two link-error integrals.
+
+    Returns
+    -------
+    (i_cmd (2,) [A], ζ_{k+1} (nz,))
+        i_cmd = clip(u* + ν, ±i_max), ν = Cc ζ + Dc e, e = x* − x̂; ζ_{k+1} = Ac ζ + Bc e + Ew (ν̄ − ν).
+    """
+    e = xs - xhat
+    nu = ns.mtimes(Cc, z) + ns.mtimes(Dc, e)
+    i_cmd = ns.fmin(ns.fmax(uff + nu, -i_max), i_max)
+    z = ns.mtimes(Ac, z) + ns.mtimes(Bc, e) + ns.mtimes(Ew, i_cmd - uff - nu)
+    return i_cmd, z
+
+
 @dataclass
 class LabLaw(DigitalLoop):
     """The lab controller in the digital loop (see the module docstring).
@@ -238,6 +307,8 @@ class LabLaw(DigitalLoop):
     plan: Plan | None = None
     lab_design: LabDesign | None = None
     name: str = "lab"
+    #: "integral" (:mod:`.lab_observer`) or "static" (:func:`design_lab`), see :data:`STRUCTURES`.
+    structure: str = "static"
 
     def __post_init__(self):
         super().__post_init__()
@@ -287,16 +358,23 @@ class LabLaw(DigitalLoop):
         return xs, uff
 
     def initial_state(self) -> np.ndarray:
+        if self.structure == "integral":
+            return np.zeros(self.lab_design.controller.n_states)
         return np.zeros(2 if self.delay else 0)
 
     def setup(self) -> dict:
         out = super().setup()
         out["design"] = self.lab_design.summary()
+        out["structure"] = self.structure
         return out
 
     def command(self, k, t, xhat, run):
-        K = self.lab_design.K
         xs, uff = self.planned(k)
+        if self.structure == "integral":
+            c = self.lab_design.controller
+            i_cmd, run.z = observer_form(c.Ac, c.Bc, c.Cc, c.Dc, c.Ew, self.drive.i_max, xs, uff, xhat, run.z, NUMPY_OPS)
+            return i_cmd
+        K = self.lab_design.K
         if not self.delay:
             return uff + K @ (xs - xhat)
         # delay: the command computed now is applied over [t + h, t + 2h); run.z = held-current deviation

@@ -115,10 +115,16 @@ def _voltage(K, design, params, spec, reference, motor=None, **_):
 
 
 def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None, encoder_counts=DEFAULT_COUNTS,
-         noise=0.0, seed=0, start_time=3.0, delay=False, drive=None, design_params=None, margin=0.1,
-         start_pose=(0.0, 0.0, 0.0, 0.0), motor=None, velocity_cutoff=None, **_):
+         noise=0.0, seed=0, start_time=3.0, delay=None, drive=None, design_params=None, margin=0.1,
+         start_pose=(0.0, 0.0, 0.0, 0.0), motor=None, velocity_cutoff=None, structure=None, **_):
     """The lab controller (:mod:`flexarm_mj.control.lab`; case 3: :mod:`flexarm_mj.control.lab_case3`, motor 2
-    on the voltage source ``motor``): options in SI units (rate [Hz], limits [A], [V])."""
+    on the voltage source ``motor``): options in SI units (rate [Hz], limits [A], [V]).
+
+    ``structure``: "integral" (the default on cases 1 and 2: Kalman filter, link-error integrals,
+    :mod:`flexarm_mj.control.lab_observer`) or "static" (the filtered-difference LQR; case 3's only
+    structure). ``delay`` (one sample of computation delay): default True with "integral", False
+    with "static" (the static design as it was)."""
+    from flexarm_mj.control.lab import STRUCTURES
     from flexarm_mj.model.cases import BlendedReference, RegulateLink1Reference
 
     if reference is None:
@@ -129,7 +135,9 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
     drive = drive or DriveParams()
     changes = {k: v for k, v in (("i_max", i_max), ("V_max", V_max)) if v is not None}
     drive = drive.replace(**changes) if changes else drive
-    if isinstance(delay, bool) is False:
+    if structure is not None and structure not in STRUCTURES:
+        raise ParameterError(f"structure must be one of {', '.join(STRUCTURES)}, got {structure!r}")
+    if delay is not None and isinstance(delay, bool) is False:
         raise ParameterError(f"delay must be True or False, got {delay!r}")
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < 1:
         raise ParameterError(f"margin must be a number in [0, 1), got {margin!r}")
@@ -138,6 +146,9 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
         sensors = sensors.replace(velocity_cutoff=velocity_cutoff)
     ref = BlendedReference(reference, tuple(float(a) for a in start_pose), start_time)
     if isinstance(reference, RegulateLink1Reference):         # case 3: motor 2 is the voltage source
+        if structure == "integral":
+            raise ParameterError("structure 'integral' applies to cases 1 and 2 only (case 3's lab law is 'static')")
+        delay = bool(delay)
         if motor is not None and not isinstance(motor, DCMotorParams):
             raise ParameterError(f"motor must be a DCMotorParams, got {type(motor).__name__}")
         split = SplitDrive(drive, motor or DCMotorParams())
@@ -147,11 +158,13 @@ def _lab(K, design, params, spec, reference, rate=1000.0, i_max=None, V_max=None
                            params=design_params or params, lab_design=lab_design)
     if motor is not None:
         raise ParameterError("option 'motor' (motor 2's voltage source) applies to case3 only")
+    structure = structure or STRUCTURES[0]
+    delay = (structure == "integral") if delay is None else delay
     # the design does not depend on the noise seed: one cached design serves every seed
     plan, lab_design = planned_design(design_params or params, ref, drive, sensors.replace(seed=0), rate,
-                                      bool(delay), float(margin))
+                                      bool(delay), float(margin), structure)
     return LabLaw(law=None, reference=ref, rate=rate, drive=drive, sensors=sensors, delay=delay, plan=plan,
-                  lab_design=lab_design)
+                  lab_design=lab_design, structure=structure)
 
 
 _FACTORIES = {"pd": _pd, "pd_ff": _pd_ff, "pid_ff": _pid_ff, "gc": _gc, "flat": _flat, "voltage": _voltage,

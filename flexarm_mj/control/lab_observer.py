@@ -1,0 +1,371 @@
+"""The ``structure="integral"`` lab law: a steady-state Kalman filter, integrals of the link errors, an
+LQR on both, anti-windup at the current limit; and its design search with the loop targets as constraints.
+
+Why this structure: the filtered-difference law (``structure="static"``) compares a lagged velocity
+estimate with the plan and has no integral action, so a mismatch in ks, bs, M2, ka, bv, J or gravity
+leaves the nominal feedforward's error in place, and its high gains leave under 10° of phase margin.
+Here the controller estimates the deviation from the plan from the encoder readings alone, and
+integrates the *estimated* link errors (a filtered error, never a raw reading against the plan).
+
+The design model (:func:`design_model`) is the zero-order hold at the sample period of the arm
+linearised at a pose, with the drive's current loop (a first-order lag of ωc, when the drive
+simulates it) inside the hold and, with a one-sample computation delay, the held command as a state:
+ξ_{k+1} = A ξ_k + B ν_k, readings r_k = C ξ_k + η_k (the four encoder angles), ξ the deviation
+from the plan (x − x*, current deviation, held command).
+
+The law at sample k, with e_k = x*(t_k) − x̂_k (only its four angle entries are used, r_k = −e_k[POS])::
+
+    m_k     = p_k + L (r_k − C p_k)              # the filtered (a-posteriori) deviation
+    ν_k     = −Kx m_k − Kq q_k                    # the command's deviation from the feedforward
+    ν̄_k     = clip(u*_k + ν_k, ±i_max) − u*_k      # what the drive can deliver
+    p_{k+1} = A m_k + B ν̄_k                       # the estimator is fed the delivered command
+    q_{k+1} = q_k + h S m_k − β Kq⁻¹ (ν̄_k − ν_k)   # link-error integrals, back-calculated at the limit
+
+S picks the link angles θ1, θ2 of m. L is the steady-state (current-form) Kalman gain of the model
+with process noise ρ·B Bᵀ (an input disturbance: what a parameter mismatch looks like to the
+controller) and measurement noise q²/12 + (σq)² per encoder (quantisation plus the declared noise);
+[Kx, Kq] is the discrete LQR of the model augmented with the integrals, Q = w·blkdiag(Q0, held
+states 1e-6, Qi), R = I. In the linear form of :class:`Controller` the law is one map
+(ζ = [p, q], input e (8), output ν (2)), which is what the Python loop, the compiled loops and the
+loop analysis all run.
+
+The design search (:func:`search`): over a grid of (w, ρ), the largest w — then the largest ρ at it —
+whose loop meets every target of :data:`~flexarm_mj.control.targets.LAB_TARGETS` per motor (phase,
+gain on each finite side, delay in samples, Ms, disk α) on the nominal model at the design pose,
+at the other :data:`~flexarm_mj.control.lab.CHECK_POSES` and at the corners of the uncertainty box
+(:data:`BOX`: ±20 % on ks, bs, M2, ka, bv), and whose planned plus worst-case sensor-driven current
+and voltage fit the drive's limits (the same :class:`~flexarm_mj.control.lab_search.Budget` as the
+static design). No feasible point: :class:`~flexarm_mj.errors.ParameterError` naming the first
+target missed and the best value reached for it.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm, solve_discrete_are
+
+from flexarm_mj.control.digital import _impulse_sum
+from flexarm_mj.control.lab_search import HELD_WEIGHT, Budget
+from flexarm_mj.control.targets import LAB_TARGETS, LoopTargets
+from flexarm_mj.errors import DesignError, ParameterError
+from flexarm_mj.model import dynamics
+from flexarm_mj.control.design import linearize
+from flexarm_mj.names import POS
+
+__all__ = ["BOX", "BOX_FRACTION", "INTEGRAL_WEIGHT", "BACK_CALCULATION", "W_GRID", "RHO_GRID", "Controller",
+           "ObserverDesign", "design_model", "make_controller", "closed_loop", "loop_margins_of", "search",
+           "corners"]
+
+#: Parameters of the declared uncertainty box, and its half-width (relative).
+BOX = ("ks", "bs", "M2", "ka", "bv")
+BOX_FRACTION = 0.2
+#: Weight of the link-error integrals relative to Q0's link-angle weight [1/s²]: (2π·0.5 Hz)².
+INTEGRAL_WEIGHT = (2.0 * math.pi * 0.5) ** 2
+#: Back-calculation gain β of the integrals at the current limit (per sample).
+BACK_CALCULATION = 0.5
+#: The design grid: LQR weights w (Q = w·Q0) and input-noise intensities ρ [A²] of the Kalman filter.
+W_GRID = tuple(10.0 ** (k / 4.0) for k in range(-16, 9))
+RHO_GRID = tuple(10.0 ** k for k in range(-4, 5))
+#: Link-angle states of the arm's 8.
+_LINKS = (0, 2)
+
+
+def design_model(params, period: float, drive, delay: bool, pose=(math.pi / 3, math.pi / 2)):
+    """(A (n, n), B (n, 2), C (4, n)): the ZOH model of the arm at ``pose`` (θ1, θ2) [rad] with the
+    drive's current loop (when ``drive.lag_mask`` is set: the actual currents as 2 states) and the
+    held command of a one-sample delay (2 states), period [s]. C reads θ1, θ2, θM1, θM2."""
+    x_op, u_op = dynamics.static_state(pose[0], pose[1], params)
+    A, B = linearize(params, x_op, u_op, include_gravity=True)
+    if drive.mode == "current" and drive.lag_mask is not None:
+        wc = drive.wc
+        A = np.block([[A, B], [np.zeros((2, 8)), -wc * np.eye(2)]])
+        B = np.vstack([np.zeros((8, 2)), wc * np.eye(2)])
+    n = A.shape[0]
+    E = expm(np.block([[A, B], [np.zeros((2, n + 2))]]) * period)
+    Ad, Bd = E[:n, :n], E[:n, n:]
+    if delay:
+        Ad = np.block([[Ad, Bd], [np.zeros((2, n + 2))]])
+        Bd = np.vstack([np.zeros((n, 2)), np.eye(2)])
+    C = np.eye(Ad.shape[0])[list(POS)]
+    return Ad, Bd, C
+
+
+@dataclass(frozen=True)
+class Controller:
+    """The law as one linear map with an anti-windup input (module docstring), sample period h.
+
+    ζ_{k+1} = Ac ζ_k + Bc e_k + Ew (ν̄_k − ν_k),   ν_k = Cc ζ_k + Dc e_k,
+
+    e_k = x*(t_k) − x̂_k (8,) [rad, rad/s], ν (2,) [A] the command's deviation from the
+    feedforward, ν̄ the deviation actually delivered (clipped at ±i_max).
+
+    Attributes
+    ----------
+    Ac : ndarray, shape (nz, nz)
+    Bc : ndarray, shape (nz, 8)
+    Cc : ndarray, shape (2, nz)
+    Dc : ndarray, shape (2, 8)
+    Ew : ndarray, shape (nz, 2)
+    """
+
+    Ac: np.ndarray
+    Bc: np.ndarray
+    Cc: np.ndarray
+    Dc: np.ndarray
+    Ew: np.ndarray
+
+    @property
+    def n_states(self) -> int:
+        return self.Ac.shape[0]
+
+
+def _lqr(A, B, Q):
+    try:
+        P = solve_discrete_are(A, B, Q, np.eye(B.shape[1]))
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise DesignError(f"the lab DARE failed: {exc}") from None
+    return np.linalg.solve(np.eye(B.shape[1]) + B.T @ P @ B, B.T @ P @ A)
+
+
+def _kalman(A, B, C, rho, meas_var):
+    """Current-form steady-state Kalman gain L (n, p) for process noise ρ B Bᵀ (+1e-12 I) and
+    measurement variance ``meas_var`` per reading."""
+    n, p = A.shape[0], C.shape[0]
+    W = rho * B @ B.T + 1e-12 * np.eye(n)
+    V = meas_var * np.eye(p)
+    try:
+        P = solve_discrete_are(A.T, C.T, W, V)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise DesignError(f"the lab Kalman DARE failed: {exc}") from None
+    return P @ C.T @ np.linalg.inv(C @ P @ C.T + V)
+
+
+def make_controller(A, B, C, Q0, w: float, rho: float, meas_var: float, period: float) -> tuple[Controller, np.ndarray]:
+    """The :class:`Controller` for weights (w, ρ) on the model (A, B, C) and the LQR gain [Kx, Kq] (2, n + 2)."""
+    n = A.shape[0]
+    S = np.eye(n)[list(_LINKS)]
+    Aq = np.block([[A, np.zeros((n, 2))], [period * S, np.eye(2)]])
+    Bq = np.vstack([B, np.zeros((2, 2))])
+    Q = np.zeros((n + 2, n + 2))
+    n0 = Q0.shape[0]
+    Q[:n0, :n0] = w * Q0
+    Q[n0:n, n0:n] = HELD_WEIGHT * np.eye(n - n0)
+    Q[n:, n:] = w * INTEGRAL_WEIGHT * np.diag(Q0)[list(_LINKS)][0] * np.eye(2)
+    K = _lqr(Aq, Bq, Q)
+    Kx, Kq = K[:, :n], K[:, n:]
+    L = _kalman(A, B, C, rho, meas_var)
+    IL = np.eye(n) - L @ C
+    # ν = −Kx (IL p + L r) − Kq q,  r = −e[POS]
+    Cc = np.hstack([-Kx @ IL, -Kq])
+    Dr = -Kx @ L                                  # on r (2, 4)
+    Ac = np.block([[A @ IL + B @ Cc[:, :n], B @ Cc[:, n:]],
+                   [period * S @ IL, np.eye(2)]])
+    Br = np.vstack([A @ L + B @ Dr, period * S @ L])
+    Bc, Dc = np.zeros((n + 2, 8)), np.zeros((2, 8))
+    Bc[:, list(POS)], Dc[:, list(POS)] = -Br, -Dr
+    Ew = np.vstack([B, -BACK_CALCULATION * np.linalg.pinv(Kq)])
+    return Controller(Ac, Bc, Cc, Dc, Ew), K
+
+
+def closed_loop(A, B, C, ctl: Controller):
+    """(A_o, B_o, C_o): the open sampled loop broken at the commands, ξ = [plant (n), controller (nz)];
+    closed by v = w: A_o + B_o C_o. The readings are exact (quantisation left out)."""
+    n, nz = A.shape[0], ctl.n_states
+    P = np.eye(A.shape[0])[:8]                    # e = −(x − x*) = −P ξ
+    A_o = np.block([[A, np.zeros((n, nz))], [-ctl.Bc @ P, ctl.Ac]])
+    B_o = np.vstack([B, np.zeros((nz, 2))])
+    C_o = np.hstack([-ctl.Dc @ P, ctl.Cc])
+    return A_o, B_o, C_o
+
+
+def noise_bounds(A, B, C, ctl: Controller, eps: np.ndarray, n_steps: int = 12000) -> tuple[np.ndarray, np.ndarray]:
+    """ℓ1 bounds (2,) [A] of the command and of its sample-to-sample step from reading errors |η| ≤ eps (4,) [rad]."""
+    A_o, B_o, C_o = closed_loop(A, B, C, ctl)
+    M = A_o + B_o @ C_o
+    # r = C ξ + η enters as e[POS] = −r: the controller sees −η
+    D = -ctl.Dc[:, list(POS)]
+    G = np.vstack([B @ D, -ctl.Bc[:, list(POS)]])
+    with np.errstate(over="ignore", invalid="ignore"):
+        fb = _impulse_sum(np.abs(D), D, C_o, G, M, n_steps, False) @ eps
+        st = _impulse_sum(np.abs(D), D, C_o, G, M, n_steps, True) @ eps
+    return fb, st
+
+
+def loop_margins_of(A, B, C, ctl: Controller, period: float) -> dict:
+    """Per-motor margins (``"motor1"``, ``"motor2"``: phase_deg, gain_db, delay_samples, ms) and
+    ``"alpha"`` (disk) of the loop, or ``{"stable": False}``."""
+    from flexarm_mj.analysis.loop_margins import disk_margin, loop_margins    # noqa: the numerics live there
+
+    A_o, B_o, C_o = closed_loop(A, B, C, ctl)
+    if np.max(np.abs(np.linalg.eigvals(A_o + B_o @ C_o))) >= 1.0:
+        return {"stable": False}
+    out = {"stable": True}
+    for i in range(2):
+        j = 1 - i
+        lm = loop_margins(A_o + np.outer(B_o[:, j], C_o[j]), B_o[:, i], -C_o[i], period)
+        out[f"motor{i + 1}"] = {"phase_deg": lm.phase_deg, "gain_db": lm.gain_db,
+                                "delay_samples": lm.delay_s / period, "ms": lm.sensitivity_peak}
+    out["alpha"] = disk_margin(A_o, B_o, -C_o, period)["alpha"]
+    return out
+
+
+#: Target names, their unit and whether larger is better.
+_TARGETS = (("phase_deg", "phase_margin_deg", "deg", True), ("gain_db", "gain_margin_db", "dB", True),
+            ("delay_samples", "delay_margin_samples", "samples", True), ("ms", "ms_max", "", False))
+
+
+def shortfalls(m: dict, targets: LoopTargets = LAB_TARGETS) -> list:
+    """[(target name, value reached, target)] of every missed target in margins ``m`` (:func:`loop_margins_of`)."""
+    if not m.get("stable", False):
+        return [("stability", math.nan, math.nan)]
+    out = []
+    for motor in ("motor1", "motor2"):
+        r = m[motor]
+        for key, attr, unit, up in _TARGETS:
+            tgt = getattr(targets, attr)
+            if key == "gain_db":
+                lo, hi = r["gain_db"]
+                v = min(-lo if math.isfinite(lo) else math.inf, hi)
+            else:
+                v = r[key]
+            if not math.isfinite(v) and v > 0:
+                continue
+            if (v < tgt) if up else (v > tgt):
+                out.append((f"{motor} {attr}", v, tgt))
+    if m["alpha"] < targets.disk_alpha:
+        out.append(("disk_alpha", m["alpha"], targets.disk_alpha))
+    return out
+
+
+def corners(params, names=BOX, fraction=BOX_FRACTION):
+    """The 2^len(names) parameter sets at the corners of the box ±fraction around ``params``."""
+    return [params.replace(**{n: (1.0 + s * fraction) * getattr(params, n) for n, s in zip(names, signs)})
+            for signs in itertools.product((-1.0, 1.0), repeat=len(names))]
+
+
+@dataclass(frozen=True)
+class ObserverDesign:
+    """An integral-structure lab design.
+
+    Attributes
+    ----------
+    controller : Controller
+    K : ndarray, shape (2, n + 2)
+        The LQR gain on [ξ, q].
+    w, rho : float
+        The weights found.
+    margins : dict
+        The nominal margins at the design pose (:func:`loop_margins_of`).
+    worst : dict
+        The worst value of each target over every checked model (nominal poses and the box's corners).
+    feedback_bound, current_bound, voltage_bound : ndarray, shape (2,)
+        As :class:`~flexarm_mj.control.lab_search.LabDesign`.
+    planned_current, planned_voltage : ndarray, shape (2,)
+    margin : float
+    i_max, V_max : float
+    limited_by : str
+        What stops a larger w: a target name, "i_max", "V_max" or "w_max".
+    """
+
+    controller: Controller
+    K: np.ndarray
+    w: float
+    rho: float
+    margins: dict
+    worst: dict
+    feedback_bound: np.ndarray
+    current_bound: np.ndarray
+    voltage_bound: np.ndarray
+    planned_current: np.ndarray
+    planned_voltage: np.ndarray
+    margin: float
+    i_max: float
+    V_max: float
+    limited_by: str
+
+    def summary(self) -> dict:
+        return {"structure": "integral", "w": self.w, "rho": self.rho, "limited_by": self.limited_by,
+                "margin_required": self.margin, "worst": dict(self.worst),
+                "planned_current_A": self.planned_current.tolist(), "planned_voltage_V": self.planned_voltage.tolist(),
+                "feedback_bound_A": self.feedback_bound.tolist(), "current_bound_A": self.current_bound.tolist(),
+                "voltage_bound_V": self.voltage_bound.tolist(),
+                "margins": {"current": (1.0 - self.current_bound / self.i_max).tolist(),
+                            "voltage": (1.0 - self.voltage_bound / self.V_max).tolist()}}
+
+
+def _worst_of(ms: list) -> dict:
+    out = {}
+    for m in ms:
+        if not m.get("stable"):
+            return {"stable": False}
+        for motor in ("motor1", "motor2"):
+            r = m[motor]
+            g = min(-r["gain_db"][0], r["gain_db"][1])
+            for key, v in (("phase_deg", r["phase_deg"]), ("gain_db", g), ("delay_samples", r["delay_samples"]),
+                           ("ms", -r["ms"])):
+                out[key] = min(out.get(key, math.inf), v)
+        out["alpha"] = min(out.get("alpha", math.inf), m["alpha"])
+    out["ms"] = -out["ms"]
+    out["stable"] = True
+    return out
+
+
+def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budget, targets: LoopTargets = LAB_TARGETS,
+           poses=(), box=BOX, fraction=BOX_FRACTION, w_grid=W_GRID, rho_grid=RHO_GRID) -> ObserverDesign:
+    """The design search of the module docstring.
+
+    ``poses``: further (θ1, θ2) at which the nominal loop must meet the targets (the design pose is
+    (π/3, π/2)); ``box``, ``fraction``: the uncertainty box whose corners must meet them.
+
+    Raises
+    ------
+    ParameterError
+        No (w, ρ) meets every target: names the first target missed by the best point and the value it reached.
+    """
+    budget.require()
+    q = sensors.quantum
+    meas_var = max(q * q * (1.0 / 12.0 + sensors.noise ** 2), 1e-30)
+    eps = sensors.error_bound(period)[list(POS)]
+    A, B, C = design_model(params, period, drive, delay)
+    models = [(A, B, C)]
+    models += [design_model(params, period, drive, delay, p) for p in poses]
+    models += [design_model(pp, period, drive, delay) for pp in corners(params, box, fraction)]
+    cap_i, cap_v = budget.caps
+    best = None                       # (number of misses, first miss, value reached)
+    limited = "w_max"
+    for w in sorted(w_grid, reverse=True):
+        for rho in sorted(rho_grid, reverse=True):
+            try:
+                ctl, K = make_controller(A, B, C, Q0, w, rho, meas_var, period)
+            except DesignError:
+                continue
+            m0 = loop_margins_of(A, B, C, ctl, period)
+            miss = shortfalls(m0, targets)
+            if not miss:
+                fb, step = noise_bounds(A, B, C, ctl, eps)
+                i_b, v_b = budget.bounds(fb, step if budget.step_volts else None)
+                if np.any(i_b > cap_i):
+                    miss = [("i_max", float(np.max(i_b)), cap_i)]
+                elif np.any(v_b > cap_v):
+                    miss = [("V_max", float(np.max(v_b)), cap_v)]
+            if not miss:
+                ms = [m0]
+                for M in models[1:]:
+                    ms.append(loop_margins_of(*M, ctl, period))
+                    miss = shortfalls(ms[-1], targets)
+                    if miss:
+                        break
+            if not miss:
+                return ObserverDesign(ctl, K, float(w), float(rho), m0, _worst_of(ms), fb, i_b, v_b,
+                                      budget.planned_current, budget.planned_voltage, budget.margin, budget.i_max,
+                                      budget.V_max, limited)
+            if best is None or len(miss) < best[0]:
+                best = (len(miss), miss[0])
+            limited = miss[0][0]
+    name, value, tgt = best[1]
+    raise ParameterError(f"no lab design meets the loop target {name} (target {tgt:.4g}) on every checked model: "
+                         f"the best value reached is {value:.4g}")
