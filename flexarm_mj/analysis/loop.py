@@ -298,6 +298,8 @@ def _lab_loop(law: LabLaw, params, model, t):
     n = Ac.shape[0]
     sysd = control.sample_system(control.ss(Ac, Bc, np.eye(n), np.zeros((n, 2))), h, "zoh")
     Ad, Bd = np.asarray(sysd.A), np.asarray(sysd.B)
+    if getattr(law, "structure", "static") == "integral":
+        return _observer_loop(law, Ad, Bd, h, x_op, u_op, notes)
     K = np.asarray(law.lab_design.K, float)
     Kx = np.hstack([K[:, :8], np.zeros((2, n - 8))])
     if law.delay:
@@ -320,6 +322,26 @@ def _lab_loop(law: LabLaw, params, model, t):
     assert err < 1e-9, f"open sampled loop does not close to loop_matrix (relative {err:.2e})"
     notes.append("the drive's current and voltage limits left out (a linear analysis)")
     return M, A_o, B_o, C_o, x_op, u_op, tuple(notes)
+
+
+def _observer_loop(law, Ad, Bd, h, x_op, u_op, notes):
+    """:func:`_lab_loop` for ``structure="integral"``: the controller's states (the Kalman filter's
+    prior deviation, the link-error integrals) appended to the plant's (:func:`~flexarm_mj.control.lab_observer.closed_loop`)."""
+    from flexarm_mj.control.lab_observer import closed_loop
+
+    if law.delay:
+        n = Ad.shape[0]
+        Ad = np.block([[Ad, Bd], [np.zeros((2, n + 2))]])
+        Bd = np.vstack([np.zeros((n, 2)), np.eye(2)])
+        notes.append("the one-sample computation delay (the held command as a state)")
+    else:
+        notes.append("no computation delay")
+    C = np.eye(Ad.shape[0])[[0, 2, 4, 6]]
+    A_o, B_o, C_o = closed_loop(Ad, Bd, C, law.lab_design.controller)
+    notes.append("the Kalman filter and the link-error integrals as controller states; the encoders read exactly "
+                 "(quantisation and noise left out)")
+    notes.append("the drive's current and voltage limits left out (a linear analysis; the anti-windup inactive)")
+    return A_o + B_o @ C_o, A_o, B_o, C_o, x_op, u_op, tuple(notes)
 
 
 def _one(case_name, law, A_cl, A_o, B_o, C_o, x_op, u_op, t, dt, notes):

@@ -50,7 +50,7 @@ from functools import lru_cache
 import numpy as np
 
 from flexarm_mj.control.digital import Schedule
-from flexarm_mj.control.lab import command_form
+from flexarm_mj.control.lab import command_form, observer_form
 from flexarm_mj.errors import SimulationError
 from flexarm_mj.model.forms import ARM_FIELDS, arm_vector
 from flexarm_mj.hardware.drive import DriveParams, hold_form, lag_mean
@@ -97,9 +97,18 @@ class Structure:
     step_limit: bool          # lag with L > 0: the bridge limits the command step
     every: int                # physics steps per sample
     substeps: int = 1         # integration steps per physics step (analytic)
+    observer: int = 0         # structure "integral": the controller's state count (0: "static")
 
     @property
     def nz(self) -> int:
+        """The law's own state: the controller's ζ ("integral"), or the delayed deviation ("static")."""
+        if self.observer:
+            return self.observer
+        return 2 if self.delay else 0
+
+    @property
+    def npend(self) -> int:
+        """The pending command of a one-sample delay."""
         return 2 if self.delay else 0
 
     @property
@@ -110,19 +119,23 @@ class Structure:
     @property
     def n_acc(self) -> int:
         """The law's carried state: readings (4), v̂ (4), current at the hold's end (2), its di/dt (2),
-        max |V| at hold ends (2), the delay's z and pending command (2 + 2)."""
-        return 14 + 2 * self.nz
+        max |V| at hold ends (2), the law's state (:attr:`nz`) and the pending command (:attr:`npend`)."""
+        return 14 + self.nz + self.npend
 
     def consts(self) -> dict[str, int]:
-        """Name → length of the constants vector's parts."""
-        return {"p": len(ARM_FIELDS), "K": 2 * self.nk, "q": 1, "alpha": 1, "gain": 1, "R": 1, "L": 1, "ke": 1,
+        """Name → length of the constants vector's parts (matrices column-major)."""
+        nz = self.observer
+        law = ({"Ac": nz * nz, "Bc": nz * 8, "Cc": 2 * nz, "Dc": 16, "Ew": nz * 2} if nz else {"K": 2 * self.nk})
+        return {"p": len(ARM_FIELDS), **law, "q": 1, "alpha": 1, "gain": 1, "R": 1, "L": 1, "ke": 1,
                 "V_max": 1, "i_max": 1, "Lw": 1, "e": 1, "wc": 1, "gh": 1, "h": 1, "lm": self.every * self.substeps}
 
 
 def structure(law, every: int, substeps: int = 1) -> Structure:
     d = law.drive
     lag = d.lag_mask is not None
-    return Structure(law.sensors.ideal, bool(law.delay), lag, lag and d.step_volts > 0.0, int(every), int(substeps))
+    nz = law.lab_design.controller.n_states if getattr(law, "structure", "static") == "integral" else 0
+    return Structure(law.sensors.ideal, bool(law.delay), lag, lag and d.step_volts > 0.0, int(every), int(substeps),
+                     nz)
 
 
 def constants(st: Structure, law, params, step: float) -> np.ndarray:
@@ -133,7 +146,12 @@ def constants(st: Structure, law, params, step: float) -> np.ndarray:
     hs = step / st.substeps
     lm = [lag_mean(wc, j * step + k * hs, j * step + (k + 1) * hs) if st.lag else 0.0
           for j in range(st.every) for k in range(st.substeps)]      # = Hold.over's mean, as the Python loop forms it
-    parts = {"p": arm_vector(params), "K": np.asarray(law.lab_design.K, float).reshape(-1, order="F"),
+    if st.observer:
+        ctl = law.lab_design.controller
+        gains = {k: np.asarray(getattr(ctl, k), float).reshape(-1, order="F") for k in ("Ac", "Bc", "Cc", "Dc", "Ew")}
+    else:
+        gains = {"K": np.asarray(law.lab_design.K, float).reshape(-1, order="F")}
+    parts = {"p": arm_vector(params), **gains,
              "q": s.quantum, "alpha": alpha, "gain": gain, "R": d.R, "L": d.L, "ke": d.ke,
              "V_max": d.V_max, "i_max": d.i_max, "Lw": d.L * wc if st.lag else 0.0,
              "e": math.exp(-wc * h), "wc": wc, "gh": ROS2_GAMMA * hs, "h": hs, "lm": lm}
@@ -165,15 +183,20 @@ def sample_terms(st: Structure, x, acc, w, c, ca):
     k = _split(c, st.consts())
     nz = st.nz
     prev, vel, start, dend, vend = acc[0:4], acc[4:8], acc[8:10], acc[10:12], acc[12:14]
-    z, pend = acc[14:14 + nz], acc[14 + nz:14 + 2 * nz]
+    z, pend = acc[14:14 + nz], acc[14 + nz:14 + nz + st.npend]
     xs, uff, noise, first = w[0:8], w[8:10], w[10:14], w[14]
     om = ca.vertcat(x[5], x[7])
     # the previous hold's end voltage (none before the first sample): R i + L di/dt + ke ω
     v = ca.fabs(k["R"] * start + k["L"] * dend + k["ke"] * om)
     vend = ca.if_else(first, vend, ca.fmax(vend, v))
     xhat, prev, vel = measure_form(st.ideal, x, prev, vel, noise, first, k["q"], k["alpha"], k["gain"], ca)
-    K = ca.reshape(k["K"], 2, st.nk)
-    i_law, z = command_form(st.delay, K, xs, uff, xhat, z, ca)
+    if st.observer:
+        n = st.observer
+        i_law, z = observer_form(ca.reshape(k["Ac"], n, n), ca.reshape(k["Bc"], n, 8), ca.reshape(k["Cc"], 2, n),
+                                 ca.reshape(k["Dc"], 2, 8), ca.reshape(k["Ew"], n, 2), k["i_max"], xs, uff, xhat, z, ca)
+    else:
+        K = ca.reshape(k["K"], 2, st.nk)
+        i_law, z = command_form(st.delay, K, xs, uff, xhat, z, ca)
     i_cmd = i_law
     if st.delay:
         i_cmd, pend = pend, i_law
