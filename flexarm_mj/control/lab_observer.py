@@ -5,7 +5,7 @@ Why this structure: the filtered-difference law (``structure="static"``) compare
 estimate with the plan and has no integral action, so a mismatch in ks, bs, M2, ka, bv, J or gravity
 leaves the nominal feedforward's error in place, and its high gains leave under 10° of phase margin.
 Here the controller estimates the deviation from the plan from the encoder readings alone, and
-integrates the *estimated* link errors (a filtered error, never a raw reading against the plan).
+integrates the link encoders' error against the plan.
 
 The design model (:func:`design_model`) is the zero-order hold at the sample period of the arm
 linearised at a pose, with the drive's current loop (a first-order lag of ωc, when the drive
@@ -19,9 +19,13 @@ The law at sample k, with e_k = x*(t_k) − x̂_k (only its four angle entries a
     ν_k     = −Kx m_k − Kq q_k                    # the command's deviation from the feedforward
     ν̄_k     = clip(u*_k + ν_k, ±i_max) − u*_k      # what the drive can deliver
     p_{k+1} = A m_k + B ν̄_k                       # the estimator is fed the delivered command
-    q_{k+1} = q_k + h S m_k − β Kq⁻¹ (ν̄_k − ν_k)   # link-error integrals, back-calculated at the limit
+    q_{k+1} = q_k + h S r_k − β Kq⁻¹ (ν̄_k − ν_k)   # link-error integrals, back-calculated at the limit
 
-S picks the link angles θ1, θ2 of m. L is the steady-state (current-form) Kalman gain of the model
+S picks the link angles θ1, θ2 of the readings: the integrals act on the link encoders' error against
+the plan (the integration filters the quantisation; a filtered estimate m would carry the model
+mismatch's bias into the steady state, its θ̂ − θ* driven to zero rather than the link's), and the
+command sees the readings only through the filter and the integrals, never as a raw difference
+with the plan. L is the steady-state (current-form) Kalman gain of the model
 with process noise ρ·B Bᵀ (an input disturbance: what a parameter mismatch looks like to the
 controller) and measurement noise q²/12 + (σq)² per encoder (quantisation plus the declared noise);
 [Kx, Kq] is the discrete LQR of the model augmented with the integrals, Q = w·blkdiag(Q0, held
@@ -163,8 +167,8 @@ def make_controller(A, B, C, Q0, w: float, rho: float, meas_var: float, period: 
     Cc = np.hstack([-Kx @ IL, -Kq])
     Dr = -Kx @ L                                  # on r (2, 4)
     Ac = np.block([[A @ IL + B @ Cc[:, :n], B @ Cc[:, n:]],
-                   [period * S @ IL, np.eye(2)]])
-    Br = np.vstack([A @ L + B @ Dr, period * S @ L])
+                   [np.zeros((2, n)), np.eye(2)]])
+    Br = np.vstack([A @ L + B @ Dr, period * np.eye(C.shape[0])[:2]])     # q integrates the link readings' error
     Bc, Dc = np.zeros((n + 2, 8)), np.zeros((2, 8))
     Bc[:, list(POS)], Dc[:, list(POS)] = -Br, -Dr
     Ew = np.vstack([B, -BACK_CALCULATION * np.linalg.pinv(Kq)])
@@ -213,6 +217,90 @@ def loop_margins_of(A, B, C, ctl: Controller, period: float) -> dict:
     return out
 
 
+#: Frequencies of :func:`fast_margins`' grid (log-spaced from 1e-3 rad/s to the Nyquist frequency).
+FAST_GRID = 400
+
+
+def _refined(resp, w, vals_fn, idx, n=24):
+    """Frequencies and responses refined on n points inside each grid interval [w[i], w[i+1]] of idx."""
+    if not len(idx):
+        return np.empty(0), np.empty(0, complex)
+    ws = np.concatenate([np.geomspace(w[i], w[i + 1], n) for i in idx])
+    return ws, resp(ws)
+
+
+def fast_margins(A, B, C, ctl: Controller, period: float) -> dict:
+    """:func:`loop_margins_of` evaluated on a coarse grid of :data:`FAST_GRID` frequencies refined
+    around each crossover and peak (the search's evaluator, several times faster; crossovers
+    interpolated inside the refined intervals, each candidate gain bound confirmed by the
+    eigenvalues of A − g b k). The design's nominal margins are re-evaluated with :func:`loop_margins_of`."""
+    A_o, B_o, C_o = closed_loop(A, B, C, ctl)
+    if np.max(np.abs(np.linalg.eigvals(A_o + B_o @ C_o))) >= 1.0:
+        return {"stable": False}
+    w0 = np.geomspace(1e-3, math.pi / period, FAST_GRID)
+    out = {"stable": True}
+    for i in range(2):
+        j = 1 - i
+        Ai = A_o + np.outer(B_o[:, j], C_o[j])
+        b, k = B_o[:, i], -C_o[i]
+        nA = Ai.shape[0]
+
+        def resp(w, Ai=Ai, b=b, k=k, nA=nA):
+            z = np.exp(1j * w * period)
+            M = z[:, None, None] * np.eye(nA) - Ai
+            return np.linalg.solve(M, np.broadcast_to(b.astype(complex), (z.size, nA))[..., None])[..., 0] @ k
+
+        L0 = resp(w0)
+        lg0 = np.log(np.maximum(np.abs(L0), 1e-300))
+        idx_m = np.flatnonzero(np.sign(lg0[:-1]) != np.sign(lg0[1:]))
+        idx_p = np.flatnonzero(np.sign(L0.imag[:-1]) != np.sign(L0.imag[1:]))
+        s0 = np.abs(1.0 + L0)
+        im = int(np.argmin(s0))
+        idx_s = [max(im - 1, 0), min(im, w0.size - 2)]
+        ws, Ls = _refined(resp, w0, None, sorted(set(idx_m) | set(idx_p) | set(idx_s)))
+        w = np.concatenate([w0, ws])
+        order = np.argsort(w, kind="stable")
+        w, L = w[order], np.concatenate([L0, Ls])[order]
+        lg = np.log(np.maximum(np.abs(L), 1e-300))
+        pm, dm = math.inf, math.inf
+        for n in np.flatnonzero(np.sign(lg[:-1]) != np.sign(lg[1:])):
+            t = lg[n] / (lg[n] - lg[n + 1])
+            wc = math.exp(math.log(w[n]) + t * (math.log(w[n + 1]) - math.log(w[n])))
+            Lc = L[n] + t * (L[n + 1] - L[n])
+            ph = float(np.angle(-Lc))
+            pm = min(pm, math.degrees(ph))
+            dm = min(dm, (ph if ph > 0 else ph + 2.0 * math.pi) / wc / period)
+        imL = L.imag
+        cands = [L[n].real - L[n].imag * (L[n + 1].real - L[n].real) / (L[n + 1].imag - L[n].imag)
+                 for n in np.flatnonzero(np.sign(imL[:-1]) != np.sign(imL[1:]))] + [L[0].real, L[-1].real]
+        gains = sorted({-1.0 / c for c in cands if c < 0.0 and np.isfinite(c)})
+        bk = np.outer(b, k)
+
+        def stable(g, Ai=Ai, bk=bk):
+            return np.max(np.abs(np.linalg.eigvals(Ai - g * bk))) < 1.0
+
+        hi = next((g for g in gains if g > 1.0 and not stable(g * 1.001)), math.inf)
+        lo = next((g for g in reversed(gains) if g < 1.0 and not stable(g * 0.999)), 0.0)
+        gdb = (20.0 * math.log10(lo) if lo > 1e-4 else -math.inf, 20.0 * math.log10(hi) if hi < 1e4 else math.inf)
+        out[f"motor{i + 1}"] = {"phase_deg": pm, "gain_db": gdb, "delay_samples": dm,
+                                "ms": float(np.max(1.0 / np.abs(1.0 + L)))}
+    nA = A_o.shape[0]
+    I2 = np.eye(2)
+
+    def disk(w):
+        z = np.exp(1j * w * period)
+        X = np.linalg.solve(z[:, None, None] * np.eye(nA) - A_o, np.broadcast_to(B_o.astype(complex), (z.size,) + B_o.shape))
+        Lm = -C_o @ X
+        D = np.linalg.solve(np.swapaxes(I2 + Lm, -1, -2), np.swapaxes(I2 - Lm, -1, -2))
+        return np.linalg.svd(D, compute_uv=False)[:, 0]
+
+    v0 = disk(w0)
+    i0 = int(np.argmax(v0))
+    wr = np.geomspace(w0[max(i0 - 1, 0)], w0[min(i0 + 1, w0.size - 1)], 48)
+    out["alpha"] = float(2.0 / max(v0.max(), disk(wr).max()))
+    return out
+
+
 #: Target names, their unit and whether larger is better.
 _TARGETS = (("phase_deg", "phase_margin_deg", "deg", True), ("gain_db", "gain_margin_db", "dB", True),
             ("delay_samples", "delay_margin_samples", "samples", True), ("ms", "ms_max", "", False))
@@ -258,8 +346,8 @@ class ObserverDesign:
         The LQR gain on [ξ, q].
     w, rho : float
         The weights found.
-    margins : dict
-        The nominal margins at the design pose (:func:`loop_margins_of`).
+    loop_margins : dict
+        The nominal loop margins at the design pose (:func:`loop_margins_of`).
     worst : dict
         The worst value of each target over every checked model (nominal poses and the box's corners).
     feedback_bound, current_bound, voltage_bound : ndarray, shape (2,)
@@ -275,7 +363,7 @@ class ObserverDesign:
     K: np.ndarray
     w: float
     rho: float
-    margins: dict
+    loop_margins: dict
     worst: dict
     feedback_bound: np.ndarray
     current_bound: np.ndarray
@@ -287,14 +375,17 @@ class ObserverDesign:
     V_max: float
     limited_by: str
 
+    def margins(self) -> dict:
+        """Free fraction of each drive limit per motor: 1 − bound/limit (as ``LabDesign.margins``)."""
+        return {"current": (1.0 - self.current_bound / self.i_max).tolist(),
+                "voltage": (1.0 - self.voltage_bound / self.V_max).tolist()}
+
     def summary(self) -> dict:
         return {"structure": "integral", "w": self.w, "rho": self.rho, "limited_by": self.limited_by,
                 "margin_required": self.margin, "worst": dict(self.worst),
                 "planned_current_A": self.planned_current.tolist(), "planned_voltage_V": self.planned_voltage.tolist(),
                 "feedback_bound_A": self.feedback_bound.tolist(), "current_bound_A": self.current_bound.tolist(),
-                "voltage_bound_V": self.voltage_bound.tolist(),
-                "margins": {"current": (1.0 - self.current_bound / self.i_max).tolist(),
-                            "voltage": (1.0 - self.voltage_bound / self.V_max).tolist()}}
+                "voltage_bound_V": self.voltage_bound.tolist(), "margins": self.margins()}
 
 
 def _worst_of(ms: list) -> dict:
@@ -343,7 +434,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 ctl, K = make_controller(A, B, C, Q0, w, rho, meas_var, period)
             except DesignError:
                 continue
-            m0 = loop_margins_of(A, B, C, ctl, period)
+            m0 = fast_margins(A, B, C, ctl, period)
             miss = shortfalls(m0, targets)
             if not miss:
                 fb, step = noise_bounds(A, B, C, ctl, eps)
@@ -355,10 +446,13 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
             if not miss:
                 ms = [m0]
                 for M in models[1:]:
-                    ms.append(loop_margins_of(*M, ctl, period))
+                    ms.append(fast_margins(*M, ctl, period))
                     miss = shortfalls(ms[-1], targets)
                     if miss:
                         break
+            if not miss:       # the nominal margins once more with the refined evaluator
+                m0 = loop_margins_of(A, B, C, ctl, period)
+                miss = shortfalls(m0, targets)
             if not miss:
                 return ObserverDesign(ctl, K, float(w), float(rho), m0, _worst_of(ms), fb, i_b, v_b,
                                       budget.planned_current, budget.planned_voltage, budget.margin, budget.i_max,

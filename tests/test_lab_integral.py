@@ -1,0 +1,93 @@
+"""The lab law's default structure: Kalman filter, link-error integrals, anti-windup, one sample of delay;
+its design search with the loop targets as constraints."""
+
+import math
+
+import numpy as np
+import pytest
+
+import flexarm_mj as fm
+from flexarm_mj.control import make_controller
+from flexarm_mj.control.lab import Q0, planned_design
+from flexarm_mj.control import lab_observer as lo
+from flexarm_mj.control.targets import LAB_TARGETS, LoopTargets
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.hardware.drive import DriveParams
+from flexarm_mj.hardware.sensors import Sensors
+from flexarm_mj.model.cases import get_case
+
+Q = 2.0 * math.pi / 2 ** 18          # one count of the default encoder [rad]
+
+
+def _counts(r, lo_t=15.0):
+    m = r.t >= lo_t
+    e = np.abs(r.x[:, [0, 2]] - r.x_ref[:, [0, 2]])
+    return e[m].max(axis=0) / Q, e.max(axis=0) / Q
+
+
+def test_delay_and_structure_defaults():
+    case = get_case("case1")
+    law = make_controller("lab", case.default_params(), reference=case.reference)
+    assert law.structure == "integral" and law.delay is True
+    static = make_controller("lab", case.default_params(), reference=case.reference, structure="static")
+    assert static.structure == "static" and static.delay is False
+    with pytest.raises(ParameterError, match="structure"):
+        make_controller("lab", case.default_params(), reference=case.reference, structure="pid")
+    with pytest.raises(ParameterError, match="case 3|cases 1 and 2"):
+        fm.simulate("case3", "lab", duration=0.01, structure="integral")
+
+
+@pytest.mark.parametrize("case", ["case1", "case2"])
+def test_default_design_meets_the_targets_on_nominal(case):
+    """fm.analyze of the default lab law (a separate linearisation at the plan, not the design model)."""
+    a = fm.analyze(case, "lab")
+    assert a.stable
+    h = a.period
+    for k in ("motor1", "motor2"):
+        m = a.margins[k]
+        assert m["phase_deg"] >= LAB_TARGETS.phase_margin_deg, (k, m)
+        lo_db, hi_db = m["gain_db"]
+        assert -lo_db >= LAB_TARGETS.gain_margin_db and hi_db >= LAB_TARGETS.gain_margin_db, (k, m)
+        assert m["delay_s"] / h >= LAB_TARGETS.delay_margin_samples, (k, m)
+        assert a.sensitivity_peak[k] <= LAB_TARGETS.ms_max, (k, a.sensitivity_peak)
+    assert a.margins["disk"]["alpha"] >= LAB_TARGETS.disk_alpha
+    # the controller's states are in the loop: 8 arm + 2 current loop + 2 held + 12 + 2 controller
+    assert a.A_cl.shape[0] == 12 + law_states(case)
+
+
+def law_states(case):
+    c = get_case(case)
+    return make_controller("lab", c.default_params(), reference=c.reference).lab_design.controller.n_states
+
+
+def test_integral_action_removes_the_steady_error_of_a_mismatch():
+    """Designed on nominal, run on a plant with ks, M2, ka, bv off by 20 %: the integral law settles
+    within a count; the static law (no integral action) keeps an error many counts large."""
+    case = get_case("case1")
+    D = case.default_params()
+    P = D.replace(ks=0.8 * D.ks, M2=1.2 * D.M2, ka=1.2 * D.ka, bv=0.8 * D.bv)
+    r = fm.simulate("case1", "lab", params=P, design_params=D)
+    late, whole = _counts(r)
+    assert np.all(late <= 1.0), late
+    s = fm.simulate("case1", "lab", params=P, design_params=D, structure="static", delay=True)
+    assert np.max(_counts(s)[0]) > 5.0, _counts(s)[0]
+
+
+def test_compiled_and_python_loops_agree():
+    kw = dict(duration=4.0, noise=1.0, seed=3)
+    a = fm.simulate("case2", "lab", loop="compiled", **kw)
+    b = fm.simulate("case2", "lab", loop="python", **kw)
+    assert a.info["loop"] != b.info["loop"]
+    assert np.max(np.abs(a.x[:, 0::2] - b.x[:, 0::2])) <= 2 * Q
+    assert np.max(np.abs(a.current - b.current)) <= 0.05 * np.max(np.abs(b.current)) + 1e-6
+
+
+def test_unmeetable_target_names_it_and_the_best_value():
+    case = get_case("case2")
+    p = case.default_params()
+    law = make_controller("lab", p, reference=case.reference)
+    from flexarm_mj.control.lab import _budget
+    budget = _budget(law.plan, law.drive, law.period, 0.1, 20.0)
+    with pytest.raises(ParameterError, match=r"phase_margin_deg \(target 89\).*best value reached is"):
+        lo.search(p, Q0, law.period, law.drive, True, law.sensors, budget, LoopTargets(phase_margin_deg=89.0),
+                  box=(), w_grid=(1.0,), rho_grid=(10.0,))
