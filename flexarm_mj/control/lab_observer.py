@@ -72,7 +72,7 @@ INTEGRAL_WEIGHT = (2.0 * math.pi * 0.5) ** 2
 #: Back-calculation gain β of the integrals at the current limit (per sample).
 BACK_CALCULATION = 0.5
 #: The design grid: LQR weights w (Q = w·Q0) and input-noise intensities ρ [A²] of the Kalman filter.
-W_GRID = tuple(10.0 ** (k / 4.0) for k in range(-16, 9))
+W_GRID = tuple(10.0 ** (k / 4.0) for k in range(-16, 13))
 RHO_GRID = tuple(10.0 ** k for k in range(-4, 5))
 #: Link-angle states of the arm's 8.
 _LINKS = (0, 2)
@@ -356,7 +356,8 @@ class ObserverDesign:
     margin : float
     i_max, V_max : float
     limited_by : str
-        What stops a larger w: a target name, "i_max", "V_max" or "w_max".
+        Why the next larger w of the grid fails (the first miss at its largest ρ): a target name,
+        "i_max", "V_max", or "w_max" (the top of the grid is feasible).
     """
 
     controller: Controller
@@ -429,6 +430,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
     best = None                       # (number of misses, first miss, value reached)
     limited = "w_max"
     for w in sorted(w_grid, reverse=True):
+        w_miss = None
         for rho in sorted(rho_grid, reverse=True):
             try:
                 ctl, K = make_controller(A, B, C, Q0, w, rho, meas_var, period)
@@ -459,7 +461,8 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                                       budget.V_max, limited)
             if best is None or len(miss) < best[0]:
                 best = (len(miss), miss[0])
-            limited = miss[0][0]
+            w_miss = w_miss or miss[0][0]
+        limited = w_miss                       # what the next smaller w must improve on
     name, value, tgt = best[1]
     raise ParameterError(f"no lab design meets the loop target {name} (target {tgt:.4g}) on every checked model: "
                          f"the best value reached is {value:.4g}")
