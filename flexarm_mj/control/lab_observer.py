@@ -67,8 +67,9 @@ __all__ = ["BOX", "BOX_FRACTION", "INTEGRAL_WEIGHT", "BACK_CALCULATION", "W_GRID
 #: Parameters of the declared uncertainty box, and its half-width (relative).
 BOX = ("ks", "bs", "M2", "ka", "bv")
 BOX_FRACTION = 0.2
-#: Weight of the link-error integrals relative to Q0's link-angle weight [1/s²]: (2π·0.5 Hz)².
-INTEGRAL_WEIGHT = (2.0 * math.pi * 0.5) ** 2
+#: Weight of the link-error integrals relative to Q0's link-angle weight [1/s²]: (2π·5 Hz)² (a slower integral,
+#: (2π·0.5 Hz)², lets the search take a larger w but leaves 5× the error of an M2 or ka mismatch on case 2).
+INTEGRAL_WEIGHT = (2.0 * math.pi * 5.0) ** 2
 #: Back-calculation gain β of the integrals at the current limit (per sample).
 BACK_CALCULATION = 0.5
 #: The design grid: LQR weights w (Q = w·Q0) and input-noise intensities ρ [A²] of the Kalman filter.
