@@ -86,15 +86,18 @@ def test_disk_margin_of_known_loops():
 
 
 def _lab(**options):
-    """The lab law at rest at the case-1 pose (no start motion), limits raised so the run stays linear."""
+    """The static lab law (the filtered-difference LQR, ``structure="static"``) at rest at the case-1
+    pose (no start motion), limits raised so the run stays linear."""
+    options.setdefault("structure", "static")
     case = get_case("case1")
     law = fm.make_controller("lab", case.default_params(), reference=case.reference, start_pose=POSE, **options)
     law.drive = law.drive.replace(i_max=1e4, V_max=1e6)     # the design (K) is kept
     return law
 
 
-def test_lab_poles_inside_unit_circle_and_margins_positive_finite():
-    r = fm.analyze("case1", "lab")
+@pytest.mark.parametrize("structure", ["static", "integral"])
+def test_lab_poles_inside_unit_circle_and_margins_positive_finite(structure):
+    r = fm.analyze("case1", "lab", structure=structure)
     assert r.discrete and r.period == pytest.approx(1e-3)
     assert np.all(np.abs(r.poles_z) < 1.0)
     assert np.allclose(np.exp(r.poles * r.period), r.poles_z)
@@ -104,7 +107,7 @@ def test_lab_poles_inside_unit_circle_and_margins_positive_finite():
         assert 0 < hi < math.inf and lo < 0
         assert 0 < m["phase_deg"] < 180 and 0 < m["delay_s"] < math.inf and m["crossover_hz"] > 0
         assert 1 <= r.sensitivity_peak[name] < math.inf and 0 < r.complementary_peak[name] < math.inf
-    assert any("velocity estimate" in n for n in r.notes)
+    assert any(("velocity estimate" if structure == "static" else "Kalman filter") in n for n in r.notes)
 
 
 def test_lab_margins_agree_with_python_control_and_eigenvalues():

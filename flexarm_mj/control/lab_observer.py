@@ -39,7 +39,9 @@ gain on each finite side, delay in samples, Ms, disk α) on the nominal model at
 at the other :data:`~flexarm_mj.control.lab.CHECK_POSES` and at the corners of the uncertainty box
 (:data:`BOX`: ±20 % on ks, bs, M2, ka, bv), and whose planned plus worst-case sensor-driven current
 and voltage fit the drive's limits (the same :class:`~flexarm_mj.control.lab_search.Budget` as the
-static design). No feasible point: :class:`~flexarm_mj.errors.ParameterError` naming the first
+static design), and whose RMS voltage step from the encoders' quantisation and noise (white,
+variance q²/12 + (σq)², through the loop and the current loop's L ωc; :func:`chatter_rms`) is
+within ``chatter_rms_volts``. No feasible point: :class:`~flexarm_mj.errors.ParameterError` naming the first
 target missed and the best value reached for it.
 """
 
@@ -200,6 +202,25 @@ def noise_bounds(A, B, C, ctl: Controller, eps: np.ndarray, n_steps: int = 12000
     return fb, st
 
 
+def chatter_rms(A, B, C, ctl: Controller, var: float) -> np.ndarray:
+    """RMS (2,) [A] of the sample-to-sample command step Δν_k = ν_k − ν_k−1 for white reading errors of
+    variance ``var`` [rad²] on the four encoders (the stationary covariance of the closed loop,
+    a discrete Lyapunov equation). Times L ωc it is the RMS voltage step of the current loop."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    A_o, B_o, C_o = closed_loop(A, B, C, ctl)
+    M = A_o + B_o @ C_o
+    D = -ctl.Dc[:, list(POS)]
+    G = np.vstack([B @ D, -ctl.Bc[:, list(POS)]])
+    V = var * np.eye(G.shape[1])
+    P = solve_discrete_lyapunov(M, G @ V @ G.T)
+    # Δν_k = C_o (M − I) ξ_k−1 + (C_o G − D) η_k−1 + D η_k
+    E = C_o @ (M - np.eye(M.shape[0]))
+    F = C_o @ G - D
+    cov = E @ P @ E.T + F @ V @ F.T + D @ V @ D.T
+    return np.sqrt(np.maximum(np.diag(cov), 0.0))
+
+
 def loop_margins_of(A, B, C, ctl: Controller, period: float) -> dict:
     """Per-motor margins (``"motor1"``, ``"motor2"``: phase_deg, gain_db, delay_samples, ms) and
     ``"alpha"`` (disk) of the loop, or ``{"stable": False}``."""
@@ -351,6 +372,8 @@ class ObserverDesign:
         The nominal loop margins at the design pose (:func:`loop_margins_of`).
     worst : dict
         The worst value of each target over every checked model (nominal poses and the box's corners).
+    chatter : ndarray, shape (2,)
+        Predicted RMS voltage step per motor from the encoders [V] (:func:`chatter_rms` × L ωc).
     feedback_bound, current_bound, voltage_bound : ndarray, shape (2,)
         As :class:`~flexarm_mj.control.lab_search.LabDesign`.
     planned_current, planned_voltage : ndarray, shape (2,)
@@ -367,6 +390,7 @@ class ObserverDesign:
     rho: float
     loop_margins: dict
     worst: dict
+    chatter: np.ndarray
     feedback_bound: np.ndarray
     current_bound: np.ndarray
     voltage_bound: np.ndarray
@@ -384,7 +408,7 @@ class ObserverDesign:
 
     def summary(self) -> dict:
         return {"structure": "integral", "w": self.w, "rho": self.rho, "limited_by": self.limited_by,
-                "margin_required": self.margin, "worst": dict(self.worst),
+                "margin_required": self.margin, "worst": dict(self.worst), "chatter_rms_V": self.chatter.tolist(),
                 "planned_current_A": self.planned_current.tolist(), "planned_voltage_V": self.planned_voltage.tolist(),
                 "feedback_bound_A": self.feedback_bound.tolist(), "current_bound_A": self.current_bound.tolist(),
                 "voltage_bound_V": self.voltage_bound.tolist(), "margins": self.margins()}
@@ -408,11 +432,16 @@ def _worst_of(ms: list) -> dict:
 
 
 def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budget, targets: LoopTargets = LAB_TARGETS,
-           poses=(), box=BOX, fraction=BOX_FRACTION, w_grid=W_GRID, rho_grid=RHO_GRID) -> ObserverDesign:
+           poses=(), box=BOX, fraction=BOX_FRACTION, w_grid=W_GRID, rho_grid=RHO_GRID,
+           chatter: bool = False) -> ObserverDesign:
     """The design search of the module docstring.
 
     ``poses``: further (θ1, θ2) at which the nominal loop must meet the targets (the design pose is
     (π/3, π/2)); ``box``, ``fraction``: the uncertainty box whose corners must meet them.
+    ``chatter``: also require the predicted RMS voltage step (:func:`chatter_rms`) within
+    ``targets.chatter_rms_volts``. Off by default: on case 2 no point of the grid meets it together
+    with the phase margin at the box's corners (docs/lab_integral.md has the trade-off); the design
+    reports its predicted value (``chatter_rms_V``).
 
     Raises
     ------
@@ -439,6 +468,10 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 continue
             m0 = fast_margins(A, B, C, ctl, period)
             miss = shortfalls(m0, targets)
+            if not miss and chatter and budget.step_volts:
+                chat = float(np.max(budget.step_volts * chatter_rms(A, B, C, ctl, meas_var)))
+                if chat > targets.chatter_rms_volts:
+                    miss = [("chatter_rms_volts", chat, targets.chatter_rms_volts)]
             if not miss:
                 fb, step = noise_bounds(A, B, C, ctl, eps)
                 i_b, v_b = budget.bounds(fb, step if budget.step_volts else None)
@@ -457,7 +490,8 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 m0 = loop_margins_of(A, B, C, ctl, period)
                 miss = shortfalls(m0, targets)
             if not miss:
-                return ObserverDesign(ctl, K, float(w), float(rho), m0, _worst_of(ms), fb, i_b, v_b,
+                chat = budget.step_volts * chatter_rms(A, B, C, ctl, meas_var)
+                return ObserverDesign(ctl, K, float(w), float(rho), m0, _worst_of(ms), chat, fb, i_b, v_b,
                                       budget.planned_current, budget.planned_voltage, budget.margin, budget.i_max,
                                       budget.V_max, limited)
             if best is None or len(miss) < best[0]:

@@ -29,6 +29,10 @@ class LoopTargets:
         Peak of the sensitivity |S| [-], at most.
     disk_alpha : float
         Disk margin α [-], at least.
+    chatter_rms_volts : float
+        RMS of the sample-to-sample voltage step that the encoders' quantisation and noise cause
+        through the loop and the current loop (L ωc Δi) [V], at most (a drive that steps tens of
+        volts every sample heats and rings; the filtered-difference design steps ~6 V).
     """
 
     phase_margin_deg: float = 45.0
@@ -36,6 +40,7 @@ class LoopTargets:
     delay_margin_samples: float = 3.0
     ms_max: float = 2.0
     disk_alpha: float = 0.5
+    chatter_rms_volts: float = 1.5
 
 
 #: The targets of the lab design.
