@@ -212,7 +212,7 @@ def lag_eigenvalues(case: str = "case2", bandwidth: float = 2000.0):
 
     c = CASES[case]
     p = c.default_params()
-    law = make_controller("lab", p, reference=c.reference, start_pose=tuple(c.x0[0::2]))
+    law = make_controller("lab", p, reference=c.reference, start_pose=tuple(c.x0[0::2]), structure="static")
     K, h, s = law.lab_design.K, law.period, law.sensors
     wc = 2 * math.pi * bandwidth
     rows = []
@@ -282,7 +282,7 @@ def lag_effect(cases=("case1", "case2", "case3"), duration: float = 20.0, engine
         p = c.default_params()
         for label, design_lag, plant_lag, fc in settings:
             for eng in engines:
-                law = make_controller("lab", p, reference=c.reference, start_pose=tuple(c.x0[0::2]),
+                law = make_controller("lab", p, reference=c.reference, start_pose=tuple(c.x0[0::2]), structure="static",
                                       drive=DriveParams(lag=design_lag), velocity_cutoff=fc)
                 if plant_lag != design_lag:
                     d = DriveParams(lag=plant_lag)
@@ -311,7 +311,8 @@ def cutoff_sweep(case: str = "case2", cutoffs=(300.0, 100.0, 50.0, 20.0, 10.0, 5
     for fc in cutoffs:
         c = CASES[case]
         p = c.default_params()
-        law = make_controller("lab", p, reference=c.reference, start_pose=tuple(c.x0[0::2]), velocity_cutoff=fc)
+        law = make_controller("lab", p, reference=c.reference, start_pose=tuple(c.x0[0::2]), velocity_cutoff=fc,
+                              structure="static")
         r = simulate(case, law, engine=engine, params=p, duration=duration)
         row = {"cutoff": fc, "w": law.lab_design.w, "limited_by": law.lab_design.limited_by, **run_metrics(r),
                **chatter(r, law.lab_design.K), "v_end_max": r.info["v_end_max"], "noise": {}}
@@ -320,6 +321,7 @@ def cutoff_sweep(case: str = "case2", cutoffs=(300.0, 100.0, 50.0, 20.0, 10.0, 5
             for nz in noises:
                 try:
                     d = make_controller("lab", co.default_params(), reference=co.reference, velocity_cutoff=fc,
+                                        structure="static",
                                         noise=nz).lab_design
                     row["noise"][f"{other} σ={nz:g}"] = f"w = {d.w:.3g}"
                 except ParameterError as exc:
