@@ -117,7 +117,10 @@ def test_case2_lab_both_engines_inside_limits_and_bounds():
 
 
 def test_noise_is_bit_identical_with_a_seed_and_changes_with_another():
-    a, b, c = (fm.simulate("case1", "lab", engine="mujoco", duration=0.3, noise=0.5, seed=s) for s in (7, 7, 8))
+    # the static law: on case 1 at σ = 0.5 count the integral design search finds no point of its grid
+    # inside i_max with the margins (a ParameterError; docs/lab_integral.md)
+    a, b, c = (fm.simulate("case1", "lab", engine="mujoco", duration=0.3, noise=0.5, seed=s, structure="static")
+               for s in (7, 7, 8))
     assert np.array_equal(a.x, b.x) and np.array_equal(a.measured, b.measured)
     assert not np.array_equal(a.measured, c.measured)
     assert a.info["sensors"]["noise"] == 0.5 and a.info["sensors"]["seed"] == 7

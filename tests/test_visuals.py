@@ -327,7 +327,9 @@ def test_voltage_y_range_is_on_the_steady_band(case3_recording):
 
 
 def test_lab_recording_has_both_motor_voltages_in_their_own_colours(tmp_path, monkeypatch):
-    r = fm.simulate("case2", "lab", engine="mujoco", duration=0.3)
+    # the static lab law (its lagged velocity estimate leaves a start transient on the links): the
+    # default law's link errors are already ~2 % of the deflection at 0.3 s
+    r = fm.simulate("case2", "lab", engine="mujoco", duration=0.3, structure="static")
     m = (r.t >= 0.2) & (r.t <= 0.3)
     ratio = np.abs(r.error[m][:, [0, 2]]).max() / np.abs(r.error[m][:, [4, 6]]).max()
     # 0.3 s into the smooth start the spring deflection is still small (ratio ~0.3; ~1e-3 at 20 s):

@@ -26,7 +26,7 @@ from flexarm_mj.hardware.drive import DriveParams, Hold, plain
 from flexarm_mj.hardware.sensors import Sensors
 
 __all__ = ["DigitalLoop", "SampledRun", "is_sampled", "check_rate", "Schedule", "schedule", "loop_matrix",
-           "noise_gain"]
+           "noise_gain", "impulse_sum"]
 
 
 def is_sampled(law) -> bool:
@@ -250,10 +250,10 @@ def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000,
     G[n:n + npos] = np.eye(npos)
     G[n + npos:] = c * np.eye(npos)
     with np.errstate(over="ignore", invalid="ignore"):     # an unstable loop: inf/nan, its stability check says why
-        return _impulse_sum(np.abs(D), D, C, G, M, n_steps, increment)
+        return impulse_sum(np.abs(D), D, C, G, M, n_steps, increment)
 
 
-def _impulse_sum(total, last, C, G, M, n_steps, increment, B=64):
+def impulse_sum(total, last, C, G, M, n_steps, increment, B=64):
     """|h₀| + Σₖ |hₖ| (or |hₖ − hₖ₋₁|) of :func:`noise_gain`, hₖ = C Mᵏ⁻¹ G, in blocks of B samples."""
     Xb = np.empty((B,) + G.shape)      # X_k = M^k G for the k of a block, advanced by M^B
     Xb[0] = G
