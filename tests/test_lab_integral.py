@@ -91,3 +91,18 @@ def test_unmeetable_target_names_it_and_the_best_value():
     with pytest.raises(ParameterError, match=r"phase_margin_deg \(target 89\).*best value reached is"):
         lo.search(p, Q0, law.period, law.drive, True, law.sensors, budget, LoopTargets(phase_margin_deg=89.0),
                   box=(), w_grid=(1.0,), rho_grid=(10.0,))
+
+
+@pytest.mark.slow
+def test_plants_within_ten_percent_meet_fifty_microradians():
+    """40 plants with ks, bs, M2 uniform ±10 % (seeded), σ = 1 count, design on nominal: every run's
+    max |e1|, |e3| over [15, 20] ≤ 50 µrad and no saturation (the 1000-run study: docs/lab_integral.md)."""
+    D = get_case("case2").default_params()
+    rng = np.random.default_rng(11)
+    for j in range(40):
+        f = rng.uniform(0.9, 1.1, 3)
+        P = D.replace(ks=f[0] * D.ks, bs=f[1] * D.bs, M2=f[2] * D.M2)
+        r = fm.simulate("case2", "lab", params=P, design_params=D, noise=1.0, seed=j)
+        late = np.abs(r.x[:, [0, 2]] - r.x_ref[:, [0, 2]])[r.t >= 15.0].max(axis=0)
+        assert np.all(late <= 5e-5), (j, f, late)
+        assert np.max(np.abs(r.current)) < 30.0 and np.max(np.abs(r.voltage)) < 48.0
