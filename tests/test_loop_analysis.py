@@ -86,15 +86,18 @@ def test_disk_margin_of_known_loops():
 
 
 def _lab(**options):
-    """The lab law at rest at the case-1 pose (no start motion), limits raised so the run stays linear."""
+    """The static lab law (the filtered-difference LQR, ``structure="static"``) at rest at the case-1
+    pose (no start motion), limits raised so the run stays linear."""
+    options.setdefault("structure", "static")
     case = get_case("case1")
     law = fm.make_controller("lab", case.default_params(), reference=case.reference, start_pose=POSE, **options)
     law.drive = law.drive.replace(i_max=1e4, V_max=1e6)     # the design (K) is kept
     return law
 
 
-def test_lab_poles_inside_unit_circle_and_margins_positive_finite():
-    r = fm.analyze("case1", "lab")
+@pytest.mark.parametrize("structure", ["static", "integral"])
+def test_lab_poles_inside_unit_circle_and_margins_positive_finite(structure):
+    r = fm.analyze("case1", "lab", structure=structure)
     assert r.discrete and r.period == pytest.approx(1e-3)
     assert np.all(np.abs(r.poles_z) < 1.0)
     assert np.allclose(np.exp(r.poles * r.period), r.poles_z)
@@ -104,25 +107,36 @@ def test_lab_poles_inside_unit_circle_and_margins_positive_finite():
         assert 0 < hi < math.inf and lo < 0
         assert 0 < m["phase_deg"] < 180 and 0 < m["delay_s"] < math.inf and m["crossover_hz"] > 0
         assert 1 <= r.sensitivity_peak[name] < math.inf and 0 < r.complementary_peak[name] < math.inf
-    assert any("velocity estimate" in n for n in r.notes)
+    assert any(("velocity estimate" if structure == "static" else "Kalman filter") in n for n in r.notes)
 
 
 def test_lab_margins_agree_with_python_control_and_eigenvalues():
-    """The phase margin equals python-control's (``stability_margins(method="frd")``) on the same
-    sampled loop; the gain bound is where the eigenvalues of A − g b k leave the unit circle.
+    """The phase margin equals the phase at an exact root of |L| = 1 on the same sampled loop, and
+    python-control's (``stability_margins(method="frd")``) to its grid's accuracy; the gain bound is where the eigenvalues of A − g b k leave the unit circle.
 
     (python-control's default polynomial method gives gm 1.60 and pm 74.0° on motor 1's loop here,
     while A − 8 b k is stable: the coefficients of these loops span too many decades; its "frd"
     method misses the phase crossover at the Nyquist frequency. Hence the eigenvalue check.)
     """
     import control
+    from scipy.optimize import brentq
 
     r = fm.analyze("case1", "lab", encoder_counts=None)
     for name in LOOPS:
         A, b, k = r.open_loops[name]
         L = control.ss(A, b[:, None], k[None, :], 0, r.period)
         _, pm, *_ = control.stability_margins(L, returnall=True, method="frd")
-        assert np.min(np.abs(np.atleast_1d(pm) - r.margins[name]["phase_deg"])) < 1e-3
+        # python-control's "frd" reads the crossover off its own frequency grid: 1.07e-3° off on the
+        # 22-state integral loop; the exact root of |L(e^{jωh})| = 1 below agrees to 1e-9°.
+        assert np.min(np.abs(np.atleast_1d(pm) - r.margins[name]["phase_deg"])) < 1e-2
+        n, h = A.shape[0], r.period
+        Lz = lambda w: k @ np.linalg.solve(np.exp(1j * w * h) * np.eye(n) - A, b)
+        ws = np.logspace(-1, np.log10(np.pi / h), 4000)
+        mag = np.array([abs(Lz(w)) for w in ws]) - 1
+        roots = [brentq(lambda w: abs(Lz(w)) - 1, ws[i], ws[i + 1], xtol=1e-14)
+                 for i in np.flatnonzero(np.diff(np.sign(mag)))]
+        exact = [(180 + np.degrees(np.angle(Lz(w)))) % 360 for w in roots]
+        assert np.min(np.abs(np.array(exact) - r.margins[name]["phase_deg"])) < 1e-6, (exact, r.margins[name])
         g = 10 ** (r.margins[name]["gain_db"][1] / 20)
         radius = [np.abs(np.linalg.eigvals(A - f * g * np.outer(b, k))).max() for f in (0.999, 1.001)]
         assert radius[0] < 1.0 < radius[1]

@@ -213,10 +213,16 @@ def _lab_paragraph() -> str:
 
 
 def _lab_counts(para: str) -> tuple[float, float, float]:
-    """(e1, e3, tolerance) in encoder counts, as the README's lab paragraph states them."""
-    e1, e3 = (_num(v) for v in re.search(r"e1 ≈ ([−\d.]+) count and e3 ≈ ([−\d.]+) count", para).groups())
+    """(|e1|, |e3|, tolerance) in encoder counts, as the README's lab paragraph states them."""
+    e1, e3 = (_num(v) for v in re.search(r"\|e1\| ≈ ([\d.]+) count and \|e3\| ≈ ([\d.]+) count", para).groups())
     tol = _num(re.search(r"within ±([\d.]+) count on any CPU, BLAS kernel or engine", para).group(1))
     return e1, e3, tol
+
+
+def _lab_tolerances(para: str) -> tuple[float, float]:
+    """(volts, amperes): how closely the README's peaks and current range hold across CPUs and engines."""
+    v, a = re.search(r"these voltages hold to ±([\d.]+) V and these currents to ±([\d.]+) A", para).groups()
+    return _num(v), _num(a)
 
 
 def _check_lab_counts(r, para: str) -> None:
@@ -225,29 +231,40 @@ def _check_lab_counts(r, para: str) -> None:
     count = 2 * np.pi / Sensors().counts
     assert re.search(r"one count is 2π/2\^(\d+)", para).group(1) == f"{int(np.log2(Sensors().counts))}"
     e1, e3, tol = _lab_counts(para)
-    me = r.max_error((15, 20)) / count
+    me = np.abs(r.max_error((15, 20))) / count
     assert abs(me[0] - e1) <= tol and abs(me[2] - e3) <= tol, (me[[0, 2]], e1, e3, tol)
 
 
+def _check_lab_drive(r, para: str) -> None:
+    """Peaks |V|, |i| and the i1 range in [15, 20] s within the README's stated tolerances."""
+    tv, ta = _lab_tolerances(para)
+    w = (r.t >= 15) & (r.t <= 20)
+    pv = [_num(v) for v in re.search(r"peak \|V\| ([\d.]+) V and ([\d.]+) V", para).groups()]
+    pi = [_num(v) for v in re.search(r"peak \|i\| ([\d.]+) A and\s+([\d.]+) A", para).groups()]
+    lo, hi = (_num(v) for v in re.search(r"i1 stays in ([−\d.]+) … ([−\d.]+) A", para).groups())
+    assert np.all(np.abs(r.peak_voltage() - pv) <= tv), (r.peak_voltage(), pv, tv)
+    assert np.all(np.abs(r.peak_current() - pi) <= ta), (r.peak_current(), pi, ta)
+    assert abs(r.current[w, 0].min() - lo) <= ta and abs(r.current[w, 0].max() - hi) <= ta, (lo, hi, ta)
+
+
 def test_readme_lab_numbers_match_a_fresh_lab_run():
-    """The README's lab paragraph equals a fresh 20 s case-2 lab run on the analytic engine (the
-    compiled loop, ~2 s): peak |V|, peak |i|, the i1 range, e5 and the start's max |e1| to the digits
-    printed, and the link errors e1, e3 in encoder counts within the tolerance the README states
-    (quantised: a last-bit change in the design moves a reading by a count; the tolerance holds under
-    any ``OPENBLAS_CORETYPE``). The figures are read from the README, so a new design's numbers need
-    only the README changed."""
+    """The README's lab paragraph against a fresh 20 s case-2 lab run on the analytic engine (the
+    compiled loop, ~2 s): peak |V|, peak |i| and the i1 range within the volts and amperes the README
+    states, the link errors |e1|, |e3| and the whole run's max |e1| in encoder counts within its count
+    tolerance (quantised: a last-bit change in the design moves a reading by a count; the tolerances
+    hold under any ``OPENBLAS_CORETYPE`` and on MuJoCo), e5 to the digits printed. The figures are
+    read from the README, so a new design's numbers need only the README changed."""
+    from flexarm_mj.hardware.sensors import Sensors
+
     para = _lab_paragraph()
     r = fm.simulate("case2", "lab", loop="compiled")
-    w = (r.t >= 15) & (r.t <= 20)
-    pv, pi = r.peak_voltage(), r.peak_current()
-    assert re.search(r"peak \|V\| ([\d.]+) V and ([\d.]+) V", para).groups() == (f"{pv[0]:#.3g}", f"{pv[1]:#.3g}")
-    assert re.search(r"peak \|i\| ([\d.]+) A and ([\d.]+) A", para).groups() == (f"{pi[0]:#.3g}", f"{pi[1]:#.3g}")
-    lo, hi = (_num(v) for v in re.search(r"i1 stays in ([−\d.]+) … ([−\d.]+) A", para).groups())
-    assert (lo, hi) == (round(r.current[w, 0].min(), 1), round(r.current[w, 0].max(), 1))
+    _check_lab_drive(r, para)
     _check_lab_counts(r, para)
     me = r.max_error((15, 20))
     assert _num(re.search(r"e5 = ([\d.]+) rad", para).group(1)) == float(f"{me[4]:.3g}")
-    assert float(re.search(r"max \|e1\| over the run is ([\d.e-]+) rad", para).group(1)) == float(f"{np.abs(r.error[:, 0]).max():.2g}")
+    run = _num(re.search(r"max \|e1\| over the whole run is ([\d.]+) count", para).group(1))
+    tol = _lab_counts(para)[2]
+    assert abs(np.abs(r.error[:, 0]).max() / (2 * np.pi / Sensors().counts) - run) <= tol
 
 
 def test_readme_lab_counts_fail_when_off_by_more_than_the_tolerance():
@@ -267,13 +284,12 @@ def test_readme_lab_counts_fail_when_off_by_more_than_the_tolerance():
 
 @pytest.mark.slow
 def test_readme_lab_counts_hold_on_mujoco():
-    """MuJoCo's lab run (its sampled loop, ~4 s) keeps e1, e3 inside the README's count tolerance
-    and its peaks to 3 digits."""
+    """MuJoCo's lab run (its sampled loop, ~4 s) keeps |e1|, |e3|, the peaks and the i1 range inside
+    the README's tolerances."""
     para = _lab_paragraph()
     m = fm.simulate("case2", "lab", engine="mujoco")
     _check_lab_counts(m, para)
-    pv = re.search(r"peak \|V\| ([\d.]+) V and ([\d.]+) V", para).groups()
-    assert f"{m.peak_voltage()[0]:#.3g}" == pv[0]
+    _check_lab_drive(m, para)
 
 
 def test_sweep_figures_say_what_was_drawn(monkeypatch, tmp_path):
@@ -370,7 +386,8 @@ def test_summary_json_carries_units_and_the_lab_settings():
     lab loop's settings), and a lab run's ``loop`` holds the settings it ran with."""
     from flexarm_mj.analysis.summary import build_summary
 
-    r = fm.simulate("case1", "lab", duration=0.2, rate=500, noise=1, seed=3, i_max=28)
+    r = fm.simulate("case1", "lab", duration=0.2, rate=500, noise=1, seed=3, i_max=28,
+                    structure="static")     # (at 500 Hz no integral design meets the 3-sample delay margin)
     s, _ = build_summary("case1", "x", "corrected", 0.2, fm.get_case("case1").default_params(), [r])
     u = s["units"]
     entry = s["runs"][0]
