@@ -1,7 +1,7 @@
 """Time the README's command table on this machine and write the times into its "run time" column.
 
-Each row's command runs as a fresh child process (imports included, as a user runs it) into a
-temporary folder, one after the other; the wall time is taken with the machine's load average
+Each row's command runs as a fresh child process (imports included, as a user runs it) in the
+repository, its outputs sent to a temporary folder, one after the other; the wall time is taken with the machine's load average
 (1 min, sampled before and after) and its CPU count and model. With ``--write`` the README's time
 column and the footnote's measurement line are rewritten from these numbers (never edited by hand);
 without it the table is printed only.
@@ -83,7 +83,8 @@ def main(argv=None) -> int:
             cmd = argv_of(m["cmd"], Path(tmp))
             loads.append(os.getloadavg()[0])
             t0 = time.perf_counter()
-            rc = subprocess.run(cmd, cwd=tmp, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            rc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True)       # in the repository: the README's paths are its
             wall = time.perf_counter() - t0
             loads.append(os.getloadavg()[0])
         if rc.returncode != 0:
