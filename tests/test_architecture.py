@@ -23,6 +23,7 @@ LAYERS = (
     ("engines", ("engines",)),
     ("api", ("api",)),
     ("identification", ("ident",)),     # the lab log, the fit and its report (the face exports them)
+    ("export", ("export",)),            # the controller as C: the SX printer, the counts-input sample, ctypes
     ("linear analysis", ("analysis.loop", "analysis.loop_margins")),    # below the face, which exports analyze
     ("package face", ("",)),
     ("batch", ("sweep",)),
