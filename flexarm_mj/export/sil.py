@@ -1,0 +1,180 @@
+"""The exported C as a controller of the package's MuJoCo arm (software in the loop), through ``ctypes``.
+
+:class:`CLab` compiles an export folder with the strict line (:data:`~flexarm_mj.export.cc.CFLAGS`)
+and calls ``flexarm_lab_step`` once per sample. :func:`replay` feeds it a lab log's counts;
+:func:`run_mujoco` closes the loop on the MuJoCo arm the compiled loop uses
+(:class:`~flexarm_mj.engines.compiled_mujoco.CompiledMujocoLoop`'s arm, drive, constants and noise):
+per sample the encoders read the true state (:func:`~flexarm_mj.hardware.sensors.measure_form`, the
+same noise draws), the C turns the counts into set-points, the drive applies its limits at the true
+motor speed (:func:`~flexarm_mj.hardware.drive.hold_form`) and its current loop over the hold, and
+``mj_step`` advances the arm. Where no limit binds, every operation is the compiled loop's, so the
+run is the built-in law's run bit for bit (``tests/test_export.py``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from flexarm_mj.export.cc import compile_shared
+from flexarm_mj.errors import ParameterError
+
+__all__ = ["CLab", "replay", "run_mujoco", "check_export"]
+
+_I32 = ctypes.POINTER(ctypes.c_int32)
+_F64 = ctypes.POINTER(ctypes.c_double)
+
+
+class CLab:
+    """The compiled export in ``folder`` (``flexarm_lab.c``), one controller, reset at construction.
+
+    ``lib`` is the loaded library; the shared object is built in a temporary folder kept for the
+    object's life (``extra``: additional compiler flags)."""
+
+    def __init__(self, folder, extra=()):
+        src = Path(folder) / "flexarm_lab.c"
+        if not src.is_file():
+            raise ParameterError(f"{src}: no exported controller there (python -m flexarm_mj export ... --out DIR)")
+        self._tmp = tempfile.TemporaryDirectory(prefix="flexarm_lab_")
+        self.path = compile_shared([src], Path(self._tmp.name) / "libflexarm_lab.so", extra)
+        lib = self.lib = ctypes.CDLL(str(self.path))
+        lib.flexarm_lab_size.restype = ctypes.c_size_t
+        lib.flexarm_lab_size.argtypes = []
+        lib.flexarm_lab_reset.argtypes = [ctypes.c_void_p]
+        lib.flexarm_lab_reset.restype = None
+        lib.flexarm_lab_step.argtypes = [ctypes.c_void_p, _I32, _F64]
+        lib.flexarm_lab_step.restype = None
+        self.size = int(lib.flexarm_lab_size())
+        self.mem = (ctypes.c_double * ((self.size + 7) // 8))()     # aligned for double
+        self.counts = np.zeros(4, np.int32)
+        self.cmd = np.zeros(2)
+        self._pc, self._pi = self.counts.ctypes.data_as(_I32), self.cmd.ctypes.data_as(_F64)
+        self.reset()
+
+    def reset(self) -> None:
+        self.lib.flexarm_lab_reset(self.mem)
+
+    def step(self, counts) -> np.ndarray:
+        """One sample: ``counts`` (4,) integers → the set-points (2,) [A] (a view, overwritten by the next call)."""
+        self.counts[:] = counts
+        self.lib.flexarm_lab_step(self.mem, self._pc, self._pi)
+        return self.cmd
+
+
+def replay(clab: CLab, counts: np.ndarray) -> np.ndarray:
+    """The set-points (N, 2) [A] of ``clab`` fed the counts (N, 4) of a log from its reset."""
+    counts = np.ascontiguousarray(counts, np.int32)
+    if counts.ndim != 2 or counts.shape[1] != 4:
+        raise ParameterError(f"replay needs counts of shape (N, 4), got {counts.shape}")
+    clab.reset()
+    out = np.empty((counts.shape[0], 2))
+    step, mem, cmd = clab.lib.flexarm_lab_step, clab.mem, out.ctypes.data
+    for k in range(counts.shape[0]):
+        step(mem, counts[k].ctypes.data_as(_I32), ctypes.cast(cmd + 16 * k, _F64))
+    return out
+
+
+def _plant_functions(st, S):
+    """The plant's side of a sample as SX functions: (qpos, qvel, noise) → (x (8), readings (4)) and
+    (x, set-point, current at the sample, c) → (ctrl target i0, activation to start from, current at the
+    next sample): the compiled loop's forms, with the law replaced by the set-point."""
+    import casadi as ca
+
+    from flexarm_mj.hardware.drive import hold_form
+    from flexarm_mj.hardware.sensors import measure_form
+
+    qp, qv, nz = ca.SX.sym("qpos", 4), ca.SX.sym("qvel", 4), ca.SX.sym("noise", 4)
+    x = ca.mtimes(ca.DM(S), ca.vertcat(qp, qv))
+    q = ca.SX.sym("q")
+    _, pos, _ = measure_form(False, x, ca.SX.zeros(4), ca.SX.zeros(4), nz, ca.SX(1.0), q, 0.0, 0.0, ca)
+    read = ca.Function("encoders", [qp, qv, nz, q], [x, pos])
+    xs, iset, start = ca.SX.sym("x", 8), ca.SX.sym("iset", 2), ca.SX.sym("start", 2)
+    names = ("R", "L", "ke", "V_max", "i_max", "Lw", "e", "lm0")
+    k = {n: ca.SX.sym(n) for n in names}
+    om = ca.vertcat(xs[5], xs[7])
+    i0 = hold_form(st.step_limit, iset, om, start, k["R"], k["L"], k["ke"], k["V_max"], k["i_max"], k["Lw"], ca)
+    jump = start - i0
+    nxt = i0 + jump * k["e"]
+    drive = ca.Function("drive", [xs, iset, start, ca.vertcat(*[k[n] for n in names])], [i0, i0 + jump * k["lm0"], nxt])
+    return read, drive
+
+
+def run_mujoco(clab: CLab, law, params, x0, duration: float, dt: float | None = None,
+               integrator: str = "implicitfast") -> dict:
+    """The C controller ``clab`` closing the loop on the MuJoCo arm for ``duration`` [s] (module docstring).
+
+    ``law`` is the lab law the C was exported from (its drive, sensors and noise seed are the
+    plant's here); ``params`` the plant's parameters. Returns ``{"t": sample times (ns + 1,),
+    "x": states at them (ns + 1, 8), "i_set": the C's set-points (ns, 2), "i0": the drive's targets
+    (ns, 2)}``.
+    """
+    import mujoco
+
+    from flexarm_mj.engines.compiled_mujoco import CompiledMujocoLoop
+    from flexarm_mj.engines.mujoco import default_dt
+    from flexarm_mj.engines.mujoco_arm import MujocoArm, prepare_arm
+
+    h = law.period
+    dt = default_dt(h) if dt is None else dt
+    every = int(round(h / dt))
+    d = law.drive
+    lag = d.lag_mask is not None
+    arm = prepare_arm(params, MujocoArm(params, current_loop=d.bandwidth) if lag else None)
+    loop = CompiledMujocoLoop(arm, law, dt, every, x0, integrator)     # configures the arm; its constants, noise
+    st, c = loop.st, loop.c
+    if not loop.filtered and lag:
+        raise ParameterError("run_mujoco needs the arm with the drive's current loop as actuator dynamics")
+    cons = dict(zip(st.consts(), np.cumsum([0] + list(st.consts().values()))))
+    kv = np.array([c[cons[n]] for n in ("R", "L", "ke", "V_max", "i_max", "Lw", "e")] + [c[cons["lm"]]])
+    read, drive = _plant_functions(st, np.asarray(arm.S, float))
+    q = law.sensors.quantum
+    ns = int(round(duration / h))
+    W = loop.inputs.next(ns)                      # the noise columns, drawn as the compiled loop draws them
+    m, dd = arm.model, arm.data
+    X, ISET, I0 = np.empty((ns + 1, 8)), np.empty((ns, 2)), np.empty((ns, 2))
+    start = np.zeros(2)
+    clab.reset()
+    for k in range(ns):
+        x, pos = read(dd.qpos, dd.qvel, W[k, 10:14], q)
+        X[k] = np.asarray(x).ravel()
+        counts = np.rint(np.asarray(pos).ravel() / q)
+        iset = clab.step(counts)
+        ISET[k] = iset
+        if lag:
+            i0, act, nxt = drive(X[k], iset, start, kv)
+            dd.ctrl[:] = np.asarray(i0).ravel()
+            dd.act[:] = np.asarray(act).ravel()
+            start = np.asarray(nxt).ravel()
+        else:
+            i0, _, _ = drive(X[k], iset, start, kv)
+            dd.ctrl[:] = np.asarray(i0).ravel()
+        I0[k] = dd.ctrl
+        mujoco.mj_step(m, dd, every)
+    X[ns] = arm.x()
+    return {"t": np.arange(ns + 1) * h, "x": X, "i_set": ISET, "i0": I0}
+
+
+def check_export(sample, folder, n: int = 1000) -> str:
+    """Compile the export in ``folder`` and compare ``n`` samples of it with the CasADi sample function
+    bit for bit (counts along the plan's positions, ±3 counts of seeded jitter); returns one line.
+
+    Raises :class:`ParameterError` without a compiler, on a compile error or on a mismatch."""
+    clab = CLab(folder)
+    q = sample.law.sensors.quantum
+    plan = sample.plan(0, n)
+    rng = np.random.default_rng(0)
+    counts = np.rint(plan[:, 0:8:2] / q) + rng.integers(-3, 4, (n, 4))
+    got = replay(clab, counts)
+    state, ref = sample.state0.copy(), np.empty((n, 2))
+    for k in range(n):
+        s2, i = sample.f(counts[k], state, plan[k], sample.c)
+        state = np.asarray(s2).ravel()
+        ref[k] = np.asarray(i).ravel()
+    if got.tobytes() != ref.tobytes():
+        bad = int(np.flatnonzero(np.any(got != ref, axis=1))[0])
+        raise ParameterError(f"the compiled C differs from the CasADi sample at sample {bad}: {got[bad]} vs {ref[bad]} A")
+    return (f"checked: compiled with the strict line, flexarm_lab_size() = {clab.size} bytes, {n} samples equal to "
+            "the CasADi sample function bit for bit")
