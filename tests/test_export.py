@@ -61,3 +61,135 @@ def test_unknown_operation_is_refused():
         print_function(ca.Function("g", [x], [ca.erfinv(x)]), "g")
     with pytest.raises(ParameterError, match="SX function"):
         print_function(ca.Function("g", [ca.MX.sym("y")], [ca.MX.sym("y") * 0 + 1]), "g")
+
+
+# -- the exported lab controller ----------------------------------------------------------------------
+import subprocess
+import sys
+
+import flexarm_mj as fm
+from flexarm_mj.hardware.drive import DriveParams
+
+
+def _law(case_name="case2", **kw):
+    case = fm.get_case(case_name)
+    p = case.default_params()
+    return case, p, fm.make_controller("lab", p, reference=case.reference, start_pose=tuple(case.x0[0::2]), **kw)
+
+
+def _export(tmp_path, case_name="case2", rows=20000, **kw):
+    from flexarm_mj.export.lab import counts_sample
+    from flexarm_mj.export.package import write_export
+
+    case, p, law = _law(case_name, **kw)
+    sample = counts_sample(law, case.x0)
+    write_export(sample, tmp_path, rows, case_name)
+    return case, p, law, sample
+
+
+@pytest.fixture(scope="module")
+def noisy_export(tmp_path_factory):
+    if find_cc() is None:
+        pytest.skip("no C compiler (cc, gcc, clang) on PATH: the C cannot be checked")
+    from flexarm_mj.export.sil import CLab
+
+    d = tmp_path_factory.mktemp("lab")
+    case, p, law, sample = _export(d, noise=1.0)
+    return case, p, law, sample, CLab(d), d
+
+
+@NEED_CC
+def test_exported_c_is_strict_c99_without_heap_or_other_symbols(noisy_export):
+    """The strict line compiles it (CLab did); its only undefined symbols are <math.h>'s, its only
+    defined external ones the API's."""
+    d = noisy_export[-1]
+    src = (d / "flexarm_lab.c").read_text()
+    assert [ln for ln in src.splitlines() if ln.startswith("#include")] == ['#include "flexarm_lab.h"', "#include <math.h>"]
+    obj = d / "lab.o"
+    from flexarm_mj.export.cc import CFLAGS
+
+    subprocess.run([find_cc(), *CFLAGS, "-c", str(d / "flexarm_lab.c"), "-o", str(obj)], check=True)
+    nm = subprocess.run(["nm", str(obj)], capture_output=True, text=True, check=True).stdout.split("\n")
+    undefined = {ln.split()[-1] for ln in nm if ln.strip().startswith("U ")}
+    defined = {ln.split()[-1] for ln in nm if len(ln.split()) == 3 and ln.split()[1] in "TDBR"}
+    assert undefined <= {"floor", "fmin", "fmax", "fabs"}, undefined
+    assert defined == {"flexarm_lab_size", "flexarm_lab_reset", "flexarm_lab_step"}, defined
+
+
+def _replay_log(noisy_export, duration):
+    from flexarm_mj.export.sil import replay
+    from flexarm_mj.ident.log import log_from_result
+
+    case, p, law, sample, clab, _ = noisy_export
+    r = fm.simulate("case2", "lab", engine="mujoco", duration=duration, noise=1.0)
+    log = log_from_result(r)
+    got = replay(clab, log.counts)
+    # every row but the last is a sample; the last (t = duration) is after the run, its command repeated
+    return np.abs(got[:-1] - log.i_cmd[:-1]).max()
+
+
+@NEED_CC
+def test_replay_of_a_logs_counts_gives_its_commands(noisy_export):
+    assert _replay_log(noisy_export, 2.0) <= 1e-9
+
+
+@NEED_CC
+@pytest.mark.slow
+def test_replay_of_a_20s_case2_log_gives_its_commands_every_sample(noisy_export):
+    assert _replay_log(noisy_export, 20.0) <= 1e-9
+
+
+def _closed_loop(noisy_export, duration):
+    from flexarm_mj.export.sil import run_mujoco
+
+    case, p, law, sample, clab, _ = noisy_export
+    r = fm.simulate("case2", "lab", engine="mujoco", duration=duration, noise=1.0)
+    o = run_mujoco(clab, law, p, case.x0, duration)
+    np.testing.assert_array_equal(o["t"], r.t)
+    return r, o
+
+
+@NEED_CC
+def test_closed_loop_with_the_c_is_the_built_in_law_bit_for_bit(noisy_export):
+    r, o = _closed_loop(noisy_export, 1.0)
+    assert o["x"].tobytes() == r.x.tobytes()
+    np.testing.assert_array_equal(o["i0"], o["i_set"])      # no limit bound: the drive applied the C's set-point
+
+
+@NEED_CC
+@pytest.mark.slow
+def test_closed_loop_20s_with_the_c_has_the_built_in_laws_figures(noisy_export):
+    from flexarm_mj.model import metrics
+
+    case, p, law = noisy_export[:3]
+    r, o = _closed_loop(noisy_export, 20.0)
+    e = metrics.max_error(o["t"], law.reference.values(o["t"]) - o["x"], (15.0, 20.0))
+    assert e.tobytes() == r.max_error((15.0, 20.0)).tobytes()
+    assert o["x"].tobytes() == r.x.tobytes()
+
+
+@NEED_CC
+@pytest.mark.parametrize("case_name, kw", [("case2", {"delay": True}),
+                                           pytest.param("case1", {}, marks=pytest.mark.slow),
+                                           pytest.param("case2", {"drive": DriveParams(lag=False)}, marks=pytest.mark.slow)])
+def test_variants_export_and_agree_with_casadi(tmp_path, case_name, kw):
+    from flexarm_mj.export.sil import check_export
+
+    case, p, law, sample = _export(tmp_path, case_name, rows=1000, **kw)
+    assert "bit for bit" in check_export(sample, tmp_path, n=300)
+
+
+@pytest.mark.slow
+def test_export_command_writes_the_files_and_refuses_what_does_not_apply(tmp_path):
+    cmd = [sys.executable, "-m", "flexarm_mj", "export"]
+    out = tmp_path / "out"
+    r = subprocess.run(cmd + ["case2", "--controller", "lab", "--duration", "0.5", "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["README.md", "design.json", "flexarm_lab.c", "flexarm_lab.h"]
+    assert "FLEXARM_LAB_NROWS 500" in (out / "flexarm_lab.c").read_text()
+    for bad, msg in ((["case3"], "invalid choice"), (["case2", "--seed", "1"], "--seed"),
+                     (["case2", "--encoder-counts", "none"], "ideal sensors")):
+        r = subprocess.run(cmd + bad + ["--controller", "lab", "--out", str(tmp_path / "no")], capture_output=True, text=True)
+        assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert not (tmp_path / "no").exists()
