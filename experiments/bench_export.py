@@ -18,6 +18,7 @@ was shared (the load average is printed).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import subprocess
 import sys
@@ -25,6 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -34,7 +36,9 @@ from bench_engines import yardstick_s  # noqa: E402
 from flexarm_mj.export.cc import CFLAGS, find_cc  # noqa: E402
 from flexarm_mj.export.lab import counts_sample  # noqa: E402
 from flexarm_mj.export.package import write_export  # noqa: E402
-from flexarm_mj.export.sil import CLab, replay  # noqa: E402
+from flexarm_mj.engines.mujoco import default_dt  # noqa: E402
+from flexarm_mj.engines.mujoco_arm import MujocoArm, prepare_arm  # noqa: E402
+from flexarm_mj.export.sil import CLab, replay, run_mujoco_native  # noqa: E402
 from flexarm_mj.ident.log import log_from_result  # noqa: E402
 
 DRIVER = r"""
@@ -89,10 +93,14 @@ def main(argv=None):
     p = case.default_params()
     law = fm.make_controller("lab", p, reference=case.reference, start_pose=tuple(case.x0[0::2]), noise=1.0)
     sample = counts_sample(law, case.x0)
-    log = log_from_result(fm.simulate("case2", "lab", engine="mujoco", duration=20.0, noise=1.0))
+    fm.simulate("case2", "lab", engine="mujoco", duration=0.05, noise=1.0)     # imports, caches
+    yards = [yardstick_s()]
+    t0 = time.perf_counter()
+    builtin = fm.simulate("case2", "lab", engine="mujoco", duration=20.0, noise=1.0)
+    t_builtin = time.perf_counter() - t0
+    log = log_from_result(builtin)
     counts = np.ascontiguousarray(log.counts[:-1], np.int32)     # the 20 000 samples
     n = counts.shape[0]
-    yard = yardstick_s()
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         write_export(sample, d, 20000, "case2")
@@ -113,15 +121,35 @@ def main(argv=None):
         via_ctypes = replay(clab, counts)
         t_ctypes = time.perf_counter() - t0
         src_bytes = (d / "flexarm_lab.c").stat().st_size
+        # the whole 20 s loop in C: the controller as MuJoCo's control callback, one mj_step call
+        native_runs = [run_mujoco_native(d, law, p, case.x0, 20.0) for _ in range(args.repeat)]
+        t_native = min(o["wall_s"] for o in native_runs)
+        yards.append(yardstick_s())
+        native_same = native_runs[0]["x"].tobytes() == builtin.x.tobytes()
+    arm = prepare_arm(p, MujocoArm(p, current_loop=law.drive.bandwidth))
+    t_bare = math.inf
+    for _ in range(args.repeat):        # bare mj_step: the same 40 000 physics steps, no callback
+        prepare_arm(p, arm)
+        arm.model.opt.timestep = default_dt(law.period)
+        arm.set_x(case.x0)
+        t0 = time.perf_counter()
+        mujoco.mj_step(arm.model, arm.data, 40000)
+        t_bare = min(t_bare, time.perf_counter() - t0)
+    yards.append(yardstick_s())
+    yard = min(yards)
     same = native.tobytes() == via_ctypes.tobytes()
     dev = float(np.abs(via_ctypes - log.i_cmd[:-1]).max())
     us = best / (n * args.passes) * 1e6
-    print(f"yardstick (10,000 mj_forward, best of 3): {yard * 1e3:.1f} ms")
+    print(f"yardstick (10,000 mj_forward, best of 3, least of {len(yards)} measured through the run): {yard * 1e3:.1f} ms")
     print("| quantity | value |\n|---|---|")
     print(f"| flexarm_lab_step, native C loop over {n} samples × {args.passes} passes, best of {args.repeat} "
           f"| {us:.3f} µs per call ({best / args.passes / yard:.4f} yardsticks per 20 s replay) |")
     print(f"| the same replay through ctypes from Python (one call per sample) | {t_ctypes / n * 1e6:.2f} µs per call "
           f"({t_ctypes / yard:.3f} yardsticks) |")
+    print(f"| 20 s case-2 run, the C as MuJoCo's control callback: one mj_step(40000) call, best of {args.repeat} "
+          f"| {t_native / yard:.2f} yardsticks; states bit-identical to the built-in law's: {native_same} |")
+    print(f"| bare mj_step(40000) on the same arm, no callback, best of {args.repeat} | {t_bare / yard:.2f} yardsticks |")
+    print(f"| built-in compiled lab law, fm.simulate (mujoco, 20 s, once) | {t_builtin / yard:.2f} yardsticks |")
     print(f"| flexarm_lab_size() | {clab.size} bytes |")
     print(f"| object code (size of flexarm_lab.o) | .text {text} B, .rodata {rodata} B (the plan table {20000 * 11 * 8} B), .data {data} B, .bss {bss} B |")
     print(f"| flexarm_lab.c | {src_bytes / 1e6:.2f} MB of source |")

@@ -139,30 +139,32 @@ def test_replay_of_a_20s_case2_log_gives_its_commands_every_sample(noisy_export)
     assert _replay_log(noisy_export, 20.0) <= 1e-9
 
 
-def _closed_loop(noisy_export, duration):
-    from flexarm_mj.export.sil import run_mujoco
+def _closed_loop(noisy_export, duration, native=False):
+    from flexarm_mj.export.sil import run_mujoco, run_mujoco_native
 
-    case, p, law, sample, clab, _ = noisy_export
+    case, p, law, sample, clab, folder = noisy_export
     r = fm.simulate("case2", "lab", engine="mujoco", duration=duration, noise=1.0)
-    o = run_mujoco(clab, law, p, case.x0, duration)
+    o = (run_mujoco_native(folder, law, p, case.x0, duration) if native else run_mujoco(clab, law, p, case.x0, duration))
     np.testing.assert_array_equal(o["t"], r.t)
     return r, o
 
 
 @NEED_CC
-def test_closed_loop_with_the_c_is_the_built_in_law_bit_for_bit(noisy_export):
-    r, o = _closed_loop(noisy_export, 1.0)
+@pytest.mark.parametrize("native", [False, True], ids=["ctypes per sample", "mujoco control callback"])
+def test_closed_loop_with_the_c_is_the_built_in_law_bit_for_bit(noisy_export, native):
+    r, o = _closed_loop(noisy_export, 1.0, native)
     assert o["x"].tobytes() == r.x.tobytes()
     np.testing.assert_array_equal(o["i0"], o["i_set"])      # no limit bound: the drive applied the C's set-point
 
 
 @NEED_CC
 @pytest.mark.slow
-def test_closed_loop_20s_with_the_c_has_the_built_in_laws_figures(noisy_export):
+@pytest.mark.parametrize("native", [False, True], ids=["ctypes per sample", "mujoco control callback"])
+def test_closed_loop_20s_with_the_c_has_the_built_in_laws_figures(noisy_export, native):
     from flexarm_mj.model import metrics
 
     case, p, law = noisy_export[:3]
-    r, o = _closed_loop(noisy_export, 20.0)
+    r, o = _closed_loop(noisy_export, 20.0, native)
     e = metrics.max_error(o["t"], law.reference.values(o["t"]) - o["x"], (15.0, 20.0))
     assert e.tobytes() == r.max_error((15.0, 20.0)).tobytes()
     assert o["x"].tobytes() == r.x.tobytes()

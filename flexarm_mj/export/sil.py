@@ -22,7 +22,7 @@ import numpy as np
 from flexarm_mj.export.cc import compile_shared
 from flexarm_mj.errors import ParameterError
 
-__all__ = ["CLab", "replay", "run_mujoco", "check_export"]
+__all__ = ["CLab", "replay", "run_mujoco", "run_mujoco_native", "check_export"]
 
 _I32 = ctypes.POINTER(ctypes.c_int32)
 _F64 = ctypes.POINTER(ctypes.c_double)
@@ -155,6 +155,119 @@ def run_mujoco(clab: CLab, law, params, x0, duration: float, dt: float | None = 
         mujoco.mj_step(m, dd, every)
     X[ns] = arm.x()
     return {"t": np.arange(ns + 1) * h, "x": X, "i_set": ISET, "i0": I0}
+
+
+_CALLBACK = r"""
+#include <stdint.h>
+#include "flexarm_lab.c"
+
+%(read)s
+%(drive)s
+/* the harness's run state (the harness may hold globals; the exported controller holds none) */
+static struct {
+    const double *qpos, *qvel, *noise, *kv;
+    double *ctrl, *act, *X, *iset, *i0;
+    double q, start[2];
+    long ns, every, j, k;
+    int lag;
+    unsigned char mem[256];
+} g;
+
+int flexarm_sil_init(const double *qpos, const double *qvel, double *ctrl, double *act, const double *noise,
+                     long ns, long every, double q, const double *kv, int lag, double *X, double *iset, double *i0)
+{
+    if (flexarm_lab_size() > sizeof g.mem) return 1;
+    g.qpos = qpos; g.qvel = qvel; g.ctrl = ctrl; g.act = act; g.noise = noise; g.ns = ns; g.every = every;
+    g.q = q; g.kv = kv; g.lag = lag; g.X = X; g.iset = iset; g.i0 = i0;
+    g.start[0] = g.start[1] = 0.0; g.j = 0; g.k = 0;
+    flexarm_lab_reset((flexarm_lab *)(void *)g.mem);
+    return 0;
+}
+
+/* MuJoCo's control callback (mjfGeneric): a sample at every `every`-th physics step */
+void flexarm_sil_control(const void *m, void *d)
+{
+    double pos[4], nxt[2], act[2];
+    int32_t counts[4];
+    int i;
+    (void)m; (void)d;
+    if (g.j++ %% g.every != 0 || g.k >= g.ns) return;
+    flexarm_sil_read(g.qpos, g.qvel, g.noise + 4 * g.k, &g.q, g.X + 8 * g.k, pos);
+    for (i = 0; i < 4; ++i)
+        counts[i] = (int32_t)floor(pos[i] / g.q + 0.5);
+    flexarm_lab_step((flexarm_lab *)(void *)g.mem, counts, g.iset + 2 * g.k);
+    flexarm_sil_drive(g.X + 8 * g.k, g.iset + 2 * g.k, g.start, g.kv, g.i0 + 2 * g.k, act, nxt);
+    for (i = 0; i < 2; ++i) {
+        g.ctrl[i] = g.i0[2 * g.k + i];
+        if (g.lag) { g.act[i] = act[i]; g.start[i] = nxt[i]; }
+    }
+    ++g.k;
+}
+
+long flexarm_sil_samples(void) { return g.k; }
+"""
+
+
+def run_mujoco_native(folder, law, params, x0, duration: float, dt: float | None = None,
+                      integrator: str = "implicitfast") -> dict:
+    """:func:`run_mujoco` with the whole loop in C: the export in ``folder`` compiled with the plant's side
+    of a sample (the same SX forms, printed) into MuJoCo's control callback (``mjcb_control``, a ctypes
+    function pointer, which the bindings install as the native pointer: declared with argument types
+    a Python-side call could not convert MjModel/MjData to, it is still called by ``mj_step``), and the run one
+    ``mj_step(m, d, nstep)`` call with no Python per sample. Same returns, plus "wall_s" of that call."""
+    import time
+
+    import mujoco
+
+    from flexarm_mj.engines.compiled_mujoco import CompiledMujocoLoop
+    from flexarm_mj.engines.mujoco import default_dt
+    from flexarm_mj.engines.mujoco_arm import MujocoArm, prepare_arm
+    from flexarm_mj.export.cprint import print_function
+
+    src = Path(folder) / "flexarm_lab.c"
+    if not src.is_file():
+        raise ParameterError(f"{src}: no exported controller there (python -m flexarm_mj export ... --out DIR)")
+    h = law.period
+    dt = default_dt(h) if dt is None else dt
+    every = int(round(h / dt))
+    d = law.drive
+    lag = d.lag_mask is not None
+    arm = prepare_arm(params, MujocoArm(params, current_loop=d.bandwidth) if lag else None)
+    loop = CompiledMujocoLoop(arm, law, dt, every, x0, integrator)
+    st, c = loop.st, loop.c
+    cons = dict(zip(st.consts(), np.cumsum([0] + list(st.consts().values()))))
+    kv = np.array([c[cons[n]] for n in ("R", "L", "ke", "V_max", "i_max", "Lw", "e")] + [c[cons["lm"]]])
+    read, drive = _plant_functions(st, np.asarray(arm.S, float))
+    tmp = tempfile.TemporaryDirectory(prefix="flexarm_sil_")
+    cb = Path(tmp.name) / "sil.c"
+    cb.write_text(_CALLBACK % {"read": print_function(read, "flexarm_sil_read"),
+                               "drive": print_function(drive, "flexarm_sil_drive")})
+    lib = ctypes.CDLL(str(compile_shared([cb], Path(tmp.name) / "libsil.so", extra=("-I", str(Path(folder).resolve())))))
+    ns = int(round(duration / h))
+    noise = np.ascontiguousarray(loop.inputs.next(ns)[:, 10:14])
+    m, dd = arm.model, arm.data
+    X, ISET, I0 = np.zeros((ns + 1, 8)), np.zeros((ns, 2)), np.zeros((ns, 2))
+    act = dd.act if lag else np.zeros(2)
+    ptr = [a.ctypes.data_as(_F64) for a in (dd.qpos, dd.qvel, dd.ctrl, act, noise)]
+    lib.flexarm_sil_init.restype = ctypes.c_int
+    lib.flexarm_sil_samples.restype = ctypes.c_long
+    if lib.flexarm_sil_init(*ptr, ctypes.c_long(ns), ctypes.c_long(every), ctypes.c_double(law.sensors.quantum),
+                            kv.ctypes.data_as(_F64), ctypes.c_int(int(lag)),
+                            *[a.ctypes.data_as(_F64) for a in (X, ISET, I0)]):
+        raise ParameterError("the controller needs more memory than the harness holds")
+    fn = ctypes.cast(lib.flexarm_sil_control, ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p))
+    previous = mujoco.get_mjcb_control()
+    mujoco.set_mjcb_control(fn)
+    try:
+        t0 = time.perf_counter()
+        mujoco.mj_step(m, dd, ns * every)
+        wall = time.perf_counter() - t0
+    finally:
+        mujoco.set_mjcb_control(previous)
+    if lib.flexarm_sil_samples() != ns:
+        raise ParameterError(f"the control callback took {lib.flexarm_sil_samples()} samples, not {ns}")
+    X[ns] = arm.x()
+    return {"t": np.arange(ns + 1) * h, "x": X, "i_set": ISET, "i0": I0, "wall_s": wall}
 
 
 def check_export(sample, folder, n: int = 1000) -> str:
