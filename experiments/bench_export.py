@@ -40,6 +40,7 @@ from flexarm_mj.engines.mujoco import default_dt  # noqa: E402
 from flexarm_mj.engines.mujoco_arm import MujocoArm, prepare_arm  # noqa: E402
 from flexarm_mj.export.sil import CLab, replay, run_mujoco_native  # noqa: E402
 from flexarm_mj.ident.log import log_from_result  # noqa: E402
+from flexarm_mj.model import metrics  # noqa: E402
 
 DRIVER = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -83,6 +84,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--passes", type=int, default=50)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--float", action="store_true", dest="single",
+                    help="also the single-precision export: its deviation from the double one over the same log and run")
     args = ap.parse_args(argv)
     cc = find_cc()
     if cc is None:
@@ -126,6 +129,22 @@ def main(argv=None):
         t_native = min(o["wall_s"] for o in native_runs)
         yards.append(yardstick_s())
         native_same = native_runs[0]["x"].tobytes() == builtin.x.tobytes()
+        if args.single:
+            fdir = d / "float"
+            write_export(sample, fdir, 20000, "case2", "float")
+            f_cmd = replay(CLab(fdir), counts)
+            f_run = run_mujoco_native(fdir, law, p, case.x0, 20.0)
+            q = law.sensors.quantum
+            f_rows = [("--float replay of the log: max |Δi_cmd| against the double export", 
+                       f"{np.abs(f_cmd - via_ctypes).max():.3g} A (RMS {np.sqrt(np.mean((f_cmd - via_ctypes) ** 2)):.3g} A)"),
+                      ("--float closed loop (MuJoCo, callback), 20 s: max |Δθ| against the double run",
+                       f"{np.abs(f_run['x'][:, 0::2] - builtin.x[:, 0::2]).max() / q:.3g} counts"),
+                      ("--float closed loop: max |Δi_cmd| against the double run",
+                       f"{np.abs(f_run['i_set'] - native_runs[0]['i_set']).max():.3g} A")]
+            ef = metrics.max_error(f_run["t"], law.reference.values(f_run["t"]) - f_run["x"], (15.0, 20.0))
+            eb = builtin.max_error((15.0, 20.0))
+            f_rows.append(("--float [15, 20] figures e1, e3 (double: "
+                           f"{eb[0]:.4g}, {eb[2]:.4g} rad)", f"{ef[0]:.4g}, {ef[2]:.4g} rad"))
     arm = prepare_arm(p, MujocoArm(p, current_loop=law.drive.bandwidth))
     t_bare = math.inf
     for _ in range(args.repeat):        # bare mj_step: the same 40 000 physics steps, no callback
@@ -155,6 +174,8 @@ def main(argv=None):
     print(f"| flexarm_lab.c | {src_bytes / 1e6:.2f} MB of source |")
     print(f"| native and ctypes commands bit-identical | {same} |")
     print(f"| max deviation from the log's i_cmd over the {n} samples | {dev:.3g} A |")
+    for name, v in (f_rows if args.single else []):
+        print(f"| {name} | {v} |")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -195,3 +195,20 @@ def test_export_command_writes_the_files_and_refuses_what_does_not_apply(tmp_pat
         r = subprocess.run(cmd + bad + ["--controller", "lab", "--out", str(tmp_path / "no")], capture_output=True, text=True)
         assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
         assert not (tmp_path / "no").exists()
+
+
+@NEED_CC
+def test_float_export_is_strict_c99_and_close_to_the_double_one(noisy_export, tmp_path):
+    """``--float``: single precision throughout (it is not the double code: the commands differ), within
+    1e-2 A of the double export on a log (measured 3.0e-3 A over 20 s: docs/export.md)."""
+    from flexarm_mj.export.package import write_export
+    from flexarm_mj.export.sil import CLab, replay
+
+    case, p, law, sample, clab, _ = noisy_export
+    write_export(sample, tmp_path, 2000, "case2", "float")
+    assert "double w[" not in (tmp_path / "flexarm_lab.c").read_text()
+    q = law.sensors.quantum
+    plan = sample.plan(0, 2000)
+    counts = np.rint(plan[:, 0:8:2] / q) + np.random.default_rng(1).integers(-2, 3, (2000, 4))
+    a, b = replay(clab, counts), replay(CLab(tmp_path), counts)
+    assert 0 < np.abs(a - b).max() <= 1e-2

@@ -1,12 +1,13 @@
 """Command line::
 
     python -m flexarm_mj export CASE --controller lab [--params FILE.toml] [--design-params FILE.toml]
-                                [lab options] [--duration S] [--check] --out DIR
+                                [lab options] [--duration S] [--float] [--check] --out DIR
 
 writes the lab controller of CASE as self-contained C (:mod:`flexarm_mj.export`): ``flexarm_lab.c``,
 ``flexarm_lab.h``, ``README.md``, ``design.json``. Exporting needs no compiler; ``--check``
 compiles the C with the strict line (:data:`flexarm_mj.export.cc.CFLAGS`) and compares one second
-of samples with the CasADi sample function, and fails with one line where there is no compiler.
+of samples with the CasADi sample function (bit for bit; with ``--float`` it states the largest
+deviation), and fails with one line where there is no compiler.
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ def _parser():
                     help="parameters the design is made on (default: those of --params)")
     ap.add_argument("--duration", type=positive_float("--duration"), default=20.0, metavar="S",
                     help="length of the plan table [s] (default 20; after it the last row is held)")
+    ap.add_argument("--float", action="store_true", dest="single",
+                    help="single-precision arithmetic (targets without double); deviates from the double export")
     ap.add_argument("--check", action="store_true",
                     help="compile the C (cc -std=c99 -O2 -Wall -Wextra -Werror -pedantic) and compare it with CasADi")
     ap.add_argument("--out", required=True, metavar="DIR", help="output folder")
@@ -78,7 +81,7 @@ def _main(argv: list[str]) -> int:
     n_rows = int(math.floor(args.duration / law.period + 1e-9))
     out, created = prepare_out_dir(args.out)
     try:
-        paths = write_export(sample, out, n_rows, args.case)
+        paths = write_export(sample, out, n_rows, args.case, "float" if args.single else "double")
     except BaseException:
         remove_created_dirs(created)
         raise
@@ -87,7 +90,7 @@ def _main(argv: list[str]) -> int:
     if args.check:
         from flexarm_mj.export.sil import check_export
 
-        print(check_export(sample, out))
+        print(check_export(sample, out, exact=not args.single))
     return 0
 
 

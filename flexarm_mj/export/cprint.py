@@ -26,7 +26,10 @@ import math
 
 from flexarm_mj.errors import ParameterError
 
-__all__ = ["print_function", "c_double", "SUPPORTED"]
+__all__ = ["print_function", "c_double", "c_float", "c_literal", "SUPPORTED", "REALS"]
+
+#: The C types the printer writes the arithmetic in.
+REALS = ("double", "float")
 
 
 def c_double(v: float) -> str:
@@ -38,6 +41,38 @@ def c_double(v: float) -> str:
         return "INFINITY" if v > 0 else "(-INFINITY)"
     s = v.hex()
     return f"({s})" if v < 0 else s
+
+
+def c_float(v: float) -> str:
+    """The C99 ``float`` literal of ``v`` rounded to single precision (hexadecimal, exact for that float)."""
+    import numpy as np
+
+    f = np.float32(v)
+    if np.isnan(f) or np.isinf(f):
+        return c_double(float(f))
+    s = float(f).hex() + "f"
+    return f"({s})" if f < 0 else s
+
+
+def c_literal(v: float, real: str = "double") -> str:
+    """:func:`c_double` or :func:`c_float` by ``real`` (one of :data:`REALS`)."""
+    return c_float(v) if real == "float" else c_double(v)
+
+
+_FLOAT_FUNCS = ("exp", "log", "sqrt", "sin", "cos", "tan", "asin", "acos", "atan", "floor", "ceil", "fabs",
+                "sinh", "cosh", "tanh", "asinh", "acosh", "atanh", "erf", "log1p", "expm1", "pow", "fmin",
+                "fmax", "fmod", "atan2", "copysign", "hypot")
+
+
+def _for_real(fmt: str, real: str) -> str:
+    """An operation's C text for ``real``: the ``f``-suffixed <math.h> functions and float constants."""
+    if real == "double":
+        return fmt
+    import re
+
+    out = re.sub(r"\b(" + "|".join(_FLOAT_FUNCS) + r")\(", lambda m: m.group(1) + "f(", fmt)
+    out = out.replace("(double)", "(float)")
+    return re.sub(r"\b(\d+\.\d+)\b", r"\1f", out)
 
 
 def _ops():
@@ -69,8 +104,8 @@ def _ops():
 SUPPORTED = tuple(sorted(v[0] for v in _ops().values()))
 
 
-def print_function(f, name: str, storage: str = "static") -> str:
-    """C99 source of the SX function ``f`` as ``storage void name(const double *i0, ..., double *o0, ...)``.
+def print_function(f, name: str, storage: str = "static", real: str = "double") -> str:
+    """C99 source of the SX function ``f`` as ``storage void name(const real *i0, ..., real *o0, ...)``.
 
     Every input and output is a dense double array of its ``nnz`` (column-major, CasADi's order);
     an output must not alias an input (the algorithm reads some inputs after writing some outputs).
@@ -83,6 +118,10 @@ def print_function(f, name: str, storage: str = "static") -> str:
         The C identifier.
     storage : str
         ``"static"`` (the default: the function is private to its file) or ``""`` (external).
+    real : {"double", "float"}
+        The arithmetic: ``"float"`` prints single-precision constants, work array and ``<math.h>``
+        functions (``sinf``, ``fminf``, ...) for targets without double precision; it no longer
+        agrees bit for bit with CasADi (which evaluates in double).
 
     Raises
     ------
@@ -93,11 +132,13 @@ def print_function(f, name: str, storage: str = "static") -> str:
 
     if not f.is_a("SXFunction"):
         raise ParameterError(f"print_function needs a CasADi SX function, got {f.class_name()} {f.name()!r}")
+    if real not in REALS:
+        raise ParameterError(f"print_function: real must be one of {', '.join(REALS)}, got {real!r}")
     ops = _ops()
     nw = max(int(f.sz_w()), 1)
-    args = [f"const double *i{j}" for j in range(f.n_in())] + [f"double *o{j}" for j in range(f.n_out())]
+    args = [f"const {real} *i{j}" for j in range(f.n_in())] + [f"{real} *o{j}" for j in range(f.n_out())]
     lines = [f"{storage + ' ' if storage else ''}void {name}({', '.join(args) or 'void'})", "{",
-             f"    double w[{nw}];"]
+             f"    {real} w[{nw}];"]
     used_in = set()
     for k in range(f.n_instructions()):
         op = f.instruction_id(k)
@@ -110,12 +151,12 @@ def print_function(f, name: str, storage: str = "static") -> str:
             lines.append(f"    o{j}[{nz}] = w[{a}];")
         elif op == ca.OP_CONST:
             (o,) = f.instruction_output(k)
-            lines.append(f"    w[{o}] = {c_double(f.instruction_constant(k))};")
+            lines.append(f"    w[{o}] = {c_literal(f.instruction_constant(k), real)};")
         elif op in ops:
             opname, n, fmt = ops[op]
             ins = f.instruction_input(k)
             (o,) = f.instruction_output(k)
-            expr = fmt.format(*[f"w[{a}]" for a in ins[:n]])
+            expr = _for_real(fmt, real).format(*[f"w[{a}]" for a in ins[:n]])
             lines.append(f"    w[{o}] = {expr};")
         else:
             label = next((k2 for k2 in dir(ca) if k2.startswith("OP_") and getattr(ca, k2) == op), str(op))

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flexarm_mj.export.cprint import c_double, print_function
+from flexarm_mj.export.cprint import REALS, c_literal, print_function
+from flexarm_mj.errors import ParameterError
 from flexarm_mj.model.fileio import atomic_path
 
 __all__ = ["HEADER", "c_source", "write_export", "FILES"]
@@ -44,19 +45,23 @@ void   flexarm_lab_step(flexarm_lab *c, const int32_t counts[4], double current_
 """
 
 
-def _table(name: str, rows: np.ndarray) -> str:
+def _table(name: str, rows: np.ndarray, real: str) -> str:
     rows = np.atleast_2d(rows)
-    body = ",\n".join("    {" + ", ".join(c_double(v) for v in r) + "}" for r in rows)
-    return f"static const double {name}[{rows.shape[0]}][{rows.shape[1]}] = {{\n{body}\n}};\n"
+    body = ",\n".join("    {" + ", ".join(c_literal(v, real) for v in r) + "}" for r in rows)
+    return f"static const {real} {name}[{rows.shape[0]}][{rows.shape[1]}] = {{\n{body}\n}};\n"
 
 
-def _vector(name: str, v: np.ndarray) -> str:
+def _vector(name: str, v: np.ndarray, real: str) -> str:
     v = np.atleast_1d(np.asarray(v, float))
-    return f"static const double {name}[{v.size}] = {{{', '.join(c_double(x) for x in v)}}};\n"
+    return f"static const {real} {name}[{v.size}] = {{{', '.join(c_literal(x, real) for x in v)}}};\n"
 
 
 def c_source(sample, n_rows: int, real: str = "double") -> str:
-    """The text of ``flexarm_lab.c`` for the adapter's ``sample`` with a plan table of ``n_rows`` samples."""
+    """The text of ``flexarm_lab.c`` for the adapter's ``sample`` with a plan table of ``n_rows`` samples,
+    its arithmetic, tables and state in ``real`` (``"float"``: single precision throughout; only the
+    API's ``current_cmd`` is double, converted at the end)."""
+    if real not in REALS:
+        raise ParameterError(f"real must be one of {', '.join(REALS)}, got {real!r}")
     f = sample.f
     n, m = sample.state0.size, sample.n_plan
     plan = sample.plan(0, n_rows)
@@ -66,29 +71,31 @@ def c_source(sample, n_rows: int, real: str = "double") -> str:
         '#include "flexarm_lab.h"', "#include <math.h>", "",
         f"#define FLEXARM_LAB_NSTATE {n}", f"#define FLEXARM_LAB_NPLAN {m}", f"#define FLEXARM_LAB_NROWS {n_rows}", "",
         "/* the constants of the sample (the compiled loop's constants vector) */",
-        _vector("flexarm_lab_c", sample.c),
+        _vector("flexarm_lab_c", sample.c, real),
         "/* the state at the start of a run */",
-        _vector("flexarm_lab_state0", sample.state0),
+        _vector("flexarm_lab_state0", sample.state0, real),
         "/* the plan, one row per sample k: x*(t_k) (8), the held feedforward (2) [A], first-sample flag */",
-        _table("flexarm_lab_plan", plan),
+        _table("flexarm_lab_plan", plan, real),
         "/* the sample: (counts, state, plan row, constants) -> (state after, current_cmd) */",
-        print_function(f, "flexarm_lab_sample"),
+        print_function(f, "flexarm_lab_sample", real=real),
         "struct flexarm_lab {", "    uint64_t k;                            /* samples taken */",
-        "    double state[FLEXARM_LAB_NSTATE];", "};", "",
+        f"    {real} state[FLEXARM_LAB_NSTATE];", "};", "",
         "size_t flexarm_lab_size(void)", "{", "    return sizeof(flexarm_lab);", "}", "",
         "void flexarm_lab_reset(flexarm_lab *c)", "{", "    size_t i;", "    c->k = 0;",
         "    for (i = 0; i < FLEXARM_LAB_NSTATE; ++i)", "        c->state[i] = flexarm_lab_state0[i];", "}", "",
         "void flexarm_lab_step(flexarm_lab *c, const int32_t counts[4], double current_cmd[2])", "{",
-        "    double cnt[4], next[FLEXARM_LAB_NSTATE];",
-        "    const double *row = flexarm_lab_plan[c->k < FLEXARM_LAB_NROWS ? c->k : FLEXARM_LAB_NROWS - 1];",
+        f"    {real} cnt[4], next[FLEXARM_LAB_NSTATE]" + (", out[2];" if real != "double" else ";"),
+        f"    const {real} *row = flexarm_lab_plan[c->k < FLEXARM_LAB_NROWS ? c->k : FLEXARM_LAB_NROWS - 1];",
         "    size_t i;",
-        "    for (i = 0; i < 4; ++i)", "        cnt[i] = (double)counts[i];",
-        "    flexarm_lab_sample(cnt, c->state, row, flexarm_lab_c, next, current_cmd);",
+        "    for (i = 0; i < 4; ++i)", f"        cnt[i] = ({real})counts[i];",
+        *(["    flexarm_lab_sample(cnt, c->state, row, flexarm_lab_c, next, current_cmd);"] if real == "double" else
+          ["    flexarm_lab_sample(cnt, c->state, row, flexarm_lab_c, next, out);",
+           "    current_cmd[0] = (double)out[0];", "    current_cmd[1] = (double)out[1];"]),
         "    for (i = 0; i < FLEXARM_LAB_NSTATE; ++i)", "        c->state[i] = next[i];",
         "    if (c->k < UINT64_MAX)", "        ++c->k;", "}", ""])
 
 
-def _readme(sample, n_rows: int, case: str) -> str:
+def _readme(sample, n_rows: int, case: str, real: str = "double") -> str:
     d = sample.design
     drv, sen = d["drive"], d["sensors"]
     rate = d["rate_hz"]
@@ -97,6 +104,7 @@ def _readme(sample, n_rows: int, case: str) -> str:
 
 Generated by `python -m flexarm_mj export` from the CasADi expression the package's compiled loop
 runs; do not edit (re-export instead). C99, no heap, `<stdint.h>`, `<stddef.h>`, `<math.h>` only.
+Arithmetic: {"single precision (`--float`): tables, state and every operation in `float`; only the API's `current_cmd` is `double`. It deviates from the double export (the package's `experiments/bench_export.py --float` measures by how much)" if real == "float" else "double precision, the operations of the package's simulation in its order (the same numbers bit for bit)"}.
 
 ## Calling it
 
@@ -137,13 +145,14 @@ first call is sample 0; the reference and feedforward are functions of the call 
 """
 
 
-def write_export(sample, out_dir, n_rows: int, case: str) -> list[Path]:
-    """Write :data:`FILES` for the adapter's ``sample`` (plan table of ``n_rows`` samples) into ``out_dir``."""
+def write_export(sample, out_dir, n_rows: int, case: str, real: str = "double") -> list[Path]:
+    """Write :data:`FILES` for the adapter's ``sample`` (plan table of ``n_rows`` samples, arithmetic in
+    ``real``) into ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    texts = {"flexarm_lab.h": HEADER, "flexarm_lab.c": c_source(sample, n_rows),
-             "README.md": _readme(sample, n_rows, case),
-             "design.json": json.dumps({"case": case, "plan_rows": n_rows, **sample.design}, indent=2) + "\n"}
+    texts = {"flexarm_lab.h": HEADER, "flexarm_lab.c": c_source(sample, n_rows, real),
+             "README.md": _readme(sample, n_rows, case, real),
+             "design.json": json.dumps({"case": case, "plan_rows": n_rows, "real": real, **sample.design}, indent=2) + "\n"}
     paths = []
     for name in FILES:
         with atomic_path(out / name) as tmp:

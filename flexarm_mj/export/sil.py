@@ -270,9 +270,10 @@ def run_mujoco_native(folder, law, params, x0, duration: float, dt: float | None
     return {"t": np.arange(ns + 1) * h, "x": X, "i_set": ISET, "i0": I0, "wall_s": wall}
 
 
-def check_export(sample, folder, n: int = 1000) -> str:
+def check_export(sample, folder, n: int = 1000, exact: bool = True) -> str:
     """Compile the export in ``folder`` and compare ``n`` samples of it with the CasADi sample function
     bit for bit (counts along the plan's positions, ±3 counts of seeded jitter); returns one line.
+    ``exact=False`` (a ``--float`` export) states the largest deviation instead of requiring none.
 
     Raises :class:`ParameterError` without a compiler, on a compile error or on a mismatch."""
     clab = CLab(folder)
@@ -286,6 +287,9 @@ def check_export(sample, folder, n: int = 1000) -> str:
         s2, i = sample.f(counts[k], state, plan[k], sample.c)
         state = np.asarray(s2).ravel()
         ref[k] = np.asarray(i).ravel()
+    if not exact:
+        return (f"checked: compiled with the strict line, flexarm_lab_size() = {clab.size} bytes; over {n} samples "
+                f"the largest deviation from the double sample function is {np.abs(got - ref).max():.3g} A")
     if got.tobytes() != ref.tobytes():
         bad = int(np.flatnonzero(np.any(got != ref, axis=1))[0])
         raise ParameterError(f"the compiled C differs from the CasADi sample at sample {bad}: {got[bad]} vs {ref[bad]} A")
