@@ -43,7 +43,7 @@ from flexarm_mj.errors import ParameterError
 from flexarm_mj.hardware.drive import hold_form
 from flexarm_mj.hardware.sensors import measure_form
 
-__all__ = ["Sample", "counts_sample", "counts_terms", "exportable"]
+__all__ = ["Sample", "counts_sample", "counts_terms", "exportable", "state_size"]
 
 
 def exportable(law) -> str:
