@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexarm_mj.control.lab import command_form
+from flexarm_mj.control.lab import command_form, observer_form
 from flexarm_mj.engines.compiled_loop import Structure, compiled_unsupported, constants, structure
 from flexarm_mj.errors import ParameterError
 from flexarm_mj.hardware.drive import hold_form
@@ -65,9 +65,9 @@ def _parts(st: Structure, c) -> dict:
 
 
 def state_size(st: Structure) -> int:
-    """The controller's carried state: readings (4), velocities (4), modelled current (2), delay's z and
-    pending command (2 + 2)."""
-    return 10 + 2 * st.nz
+    """The controller's carried state: readings (4), velocities (4), modelled current (2), the law's own
+    state (the integral structure's ζ, or the static delay's z) and the pending command of the delay."""
+    return 10 + st.nz + st.npend
 
 
 def counts_terms(st: Structure, counts, acc, w, c, ca):
@@ -80,12 +80,17 @@ def counts_terms(st: Structure, counts, acc, w, c, ca):
     k = _parts(st, c)
     nz = st.nz
     prev, vel, start = acc[0:4], acc[4:8], acc[8:10]
-    z, pend = acc[10:10 + nz], acc[10 + nz:10 + 2 * nz]
+    z, pend = acc[10:10 + nz], acc[10 + nz:10 + nz + st.npend]
     xs, uff, first = w[0:8], w[8:10], w[10]
     x = ca.vertcat(*[e for m in range(4) for e in (counts[m] * k["q"], 0.0)])    # velocities unused (not ideal)
     xhat, prev, vel = measure_form(False, x, prev, vel, ca.SX.zeros(4), first, k["q"], k["alpha"], k["gain"], ca)
-    K = ca.reshape(k["K"], 2, st.nk)
-    i_law, z = command_form(st.delay, K, xs, uff, xhat, z, ca)
+    if st.observer:          # the integral structure: Kalman filter, link-error integrals, anti-windup
+        n = st.observer
+        i_law, z = observer_form(ca.reshape(k["Ac"], n, n), ca.reshape(k["Bc"], n, 8), ca.reshape(k["Cc"], 2, n),
+                                 ca.reshape(k["Dc"], 2, 8), ca.reshape(k["Ew"], n, 2), k["i_max"], xs, uff, xhat, z, ca)
+    else:
+        K = ca.reshape(k["K"], 2, st.nk)
+        i_law, z = command_form(st.delay, K, xs, uff, xhat, z, ca)
     i_cmd = i_law
     if st.delay:
         i_cmd, pend = pend, i_law
@@ -138,12 +143,21 @@ def counts_sample(law, x0=None) -> Sample:
         state0[4:8] = np.asarray(x0, float)[1::2]
     d, s = law.drive, law.sensors
     alpha, _ = s.velocity_filter(law.period)
-    design = {"controller": "lab", "rate_hz": 1.0 / law.period, "delay": bool(law.delay),
-              "K": np.asarray(law.lab_design.K, float).tolist(),
-              "K_columns": ["e_th1", "e_dth1", "e_th2", "e_dth2", "e_thM1", "e_dthM1", "e_thM2", "e_dthM2"]
-              + (["z1", "z2"] if law.delay else []),
-              "estimator": {"kind": "filtered difference", "velocity_cutoff_hz": s.velocity_cutoff, "alpha": alpha,
-                            "counts_per_rev": s.counts},
-              "design": law.lab_design.summary(), "params": law.plan.params.as_dict(), "drive": d.as_dict(),
-              "sensors": s.as_dict()}
+    if st.observer:
+        ctl = law.lab_design.controller
+        gains = {"structure": "integral", **{m: np.asarray(getattr(ctl, m), float).tolist()
+                                             for m in ("Ac", "Bc", "Cc", "Dc", "Ew")},
+                 "law": "nu = Cc zeta + Dc (x* - xhat); i = clip(u* + nu, +-i_max); "
+                        "zeta+ = Ac zeta + Bc (x* - xhat) + Ew (i - u* - nu)"}
+        estimator = {"kind": "steady-state Kalman filter on the ZOH model with the current loop, and "
+                             "integrals of the link encoders' error (in zeta)", "counts_per_rev": s.counts}
+    else:
+        gains = {"structure": "static", "K": np.asarray(law.lab_design.K, float).tolist(),
+                 "K_columns": ["e_th1", "e_dth1", "e_th2", "e_dth2", "e_thM1", "e_dthM1", "e_thM2", "e_dthM2"]
+                 + (["z1", "z2"] if law.delay else [])}
+        estimator = {"kind": "filtered difference", "velocity_cutoff_hz": s.velocity_cutoff, "alpha": alpha,
+                     "counts_per_rev": s.counts}
+    design = {"controller": "lab", "rate_hz": 1.0 / law.period, "delay": bool(law.delay), **gains,
+              "estimator": estimator, "design": law.lab_design.summary(), "params": law.plan.params.as_dict(),
+              "drive": d.as_dict(), "sensors": s.as_dict()}
     return Sample(f, state0, c, law, design)
