@@ -480,7 +480,7 @@ def test_cause6_record_on_a_full_disk_names_the_file_and_leaves_no_folder(tmp_pa
 
     monkeypatch.setattr(Path, "write_text", full)
     out = tmp_path / "new" / "deeper" / "log.csv"
-    assert main(["--record", "case1", "--duration", "0.1", "--out", str(out)]) == 2
+    assert main(["--record", "case2", "--duration", "0.1", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert one_error_line(err) and "No space left" in err and str(out) in err and TMP_PREFIX not in err, err
     assert not (tmp_path / "new").exists()

@@ -72,23 +72,29 @@ def test_sensors_quantise_and_noise_is_seeded():
             Sensors(**bad)
 
 
-def test_design_reports_margins_and_names_unreachable_limits():
+@pytest.mark.parametrize("structure", [pytest.param("integral", marks=pytest.mark.slow), "static"])
+def test_design_reports_margins_and_names_unreachable_limits(structure):
+    """(The integral structure's searches over every corner take ~40 s here: slow.)"""
     p = CASES["case1"].default_params()
-    law = make_controller("lab", p, reference=CASES["case1"].reference)
+    law = make_controller("lab", p, reference=CASES["case1"].reference, structure=structure)
     d = law.lab_design
     assert np.all(d.current_bound <= 0.9 * 30 + 1e-9) and np.all(d.voltage_bound <= 0.9 * 48 + 1e-9)
     assert d.planned_current[0] > 21.9                  # holding the case-1 pose needs 21.9 A
     assert min(d.margins()["current"]) >= 0.1 - 1e-6
     with pytest.raises(ParameterError, match=r"i_max = 20 A .* i_max >= 25\.9"):
-        make_controller("lab", p, reference=CASES["case1"].reference, i_max=20.0)
+        make_controller("lab", p, reference=CASES["case1"].reference, i_max=20.0,
+                        structure=structure)
     with pytest.raises(ParameterError, match=r"V_max = 20 V"):
-        make_controller("lab", p, reference=CASES["case1"].reference, V_max=20.0)
+        make_controller("lab", p, reference=CASES["case1"].reference, V_max=20.0,
+                        structure=structure)
     with pytest.raises(ParameterError, match="i_max"):                 # a coarse encoder: noise needs current
-        make_controller("lab", p, reference=CASES["case1"].reference, encoder_counts=64)
+        make_controller("lab", p, reference=CASES["case1"].reference, encoder_counts=64,
+                        structure=structure)
 
 
 @pytest.mark.parametrize("opts", [dict(rate=0), dict(rate=-1.0), dict(encoder_counts=1), dict(i_max=0.0),
-                                  dict(V_max=-5.0), dict(start_time=0.0), dict(noise=-0.1), dict(rate=700.0),
+                                  dict(V_max=-5.0), dict(start_time=0.0), dict(noise=-0.1),
+                                  dict(rate=700.0, structure="static"),    # (integral: a 20 s search fails first)
                                   dict(velocity_cutoff=0.0)])
 def test_bad_lab_options(opts):
     with pytest.raises(ParameterError):

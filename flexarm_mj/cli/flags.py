@@ -126,7 +126,7 @@ def check_budget(args, engines) -> None:
 #: CLI flag → option of controller "lab" (parsed value, or None when not given).
 LAB_FLAGS = {"rate": "rate", "i_max": "i_max", "v_max": "V_max", "encoder_counts": "encoder_counts",
              "noise": "noise", "seed": "seed", "start_time": "start_time", "delay": "delay",
-             "velocity_cutoff": "velocity_cutoff", "ideal_current_loop": "drive"}
+             "velocity_cutoff": "velocity_cutoff", "ideal_current_loop": "drive", "structure": "structure"}
 
 
 def lab_options(args, engine: str) -> dict:
@@ -165,7 +165,11 @@ def add_lab_flags(ap) -> None:
     g.add_argument("--seed", type=integer("--seed", 0), help="noise seed (default 0)")
     g.add_argument("--start-time", type=positive_float("--start-time"), metavar="S",
                    help="smooth start: blend from rest into the reference over S seconds (default 3)")
-    g.add_argument("--delay", action="store_true", help="one-sample computation delay")
+    g.add_argument("--delay", action="store_true",
+                   help="one-sample computation delay (always on with the integral structure; off by default with static)")
+    g.add_argument("--structure", choices=("integral", "static"), default=None,
+                   help="the law: 'integral' (default on cases 1, 2: Kalman filter, link-error integrals, anti-windup) "
+                        "or 'static' (the filtered-difference LQR; case 3's only one)")
     g.add_argument("--velocity-cutoff", type=positive_float("--velocity-cutoff"), metavar="HZ",
                    help="cutoff of the encoders' velocity filter [Hz] (default 10)")
     g.add_argument("--ideal-current-loop", action="store_true",

@@ -221,6 +221,8 @@ def output_name(args, case, changes: dict) -> str:
     if getattr(args, "voltage_profile", None) is not None:
         parts.append("vprofile_" + hashlib.sha1(repr(args.voltage_profile).encode()).hexdigest()[:6])
     parts += [flag for flag in ("delay", "ideal_current_loop") if getattr(args, flag, False)]
+    if getattr(args, "structure", None) is not None:
+        parts.append(args.structure)
     if args.duration != DEFAULT_DURATION:
         parts.append(f"T{args.duration:g}")
     return "_".join([args.case, *parts, args.model])

@@ -13,7 +13,7 @@ from flexarm_mj.sweep.keys import METRICS
 from flexarm_mj.sweep.table import read_table
 from flexarm_mj.sweep.units import UNITS, label
 
-__all__ = ["UNITS", "label", "metric_label", "cell_values", "heatmap", "histogram", "write_figures", "compare_heatmaps",
+__all__ = ["metric_label", "cell_values", "heatmap", "histogram", "write_figures", "compare_heatmaps",
            "RELATIVE_SPREAD"]
 
 #: A heatmap whose cells span less than this fraction of their largest value is coloured by the
