@@ -159,7 +159,8 @@ def test_npz_keeps_voltage_and_measured_and_old_files_load(tmp_path):
 
 
 @pytest.mark.parametrize("args", [["--rate", "0"], ["--encoder-counts", "1"], ["--i-max", "-3"],
-                                  ["--i-max", "20"], ["--v-max", "20"], ["--dt", "3e-4"], ["--encoder-counts", "64"],
+                                  ["--i-max", "20"], ["--v-max", "20"], ["--dt", "3e-4"],
+                                  pytest.param(["--encoder-counts", "64"], marks=pytest.mark.slow),   # a ~25 s search
                                   ["--velocity-cutoff", "-1"]])
 def test_cli_bad_lab_input_exit_2_one_line_nothing_written(tmp_path, capsys, args):
     out = tmp_path / "out"
