@@ -58,7 +58,7 @@ from flexarm_mj.hardware.sensors import Sensors, measure_form
 from flexarm_mj.engines.ros2 import ROS2_GAMMA, ros2_update
 from flexarm_mj.engines.base import check_trajectory
 
-__all__ = ["compiled_unsupported", "Structure", "structure", "constants", "sample_terms", "SampleInputs",
+__all__ = ["compiled_unsupported", "Structure", "structure", "constants", "law_terms", "sample_terms", "SampleInputs",
            "run_analytic", "outputs", "initial_acc", "LOOP_NOTE"]
 
 #: Rows of the per-sample input matrix: x*(t_k) (8), the held feedforward (2), σn (4), first sample (1).
@@ -173,6 +173,26 @@ def initial_acc(st: Structure, x0) -> np.ndarray:
     return acc
 
 
+def law_terms(st: Structure, k: dict, xs, uff, xhat, z, pend, ca):
+    """The law's part of one sample on CasADi symbols: (the law's command, the command applied now,
+    the law's state after, the pending command after). ``k`` the constants split by name
+    (:meth:`Structure.consts`); the structure picks the law (the integral structure's
+    :func:`~flexarm_mj.control.lab.observer_form`, else :func:`~flexarm_mj.control.lab.command_form`),
+    then the one-sample delay applies the previous sample's command. The compiled loops and the
+    exported controller (:mod:`flexarm_mj.export.lab`) share it."""
+    if st.observer:          # the integral structure: Kalman filter, link-error integrals, anti-windup
+        n = st.observer
+        i_law, z = observer_form(ca.reshape(k["Ac"], n, n), ca.reshape(k["Bc"], n, 8), ca.reshape(k["Cc"], 2, n),
+                                 ca.reshape(k["Dc"], 2, 8), ca.reshape(k["Ew"], n, 2), k["i_max"], xs, uff, xhat, z, ca)
+    else:
+        K = ca.reshape(k["K"], 2, st.nk)
+        i_law, z = command_form(st.delay, K, xs, uff, xhat, z, ca)
+    i_cmd = i_law
+    if st.delay:
+        i_cmd, pend = pend, i_law
+    return i_law, i_cmd, z, pend
+
+
 def sample_terms(st: Structure, x, acc, w, c, ca):
     """One sample on CasADi symbols: (acc after it, i0 (2), jump (2), x̂ (8), the law's i_cmd (2)).
 
@@ -190,16 +210,7 @@ def sample_terms(st: Structure, x, acc, w, c, ca):
     v = ca.fabs(k["R"] * start + k["L"] * dend + k["ke"] * om)
     vend = ca.if_else(first, vend, ca.fmax(vend, v))
     xhat, prev, vel = measure_form(st.ideal, x, prev, vel, noise, first, k["q"], k["alpha"], k["gain"], ca)
-    if st.observer:
-        n = st.observer
-        i_law, z = observer_form(ca.reshape(k["Ac"], n, n), ca.reshape(k["Bc"], n, 8), ca.reshape(k["Cc"], 2, n),
-                                 ca.reshape(k["Dc"], 2, 8), ca.reshape(k["Ew"], n, 2), k["i_max"], xs, uff, xhat, z, ca)
-    else:
-        K = ca.reshape(k["K"], 2, st.nk)
-        i_law, z = command_form(st.delay, K, xs, uff, xhat, z, ca)
-    i_cmd = i_law
-    if st.delay:
-        i_cmd, pend = pend, i_law
+    i_law, i_cmd, z, pend = law_terms(st, k, xs, uff, xhat, z, pend, ca)
     i0 = hold_form(st.step_limit, i_cmd, om, start, k["R"], k["L"], k["ke"], k["V_max"], k["i_max"], k["Lw"], ca)
     if st.lag:
         jump = start - i0

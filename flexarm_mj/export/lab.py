@@ -8,8 +8,8 @@ instead. :func:`counts_terms` is that sample from the controller's side, built f
   zero noise. Its quantiser ⌊θ/q + ½⌋ q is the identity on a whole number of counts (θ/q is within
   an ulp of the integer), so the readings and the filtered velocities are, bit for bit, those of
   the simulated encoders that produced the counts;
-- the law: :func:`~flexarm_mj.control.lab.command_form`, then the one-sample delay (the command
-  computed now is applied at the next sample), as ``sample_terms`` does;
+- the law and the one-sample delay (the command computed now is applied at the next sample):
+  :func:`~flexarm_mj.engines.compiled_loop.law_terms`, which ``sample_terms`` calls too;
 - the limits: :func:`~flexarm_mj.hardware.drive.hold_form` — ±i_max, the back-EMF range
   (±V_max − ke ω)/R and, with the current loop simulated, the step the bridge can drive — with
   the controller's own estimates in place of what only the plant knows: ω is the velocity
@@ -37,8 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexarm_mj.control.lab import command_form, observer_form
-from flexarm_mj.engines.compiled_loop import Structure, compiled_unsupported, constants, structure
+from flexarm_mj.engines.compiled_loop import Structure, compiled_unsupported, constants, law_terms, structure
 from flexarm_mj.errors import ParameterError
 from flexarm_mj.hardware.drive import hold_form
 from flexarm_mj.hardware.sensors import measure_form
@@ -84,16 +83,7 @@ def counts_terms(st: Structure, counts, acc, w, c, ca):
     xs, uff, first = w[0:8], w[8:10], w[10]
     x = ca.vertcat(*[e for m in range(4) for e in (counts[m] * k["q"], 0.0)])    # velocities unused (not ideal)
     xhat, prev, vel = measure_form(False, x, prev, vel, ca.SX.zeros(4), first, k["q"], k["alpha"], k["gain"], ca)
-    if st.observer:          # the integral structure: Kalman filter, link-error integrals, anti-windup
-        n = st.observer
-        i_law, z = observer_form(ca.reshape(k["Ac"], n, n), ca.reshape(k["Bc"], n, 8), ca.reshape(k["Cc"], 2, n),
-                                 ca.reshape(k["Dc"], 2, 8), ca.reshape(k["Ew"], n, 2), k["i_max"], xs, uff, xhat, z, ca)
-    else:
-        K = ca.reshape(k["K"], 2, st.nk)
-        i_law, z = command_form(st.delay, K, xs, uff, xhat, z, ca)
-    i_cmd = i_law
-    if st.delay:
-        i_cmd, pend = pend, i_law
+    _, i_cmd, z, pend = law_terms(st, k, xs, uff, xhat, z, pend, ca)
     om_hat = ca.vertcat(xhat[5], xhat[7])
     i0 = hold_form(st.step_limit, i_cmd, om_hat, start, k["R"], k["L"], k["ke"], k["V_max"], k["i_max"], k["Lw"], ca)
     start = i0 + (start - i0) * k["e"] if st.lag else i0

@@ -102,6 +102,27 @@ def _plant_functions(st, S):
     return read, drive
 
 
+def _mujoco_setup(law, params, x0, dt, integrator):
+    """The MuJoCo arm and the compiled loop's set-up both SIL runs share: (period h [s], physics steps
+    per sample, current loop simulated, the arm, the loop (it configures the arm; its constants and noise), its structure, the
+    drive's constants R, L, ke, V_max, i_max, Lw, e and the first step's mean factor)."""
+    from flexarm_mj.engines.compiled_mujoco import CompiledMujocoLoop
+    from flexarm_mj.engines.mujoco import default_dt
+    from flexarm_mj.engines.mujoco_arm import MujocoArm, prepare_arm
+
+    h = law.period
+    dt = default_dt(h) if dt is None else dt
+    every = int(round(h / dt))
+    d = law.drive
+    lag = d.lag_mask is not None
+    arm = prepare_arm(params, MujocoArm(params, current_loop=d.bandwidth) if lag else None)
+    loop = CompiledMujocoLoop(arm, law, dt, every, x0, integrator)
+    st, c = loop.st, loop.c
+    cons = dict(zip(st.consts(), np.cumsum([0] + list(st.consts().values()))))
+    kv = np.array([c[cons[n]] for n in ("R", "L", "ke", "V_max", "i_max", "Lw", "e")] + [c[cons["lm"]]])
+    return h, every, lag, arm, loop, st, kv
+
+
 def run_mujoco(clab: CLab, law, params, x0, duration: float, dt: float | None = None,
                integrator: str = "implicitfast") -> dict:
     """The C controller ``clab`` closing the loop on the MuJoCo arm for ``duration`` [s] (module docstring).
@@ -113,22 +134,10 @@ def run_mujoco(clab: CLab, law, params, x0, duration: float, dt: float | None = 
     """
     import mujoco
 
-    from flexarm_mj.engines.compiled_mujoco import CompiledMujocoLoop
-    from flexarm_mj.engines.mujoco import default_dt
-    from flexarm_mj.engines.mujoco_arm import MujocoArm, prepare_arm
 
-    h = law.period
-    dt = default_dt(h) if dt is None else dt
-    every = int(round(h / dt))
-    d = law.drive
-    lag = d.lag_mask is not None
-    arm = prepare_arm(params, MujocoArm(params, current_loop=d.bandwidth) if lag else None)
-    loop = CompiledMujocoLoop(arm, law, dt, every, x0, integrator)     # configures the arm; its constants, noise
-    st, c = loop.st, loop.c
+    h, every, lag, arm, loop, st, kv = _mujoco_setup(law, params, x0, dt, integrator)
     if not loop.filtered and lag:
         raise ParameterError("run_mujoco needs the arm with the drive's current loop as actuator dynamics")
-    cons = dict(zip(st.consts(), np.cumsum([0] + list(st.consts().values()))))
-    kv = np.array([c[cons[n]] for n in ("R", "L", "ke", "V_max", "i_max", "Lw", "e")] + [c[cons["lm"]]])
     read, drive = _plant_functions(st, np.asarray(arm.S, float))
     q = law.sensors.quantum
     ns = int(round(duration / h))
@@ -219,24 +228,12 @@ def run_mujoco_native(folder, law, params, x0, duration: float, dt: float | None
 
     import mujoco
 
-    from flexarm_mj.engines.compiled_mujoco import CompiledMujocoLoop
-    from flexarm_mj.engines.mujoco import default_dt
-    from flexarm_mj.engines.mujoco_arm import MujocoArm, prepare_arm
     from flexarm_mj.export.cprint import print_function
 
     src = Path(folder) / "flexarm_lab.c"
     if not src.is_file():
         raise ParameterError(f"{src}: no exported controller there (python -m flexarm_mj export ... --out DIR)")
-    h = law.period
-    dt = default_dt(h) if dt is None else dt
-    every = int(round(h / dt))
-    d = law.drive
-    lag = d.lag_mask is not None
-    arm = prepare_arm(params, MujocoArm(params, current_loop=d.bandwidth) if lag else None)
-    loop = CompiledMujocoLoop(arm, law, dt, every, x0, integrator)
-    st, c = loop.st, loop.c
-    cons = dict(zip(st.consts(), np.cumsum([0] + list(st.consts().values()))))
-    kv = np.array([c[cons[n]] for n in ("R", "L", "ke", "V_max", "i_max", "Lw", "e")] + [c[cons["lm"]]])
+    h, every, lag, arm, loop, st, kv = _mujoco_setup(law, params, x0, dt, integrator)
     read, drive = _plant_functions(st, np.asarray(arm.S, float))
     tmp = tempfile.TemporaryDirectory(prefix="flexarm_sil_")
     cb = Path(tmp.name) / "sil.c"
