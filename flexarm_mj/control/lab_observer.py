@@ -243,28 +243,71 @@ def _refined(resp, w, vals_fn, idx, n=24):
     return ws, resp(ws)
 
 
-def fast_margins(A, B, C, ctl: Controller, period: float, n_grid: int = 0) -> dict:
+def _resolvent(A, B, z) -> np.ndarray:
+    """(z I − A)⁻¹ B for every z (nz,): shape (nz, n, m)."""
+    M = z[:, None, None] * np.eye(A.shape[0]) - A
+    return np.linalg.solve(M, np.broadcast_to(B.astype(complex), (z.size,) + B.shape))
+
+
+class PlantResponse:
+    """The frequency response C (z I − A)⁻¹ B (4 readings × 2 commands) of one design model, kept per
+    frequency grid: the search evaluates many controllers on the same models, and the plant's part of
+    the loop does not depend on the controller."""
+
+    def __init__(self, A, B, C, period: float):
+        self.A, self.B, self.C, self.period = A, B, C, period
+        self._grids = {}
+
+    def at(self, w: np.ndarray) -> np.ndarray:
+        """Response (nw, 4, 2) at angular frequencies w (nw,) [rad/s]."""
+        return self.C @ _resolvent(self.A, self.B, np.exp(1j * w * self.period))
+
+    def on_grid(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(w (n,), response (n, 4, 2)) on the log grid from 1e-3 rad/s to the Nyquist frequency."""
+        if n not in self._grids:
+            w = np.geomspace(1e-3, math.pi / self.period, n)
+            self._grids[n] = (w, self.at(w))
+        return self._grids[n]
+
+
+def _return_ratios(P: np.ndarray, ctl: Controller, w: np.ndarray, period: float) -> np.ndarray:
+    """The loop's return ratio Lm (nw, 2, 2) at w [rad/s] from the plant response P (nw, 4, 2):
+    Lm = K(z) P(z), K(z) = Dc + Cc (z I − Ac)⁻¹ Bc on the readings (the controller sees −r); the loop
+    closes as v = w in :func:`closed_loop`, i.e. the broken-loop gain is −C_o (z I − A_o)⁻¹ B_o = Lm."""
+    pos = list(POS)
+    z = np.exp(1j * w * period)
+    K = ctl.Dc[:, pos] + ctl.Cc @ _resolvent(ctl.Ac, ctl.Bc[:, pos], z)
+    return K @ P
+
+
+def _siso(Lm: np.ndarray, i: int) -> np.ndarray:
+    """Motor i's loop gain (nw,) with the other motor's loop closed: the loop broken at command i."""
+    j = 1 - i
+    return Lm[:, i, i] - Lm[:, i, j] * Lm[:, j, i] / (1.0 + Lm[:, j, j])
+
+
+def fast_margins(A, B, C, ctl: Controller, period: float, n_grid: int = 0, plant: PlantResponse = None) -> dict:
     """:func:`loop_margins_of` evaluated on a coarse grid of :data:`FAST_GRID` frequencies refined
     around each crossover and peak (the search's evaluator, several times faster; crossovers
     interpolated inside the refined intervals, each candidate gain bound confirmed by the
-    eigenvalues of A − g b k). The design's nominal margins are re-evaluated with :func:`loop_margins_of`."""
+    eigenvalues of A − g b k). The design's nominal margins are re-evaluated with :func:`loop_margins_of`.
+    ``plant``: the model's :class:`PlantResponse`, reused across controllers (built when None)."""
     A_o, B_o, C_o = closed_loop(A, B, C, ctl)
     if np.max(np.abs(np.linalg.eigvals(A_o + B_o @ C_o))) >= 1.0:
         return {"stable": False}
-    w0 = np.geomspace(1e-3, math.pi / period, n_grid or FAST_GRID)
+    plant = plant or PlantResponse(A, B, C, period)
+    w0, P0 = plant.on_grid(n_grid or FAST_GRID)
+    Lm0 = _return_ratios(P0, ctl, w0, period)
     out = {"stable": True}
     for i in range(2):
         j = 1 - i
         Ai = A_o + np.outer(B_o[:, j], C_o[j])
         b, k = B_o[:, i], -C_o[i]
-        nA = Ai.shape[0]
 
-        def resp(w, Ai=Ai, b=b, k=k, nA=nA):
-            z = np.exp(1j * w * period)
-            M = z[:, None, None] * np.eye(nA) - Ai
-            return np.linalg.solve(M, np.broadcast_to(b.astype(complex), (z.size, nA))[..., None])[..., 0] @ k
+        def resp(w, i=i):
+            return _siso(_return_ratios(plant.at(w), ctl, w, period), i)
 
-        L0 = resp(w0)
+        L0 = _siso(Lm0, i)
         lg0 = np.log(np.maximum(np.abs(L0), 1e-300))
         idx_m = np.flatnonzero(np.sign(lg0[:-1]) != np.sign(lg0[1:]))
         idx_p = np.flatnonzero(np.sign(L0.imag[:-1]) != np.sign(L0.imag[1:]))
@@ -298,20 +341,16 @@ def fast_margins(A, B, C, ctl: Controller, period: float, n_grid: int = 0) -> di
         gdb = (20.0 * math.log10(lo) if lo > 1e-4 else -math.inf, 20.0 * math.log10(hi) if hi < 1e4 else math.inf)
         out[f"motor{i + 1}"] = {"phase_deg": pm, "gain_db": gdb, "delay_samples": dm,
                                 "ms": float(np.max(1.0 / np.abs(1.0 + L)))}
-    nA = A_o.shape[0]
     I2 = np.eye(2)
 
-    def disk(w):
-        z = np.exp(1j * w * period)
-        X = np.linalg.solve(z[:, None, None] * np.eye(nA) - A_o, np.broadcast_to(B_o.astype(complex), (z.size,) + B_o.shape))
-        Lm = -C_o @ X
+    def disk(Lm):
         D = np.linalg.solve(np.swapaxes(I2 + Lm, -1, -2), np.swapaxes(I2 - Lm, -1, -2))
         return np.linalg.svd(D, compute_uv=False)[:, 0]
 
-    v0 = disk(w0)
+    v0 = disk(Lm0)
     i0 = int(np.argmax(v0))
     wr = np.geomspace(w0[max(i0 - 1, 0)], w0[min(i0 + 1, w0.size - 1)], 48)
-    out["alpha"] = float(2.0 / max(v0.max(), disk(wr).max()))
+    out["alpha"] = float(2.0 / max(v0.max(), disk(_return_ratios(plant.at(wr), ctl, wr, period)).max()))
     return out
 
 
@@ -448,6 +487,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
     models = [(A, B, C)]
     models += [design_model(params, period, drive, delay, p) for p in poses]
     models += [design_model(pp, period, drive, delay) for pp in corners(params, box, fraction)]
+    plants = [PlantResponse(*M, period) for M in models]
     cap_i, cap_v = budget.caps
     best = None                       # (number of misses, first miss, value reached)
     limited = "w_max"
@@ -458,7 +498,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 ctl, K = make_controller(A, B, C, Q0, w, rho, meas_var, period)
             except DesignError:
                 continue
-            m0 = fast_margins(A, B, C, ctl, period)
+            m0 = fast_margins(A, B, C, ctl, period, plant=plants[0])
             miss = shortfalls(m0, targets)
             if not miss and chatter and budget.step_volts:
                 chat = float(np.max(budget.step_volts * chatter_rms(A, B, C, ctl, meas_var)))
@@ -473,13 +513,13 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                     miss = [("V_max", float(np.max(v_b)), cap_v)]
             if not miss:
                 ms = [m0]
-                for M in models[1:]:
-                    ms.append(fast_margins(*M, ctl, period))
+                for M, plant in zip(models[1:], plants[1:]):
+                    ms.append(fast_margins(*M, ctl, period, plant=plant))
                     miss = shortfalls(ms[-1], targets)
                     if miss:
                         break
             if not miss:       # the nominal margins once more with the refined evaluator
-                m0 = loop_margins_of(A, B, C, ctl, period)
+                m0 = fast_margins(A, B, C, ctl, period, FINE_GRID, plants[0])
                 miss = shortfalls(m0, targets)
             if not miss:
                 chat = budget.step_volts * chatter_rms(A, B, C, ctl, meas_var)
