@@ -442,3 +442,22 @@ def test_pictures_read_as_a_person_reads_them(monkeypatch, tmp_path):
     note = RF._marks(ax, v, 50.0, None, "µrad")
     assert f"{int((v <= 50).sum())} of 16 within" in note and len(ax.lines) == 1
     plt.close(fig)
+
+
+@pytest.mark.slow                      # ~7 s: the 16 runs and four figures
+def test_the_readme_sweep_row_names_every_file_the_example_sweep_writes(tmp_path):
+    """The README's example-sweep row lists exactly the files the sweep writes into its folder (the
+    example's ks draws make it a Monte-Carlo, so the robustness report and figures are among them)."""
+    from flexarm_mj.sweep.__main__ import main as sweep_main
+
+    row = re.search(r"^\| `python -m flexarm_mj\.sweep experiments/specs/example\.toml --out sweeps/example` "
+                    r"\| (?P<files>[^|]*) \|", README, flags=re.M)
+    assert row, "no example-sweep row in the README's table"
+    named = set()
+    for item in re.findall(r"`([^`]+)`", row["files"]):
+        item = item.removeprefix("sweeps/example/")
+        stem, _, rest = item.partition("/")
+        named |= {stem} | ({Path(stem).stem + rest} if rest else set())   # robustness.json/.md
+    out = tmp_path / "example"
+    assert sweep_main([str(ROOT / "experiments/specs/example.toml"), "--out", str(out)]) == 0
+    assert {p.name for p in out.iterdir()} == named
