@@ -229,8 +229,9 @@ def bode_figure(r: LoopAnalysis):
             am.axhline(-hi, color="C2", ls=":", lw=1.0, label=f"−(upper GM) = {-hi:.1f} dB")
         if math.isfinite(lo):
             am.axhline(-lo, color="C4", ls=":", lw=1.0, label=f"−(lower GM) = {-lo:.1f} dB")
-        when = " (its smallest PM; analysis.md: worst over all times)" if r.frozen else ""
-        am.set_title(f"{name} at t = {one.at[0]:.4g} s{when}: broken at motor {j + 1}'s current\n({text} at this time)",
+        # one short line each, so that the two panels' titles neither overlap nor run off the figure
+        when = "\n(its smallest PM; analysis.md: worst over all times)" if r.frozen else ""
+        am.set_title(f"{name} at t = {one.at[0]:.4g} s: broken at motor {j + 1}'s current{when}\n({text} at this time)",
                      fontsize=9)
         am.set_ylabel("magnitude [dB]")
         ap.set_ylabel("phase [deg]")
