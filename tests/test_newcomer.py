@@ -461,3 +461,40 @@ def test_the_readme_sweep_row_names_every_file_the_example_sweep_writes(tmp_path
     out = tmp_path / "example"
     assert sweep_main([str(ROOT / "experiments/specs/example.toml"), "--out", str(out)]) == 0
     assert {p.name for p in out.iterdir()} == named
+
+
+def test_robustness_figures_read_with_a_constant_or_an_absent_quantity(monkeypatch):
+    """A quantity that is the same in every run gets an axis ±5 % around its value (no offset label);
+    one with no values gets no 0 … 1 scale; no axis carries more than 6 x labels (µrad labels collide)."""
+    import matplotlib.pyplot as plt
+
+    from flexarm_mj.sweep import robustness_figures as RF
+    from flexarm_mj.sweep.robustness import QUANTITIES
+    from flexarm_mj.sweep.spec import load_spec
+
+    figs = []
+    monkeypatch.setattr(RF, "save_figure", lambda fig, path: figs.append(fig) or path)
+    spec = load_spec(ROOT / "experiments/specs/example.toml")
+    rng = np.random.default_rng(0)
+    n = 16
+    table = {"status": np.array(["ok"] * n, dtype=object)}
+    for col, _, unit, lim_col in QUANTITIES:
+        table[col] = rng.uniform(0.0100, 0.0118, n) if unit == "rad" else np.full(n, np.nan)
+        if lim_col is not None:
+            table[lim_col] = np.full(n, np.nan)
+    const = next(col for col, _, unit, _ in QUANTITIES if unit != "rad")
+    table[const] = np.full(n, 1.48e6)
+    for draw in (RF.histograms, RF.ecdfs):
+        draw(table, spec, "unused.png")
+        fig = figs[-1]
+        fig.canvas.draw()
+        by_col = {ax.get_title().split(":")[0]: ax for ax in fig.axes if ax.get_title()}
+        ax = by_col[const]
+        assert ax.get_xlim() == pytest.approx((1.48e6 * 0.95, 1.48e6 * 1.05))
+        assert ax.xaxis.get_major_formatter().get_offset() in ("", "1e6")
+        empty = [a for a in fig.axes if not a.get_title()]
+        assert empty and all(not a.get_xticks().size for a in empty)
+        for a in fig.axes:
+            lo, hi = a.get_xlim()
+            assert sum(lo <= t <= hi for t in a.get_xticks()) <= 6
+        plt.close(fig)

@@ -104,10 +104,15 @@ def _figure(table: dict, spec, path, kind: str) -> Path:
         ax.set_xlabel(f"{what} [{unit}]", fontsize=8)
         if not v.size:
             ax.text(0.5, 0.5, "no ok run with this quantity", transform=ax.transAxes, ha="center", fontsize=8)
+            ax.set_xticks([])                  # no 0 … 1 scale for a quantity that has no values
             ax.set_yticks([])
             continue
+        # one value (e.g. a peak the same in every run): the axis ±5 % around it, a bar a tenth as wide,
+        # not matplotlib's ±0.5 around it with an offset label
+        half = (0.05 * abs(float(v[0])) or 1.0) if np.ptp(v) == 0 else None
         if kind == "hist":
-            ax.hist(v, bins=_bins(v, r), color="C0", alpha=0.85, edgecolor="white", lw=0.5)
+            bins = _bins(v, r) if half is None else [v[0] - half / 10, v[0] + half / 10]
+            ax.hist(v, bins=bins, color="C0", alpha=0.85, edgecolor="white", lw=0.5)
             ax.set_ylabel("runs [count]")
             ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         else:
@@ -118,6 +123,9 @@ def _figure(table: dict, spec, path, kind: str) -> Path:
             y = spec.requirements.get("yield")
             if y is not None and y < 1:
                 ax.axhline(y, color="0.5", lw=0.8, ls="-.")
+        if half is not None:
+            ax.set_xlim(float(v[0]) - half, float(v[0]) + half)
+        ax.xaxis.set_major_locator(MaxNLocator(5))   # at most 5 labels: long µrad labels do not collide
         note = _marks(ax, v, r, lim, unit)
         if kind != "hist" and y is not None and y < 1:
             note += f"; grey: required yield {y:.3g}"
