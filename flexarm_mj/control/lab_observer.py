@@ -202,6 +202,50 @@ def noise_bounds(A, B, C, ctl: Controller, eps: np.ndarray, n_steps: int = 12000
     return fb, st
 
 
+def sensor_bounds(A, B, C, ctl: Controller, quantum: float, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds (2,) [A] of the command's deviation and of its sample-to-sample step caused by the
+    encoders: the quantisation's worst case plus :data:`~flexarm_mj.hardware.sensors.NOISE_SIGMAS`
+    standard deviations of the Gaussian noise's share.
+
+    The quantisation error is bounded (|η| ≤ q/2 on each reading), so its share is the ℓ1 bound of
+    :func:`noise_bounds`. The noise is Gaussian and white (σ counts per reading): its share of the
+    command is Gaussian, of standard deviation σq times the loop's ℓ2 gain (a discrete Lyapunov
+    equation, as :func:`chatter_rms`). The ℓ1 bound applied to 3σ per reading instead would assume
+    the noise takes ±3σ with the worst sign on every sample of the impulse response, which a
+    Gaussian sequence does not: on case 1 it is 3 to 6 times the 3σ value of the command it causes,
+    and it leaves no design for σ = 1 count (docs/lab_integral.md).
+
+    Parameters
+    ----------
+    quantum : float
+        Encoder resolution q [rad].
+    sigma : float
+        Noise σ [counts] (≥ 0).
+    """
+    from flexarm_mj.hardware.sensors import NOISE_SIGMAS
+
+    fb, step = noise_bounds(A, B, C, ctl, np.full(4, 0.5 * quantum))
+    if sigma > 0:
+        var = (sigma * quantum) ** 2
+        fb = fb + NOISE_SIGMAS * command_rms(A, B, C, ctl, var)
+        step = step + NOISE_SIGMAS * chatter_rms(A, B, C, ctl, var)
+    return fb, step
+
+
+def command_rms(A, B, C, ctl: Controller, var: float) -> np.ndarray:
+    """RMS (2,) [A] of the command's deviation ν for white reading errors of variance ``var`` [rad²]
+    on the four encoders (the closed loop's stationary covariance)."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    A_o, B_o, C_o = closed_loop(A, B, C, ctl)
+    M = A_o + B_o @ C_o
+    D = -ctl.Dc[:, list(POS)]
+    G = np.vstack([B @ D, -ctl.Bc[:, list(POS)]])
+    V = var * np.eye(G.shape[1])
+    P = solve_discrete_lyapunov(M, G @ V @ G.T)
+    return np.sqrt(np.maximum(np.diag(C_o @ P @ C_o.T + D @ V @ D.T), 0.0))
+
+
 def chatter_rms(A, B, C, ctl: Controller, var: float) -> np.ndarray:
     """RMS (2,) [A] of the sample-to-sample command step Δν_k = ν_k − ν_k−1 for white reading errors of
     variance ``var`` [rad²] on the four encoders (the stationary covariance of the closed loop,
@@ -443,13 +487,12 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
     budget.require()
     q = sensors.quantum
     meas_var = max(q * q * (1.0 / 12.0 + sensors.noise ** 2), 1e-30)
-    eps = sensors.error_bound(period)[list(POS)]
     A, B, C = design_model(params, period, drive, delay)
     models = [(A, B, C)]
     models += [design_model(params, period, drive, delay, p) for p in poses]
     models += [design_model(pp, period, drive, delay) for pp in corners(params, box, fraction)]
     cap_i, cap_v = budget.caps
-    best = None                       # (number of misses, first miss, value reached)
+    best = None                       # (checks passed, −number of misses, first miss)
     limited = "w_max"
     for w in sorted(w_grid, reverse=True):
         w_miss = None
@@ -458,27 +501,34 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 ctl, K = make_controller(A, B, C, Q0, w, rho, meas_var, period)
             except DesignError:
                 continue
-            m0 = fast_margins(A, B, C, ctl, period)
-            miss = shortfalls(m0, targets)
+            # the drive budget first: a few times cheaper than the margins, and where the encoders'
+            # noise is the limit (σ ≥ 0.5 count on case 1) most of the grid misses it
+            fb, step = sensor_bounds(A, B, C, ctl, q, sensors.noise)
+            i_b, v_b = budget.bounds(fb, step if budget.step_volts else None)
+            passed = 0
+            miss = []
+            if np.any(i_b > cap_i):
+                miss = [("i_max", float(np.max(i_b)), cap_i)]
+            elif np.any(v_b > cap_v):
+                miss = [("V_max", float(np.max(v_b)), cap_v)]
+            if not miss:
+                passed = 1
+                m0 = fast_margins(A, B, C, ctl, period)
+                miss = shortfalls(m0, targets)
             if not miss and chatter and budget.step_volts:
                 chat = float(np.max(budget.step_volts * chatter_rms(A, B, C, ctl, meas_var)))
                 if chat > targets.chatter_rms_volts:
                     miss = [("chatter_rms_volts", chat, targets.chatter_rms_volts)]
             if not miss:
-                fb, step = noise_bounds(A, B, C, ctl, eps)
-                i_b, v_b = budget.bounds(fb, step if budget.step_volts else None)
-                if np.any(i_b > cap_i):
-                    miss = [("i_max", float(np.max(i_b)), cap_i)]
-                elif np.any(v_b > cap_v):
-                    miss = [("V_max", float(np.max(v_b)), cap_v)]
-            if not miss:
                 ms = [m0]
                 for M in models[1:]:
+                    passed += 1
                     ms.append(fast_margins(*M, ctl, period))
                     miss = shortfalls(ms[-1], targets)
                     if miss:
                         break
             if not miss:       # the nominal margins once more with the refined evaluator
+                passed += 1
                 m0 = loop_margins_of(A, B, C, ctl, period)
                 miss = shortfalls(m0, targets)
             if not miss:
@@ -486,10 +536,12 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 return ObserverDesign(ctl, K, float(w), float(rho), m0, _worst_of(ms), chat, fb, i_b, v_b,
                                       budget.planned_current, budget.planned_voltage, budget.margin, budget.i_max,
                                       budget.V_max, limited)
-            if best is None or len(miss) < best[0]:
-                best = (len(miss), miss[0])
+            key = (passed, -len(miss))
+            if best is None or key > best[0]:
+                best = (key, miss[0], w, rho)
             w_miss = w_miss or miss[0][0]
         limited = w_miss                       # what the next smaller w must improve on
-    name, value, tgt = best[1]
+    (name, value, tgt), w, rho = best[1], best[2], best[3]
     raise ParameterError(f"no lab design meets the loop target {name} (target {tgt:.4g}) on every checked model: "
-                         f"the best value reached is {value:.4g}")
+                         f"the best value reached is {value:.4g} (w = {w:.3g}, rho = {rho:.3g}, the point that "
+                         f"passed the most checks)")
