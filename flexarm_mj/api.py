@@ -33,6 +33,30 @@ def split_options(options: dict) -> tuple[dict, dict]:
     return ctrl, {k: v for k, v in options.items() if k not in names}
 
 
+def _check_sampled_schedule(controller: str, engine: str, duration: float, ctrl_opts: dict, eng_opts: dict):
+    """Refuse a sampled run whose rate, output interval, physics step and duration do not fit one
+    another (:func:`~flexarm_mj.control.digital.schedule`) before the controller is designed: the
+    lab design search takes seconds to a minute, the refusal no time. Options of a wrong type are
+    left to the controller's and the engine's own checks."""
+    from flexarm_mj.control.digital import check_rate, schedule
+    from flexarm_mj.control.registry import LAB_RATE
+    from flexarm_mj.engines.base import DT_OUT
+
+    rate = ctrl_opts.get("rate", LAB_RATE if controller == "lab" else None)
+    if rate is None:
+        return
+    period = 1.0 / check_rate(rate)
+    dt_out, dt = eng_opts.get("dt_out", DT_OUT.default), eng_opts.get("dt")
+    if not all(v is None or (isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and v > 0)
+               for v in (dt_out, dt)):
+        return
+    if dt is None and engine == "mujoco":
+        from flexarm_mj.engines.mujoco import default_dt
+
+        dt = default_dt(period)
+    schedule(duration, period, float(dt_out), step=dt)
+
+
 def simulate(case: str | Case, controller="pd", engine: str = "analytic",
              params: ArmParams | None = None, duration: float = 20.0,
              model: str | ModelSpec = "corrected", **options) -> SimResult:
@@ -123,6 +147,7 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         entry = check_compatible(controller, case.name, spec.name)
         if entry.sampled:
             ctrl_opts.setdefault("start_pose", tuple(float(a) for a in case.x0[0::2]))
+            _check_sampled_schedule(controller, engine, float(duration), ctrl_opts, eng_opts)
         law = make_controller(controller, params, spec, reference=case.reference, **ctrl_opts)
     elif is_control_law(controller) or is_sampled(controller):
         if ctrl_opts:

@@ -94,11 +94,25 @@ def test_design_reports_margins_and_names_unreachable_limits(structure):
 
 @pytest.mark.parametrize("opts", [dict(rate=0), dict(rate=-1.0), dict(encoder_counts=1), dict(i_max=0.0),
                                   dict(V_max=-5.0), dict(start_time=0.0), dict(noise=-0.1),
-                                  dict(rate=700.0, structure="static"),    # (integral: a 20 s search fails first)
+                                  dict(rate=700.0, structure="static"),
                                   dict(velocity_cutoff=0.0)])
 def test_bad_lab_options(opts):
     with pytest.raises(ParameterError):
         fm.simulate("case1", "lab", duration=0.01, **opts)
+
+
+@pytest.mark.parametrize("engine", ["analytic", "mujoco"])
+def test_a_rate_off_the_output_grid_is_refused_before_the_design(monkeypatch, engine):
+    """rate = 700 Hz: its period is no multiple of dt_out = 1 ms; refused before the integral design search."""
+    import flexarm_mj.control.lab_observer as lab_observer
+
+    def no_search(*a, **k):
+        raise AssertionError("the design search ran before the schedule was checked")
+
+    monkeypatch.setattr(lab_observer, "search", no_search)
+    match = "multiples of one another" if engine == "analytic" else "must be a multiple of the step"
+    with pytest.raises(ParameterError, match=match):
+        fm.simulate("case1", "lab", engine=engine, duration=0.01, rate=700.0)
 
 
 def test_mujoco_step_must_divide_the_period():

@@ -187,16 +187,17 @@ def check_lab(args, fm, case, params, controllers) -> None:
         if given:
             raise CliError(f"{', '.join(given)}: for --controller lab only")
         return
-    from flexarm_mj.control.digital import schedule
+    from flexarm_mj.control.digital import check_rate, schedule
     from flexarm_mj.control.registry import LAB_RATE
     from flexarm_mj.engines.base import DT_OUT
 
     opts = lab_options(args, "analytic")
     if getattr(args, "motor", None) is not None:          # case 3: motor 2's source (--voltage-profile, --v-max)
         opts["motor"] = args.motor
-    fm.make_controller("lab", params, reference=case.reference, start_pose=tuple(case.x0[0::2]), **opts)
-    rate = opts.get("rate", LAB_RATE)
+    # the schedule first: the refusal takes no time, the lab design search seconds to a minute
+    rate = check_rate(opts.get("rate", LAB_RATE))
     schedule(args.duration, 1.0 / rate, DT_OUT.default, step=args.dt)   # the MuJoCo physics step (None: min(period, dt_out))
     if args.dt is None:
         from flexarm_mj.engines.mujoco import default_dt
         schedule(args.duration, 1.0 / rate, DT_OUT.default, step=default_dt(1.0 / rate))
+    fm.make_controller("lab", params, reference=case.reference, start_pose=tuple(case.x0[0::2]), **opts)
