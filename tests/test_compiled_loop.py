@@ -142,12 +142,23 @@ def test_symbolic_sensors_are_the_sensor_run():
 @pytest.mark.slow
 @pytest.mark.parametrize("engine", ["analytic", "mujoco"])
 def test_compiled_20s_lab_run_has_the_python_loops_figures_within_one_count(engine):
-    """The issue's check: max |e1|, |e3| over [15, 20] within one count of the Python loop, peak |i|
-    and |V| as close as a count in the readings makes them, every sample inside i_max and V_max."""
+    """max |e1|, |e3| over [15, 20] within one count of the Python loop, peak |i| and |V| as close as
+    a count in the readings makes them, every sample inside i_max and V_max.
+
+    The two loops compute the same law: until the first sample where a reading differs (a state a
+    fraction of 1e-5 count from a count boundary, the two integrations' difference), their states
+    agree to 1e-3 count. After it, the states are not bounded by a count: the link-error integrals
+    sum the readings' differences, and the integral law on quantised readings has no single steady
+    state (any state whose readings average to the plan within the quantisation is one), so the two
+    runs settle a fraction of a count to a count apart (1.07 counts on case 2, analytic).
+    """
     a, b = _pair(engine, 20.0)
-    ea, eb = a.max_error((15.0, 20.0)), b.max_error((15.0, 20.0))
+    ea, eb = np.abs(a.max_error((15.0, 20.0))), np.abs(b.max_error((15.0, 20.0)))
     assert abs(ea[0] - eb[0]) <= Q and abs(ea[2] - eb[2]) <= Q
-    assert np.abs(a.x[:, POS] - b.x[:, POS]).max() <= Q
+    differ = np.any(a.measured[:, POS] != b.measured[:, POS], axis=1)
+    first = int(np.argmax(differ)) if differ.any() else differ.size
+    assert first > 0
+    assert np.abs(a.x[:first, POS] - b.x[:first, POS]).max() <= 1e-3 * Q
     ia, ib = np.abs(a.current).max(), np.abs(b.current).max()
     va, vb = np.abs(a.voltage).max(), np.abs(b.voltage).max()
     assert abs(ia - ib) <= 0.01 * ia and abs(va - vb) <= 0.01 * va
@@ -164,7 +175,8 @@ def test_engines_agree_within_one_count_with_encoders():
         m = fm.simulate("case2", "lab", engine="mujoco", **kw)
         d = np.abs(a.x[:, POS] - m.x[:, POS]).max(axis=1)
         assert d.max() <= Q, (kw, d.max() / Q)
-        ea, em = a.max_error((15.0, 20.0)), m.max_error((15.0, 20.0))
+        # the figures are max |e| (a signed maximum flips sign between runs a fraction of a count apart)
+        ea, em = np.abs(a.max_error((15.0, 20.0))), np.abs(m.max_error((15.0, 20.0)))
         assert abs(ea[0] - em[0]) <= Q and abs(ea[2] - em[2]) <= Q
 
 

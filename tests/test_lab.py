@@ -267,3 +267,33 @@ def test_cli_case3_lab_bad_input_exit_2(tmp_path, capsys, args):
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "error" in err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_back_calculation_keeps_the_integrals_from_winding_up_at_the_current_limit():
+    """Link 1 starts 0.3 rad behind the plan's start: motor 1 saturates at i_max for the first
+    samples. With the back-calculation (β = BACK_CALCULATION) the loop leaves the limit and is within
+    a count of the plan after 1 s; the same design with β = 0 (the integrals' rows of Ew zeroed; the
+    estimator still fed the delivered command) winds up: it stays at the limit and runs away."""
+    import dataclasses
+
+    from flexarm_mj.control import lab_observer
+
+    q = 2 * np.pi / 2 ** 18
+    case = CASES["case2"]
+    law = make_controller("lab", case.default_params(), reference=case.reference, start_pose=(0.3, 0.0, 0.3, 0.0))
+    assert law.structure == "integral" and lab_observer.BACK_CALCULATION > 0
+    d = law.lab_design
+    Ew = d.controller.Ew.copy()
+    Ew[-2:] = 0.0                                    # the integrals' back-calculation rows
+    law0 = make_controller("lab", case.default_params(), reference=case.reference, start_pose=(0.3, 0.0, 0.3, 0.0))
+    law0.lab_design = law0.design = dataclasses.replace(d, controller=dataclasses.replace(d.controller, Ew=Ew))
+    out = {}
+    for name, lw in (("beta", law), ("none", law0)):
+        r = fm.simulate("case2", lw, duration=4.0)
+        sat = np.abs(r.current[:, 0]) >= r.info["i_max"] - 1e-9
+        e1 = np.abs(r.x[:, 0] - r.x_ref[:, 0])
+        out[name] = (sat.mean(), e1[r.t >= 1.0].max() / q)
+    assert 0.01 < out["beta"][0] < 0.2, out                # it did reach the limit, and left it
+    assert out["beta"][1] <= 1.0, out
+    assert out["none"][0] > 0.5 and out["none"][1] > 100.0 * out["beta"][1], out

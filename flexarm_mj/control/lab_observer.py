@@ -153,6 +153,12 @@ def _kalman(A, B, C, rho, meas_var):
 
 def make_controller(A, B, C, Q0, w: float, rho: float, meas_var: float, period: float) -> tuple[Controller, np.ndarray]:
     """The :class:`Controller` for weights (w, ρ) on the model (A, B, C) and the LQR gain [Kx, Kq] (2, n + 2)."""
+    K = _lqr_gain(A, B, Q0, w, period)
+    return _assemble(A, B, C, K, _kalman(A, B, C, rho, meas_var), period), K
+
+
+def _lqr_gain(A, B, Q0, w: float, period: float) -> np.ndarray:
+    """The LQR gain [Kx, Kq] (2, n + 2) of the model augmented with the link-error integrals, Q = w·(…)."""
     n = A.shape[0]
     S = np.eye(n)[list(_LINKS)]
     Aq = np.block([[A, np.zeros((n, 2))], [period * S, np.eye(2)]])
@@ -162,9 +168,13 @@ def make_controller(A, B, C, Q0, w: float, rho: float, meas_var: float, period: 
     Q[:n0, :n0] = w * Q0
     Q[n0:n, n0:n] = HELD_WEIGHT * np.eye(n - n0)
     Q[n:, n:] = w * INTEGRAL_WEIGHT * np.diag(Q0)[list(_LINKS)][0] * np.eye(2)
-    K = _lqr(Aq, Bq, Q)
+    return _lqr(Aq, Bq, Q)
+
+
+def _assemble(A, B, C, K, L, period: float) -> Controller:
+    """The :class:`Controller` of LQR gain K (2, n + 2) and Kalman gain L (n, 4) on the model (A, B, C)."""
+    n = A.shape[0]
     Kx, Kq = K[:, :n], K[:, n:]
-    L = _kalman(A, B, C, rho, meas_var)
     IL = np.eye(n) - L @ C
     # ν = −Kx (IL p + L r) − Kq q,  r = −e[POS]
     Cc = np.hstack([-Kx @ IL, -Kq])
@@ -175,7 +185,7 @@ def make_controller(A, B, C, Q0, w: float, rho: float, meas_var: float, period: 
     Bc, Dc = np.zeros((n + 2, 8)), np.zeros((2, 8))
     Bc[:, list(POS)], Dc[:, list(POS)] = -Br, -Dr
     Ew = np.vstack([B, -BACK_CALCULATION * np.linalg.pinv(Kq)])
-    return Controller(Ac, Bc, Cc, Dc, Ew), K
+    return Controller(Ac, Bc, Cc, Dc, Ew)
 
 
 def closed_loop(A, B, C, ctl: Controller):
@@ -200,50 +210,6 @@ def noise_bounds(A, B, C, ctl: Controller, eps: np.ndarray, n_steps: int = 12000
         fb = impulse_sum(np.abs(D), D, C_o, G, M, n_steps, False) @ eps
         st = impulse_sum(np.abs(D), D, C_o, G, M, n_steps, True) @ eps
     return fb, st
-
-
-def sensor_bounds(A, B, C, ctl: Controller, quantum: float, sigma: float) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds (2,) [A] of the command's deviation and of its sample-to-sample step caused by the
-    encoders: the quantisation's worst case plus :data:`~flexarm_mj.hardware.sensors.NOISE_SIGMAS`
-    standard deviations of the Gaussian noise's share.
-
-    The quantisation error is bounded (|η| ≤ q/2 on each reading), so its share is the ℓ1 bound of
-    :func:`noise_bounds`. The noise is Gaussian and white (σ counts per reading): its share of the
-    command is Gaussian, of standard deviation σq times the loop's ℓ2 gain (a discrete Lyapunov
-    equation, as :func:`chatter_rms`). The ℓ1 bound applied to 3σ per reading instead would assume
-    the noise takes ±3σ with the worst sign on every sample of the impulse response, which a
-    Gaussian sequence does not: on case 1 it is 3 to 6 times the 3σ value of the command it causes,
-    and it leaves no design for σ = 1 count (docs/lab_integral.md).
-
-    Parameters
-    ----------
-    quantum : float
-        Encoder resolution q [rad].
-    sigma : float
-        Noise σ [counts] (≥ 0).
-    """
-    from flexarm_mj.hardware.sensors import NOISE_SIGMAS
-
-    fb, step = noise_bounds(A, B, C, ctl, np.full(4, 0.5 * quantum))
-    if sigma > 0:
-        var = (sigma * quantum) ** 2
-        fb = fb + NOISE_SIGMAS * command_rms(A, B, C, ctl, var)
-        step = step + NOISE_SIGMAS * chatter_rms(A, B, C, ctl, var)
-    return fb, step
-
-
-def command_rms(A, B, C, ctl: Controller, var: float) -> np.ndarray:
-    """RMS (2,) [A] of the command's deviation ν for white reading errors of variance ``var`` [rad²]
-    on the four encoders (the closed loop's stationary covariance)."""
-    from scipy.linalg import solve_discrete_lyapunov
-
-    A_o, B_o, C_o = closed_loop(A, B, C, ctl)
-    M = A_o + B_o @ C_o
-    D = -ctl.Dc[:, list(POS)]
-    G = np.vstack([B @ D, -ctl.Bc[:, list(POS)]])
-    V = var * np.eye(G.shape[1])
-    P = solve_discrete_lyapunov(M, G @ V @ G.T)
-    return np.sqrt(np.maximum(np.diag(C_o @ P @ C_o.T + D @ V @ D.T), 0.0))
 
 
 def chatter_rms(A, B, C, ctl: Controller, var: float) -> np.ndarray:
@@ -487,6 +453,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
     budget.require()
     q = sensors.quantum
     meas_var = max(q * q * (1.0 / 12.0 + sensors.noise ** 2), 1e-30)
+    eps = sensors.error_bound(period)[list(POS)]
     A, B, C = design_model(params, period, drive, delay)
     models = [(A, B, C)]
     models += [design_model(params, period, drive, delay, p) for p in poses]
@@ -494,16 +461,28 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
     cap_i, cap_v = budget.caps
     best = None                       # (checks passed, −number of misses, first miss)
     limited = "w_max"
+    # the LQR gain depends on w only and the Kalman gain on ρ only: each DARE solved once
+    gains = {}
+
+    def gain(kind, v):
+        if (kind, v) not in gains:
+            try:
+                gains[kind, v] = (_lqr_gain(A, B, Q0, v, period) if kind == "w"
+                                  else _kalman(A, B, C, v, meas_var))
+            except DesignError:
+                gains[kind, v] = None
+        return gains[kind, v]
+
     for w in sorted(w_grid, reverse=True):
         w_miss = None
         for rho in sorted(rho_grid, reverse=True):
-            try:
-                ctl, K = make_controller(A, B, C, Q0, w, rho, meas_var, period)
-            except DesignError:
+            K, L = gain("w", w), gain("rho", rho)
+            if K is None or L is None:
                 continue
+            ctl = _assemble(A, B, C, K, L, period)
             # the drive budget first: a few times cheaper than the margins, and where the encoders'
             # noise is the limit (σ ≥ 0.5 count on case 1) most of the grid misses it
-            fb, step = sensor_bounds(A, B, C, ctl, q, sensors.noise)
+            fb, step = noise_bounds(A, B, C, ctl, eps)
             i_b, v_b = budget.bounds(fb, step if budget.step_volts else None)
             passed = 0
             miss = []
@@ -542,6 +521,9 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
             w_miss = w_miss or miss[0][0]
         limited = w_miss                       # what the next smaller w must improve on
     (name, value, tgt), w, rho = best[1], best[2], best[3]
+    if name == "stability":
+        raise ParameterError(f"no lab design meets the loop targets on every checked model: the point that passed "
+                             f"the most checks (w = {w:.3g}, rho = {rho:.3g}) is unstable on one of them")
     raise ParameterError(f"no lab design meets the loop target {name} (target {tgt:.4g}) on every checked model: "
                          f"the best value reached is {value:.4g} (w = {w:.3g}, rho = {rho:.3g}, the point that "
                          f"passed the most checks)")

@@ -40,11 +40,7 @@ from flexarm_mj.errors import ParameterError
 from flexarm_mj.names import POS, VEL
 from flexarm_mj.model.params import check_number
 
-__all__ = ["Sensors", "SensorRun", "DEFAULT_COUNTS", "DEFAULT_CUTOFF", "NOISE_SIGMAS", "measure_form"]
-
-#: How many standard deviations of the Gaussian reading noise the designs' bounds carry
-#: (:meth:`Sensors.error_bound`; the integral design's feedback bound, ``lab_observer.sensor_bounds``).
-NOISE_SIGMAS = 3.0
+__all__ = ["Sensors", "SensorRun", "DEFAULT_COUNTS", "DEFAULT_CUTOFF", "measure_form"]
 
 #: A 18-bit encoder (262144 counts per revolution; q = 2.4e-5 rad), typical of direct-drive axes.
 DEFAULT_COUNTS = 2 ** 18
@@ -101,14 +97,13 @@ class Sensors:
         return 0.0 if self.counts is None else 2.0 * math.pi / self.counts
 
     def error_bound(self, period: float) -> np.ndarray:
-        """Worst-case |x̂ − x| per state (8,) [rad, rad/s] from quantisation and
-        :data:`NOISE_SIGMAS` σ of noise.
+        """Worst-case |x̂ − x| per state (8,) [rad, rad/s] from quantisation and 3σ noise.
 
-        Positions: q/2 + 3σq (3 = :data:`NOISE_SIGMAS`); velocities: twice that over the period (the difference of two
+        Positions: q/2 + 3σq; velocities: twice that over the period (the difference of two
         readings; the low-pass filter does not enlarge it).
         """
         e = np.zeros(8)
-        pos = self.quantum * (0.5 + NOISE_SIGMAS * self.noise)
+        pos = self.quantum * (0.5 + 3.0 * self.noise)
         e[POS] = pos
         e[VEL] = 2.0 * pos / period
         return e
