@@ -115,6 +115,17 @@ def test_a_rate_off_the_output_grid_is_refused_before_the_design(monkeypatch, en
         fm.simulate("case1", "lab", engine=engine, duration=0.01, rate=700.0)
 
 
+def test_the_run_command_refuses_a_rate_off_the_output_grid_before_the_design(monkeypatch, tmp_path, capsys):
+    import flexarm_mj.control.lab_observer as lab_observer
+
+    def no_search(*a, **k):
+        raise AssertionError("the design search ran before the schedule was checked")
+
+    monkeypatch.setattr(lab_observer, "search", no_search)
+    assert run.main(["case1", "--controller", "lab", "--rate", "700", "--out", str(tmp_path / "o")]) == 2
+    assert "multiples of one another" in capsys.readouterr().err
+
+
 def test_mujoco_step_must_divide_the_period():
     with pytest.raises(ParameterError, match="divide the control period"):
         fm.simulate("case2", "lab", engine="mujoco", duration=0.01, dt=3e-4)
