@@ -94,11 +94,36 @@ def test_design_reports_margins_and_names_unreachable_limits(structure):
 
 @pytest.mark.parametrize("opts", [dict(rate=0), dict(rate=-1.0), dict(encoder_counts=1), dict(i_max=0.0),
                                   dict(V_max=-5.0), dict(start_time=0.0), dict(noise=-0.1),
-                                  dict(rate=700.0, structure="static"),    # (integral: a 20 s search fails first)
+                                  dict(rate=700.0, structure="static"),
                                   dict(velocity_cutoff=0.0)])
 def test_bad_lab_options(opts):
     with pytest.raises(ParameterError):
         fm.simulate("case1", "lab", duration=0.01, **opts)
+
+
+@pytest.mark.parametrize("engine", ["analytic", "mujoco"])
+def test_a_rate_off_the_output_grid_is_refused_before_the_design(monkeypatch, engine):
+    """rate = 700 Hz: its period is no multiple of dt_out = 1 ms; refused before the integral design search."""
+    import flexarm_mj.control.lab_observer as lab_observer
+
+    def no_search(*a, **k):
+        raise AssertionError("the design search ran before the schedule was checked")
+
+    monkeypatch.setattr(lab_observer, "search", no_search)
+    match = "multiples of one another" if engine == "analytic" else "must be a multiple of the step"
+    with pytest.raises(ParameterError, match=match):
+        fm.simulate("case1", "lab", engine=engine, duration=0.01, rate=700.0)
+
+
+def test_the_run_command_refuses_a_rate_off_the_output_grid_before_the_design(monkeypatch, tmp_path, capsys):
+    import flexarm_mj.control.lab_observer as lab_observer
+
+    def no_search(*a, **k):
+        raise AssertionError("the design search ran before the schedule was checked")
+
+    monkeypatch.setattr(lab_observer, "search", no_search)
+    assert run.main(["case1", "--controller", "lab", "--rate", "700", "--out", str(tmp_path / "o")]) == 2
+    assert "multiples of one another" in capsys.readouterr().err
 
 
 def test_mujoco_step_must_divide_the_period():
@@ -253,3 +278,33 @@ def test_cli_case3_lab_bad_input_exit_2(tmp_path, capsys, args):
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "error" in err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_back_calculation_keeps_the_integrals_from_winding_up_at_the_current_limit():
+    """Link 1 starts 0.3 rad behind the plan's start: motor 1 saturates at i_max for the first
+    samples. With the back-calculation (β = BACK_CALCULATION) the loop leaves the limit and is within
+    a count of the plan after 1 s; the same design with β = 0 (the integrals' rows of Ew zeroed; the
+    estimator still fed the delivered command) winds up: it stays at the limit and runs away."""
+    import dataclasses
+
+    from flexarm_mj.control import lab_observer
+
+    q = 2 * np.pi / 2 ** 18
+    case = CASES["case2"]
+    law = make_controller("lab", case.default_params(), reference=case.reference, start_pose=(0.3, 0.0, 0.3, 0.0))
+    assert law.structure == "integral" and lab_observer.BACK_CALCULATION > 0
+    d = law.lab_design
+    Ew = d.controller.Ew.copy()
+    Ew[-2:] = 0.0                                    # the integrals' back-calculation rows
+    law0 = make_controller("lab", case.default_params(), reference=case.reference, start_pose=(0.3, 0.0, 0.3, 0.0))
+    law0.lab_design = law0.design = dataclasses.replace(d, controller=dataclasses.replace(d.controller, Ew=Ew))
+    out = {}
+    for name, lw in (("beta", law), ("none", law0)):
+        r = fm.simulate("case2", lw, duration=4.0)
+        sat = np.abs(r.current[:, 0]) >= r.info["i_max"] - 1e-9
+        e1 = np.abs(r.x[:, 0] - r.x_ref[:, 0])
+        out[name] = (sat.mean(), e1[r.t >= 1.0].max() / q)
+    assert 0.01 < out["beta"][0] < 0.2, out                # it did reach the limit, and left it
+    assert out["beta"][1] <= 1.0, out
+    assert out["none"][0] > 0.5 and out["none"][1] > 100.0 * out["beta"][1], out

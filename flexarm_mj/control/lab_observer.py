@@ -153,6 +153,12 @@ def _kalman(A, B, C, rho, meas_var):
 
 def make_controller(A, B, C, Q0, w: float, rho: float, meas_var: float, period: float) -> tuple[Controller, np.ndarray]:
     """The :class:`Controller` for weights (w, ρ) on the model (A, B, C) and the LQR gain [Kx, Kq] (2, n + 2)."""
+    K = _lqr_gain(A, B, Q0, w, period)
+    return _assemble(A, B, C, K, _kalman(A, B, C, rho, meas_var), period), K
+
+
+def _lqr_gain(A, B, Q0, w: float, period: float) -> np.ndarray:
+    """The LQR gain [Kx, Kq] (2, n + 2) of the model augmented with the link-error integrals, Q = w·(…)."""
     n = A.shape[0]
     S = np.eye(n)[list(_LINKS)]
     Aq = np.block([[A, np.zeros((n, 2))], [period * S, np.eye(2)]])
@@ -162,9 +168,13 @@ def make_controller(A, B, C, Q0, w: float, rho: float, meas_var: float, period: 
     Q[:n0, :n0] = w * Q0
     Q[n0:n, n0:n] = HELD_WEIGHT * np.eye(n - n0)
     Q[n:, n:] = w * INTEGRAL_WEIGHT * np.diag(Q0)[list(_LINKS)][0] * np.eye(2)
-    K = _lqr(Aq, Bq, Q)
+    return _lqr(Aq, Bq, Q)
+
+
+def _assemble(A, B, C, K, L, period: float) -> Controller:
+    """The :class:`Controller` of LQR gain K (2, n + 2) and Kalman gain L (n, 4) on the model (A, B, C)."""
+    n = A.shape[0]
     Kx, Kq = K[:, :n], K[:, n:]
-    L = _kalman(A, B, C, rho, meas_var)
     IL = np.eye(n) - L @ C
     # ν = −Kx (IL p + L r) − Kq q,  r = −e[POS]
     Cc = np.hstack([-Kx @ IL, -Kq])
@@ -175,7 +185,7 @@ def make_controller(A, B, C, Q0, w: float, rho: float, meas_var: float, period: 
     Bc, Dc = np.zeros((n + 2, 8)), np.zeros((2, 8))
     Bc[:, list(POS)], Dc[:, list(POS)] = -Br, -Dr
     Ew = np.vstack([B, -BACK_CALCULATION * np.linalg.pinv(Kq)])
-    return Controller(Ac, Bc, Cc, Dc, Ew), K
+    return Controller(Ac, Bc, Cc, Dc, Ew)
 
 
 def closed_loop(A, B, C, ctl: Controller):
@@ -489,36 +499,55 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
     models += [design_model(pp, period, drive, delay) for pp in corners(params, box, fraction)]
     plants = [PlantResponse(*M, period) for M in models]
     cap_i, cap_v = budget.caps
-    best = None                       # (number of misses, first miss, value reached)
+    best = None                       # (checks passed, −number of misses, first miss)
     limited = "w_max"
+    # the LQR gain depends on w only and the Kalman gain on ρ only: each DARE solved once
+    gains = {}
+
+    def gain(kind, v):
+        if (kind, v) not in gains:
+            try:
+                gains[kind, v] = (_lqr_gain(A, B, Q0, v, period) if kind == "w"
+                                  else _kalman(A, B, C, v, meas_var))
+            except DesignError:
+                gains[kind, v] = None
+        return gains[kind, v]
+
     for w in sorted(w_grid, reverse=True):
         w_miss = None
         for rho in sorted(rho_grid, reverse=True):
-            try:
-                ctl, K = make_controller(A, B, C, Q0, w, rho, meas_var, period)
-            except DesignError:
+            K, L = gain("w", w), gain("rho", rho)
+            if K is None or L is None:
                 continue
-            m0 = fast_margins(A, B, C, ctl, period, plant=plants[0])
-            miss = shortfalls(m0, targets)
+            ctl = _assemble(A, B, C, K, L, period)
+            # the drive budget first: a few times cheaper than the margins, and where the encoders'
+            # noise is the limit (σ ≥ 0.5 count on case 1) most of the grid misses it
+            fb, step = noise_bounds(A, B, C, ctl, eps)
+            i_b, v_b = budget.bounds(fb, step if budget.step_volts else None)
+            passed = 0
+            miss = []
+            if np.any(i_b > cap_i):
+                miss = [("i_max", float(np.max(i_b)), cap_i)]
+            elif np.any(v_b > cap_v):
+                miss = [("V_max", float(np.max(v_b)), cap_v)]
+            if not miss:
+                passed = 1
+                m0 = fast_margins(A, B, C, ctl, period, plant=plants[0])
+                miss = shortfalls(m0, targets)
             if not miss and chatter and budget.step_volts:
                 chat = float(np.max(budget.step_volts * chatter_rms(A, B, C, ctl, meas_var)))
                 if chat > targets.chatter_rms_volts:
                     miss = [("chatter_rms_volts", chat, targets.chatter_rms_volts)]
             if not miss:
-                fb, step = noise_bounds(A, B, C, ctl, eps)
-                i_b, v_b = budget.bounds(fb, step if budget.step_volts else None)
-                if np.any(i_b > cap_i):
-                    miss = [("i_max", float(np.max(i_b)), cap_i)]
-                elif np.any(v_b > cap_v):
-                    miss = [("V_max", float(np.max(v_b)), cap_v)]
-            if not miss:
                 ms = [m0]
                 for M, plant in zip(models[1:], plants[1:]):
+                    passed += 1
                     ms.append(fast_margins(*M, ctl, period, plant=plant))
                     miss = shortfalls(ms[-1], targets)
                     if miss:
                         break
             if not miss:       # the nominal margins once more with the refined evaluator
+                passed += 1
                 m0 = fast_margins(A, B, C, ctl, period, FINE_GRID, plants[0])
                 miss = shortfalls(m0, targets)
             if not miss:
@@ -526,10 +555,15 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 return ObserverDesign(ctl, K, float(w), float(rho), m0, _worst_of(ms), chat, fb, i_b, v_b,
                                       budget.planned_current, budget.planned_voltage, budget.margin, budget.i_max,
                                       budget.V_max, limited)
-            if best is None or len(miss) < best[0]:
-                best = (len(miss), miss[0])
+            key = (passed, -len(miss))
+            if best is None or key > best[0]:
+                best = (key, miss[0], w, rho)
             w_miss = w_miss or miss[0][0]
         limited = w_miss                       # what the next smaller w must improve on
-    name, value, tgt = best[1]
+    (name, value, tgt), w, rho = best[1], best[2], best[3]
+    if name == "stability":
+        raise ParameterError(f"no lab design meets the loop targets on every checked model: the point that passed "
+                             f"the most checks (w = {w:.3g}, rho = {rho:.3g}) is unstable on one of them")
     raise ParameterError(f"no lab design meets the loop target {name} (target {tgt:.4g}) on every checked model: "
-                         f"the best value reached is {value:.4g}")
+                         f"the best value reached is {value:.4g} (w = {w:.3g}, rho = {rho:.3g}, the point that "
+                         f"passed the most checks)")
