@@ -108,6 +108,7 @@ class Plan:
 
     def __init__(self, reference, params: ArmParams, horizon: float = 20.0, step: float = 5e-4):
         self.flat = FlatTracking("plan", np.zeros((2, 8)), reference, params)
+        self.reference = reference
         self.params = params
         self.step = step
         self._t = self._d = None
@@ -193,12 +194,14 @@ def design_observer(params: ArmParams, plan: Plan, drive: DriveParams, sensors: 
     """The ``structure="integral"`` design (:func:`flexarm_mj.control.lab_observer.search`): the
     targets of :data:`~flexarm_mj.control.targets.LAB_TARGETS` on the nominal model at the design
     pose and at :data:`CHECK_POSES`, and at the corners of the ±20 % box on ks, bs, M2, ka, bv;
-    the drive budget of :func:`design_lab`. Arguments as :func:`design_lab`."""
-    from flexarm_mj.control.lab_observer import search
+    the drive budget of :func:`design_lab`; an internal model of the plan's reference period when it
+    has one (:func:`~flexarm_mj.control.lab_observer.harmonics_of`). Arguments as :func:`design_lab`."""
+    from flexarm_mj.control.lab_observer import harmonics_of, search
 
     h = 1.0 / rate
     budget = _budget(plan, drive, h, margin, horizon)
-    return search(params, Q0, h, drive, delay, sensors, budget, poses=CHECK_POSES[:-1])
+    return search(params, Q0, h, drive, delay, sensors, budget, poses=CHECK_POSES[:-1],
+                  harmonics=harmonics_of(plan.reference))
 
 
 def design_lab(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Sensors, rate: float,

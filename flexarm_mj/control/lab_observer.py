@@ -63,7 +63,7 @@ from flexarm_mj.control.design import linearize
 from flexarm_mj.names import POS
 
 __all__ = ["BOX", "BOX_FRACTION", "INTEGRAL_WEIGHT", "BACK_CALCULATION", "W_GRID", "RHO_GRID", "Controller",
-           "ObserverDesign", "design_model", "make_controller", "closed_loop", "loop_margins_of", "search",
+           "ObserverDesign", "HARMONICS", "harmonics_of", "internal_model", "design_model", "make_controller", "closed_loop", "loop_margins_of", "search",
            "corners"]
 
 #: Parameters of the declared uncertainty box, and its half-width (relative).
@@ -151,17 +151,53 @@ def _kalman(A, B, C, rho, meas_var):
     return P @ C.T @ np.linalg.inv(C @ P @ C.T + V)
 
 
-def make_controller(A, B, C, Q0, w: float, rho: float, meas_var: float, period: float) -> tuple[Controller, np.ndarray]:
-    """The :class:`Controller` for weights (w, ρ) on the model (A, B, C) and the LQR gain [Kx, Kq] (2, n + 2)."""
+#: How many harmonics of a periodic reference's fundamental the internal model holds: 1, 2 and 3 ω0.
+#: The torques a mismatch in M2 or ka leaves on case 2 are periodic (gravity at θ1 + t + sin t, ka·θ̇,
+#: M2·θ̈), most of their error in the first three harmonics (docs/lab_integral.md has the measurement).
+HARMONICS = 3
+
+
+def harmonics_of(reference, count: int = HARMONICS) -> tuple:
+    """(ω0, 2 ω0, …, count·ω0) [rad/s] for a reference with a ``period`` (ω0 = 2π/period); () without one."""
+    T = getattr(reference, "period", None)
+    if T is None:
+        return ()
+    return tuple(2.0 * math.pi * (k + 1) / T for k in range(count))
+
+
+def internal_model(harmonics, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ar (nr, nr), Br (nr, 2)): the link-error integrals and, per angular frequency ω of
+    ``harmonics`` [rad/s] and per link, a resonator (c, s) rotating by ω h per sample and driven by
+    h·(link error); nr = 2 + 4·len(harmonics). Their poles at z = 1 and z = e^(±jωh) put zeros of
+    the error's response to any disturbance there (the internal-model principle): a constant and
+    those harmonics are rejected whatever the plant, as long as the loop is stable."""
+    nr = 2 + 4 * len(harmonics)
+    Ar, Br = np.eye(nr), np.zeros((nr, 2))
+    Br[:2] = period * np.eye(2)
+    for k, om in enumerate(harmonics):
+        c, s = math.cos(om * period), math.sin(om * period)
+        for link in range(2):
+            i = 2 + 4 * k + 2 * link
+            Ar[i:i + 2, i:i + 2] = [[c, -s], [s, c]]
+            Br[i, link] = period
+    return Ar, Br
+
+
+def make_controller(A, B, C, Q0, w: float, rho: float, meas_var: float, period: float,
+                    harmonics=()) -> tuple[Controller, np.ndarray]:
+    """The :class:`Controller` for weights (w, ρ) on the model (A, B, C) and the LQR gain [Kx, Kq] (2, n + nr),
+    with the :func:`internal_model` of ``harmonics`` [rad/s] (none: the integrals alone)."""
     n = A.shape[0]
     S = np.eye(n)[list(_LINKS)]
-    Aq = np.block([[A, np.zeros((n, 2))], [period * S, np.eye(2)]])
-    Bq = np.vstack([B, np.zeros((2, 2))])
-    Q = np.zeros((n + 2, n + 2))
+    Ar, Br = internal_model(harmonics, period)
+    nr = Ar.shape[0]
+    Aq = np.block([[A, np.zeros((n, nr))], [Br @ S, Ar]])
+    Bq = np.vstack([B, np.zeros((nr, 2))])
+    Q = np.zeros((n + nr, n + nr))
     n0 = Q0.shape[0]
     Q[:n0, :n0] = w * Q0
     Q[n0:n, n0:n] = HELD_WEIGHT * np.eye(n - n0)
-    Q[n:, n:] = w * INTEGRAL_WEIGHT * np.diag(Q0)[list(_LINKS)][0] * np.eye(2)
+    Q[n:, n:] = w * INTEGRAL_WEIGHT * np.diag(Q0)[list(_LINKS)][0] * np.eye(nr)
     K = _lqr(Aq, Bq, Q)
     Kx, Kq = K[:, :n], K[:, n:]
     L = _kalman(A, B, C, rho, meas_var)
@@ -170,10 +206,10 @@ def make_controller(A, B, C, Q0, w: float, rho: float, meas_var: float, period: 
     Cc = np.hstack([-Kx @ IL, -Kq])
     Dr = -Kx @ L                                  # on r (2, 4)
     Ac = np.block([[A @ IL + B @ Cc[:, :n], B @ Cc[:, n:]],
-                   [np.zeros((2, n)), np.eye(2)]])
-    Br = np.vstack([A @ L + B @ Dr, period * np.eye(C.shape[0])[:2]])     # q integrates the link readings' error
-    Bc, Dc = np.zeros((n + 2, 8)), np.zeros((2, 8))
-    Bc[:, list(POS)], Dc[:, list(POS)] = -Br, -Dr
+                   [np.zeros((nr, n)), Ar]])
+    Br4 = np.vstack([A @ L + B @ Dr, Br @ np.eye(C.shape[0])[:2]])     # q is driven by the link readings' error
+    Bc, Dc = np.zeros((n + nr, 8)), np.zeros((2, 8))
+    Bc[:, list(POS)], Dc[:, list(POS)] = -Br4, -Dr
     Ew = np.vstack([B, -BACK_CALCULATION * np.linalg.pinv(Kq)])
     return Controller(Ac, Bc, Cc, Dc, Ew), K
 
@@ -464,11 +500,13 @@ def _worst_of(ms: list) -> dict:
 
 def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budget, targets: LoopTargets = LAB_TARGETS,
            poses=(), box=BOX, fraction=BOX_FRACTION, w_grid=W_GRID, rho_grid=RHO_GRID,
-           chatter: bool = False) -> ObserverDesign:
+           chatter: bool = False, harmonics=()) -> ObserverDesign:
     """The design search of the module docstring.
 
     ``poses``: further (θ1, θ2) at which the nominal loop must meet the targets (the design pose is
     (π/3, π/2)); ``box``, ``fraction``: the uncertainty box whose corners must meet them.
+    ``harmonics``: angular frequencies [rad/s] of the controller's :func:`internal_model` beside the
+    integrals (:func:`harmonics_of` a reference).
     ``chatter``: also require the predicted RMS voltage step (:func:`chatter_rms`) within
     ``targets.chatter_rms_volts``. Off by default: on case 2 no point of the grid meets it together
     with the phase margin at the box's corners (docs/lab_integral.md has the trade-off); the design
@@ -495,7 +533,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
         w_miss = None
         for rho in sorted(rho_grid, reverse=True):
             try:
-                ctl, K = make_controller(A, B, C, Q0, w, rho, meas_var, period)
+                ctl, K = make_controller(A, B, C, Q0, w, rho, meas_var, period, harmonics)
             except DesignError:
                 continue
             m0 = fast_margins(A, B, C, ctl, period, plant=plants[0])

@@ -25,6 +25,11 @@ class Reference:
     with a symbolic form (what the compiled engines need) derives from :class:`FormReference`.
     """
 
+    #: The period [s] of what the reference asks of the arm (its motion and so its torques), or None
+    #: when it has none (set-points): a controller with an internal model of it (the lab law's
+    #: resonators) rejects the periodic error a model mismatch leaves.
+    period = None
+
     def angles(self, t: float, order: int = 0) -> np.ndarray:
         """k-th time derivative of [θ̃1, θ̃2, θ̃M1, θ̃M2] at t, shape (4,) [rad/s^k]."""
         raise NotImplementedError
@@ -115,9 +120,13 @@ class ConstantReference(FormReference):
 
 @dataclass(frozen=True)
 class RotatingReference(FormReference):
-    """Case 2: θ̃1 = θ̃M1 = ``link1`` fixed, θ̃2 = θ̃M2 = sin(t) + t (the rotating unbalanced link)."""
+    """Case 2: θ̃1 = θ̃M1 = ``link1`` fixed, θ̃2 = θ̃M2 = sin(t) + t (the rotating unbalanced link).
+
+    Its period is 2π s: the rates, and every torque (gravity on the link at θ1 + θ2 = θ1 + t + sin t
+    included), repeat after 2π s of time and one turn of link 2."""
 
     link1: float
+    period = 2.0 * math.pi
 
     def form_values(self) -> tuple:
         return (self.link1,)
@@ -212,6 +221,11 @@ class BlendedReference(FormReference):
     base: Reference
     start: tuple
     duration: float
+
+    @property
+    def period(self):
+        """The base's period (after the blend the reference is the base)."""
+        return self.base.period
 
     def __post_init__(self):
         if not (isinstance(self.duration, (int, float)) and math.isfinite(self.duration) and self.duration > 0):
