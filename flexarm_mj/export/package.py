@@ -110,7 +110,7 @@ Arithmetic: {"single precision (`--float`): tables, state and every operation in
 
 ```c
 #include "flexarm_lab.h"
-static unsigned char mem[512];               /* at least flexarm_lab_size() bytes, aligned for double */
+static double mem[{sample.state0.size + 1}];  /* at least flexarm_lab_size() bytes, aligned for double */
 flexarm_lab *c = (flexarm_lab *)mem;
 flexarm_lab_reset(c);                        /* once, at the start of the run (t = 0) */
 /* in the {rate:g} Hz interrupt: */

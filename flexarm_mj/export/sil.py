@@ -179,7 +179,7 @@ static struct {
     double q, start[2];
     long ns, every, j, k;
     int lag;
-    unsigned char mem[256];
+    double mem[256];                 /* 2 kB: the controller's memory (flexarm_lab_size() bytes, checked) */
 } g;
 
 int flexarm_sil_init(const double *qpos, const double *qvel, double *ctrl, double *act, const double *noise,
