@@ -73,6 +73,44 @@ def test_integral_action_removes_the_steady_error_of_a_mismatch():
     assert np.max(_counts(s)[0]) > 5.0, _counts(s)[0]
 
 
+def test_the_internal_model_zeroes_the_error_response_at_the_reference_harmonics():
+    """With the resonators at 1, 2, 3 ω0 of case 2's 2π-periodic reference, the link errors' response
+    to a torque disturbance at the commands has zeros at those frequencies (internal-model principle),
+    on the nominal model and at a corner of the box; without them (the integrals alone) it does not."""
+    case = get_case("case2")
+    p = case.default_params()
+    drive, h = DriveParams(), 1e-3
+    harm = lo.harmonics_of(case.reference)
+    assert harm == pytest.approx((1.0, 2.0, 3.0))
+    assert lo.harmonics_of(get_case("case1").reference) == ()
+
+    def gains(ctl, A, B, C):
+        A_o, B_o, C_o = lo.closed_loop(A, B, C, ctl)
+        M = A_o + B_o @ C_o
+        links = np.eye(M.shape[0])[[0, 2]]
+        return [np.abs(links @ np.linalg.solve(np.exp(1j * om * h) * np.eye(M.shape[0]) - M, B_o)).max() for om in harm]
+
+    A, B, C = lo.design_model(p, h, drive, True)
+    corner = lo.design_model(p.replace(ka=1.2 * p.ka, M2=0.8 * p.M2), h, drive, True)
+    with_im, _ = lo.make_controller(A, B, C, Q0, 10.0, 10.0, 1e-10, h, harm)
+    without, _ = lo.make_controller(A, B, C, Q0, 10.0, 10.0, 1e-10, h)
+    assert with_im.n_states == without.n_states + 12
+    for model in ((A, B, C), corner):
+        g_im, g_no = gains(with_im, *model), gains(without, *model)
+        assert max(g_im) < 1e-9 * min(g_no), (g_im, g_no)
+
+
+def test_a_mismatch_on_the_rotating_link_leaves_no_periodic_error():
+    """Case 2 designed on nominal, run with ka and M2 20 % high (a periodic torque on link 2: the
+    integrals alone leave 2.0 counts there, 9 with σ = 1 count of noise): both links within 1.2 counts
+    over [15, 20] s (0.85 and 0.51 here; a count's worth of quantisation left)."""
+    case = get_case("case2")
+    D = case.default_params()
+    r = fm.simulate("case2", "lab", params=D.replace(ka=1.2 * D.ka, M2=1.2 * D.M2), design_params=D)
+    late, _ = _counts(r)
+    assert np.all(late <= 1.2), late
+
+
 def test_compiled_and_python_loops_agree():
     kw = dict(duration=4.0, noise=1.0, seed=3)
     a = fm.simulate("case2", "lab", loop="compiled", **kw)
