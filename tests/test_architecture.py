@@ -14,7 +14,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "flexarm_mj"
 #: The layers of the package, bottom up: (name, module prefixes). The most specific prefix wins.
 LAYERS = (
-    ("foundation", ("errors", "names", "model.paper", "model.fileio", "model.budgets", "control.catalogue",
+    ("foundation", ("errors", "names", "model.paper", "model.fileio", "model.budgets",
                     "cli.boundary", "control.targets")),
     ("model", ("model",)),
     ("forms", ("model.symbolic", "control.design")),

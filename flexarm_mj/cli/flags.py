@@ -3,15 +3,13 @@
 Each converter turns a bad value into one ``argparse`` error line (exit 2); the lab group's flags
 are checked against the lab controller before any run (:func:`check_lab`). Nothing here imports
 more than the standard library at module level: the parsers are built before the package's
-heavy parts load (:func:`controllers` reads :mod:`flexarm_mj.control.catalogue`, not the registry).
+heavy parts load (:func:`controllers` reads the registry, whose factories import their laws when called).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import os
-from types import SimpleNamespace
 
 from flexarm_mj.model.budgets import MAX_PHYSICS_STEPS, MAX_RATE, rate_problem, steps_problem
 from flexarm_mj.errors import CliError
@@ -21,19 +19,13 @@ __all__ = ["positive_float", "nonnegative_float", "integer", "encoder_counts", "
 
 
 def controllers() -> dict:
-    """Controller name → its description (``summary``, ``cases``, ``sampled``, ...) for a parser's
-    choices and help: :mod:`flexarm_mj.control.catalogue` (no heavy import), or, when ``FLEXARM_MJ_PLUGINS``
-    names a user's controllers, the registry with them loaded."""
-    if os.environ.get("FLEXARM_MJ_PLUGINS", "").strip():
-        from flexarm_mj.control import REGISTRY
-        from flexarm_mj.control.registry import load_plugins
+    """Controller name → its :class:`~flexarm_mj.control.Entry` (``summary``, ``cases``, ``options``,
+    ...) for a parser's choices, help and flags: the registry, with a user's controllers
+    (``FLEXARM_MJ_PLUGINS``) loaded. Its factories are lazy: this loads no law's code."""
+    from flexarm_mj.control.registry import REGISTRY, load_plugins
 
-        load_plugins()
-        return dict(REGISTRY)
-    from flexarm_mj.control.catalogue import CONTROLLERS
-
-    return {name: SimpleNamespace(name=name, **{"options": (), "paper": False, "sampled": False, **info})
-            for name, info in CONTROLLERS.items()}
+    load_plugins()
+    return dict(REGISTRY)
 
 
 def positive_float(name):

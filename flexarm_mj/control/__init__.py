@@ -13,9 +13,9 @@ module              what
 ``lab``             the lab controller designed within the limits (:class:`LabLaw`)
 ``lab_case3``       the lab controller on case 3: link 1 only, motor 2 on its source
 ``lab_search``      the lab design search, one for every case (:class:`LabDesign`)
-``registry``        :data:`REGISTRY`, :func:`make_controller`
+``registry``        :data:`REGISTRY` (each law's :class:`Entry`, its options declared as
+                    :class:`Option`), :func:`make_controller`
 ``design``          the linearisation and the LQR designs (:func:`design_lqr`)
-``catalogue``       what each built-in law is, without its code (the CLI's start-up)
 ==================  ===========================================================
 
 The hardware the laws act through (drives, sensors, the motors' armature circuit, motor 2's
@@ -27,13 +27,13 @@ from __future__ import annotations
 import importlib
 
 #: Public name → the submodule that defines it (imported on first use, PEP 562: importing
-#: :mod:`.catalogue` or :mod:`.design` alone does not load every law).
+#: :mod:`.registry` or :mod:`.design` alone does not load every law).
 _EXPORTS = {
     "ControlLaw": "base", "FormLaw": "base", "LawBase": "base", "is_control_law": "base",
     "DigitalLoop": "digital", "is_sampled": "digital", "LabLaw": "lab", "LabDesign": "lab_search",
     "FlatTracking": "flat", "GravityCompensation": "gc", "FEEDFORWARDS": "linear", "Controller": "linear",
     "EXTRA_CONTROLLERS": "registry", "PAPER_CONTROLLERS": "registry", "REGISTRY": "registry",
-    "Entry": "registry", "check_compatible": "registry", "default_controllers": "registry",
+    "Entry": "registry", "Option": "registry", "check_compatible": "registry", "default_controllers": "registry",
     "make_controller": "registry", "motor_applies": "registry", "register": "registry",
     "Saturated": "saturation", "NativeVoltageDrive": "voltage", "VoltageDrive": "voltage",
 }
@@ -41,7 +41,7 @@ _EXPORTS = {
 __all__ = [
     "ControlLaw", "LawBase", "FormLaw", "is_control_law", "Controller", "FEEDFORWARDS", "GravityCompensation",
     "FlatTracking", "Saturated", "VoltageDrive", "NativeVoltageDrive", "REGISTRY", "Entry",
-    "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible", "default_controllers",
+    "Option", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible", "default_controllers",
     "motor_applies", "register", "DigitalLoop", "is_sampled", "LabLaw", "LabDesign",
 ]
 

@@ -1,32 +1,33 @@
-"""One registry of the controllers: name → factory, the cases and models it runs with.
+"""One registry of the controllers: name → factory, the cases and models it runs with, its options.
 
-``make_controller``, :func:`flexarm_mj.simulate` and the CLI all consult :data:`REGISTRY`; a new
-controller is one :class:`Entry` here (and is then covered by the contract test).
+``make_controller``, :func:`flexarm_mj.simulate`, :func:`flexarm_mj.analyze`, the sweeps and the
+command line all consult :data:`REGISTRY`; a new controller is one :class:`Entry` here (and is
+then covered by the contract test). Its options are declared once, as :class:`Option` (default,
+check, a one-line doc with the unit): ``make_controller`` checks them and fills their defaults,
+and the command line makes a ``--name`` flag of each (:func:`flexarm_mj.cli.flags.add_law_flags`).
+
+The factories import their law's module when called, so importing this module (the command
+line's parser and ``--help``) loads no design code (SciPy, python-control, CasADi).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from flexarm_mj.control.catalogue import CONTROLLERS
-from flexarm_mj.control.design import PAPER_K, PAPER_KI, design_lqr
-from flexarm_mj.model.dynamics import ModelSpec, resolve_model
 from flexarm_mj.errors import ParameterError
-from flexarm_mj.model.params import ArmParams
-from flexarm_mj.control.flat import FlatTracking
-from flexarm_mj.control.gc import GravityCompensation
-from flexarm_mj.control.digital import check_rate
 from flexarm_mj.hardware.drive import DriveParams, SplitDrive
-from flexarm_mj.control.linear import Controller
-from flexarm_mj.control.saturation import Saturated
-from flexarm_mj.hardware.sensors import DEFAULT_COUNTS, Sensors
 from flexarm_mj.hardware.motor import DCMotorParams
-from flexarm_mj.control.voltage import VoltageDrive
+from flexarm_mj.hardware.sensors import DEFAULT_COUNTS, Sensors
+from flexarm_mj.model.options import Option, one_of
 
-__all__ = ["Entry", "REGISTRY", "LAB_RATE", "register", "load_plugins", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
+if TYPE_CHECKING:
+    from flexarm_mj.model.dynamics import ModelSpec
+    from flexarm_mj.model.params import ArmParams
+
+__all__ = ["Entry", "REGISTRY", "PAPER_CASES", "LAB_RATE", "register", "load_plugins", "PAPER_CONTROLLERS", "EXTRA_CONTROLLERS", "make_controller", "check_compatible",
            "default_controllers", "motor_applies"]
 
 
@@ -38,13 +39,15 @@ class Entry:
     ----------
     name : str
     factory : callable
-        ``factory(K, design, params, spec, reference, **options)`` → a control law.
+        ``factory(K, design, params, spec, reference, **options)`` → a control law; ``options``
+        holds every declared option, given or default (checked by :func:`make_controller`).
     cases : tuple of str
         Cases it runs with.
     models : tuple of str
         Models ("corrected", "printed") it is designed for.
-    options : tuple of str
-        Keyword options of ``make_controller`` it uses beyond the common ones.
+    options : dict[str, Option]
+        Its keyword options beyond the common ones of :func:`make_controller`, each an
+        :class:`~flexarm_mj.model.options.Option` (default, check, one-line doc with the unit).
     paper : bool
         One of the paper's three controllers.
     summary : str
@@ -58,10 +61,16 @@ class Entry:
     factory: Callable
     cases: tuple
     models: tuple
-    options: tuple = ()
+    options: dict = field(default_factory=dict)
     paper: bool = False
     summary: str = ""
     sampled: bool = False
+
+    def __post_init__(self):
+        if not isinstance(self.options, dict) or not all(
+                isinstance(k, str) and isinstance(o, Option) for k, o in self.options.items()):
+            raise ParameterError(f"Entry {self.name!r}: options must be a dict of name → Option, "
+                                 f"got {self.options!r}")
 
 
 def motor_applies(controller: str, case: str) -> bool:
@@ -83,30 +92,43 @@ def _integral_sign(K, integral_sign):
     raise ParameterError(f"integral_sign must be 'auto', '+' or '-', got {integral_sign!r}")
 
 
-def _pd(K, design, params, spec, reference, **_):
+def _pd(K, design, params, spec, reference):
+    from flexarm_mj.control.linear import Controller
+
     return Controller(name="pd", K=K, params=params, model=spec, design=design)
 
 
-def _pd_ff(K, design, params, spec, reference, feedforward="physical", **_):
+def _pd_ff(K, design, params, spec, reference, feedforward):
+    from flexarm_mj.control.linear import Controller
+
     return Controller(name="pd_ff", K=K, feedforward=feedforward, params=params, model=spec, design=design)
 
 
-def _pid_ff(K, design, params, spec, reference, feedforward="physical", integral_sign="auto", **_):
+def _pid_ff(K, design, params, spec, reference, feedforward, integral_sign):
+    from flexarm_mj.control.design import PAPER_KI
+    from flexarm_mj.control.linear import Controller
+
     return Controller(name="pid_ff", K=K, Ki=_integral_sign(K, integral_sign) * PAPER_KI, feedforward=feedforward,
                       params=params, model=spec, design=design)
 
 
-def _gc(K, design, params, spec, reference, **_):
+def _gc(K, design, params, spec, reference):
+    from flexarm_mj.control.gc import GravityCompensation
+
     return GravityCompensation("gc", K, params, design)
 
 
-def _flat(K, design, params, spec, reference, **_):
+def _flat(K, design, params, spec, reference):
+    from flexarm_mj.control.flat import FlatTracking
+
     if reference is None:
         raise ParameterError("controller 'flat' needs the case reference (reference=...)")
     return FlatTracking("flat", K, reference, params, design)
 
 
-def _voltage(K, design, params, spec, reference, motor=None, **_):
+def _voltage(K, design, params, spec, reference, motor):
+    from flexarm_mj.control.voltage import VoltageDrive
+
     if motor is not None and not isinstance(motor, DCMotorParams):
         raise ParameterError(f"motor must be a DCMotorParams, got {type(motor).__name__}")
     return VoltageDrive("voltage", K, motor or DCMotorParams(), params, design)
@@ -116,9 +138,8 @@ def _voltage(K, design, params, spec, reference, motor=None, **_):
 LAB_RATE = 1000.0
 
 
-def _lab(K, design, params, spec, reference, rate=LAB_RATE, i_max=None, V_max=None, encoder_counts=DEFAULT_COUNTS,
-         noise=0.0, seed=0, start_time=3.0, delay=None, drive=None, design_params=None, margin=0.1,
-         start_pose=(0.0, 0.0, 0.0, 0.0), motor=None, velocity_cutoff=None, structure=None, **_):
+def _lab(K, design, params, spec, reference, rate, i_max, V_max, encoder_counts, noise, seed, start_time, delay,
+         drive, design_params, margin, start_pose, motor, velocity_cutoff, structure):
     """The lab controller (:mod:`flexarm_mj.control.lab`; case 3: :mod:`flexarm_mj.control.lab_case3`, motor 2
     on the voltage source ``motor``): options in SI units (rate [Hz], limits [A], [V]).
 
@@ -126,6 +147,7 @@ def _lab(K, design, params, spec, reference, rate=LAB_RATE, i_max=None, V_max=No
     :mod:`flexarm_mj.control.lab_observer`) or "static" (the filtered-difference LQR; case 3's only
     structure). ``delay`` (one sample of computation delay): default True with "integral", False
     with "static" (the static design as it was)."""
+    from flexarm_mj.control.digital import check_rate
     from flexarm_mj.control.lab import STRUCTURES, LabLaw, planned_design     # scipy.signal, python-control: ~0.7 s
     from flexarm_mj.control.lab_case3 import LabCase3Law, design_link1
     from flexarm_mj.model.cases import BlendedReference, RegulateLink1Reference
@@ -170,10 +192,55 @@ def _lab(K, design, params, spec, reference, rate=LAB_RATE, i_max=None, V_max=No
                   lab_design=lab_design, structure=structure)
 
 
-_FACTORIES = {"pd": _pd, "pd_ff": _pd_ff, "pid_ff": _pid_ff, "gc": _gc, "flat": _flat, "voltage": _voltage,
-              "lab": _lab}
-#: Every controller, by name (the built-in ones described in :mod:`flexarm_mj.control.catalogue`).
-REGISTRY: dict[str, Entry] = {n: Entry(n, _FACTORIES[n], **info) for n, info in CONTROLLERS.items()}
+def _by_factory(name, value):
+    """The check of an option whose value the factory (or the class it builds) checks itself,
+    with the one message of that check."""
+    return value
+
+
+def _feedforward(name, value):
+    from flexarm_mj.control.linear import FEEDFORWARDS
+
+    return one_of(*FEEDFORWARDS)(name, value)
+
+
+PAPER_CASES = ("case1", "case2")
+_FEEDFORWARD = Option("physical", _feedforward, "reading of the Eq. 14 feedforward: physical, eq14 or eq14_minv")
+_MOTOR = Option(None, _by_factory, "motor 2's voltage source (DCMotorParams; None: its defaults)")
+_LAB_OPTIONS = {
+    "rate": Option(LAB_RATE, _by_factory, "sample rate [Hz]"),
+    "i_max": Option(None, _by_factory, "drive current limit [A] (None: the drive's, 30)"),
+    "V_max": Option(None, _by_factory, "drive voltage limit [V] (None: the drive's, 48)"),
+    "encoder_counts": Option(DEFAULT_COUNTS, _by_factory, "encoder counts per revolution (None: ideal sensors)"),
+    "noise": Option(0.0, _by_factory, "encoder noise σ [counts]"),
+    "seed": Option(0, _by_factory, "noise seed"),
+    "start_time": Option(3.0, _by_factory, "smooth start: blend from rest into the reference [s]"),
+    "delay": Option(None, _by_factory, "one sample of computation delay (None: True with 'integral')"),
+    "structure": Option(None, _by_factory, "'integral' or 'static' (None: integral on cases 1, 2)"),
+    "drive": Option(None, _by_factory, "the drives (DriveParams; None: its defaults, the current loop simulated)"),
+    "margin": Option(0.1, _by_factory, "the design's margin to the limits, in [0, 1)"),
+    "start_pose": Option((0.0, 0.0, 0.0, 0.0), _by_factory, "the rest pose the smooth start leaves [rad]"),
+    "motor": _MOTOR,
+    "velocity_cutoff": Option(None, _by_factory, "cutoff of the encoders' velocity filter [Hz] (None: 10)"),
+}
+
+#: Every controller, by name.
+REGISTRY: dict[str, Entry] = {e.name: e for e in (
+    Entry("pd", _pd, PAPER_CASES, ("corrected", "printed"), paper=True, summary="the paper's PD: LQR state feedback"),
+    Entry("pd_ff", _pd_ff, PAPER_CASES, ("corrected", "printed"), {"feedforward": _FEEDFORWARD}, paper=True,
+          summary="PD + feedforward (Eq. 14; reading set by feedforward=)"),
+    Entry("pid_ff", _pid_ff, PAPER_CASES, ("corrected", "printed"),
+          {"feedforward": _FEEDFORWARD,
+           "integral_sign": Option("auto", one_of("auto", "+", "-"), "sign of the paper's integral gains: auto, + or -")},
+          paper=True, summary="PID + feedforward (the paper's integral gains)"),
+    Entry("gc", _gc, PAPER_CASES, ("corrected",), summary="LQR with elastic-joint gravity compensation (no steady sag)"),
+    Entry("flat", _flat, PAPER_CASES, ("corrected",), summary="stable-inversion tracking feedforward + LQR"),
+    Entry("voltage", _voltage, ("case3",), ("corrected",), {"motor": _MOTOR},
+          summary="case 3: link 1 regulated, motor 2 voltage-driven (energy-limited source)"),
+    Entry("lab", _lab, (*PAPER_CASES, "case3"), ("corrected",), _LAB_OPTIONS, sampled=True,
+          summary="buildable: 1 kHz digital LQR within i_max/V_max, encoders, smooth start, flat feedforward "
+                  "(case3: link 1 only, motor 2 on its voltage source)"),
+)}
 PAPER_CONTROLLERS = tuple(n for n, e in REGISTRY.items() if e.paper)
 
 
@@ -275,19 +342,26 @@ def make_controller(name: str, params: ArmParams | None = None, model: str | Mod
     current_limit : float or (2,) array, optional
         Clip the currents to ±limit [A] (:class:`~flexarm_mj.control.saturation.Saturated`).
     **options
-        Per-controller options (:attr:`Entry.options`): ``feedforward`` ({"physical", "eq14",
+        Per-controller options (:attr:`Entry.options`, each checked and defaulted by its
+        declaration): ``feedforward`` ({"physical", "eq14",
         "eq14_minv"}), ``integral_sign`` ({"auto", "+", "-"}), ``motor`` (DCMotorParams).
     """
+    from flexarm_mj.control.design import PAPER_K, design_lqr
+    from flexarm_mj.control.saturation import Saturated
+    from flexarm_mj.model.dynamics import resolve_model
+    from flexarm_mj.model.params import ArmParams
+
     spec = resolve_model(model)
     entry = check_compatible(name)
     if spec.name not in entry.models:
         raise ParameterError(f"controller {name!r} is built on the {' or '.join(entry.models)} model only")
-    known = set(entry.options)
     for key in options:
-        if key not in known:
+        if key not in entry.options:
             other = [n for n, e in REGISTRY.items() if key in e.options]
             raise ParameterError(f"option {key!r} does not apply to controller {name!r}"
                                  + (f" (it applies to {', '.join(other)})" if other else ""))
+    # every declared option reaches the factory: the given ones checked, the others at their default
+    options = {k: (o.check(k, options[k]) if k in options else o.default) for k, o in entry.options.items()}
     params = params or ArmParams()
     if entry.sampled:
         if current_limit is not None:

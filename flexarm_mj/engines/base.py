@@ -44,82 +44,22 @@ Contract of a stepper (:class:`Stepper`):
 from __future__ import annotations
 
 import contextlib
-import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Protocol
 
 import numpy as np
 
 from flexarm_mj.errors import BudgetExceeded, ParameterError, SimulationError
+from flexarm_mj.model.options import (Option, one_of, optional_callable, optional_positive_float,  # noqa: F401
+                                       optional_positive_int, positive_float, positive_int)
 from flexarm_mj.model.result import SimResult
 
-__all__ = ["BLOWUP", "MAX_OUTPUT_BYTES", "Option", "check_options", "output_grid", "blowup_event", "Progress",
-           "failure", "check_state", "check_trajectory", "evaluation_budget", "with_budget", "optional_positive_int",
-           "positive_int", "positive_float", "optional_positive_float", "one_of", "optional_callable",
-           "law_voltages", "Plant", "Stepper", "IvpPlant", "SymbolicPlant", "MjStepPlant", "HeldPlant", "PROTOCOLS",
+__all__ = ["BLOWUP", "MAX_OUTPUT_BYTES", "check_options", "output_grid", "blowup_event", "Progress",
+           "failure", "check_state", "check_trajectory", "evaluation_budget", "with_budget", "law_voltages", "Plant", "Stepper", "IvpPlant", "SymbolicPlant", "MjStepPlant", "HeldPlant", "PROTOCOLS",
            "protocol_members", "Trajectory", "finish", "DT_OUT", "PROGRESS"]
 
 #: A state beyond this magnitude (rad, rad/s) is treated as a numerical blow-up.
 BLOWUP = 1e6
-
-
-@dataclass(frozen=True)
-class Option:
-    """A declared option: its default, a check that returns the normalised value or raises
-    :class:`ParameterError`, and a one-line description with the unit. A callable ``default``
-    is called with the law (a default that depends on it, e.g. a physics step dividing the
-    control period)."""
-
-    default: Any
-    check: Callable[[str, Any], Any]
-    doc: str = ""
-    computed: bool = False
-
-    def default_for(self, law):
-        return self.default(law) if self.computed else self.default
-
-
-def positive_float(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ParameterError(f"option {name!r} must be a finite number > 0, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v <= 0:
-        raise ParameterError(f"option {name!r} must be a finite number > 0, got {value!r}")
-    return v
-
-
-def optional_positive_float(name: str, value):
-    return None if value is None else positive_float(name, value)
-
-
-def one_of(*choices):
-    def check(name: str, value):
-        v = value.lower() if isinstance(value, str) else value
-        if v not in choices:
-            raise ParameterError(f"option {name!r} must be one of {', '.join(map(repr, choices))}, got {value!r}")
-        return v
-
-    return check
-
-
-def positive_int(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ParameterError(f"option {name!r} must be an integer >= 1, got {value!r}")
-    return int(value)
-
-
-def optional_positive_int(name: str, value):
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ParameterError(f"option {name!r} must be an integer >= 1 or None, got {value!r}")
-    return int(value)
-
-
-def optional_callable(name: str, value):
-    if value is not None and not callable(value):
-        raise ParameterError(f"option {name!r} must be a callable or None, got {type(value).__name__}")
-    return value
 
 
 #: Options every stepper has (one definition, one default each).
