@@ -15,7 +15,8 @@ from flexarm_mj.model.budgets import MAX_PHYSICS_STEPS, MAX_RATE, rate_problem, 
 from flexarm_mj.errors import CliError
 
 __all__ = ["positive_float", "nonnegative_float", "integer", "encoder_counts", "parse_voltage_profile", "LAB_FLAGS",
-           "lab_options", "engine_options", "add_lab_flags", "check_lab", "controllers", "check_budget"]
+           "lab_options", "engine_options", "add_lab_flags", "check_lab", "controllers", "check_budget",
+           "HANDWRITTEN", "add_law_flags", "law_options", "check_law_flags"]
 
 
 def controllers() -> dict:
@@ -132,6 +133,7 @@ def lab_options(args, engine: str) -> dict:
         from flexarm_mj.hardware.drive import DriveParams
 
         opts["drive"] = DriveParams(lag=False)     # an ideal current loop (the design may then chatter)
+    opts.update(law_options(args, "lab"))      # its generated flags (e.g. --margin)
     return opts
 
 
@@ -142,6 +144,79 @@ def engine_options(args, engine: str) -> dict:
     if engine == "mujoco" and args.dt is not None:
         opts["dt"] = args.dt
     return opts
+
+
+#: Law options whose flags are written by hand, with why: the lab group (:data:`LAB_FLAGS`) keeps
+#: its spellings and converters (``--v-max`` is ``V_max`` and also case 3's motor-2 limit,
+#: ``--ideal-current-loop`` is ``drive=DriveParams(lag=False)``, ``--encoder-counts none`` is
+#: ``None``, ``--rate`` is checked against the step budget, ``--delay`` is a switch, ``--structure``
+#: has choices); ``motor`` is built from ``--voltage-profile`` and ``--v-max``.
+HANDWRITTEN = frozenset(LAB_FLAGS.values()) | {"motor"}
+
+
+def add_law_flags(ap, laws: dict) -> None:
+    """A ``--name`` flag (``_`` spelled ``-``) for every declared option of the laws in ``laws``
+    (name → :class:`~flexarm_mj.control.Entry`) that can be written as text
+    (:meth:`~flexarm_mj.model.options.Option.takes_text`) and has no hand-written flag
+    (:data:`HANDWRITTEN`, or a flag the parser has already): its help is the option's doc, its
+    default the declared one, its value checked by the declaration (one ``argparse`` line, exit 2).
+    The parser's ``_law_flags`` default maps each flag's destination to (option, the laws that
+    declare it), read by :func:`law_options` and :func:`check_law_flags`."""
+    users: dict = {}
+    for law, entry in laws.items():
+        for key, opt in entry.options.items():
+            if key not in HANDWRITTEN and opt.takes_text():
+                users.setdefault(key, (opt, []))[1].append(law)
+    if not users:
+        ap.set_defaults(_law_flags={})
+        return
+    g = ap.add_argument_group("law options (each for the controllers that declare it)")
+    made = {}
+    for key, (opt, names) in users.items():
+        flag, dest = "--" + key.replace("_", "-"), "law_" + key
+        help = f"{opt.doc} (default {opt.default!r}; {', '.join(names)})"
+        try:
+            if isinstance(opt.default, bool) and opt.parse is None:
+                g.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction, default=None, help=help)
+            else:
+                g.add_argument(flag, dest=dest, type=_from_text(key, opt), metavar=key.upper(), help=help)
+        except argparse.ArgumentError:          # a flag of the command line's own: not the law's
+            continue
+        made[dest] = (key, tuple(names))
+    ap.set_defaults(_law_flags=made)
+
+
+def _from_text(key, opt):
+    def conv(text):
+        from flexarm_mj.errors import ParameterError
+
+        try:
+            return opt.from_text(key, text)
+        except ParameterError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    conv.__name__ = key                         # argparse names the flag's type in its message
+    return conv
+
+
+def law_options(args, controller: str) -> dict:
+    """The declared options of ``controller`` given as generated flags (:func:`add_law_flags`)."""
+    return {key: getattr(args, dest) for dest, (key, names) in getattr(args, "_law_flags", {}).items()
+            if controller in names and getattr(args, dest) is not None}
+
+
+def given_law_flags(args) -> dict:
+    """Generated flag given → (option, the laws that declare it)."""
+    return {"--" + key.replace("_", "-"): (key, names) for dest, (key, names) in getattr(args, "_law_flags", {}).items()
+            if getattr(args, dest) is not None}
+
+
+def check_law_flags(args, controllers) -> None:
+    """A generated flag applies to the laws that declare it: given with none of them among the
+    command's ``controllers``, it is an error, not ignored."""
+    for flag, (key, names) in given_law_flags(args).items():
+        if not set(names) & set(controllers):
+            raise CliError(f"{flag}: for --controller {' or '.join(names)} only")
 
 
 def add_lab_flags(ap) -> None:

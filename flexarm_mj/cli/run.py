@@ -15,8 +15,9 @@ from pathlib import Path
 
 from flexarm_mj.cli.boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
 from flexarm_mj.errors import CliError
-from flexarm_mj.cli.flags import (add_lab_flags, check_budget, check_lab, controllers, engine_options, lab_options,
-                        parse_voltage_profile, positive_float)
+from flexarm_mj.cli.flags import (add_lab_flags, add_law_flags, check_budget, check_lab, check_law_flags, controllers,
+                                  engine_options, given_law_flags, lab_options, law_options, parse_voltage_profile,
+                                  positive_float)
 
 EXAMPLES = """examples:
   python -m flexarm_mj.run case2 --render              # all controllers, both engines, MP4s
@@ -89,6 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
     ap.add_argument("--debug", action="store_true", help="print the traceback of an unexpected error")
     add_lab_flags(ap)
+    add_law_flags(ap, laws)     # every other declared law option, from its declaration
     return ap
 
 
@@ -168,6 +170,7 @@ def resolve(args):
         else:
             raise CliError("--model printed runs on the analytic engine only (MuJoCo integrates physics)")
     check_budget(args, engines)
+    check_law_flags(args, controllers)
     check_lab(args, fm, case, params, controllers)
     check_paths(args, fm, case, params, controllers, engines)
     if args.render and "mujoco" not in engines:
@@ -223,6 +226,7 @@ def output_name(args, case, changes: dict) -> str:
     parts += [flag for flag in ("delay", "ideal_current_loop") if getattr(args, flag, False)]
     if getattr(args, "structure", None) is not None:
         parts.append(args.structure)
+    parts += [f"{key}_{_tag(getattr(args, 'law_' + key))}" for key, _ in given_law_flags(args).values()]
     if args.duration != DEFAULT_DURATION:
         parts.append(f"T{args.duration:g}")
     return "_".join([args.case, *parts, args.model])
@@ -264,6 +268,8 @@ def _options(args, ctrl: str, eng: str) -> dict:
         opts["motor"] = args.motor
     if ctrl == "lab":
         opts.update(lab_options(args, eng))
+    else:
+        opts.update(law_options(args, ctrl))
     opts.update(engine_options(args, eng))
     return opts
 
