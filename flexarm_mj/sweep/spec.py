@@ -25,7 +25,8 @@ Keys of ``[fixed]``, ``[grid]`` and ``[random]`` (one naming, checked before any
 
 - an :class:`~flexarm_mj.model.params.ArmParams` field (``M1 M2 L1 L2 g kt ks bs ka bv J``, SI units);
 - a controller option: ``gain``, ``point``, ``current_limit`` [A] and the controller's own
-  (:attr:`flexarm_mj.control.registry.Entry.options`, e.g. ``feedforward``, ``integral_sign``);
+  (:attr:`flexarm_mj.control.registry.Entry.options`, each an Option with its default and its unit
+  in its doc, e.g. ``feedforward``, ``integral_sign``; a plugin law's own too);
 - a motor field of the ``voltage`` controller as ``motor.<field>`` (a
   :class:`~flexarm_mj.hardware.motor.DCMotorParams` field: ``motor.V`` [V], ``motor.R`` [Ω], …);
   in TOML write ``"motor.V" = [...]`` or the dotted key ``motor.V = [...]``;
