@@ -19,7 +19,7 @@ import argparse
 import sys
 
 from flexarm_mj.cli.boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
-from flexarm_mj.cli.flags import controllers
+from flexarm_mj.cli.flags import add_law_flags, check_law_flags, controllers, law_options
 from flexarm_mj.errors import CliError
 
 __all__ = ["main", "build_parser", "OUTPUTS"]
@@ -42,7 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap = OneLineParser(prog="python -m flexarm_mj analyze", description=__doc__.split("\n\n")[0], epilog=EXAMPLES,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("case", choices=list(CASES))
-    ap.add_argument("--controller", default="pd", choices=list(controllers()))
+    laws = controllers()
+    ap.add_argument("--controller", default="pd", choices=list(laws))
     ap.add_argument("--at", type=float, nargs="+", help="case 2: frozen times [s] (default four over 2π s after 15 s)")
     ap.add_argument("--delay", action="store_true", help="lab: the one-sample computation delay")
     ap.add_argument("--ideal-sensors", action="store_true", help="lab: the true state, no encoders' velocity filter")
@@ -51,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     ap.add_argument("--out", help="folder for analysis.md, bode.png, poles.png, robustness.png (default: print "
                                   "the Markdown)")
+    add_law_flags(ap, laws)     # the laws' declared options (e.g. --feedforward, a plugin's own)
     return ap
 
 
@@ -64,6 +66,8 @@ def _body(argv: list[str]) -> int:
             opts["delay"] = True
         if args.ideal_sensors:
             opts["encoder_counts"] = None
+    check_law_flags(args, [args.controller])
+    opts.update(law_options(args, args.controller))
     out = created = None
     if args.out is not None:
         out, created = prepare_out_dir(args.out)      # checked before any work
