@@ -129,8 +129,6 @@ def _flat(K, design, params, spec, reference):
 def _voltage(K, design, params, spec, reference, motor):
     from flexarm_mj.control.voltage import VoltageDrive
 
-    if motor is not None and not isinstance(motor, DCMotorParams):
-        raise ParameterError(f"motor must be a DCMotorParams, got {type(motor).__name__}")
     return VoltageDrive("voltage", K, motor or DCMotorParams(), params, design)
 
 
@@ -147,25 +145,15 @@ def _lab(K, design, params, spec, reference, rate, i_max, V_max, encoder_counts,
     :mod:`flexarm_mj.control.lab_observer`) or "static" (the filtered-difference LQR; case 3's only
     structure). ``delay`` (one sample of computation delay): default True with "integral", False
     with "static" (the static design as it was)."""
-    from flexarm_mj.control.digital import check_rate
     from flexarm_mj.control.lab import STRUCTURES, LabLaw, planned_design     # scipy.signal, python-control: ~0.7 s
     from flexarm_mj.control.lab_case3 import LabCase3Law, design_link1
     from flexarm_mj.model.cases import BlendedReference, RegulateLink1Reference
 
     if reference is None:
         raise ParameterError("controller 'lab' needs the case reference (reference=...)")
-    rate = check_rate(rate)
-    if drive is not None and not isinstance(drive, DriveParams):
-        raise ParameterError(f"drive must be a DriveParams, got {type(drive).__name__}")
     drive = drive or DriveParams()
     changes = {k: v for k, v in (("i_max", i_max), ("V_max", V_max)) if v is not None}
     drive = drive.replace(**changes) if changes else drive
-    if structure is not None and structure not in STRUCTURES:
-        raise ParameterError(f"structure must be one of {', '.join(STRUCTURES)}, got {structure!r}")
-    if delay is not None and not isinstance(delay, (bool, np.bool_)):
-        raise ParameterError(f"delay must be True or False, got {delay!r}")
-    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < 1:
-        raise ParameterError(f"margin must be a number in [0, 1), got {margin!r}")
     sensors = Sensors(counts=encoder_counts, noise=noise, seed=seed)
     if velocity_cutoff is not None:
         sensors = sensors.replace(velocity_cutoff=velocity_cutoff)
@@ -174,8 +162,6 @@ def _lab(K, design, params, spec, reference, rate, i_max, V_max, encoder_counts,
         if structure == "integral":
             raise ParameterError("structure 'integral' applies to cases 1 and 2 only (case 3's lab law is 'static')")
         delay = bool(delay)
-        if motor is not None and not isinstance(motor, DCMotorParams):
-            raise ParameterError(f"motor must be a DCMotorParams, got {type(motor).__name__}")
         split = SplitDrive(drive, motor or DCMotorParams())
         lab_design = design_link1(design_params or params, ref, drive, split.motor, sensors.replace(seed=0), rate,
                                   float(margin))
@@ -198,6 +184,42 @@ def _by_factory(name, value):
     return value
 
 
+def _instance(cls):
+    """None (the class's defaults) or an instance of ``cls``."""
+    def check(name, value):
+        if value is not None and not isinstance(value, cls):
+            raise ParameterError(f"{name} must be a {cls.__name__}, got {type(value).__name__}")
+        return value
+
+    return check
+
+
+def _rate(name, value):
+    from flexarm_mj.control.digital import check_rate
+
+    return check_rate(value)
+
+
+def _structure(name, value):
+    from flexarm_mj.control.lab import STRUCTURES
+
+    if value is not None and value not in STRUCTURES:
+        raise ParameterError(f"structure must be one of {', '.join(STRUCTURES)}, got {value!r}")
+    return value
+
+
+def _delay(name, value):
+    if value is not None and not isinstance(value, (bool, np.bool_)):
+        raise ParameterError(f"delay must be True or False, got {value!r}")
+    return value
+
+
+def _margin(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1:
+        raise ParameterError(f"margin must be a number in [0, 1), got {value!r}")
+    return value
+
+
 def _feedforward(name, value):
     from flexarm_mj.control.linear import FEEDFORWARDS
 
@@ -206,19 +228,19 @@ def _feedforward(name, value):
 
 PAPER_CASES = ("case1", "case2")
 _FEEDFORWARD = Option("physical", _feedforward, "reading of the Eq. 14 feedforward: physical, eq14 or eq14_minv")
-_MOTOR = Option(None, _by_factory, "motor 2's voltage source (DCMotorParams; None: its defaults)")
+_MOTOR = Option(None, _instance(DCMotorParams), "motor 2's voltage source (DCMotorParams; None: its defaults)")
 _LAB_OPTIONS = {
-    "rate": Option(LAB_RATE, _by_factory, "sample rate [Hz]"),
+    "rate": Option(LAB_RATE, _rate, "sample rate [Hz]"),
     "i_max": Option(None, _by_factory, "drive current limit [A] (None: the drive's, 30)"),
     "V_max": Option(None, _by_factory, "drive voltage limit [V] (None: the drive's, 48)"),
     "encoder_counts": Option(DEFAULT_COUNTS, _by_factory, "encoder counts per revolution (None: ideal sensors)"),
     "noise": Option(0.0, _by_factory, "encoder noise σ [counts]"),
     "seed": Option(0, _by_factory, "noise seed"),
     "start_time": Option(3.0, _by_factory, "smooth start: blend from rest into the reference [s]"),
-    "delay": Option(None, _by_factory, "one sample of computation delay (None: True with 'integral')"),
-    "structure": Option(None, _by_factory, "'integral' or 'static' (None: integral on cases 1, 2)"),
-    "drive": Option(None, _by_factory, "the drives (DriveParams; None: its defaults, the current loop simulated)"),
-    "margin": Option(0.1, _by_factory, "the design's margin to the limits, in [0, 1)"),
+    "delay": Option(None, _delay, "one sample of computation delay (None: True with 'integral')"),
+    "structure": Option(None, _structure, "'integral' or 'static' (None: integral on cases 1, 2)"),
+    "drive": Option(None, _instance(DriveParams), "the drives (DriveParams; None: its defaults, the current loop simulated)"),
+    "margin": Option(0.1, _margin, "the design's margin to the limits, in [0, 1)"),
     "start_pose": Option((0.0, 0.0, 0.0, 0.0), _by_factory, "the rest pose the smooth start leaves [rad]"),
     "motor": _MOTOR,
     "velocity_cutoff": Option(None, _by_factory, "cutoff of the encoders' velocity filter [Hz] (None: 10)"),
