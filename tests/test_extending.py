@@ -5,8 +5,9 @@ line with the option as a flag."""
 
 import json
 import os
+import pathlib
+import re
 import sys
-import textwrap
 
 import numpy as np
 import pytest
@@ -15,63 +16,30 @@ import flexarm_mj as fm
 from flexarm_mj.control import REGISTRY
 from flexarm_mj.names import POS
 
-#: The whole extension: a law with its formula written once (``terms``) and its registry entry.
-TOY = textwrap.dedent('''
-    """A toy law: the pd gain scaled, u = scale K (x_ref - x), with its option declared once."""
-    import numpy as np
-
-    from flexarm_mj.control import Entry, FormLaw, Option, register
-    from flexarm_mj.model.options import positive_float
-
-
-    class Toy(FormLaw):
-        name, n_states = "toy", 0
-
-        def __init__(self, K, scale):
-            self.K = scale * np.asarray(K, float)
-
-        def terms(self, t, x, z, xr, v, xp):          # v = K row by row; one formula for numbers and symbols
-            u = tuple(sum(v[8 * i + j] * (xr[j] - x[j]) for j in range(8)) for i in range(2))
-            return u, ()
-
-        def form_values(self):
-            return tuple(self.K.ravel())
-
-        def form(self):
-            return ("toy",), self.form_values()
-
-        def jacobians(self, t, x, z, xr):
-            return -self.K, np.zeros((2, 0)), np.zeros((0, 8)), np.zeros((0, 0))
-
-
-    def make(K, design, params, spec, reference, scale):
-        return Toy(K, scale)
-
-
-    register(Entry("toy", make, ("case1", "case2"), ("corrected",),
-                   options={"scale": Option(1.0, positive_float, "gain scale [-]")},
-                   summary="pd's gain scaled, as a user's own law"))
-''')
+#: The whole extension, as ``docs/extending.md`` writes it: the page's code block, a law with its
+#: formula written once (``terms``), its option ``scale`` declared once and its registry entry.
+DOC = pathlib.Path(__file__).resolve().parents[1] / "docs" / "extending.md"
+TOY = re.search(r"```python\n(.*?)```", DOC.read_text(encoding="utf-8"), re.S).group(1)
 
 
 @pytest.fixture
 def toy(tmp_path, monkeypatch):
-    (tmp_path / "toy_law.py").write_text(TOY)
+    (tmp_path / "my_laws.py").write_text(TOY)
     monkeypatch.syspath_prepend(str(tmp_path))
-    env = dict(os.environ, FLEXARM_MJ_PLUGINS="toy_law",
+    env = dict(os.environ, FLEXARM_MJ_PLUGINS="my_laws",
                PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
-    monkeypatch.setenv("FLEXARM_MJ_PLUGINS", "toy_law")
-    sys.modules.pop("toy_law", None)
+    monkeypatch.setenv("FLEXARM_MJ_PLUGINS", "my_laws")
+    sys.modules.pop("my_laws", None)
     from flexarm_mj.control import registry
 
     registry.load_plugins()
     yield env
     REGISTRY.pop("toy", None)
-    registry._PLUGINS_LOADED.discard("toy_law")
-    sys.modules.pop("toy_law", None)
+    registry._PLUGINS_LOADED.discard("my_laws")
+    sys.modules.pop("my_laws", None)
 
 
-def test_a_registered_toy_law_runs_on_both_engines_on_the_fast_path(toy):
+def test_a_registered_my_laws_runs_on_both_engines_on_the_fast_path(toy):
     assert "toy" in REGISTRY
     pd = fm.simulate("case1", "pd", duration=1.0)
     for engine in ("analytic", "mujoco"):
@@ -82,7 +50,7 @@ def test_a_registered_toy_law_runs_on_both_engines_on_the_fast_path(toy):
     assert np.abs(ref.x - pd.x)[:, POS].max() < 3e-8
 
 
-def test_the_toy_laws_option_reaches_simulate_and_analyze(toy):
+def test_the_my_lawss_option_reaches_simulate_and_analyze(toy):
     """``scale=1.5`` reaches the compiled law (CVODES, no fallback, the same run as scipy's), and
     fm.analyze: the closed-loop poles move with it."""
     r = fm.simulate("case1", "toy", duration=1.0, scale=1.5)
@@ -100,14 +68,14 @@ def test_the_toy_laws_option_reaches_simulate_and_analyze(toy):
         fm.simulate("case1", "pd", duration=0.1, scale=1.5)
 
 
-def test_the_toy_law_in_a_sweep_and_on_the_command_line(toy, tmp_path, monkeypatch):
+def test_the_my_laws_in_a_sweep_and_on_the_command_line(toy, tmp_path, monkeypatch):
     """A sweep whose grid has the law's option, on a new cluster (its worker processes register
     the toy through FLEXARM_MJ_PLUGINS), and ``python -m flexarm_mj.run ... --scale 1.5``."""
     import subprocess
 
     from flexarm_mj.sweep import read_table, run
 
-    monkeypatch.setenv("PYTHONPATH", toy["PYTHONPATH"])          # the workers find toy_law.py
+    monkeypatch.setenv("PYTHONPATH", toy["PYTHONPATH"])          # the workers find my_laws.py
     spec = {"case": "case1", "controller": "toy", "duration": 0.2, "grid": {"scale": [1.0, 1.5]}}
     run(spec, tmp_path / "sweep", workers=1, progress=False, log=False)
     t = read_table(tmp_path / "sweep")
