@@ -78,18 +78,16 @@ def _drive_columns(r) -> dict:
 
 def _integers(controller: str, options: dict) -> dict:
     """The controller options with an integer default (e.g. the ``lab`` noise ``seed``) back as
-    integers: the settings hold every number as a float (so that 400 and 400.0 are one key)."""
-    import inspect
-
+    integers: the settings hold every number as a float (so that 400 and 400.0 are one key). The
+    defaults are the options' declarations (:attr:`flexarm_mj.control.Entry.options`)."""
     from flexarm_mj.control import REGISTRY
 
     out = dict(options)
-    try:
-        defaults = inspect.signature(REGISTRY[controller].factory).parameters
-    except (KeyError, TypeError, ValueError):
+    entry = REGISTRY.get(controller)
+    if entry is None:
         return out
     for k, v in out.items():
-        d = defaults[k].default if k in defaults else None
+        d = entry.options[k].default if k in entry.options else None
         if isinstance(d, int) and not isinstance(d, bool) and isinstance(v, float) and v.is_integer():
             out[k] = int(v)
     return out
