@@ -20,10 +20,9 @@ LAYERS = (
     ("forms", ("model.symbolic", "control.design")),
     ("hardware", ("hardware",)),
     ("control", ("control",)),
-    ("engines", ("engines",)),
+    ("engines", ("engines", "export")),  # the controller as C (printer, counts-input sample, ctypes): loop="c" runs it
     ("api", ("api",)),
     ("identification", ("ident",)),     # the lab log, the fit and its report (the face exports them)
-    ("export", ("export",)),            # the controller as C: the SX printer, the counts-input sample, ctypes
     ("linear analysis", ("analysis.loop", "analysis.loop_margins")),    # below the face, which exports analyze
     ("package face", ("",)),
     ("batch", ("sweep",)),

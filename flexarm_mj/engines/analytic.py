@@ -124,13 +124,19 @@ class AnalyticPlant(Plant):
             why = "the duration is not a whole number of control periods"
         return why
 
-    def compiled_run(self, law, sch, x0, options):
-        """The compiled loop on this arm (:func:`~flexarm_mj.engines.compiled_loop.run_analytic`) and its info."""
-        from flexarm_mj.engines.compiled_loop import run_analytic
+    def compiled_run(self, law, sch, x0, options, controller=None):
+        """The compiled loop on this arm (:func:`~flexarm_mj.engines.compiled_loop.run_analytic`) and its info;
+        ``controller`` (option ``loop="c"``, the exported C) in place of the law
+        (:func:`~flexarm_mj.engines.compiled_loop.run_analytic_c`)."""
+        from flexarm_mj.engines.compiled_loop import run_analytic, run_analytic_c
 
         substeps, jac_every = options.get("substeps", 1), options.get("jac_every", 10)
-        run = run_analytic(self, law, sch, x0, substeps, jac_every)
-        return run, {"solver": "ros2 between samples (analytic Jacobian, compiled)", "step": sch.step / substeps,
+        if controller is None:
+            run = run_analytic(self, law, sch, x0, substeps, jac_every)
+        else:
+            run = run_analytic_c(self, law, sch, x0, substeps, jac_every, controller)
+        return run, {"solver": "ros2 between samples (analytic Jacobian, compiled"
+                               + (", the exported C controller)" if controller is not None else ")"), "step": sch.step / substeps,
                      "substeps": substeps, "jac_every": jac_every}
 
 

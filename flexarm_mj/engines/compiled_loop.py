@@ -59,7 +59,7 @@ from flexarm_mj.engines.ros2 import ROS2_GAMMA, ros2_update
 from flexarm_mj.engines.base import check_trajectory
 
 __all__ = ["compiled_unsupported", "Structure", "structure", "constants", "law_terms", "sample_terms", "SampleInputs",
-           "run_analytic", "outputs", "initial_acc", "LOOP_NOTE"]
+           "run_analytic", "run_analytic_c", "sense_terms", "outputs", "initial_acc", "LOOP_NOTE"]
 
 #: Rows of the per-sample input matrix: x*(t_k) (8), the held feedforward (2), σn (4), first sample (1).
 N_IN = 15
@@ -158,6 +158,14 @@ def constants(st: Structure, law, params, step: float) -> np.ndarray:
     return np.concatenate([np.atleast_1d(np.asarray(parts[k], float)) for k in st.consts()])
 
 
+def sense_terms(st: Structure, x, acc, w, c, ca):
+    """The encoders' readings of one sample (4) [rad] on CasADi symbols, as :func:`sample_terms` forms
+    them (its x̂'s positions): what an external controller (option ``loop="c"``) reads as counts · q."""
+    k = _split(c, st.consts())
+    xhat, _, _ = measure_form(st.ideal, x, acc[0:4], acc[4:8], w[10:14], w[14], k["q"], k["alpha"], k["gain"], ca)
+    return xhat[0::2]
+
+
 def _split(v, sizes: dict):
     out, i = {}, 0
     for k, n in sizes.items():
@@ -193,12 +201,15 @@ def law_terms(st: Structure, k: dict, xs, uff, xhat, z, pend, ca):
     return i_law, i_cmd, z, pend
 
 
-def sample_terms(st: Structure, x, acc, w, c, ca):
+def sample_terms(st: Structure, x, acc, w, c, ca, i_cmd=None):
     """One sample on CasADi symbols: (acc after it, i0 (2), jump (2), x̂ (8), the law's i_cmd (2)).
 
     ``x`` (8) the true state at the sample, ``acc`` the carried state (:attr:`Structure.n_acc`),
     ``w`` this sample's inputs (:data:`N_IN`), ``c`` the constants (:func:`constants`).
-    The order is :meth:`~flexarm_mj.control.digital.SampledRun.sample`'s.
+    The order is :meth:`~flexarm_mj.control.digital.SampledRun.sample`'s. ``i_cmd`` (2) [A], when
+    given, is the command of a controller outside the function (the exported C, option
+    ``loop="c"``): it replaces the law's part (:func:`law_terms`; the law's state in ``acc`` is
+    then carried unchanged), every other operation is the same.
     """
     k = _split(c, st.consts())
     nz = st.nz
@@ -210,7 +221,10 @@ def sample_terms(st: Structure, x, acc, w, c, ca):
     v = ca.fabs(k["R"] * start + k["L"] * dend + k["ke"] * om)
     vend = ca.if_else(first, vend, ca.fmax(vend, v))
     xhat, prev, vel = measure_form(st.ideal, x, prev, vel, noise, first, k["q"], k["alpha"], k["gain"], ca)
-    i_law, i_cmd, z, pend = law_terms(st, k, xs, uff, xhat, z, pend, ca)
+    if i_cmd is None:
+        i_law, i_cmd, z, pend = law_terms(st, k, xs, uff, xhat, z, pend, ca)
+    else:
+        i_law = i_cmd
     i0 = hold_form(st.step_limit, i_cmd, om, start, k["R"], k["L"], k["ke"], k["V_max"], k["i_max"], k["Lw"], ca)
     if st.lag:
         jump = start - i0
@@ -346,6 +360,88 @@ def run_analytic(plant, law, sch: Schedule, x0, substeps: int, jac_every: int, b
     X = np.vstack(Xs + [s[None, :8]])
     check_trajectory(np.arange(X.shape[0]) * sch.step, X, plant.NAME)
     return {"X": X, "Y": np.vstack(Ys) if len(Ys) > 1 else Ys[0], "acc": s[8:], "structure": st, "base": 8 * st.every}
+
+
+@lru_cache(maxsize=64)
+def _c_sample(st: Structure, model, refresh: bool):
+    """One sample of :func:`_chunk` with the command an input (option ``loop="c"``):
+    (x ++ acc, w (N_IN), c, i_cmd (2), W⁻¹ (64)) → (x ++ acc after, its Y column, W⁻¹ (64)). ``refresh``: W⁻¹ = (I − γhJ)⁻¹ formed here (a chunk's
+    first sample), else the input carried. The operations are :func:`_chunk`'s, so the runs agree bit for bit."""
+    import casadi as ca
+
+    from flexarm_mj.model.symbolic import model_function
+
+    F = model_function(model)
+    xa, ua, pa = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(ARM_FIELDS))
+    Jf = ca.Function("J", [xa, ua, pa], [ca.jacobian(F(xa, ua, pa), xa)])
+    s0, w = ca.SX.sym("s", 8 + st.n_acc), ca.SX.sym("w", N_IN)
+    c, icmd, wi = ca.SX.sym("c", sum(st.consts().values())), ca.SX.sym("i_cmd", 2), ca.SX.sym("Winv", 64)
+    k = _split(c, st.consts())
+    p, gh, h, lm = k["p"], k["gh"], k["h"], k["lm"]
+    x, acc = s0[:8], s0[8:]
+    acc, i0, jump, xhat, i_law = sample_terms(st, x, acc, w, c, ca, i_cmd=icmd)
+    Winv = ca.solve(ca.SX.eye(8) - gh * Jf(x, i0, p), ca.SX.eye(8)) if refresh else ca.reshape(wi, 8, 8)
+    col = []
+    for b in range(st.every):
+        col.append(x)
+        for s in range(st.substeps):
+            u = i0 + jump * lm[b * st.substeps + s] if st.lag else i0
+            x = ros2_update(x, lambda y, u=u: F(y, u, p), h, lambda v, W=Winv: ca.mtimes(W, v))
+    return ca.Function("lab_c_sample", [s0, w, c, icmd, wi],
+                       [ca.vertcat(x, acc), ca.vertcat(*col, xhat, i0, jump, i_law), ca.reshape(Winv, 64, 1)])
+
+
+@lru_cache(maxsize=64)
+def _sense(st: Structure):
+    """(x (8), acc, w (N_IN), c) → the encoders' readings (4) [rad] (:func:`sense_terms`)."""
+    import casadi as ca
+
+    x, acc, w = ca.SX.sym("x", 8), ca.SX.sym("acc", st.n_acc), ca.SX.sym("w", N_IN)
+    c = ca.SX.sym("c", sum(st.consts().values()))
+    return ca.Function("lab_sense", [x, acc, w, c], [sense_terms(st, x, acc, w, c, ca)])
+
+
+def _bound(f, args, results):
+    """``f``'s FunctionBuffer bound to numpy arrays ``args`` and ``results`` (its evaluate callable)."""
+    buf, ev = f.buffer()
+    for i, a in enumerate(args):
+        buf.set_arg(i, memoryview(a))
+    for i, a in enumerate(results):
+        buf.set_res(i, memoryview(a))
+    return buf, ev
+
+
+def run_analytic_c(plant, law, sch: Schedule, x0, substeps: int, jac_every: int, controller) -> dict:
+    """:func:`run_analytic` with the command of ``controller`` (``reset()``; ``step(counts (4)) → set-points
+    (2) [A]``: the exported C, option ``loop="c"``) in place of the law's, one sample a Python step:
+    the encoders' readings as counts, the controller, then the drive and the hold integration of
+    :func:`_chunk` (the same Jacobian schedule). Same returns."""
+    st = structure(law, sch.sample_every, substeps)
+    ns = sch.n // sch.sample_every
+    c = constants(st, law, plant.params, sch.step)
+    q = law.sensors.quantum
+    s = [np.concatenate([np.asarray(x0, float), initial_acc(st, x0)]), np.empty(8 + st.n_acc)]
+    w, icmd, pos = np.zeros(N_IN), np.zeros(2), np.zeros(4)
+    wi = [np.zeros(64), np.zeros(64)]
+    Y = np.empty((ns, 8 * st.every + 14))
+    y = np.empty(Y.shape[1])
+    sense = [_bound(_sense(st), (s[a][:8], s[a][8:], w, c), (pos,)) for a in (0, 1)]    # (buffer, evaluate):
+    step = {(r, a): _bound(_c_sample(st, plant.model, r), (s[a], w, c, icmd, wi[a]), (s[1 - a], y, wi[1 - a]))
+            for r in (True, False) for a in (0, 1)}                                       # the buffers kept alive
+    inputs = SampleInputs(law)
+    controller.reset()
+    W = inputs.next(ns)
+    for j in range(ns):
+        a = j % 2
+        w[:] = W[j]
+        sense[a][1]()
+        icmd[:] = controller.step(np.rint(pos / q))
+        step[(j % jac_every == 0, a)][1]()
+        Y[j] = y
+    X = np.vstack([Y[:, :8 * st.every].reshape(-1, 8), s[ns % 2][None, :8]])
+    _check(X[:-1], Y, st, sch, 0, plant.NAME)
+    check_trajectory(np.arange(X.shape[0]) * sch.step, X, plant.NAME)
+    return {"X": X, "Y": Y, "acc": s[ns % 2][8:].copy(), "structure": st, "base": 8 * st.every}
 
 
 def _check(X, Y, st, sch, j0, engine):

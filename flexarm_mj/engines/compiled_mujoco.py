@@ -28,14 +28,15 @@ import numpy as np
 from flexarm_mj.errors import SimulationError
 from flexarm_mj.hardware.drive import lag_mean
 from flexarm_mj.engines.base import check_trajectory, failure
-from flexarm_mj.engines.compiled_loop import N_IN, SampleInputs, Structure, constants, initial_acc, sample_terms, structure
+from flexarm_mj.engines.compiled_loop import (N_IN, SampleInputs, Structure, constants, initial_acc, sample_terms,
+                                              sense_terms, structure)
 from flexarm_mj.engines.mujoco_arm import INTEGRATORS, configure_drive
 
 __all__ = ["CompiledMujocoLoop"]
 
 
 @lru_cache(maxsize=32)
-def _sample_function(st: Structure, S_bytes: bytes, filtered: bool = False):
+def _sample_function(st: Structure, S_bytes: bytes, filtered: bool = False, external: bool = False):
     """(qpos (4), qvel (4), acc, w (N_IN), c) → (ctrl of the first physics step (2), acc after,
     record: x (8), the later steps' ctrl (2·(every − 1)), x̂ (8), i0 (2), jump (2), i_cmd (2)).
 
@@ -51,13 +52,27 @@ def _sample_function(st: Structure, S_bytes: bytes, filtered: bool = False):
     w = ca.SX.sym("w", N_IN)
     c = ca.SX.sym("c", sum(st.consts().values()))
     x = ca.mtimes(S, ca.vertcat(qp, qv))
-    acc2, i0, jump, xhat, i_law = sample_terms(st, x, acc, w, c, ca)
+    icmd = ca.SX.sym("i_cmd", 2)
+    acc2, i0, jump, xhat, i_law = sample_terms(st, x, acc, w, c, ca, i_cmd=icmd if external else None)
     lm_at = sum(n for k, n in st.consts().items() if k != "lm")
     ctrl = [i0 + jump * c[lm_at + s] if st.lag else i0 for s in range(st.every)]
     rec = ca.vertcat(x, *ctrl[1:], xhat, i0, jump, i_law)
+    ins = [qp, qv, acc, w, c] + ([icmd] if external else [])
     if filtered:
-        return ca.Function("lab_sample_filtered", [qp, qv, acc, w, c], [i0, acc2, rec, ctrl[0]])
-    return ca.Function("lab_sample", [qp, qv, acc, w, c], [ctrl[0], acc2, rec])
+        return ca.Function("lab_sample_filtered", ins, [i0, acc2, rec, ctrl[0]])
+    return ca.Function("lab_sample", ins, [ctrl[0], acc2, rec])
+
+
+@lru_cache(maxsize=32)
+def _sense_function(st: Structure, S_bytes: bytes):
+    """(qpos (4), qvel (4), acc, w (N_IN), c) → the encoders' readings (4) [rad]
+    (:func:`~flexarm_mj.engines.compiled_loop.sense_terms`), for a controller outside the sample."""
+    import casadi as ca
+
+    S = ca.DM(np.frombuffer(S_bytes).reshape(8, 8))
+    qp, qv, acc, w = ca.SX.sym("qpos", 4), ca.SX.sym("qvel", 4), ca.SX.sym("acc", st.n_acc), ca.SX.sym("w", N_IN)
+    c = ca.SX.sym("c", sum(st.consts().values()))
+    return ca.Function("lab_sense", [qp, qv, acc, w, c], [sense_terms(st, ca.mtimes(S, ca.vertcat(qp, qv)), acc, w, c, ca)])
 
 
 class CompiledMujocoLoop:
@@ -65,9 +80,13 @@ class CompiledMujocoLoop:
 
     Sets the arm's timestep, integrator and actuators (:func:`~flexarm_mj.engines.mujoco.configure_drive`);
     starts from x0 at time 0. ``block`` samples of inputs (plan, noise) are made at a time.
+    ``controller`` (option ``loop="c"``): an object with ``reset()`` and ``step(counts (4)) → set-points
+    (2) [A]`` (the exported C) that replaces the law: at each sample the encoders' counts go to it and
+    its set-points to the drive.
     """
 
-    def __init__(self, arm, law, dt: float, every: int, x0, integrator: str = "implicitfast", block: int = 4096):
+    def __init__(self, arm, law, dt: float, every: int, x0, integrator: str = "implicitfast", block: int = 4096,
+                 controller=None):
         if list(arm.ctrl_idx) != [0, 1] or arm.model.nu != 2:
             raise SimulationError("the compiled loop needs the arm's two motor actuators as ctrl[0:2]")
         self.arm, self.law, self.dt, self.every, self.block = arm, law, dt, every, block
@@ -81,7 +100,9 @@ class CompiledMujocoLoop:
         self.filtered = st.lag and getattr(arm, "current_loop", None) == law.drive.bandwidth
         if st.lag and not self.filtered and m.na:
             raise SimulationError("the arm's actuators have dynamics that are not this drive's current loop")
-        self.f = _sample_function(st, np.ascontiguousarray(arm.S, float).tobytes(), self.filtered)
+        S_bytes = np.ascontiguousarray(arm.S, float).tobytes()
+        self.controller = controller
+        self.f = _sample_function(st, S_bytes, self.filtered, controller is not None)
         c = constants(st, law, arm.params, dt)
         if st.lag:     # the means of the MuJoCo held stepper, formed as it forms them
             edges = dt * np.arange(every + 1)
@@ -93,8 +114,9 @@ class CompiledMujocoLoop:
         arm.data.time = 0.0
         self.acc = [initial_acc(st, x0), np.zeros(st.n_acc)]
         self.w, self.r = np.zeros(N_IN), np.zeros(self.n_rec)   # copied in and out at each sample
+        self.icmd, self.pos = np.zeros(2), np.zeros(4)
         d = arm.data
-        self.bufs = []
+        self.bufs, self.sense = [], []
         for a, b in ((0, 1), (1, 0)):        # the carried state ping-pongs between two arrays
             buf, ev = self.f.buffer()
             buf.set_arg(0, memoryview(d.qpos))
@@ -107,7 +129,16 @@ class CompiledMujocoLoop:
             buf.set_res(1, memoryview(self.acc[b]))
             if self.filtered:
                 buf.set_res(3, memoryview(d.act))
+            if controller is not None:
+                buf.set_arg(5, memoryview(self.icmd))
+                sb, sev = _sense_function(st, S_bytes).buffer()
+                for i, v in enumerate((d.qpos, d.qvel, self.acc[a], self.w, self.c)):
+                    sb.set_arg(i, memoryview(v))
+                sb.set_res(0, memoryview(self.pos))
+                self.sense.append((sb, sev))
             self.bufs.append((buf, ev))
+        if controller is not None:
+            controller.reset()
         self.k = 0                 # samples taken
         self.j = 0                 # physics steps taken (HeldLoop's counter)
         self.chunk_steps = every
@@ -136,8 +167,15 @@ class CompiledMujocoLoop:
             k = self.k
             evs = (self.bufs[k % 2][1], self.bufs[(k + 1) % 2][1])
             w, r = self.w, self.r
+            ctl = self.controller
+            if ctl is not None:
+                sns = (self.sense[k % 2][1], self.sense[(k + 1) % 2][1])
+                icmd, pos, q = self.icmd, self.pos, self.law.sensors.quantum
             for i in range(cnt):
                 w[:] = W[r0 + i]
+                if ctl is not None:
+                    sns[i % 2]()
+                    icmd[:] = ctl.step(np.rint(pos / q))
                 evs[i % 2]()
                 rec[done + i] = r
                 if lag and every > 1:

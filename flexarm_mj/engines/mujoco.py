@@ -228,9 +228,10 @@ class MujocoPlant(Plant):
             why = "the arm's motor actuators are not ctrl[0:2]"
         return why
 
-    def compiled_run(self, law, sch, x0, options):
+    def compiled_run(self, law, sch, x0, options, controller=None):
         """The compiled law between ``mj_step`` calls
-        (:class:`~flexarm_mj.engines.compiled_mujoco.CompiledMujocoLoop`) and the run's info."""
+        (:class:`~flexarm_mj.engines.compiled_mujoco.CompiledMujocoLoop`) and the run's info;
+        ``controller`` (option ``loop="c"``, the exported C) in place of the law."""
         from flexarm_mj.engines.compiled_mujoco import CompiledMujocoLoop
 
         integrator = options.get("integrator", "implicitfast")
@@ -239,7 +240,7 @@ class MujocoPlant(Plant):
         if lag and getattr(arm, "current_loop", None) != law.drive.bandwidth:
             # the drive's current loop as the actuators' filter dynamics: one mj_step call a sample
             arm = prepare_arm(self.params, _filtered_arm(self.params, law.drive.bandwidth, threading.get_ident()))
-        loop = CompiledMujocoLoop(arm, law, sch.step, sch.sample_every, x0, integrator)
+        loop = CompiledMujocoLoop(arm, law, sch.step, sch.sample_every, x0, integrator, controller=controller)
         out = loop.run(sch.n // sch.sample_every)
         rec = out["rec"]
         run = {"structure": loop.st, "Y": rec, "base": 8 + 2 * (sch.sample_every - 1), "acc": loop.acc[loop.k % 2],
@@ -247,7 +248,8 @@ class MujocoPlant(Plant):
         warn = arm.warnings()
         if warn:
             raise failure(f"MuJoCo warnings {warn}", sch.n * sch.step, out["x_end"], self.NAME)
-        info = {"solver": f"mj_step ({integrator}), {sch.sample_every} steps per sample, law compiled"
+        info = {"solver": f"mj_step ({integrator}), {sch.sample_every} steps per sample, "
+                          + ("the exported C controller" if controller is not None else "law compiled")
                           + (", current loop as actuator filter dynamics" if loop.filtered else ""),
                 "dt": sch.step, "integrator": integrator, "nsteps": sch.n, "mujoco_version": mujoco.__version__,
                 "warnings": warn}

@@ -11,7 +11,10 @@ Option ``loop``: ``"compiled"`` runs the loop without Python per sample where th
 have a compiled form (:mod:`flexarm_mj.engines.compiled_loop`: the ``lab`` law on both plants),
 ``"python"`` runs :class:`HeldLoop` (the reference the compiled loop is tested against; every
 sampled law), ``"auto"`` (default) the compiled loop where there is one, else the Python loop.
-``info["loop"]`` says which ran.
+``"c"`` (software in the loop) runs the compiled loop with the law replaced by the exported C
+controller (:func:`flexarm_mj.export.sil.c_controller`: generated, compiled with the system
+compiler and loaded through ``ctypes``), called once per sample with the encoders' counts; where no
+drive limit binds the run is the compiled loop's bit for bit. ``info["loop"]`` says which ran.
 """
 
 from __future__ import annotations
@@ -28,8 +31,9 @@ from flexarm_mj.engines.base import DT_OUT, PROGRESS, Option, Progress, Stepper,
 __all__ = ["SampledStepper", "HeldLoop", "LOOP"]
 
 #: Which loop runs the samples (the module docstring).
-LOOP = Option("auto", one_of("auto", "compiled", "python"),
-              "sample loop: compiled (CasADi VM, no Python per sample), python (the reference loop), auto")
+LOOP = Option("auto", one_of("auto", "compiled", "python", "c"),
+              "sample loop: compiled (CasADi VM, no Python per sample), python (the reference loop), auto, "
+              "c (the exported C controller through ctypes; needs a C compiler)")
 
 
 class HeldLoop:
@@ -86,6 +90,8 @@ class SampledStepper(Stepper):
     def run(self, plant, case, law, duration, *, dt_out=DT_OUT.default, progress=None, arm=None, loop="auto",
             **held_options) -> Trajectory:
         sch = schedule(duration, law.period, dt_out, step=held_options.get("dt"))
+        if loop == "c":
+            return self._compiled(plant, case, law, sch, dt_out, progress, held_options, c_loop=True)
         if loop != "python":
             why = plant.compiled_unsupported(law, sch, held_options)
             if why and loop == "compiled":
@@ -123,19 +129,28 @@ class SampledStepper(Stepper):
         return Trajectory(T, X, np.zeros((n_out, 0)), info, x_ref=law.reference.values(T), current=I, voltage=V,
                           measured=XH)
 
-    def _compiled(self, plant, case, law, sch, dt_out, progress, held_options) -> Trajectory:
-        """The compiled loop (:mod:`.compiled_loop`) on ``plant``: the records the Python loop makes."""
+    def _compiled(self, plant, case, law, sch, dt_out, progress, held_options, c_loop=False) -> Trajectory:
+        """The compiled loop (:mod:`.compiled_loop`) on ``plant``: the records the Python loop makes;
+        ``c_loop``: with the exported C controller in place of the law (option ``loop="c"``)."""
         from flexarm_mj.engines.compiled_loop import LOOP_NOTE, outputs
 
+        controller = None
+        if c_loop:
+            from flexarm_mj.export.sil import c_controller
+
+            why = plant.compiled_unsupported(law, sch, held_options)
+            if why:
+                raise ParameterError(f"loop='c' cannot run this: {why}")
+            controller = c_controller(law, case.x0, sch.n // sch.sample_every)
         report = Progress(progress, sch.n * sch.step)
         report.at(0.0)
         t0 = time.perf_counter()
-        run, held_info = plant.compiled_run(law, sch, case.x0, held_options)
+        run, held_info = plant.compiled_run(law, sch, case.x0, held_options, controller=controller)
         T, X, I, V, XH = outputs(run, law, sch)
         report.done()
         info = dict(law.setup())
         info.update(held_info)
         info.update({"dt_out": dt_out, "wall_s": time.perf_counter() - t0, "v_end_max": run["acc"][12:14].tolist(),
-                     "loop": LOOP_NOTE})
+                     "loop": "c" if c_loop else LOOP_NOTE})
         return Trajectory(T, X, np.zeros((T.size, 0)), info, x_ref=law.reference.values(T), current=I, voltage=V,
                           measured=XH)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ctypes
 import tempfile
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -22,25 +23,39 @@ import numpy as np
 from flexarm_mj.export.cc import compile_shared
 from flexarm_mj.errors import ParameterError
 
-__all__ = ["CLab", "replay", "run_mujoco", "run_mujoco_native", "check_export"]
+__all__ = ["CLab", "c_controller", "CACHE_SIZE", "replay", "run_mujoco", "run_mujoco_native", "check_export"]
 
 _I32 = ctypes.POINTER(ctypes.c_int32)
 _F64 = ctypes.POINTER(ctypes.c_double)
 
 
+def _load(sources, extra=()) -> ctypes.CDLL:
+    """Compile ``sources`` (name → text; the first is compiled, the others are its headers) with the strict
+    line and load the library. The folder of the sources and the shared object exists only for the
+    compile: it is removed as soon as the library is loaded (the loaded code stays mapped), on every
+    exit path of this function, so a run leaves no file behind however it ends later."""
+    with tempfile.TemporaryDirectory(prefix="flexarm_lab_", ignore_cleanup_errors=True) as tmp:
+        for name, text in sources.items():
+            (Path(tmp) / name).write_text(text, encoding="utf-8")
+        path = compile_shared([Path(tmp) / next(iter(sources))], Path(tmp) / "libflexarm_lab.so", extra)
+        return ctypes.CDLL(str(path))
+
+
 class CLab:
     """The compiled export in ``folder`` (``flexarm_lab.c``), one controller, reset at construction.
 
-    ``lib`` is the loaded library; the shared object is built in a temporary folder kept for the
-    object's life (``extra``: additional compiler flags)."""
+    ``lib`` is the loaded library (``extra``: additional compiler flags; :func:`_load`: no file is kept);
+    ``library`` a library already loaded (then ``folder`` is not read). Each object has its own
+    controller memory, so several can run the same library at once."""
 
-    def __init__(self, folder, extra=()):
-        src = Path(folder) / "flexarm_lab.c"
-        if not src.is_file():
-            raise ParameterError(f"{src}: no exported controller there (python -m flexarm_mj export ... --out DIR)")
-        self._tmp = tempfile.TemporaryDirectory(prefix="flexarm_lab_")
-        self.path = compile_shared([src], Path(self._tmp.name) / "libflexarm_lab.so", extra)
-        lib = self.lib = ctypes.CDLL(str(self.path))
+    def __init__(self, folder=None, extra=(), library=None):
+        if library is None:
+            src = Path(folder) / "flexarm_lab.c"
+            if not src.is_file():
+                raise ParameterError(f"{src}: no exported controller there (python -m flexarm_mj export ... --out DIR)")
+            library = _load({"flexarm_lab.c": src.read_text(encoding="utf-8"),
+                             "flexarm_lab.h": (Path(folder) / "flexarm_lab.h").read_text(encoding="utf-8")}, extra)
+        lib = self.lib = library
         lib.flexarm_lab_size.restype = ctypes.c_size_t
         lib.flexarm_lab_size.argtypes = []
         lib.flexarm_lab_reset.argtypes = [ctypes.c_void_p]
@@ -62,6 +77,42 @@ class CLab:
         self.counts[:] = counts
         self.lib.flexarm_lab_step(self.mem, self._pc, self._pi)
         return self.cmd
+
+
+#: Libraries of :func:`c_controller` loaded in this process, by the hash of their source (at most
+#: :data:`CACHE_SIZE`; nothing is cached on disk).
+_LIBRARIES: "OrderedDict[str, ctypes.CDLL]" = OrderedDict()
+CACHE_SIZE = 16
+
+
+def c_controller(law, x0, n_samples: int) -> CLab:
+    """The lab law ``law`` exported (:func:`~flexarm_mj.export.lab.counts_sample` from x0 (8,),
+    :func:`~flexarm_mj.export.package.c_source` with a plan of ``n_samples`` rows: the files
+    ``python -m flexarm_mj export`` writes), compiled with the system compiler and loaded: a fresh
+    controller (option ``loop="c"`` of the sampled runs).
+
+    The library is compiled once per process for each distinct source (a Monte-Carlo's runs of one
+    design share it; :data:`CACHE_SIZE` kept, least recently used dropped) in a temporary folder
+    removed right after loading (:func:`_load`). Raises :class:`ParameterError` when the law cannot
+    be exported or there is no C compiler."""
+    import hashlib
+
+    from flexarm_mj.export.cc import CFLAGS, find_cc
+    from flexarm_mj.export.lab import counts_sample
+    from flexarm_mj.export.package import HEADER, c_source
+
+    if find_cc() is None:
+        raise ParameterError("loop='c' needs a C compiler (cc, gcc or clang) on PATH to build the exported controller")
+    sample = counts_sample(law, x0)
+    src = c_source(sample, max(1, int(n_samples)))
+    key = hashlib.sha256("\0".join([src, HEADER, find_cc(), *CFLAGS]).encode()).hexdigest()
+    lib = _LIBRARIES.pop(key, None)
+    if lib is None:
+        lib = _load({"flexarm_lab.c": src, "flexarm_lab.h": HEADER})
+    _LIBRARIES[key] = lib
+    while len(_LIBRARIES) > CACHE_SIZE:
+        _LIBRARIES.popitem(last=False)
+    return CLab(library=lib)
 
 
 def replay(clab: CLab, counts: np.ndarray) -> np.ndarray:
