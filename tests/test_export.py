@@ -212,3 +212,55 @@ def test_float_export_is_strict_c99_and_close_to_the_double_one(noisy_export, tm
     counts = np.rint(plan[:, 0:8:2] / q) + np.random.default_rng(1).integers(-2, 3, (2000, 4))
     a, b = replay(clab, counts), replay(CLab(tmp_path), counts)
     assert 0 < np.abs(a - b).max() <= 1e-2
+
+
+# -- software in the loop as a simulate option (loop="c") -----------------------------------------------
+@NEED_CC
+@pytest.mark.parametrize("engine", ["mujoco", "analytic"])
+def test_simulate_loop_c_is_the_built_in_run_bit_for_bit(noisy_export, engine, tmp_path, monkeypatch):
+    """fm.simulate(loop="c") runs the exported C once per sample in place of the law: the run is the
+    built-in (compiled) one bit for bit, and the compile leaves no file in the temporary folder."""
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    kw = dict(engine=engine, duration=1.0, noise=1.0)
+    r = fm.simulate("case2", "lab", **kw)
+    c = fm.simulate("case2", "lab", loop="c", **kw)
+    assert c.info["loop"] == "c" and "exported C" in c.info["solver"]
+    for name in ("x", "current", "voltage", "measured"):
+        assert getattr(c, name).tobytes() == getattr(r, name).tobytes(), name
+    assert list(tmp_path.iterdir()) == []
+
+
+@NEED_CC
+@pytest.mark.slow
+@pytest.mark.parametrize("engine", ["mujoco", "analytic"])
+def test_simulate_loop_c_20s_has_the_built_in_figures(noisy_export, engine):
+    kw = dict(engine=engine, duration=20.0, noise=1.0)
+    r, c = fm.simulate("case2", "lab", **kw), fm.simulate("case2", "lab", loop="c", **kw)
+    assert c.max_error((15.0, 20.0)).tobytes() == r.max_error((15.0, 20.0)).tobytes()
+    assert c.x.tobytes() == r.x.tobytes()
+
+
+def test_simulate_loop_c_refuses_what_it_cannot_run(monkeypatch):
+    """A continuous law (no sampled path) and no compiler: one ParameterError each (the design is the
+    noisy fixture's, cached in the process)."""
+    from flexarm_mj.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="option 'loop' does not apply to engine 'mujoco' with method 'cvodes'"):
+        fm.simulate("case2", "pd", engine="mujoco", duration=0.01, loop="c")
+    monkeypatch.setenv("PATH", "/nonexistent")
+    with pytest.raises(ParameterError, match="loop='c' needs a C compiler"):
+        fm.simulate("case2", "lab", engine="analytic", duration=0.01, loop="c", noise=1.0)
+
+
+@NEED_CC
+@pytest.mark.slow
+def test_simulate_loop_c_refuses_laws_without_a_c_form():
+    """Case 3's law (a voltage-driven motor 2) and ideal sensors (no counts): one ParameterError each."""
+    from flexarm_mj.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="loop='c' cannot run this: controller 'lab' .LabCase3"):
+        fm.simulate("case3", "lab", engine="analytic", duration=0.01, loop="c")
+    with pytest.raises(ParameterError, match="ideal sensors"):
+        fm.simulate("case2", "lab", engine="analytic", duration=0.01, loop="c", encoder_counts=None)
