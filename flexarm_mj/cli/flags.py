@@ -144,9 +144,12 @@ def lab_options(args, engine: str) -> dict:
 
 
 def engine_options(args, engine: str) -> dict:
-    """The ``simulate`` engine options of the flags given: ``--method``, and ``--dt`` on MuJoCo (its
-    physics step, of mj_step or of a sampled law's loop; the analytic plant has none)."""
+    """The ``simulate`` engine options of the flags given: ``--method``, ``--loop`` (the sampled loop;
+    the option system refuses it where it does not apply), and ``--dt`` on MuJoCo (its physics step,
+    of mj_step or of a sampled law's loop; the analytic plant has none)."""
     opts = {} if args.method is None else {"method": args.method}
+    if getattr(args, "loop", None) is not None:
+        opts["loop"] = args.loop
     if engine == "mujoco" and args.dt is not None:
         opts["dt"] = args.dt
     return opts

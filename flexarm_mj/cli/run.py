@@ -81,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--dt", type=positive_float("--dt"), metavar="S",
                     help="MuJoCo physics step [s]: of --method mj_step (default 2e-6) or of the lab loop "
                          "(default 5e-4 or 1/(n·rate); must divide 1/rate)")
+    ap.add_argument("--loop", metavar="LOOP",
+                    help="the lab loop (--method sampled): auto (default), compiled, python, or c (the exported C "
+                         "controller, compiled with the system compiler and run through ctypes)")
     ap.add_argument("--duration", type=positive_float("--duration"), default=20.0, help="simulated time [s]")
     ap.add_argument("--render", action="store_true", help="MP4 + PNG still of each MuJoCo run")
     ap.add_argument("--rerun", action="store_true", help="write a Rerun recording (.rrd)")
