@@ -82,8 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="MuJoCo physics step [s]: of --method mj_step (default 2e-6) or of the lab loop "
                          "(default 5e-4 or 1/(n·rate); must divide 1/rate)")
     ap.add_argument("--loop", metavar="LOOP",
-                    help="the lab loop (--method sampled): auto (default), compiled, python, or c (the exported C "
-                         "controller, compiled with the system compiler and run through ctypes)")
+                    help="the simulate option `loop` of the sampled lab loop (an unknown value is refused with "
+                         "the choices); c runs the exported C controller, compiled with the system compiler, "
+                         "through ctypes")
     ap.add_argument("--duration", type=positive_float("--duration"), default=20.0, help="simulated time [s]")
     ap.add_argument("--render", action="store_true", help="MP4 + PNG still of each MuJoCo run")
     ap.add_argument("--rerun", action="store_true", help="write a Rerun recording (.rrd)")
