@@ -109,6 +109,7 @@ def test_each_default_is_owned_once():
     (["case1", "--controller", "pd", "--engine", "mujoco", "--dt", "1e-3"], ["--dt", "cvodes"]),
     (["case1", "--controller", "pd", "--engine", "analytic", "--method", "mj_step"], ["mj_step", "analytic"]),
     (["case2", "--controller", "lab", "--engine", "analytic", "--method", "cvodes"], ["sampled"]),
+    (["case2", "--controller", "pd", "--engine", "mujoco", "--loop", "c"], ["'loop'", "cvodes"]),
 ])
 def test_cli_refuses_a_flag_where_it_does_not_apply(argv, words, tmp_path, capsys):
     """The command line's own entry point, in this process (``tests/test_cli.py`` runs it as a subprocess)."""
