@@ -10,7 +10,7 @@ import sys
 COMMANDS = {
     "run": "flexarm_mj.cli.run", "analyze": "flexarm_mj.cli.analyze", "identify": "flexarm_mj.cli.identify",
     "view": "flexarm_mj.cli.view", "sweep": "flexarm_mj.sweep", "mjcf": "flexarm_mj.cli.mjcf",
-    "export": "flexarm_mj.cli.export",
+    "export": "flexarm_mj.cli.export", "calibrate": "flexarm_mj.cli.calibrate",
 }
 USAGE = "usage: python -m flexarm_mj {" + ",".join(COMMANDS) + "} [ARGS ...]   (COMMAND --help for its options)"
 

@@ -37,8 +37,8 @@ def _parser():
     ap.add_argument("case", choices=("case1", "case2"), help="the case whose reference the controller tracks")
     ap.add_argument("--controller", required=True, choices=("lab",), help="the controller to export (lab)")
     ap.add_argument("--params", metavar="FILE.toml", help="parameter overrides of the arm (name = value)")
-    ap.add_argument("--design-params", metavar="FILE.toml",
-                    help="parameters the design is made on (default: those of --params)")
+    ap.add_argument("--design-params", metavar="FILE",
+                    help="parameters the design is made on: a .toml, or a design.json (default: those of --params)")
     ap.add_argument("--duration", type=positive_float("--duration"), default=20.0, metavar="S",
                     help="length of the plan table [s] (default 20; after it the last row is held)")
     ap.add_argument("--float", action="store_true", dest="single",
@@ -73,7 +73,9 @@ def _main(argv: list[str]) -> int:
     params = case.default_params()
     if args.params is not None:
         params = fm.load_params(args.params, params)
-    design = fm.load_params(args.design_params, case.default_params()) if args.design_params else None
+    from flexarm_mj.cli.flags import load_design_params
+
+    design = load_design_params(args.design_params, case.default_params()) if args.design_params else None
     opts = lab_options(args, "analytic")
     law = fm.make_controller("lab", params, reference=case.reference, start_pose=tuple(case.x0[0::2]),
                              design_params=design, **opts)

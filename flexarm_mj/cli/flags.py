@@ -17,7 +17,8 @@ from flexarm_mj.model.budgets import MAX_PHYSICS_STEPS, MAX_RATE, rate_problem, 
 from flexarm_mj.errors import CliError
 
 __all__ = ["positive_float", "nonnegative_float", "integer", "encoder_counts", "parse_voltage_profile", "LAB_FLAGS",
-           "lab_options", "engine_options", "add_lab_flags", "check_lab", "controllers", "check_budget"]
+           "lab_options", "engine_options", "add_lab_flags", "check_lab", "controllers", "check_budget",
+           "load_design_params"]
 
 
 def controllers() -> dict:
@@ -140,6 +141,8 @@ def lab_options(args, engine: str) -> dict:
         from flexarm_mj.hardware.drive import DriveParams
 
         opts["drive"] = DriveParams(lag=False)     # an ideal current loop (the design may then chatter)
+    if getattr(args, "design", None) is not None:     # run --design-params: the arm the design was made on
+        opts["design_params"] = args.design
     return opts
 
 
@@ -200,3 +203,29 @@ def check_lab(args, fm, case, params, controllers) -> None:
     if args.dt is None:
         from flexarm_mj.engines.mujoco import default_dt
         schedule(args.duration, 1.0 / rate, DT_OUT.default, step=default_dt(1.0 / rate))
+
+
+def load_design_params(path, base, flag: str = "--design-params"):
+    """The arm a design was made on, from ``path``: a parameter file (TOML, e.g. ``identified.toml``,
+    fields over ``base``) or a ``design.json`` (its ``params``: every field, written by ``export``
+    and ``calibrate``). Raises :class:`ParameterError` naming the flag for anything else."""
+    import json
+    from pathlib import Path
+
+    from flexarm_mj.errors import ParameterError
+    from flexarm_mj.model.fileio import check_input_file
+    from flexarm_mj.model.params import ArmParams, load_params
+
+    check_input_file(path, flag)
+    if Path(path).suffix.lower() != ".json":
+        return load_params(path, base)
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ParameterError(f"{flag} {str(path)!r} is not a JSON design file: {exc}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("params"), dict):
+        raise ParameterError(f"{flag} {str(path)!r}: a design.json has a 'params' table (the arm it was designed on)")
+    try:
+        return ArmParams(**data["params"])
+    except TypeError as exc:
+        raise ParameterError(f"{flag} {str(path)!r}: its params are not the arm's fields ({exc})") from None

@@ -63,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--L2", type=positive_float("--L2"), help="link-2 length [m] (overrides the variant)")
     ap.add_argument("--M2", type=positive_float("--M2"), help="link-2 tip mass [kg] (overrides the variant)")
     ap.add_argument("--params", metavar="FILE.toml", help="parameter overrides (name = value; variant = ...)")
+    ap.add_argument("--design-params", metavar="FILE",
+                    help="--controller lab: design on this arm (a parameter .toml, e.g. identified.toml, or a "
+                         "design.json of export/calibrate) while the plant is --params (default: design on the plant)")
     laws = controllers()    # a user's own (FLEXARM_MJ_PLUGINS) are choices too
     ap.add_argument("--controller", default="all", choices=[*laws, "all"],
                     help="; ".join(f"{n}: {e.summary} ({'/'.join(e.cases)})" for n, e in laws.items())
@@ -148,6 +151,13 @@ def resolve(args):
     if changes:
         params = params.replace(**changes)
     controllers = default_controllers(args.case) if args.controller == "all" else [args.controller]
+    args.design = None
+    if args.design_params is not None:
+        if args.controller != "lab":
+            raise CliError("--design-params: for --controller lab only (the arm its design is made on)")
+        from flexarm_mj.cli.flags import load_design_params
+
+        args.design = load_design_params(args.design_params, case.default_params())
     for c in controllers:
         check_compatible(c, args.case, args.model)     # ParameterError: one line, exit 2
     args.motor = None

@@ -42,7 +42,7 @@ from flexarm_mj.errors import ParameterError
 from flexarm_mj.hardware.drive import hold_form
 from flexarm_mj.hardware.sensors import measure_form
 
-__all__ = ["Sample", "counts_sample", "counts_terms", "exportable", "state_size"]
+__all__ = ["Sample", "counts_sample", "design_record", "counts_terms", "exportable", "state_size"]
 
 
 def exportable(law) -> str:
@@ -131,9 +131,22 @@ def counts_sample(law, x0=None) -> Sample:
     state0 = np.zeros(n)
     if x0 is not None:
         state0[4:8] = np.asarray(x0, float)[1::2]
+    design = design_record(law, st.observer)
+    return Sample(f, state0, c, law, design)
+
+
+def design_record(law, observer: bool | None = None) -> dict:
+    """The lab law's design as a JSON-able dict: rate, delay, the gains of its structure, the
+    estimator, the design summary, the arm parameters it was designed on, the drive and sensors.
+
+    The one format of ``design.json`` (written by the export and by ``calibrate``). ``observer``:
+    the integral structure (Kalman filter and integrals); default read from the law.
+    """
+    if observer is None:
+        observer = structure(law, 1).observer
     d, s = law.drive, law.sensors
     alpha, _ = s.velocity_filter(law.period)
-    if st.observer:
+    if observer:
         ctl = law.lab_design.controller
         gains = {"structure": "integral", **{m: np.asarray(getattr(ctl, m), float).tolist()
                                              for m in ("Ac", "Bc", "Cc", "Dc", "Ew")},
@@ -150,4 +163,4 @@ def counts_sample(law, x0=None) -> Sample:
     design = {"controller": "lab", "rate_hz": 1.0 / law.period, "delay": bool(law.delay), **gains,
               "estimator": estimator, "design": law.lab_design.summary(), "params": law.plan.params.as_dict(),
               "drive": d.as_dict(), "sensors": s.as_dict()}
-    return Sample(f, state0, c, law, design)
+    return design

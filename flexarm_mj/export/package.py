@@ -22,7 +22,7 @@ from flexarm_mj.export.cprint import REALS, c_literal, print_function
 from flexarm_mj.errors import ParameterError
 from flexarm_mj.model.fileio import atomic_path
 
-__all__ = ["HEADER", "c_source", "write_export", "FILES"]
+__all__ = ["HEADER", "c_source", "write_export", "design_json", "FILES"]
 
 #: The files written (in this order).
 FILES = ("flexarm_lab.h", "flexarm_lab.c", "README.md", "design.json")
@@ -145,6 +145,12 @@ first call is sample 0; the reference and feedforward are functions of the call 
 """
 
 
+def design_json(design: dict, **head) -> str:
+    """The text of ``design.json``: the ``head`` entries (the case, what the writer adds), then the
+    design record (:func:`flexarm_mj.export.lab.design_record`), indented JSON."""
+    return json.dumps({**head, **design}, indent=2) + "\n"
+
+
 def write_export(sample, out_dir, n_rows: int, case: str, real: str = "double") -> list[Path]:
     """Write :data:`FILES` for the adapter's ``sample`` (plan table of ``n_rows`` samples, arithmetic in
     ``real``) into ``out_dir``."""
@@ -152,7 +158,7 @@ def write_export(sample, out_dir, n_rows: int, case: str, real: str = "double") 
     out.mkdir(parents=True, exist_ok=True)
     texts = {"flexarm_lab.h": HEADER, "flexarm_lab.c": c_source(sample, n_rows, real),
              "README.md": _readme(sample, n_rows, case, real),
-             "design.json": json.dumps({"case": case, "plan_rows": n_rows, "real": real, **sample.design}, indent=2) + "\n"}
+             "design.json": design_json(sample.design, case=case, plan_rows=n_rows, real=real)}
     paths = []
     for name in FILES:
         with atomic_path(out / name) as tmp:
