@@ -211,8 +211,8 @@ def monte_carlo(case, ident, noise: float, structure: str, draws: int, seed: int
         row["point"] = i
         rows.append(row)
         if progress is not None:
-            progress(f"Monte-Carlo run {i + 1}/{len(plants)}: {row['status']}, max |e1| {row['e1']:.3g} rad, "
-                     f"max |e3| {row['e3']:.3g} rad")
+            progress(f"Monte-Carlo run {i + 1}/{len(plants)}: {row['status']}, max |e1| {abs(row['e1']):.3g} rad, "
+                     f"max |e3| {abs(row['e3']):.3g} rad")
     table = {c: np.array([r[c] for r in rows], dtype=object if c in ("status", "message") else float)
              for c in rows[0]}
     table["point"] = table["point"].astype(int)
@@ -333,7 +333,7 @@ def report_markdown(cal: Calibration) -> str:
     for col in ("e1", "e3", "peak_i1", "peak_i2"):
         q = mc["quantities"][col]
         if q.get("runs", 0):
-            lines.append(f"| {q['what']} [{q['unit']}] | {q['p50']:.3g} | {q['p95']:.3g} | {q['max']:.3g} | "
+            lines.append(f"| {q['what'].replace('|', chr(92) + '|')} [{q['unit']}] | {q['p50']:.3g} | {q['p95']:.3g} | {q['max']:.3g} | "
                          f"{q.get('requirement', q.get('limit', '–'))} |")
     if cal.failures:
         lines += ["", "## Failures", "", *[f"- {f}" for f in cal.failures]]
