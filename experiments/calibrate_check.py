@@ -64,8 +64,16 @@ def main(argv=None):
     ident = SimpleNamespace(free=tuple(d["free"]), values=d["values"], stderr=d["stderr"],
                             correlation=np.asarray(d["correlation"]), params=est)
     t0 = time.perf_counter()
-    rep, _ = monte_carlo("case2", ident, noise, info["structure"], args.check_draws, 12345, info["requirements"])
+    rep, table = monte_carlo("case2", ident, noise, info["structure"], args.check_draws, 12345, info["requirements"])
     pred = info["monte_carlo"]["inside_both"]
+    per_run = info["monte_carlo"].get("per_run")
+    if per_run:     # yields at tighter bounds (the check's own quantiles of max(|e1|, |e3|)), both sets
+        worst = (lambda t: np.maximum(np.abs(np.asarray(t["e1"], float)), np.abs(np.asarray(t["e3"], float))))
+        a, b = worst(per_run), worst(table)
+        for pct in (25, 50, 75, 90):
+            bound = float(np.percentile(b, pct))
+            print(f"bound {bound / q:.3f} counts (check's p{pct}): predicted {100 * np.mean(a <= bound):.1f} % "
+                  f"({a.size} runs), check {100 * np.mean(b <= bound):.1f} % ({b.size} runs)")
     print(f"\npredicted yield {100 * pred:.1f} % ({info['monte_carlo']['runs']} runs); check "
           f"{100 * rep['inside_both']:.1f} % ({rep['runs']} runs, {time.perf_counter() - t0:.0f} s); "
           f"e1 p95 {rep['quantities']['e1']['p95']:.3g} rad, e3 p95 {rep['quantities']['e3']['p95']:.3g} rad")

@@ -370,7 +370,9 @@ def figure(cal: Calibration, path):
 
 def as_dict(cal: Calibration) -> dict:
     """``calibration.json``: the verdict and every step's fields (JSON-able)."""
-    mc = {k: v for k, v in cal.mc.items()}
+    mc = dict(cal.mc)
+    mc["per_run"] = {c: np.asarray(cal.table[c]).tolist() for c in ("e1", "e3", "peak_i1", "peak_i2", "status")
+                     if c in cal.table}
     return {"verdict": cal.verdict(), "failures": cal.failures, "case": cal.case, "structure": cal.structure,
             "noise_counts": cal.noise, "requirements": cal.requirements, "margins": cal.margins,
             "monte_carlo": mc, "identification": cal.ident.as_dict()}
