@@ -84,3 +84,15 @@ def test_calibrate_writes_the_design_on_the_estimates_and_run_takes_it(tmp_path,
     p = load_design_params(out / "design.json", None)
     r = fm.simulate("case2", "lab", "analytic", params=QUICK_TRUTH, duration=1.0, noise=1.0, design_params=p)
     assert r.t[-1] == pytest.approx(1.0)
+
+
+def test_run_outputs_of_a_design_made_elsewhere_carry_its_digest():
+    import flexarm_mj as fm
+    from flexarm_mj.cli.run import build_parser, output_name, params_digest
+
+    case = fm.get_case("case2")
+    args = build_parser().parse_args(["case2", "--controller", "lab"])
+    plain = output_name(args, case, {})
+    args.design = case.default_params().replace(ks=500.0)
+    named = output_name(args, case, {})
+    assert named != plain and f"design_{params_digest(args.design)}" in named

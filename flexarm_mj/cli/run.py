@@ -36,7 +36,7 @@ outputs (in --out, default renders/); nothing replaces the files of a command wi
   <name>_<controller>.mp4/.png           with --render (MuJoCo runs)
   <stem>_summary.json                    metrics of every run, engine differences, files written
   <stem>.rrd                             with --rerun; open with `rerun <file>`
-  <name> = <case>[_<variant>][_<params file>_<digest of its values>][_<flag>_<value>...][_T<duration>]_<model>
+  <name> = <case>[_<variant>][_<params file>_<digest of its values>][_design_<digest>][_<flag>_<value>...][_T<duration>]_<model>
   <stem> = <name>_<--controller>[_<--engine> unless both], e.g. case2_L2_0.05_M2_1_corrected_all
 
 metrics: the highest error (signed) in t ∈ [15, 20] s for 20 s runs, in the last quarter of the run
@@ -209,8 +209,8 @@ def _tag(value) -> str:
 def output_name(args, case, changes: dict) -> str:
     """The stem of a command's per-run files, ``<case>[_<variant>][_<params file>_<digest>][_<flag>_<value>…]_<model>``:
     every option that changes the physics is in it (``L2``, ``M2``, the parameter values of a
-    ``--params`` file as :func:`params_digest` beside the file's name, the flags of :data:`NAME_FLAGS`,
-    ``--voltage-profile`` as a short digest, ``--delay``, ``--ideal-current-loop``, a duration other
+    ``--params`` file as :func:`params_digest` beside the file's name, ``--design-params`` as
+    ``design_<digest>`` of the arm designed on, the flags of :data:`NAME_FLAGS`, ``--voltage-profile`` as a short digest, ``--delay``, ``--ideal-current-loop``, a duration other
     than :data:`DEFAULT_DURATION` as ``T<s>``), so that two commands with different settings never
     write the same file. The runs' files add ``_<controller>_<engine>``; see :func:`run_stem`."""
     import hashlib
@@ -226,6 +226,8 @@ def output_name(args, case, changes: dict) -> str:
         base = fm.variant(args.variant) if args.variant else case.default_params()
         parts.append(f"{Path(args.params).stem}_{params_digest(fm.load_params(args.params, base))}")
     parts += [f"{k}_{v:g}" for k, v in changes.items()]
+    if getattr(args, "design", None) is not None:     # --design-params: the arm designed on, as a digest
+        parts.append(f"design_{params_digest(args.design)}")
     labels = {"current_limit": "ilim", "encoder_counts": "counts", "velocity_cutoff": "fv"}
     parts += [f"{labels.get(k, k)}_{_tag(getattr(args, k))}" for k in NAME_FLAGS if getattr(args, k, None) is not None]
     if getattr(args, "voltage_profile", None) is not None:
