@@ -75,6 +75,8 @@ class Calibration:
         The Monte-Carlo table ``{column: ndarray}`` (the sweep's row columns).
     requirements : dict
     seed : int
+    noise : float
+        Encoder noise σ the design was made for [counts] (the adequacy test's).
     """
 
     ident: object
@@ -232,7 +234,8 @@ def calibrate(log, free, params0=None, *, case: str | None = None, structure: st
 
     Parameters
     ----------
-    log : LabLog
+    log : LabLog or str or PathLike
+        The lab log (a path is read with :func:`flexarm_mj.ident.read_log`).
     free : sequence of str
         The parameters to identify.
     params0 : ArmParams, optional
@@ -257,8 +260,10 @@ def calibrate(log, free, params0=None, *, case: str | None = None, structure: st
     Calibration
         ``law`` None, margins and Monte-Carlo empty, when the fit does not explain the log.
     """
-    from flexarm_mj.ident import identify
+    from flexarm_mj.ident import LabLog, identify, read_log
 
+    if not isinstance(log, LabLog):
+        log = read_log(log)
     case = case or log.case
     if not case:
         raise ParameterError("calibrate: the log does not name its case (no 'case' header key); give --case")
