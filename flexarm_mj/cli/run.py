@@ -37,7 +37,7 @@ outputs (in --out, default renders/); nothing replaces the files of a command wi
   <name>_<controller>.mp4/.png           with --render (MuJoCo runs)
   <stem>_summary.json                    metrics of every run, engine differences, files written
   <stem>.rrd                             with --rerun; open with `rerun <file>`
-  <name> = <case>[_<variant>][_<params file>_<digest of its values>][_<flag>_<value>...][_T<duration>]_<model>
+  <name> = <case>[_<variant>][_<params file>_<digest of its values>][_design_<digest>][_<flag>_<value>...][_T<duration>]_<model>
   <stem> = <name>_<--controller>[_<--engine> unless both], e.g. case2_L2_0.05_M2_1_corrected_all
 
 metrics: the highest error (signed) in t ∈ [15, 20] s for 20 s runs, in the last quarter of the run
@@ -64,6 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--L2", type=positive_float("--L2"), help="link-2 length [m] (overrides the variant)")
     ap.add_argument("--M2", type=positive_float("--M2"), help="link-2 tip mass [kg] (overrides the variant)")
     ap.add_argument("--params", metavar="FILE.toml", help="parameter overrides (name = value; variant = ...)")
+    ap.add_argument("--design-params", metavar="FILE",
+                    help="--controller lab: design on this arm (a parameter .toml, e.g. identified.toml, or a "
+                         "design.json of export/calibrate) while the plant is --params (default: design on the plant)")
     laws = controllers()    # a user's own (FLEXARM_MJ_PLUGINS) are choices too
     ap.add_argument("--controller", default="all", choices=[*laws, "all"],
                     help="; ".join(f"{n}: {e.summary} ({'/'.join(e.cases)})" for n, e in laws.items())
@@ -154,6 +157,13 @@ def resolve(args):
     if changes:
         params = params.replace(**changes)
     controllers = default_controllers(args.case) if args.controller == "all" else [args.controller]
+    args.design = None
+    if args.design_params is not None:
+        if args.controller != "lab":
+            raise CliError("--design-params: for --controller lab only (the arm its design is made on)")
+        from flexarm_mj.cli.flags import load_design_params
+
+        args.design = load_design_params(args.design_params, case.default_params())
     for c in controllers:
         check_compatible(c, args.case, args.model)     # ParameterError: one line, exit 2
     args.motor = None
@@ -206,8 +216,8 @@ def _tag(value) -> str:
 def output_name(args, case, changes: dict) -> str:
     """The stem of a command's per-run files, ``<case>[_<variant>][_<params file>_<digest>][_<flag>_<value>…]_<model>``:
     every option that changes the physics is in it (``L2``, ``M2``, the parameter values of a
-    ``--params`` file as :func:`params_digest` beside the file's name, the flags of :data:`NAME_FLAGS`,
-    ``--voltage-profile`` as a short digest, ``--delay``, ``--ideal-current-loop``, a duration other
+    ``--params`` file as :func:`params_digest` beside the file's name, ``--design-params`` as
+    ``design_<digest>`` of the arm designed on, the flags of :data:`NAME_FLAGS`, ``--voltage-profile`` as a short digest, ``--delay``, ``--ideal-current-loop``, a duration other
     than :data:`DEFAULT_DURATION` as ``T<s>``), so that two commands with different settings never
     write the same file. The runs' files add ``_<controller>_<engine>``; see :func:`run_stem`."""
     import hashlib
@@ -223,6 +233,8 @@ def output_name(args, case, changes: dict) -> str:
         base = fm.variant(args.variant) if args.variant else case.default_params()
         parts.append(f"{Path(args.params).stem}_{params_digest(fm.load_params(args.params, base))}")
     parts += [f"{k}_{v:g}" for k, v in changes.items()]
+    if getattr(args, "design", None) is not None:     # --design-params: the arm designed on, as a digest
+        parts.append(f"design_{params_digest(args.design)}")
     labels = {"current_limit": "ilim", "encoder_counts": "counts", "velocity_cutoff": "fv"}
     parts += [f"{labels.get(k, k)}_{_tag(getattr(args, k))}" for k in NAME_FLAGS if getattr(args, k, None) is not None]
     if getattr(args, "voltage_profile", None) is not None:
