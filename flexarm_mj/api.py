@@ -33,6 +33,31 @@ def split_options(options: dict) -> tuple[dict, dict]:
     return ctrl, {k: v for k, v in options.items() if k not in names}
 
 
+def _refuse_unknown(eng_opts: dict, controller, engine: str) -> None:
+    """Refuse, before any design, an option no controller and no path of any engine accepts.
+
+    Such a name (``law``, ``t_end``, a typo) would otherwise reach the design or collide with an
+    internal argument; the message names it and what this call accepts. An option another path
+    accepts is left to :func:`flexarm_mj.engines.plan`, which says where it applies.
+    """
+    unknown = sorted(k for k in eng_opts if k not in engines.engine_options(engine))
+    if not unknown:
+        return
+    paths = engines.option_paths()          # loads every plant: only on this error path
+    unknown = [k for k in unknown if k not in paths]
+    if not unknown:
+        return
+    if isinstance(controller, str) and controller in REGISTRY:
+        ctrl = sorted(_COMMON_CONTROLLER_OPTIONS | set(REGISTRY[controller].options))
+        what = f"controller {controller!r}"
+    else:
+        ctrl, what = [], "a controller object"
+    k = unknown[0]
+    raise ParameterError(f"unknown option {k!r}: simulate with {what} on engine {engine!r} accepts "
+                         + (f"the controller options {', '.join(ctrl)} and " if ctrl else "")
+                         + f"the engine options {', '.join(sorted(engines.engine_options(engine)))}")
+
+
 def simulate(case: str | Case, controller="pd", engine: str = "analytic",
              params: ArmParams | None = None, duration: float = 20.0,
              model: str | ModelSpec = "corrected", **options) -> SimResult:
@@ -119,6 +144,7 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
         raise ParameterError(f"params must be an ArmParams, got {type(params).__name__}")
     ctrl_opts, eng_opts = split_options(options)
     engines.plant_class(engine)            # an unknown engine is refused before any design
+    _refuse_unknown(eng_opts, controller, engine)
     if isinstance(controller, str):
         entry = check_compatible(controller, case.name, spec.name)
         if entry.sampled:

@@ -127,3 +127,25 @@ def test_batch_currents_equal_pointwise():
             U = c.currents(np.zeros(7), X, Z, Xr)
             for i in range(7):
                 assert np.allclose(U[i], c.current(0.0, X[i], Z[i], Xr[i]), rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["law", "engine_name", "t_end", "options", "plant", "stepper"])
+@pytest.mark.parametrize("controller", ["lab", "pd"])
+def test_an_unknown_option_is_named_before_any_design(name, controller):
+    """An option no path accepts (one named like an internal argument among them) is a
+    ParameterError naming it and listing what the call accepts, never a TypeError."""
+    with pytest.raises(fm.ParameterError) as e:
+        fm.simulate("case2", controller, duration=0.01, **{name: "lab"})
+    msg = str(e.value)
+    assert f"unknown option {name!r}" in msg and "dt_out" in msg and "point" in msg, msg
+    assert ("encoder_counts" in msg) == (controller == "lab"), msg
+
+
+def test_engines_run_takes_an_option_named_law():
+    """engines.run's own arguments are positional only: ``law=`` is an option, refused as unknown."""
+    from flexarm_mj import engines
+    from flexarm_mj.control import make_controller
+    case = fm.get_case("case1")
+    law = make_controller("pd", case.default_params(), "corrected", reference=case.reference)
+    with pytest.raises(fm.ParameterError, match="unknown option 'law'"):
+        engines.run(case, law, "analytic", case.default_params(), "corrected", 0.1, law=1)

@@ -216,9 +216,11 @@ def plan(engine: str, law, case, model, options: dict) -> Path:
     return Path(engine, cls, st, checked, plant_opts, auto, note)
 
 
-def run(case, law, engine: str, params, model, duration: float, **options):
+def run(case, law, engine: str, params, model, duration: float, /, **options):
     """Run ``law`` on ``case`` with ``engine``'s plant for ``params`` and ``model`` (a ModelSpec or
     name) over [0, duration] [s]; ``options`` as :func:`flexarm_mj.simulate`'s engine options.
+    The six arguments are positional only, so an option named like one of them (``law``) is an
+    option, refused as unknown by :func:`plan`, never a Python ``TypeError``.
     Returns a :class:`~flexarm_mj.model.result.SimResult`."""
     from flexarm_mj.model.cases import get_case
     from flexarm_mj.model.dynamics import resolve_model
