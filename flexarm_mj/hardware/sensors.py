@@ -48,6 +48,19 @@ DEFAULT_COUNTS = 2 ** 18
 DEFAULT_CUTOFF = 10.0
 
 
+def check_noise_counts(name: str, sigma: float, counts_per_rev: int) -> float:
+    """``sigma`` [counts], an encoder noise σ, checked below one revolution (``counts_per_rev``).
+
+    A σ of a revolution or more leaves no angle in the reading; past that the squares and the
+    counts themselves overflow (σ = 1e300). Returns ``sigma``; :class:`ParameterError` names
+    ``name``, the value and the bound.
+    """
+    if not sigma < counts_per_rev:
+        raise ParameterError(f"{name} = {sigma!r} counts σ is a revolution or more ({counts_per_rev} counts per "
+                             "revolution): such a reading carries no angle")
+    return sigma
+
+
 @dataclass(frozen=True)
 class Sensors:
     """Encoder and velocity-estimate settings.
@@ -83,6 +96,8 @@ class Sensors:
                            check_number("sensor parameter", "velocity_cutoff", self.velocity_cutoff, "positive"))
         if self.counts is None and self.noise > 0:
             raise ParameterError("noise is in encoder counts: give encoder_counts with noise > 0")
+        if self.counts is not None:
+            check_noise_counts("noise", self.noise, self.counts)
 
     def replace(self, **changes) -> "Sensors":
         return dataclasses.replace(self, **changes)

@@ -40,6 +40,7 @@ import time
 import numpy as np
 
 from flexarm_mj.errors import ParameterError
+from flexarm_mj.hardware.sensors import check_noise_counts
 from flexarm_mj.model.forms import ARM_FIELDS, arm_vector
 from flexarm_mj.model.params import ArmParams
 from flexarm_mj.ident.adequacy import adequacy
@@ -330,6 +331,8 @@ def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, win
         raise ParameterError(f"identify: delay must be an integer >= 0 [samples], got {delay!r}")
     if noise is not None and (not _is_real(noise) or not math.isfinite(noise) or noise < 0):
         raise ParameterError(f"identify: noise must be a finite number >= 0 [counts], got {noise!r}")
+    if noise is not None:
+        check_noise_counts("identify: noise", float(noise), log.counts_per_rev)
     drive_model(log.drive if drive is None else drive, log)
     if delay is not None and log.delay_samples and delay != log.delay_samples:
         raise ParameterError(f"identify: delay = {delay} samples contradicts the log's delay_samples = "
@@ -340,7 +343,8 @@ def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, win
     nw = log.t.size // M
     npf = len(free)
     if nw < npf + 2:
-        raise ParameterError(f"identify: {nw} whole windows of {window:g} s in a {log.duration:g} s log; the robust "
+        raise ParameterError(f"identify: {nw} whole windows of {window:g} s in the {log.duration:g} s log "
+                             f"{log.path or '(in memory)'!r}; the robust "
                              f"intervals of {npf} parameters need at least {npf + 2}: a longer log or shorter windows")
     return log, free, params0, M
 

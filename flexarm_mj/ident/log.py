@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from flexarm_mj.errors import ParameterError
+from flexarm_mj.hardware.sensors import check_noise_counts
 from flexarm_mj.model.fileio import atomic_path
 
 __all__ = ["LOG_VERSION", "COUNT_COLUMNS", "COMMAND_COLUMNS", "OPTIONAL_COLUMNS", "LabLog", "write_log", "read_log",
@@ -303,7 +304,10 @@ def read_log(path: str | os.PathLike, counts_per_rev: int | None = None) -> LabL
             raise _fail(where, "is a folder, not a file")
         st = path.stat()
         if not stat.S_ISREG(st.st_mode):
-            raise _fail(where, "is not a regular file (a FIFO, socket or device)")
+            kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else "a socket" if stat.S_ISSOCK(st.st_mode)
+                    else "a character device" if stat.S_ISCHR(st.st_mode) else "a block device"
+                    if stat.S_ISBLK(st.st_mode) else "not a regular file")
+            raise _fail(where, f"is {kind}, not a regular file")
         size = st.st_size
     except FileNotFoundError:
         raise _fail(where, "does not exist") from None
@@ -346,7 +350,7 @@ def _read_npz(path, where):
 
 def _read_csv(path, where):
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")      # a leading byte-order mark is not content
     except UnicodeDecodeError:
         raise _fail(where, "is not UTF-8 text") from None
     except OSError as exc:
@@ -379,6 +383,10 @@ def _read_csv(path, where):
         except ValueError:
             raise _fail(f"{where} line {lineno}", f"a value is not a number: {s[:80]!r}") from None
         lines.append(lineno)
+    if rows and not text.endswith(("\n", "\r")):
+        # the last row has no line end: the file was cut while being written (mid-number, perhaps)
+        raise _fail(f"{where} line {lines[-1]}", f"the last line {text.splitlines()[-1][:80]!r} has no line end: "
+                    "the file is cut short (end the line if it is complete)")
     if names is None:
         raise _fail(where, "has no column names (not a lab log)")
     if not rows:
@@ -393,9 +401,13 @@ def _num(header, key, where, kind=float, required=True):
             raise _fail(where, f"its header has no {key!r}")
         return None
     try:
-        v = kind(float(header[key])) if kind is float else int(str(header[key]).strip())
+        v = float(header[key])
     except (TypeError, ValueError):
         raise _fail(where, f"header {key!r} = {header[key]!r} is not a number") from None
+    if kind is int:                 # "1", "1.0" and 1e3 are whole; "1.5" and "inf" are not
+        if not (math.isfinite(v) and v == round(v)):
+            raise _fail(where, f"header {key!r} = {header[key]!r} is not a whole number")
+        return int(v)
     return v
 
 
@@ -414,7 +426,7 @@ def _validate(header, cols, lines, where, path, counts_per_rev):
     f_c = _num(header, "current_loop_hz", where, required=False) or 0.0
     if not (math.isfinite(f_c) and f_c >= 0):
         raise _fail(where, f"current_loop_hz = {f_c!r} must be a finite number >= 0")
-    extra = _recorder_header(header, where)
+    extra = _recorder_header(header, where, cpr)
     missing = [c for c in _REQUIRED if c not in cols]
     if missing:
         raise _fail(where, f"missing column(s) {', '.join(missing)} (needs {', '.join(_REQUIRED)})")
@@ -456,7 +468,9 @@ def _validate(header, cols, lines, where, path, counts_per_rev):
     if bad.size:
         raise _fail(at(bad[0] + 1), f"t = {float(t[bad[0] + 1])!r} s does not increase (previous {float(t[bad[0]])!r} s)")
     h = 1.0 / rate
-    bad = np.flatnonzero(np.abs(dt - h) > T_TOL * h + 1e-9)
+    # the spacing of stored times carries their rounding: a few ulps of |t| (2.4e-7 s at an epoch
+    # time of 1.7e9 s), which T_TOL alone would call non-uniform
+    bad = np.flatnonzero(np.abs(dt - h) > T_TOL * h + 1e-9 + 4.0 * np.spacing(np.max(np.abs(t))))
     if bad.size:
         raise _fail(at(bad[0] + 1), f"t = {float(t[bad[0] + 1])!r} s: sample spacing {dt[bad[0]]:.6g} s is not "
                                     f"1/rate_hz = {h:.6g} s (the log must be uniform)")
@@ -472,7 +486,7 @@ def _validate(header, cols, lines, where, path, counts_per_rev):
 DRIVE_MODELS = ("lag", "pi")
 
 
-def _recorder_header(header, where) -> dict:
+def _recorder_header(header, where, cpr: int) -> dict:
     """The optional keys of what the recorder knew (module docstring), validated."""
     from flexarm_mj.model.forms import ARM_FIELDS
 
@@ -506,5 +520,10 @@ def _recorder_header(header, where) -> dict:
     sig = _num(header, "noise_counts", where, required=False)
     if sig is not None and not (math.isfinite(sig) and sig >= 0):
         raise _fail(where, f"noise_counts = {sig!r} must be a finite number >= 0")
+    if sig is not None:
+        try:
+            check_noise_counts("header noise_counts", sig, cpr)
+        except ParameterError as exc:
+            raise _fail(where, str(exc)) from None
     out["noise_counts"] = sig
     return out
