@@ -9,6 +9,7 @@ suite) or sent to a real process at a marker (``slow``); a full disk by a write 
 from __future__ import annotations
 
 import errno
+import contextlib
 import os
 import signal
 import types
@@ -352,6 +353,23 @@ def test_cause7_a_scheduler_without_workers_is_exit_2_not_a_wait(tmp_path, monke
     assert not out.exists()
 
 
+def test_a_worker_that_never_answers_is_exit_2_not_a_wait(tmp_path, monkeypatch):
+    import threading
+    import time
+
+    from flexarm_mj.sweep import runner
+
+    _stand_in(monkeypatch, 1, [])
+    never = threading.Event()
+    monkeypatch.setattr(_Client, "run", lambda self, fn, *a, **k: never.wait(60))
+    out = tmp_path / "s"
+    t0 = time.monotonic()
+    with pytest.raises(fm.ParameterError, match="did not all answer within 0.5 s.*1 registered"):
+        runner.run(SPEC_A, out, scheduler="tcp://127.0.0.1:0", timeout=0.5, progress=False, log=False)
+    never.set()
+    assert time.monotonic() - t0 < 30 and not out.exists()
+
+
 # -- a real `dask scheduler` + `dask worker` pair on 127.0.0.1 (causes 4 and 7) ---------------------
 def _dask(kind: str, *args, tmp_path):
     import subprocess
@@ -655,3 +673,40 @@ def test_cause13_too_few_windows_names_the_log(tmp_path, capsys):
     err = capsys.readouterr().err
     assert one_line(err) and "whole windows" in err and str(QUICK_LOG) in err, err
     assert not (tmp_path / "id").exists()
+
+
+@pytest.mark.slow
+def test_a_registered_worker_that_never_answers_is_exit_2_within_the_timeout(tmp_path):
+    """A real worker suspended (SIGSTOP) after it registered: one line, exit 2, within --timeout
+    and a margin, nothing written; never a silent wait."""
+    import time
+
+    from test_faults import SPEC_CLI
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC_CLI)
+    sched, address = _scheduler(tmp_path, "s1")
+    worker = _dask("worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard", "--no-nanny",
+                   tmp_path=tmp_path)
+    try:
+        from distributed import Client
+
+        with Client(address, timeout=60) as c:           # registered, then suspended
+            c.wait_for_workers(1, timeout=120)
+        os.kill(worker.pid, signal.SIGSTOP)
+        out = tmp_path / "s"
+        t0 = time.monotonic()
+        p = _sweep(tmp_path, spec, out, address, "--timeout", "5")
+        try:
+            _, err = p.communicate(timeout=90)
+        except Exception:
+            p.kill()
+            raise AssertionError("the sweep waited on a worker that does not answer")
+        wall = time.monotonic() - t0
+        assert p.returncode == 2 and one_line(err) and "did not all answer within 5 s" in err, err
+        assert wall < 5 + 60, wall            # the timeout, plus start-up and imports
+        assert not out.exists()
+    finally:
+        with contextlib.suppress(OSError):
+            os.kill(worker.pid, signal.SIGCONT)
+        _stop(sched, worker)

@@ -290,7 +290,9 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
         (each named on the log). Without it, an ``out`` that already holds a sweep is refused.
     timeout : float
         Seconds to wait for ``scheduler`` to answer, and then for a first worker to register with
-        it (a scheduler without workers is a :class:`ParameterError` after that long).
+        it (a scheduler without workers is a :class:`ParameterError` after that long), and then for
+        every registered worker to answer a call that does no work (a suspended worker is a
+        :class:`ParameterError` after that long).
     progress : bool or callable
         True: a progress line on stderr; a callable gets ``(done, failed, total)`` after each batch.
     log : file, optional
@@ -388,6 +390,33 @@ def _start(workers, scheduler, timeout, say):
             say(f"dask: a worker was lost while the cluster started ({type(exc).__name__}); starting again")
 
 
+def _answering(client, n_workers: int, timeout: float) -> None:
+    """Every registered worker answers a call that does no work within ``timeout`` [s] (the
+    ``--timeout``), else :class:`ParameterError` (exit 2, nothing computed).
+
+    A worker that registered and then stopped answering (a suspended process, a frozen host) would
+    otherwise hold the warm-up, whose own length (imports and a point) has no bound to state.
+    The call runs in a daemon thread: a call that never returns is left behind, not waited for.
+    """
+    import threading
+
+    box: dict = {}
+
+    def call():
+        try:
+            box["answers"] = client.run(os.getpid, on_error="return")
+        except Exception as exc:  # noqa: BLE001 - reported by the warm-up, which says what it is
+            box["error"] = exc
+
+    th = threading.Thread(target=call, name="flexarm-dask-ping", daemon=True)
+    th.start()
+    th.join(timeout)
+    if th.is_alive():
+        raise ParameterError(f"the Dask workers of {client.scheduler.address} did not all answer within {timeout:g} s "
+                             f"(the --timeout; {n_workers} registered): a worker is suspended or unreachable; "
+                             "nothing was computed")
+
+
 def _warm(client, spec, todo, n_workers, say) -> list:
     """The warm-up on every worker, again on the workers there are when one was lost in it."""
     probes = _probes(todo)
@@ -475,6 +504,8 @@ def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress,
                                      f"{timeout:g} s, the --timeout): start one with 'dask worker "
                                      f"{client.scheduler.address}'; nothing was computed") from None
             n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+        if todo:
+            _answering(client, n_workers, timeout)
         dashboard = dashboard_link(client)
         say(f"dask: {client.scheduler.address}, {n_workers} worker(s); dashboard: "
             + (dashboard or "unavailable (install bokeh to enable it: pip install 'flexarm_mj[dashboard]')"))
