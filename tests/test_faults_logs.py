@@ -101,3 +101,13 @@ def test_a_complex_npz_column_is_refused(tmp_path):
     p = tmp_path / "c.npz"
     np.savez(p, header=np.array(json.dumps(log.header())), **cols)
     _refused(p, "i1_cmd", "complex")
+
+
+def test_a_replay_that_is_not_finite_names_the_log():
+    import types
+
+    from flexarm_mj.ident import fit
+
+    prob = types.SimpleNamespace(log=types.SimpleNamespace(path="/data/run7.csv"), evaluate=lambda s, p: None)
+    with pytest.raises(fm.ParameterError, match=r"replay of the log '/data/run7.csv' .*not finite"):
+        fit._levenberg_marquardt(prob, np.ones(1), None, 3, 1e-3)

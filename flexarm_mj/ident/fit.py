@@ -497,7 +497,8 @@ def _levenberg_marquardt(prob, p, s, max_iter, tol, drop_sd=None, say=None):
     """
     ev = prob.evaluate(s, p)
     if ev is None:
-        raise ParameterError("identify: the replay of the log from params0 is not finite (a far-off start?)")
+        raise ParameterError(f"identify: the replay of the log {prob.log.path or '(in memory)'!r} from params0 is not "
+                             "finite (a far-off start, or a reading out of line with its neighbours?)")
     cost = float(np.sum(ev[0] ** 2))
     lam, it, converged, history = 1e-6, 0, False, [cost]
     while it < max_iter:
