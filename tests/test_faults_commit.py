@@ -710,3 +710,37 @@ def test_a_registered_worker_that_never_answers_is_exit_2_within_the_timeout(tmp
         with contextlib.suppress(OSError):
             os.kill(worker.pid, signal.SIGCONT)
         _stop(sched, worker)
+
+
+@pytest.mark.slow
+def test_a_scheduler_killed_while_tasks_run_ends_the_sweep_within_the_timeout(tmp_path):
+    """The scheduler SIGKILLed once the first chunk is stored: exit 3 with the lost points counted,
+    within --timeout and a margin of the kill, never a wait on a scheduler that is gone."""
+    import time
+
+    from test_faults import SPEC_CLI
+
+    from flexarm_mj.sweep.table import CHUNKS
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC_CLI)
+    sched, address = _scheduler(tmp_path, "s1")
+    worker = _dask("worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard", tmp_path=tmp_path)
+    out = tmp_path / "s"
+    try:
+        p = _sweep(tmp_path, spec, out, address, "--timeout", "10")
+        t0 = time.monotonic()
+        while not (out / CHUNKS).is_dir() and p.poll() is None and time.monotonic() - t0 < 300:
+            time.sleep(0.01)
+        assert p.poll() is None, "the sweep ended before the scheduler could be killed"
+        os.kill(sched.pid, signal.SIGKILL)
+        killed = time.monotonic()
+        try:
+            _, err = p.communicate(timeout=150)
+        except Exception:
+            p.kill()
+            raise AssertionError("no exit 150 s after the scheduler was killed")
+        assert p.returncode == 3 and one_line(err) and "--resume" in err, err
+        assert time.monotonic() - killed < 10 + 90
+    finally:
+        _stop(sched, worker)

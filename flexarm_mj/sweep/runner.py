@@ -522,7 +522,7 @@ def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress,
         npz_dir = str(out / "npz") if spec.npz else None
         sizes = batch_plan(len(todo), n_workers, point_s, spec.batch)
         tc = time.perf_counter()
-        failed = _compute(client, out, todo, sizes, npz_dir, progress, timing)
+        failed = _compute(client, out, todo, sizes, npz_dir, progress, timing, timeout)
         compute_s = time.perf_counter() - tc
     finally:
         _close(client, cluster)
@@ -596,7 +596,7 @@ def _close(client, cluster) -> None:
                 cluster.close()
 
 
-def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict) -> int:
+def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict, timeout: float | None = None) -> int:
     """Submit ``todo`` as tasks of ``sizes`` points; store the finished tasks as chunks; return the failed count.
 
     The tasks that finish while a chunk is being written are stored together in the next chunk
@@ -623,7 +623,7 @@ def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict) -> int:
     done = failed = 0
     # results gathered by the client's event loop as the tasks finish (not one blocking fetch each)
     finished = as_completed(list(futures), loop=client.loop, with_results=True, raise_errors=False)
-    for group in finished.batches():
+    for group in _groups(finished, client, futures, timeout):
         rows, first = [], None
         for fut, res in group:
             batch, submitted = futures.pop(fut)
@@ -651,6 +651,35 @@ def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict) -> int:
         timing["progress_s"] += time.perf_counter() - tp
     timing["driver_cpu_s"] = time.process_time() - cpu0
     return failed
+
+
+def _groups(finished, client, futures: dict, timeout: float | None):
+    """The finished tasks in groups, as ``as_completed.batches`` gives them, but bounded when the
+    client has lost its scheduler: after ``timeout`` [s] without a connection (``client.status``
+    not ``running``) the tasks not finished are given as lost (a ``CancelledError``), so the sweep
+    ends with them counted (exit 3, ``--resume``) instead of waiting on a scheduler that is gone.
+    """
+    from concurrent.futures import CancelledError
+
+    gone_since = None
+    while not finished.is_empty():
+        if finished.has_ready():
+            yield finished.next_batch(block=False)
+            continue
+        with finished.thread_condition:
+            finished.thread_condition.wait(timeout=0.1)
+        if timeout is None or client.status == "running":
+            gone_since = None
+            continue
+        gone_since = gone_since or time.monotonic()
+        if time.monotonic() - gone_since >= timeout:
+            ready = finished.next_batch(block=False)
+            done = {f for f, _ in ready}
+            lost = [(f, CancelledError(f"scheduler-connection-lost (no scheduler for {timeout:g} s)"))
+                    for f in futures if f not in done]
+            finished.clear()
+            yield ready + lost
+            return
 
 
 def _counts(out: Path) -> dict:
