@@ -51,7 +51,7 @@ L2 = [0.04, 0.05, 0.06]
 M2 = [0.8, 1.0]
 """
 CASES: list = []
-TIMEOUT = os.environ.get("FAULT_PROBE_TIMEOUT", "60")    # the sweeps' --timeout in the scheduler-kill case
+TIMEOUT = os.environ.get("FAULT_PROBE_TIMEOUT", "10")    # the sweeps' --timeout in the scheduler-kill case
 
 
 def case(cause: str, expected: str, dask: bool = False):
