@@ -86,7 +86,8 @@ def _main(argv) -> int:
     ap.add_argument("--resume", action="store_true", help="continue the sweep in --out: compute only "
                     "the points not stored yet")
     ap.add_argument("--timeout", type=_timeout, default=10.0, help="seconds to wait for --scheduler, for a first "
-                    "worker, and for every worker to answer before the warm-up (default 10; at most 3600)")
+                    "worker, for every worker to answer before the warm-up, and for a lost scheduler (then the "
+                    "unfinished points are lost: exit 3) (default 10; at most 3600)")
     ap.add_argument("--metric", action="append", default=None, help="metric column for the figures "
                     "(repeatable; default e3)")
     ap.add_argument("--no-figures", action="store_true", help="write the table only")

@@ -292,7 +292,8 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
         Seconds to wait for ``scheduler`` to answer, and then for a first worker to register with
         it (a scheduler without workers is a :class:`ParameterError` after that long), and then for
         every registered worker to answer a call that does no work (a suspended worker is a
-        :class:`ParameterError` after that long).
+        :class:`ParameterError` after that long). A scheduler lost while the tasks run and not back
+        within ``timeout`` leaves the unfinished points lost (:class:`IncompleteSweep`).
     progress : bool or callable
         True: a progress line on stderr; a callable gets ``(done, failed, total)`` after each batch.
     log : file, optional
