@@ -40,7 +40,9 @@ def _refuse_unknown(eng_opts: dict, controller, engine: str) -> None:
     internal argument; the message names it and what this call accepts. An option another path
     accepts is left to :func:`flexarm_mj.engines.plan`, which says where it applies.
     """
-    unknown = sorted(k for k in eng_opts if k not in engines.engine_options(engine))
+    from flexarm_mj.engines.base import RENAMED       # a renamed option gets its own message (plan)
+
+    unknown = sorted(k for k in eng_opts if k not in engines.engine_options(engine) and k not in RENAMED)
     if not unknown:
         return
     paths = engines.option_paths()          # loads every plant: only on this error path

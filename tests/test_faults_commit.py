@@ -299,7 +299,7 @@ def _stand_in(monkeypatch, n_workers, rows):
     from flexarm_mj.sweep.keys import METRICS
     from flexarm_mj.sweep.table import write_chunk
 
-    def compute(client, out, todo, sizes, npz_dir, progress, timing):
+    def compute(client, out, todo, sizes, npz_dir, progress, timing, timeout=None):
         for p, r in zip(todo, rows):
             write_chunk(out, [{"key": p.key, **{m: 0.5 for m in METRICS}, **r}], p.key)
         return sum(r["status"] != "ok" for r in rows)
