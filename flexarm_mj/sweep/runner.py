@@ -290,7 +290,10 @@ def run(spec, out, workers: int | None = None, scheduler: str | None = None, res
         (each named on the log). Without it, an ``out`` that already holds a sweep is refused.
     timeout : float
         Seconds to wait for ``scheduler`` to answer, and then for a first worker to register with
-        it (a scheduler without workers is a :class:`ParameterError` after that long).
+        it (a scheduler without workers is a :class:`ParameterError` after that long), and then for
+        every registered worker to answer a call that does no work (a suspended worker is a
+        :class:`ParameterError` after that long). A scheduler lost while the tasks run and not back
+        within ``timeout`` leaves the unfinished points lost (:class:`IncompleteSweep`).
     progress : bool or callable
         True: a progress line on stderr; a callable gets ``(done, failed, total)`` after each batch.
     log : file, optional
@@ -388,6 +391,33 @@ def _start(workers, scheduler, timeout, say):
             say(f"dask: a worker was lost while the cluster started ({type(exc).__name__}); starting again")
 
 
+def _answering(client, n_workers: int, timeout: float) -> None:
+    """Every registered worker answers a call that does no work within ``timeout`` [s] (the
+    ``--timeout``), else :class:`ParameterError` (exit 2, nothing computed).
+
+    A worker that registered and then stopped answering (a suspended process, a frozen host) would
+    otherwise hold the warm-up, whose own length (imports and a point) has no bound to state.
+    The call runs in a daemon thread: a call that never returns is left behind, not waited for.
+    """
+    import threading
+
+    box: dict = {}
+
+    def call():
+        try:
+            box["answers"] = client.run(os.getpid, on_error="return")
+        except Exception as exc:  # noqa: BLE001 - reported by the warm-up, which says what it is
+            box["error"] = exc
+
+    th = threading.Thread(target=call, name="flexarm-dask-ping", daemon=True)
+    th.start()
+    th.join(timeout)
+    if th.is_alive():
+        raise ParameterError(f"the Dask workers of {client.scheduler.address} did not all answer within {timeout:g} s "
+                             f"(the --timeout; {n_workers} registered): a worker is suspended or unreachable; "
+                             "nothing was computed")
+
+
 def _warm(client, spec, todo, n_workers, say) -> list:
     """The warm-up on every worker, again on the workers there are when one was lost in it."""
     probes = _probes(todo)
@@ -475,6 +505,8 @@ def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress,
                                      f"{timeout:g} s, the --timeout): start one with 'dask worker "
                                      f"{client.scheduler.address}'; nothing was computed") from None
             n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+        if todo:
+            _answering(client, n_workers, timeout)
         dashboard = dashboard_link(client)
         say(f"dask: {client.scheduler.address}, {n_workers} worker(s); dashboard: "
             + (dashboard or "unavailable (install bokeh to enable it: pip install 'flexarm_mj[dashboard]')"))
@@ -491,7 +523,7 @@ def _run(spec, out, points, todo, reused, workers, scheduler, timeout, progress,
         npz_dir = str(out / "npz") if spec.npz else None
         sizes = batch_plan(len(todo), n_workers, point_s, spec.batch)
         tc = time.perf_counter()
-        failed = _compute(client, out, todo, sizes, npz_dir, progress, timing)
+        failed = _compute(client, out, todo, sizes, npz_dir, progress, timing, timeout)
         compute_s = time.perf_counter() - tc
     finally:
         _close(client, cluster)
@@ -565,7 +597,7 @@ def _close(client, cluster) -> None:
                 cluster.close()
 
 
-def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict) -> int:
+def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict, timeout: float | None = None) -> int:
     """Submit ``todo`` as tasks of ``sizes`` points; store the finished tasks as chunks; return the failed count.
 
     The tasks that finish while a chunk is being written are stored together in the next chunk
@@ -592,7 +624,7 @@ def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict) -> int:
     done = failed = 0
     # results gathered by the client's event loop as the tasks finish (not one blocking fetch each)
     finished = as_completed(list(futures), loop=client.loop, with_results=True, raise_errors=False)
-    for group in finished.batches():
+    for group in _groups(finished, client, futures, timeout):
         rows, first = [], None
         for fut, res in group:
             batch, submitted = futures.pop(fut)
@@ -620,6 +652,35 @@ def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict) -> int:
         timing["progress_s"] += time.perf_counter() - tp
     timing["driver_cpu_s"] = time.process_time() - cpu0
     return failed
+
+
+def _groups(finished, client, futures: dict, timeout: float | None):
+    """The finished tasks in groups, as ``as_completed.batches`` gives them, but bounded when the
+    client has lost its scheduler: after ``timeout`` [s] without a connection (``client.status``
+    not ``running``) the tasks not finished are given as lost (a ``CancelledError``), so the sweep
+    ends with them counted (exit 3, ``--resume``) instead of waiting on a scheduler that is gone.
+    """
+    from concurrent.futures import CancelledError
+
+    gone_since = None
+    while not finished.is_empty():
+        if finished.has_ready():
+            yield finished.next_batch(block=False)
+            continue
+        with finished.thread_condition:
+            finished.thread_condition.wait(timeout=0.1)
+        if timeout is None or client.status == "running":
+            gone_since = None
+            continue
+        gone_since = gone_since or time.monotonic()
+        if time.monotonic() - gone_since >= timeout:
+            ready = finished.next_batch(block=False)
+            done = {f for f, _ in ready}
+            lost = [(f, CancelledError(f"scheduler-connection-lost (no scheduler for {timeout:g} s)"))
+                    for f in futures if f not in done]
+            finished.clear()
+            yield ready + lost
+            return
 
 
 def _counts(out: Path) -> dict:
