@@ -20,6 +20,8 @@ RUN_FLAGS = ("--L2", "--M2", "--controller", "--current-limit", "--debug", "--de
              "--encoder-counts", "--engine", "--help", "--i-max", "--ideal-current-loop", "--method", "--model",
              "--noise", "--out", "--params", "--quiet", "--rate", "--render", "--rerun", "--rerun-spawn", "--seed",
              "--start-time", "--structure", "--v-max", "--variant", "--velocity-cutoff", "--voltage-profile", "-h")
+#: Hand-written flags added beside the generated ones (the exported C in the loop, a design made elsewhere).
+ADDED_FLAGS = ("--loop", "--design-params")
 
 
 def _flags(ap) -> dict:
@@ -38,7 +40,8 @@ def test_every_declared_law_option_has_its_flag_and_the_old_flags_stay():
                 continue
             assert flag in flags, (name, key)
             assert opt.doc in flags[flag].help and repr(opt.default) in flags[flag].help
-    generated = {f for f in flags if f not in RUN_FLAGS}
+    assert set(ADDED_FLAGS) <= set(flags)
+    generated = {f for f in flags if f not in RUN_FLAGS + ADDED_FLAGS}
     assert generated == {"--feedforward", "--integral-sign", "--margin"}
 
 
