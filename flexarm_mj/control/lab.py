@@ -195,13 +195,15 @@ def design_observer(params: ArmParams, plan: Plan, drive: DriveParams, sensors: 
     targets of :data:`~flexarm_mj.control.targets.LAB_TARGETS` on the nominal model at the design
     pose and at :data:`CHECK_POSES`, and at the corners of the ±20 % box on ks, bs, M2, ka, bv;
     the drive budget of :func:`design_lab`; an internal model of the plan's reference period when it
-    has one (:func:`~flexarm_mj.control.lab_observer.harmonics_of`). Arguments as :func:`design_lab`."""
+    has one (:func:`~flexarm_mj.control.lab_observer.harmonics_of`); the chatter target preferred
+    (``chatter="prefer"``: met on case 2, not reachable with the margins on case 1). Arguments as
+    :func:`design_lab`."""
     from flexarm_mj.control.lab_observer import harmonics_of, search
 
     h = 1.0 / rate
     budget = _budget(plan, drive, h, margin, horizon)
     return search(params, Q0, h, drive, delay, sensors, budget, poses=CHECK_POSES[:-1],
-                  harmonics=harmonics_of(plan.reference))
+                  harmonics=harmonics_of(plan.reference), chatter="prefer")
 
 
 def design_lab(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Sensors, rate: float,

@@ -479,6 +479,8 @@ class ObserverDesign:
     i_max: float
     V_max: float
     limited_by: str
+    #: Whether the predicted chatter is within the target (None: the search did not ask).
+    chatter_met: bool | None = None
 
     def margins(self) -> dict:
         """Free fraction of each drive limit per motor: 1 − bound/limit (as ``LabDesign.margins``)."""
@@ -487,6 +489,7 @@ class ObserverDesign:
 
     def summary(self) -> dict:
         return {"structure": "integral", "w": self.w, "rho": self.rho, "limited_by": self.limited_by,
+                "chatter_met": self.chatter_met,
                 "margin_required": self.margin, "worst": dict(self.worst), "chatter_rms_V": self.chatter.tolist(),
                 "planned_current_A": self.planned_current.tolist(), "planned_voltage_V": self.planned_voltage.tolist(),
                 "feedback_bound_A": self.feedback_bound.tolist(), "current_bound_A": self.current_bound.tolist(),
@@ -512,17 +515,19 @@ def _worst_of(ms: list) -> dict:
 
 def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budget, targets: LoopTargets = LAB_TARGETS,
            poses=(), box=BOX, fraction=BOX_FRACTION, w_grid=W_GRID, rho_grid=RHO_GRID,
-           chatter: bool = False, harmonics=()) -> ObserverDesign:
+           chatter=False, harmonics=()) -> ObserverDesign:
     """The design search of the module docstring.
 
     ``poses``: further (θ1, θ2) at which the nominal loop must meet the targets (the design pose is
     (π/3, π/2)); ``box``, ``fraction``: the uncertainty box whose corners must meet them.
     ``harmonics``: angular frequencies [rad/s] of the controller's :func:`internal_model` beside the
     integrals (:func:`harmonics_of` a reference).
-    ``chatter``: also require the predicted RMS voltage step (:func:`chatter_rms`) within
-    ``targets.chatter_rms_volts``. Off by default: on case 2 no point of the grid meets it together
-    with the phase margin at the box's corners (docs/lab_integral.md has the trade-off); the design
-    reports its predicted value (``chatter_rms_V``).
+    ``chatter``: the predicted RMS voltage step (:func:`chatter_rms`) against
+    ``targets.chatter_rms_volts``: False ignores it (the design reports its value, ``chatter_rms_V``),
+    True requires it, "prefer" takes the largest point meeting it and every other target, or, when no
+    point of the grid does, the point the search takes with False (case 1: the encoders' quantisation
+    alone takes more than the target at every point that meets the margins; docs/lab_integral.md has
+    the trade-off). ``chatter_met`` in the design says which.
 
     Raises
     ------
@@ -540,6 +545,9 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
     plants = [PlantResponse(*M, period) for M in models]
     cap_i, cap_v = budget.caps
     best = None                       # (checks passed, −number of misses, first miss)
+    fallback = None                   # chatter="prefer": the first point meeting every other target
+    if chatter not in (False, True, "prefer"):
+        raise ParameterError(f"chatter must be False, True or 'prefer', got {chatter!r}")
     limited = "w_max"
     # the LQR gain depends on w only and the Kalman gain on ρ only: each DARE solved once
     gains = {}
@@ -574,7 +582,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 passed = 1
                 m0 = fast_margins(A, B, C, ctl, period, plant=plants[0])
                 miss = shortfalls(m0, targets)
-            if not miss and chatter and budget.step_volts:
+            if not miss and (chatter is True or (chatter == "prefer" and fallback)) and budget.step_volts:
                 chat = float(np.max(budget.step_volts * chatter_rms(A, B, C, ctl, meas_var)))
                 if chat > targets.chatter_rms_volts:
                     miss = [("chatter_rms_volts", chat, targets.chatter_rms_volts)]
@@ -592,14 +600,21 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 miss = shortfalls(m0, targets)
             if not miss:
                 chat = budget.step_volts * chatter_rms(A, B, C, ctl, meas_var)
-                return ObserverDesign(ctl, K, float(w), float(rho), m0, _worst_of(ms), chat, fb, i_b, v_b,
-                                      budget.planned_current, budget.planned_voltage, budget.margin, budget.i_max,
-                                      budget.V_max, limited)
+                met = bool(np.max(chat) <= targets.chatter_rms_volts) if chatter else None
+                design = ObserverDesign(ctl, K, float(w), float(rho), m0, _worst_of(ms), chat, fb, i_b, v_b,
+                                        budget.planned_current, budget.planned_voltage, budget.margin, budget.i_max,
+                                        budget.V_max, limited, met)
+                if chatter != "prefer" or met or not budget.step_volts:
+                    return design
+                fallback = fallback or design
+                miss = [("chatter_rms_volts", float(np.max(chat)), targets.chatter_rms_volts)]
             key = (passed, -len(miss))
             if best is None or key > best[0]:
                 best = (key, miss[0], w, rho)
             w_miss = w_miss or miss[0][0]
         limited = w_miss                       # what the next smaller w must improve on
+    if fallback is not None:
+        return fallback
     (name, value, tgt), w, rho = best[1], best[2], best[3]
     if name == "stability":
         raise ParameterError(f"no lab design meets the loop targets on every checked model: the point that passed "
