@@ -142,8 +142,9 @@ def test_symbolic_sensors_are_the_sensor_run():
 @pytest.mark.slow
 @pytest.mark.parametrize("engine", ["analytic", "mujoco"])
 def test_compiled_20s_lab_run_has_the_python_loops_figures_within_one_count(engine):
-    """max |e1|, |e3| over [15, 20] within one count of the Python loop, peak |i| and |V| as close as
-    a count in the readings makes them, every sample inside i_max and V_max.
+    """max |e1|, |e3| over [15, 20] within one count of the Python loop, peak |i| within 1 % and peak
+    |V| within what one count on each encoder makes of a sample's voltage (4.9 V on case 2: the law's
+    gain on the readings times L ωc + R), every sample inside i_max and V_max.
 
     The two loops compute the same law: until the first sample where a reading differs (a state a
     fraction of 1e-5 count from a count boundary, the two integrations' difference), their states
@@ -161,7 +162,16 @@ def test_compiled_20s_lab_run_has_the_python_loops_figures_within_one_count(engi
     assert np.abs(a.x[:first, POS] - b.x[:first, POS]).max() <= 1e-3 * Q
     ia, ib = np.abs(a.current).max(), np.abs(b.current).max()
     va, vb = np.abs(a.voltage).max(), np.abs(b.voltage).max()
-    assert abs(ia - ib) <= 0.01 * ia and abs(va - vb) <= 0.01 * va
+    # what one count on each encoder makes of a sample's command (Dc on the readings) and of its
+    # voltage through the current loop (L ωc + R per ampere of command step)
+    from flexarm_mj.control import make_controller
+    from flexarm_mj.model.cases import get_case
+
+    case = get_case("case2")
+    law = make_controller("lab", case.default_params(), reference=case.reference)
+    di = float(np.max(np.abs(law.lab_design.controller.Dc[:, list(POS)]).sum(axis=1))) * law.sensors.quantum
+    dv = (law.drive.step_volts + law.drive.R) * di
+    assert abs(ia - ib) <= 0.01 * ia and abs(va - vb) <= dv, (ia, ib, va, vb, dv)
     assert ib <= b.info["i_max"] and vb <= b.info["V_max"]
     assert max(b.info["v_end_max"]) <= b.info["V_max"]
 
