@@ -592,8 +592,8 @@ def test_cause5_8_a_signal_during_the_compile_is_its_exit_code_and_leaves_nothin
 
     out = tmp_path / "id"
     tmp, env = _private_tmp(tmp_path)
-    p = popen(["-m", "flexarm_mj", "identify", str(long_log), "--free", "ks,bs,ka", "--out", str(out)], tmp_path,
-              start_new_session=True, env=env)
+    p = popen(["-m", "flexarm_mj", "identify", str(long_log), "--free", "ks,bs,ka", "--out", str(out), "--quiet"],
+              tmp_path, start_new_session=True, env=env)      # --quiet: the interrupt's line is the only one
     t0, compiler = time.monotonic(), None
     while p.poll() is None and time.monotonic() - t0 < 300 and compiler is None:
         for k in _descendants(p.pid):

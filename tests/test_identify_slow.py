@@ -83,7 +83,9 @@ def test_intervals_honest_with_quantisation_alone(trials_quantisation_only):
 def test_J_flagged_not_identifiable_on_a_case1_log(tmp_path):
     base = fm.ArmParams()
     truth = base.replace(ks=base.ks * 1.1, bs=base.bs * 0.9, J=base.J * 1.2)
-    r = fm.simulate("case1", "lab", engine="mujoco", params=truth, duration=LOG_S, noise=1.0, seed=5, design_params=base)
+    # the static lab law: case 1 with encoder noise has no integral design (docs/lab_integral.md)
+    r = fm.simulate("case1", "lab", engine="mujoco", params=truth, duration=LOG_S, noise=1.0, seed=5, design_params=base,
+                    structure="static")
     res = fm.identify(fm.write_log(r, tmp_path / "case1.npz"), ("ks", "bs", "ka", "J"), base)
     assert not res.identifiable["J"] and res.reasons["J"]
     # J drifts to its bound (the cost still falls as J → 0: 150 iterations reach J/J_true = 4e-4), so
