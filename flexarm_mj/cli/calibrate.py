@@ -28,7 +28,8 @@ if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli.b
 import sys
 
 from flexarm_mj.cli.boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
-from flexarm_mj.cli.flags import integer, nonnegative_float, positive_float
+from flexarm_mj.cli.flags import integer
+from flexarm_mj.cli.identify import add_fit_flags
 from flexarm_mj.errors import EXIT_CODES, CliError
 
 __all__ = ["main", "build_parser", "OUTPUTS"]
@@ -46,10 +47,7 @@ def build_parser() -> OneLineParser:
                                    "check its margins over the 95 % box and its yield over the uncertainty.")
     ap.add_argument("log", metavar="LOG", help="the lab log (.csv or .npz; docs/identification.md)")
     ap.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    ap.add_argument("--free", default="ks,bs,ka,bv,M2", metavar="NAMES",
-                    help="parameters to identify, comma-separated (default ks,bs,ka,bv,M2)")
-    ap.add_argument("--params", metavar="FILE.toml",
-                    help="known parameters and starting point (default the log header's, else Table 1)")
+    add_fit_flags(ap)
     ap.add_argument("--case", choices=("case1", "case2"), help="the case designed for (default the log header's)")
     ap.add_argument("--structure", choices=("integral", "static"), default="integral",
                     help="the lab law designed (default integral)")
@@ -60,11 +58,6 @@ def build_parser() -> OneLineParser:
     ap.add_argument("--require", metavar="K=V,...",
                     help="requirements of the yield: e1_max, e3_max [rad], yield (default "
                          + ",".join(f"{k}={v:g}" for k, v in DEFAULT_REQUIREMENTS.items()) + ")")
-    ap.add_argument("--window", type=positive_float("--window"), metavar="S", help="identification window [s]")
-    ap.add_argument("--delay", type=integer("--delay"), metavar="N", help="computation delay replayed [samples]")
-    ap.add_argument("--drive", choices=("lag", "pi"), help="drive model of the replay (default the log header's)")
-    ap.add_argument("--sigma", type=nonnegative_float("--sigma"), metavar="COUNTS",
-                    help="encoder noise σ of the adequacy test and the design (default the log header's, else estimated)")
     ap.add_argument("--quiet", action="store_true", help="print nothing on success")
     return ap
 

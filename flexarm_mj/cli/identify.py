@@ -39,30 +39,37 @@ __all__ = ["main", "build_parser", "OUTPUTS"]
 OUTPUTS = ("identified.toml", "report.md", "fit.png", "identification.json")
 
 
+def add_fit_flags(ap) -> None:
+    """The fit's flags, shared by ``identify`` and ``calibrate``: --free, --params, --window, --delay,
+    --drive, --sigma."""
+    ap.add_argument("--free", default="ks,bs,ka,bv,M2", metavar="NAMES",
+                    help="parameters to identify, comma-separated (default ks,bs,ka,bv,M2)")
+    ap.add_argument("--params", metavar="FILE.toml",
+                    help="known parameters and starting point (name = value; variant = ...; default the log "
+                         "header's, else Table 1)")
+    ap.add_argument("--window", type=positive_float("--window"), metavar="S", help="window length [s] (default 0.5)")
+    ap.add_argument("--delay", type=integer("--delay"), metavar="N",
+                    help="computation delay [samples] replayed (default the log header's delay_samples, else 0)")
+    ap.add_argument("--drive", choices=("lag", "pi"),
+                    help="drive model of the replay: the first-order current loop (lag) or a PI loop with back-EMF "
+                         "(pi); default the log header's drive, else lag")
+    ap.add_argument("--sigma", type=nonnegative_float("--sigma"), metavar="COUNTS",
+                    help="encoder noise σ of the adequacy test (and of calibrate's design; default the log "
+                         "header's noise_counts, else estimated)")
+
+
 def build_parser() -> OneLineParser:
     ap = OneLineParser(prog="python -m flexarm_mj identify",
                        description="Identify the arm's parameters from a lab log (or record a log with --record).")
     ap.add_argument("log", nargs="?", metavar="LOG", help="the lab log (.csv or .npz; docs/identification.md)")
     ap.add_argument("--out", required=True, metavar="DIR|FILE",
                     help="output folder (identify) or log file .csv/.npz (--record)")
-    ap.add_argument("--free", default="ks,bs,ka,bv,M2", metavar="NAMES",
-                    help="parameters to identify, comma-separated (default ks,bs,ka,bv,M2)")
-    ap.add_argument("--params", metavar="FILE.toml",
-                    help="known parameters and starting point (name = value; variant = ...; default Table 1)")
-    ap.add_argument("--window", type=positive_float("--window"), metavar="S", help="window length [s] (default 0.5)")
+    add_fit_flags(ap)
     ap.add_argument("--counts", type=integer("--counts"), metavar="N",
                     help="the encoder resolution expected [counts per revolution]; a log of another is refused")
-    ap.add_argument("--delay", type=integer("--delay"), metavar="N",
-                    help="computation delay [samples] replayed (default the log header's delay_samples, else 0)")
-    ap.add_argument("--drive", choices=("lag", "pi"),
-                    help="drive model of the replay: the first-order current loop (lag) or a PI loop with back-EMF "
-                         "(pi); default the log header's drive, else lag")
     ap.add_argument("--coulomb", metavar="FC1,FC2",
                     help="Coulomb friction on the link joints in the replay [N m]: known, or the start of a freed "
                          "fc1/fc2 (default 0,0: none)")
-    ap.add_argument("--sigma", type=nonnegative_float("--sigma"), metavar="COUNTS",
-                    help="encoder noise σ of the adequacy test (default the log header's noise_counts, else "
-                         "estimated)")
     g = ap.add_argument_group("recording (--record)")
     g.add_argument("--record", choices=("case1", "case2"), help="record a log of this case instead of identifying")
     g.add_argument("--engine", choices=("mujoco", "analytic"), help="the plant's engine (default mujoco)")

@@ -264,6 +264,22 @@ class SampleInputs:
 
 
 # -- the analytic plant ----------------------------------------------------------------------------------
+
+def _hold(st: Structure, x, i0, jump, F, p, h, lm, Winv):
+    """The arm over one hold on symbols: ``st.every`` output steps of ``st.substeps`` ROS2 steps each,
+    the current i0 (+ the lag's ``jump`` scaled by ``lm`` per substep), with the iteration matrix Winv.
+    Returns (x at the hold's end, the states at each output step's start)."""
+    import casadi as ca
+
+    col = []
+    for b in range(st.every):
+        col.append(x)
+        for s in range(st.substeps):
+            u = i0 + jump * lm[b * st.substeps + s] if st.lag else i0
+            x = ros2_update(x, lambda y, u=u: F(y, u, p), h, lambda v, W=Winv: ca.mtimes(W, v))
+    return x, col
+
+
 @lru_cache(maxsize=64)
 def _chunk(st: Structure, model, n: int):
     """The SX function of ``n`` samples on the analytic arm: (x ++ acc, W (N_IN, n), c) →
@@ -288,12 +304,7 @@ def _chunk(st: Structure, model, n: int):
         acc, i0, jump, xhat, i_law = sample_terms(st, x, acc, W[:, j], c, ca)
         if Winv is None:        # the Python loop's apply(): (I − γhJ)⁻¹ at the chunk's first sample
             Winv = ca.solve(ca.SX.eye(8) - gh * Jf(x, i0, p), ca.SX.eye(8))
-        col = []
-        for b in range(st.every):
-            col.append(x)
-            for s in range(st.substeps):
-                u = i0 + jump * lm[b * st.substeps + s] if st.lag else i0
-                x = ros2_update(x, lambda y, u=u: F(y, u, p), h, lambda v, W=Winv: ca.mtimes(W, v))
+        x, col = _hold(st, x, i0, jump, F, p, h, lm, Winv)
         Y.append(ca.vertcat(*col, xhat, i0, jump, i_law))
     return ca.Function(f"lab_chunk{n}", [s0, W, c], [ca.vertcat(x, acc), ca.horzcat(*Y)])
 
@@ -381,12 +392,7 @@ def _c_sample(st: Structure, model, refresh: bool):
     x, acc = s0[:8], s0[8:]
     acc, i0, jump, xhat, i_law = sample_terms(st, x, acc, w, c, ca, i_cmd=icmd)
     Winv = ca.solve(ca.SX.eye(8) - gh * Jf(x, i0, p), ca.SX.eye(8)) if refresh else ca.reshape(wi, 8, 8)
-    col = []
-    for b in range(st.every):
-        col.append(x)
-        for s in range(st.substeps):
-            u = i0 + jump * lm[b * st.substeps + s] if st.lag else i0
-            x = ros2_update(x, lambda y, u=u: F(y, u, p), h, lambda v, W=Winv: ca.mtimes(W, v))
+    x, col = _hold(st, x, i0, jump, F, p, h, lm, Winv)
     return ca.Function("lab_c_sample", [s0, w, c, icmd, wi],
                        [ca.vertcat(x, acc), ca.vertcat(*col, xhat, i0, jump, i_law), ca.reshape(Winv, 64, 1)])
 
