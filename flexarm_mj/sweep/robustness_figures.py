@@ -48,10 +48,21 @@ def _panels(table: dict, spec):
     return out, int(ok.sum()), int(ok.size)
 
 
+#: Characters of a title line of the robustness figures (their width at the title's font size).
+TITLE_WIDTH = 120
+
+
 def _title(spec, n_ok: int, n: int) -> str:
     d = describe(spec)
+    lines = ["drawn:"]
+    for draw in d["draws"]:                   # the draws on as many lines as the figure's width needs
+        if len(lines[-1]) + len(draw) > TITLE_WIDTH and lines[-1] != "drawn:":
+            lines[-1] += ";"
+            lines.append(draw)
+        else:
+            lines[-1] += (" " if lines[-1] == "drawn:" else "; ") + draw
     return (f"{spec.case}, {spec.controller}, {spec.engine}: {n} runs ({d['runs']}), {n_ok} ok; window "
-            f"{spec.window[0]:g}–{spec.window[1]:g} s\ndrawn: {'; '.join(d['draws'])}\n{d['noise']}; {d['design']}")
+            f"{spec.window[0]:g}–{spec.window[1]:g} s\n" + "\n".join(lines) + f"\n{d['noise']}; {d['design']}")
 
 
 def _near(v, x) -> bool:
@@ -128,7 +139,7 @@ def _figure(table: dict, spec, path, kind: str) -> Path:
         ax.xaxis.set_major_locator(MaxNLocator(5))   # at most 5 labels: long µrad labels do not collide
         note = _marks(ax, v, r, lim, unit)
         if kind != "hist" and y is not None and y < 1:
-            note += f"; grey: required yield {y:.3g}"
+            note += f"\ngrey: required yield {y:.3g}"
         ax.set_title(f"{col}: median {np.median(v):.3g}, max {v.max():.3g} {unit}{note}", fontsize=8)
     fig.suptitle(("Histograms" if kind == "hist" else "Empirical CDFs") + " — " + _title(spec, n_ok, n),
                  fontsize=9)
