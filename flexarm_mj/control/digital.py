@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from flexarm_mj.names import POS, VEL
 from flexarm_mj.hardware.drive import DriveParams, Hold, plain
 from flexarm_mj.hardware.sensors import Sensors
 
-__all__ = ["DigitalLoop", "SampledRun", "is_sampled", "check_rate", "Schedule", "schedule", "loop_matrix",
+__all__ = ["DigitalLoop", "SampleForm", "SampledRun", "is_sampled", "check_rate", "Schedule", "schedule", "loop_matrix",
            "noise_gain", "impulse_sum"]
 
 
@@ -43,6 +44,56 @@ def check_rate(rate) -> float:
     if problem:
         raise ParameterError(problem)
     return float(rate)
+
+
+@dataclass(frozen=True)
+class SampleForm:
+    """A sampled law's command at one sample as a formula: what a compiled loop composes.
+
+    A sampled law that can run compiled (``loop="compiled"`` / ``loop="c"``,
+    :mod:`flexarm_mj.engines.compiled_loop`, the exported C of :mod:`flexarm_mj.export`) returns one
+    from ``law.sample_form()`` (:meth:`DigitalLoop.sample_form`); the loop knows nothing else of the law.
+    The contract:
+
+    1. ``formula(form, k, xs, uff, xhat, z, ns) -> (i_law, z_next)``: the command (2,) [A] computed
+       at sample k and the law's own state after it, on symbols or arrays of the namespace ``ns``
+       (CasADi: ``fmin``, ``fmax``, ``mtimes``, ``reshape``, ``vertcat``). Inputs: the plan x*(t_k)
+       (8,) [rad, rad/s], the held feedforward ``uff`` (2,) [A], the estimate x̂ (8,) the loop's
+       sensors formed, the law's state ``z`` (:attr:`n_states`,). ``k`` maps each name of
+       :attr:`sizes` to its constants (a vector, matrices column-major) and holds the loop's own
+       constants too (``k["i_max"]`` [A], the drive's limit).
+    2. It must be the formula of the law's ``command`` (its Python loop): the two loops are then the
+       same law; a law that cannot say so returns a str (why it has none) instead of a form.
+    3. :attr:`gains` holds the constants' values (name → array, in :attr:`sizes`' order and lengths).
+       They are *inputs* of a compiled function: equality and hash (a compiled function's cache key)
+       are ``kind``, ``n_states``, ``sizes`` and ``formula``, never the numbers, so a new design or a
+       Monte-Carlo draw costs no new function.
+    4. The computation delay is the loop's (``law.delay``): the loop holds the form's command one
+       sample. The plan comes from ``law.sample_inputs(k0, n)`` -> x* (n, 8), uff (n, 2), the values
+       the law's ``command`` uses at samples k0 … k0 + n − 1.
+    """
+
+    kind: str
+    n_states: int
+    sizes: tuple[tuple[str, int], ...]
+    formula: Callable
+    gains: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def terms(self, k: dict, xs, uff, xhat, z, ns):
+        """(i_law, z_next) of one sample (item 1)."""
+        return self.formula(self, k, xs, uff, xhat, z, ns)
+
+    def vectors(self) -> dict[str, np.ndarray]:
+        """Each gain as a vector (matrices column-major), checked against its declared length."""
+        out = {}
+        for name, n in self.sizes:
+            if name not in self.gains:
+                raise ParameterError(f"sample form {self.kind!r}: no value for its gain {name!r}")
+            v = np.asarray(self.gains[name], float).reshape(-1, order="F")
+            if v.size != n:
+                raise ParameterError(f"sample form {self.kind!r}: gain {name!r} has {v.size} values, declared {n}")
+            out[name] = v
+        return out
 
 
 @dataclass
@@ -80,6 +131,12 @@ class DigitalLoop:
     def period(self) -> float:
         """Sample period 1/rate [s]."""
         return 1.0 / self.rate
+
+    def sample_form(self) -> SampleForm | str:
+        """The law's one-sample formula (:class:`SampleForm`), or why it has none (a str): a law in
+        this loop is a Python ``ControlLaw`` with its own states, so it has none (the Python loop runs it)."""
+        return (f"controller {self.name!r} ({type(self).__name__}) has no one-sample form "
+                f"(sample_form, flexarm_mj.control.digital.SampleForm)")
 
     def setup(self) -> dict:
         """The loop's settings for ``SimResult.info``."""

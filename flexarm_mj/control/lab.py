@@ -44,7 +44,7 @@ from flexarm_mj.hardware.drive import DriveParams
 from flexarm_mj.hardware.sensors import Sensors
 from flexarm_mj.names import POS
 from flexarm_mj.model.params import ArmParams
-from flexarm_mj.control.digital import DigitalLoop
+from flexarm_mj.control.digital import DigitalLoop, SampleForm
 from flexarm_mj.control.flat import FlatTracking
 from flexarm_mj.control.lab_search import Budget, LabDesign, LoopModel, search_weight
 
@@ -264,6 +264,11 @@ class _NumpyOps:
     fmin = staticmethod(np.minimum)
     fmax = staticmethod(np.maximum)
 
+    @staticmethod
+    def reshape(v, rows, cols):
+        """CasADi's reshape: column-major."""
+        return np.reshape(v, (rows, cols), order="F")
+
 
 #: :func:`observer_form`'s operations on numpy (the Python loop).
 NUMPY_OPS = _NumpyOps()
@@ -300,6 +305,21 @@ def observer_form(Ac, Bc, Cc, Dc, Ew, i_max, xs, uff, xhat, z, ns):
     i_cmd = ns.fmin(ns.fmax(uff + nu, -i_max), i_max)
     z = ns.mtimes(Ac, z) + ns.mtimes(Bc, e) + ns.mtimes(Ew, i_cmd - uff - nu)
     return i_cmd, z
+
+
+def _static_formula(form: SampleForm, k, xs, uff, xhat, z, ns):
+    """The static structure's :class:`SampleForm` formula: :func:`command_form` with K (2, 8), or
+    (2, 10) with the delay's state."""
+    nk = dict(form.sizes)["K"] // 2
+    return command_form(nk == 10, ns.reshape(k["K"], 2, nk), xs, uff, xhat, z, ns)
+
+
+def _integral_formula(form: SampleForm, k, xs, uff, xhat, z, ns):
+    """The integral structure's :class:`SampleForm` formula: :func:`observer_form` (Kalman filter,
+    link-error integrals, anti-windup at the drive's ``i_max``)."""
+    n = form.n_states
+    return observer_form(ns.reshape(k["Ac"], n, n), ns.reshape(k["Bc"], n, 8), ns.reshape(k["Cc"], 2, n),
+                         ns.reshape(k["Dc"], 2, 8), ns.reshape(k["Ew"], n, 2), k["i_max"], xs, uff, xhat, z, ns)
 
 
 @dataclass
@@ -372,6 +392,22 @@ class LabLaw(DigitalLoop):
         out["design"] = self.lab_design.summary()
         out["structure"] = self.structure
         return out
+
+    def sample_form(self) -> SampleForm | str:
+        """The law's :class:`~flexarm_mj.control.digital.SampleForm`: :func:`observer_form` (integral
+        structure) or :func:`command_form` (static) with this design's gains; a str when a subclass
+        overrides :meth:`command`, :meth:`planned` or :meth:`start` (the form would not be its law)."""
+        for name in ("command", "planned", "start"):
+            if getattr(getattr(self, name, None), "__func__", None) is not getattr(LabLaw, name):
+                return f"the law's {name}() is not LabLaw's (overridden): its compiled form would not be the law"
+        if self.structure == "integral":
+            c = self.lab_design.controller
+            n = c.n_states
+            return SampleForm("integral", n, (("Ac", n * n), ("Bc", n * 8), ("Cc", 2 * n), ("Dc", 16), ("Ew", n * 2)),
+                              _integral_formula, {m: getattr(c, m) for m in ("Ac", "Bc", "Cc", "Dc", "Ew")})
+        nk = 10 if self.delay else 8
+        return SampleForm("static", 2 if self.delay else 0, (("K", 2 * nk),), _static_formula,
+                          {"K": self.lab_design.K})
 
     def command(self, k, t, xhat, run):
         xs, uff = self.planned(k)

@@ -5,7 +5,8 @@ What is compiled, and why this way:
 
 - **One sample is a CasADi SX function** (:func:`sample_terms`): the encoders (quantisation, the
   noise σn of this sample, the filtered difference; :func:`~flexarm_mj.hardware.sensors.measure_form`),
-  the law (:func:`~flexarm_mj.control.lab.command_form`, the one-sample delay included), the
+  the law (its one-sample formula, :class:`~flexarm_mj.control.digital.SampleForm` from
+  ``law.sample_form()``; the one-sample delay included), the
   drive (:func:`~flexarm_mj.hardware.drive.hold_form`: limits, the current loop's start) and the
   per-hold end voltage. Every number that varies between runs — the arm's parameters, the gain K,
   the drive's and sensors' constants, the current loop's exact step means — is an *input*, so a new
@@ -34,9 +35,11 @@ order of floating-point operations (and at exact rounding ties of an encoder, me
 reading one count apart at some sample is possible, so the runs agree to within about a count, not
 bit for bit; ``tests/test_compiled_loop.py`` checks the figures.
 
-What runs compiled: the ``lab`` law (:class:`~flexarm_mj.control.lab.LabLaw`) with a current-mode
-:class:`~flexarm_mj.hardware.drive.DriveParams` drive, on the analytic plant with ``scheme="ros2"``
-and on the MuJoCo plant. Other sampled laws (a paper law in a :class:`~flexarm_mj.control.digital.DigitalLoop`,
+What runs compiled: a sampled law whose ``sample_form()`` gives a
+:class:`~flexarm_mj.control.digital.SampleForm` (the loop composes it and knows nothing else of the
+law: the ``lab`` law, :class:`~flexarm_mj.control.lab.LabLaw`, gives one, and so can a user's), with a
+current-mode :class:`~flexarm_mj.hardware.drive.DriveParams` drive, on the analytic plant with
+``scheme="ros2"`` and on the MuJoCo plant. Other sampled laws (a paper law in a :class:`~flexarm_mj.control.digital.DigitalLoop`,
 the case-3 law with its voltage source, a voltage-mode drive) run the Python loop
 (:func:`compiled_unsupported` says why).
 """
@@ -49,8 +52,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from flexarm_mj.control.digital import Schedule
-from flexarm_mj.control.lab import command_form, observer_form
+from flexarm_mj.control.digital import SampleForm, Schedule
 from flexarm_mj.errors import SimulationError
 from flexarm_mj.model.forms import ARM_FIELDS, arm_vector
 from flexarm_mj.hardware.drive import DriveParams, hold_form, lag_mean
@@ -70,14 +72,12 @@ LOOP_NOTE = "compiled"
 
 
 def compiled_unsupported(law, scheme: str = "ros2") -> str:
-    """Why ``law`` has no compiled loop ("" when it has one)."""
-    from flexarm_mj.control.lab import LabLaw
-
-    if not isinstance(law, LabLaw):
-        return f"controller {law.name!r} ({type(law).__name__}) has no compiled sample form (only 'lab' on cases 1, 2)"
-    for name in ("command", "planned", "start"):     # the compiled form is these methods' formula, not an override's
-        if getattr(getattr(law, name, None), "__func__", None) is not getattr(LabLaw, name):
-            return f"the law's {name}() is not LabLaw's (overridden): its compiled form would not be the law"
+    """Why ``law`` has no compiled loop ("" when it has one): the law gives no
+    :class:`~flexarm_mj.control.digital.SampleForm` (its ``sample_form()`` says why), or the loop's
+    drive, sensors or scheme are not the compiled ones."""
+    form = law_form(law)
+    if isinstance(form, str):
+        return form
     if type(law.drive) is not DriveParams or law.drive.mode != "current":
         return "the compiled loop runs the current-mode drive only"
     if type(law.sensors) is not Sensors:
@@ -85,6 +85,14 @@ def compiled_unsupported(law, scheme: str = "ros2") -> str:
     if scheme != "ros2":
         return f"the compiled loop integrates with ros2 only, not {scheme!r}"
     return ""
+
+
+def law_form(law):
+    """``law.sample_form()`` (:class:`~flexarm_mj.control.digital.SampleForm`, or a str: why none)."""
+    get = getattr(law, "sample_form", None)
+    if get is None:
+        return f"controller {getattr(law, 'name', law)!r} ({type(law).__name__}) is not a sampled law with a one-sample form"
+    return get()
 
 
 @dataclass(frozen=True)
@@ -97,24 +105,17 @@ class Structure:
     step_limit: bool          # lag with L > 0: the bridge limits the command step
     every: int                # physics steps per sample
     substeps: int = 1         # integration steps per physics step (analytic)
-    observer: int = 0         # structure "integral": the controller's state count (0: "static")
+    form: SampleForm | None = None   # the law's one-sample formula (its numbers excluded from the key)
 
     @property
     def nz(self) -> int:
-        """The law's own state: the controller's ζ ("integral"), or the delayed deviation ("static")."""
-        if self.observer:
-            return self.observer
-        return 2 if self.delay else 0
+        """The law's own state (:attr:`SampleForm.n_states`)."""
+        return self.form.n_states
 
     @property
     def npend(self) -> int:
         """The pending command of a one-sample delay."""
         return 2 if self.delay else 0
-
-    @property
-    def nk(self) -> int:
-        """Columns of K."""
-        return 10 if self.delay else 8
 
     @property
     def n_acc(self) -> int:
@@ -124,18 +125,18 @@ class Structure:
 
     def consts(self) -> dict[str, int]:
         """Name → length of the constants vector's parts (matrices column-major)."""
-        nz = self.observer
-        law = ({"Ac": nz * nz, "Bc": nz * 8, "Cc": 2 * nz, "Dc": 16, "Ew": nz * 2} if nz else {"K": 2 * self.nk})
-        return {"p": len(ARM_FIELDS), **law, "q": 1, "alpha": 1, "gain": 1, "R": 1, "L": 1, "ke": 1,
+        return {"p": len(ARM_FIELDS), **dict(self.form.sizes), "q": 1, "alpha": 1, "gain": 1, "R": 1, "L": 1, "ke": 1,
                 "V_max": 1, "i_max": 1, "Lw": 1, "e": 1, "wc": 1, "gh": 1, "h": 1, "lm": self.every * self.substeps}
 
 
 def structure(law, every: int, substeps: int = 1) -> Structure:
     d = law.drive
     lag = d.lag_mask is not None
-    nz = law.lab_design.controller.n_states if getattr(law, "structure", "static") == "integral" else 0
+    form = law_form(law)
+    if isinstance(form, str):
+        raise SimulationError(form)
     return Structure(law.sensors.ideal, bool(law.delay), lag, lag and d.step_volts > 0.0, int(every), int(substeps),
-                     nz)
+                     form)
 
 
 def constants(st: Structure, law, params, step: float) -> np.ndarray:
@@ -146,11 +147,10 @@ def constants(st: Structure, law, params, step: float) -> np.ndarray:
     hs = step / st.substeps
     lm = [lag_mean(wc, j * step + k * hs, j * step + (k + 1) * hs) if st.lag else 0.0
           for j in range(st.every) for k in range(st.substeps)]      # = Hold.over's mean, as the Python loop forms it
-    if st.observer:
-        ctl = law.lab_design.controller
-        gains = {k: np.asarray(getattr(ctl, k), float).reshape(-1, order="F") for k in ("Ac", "Bc", "Cc", "Dc", "Ew")}
-    else:
-        gains = {"K": np.asarray(law.lab_design.K, float).reshape(-1, order="F")}
+    form = law_form(law)
+    if form != st.form:
+        raise SimulationError(f"the law's sample form {form!r} is not the structure's {st.form!r}")
+    gains = form.vectors()
     parts = {"p": arm_vector(params), **gains,
              "q": s.quantum, "alpha": alpha, "gain": gain, "R": d.R, "L": d.L, "ke": d.ke,
              "V_max": d.V_max, "i_max": d.i_max, "Lw": d.L * wc if st.lag else 0.0,
@@ -184,17 +184,10 @@ def initial_acc(st: Structure, x0) -> np.ndarray:
 def law_terms(st: Structure, k: dict, xs, uff, xhat, z, pend, ca):
     """The law's part of one sample on CasADi symbols: (the law's command, the command applied now,
     the law's state after, the pending command after). ``k`` the constants split by name
-    (:meth:`Structure.consts`); the structure picks the law (the integral structure's
-    :func:`~flexarm_mj.control.lab.observer_form`, else :func:`~flexarm_mj.control.lab.command_form`),
-    then the one-sample delay applies the previous sample's command. The compiled loops and the
+    (:meth:`Structure.consts`); the law's :class:`~flexarm_mj.control.digital.SampleForm` gives the
+    command, then the one-sample delay applies the previous sample's command. The compiled loops and the
     exported controller (:mod:`flexarm_mj.export.lab`) share it."""
-    if st.observer:          # the integral structure: Kalman filter, link-error integrals, anti-windup
-        n = st.observer
-        i_law, z = observer_form(ca.reshape(k["Ac"], n, n), ca.reshape(k["Bc"], n, 8), ca.reshape(k["Cc"], 2, n),
-                                 ca.reshape(k["Dc"], 2, 8), ca.reshape(k["Ew"], n, 2), k["i_max"], xs, uff, xhat, z, ca)
-    else:
-        K = ca.reshape(k["K"], 2, st.nk)
-        i_law, z = command_form(st.delay, K, xs, uff, xhat, z, ca)
+    i_law, z = st.form.terms(k, xs, uff, xhat, z, ca)
     i_cmd = i_law
     if st.delay:
         i_cmd, pend = pend, i_law

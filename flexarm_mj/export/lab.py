@@ -39,10 +39,11 @@ import numpy as np
 
 from flexarm_mj.engines.compiled_loop import Structure, compiled_unsupported, constants, law_terms, structure
 from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.params import ArmParams
 from flexarm_mj.hardware.drive import hold_form
 from flexarm_mj.hardware.sensors import measure_form
 
-__all__ = ["Sample", "counts_sample", "design_record", "counts_terms", "exportable", "state_size"]
+__all__ = ["Sample", "counts_sample", "design_record", "form_record", "counts_terms", "exportable", "state_size"]
 
 
 def exportable(law) -> str:
@@ -122,7 +123,8 @@ def counts_sample(law, x0=None) -> Sample:
     if why:
         raise ParameterError(f"cannot export controller {getattr(law, 'name', law)!r}: {why}")
     st = structure(law, 1)
-    c = constants(st, law, law.plan.params, law.period)     # the arm parameters are not used by the sample
+    plan = getattr(law, "plan", None)                       # the arm parameters are not used by the sample
+    c = constants(st, law, plan.params if plan is not None else ArmParams(), law.period)
     n = state_size(st)
     cs, acc = ca.SX.sym("counts", 4), ca.SX.sym("state", n)
     w, cc = ca.SX.sym("plan", Sample.n_plan), ca.SX.sym("c", c.size)
@@ -131,8 +133,17 @@ def counts_sample(law, x0=None) -> Sample:
     state0 = np.zeros(n)
     if x0 is not None:
         state0[4:8] = np.asarray(x0, float)[1::2]
-    design = design_record(law, st.observer)
+    design = design_record(law, st.form.kind == "integral") if hasattr(law, "lab_design") else form_record(law, st)
     return Sample(f, state0, c, law, design)
+
+
+def form_record(law, st: Structure) -> dict:
+    """A sampled law's design as a JSON-able dict from its one-sample form alone (a law that is not
+    the lab law): rate, delay, the form's kind and gains, the drive and sensors."""
+    return {"controller": getattr(law, "name", type(law).__name__), "rate_hz": 1.0 / law.period,
+            "delay": bool(law.delay), "structure": st.form.kind,
+            **{name: np.asarray(st.form.gains[name], float).tolist() for name, _ in st.form.sizes},
+            "drive": law.drive.as_dict(), "sensors": law.sensors.as_dict()}
 
 
 def design_record(law, observer: bool | None = None) -> dict:
@@ -143,7 +154,7 @@ def design_record(law, observer: bool | None = None) -> dict:
     the integral structure (Kalman filter and integrals); default read from the law.
     """
     if observer is None:
-        observer = structure(law, 1).observer
+        observer = structure(law, 1).form.kind == "integral"
     d, s = law.drive, law.sensors
     alpha, _ = s.velocity_filter(law.period)
     if observer:
