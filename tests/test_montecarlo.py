@@ -28,6 +28,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SMALL = ROOT / "experiments" / "specs" / "lab_montecarlo_small.toml"
 LAB = {"case": "case2", "controller": "lab", "duration": 0.3}
 RANDOM = {"n": 3, "seed": 5, "ks": {"dist": "uniform_rel", "rel": 0.1}}
+# Every lab spec here runs with noise = 1 count: a lab design takes seconds and depends on the noise,
+# so the specs share two (cached per process): on the nominal arm and on point 1's drawn plant.
+NOISY = {"noise": 1.0}
 
 
 def test_every_draw_has_its_own_documented_noise_seed():
@@ -68,11 +71,13 @@ def test_a_point_runs_the_plain_simulate_call_it_stands_for():
 
 def test_design_spelling_fills_design_params_and_keeps_other_keys():
     nominal = get_case("case2").default_params().as_dict()
-    spec = parse_spec(LAB | {"fixed": {"design": "nominal"}, "random": RANDOM})
+    spec = parse_spec(LAB | {"fixed": NOISY | {"design": "nominal"}, "random": RANDOM})
     assert spec.design == nominal and all(p.settings["design"] == nominal for p in spec.points())
-    table = parse_spec(LAB | {"design": {"ks": 400.0}, "random": RANDOM})
-    assert table.design == nominal | {"ks": 400.0}
-    plain = parse_spec(LAB | {"random": RANDOM})          # default: each controller's own design
+    plain = parse_spec(LAB | {"fixed": NOISY, "random": RANDOM})          # default: each controller's own design
+    ks = plain.points()[1].inputs["ks"]       # off nominal (the design of the test above: already made)
+    assert ks != nominal["ks"]
+    table = parse_spec(LAB | {"fixed": NOISY, "design": {"ks": ks}, "random": RANDOM})
+    assert table.design == nominal | {"ks": ks}
     assert plain.design is None and all("design" not in p.settings for p in plain.points())
     assert {p.key for p in plain.points()}.isdisjoint(p.key for p in spec.points())
 
@@ -127,7 +132,7 @@ def _table(status, e1, e3, peak_i=1.0, i_max=30.0):
 
 
 def test_verdict_follows_the_computed_fractions():
-    spec = parse_spec(LAB | {"random": RANDOM, "requirements": {"e3_max": 2e-5, "yield": 0.5}})
+    spec = parse_spec(LAB | {"fixed": NOISY, "random": RANDOM, "requirements": {"e3_max": 2e-5, "yield": 0.5}})
     rep = robustness(_table(["ok", "ok", "ok", "error"], [1e-5, -3e-5, 1e-5, np.nan], [1e-5, -1e-5, 3e-5, np.nan]),
                      spec)
     # e1 is not required; run 2 misses e3; run 3 failed: 2 of 4 inside
@@ -138,7 +143,7 @@ def test_verdict_follows_the_computed_fractions():
     assert (rep["quantities"]["e3"]["requirement"], rep["quantities"]["e3"]["over_requirement"]) == (2e-5, 1)
     assert not {"limit", "at_limit", "requirement"} & set(rep["quantities"]["e1"])
     assert "at_limit" not in rep["quantities"]["e3"] and "over_requirement" not in rep["quantities"]["peak_i1"]
-    strict = parse_spec(LAB | {"random": RANDOM, "requirements": {"e3_max": 2e-5}})
+    strict = parse_spec(LAB | {"fixed": NOISY, "random": RANDOM, "requirements": {"e3_max": 2e-5}})
     assert robustness(_table(["ok"] * 3, [0.0] * 3, [1e-5, 1e-5, 3e-5]), strict)["verdict"] == "misses"
     # a run at its current limit was saturated: outside the limits
     at = robustness(_table(["ok"] * 2, [0.0] * 2, [0.0] * 2, peak_i=30.0), strict)
