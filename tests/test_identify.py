@@ -186,13 +186,30 @@ def test_identifiability_flags_wide_intervals_and_near_null_directions():
     assert not ok["J"] and "wider than the value" in why["J"]
 
 
-def test_quick_identification_of_a_short_lab_log_through_the_cli(tmp_path, capsys):
-    out = tmp_path / "id"
-    params = tmp_path / "known.toml"
+def _quick_argv(folder):
+    """The quick fit's command line (its known parameters written to ``folder``)."""
+    params = folder / "known.toml"
     params.write_text('variant = "L2_0.05_M2_1"\n')
-    code = identify_main([str(QUICK_LOG), "--free", "ks,bs,ka", "--window", "0.2", "--params", str(params),
-                          "--out", str(out), "--quiet"])
-    assert code == 0, capsys.readouterr().err
+    return [str(QUICK_LOG), "--free", "ks,bs,ka", "--window", "0.2", "--params", str(params)]
+
+
+@pytest.fixture(scope="module")
+def quick_quiet(tmp_path_factory):
+    """The quick fit through the CLI with --quiet, run once for the tests below: (exit code, out
+    folder, what it printed on stdout, on stderr)."""
+    import contextlib
+    import io
+
+    folder = tmp_path_factory.mktemp("quick")
+    out, stdout, stderr = folder / "id", io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        code = identify_main([*_quick_argv(folder), "--out", str(out), "--quiet"])
+    return code, out, stdout.getvalue(), stderr.getvalue()
+
+
+def test_quick_identification_of_a_short_lab_log_through_the_cli(quick_quiet):
+    code, out, _, err = quick_quiet
+    assert code == 0, err
     assert sorted(p.name for p in out.iterdir()) == ["fit.png", "identification.json", "identified.toml", "report.md"]
     import json
 
@@ -232,16 +249,14 @@ def test_multisine_excitation_starts_after_the_blend_and_stays_within_its_peak()
         run_experiment("case2", multisine=-1.0)
 
 
-def test_identify_says_what_it_does_on_stderr_unless_quiet(tmp_path, capsys):
+def test_identify_says_what_it_does_on_stderr_unless_quiet(tmp_path, capsys, quick_quiet):
     """Progress lines on stderr (each pass, each accepted step), stdout keeps the results; --quiet: none."""
-    params = tmp_path / "known.toml"
-    params.write_text('variant = "L2_0.05_M2_1"\n')
-    argv = [str(QUICK_LOG), "--free", "ks,bs,ka", "--window", "0.2", "--params", str(params)]
+    argv = _quick_argv(tmp_path)
     assert identify_main([*argv, "--out", str(tmp_path / "a")]) == 0
     cap = capsys.readouterr()
     lines = cap.err.splitlines()
     assert lines[0].startswith("identify: [") and "fitting ks, bs, ka" in lines[0]
     assert any("full pass:" in ln for ln in lines) and any("step 1: cost" in ln for ln in lines)
     assert "identify: [" not in cap.out and "files written:" in cap.out
-    assert identify_main([*argv, "--out", str(tmp_path / "b"), "--quiet"]) == 0
-    assert capsys.readouterr().err == ""
+    code, _, out, err = quick_quiet       # the same command line with --quiet (the quick fit's run)
+    assert code == 0 and err == "" and out == ""
