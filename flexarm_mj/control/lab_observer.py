@@ -318,13 +318,19 @@ class PlantResponse:
         return self._grids[n]
 
 
-def _return_ratios(P: np.ndarray, ctl: Controller, w: np.ndarray, period: float) -> np.ndarray:
-    """The loop's return ratio Lm (nw, 2, 2) at w [rad/s] from the plant response P (nw, 4, 2):
-    Lm = K(z) P(z), K(z) = Dc + Cc (z I − Ac)⁻¹ Bc on the readings (the controller sees −r); the loop
-    closes as v = w in :func:`closed_loop`, i.e. the broken-loop gain is −C_o (z I − A_o)⁻¹ B_o = Lm."""
+def _controller_response(ctl: Controller, w: np.ndarray, period: float) -> np.ndarray:
+    """K(z) (nw, 2, 4) = Dc + Cc (z I − Ac)⁻¹ Bc on the readings at w [rad/s] (the controller sees −r)."""
     pos = list(POS)
     z = np.exp(1j * w * period)
-    K = ctl.Dc[:, pos] + ctl.Cc @ _resolvent(ctl.Ac, ctl.Bc[:, pos], z)
+    return ctl.Dc[:, pos] + ctl.Cc @ _resolvent(ctl.Ac, ctl.Bc[:, pos], z)
+
+
+def _return_ratios(P: np.ndarray, ctl: Controller, w: np.ndarray, period: float, K: np.ndarray = None) -> np.ndarray:
+    """The loop's return ratio Lm (nw, 2, 2) at w [rad/s] from the plant response P (nw, 4, 2):
+    Lm = K(z) P(z), K(z) the :func:`_controller_response` (given as ``K`` when already computed at w); the
+    loop closes as v = w in :func:`closed_loop`, i.e. the broken-loop gain is −C_o (z I − A_o)⁻¹ B_o = Lm."""
+    if K is None:
+        K = _controller_response(ctl, w, period)
     return K @ P
 
 
@@ -334,18 +340,28 @@ def _siso(Lm: np.ndarray, i: int) -> np.ndarray:
     return Lm[:, i, i] - Lm[:, i, j] * Lm[:, j, i] / (1.0 + Lm[:, j, j])
 
 
-def fast_margins(A, B, C, ctl: Controller, period: float, n_grid: int = 0, plant: PlantResponse = None) -> dict:
+def fast_margins(A, B, C, ctl: Controller, period: float, n_grid: int = 0, plant: PlantResponse = None,
+                 on_grid: dict = None) -> dict:
     """:func:`loop_margins_of` evaluated on a coarse grid of :data:`FAST_GRID` frequencies refined
     around each crossover and peak (the search's evaluator, several times faster; crossovers
     interpolated inside the refined intervals, each candidate gain bound confirmed by the
     eigenvalues of A − g b k). The design's nominal margins are re-evaluated with :func:`loop_margins_of`.
-    ``plant``: the model's :class:`PlantResponse`, reused across controllers (built when None)."""
+    ``plant``: the model's :class:`PlantResponse`, reused across controllers (built when None).
+    ``on_grid``: a dict kept by the caller for one controller, {(n, period): (w, K)}: its response on
+    the grid, reused across the models it is checked on (the same bits as computing it again)."""
     A_o, B_o, C_o = closed_loop(A, B, C, ctl)
     if np.max(np.abs(np.linalg.eigvals(A_o + B_o @ C_o))) >= 1.0:
         return {"stable": False}
     plant = plant or PlantResponse(A, B, C, period)
     w0, P0 = plant.on_grid(n_grid or FAST_GRID)
-    Lm0 = _return_ratios(P0, ctl, w0, period)
+    cached = None if on_grid is None else on_grid.get((w0.size, period))
+    if cached is not None and np.array_equal(cached[0], w0):
+        K0 = cached[1]
+    else:
+        K0 = _controller_response(ctl, w0, period)
+        if on_grid is not None:
+            on_grid[w0.size, period] = (w0, K0)
+    Lm0 = _return_ratios(P0, ctl, w0, period, K0)
     out = {"stable": True}
     for i in range(2):
         j = 1 - i
@@ -568,6 +584,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
             if K is None or L is None:
                 continue
             ctl = _assemble(A, B, C, K, L, period, harmonics)
+            on_grid = {}                # the controller's response on the grid, shared by the models
             # the drive budget first: a few times cheaper than the margins, and where the encoders'
             # noise is the limit (σ ≥ 0.5 count on case 1) most of the grid misses it
             fb, step = noise_bounds(A, B, C, ctl, eps)
@@ -580,7 +597,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 miss = [("V_max", float(np.max(v_b)), cap_v)]
             if not miss:
                 passed = 1
-                m0 = fast_margins(A, B, C, ctl, period, plant=plants[0])
+                m0 = fast_margins(A, B, C, ctl, period, plant=plants[0], on_grid=on_grid)
                 miss = shortfalls(m0, targets)
             if not miss and (chatter is True or (chatter == "prefer" and fallback)) and budget.step_volts:
                 chat = float(np.max(budget.step_volts * chatter_rms(A, B, C, ctl, meas_var)))
@@ -590,13 +607,13 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 ms = [m0]
                 for M, plant in zip(models[1:], plants[1:]):
                     passed += 1
-                    ms.append(fast_margins(*M, ctl, period, plant=plant))
+                    ms.append(fast_margins(*M, ctl, period, plant=plant, on_grid=on_grid))
                     miss = shortfalls(ms[-1], targets)
                     if miss:
                         break
             if not miss:       # the nominal margins once more with the refined evaluator
                 passed += 1
-                m0 = fast_margins(A, B, C, ctl, period, FINE_GRID, plants[0])
+                m0 = fast_margins(A, B, C, ctl, period, FINE_GRID, plants[0], on_grid)
                 miss = shortfalls(m0, targets)
             if not miss:
                 chat = budget.step_volts * chatter_rms(A, B, C, ctl, meas_var)
