@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 import flexarm_mj as fm
-from flexarm_mj.ident.closed_loop import compare_designs
 
 pytestmark = pytest.mark.slow
 
@@ -96,6 +95,9 @@ def test_J_flagged_not_identifiable_on_a_case1_log(tmp_path):
 
 
 def test_redesign_on_identified_parameters_within_2x_of_the_known_plant():
+    # imported here: closed_loop loads the lab design (scipy.signal), ~0.7 s of every collection
+    from flexarm_mj.ident.closed_loop import compare_designs
+
     truth = draw(np.random.default_rng(7))
     cmp = compare_designs(truth, "case2", "mujoco", FREE, seed=7)
     ratio = cmp.ratio("identified")
