@@ -75,14 +75,19 @@ def _passive(params, x0, T):
 
 def test_energy_conserved_without_damping_and_input():
     # Table 1 values with bs = ka = bv = 0 and no current: the undamped motor-spring mode is at
-    # sqrt(ks/J) = 1500 rad/s, so a high-order explicit solver is the efficient one here
+    # sqrt(ks/J) = 1500 rad/s, so a high-order explicit solver is the efficient one here.
+    # T = 1 s: ~240 periods of the spring mode and a link swing of ~2.8 rad (checked below); the
+    # drift allowed is 2e-8 of E over 1 s, the rate the former 1e-7 over 5 s allowed (the
+    # integrator's own drift is ~4e-10 here); a term that does not conserve energy (the printed
+    # model below) drifts by > 1e-3 within 0.05 s.
+    T = 1.0
     p = P.replace(bs=0.0, ka=0.0, bv=0.0)
     x0 = np.array([0.5, 0.3, -0.4, 0.8, 0.55, 0.0, -0.35, 0.2])
-    sol = solve_ivp(lambda t, x: d.f(t, x, np.zeros(2), p), (0, 5.0), x0, method="DOP853",
-                    rtol=1e-10, atol=1e-12, t_eval=np.linspace(0, 5.0, 501))
+    sol = solve_ivp(lambda t, x: d.f(t, x, np.zeros(2), p), (0, T), x0, method="DOP853",
+                    rtol=1e-10, atol=1e-12, t_eval=np.linspace(0, T, 501))
     assert sol.success
     E = np.array([d.energy(x, p) for x in sol.y.T])
-    assert np.max(np.abs(E - E[0])) < 1e-7 * abs(E[0])
+    assert np.max(np.abs(E - E[0])) < 2e-8 * T * abs(E[0])
     assert np.ptp(sol.y[0]) > 0.1 and np.ptp(sol.y[4] - sol.y[0]) > 1e-3  # links swing, springs work
     # the printed model does not conserve this energy (its slips are not a mechanical system)
     solp = solve_ivp(lambda t, x: d.f(t, x, np.zeros(2), p, d.PRINTED), (0, 0.05), x0, method="DOP853",
