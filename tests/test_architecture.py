@@ -7,6 +7,7 @@ layer and the layers below, never one above (every module must belong to a layer
 """
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -46,6 +47,17 @@ def _modules():
 MODULES = _modules()
 
 
+@functools.lru_cache(maxsize=None)
+def _parse(text: str) -> tuple:
+    """Every node of a source text's syntax tree (``ast.walk``), parsed and walked once per text (the
+    checks read every module's tree; keyed by the text, so a planted or edited module is read anew)."""
+    return tuple(ast.walk(ast.parse(text)))
+
+
+def _nodes(path: Path) -> tuple:
+    return _parse(path.read_text(encoding="utf-8"))
+
+
 def _resolve(mod: str, is_pkg: bool, node: ast.ImportFrom) -> str:
     if node.level == 0:
         return node.module or ""
@@ -57,9 +69,8 @@ def _resolve(mod: str, is_pkg: bool, node: ast.ImportFrom) -> str:
 def _imports(mod: str):
     """(imported module, imported names) pairs of ``mod`` inside flexarm_mj."""
     path = MODULES[mod]
-    tree = ast.parse(path.read_text(encoding="utf-8"))
     is_pkg = path.name == "__init__.py"
-    for node in ast.walk(tree):
+    for node in _nodes(path):
         if isinstance(node, ast.Import):
             for a in node.names:
                 if a.name.split(".")[0] == "flexarm_mj":
@@ -122,8 +133,7 @@ def test_no_private_name_across_modules():
             bad += [f"{m} imports {target}.{n}" for n in names if n.startswith("_") and not n.startswith("__")]
             if alias and target in MODULES:
                 aliases.add(alias.split(".")[0] if "." not in alias else alias)
-        tree = ast.parse(path.read_text(encoding="utf-8"))
-        for node in ast.walk(tree):
+        for node in _nodes(path):
             if (isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__")
                     and isinstance(node.value, ast.Name) and node.value.id in aliases):
                 bad.append(f"{m} uses {node.value.id}.{node.attr}")
