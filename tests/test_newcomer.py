@@ -405,13 +405,15 @@ def test_summary_json_carries_units_and_the_lab_settings():
 
 
 def test_an_explicit_scipy_method_runs_without_the_jac_warning():
-    """``method="rk45"`` (no Jacobian) passes none to scipy, so scipy says nothing about one."""
+    """``method="rk45"`` (no Jacobian) passes none to scipy, so scipy says nothing about one (scipy
+    warns when the solver is built: two output samples are enough; rk45 on the stiff arm takes
+    ~6000 evaluations per ms)."""
     import warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        r = fm.simulate("case3", "voltage", duration=0.01, method="rk45")
-    assert r.t[-1] == pytest.approx(0.01)
+        r = fm.simulate("case3", "voltage", duration=0.002, method="rk45")
+    assert r.t[-1] == pytest.approx(0.002)
 
 
 def test_pictures_read_as_a_person_reads_them(monkeypatch, tmp_path):
