@@ -175,7 +175,8 @@ def test_paper_pd_in_the_digital_loop_is_limited_or_fails_clearly():
 
 
 def test_npz_keeps_voltage_and_measured_and_old_files_load(tmp_path):
-    r = fm.simulate("case1", "lab", engine="mujoco", duration=0.05)
+    # case 2: the default design of test_case2_lab_both_engines_inside_limits_and_bounds (cached)
+    r = fm.simulate("case2", "lab", engine="mujoco", duration=0.05)
     back = SimResult.load(r.save(tmp_path / "lab.npz"))
     assert np.array_equal(back.voltage, r.voltage) and np.array_equal(back.measured, r.measured)
     old = fm.simulate("case1", "pd", duration=0.05)

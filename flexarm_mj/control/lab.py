@@ -171,11 +171,22 @@ def _zoh_model(params: ArmParams, period: float, delay: bool, pose=(np.pi / 3, n
     return Ad, Bd
 
 
-@functools.lru_cache(maxsize=32)
 def planned_design(params: ArmParams, reference, drive: DriveParams, sensors: Sensors, rate: float,
                    delay: bool = False, margin: float = 0.1, structure: str = "static"):
     """(:class:`Plan`, the design) for hashable settings, cached (the report reuses designs):
-    :func:`design_lab` for ``structure="static"``, :func:`design_observer` for "integral"."""
+    :func:`design_lab` for ``structure="static"``, :func:`design_observer` for "integral".
+
+    Both designs see the drive through its limits, armature (R, L, ke), current-loop lag
+    (:attr:`~flexarm_mj.hardware.drive.DriveParams.lag_mask`, ``wc``) and ``step_volts`` only: a drive
+    without a lag (voltage mode, or ``lag=False``) is designed as the current-mode drive without one,
+    so both share one cached design (the same search inputs, the same design bit for bit)."""
+    if drive.lag_mask is None:
+        drive = drive.replace(mode="current", lag=False)
+    return _planned_design(params, reference, drive, sensors, rate, delay, margin, structure)
+
+
+@functools.lru_cache(maxsize=32)
+def _planned_design(params, reference, drive, sensors, rate, delay, margin, structure):
     plan = Plan(reference, params)
     if structure == "integral":
         return plan, design_observer(params, plan, drive, sensors, rate, delay, margin)
