@@ -9,23 +9,35 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 UNUSED = ("mujoco", "matplotlib", "control", "scipy.signal")
 
 
-def loaded_after(code: str) -> list[str]:
-    probe = f"import sys\n{code}\nprint(sorted(m for m in {UNUSED!r} if m in sys.modules))"
+def loaded_after(*steps: str) -> list[list[str]]:
+    """The modules of UNUSED loaded after each step of code, run in turn in one fresh process."""
+    probe = "import sys\n" + "".join(
+        f"{code}\nprint(sorted(m for m in {UNUSED!r} if m in sys.modules))\n" for code in steps)
     p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=ENV, cwd=ROOT, timeout=120)
     assert p.returncode == 0, p.stderr
-    return eval(p.stdout.strip().splitlines()[-1])
+    return [eval(line) for line in p.stdout.strip().splitlines()[-len(steps):]]
 
 
-def test_an_analytic_run_loads_no_mujoco_nor_matplotlib():
-    assert loaded_after("import flexarm_mj as fm\nr = fm.simulate('case1', 'pd', duration=0.5)\n"
-                        "assert r.info['method'] == 'cvodes', r.info") == []
+@pytest.fixture(scope="module")
+def probed():
+    """One fresh process: an analytic run, then a MuJoCo run (what each has loaded by its end)."""
+    return loaded_after("import flexarm_mj as fm\nr = fm.simulate('case1', 'pd', duration=0.5)\n"
+                        "assert r.info['method'] == 'cvodes', r.info",
+                        "fm.simulate('case1', 'pd', engine='mujoco', duration=0.1)")
 
 
-def test_the_probe_sees_a_module_that_is_loaded():
-    # the same probe after a MuJoCo run: it must report mujoco (else the test above proves nothing)
-    assert "mujoco" in loaded_after("import flexarm_mj as fm\nfm.simulate('case1', 'pd', engine='mujoco', duration=0.1)")
+def test_an_analytic_run_loads_no_mujoco_nor_matplotlib(probed):
+    assert probed[0] == []
+
+
+def test_the_probe_sees_a_module_that_is_loaded(probed):
+    # the same probe after a MuJoCo run in that process: it must report mujoco (else the test
+    # above proves nothing)
+    assert "mujoco" in probed[1]
