@@ -2,6 +2,7 @@
 variant decision, the feedforward verdict, the Table 8 label match, the CLI summary builder, and the
 report template rendered from a store of runs."""
 
+import copy
 import importlib.util
 import re
 from pathlib import Path
@@ -25,8 +26,21 @@ def test_metric_window_rule():
     assert metric_window(40.0) == (30.0, 40.0)
 
 
-def test_eq18_signs_and_main_entries():
-    cmp = eq18.eq18_comparison(n_scan=3)
+@pytest.fixture(scope="module")
+def runs():
+    """One store of real jobs (each run on first use) for the tests that read real runs: Table 2's
+    printed PD job serves both its row and the feedforward verdict (a job is a pure function of its key)."""
+    return R.Runs()
+
+
+@pytest.fixture(scope="module")
+def eq18_cmp():
+    """eq18_comparison(n_scan=3), computed once (a pure function of n_scan)."""
+    return eq18.eq18_comparison(n_scan=3)
+
+
+def test_eq18_signs_and_main_entries(eq18_cmp):
+    cmp = copy.deepcopy(eq18_cmp)
     sim = cmp.row(f"printed @ {eq18.SIM_POINT}")
     assert sim["signs_equal"] == 16 and sim["main_gap_pct"] < 0.5
     assert cmp.corrected_eq18_unstable
@@ -38,22 +52,21 @@ def test_eq18_signs_and_main_entries():
     assert np.sign(entry["k16"]["corrected_pi2_flipped"]) != np.sign(entry["k16"]["paper"])
 
 
-def test_table2_pd_row_printed_model_within_half_percent():
-    rows = R.table_rows(R.Runs(), tables=["Table 2"], controllers=["pd"], columns=["printed"])
+def test_table2_pd_row_printed_model_within_half_percent(runs):
+    rows = R.table_rows(runs, tables=["Table 2"], controllers=["pd"], columns=["printed"])
     assert [r["error"] for r in rows] == ["e1", "e3", "e5", "e7"]
     assert all(abs(r["rel_pct"]) < 0.5 for r in rows), rows
     # figures in the paper's sign: e1 > 0 where gravity makes θ1 > θ̃1
     assert rows[0]["ours"] > 0 and np.isclose(rows[0]["paper"], paper.ERRORS["Table 2"]["pd"][0])
 
 
-def test_table6_figures_belong_to_the_tables78_heading():
-    d = R.table6_variant(R.Runs())
+def test_table6_figures_belong_to_the_tables78_heading(runs):
+    d = R.table6_variant(runs)
     assert d["matches"] == "L2_0.05_M2_0.1" and d["misprint"] == "L2_0.10_M2_0.05"
     assert d["alternative_gap_pct"] < 0.5 < d["caption_gap_pct"]
 
 
-def test_feedforward_verdict_fields_on_table2():
-    runs = R.Runs()
+def test_feedforward_verdict_fields_on_table2(runs):
     v = R.feedforward_verdict(runs, tables=["Table 2"])
     assert v["n"] == 4 and len(v["rows"]) == 4
     t2 = paper.ERRORS["Table 2"]
@@ -115,7 +128,7 @@ def _load_script(name):
     return mod
 
 
-def test_report_template_renders_every_section_from_a_store():
+def test_report_template_renders_every_section_from_a_store(eq18_cmp):
     """The reproduce_paper template on a store of synthetic runs (no physics): every section, the CSV,
     and the verdict sentences follow the fields (here the Table 6 decision flips with the data)."""
     rp = _load_script("reproduce_paper")
@@ -127,7 +140,7 @@ def test_report_template_renders_every_section_from_a_store():
     # make the caption's variant the one that matches Table 6
     case, cap = paper.TABLE_CASE["Table 6"]
     runs.results[(case, cap, "pd", "printed", "physical", None)]["max"][POS] = -np.array(paper.ERRORS["Table 6"]["pd"])
-    md, rows = rp.report(runs, eq18.eq18_comparison(n_scan=3))
+    md, rows = rp.report(runs, copy.deepcopy(eq18_cmp))
     for head in ["Eq. 18", "Table 2", "Table 3", "Table 6", "Table 7", "Table 8", "Table 9", "Feedforward",
                  "Peak currents", "convergence"]:
         assert f"## {head}" in md or head in md
