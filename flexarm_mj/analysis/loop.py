@@ -26,7 +26,7 @@ once, L = −C_o (sI − A_o)⁻¹ B_o (2 × 2), and reports the balanced disk m
 (:func:`~.loop_margins.disk_margin`).
 
 The sampled lab law (:class:`~flexarm_mj.control.lab.LabLaw`) is analysed as it runs: the zero-order
-hold of the arm (``control.sample_system``, "zoh"), with the drive's current loop (a first-order
+hold of the arm (``scipy.signal.cont2discrete``, "zoh"), with the drive's current loop (a first-order
 lag of its bandwidth, when ``DriveParams.lag``) inside the hold, the optional one-sample delay
 (the held command as a state) and the encoders' filtered-difference velocity estimate
 (:func:`~flexarm_mj.control.digital.loop_matrix`): poles in z (``poles_z``; ``poles`` = ln(z)/h)
@@ -285,7 +285,7 @@ def _equilibrium(law, params, model, t, x0, z0, xr, tol=1e-12, iterations=50):
 
 def _lab_loop(law: LabLaw, params, model, t):
     """(M, A_o, B_o, C_o, x_op, u_op, notes) of the sampled lab loop frozen at t (module docstring)."""
-    import control  # ~2 s at first import
+    from scipy.signal import cont2discrete     # loaded with the lab law (python-control's sample_system calls it)
 
     xs, uff = law.plan.at(np.array([t]))
     x_op, u_op = xs[0], uff[0]
@@ -304,8 +304,7 @@ def _lab_loop(law: LabLaw, params, model, t):
         notes.append("an ideal current source (no current-loop lag)" if drive.mode == "current" else
                      "voltage mode analysed as an ideal current source (the back-EMF compensation's speed error left out)")
     n = Ac.shape[0]
-    sysd = control.sample_system(control.ss(Ac, Bc, np.eye(n), np.zeros((n, 2))), h, "zoh")
-    Ad, Bd = np.asarray(sysd.A), np.asarray(sysd.B)
+    Ad, Bd, *_ = cont2discrete((Ac, Bc, np.eye(n), np.zeros((n, 2))), h, "zoh")
     if getattr(law, "structure", "static") == "integral":
         return _observer_loop(law, Ad, Bd, h, x_op, u_op, notes)
     K = np.asarray(law.lab_design.K, float)
