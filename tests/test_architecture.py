@@ -49,9 +49,10 @@ MODULES = _modules()
 
 @functools.lru_cache(maxsize=None)
 def _parse(text: str) -> tuple:
-    """Every node of a source text's syntax tree (``ast.walk``), parsed and walked once per text (the
-    checks read every module's tree; keyed by the text, so a planted or edited module is read anew)."""
-    return tuple(ast.walk(ast.parse(text)))
+    """The import and attribute nodes of a source text's syntax tree (in ``ast.walk`` order: what the
+    checks read), parsed and walked once per text (keyed by the text, so a planted or edited module
+    is read anew; only these nodes are kept, not whole trees)."""
+    return tuple(n for n in ast.walk(ast.parse(text)) if isinstance(n, (ast.Import, ast.ImportFrom, ast.Attribute)))
 
 
 def _nodes(path: Path) -> tuple:
