@@ -26,7 +26,7 @@ from flexarm_mj.hardware.drive import DriveParams, Hold, plain
 from flexarm_mj.hardware.sensors import Sensors
 
 __all__ = ["DigitalLoop", "SampledRun", "is_sampled", "check_rate", "Schedule", "schedule", "loop_matrix",
-           "noise_gain", "impulse_sum"]
+           "noise_gain", "impulse_sum", "impulse_sums"]
 
 
 def is_sampled(law) -> bool:
@@ -255,26 +255,38 @@ def noise_gain(Ad, Bd, K, sensors: Sensors, period: float, n_steps: int = 12000,
 
 def impulse_sum(total, last, C, G, M, n_steps, increment, B=64):
     """|h₀| + Σₖ |hₖ| (or |hₖ − hₖ₋₁|) of :func:`noise_gain`, hₖ = C Mᵏ⁻¹ G, in blocks of B samples."""
+    return impulse_sums(total, last, C, G, M, n_steps, (increment,), B)[0]
+
+
+def impulse_sums(total, last, C, G, M, n_steps, increments=(False, True), B=64):
+    """:func:`impulse_sum` for each flag of ``increments`` (a tuple), in one pass over the blocks of hₖ
+    (the same products; each sum stops at its own tail): a tuple of the totals."""
     Xb = np.empty((B,) + G.shape)      # X_k = M^k G for the k of a block, advanced by M^B
     Xb[0] = G
     for k in range(1, B):
         Xb[k] = M @ Xb[k - 1]
     MB = np.linalg.matrix_power(M, B)
+    totals, lasts, going = [total] * len(increments), [last] * len(increments), [True] * len(increments)
     for start in range(0, n_steps, B):
         nb_ = min(B, n_steps - start)
         H = C @ Xb[:nb_]
-        if increment:
-            dH = np.abs(np.diff(np.concatenate([last[None], H]), axis=0))
-        else:
-            dH = np.abs(H)
-        last = H[-1]
-        total = total + dH.sum(axis=0)
-        # the tail: once a term is below 1e-9 of the sum, what is left (a geometric tail of the
-        # slowest mode, |z| < 0.9992) adds below 1.3e-6 relative
-        if dH[-1].max() < 1e-9 * total.max():
+        for j, increment in enumerate(increments):
+            if not going[j]:
+                continue
+            if increment:
+                dH = np.abs(np.diff(np.concatenate([lasts[j][None], H]), axis=0))
+            else:
+                dH = np.abs(H)
+            lasts[j] = H[-1]
+            totals[j] = totals[j] + dH.sum(axis=0)
+            # the tail: once a term is below 1e-9 of the sum, what is left (a geometric tail of the
+            # slowest mode, |z| < 0.9992) adds below 1.3e-6 relative
+            if dH[-1].max() < 1e-9 * totals[j].max():
+                going[j] = False
+        if not any(going):
             break
         Xb = MB @ Xb
-    return total
+    return tuple(totals)
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
-from flexarm_mj.control.digital import impulse_sum
+from flexarm_mj.control.digital import impulse_sums
 from flexarm_mj.control.lab_search import HELD_WEIGHT, Budget
 from flexarm_mj.control.targets import LAB_TARGETS, LoopTargets
 from flexarm_mj.errors import DesignError, ParameterError
@@ -245,9 +245,8 @@ def noise_bounds(A, B, C, ctl: Controller, eps: np.ndarray, n_steps: int = 12000
     D = -ctl.Dc[:, list(POS)]
     G = np.vstack([B @ D, -ctl.Bc[:, list(POS)]])
     with np.errstate(over="ignore", invalid="ignore"):
-        fb = impulse_sum(np.abs(D), D, C_o, G, M, n_steps, False) @ eps
-        st = impulse_sum(np.abs(D), D, C_o, G, M, n_steps, True) @ eps
-    return fb, st
+        fb, st = impulse_sums(np.abs(D), D, C_o, G, M, n_steps, (False, True))
+        return fb @ eps, st @ eps
 
 
 def chatter_rms(A, B, C, ctl: Controller, var: float) -> np.ndarray:
@@ -297,6 +296,17 @@ def _resolvent(A, B, z) -> np.ndarray:
     return np.linalg.solve(M, np.broadcast_to(B.astype(complex), (z.size,) + B.shape))
 
 
+def _memo_at(cache: dict, w: np.ndarray, compute) -> np.ndarray:
+    """``compute(w)`` (nw, ...) per frequency, the rows of the frequencies already in ``cache`` (by
+    value) taken from it and the others computed in one call and kept (each row depends on its own
+    frequency only: the same numbers as one call on all of w)."""
+    keys = w.tolist()
+    miss = [v for v in dict.fromkeys(keys) if v not in cache]
+    if miss:
+        cache.update(zip(miss, compute(np.array(miss))))
+    return np.array([cache[v] for v in keys])
+
+
 class PlantResponse:
     """The frequency response C (z I − A)⁻¹ B (4 readings × 2 commands) of one design model, kept per
     frequency grid: the search evaluates many controllers on the same models, and the plant's part of
@@ -310,6 +320,13 @@ class PlantResponse:
         """Response (nw, 4, 2) at angular frequencies w (nw,) [rad/s]."""
         return self.C @ _resolvent(self.A, self.B, np.exp(1j * w * self.period))
 
+    def at_cached(self, w: np.ndarray) -> np.ndarray:
+        """:meth:`at`, each frequency's response kept (by its value) for the next controller: the
+        search refines around crossovers that fall in the same grid intervals candidate after candidate."""
+        if not hasattr(self, "_at"):
+            self._at = {}
+        return _memo_at(self._at, w, self.at)
+
     def on_grid(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """(w (n,), response (n, 4, 2)) on the log grid from 1e-3 rad/s to the Nyquist frequency."""
         if n not in self._grids:
@@ -318,13 +335,21 @@ class PlantResponse:
         return self._grids[n]
 
 
-def _return_ratios(P: np.ndarray, ctl: Controller, w: np.ndarray, period: float) -> np.ndarray:
-    """The loop's return ratio Lm (nw, 2, 2) at w [rad/s] from the plant response P (nw, 4, 2):
-    Lm = K(z) P(z), K(z) = Dc + Cc (z I − Ac)⁻¹ Bc on the readings (the controller sees −r); the loop
-    closes as v = w in :func:`closed_loop`, i.e. the broken-loop gain is −C_o (z I − A_o)⁻¹ B_o = Lm."""
+def controller_response(ctl: Controller, w: np.ndarray, period: float) -> np.ndarray:
+    """K(z) (nw, 2, 4) = Dc + Cc (z I − Ac)⁻¹ Bc on the readings at w [rad/s]: the controller's part of
+    :func:`_return_ratios`, the same on every model of a search (computed once per controller there)."""
     pos = list(POS)
     z = np.exp(1j * w * period)
-    K = ctl.Dc[:, pos] + ctl.Cc @ _resolvent(ctl.Ac, ctl.Bc[:, pos], z)
+    return ctl.Dc[:, pos] + ctl.Cc @ _resolvent(ctl.Ac, ctl.Bc[:, pos], z)
+
+
+def _return_ratios(P: np.ndarray, ctl: Controller, w: np.ndarray, period: float, K: np.ndarray = None) -> np.ndarray:
+    """The loop's return ratio Lm (nw, 2, 2) at w [rad/s] from the plant response P (nw, 4, 2):
+    Lm = K(z) P(z), K(z) = Dc + Cc (z I − Ac)⁻¹ Bc on the readings (the controller sees −r); the loop
+    closes as v = w in :func:`closed_loop`, i.e. the broken-loop gain is −C_o (z I − A_o)⁻¹ B_o = Lm.
+    ``K``: :func:`controller_response` at w, when already computed."""
+    if K is None:
+        K = controller_response(ctl, w, period)
     return K @ P
 
 
@@ -334,26 +359,39 @@ def _siso(Lm: np.ndarray, i: int) -> np.ndarray:
     return Lm[:, i, i] - Lm[:, i, j] * Lm[:, j, i] / (1.0 + Lm[:, j, j])
 
 
-def fast_margins(A, B, C, ctl: Controller, period: float, n_grid: int = 0, plant: PlantResponse = None) -> dict:
+def fast_margins(A, B, C, ctl: Controller, period: float, n_grid: int = 0, plant: PlantResponse = None,
+                 responses: dict = None) -> dict:
     """:func:`loop_margins_of` evaluated on a coarse grid of :data:`FAST_GRID` frequencies refined
     around each crossover and peak (the search's evaluator, several times faster; crossovers
     interpolated inside the refined intervals, each candidate gain bound confirmed by the
     eigenvalues of A − g b k). The design's nominal margins are re-evaluated with :func:`loop_margins_of`.
-    ``plant``: the model's :class:`PlantResponse`, reused across controllers (built when None)."""
+    ``plant``: the model's :class:`PlantResponse`, reused across controllers (built when None);
+    ``responses``: a dict kept by the caller for one controller and period, where its
+    :func:`controller_response` on each grid size is kept across the models it is evaluated on."""
     A_o, B_o, C_o = closed_loop(A, B, C, ctl)
     if np.max(np.abs(np.linalg.eigvals(A_o + B_o @ C_o))) >= 1.0:
         return {"stable": False}
     plant = plant or PlantResponse(A, B, C, period)
     w0, P0 = plant.on_grid(n_grid or FAST_GRID)
-    Lm0 = _return_ratios(P0, ctl, w0, period)
+    if responses is None:
+        Lm0 = _return_ratios(P0, ctl, w0, period)
+    else:
+        if n_grid not in responses:
+            responses[n_grid] = controller_response(ctl, w0, period)
+        Lm0 = _return_ratios(P0, ctl, w0, period, responses[n_grid])
     out = {"stable": True}
+    k_at = {} if responses is None else responses.setdefault("at", {})
+
+    def loop_at(w):            # _return_ratios(plant.at(w), ctl, w, period), the responses kept per frequency
+        return _memo_at(k_at, w, lambda v: controller_response(ctl, v, period)) @ plant.at_cached(w)
+
     for i in range(2):
         j = 1 - i
         Ai = A_o + np.outer(B_o[:, j], C_o[j])
         b, k = B_o[:, i], -C_o[i]
 
         def resp(w, i=i):
-            return _siso(_return_ratios(plant.at(w), ctl, w, period), i)
+            return _siso(loop_at(w), i)
 
         L0 = _siso(Lm0, i)
         lg0 = np.log(np.maximum(np.abs(L0), 1e-300))
@@ -398,7 +436,7 @@ def fast_margins(A, B, C, ctl: Controller, period: float, n_grid: int = 0, plant
     v0 = disk(Lm0)
     i0 = int(np.argmax(v0))
     wr = np.geomspace(w0[max(i0 - 1, 0)], w0[min(i0 + 1, w0.size - 1)], 48)
-    out["alpha"] = float(2.0 / max(v0.max(), disk(_return_ratios(plant.at(wr), ctl, wr, period)).max()))
+    out["alpha"] = float(2.0 / max(v0.max(), disk(loop_at(wr)).max()))
     return out
 
 
@@ -568,6 +606,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
             if K is None or L is None:
                 continue
             ctl = _assemble(A, B, C, K, L, period, harmonics)
+            responses = {}                 # K(z) of ctl on the grid: one for all the models
             # the drive budget first: a few times cheaper than the margins, and where the encoders'
             # noise is the limit (σ ≥ 0.5 count on case 1) most of the grid misses it
             fb, step = noise_bounds(A, B, C, ctl, eps)
@@ -580,7 +619,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 miss = [("V_max", float(np.max(v_b)), cap_v)]
             if not miss:
                 passed = 1
-                m0 = fast_margins(A, B, C, ctl, period, plant=plants[0])
+                m0 = fast_margins(A, B, C, ctl, period, plant=plants[0], responses=responses)
                 miss = shortfalls(m0, targets)
             if not miss and (chatter is True or (chatter == "prefer" and fallback)) and budget.step_volts:
                 chat = float(np.max(budget.step_volts * chatter_rms(A, B, C, ctl, meas_var)))
@@ -590,7 +629,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                 ms = [m0]
                 for M, plant in zip(models[1:], plants[1:]):
                     passed += 1
-                    ms.append(fast_margins(*M, ctl, period, plant=plant))
+                    ms.append(fast_margins(*M, ctl, period, plant=plant, responses=responses))
                     miss = shortfalls(ms[-1], targets)
                     if miss:
                         break
