@@ -89,12 +89,24 @@ def _export(tmp_path, case_name="case2", rows=20000, **kw):
 
 @pytest.fixture(scope="module")
 def noisy_export(tmp_path_factory):
+    """Case 2's noisy lab law exported with a plan of 2 s (the default tests run at most 2 s; a longer
+    table is the same code with more rows, and compiling it costs more: :func:`noisy_export_20s`)."""
+    return _noisy_export(tmp_path_factory, 2000)
+
+
+@pytest.fixture(scope="module")
+def noisy_export_20s(tmp_path_factory):
+    """:func:`noisy_export` with a plan of 20 s (the slow 20 s runs)."""
+    return _noisy_export(tmp_path_factory, 20000)
+
+
+def _noisy_export(tmp_path_factory, rows):
     if find_cc() is None:
         pytest.skip("no C compiler (cc, gcc, clang) on PATH: the C cannot be checked")
     from flexarm_mj.export.sil import CLab
 
     d = tmp_path_factory.mktemp("lab")
-    case, p, law, sample = _export(d, noise=1.0)
+    case, p, law, sample = _export(d, rows=rows, noise=1.0)
     return case, p, law, sample, CLab(d), d
 
 
@@ -135,8 +147,8 @@ def test_replay_of_a_logs_counts_gives_its_commands(noisy_export):
 
 @NEED_CC
 @pytest.mark.slow
-def test_replay_of_a_20s_case2_log_gives_its_commands_every_sample(noisy_export):
-    assert _replay_log(noisy_export, 20.0) <= 1e-9
+def test_replay_of_a_20s_case2_log_gives_its_commands_every_sample(noisy_export_20s):
+    assert _replay_log(noisy_export_20s, 20.0) <= 1e-9
 
 
 def _closed_loop(noisy_export, duration, native=False):
@@ -160,18 +172,20 @@ def test_closed_loop_with_the_c_is_the_built_in_law_bit_for_bit(noisy_export, na
 @NEED_CC
 @pytest.mark.slow
 @pytest.mark.parametrize("native", [False, True], ids=["ctypes per sample", "mujoco control callback"])
-def test_closed_loop_20s_with_the_c_has_the_built_in_laws_figures(noisy_export, native):
+def test_closed_loop_20s_with_the_c_has_the_built_in_laws_figures(noisy_export_20s, native):
     from flexarm_mj.model import metrics
 
-    case, p, law = noisy_export[:3]
-    r, o = _closed_loop(noisy_export, 20.0, native)
+    case, p, law = noisy_export_20s[:3]
+    r, o = _closed_loop(noisy_export_20s, 20.0, native)
     e = metrics.max_error(o["t"], law.reference.values(o["t"]) - o["x"], (15.0, 20.0))
     assert e.tobytes() == r.max_error((15.0, 20.0)).tobytes()
     assert o["x"].tobytes() == r.x.tobytes()
 
 
 @NEED_CC
-@pytest.mark.parametrize("case_name, kw", [("case2", {"delay": True}),
+# case 2's default structure (integral, one sample of delay) with the noisy fixture's design (cached in
+# the process: the noise changes the design's numbers, not the C's structure)
+@pytest.mark.parametrize("case_name, kw", [("case2", {"delay": True, "noise": 1.0}),
                                            pytest.param("case1", {}, marks=pytest.mark.slow),
                                            pytest.param("case2", {"drive": DriveParams(lag=False)}, marks=pytest.mark.slow)])
 def test_variants_export_and_agree_with_casadi(tmp_path, case_name, kw):
