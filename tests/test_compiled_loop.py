@@ -49,8 +49,10 @@ def test_compiled_loop_is_the_python_loop_on_a_short_run(engine):
 
 
 def test_compiled_loop_records_between_samples():
-    """dt_out finer than the control period: the states, currents and voltages inside a hold."""
-    a, b = _pair("analytic", 0.3, dt_out=5e-4)
+    """dt_out finer than the control period: the states, currents and voltages inside a hold (the
+    short run's noisy design, cached in the process: the recording does not depend on the design)."""
+    a, b = _pair("analytic", 0.3, dt_out=5e-4, noise=1.0, seed=3)
+    assert a.t.size == b.t.size == 601          # two records per sample
     _same_run(a, b)
     np.testing.assert_allclose(b.current, a.current, rtol=0, atol=1e-9)
     np.testing.assert_allclose(b.voltage, a.voltage, rtol=0, atol=1e-8)
@@ -80,8 +82,9 @@ def test_compiled_loop_is_bit_identical_per_seed_and_the_seed_matters():
 
 
 def test_loop_option_is_checked_and_says_what_ran():
+    # the lab runs with the short run's noisy design (cached in the process; the options are refused after it)
     with pytest.raises(fm.ParameterError, match="loop"):
-        fm.simulate("case2", "lab", duration=0.01, loop="fast")
+        fm.simulate("case2", "lab", duration=0.01, loop="fast", noise=1.0)
     # a paper law in the digital loop has no compiled form: asked for by name, refused; auto: Python
     from flexarm_mj.control.digital import DigitalLoop
 
@@ -91,7 +94,7 @@ def test_loop_option_is_checked_and_says_what_ran():
         fm.simulate("case1", loop, duration=0.01, loop="compiled")
     assert fm.simulate("case1", loop, duration=0.01).info["loop"] == "python"
     with pytest.raises(fm.ParameterError, match="loop='compiled'"):
-        fm.simulate("case2", "lab", duration=0.01, loop="compiled", scheme="expo")
+        fm.simulate("case2", "lab", duration=0.01, loop="compiled", scheme="expo", noise=1.0)
     with pytest.raises(fm.ParameterError):          # not an option of a continuous law's path
         fm.simulate("case2", "pd", duration=0.01, loop="python")
 
@@ -205,18 +208,19 @@ def test_engines_agree_within_one_count_with_encoders():
 
 def test_the_viewers_arm_carries_the_current_loop_and_runs_the_engines_loop():
     """The live viewer's scene for the lab law has the drive's current loop as actuator filter
-    dynamics (one mj_step call a sample); its live loop lands where the MuJoCo engine's run does."""
+    dynamics (one mj_step call a sample); its live loop lands where the MuJoCo engine's run does (with
+    the short run's noisy design, cached in the process: the same noise draws too)."""
     from flexarm_mj.engines.live import LiveLoop, viewer_arm
 
     case = fm.get_case("case2")
     p = case.default_params()
-    law = fm.make_controller("lab", p, reference=case.reference, start_pose=tuple(case.x0[0::2]))
+    law = fm.make_controller("lab", p, reference=case.reference, start_pose=tuple(case.x0[0::2]), noise=1.0)
     arm = viewer_arm(p, law)
     assert arm.model.na == 2 and viewer_arm(p).model.na == 0
     loop = LiveLoop(arm, case, law, frame_budget=60.0)
     assert loop.loop.filtered and "compiled" in loop.label
     assert loop.step(0.2) == pytest.approx(0.2, abs=1e-9)
-    r = fm.simulate("case2", "lab", engine="mujoco", duration=0.2)
+    r = fm.simulate("case2", "lab", engine="mujoco", duration=0.2, noise=1.0)
     assert "filter" in r.info["solver"]
     np.testing.assert_allclose(arm.x(), r.x[-1], rtol=0, atol=1e-9)
     with pytest.raises(fm.ParameterError, match="current_loop"):      # the engine's paths write ctrl
@@ -229,7 +233,8 @@ def test_a_law_with_its_command_overridden_runs_the_python_loop():
     import copy
 
     case = fm.get_case("case2")
-    law = fm.make_controller("lab", case.default_params(), reference=case.reference, start_pose=tuple(case.x0[0::2]))
+    law = fm.make_controller("lab", case.default_params(), reference=case.reference, start_pose=tuple(case.x0[0::2]),
+                             noise=1.0)     # the short run's design, cached in the process
     s = copy.copy(law)
     s.command = lambda k, t, xhat, run: np.zeros(2)
     assert fm.simulate("case2", s, duration=0.01).info["loop"] == "python"
