@@ -537,9 +537,11 @@ def test_cause12_numpy_scalars_are_accepted():
     _, _, _, m = check_setup(log, "ks,bs,ka", fm.variant("L2_0.05_M2_1"), window=np.float32(0.2),
                              substeps=np.int64(2))
     assert m == 200
-    with_np = fm.analyze("case1", "lab", delay=np.bool_(True))
-    assert np.array_equal(with_np.poles, fm.analyze("case1", "lab", delay=True).poles)
-    assert not np.array_equal(with_np.poles, fm.analyze("case1", "lab", delay=False).poles)
+    # the static lab design (~0.3 s) rather than the integral one (~5 s per delay setting): ``delay``
+    # is read the same way for both, and the static default (False) is the opposite of np.bool_(True)
+    with_np = fm.analyze("case1", "lab", structure="static", delay=np.bool_(True))
+    assert np.array_equal(with_np.poles, fm.analyze("case1", "lab", structure="static", delay=True).poles)
+    assert not np.array_equal(with_np.poles, fm.analyze("case1", "lab", structure="static", delay=False).poles)
 
 
 # -- identify's C compile: interrupts and temporaries (causes 5 and 8) ------------------------------
