@@ -71,14 +71,18 @@ def test_unstable_run_exits_1_with_time_and_state(tmp_path, monkeypatch, capsys)
     assert not (tmp_path / "o").exists()
 
 
-def test_analytic_run_outputs_and_rerun_readback(tmp_path):
+def test_analytic_run_outputs_and_rerun_readback(tmp_path, capsys):
+    # in-process (the outputs are the point, not the process: test_bad_input_subprocess and
+    # test_help_lists_every_option run ``python -m flexarm_mj.run``)
     out = tmp_path / "o"
-    p = cli("case2", "--engine", "analytic", "--controller", "pd", "--duration", "2", "--rerun", "--out", str(out))
-    assert p.returncode == 0, p.stderr
+    code = run.main(["case2", "--engine", "analytic", "--controller", "pd", "--duration", "2", "--rerun", "--out",
+                     str(out)])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
     name = "case2_L2_0.05_M2_1_T2_corrected"
     npz = out / f"{name}_pd_analytic.npz"
     summary = json.loads((out / f"{name}_pd_analytic_summary.json").read_text())
-    assert str(npz) in p.stdout and summary["runs"][0]["engine"] == "analytic"
+    assert str(npz) in cap.out and summary["runs"][0]["engine"] == "analytic"
     r = fm.SimResult.load(npz)
     assert r.t[-1] == pytest.approx(2.0)
     ref = fm.simulate("case2", "pd", duration=2.0)
@@ -102,12 +106,28 @@ def test_analytic_run_outputs_and_rerun_readback(tmp_path):
     assert not list(out.glob(".tmp-*"))
 
 
-def test_analyze_cli_writes_report_and_figures(tmp_path, capsys):
+@pytest.fixture(scope="module")
+def analysed(tmp_path_factory):
+    """One ``analyze case1 --controller pd`` (with its robustness analyses): its folder, stdout and
+    stderr, for the tests of its files and of its progress lines."""
+    import contextlib
+    import io
+
+    from flexarm_mj.cli.analyze import main
+
+    out = tmp_path_factory.mktemp("analyze") / "a" / "b"
+    o, e = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(o), contextlib.redirect_stderr(e):
+        code = main(["case1", "--controller", "pd", "--out", str(out)])
+    return code, out, o.getvalue(), e.getvalue()
+
+
+def test_analyze_cli_writes_report_and_figures(tmp_path, capsys, analysed):
     """``python -m flexarm_mj analyze``: analysis.md, bode.png, poles.png; a case with no linear analysis is exit 2."""
     from flexarm_mj.cli.analyze import main
 
-    out = tmp_path / "a" / "b"
-    assert main(["case1", "--controller", "pd", "--out", str(out)]) == 0
+    code, out, _, err = analysed
+    assert code == 0, err
     names = sorted(p.name for p in out.iterdir())
     assert names == ["analysis.md", "bode.png", "poles.png", "robustness.png"]
     text = (out / "analysis.md").read_text()
@@ -119,23 +139,23 @@ def test_analyze_cli_writes_report_and_figures(tmp_path, capsys):
     assert fm.analyze("case1", "gc").stable
     # no linear analysis: one line, exit 2, nothing written (the folder it would have made removed)
     bad = tmp_path / "c"
-    capsys.readouterr()                 # the good run's progress lines; the bad run's stderr alone below
+    capsys.readouterr()
     assert main(["case3", "--controller", "voltage", "--out", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no operating point" in err[0]
     assert not bad.exists()
 
 
-def test_analyze_progress_on_stderr_unless_quiet(tmp_path, capsys):
+def test_analyze_progress_on_stderr_unless_quiet(tmp_path, capsys, analysed):
     """``analyze`` says each step on stderr (the design, each robustness analysis, the files);
     stdout keeps the list of files; ``--quiet`` says nothing on stderr."""
     from flexarm_mj.cli.analyze import main
 
-    assert main(["case1", "--controller", "pd", "--out", str(tmp_path / "a")]) == 0
-    cap = capsys.readouterr()
-    err = cap.err.splitlines()
+    code, _, out, err_text = analysed
+    assert code == 0, err_text
+    err = err_text.splitlines()
     assert err[0].startswith("analyze: [") and "pd on case1" in err[0]
     assert sum("robustness " in ln and "/9:" in ln for ln in err) == 9 and "writing analysis.md" in err[-1]
-    assert "analyze: [" not in cap.out and "analysis.md" in cap.out
+    assert "analyze: [" not in out and "analysis.md" in out
     assert main(["case1", "--controller", "pd", "--out", str(tmp_path / "b"), "--quiet"]) == 0
     assert capsys.readouterr().err == ""
