@@ -329,6 +329,8 @@ SPEC_A = {"case": "case1", "controller": "pd", "duration": 0.5, "fixed": {"rtol"
           "grid": {"L2": [0.05, 0.1]}}
 SPEC_B = {**SPEC_A, "grid": {"L2": [0.05, 0.2]}}
 NOWHERE = "tcp://127.0.0.1:9"          # the discard port: no scheduler answers
+#: The --timeout of the tests that end at a scheduler that never answers (the wait is all their time).
+SHORT = 0.05
 
 
 def _stored_sweep(out: Path, spec: dict, rows: list[dict] | None = None) -> list:
@@ -365,7 +367,7 @@ def test_cause6_resume_with_another_spec_is_refused_and_changes_nothing(tmp_path
     _stored_sweep(out, SPEC_A)
     before = {f: (out / f).read_bytes() for f in files_in(out) if (out / f).is_file()}
     with pytest.raises(fm.ParameterError, match="another spec"):
-        run(SPEC_B, out, resume=True, scheduler=NOWHERE, timeout=0.5, progress=False, log=False)
+        run(SPEC_B, out, resume=True, scheduler=NOWHERE, timeout=SHORT, progress=False, log=False)
     assert {f: (out / f).read_bytes() for f in files_in(out) if (out / f).is_file()} == before
 
 
@@ -393,7 +395,7 @@ def test_cause5_damaged_chunk_is_named_and_its_points_recomputed(tmp_path, damag
     bad.write_bytes(damage)
     log = _log()
     with pytest.raises(fm.ParameterError, match="did not answer"):      # only then the cluster
-        run(SPEC_A, out, resume=True, scheduler=NOWHERE, timeout=0.5, progress=False, log=log)
+        run(SPEC_A, out, resume=True, scheduler=NOWHERE, timeout=SHORT, progress=False, log=log)
     text = log.getvalue()
     assert str(bad) in text and "damaged" in text, text
     assert "1 of 2 points already stored; recomputing 1" in text, text
@@ -408,7 +410,7 @@ def test_cause5_damaged_results_parquet_is_named(tmp_path):
     (out / RESULTS).write_bytes(b"PAR1 garbage")
     log = _log()
     with pytest.raises(fm.ParameterError, match="did not answer"):
-        run(SPEC_A, out, resume=True, scheduler=NOWHERE, timeout=0.5, progress=False, log=log)
+        run(SPEC_A, out, resume=True, scheduler=NOWHERE, timeout=SHORT, progress=False, log=log)
     assert str(out / RESULTS) in log.getvalue()
 
 
@@ -422,7 +424,7 @@ def test_cause4_rows_of_lost_workers_are_recomputed_on_resume(tmp_path):
     assert all(is_lost(r) for r in stored_rows(out).values())
     log = _log()
     with pytest.raises(fm.ParameterError, match="did not answer"):
-        run(SPEC_A, out, resume=True, scheduler=NOWHERE, timeout=0.5, progress=False, log=log)
+        run(SPEC_A, out, resume=True, scheduler=NOWHERE, timeout=SHORT, progress=False, log=log)
     assert "0 of 2 points already stored; recomputing 2 (2 lost with their workers)" in log.getvalue()
     # a point's own outcome, stored later, wins over the lost row
     from flexarm_mj.sweep.keys import METRICS
@@ -442,7 +444,7 @@ def test_cause7_sweep_out_checked_before_the_cluster(tmp_path, what):
     else:
         out = "/proc/flexarm-mj-sweep" if what == "read-only" else ""       # /proc: not writable, even by root
     with pytest.raises(fm.ParameterError, match="folder"):       # not "the scheduler did not answer"
-        run(SPEC_A, out, scheduler=NOWHERE, timeout=0.5, progress=False, log=False)
+        run(SPEC_A, out, scheduler=NOWHERE, timeout=SHORT, progress=False, log=False)
 
 
 def test_cause7_a_fresh_sweep_that_fails_leaves_nothing(tmp_path):
@@ -450,7 +452,7 @@ def test_cause7_a_fresh_sweep_that_fails_leaves_nothing(tmp_path):
 
     out = tmp_path / "new" / "s"
     with pytest.raises(fm.ParameterError):
-        run(SPEC_A, out, scheduler=NOWHERE, timeout=0.5, progress=False, log=False)
+        run(SPEC_A, out, scheduler=NOWHERE, timeout=SHORT, progress=False, log=False)
     assert not (tmp_path / "new").exists()
 
 
