@@ -22,7 +22,7 @@ import flexarm_mj as fm
 from flexarm_mj.model.fileio import TMP_PREFIX, staged_output
 from flexarm_mj.sweep import parse_spec
 
-from test_faults import NOWHERE, SPEC_A, _stored_sweep, files_in, one_line
+from test_faults import NOWHERE, SHORT, SPEC_A, _stored_sweep, files_in, one_line
 
 
 def one_error_line(err: str) -> bool:
@@ -348,8 +348,8 @@ def test_cause7_a_scheduler_without_workers_is_exit_2_not_a_wait(tmp_path, monke
 
     _stand_in(monkeypatch, 0, [])
     out = tmp_path / "s"
-    with pytest.raises(fm.ParameterError, match="has no worker .*within 0.5 s.*dask worker"):
-        runner.run(SPEC_A, out, scheduler="tcp://127.0.0.1:0", timeout=0.5, progress=False, log=False)
+    with pytest.raises(fm.ParameterError, match=f"has no worker .*within {SHORT:g} s.*dask worker"):
+        runner.run(SPEC_A, out, scheduler="tcp://127.0.0.1:0", timeout=SHORT, progress=False, log=False)
     assert not out.exists()
 
 
@@ -364,8 +364,8 @@ def test_a_worker_that_never_answers_is_exit_2_not_a_wait(tmp_path, monkeypatch)
     monkeypatch.setattr(_Client, "run", lambda self, fn, *a, **k: never.wait(60))
     out = tmp_path / "s"
     t0 = time.monotonic()
-    with pytest.raises(fm.ParameterError, match="did not all answer within 0.5 s.*1 registered"):
-        runner.run(SPEC_A, out, scheduler="tcp://127.0.0.1:0", timeout=0.5, progress=False, log=False)
+    with pytest.raises(fm.ParameterError, match=f"did not all answer within {SHORT:g} s.*1 registered"):
+        runner.run(SPEC_A, out, scheduler="tcp://127.0.0.1:0", timeout=SHORT, progress=False, log=False)
     never.set()
     assert time.monotonic() - t0 < 30 and not out.exists()
 
