@@ -488,7 +488,12 @@ def test_cause9_record_into_an_unwritable_folder_refused_before_the_physics(tmp_
 
 def test_cause6_record_on_a_full_disk_names_the_file_and_leaves_no_folder(tmp_path, monkeypatch, capsys):
     from flexarm_mj.cli.identify import main
+    from flexarm_mj.ident import excitation
 
+    # the record's run on the static lab design (~0.3 s) rather than the integral one (~5 s): the
+    # fault is in the log's write, after the physics, whichever design ran
+    experiment = excitation.run_experiment
+    monkeypatch.setattr(excitation, "run_experiment", lambda *a, **k: experiment(*a, structure="static", **k))
     real = Path.write_text
 
     def full(self, *a, **k):
