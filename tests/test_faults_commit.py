@@ -163,6 +163,15 @@ def test_identify_rerun_replaces_the_whole_set_and_says_so(tmp_path, capsys, kno
 
 
 # -- analyze: a signal or a full disk between its files (causes 3 and 6) ---------------------------
+def _blank(fig):
+    """A 1 × 1 inch empty figure in place of ``fig`` (closed): drawing analyze's Bode and pole
+    figures is most of its time; what they show is test_cli's, the files' commit is these tests'."""
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return plt.figure(figsize=(1, 1))
+
+
 @pytest.mark.parametrize("fault", ["sigint", "enospc"])
 def test_analyze_signal_or_full_disk_between_files_writes_nothing(tmp_path, monkeypatch, capsys, fault):
     from flexarm_mj.cli import analyze
@@ -179,7 +188,7 @@ def test_analyze_signal_or_full_disk_between_files_writes_nothing(tmp_path, monk
             if fault == "sigint":
                 raise KeyboardInterrupt
             raise OSError(errno.ENOSPC, "No space left on device")
-        return real(fig, path, *a, **k)
+        return real(_blank(fig), path, *a, **k)      # the real atomic write into the stage
 
     monkeypatch.setattr(fileio, "save_figure", save_figure)
     code = analyze.main(["case1", "--controller", "pd", "--no-robustness", "--out", str(out)])
@@ -188,9 +197,12 @@ def test_analyze_signal_or_full_disk_between_files_writes_nothing(tmp_path, monk
     assert _snapshot(out) == earlier and _no_temporaries(out)
 
 
-def test_analyze_rerun_removes_what_it_no_longer_writes(tmp_path, capsys):
+def test_analyze_rerun_removes_what_it_no_longer_writes(tmp_path, monkeypatch, capsys):
     from flexarm_mj.cli import analyze
+    from flexarm_mj.model import fileio
 
+    real = fileio.save_figure
+    monkeypatch.setattr(fileio, "save_figure", lambda fig, path, *a, **k: real(_blank(fig), path, *a, **k))
     out = tmp_path / "a"
     _refill(out, {"robustness.png": b"from an earlier analysis with robustness", "analysis.md": b"old"})
     assert analyze.main(["case1", "--controller", "pd", "--no-robustness", "--out", str(out)]) == 0
