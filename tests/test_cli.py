@@ -146,10 +146,13 @@ def test_analyze_cli_writes_report_and_figures(tmp_path, capsys, analysed):
     assert not bad.exists()
 
 
-def test_analyze_progress_on_stderr_unless_quiet(tmp_path, capsys, analysed):
+def test_analyze_progress_on_stderr_unless_quiet(tmp_path, monkeypatch, capsys, analysed):
     """``analyze`` says each step on stderr (the design, each robustness analysis, the files);
     stdout keeps the list of files; ``--quiet`` says nothing on stderr."""
+    import matplotlib.pyplot as plt
+
     from flexarm_mj.cli.analyze import main
+    from flexarm_mj.model import fileio
 
     code, _, out, err_text = analysed
     assert code == 0, err_text
@@ -157,5 +160,10 @@ def test_analyze_progress_on_stderr_unless_quiet(tmp_path, capsys, analysed):
     assert err[0].startswith("analyze: [") and "pd on case1" in err[0]
     assert sum("robustness " in ln and "/9:" in ln for ln in err) == 9 and "writing analysis.md" in err[-1]
     assert "analyze: [" not in out and "analysis.md" in out
+    # the quiet run's figures saved blank through the real save_figure (drawing them is half of the
+    # run; the figures themselves are the test above's)
+    real = fileio.save_figure
+    monkeypatch.setattr(fileio, "save_figure",
+                        lambda fig, path, *a, **k: plt.close(fig) or real(plt.figure(figsize=(1, 1)), path, *a, **k))
     assert main(["case1", "--controller", "pd", "--out", str(tmp_path / "b"), "--quiet"]) == 0
     assert capsys.readouterr().err == ""
