@@ -149,7 +149,7 @@ def test_analyze_cli_writes_report_and_figures(tmp_path, capsys, analysed):
 def test_analyze_progress_on_stderr_unless_quiet(tmp_path, monkeypatch, capsys, analysed):
     """``analyze`` says each step on stderr (the design, each robustness analysis, the files);
     stdout keeps the list of files; ``--quiet`` says nothing on stderr."""
-    import matplotlib.pyplot as plt
+    from test_faults_commit import _blank
 
     from flexarm_mj.cli.analyze import main
     from flexarm_mj.model import fileio
@@ -163,7 +163,6 @@ def test_analyze_progress_on_stderr_unless_quiet(tmp_path, monkeypatch, capsys, 
     # the quiet run's figures saved blank through the real save_figure (drawing them is half of the
     # run; the figures themselves are the test above's)
     real = fileio.save_figure
-    monkeypatch.setattr(fileio, "save_figure",
-                        lambda fig, path, *a, **k: plt.close(fig) or real(plt.figure(figsize=(1, 1)), path, *a, **k))
+    monkeypatch.setattr(fileio, "save_figure", lambda fig, path, *a, **k: real(_blank(fig), path, *a, **k))
     assert main(["case1", "--controller", "pd", "--out", str(tmp_path / "b"), "--quiet"]) == 0
     assert capsys.readouterr().err == ""
