@@ -22,7 +22,7 @@ import flexarm_mj as fm
 from flexarm_mj.model.fileio import TMP_PREFIX, staged_output
 from flexarm_mj.sweep import parse_spec
 
-from test_faults import NOWHERE, SPEC_A, _stored_sweep, files_in, one_line
+from test_faults import NOWHERE, SHORT, SPEC_A, _stored_sweep, files_in, one_line
 
 
 def one_error_line(err: str) -> bool:
@@ -163,6 +163,15 @@ def test_identify_rerun_replaces_the_whole_set_and_says_so(tmp_path, capsys, kno
 
 
 # -- analyze: a signal or a full disk between its files (causes 3 and 6) ---------------------------
+def _blank(fig):
+    """A 1 × 1 inch empty figure in place of ``fig`` (closed): drawing analyze's Bode and pole
+    figures is most of its time; what they show is test_cli's, the files' commit is these tests'."""
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return plt.figure(figsize=(1, 1))
+
+
 @pytest.mark.parametrize("fault", ["sigint", "enospc"])
 def test_analyze_signal_or_full_disk_between_files_writes_nothing(tmp_path, monkeypatch, capsys, fault):
     from flexarm_mj.cli import analyze
@@ -179,7 +188,7 @@ def test_analyze_signal_or_full_disk_between_files_writes_nothing(tmp_path, monk
             if fault == "sigint":
                 raise KeyboardInterrupt
             raise OSError(errno.ENOSPC, "No space left on device")
-        return real(fig, path, *a, **k)
+        return real(_blank(fig), path, *a, **k)      # the real atomic write into the stage
 
     monkeypatch.setattr(fileio, "save_figure", save_figure)
     code = analyze.main(["case1", "--controller", "pd", "--no-robustness", "--out", str(out)])
@@ -188,9 +197,12 @@ def test_analyze_signal_or_full_disk_between_files_writes_nothing(tmp_path, monk
     assert _snapshot(out) == earlier and _no_temporaries(out)
 
 
-def test_analyze_rerun_removes_what_it_no_longer_writes(tmp_path, capsys):
+def test_analyze_rerun_removes_what_it_no_longer_writes(tmp_path, monkeypatch, capsys):
     from flexarm_mj.cli import analyze
+    from flexarm_mj.model import fileio
 
+    real = fileio.save_figure
+    monkeypatch.setattr(fileio, "save_figure", lambda fig, path, *a, **k: real(_blank(fig), path, *a, **k))
     out = tmp_path / "a"
     _refill(out, {"robustness.png": b"from an earlier analysis with robustness", "analysis.md": b"old"})
     assert analyze.main(["case1", "--controller", "pd", "--no-robustness", "--out", str(out)]) == 0
@@ -348,8 +360,8 @@ def test_cause7_a_scheduler_without_workers_is_exit_2_not_a_wait(tmp_path, monke
 
     _stand_in(monkeypatch, 0, [])
     out = tmp_path / "s"
-    with pytest.raises(fm.ParameterError, match="has no worker .*within 0.5 s.*dask worker"):
-        runner.run(SPEC_A, out, scheduler="tcp://127.0.0.1:0", timeout=0.5, progress=False, log=False)
+    with pytest.raises(fm.ParameterError, match=f"has no worker .*within {SHORT:g} s.*dask worker"):
+        runner.run(SPEC_A, out, scheduler="tcp://127.0.0.1:0", timeout=SHORT, progress=False, log=False)
     assert not out.exists()
 
 
@@ -364,8 +376,8 @@ def test_a_worker_that_never_answers_is_exit_2_not_a_wait(tmp_path, monkeypatch)
     monkeypatch.setattr(_Client, "run", lambda self, fn, *a, **k: never.wait(60))
     out = tmp_path / "s"
     t0 = time.monotonic()
-    with pytest.raises(fm.ParameterError, match="did not all answer within 0.5 s.*1 registered"):
-        runner.run(SPEC_A, out, scheduler="tcp://127.0.0.1:0", timeout=0.5, progress=False, log=False)
+    with pytest.raises(fm.ParameterError, match=f"did not all answer within {SHORT:g} s.*1 registered"):
+        runner.run(SPEC_A, out, scheduler="tcp://127.0.0.1:0", timeout=SHORT, progress=False, log=False)
     never.set()
     assert time.monotonic() - t0 < 30 and not out.exists()
 
@@ -488,7 +500,12 @@ def test_cause9_record_into_an_unwritable_folder_refused_before_the_physics(tmp_
 
 def test_cause6_record_on_a_full_disk_names_the_file_and_leaves_no_folder(tmp_path, monkeypatch, capsys):
     from flexarm_mj.cli.identify import main
+    from flexarm_mj.ident import excitation
 
+    # the record's run on the static lab design (~0.3 s) rather than the integral one (~5 s): the
+    # fault is in the log's write, after the physics, whichever design ran
+    experiment = excitation.run_experiment
+    monkeypatch.setattr(excitation, "run_experiment", lambda *a, **k: experiment(*a, structure="static", **k))
     real = Path.write_text
 
     def full(self, *a, **k):
@@ -537,9 +554,11 @@ def test_cause12_numpy_scalars_are_accepted():
     _, _, _, m = check_setup(log, "ks,bs,ka", fm.variant("L2_0.05_M2_1"), window=np.float32(0.2),
                              substeps=np.int64(2))
     assert m == 200
-    with_np = fm.analyze("case1", "lab", delay=np.bool_(True))
-    assert np.array_equal(with_np.poles, fm.analyze("case1", "lab", delay=True).poles)
-    assert not np.array_equal(with_np.poles, fm.analyze("case1", "lab", delay=False).poles)
+    # the static lab design (~0.3 s) rather than the integral one (~5 s per delay setting): ``delay``
+    # is read the same way for both, and the static default (False) is the opposite of np.bool_(True)
+    with_np = fm.analyze("case1", "lab", structure="static", delay=np.bool_(True))
+    assert np.array_equal(with_np.poles, fm.analyze("case1", "lab", structure="static", delay=True).poles)
+    assert not np.array_equal(with_np.poles, fm.analyze("case1", "lab", structure="static", delay=False).poles)
 
 
 # -- identify's C compile: interrupts and temporaries (causes 5 and 8) ------------------------------
