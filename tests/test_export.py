@@ -257,10 +257,104 @@ def test_simulate_loop_c_refuses_what_it_cannot_run(monkeypatch):
 @NEED_CC
 @pytest.mark.slow
 def test_simulate_loop_c_refuses_laws_without_a_c_form():
-    """Case 3's law (a voltage-driven motor 2) and ideal sensors (no counts): one ParameterError each."""
+    """Ideal sensors (no counts): one ParameterError (case 3's law: test_loop_c_refuses_case_3_everywhere)."""
     from flexarm_mj.errors import ParameterError
 
-    with pytest.raises(ParameterError, match="loop='c' cannot run this: controller 'lab' .LabCase3"):
-        fm.simulate("case3", "lab", engine="analytic", duration=0.01, loop="c")
     with pytest.raises(ParameterError, match="ideal sensors"):
         fm.simulate("case2", "lab", engine="analytic", duration=0.01, loop="c", encoder_counts=None)
+
+
+# -- loop="c" in the sweep and the live viewer -----------------------------------------------------------
+# Both use case 2's σ = 1 count lab law and a 1 s plan: the source test_simulate_loop_c_is_the_built_in_run_bit_for_bit
+# compiles, so that in one process the C library is compiled once (export.sil's in-process cache).
+
+@NEED_CC
+def test_sweep_point_with_loop_c_is_the_built_in_point_bit_for_bit():
+    """A spec's ``loop = "c"`` (an engine option of the sampled path) runs the exported C at every point:
+    the row's figures are the built-in (compiled) run's, bit for bit."""
+    from flexarm_mj.sweep.spec import parse_spec
+    from flexarm_mj.sweep.worker import run_point
+
+    rows = []
+    for fixed in ({"noise": 1.0}, {"noise": 1.0, "loop": "c"}):
+        spec = parse_spec({"case": "case2", "controller": "lab", "duration": 1.0, "window": [0.5, 1.0],
+                           "fixed": fixed, "grid": {"M2": [fm.get_case("case2").default_params().M2]}})
+        (point,) = spec.points()
+        rows.append(run_point(point.settings))
+    assert rows[0]["status"] == rows[1]["status"] == "ok", rows[1]["message"]
+    figures = [k for k in rows[0] if k not in ("status", "message", "wall_s")]
+    assert len(figures) >= 20 and np.isfinite(rows[0]["e1"])
+    assert [rows[1][k] for k in figures] == [rows[0][k] for k in figures]
+
+
+_SPEC_LOOP_C = {"duration": 0.05, "fixed": {"loop": "c"}, "grid": {"M2": [1.0]}}
+
+
+def test_sweep_spec_refuses_loop_c_for_a_continuous_law():
+    """At the spec's load, before any point (case 3's law: test_loop_c_refuses_case_3_everywhere)."""
+    from flexarm_mj.sweep.spec import parse_spec
+
+    with pytest.raises(ParameterError, match="option 'loop' does not apply to engine 'analytic' with method 'cvodes'"):
+        parse_spec({"case": "case2", "controller": "pd", **_SPEC_LOOP_C})
+
+
+@NEED_CC
+def test_live_viewer_loop_c_is_the_compiled_loop_bit_for_bit():
+    """The viewer's live loop with loop="c" (the exported C in place of the law, on the viewer's scene
+    arm) lands on the built-in compiled loop's state bit for bit; loop="python" runs the Python loop
+    (within a count of it: the two loops round differently, tests/test_compiled_loop.py)."""
+    from flexarm_mj.engines.live import LiveLoop, viewer_arm
+    from flexarm_mj.names import POS
+
+    out = {}
+    for loop in ("compiled", "c", "python"):
+        case, p, law = _law(noise=1.0)
+        arm = viewer_arm(p, law, loop)
+        live = LiveLoop(arm, case, law, frame_budget=60.0, loop=loop, horizon=1.0)
+        assert live.step(0.2) == pytest.approx(0.2, abs=1e-9)
+        out[loop] = (arm.x().copy(), live.label)
+    assert "exported C" in out["c"][1] and "(compiled)" in out["compiled"][1] and "(python)" in out["python"][1]
+    assert out["c"][0].tobytes() == out["compiled"][0].tobytes()
+    assert 0 < np.abs(out["python"][0][POS] - out["c"][0][POS]).max() <= 2 * np.pi / 2 ** 18
+
+
+def _view(args, capsys):
+    import os
+
+    from flexarm_mj.cli import view
+
+    before = os.environ.get("DISPLAY")
+    os.environ["DISPLAY"] = ":999"           # the refusals come before the display check and the window
+    try:
+        code = view.main(args)
+    finally:
+        if before is None:
+            os.environ.pop("DISPLAY", None)
+        else:
+            os.environ["DISPLAY"] = before
+    return code, capsys.readouterr().err.strip().splitlines()
+
+
+def test_viewer_refuses_loop_for_a_continuous_law(capsys):
+    """``view --loop`` for a continuous law, live or playback: one line, exit 2, before any window."""
+    for mode in ("live", "playback"):
+        code, err = _view(["case2", "--controller", "pd", "--mode", mode, "--loop", "c"], capsys)
+        assert code == 2 and len(err) == 1 and "--loop c" in err[0] and "continuous" in err[0], err
+
+
+@pytest.mark.slow
+def test_loop_c_refuses_case_3_everywhere(capsys):
+    """Case 3's law (numpy only, motor 2 on its voltage source) with loop="c": one ParameterError line
+    naming why and what runs it, from simulate, from a sweep spec's load and from the viewer (exit 2,
+    before any window). Slow: each makes the case-3 design (~1-2 s)."""
+    from flexarm_mj.sweep.spec import parse_spec
+
+    why = (r"loop='c' cannot run this: controller 'lab' on case 3 \(LabCase3Law\) has no compiled sample form: .*"
+           r"SplitDrive.* \(loop='python' or the default 'auto' runs the built-in law; the C export covers 'lab' "
+           r"on cases 1 and 2, docs/export.md\)$")
+    with pytest.raises(ParameterError, match=why):
+        fm.simulate("case3", "lab", engine="analytic", duration=0.01, loop="c")
+    with pytest.raises(ParameterError, match=why):
+        parse_spec({"case": "case3", "controller": "lab", **_SPEC_LOOP_C})
+    code, err = _view(["case3", "--controller", "lab", "--loop", "c"], capsys)
+    assert code == 2 and len(err) == 1 and "loop='c' cannot run this" in err[0] and "case 3" in err[0], err

@@ -17,6 +17,7 @@ Examples::
 
     python -m flexarm_mj.view case2 --controller pd
     python -m flexarm_mj.view case2 --controller lab --duration 5 --once
+    python -m flexarm_mj.view case2 --controller lab --loop c      # the exported C controller, live
     xvfb-run -a python -m flexarm_mj.view case1 --controller gc --mode live
 """
 
@@ -53,6 +54,10 @@ def build_parser():
                     help="auto: live for a sampled (digital) controller such as lab, else playback; "
                          "live: the closed loop on MuJoCo as the window runs (the paper's stiff controllers "
                          "run in slow motion)")
+    ap.add_argument("--loop", choices=["auto", "compiled", "python", "c"],
+                    help="a sampled controller's loop (the simulate option `loop`; default auto): c runs the "
+                         "exported C controller, compiled with the system compiler, its plan --duration long; "
+                         "refused for a continuous controller")
     return ap
 
 
@@ -100,16 +105,24 @@ def _body(argv: list[str]) -> int:
     live = args.mode == "live" or (args.mode == "auto" and entry.sampled)
     case = fm.get_case(args.case)
     params = fm.variant(args.variant) if args.variant else case.default_params()
-    if live:       # a law the live loop cannot run is refused now, not with the window open
+    loop_opt = {} if args.loop is None else {"loop": args.loop}
+    if args.loop is not None and not entry.sampled:
+        raise CliError(f"--loop {args.loop}: the option is a sampled controller's loop (lab); controller "
+                       f"{args.controller!r} is continuous (live: mj_step with the law before every step; "
+                       "playback: the analytic engine's integrator)")
+    if live or loop_opt:     # a law the live loop (or --loop) cannot run is refused now, not with the window open
         from flexarm_mj import engines
         from flexarm_mj.model.dynamics import CORRECTED
 
         law = fm.make_controller(args.controller, params, reference=case.reference,
                                  **({"start_pose": tuple(float(a) for a in case.x0[0::2])} if entry.sampled else {}))
         try:
-            engines.plan("mujoco", law, case, CORRECTED, {"method": "sampled" if entry.sampled else "mj_step"})
+            engines.plan("mujoco" if live else "analytic", law, case, CORRECTED,
+                         {"method": "sampled" if entry.sampled else "mj_step", **loop_opt})
         except fm.ParameterError as exc:
-            raise CliError(f"--mode live: {args.controller} cannot run live on MuJoCo: {exc}") from None
+            if live:
+                raise CliError(f"--mode live: {args.controller} cannot run live on MuJoCo: {exc}") from None
+            raise CliError(f"--loop {args.loop}: {exc}") from None
     check_display()
     os.environ["MUJOCO_GL"] = "glfw"       # the interactive viewer is a GLFW window
     result = None
@@ -118,7 +131,7 @@ def _body(argv: list[str]) -> int:
 
         progress = Progress(False).start(f"{args.case} {args.controller} (analytic, for playback)")
         result = fm.simulate(args.case, args.controller, engine="analytic", params=params,
-                             duration=args.duration, progress=progress)
+                             duration=args.duration, progress=progress, **loop_opt)
         progress(1.0)
     try:
         import mujoco
@@ -128,12 +141,16 @@ def _body(argv: list[str]) -> int:
     from flexarm_mj.engines.live import LiveLoop, viewer_arm
 
     loop = None
-    arm = viewer_arm(params, law if live else None)      # the law made (and checked) above
+    arm = viewer_arm(params, law if live else None, args.loop or "auto")      # the law made (and checked) above
     model, data = arm.model, arm.data
     if live:
         # a sampled law's loop runs faster than real time (docs/speed.md): a frame may spend up
         # to 0.25 s catching up after a slow render; a stiff continuous law keeps the window responsive
-        loop = LiveLoop(arm, case, law, frame_budget=0.25 if entry.sampled else 1 / 30)
+        try:      # loop="c" generates the C (a plan --duration long) and compiles it here
+            loop = LiveLoop(arm, case, law, frame_budget=0.25 if entry.sampled else 1 / 30, loop=args.loop,
+                            horizon=args.duration if args.loop == "c" else 3600.0)
+        except fm.ParameterError as exc:
+            raise CliError(f"--loop {args.loop}: {exc}") from None
     before = set(threading.enumerate())
     try:
         handle = mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)

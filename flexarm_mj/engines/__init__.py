@@ -212,6 +212,9 @@ def plan(engine: str, law, case, model, options: dict) -> Path:
     declared = st.options(cls)
     path_name = f"engine {engine!r} with method {st.NAME!r}"
     checked = check_options(path_name, declared, options, law, option_paths)
+    why = st.refused(law, checked)
+    if why:
+        raise ParameterError(why)
     plant_opts = {k: checked.pop(k) for k in list(checked) if k in cls.OPTIONS}
     return Path(engine, cls, st, checked, plant_opts, auto, note)
 

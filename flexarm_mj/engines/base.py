@@ -399,5 +399,10 @@ class Stepper:
     def unsupported(self, plant, case, law) -> str:
         return ""
 
+    def refused(self, law, options: dict) -> str:
+        """Why the checked ``options`` (every declared one, defaults filled in) cannot run ``law`` on
+        this path, known before the run ("" when they can): :func:`flexarm_mj.engines.plan` raises it."""
+        return ""
+
     def run(self, plant, case, law, duration: float, **options) -> Trajectory:
         raise NotImplementedError

@@ -73,6 +73,13 @@ def compiled_unsupported(law, scheme: str = "ros2") -> str:
     """Why ``law`` has no compiled loop ("" when it has one)."""
     from flexarm_mj.control.lab import LabLaw
 
+    from flexarm_mj.control.lab_case3 import LabCase3Law
+
+    if isinstance(law, LabCase3Law):
+        return (f"controller {law.name!r} on case 3 ({type(law).__name__}) has no compiled sample form: its law (the "
+                "feedforward of link 1's torque at the measured link 2, the planned deflection) is written in numpy "
+                "only, and motor 2 runs on its voltage source (SplitDrive), which the compiled loop's current-mode "
+                "drive and the C API's two current set-points do not model")
     if not isinstance(law, LabLaw):
         return f"controller {law.name!r} ({type(law).__name__}) has no compiled sample form (only 'lab' on cases 1, 2)"
     for name in ("command", "planned", "start"):     # the compiled form is these methods' formula, not an override's

@@ -36,6 +36,12 @@ LOOP = Option("auto", one_of("auto", "compiled", "python", "c"),
               "c (the exported C controller through ctypes; needs a C compiler)")
 
 
+#: What runs a law that ``loop`` cannot (the refusals' last words).
+_ALTERNATIVE = {"compiled": "loop='python' runs it",
+                "c": "loop='python' or the default 'auto' runs the built-in law; the C export covers 'lab' on "
+                     "cases 1 and 2, docs/export.md"}
+
+
 class HeldLoop:
     """One sampled run's loop state: the law's run (sensors, internal state, command), the plant's
     held stepper and the base-step counter of the :class:`~flexarm_mj.control.digital.Schedule`."""
@@ -87,6 +93,22 @@ class SampledStepper(Stepper):
     def unsupported(self, plant, case, law) -> str:
         return "" if is_sampled(law) else f"controller {law.name!r} is not a sampled (digital) law"
 
+    def refused(self, law, options: dict) -> str:
+        """``loop="compiled"`` or ``"c"`` asked for a law that has no compiled (exportable) form: refused
+        before the run, by :func:`flexarm_mj.engines.plan` (a sweep's spec, the viewer: before any point
+        or window). The run checks the rest (the schedule, the arm) itself."""
+        loop = options.get("loop", "auto")
+        if loop not in ("compiled", "c"):
+            return ""
+        from flexarm_mj.engines.compiled_loop import compiled_unsupported
+
+        why = compiled_unsupported(law, options.get("scheme", "ros2"))
+        if not why and loop == "c":
+            from flexarm_mj.export.lab import exportable
+
+            why = exportable(law)
+        return f"loop={loop!r} cannot run this: {why} ({_ALTERNATIVE[loop]})" if why else ""
+
     def run(self, plant, case, law, duration, *, dt_out=DT_OUT.default, progress=None, arm=None, loop="auto",
             **held_options) -> Trajectory:
         sch = schedule(duration, law.period, dt_out, step=held_options.get("dt"))
@@ -95,7 +117,7 @@ class SampledStepper(Stepper):
         if loop != "python":
             why = plant.compiled_unsupported(law, sch, held_options)
             if why and loop == "compiled":
-                raise ParameterError(f"loop='compiled' cannot run this: {why} (loop='python' runs it)")
+                raise ParameterError(f"loop='compiled' cannot run this: {why} ({_ALTERNATIVE['compiled']})")
             if not why:
                 return self._compiled(plant, case, law, sch, dt_out, progress, held_options)
         held = plant.held_stepper(law, sch, held_options)
@@ -140,7 +162,7 @@ class SampledStepper(Stepper):
 
             why = plant.compiled_unsupported(law, sch, held_options)
             if why:
-                raise ParameterError(f"loop='c' cannot run this: {why}")
+                raise ParameterError(f"loop='c' cannot run this: {why} ({_ALTERNATIVE['c']})")
             controller = c_controller(law, case.x0, sch.n // sch.sample_every)
         report = Progress(progress, sch.n * sch.step)
         report.at(0.0)
