@@ -358,3 +358,40 @@ def test_loop_c_refuses_case_3_everywhere(capsys):
         parse_spec({"case": "case3", "controller": "lab", **_SPEC_LOOP_C})
     code, err = _view(["case3", "--controller", "lab", "--loop", "c"], capsys)
     assert code == 2 and len(err) == 1 and "loop='c' cannot run this" in err[0] and "case 3" in err[0], err
+
+
+@NEED_CC
+def test_viewer_loop_c_reaches_the_window_with_the_exported_c(monkeypatch, capsys):
+    """``view case2 --controller lab --loop c`` builds the live loop on the exported C (a plan --duration
+    long) and opens the window (here a stand-in: no display is needed to check the wiring). The law is
+    the σ = 1 count one of the tests above (its design and its 1 s C made once in the process)."""
+    import functools
+
+    import mujoco.viewer
+
+    from flexarm_mj.cli import view
+    from flexarm_mj.engines import live
+
+    made = []
+
+    class Window:
+        cam = type("Cam", (), {})()
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def is_running(self):
+            return False
+
+    monkeypatch.setattr(view, "check_display", lambda: None)
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", lambda *a, **k: Window())
+    monkeypatch.setattr(fm, "make_controller", functools.partial(fm.make_controller, noise=1.0))
+    real = live.LiveLoop
+    monkeypatch.setattr(live, "LiveLoop", lambda *a, **k: made.append(real(*a, **k)) or made[-1])
+    assert view.main(["case2", "--controller", "lab", "--loop", "c", "--duration", "1"]) == 0, capsys.readouterr().err
+    (loop,) = made
+    assert "exported C" in loop.label and loop.loop.controller is not None and loop.law.sensors.noise == 1.0
+    assert "live: case2 lab" in capsys.readouterr().err
