@@ -8,8 +8,9 @@ through ``ctypes``) once per sample from Python. Each is the wall time of the wh
 in the process, and the first call's extra time (generating the 20 000-row C and compiling it) is
 stated on its own. The trajectories are checked bit-identical. Times are in yardsticks (10,000
 ``mj_forward`` calls on ``models/flexarm.xml`` from Python, best of 3, :func:`bench_engines.yardstick_s`),
-measured in the same process before and after the runs; the lesser is the yardstick (both printed,
-with the load average at each: on a shared machine the spread is part of the result).
+measured in the same process right before and right after each engine's runs: that engine's row is in
+the lesser of its two (on a shared machine the load moves between the rows; every yardstick and the
+load average at each are printed, the spread is part of the result).
 
 Usage: ``python experiments/bench_loop_c.py [--repeat 3] [--duration 20]``. Say whether the machine
 was shared (the load average is printed).
@@ -44,7 +45,7 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=20.0)
     a = ap.parse_args(argv)
     fm.simulate("case2", "lab", engine="analytic", duration=0.01, noise=1.0)       # the design, once
-    y0, load0 = yardstick_s(), os.getloadavg()[0]
+    marks = [(yardstick_s(), os.getloadavg()[0])]
     rows = []
     for engine in ("mujoco", "analytic"):
         kw = dict(engine=engine, duration=a.duration, noise=1.0)
@@ -54,15 +55,14 @@ def main(argv=None) -> int:
         tb, r = _best(lambda: fm.simulate("case2", "lab", **kw), a.repeat)
         tc, c2 = _best(lambda: fm.simulate("case2", "lab", loop="c", **kw), a.repeat)
         assert c.x.tobytes() == r.x.tobytes() == c2.x.tobytes(), "loop='c' is not the built-in run"
-        rows.append((engine, tb, tc, first))
-    y1, load1 = yardstick_s(), os.getloadavg()[0]
-    y = min(y0, y1)
-    print(f"load average (1 min) {load0:.1f} before, {load1:.1f} after, on {os.cpu_count()} cores; "
-          f"yardstick {y0 * 1e3:.1f} ms before, {y1 * 1e3:.1f} ms after: {y * 1e3:.1f} ms used")
-    print('''| engine | built-in (compiled law) | loop="c" | ratio | first loop="c" call (generate + compile) |''')
-    print("|---|---|---|---|---|")
-    for engine, tb, tc, first in rows:
-        print(f"| {engine} | {tb / y:.1f} | {tc / y:.1f} | {tc / tb:.2f} | {first / y:.1f} |")
+        marks.append((yardstick_s(), os.getloadavg()[0]))
+        rows.append((engine, tb, tc, first, min(marks[-2][0], marks[-1][0])))
+    print(f"on {os.cpu_count()} cores; yardsticks (ms) and load averages (1 min) before, between and after the "
+          "engines: " + ", ".join(f"{y * 1e3:.1f} ms at {load:.1f}" for y, load in marks))
+    print('''| engine | built-in (compiled law) | loop="c" | ratio | first loop="c" call (generate + compile) | yardstick |''')
+    print("|---|---|---|---|---|---|")
+    for engine, tb, tc, first, y in rows:
+        print(f"| {engine} | {tb / y:.1f} | {tc / y:.1f} | {tc / tb:.2f} | {first / y:.1f} | {y * 1e3:.1f} ms |")
     return 0
 
 
