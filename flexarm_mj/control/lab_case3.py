@@ -169,6 +169,14 @@ class LabCase3Law(DigitalLoop):
             self._block = (b, np.column_stack(cols))
         return tuple(self._block[1][k - b * self._BLOCK])
 
+    def sample_form(self) -> str:
+        """None (why, a str): this law's command is numpy only, and its motor 2 is on the voltage source
+        (docs/export.md, "Case 3 and loop="c": what is missing")."""
+        return (f"controller {self.name!r} on case 3 ({type(self).__name__}) has no compiled sample form: its law "
+                "(the feedforward of link 1's torque at the measured link 2, the planned deflection) has no "
+                "sample_form(), and motor 2 runs on its voltage source (SplitDrive), which the compiled loop's "
+                "current-mode drive and the C API's two current set-points do not model")
+
     def initial_state(self) -> np.ndarray:
         x0 = self.reference.start
         return np.array([_torque(self.params, x0[0], x0[1], 0.0, 0.0, 0.0, math) / self.params.ks])
