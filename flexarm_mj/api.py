@@ -57,6 +57,21 @@ def _check_sampled_schedule(controller: str, engine: str, duration: float, ctrl_
     schedule(duration, period, float(dt_out), step=dt)
 
 
+def _check_values(eng_opts: dict, engine: str) -> None:
+    """Each engine option's value through its declared check before any design (a bad ``loop`` or
+    ``dt`` is refused at once, not after a lab design's seconds), where every path of ``engine``
+    that accepts the option declares it with the same :class:`~flexarm_mj.model.options.Option`;
+    an option declared differently per path is left to :func:`flexarm_mj.engines.plan`."""
+    decl: dict = {}
+    for m in engines.STEPPERS:
+        for k, o in engines.options_of(engine, m).items():
+            decl.setdefault(k, {})[id(o)] = o
+    for k, v in eng_opts.items():
+        found = decl.get(k, {})
+        if len(found) == 1:
+            next(iter(found.values())).check(k, v)
+
+
 def _refuse_unknown(eng_opts: dict, controller, engine: str) -> None:
     """Refuse, before any design, an option no controller and no path of any engine accepts.
 
@@ -171,6 +186,7 @@ def simulate(case: str | Case, controller="pd", engine: str = "analytic",
     ctrl_opts, eng_opts = split_options(options)
     engines.plant_class(engine)            # an unknown engine is refused before any design
     _refuse_unknown(eng_opts, controller, engine)
+    _check_values(eng_opts, engine)
     if isinstance(controller, str):
         entry = check_compatible(controller, case.name, spec.name)
         if entry.sampled:

@@ -121,3 +121,17 @@ def test_cli_refuses_a_flag_where_it_does_not_apply(argv, words, tmp_path, capsy
     assert code == 2 and len(lines) == 1 and lines[0].startswith("flexarm_mj.run: error:"), lines
     assert all(w in lines[0] for w in words), lines[0]
     assert not out.exists()
+
+
+@pytest.mark.parametrize("engine", ["analytic", "mujoco"])
+def test_a_bad_value_is_refused_before_the_lab_design(engine, monkeypatch):
+    """A value its declaration refuses (``loop="fast"``) is an error at once, not after the lab
+    law's design search (seconds): simulate checks the values before building the law."""
+    import flexarm_mj.api as api
+
+    def no_design(*a, **k):
+        raise AssertionError("the law was built before the option's value was checked")
+
+    monkeypatch.setattr(api, "make_controller", no_design)
+    with pytest.raises(fm.ParameterError, match="option 'loop' must be one of"):
+        fm.simulate("case2", "lab", engine=engine, loop="fast")
