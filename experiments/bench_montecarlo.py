@@ -7,7 +7,10 @@ process timed from this one (the whole command: start-up, cluster, warm-up, the 
 report and its figures).
 
 ``--n N`` runs the spec once with ``N`` draws (``--n 1000``: the Monte-Carlo itself, measured, not
-projected) and prints its wall time in yardsticks and the sweep's yield. Without it, the spec's ``n``
+projected) and prints its wall time in yardsticks and the sweep's yield. The yardstick is also sampled
+while the sweep runs (``--every``): on a machine with as many cores as workers those samples share
+the cores with the sweep itself and read slow, so the ratio against the mean of before and after is
+the figure; the samples show how much the load moved. Without it, the spec's ``n``
 is cut to two sizes (``--small``, ``--large``). With wall(n) = fixed + n × per run, two estimates:
 
 - from the workers' clocks, on each sweep: per run = Σ ``wall_s`` / (2 n) (the rows' run times
