@@ -45,6 +45,55 @@ def test_a_last_line_cut_inside_a_number_is_refused_naming_the_line(tmp_path, ba
     _refused(cut, f"line {n_lines}", "cut short")
 
 
+def _cut_row(base, line_no, column, keep):
+    """``base`` with field ``column`` of its line ``line_no`` (1-based) cut to its first ``keep`` characters."""
+    lines = base.splitlines(True)
+    f = lines[line_no - 1].split(",")
+    f[column] = f[column][:keep]
+    lines[line_no - 1] = ",".join(f)
+    return "".join(lines)
+
+
+def test_a_count_cut_short_inside_the_log_is_refused_naming_the_line(tmp_path, base, capsys):
+    from flexarm_mj.cli import identify
+
+    line = 601                                   # thM1_counts 2522 → 25, t = 0.594 s
+    assert base.splitlines()[line - 1].split(",")[3] == "2522"
+    p = _write(tmp_path, "cut.csv", _cut_row(base, line, 3, 2))
+    _refused(p, f"line {line}", "thM1_counts = 25 ", "cut short")
+    # the command: exit 2, one line naming the file and the line, nothing written
+    out = tmp_path / "id"
+    assert identify.main([str(p), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(p) in err and f"line {line}" in err, err
+    assert not out.exists()
+    # a row with a field missing inside the log, and an emptied count
+    lines = base.splitlines(True)
+    lines[line - 1] = lines[line - 1].replace(",2522,", ",", 1)
+    _refused(_write(tmp_path, "short.csv", "".join(lines)), f"line {line}", "10 values for 11 columns")
+    _refused(_write(tmp_path, "empty.csv", _cut_row(base, line, 3, 0)), f"line {line}", "not a number")
+
+
+def test_a_motion_is_not_taken_for_a_lone_reading():
+    from flexarm_mj.ident.log import LONE_FACTOR, _lone_reading
+
+    t = np.arange(200.0)
+    rng = np.random.default_rng(0)
+    for s in np.linspace(90, 91, 11):           # a kink of velocity (an impact) or a step of acceleration,
+        for A in (1e1, 1e2, 1e3, 1e5):             # at every phase: the motions most like a lone reading
+            assert _lone_reading(np.round(A * np.maximum(t - s, 0))) is None
+            assert _lone_reading(np.round(0.5 * A * np.maximum(t - s, 0) ** 2 + 3e4 * t)) is None
+    x = np.round(40.0 * t + 0.02 * t ** 2 + rng.normal(0, 3, t.size))
+    assert _lone_reading(x, 3.0) is None
+    # a lone reading just above the threshold is found, on its row; one well below it is not
+    thr = LONE_FACTOR * 2.0 * (0.5 * 16 / 6)
+    y = np.round(40.0 * t + 0.02 * t ** 2)
+    for e, row in ((1.05 * thr, 120), (0.5 * thr, None)):
+        z = y.copy()
+        z[120] += e
+        assert _lone_reading(z) == row
+
+
 def test_a_whole_header_number_written_as_a_float_is_read(tmp_path, base):
     log = read_log(_write(tmp_path, "v.csv", base.replace("# version = 1\n", "# version = 1.0\n")))
     assert log.t.size == read_log(DATA).t.size

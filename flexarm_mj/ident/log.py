@@ -290,7 +290,8 @@ def read_log(path: str | os.PathLike, counts_per_rev: int | None = None) -> LabL
     ParameterError
         One error naming the file (and the line, for CSV) for: a missing, empty or unreadable
         file, another format version, a missing header key or column, a NaN or non-numeric value,
-        counts that are not integers, t not increasing or not uniform at the header's rate, a
+        counts that are not integers, a count standing alone off its neighbours' track (cut short
+        or garbled: :func:`_lone_reading`), t not increasing or not uniform at the header's rate, a
         resolution other than ``counts_per_rev``.
     """
     import stat
@@ -462,6 +463,16 @@ def _validate(header, cols, lines, where, path, counts_per_rev):
             raise _fail(at(bad[0]), f"{name} = {float(a[bad[0]])!r} is not a whole number of counts")
         if np.max(np.abs(a)) >= 2.0 ** 53:
             raise _fail(where, f"{name} beyond 2^53 counts")
+    sigma = extra["noise_counts"] or 0.0
+    for name in COUNT_COLUMNS:
+        a = np.asarray(arrays[name], float)
+        k = _lone_reading(a, sigma)
+        if k is not None:
+            off = float(_LOO @ a[k - 2:k + 3])          # a_k minus the cubic through its neighbours
+            raise _fail(at(k), f"{name} = {a[k]:.0f} stands alone, {abs(off):.0f} counts off the track of its "
+                               f"neighbours ({', '.join(f'{v:.0f}' for v in np.delete(a[k - 2:k + 3], 2))}): the "
+                               "number is cut short or garbled (a shaft cannot leave its track for one sample "
+                               "and come back)")
     t = arrays["t"]
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0)
@@ -479,6 +490,49 @@ def _validate(header, cols, lines, where, path, counts_per_rev):
     cur = np.column_stack([arrays["i1"], arrays["i2"]]) if "i1" in arrays else None
     vol = np.column_stack([arrays["V1"], arrays["V2"]]) if "V1" in arrays else None
     return LabLog(t, counts, i_cmd, cpr, rate, f_c, cur, vol, str(header.get("source", "")), path, {}, **extra)
+
+
+#: A reading is a lone one (a number cut short or garbled, :func:`_lone_reading`) when it lies more
+#: than LONE_FACTOR × the rounding-and-noise allowance off the cubic through its four neighbours, and
+#: those agree without it within the allowance plus 1/LONE_RATIO of its offset (the motion's own
+#: residuals). A kink of velocity (an impact), the motion most like a lone reading, leaves a sixth
+#: of its residual on a neighbour: above that from 25 allowances on; 32 keeps a margin.
+LONE_FACTOR, LONE_RATIO = 32.0, 12.0
+#: A row's reading minus the cubic through the readings 1 and 2 rows before and after it (the
+#: fourth difference / 6): weights on rows k−2 … k+2.
+_LOO = np.array([1.0, -4.0, 6.0, -4.0, 1.0]) / 6.0
+
+
+def _lone_reading(a: np.ndarray, sigma: float = 0.0) -> int | None:
+    """The first row whose reading stands alone off its neighbours' track, or None.
+
+    r_k = a_k minus the cubic through a_k±1, a_k±2: zero for samples of any motion on a cubic
+    (constant jerk), at most Δa h²/9 for a step Δa in acceleration, and exactly e on the row of a
+    reading off by e (its neighbours get −2e/3 and e/6). Row k is refused when |r_k| is above
+    LONE_FACTOR × the allowance (twice a residual's worst rounding, ±½ count per reading, plus 6σ of
+    the header's noise) and, with a_k moved onto the neighbours' cubic, the residuals of rows k±1,
+    k±2 are within the allowance plus |r_k| / LONE_RATIO. A real motion cannot do this: one sample
+    off a smooth track and back needs the acceleration to reverse twice within two samples
+    (+e/h², −2e/h², +e/h²); a step, a kink or a chatter leaves large residuals on the neighbours
+    too. Not told from a reading: a cut by less than the threshold (≈ 85 counts without noise), two
+    adjacent lone readings, one beside a step or kink of the motion, and the first and last two
+    rows (a motion starting or ending there looks the same).
+    """
+    n = a.size
+    if n < 7:
+        return None
+    allow = 2.0 * (0.5 * np.abs(_LOO).sum() + 6.0 * sigma * np.sqrt((_LOO ** 2).sum()))
+    r = np.diff(a, 4) / 6.0                  # r[i]: the residual of row i + 2
+    ks = np.flatnonzero(np.abs(r) > LONE_FACTOR * allow)
+    if not ks.size:
+        return None
+    alone = np.ones(ks.size, bool)
+    for d in (-2, -1, 1, 2):                 # the rows whose cubic holds row k
+        j = ks + d
+        inside = (j >= 0) & (j < r.size)
+        moved = r[np.clip(j, 0, r.size - 1)] - _LOO[2 - d] * r[ks]   # row j's residual with a_k on the track
+        alone &= ~inside | (np.abs(moved) <= allow + np.abs(r[ks]) / LONE_RATIO)
+    return int(ks[alone][0]) + 2 if alone.any() else None
 
 
 #: Drive models a log may declare (``drive``): the first-order current loop of ``current_loop_hz``
