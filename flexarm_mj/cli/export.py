@@ -7,7 +7,8 @@ writes the lab controller of CASE as self-contained C (:mod:`flexarm_mj.export`)
 ``flexarm_lab.h``, ``README.md``, ``design.json``. Exporting needs no compiler; ``--check``
 compiles the C with the strict line (:data:`flexarm_mj.export.cc.CFLAGS`) and compares one second
 of samples with the CasADi sample function (bit for bit; with ``--float`` it states the largest
-deviation), and fails with one line where there is no compiler.
+deviation) before the files are moved into place: a compile error or a mismatch is one line, exit 2,
+and nothing written; without a compiler ``--check`` is refused before the design.
 """
 
 from __future__ import annotations
@@ -62,12 +63,34 @@ def _main(argv: list[str]) -> int:
     for flag in ("params", "design_params"):
         if getattr(args, flag) is not None:
             check_input_file(getattr(args, flag), "--" + flag.replace("_", "-"))
+    if args.check:
+        from flexarm_mj.export.cc import find_cc
+
+        if find_cc() is None:           # before the design: a check that cannot run writes nothing
+            raise CliError("--check needs a C compiler (cc, gcc or clang) on PATH; none here (without --check "
+                           "the export needs none)")
+    out, created = prepare_out_dir(args.out)      # before the design: an unwritable --out costs nothing
+    try:
+        st, checked = _export(args, out)
+    except BaseException:
+        remove_created_dirs(created)
+        raise
+    for p in st.files:
+        print(f"wrote {p}" + ("  (replaced the earlier one)" if p.name in st.replaced else ""))
+    if checked:
+        print(checked)
+    return 0
+
+
+def _export(args, out):
+    """The design, the files staged in ``out`` and (``--check``) checked, then committed."""
     import math
 
     import flexarm_mj as fm
     from flexarm_mj.cli.flags import lab_options
     from flexarm_mj.export.lab import counts_sample
-    from flexarm_mj.export.package import write_export
+    from flexarm_mj.export.package import FILES, write_export
+    from flexarm_mj.model.fileio import staged_output
 
     case = fm.get_case(args.case)
     params = case.default_params()
@@ -81,19 +104,16 @@ def _main(argv: list[str]) -> int:
                              design_params=design, **opts)
     sample = counts_sample(law, case.x0)
     n_rows = int(math.floor(args.duration / law.period + 1e-9))
-    out, created = prepare_out_dir(args.out)
-    try:
-        paths = write_export(sample, out, n_rows, args.case, "float" if args.single else "double")
-    except BaseException:
-        remove_created_dirs(created)
-        raise
-    for p in paths:
-        print(f"wrote {p}")
-    if args.check:
-        from flexarm_mj.export.sil import check_export
+    checked = None
+    # the one commit point: the four files, checked (--check) before they are moved into place, or
+    # none of them (a signal, a full disk, a compile error or a mismatch leaves the folder as it was)
+    with staged_output(out, FILES) as st:
+        write_export(sample, st.dir, n_rows, args.case, "float" if args.single else "double")
+        if args.check:
+            from flexarm_mj.export.sil import check_export
 
-        print(check_export(sample, out, exact=not args.single))
-    return 0
+            checked = check_export(sample, st.dir, exact=not args.single)
+    return st, checked
 
 
 if __name__ == "__main__":

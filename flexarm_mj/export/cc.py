@@ -31,13 +31,23 @@ def compile_shared(sources, out: str | Path, extra=()) -> Path:
     """Compile C ``sources`` into the shared library ``out`` with :data:`CFLAGS`; returns ``out``.
 
     Raises :class:`ParameterError` when there is no compiler or the compile fails (its first
-    error line in the message)."""
+    error line in the message); a compiler killed by SIGINT or SIGTERM raises the signal's
+    exception (exit 130/143 under the CLI: an interrupt, never a compile error)."""
     cc = find_cc()
     if cc is None:
         raise ParameterError("no C compiler (cc, gcc or clang) on PATH: the export is written, but cannot be checked here")
     out = Path(out)
     cmd = [cc, *CFLAGS, "-fPIC", "-shared", *map(str, sources), "-o", str(out), "-lm", *extra]
     r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode < 0:                 # the compiler died of a signal: an interrupt is the command's
+        import signal
+
+        from flexarm_mj.errors import signal_exception
+
+        if -r.returncode in (signal.SIGINT, signal.SIGTERM):
+            raise signal_exception(-r.returncode)
+        raise ParameterError(f"the C compiler {cc} was killed by signal {-r.returncode} while compiling "
+                             f"{Path(sources[0]).name}")
     if r.returncode != 0:
         first = next((ln for ln in r.stderr.splitlines() if "error" in ln), r.stderr.strip()[:300])
         raise ParameterError(f"the C compiler refused {Path(sources[0]).name}: {first}")
