@@ -96,9 +96,10 @@ def accepted(call, check=lambda r: True) -> tuple[bool, str]:
     return ok, got
 
 
-def cli(args, cwd, timeout=300, **kw) -> tuple[int, str, float]:
+def cli(args, cwd, timeout=300, env=None, **kw) -> tuple[int, str, float]:
     t0 = time.monotonic()
-    p = subprocess.run([sys.executable, *args], cwd=cwd, env=ENV, capture_output=True, text=True, timeout=timeout, **kw)
+    p = subprocess.run([sys.executable, *args], cwd=cwd, env=env or ENV, capture_output=True, text=True,
+                       timeout=timeout, **kw)
     return p.returncode, p.stderr.strip(), time.monotonic() - t0
 
 
@@ -352,6 +353,235 @@ def _():
                         "--out", str(WORK / "sw1"), "--quiet"], WORK)
     ok, got = one_line_exit(code, err, 2)
     return ok and not (WORK / "sw1").exists(), got
+
+
+# -- a real signal between the files of a multi-file output ---------------------------------------
+#: Run in the child in place of ``python -m MODULE ARGS``: the process sends itself PROBE_SIG as soon as
+#: its first output file has landed under PROBE_OUT (an ``os.replace`` into it: into the command's
+#: stage, or into the folder itself when it has none). A real signal through the command's own
+#: handlers, at a set place between two files: no race, every try the same.
+SELF_SIGNAL = """
+import os, runpy, sys
+out, sig = os.environ["PROBE_OUT"], int(os.environ["PROBE_SIG"])
+real, seen = os.replace, []
+def replace(src, dst, *a, **k):
+    real(src, dst, *a, **k)
+    if str(dst).startswith(out) and not os.path.basename(str(dst)).startswith(".tmp-") and not seen:
+        seen.append(str(dst))
+        os.kill(os.getpid(), sig)
+os.replace = replace
+sys.argv = sys.argv[1:]
+runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+"""
+
+
+def _earlier(out: Path, names) -> dict:
+    """``out`` holding an earlier set under ``names`` (recognisable bytes); returns its snapshot."""
+    out.mkdir(parents=True, exist_ok=True)
+    for n in names:
+        (out / n).write_bytes(f"earlier {n}\n".encode())
+    return _snapshot(out)
+
+
+def _snapshot(out: Path) -> dict:
+    return {p.name: p.read_bytes() for p in sorted(out.iterdir())} if out.exists() else {}
+
+
+def _signalled(module, args, out, names, sig, code):
+    before = _earlier(out, names)
+    t0 = time.monotonic()
+    p = subprocess.run([sys.executable, "-c", SELF_SIGNAL, module, *args, "--out", str(out)], cwd=WORK,
+                       env=dict(ENV, PROBE_OUT=str(out), PROBE_SIG=str(int(sig))), capture_output=True, text=True,
+                       timeout=600)
+    ok, got = one_line_exit(p.returncode, _error_lines(p.stderr), code)
+    after = _snapshot(out)
+    changed = sorted(n for n in set(before) | set(after) if before.get(n) != after.get(n))
+    got += f" ({time.monotonic() - t0:.0f} s)"
+    if not changed:
+        return ok, got + "; the earlier set untouched"
+    if changed == sorted(names) and set(after) == set(names):      # the signal was held back to after the commit
+        return ok, got + "; the complete new set (the signal took effect after the commit)"
+    return False, got + f"; a mix: changed {changed} of {sorted(names)}"
+
+
+def _error_lines(err: str) -> str:
+    """stderr without the progress lines (``identify: …``, ``analyze: …``, indented run progress)."""
+    return "\n".join(ln for ln in err.splitlines()
+                     if ln.strip() and not ln.startswith(("identify: ", "analyze: ", "  ")))
+
+
+@case("SIGINT between identify's files", "130, all or none")
+def _():
+    from flexarm_mj.cli.identify import OUTPUTS
+
+    return _signalled("flexarm_mj", ["identify", str(LOG), "--free", "ks,bs,ka", "--window", "0.2"],
+                      WORK / "sig_id", OUTPUTS, signal.SIGINT, 130)
+
+
+@case("SIGTERM between analyze's files", "143, all or none")
+def _():
+    from flexarm_mj.cli.analyze import OUTPUTS
+
+    return _signalled("flexarm_mj", ["analyze", "case1", "--controller", "pd", "--no-robustness"],
+                      WORK / "sig_an", OUTPUTS, signal.SIGTERM, 143)
+
+
+@case("SIGINT between run's files", "130, all or none")
+def _():
+    return _signalled("flexarm_mj.run", ["case1", "--controller", "pd", "--engine", "analytic", "--duration", "0.5"],
+                      WORK / "sig_run", ["case1_T0.5_corrected_pd_analytic.npz",
+                                         "case1_T0.5_corrected_pd_analytic_summary.json"], signal.SIGINT, 130)
+
+
+@case("SIGINT between export's files", "130, all or none")
+def _():
+    from flexarm_mj.export.package import FILES
+
+    return _signalled("flexarm_mj", ["export", "case1", "--controller", "lab", "--duration", "1"],
+                      WORK / "sig_ex", FILES, signal.SIGINT, 130)
+
+
+@case("SIGTERM between mjcf's files", "143, all or none")
+def _():
+    return _signalled("flexarm_mj", ["mjcf"], WORK / "sig_mj", ["flexarm.xml", "scene.xml"], signal.SIGTERM, 143)
+
+
+# -- a C compiler that is missing, fails, or dies of a signal ---------------------------------------
+def _compiler(kind: str) -> dict:
+    """An environment whose PATH holds only a ``cc`` of this kind: "missing" (none), "failing" (exit 1
+    with an error line) or "killed" (it dies of SIGINT, as a compiler does under a Ctrl-C to it)."""
+    d = WORK / f"cc_{kind}"
+    d.mkdir(exist_ok=True)
+    body = {"failing": 'echo "probe.c:1:1: error: this compiler refuses everything" >&2\nexit 1\n',
+            "killed": "kill -INT $$\nsleep 5\n"}.get(kind)
+    if body:
+        (d / "cc").write_text("#!/bin/sh\n" + body)
+        (d / "cc").chmod(0o755)
+    return dict(ENV, PATH=str(d))
+
+
+def _compile_case(args, out, names, env, code, *needles, within=None):
+    before = _earlier(out, names) if names else {}
+    code_got, err, wall = cli(args + ["--out", str(out)], WORK, env=env)
+    ok, got = one_line_exit(code_got, _error_lines(err), code, *needles)
+    after = _snapshot(out)
+    changed = sorted(n for n in set(before) | set(after) if before.get(n) != after.get(n))
+    if changed:
+        got += f"; changed {changed}"
+    if within is not None and wall > within:
+        got += f"; after {wall:.0f} s (not before the design)"
+        ok = False
+    return ok and not changed, got + f" ({wall:.0f} s)"
+
+
+EXPORT = ["-m", "flexarm_mj", "export", "case1", "--controller", "lab", "--duration", "1", "--check"]
+RUN_C = ["-m", "flexarm_mj.run", "case1", "--controller", "lab", "--engine", "analytic", "--duration", "0.2",
+         "--loop", "c"]
+
+
+@case("export --check, no C compiler", "exit 2 before the design, nothing written")
+def _():
+    from flexarm_mj.export.package import FILES
+
+    return _compile_case(EXPORT, WORK / "cc_ex0", FILES, _compiler("missing"), 2, "C compiler", within=8)
+
+
+@case("export --check, the compiler fails", "exit 2, its error, the earlier export untouched")
+def _():
+    from flexarm_mj.export.package import FILES
+
+    return _compile_case(EXPORT, WORK / "cc_ex1", FILES, _compiler("failing"), 2, "refuses everything")
+
+
+@case("export --check, the compiler dies of SIGINT", "130, the earlier export untouched")
+def _():
+    from flexarm_mj.export.package import FILES
+
+    return _compile_case(EXPORT, WORK / "cc_ex2", FILES, _compiler("killed"), 130, "interrupted")
+
+
+@case("run --loop c, no C compiler", "exit 2 before the design, nothing written")
+def _():
+    return _compile_case(RUN_C, WORK / "cc_run0", (), _compiler("missing"), 2, "C compiler", within=8)
+
+
+@case("run --loop c, the compiler fails", "exit 2, its error, nothing written")
+def _():
+    return _compile_case(RUN_C, WORK / "cc_run1", (), _compiler("failing"), 2, "refuses everything")
+
+
+# -- a full disk: a small tmpfs in a private mount namespace ----------------------------------------
+#: Run inside the namespace: fill --out with an earlier set, run the command, print what it left.
+ON_TMPFS = """
+import json, os, subprocess, sys
+out, names, args = sys.argv[1], json.loads(sys.argv[2]), sys.argv[3:]
+os.makedirs(out, exist_ok=True)
+for n in names:
+    open(os.path.join(out, n), "wb").write(("earlier " + n + "\\n").encode())
+p = subprocess.run([sys.executable, *args], capture_output=True, text=True)
+left = {}
+for root, dirs, files in os.walk(os.path.dirname(out)):
+    for n in dirs + files:
+        q = os.path.join(root, n)
+        left[os.path.relpath(q, os.path.dirname(out))] = open(q, "rb").read().decode("latin-1") if n in files else "/"
+print(json.dumps({"code": p.returncode, "err": p.stderr, "left": left}))
+"""
+
+
+def _full_disk(args, names, size="48k", target=None, *needles):
+    """``args`` run with --out on a tmpfs of ``size`` (a private mount namespace: ``unshare``, no root
+    needed where user namespaces are allowed): ENOSPC, the real error of a full disk."""
+    mnt = WORK / f"disk{len(list(WORK.glob('disk*')))}"
+    mnt.mkdir()
+    out = mnt / "out"
+    target = str(out if target is None else out / target)
+    sh = (f'mount -t tmpfs -o size={size} tmpfs "{mnt}" && exec "{sys.executable}" -c "$0" "$@"')
+    try:
+        p = subprocess.run(["unshare", "--user", "--map-root-user", "--mount", "sh", "-c", sh, ON_TMPFS, str(out),
+                            json.dumps(list(names)), *args, "--out", target], cwd=WORK, env=ENV,
+                           capture_output=True, text=True, timeout=600)
+    except FileNotFoundError:
+        return False, "no unshare here (util-linux): no tmpfs without root"
+    if p.returncode != 0:
+        return False, f"no private tmpfs here: {p.stderr.strip()[:100]}"
+    res = json.loads(p.stdout)
+    ok, got = one_line_exit(res["code"], _error_lines(res["err"]), 2, "No space left", *needles)
+    ok = ok and ".tmp-" not in res["err"]           # the folder or file named, not a temporary
+    earlier = {f"out/{n}": f"earlier {n}\n" for n in names} | {"out": "/"}        # out: made by ON_TMPFS
+    left = res["left"]
+    extra = sorted(k for k in left if left[k] != earlier.get(k))
+    missing = sorted(k for k in earlier if k not in left)
+    if extra or missing:
+        got += f"; left {extra} missing {missing}"
+    return ok and not extra and not missing, got
+
+
+@case("identify on a full disk", "exit 2 naming the folder, the earlier set untouched")
+def _():
+    from flexarm_mj.cli.identify import OUTPUTS
+
+    return _full_disk(["-m", "flexarm_mj", "identify", str(LOG), "--free", "ks,bs,ka", "--window", "0.2"],
+                      OUTPUTS, "48k", None, "out")
+
+
+@case("analyze on a full disk", "exit 2 naming the folder, the earlier set untouched")
+def _():
+    from flexarm_mj.cli.analyze import OUTPUTS
+
+    return _full_disk(["-m", "flexarm_mj", "analyze", "case1", "--controller", "pd", "--no-robustness"], OUTPUTS,
+                      "48k", None, "out")
+
+
+@case("run on a full disk", "exit 2 naming the folder, nothing written")
+def _():
+    return _full_disk(["-m", "flexarm_mj.run", "case1", "--controller", "pd", "--engine", "analytic",
+                       "--duration", "2"], (), "48k", None, "out")
+
+
+@case("identify --record on a full disk", "exit 2 naming the file, no folder left")
+def _():
+    return _full_disk(["-m", "flexarm_mj", "identify", "--record", "case2", "--duration", "2"], (), "48k",
+                      "new/log.csv", "log.csv")
 
 
 # -- real Dask processes ----------------------------------------------------------------------------

@@ -744,3 +744,60 @@ def test_a_scheduler_killed_while_tasks_run_ends_the_sweep_within_the_timeout(tm
         assert time.monotonic() - killed < 10 + 90
     finally:
         _stop(sched, worker)
+
+
+# -- a full disk inside a stage; a C compiler missing, failing or killed ----------------------------
+def test_a_full_disk_inside_a_stage_names_the_output_not_its_temporary(tmp_path):
+    from flexarm_mj.model.fileio import atomic_path
+
+    with pytest.raises(OSError) as e:
+        with staged_output(tmp_path) as st:
+            with atomic_path(st.path("fit.png")) as tmp:      # what a full disk raises: the temporary's name
+                raise OSError(errno.ENOSPC, "No space left on device", str(tmp))
+    msg = str(e.value)
+    assert "No space left" in msg and "fit.png" in msg and str(tmp_path) in msg and TMP_PREFIX not in msg, msg
+    assert _snapshot(tmp_path) == {}
+
+
+def _fake_cc(tmp_path, monkeypatch, body):
+    d = tmp_path / "bin"
+    d.mkdir()
+    if body:
+        (d / "cc").write_text("#!/bin/sh\n" + body)
+        (d / "cc").chmod(0o755)
+    monkeypatch.setenv("PATH", str(d))
+
+
+@pytest.mark.skipif(not os.path.exists("/bin/sh"), reason="no /bin/sh for the stand-in compiler")
+def test_a_compiler_killed_by_sigint_is_the_interrupt_and_a_failing_one_is_named(tmp_path, monkeypatch):
+    from flexarm_mj.errors import ParameterError
+    from flexarm_mj.export.cc import compile_shared
+
+    src = tmp_path / "x.c"
+    src.write_text("int x;\n")
+    _fake_cc(tmp_path, monkeypatch, "kill -INT $$\nsleep 5\n")
+    with pytest.raises(KeyboardInterrupt):
+        compile_shared([src], tmp_path / "x.so")
+    (tmp_path / "bin" / "cc").write_text('#!/bin/sh\necho "x.c:1:1: error: refused" >&2\nexit 1\n')
+    with pytest.raises(ParameterError, match="the C compiler refused x.c: x.c:1:1: error: refused"):
+        compile_shared([src], tmp_path / "x.so")
+
+
+@pytest.mark.parametrize("cmd", ["export", "run"])
+def test_without_a_compiler_the_c_paths_are_refused_before_the_design(tmp_path, monkeypatch, capsys, cmd):
+    from flexarm_mj.cli import export, run
+    from flexarm_mj.control import lab
+
+    def no_design(*a, **k):
+        raise AssertionError("the lab design ran")
+
+    monkeypatch.setattr(lab, "planned_design", no_design)
+    _fake_cc(tmp_path, monkeypatch, None)
+    out = tmp_path / "out"
+    if cmd == "export":
+        code = export.main(["case1", "--controller", "lab", "--check", "--out", str(out)])
+    else:
+        code = run.main(["case1", "--controller", "lab", "--engine", "analytic", "--loop", "c", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and one_line(err) and "C compiler" in err, err
+    assert not out.exists()

@@ -323,6 +323,14 @@ def main(argv=None) -> int:
 
 def _main(args_list: list[str]) -> int:
     args = build_parser().parse_args(args_list)      # --help and argument errors: no heavy import yet
+    if args.loop == "c":                      # before the designs: the exported C needs a compiler to run
+        from flexarm_mj.export.cc import find_cc
+
+        if find_cc() is None:
+            from flexarm_mj.errors import CliError
+
+            raise CliError("--loop c needs a C compiler (cc, gcc or clang) on PATH to build the exported "
+                           "controller; none here")
     from flexarm_mj.analysis.summary import build_summary
     from flexarm_mj.engines.base import output_grid
 

@@ -83,7 +83,7 @@ def atomic_path(path: str | os.PathLike):
             tmp.unlink(missing_ok=True)
         if exc.errno is None or (exc.filename and TMP_PREFIX not in Path(str(exc.filename)).name):
             raise
-        raise type(exc)(exc.errno, f"{exc.strerror or exc}: writing {str(path)!r}") from None
+        raise type(exc)(exc.errno, exc.strerror or str(exc), str(path)) from None      # "[Errno n] …: 'path'"
     except BaseException:
         if tmp is not None:
             tmp.unlink(missing_ok=True)
@@ -224,8 +224,9 @@ def staged_output(folder, owned=()):
         stage.discard()
         if exc.errno is None or (exc.filename and not str(exc.filename).startswith(str(stage.dir))):
             raise
-        raise type(exc)(exc.errno, f"{exc.strerror or exc} while writing the outputs into {str(stage.folder)!r}; "
-                                 "none of them was kept") from None
+        what = f"{Path(str(exc.filename)).name} " if exc.filename else ""     # the output meant, not its temporary
+        raise type(exc)(exc.errno, f"{exc.strerror or exc} while writing the outputs {what}into "
+                                   f"{str(stage.folder)!r}; none of them was kept") from None
     except BaseException:
         stage.discard()
         raise
