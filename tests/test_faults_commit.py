@@ -801,3 +801,43 @@ def test_without_a_compiler_the_c_paths_are_refused_before_the_design(tmp_path, 
     err = capsys.readouterr().err
     assert code == 2 and one_line(err) and "C compiler" in err, err
     assert not out.exists()
+
+
+def test_a_scheduler_left_without_workers_ends_the_wait_within_the_timeout(monkeypatch):
+    """Every worker gone, the scheduler alive: after --timeout with no worker the unfinished tasks
+    are lost (exit 3, --resume), not waited for; while a worker is there, nothing is given up."""
+    import threading
+    import time
+
+    from flexarm_mj.sweep import runner
+
+    class Finished:                 # as_completed with nothing finishing
+        thread_condition = threading.Condition()
+        empty = False
+
+        def is_empty(self):
+            return self.empty
+
+        def has_ready(self):
+            return False
+
+        def next_batch(self, block=False):
+            return []
+
+        def clear(self):
+            self.empty = True
+
+    workers = {"w0": {}}
+    client = types.SimpleNamespace(status="running", scheduler_info=lambda n_workers=-1: {"workers": dict(workers)})
+    monkeypatch.setattr(runner, "WORKER_CHECK_S", 0.02)
+    got, t0 = [], time.monotonic()
+    th = threading.Thread(target=lambda: got.extend(runner._groups(Finished(), client, {"f1": 0, "f2": 0}, 0.1)),
+                          daemon=True)
+    th.start()
+    time.sleep(0.25)
+    assert th.is_alive()            # a worker is there: still waiting
+    workers.clear()                 # the last worker dies
+    th.join(3.0)
+    assert not th.is_alive(), "still waiting 3 s after the last worker died (--timeout 0.1 s)"
+    assert time.monotonic() - t0 >= 0.35 and len(got) == 1
+    assert [f for f, _ in got[0]] == ["f1", "f2"] and all("no-worker" in str(e) for _, e in got[0])

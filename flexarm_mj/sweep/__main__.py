@@ -28,7 +28,7 @@ outputs (in --out, default sweeps/<spec name>):
 exit codes: 0 done (unstable or failed points are rows of the table), 2 bad input (one line on
 stderr, nothing written; also a scheduler with no worker, or a worker that does not answer,
 within --timeout), 3 points lost with
-their workers or the scheduler (the table is written, no report; --resume completes them),
+their workers or the scheduler (every worker or the scheduler gone for --timeout; the table is written, no report; --resume completes them),
 130/143 interrupted (finished points are kept; --resume continues)
 """
 
@@ -86,8 +86,8 @@ def _main(argv) -> int:
     ap.add_argument("--resume", action="store_true", help="continue the sweep in --out: compute only "
                     "the points not stored yet")
     ap.add_argument("--timeout", type=_timeout, default=10.0, help="seconds to wait for --scheduler, for a first "
-                    "worker, for every worker to answer before the warm-up, and for a lost scheduler (then the "
-                    "unfinished points are lost: exit 3) (default 10; at most 3600)")
+                    "worker, for every worker to answer before the warm-up, and for a lost scheduler or one left "
+                    "without workers (then the unfinished points are lost: exit 3) (default 10; at most 3600)")
     ap.add_argument("--metric", action="append", default=None, help="metric column for the figures "
                     "(repeatable; default e3)")
     ap.add_argument("--no-figures", action="store_true", help="write the table only")

@@ -654,30 +654,55 @@ def _compute(client, out, todo, sizes, npz_dir, progress, timing: dict, timeout:
     return failed
 
 
+#: Seconds between two counts of the scheduler's workers while the driver waits for results.
+WORKER_CHECK_S = 1.0
+
+
+def _n_workers(client) -> int | None:
+    """The workers the scheduler has now (None when it does not say)."""
+    try:
+        return len(client.scheduler_info(n_workers=-1).get("workers", {}))
+    except Exception:  # noqa: BLE001 - a scheduler that does not answer is the other bound's case
+        return None
+
+
 def _groups(finished, client, futures: dict, timeout: float | None):
     """The finished tasks in groups, as ``as_completed.batches`` gives them, but bounded when the
-    client has lost its scheduler: after ``timeout`` [s] without a connection (``client.status``
-    not ``running``) the tasks not finished are given as lost (a ``CancelledError``), so the sweep
-    ends with them counted (exit 3, ``--resume``) instead of waiting on a scheduler that is gone.
+    tasks cannot finish: after ``timeout`` [s] without a connection to the scheduler
+    (``client.status`` not ``running``), or with a scheduler that has no worker left (every worker
+    died and none came back: counted every :data:`WORKER_CHECK_S`), the tasks not finished are given
+    as lost (a ``CancelledError``), so the sweep ends with them counted (exit 3, ``--resume``)
+    instead of waiting on a cluster that cannot run them.
     """
     from concurrent.futures import CancelledError
 
-    gone_since = None
+    gone_since = idle_since = None
+    next_count = 0.0
     while not finished.is_empty():
         if finished.has_ready():
             yield finished.next_batch(block=False)
             continue
         with finished.thread_condition:
             finished.thread_condition.wait(timeout=0.1)
-        if timeout is None or client.status == "running":
-            gone_since = None
+        if timeout is None:
             continue
-        gone_since = gone_since or time.monotonic()
-        if time.monotonic() - gone_since >= timeout:
+        now = time.monotonic()
+        why = None
+        if client.status == "running":
+            gone_since = None
+            if now >= next_count:
+                next_count = now + WORKER_CHECK_S
+                idle_since = (idle_since or now) if _n_workers(client) == 0 else None
+            if idle_since is not None and now - idle_since >= timeout:
+                why = f"no-worker (the scheduler had no worker for {timeout:g} s)"
+        else:
+            gone_since = gone_since or now
+            if now - gone_since >= timeout:
+                why = f"scheduler-connection-lost (no scheduler for {timeout:g} s)"
+        if why:
             ready = finished.next_batch(block=False)
             done = {f for f, _ in ready}
-            lost = [(f, CancelledError(f"scheduler-connection-lost (no scheduler for {timeout:g} s)"))
-                    for f in futures if f not in done]
+            lost = [(f, CancelledError(why)) for f in futures if f not in done]
             finished.clear()
             yield ready + lost
             return
