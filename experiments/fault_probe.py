@@ -6,7 +6,8 @@ checks the promise of the README's "Exit codes and parameter bounds": a bad inpu
 a traceback, a foreign error or a numpy warning; a good but unusual input is read; an interrupted
 write leaves the earlier set or the complete new one. Prints one table, cause → expected → got →
 kept/broken, and the count. It is not a test: it runs real Dask processes and takes a few
-minutes (``--no-dask`` skips the cases that start a scheduler, ~1 min).
+minutes (``--no-dask`` skips the cases that start a scheduler, ~3 min). ``docs/faults.md`` says how
+each process case provokes its fault and holds the table.
 
 Usage: ``python experiments/fault_probe.py [--no-dask] [--markdown]``.
 """
