@@ -484,7 +484,7 @@ RUN_C = ["-m", "flexarm_mj.run", "case1", "--controller", "lab", "--engine", "an
 def _():
     from flexarm_mj.export.package import FILES
 
-    return _compile_case(EXPORT, WORK / "cc_ex0", FILES, _compiler("missing"), 2, "C compiler", within=8)
+    return _compile_case(EXPORT, WORK / "cc_ex0", FILES, _compiler("missing"), 2, "C compiler", within=3)
 
 
 @case("export --check, the compiler fails", "exit 2, its error, the earlier export untouched")
@@ -503,7 +503,7 @@ def _():
 
 @case("run --loop c, no C compiler", "exit 2 before the design, nothing written")
 def _():
-    return _compile_case(RUN_C, WORK / "cc_run0", (), _compiler("missing"), 2, "C compiler", within=8)
+    return _compile_case(RUN_C, WORK / "cc_run0", (), _compiler("missing"), 2, "C compiler", within=3)
 
 
 @case("run --loop c, the compiler fails", "exit 2, its error, nothing written")
