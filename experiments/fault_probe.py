@@ -15,11 +15,13 @@ Usage: ``python experiments/fault_probe.py [--no-dask] [--markdown]``.
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import io
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -117,6 +119,7 @@ def text_of(name: str, text: str) -> Path:
 
 BASE = LOG.read_text()
 WORK = Path(tempfile.mkdtemp(prefix="fault_probe_"))
+atexit.register(shutil.rmtree, WORK, True)       # the probe's files go with it
 
 
 # -- API types --------------------------------------------------------------------------------------
