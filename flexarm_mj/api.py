@@ -62,6 +62,8 @@ def _check_values(eng_opts: dict, engine: str) -> None:
     ``dt`` is refused at once, not after a lab design's seconds), where every path of ``engine``
     that accepts the option declares it with the same :class:`~flexarm_mj.model.options.Option`;
     an option declared differently per path is left to :func:`flexarm_mj.engines.plan`."""
+    if not eng_opts:
+        return
     decl: dict = {}
     for m in engines.STEPPERS:
         for k, o in engines.options_of(engine, m).items():
