@@ -650,11 +650,11 @@ def _():
     return ok and not (WORK / "sw3").exists(), got + f" ({wall:.0f} s)"
 
 
-@case("the scheduler SIGKILLed mid-sweep", "exit 3, lost points counted", dask=True)
-def _():
-    sched, address = _scheduler("s2")
+def _kill_mid_sweep(name: str, out: Path, kill, what: str):
+    """A 24-point sweep on a scheduler ``name`` with one worker; ``kill(sched, worker)`` once its chunks
+    folder appears. (ok, err, exit code, wall after the kill) — ok False with why when it could not land."""
+    sched, address = _scheduler(name)
     worker = _dask("worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard")
-    out = WORK / "sw4"
     try:
         s = text_of("spec.toml", SPEC.replace("L2 = [0.04, 0.05, 0.06]", "L2 = [0.03, 0.04, 0.05, 0.06, 0.07, 0.08]")
                     .replace("M2 = [0.8, 1.0]", "M2 = [0.6, 0.8, 1.0, 1.2]"))
@@ -665,54 +665,42 @@ def _():
         while not (out / "chunks").is_dir() and p.poll() is None and time.monotonic() - t0 < 300:
             time.sleep(0.01)
         if p.poll() is not None:
-            return False, f"the sweep ended (exit {p.returncode}) before the kill could land"
-        os.kill(sched.pid, signal.SIGKILL)
+            return False, f"the sweep ended (exit {p.returncode}) before the kill could land", None, 0.0
+        kill(sched, worker)
         killed = time.monotonic()
         try:
             _, err = p.communicate(timeout=300)
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait(timeout=60)
-            return False, "no exit 300 s after the scheduler was killed (a silent wait)"
-        wall = time.monotonic() - killed
+            return False, f"no exit 300 s after the {what} killed (a silent wait)", None, 0.0
+        return True, err.strip(), p.returncode, time.monotonic() - killed
     finally:
         _stop(sched, worker)
-    ok, got = one_line_exit(p.returncode, err.strip(), 3, "--resume")
+
+
+@case("the scheduler SIGKILLed mid-sweep", "exit 3, lost points counted", dask=True)
+def _():
+    landed, err, code, wall = _kill_mid_sweep("s2", WORK / "sw4", lambda sched, worker: os.kill(sched.pid, signal.SIGKILL),
+                                              "scheduler was")
+    if not landed:
+        return False, err
+    ok, got = one_line_exit(code, err, 3, "--resume")
     return ok, got + f" ({wall:.0f} s after the kill)"
 
 
 @case("every dask worker SIGKILLed mid-sweep, the scheduler alive", "non-zero within --timeout, lost points counted",
       dask=True)
 def _():
-    sched, address = _scheduler("s3")
-    worker = _dask("worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard")
-    out = WORK / "sw5"
-    try:
-        s = text_of("spec.toml", SPEC.replace("L2 = [0.04, 0.05, 0.06]", "L2 = [0.03, 0.04, 0.05, 0.06, 0.07, 0.08]")
-                    .replace("M2 = [0.8, 1.0]", "M2 = [0.6, 0.8, 1.0, 1.2]"))
-        p = subprocess.Popen([sys.executable, "-m", "flexarm_mj.sweep", str(s), "--scheduler", address, "--out",
-                              str(out), "--quiet", "--no-figures", "--timeout", TIMEOUT], cwd=WORK, env=ENV,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-        t0 = time.monotonic()
-        while not (out / "chunks").is_dir() and p.poll() is None and time.monotonic() - t0 < 300:
-            time.sleep(0.01)
-        if p.poll() is not None:
-            return False, f"the sweep ended (exit {p.returncode}) before the kill could land"
-        os.killpg(worker.pid, signal.SIGKILL)          # the nanny and its worker: no worker is left
-        killed = time.monotonic()
-        try:
-            _, err = p.communicate(timeout=300)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(timeout=60)
-            return False, "no exit 300 s after the workers were killed (a silent wait)"
-        wall = time.monotonic() - killed
-    finally:
-        _stop(sched, worker)
-    code = p.returncode
-    ok = code in (2, 3) and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    # the nanny and its worker: no worker is left
+    landed, err, code, wall = _kill_mid_sweep("s3", WORK / "sw5",
+                                              lambda sched, worker: os.killpg(worker.pid, signal.SIGKILL),
+                                              "workers were")
+    if not landed:
+        return False, err
+    ok = code in (2, 3) and len(err.splitlines()) == 1 and "Traceback" not in err
     ok = ok and wall <= float(TIMEOUT) + 30 and ("--resume" in err or "worker" in err)
-    return ok, f"exit {code}: {err.strip().splitlines()[-1] if err.strip() else ''} ({wall:.0f} s after the kill)"
+    return ok, f"exit {code}: {err.splitlines()[-1] if err else ''} ({wall:.0f} s after the kill)"
 
 
 def main(argv=None) -> int:

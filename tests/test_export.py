@@ -332,32 +332,23 @@ def test_live_viewer_loop_c_is_the_compiled_loop_bit_for_bit():
     assert 0 < np.abs(out["python"][0][POS] - out["c"][0][POS]).max() <= 2 * np.pi / 2 ** 18
 
 
-def _view(args, capsys):
-    import os
-
+def _view(args, capsys, monkeypatch):
     from flexarm_mj.cli import view
 
-    before = os.environ.get("DISPLAY")
-    os.environ["DISPLAY"] = ":999"           # the refusals come before the display check and the window
-    try:
-        code = view.main(args)
-    finally:
-        if before is None:
-            os.environ.pop("DISPLAY", None)
-        else:
-            os.environ["DISPLAY"] = before
+    monkeypatch.setenv("DISPLAY", ":999")     # the refusals come before the display check and the window
+    code = view.main(args)
     return code, capsys.readouterr().err.strip().splitlines()
 
 
-def test_viewer_refuses_loop_for_a_continuous_law(capsys):
+def test_viewer_refuses_loop_for_a_continuous_law(capsys, monkeypatch):
     """``view --loop`` for a continuous law, live or playback: one line, exit 2, before any window."""
     for mode in ("live", "playback"):
-        code, err = _view(["case2", "--controller", "pd", "--mode", mode, "--loop", "c"], capsys)
+        code, err = _view(["case2", "--controller", "pd", "--mode", mode, "--loop", "c"], capsys, monkeypatch)
         assert code == 2 and len(err) == 1 and "--loop c" in err[0] and "continuous" in err[0], err
 
 
 @pytest.mark.slow
-def test_loop_c_refuses_case_3_everywhere(capsys):
+def test_loop_c_refuses_case_3_everywhere(capsys, monkeypatch):
     """Case 3's law (numpy only, motor 2 on its voltage source) with loop="c": one ParameterError line
     naming why and what runs it, from simulate, from a sweep spec's load and from the viewer (exit 2,
     before any window). Slow: each makes the case-3 design (~1-2 s)."""
@@ -370,7 +361,7 @@ def test_loop_c_refuses_case_3_everywhere(capsys):
         fm.simulate("case3", "lab", engine="analytic", duration=0.01, loop="c")
     with pytest.raises(ParameterError, match=why):
         parse_spec({"case": "case3", "controller": "lab", **_SPEC_LOOP_C})
-    code, err = _view(["case3", "--controller", "lab", "--loop", "c"], capsys)
+    code, err = _view(["case3", "--controller", "lab", "--loop", "c"], capsys, monkeypatch)
     assert code == 2 and len(err) == 1 and "loop='c' cannot run this" in err[0] and "case 3" in err[0], err
 
 

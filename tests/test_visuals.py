@@ -131,18 +131,11 @@ def test_viewer_without_display_is_one_line_exit_2(tmp_path):
 
 @pytest.mark.parametrize("args,why", [(["case9"], "invalid choice"), (["case2", "--speed", "0"], "--speed"),
                                       (["case2", "--controller", "voltage"], "case")])
-def test_viewer_bad_input_is_one_line_exit_2(args, why):
+def test_viewer_bad_input_is_one_line_exit_2(args, why, monkeypatch):
     from flexarm_mj.cli import view
 
-    env_display = os.environ.get("DISPLAY")
-    try:
-        os.environ["DISPLAY"] = ":999"           # the checks come before the window
-        code = view.main(args)
-    finally:
-        if env_display is None:
-            os.environ.pop("DISPLAY", None)
-        else:
-            os.environ["DISPLAY"] = env_display
+    monkeypatch.setenv("DISPLAY", ":999")     # the checks come before the window
+    code = view.main(args)
     assert code == 2
 
 

@@ -187,6 +187,20 @@ def run_cli(prog: str, body) -> None:
     os._exit(code if isinstance(code, int) else EXIT_CODES["failed"])
 
 
+def timed_progress(prog: str, quiet: bool, width: int = 5):
+    """A progress printer for a long command: ``prog: [  t s] msg`` on stderr, t from now, silent
+    when ``quiet``."""
+    import time
+
+    t0 = time.perf_counter()
+
+    def progress(msg: str) -> None:
+        if not quiet:
+            print(f"{prog}: [{time.perf_counter() - t0:{width}.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    return progress
+
+
 def prepare_out_dir(out: str) -> tuple[Path, list[Path]]:
     """Check an output folder before any work: create it (with parents), write and remove a probe.
 

@@ -27,7 +27,8 @@ if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli.b
 
 import sys
 
-from flexarm_mj.cli.boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
+from flexarm_mj.cli.boundary import (OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli,
+                                     timed_progress)
 from flexarm_mj.cli.flags import integer
 from flexarm_mj.cli.identify import add_fit_flags
 from flexarm_mj.errors import EXIT_CODES, CliError
@@ -90,8 +91,6 @@ def _requirements(text: str | None) -> dict | None:
 
 def _main(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
-    import time
-
     import flexarm_mj as fm
     from flexarm_mj.errors import ParameterError
     from flexarm_mj.ident import read_log
@@ -122,11 +121,7 @@ def _main(argv: list[str]) -> int:
     if note and not args.quiet:
         print(note, file=sys.stderr, flush=True)
     out, created = prepare_out_dir(args.out)
-    t0 = time.perf_counter()
-
-    def progress(msg: str) -> None:
-        if not args.quiet:
-            print(f"calibrate: [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+    progress = timed_progress("calibrate", args.quiet, 6)
     try:
         cal = cb.calibrate(log, free, params0, case=case, structure=args.structure,
                            draws=cb.DEFAULT_DRAWS if args.draws is None else args.draws, requirements=req,

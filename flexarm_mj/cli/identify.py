@@ -28,7 +28,8 @@ if __name__ == "__main__":         # the signal boundary first (flexarm_mj.cli.b
 
 import sys
 
-from flexarm_mj.cli.boundary import OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli
+from flexarm_mj.cli.boundary import (OneLineParser, guarded, prepare_out_dir, remove_created_dirs, run_cli,
+                                     timed_progress)
 from flexarm_mj.cli.flags import integer, nonnegative_float, positive_float
 from flexarm_mj.errors import EXIT_CODES, CliError
 
@@ -183,13 +184,7 @@ def _identify(args) -> int:
         _say(args, note)
     out, created = prepare_out_dir(args.out)
     from flexarm_mj.model.fileio import staged_output
-    import time
-
-    t0 = time.perf_counter()
-
-    def progress(msg: str) -> None:
-        if not args.quiet:
-            print(f"identify: [{time.perf_counter() - t0:5.1f} s] {msg}", file=sys.stderr, flush=True)
+    progress = timed_progress("identify", args.quiet)
     try:
         progress(f"fitting {', '.join(free)} to {args.log}")
         res = identify(log, free, params0, progress=progress, **opts)
