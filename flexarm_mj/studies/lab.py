@@ -18,14 +18,14 @@ from flexarm_mj.control import make_controller
 from flexarm_mj.control.digital import DigitalLoop
 from flexarm_mj.control.registry import LAB_RATE
 from flexarm_mj.hardware.drive import DriveParams
-from flexarm_mj.errors import SimulationError
+from flexarm_mj.errors import ParameterError, SimulationError
 from flexarm_mj.names import PAPER_GROUPS, POS
 from flexarm_mj.model.metrics import metric_window
 from flexarm_mj.model.params import variant
 
 __all__ = ["window_of", "run_metrics", "comparison", "paper_pd_digital", "sensitivity",
            "analytic_accuracy", "noise_repeatability", "figure_agreement", "lag_effect", "lag_eigenvalues",
-           "chatter", "cutoff_sweep", "LAG_SETTINGS",
+           "chatter", "cutoff_sweep", "LAG_SETTINGS", "design_settings", "lab_speed",
            "case3_comparison", "BOUNDS"]
 
 #: The lab arm's required accuracy [rad]: case 1 window errors; case 2 (default variant) max errors.
@@ -72,11 +72,68 @@ def comparison(groups=PAPER_GROUPS, engines=("analytic", "mujoco"), duration: fl
                 if ctrl == "lab":
                     row["design"] = r.info["design"]
                     row["v_end_max"] = r.info["v_end_max"]
+                    row["structure"], row["delay"] = r.info["structure"], r.info["delay"]
                 row["x"] = r.x
                 row["load"] = os.getloadavg()[0]          # the machine is shared: wall times need it
                 rows.append(row)
                 if progress:
                     progress(f"  {case} {var or ''} {ctrl} {eng}: {time.perf_counter() - t0:.1f} s")
+    return rows
+
+
+def design_settings(case: str = "case2", structures=("integral", "static")) -> dict:
+    """What the lab law of ``case`` is, per structure, read off the law ``make_controller`` builds with the
+    defaults (a design, no simulation): ``{"default": the structure the registry picks when none is
+    given, "start_time": the smooth start [s], "laws": {structure: settings}}``.
+
+    ``settings``: the law's ``setup()`` (``structure``, ``delay``, ``rate``, ``sensors``, ``drive``,
+    ``design``: the design's summary) and, for "integral", ``targets`` (the search's
+    :data:`~flexarm_mj.control.targets.LAB_TARGETS` as a dict), ``box`` (parameter names),
+    ``box_fraction``, ``harmonics`` (the internal model's angular frequencies [rad/s]; empty without
+    a periodic reference) and ``n_states`` (the controller's states); for "static" ``check_poses``
+    and ``mismatch`` (the parameters whose ±10 % the design is checked on).
+    """
+    from dataclasses import asdict
+
+    from flexarm_mj.control.lab import CHECK_POSES, MISMATCH
+    from flexarm_mj.control.lab_observer import BOX, BOX_FRACTION, harmonics_of
+    from flexarm_mj.control.registry import REGISTRY
+    from flexarm_mj.control.targets import LAB_TARGETS
+
+    c = CASES[case]
+    default = make_controller("lab", c.default_params(), reference=c.reference).structure
+    out = {}
+    for structure in structures:
+        law = make_controller("lab", c.default_params(), reference=c.reference, structure=structure)
+        s = dict(law.setup())
+        if structure == "integral":
+            s.update(targets=asdict(LAB_TARGETS), box=list(BOX), box_fraction=BOX_FRACTION,
+                     harmonics=list(harmonics_of(c.reference)), n_states=law.lab_design.controller.n_states)
+        else:
+            s.update(check_poses=[list(p) for p in CHECK_POSES], mismatch=list(MISMATCH))
+        out[structure] = s
+    return {"case": case, "default": default, "start_time": REGISTRY["lab"].options["start_time"].default, "laws": out}
+
+
+def lab_speed(case: str = "case2", engines=("analytic", "mujoco"), duration: float = 20.0, repeat: int = 2,
+              yardstick=None) -> list:
+    """The wall time of a ``duration`` s lab run of ``case`` (defaults, compiled loops) per engine in
+    yardsticks: best of ``repeat`` runs after one warm-up run (the design and the loop's build
+    paid there), divided by the mean of ``yardstick()`` [s] measured just before and just after.
+
+    Returns rows ``engine``, ``wall_s`` (best) [s], ``yardstick_s`` [s], ``yardsticks`` (their ratio),
+    ``load`` (1-minute load average before, after).
+    """
+    if yardstick is None:
+        raise ParameterError("lab_speed needs yardstick (a callable returning the yardstick's time [s])")
+    rows = []
+    for eng in engines:
+        simulate(case, "lab", engine=eng, duration=duration)          # warm-up: design, build
+        load0, y0 = os.getloadavg()[0], yardstick()
+        best = min(simulate(case, "lab", engine=eng, duration=duration).info["wall_s"] for _ in range(repeat))
+        y1, load1 = yardstick(), os.getloadavg()[0]
+        y = 0.5 * (y0 + y1)
+        rows.append({"engine": eng, "wall_s": best, "yardstick_s": y, "yardsticks": best / y, "load": (load0, load1)})
     return rows
 
 
@@ -134,6 +191,7 @@ def sensitivity(engine: str = "mujoco", duration: float = 20.0, rates=(250.0, 50
             row.update(run_metrics(r))
             row["w"] = r.info["design"]["w"]
             row["limited_by"] = r.info["design"]["limited_by"]
+            row["design"] = r.info["design"]
         rows.append(row)
         if progress:
             progress(f"  sensitivity {what} = {value}: {time.perf_counter() - t0:.1f} s")
@@ -164,7 +222,7 @@ def noise_repeatability(noise: float = 1.0, seed: int = 42, duration: float = 20
 
 
 def figure_agreement(case: str = "case2", dts=(1e-3, 5e-4, 2.5e-4, 1.25e-4, 1e-4, 5e-5, 2.5e-5, 1e-5),
-                     duration: float = 20.0, substeps=(8, 16)):
+                     duration: float = 20.0, substeps=(8, 16), yardstick=None):
     """The [15, 20] figures e1, e3 of MuJoCo ``mj_step`` at physics steps ``dts`` against an accurate
     analytic reference (ideal sensors, lab, the case's default parameters).
 
@@ -173,7 +231,8 @@ def figure_agreement(case: str = "case2", dts=(1e-3, 5e-4, 2.5e-4, 1.25e-4, 1e-4
     F = F_2n + (F_2n − F_n)/3; ``ref_error`` is |F − F_2n|/|F| (its own remaining error). For MuJoCo
     (first order) the two smallest steps give the extrapolated limit F_mj = F_a + (F_a − F_b)·a/(b − a)
     (a < b): if the difference were MuJoCo's step error, F_mj ≈ F; a true model difference would
-    stay in F_mj − F.
+    stay in F_mj − F. ``yardstick`` (a callable returning the yardstick's time [s], or None) is
+    measured before and after the MuJoCo rows: each row's ``yardstick_s`` is their mean (None without).
     """
     P = [0, 2]
     n, n2 = substeps
@@ -182,12 +241,16 @@ def figure_agreement(case: str = "case2", dts=(1e-3, 5e-4, 2.5e-4, 1.25e-4, 1e-4
     fn, f2 = (r.max_error(window_of(r))[P] for r in (rn, r2))
     ref = f2 + (f2 - fn) / 3.0
     rows = []
+    y0 = yardstick() if yardstick else None
     for dt in dts:
         r = simulate(case, "lab", engine="mujoco", duration=duration, encoder_counts=None, dt=dt)
         f = r.max_error(window_of(r))[P]
         rows.append({"dt": dt, "fig": f.tolist(), "rel": (np.abs(f - ref) / np.abs(ref)).tolist(),
                      "max_dtheta": float(np.abs(r.x[:, POS] - r2.x[:, POS]).max()), "wall_s": r.info["wall_s"],
                      "load": os.getloadavg()[0], "steps_per_sample": round(1e-3 / dt)})
+    y = 0.5 * (y0 + yardstick()) if yardstick else None
+    for row in rows:
+        row["yardstick_s"] = y
     a, b = sorted(rows, key=lambda r: r["dt"])[:2]
     fa, fb = np.array(a["fig"]), np.array(b["fig"])
     mj_limit = fa + (fa - fb) * a["dt"] / (b["dt"] - a["dt"])
@@ -231,39 +294,50 @@ def lag_eigenvalues(case: str = "case2", bandwidth: float = 2000.0):
         z1 = np.sort(np.abs(np.linalg.eigvals(loop_matrix(E2[:10, :10], E2[:10, 10:], np.hstack([K, np.zeros((2, 2))]),
                                                           s, h))))[::-1]
         rows.append({"pose": pose, "no_lag": z0[:4].tolist(), "lag": z1[:4].tolist()})
-    return {"case": case, "w": law.lab_design.w, "rows": rows}
+    return {"case": case, "structure": "static", "w": law.lab_design.w, "rows": rows}
 
 
-#: The settings of :func:`lag_effect`: (label, design's current loop, plant's current loop, velocity filter [Hz]).
-LAG_SETTINGS = (("before (the earlier default): ideal-loop design and plant, 300 Hz filter", False, False, 300.0),
-                ("the same design on a plant with the current loop", False, True, 300.0),
-                ("lag-aware design, 300 Hz filter", True, True, 300.0),
-                ("default: lag-aware design, 10 Hz filter", True, True, None),
-                ("ideal current loop (lag=False), 10 Hz filter", False, False, None))
+#: The settings of :func:`lag_effect`: (key, structure, design's current loop, plant's current loop,
+#: velocity filter [Hz]; None: the sensors' default). The report's labels are made from these fields.
+#: "before": the static design as first built (an ideal current loop, 300 Hz); "same": that design on
+#: a plant with the current loop; "lag300": the lag-aware static design at 300 Hz; "static": the
+#: static structure as it stays selectable; "ideal": the static design for an ideal current loop;
+#: "default": the default law (``structure=None``: the registry's default), on cases 1 and 2.
+LAG_SETTINGS = (("before", "static", False, False, 300.0),
+                ("same", "static", False, True, 300.0),
+                ("lag300", "static", True, True, 300.0),
+                ("static", "static", True, True, None),
+                ("ideal", "static", False, False, None),
+                ("default", None, True, True, None))
 
 
 def chatter(r, K, window=None) -> dict:
     """The per-sample command step of a run in ``window`` (default :func:`window_of`) [A], per motor:
-    RMS and max of Δi, and the RMS step the encoder error alone feeds through K's velocity and position
-    columns (−K_v Δη_v, −K_p Δη_p; η = measured − true state). Over the whole run: ``v_needed``, the
-    largest R i + L ωc Δi + ke ω a 2 kHz current loop through 2 mH needs for these steps [V], and
-    ``at_V_limit``, the fraction of outputs with a motor at ±V_max."""
+    RMS and max of Δi, the RMS sample-to-sample step of the applied voltage ``dv_rms_V`` [V] (the
+    loop target's measure, ``LAB_TARGETS.chatter_rms_volts``), and the RMS step the encoder error
+    alone feeds through the state-feedback gain K's velocity and position columns (−K_v Δη_v,
+    −K_p Δη_p; η = measured − true state; None when ``K`` is None: a law with no gain on x̂'s rates).
+    Over the whole run: ``v_needed``, the largest R i + L ωc Δi + ke ω a 2 kHz current loop through
+    2 mH needs for these steps [V], and ``at_V_limit``, the fraction of outputs with a motor at ±V_max."""
     w = window or window_of(r)
     m = (r.t >= w[0]) & (r.t < w[1])
     di = np.diff(r.current[m], axis=0)
-    eta = (r.measured - r.x)[m]
-    vel = np.diff(eta[:, 1::2] @ K[:, 1::2].T, axis=0)
-    pos = np.diff(eta[:, 0::2] @ K[:, 0::2].T, axis=0)
 
     def rms(a):
         return np.sqrt((a ** 2).mean(axis=0)).tolist()
+
+    vel = pos = None
+    if K is not None:
+        eta = (r.measured - r.x)[m]
+        vel = rms(np.diff(eta[:, 1::2] @ K[:, 1::2].T, axis=0))
+        pos = rms(np.diff(eta[:, 0::2] @ K[:, 0::2].T, axis=0))
 
     d = DriveParams()
     i, om = r.current, r.x[:, [5, 7]]          # a 2 kHz loop settles within the sample (80 µs ≪ 1 ms)
     # the terminal voltage R i + L di/dt + ke ω with each sample's step Δi taken at the loop's rate ωc Δi
     need = d.terminal_voltage(i[1:], om[1:], 2.0 * np.pi * d.bandwidth * np.diff(i, axis=0))
-    return {"step_rms_A": rms(di), "max_step_A": np.abs(di).max(axis=0).tolist(), "vel_share_A": rms(vel),
-            "pos_share_A": rms(pos), "v_needed": np.abs(need).max(axis=0).tolist(),
+    return {"step_rms_A": rms(di), "max_step_A": np.abs(di).max(axis=0).tolist(), "vel_share_A": vel,
+            "pos_share_A": pos, "dv_rms_V": rms(np.diff(r.voltage[m], axis=0)), "v_needed": np.abs(need).max(axis=0).tolist(),
             "at_V_limit": float(np.mean(np.abs(r.voltage).max(axis=1) >= 0.999 * d.V_max))}
 
 
@@ -271,27 +345,38 @@ def lag_effect(cases=("case1", "case2", "case3"), duration: float = 20.0, engine
                settings=LAG_SETTINGS):
     """The command chatter and the current loop (2 kHz first-order lag, L = 2 mH), default encoders.
 
-    Per case and engine, the :data:`LAG_SETTINGS`: the earlier default (a design for an ideal current
-    loop, 300 Hz velocity filter), alone and on a plant that simulates the current loop (whose drive
-    cuts the steps its bridge cannot drive: it saturates at V_max); the lag-aware design
-    (its voltage budget holds L ωc × the sensors' per-sample current step) at 300 Hz; the default
-    (lag-aware, 10 Hz); the ideal current loop. Figures, peaks (V incl. L di/dt), :func:`chatter`.
+    Per case and engine, the :data:`LAG_SETTINGS`: the static design as first built (for an ideal
+    current loop, 300 Hz velocity filter), alone and on a plant that simulates the current loop (whose
+    drive cuts the steps its bridge cannot drive: it saturates at V_max); the lag-aware static design
+    (its voltage budget holds L ωc × the sensors' per-sample current step) at 300 Hz and at the default
+    cutoff; the static design for an ideal current loop; the default law (cases 1 and 2: case 3's lab
+    law is static only). Figures, peaks (V incl. L di/dt), :func:`chatter`.
+
+    Each row: ``key``, ``structure`` (the law's), ``delay``, ``design_lag``, ``plant_lag``, ``cutoff``
+    (the sensors' velocity filter [Hz]), ``w``, ``limited_by``, ``design`` (the design's summary) and
+    the figures.
     """
     rows = []
     for case in cases:
         c = CASES[case]
         p = c.default_params()
-        for label, design_lag, plant_lag, fc in settings:
+        for key, structure, design_lag, plant_lag, fc in settings:
+            if structure is None and case == "case3":
+                continue
             for eng in engines:
-                law = make_controller("lab", p, reference=c.reference, start_pose=tuple(c.x0[0::2]), structure="static",
+                law = make_controller("lab", p, reference=c.reference, start_pose=tuple(c.x0[0::2]), structure=structure,
                                       drive=DriveParams(lag=design_lag), velocity_cutoff=fc)
                 if plant_lag != design_lag:
                     d = DriveParams(lag=plant_lag)
                     law.drive = d if case != "case3" else type(law.drive)(d, law.drive.motor)
                 r = simulate(case, law, engine=eng, params=p, duration=duration)
-                row = {"case": case, "setting": label, "engine": eng, "w": law.lab_design.w,
-                       "limited_by": law.lab_design.limited_by, **run_metrics(r), **chatter(r, law.lab_design.K),
-                       "v_end_max": r.info["v_end_max"], "margins": law.lab_design.margins()}
+                g = law.lab_design
+                static = r.info.get("structure", "static") == "static"
+                row = {"case": case, "key": key, "structure": r.info.get("structure", "static"), "delay": law.delay,
+                       "design_lag": design_lag, "plant_lag": plant_lag, "cutoff": law.sensors.velocity_cutoff,
+                       "engine": eng, "w": g.w, "limited_by": g.limited_by, "design": g.summary(),
+                       **run_metrics(r), **chatter(r, g.K if static else None),
+                       "v_end_max": r.info["v_end_max"], "margins": g.margins()}
                 if case == "case3":
                     row.update(case3_figures(r))
                 if case == "case2" and eng == "mujoco":       # for the report's figure: 0.1 s of the window
