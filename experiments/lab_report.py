@@ -18,14 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from bench_engines import yardstick_s  # noqa: E402
-from flexarm_mj.errors import ParameterError  # noqa: E402
-from flexarm_mj.studies import lab_report as LR  # noqa: E402
-from flexarm_mj.studies.lab_report_text import render, setting_label  # noqa: E402
-from flexarm_mj.hardware.drive import DriveParams  # noqa: E402
-from flexarm_mj.model.fileio import save_figure, write_text  # noqa: E402
+from flexarm_mj.errors import ParameterError
+from flexarm_mj.studies import lab_report as LR
+from flexarm_mj.studies.lab_report_text import render, setting_label
+from flexarm_mj.hardware.drive import DriveParams
+from flexarm_mj.model.fileio import save_figure, write_text
 
 
 def _chatter_figure(rows, out: Path) -> Path:
@@ -76,6 +73,9 @@ def main(argv=None):
     except ParameterError as exc:
         print(f"lab_report: {exc}", file=sys.stderr)
         return 2
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_engines import yardstick_s       # the repository's yardstick (imports MuJoCo and the engines)
+
     out = Path(args.out)
     t_start = time.perf_counter()
     data = LR.run_all(duration=args.duration, parts=parts, yardstick=yardstick_s)
