@@ -57,8 +57,10 @@ def _lab_data():
                     _lag_row(case, "static", eng, 0.5 if eng == "analytic" else 0.1, 0.2, 0.1, dv=4.0,
                              v_end=(47.0, 10.0) if (case, eng) == ("case2", "analytic") else (10.0, 10.0)),
                     _lag_row(case, "default", eng, 0.05, None, None, dv=dv)]
-    speed = [{"engine": "analytic", "wall_s": 0.2, "yardstick_s": 0.05, "yardsticks": 4.0, "load": (1.0, 2.0)},
-             {"engine": "mujoco", "wall_s": 0.45, "yardstick_s": 0.05, "yardsticks": 9.0, "load": (1.0, 2.0)}]
+    speed = [{"engine": "analytic", "duration": 20.0, "wall_s": 0.2, "yardstick_s": 0.05, "yardsticks": 4.0,
+              "load": (1.0, 2.0)},
+             {"engine": "mujoco", "duration": 20.0, "wall_s": 0.45, "yardstick_s": 0.05, "yardsticks": 9.0,
+              "load": (1.0, 2.0)}]
     return {"comparison": comp, "agreement": agree, "case3": case3, "lag": lag, "speed": speed}
 
 
@@ -73,6 +75,7 @@ def test_must_show_checks_each_bound():
     assert [c["better"] for c in e["case2_vs_pd"]] == [True, False]           # 3e-7 is not below 2e-7
     assert ms["speed"]["analytic"]["ok"] and not ms["speed"]["mujoco"]["ok"]   # 9 > 8 yardsticks
     assert ms["speed"]["mujoco"]["bound"] == LR.SPEED_TARGETS["mujoco"] and ms["speed"]["mujoco"]["wall_s"] == 0.45
+    assert ms["speed"]["mujoco"]["judged"]
     assert ms["agree_row"]["dt"] == 5e-4 and [c["judged"] for c in ms["rel"]] == [True, True]
     assert [c["ok"] for c in ms["case3"]] == [False]                          # V2 25 V > 24 V
     ch = ms["chatter"]
@@ -220,7 +223,10 @@ def test_report_sections_pick_their_parts_and_a_short_run_names_its_window():
     text = render(data, LR.findings(data), 1.0, sections=["must_show"])
     assert "[3, 4]" in text and "[15, 20]" not in text and "--duration 4" in text
     assert "does NOT meet" in text.split("chatter: case1, RMS")[1].split("\n")[0]          # 3.4 V > 1.5 V
-    assert "9.00 yardsticks" in text
+    assert "9.00 yardsticks" in text and "not judged" not in text
+    data["speed"] = [dict(r, duration=4.0) for r in data["speed"]]       # a short run is timed, not judged
+    text = render(data, LR.findings(data), 1.0, sections=["must_show"])
+    assert text.count("not judged: the target is for 20 s runs") == 2 and "a 4 s case-2 lab run" in text
 
 
 def test_lab_report_command_refuses_an_unknown_section_and_a_bad_duration(capsys):

@@ -121,7 +121,7 @@ def lab_speed(case: str = "case2", engines=("analytic", "mujoco"), duration: flo
     yardsticks: best of ``repeat`` runs after one warm-up run (the design and the loop's build
     paid there), divided by the mean of ``yardstick()`` [s] measured just before and just after.
 
-    Returns rows ``engine``, ``wall_s`` (best) [s], ``yardstick_s`` [s], ``yardsticks`` (their ratio),
+    Returns rows ``engine``, ``duration`` [s], ``wall_s`` (best) [s], ``yardstick_s`` [s], ``yardsticks`` (their ratio),
     ``load`` (1-minute load average before, after).
     """
     if yardstick is None:
@@ -133,7 +133,8 @@ def lab_speed(case: str = "case2", engines=("analytic", "mujoco"), duration: flo
         best = min(simulate(case, "lab", engine=eng, duration=duration).info["wall_s"] for _ in range(repeat))
         y1, load1 = yardstick(), os.getloadavg()[0]
         y = 0.5 * (y0 + y1)
-        rows.append({"engine": eng, "wall_s": best, "yardstick_s": y, "yardsticks": best / y, "load": (load0, load1)})
+        rows.append({"engine": eng, "duration": duration, "wall_s": best, "yardstick_s": y, "yardsticks": best / y,
+                     "load": (load0, load1)})
     return rows
 
 

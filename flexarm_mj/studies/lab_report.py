@@ -17,7 +17,7 @@ from flexarm_mj.errors import ParameterError
 from flexarm_mj.names import POS
 from flexarm_mj.studies import lab as L
 
-__all__ = ["LIGHT_CASE3", "SECTIONS", "PARTS", "SPEED_TARGETS", "parts_of", "picked_by", "run_all", "findings", "row", "must_show", "digital_summary", "sensitivity_summary",
+__all__ = ["LIGHT_CASE3", "SECTIONS", "PARTS", "SPEED_TARGETS", "SPEED_DURATION", "parts_of", "picked_by", "run_all", "findings", "row", "must_show", "digital_summary", "sensitivity_summary",
            "case3_summary", "step_convergence", "chatter_summary", "cutoff_summary", "lag_shift",
            "noise_designs"]
 
@@ -51,8 +51,10 @@ SECTIONS = {"setup": ("settings",), "must_show": ("speed", "noise_design"), "com
 #: Every part of :func:`run_all`, in the order it runs them.
 PARTS = ("settings", "comparison", "digital", "agreement", "agreement_case1", "case3", "case3_light",
          "lag_eigenvalues", "lag", "cutoff", "noise_design", "accuracy", "repeatability", "sensitivity", "speed")
-#: The time targets of a 20 s case-2 lab run, compiled loops [yardsticks], per engine.
+#: The time targets of a :data:`SPEED_DURATION` s case-2 lab run, compiled loops [yardsticks], per engine.
 SPEED_TARGETS = {"analytic": 5.0, "mujoco": 8.0}
+#: The simulated time the speed targets are set for [s] (a shorter run is timed but not judged).
+SPEED_DURATION = 20.0
 
 
 def parts_of(sections=None) -> tuple:
@@ -197,7 +199,7 @@ def must_show(data: dict, drive: DriveParams | None = None, mujoco_dt: float | N
         ``static`` and ``before``, the same of the static law and of the static design as first built})
         and ``step_i`` (``default``, ``static``, ``before``: the case-2 MuJoCo rows). With ``speed``:
         ``speed`` ({engine: yardsticks against :data:`SPEED_TARGETS`, with ``wall_s``, ``yardstick_s``,
-        ``load``}).
+        ``load``, ``duration``, ``judged``: the run is the targets' :data:`SPEED_DURATION`}).
     """
     from flexarm_mj.control.targets import LAB_TARGETS
 
@@ -250,7 +252,9 @@ def must_show(data: dict, drive: DriveParams | None = None, mujoco_dt: float | N
         out["step_i"] = {k: pick("case2", k, "mujoco") for k in ("default", "static", "before")}
     if "speed" in data:
         out["speed"] = {r["engine"]: dict(_check(r["yardsticks"], SPEED_TARGETS[r["engine"]]), wall_s=r["wall_s"],
-                                          yardstick_s=r["yardstick_s"], load=r["load"]) for r in data["speed"]}
+                                          yardstick_s=r["yardstick_s"], load=r["load"], duration=r["duration"],
+                                          judged=abs(r["duration"] - SPEED_DURATION) < 1e-9)
+                        for r in data["speed"]}
     return out
 
 

@@ -13,7 +13,7 @@ import platform
 from flexarm_mj.hardware.drive import DriveParams
 from flexarm_mj.hardware.sensors import DEFAULT_COUNTS, DEFAULT_CUTOFF
 from flexarm_mj.analysis.report import fmt, word
-from flexarm_mj.studies.lab_report import SPEED_TARGETS, picked_by
+from flexarm_mj.studies.lab_report import SPEED_DURATION, SPEED_TARGETS, picked_by
 
 __all__ = ["render", "MEETS"]
 
@@ -123,10 +123,11 @@ def _must_show(data: dict, f: dict, d: DriveParams) -> str:
                 s.append(f"| case 2, \\|{name}\\| in [15, 20] vs the paper's PD {c['pd']:.3g} | {eng} | {c['value']:.3g} "
                          f"rad | {c['pd']:.3g} rad | {word(c['better'], 'better', 'NOT better')} |\n")
     for eng, c in ms.get("speed", {}).items():
-        s.append(f"| a 20 s case-2 lab run, default law, compiled loop (best of the runs after a warm-up; yardstick "
-                 f"{1e3 * c['yardstick_s']:.1f} ms, load {c['load'][0]:.1f}–{c['load'][1]:.1f} on {os.cpu_count()} "
-                 f"cores) | {eng} | {c['value']:.2f} yardsticks ({c['wall_s']:.2f} s) | {c['bound']:g} yardsticks | "
-                 f"{_m(c)} |\n")
+        verdict = _m(c) if c["judged"] else f"not judged: the target is for {SPEED_DURATION:g} s runs"
+        s.append(f"| a {c['duration']:g} s case-2 lab run, default law, compiled loop (best of the runs after a warm-up; "
+                 f"yardstick {1e3 * c['yardstick_s']:.1f} ms, load {c['load'][0]:.1f}–{c['load'][1]:.1f} on "
+                 f"{os.cpu_count()} cores) | {eng} | {c['value']:.2f} yardsticks ({c['wall_s']:.2f} s) | "
+                 f"{c['bound']:g} yardsticks | {verdict} |\n")
     if "agree_row" in ms:
         c4, agree = ms["agree_row"], data["agreement"]
         s.append(f"| MuJoCo (default dt {c4['dt']:g} s) vs analytic, max \\|Δθ\\| over the run, ideal sensors | mujoco | "
@@ -350,16 +351,18 @@ def _steps(data: dict, f: dict) -> str:
     return "".join(s)
 
 
-def setting_label(r: dict) -> str:
+def setting_label(r: dict, prefix: bool = True) -> str:
     """A :func:`.lab.lag_effect` row's setting in words, from its fields (structure, delay, the design's and
-    the plant's current loop, the velocity filter)."""
+    the plant's current loop, the velocity filter); ``prefix``: led by which law it is ("default: ",
+    "static: ", "static, first design: ")."""
     if r["structure"] != "static":
-        return (f"{'default: ' if r['key'] == 'default' else ''}{r['structure']} (Kalman filter, link-error integrals, "
+        lead = f"default: {r['structure']} " if r["key"] == "default" else f"{r['structure']} "
+        return ((lead if prefix else "") + "(Kalman filter, link-error integrals, "
                 f"{'one sample of delay' if r['delay'] else 'no delay'})")
     design = "lag-aware design" if r["design_lag"] else "ideal-loop design"
     plant = "plant with the current loop" if r["plant_lag"] else "ideal-loop plant"
-    first = "static, first design" if r["key"] == "before" else "static"
-    return (f"{first}: {design}, {plant}, {r['cutoff']:g} Hz filter"
+    lead = "static, first design: " if r["key"] == "before" else "static: "
+    return ((lead if prefix else "") + f"{design}, {plant}, {r['cutoff']:g} Hz filter"
             f"{', one sample of delay' if r['delay'] else ''}")
 
 
@@ -388,7 +391,7 @@ def _chatter(data: dict, f: dict, png_name: str) -> str:
     q = 2 * math.pi / DEFAULT_COUNTS
     h = 1.0 / data["settings"]["laws"]["static"]["rate"] if "settings" in data else 1e-3
     passed = 1.0 - math.exp(-2 * math.pi * b2["cutoff"] * h)
-    s.append(f"\nVerdict (computed), case 2, analytic engine: the static design as first built ({setting_label(b2)}) "
+    s.append(f"\nVerdict (computed), case 2, analytic engine: the static design as first built ({setting_label(b2, False)}) "
              f"steps its command by {b2['step_rms_A'][0]:.3g} A RMS (max {b2['max_step_A'][0]:.3g} A) every sample; the "
              f"encoder error alone feeds {b2['vel_share_A'][0]:.3g} A RMS of it through the θ̇ columns and "
              f"{b2['pos_share_A'][0]:.3g} A through the θ columns, so the cause is "
@@ -396,11 +399,11 @@ def _chatter(data: dict, f: dict, png_name: str) -> str:
              f"({q:.1e} rad) in a {1e3 * h:g} ms difference is {q / h:.2g} rad/s, which a {b2['cutoff']:g} Hz filter "
              f"passes at {100 * passed:.0f} % and a θ̇1 gain turns into amperes. A 2 kHz current loop would need "
              f"{max(b2['v_needed']):.3g} V for these steps; on a plant that simulates it, the drive saturates at V_max in "
-             f"{100 * s2['at_V_limit']:.0f} % of the outputs. The static structure as it stays ({setting_label(st)}) "
+             f"{100 * s2['at_V_limit']:.0f} % of the outputs. The static structure as it stays ({setting_label(st, False)}) "
              f"budgets L ωc × the worst-case per-sample step: {st['step_rms_A'][0]:.3g} A RMS (max "
              f"{st['max_step_A'][0]:.3g} A), {g['reduction']:.0f}× less, RMS ΔV1 {st['dv_rms_V'][0]:.3g} V, peak "
              f"{g['static_peak_V']:.3g} V, max |e1|, |e3| over the run {st['e_max'][0]:.2g}, {st['e_max'][1]:.2g} rad. "
-             f"The default law ({setting_label(de)}) differences no reading: RMS ΔV1 {de['dv_rms_V'][0]:.3g} V "
+             f"The default law, {de['structure']} {setting_label(de, False)}, differences no reading: RMS ΔV1 {de['dv_rms_V'][0]:.3g} V "
              f"({g['dv_reduction']:.0f}× less than the first design's {b2['dv_rms_V'][0]:.3g} V), "
              f"{de['step_rms_A'][0]:.3g} A RMS current step, peak {g['default_peak_V']:.3g} V, at V_max in "
              f"{100 * de['at_V_limit']:.0f} % of the outputs, max |e1|, |e3| over the run {de['e_max'][0]:.2g}, "
