@@ -33,7 +33,7 @@ def _chatter_figure(rows, out: Path) -> Path:
     import matplotlib.pyplot as plt
 
     d = DriveParams()
-    fig, ax = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    fig, ax = plt.subplots(2, 1, figsize=(13, 6.5), sharex=True, layout="constrained")
     for r in rows:
         if r["key"] not in ("before", "same", "static", "default"):
             continue
@@ -51,8 +51,8 @@ def _chatter_figure(rows, out: Path) -> Path:
     ax[0].set_ylabel("motor-1 current i1 [A]")
     ax[1].set_ylabel("motor-1 voltage V1 [V] (just after each sample)")
     ax[1].set_xlabel("time t [s]")
-    ax[0].legend(fontsize=7, loc="upper right")
-    ax[1].legend(fontsize=7, loc="upper right")
+    for a in ax:                                  # legends beside the panels, off the data
+        a.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax[0].set_title("Case 2 (L2 = 0.05 m, M2 = 1 kg), lab, MuJoCo: the per-sample command chatter (±48 V dashed)")
     out.mkdir(parents=True, exist_ok=True)
     return save_figure(fig, out / "lab_chatter.png")
