@@ -3,7 +3,9 @@
 :func:`run_all` runs the analyses of :mod:`.lab` (≈ 100 simulations, minutes); :func:`findings`
 derives from them every number and every yes/no a sentence or a verdict of the report depends on
 (cheap, no simulation), so the report text (:mod:`.lab_report_text`) only formats fields. The
-split lets the verdict logic be tested on small hand-made rows.
+split lets the verdict logic be tested on small hand-made rows. :data:`SECTIONS` names the report's
+sections and the parts of :func:`run_all` each is made from, so a few sections can be run and
+checked alone (``experiments/lab_report.py --sections … --duration …``).
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ from flexarm_mj.hardware.sensors import DEFAULT_COUNTS, DEFAULT_CUTOFF
 from flexarm_mj.analysis.report import fmt, word
 from flexarm_mj.studies.lab_report import SPEED_DURATION, SPEED_TARGETS, picked_by
 
-__all__ = ["render", "MEETS"]
+__all__ = ["render", "MEETS", "law_text", "setting_label"]
 
 #: The verdict words of a bound check (met, not met).
 MEETS = ("meets", "does NOT meet")
