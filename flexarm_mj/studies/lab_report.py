@@ -264,7 +264,7 @@ def picked_by(design: dict) -> str:
     """What chose a lab design's w, from its summary (``.info["design"]``), in a few words.
 
     ``limited_by`` is what the next larger w of the grid misses first (at its largest ρ for the
-    integral structure); with the chatter target preferred (``chatter_met`` not None) the pick is
+    integral structure: "next larger w: … first"); with the chatter target preferred (``chatter_met`` not None) the pick is
     the largest w that meets it as well (``chatter_met`` True), or, when no point does, the largest
     meeting the others (False), so ``limited_by`` alone would not name the reason.
     """
@@ -273,9 +273,8 @@ def picked_by(design: dict) -> str:
     if met is None:
         return nxt
     if met:
-        return f"the chatter target, preferred and met (the next larger w's first miss at its largest ρ: {nxt})"
-    return (f"the margins and the budget, the chatter target met nowhere (the next larger w's first miss at its "
-            f"largest ρ: {nxt})")
+        return f"the chatter target, preferred and met (next larger w: {nxt} first)"
+    return f"the margins and the budget, the chatter target met nowhere (next larger w: {nxt} first)"
 
 
 def digital_summary(digital: list, comp: list) -> dict:
