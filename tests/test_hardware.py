@@ -87,3 +87,61 @@ def test_hardware_does_not_depend_on_the_control_laws():
             if isinstance(node, ast.ImportFrom):
                 mod = ("." * node.level) + (node.module or "")
                 assert "control" not in mod and "engines" not in mod, (path.name, mod)
+
+
+def test_pi_drive_current_against_a_simulated_pi_loop_and_its_closed_form():
+    """The PI current loop (Kp = L ωc, Ki = R ωc, back-EMF not fed forward) written out as a circuit
+    and integrated: its current is the lag of the command plus the closed form of the back-EMF
+    response, and :class:`PIResponse` steps that response exactly (ω held), its step means too."""
+    from flexarm_mj.hardware.drive import PIResponse, pi_coefficients
+
+    R, L, ke, f = 1.0, 2e-3, 0.8, 2000.0
+    wc = 2 * math.pi * f
+    c, omega = 3.0, 40.0                 # a command step and a motor speed step at t = 0, drive at rest
+
+    def rhs(t, y):                       # [i, ∫(c − i)]: V = Kp (c − i) + Ki ξ, L di/dt = V − R i − ke ω
+        i, xi = y
+        V = L * wc * (c - i) + R * wc * xi
+        return [(V - R * i - ke * omega) / L, c - i]
+
+    h = 1e-4
+    t = h * np.arange(31)                # 3 ms: 1.5 L/R, 38 / ωc
+    sol = solve_ivp(rhs, (0.0, t[-1]), [0.0, 0.0], t_eval=t, rtol=1e-12, atol=1e-14, method="LSODA")
+    k, p = ke / L, R / L
+
+    def delta(s):                        # −ke s/((Ls + R)(s + ωc)) of a step ω: its closed form
+        return -k * omega * (np.exp(-p * s) - np.exp(-wc * s)) / (wc - p)
+
+    closed = c * (1 - np.exp(-wc * t)) + delta(t)
+    assert np.allclose(sol.y[0], closed, rtol=0, atol=1e-9 * c)
+    assert np.abs(delta(t)).max() > 0.05          # the back-EMF response is there (−ke ω/(L ωc) ≈ −1.3 A at its peak)
+    pi = PIResponse(pi_coefficients(R, L, ke, wc), h)
+    for j in range(30):
+        mean = pi.step(np.array([omega, -omega]))
+        exact = quad(delta, t[j], t[j + 1], epsabs=0, epsrel=1e-12)[0] / h
+        assert np.allclose(mean, [exact, -exact], rtol=1e-9, atol=1e-12)
+        assert np.allclose(pi.delta(), [delta(t[j + 1]), -delta(t[j + 1])], rtol=1e-9, atol=1e-12)
+    d_rate = -k * omega * (-p * np.exp(-p * t[-1]) + wc * np.exp(-wc * t[-1])) / (wc - p)
+    assert np.allclose(pi.rate(np.array([omega, -omega])), [d_rate, -d_rate], rtol=1e-8)
+
+
+def test_pi_drive_option_refused_where_it_does_not_apply():
+    """``current_loop="pi"``: a model of the current-mode loop with its lag and L > 0; the compiled
+    loops, the C loop and case 3's split drive refuse it by name; an unknown model is refused."""
+    pi = DriveParams(current_loop="pi")
+    for bad in (dict(mode="voltage"), dict(lag=False), dict(L=0.0)):
+        with pytest.raises(fm.ParameterError, match="current_loop='pi'"):
+            DriveParams(current_loop="pi", **bad)
+    with pytest.raises(fm.ParameterError, match="current_loop must be one of lag, pi"):
+        DriveParams(current_loop="PI")
+    with pytest.raises(fm.ParameterError, match="current_loop='pi'.*split drive"):
+        SplitDrive(pi, DCMotorParams())
+    from flexarm_mj.control.digital import DigitalLoop
+    from flexarm_mj.model.cases import CASES
+
+    case = CASES["case2"]                # a sampled law in the PI drive's loop (no lab design: cheap)
+    law = DigitalLoop(fm.make_controller("pd", case.default_params()), case.reference, rate=1000.0, drive=pi)
+    for loop in ("compiled", "c"):
+        for engine in ("analytic", "mujoco"):
+            with pytest.raises(fm.ParameterError, match=f"loop='{loop}' cannot run this: .*current_loop='pi'"):
+                fm.simulate("case2", law, engine=engine, duration=0.01, loop=loop)

@@ -311,3 +311,63 @@ def test_back_calculation_keeps_the_integrals_from_winding_up_at_the_current_lim
     assert 0.01 < out["beta"][0] < 0.2, out                # it did reach the limit, and left it
     assert out["beta"][2] <= 0.1 * out["beta"][1], out     # and its error decays
     assert out["none"][0] > 0.5 and out["none"][2] > 100.0 * out["beta"][2], out
+
+
+_POSE = np.array([0.05, 0, 0.05, 0, 0.05, 0, 0.05, 0])
+_KM = np.zeros((2, 8))
+_KM[0, 4], _KM[0, 5], _KM[1, 6], _KM[1, 7] = 20.0, 1.0, 10.0, 0.5
+
+
+class _Pose:
+    def value(self, t):
+        return _POSE.copy()
+
+    def values(self, t):
+        return np.tile(_POSE, (np.size(t), 1))
+
+
+class _MotorPD(DigitalLoop):
+    """A PD on the motor angles toward a fixed pose (no design to make: cheap), ideal sensors."""
+
+    def initial_state(self):
+        return np.zeros(0)
+
+    def command(self, k, t, xhat, run):
+        return _KM @ (_POSE - xhat)
+
+
+def test_pi_drive_both_engines_agree_on_its_effect():
+    """The PI current loop's back-EMF response (``current_loop="pi"``), each engine's run minus its
+    lag-drive run on case 2 (the engines' own integration errors cancel): the two engines' effects on
+    the angles and on the recorded currents agree, at one step of 0.5 ms (the analytic engine's
+    2 substeps, MuJoCo's default). Measured: 0.9 % (angles), 4.6 % (currents)."""
+    name = type("_", (), {"name": "motor_pd"})()
+    effect, di = {}, {}
+    for engine, kw in (("analytic", dict(substeps=2)), ("mujoco", {})):
+        r = {d: fm.simulate("case2", _MotorPD(name, _Pose(), drive=DriveParams(current_loop=d),
+                                              sensors=Sensors(counts=None)), engine=engine, duration=0.2,
+                            loop="python", **kw) for d in ("lag", "pi")}
+        assert r["pi"].info["loop"] == "python" and len(r["pi"].info["drive_commands"]) == 200
+        effect[engine] = (r["pi"].x - r["lag"].x)[:, [0, 2, 4, 6]]
+        di[engine] = r["pi"].current - r["lag"].current
+    size = np.abs(effect["mujoco"]).max(0)
+    assert size.min() > 1e-7                                      # the back-EMF response moved the arm
+    assert np.all(np.abs(effect["analytic"] - effect["mujoco"]).max(0) < 0.02 * size)
+    assert np.all(np.abs(di["analytic"] - di["mujoco"]).max(0) < 0.1 * np.abs(di["mujoco"]).max(0))
+
+
+def test_pi_drive_lab_log_declares_the_drive_and_its_commands(tmp_path):
+    """A lab log of a PI-drive run: header ``drive = pi``, and the commands are the drive's set-points
+    the run recorded (the PI loop's current carries its back-EMF response, so the lag's recovery from
+    the currents would be off)."""
+    from flexarm_mj.ident.log import commanded_currents
+
+    r = fm.simulate("case2", "lab", engine="mujoco", duration=0.1, drive=DriveParams(current_loop="pi"))
+    log = fm.read_log(fm.write_log(r, tmp_path / "pi.csv"))
+    assert log.drive == "pi" and r.info["loop"] == "python"
+    cmd = np.array(r.info["drive_commands"])
+    np.testing.assert_allclose(log.i_cmd[:-1], cmd, rtol=0, atol=1e-15)
+    lagged = commanded_currents(r.current, log.rate, log.current_loop_hz)
+    assert np.abs(lagged[:-1] - cmd).max() > 1e-5                # measured 4.5e-5 A over 0.1 s
+    lag = fm.read_log(fm.write_log(fm.simulate("case2", "lab", engine="mujoco", duration=0.1), tmp_path / "lag.csv"))
+    assert lag.drive == "lag"

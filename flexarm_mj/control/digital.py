@@ -189,6 +189,11 @@ class SampledRun:
         self.i_cmd = np.zeros(2)
         self._at = (None, None, None)     # (x, i, V) at the last sample, reused by outputs(x)
         self.v_end = np.zeros(2)
+        #: the PI current loop's back-EMF response (:class:`~flexarm_mj.hardware.drive.PIResponse`), set by
+        #: the engine that advances it (DriveParams(current_loop="pi")): added to the currents and voltages
+        self.pi = None
+        #: with ``pi``: the held set-point (2,) [A] of every sample (the drive's command after its limits)
+        self.targets = []
         self._decay = math.exp(-2.0 * math.pi * getattr(loop.drive, "bandwidth", 0.0) * loop.period)
 
     def sample(self, k: int, t: float, x: np.ndarray) -> Hold:
@@ -204,7 +209,11 @@ class SampledRun:
             else:                 # the current loop's state carries over: = prev.actual(om, h), prev.rate(om, h)
                 e = self._decay                        # e^{−ωc h}
                 start = (prev.i0 if prev.const else prev.current(om)) + prev.jump * e
-                v = np.abs(drive.voltage(start, om, prev.jump * (-prev.wc * e)))
+                if self.pi is None:
+                    v = np.abs(drive.voltage(start, om, prev.jump * (-prev.wc * e)))
+                else:             # start stays the lag's part: the PI loop's δ is added to what the motor sees
+                    v = np.abs(drive.voltage(start + self.pi.delta(), om,
+                                             prev.jump * (-prev.wc * e) + self.pi.rate(om)))
             self.v_end = np.maximum(self.v_end, v)
         xhat = self.sensors.measure(x)
         self.xhat = xhat
@@ -216,12 +225,17 @@ class SampledRun:
         self.i_cmd = i_cmd
         hold = drive.hold(i_cmd, om, xhat[5::2], start)
         self.hold = hold
+        if self.pi is not None:
+            self.targets.append(hold.i0.tolist())
         if hold.lag is None:
             i = hold.current(om)
             self._at = (x, i, drive.voltage(i, om))
         else:                 # just after the sample: L di/dt at its largest (= hold.actual, hold.rate at 0)
             i = (hold.i0 if hold.const else hold.current(om)) + hold.jump
-            self._at = (x, i, drive.voltage(i, om, hold.jump * -hold.wc))
+            di = hold.jump * -hold.wc
+            if self.pi is not None:
+                i, di = i + self.pi.delta(), di + self.pi.rate(om)
+            self._at = (x, i, drive.voltage(i, om, di))
         return hold
 
     def outputs(self, x: np.ndarray, tau: float | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -234,8 +248,10 @@ class SampledRun:
             i = self.hold.current(om)
             return i, self.loop.drive.voltage(i, om)
         h = self.loop.period if tau is None else tau
-        i = self.hold.actual(om, h)
-        return i, self.loop.drive.voltage(i, om, self.hold.rate(om, h))
+        i, di = self.hold.actual(om, h), self.hold.rate(om, h)
+        if self.pi is not None:
+            i, di = i + self.pi.delta(), di + self.pi.rate(om)
+        return i, self.loop.drive.voltage(i, om, di)
 
 
 def loop_matrix(Ad, Bd, K, sensors: Sensors, period: float, pos=POS, vel=VEL) -> np.ndarray:

@@ -171,8 +171,10 @@ def _lab(K, design, params, spec, reference, rate, i_max, V_max, encoder_counts,
         raise ParameterError("option 'motor' (motor 2's voltage source) applies to case3 only")
     structure = structure or STRUCTURES[0]
     delay = (structure == "integral") if delay is None else bool(delay)
-    # the design does not depend on the noise seed: one cached design serves every seed
-    plan, lab_design = planned_design(design_params or params, ref, drive, sensors.replace(seed=0), rate,
+    # the design does not depend on the noise seed: one cached design serves every seed; nor on the
+    # current loop's model: it models the loop's command response, the lag, which the PI loop shares
+    plan, lab_design = planned_design(design_params or params, ref, drive.replace(current_loop="lag"),
+                                      sensors.replace(seed=0), rate,
                                       bool(delay), float(margin), structure)
     return LabLaw(law=None, reference=ref, rate=rate, drive=drive, sensors=sensors, delay=delay, plan=plan,
                   lab_design=lab_design, structure=structure)

@@ -20,6 +20,7 @@ from flexarm_mj.model.dynamics import ModelSpec
 from flexarm_mj.model.params import ArmParams
 from flexarm_mj.engines.base import Option, Plant, one_of, positive_int
 from flexarm_mj.engines.ros2 import ROS2_GAMMA, ros2_update
+from flexarm_mj.hardware.drive import Hold, pi_response
 
 __all__ = ["AnalyticPlant", "RATE_SCALE", "hold_jacobian", "expo_step", "ros2_step"]
 
@@ -113,7 +114,7 @@ class AnalyticPlant(Plant):
 
     # -- held (sampled laws) ---------------------------------------------------------------------------
     def held_stepper(self, law, sch, options):
-        return _HeldAnalytic(self, sch, **options)
+        return _HeldAnalytic(self, sch, pi_response(law, sch.step / options.get("substeps", 1)), **options)
 
     def compiled_unsupported(self, law, sch, options) -> str:
         """Why the sampled run has no compiled loop here ("" when it has one)."""
@@ -143,8 +144,10 @@ class AnalyticPlant(Plant):
 class _HeldAnalytic:
     """The analytic arm advanced between samples (see :class:`~flexarm_mj.engines.sampled.SampledStepper`)."""
 
-    def __init__(self, plant, sch, substeps=1, scheme="ros2", jac_every=10):
+    def __init__(self, plant, sch, pi=None, substeps=1, scheme="ros2", jac_every=10):
         self.p, self.m = plant.params, plant.model
+        #: the PI current loop's back-EMF response (DriveParams(current_loop="pi")), or None
+        self.pi = pi
         self.sch, self.substeps, self.scheme, self.jac_every = sch, substeps, scheme, jac_every
         self.h = sch.step / substeps
         self.lu = self.last_dj = None
@@ -171,6 +174,8 @@ class _HeldAnalytic:
             tau = (jj % sch.sample_every) * sch.step          # time since the sample [s]
             for s in range(self.substeps):
                 hs = hold if hold.lag is None else hold.over(tau + s * h, tau + (s + 1) * h)
+                if self.pi is not None:       # + the PI loop's back-EMF response, ω held over the step
+                    hs = Hold(self.pi.applied(hs.i0, self.x[_MV], hs.i_max), hs.slope, hs.i_max)
                 self.x = (ros2_step(self.x, hs, h, self.lu, self.p, self.m) if self.scheme == "ros2"
                           else expo_step(self.x, hs, h, self.p, self.m))
 

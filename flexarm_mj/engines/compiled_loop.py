@@ -75,6 +75,9 @@ def compiled_unsupported(law, scheme: str = "ros2") -> str:
     """Why ``law`` has no compiled loop ("" when it has one): the law gives no
     :class:`~flexarm_mj.control.digital.SampleForm` (its ``sample_form()`` says why), or the loop's
     drive, sensors or scheme are not the compiled ones."""
+    current_loop = getattr(getattr(law, "drive", None), "current_loop", "lag")
+    if current_loop != "lag":
+        return f"the compiled loop simulates the current loop as the first-order lag only, not drive current_loop={current_loop!r}"
     form = law_form(law)
     if isinstance(form, str):
         return form

@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 from flexarm_mj.errors import ParameterError
-from flexarm_mj.hardware.drive import lag_mean as current_loop_mean
+from flexarm_mj.hardware.drive import lag_mean as current_loop_mean, pi_response
 from flexarm_mj.model.params import ArmParams
 from flexarm_mj.engines.base import Option, Plant, failure, positive_float
 from flexarm_mj.engines.mujoco_arm import INTEGRATORS, MujocoArm, configure_drive, mujoco_messages, prepare_arm
@@ -278,6 +278,9 @@ class _HeldMujoco:
             self.lag_mean = current_loop_mean(2.0 * np.pi * law.drive.bandwidth, edges[:-1], edges[1:])
         self.y = np.empty(8)
         self.n_out = 0
+        #: the PI current loop's back-EMF response (DriveParams(current_loop="pi")), or None
+        self.pi = pi_response(law, dt)
+        self.i_max = getattr(law.drive, "i_max", None)
 
     def start(self, x0):
         self.arm.set_x(np.asarray(x0, float))
@@ -305,7 +308,10 @@ class _HeldMujoco:
             if k0 == 0:      # every physics step's ctrl of this sample (sample_every, 2), at once
                 self.ctrls = (self.hold.i0 * self.scale) + self.lag_mean[:, None] * (self.hold.jump * self.scale)
             for s in range(k0, k0 + n):
-                d.ctrl[ci] = self.ctrls[s]
+                if self.pi is None:
+                    d.ctrl[ci] = self.ctrls[s]
+                else:        # + the PI loop's back-EMF response, ω held over the step (current mode: scale 1)
+                    d.ctrl[ci] = self.pi.applied(self.ctrls[s], self.state()[5::2], self.i_max)
                 mujoco.mj_step(m, d)
         else:
             mujoco.mj_step(m, d, n)

@@ -51,6 +51,8 @@ class HeldLoop:
         x0 = np.asarray(x0, float)
         held.start(x0)
         self.runner = law.start(x0)
+        # the PI current loop's back-EMF response the plant advances: the run's outputs add it
+        self.runner.pi = getattr(held, "pi", None)
         self.j = 0
         #: base steps taken between two visits of the loop (every sample and output falls on one)
         self.chunk_steps = int(math.gcd(sch.sample_every, sch.out_every))
@@ -148,6 +150,8 @@ class SampledStepper(Stepper):
         info.update(held.info())
         info.update({"dt_out": dt_out, "wall_s": time.perf_counter() - t0, "v_end_max": runner.v_end.tolist(),
                      "loop": "python"})
+        if runner.pi is not None:     # the PI loop's set-points (its currents carry the back-EMF response)
+            info["drive_commands"] = runner.targets
         return Trajectory(T, X, np.zeros((n_out, 0)), info, x_ref=law.reference.values(T), current=I, voltage=V,
                           measured=XH)
 

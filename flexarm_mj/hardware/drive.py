@@ -16,6 +16,8 @@ L           2e-3 H    a representative armature inductance (time constant L/R = 
 i_max       30 A      must hold the case-1 pose with margin: ≥ 1.3 × 21.9 A = 28.5 A
 V_max       48 V      a common industrial DC bus; R·i_max = 30 V leaves 18 V for back-EMF
 bandwidth   2000 Hz   current-loop bandwidth of a typical servo amplifier
+current_    "lag"     the current loop's model: ``"lag"`` (the first-order lag below) or ``"pi"``
+loop                  (a PI loop with the motor's back-EMF, below); "lag" keeps the runs as they were
 ==========  ========  ==========================================================================
 
 Modes (one hold interval [t_k, t_k+1) of the digital loop):
@@ -40,6 +42,17 @@ Modes (one hold interval [t_k, t_k+1) of the digital loop):
 
 Both are expressed as a :class:`Hold`: i(t) = clip(i0 + slope·ω(t), ±i_max) over the interval.
 
+``current_loop="pi"`` (current mode with ``lag``): the current loop is a PI controller on the
+armature, V = Kp (i_c − i) + Ki ∫(i_c − i), Kp = L·ωc, Ki = R·ωc, with the back-EMF ke ω entering
+the armature and not fed forward. Its closed loop is i = ωc/(s + ωc)·i_c + δ: the first-order lag
+above (the same :class:`Hold`, the same limits on the command, computed on the lag's part of the
+current) plus the loop's response to the back-EMF δ = −ke·s/((Ls + R)(s + ωc))·ω, two states per
+motor (:func:`pi_coefficients`, :func:`pi_rates`; the identification's replay uses the same
+formula). The engines advance δ with :class:`PIResponse`: the exact discretisation of its linear
+ODE over each engine step with ω held at its value at the step's start (the Python loops only;
+the compiled loops and the C export refuse it). The PI loop is linear: the bridge's V_max is not a
+saturation inside it (no anti-windup); the lag's command limits still apply.
+
 :class:`SplitDrive` (case 3 of the lab): motor 1 through a :class:`DriveParams` drive, motor 2 fed
 by the voltage source of a :class:`~flexarm_mj.hardware.motor.DCMotorParams` (the energy-limited
 source: its own R, ke, V_max, i_max; L = 0). Its command is [i1 [A], V2 [V]].
@@ -58,9 +71,12 @@ from flexarm_mj.errors import ParameterError
 from flexarm_mj.model.params import check_number
 from flexarm_mj.hardware.armature import Armature
 
-__all__ = ["DriveParams", "SplitDrive", "Hold", "DRIVE_MODES", "plain", "lag_mean", "hold_form"]
+__all__ = ["DriveParams", "SplitDrive", "Hold", "DRIVE_MODES", "CURRENT_LOOPS", "plain", "lag_mean", "hold_form",
+           "pi_coefficients", "pi_rates", "PIResponse", "pi_response"]
 
 DRIVE_MODES = ("current", "voltage")
+#: Models of the current loop (:attr:`DriveParams.current_loop`): the first-order lag, or a PI loop with back-EMF.
+CURRENT_LOOPS = ("lag", "pi")
 _ZERO2 = np.zeros(2)
 _BOTH = np.array([True, True])
 _BOTH.flags.writeable = False
@@ -90,6 +106,90 @@ def lag_mean(wc: float, a, b):
     if isinstance(a, float) and isinstance(b, float):
         return (math.exp(-wc * a) - math.exp(-wc * b)) / (wc * (b - a))
     return (np.exp(-wc * a) - np.exp(-wc * b)) / (wc * (b - a))
+
+
+def pi_coefficients(R: float, L: float, ke: float, wc: float) -> tuple:
+    """(a, b, k) of the PI current loop's response to back-EMF (Kp = L·ωc, Ki = R·ωc, no feedforward).
+
+    The loop gives i = ωc/(s + ωc)·i_c + δ with δ = −ke·s/((Ls + R)(s + ωc))·ω: the first-order lag
+    of the command plus δ'' + a δ' + b δ = −k ω', a = R/L + ωc, b = R·ωc/L, k = ke/L
+    (:func:`pi_rates`). R [Ω] > 0, L [H] > 0, ke [V s/rad] >= 0, ωc [rad/s] > 0.
+    """
+    if not (R > 0 and L > 0 and ke >= 0 and wc > 0):
+        raise ParameterError("the PI current loop needs R > 0, L > 0, ke >= 0 and a current-loop bandwidth > 0")
+    return (R / L + wc, R * wc / L, ke / L)
+
+
+def pi_rates(delta, eta, omega, coeffs):
+    """(δ', η') of the PI loop's back-EMF response: δ' = η − k ω, η' = −a η + a k ω − b δ.
+
+    The states are δ [A] (added to the lag's current) and η = δ' + k ω [A/s] (so that ω' does not
+    appear); ``coeffs`` = (a, b, k) of :func:`pi_coefficients`. Elementwise on floats, arrays or
+    CasADi symbols: the one formula of the engines (:class:`PIResponse`) and the identification's
+    replay (:func:`flexarm_mj.ident.model.augmented`).
+    """
+    a, b, k = coeffs
+    return eta - k * omega, -a * eta + a * k * omega - b * delta
+
+
+class PIResponse:
+    """The PI loop's back-EMF response δ of both motors, advanced by engine steps of h [s].
+
+    Over a step the motor speed ω is held at its value at the step's start, and the linear ODE of
+    :func:`pi_rates` is integrated exactly for it: s⁺ = Φ s + Γ ω, and the mean of δ over the step,
+    m_s·s + m_ω ω, is what the step applies on top of the lag's mean current (one 4×4 matrix
+    exponential at construction, from :func:`pi_rates` itself). It starts at rest, δ = η = 0: the
+    drive switched on at t = 0 with its integrator empty.
+
+    Parameters
+    ----------
+    coeffs : tuple
+        (a, b, k) of :func:`pi_coefficients`.
+    h : float
+        The engine step [s], > 0.
+    """
+
+    __slots__ = ("coeffs", "h", "Phi", "Gam", "ms", "mw", "s")
+
+    def __init__(self, coeffs, h: float):
+        from scipy.linalg import expm
+
+        self.coeffs, self.h = coeffs, h
+        M = np.zeros((4, 4))            # [δ, η, ω, ∫δ]: the ODE's columns from pi_rates on unit inputs
+        for j, unit in enumerate(((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))):
+            M[:2, j] = pi_rates(*unit, coeffs)
+        M[3, 0] = 1.0
+        E = expm(h * M)
+        self.Phi, self.Gam = E[:2, :2].copy(), E[:2, 2].copy()
+        self.ms, self.mw = E[3, :2] / h, E[3, 2] / h
+        self.s = np.zeros((2, 2))       # per motor (δ, η)
+
+    def step(self, omega) -> np.ndarray:
+        """The mean δ (2,) [A] over the next step at motor speeds ω (2,) [rad/s]; advances the state."""
+        s = self.s
+        mean = s @ self.ms + self.mw * omega
+        self.s = s @ self.Phi.T + np.outer(omega, self.Gam)
+        return mean
+
+    def applied(self, current, omega, i_max) -> np.ndarray:
+        """The current (2,) [A] a step applies: the lag's mean ``current`` + the mean δ at motor speeds
+        ω (2,) [rad/s] (:meth:`step`: advances the state), clipped to ±``i_max`` (the drive's limit)."""
+        return np.clip(current + self.step(omega), -i_max, i_max)
+
+    def delta(self) -> np.ndarray:
+        """δ (2,) [A] now."""
+        return self.s[:, 0].copy()
+
+    def rate(self, omega) -> np.ndarray:
+        """δ' = η − k ω (2,) [A/s] now, at motor speeds ω (2,)."""
+        return pi_rates(self.s[:, 0], self.s[:, 1], omega, self.coeffs)[0]
+
+
+def pi_response(law, h: float) -> "PIResponse | None":
+    """The :class:`PIResponse` of a sampled law's drive for engine steps of h [s] (None unless its
+    drive is a ``DriveParams(current_loop="pi")``): what a plant's held stepper advances."""
+    get = getattr(getattr(law, "drive", None), "pi_response", None)
+    return None if get is None else get(h)
 
 
 class Hold:
@@ -181,6 +281,10 @@ class DriveParams(Armature):
         moves from its value at the sample towards the held command as e^{−2π·bandwidth·τ}, and the
         terminal voltage includes L di/dt (default). False: the command is reached at once (an
         ideal current loop; ``renders/lab_report.md`` gives what the lag changes).
+    current_loop : {"lag", "pi"}
+        The current loop's model (current mode with ``lag``): ``"lag"`` the first-order lag
+        (default), ``"pi"`` a PI loop (Kp = L·ωc, Ki = R·ωc) with the back-EMF entering the armature
+        (the module docstring; needs L > 0; the sampled runs' Python loop only).
     """
 
     L: float = 2e-3
@@ -189,6 +293,7 @@ class DriveParams(Armature):
     mode: str = "current"
     bandwidth: float = 2000.0
     lag: bool = True
+    current_loop: str = "lag"
 
     kind: ClassVar[str] = "drive parameter"
 
@@ -200,6 +305,12 @@ class DriveParams(Armature):
             raise ParameterError(f"drive lag must be True or False, got {self.lag!r}")
         if self.mode not in DRIVE_MODES:
             raise ParameterError(f"drive mode must be one of {', '.join(DRIVE_MODES)}, got {self.mode!r}")
+        if self.current_loop not in CURRENT_LOOPS:
+            raise ParameterError(f"drive current_loop must be one of {', '.join(CURRENT_LOOPS)}, "
+                                 f"got {self.current_loop!r}")
+        if self.current_loop == "pi" and (self.mode != "current" or not self.lag or self.L <= 0.0):
+            raise ParameterError("drive current_loop='pi' is a model of the current loop: it needs mode 'current', "
+                                 f"lag=True and L > 0 (got mode {self.mode!r}, lag={self.lag}, L = {self.L:g} H)")
 
     def replace(self, **changes) -> "DriveParams":
         return dataclasses.replace(self, **changes)
@@ -219,6 +330,12 @@ class DriveParams(Armature):
     def wc(self) -> float:
         """The current loop's corner ωc = 2π·bandwidth [rad/s]."""
         return 2.0 * math.pi * self.bandwidth
+
+    def pi_response(self, h: float) -> "PIResponse | None":
+        """A fresh :class:`PIResponse` for engine steps of h [s] with ``current_loop="pi"``, else None."""
+        if self.current_loop != "pi":
+            return None
+        return PIResponse(pi_coefficients(self.R, self.L, self.ke, self.wc), h)
 
     @property
     def step_volts(self) -> float:
@@ -294,6 +411,9 @@ class SplitDrive:
     motor: object
 
     def __post_init__(self):
+        if getattr(self.drive, "current_loop", "lag") != "lag":
+            raise ParameterError(f"drive current_loop={self.drive.current_loop!r}: case 3's split drive simulates "
+                                 "motor 1's current loop as the first-order lag only (current_loop='lag')")
         if getattr(self.motor, "L", 0.0) != 0.0:
             raise ParameterError(f"the lab's motor 2 is quasi-static (L = 0); got L = {self.motor.L:g} H "
                                  "(controller 'voltage' simulates the armature inductance)")

@@ -45,7 +45,7 @@ from flexarm_mj.model.forms import ARM_FIELDS, arm_vector
 from flexarm_mj.model.params import ArmParams
 from flexarm_mj.ident.adequacy import adequacy
 from flexarm_mj.ident.model import COULOMB_FIELDS, REPLAY_FIELDS
-from flexarm_mj.ident.log import LabLog, read_log
+from flexarm_mj.ident.log import DRIVE_MODELS, LabLog, read_log
 from flexarm_mj.ident.result import IdentResult, identifiability
 
 __all__ = ["identify", "check_setup", "start_params", "delayed_commands", "DEFAULT_FREE", "DEFAULT_WINDOW", "DEFAULT_SUBSTEPS"]
@@ -178,7 +178,7 @@ class _Problem:
 
 
 #: Drive models of the replay.
-DRIVES = ("lag", "pi")
+DRIVES = DRIVE_MODELS
 
 
 def drive_model(drive: str, log: LabLog):

@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from flexarm_mj.errors import ParameterError
+from flexarm_mj.hardware.drive import CURRENT_LOOPS
 from flexarm_mj.hardware.sensors import check_noise_counts
 from flexarm_mj.model.fileio import atomic_path
 
@@ -189,7 +190,9 @@ def log_from_result(result, known=None) -> LabLog:
 
     The counts are the readings the controller's encoders gave (``result.measured`` / q: noise and
     quantisation included, integers by construction); the commands are the drive's set-points
-    recovered from the recorded currents (:func:`commanded_currents`). Raises
+    recovered from the recorded currents (:func:`commanded_currents`), or with the PI current loop
+    (``DriveParams(current_loop="pi")``, header ``drive = pi``: its current carries the back-EMF
+    response) the set-points the run recorded (``info["drive_commands"]``). Raises
     :class:`ParameterError` for a run that is not a sampled lab run with encoders, or whose output
     interval is not the control period (one row per sample).
     """
@@ -213,12 +216,17 @@ def log_from_result(result, known=None) -> LabLog:
     if drive.get("mode", "current") != "current":
         raise ParameterError("write_log needs current-mode drives (a voltage-mode drive has no current command)")
     f_c = float(drive.get("bandwidth", 0.0)) if drive.get("lag", False) else 0.0
+    model = drive.get("current_loop", "lag")
     q = 2.0 * math.pi / counts
     c = result.measured[:, 0::2] / q
     ci = np.round(c)
     if not np.all(np.abs(c - ci) < 1e-6):
         raise ParameterError("write_log: the measured angles are not whole encoder counts (not a lab run?)")
-    i_cmd = commanded_currents(result.current, rate, f_c)
+    if model == "lag":
+        i_cmd = commanded_currents(result.current, rate, f_c)
+    else:                 # the PI loop's current carries its back-EMF response: the run recorded the set-points
+        i_cmd = np.asarray(info["drive_commands"], float)
+        i_cmd = np.vstack([i_cmd, i_cmd[-1:]])[:result.t.size]
     src = f"simulated: {result.case}, controller {result.controller}, engine {result.engine}"
     if known is not None and not isinstance(known, dict):
         known = known.as_dict()
@@ -226,7 +234,7 @@ def log_from_result(result, known=None) -> LabLog:
     return LabLog(np.asarray(result.t, float), ci.astype(np.int64), i_cmd, int(counts), rate, f_c,
                   np.asarray(result.current, float), None if result.voltage is None else np.asarray(result.voltage, float),
                   src, "", {"params": result.params.as_dict(), "sensors": sensors}, str(result.case or ""),
-                  None if known is None else {k: float(v) for k, v in known.items()}, "lag", 0,
+                  None if known is None else {k: float(v) for k, v in known.items()}, model, 0,
                   None if noise is None else float(noise))
 
 
@@ -536,8 +544,9 @@ def _lone_reading(a: np.ndarray, sigma: float = 0.0) -> int | None:
 
 
 #: Drive models a log may declare (``drive``): the first-order current loop of ``current_loop_hz``
-#: (``lag``), or a PI current loop of that bandwidth with the motor's back-EMF (``pi``).
-DRIVE_MODELS = ("lag", "pi")
+#: (``lag``), or a PI current loop of that bandwidth with the motor's back-EMF (``pi``): the
+#: simulated drive's models (:data:`~flexarm_mj.hardware.drive.CURRENT_LOOPS`).
+DRIVE_MODELS = CURRENT_LOOPS
 
 
 def _recorder_header(header, where, cpr: int) -> dict:

@@ -35,7 +35,7 @@ from flexarm_mj.engines.ros2 import ROS2_GAMMA, ros2_update
 from flexarm_mj.model.arm_terms import inverse_terms
 from flexarm_mj.model.dynamics import CORRECTED
 from flexarm_mj.model.forms import ARM_FIELDS, arm_view
-from flexarm_mj.hardware.drive import lag_mean
+from flexarm_mj.hardware.drive import lag_mean, pi_coefficients, pi_rates
 from flexarm_mj.model.symbolic import model_function
 
 __all__ = ["FREE_STATES", "pi_drive", "augmented", "COULOMB_FIELDS", "REPLAY_FIELDS", "COULOMB_OMEGA_EPS", "replay_function", "window_function", "sample_function", "jacobian_function", "w_inverses", "call", "COMPILE_ABOVE", "applied_currents", "initial_state_map", "GAMMA"]
@@ -74,16 +74,17 @@ def replay_function() -> ca.Function:
 
 
 def pi_drive(R: float, L: float, ke: float, current_loop_hz: float) -> tuple:
-    """(a, b, k) of the PI current loop's response to back-EMF (Kp = L·ωc, Ki = R·ωc, no feedforward).
+    """(a, b, k) of the PI current loop's response to back-EMF (Kp = L·ωc, Ki = R·ωc, no feedforward),
+    ωc = 2π·``current_loop_hz``: :func:`~flexarm_mj.hardware.drive.pi_coefficients`, the simulated
+    lab arm's formula (``DriveParams(current_loop="pi")``).
 
     The loop gives i = ωc/(s + ωc)·c + δ with δ = −ke·s/((Ls + R)(s + ωc))·θ̇M: the first-order lag of
-    the command (:func:`applied_currents`) plus δ'' + a δ' + b δ = −k θ̇M', a = R/L + ωc, b = R·ωc/L,
-    k = ke/L; states δ and η = δ' + k θ̇M (δ' = η − k θ̇M, η' = −a η + a k θ̇M − b δ).
+    the command (:func:`applied_currents`) plus the states δ and η = δ' + k θ̇M of
+    :func:`~flexarm_mj.hardware.drive.pi_rates`.
     """
-    if not (R > 0 and L > 0 and ke >= 0 and current_loop_hz > 0):
-        raise ValueError("pi_drive needs R > 0, L > 0, ke >= 0 and a current-loop bandwidth > 0")
-    wc = 2.0 * math.pi * current_loop_hz
-    return (R / L + wc, R * wc / L, ke / L)
+    if not current_loop_hz > 0:
+        raise ValueError("pi_drive needs a current-loop bandwidth > 0")
+    return pi_coefficients(R, L, ke, 2.0 * math.pi * current_loop_hz)
 
 
 def _state_size(pi) -> int:
@@ -95,14 +96,12 @@ def augmented(f, pi):
     back-EMF response δ, η per motor (12: x, δ1, η1, δ2, η2; :func:`pi_drive`), δ added to the current."""
     if pi is None:
         return f
-    a, b, k = pi
-
     def rhs(x, u, p):
         d = ca.vertcat(x[8], x[10])
         xd = f(x[:8], u + d, p)
         extra = []
         for i, w in ((8, x[5]), (10, x[7])):
-            extra += [x[i + 1] - k * w, -a * x[i + 1] + a * k * w - b * x[i]]
+            extra += list(pi_rates(x[i], x[i + 1], w, pi))
         return ca.vertcat(xd, *extra)
     return rhs
 
