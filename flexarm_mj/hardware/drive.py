@@ -50,8 +50,14 @@ current) plus the loop's response to the back-EMF δ = −ke·s/((Ls + R)(s + ω
 motor (:func:`pi_coefficients`, :func:`pi_rates`; the identification's replay uses the same
 formula). The engines advance δ with :class:`PIResponse`: the exact discretisation of its linear
 ODE over each engine step with ω held at its value at the step's start (the Python loops only;
-the compiled loops and the C export refuse it). The PI loop is linear: the bridge's V_max is not a
-saturation inside it (no anti-windup); the lag's command limits still apply.
+the compiled loops and the C export refuse it). That step is first order in the engine step: at
+the analytic engine's default 1 ms step the response's effect on the angles is up to 25 % off the
+converged one, at 0.5 ms (MuJoCo's default) up to 11 % (``docs/identification.md``). The PI loop is
+linear: the bridge's V_max is not a saturation inside it (no anti-windup); the lag's command limits
+still apply. The lab controller is designed on the lag (the loop's command response, which the PI
+loop shares: a PI-drive run uses the lag drive's design). The run records the held set-points in
+``SimResult.info["drive_commands"]`` (the current carries δ, so they cannot be recovered from it as
+the lag's are): what a lab log of it holds (:func:`flexarm_mj.ident.log.log_from_result`).
 
 :class:`SplitDrive` (case 3 of the lab): motor 1 through a :class:`DriveParams` drive, motor 2 fed
 by the voltage source of a :class:`~flexarm_mj.hardware.motor.DCMotorParams` (the energy-limited
