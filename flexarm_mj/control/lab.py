@@ -49,7 +49,7 @@ from flexarm_mj.control.flat import FlatTracking
 from flexarm_mj.control.lab_search import Budget, LabDesign, LoopModel, search_weight
 
 __all__ = ["Q0", "STRUCTURES", "command_form", "observer_form", "NUMPY_OPS", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "LabLaw",
-           "CHECK_POSES", "MISMATCH"]
+           "CHECK_POSES", "MISMATCH", "POSE_TOLERANCE", "visited_poses"]
 
 #: The law's structures: "integral" (Kalman filter, link-error integrals, anti-windup;
 #: :mod:`.lab_observer`), the default, and "static" (the filtered-difference LQR of this module).
@@ -213,8 +213,35 @@ def design_observer(params: ArmParams, plan: Plan, drive: DriveParams, sensors: 
 
     h = 1.0 / rate
     budget = _budget(plan, drive, h, margin, horizon)
-    return search(params, Q0, h, drive, delay, sensors, budget, poses=CHECK_POSES[:-1],
+    poses, start = visited_poses(plan, CHECK_POSES[:-1], h, horizon)
+    return search(params, Q0, h, drive, delay, sensors, budget, poses=poses, stable_poses=start,
                   harmonics=harmonics_of(plan.reference), chatter="prefer")
+
+
+#: How close [rad] (|Δθ1| + |Δθ2| with Δθ2 wrapped to (−π, π]) the plan's links must come to a check
+#: pose for the pose to count as visited (:func:`visited_poses`).
+POSE_TOLERANCE = 0.05
+
+
+def visited_poses(plan: Plan, poses, h: float, horizon: float, tol: float = POSE_TOLERANCE) -> tuple[tuple, tuple]:
+    """(the poses of ``poses`` the plan visits after its start blend, the rest pose it starts from
+    when that is not one of them): the first must meet the loop targets, the second only be stable.
+
+    The plan's link angles are sampled every h [s] over [start blend's end, horizon] (the blend's
+    ``duration`` of a :class:`~flexarm_mj.model.cases.BlendedReference`, else 0); a pose (θ1, θ2)
+    [rad] counts as visited within ``tol`` (:data:`POSE_TOLERANCE`). Case 2 (link 2 rotating)
+    visits every pose around the circle at θ1 = π/3; case 1 holds the design pose and visits none
+    of the others. The start pose (rest, where the blend leaves from) is passed through once: a loop
+    there only needs to be stable (the start transient is measured in docs/lab_integral.md)."""
+    ref = plan.reference
+    t0 = float(getattr(ref, "duration", 0.0))
+    xs, _ = plan.at(np.arange(t0, horizon + 0.5 * h, h))
+    th1, th2 = xs[:, 0], xs[:, 2]
+    visited = tuple(p for p in poses
+                    if np.min(np.abs(th1 - p[0]) + np.abs(np.angle(np.exp(1j * (th2 - p[1]))))) <= tol)
+    start = getattr(ref, "start", None)
+    rest = () if start is None else ((float(start[0]), float(start[1])),)
+    return visited, tuple(p for p in rest if p not in visited)
 
 
 def design_lab(params: ArmParams, plan: Plan, drive: DriveParams, sensors: Sensors, rate: float,

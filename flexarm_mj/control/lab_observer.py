@@ -553,11 +553,12 @@ def _worst_of(ms: list) -> dict:
 
 def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budget, targets: LoopTargets = LAB_TARGETS,
            poses=(), box=BOX, fraction=BOX_FRACTION, w_grid=W_GRID, rho_grid=RHO_GRID,
-           chatter=False, harmonics=()) -> ObserverDesign:
+           chatter=False, harmonics=(), stable_poses=()) -> ObserverDesign:
     """The design search of the module docstring.
 
     ``poses``: further (θ1, θ2) at which the nominal loop must meet the targets (the design pose is
-    (π/3, π/2)); ``box``, ``fraction``: the uncertainty box whose corners must meet them.
+    (π/3, π/2)); ``stable_poses``: (θ1, θ2) at which it must only be stable (spectral radius < 1: a
+    pose the arm passes through at the start and does not return to); ``box``, ``fraction``: the uncertainty box whose corners must meet them.
     ``harmonics``: angular frequencies [rad/s] of the controller's :func:`internal_model` beside the
     integrals (:func:`harmonics_of` a reference).
     ``chatter``: the predicted RMS voltage step (:func:`chatter_rms`) against
@@ -581,6 +582,7 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
     models += [design_model(params, period, drive, delay, p) for p in poses]
     models += [design_model(pp, period, drive, delay) for pp in corners(params, box, fraction)]
     plants = [PlantResponse(*M, period) for M in models]
+    passing = [design_model(params, period, drive, delay, p) for p in stable_poses]
     cap_i, cap_v = budget.caps
     best = None                       # (checks passed, −number of misses, first miss)
     fallback = None                   # chatter="prefer": the first point meeting every other target
@@ -633,6 +635,12 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
                     miss = shortfalls(ms[-1], targets)
                     if miss:
                         break
+            for M in passing if not miss else ():
+                passed += 1
+                A_o, B_o, C_o = closed_loop(*M, ctl)
+                if np.max(np.abs(np.linalg.eigvals(A_o + B_o @ C_o))) >= 1.0:
+                    miss = [("stability", math.nan, math.nan)]
+                    break
             if not miss:       # the nominal margins once more with the refined evaluator
                 passed += 1
                 m0 = fast_margins(A, B, C, ctl, period, FINE_GRID, plants[0])
