@@ -144,3 +144,16 @@ def test_plants_within_ten_percent_meet_fifty_microradians():
         late = np.abs(r.x[:, [0, 2]] - r.x_ref[:, [0, 2]])[r.t >= 15.0].max(axis=0)
         assert np.all(late <= 5e-5), (j, f, late)
         assert np.max(np.abs(r.current)) < 30.0 and np.max(np.abs(r.voltage)) < 48.0
+
+
+def test_the_search_checks_the_poses_the_plan_visits_and_the_start_pose_for_stability():
+    """Case 1 holds the design pose after its start blend: none of the other check poses is visited,
+    and the rest pose (0, 0) it starts from is checked for stability only; case 2's rotating link 2
+    visits every pose at θ1 = π/3 around the circle (the targets are required there)."""
+    from flexarm_mj.control.lab import CHECK_POSES, Plan, visited_poses
+    from flexarm_mj.model.cases import BlendedReference
+
+    p = get_case("case1").default_params()
+    plans = {c: Plan(BlendedReference(get_case(c).reference, (0.0,) * 4, 3.0), p, horizon=20.0) for c in ("case1", "case2")}
+    assert visited_poses(plans["case1"], CHECK_POSES[:-1], 1e-3, 20.0) == ((), ((0.0, 0.0),))
+    assert visited_poses(plans["case2"], CHECK_POSES[:-1], 1e-3, 20.0) == (CHECK_POSES[1:-1], ((0.0, 0.0),))
