@@ -204,10 +204,14 @@ def design_observer(params: ArmParams, plan: Plan, drive: DriveParams, sensors: 
                     delay: bool = True, margin: float = 0.1, horizon: float = 20.0):
     """The ``structure="integral"`` design (:func:`flexarm_mj.control.lab_observer.search`): the
     targets of :data:`~flexarm_mj.control.targets.LAB_TARGETS` on the nominal model at the design
-    pose and at :data:`CHECK_POSES`, and at the corners of the ±20 % box on ks, bs, M2, ka, bv;
+    pose and at the :data:`CHECK_POSES` the plan visits after its start (:func:`visited_poses`; the
+    rest pose it starts from: stable), and at the corners of the ±20 % box on ks, bs, M2, ka, bv;
     the drive budget of :func:`design_lab`; an internal model of the plan's reference period when it
     has one (:func:`~flexarm_mj.control.lab_observer.harmonics_of`); the chatter target preferred
-    (``chatter="prefer"``: met on case 2, not reachable with the margins on case 1). Arguments as
+    (``chatter="prefer"``). Why only the visited poses: on case 1, which holds the design pose, the
+    targets at poses it never reaches ((π/3, 0), (π/3, π), (π/3, −π/2)) and at its start pose were
+    what bound the search (w = 10: PM 45.0° at (0, 0) with ρ = 10, 40.3° with ρ = 1), forcing the fast filter whose
+    quantisation chatter is 3.4 V; docs/lab_integral.md has the measurement. Arguments as
     :func:`design_lab`."""
     from flexarm_mj.control.lab_observer import harmonics_of, search
 

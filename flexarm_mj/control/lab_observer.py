@@ -36,7 +36,8 @@ loop analysis all run.
 The design search (:func:`search`): over a grid of (w, ρ), the largest w — then the largest ρ at it —
 whose loop meets every target of :data:`~flexarm_mj.control.targets.LAB_TARGETS` per motor (phase,
 gain on each finite side, delay in samples, Ms, disk α) on the nominal model at the design pose,
-at the other :data:`~flexarm_mj.control.lab.CHECK_POSES` and at the corners of the uncertainty box
+at the other :data:`~flexarm_mj.control.lab.CHECK_POSES` the plan visits (the rest pose it starts
+from: stable; :func:`~flexarm_mj.control.lab.visited_poses`) and at the corners of the uncertainty box
 (:data:`BOX`: ±20 % on ks, bs, M2, ka, bv), and whose planned plus worst-case sensor-driven current
 and voltage fit the drive's limits (the same :class:`~flexarm_mj.control.lab_search.Budget` as the
 static design), and whose RMS voltage step from the encoders' quantisation and noise (white,
@@ -564,9 +565,9 @@ def search(params, Q0, period: float, drive, delay: bool, sensors, budget: Budge
     ``chatter``: the predicted RMS voltage step (:func:`chatter_rms`) against
     ``targets.chatter_rms_volts``: False ignores it (the design reports its value, ``chatter_rms_V``),
     True requires it, "prefer" takes the largest point meeting it and every other target, or, when no
-    point of the grid does, the point the search takes with False (case 1: the encoders' quantisation
-    alone takes more than the target at every point that meets the margins; docs/lab_integral.md has
-    the trade-off). ``chatter_met`` in the design says which.
+    point of the grid does, the point the search takes with False (the chatter falls with ρ, the
+    margins at poses far from the design pose with it; docs/lab_integral.md has the trade-off).
+    ``chatter_met`` in the design says which.
 
     Raises
     ------
