@@ -157,3 +157,20 @@ def test_the_search_checks_the_poses_the_plan_visits_and_the_start_pose_for_stab
     plans = {c: Plan(BlendedReference(get_case(c).reference, (0.0,) * 4, 3.0), p, horizon=20.0) for c in ("case1", "case2")}
     assert visited_poses(plans["case1"], CHECK_POSES[:-1], 1e-3, 20.0) == ((), ((0.0, 0.0),))
     assert visited_poses(plans["case2"], CHECK_POSES[:-1], 1e-3, 20.0) == (CHECK_POSES[1:-1], ((0.0, 0.0),))
+
+
+def test_a_start_pose_where_the_loop_is_unstable_rejects_the_point():
+    """w = 1000, ρ = 1 on case 1 is stable at the design pose (spectral radius 0.9991) and unstable at
+    the rest pose (0, 0) (1.010): with every target waived and an unbounded drive, the search takes it
+    without ``stable_poses`` and refuses it with (0, 0) there."""
+    from flexarm_mj.control.lab_search import Budget
+
+    p = get_case("case1").default_params()
+    free = LoopTargets(phase_margin_deg=-math.inf, gain_margin_db=-math.inf, delay_margin_samples=-math.inf,
+                       ms_max=math.inf, disk_alpha=-math.inf)
+    budget = Budget(current=np.zeros((1, 2)), emf=np.zeros((1, 2)), R=1.0, i_max=1e9, V_max=1e9, margin=0.1)
+    kw = dict(box=(), w_grid=(1e3,), rho_grid=(1.0,))
+    d = lo.search(p, Q0, 1e-3, DriveParams(), True, Sensors(), budget, free, **kw)
+    assert d.w == 1e3
+    with pytest.raises(ParameterError, match="unstable"):
+        lo.search(p, Q0, 1e-3, DriveParams(), True, Sensors(), budget, free, stable_poses=((0.0, 0.0),), **kw)
