@@ -82,7 +82,7 @@ def test_intervals_honest_with_quantisation_alone(trials_quantisation_only):
 def test_J_flagged_not_identifiable_on_a_case1_log(tmp_path):
     base = fm.ArmParams()
     truth = base.replace(ks=base.ks * 1.1, bs=base.bs * 0.9, J=base.J * 1.2)
-    # the static lab law: case 1 with encoder noise has no integral design (docs/lab_integral.md)
+    # the static lab law (the log this test's figures were measured on)
     r = fm.simulate("case1", "lab", engine="mujoco", params=truth, duration=LOG_S, noise=1.0, seed=5, design_params=base,
                     structure="static")
     res = fm.identify(fm.write_log(r, tmp_path / "case1.npz"), ("ks", "bs", "ka", "J"), base)
