@@ -7,6 +7,7 @@ target is a ratio ≤ 2.
 
     PYTHONPATH=. python3 experiments/bench_first_run.py            # 3 runs
     PYTHONPATH=. python3 experiments/bench_first_run.py --runs 5
+    PYTHONPATH=. python3 experiments/bench_first_run.py --method cvodes   # the same run, an option given
 """
 
 from __future__ import annotations
@@ -31,15 +32,18 @@ def wall(code: str) -> float:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=3, help="runs of each (default 3; the best counts)")
+    ap.add_argument("--method", help="give the run this engine option method= (the default path is cvodes; an "
+                    "option given must load nothing more)")
     args = ap.parse_args(argv)
-    wall(YARDSTICK), wall(FIRST_RUN)             # warm-up: the file cache, .pyc files
+    first_run = FIRST_RUN if args.method is None else FIRST_RUN[:-1] + f", method={args.method!r})"
+    wall(YARDSTICK), wall(first_run)             # warm-up: the file cache, .pyc files
     base, first = [], []
     for _ in range(args.runs):
         base.append(wall(YARDSTICK))
-        first.append(wall(FIRST_RUN))
+        first.append(wall(first_run))
     ratio = min(first) / min(base)
     print(f"yardstick `{YARDSTICK}`: best {min(base):.3f} s of {', '.join(f'{t:.3f}' for t in base)}")
-    print(f"first run `{FIRST_RUN}`: best {min(first):.3f} s of {', '.join(f'{t:.3f}' for t in first)}")
+    print(f"first run `{first_run}`: best {min(first):.3f} s of {', '.join(f'{t:.3f}' for t in first)}")
     print(f"ratio {ratio:.2f} ({'within' if ratio <= LIMIT else 'above'} the limit of {LIMIT:g})")
     return 0 if ratio <= LIMIT else 1
 

@@ -60,6 +60,13 @@ def test_a_plant_missing_a_member_of_its_capability_is_refused_at_definition():
             CAPABILITIES = ("teleport",)
 
 
+def test_a_stepper_entry_declares_the_capability_its_stepper_needs():
+    for m, entry in engines.STEPPERS.items():
+        assert entry().NEEDS == entry.needs, m
+    with pytest.raises(TypeError, match="its STEPPERS entry says 'ivp'"):
+        engines.StepperEntry("ivp", engines.STEPPERS["cvodes"].load)()
+
+
 @pytest.mark.parametrize("engine, method", [("analytic", "cvodes"), ("analytic", "radau"), ("mujoco", "cvodes"),
                                             ("mujoco", "radau")])
 def test_a_stepper_uses_only_its_protocol(engine, method):

@@ -11,6 +11,9 @@ from pathlib import Path
 
 import pytest
 
+import flexarm_mj as fm
+from flexarm_mj import engines
+
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 UNUSED = ("mujoco", "matplotlib", "control", "scipy.signal")
@@ -29,7 +32,8 @@ def loaded_after(*steps: str) -> list[list[str]]:
 def probed():
     """One fresh process: an analytic run, then a MuJoCo run (what each has loaded by its end)."""
     return loaded_after("import flexarm_mj as fm\nr = fm.simulate('case1', 'pd', duration=0.5)\n"
-                        "assert r.info['method'] == 'cvodes', r.info",
+                        "assert r.info['method'] == 'cvodes', r.info\n"
+                        "fm.simulate('case1', 'pd', duration=0.1, method='cvodes', rtol=1e-8)",
                         "fm.simulate('case1', 'pd', engine='mujoco', duration=0.1)")
 
 
@@ -41,3 +45,20 @@ def test_the_probe_sees_a_module_that_is_loaded(probed):
     # the same probe after a MuJoCo run in that process: it must report mujoco (else the test
     # above proves nothing)
     assert "mujoco" in probed[1]
+
+
+def test_an_analytic_path_and_its_options_load_no_stepper_it_cannot_run(monkeypatch):
+    """Every analytic path, with its options, is found and checked without loading ``mj_step``
+    (whose module imports MuJoCo): a loader that raises stands in for it."""
+    def refuse():
+        raise AssertionError("the mj_step stepper was loaded for an analytic run")
+
+    monkeypatch.setattr(engines, "_LOADED", {})
+    monkeypatch.setitem(engines.STEPPERS, "mj_step", engines.StepperEntry("mj_step", refuse))
+    assert "rtol" in engines.engine_options("analytic") and "dt" not in engines.engine_options("analytic")
+    for m in engines.METHODS:
+        engines.options_of("analytic", m)
+    r = fm.simulate("case1", "pd", duration=0.05, method="cvodes", rtol=1e-8, atol=1e-8, dt_out=1e-3)
+    assert r.info["method"] == "cvodes"
+    with pytest.raises(AssertionError, match="mj_step stepper was loaded"):
+        engines.options_of("mujoco", "mj_step")            # the stand-in is live: a load would be seen

@@ -1,8 +1,9 @@
 """Engines: a plant (what is simulated) advanced by a stepper (how); contracts in :mod:`.base`.
 
 :data:`PLANTS` maps an engine name to a loader of its plant class and :data:`STEPPERS` a
-``method`` name to a loader of its stepper (MuJoCo costs ~0.3 s to import, CasADi ~0.2 s: each is
-imported when first used). :func:`plan` resolves a run's path — plant, stepper, options — and
+``method`` name to a :class:`StepperEntry`, the loader of its stepper and the plant capability it
+needs (MuJoCo costs ~0.3 s to import, CasADi ~0.2 s: each is imported when first used, and an
+engine's options are read without loading a stepper that cannot run on it). :func:`plan` resolves a run's path — plant, stepper, options — and
 refuses, before any physics, every option that the path does not use; :func:`run` runs it.
 
 ``method`` (one meaning on both engines) names the stepper: ``"cvodes"`` (compiled, tracking-error
@@ -21,13 +22,14 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass
+from typing import Callable
 
 from flexarm_mj.errors import ParameterError, SolverFailed, StepBudgetExceeded, raise_signalled, signal_mark
 from flexarm_mj.engines.base import PROTOCOLS, Option, Stepper, check_options, finish
 
 __all__ = ["PLANTS", "STEPPERS", "ENGINES", "METHODS", "plant_class", "stepper", "plan", "run", "Path",
            "option_paths", "options_of",
-           "engine_options", "METHOD"]
+           "engine_options", "METHOD", "StepperEntry"]
 
 
 def _analytic():
@@ -40,6 +42,26 @@ def _mujoco():
     from flexarm_mj.engines.mujoco import MujocoPlant
 
     return MujocoPlant
+
+
+@dataclass(frozen=True)
+class StepperEntry:
+    """A named stepper in :data:`STEPPERS`: ``load()`` builds it, ``needs`` is the plant capability
+    it runs on (its ``NEEDS``, item 2 of the stepper contract).
+
+    ``needs`` is declared here so that the paths of an engine, and their options, are known
+    without importing a stepper that cannot run on it (``mj_step``'s module imports MuJoCo, which an
+    analytic run never loads). A loaded stepper whose ``NEEDS`` differs is a ``TypeError``.
+    """
+
+    needs: str
+    load: Callable[[], Stepper]
+
+    def __call__(self) -> Stepper:
+        st = self.load()
+        if st.NEEDS != self.needs:
+            raise TypeError(f"stepper {type(st).__name__} needs {st.NEEDS!r}, its STEPPERS entry says {self.needs!r}")
+        return st
 
 
 def _cvodes():
@@ -71,9 +93,10 @@ def _sampled():
 
 #: Engine name → loader of its plant class.
 PLANTS = {"analytic": _analytic, "mujoco": _mujoco}
-#: ``method`` name → loader of its stepper.
-STEPPERS = {"cvodes": _cvodes, **{n: _scipy(n) for n in ("radau", "bdf", "lsoda", "rk45", "dop853")},
-            "mj_step": _mj_step, "sampled": _sampled}
+#: ``method`` name → its :class:`StepperEntry` (the loader and the capability it needs).
+STEPPERS = {"cvodes": StepperEntry("symbolic", _cvodes),
+            **{n: StepperEntry("ivp", _scipy(n)) for n in ("radau", "bdf", "lsoda", "rk45", "dop853")},
+            "mj_step": StepperEntry("mj_step", _mj_step), "sampled": StepperEntry("held", _sampled)}
 ENGINES = tuple(PLANTS)
 METHODS = tuple(STEPPERS)
 #: The reference stepper: runs any continuous law (a law without a symbolic form runs here).
@@ -129,8 +152,12 @@ def _checked_stepper(st):
 
 
 def options_of(engine: str, method: str) -> dict:
-    """The options (name → :class:`~flexarm_mj.engines.base.Option`) that ``method`` accepts on ``engine``."""
+    """The options (name → :class:`~flexarm_mj.engines.base.Option`) that ``method`` accepts on ``engine``
+    (none where the engine lacks the capability it needs: such a named stepper is not loaded)."""
     cls = plant_class(engine)
+    key = method.lower() if isinstance(method, str) else method
+    if isinstance(key, str) and key in STEPPERS and STEPPERS[key].needs not in cls.CAPABILITIES:
+        return {}
     st = stepper(method)
     if st.NEEDS not in cls.CAPABILITIES:
         return {}
@@ -197,7 +224,7 @@ def plan(engine: str, law, case, model, options: dict) -> Path:
         auto = False
     st = stepper(method)
     if st.NEEDS not in cls.CAPABILITIES:
-        can = [m for m in STEPPERS if stepper(m).NEEDS in cls.CAPABILITIES]
+        can = [m for m, entry in STEPPERS.items() if entry.needs in cls.CAPABILITIES]
         raise ParameterError(f"method {st.NAME!r} does not run on engine {engine!r} (its methods: {', '.join(can)})")
     if st.SAMPLED and not sampled:
         raise ParameterError(f"method 'sampled' runs sampled (digital) laws only; controller {law.name!r} is "
