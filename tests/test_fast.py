@@ -32,19 +32,82 @@ def test_numpy_and_casadi_models_agree_to_1e12(model):
         assert np.max(np.abs(a - b) / (1.0 + np.abs(a))) < 1e-12
 
 
-@pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
-def test_casadi_jacobian_equals_the_hand_written_one(model):
-    # AD of the single source against dynamics.jacobian (written by hand): an independent check
-    import casadi as ca
+def _printed_coriolis_k(P: np.ndarray, dq1: float, dq2: float) -> np.ndarray:
+    """Printed Coriolis term of Eq. 12 divided by h = M2L1L2 sin θ2."""
+    w = 2.0 * (2.0 * dq1 + dq2) * dq1
+    return np.array([P[0, 1] * w - P[0, 0] * dq2 * dq2, P[1, 1] * w + P[1, 0] * dq2 * dq2])
 
-    x, u, pv = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", 11)
-    fx = s.model_function(model)(x, u, pv)
-    J = ca.Function("J", [x, u, pv], [ca.jacobian(fx, x), ca.jacobian(fx, u)])
+
+def hand_jacobian(x, u, params, model):
+    """The Jacobians of ``dynamics.f`` written by hand (an independent check of the automatic
+    differentiation that ``dynamics.jacobian`` returns).
+
+    Returns
+    -------
+    A : ndarray, shape (8, 8)
+        ∂f/∂x, gravity and Coriolis terms included.
+    B : ndarray, shape (8, 2)
+        ∂f/∂u.
+    """
+    p = params
+    q1, dq1, q2, dq2, m1, dm1, m2, dm2 = x
+    P, dP = d.mass_matrix_inverse_used(q2, p, model)
+    h = p.M2 * p.L1 * p.L2 * np.sin(q2)
+    dh = p.M2 * p.L1 * p.L2 * np.cos(q2)
+    g = d.gravity(q1, q2, p)
+    G = d.gravity_jacobian(q1, q2, p)
+    r = d.spring_torque(x, p) - p.ka * np.array([dq1, dq2]) - g
+    # dr/d(q1, q2), dr/d(dq1, dq2)
+    dr_dq = -p.ks * np.eye(2) - G
+    dr_ddq = -(p.bs + p.ka) * np.eye(2)
+    cor_dq2 = np.zeros(2)  # explicit θ2-dependence of the Coriolis part (beyond P)
+    cor_ddq = np.zeros((2, 2))
+    if model.coriolis == "physical":
+        r = r - d.coriolis(q2, dq1, dq2, p)
+        dr_dq[:, 1] -= dh * np.array([-(2.0 * dq1 * dq2 + dq2 * dq2), dq1 * dq1])
+        dr_ddq = dr_ddq - np.array([[-2.0 * h * dq2, -2.0 * h * (dq1 + dq2)], [2.0 * h * dq1, 0.0]])
+    else:
+        k = _printed_coriolis_k(P, dq1, dq2)
+        cor_dq2 = dh * k + h * _printed_coriolis_k(dP, dq1, dq2)
+        w1 = 2.0 * (4.0 * dq1 + dq2)
+        w2 = 2.0 * dq1
+        cor_ddq = h * np.array([
+            [P[0, 1] * w1, P[0, 1] * w2 - 2.0 * P[0, 0] * dq2],
+            [P[1, 1] * w1, P[1, 1] * w2 + 2.0 * P[1, 0] * dq2],
+        ])
+    da_dq = P @ dr_dq
+    da_dq[:, 1] += dP @ r + cor_dq2
+    da_ddq = P @ dr_ddq + cor_ddq
+    A = np.zeros((8, 8))
+    A[0, 1] = A[2, 3] = A[4, 5] = A[6, 7] = 1.0
+    for i, row in enumerate((1, 3)):
+        A[row, 0] = da_dq[i, 0]
+        A[row, 2] = da_dq[i, 1]
+        A[row, 1] = da_ddq[i, 0]
+        A[row, 3] = da_ddq[i, 1]
+        A[row, 4] = P[i, 0] * p.ks
+        A[row, 6] = P[i, 1] * p.ks
+        A[row, 5] = P[i, 0] * p.bs
+        A[row, 7] = P[i, 1] * p.bs
+    s = model.motor_spring_sign
+    for row, ql, dql, mm, dmm in ((5, 0, 1, 4, 5), (7, 2, 3, 6, 7)):
+        A[row, ql] = s * p.ks / p.J
+        A[row, dql] = p.bs / p.J
+        A[row, mm] = -p.ks / p.J
+        A[row, dmm] = -(p.bs + p.bv) / p.J
+    B = np.zeros((8, 2))
+    B[5, 0] = B[7, 1] = p.kt / p.J
+    return A, B
+
+
+@pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
+def test_the_jacobian_by_automatic_differentiation_equals_the_hand_written_one(model):
+    # dynamics.jacobian (CasADi AD of the single source) against hand_jacobian: an independent check
     X, U = _states(30)
     p = PARAMS[1]
     for xi, ui in zip(X, U):
-        A, B = d.jacobian(xi, ui, p, model)
-        Aa, Ba = (np.array(m) for m in J(xi, ui, arm_vector(p)))
+        A, B = hand_jacobian(xi, ui, p, model)
+        Aa, Ba = d.jacobian(xi, ui, p, model)
         assert np.allclose(Aa, A, rtol=1e-10, atol=1e-10 * np.abs(A).max())
         assert np.allclose(Ba, B, rtol=1e-12, atol=0)
 

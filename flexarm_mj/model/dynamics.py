@@ -22,13 +22,12 @@ The model "as printed" (Eqs. 12–13) differs by switchable slips, see :class:`M
 
 Each formula is written once over a namespace in :mod:`flexarm_mj.model.arm_terms` (``mass_terms``,
 ``gravity_terms``, ``gravity_setpoint_terms``, ``link_torque_terms``, …: import them from there);
-the functions below are their numpy forms, vectorised over a batch shape, and the hand-written
-Jacobians.
+the functions below are their numpy forms, vectorised over a batch shape, and the Jacobians of the
+state derivative (CasADi's automatic differentiation of the same terms).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +36,7 @@ from flexarm_mj.model.arm_terms import (coriolis_rate_terms, coriolis_terms, def
                         gravity_setpoint_terms, gravity_terms, inverse_terms, link_torque_rate_terms,
                         link_torque_terms, mass_terms, state_derivative_terms)
 from flexarm_mj.errors import ParameterError
+from flexarm_mj.model.forms import arm_vector
 from flexarm_mj.model.params import ArmParams
 
 __all__ = ["ModelSpec", "CORRECTED", "PRINTED", "MODELS", "resolve_model", "mass_matrix", "mass_matrix_d2",
@@ -201,12 +201,6 @@ def spring_torque(x, p: ArmParams) -> np.ndarray:
     return p.ks * (x[..., [4, 6]] - x[..., [0, 2]]) + p.bs * (x[..., [5, 7]] - x[..., [1, 3]])
 
 
-def _printed_coriolis_k(P: np.ndarray, dq1: float, dq2: float) -> np.ndarray:
-    """Printed Coriolis term of Eq. 12 divided by h = M2L1L2 sin θ2."""
-    w = 2.0 * (2.0 * dq1 + dq2) * dq1
-    return np.array([P[0, 1] * w - P[0, 0] * dq2 * dq2, P[1, 1] * w + P[1, 0] * dq2 * dq2])
-
-
 def f(t: float, x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpec = CORRECTED) -> np.ndarray:
     """State derivative ẋ = f(t, x, u), shape (8,).
 
@@ -231,7 +225,20 @@ def f(t: float, x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpe
 
 
 def jacobian(x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpec = CORRECTED):
-    """Analytic Jacobians of :func:`f`.
+    """Jacobians of :func:`f`: CasADi's automatic differentiation of the same terms
+    (:func:`flexarm_mj.model.symbolic.jacobian_function`), so no derivative is written by hand.
+
+    ``tests/test_fast.py`` keeps a hand-written form as an independent check (they agree to ~1e-16
+    relative) and ``tests/test_dynamics.py`` checks them against finite differences.
+
+    Parameters
+    ----------
+    x : array_like, shape (8,)
+        State [rad, rad/s].
+    u : array_like, shape (2,)
+        Motor currents [A].
+    params : ArmParams
+    model : ModelSpec
 
     Returns
     -------
@@ -240,55 +247,10 @@ def jacobian(x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpec =
     B : ndarray, shape (8, 2)
         ∂f/∂u.
     """
-    p = params
-    q1, dq1, q2, dq2, m1, dm1, m2, dm2 = x
-    P, dP = mass_matrix_inverse_used(q2, p, model)
-    h = p.M2 * p.L1 * p.L2 * math.sin(q2)
-    dh = p.M2 * p.L1 * p.L2 * math.cos(q2)
-    g = gravity(q1, q2, p)
-    G = gravity_jacobian(q1, q2, p)
-    r = spring_torque(x, p) - p.ka * np.array([dq1, dq2]) - g
-    # dr/d(q1, q2), dr/d(dq1, dq2)
-    dr_dq = -p.ks * np.eye(2) - G
-    dr_ddq = -(p.bs + p.ka) * np.eye(2)
-    cor_dq2 = np.zeros(2)  # explicit θ2-dependence of the Coriolis part (beyond P)
-    cor_ddq = np.zeros((2, 2))
-    if model.coriolis == "physical":
-        r = r - coriolis(q2, dq1, dq2, p)
-        dr_dq[:, 1] -= dh * np.array([-(2.0 * dq1 * dq2 + dq2 * dq2), dq1 * dq1])
-        dr_ddq = dr_ddq - np.array([[-2.0 * h * dq2, -2.0 * h * (dq1 + dq2)], [2.0 * h * dq1, 0.0]])
-    else:
-        k = _printed_coriolis_k(P, dq1, dq2)
-        cor_dq2 = dh * k + h * _printed_coriolis_k(dP, dq1, dq2)
-        w1 = 2.0 * (4.0 * dq1 + dq2)
-        w2 = 2.0 * dq1
-        cor_ddq = h * np.array([
-            [P[0, 1] * w1, P[0, 1] * w2 - 2.0 * P[0, 0] * dq2],
-            [P[1, 1] * w1, P[1, 1] * w2 + 2.0 * P[1, 0] * dq2],
-        ])
-    da_dq = P @ dr_dq
-    da_dq[:, 1] += dP @ r + cor_dq2
-    da_ddq = P @ dr_ddq + cor_ddq
-    A = np.zeros((8, 8))
-    A[0, 1] = A[2, 3] = A[4, 5] = A[6, 7] = 1.0
-    for i, row in enumerate((1, 3)):
-        A[row, 0] = da_dq[i, 0]
-        A[row, 2] = da_dq[i, 1]
-        A[row, 1] = da_ddq[i, 0]
-        A[row, 3] = da_ddq[i, 1]
-        A[row, 4] = P[i, 0] * p.ks
-        A[row, 6] = P[i, 1] * p.ks
-        A[row, 5] = P[i, 0] * p.bs
-        A[row, 7] = P[i, 1] * p.bs
-    s = model.motor_spring_sign
-    for row, ql, dql, mm, dmm in ((5, 0, 1, 4, 5), (7, 2, 3, 6, 7)):
-        A[row, ql] = s * p.ks / p.J
-        A[row, dql] = p.bs / p.J
-        A[row, mm] = -p.ks / p.J
-        A[row, dmm] = -(p.bs + p.bv) / p.J
-    B = np.zeros((8, 2))
-    B[5, 0] = B[7, 1] = p.kt / p.J
-    return A, B
+    from flexarm_mj.model import symbolic       # CasADi (~0.2 s to import): loaded on first use
+
+    A, B = symbolic.jacobian_function(model)(x, u, arm_vector(params))
+    return A.full(), B.full()
 
 
 def energy(x: np.ndarray, params: ArmParams) -> float:

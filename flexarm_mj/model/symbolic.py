@@ -3,8 +3,9 @@
 Nothing here restates the arm: :func:`model_function` evaluates
 :func:`flexarm_mj.model.arm_terms.state_derivative_terms` (the same source as the numpy fast path
 :func:`flexarm_mj.model.dynamics.f`) on CasADi symbols, so the two back ends are one definition;
-``tests/test_fast.py`` checks that they agree to 1e-12 at random states, and that the CasADi
-Jacobian (by automatic differentiation) equals the hand-written :func:`flexarm_mj.model.dynamics.jacobian`.
+``tests/test_fast.py`` checks that they agree to 1e-12 at random states. The Jacobians of the arm
+(:func:`jacobian_function`, what :func:`flexarm_mj.model.dynamics.jacobian` returns) are CasADi's
+automatic differentiation of the same terms; the test keeps a hand-written form as an independent check.
 
 Control laws and references get a symbolic form through :func:`law_form` and
 :func:`reference_form`, which ask the object for it: a law's formula is written once, over a
@@ -36,7 +37,7 @@ from flexarm_mj.model import arm_terms
 from flexarm_mj.model.dynamics import CORRECTED, ModelSpec
 from flexarm_mj.model.forms import ARM_FIELDS, arm_vector, arm_view
 
-__all__ = ["arm_symbols", "CASADI", "model_function", "Form", "law_form", "reference_form", "law_function",
+__all__ = ["arm_symbols", "CASADI", "model_function", "jacobian_function", "Form", "law_form", "reference_form", "law_function",
            "reference_function"]
 
 #: The symbolic namespace of the formulas (:mod:`flexarm_mj.model.forms`), on CasADi SX symbols.
@@ -58,6 +59,17 @@ def model_function(model: ModelSpec = CORRECTED) -> ca.Function:
     x, u, p = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(ARM_FIELDS))
     xd = ca.vertcat(*arm_terms.state_derivative_terms(x, u, arm_symbols(p), model, CASADI))
     return ca.Function(f"f_{model.name}", [x, u, p], [xd], ["x", "u", "p"], ["xdot"])
+
+
+@lru_cache(maxsize=None)
+def jacobian_function(model: ModelSpec = CORRECTED) -> ca.Function:
+    """CasADi function ``arm_jacobian(x (8), u (2), p (11)) → (A (8, 8), B (8, 2))``: ∂ẋ/∂x and ∂ẋ/∂u of
+    :func:`model_function` by automatic differentiation, dense. Built once per model and cached;
+    :func:`flexarm_mj.model.dynamics.jacobian` evaluates it."""
+    x, u, p = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(ARM_FIELDS))
+    xd = model_function(model)(x, u, p)
+    return ca.Function(f"arm_jacobian_{model.name}", [x, u, p],
+                       [ca.densify(ca.jacobian(xd, x)), ca.densify(ca.jacobian(xd, u))], ["x", "u", "p"], ["A", "B"])
 
 
 @dataclass(frozen=True)
