@@ -212,6 +212,42 @@ def test_export_command_writes_the_files_and_refuses_what_does_not_apply(tmp_pat
 
 
 @NEED_CC
+def test_an_export_failing_mid_write_leaves_the_folder_as_it_was(noisy_export, tmp_path, monkeypatch):
+    """``write_export`` is all or none: a full disk at its third file (of four) leaves a new folder absent and an
+    earlier export byte for byte, with no temporary left; without the failure the set lands."""
+    import errno
+    import pathlib
+
+    from flexarm_mj.export.package import FILES, write_export
+
+    sample = noisy_export[3]
+    old = tmp_path / "old"
+    assert write_export(sample, old, 20, "case2") == [old / n for n in FILES]
+    before = {n: (old / n).read_bytes() for n in FILES}
+    write_text = pathlib.Path.write_text
+
+    calls = []
+
+    def full_disk_at_the_third_file(self, *a, **k):
+        calls.append(self)
+        if len(calls) % 4 == 3:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self))
+        return write_text(self, *a, **k)
+
+    monkeypatch.setattr(pathlib.Path, "write_text", full_disk_at_the_third_file)
+    for target in (old, tmp_path / "new" / "deeper"):
+        with pytest.raises(OSError, match="No space left"):
+            write_export(sample, target, 40, "case2")
+        calls += [None] * (-len(calls) % 4)
+    assert sorted(p.name for p in old.iterdir()) == sorted(FILES)
+    assert {n: (old / n).read_bytes() for n in FILES} == before
+    assert not (tmp_path / "new").exists()
+    monkeypatch.undo()
+    write_export(sample, old, 40, "case2")
+    assert (old / "design.json").read_bytes() != before["design.json"]
+
+
+@NEED_CC
 def test_float_export_is_strict_c99_and_close_to_the_double_one(noisy_export, tmp_path):
     """``--float``: single precision throughout (it is not the double code: the commands differ), within
     1e-2 A of the double export on a log (measured 3.0e-3 A over 20 s: docs/export.md)."""

@@ -89,7 +89,7 @@ def _export(args, out):
     import flexarm_mj as fm
     from flexarm_mj.cli.flags import lab_options
     from flexarm_mj.export.lab import counts_sample
-    from flexarm_mj.export.package import FILES, write_export
+    from flexarm_mj.export.package import FILES, stage_export
     from flexarm_mj.model.fileio import staged_output
 
     case = fm.get_case(args.case)
@@ -108,7 +108,7 @@ def _export(args, out):
     # the one commit point: the four files, checked (--check) before they are moved into place, or
     # none of them (a signal, a full disk, a compile error or a mismatch leaves the folder as it was)
     with staged_output(out, FILES) as st:
-        write_export(sample, st.dir, n_rows, args.case, "float" if args.single else "double")
+        stage_export(st, sample, n_rows, args.case, "float" if args.single else "double")
         if args.check:
             from flexarm_mj.export.sil import check_export
 

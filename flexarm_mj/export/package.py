@@ -20,9 +20,9 @@ import numpy as np
 
 from flexarm_mj.export.cprint import REALS, c_literal, print_function
 from flexarm_mj.errors import ParameterError
-from flexarm_mj.model.fileio import atomic_path
+from flexarm_mj.model.fileio import staged_output
 
-__all__ = ["HEADER", "c_source", "write_export", "design_json", "FILES"]
+__all__ = ["HEADER", "c_source", "write_export", "stage_export", "design_json", "FILES"]
 
 #: The files written (in this order).
 FILES = ("flexarm_lab.h", "flexarm_lab.c", "README.md", "design.json")
@@ -151,17 +151,37 @@ def design_json(design: dict, **head) -> str:
     return json.dumps({**head, **design}, indent=2) + "\n"
 
 
-def write_export(sample, out_dir, n_rows: int, case: str, real: str = "double") -> list[Path]:
+def stage_export(stage, sample, n_rows: int, case: str, real: str = "double") -> None:
     """Write :data:`FILES` for the adapter's ``sample`` (plan table of ``n_rows`` samples, arithmetic in
-    ``real``) into ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    ``real``) into ``stage``, a :class:`flexarm_mj.model.fileio.Staged` output set: they land when
+    the stage commits (the command line checks them there first, ``export --check``)."""
     texts = {"flexarm_lab.h": HEADER, "flexarm_lab.c": c_source(sample, n_rows, real),
              "README.md": _readme(sample, n_rows, case, real),
              "design.json": design_json(sample.design, case=case, plan_rows=n_rows, real=real)}
-    paths = []
     for name in FILES:
-        with atomic_path(out / name) as tmp:
-            Path(tmp).write_text(texts[name], encoding="utf-8")
-        paths.append(out / name)
-    return paths
+        stage.path(name).write_text(texts[name], encoding="utf-8")
+
+
+def write_export(sample, out_dir, n_rows: int, case: str, real: str = "double") -> list[Path]:
+    """Write :data:`FILES` for the adapter's ``sample`` (plan table of ``n_rows`` samples, arithmetic in
+    ``real``) into ``out_dir`` (created if missing), all or none; return their paths.
+
+    The files are staged beside their targets and moved into place together
+    (:func:`flexarm_mj.model.fileio.staged_output`, the one commit point the commands use): an
+    exception while they are written (an interrupt, a full disk) leaves ``out_dir`` as it was, or
+    absent if this call was to create it.
+    """
+    out = Path(out_dir)
+    created = [d for d in (out, *out.parents) if not d.exists()]     # deepest first
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        with staged_output(out, FILES) as st:
+            stage_export(st, sample, n_rows, case, real)
+    except BaseException:
+        for d in created:
+            try:
+                d.rmdir()
+            except OSError:
+                break
+        raise
+    return [out / name for name in FILES]
