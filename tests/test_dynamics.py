@@ -6,6 +6,7 @@ from scipy.integrate import solve_ivp
 
 import flexarm_mj as fm
 from flexarm_mj.model import dynamics as d
+from flexarm_mj.model.symbolic import arm_jacobian
 
 RNG = np.random.default_rng(20231251)
 P = fm.ArmParams()
@@ -39,7 +40,7 @@ def test_mass_matrix_matches_kinetic_energy():
 def test_jacobian_equals_finite_differences(model):
     for x in random_states(20):
         u = RNG.normal(size=2) * 10
-        A, B = d.jacobian(x, u, P, model)
+        A, B = arm_jacobian(x, u, P, model)
         An = np.zeros((8, 8))
         for j in range(8):
             h = 1e-6 * max(1.0, abs(x[j]))
@@ -56,7 +57,7 @@ def test_jacobian_equals_finite_differences(model):
 def test_jacobian_detects_a_wrong_term():
     # the check above can fail: a Jacobian with the gravity Jacobian dropped differs from FD
     x = np.array([0.7, 0, 1.1, 0, 0.7, 0, 1.1, 0])
-    A, _ = d.jacobian(x, np.zeros(2), P.replace(g=0.0))
+    A, _ = arm_jacobian(x, np.zeros(2), P.replace(g=0.0))
     An = np.column_stack([(d.f(0, x + e, np.zeros(2), P) - d.f(0, x - e, np.zeros(2), P)) / 2e-6
                           for e in np.eye(8) * 1e-6])
     assert np.max(np.abs(A - An)) > 1.0
@@ -67,7 +68,7 @@ def _passive(params, x0, T):
         return d.f(t, x, np.zeros(2), params)
 
     def jac(t, x):
-        return d.jacobian(x, np.zeros(2), params)[0]
+        return arm_jacobian(x, np.zeros(2), params)[0]
 
     return solve_ivp(rhs, (0, T), x0, method="Radau", jac=jac, rtol=1e-10, atol=1e-12, dense_output=False,
                      t_eval=np.linspace(0, T, 501))

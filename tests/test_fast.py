@@ -40,7 +40,7 @@ def _printed_coriolis_k(P: np.ndarray, dq1: float, dq2: float) -> np.ndarray:
 
 def hand_jacobian(x, u, params, model):
     """The Jacobians of ``dynamics.f`` written by hand (an independent check of the automatic
-    differentiation that ``dynamics.jacobian`` returns).
+    differentiation that ``symbolic.arm_jacobian`` returns).
 
     Returns
     -------
@@ -102,12 +102,12 @@ def hand_jacobian(x, u, params, model):
 
 @pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
 def test_the_jacobian_by_automatic_differentiation_equals_the_hand_written_one(model):
-    # dynamics.jacobian (CasADi AD of the single source) against hand_jacobian: an independent check
+    # symbolic.arm_jacobian (CasADi AD of the single source) against hand_jacobian: an independent check
     X, U = _states(30)
     p = PARAMS[1]
     for xi, ui in zip(X, U):
         A, B = hand_jacobian(xi, ui, p, model)
-        Aa, Ba = d.jacobian(xi, ui, p, model)
+        Aa, Ba = s.arm_jacobian(xi, ui, p, model)
         assert np.allclose(Aa, A, rtol=1e-10, atol=1e-10 * np.abs(A).max())
         assert np.allclose(Ba, B, rtol=1e-12, atol=0)
 

@@ -11,6 +11,7 @@ import pytest
 
 import flexarm_mj as fm
 from flexarm_mj.model import dynamics
+from flexarm_mj.model.symbolic import arm_jacobian
 from flexarm_mj.analysis.loop import LOOPS, registered
 from flexarm_mj.analysis.loop_margins import disk_margin, loop_margins
 from flexarm_mj.model.cases import get_case
@@ -28,7 +29,7 @@ def test_pd_case1_poles_are_eig_of_A_minus_BK_at_the_settled_equilibrium():
     p = get_case("case1").default_params()
     assert np.max(np.abs(dynamics.f(0.0, x, u, p))) < 1e-6
     assert abs(x[0] - xr[0]) > 1e-3                  # it did sag: not the reference itself
-    A, B = dynamics.jacobian(x, u, p)
+    A, B = arm_jacobian(x, u, p)
     want = np.linalg.eigvals(A - B @ law.K)
     got = r.poles
     assert got.shape == want.shape == (8,)

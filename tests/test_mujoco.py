@@ -12,6 +12,7 @@ import pytest
 import flexarm_mj as fm
 from flexarm_mj.cli import mjcf as mjcf_cli
 from flexarm_mj.model import dynamics, mjcf
+from flexarm_mj.model.symbolic import arm_jacobian
 from flexarm_mj.model import statemap
 from flexarm_mj.model.fileio import TMP_PREFIX
 from flexarm_mj.names import POS
@@ -309,7 +310,7 @@ def _jacobian_mismatch(arm, params, seed, n=20):
         qacc = arm.data.qacc.copy()
         D, B = arm.forward_jacobian()
         assert np.array_equal(arm.x(), x) and np.array_equal(arm.data.qacc, qacc)   # state restored
-        A, Bx = dynamics.jacobian(x, u, params)
+        A, Bx = arm_jacobian(x, u, params)
         Jq[4:] = D
         Ax = arm.S @ Jq @ arm.S_inv                   # ∂ẋ/∂x = S [[0, I], [D]] S⁻¹
         Bq = arm.S @ np.vstack([np.zeros((4, 2)), B])

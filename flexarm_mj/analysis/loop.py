@@ -6,7 +6,7 @@ of its loop broken at the plant input.
 
 Sign convention: u = K e + …, e = x_ref − x (the package's). The law's own Jacobians (contract
 item 7 of :mod:`flexarm_mj.control.base`) give the effective gain K_eff = −∂u/∂x and, for a law
-with internal states z, ∂u/∂z, ∂ż/∂x, ∂ż/∂z; the arm's are ``dynamics.jacobian`` at the
+with internal states z, ∂u/∂z, ∂ż/∂x, ∂ż/∂z; the arm's are ``symbolic.arm_jacobian`` at the
 operating state with the law's current there.
 
 How a loop is broken (continuous laws): with ξ = [x, z] the open loop from the plant inputs v (2)
@@ -68,6 +68,7 @@ from flexarm_mj.control.saturation import Saturated
 from flexarm_mj.model.dynamics import ModelSpec, resolve_model
 from flexarm_mj.errors import ParameterError
 from flexarm_mj.model.params import ArmParams
+from flexarm_mj.model.symbolic import arm_jacobian
 from flexarm_mj.analysis.loop_margins import LoopMargins, disk_margin, loop_margins, spectral_stable
 
 __all__ = ["LOOPS", "Mode", "LoopAnalysis", "analyze", "check_analysable", "modes_of", "state_group", "CASE2_TIMES", "registered"]
@@ -235,7 +236,7 @@ class LoopAnalysis:
 def _open_loop_continuous(law, params, model, t, x, z, xr):
     """(A_o, B_o, C_o) of the continuous loop at (t, x, z) (module docstring)."""
     u = law.current(t, x, z, xr)
-    A, B = dynamics.jacobian(x, u, params, model)
+    A, B = arm_jacobian(x, u, params, model)
     du_dx, du_dz, dzd_dx, dzd_dz = (np.asarray(a, float) for a in law.jacobians(t, x, z, xr))
     nz = law.n_states
     A_o = np.zeros((8 + nz, 8 + nz))
@@ -289,7 +290,7 @@ def _lab_loop(law: LabLaw, params, model, t):
 
     xs, uff = law.plan.at(np.array([t]))
     x_op, u_op = xs[0], uff[0]
-    A, B = dynamics.jacobian(x_op, u_op, params, model)
+    A, B = arm_jacobian(x_op, u_op, params, model)
     h = law.period
     drive = law.drive
     notes = ["zero-order hold of the arm linearised at the planned state x*(t)"]
@@ -472,7 +473,7 @@ def analyze(case: str | Case, controller="pd", params: ArmParams | None = None, 
             M, A_o, B_o, C_o, x_op, u_op, notes = _lab_loop(law, params, spec, t)
             results.append(_one(name, law, M, A_o, B_o, C_o, x_op, u_op, t, law.period, notes))
         return results[0] if constant else _worst(results)
-    notes = ("continuous loop; the law's Jacobians (contract item 7) and dynamics.jacobian",)
+    notes = ("continuous loop; the law's Jacobians (contract item 7) and symbolic.arm_jacobian",)
     if constant:
         t = times[0]
         xr = case.reference.value(t)

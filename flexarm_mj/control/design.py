@@ -16,6 +16,7 @@ import numpy as np
 
 from flexarm_mj.model import dynamics
 from flexarm_mj.model.dynamics import ModelSpec, resolve_model
+from flexarm_mj.model.symbolic import arm_jacobian
 from flexarm_mj.errors import DesignError, ParameterError
 from flexarm_mj.model.params import ArmParams
 
@@ -41,7 +42,7 @@ PAPER_KI = np.array([
 
 def linearize(params: ArmParams, x_op=None, u_op=None, model: str | ModelSpec = "corrected",
               include_gravity: bool = True):
-    """Linearise ẋ = f(x, u) at (x_op, u_op) with the analytic Jacobian.
+    """Linearise ẋ = f(x, u) at (x_op, u_op) with the Jacobian by automatic differentiation (:func:`~flexarm_mj.model.symbolic.arm_jacobian`).
 
     Parameters
     ----------
@@ -63,7 +64,7 @@ def linearize(params: ArmParams, x_op=None, u_op=None, model: str | ModelSpec = 
     x_op = np.zeros(8) if x_op is None else np.asarray(x_op, float)
     u_op = np.zeros(2) if u_op is None else np.asarray(u_op, float)
     p = params if include_gravity else params.replace(g=0.0)
-    return dynamics.jacobian(x_op, u_op, p, model)
+    return arm_jacobian(x_op, u_op, p, model)
 
 
 _BLAS = []   # the threadpoolctl controller, made on first use (~5 ms: it scans the loaded libraries)

@@ -18,6 +18,7 @@ from scipy.linalg import expm
 from flexarm_mj.model import dynamics
 from flexarm_mj.model.dynamics import ModelSpec
 from flexarm_mj.model.params import ArmParams
+from flexarm_mj.model.symbolic import arm_jacobian
 from flexarm_mj.engines.base import Option, Plant, one_of, positive_int
 from flexarm_mj.engines.ros2 import ROS2_GAMMA, ros2_update
 
@@ -68,7 +69,7 @@ class AnalyticPlant(Plant):
         def jac(t, y):
             x, z = y[:8], y[8:]
             xr = ref.value(t)
-            A, B = dynamics.jacobian(x, law.current(t, x, z, xr), params, model)
+            A, B = arm_jacobian(x, law.current(t, x, z, xr), params, model)
             du_dx, du_dz, dzd_dx, dzd_dz = law.jacobians(t, x, z, xr)
             Jm = np.zeros((8 + nz, 8 + nz))
             Jm[:8, :8] = A + B @ du_dx
@@ -182,7 +183,7 @@ class _HeldAnalytic:
 def hold_jacobian(x: np.ndarray, hold, params: ArmParams, model: ModelSpec) -> np.ndarray:
     """∂f/∂x of the arm under a drive hold (8, 8): ∂f/∂x + ∂f/∂u ∂i/∂ω."""
     om = x[_MV]
-    A, B = dynamics.jacobian(x, hold.current(om), params, model)
+    A, B = arm_jacobian(x, hold.current(om), params, model)
     d = hold.current_jacobian(om)
     return A + (B * d[None, :]) @ _SEL if np.any(d) else A
 

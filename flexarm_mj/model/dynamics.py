@@ -1,4 +1,4 @@
-"""Flexible-joint two-link arm dynamics: the corrected physics, the paper's printed equations, and their Jacobians.
+"""Flexible-joint two-link arm dynamics: the corrected physics and the paper's printed equations.
 
 State (the paper's x1..x8), shape (8,)::
 
@@ -22,8 +22,9 @@ The model "as printed" (Eqs. 12–13) differs by switchable slips, see :class:`M
 
 Each formula is written once over a namespace in :mod:`flexarm_mj.model.arm_terms` (``mass_terms``,
 ``gravity_terms``, ``gravity_setpoint_terms``, ``link_torque_terms``, …: import them from there);
-the functions below are their numpy forms, vectorised over a batch shape, and the Jacobians of the
-state derivative (CasADi's automatic differentiation of the same terms).
+the functions below are their numpy forms, vectorised over a batch shape. The Jacobians of the state
+derivative are CasADi's automatic differentiation of the same terms
+(:func:`flexarm_mj.model.symbolic.arm_jacobian`).
 """
 
 from __future__ import annotations
@@ -36,12 +37,11 @@ from flexarm_mj.model.arm_terms import (coriolis_rate_terms, coriolis_terms, def
                         gravity_setpoint_terms, gravity_terms, inverse_terms, link_torque_rate_terms,
                         link_torque_terms, mass_terms, state_derivative_terms)
 from flexarm_mj.errors import ParameterError
-from flexarm_mj.model.forms import arm_vector
 from flexarm_mj.model.params import ArmParams
 
 __all__ = ["ModelSpec", "CORRECTED", "PRINTED", "MODELS", "resolve_model", "mass_matrix", "mass_matrix_d2",
            "mass_matrix_inverse_used", "coriolis", "coriolis_rate", "potential", "gravity", "gravity_jacobian",
-           "link_torque", "link_torque_rate", "spring_torque", "f", "jacobian", "energy", "static_state"]
+           "link_torque", "link_torque_rate", "spring_torque", "f", "energy", "static_state"]
 
 
 @dataclass(frozen=True)
@@ -222,35 +222,6 @@ def f(t: float, x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpe
         :data:`CORRECTED` (default) or :data:`PRINTED`.
     """
     return np.array(state_derivative_terms(x, u, params, model))
-
-
-def jacobian(x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpec = CORRECTED):
-    """Jacobians of :func:`f`: CasADi's automatic differentiation of the same terms
-    (:func:`flexarm_mj.model.symbolic.jacobian_function`), so no derivative is written by hand.
-
-    ``tests/test_fast.py`` keeps a hand-written form as an independent check (they agree to ~1e-16
-    relative) and ``tests/test_dynamics.py`` checks them against finite differences.
-
-    Parameters
-    ----------
-    x : array_like, shape (8,)
-        State [rad, rad/s].
-    u : array_like, shape (2,)
-        Motor currents [A].
-    params : ArmParams
-    model : ModelSpec
-
-    Returns
-    -------
-    A : ndarray, shape (8, 8)
-        ∂f/∂x, gravity and Coriolis terms included.
-    B : ndarray, shape (8, 2)
-        ∂f/∂u.
-    """
-    from flexarm_mj.model import symbolic       # CasADi (~0.2 s to import): loaded on first use
-
-    A, B = symbolic.jacobian_function(model)(x, u, arm_vector(params))
-    return A.full(), B.full()
 
 
 def energy(x: np.ndarray, params: ArmParams) -> float:

@@ -4,7 +4,7 @@ Nothing here restates the arm: :func:`model_function` evaluates
 :func:`flexarm_mj.model.arm_terms.state_derivative_terms` (the same source as the numpy fast path
 :func:`flexarm_mj.model.dynamics.f`) on CasADi symbols, so the two back ends are one definition;
 ``tests/test_fast.py`` checks that they agree to 1e-12 at random states. The Jacobians of the arm
-(:func:`jacobian_function`, what :func:`flexarm_mj.model.dynamics.jacobian` returns) are CasADi's
+(:func:`arm_jacobian`, :func:`jacobian_function`) are CasADi's
 automatic differentiation of the same terms; the test keeps a hand-written form as an independent check.
 
 Control laws and references get a symbolic form through :func:`law_form` and
@@ -37,7 +37,7 @@ from flexarm_mj.model import arm_terms
 from flexarm_mj.model.dynamics import CORRECTED, ModelSpec
 from flexarm_mj.model.forms import ARM_FIELDS, arm_vector, arm_view
 
-__all__ = ["arm_symbols", "CASADI", "model_function", "jacobian_function", "Form", "law_form", "reference_form", "law_function",
+__all__ = ["arm_symbols", "CASADI", "model_function", "jacobian_function", "arm_jacobian", "Form", "law_form", "reference_form", "law_function",
            "reference_function"]
 
 #: The symbolic namespace of the formulas (:mod:`flexarm_mj.model.forms`), on CasADi SX symbols.
@@ -65,11 +65,38 @@ def model_function(model: ModelSpec = CORRECTED) -> ca.Function:
 def jacobian_function(model: ModelSpec = CORRECTED) -> ca.Function:
     """CasADi function ``arm_jacobian(x (8), u (2), p (11)) → (A (8, 8), B (8, 2))``: ∂ẋ/∂x and ∂ẋ/∂u of
     :func:`model_function` by automatic differentiation, dense. Built once per model and cached;
-    :func:`flexarm_mj.model.dynamics.jacobian` evaluates it."""
+    :func:`arm_jacobian` evaluates it."""
     x, u, p = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(ARM_FIELDS))
     xd = model_function(model)(x, u, p)
     return ca.Function(f"arm_jacobian_{model.name}", [x, u, p],
                        [ca.densify(ca.jacobian(xd, x)), ca.densify(ca.jacobian(xd, u))], ["x", "u", "p"], ["A", "B"])
+
+
+def arm_jacobian(x, u, params, model: ModelSpec = CORRECTED) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobians of :func:`flexarm_mj.model.dynamics.f`: CasADi's automatic differentiation of the same
+    terms (:func:`jacobian_function`), so no derivative of the arm is written by hand.
+
+    ``tests/test_fast.py`` keeps a hand-written form as an independent check (they agree to ~1e-16
+    relative), ``tests/test_dynamics.py`` checks them against finite differences.
+
+    Parameters
+    ----------
+    x : array_like, shape (8,)
+        State [rad, rad/s].
+    u : array_like, shape (2,)
+        Motor currents [A].
+    params : ArmParams
+    model : ModelSpec
+
+    Returns
+    -------
+    A : ndarray, shape (8, 8)
+        ∂f/∂x, gravity and Coriolis terms included.
+    B : ndarray, shape (8, 2)
+        ∂f/∂u [rad/(s² A)].
+    """
+    A, B = jacobian_function(model)(x, u, arm_vector(params))
+    return A.full(), B.full()
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ than speed (capture), and the speed–voltage curve has two stable branches (hys
 - :func:`bin_branches` — per voltage bin and branch: mean rotor speed over whole turns, link-1
   vibration amplitude, mean current, electrical power and where it goes.
 - :func:`capture` — the capture interval, the jump voltages, the stall speed.
-- :func:`resonance` — the link-1 mode of the linearised closed loop (``dynamics.jacobian`` and
+- :func:`resonance` — the link-1 mode of the linearised closed loop (``symbolic.arm_jacobian`` and
   the controller's Jacobian), for the controller's motor 1 and for a clamped motor 1.
 - :func:`quasi_static` — the classical construction: the motor's torque–speed line against
   friction + the drag torque of the linear resonance; the intersections and their stability.

@@ -42,7 +42,7 @@ def _verdicts(s: dict, n: dict) -> list[str]:
     L.append(f"- The link-1 vibration peaks at {np.nanmax(br.up.amplitude):.3f} rad at {c['peak_amplitude_V']:g} V, "
              + word(n["peak_inside"], "inside", "outside") + " the capture interval.")
     res_err = n["resonance_error"]
-    L.append(f"- **Resonance from the linearised closed loop** (`dynamics.jacobian` + the controller's Jacobian at "
+    L.append(f"- **Resonance from the linearised closed loop** (`symbolic.arm_jacobian` + the controller's Jacobian at "
              f"θ1 = π/3, link 2 frozen at 16 angles over a turn): link-1 mode {res['omega_mean']:.2f} rad/s "
              f"({res['omega_min']:.2f}–{res['omega_max']:.2f} with θ2, damping ratio {res['zeta_mean']:.3f}); "
              + (f"{100 * res_err:.1f} % from the stall speed — " + word(n["resonance_within"], "within", "outside")

@@ -9,6 +9,7 @@ import numpy as np
 
 from flexarm_mj.model import dynamics
 from flexarm_mj.model.cases import get_case
+from flexarm_mj.model.symbolic import arm_jacobian
 from flexarm_mj.control import make_controller
 from flexarm_mj.hardware.armature import steady_speed
 from flexarm_mj.hardware.motor import DCMotorParams
@@ -74,7 +75,7 @@ def _closed_loop_matrices(params: ArmParams, motor: DCMotorParams, thetas, clamp
     out = []
     for theta2 in thetas:
         x, u = dynamics.static_state(_LINK1, theta2, params)
-        A, B = dynamics.jacobian(x, u, params)
+        A, B = arm_jacobian(x, u, params)
         du_dx = law.jacobians(0.0, x, np.zeros(0), xr)[0].copy()
         if clamp_motor1:  # motor 1 held still (no regulator): keep motor 2's circuit only
             du_dx[0] = 0.0
@@ -95,7 +96,7 @@ def _link1_mode(Acl) -> complex:
 def resonance(params: ArmParams | None = None, motor: DCMotorParams | None = None, n_theta: int = 16) -> dict:
     """The link-1 mode of the regulated arm from the linearised closed loop.
 
-    ``dynamics.jacobian`` at the case-3 equilibrium (θ1 = π/3, link 2 at θ2, at rest) plus B·∂u/∂x
+    ``symbolic.arm_jacobian`` at the case-3 equilibrium (θ1 = π/3, link 2 at θ2, at rest) plus B·∂u/∂x
     of the case-3 controller (link 1: LQR + gravity compensation; motor 2: its armature circuit
     with L = 0) gives the closed-loop matrix; its link-1 eigenpair λ is taken for ``n_theta``
     angles θ2 over a turn (the coupling varies with θ2). The same with motor 1 clamped (no
