@@ -70,7 +70,7 @@ def build_parser() -> OneLineParser:
                     help="the encoder resolution expected [counts per revolution]; a log of another is refused")
     ap.add_argument("--coulomb", metavar="FC1,FC2",
                     help="Coulomb friction on the link joints in the replay [N m]: known, or the start of a freed "
-                         "fc1/fc2 (default 0,0: none)")
+                         "fc1/fc2, in place of the --params file's (default: that file's fc1, fc2, else 0,0: none)")
     g = ap.add_argument_group("recording (--record)")
     g.add_argument("--record", choices=("case1", "case2"), help="record a log of this case instead of identifying")
     g.add_argument("--engine", choices=("mujoco", "analytic"), help="the plant's engine (default mujoco)")

@@ -6,17 +6,21 @@ forward-dynamics Jacobian and MuJoCo's warnings. The closed-loop drivers are in
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import weakref
 
 import mujoco
 import numpy as np
 
 from flexarm_mj.model import mjcf
 from flexarm_mj.errors import ParameterError, SimulationError
+from flexarm_mj.model.arm_terms import coulomb_terms, has_coulomb
+from flexarm_mj.model.forms import MATH
 from flexarm_mj.model.params import ArmParams
 from flexarm_mj.model.statemap import StateMap
 
 __all__ = ["MujocoArm", "x_from_qpos_qvel", "qpos_qvel_from_x", "WARNINGS", "INTEGRATORS", "mujoco_messages", "prepare_arm",
-           "configure_drive"]
+           "configure_drive", "coulomb_passive"]
 
 #: MuJoCo's integrators by name (``mj_step`` methods of both MuJoCo drivers).
 INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -24,6 +28,62 @@ INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicit": mujoco.mjt
 
 #: MuJoCo's warning index → name (``mjWARN_BADQACC``, ...).
 WARNINGS = {int(getattr(mujoco.mjtWarning, n)): n for n in dir(mujoco.mjtWarning) if n.startswith("mjWARN_")}
+
+
+#: The arms with Coulomb friction, by the address of their ``mjModel`` (weakly held: an arm that is
+#: gone drops out, and with the last one the callback is removed).
+_COULOMB_ARMS: "weakref.WeakValueDictionary[int, MujocoArm]" = weakref.WeakValueDictionary()
+_CALLBACK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
+
+
+def coulomb_passive(m_address: int, d_address: int) -> None:
+    """MuJoCo's passive-force callback (``mjcb_passive``): the link joints' Coulomb friction of an arm.
+
+    MuJoCo's own ``frictionloss`` is a dry-friction *constraint* (solved with the other
+    constraints, soft by ``solreffriction``), not the analytic model's smooth torque; so the torque
+    of :func:`flexarm_mj.model.arm_terms.coulomb_terms`, the same formula and ω_ε as the analytic
+    engine's, is added to ``qfrc_passive`` here, at every evaluation of the passive forces (each
+    ``mj_forward``, each stage of ``mj_step``'s integrators, the finite differences of
+    :meth:`MujocoArm.forward_jacobian`), from the ``qvel`` of that evaluation: θ̇ = T q̇ (the state
+    map's rows of θ1, θ2), qfrc += Tᵀ τf (the same power τf·θ̇). MuJoCo's implicit integrators do
+    not differentiate a callback's force: in ``mj_step`` the friction is explicit (its slope fc/ω_ε
+    acts like a damping the step must resolve).
+
+    Installed process-wide (MuJoCo has one such callback) while an arm with fc1 or fc2 > 0 exists,
+    as a C function pointer (``ctypes``): MuJoCo passes the raw ``mjModel*``/``mjData*``, which the
+    Python bindings could not wrap for the models MuJoCo's compiler makes internally. It acts only
+    on the arm's own ``(model, data)`` pair of such an arm; every other model, and an arm with fc = 0,
+    is computed exactly as without it (it costs ~5 µs a call to other models while installed).
+    """
+    arm = _COULOMB_ARMS.get(m_address)
+    if arm is None or arm.data._address != d_address:
+        return
+    d = arm.data
+    v = d.qvel
+    T = arm._link_rows
+    f1, f2 = coulomb_terms(float(T[0] @ v), float(T[1] @ v), arm.params, MATH)
+    d.qfrc_passive[:] += T[0] * f1 + T[1] * f2
+
+
+_CALLBACK = _CALLBACK_TYPE(coulomb_passive)
+
+
+def _register_coulomb(arm: "MujocoArm") -> None:
+    current = mujoco.get_mjcb_passive()
+    if current is not None and current is not _CALLBACK:
+        raise SimulationError("MuJoCo's passive-force callback (mjcb_passive) is set by someone else; the arm's "
+                              "Coulomb friction (fc1, fc2 > 0) needs it")
+    key = arm.model._address
+    _COULOMB_ARMS[key] = arm
+    weakref.finalize(arm, _unregister_coulomb, key)
+    if current is None:
+        mujoco.set_mjcb_passive(_CALLBACK)
+
+
+def _unregister_coulomb(key: int) -> None:
+    _COULOMB_ARMS.pop(key, None)
+    if not len(_COULOMB_ARMS) and mujoco.get_mjcb_passive() is _CALLBACK:
+        mujoco.set_mjcb_passive(None)
 
 
 class MujocoArm:
@@ -46,6 +106,9 @@ class MujocoArm:
         exact filter dynamics (``dyntype="filterexact"``, τ = 1/(2π f); the force follows the
         activation, not ``ctrl``): the compiled lab loop's drive (:mod:`flexarm_mj.engines.compiled_mujoco`).
         Default None: ``ctrl`` is the current.
+
+    The link joints' Coulomb friction (``params.fc1``, ``fc2`` > 0) is not in the MJCF: it is added
+    to the passive forces by :func:`coulomb_passive` (MuJoCo's ``mjcb_passive``).
 
     Attributes
     ----------
@@ -102,6 +165,9 @@ class MujocoArm:
             if m.actuator(n).trnid[0] != m.joint(joint).id:
                 raise ParameterError(f"actuator {n!r} must drive joint {joint}")
             self.B_gen[self.vadr[joint], j] = m.actuator(n).gear[0]
+        if has_coulomb(self.params):        # the link joints' Coulomb friction: coulomb_passive
+            self._link_rows = np.array(self.statemap.T[:2], float)
+            _register_coulomb(self)
 
     # -- state mapping ---------------------------------------------------------------------------
     def x(self) -> np.ndarray:

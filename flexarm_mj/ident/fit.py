@@ -283,9 +283,10 @@ def start_params(log: LabLog, params0: ArmParams | None, free=()) -> tuple:
     return params0, "", warning
 
 
-def _coulomb(coulomb) -> tuple:
+def _coulomb(coulomb, params0: ArmParams) -> tuple:
+    """(fc1, fc2) [N m] of the replay: ``coulomb`` when given, else ``params0``'s."""
     if coulomb is None:
-        return (0.0, 0.0)
+        return (params0.fc1, params0.fc2)
     try:
         c = tuple(float(v) for v in coulomb)
     except (TypeError, ValueError):
@@ -296,8 +297,10 @@ def _coulomb(coulomb) -> tuple:
 
 
 def replay_vector(params0: ArmParams, coulomb=None) -> np.ndarray:
-    """The replay's parameters (13,): the arm's vector, then the Coulomb friction fc1, fc2 [N m]."""
-    return np.concatenate([arm_vector(params0).astype(float), np.array(_coulomb(coulomb))])
+    """The replay's parameters (13,): the arm's vector (:data:`REPLAY_FIELDS`), its Coulomb friction
+    fc1, fc2 [N m] replaced by ``coulomb`` when given."""
+    c = _coulomb(coulomb, params0)
+    return arm_vector(params0.replace(**dict(zip(COULOMB_FIELDS, c)))).astype(float)
 
 
 def check_setup(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window: float = DEFAULT_WINDOW,
@@ -384,8 +387,9 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
     coulomb : (float, float), optional
         Coulomb friction (fc1, fc2) [N m] on the link joints in the replay
         (:func:`~flexarm_mj.ident.model.replay_function`): known values, or the start of freed
-        ``fc1``/``fc2`` (default 0: none; a freed one needs a start > 0). Not an ArmParams field:
-        the estimate is in ``values`` and ``coulomb`` of the result, not in ``params``.
+        ``fc1``/``fc2``, in place of ``params0``'s (default: ``params0``'s ``fc1``, ``fc2``, 0 unless a
+        ``--params`` file gives them; a freed one needs a start > 0). The estimate is in ``params``
+        (ArmParams fields), ``values`` and ``coulomb`` of the result.
     drive : {"lag", "pi"}, optional
         The drive model of the replay (default the log's ``drive``): ``lag``, the first-order
         current loop of ``current_loop_hz``; ``pi``, a PI current loop of that bandwidth with the
@@ -466,8 +470,8 @@ def identify(log, free=DEFAULT_FREE, params0: ArmParams | None = None, *, window
                        wall_s=time.perf_counter() - t0, window_states=s, fisher_rel=out["fisher_rel"],
                        trace={"t": log.t[:prob.nw * M], "counts": prob.y, "residual": r.reshape(-1, 4), "M": M},
                        adequacy=adq, integration_bias={k: float(v) for k, v in zip(free, bias * p[prob.idx])},
-                       delay_samples=delay, drive=drive, coulomb=dict(zip(COULOMB_FIELDS, p[len(ARM_FIELDS):].tolist())),
-                       coulomb_start=dict(zip(COULOMB_FIELDS, _coulomb(coulomb))))
+                       delay_samples=delay, drive=drive, coulomb={k: getattr(est, k) for k in COULOMB_FIELDS},
+                       coulomb_start=dict(zip(COULOMB_FIELDS, _coulomb(coulomb, params0))))
 
 
 def _integration_bias(log, free, M, substeps, delay, p, s, pi=None) -> np.ndarray:

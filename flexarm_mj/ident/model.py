@@ -32,13 +32,14 @@ import casadi as ca
 import numpy as np
 
 from flexarm_mj.engines.ros2 import ROS2_GAMMA, ros2_update
-from flexarm_mj.model.arm_terms import inverse_terms
+from flexarm_mj.model.arm_terms import COULOMB_OMEGA_EPS
 from flexarm_mj.model.dynamics import CORRECTED
-from flexarm_mj.model.forms import ARM_FIELDS, arm_view
+from flexarm_mj.model.forms import ARM_FIELDS
 from flexarm_mj.hardware.drive import lag_mean
 from flexarm_mj.model.symbolic import model_function
 
-__all__ = ["FREE_STATES", "pi_drive", "augmented", "COULOMB_FIELDS", "REPLAY_FIELDS", "COULOMB_OMEGA_EPS", "replay_function", "window_function", "sample_function", "jacobian_function", "w_inverses", "call", "COMPILE_ABOVE", "applied_currents", "initial_state_map", "GAMMA"]
+__all__ = ["FREE_STATES", "pi_drive", "augmented", "COULOMB_FIELDS", "REPLAY_FIELDS",
+           "COULOMB_OMEGA_EPS", "replay_function", "window_function", "sample_function", "jacobian_function", "w_inverses", "call", "COMPILE_ABOVE", "applied_currents", "initial_state_map", "GAMMA"]
 
 #: ROS2's γ = 1 + 1/√2 (L-stable).
 GAMMA = ROS2_GAMMA
@@ -46,31 +47,18 @@ GAMMA = ROS2_GAMMA
 FREE_STATES = ("θ1", "θ̇1", "θ2", "θ̇2", "θM1", "θM2")
 
 
-#: Coulomb friction on the link joints 1, 2 [N m]: parameters of the replay beyond the arm's
-#: (:func:`replay_function`); not fields of ArmParams, so no engine simulates them.
+#: Coulomb friction of the link joints 1, 2 [N m]: the ArmParams fields of
+#: :func:`flexarm_mj.model.arm_terms.coulomb_terms` (the replay is the engines' model, friction included).
 COULOMB_FIELDS = ("fc1", "fc2")
-#: The replay's parameter vector: the arm's (:data:`~flexarm_mj.model.forms.ARM_FIELDS`), then the Coulomb friction.
-REPLAY_FIELDS = ARM_FIELDS + COULOMB_FIELDS
-#: Velocity scale ω_ε [rad/s] of the smooth Coulomb friction fc·tanh(ω/ω_ε) of the replay.
-COULOMB_OMEGA_EPS = 0.01
+#: The replay's parameter vector: the arm's (:data:`~flexarm_mj.model.forms.ARM_FIELDS`, Coulomb friction included).
+REPLAY_FIELDS = ARM_FIELDS
 
 
-@lru_cache(maxsize=1)
 def replay_function() -> ca.Function:
-    """CasADi ``f(x (8), u (2), p (13)) → ẋ (8)``: the analytic arm plus Coulomb friction on the links.
-
-    p is the arm's vector (11) then fc1, fc2 [N m]; the friction torques −fc_i·tanh(θ̇i/ω_ε) act on
-    the link joints (P = M⁻¹ times them added to the link accelerations). fc = 0 adds exact zeros.
-    """
-    f = model_function()
-    x, u, p = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(REPLAY_FIELDS))
-    n = len(ARM_FIELDS)
-    xd = f(x, u, p[:n])
-    p11, p12, p21, p22 = inverse_terms(x[2], arm_view(p[:n]), CORRECTED, ca)
-    t1 = -p[n] * ca.tanh(x[1] / COULOMB_OMEGA_EPS)
-    t2 = -p[n + 1] * ca.tanh(x[3] / COULOMB_OMEGA_EPS)
-    add = ca.vertcat(0, p11 * t1 + p12 * t2, 0, p21 * t1 + p22 * t2, 0, 0, 0, 0)
-    return ca.Function("f_replay", [x, u, p], [xd + add])
+    """CasADi ``f(x (8), u (2), p (13)) → ẋ (8)``: the analytic arm, its link joints' Coulomb friction
+    included (:func:`flexarm_mj.model.symbolic.model_function` of the corrected model; the friction
+    −fc·tanh(θ̇/ω_ε) and ω_ε = :data:`COULOMB_OMEGA_EPS` are :mod:`flexarm_mj.model.arm_terms`')."""
+    return model_function(CORRECTED)
 
 
 def pi_drive(R: float, L: float, ke: float, current_loop_hz: float) -> tuple:

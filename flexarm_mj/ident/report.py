@@ -83,9 +83,6 @@ def report_markdown(res) -> str:
         lines.append("Every free parameter is identifiable from this log (criteria in `docs/identification.md`).")
     lines += ["", "## Residuals", "", "| encoder | RMS [counts] |", "|---|---|"]
     lines += [f"| {e} | {v:.4g} |" for e, v in zip(ENCODERS, res.residual_rms_counts)]
-    fixed_c = {k: v for k, v in res.coulomb.items() if k not in res.free and v}
-    if fixed_c:
-        lines += ["", "Coulomb friction of the replay (known): " + ", ".join(f"{k} = {_g(v)} N m" for k, v in fixed_c.items())]
     lines += ["", "Fixed (not identified): " + ", ".join(f"{k} = {_g(v)}" for k, v in res.params.as_dict().items()
                                                        if k not in res.free), ""]
     return "\n".join(lines)

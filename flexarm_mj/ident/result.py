@@ -131,7 +131,7 @@ class IdentResult:
     delay_samples: int = 0
     #: drive model of the replay ("lag" or "pi")
     drive: str = "lag"
-    #: Coulomb friction of the replay (fc1, fc2) [N m] (fixed or estimated; not in ``params``)
+    #: Coulomb friction of the replay (fc1, fc2) [N m] (fixed or estimated; the same as ``params``')
     coulomb: dict = field(default_factory=dict)
     #: its starting (or known) values [N m]
     coulomb_start: dict = field(default_factory=dict)
@@ -188,9 +188,6 @@ class IdentResult:
             lo, hi = self.ci95[k]
             lines.append(f"#   {k} = {self.values[k]:.10g} ± {self.stderr[k]:.3g} [{lo:.8g}, {hi:.8g}] "
                          f"{unit(k)}, identifiable = {str(self.identifiable[k]).lower()}")
-        if any(self.coulomb.values()):
-            lines.append("# Coulomb friction of the fit (not an arm parameter; no engine simulates it): "
-                         + ", ".join(f"{k} = {v:.6g} N m" for k, v in self.coulomb.items()))
         lines.append("[params]")
         for k, v in self.params.as_dict().items():
             lines.append(f"{k} = {v!r}")

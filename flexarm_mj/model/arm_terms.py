@@ -14,9 +14,42 @@ from __future__ import annotations
 
 from flexarm_mj.model.forms import MATH, NUMPY
 
-__all__ = ["mass_terms", "inverse_terms", "coriolis_terms", "coriolis_rate_terms", "gravity_terms",
+__all__ = ["COULOMB_OMEGA_EPS", "has_coulomb", "coulomb_terms", "coulomb_slopes", "mass_terms", "inverse_terms", "coriolis_terms", "coriolis_rate_terms", "gravity_terms",
            "gravity_rate_terms", "gravity_setpoint_terms", "deflection_rate", "link_torque_terms",
            "link_torque_rate_terms", "state_derivative_terms"]
+
+
+#: Velocity scale ω_ε [rad/s] of the smooth Coulomb friction −fc·tanh(θ̇/ω_ε) of the link joints
+#: (:func:`coulomb_terms`): the torque reaches 76 % of fc at ω_ε and 99.9 % at 4 ω_ε. Small beside
+#: the runs' link rates (rad/s), large enough that the slope fc/ω_ε stays a finite damping for the
+#: implicit integrators.
+COULOMB_OMEGA_EPS = 0.01
+
+
+def has_coulomb(p) -> bool:
+    """Whether :func:`coulomb_terms` can be non-zero: fc1 or fc2 non-zero, or either a symbol.
+
+    The numeric paths skip the term when both are the float 0 (the default), so that a run without
+    friction does exactly the arithmetic it did before friction existed (no ±0 added).
+    """
+    a, b = p.fc1, p.fc2
+    return not (isinstance(a, (int, float)) and isinstance(b, (int, float)) and a == 0 and b == 0)
+
+
+def coulomb_terms(dq1, dq2, p, xp=NUMPY):
+    """Entries (τf1, τf2) of the Coulomb friction of the link joints [N m], elementwise in ``xp``.
+
+    τfi = −fci·tanh(θ̇i/ω_ε) (ω_ε = :data:`COULOMB_OMEGA_EPS`), θ̇2 relative to link 1 as for ``ka``:
+    a generalized force on (θ1, θ2), added to the link rows beside −ka θ̇. Its power
+    τf·θ̇ ≤ 0 is dissipated (:func:`flexarm_mj.model.dynamics.dissipation`).
+    """
+    return -p.fc1 * xp.tanh(dq1 / COULOMB_OMEGA_EPS), -p.fc2 * xp.tanh(dq2 / COULOMB_OMEGA_EPS)
+
+
+def coulomb_slopes(dq1, dq2, p, xp=NUMPY):
+    """∂τfi/∂θ̇i of :func:`coulomb_terms` [N m s/rad]: −fci (1 − tanh²(θ̇i/ω_ε))/ω_ε."""
+    t1, t2 = xp.tanh(dq1 / COULOMB_OMEGA_EPS), xp.tanh(dq2 / COULOMB_OMEGA_EPS)
+    return -p.fc1 * (1.0 - t1 * t1) / COULOMB_OMEGA_EPS, -p.fc2 * (1.0 - t2 * t2) / COULOMB_OMEGA_EPS
 
 
 def mass_terms(theta2, p, xp=NUMPY):
@@ -116,13 +149,18 @@ def state_derivative_terms(x, u, p, model, xp=MATH):
 
     ``x`` is a sequence of 8 scalars (floats or symbols) [rad, rad/s], ``u`` of 2 currents [A];
     returns a tuple of 8 [rad/s, rad/s²]. :func:`f` evaluates it with ``math``;
-    :func:`flexarm_mj.model.symbolic.model_function` with ``casadi`` symbols.
+    :func:`flexarm_mj.model.symbolic.model_function` with ``casadi`` symbols. The Coulomb friction
+    of the link joints (:func:`coulomb_terms`) is a force of the link rows like ka θ̇, so the printed
+    model gets it through its P too; skipped for fc1 = fc2 = 0 (:func:`has_coulomb`).
     """
     q1, dq1, q2, dq2, m1, dm1, m2, dm2 = (x[i] for i in range(8))
     ks, bs = p.ks, p.bs
     g1, g2 = gravity_terms(q1, q2, p, xp)
     r1 = ks * (m1 - q1) + bs * (dm1 - dq1) - p.ka * dq1 - g1
     r2 = ks * (m2 - q2) + bs * (dm2 - dq2) - p.ka * dq2 - g2
+    if has_coulomb(p):
+        f1, f2 = coulomb_terms(dq1, dq2, p, xp)
+        r1, r2 = r1 + f1, r2 + f2
     if model.coriolis == "physical":
         c1, c2 = coriolis_terms(q2, dq1, dq2, p, xp)
         r1, r2 = r1 - c1, r2 - c2

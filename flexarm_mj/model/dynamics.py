@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexarm_mj.model.arm_terms import (coriolis_rate_terms, coriolis_terms, deflection_rate, gravity_rate_terms,
+from flexarm_mj.model.arm_terms import (coriolis_rate_terms, coulomb_slopes, coulomb_terms, has_coulomb, coriolis_terms, deflection_rate, gravity_rate_terms,
                         gravity_setpoint_terms, gravity_terms, inverse_terms, link_torque_rate_terms,
                         link_torque_terms, mass_terms, state_derivative_terms)
 from flexarm_mj.errors import ParameterError
@@ -41,7 +41,7 @@ from flexarm_mj.model.params import ArmParams
 
 __all__ = ["ModelSpec", "CORRECTED", "PRINTED", "MODELS", "resolve_model", "mass_matrix", "mass_matrix_d2",
            "mass_matrix_inverse_used", "coriolis", "coriolis_rate", "potential", "gravity", "gravity_jacobian",
-           "link_torque", "link_torque_rate", "spring_torque", "f", "jacobian", "energy", "static_state"]
+           "link_torque", "link_torque_rate", "spring_torque", "f", "jacobian", "energy", "dissipation", "static_state"]
 
 
 @dataclass(frozen=True)
@@ -251,6 +251,9 @@ def jacobian(x: np.ndarray, u: np.ndarray, params: ArmParams, model: ModelSpec =
     # dr/d(q1, q2), dr/d(dq1, dq2)
     dr_dq = -p.ks * np.eye(2) - G
     dr_ddq = -(p.bs + p.ka) * np.eye(2)
+    if has_coulomb(p):                # the link joints' Coulomb friction (skipped at fc = 0)
+        r = r + np.array(coulomb_terms(dq1, dq2, p, np))
+        dr_ddq = dr_ddq + np.diag(coulomb_slopes(dq1, dq2, p, np))
     cor_dq2 = np.zeros(2)  # explicit θ2-dependence of the Coriolis part (beyond P)
     cor_ddq = np.zeros((2, 2))
     if model.coriolis == "physical":
@@ -295,13 +298,27 @@ def energy(x: np.ndarray, params: ArmParams) -> float:
     """Total mechanical energy of the corrected model [J]: kinetic + gravity + spring.
 
     E = ½θ̇ᵀM(θ)θ̇ + V(θ) + ½ks|θM − θ|² + ½J|θ̇M|², V from Eq. 3.
-    Conserved by :func:`f` (corrected) when bs = ka = bv = 0 and u = 0.
+    Conserved by :func:`f` (corrected) when bs = ka = bv = fc1 = fc2 = 0 and u = 0; otherwise
+    dE/dt = kt (i1 θ̇M1 + i2 θ̇M2) − :func:`dissipation` (the balance ``tests/test_dynamics.py`` closes).
     """
     p = params
     q1, dq1, q2, dq2, m1, dm1, m2, dm2 = x
     dq = np.array([dq1, dq2])
     return float(0.5 * dq @ mass_matrix(q2, p) @ dq + potential(q1, q2, p) + 0.5 * p.ks * ((m1 - q1) ** 2 + (m2 - q2) ** 2)
                  + 0.5 * p.J * (dm1 ** 2 + dm2 ** 2))
+
+
+def dissipation(x: np.ndarray, params: ArmParams) -> float:
+    """Power the arm's dampers and frictions remove at state x (8,) [W] (≥ 0; corrected model).
+
+    D = bs|θ̇M − θ̇|² + ka|θ̇|² + bv|θ̇M|² − τf·θ̇, τf the link joints' Coulomb friction
+    (:func:`~flexarm_mj.model.arm_terms.coulomb_terms`), so that dE/dt = kt i·θ̇M − D for :func:`energy`.
+    """
+    p = params
+    q1, dq1, q2, dq2, m1, dm1, m2, dm2 = (float(v) for v in x)
+    f1, f2 = coulomb_terms(dq1, dq2, p, np)
+    return float(p.bs * ((dm1 - dq1) ** 2 + (dm2 - dq2) ** 2) + p.ka * (dq1 ** 2 + dq2 ** 2)
+                 + p.bv * (dm1 ** 2 + dm2 ** 2) - f1 * dq1 - f2 * dq2)
 
 
 def static_state(q1: float, q2: float, params: ArmParams, model: ModelSpec = CORRECTED):

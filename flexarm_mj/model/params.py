@@ -20,7 +20,7 @@ __all__ = ["ArmParams", "VARIANTS", "BOUNDS", "DERIVED_BOUNDS", "variant", "load
 _RULES = {
     "M1": "positive", "M2": "positive", "L1": "positive", "L2": "positive",
     "g": "nonnegative", "kt": "positive", "ks": "positive", "bs": "nonnegative",
-    "ka": "nonnegative", "bv": "nonnegative", "J": "positive",
+    "ka": "nonnegative", "bv": "nonnegative", "J": "positive", "fc1": "nonnegative", "fc2": "nonnegative",
 }
 _RULE_TEXT = {"positive": "must be a finite number > 0", "nonnegative": "must be a finite number >= 0",
               "finite": "must be a finite number"}
@@ -35,6 +35,7 @@ BOUNDS: dict[str, tuple[float, float, str]] = {
     "ks": (1e-3, 1e9, "N m/rad"), "bs": (0.0, 1e7, "N m s/rad"),
     "ka": (0.0, 1e6, "N m s/rad"), "bv": (0.0, 1e4, "N m s/rad"),
     "J": (1e-8, 10.0, "kg m^2"),
+    "fc1": (0.0, 1e4, "N m"), "fc2": (0.0, 1e4, "N m"),
 }
 #: Bounds on derived quantities: (description, function of the params, low, high, unit).
 DERIVED_BOUNDS = (
@@ -94,6 +95,11 @@ class ArmParams:
         Motor viscous friction [N m s/rad].
     J : float
         Rotor inertia of each motor [kg m^2].
+    fc1, fc2 : float
+        Coulomb (dry) friction of the link joints [N m]: the smooth torque
+        −fc·tanh(θ̇/ω_ε) on link 1 (θ̇1) and in joint 2 (θ̇2, relative, as ``ka``), ω_ε =
+        :data:`~flexarm_mj.model.arm_terms.COULOMB_OMEGA_EPS` (:func:`~flexarm_mj.model.arm_terms.coulomb_terms`;
+        both engines). Default 0: no friction (the paper's arm; the term is then skipped).
 
     Examples
     --------
@@ -113,6 +119,8 @@ class ArmParams:
     ka: float = 6.0
     bv: float = 0.02
     J: float = 0.0002
+    fc1: float = 0.0
+    fc2: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
