@@ -217,3 +217,58 @@ def test_link_torque_is_the_link_rows_of_f():
         dx = d.f(0.0, x, np.zeros(2), P)
         np.testing.assert_allclose(d.link_torque(x[[0, 2]], x[[1, 3]], dx[[1, 3]], P), d.spring_torque(x, P),
                                    rtol=1e-10, atol=1e-8)
+
+
+FRICTION = P.replace(fc1=0.4, fc2=0.15)
+
+
+@pytest.mark.parametrize("model", MODELS[:2], ids=lambda m: m.name)
+def test_jacobian_with_coulomb_friction_equals_finite_differences(model):
+    # link rates of the size of ω_ε, where the friction's slope fc/ω_ε (40 N m s/rad) is felt
+    from flexarm_mj.model.arm_terms import COULOMB_OMEGA_EPS
+
+    for x in random_states(10):
+        x[[1, 3]] = RNG.uniform(-2, 2, 2) * COULOMB_OMEGA_EPS
+        u = RNG.normal(size=2) * 10
+        A, _ = d.jacobian(x, u, FRICTION, model)
+        An = np.column_stack([(d.f(0, x + e, u, FRICTION, model) - d.f(0, x - e, u, FRICTION, model)) / 2e-8
+                              for e in np.eye(8) * 1e-8])
+        scale = np.abs(An) + np.abs(A).max(axis=1, keepdims=True) * 1e-9 + 1e-6
+        assert np.max(np.abs(A - An) / scale) < 1e-5
+        # the friction is in it: the Jacobian without friction misses by > 100 times the tolerance
+        A0, _ = d.jacobian(x, u, P, model)
+        assert np.max(np.abs(A0 - An) / scale) > 1e-3
+
+
+def test_energy_balance_closes_with_coulomb_friction():
+    # E(t) + ∫D dt = E(0) with no current (dynamics.dissipation: dampers and the Coulomb friction);
+    # the friction removes a good share of the energy here, so a balance without it does not close
+    p = P.replace(ks=5.0, bs=0.05, J=0.01, fc1=0.4, fc2=0.15)
+    x0 = np.array([0.5, 0.3, -0.4, 0.8, 0.55, 0.0, -0.35, 0.2])
+
+    def rhs(t, y):
+        return np.append(d.f(t, y[:8], np.zeros(2), p), d.dissipation(y[:8], p))
+
+    sol = solve_ivp(rhs, (0, 1.0), np.append(x0, 0.0), method="DOP853", rtol=1e-10, atol=1e-12,
+                    t_eval=np.linspace(0, 1.0, 201))       # not stiff: spring 22 rad/s, friction slope/M 62 1/s
+    assert sol.success
+    E = np.array([d.energy(y[:8], p) for y in sol.y.T])
+    D = sol.y[8]
+    assert np.max(np.abs(E + D - E[0])) < 1e-7 * abs(E[0])
+    # the friction's own share of D, as the same balance without it, misses by far more
+    p0 = p.replace(fc1=0.0, fc2=0.0)
+    D0 = np.concatenate([[0.0], np.cumsum(np.diff(sol.t) * 0.5 * np.add(*[
+        np.array([d.dissipation(y[:8], p0) for y in sol.y.T])[k:len(sol.t) - 1 + k] for k in (0, 1)]))])
+    assert np.max(np.abs(E + D0 - E[0])) > 1e-2 * abs(E[0])
+
+
+def test_zero_coulomb_friction_skips_the_term():
+    # fc = 0 (the default): f and the Jacobian are those of the arm before friction existed, bit for
+    # bit (no ±0 added); fc > 0 changes them
+    x = np.array([0.5, -0.3, -0.4, 0.0, 0.55, 0.1, -0.35, 0.2])
+    u = np.array([1.0, -2.0])
+    assert np.array_equal(d.f(0, x, u, P), d.f(0, x, u, P.replace(fc1=0.0, fc2=0.0)))
+    assert not np.array_equal(d.f(0, x, u, P), d.f(0, x, u, FRICTION))
+    from flexarm_mj.model.arm_terms import has_coulomb
+
+    assert not has_coulomb(P) and has_coulomb(FRICTION) and has_coulomb(P.replace(fc2=1e-9))

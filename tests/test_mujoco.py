@@ -518,3 +518,50 @@ def test_simulate_engine_mujoco_same_result_type():
     assert np.abs(rm.x - ra.x)[:, POS].max() <= 1e-3
     with pytest.raises(fm.ParameterError, match="printed"):
         fm.simulate("case1", "pd", engine="mujoco", model="printed", duration=1.0)
+
+
+# -- the link joints' Coulomb friction (mjcb_passive) ------------------------------------------
+
+FRICTION = P.replace(fc1=0.4, fc2=0.15)
+
+
+def test_coulomb_friction_accelerations_equal_analytic():
+    from flexarm_mj.model.arm_terms import COULOMB_OMEGA_EPS
+
+    a = mja.MujocoArm(FRICTION)
+    plain = mja.MujocoArm(P)
+    rng = np.random.default_rng(31)
+    for k in range(20):
+        x, u = rng.uniform(-2, 2, 8), rng.uniform(-50, 50, 2)
+        if k % 2:
+            x[[1, 3]] = rng.uniform(-2, 2, 2) * COULOMB_OMEGA_EPS        # the smooth part of tanh
+        q, v = mja.qpos_qvel_from_x(a, x)
+        xdot_mj = mja.x_from_qpos_qvel(a, v, a.qacc(q, v, u))
+        xdot = dynamics.f(0.0, x, u, FRICTION)
+        assert np.allclose(xdot_mj, xdot, rtol=1e-8, atol=1e-8 * np.max(np.abs(xdot)))
+        links = [1, 3]                      # where the friction acts: the link accelerations
+        tol = 1e-8 * np.max(np.abs(xdot[links]))
+        assert np.allclose(xdot_mj[links], xdot[links], rtol=1e-8, atol=tol)
+        # the friction acts on this arm only, and the test has power: without it they differ
+        assert np.array_equal(plain.qacc(q, v, u), mja.MujocoArm(P).qacc(q, v, u))
+        assert np.max(np.abs(xdot_mj[links] - dynamics.f(0.0, x, u, P)[links])) > 1e2 * tol
+
+
+def test_coulomb_friction_closed_loop_engines_agree():
+    case = get_case("case1")
+    runs = {(eng, p.fc1): engines.run(case, fm.make_controller("pd", p), eng, p, "corrected", 0.3)
+            for eng in ("analytic", "mujoco") for p in (P, FRICTION)}
+    d = np.max(np.abs(runs["analytic", 0.4].x[:, POS] - runs["mujoco", 0.4].x[:, POS]))
+    effect = np.max(np.abs(runs["analytic", 0.4].x[:, POS] - runs["analytic", 0.0].x[:, POS]))
+    assert d < 1e-7 < 1e-2 * effect, (d, effect)
+
+
+def test_coulomb_callback_lets_mujoco_compile_and_goes_with_the_last_arm():
+    import gc
+
+    a = mja.MujocoArm(FRICTION)
+    assert mujoco.get_mjcb_passive() is not None
+    mujoco.MjModel.from_xml_string(mjcf.arm_xml(P))      # MuJoCo's compiler runs with the callback set
+    del a
+    gc.collect()
+    assert mujoco.get_mjcb_passive() is None

@@ -141,3 +141,19 @@ def test_bounds_table_covers_every_parameter_and_holds_table1():
     for name, value in ArmParams().as_dict().items():
         lo, hi, _ = BOUNDS[name]
         assert lo <= value <= hi
+
+
+def test_coulomb_friction_fields_default_zero_nonnegative_and_from_toml(tmp_path):
+    assert (fm.ArmParams().fc1, fm.ArmParams().fc2) == (0.0, 0.0)
+    for name in ("fc1", "fc2"):
+        with pytest.raises(ParameterError, match=f"'{name}'.*>= 0"):
+            fm.ArmParams().replace(**{name: -0.1})
+        with pytest.raises(ParameterError, match=f"'{name}'.*plausible range"):
+            fm.ArmParams().replace(**{name: 1e5})
+    f = tmp_path / "fc.toml"
+    f.write_text('variant = "L2_0.05_M2_1"\nfc1 = 0.4\nfc2 = 0.15\n')
+    p = load_params(f)
+    assert (p.fc1, p.fc2, p.L2) == (0.4, 0.15, 0.05)
+    f.write_text('fc2 = "0.1"\n')
+    with pytest.raises(ParameterError, match="'fc2'"):
+        load_params(f)

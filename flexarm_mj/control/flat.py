@@ -105,7 +105,7 @@ class FlatTracking(FormLaw):
         return np.stack(np.broadcast_arrays(*xs), axis=-1), np.stack(np.broadcast_arrays(*u_ff), axis=-1)
 
     def form_values(self) -> np.ndarray:
-        """v = [K (16, row-major), arm parameters (11), the reference's numbers]."""
+        """v = [K (16, row-major), arm parameters (ARM_FIELDS), the reference's numbers]."""
         return np.concatenate([np.asarray(self.K, float).ravel(), arm_vector(self.params),
                                np.asarray(self.reference.form_values(), float)])
 

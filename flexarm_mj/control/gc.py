@@ -52,7 +52,7 @@ class GravityCompensation(FormLaw):
         return shifted_reference(x_ref, self.params)[0]
 
     def form_values(self) -> np.ndarray:
-        """v = [K (16, row-major), arm parameters (11)]."""
+        """v = [K (16, row-major), arm parameters (ARM_FIELDS)]."""
         return np.concatenate([np.asarray(self.K, float).ravel(), arm_vector(self.params)])
 
     def form(self):

@@ -125,7 +125,7 @@ class Controller(FormLaw):
         return feedforward_current(self.feedforward, x, self.params, self.model)[0]
 
     def form_values(self) -> np.ndarray:
-        """v = [K (16, row-major), Ki (8, if integral), arm parameters (11, if feedforward)]."""
+        """v = [K (16, row-major), Ki (8, if integral), arm parameters (ARM_FIELDS, if feedforward)]."""
         parts = [self.K.ravel()] + ([self.Ki.ravel()] if self.Ki is not None else [])
         return np.concatenate(parts + ([arm_vector(self.params)] if self.feedforward is not None else []))
 

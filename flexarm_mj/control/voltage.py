@@ -9,7 +9,7 @@ import numpy as np
 from flexarm_mj.model import dynamics
 from flexarm_mj.model import arm_terms
 from flexarm_mj.control.design import LQRDesign
-from flexarm_mj.model.forms import NUMPY, arm_vector, arm_view, clip
+from flexarm_mj.model.forms import ARM_FIELDS, NUMPY, arm_vector, arm_view, clip
 from flexarm_mj.hardware.motor import DCMotorParams
 from flexarm_mj.model.params import ArmParams
 from flexarm_mj.control.base import FormLaw
@@ -57,7 +57,7 @@ class VoltageDrive(FormLaw):
         return (m.voltage(t) - m.ke * x[7]) / m.R
 
     def form_values(self) -> np.ndarray:
-        """v = [K1 (4: gains on θ1, θ̇1, θM1, θ̇M1), arm parameters (11), the motor's numbers
+        """v = [K1 (4: gains on θ1, θ̇1, θM1, θ̇M1), arm parameters (ARM_FIELDS), the motor's numbers
         (:meth:`DCMotorParams.form_values`)]."""
         return np.concatenate([self.K1, arm_vector(self.params), np.asarray(self.motor.form_values(), float)])
 
@@ -69,7 +69,7 @@ class VoltageDrive(FormLaw):
     def terms(self, t, x, z, xr, v, xp):
         """u1 by LQR on link 1 with gravity compensation, u2 = i2 from the armature circuit, and
         L di2/dt = V(t) − R i2 − ke θ̇M2 held at 0 while the drive's limit binds (contract item 9)."""
-        p, m = arm_view(v, 4), v[15:]
+        p, m = arm_view(v, 4), v[4 + len(ARM_FIELDS):]
         R, L, ke, i_max = m[0], m[1], m[2], m[6]
         m1, _, _, _, g1, _ = arm_terms.gravity_setpoint_terms(xr[0], 0.0, x[2], 0.0, p, xp)   # at the measured θ2
         e = (xr[0] - x[0], xr[1] - x[1], m1 - x[4], xr[1] - x[5])
@@ -153,7 +153,7 @@ class NativeVoltageDrive(VoltageDrive):
     def terms(self, t, x, z, xr, v, xp):
         """[u1 of :class:`VoltageDrive`, V(t)] (its formula; not compiled, see :meth:`form`)."""
         (u1, _), zd = super().terms(t, x, z, xr, v, xp)
-        return (u1, self.motor.supply_terms(t, v[15:], xp)), zd
+        return (u1, self.motor.supply_terms(t, v[4 + len(ARM_FIELDS):], xp)), zd
 
     def voltages(self, t, X, Z, X_ref) -> np.ndarray:
         """Terminal voltages (N, 2) [V]: motor 1 NaN (ideal current source), motor 2 the supply V(t)

@@ -291,7 +291,7 @@ class SymbolicPlant(Protocol):
         """Hashable key of the plant's symbolic structure (the integrator cache's)."""
 
     def symbolic_rhs(self) -> tuple:
-        """``(xdot, context)``: ``xdot(t, x, u, pa)`` → ẋ (8,) on CasADi symbols (pa: the 11 arm
+        """``(xdot, context)``: ``xdot(t, x, u, pa)`` → ẋ (8,) on CasADi symbols (pa: the 13 arm
         parameters of :data:`flexarm_mj.model.forms.ARM_FIELDS`); ``context`` lives as long as
         the integrator (None, or e.g. MuJoCo's callback)."""
 

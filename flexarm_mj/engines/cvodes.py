@@ -64,7 +64,7 @@ def _forms(case, law):
 
 def closed_loop_function(plant, xdot, law_form, ref_form, scale: np.ndarray):
     """Symbols of the closed loop in scaled error coordinates: ``(t, ŵ, P, dŵ/dt)``; ``xdot`` is the
-    plant's symbolic right-hand side, ``P = [arm (11), law values, reference values]``."""
+    plant's symbolic right-hand side, ``P = [arm (13), law values, reference values]``."""
     X = getattr(ca, plant.SYM)
     L = symbolic.law_function(law_form)
     R = symbolic.reference_function(ref_form)

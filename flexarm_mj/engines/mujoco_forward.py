@@ -43,7 +43,7 @@ class _Stop(Exception):
 class MujocoForward(ca.Callback):
     """MuJoCo's forward dynamics as a CasADi function ``qacc(a, p)``.
 
-    Inputs: ``a = [qpos (4) [rad], qvel (4) [rad/s], u (2) [A], t [s]]`` and ``p`` (11,), the arm
+    Inputs: ``a = [qpos (4) [rad], qvel (4) [rad/s], u (2) [A], t [s]]`` and ``p`` (13,), the arm
     parameters in :data:`flexarm_mj.model.forms.ARM_FIELDS` order. Output: ``qacc`` (4,) [rad/s²] from
     ``mj_forward`` of the arm bound by :meth:`bind` (``p`` and ``t`` are not used by the
     evaluation: ``t`` drives progress reports, ``p`` the Jacobian).

@@ -64,12 +64,12 @@ _ARM_GET = operator.attrgetter(*ARM_FIELDS)
 
 
 def arm_vector(params) -> np.ndarray:
-    """The parameters as a vector in :data:`ARM_FIELDS` order, shape (11,) [SI units]."""
+    """The parameters as a vector in :data:`ARM_FIELDS` order, shape (len(ARM_FIELDS),) = (13,) [SI units]."""
     return np.array(_ARM_GET(params), float)
 
 
 def arm_view(v, offset: int = 0) -> SimpleNamespace:
-    """An object with the attributes of :class:`ArmParams` read from ``v[offset:offset + 11]``
+    """An object with the attributes of :class:`ArmParams` read from ``v[offset:offset + len(ARM_FIELDS)]``
     (floats or symbols), as the formulas of :mod:`flexarm_mj.model.arm_terms` take them."""
     return SimpleNamespace(**{k: v[offset + i] for i, k in enumerate(ARM_FIELDS)})
 

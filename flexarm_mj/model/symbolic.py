@@ -45,13 +45,13 @@ CASADI = SimpleNamespace(sin=ca.sin, cos=ca.cos, tanh=ca.tanh, sign=ca.sign, fmi
 
 
 def arm_symbols(p: ca.SX) -> SimpleNamespace:
-    """An object with the attributes of :class:`ArmParams` read from the symbol vector ``p`` (11,)."""
+    """An object with the attributes of :class:`ArmParams` read from the symbol vector ``p`` (13,)."""
     return arm_view(p)
 
 
 @lru_cache(maxsize=None)
 def model_function(model: ModelSpec = CORRECTED) -> ca.Function:
-    """CasADi function ``f(x (8), u (2), p (11)) → ẋ (8)`` of :func:`flexarm_mj.model.dynamics.f`.
+    """CasADi function ``f(x (8), u (2), p (13)) → ẋ (8)`` of :func:`flexarm_mj.model.dynamics.f`.
 
     ``p`` is :func:`arm_vector` of the parameters. Built once per model (≈1 ms) and cached.
     """
