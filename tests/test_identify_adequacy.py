@@ -133,7 +133,21 @@ def test_coulomb_friction_freed_on_the_friction_log_comes_back_and_explains_it(t
         assert abs(res["values"][k] / truth[k] - 1) < 0.15, (k, res["values"][k])
     for k in res["free"]:
         assert res["ci95"][k][0] <= truth[k] <= res["ci95"][k][1], (k, res["ci95"][k], truth[k])
-    assert "fc1 =" in (out / "identified.toml").read_text()       # a comment: not an arm parameter
+    fitted = fm.load_params(out / "identified.toml")                # the friction is an arm parameter now
+    assert (fitted.fc1, fitted.fc2) == (res["values"]["fc1"], res["values"]["fc2"])
+
+
+def test_known_coulomb_friction_from_params_is_the_replays():
+    from flexarm_mj.ident.fit import replay_vector
+    from flexarm_mj.ident.model import REPLAY_FIELDS
+
+    known = QUICK_TRUTH.replace(fc1=0.4, fc2=0.15)
+    v = dict(zip(REPLAY_FIELDS, replay_vector(known)))
+    assert (v["fc1"], v["fc2"], v["ks"]) == (0.4, 0.15, known.ks)
+    v = dict(zip(REPLAY_FIELDS, replay_vector(known, (0.2, 0.0))))          # coulomb= replaces them
+    assert (v["fc1"], v["fc2"]) == (0.2, 0.0)
+    with pytest.raises(fm.ParameterError, match="coulomb"):
+        replay_vector(known, (-0.1, 0.0))
 
 
 def test_coulomb_option_refusals(tmp_path, capsys):
