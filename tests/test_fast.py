@@ -7,13 +7,15 @@ import pytest
 import flexarm_mj as fm
 from flexarm_mj.model import dynamics as d
 from flexarm_mj.model import symbolic as s
-from flexarm_mj.model.forms import arm_vector
+from flexarm_mj.model.forms import ARM_FIELDS, arm_vector
 from flexarm_mj.model.cases import get_case
 from flexarm_mj import engines
 from flexarm_mj.engines import analytic, cvodes
 
 RNG = np.random.default_rng(20261214)
 PARAMS = [fm.ArmParams(), fm.variant("L2_0.05_M2_1"), fm.variant("L2_0.10_M2_0.05")]
+#: with the link joints' Coulomb friction (ω_ε = 0.01 rad/s)
+FRICTION = fm.variant("L2_0.05_M2_1").replace(fc1=0.4, fc2=0.15)
 MODELS = [d.CORRECTED, d.PRINTED, d.ModelSpec("mixed", inverse="printed", coriolis="physical")]
 POS = [0, 2, 4, 6]
 
@@ -25,7 +27,7 @@ def _states(n):
 @pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
 def test_numpy_and_casadi_models_agree_to_1e12(model):
     X, U = _states(200)
-    for p in PARAMS:
+    for p in PARAMS + [FRICTION]:
         F = s.model_function(model)
         a = np.array([d.f(0.0, x, u, p, model) for x, u in zip(X, U)])
         b = np.array(F.map(len(X))(X.T, U.T, arm_vector(p))).T
@@ -37,16 +39,17 @@ def test_casadi_jacobian_equals_the_hand_written_one(model):
     # AD of the single source against dynamics.jacobian (written by hand): an independent check
     import casadi as ca
 
-    x, u, pv = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", 11)
+    x, u, pv = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("p", len(ARM_FIELDS))
     fx = s.model_function(model)(x, u, pv)
     J = ca.Function("J", [x, u, pv], [ca.jacobian(fx, x), ca.jacobian(fx, u)])
     X, U = _states(30)
-    p = PARAMS[1]
-    for xi, ui in zip(X, U):
-        A, B = d.jacobian(xi, ui, p, model)
-        Aa, Ba = (np.array(m) for m in J(xi, ui, arm_vector(p)))
-        assert np.allclose(Aa, A, rtol=1e-10, atol=1e-10 * np.abs(A).max())
-        assert np.allclose(Ba, B, rtol=1e-12, atol=0)
+    for p, rates in ((PARAMS[1], 1.0), (FRICTION, 1e-3)):    # friction: link rates ≤ 0.06 rad/s, its slope felt
+        for xi, ui in zip(X, U):
+            xi = xi * np.array([1, rates, 1, rates, 1, 1, 1, 1])
+            A, B = d.jacobian(xi, ui, p, model)
+            Aa, Ba = (np.array(m) for m in J(xi, ui, arm_vector(p)))
+            assert np.allclose(Aa, A, rtol=1e-10, atol=1e-10 * np.abs(A).max())
+            assert np.allclose(Ba, B, rtol=1e-12, atol=0)
 
 
 @pytest.mark.parametrize("name,opts", [("pd", {}), ("pd_ff", {}), ("pd_ff", {"feedforward": "eq14"}),

@@ -61,7 +61,8 @@ def test_one_xp_namespace_for_physics_and_laws():
     from flexarm_mj.model.symbolic import CASADI
 
     assert vars(MATH).keys() == vars(NUMPY).keys() == vars(CASADI).keys()
-    with_xp = [n for n in arm_terms.__all__ if "xp" in inspect.signature(getattr(arm_terms, n)).parameters]
+    with_xp = [n for n in arm_terms.__all__ if callable(getattr(arm_terms, n))
+               and "xp" in inspect.signature(getattr(arm_terms, n)).parameters]
     assert len(with_xp) >= 10
     for name in with_xp:
         assert inspect.signature(getattr(arm_terms, name)).parameters["xp"].default in (MATH, NUMPY), name

@@ -32,14 +32,12 @@ import casadi as ca
 import numpy as np
 
 from flexarm_mj.engines.ros2 import ROS2_GAMMA, ros2_update
-from flexarm_mj.model.arm_terms import COULOMB_OMEGA_EPS
 from flexarm_mj.model.dynamics import CORRECTED
 from flexarm_mj.model.forms import ARM_FIELDS
 from flexarm_mj.hardware.drive import lag_mean
 from flexarm_mj.model.symbolic import model_function
 
-__all__ = ["FREE_STATES", "pi_drive", "augmented", "COULOMB_FIELDS", "REPLAY_FIELDS",
-           "COULOMB_OMEGA_EPS", "replay_function", "window_function", "sample_function", "jacobian_function", "w_inverses", "call", "COMPILE_ABOVE", "applied_currents", "initial_state_map", "GAMMA"]
+__all__ = ["FREE_STATES", "pi_drive", "augmented", "COULOMB_FIELDS", "REPLAY_FIELDS", "replay_function", "window_function", "sample_function", "jacobian_function", "w_inverses", "call", "COMPILE_ABOVE", "applied_currents", "initial_state_map", "GAMMA"]
 
 #: ROS2's γ = 1 + 1/√2 (L-stable).
 GAMMA = ROS2_GAMMA
@@ -57,7 +55,8 @@ REPLAY_FIELDS = ARM_FIELDS
 def replay_function() -> ca.Function:
     """CasADi ``f(x (8), u (2), p (13)) → ẋ (8)``: the analytic arm, its link joints' Coulomb friction
     included (:func:`flexarm_mj.model.symbolic.model_function` of the corrected model; the friction
-    −fc·tanh(θ̇/ω_ε) and ω_ε = :data:`COULOMB_OMEGA_EPS` are :mod:`flexarm_mj.model.arm_terms`')."""
+    −fc·tanh(θ̇/ω_ε) and ω_ε = :data:`~flexarm_mj.model.arm_terms.COULOMB_OMEGA_EPS` are
+    :mod:`flexarm_mj.model.arm_terms`')."""
     return model_function(CORRECTED)
 
 
