@@ -23,7 +23,7 @@ Spec format (see ``docs/sweeps.md``)::
 
 Keys of ``[fixed]``, ``[grid]`` and ``[random]`` (one naming, checked before anything runs):
 
-- an :class:`~flexarm_mj.model.params.ArmParams` field (``M1 M2 L1 L2 g kt ks bs ka bv J``, SI units);
+- an :class:`~flexarm_mj.model.params.ArmParams` field (``M1 M2 L1 L2 g kt ks bs ka bv J fc1 fc2``, SI units);
 - a controller option: ``gain``, ``point``, ``current_limit`` [A] and the controller's own
   (:attr:`flexarm_mj.control.registry.Entry.options`, each an Option with its default and its unit
   in its doc, e.g. ``feedforward``, ``integral_sign``; a plugin law's own too);
