@@ -7,7 +7,8 @@ __all__ = ["UNITS", "label"]
 
 #: Units of the sweepable settings (axis labels).
 UNITS = {"M1": "kg", "M2": "kg", "L1": "m", "L2": "m", "g": "m/s²", "kt": "N m/A", "ks": "N m/rad",
-         "bs": "N m s/rad", "ka": "N m s/rad", "bv": "N m s/rad", "J": "kg m²", "current_limit": "A",
+         "bs": "N m s/rad", "ka": "N m s/rad", "bv": "N m s/rad", "J": "kg m²", "fc1": "N m", "fc2": "N m",
+         "current_limit": "A",
          "motor.R": "Ω", "motor.L": "H", "motor.ke": "V s/rad", "motor.V": "V", "motor.ramp": "s",
          "motor.V_max": "V", "motor.i_max": "A", "dt_out": "s", "dt": "s", "rtol": "1", "atol": "rad, rad/s",
          "noise": "counts", "rate": "Hz", "i_max": "A", "V_max": "V", "start_time": "s", "velocity_cutoff": "Hz"}
