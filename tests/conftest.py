@@ -15,3 +15,10 @@ import sys
 
 sys.dont_write_bytecode = False
 os.environ.pop("PYTHONDONTWRITEBYTECODE", None)      # the subprocesses that tests start
+
+# One BLAS thread per test process (as the sweep's workers, flexarm_mj.sweep.runner.WORKER_ENV): the
+# suite runs a process per core (pytest-xdist -n 2), so a second OpenBLAS thread per process only
+# competes with the other worker (measured on tests/test_lab_integral.py under load: 23.0 -> 18.4 s
+# of CPU, the same wall time). Set before any test module imports numpy; an explicit setting wins.
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
