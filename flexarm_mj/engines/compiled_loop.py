@@ -106,6 +106,9 @@ class Structure:
     every: int                # physics steps per sample
     substeps: int = 1         # integration steps per physics step (analytic)
     form: SampleForm | None = None   # the law's one-sample formula (its numbers excluded from the key)
+    #: the law's gains' exact zeros, ((name, indices), …), left out of the function's arithmetic
+    #: (:func:`gain_zeros`); () keeps every entry an input (the exported C's constants)
+    zeros: tuple = ()
 
     @property
     def nz(self) -> int:
@@ -129,14 +132,31 @@ class Structure:
                 "V_max": 1, "i_max": 1, "Lw": 1, "e": 1, "wc": 1, "gh": 1, "h": 1, "lm": self.every * self.substeps}
 
 
-def structure(law, every: int, substeps: int = 1) -> Structure:
+def structure(law, every: int, substeps: int = 1, sparse: bool = False) -> Structure:
+    """The :class:`Structure` of ``law``'s loop with ``every`` physics steps per sample; ``sparse``: the
+    gains' exact zeros too (:func:`gain_zeros`), a function per zero pattern."""
     d = law.drive
     lag = d.lag_mask is not None
     form = law_form(law)
     if isinstance(form, str):
         raise SimulationError(form)
     return Structure(law.sensors.ideal, bool(law.delay), lag, lag and d.step_volts > 0.0, int(every), int(substeps),
-                     form)
+                     form, gain_zeros(form) if sparse else ())
+
+
+def gain_zeros(form: SampleForm) -> tuple:
+    """The entries of ``form``'s gains that are exactly 0.0: ((name, (index, …)), …), indices into
+    the column-major vectors of :meth:`SampleForm.vectors`.
+
+    The lab law's integral structure has 72 % zeros in Ac (the Kalman filter's prior and the
+    integrals are block-structured; the velocities have no reading), 73 % in Bc. A compiled loop
+    built with them as structural zeros (:func:`law_terms`) leaves their products out of the sums,
+    which keep their order: the same floating-point result as the dense product (a product of an
+    exact zero and a finite number is a zero, and adding it changes no sum but the sign of an exact
+    zero; only a non-finite law state, i.e. a run already diverging, could tell them apart), in
+    a third of the operations (``docs/speed.md``, the Monte-Carlo's cost). The pattern is part of the cache key, so a design with another
+    pattern gets its own function; the numbers stay inputs."""
+    return tuple((name, tuple(int(i) for i in np.flatnonzero(v == 0.0))) for name, v in form.vectors().items())
 
 
 def constants(st: Structure, law, params, step: float) -> np.ndarray:
@@ -187,6 +207,12 @@ def law_terms(st: Structure, k: dict, xs, uff, xhat, z, pend, ca):
     (:meth:`Structure.consts`); the law's :class:`~flexarm_mj.control.digital.SampleForm` gives the
     command, then the one-sample delay applies the previous sample's command. The compiled loops and the
     exported controller (:mod:`flexarm_mj.export.lab`) share it."""
+    if st.zeros:
+        k = dict(k)
+        for name, zeros in st.zeros:
+            n, zero = dict(st.form.sizes)[name], set(zeros)
+            keep = [i for i in range(n) if i not in zero]
+            k[name] = ca.SX(ca.Sparsity.triplet(n, 1, keep, [0] * len(keep)), k[name][keep])
     i_law, z = st.form.terms(k, xs, uff, xhat, z, ca)
     i_cmd = i_law
     if st.delay:
@@ -338,7 +364,7 @@ def run_analytic(plant, law, sch: Schedule, x0, substeps: int, jac_every: int, b
     "acc": the carried state at the end}``; raises :class:`SimulationError` (the Python loop's messages)
     at the first blown-up state or non-finite command.
     """
-    st = structure(law, sch.sample_every, substeps)
+    st = structure(law, sch.sample_every, substeps, sparse=True)
     ns = sch.n // sch.sample_every
     c = constants(st, law, plant.params, sch.step)
     s = np.concatenate([np.asarray(x0, float), initial_acc(st, x0)])

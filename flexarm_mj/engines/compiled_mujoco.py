@@ -94,7 +94,7 @@ class CompiledMujocoLoop:
         m.opt.timestep = dt
         m.opt.integrator = INTEGRATORS[integrator]
         configure_drive(arm, law.drive)
-        self.st = st = structure(law, every)
+        self.st = st = structure(law, every, sparse=True)
         #: the arm's actuators carry the drive's current loop (MujocoArm(current_loop=bandwidth)):
         #: one mj_step(nstep) call a sample instead of one per physics step
         self.filtered = st.lag and getattr(arm, "current_loop", None) == law.drive.bandwidth
