@@ -357,7 +357,15 @@ def _evaluate(f, s: np.ndarray, W: np.ndarray, c: np.ndarray) -> tuple[np.ndarra
     return s_out, Y
 
 
-def run_analytic(plant, law, sch: Schedule, x0, substeps: int, jac_every: int, block: int = 20480) -> dict:
+#: Samples per call of the chained function (:func:`run_analytic`'s ``block``): CasADi's ``mapaccum``
+#: takes superlinear time to build in the chunk count (measured at load 17: 3.2 s for 2000 chunks of
+#: 10 samples, 0.19 s for 500, 0.14 s for 100), while evaluating 20,000 samples costs the same in
+#: calls of 100 or 2000 chunks (a Python call per block is nothing beside it). 2000 samples (2 s at
+#: 1 kHz) a call: a 20 s run is 10 calls of one function, built in a fraction of a second.
+BLOCK = 2000
+
+
+def run_analytic(plant, law, sch: Schedule, x0, substeps: int, jac_every: int, block: int = BLOCK) -> dict:
     """Run the compiled loop on the analytic arm over the schedule ``sch``.
 
     Returns ``{"X": states at every physics step (n + 1, 8), "Y": per-sample outputs (ns, 8·every + 14),

@@ -28,7 +28,7 @@ def _plain(v):
     return v
 
 
-def point_settings(spec, values: dict) -> dict:
+def point_settings(spec, values: dict, kinds: dict | None = None) -> dict:
     """Everything a point's run depends on, as a JSON-serialisable dict.
 
     Parameters
@@ -36,6 +36,9 @@ def point_settings(spec, values: dict) -> dict:
     spec : SweepSpec
     values : dict
         The point's fixed, grid and drawn values, keyed as in the spec.
+    kinds : dict, optional
+        Key → :meth:`SweepSpec.kind`, filled in as keys are met (:meth:`SweepSpec.points` passes one
+        dict for all its points: asking the kind builds the key lists, ~0.6 ms each time).
 
     Returns
     -------
@@ -51,7 +54,11 @@ def point_settings(spec, values: dict) -> dict:
     from flexarm_mj.control import motor_applies
     from flexarm_mj.hardware import DCMotorParams
 
-    kinds = {k: spec.kind(k) for k in values}
+    if kinds is None:
+        kinds = {}
+    for k in values:         # the kinds known already (a sweep's points share their keys) are not asked again
+        if k not in kinds:
+            kinds[k] = spec.kind(k)
     arm = get_case(spec.case).default_params().as_dict()
     arm.update({k: _plain(v) for k, v in values.items() if kinds[k] == "arm"})
     motor = None

@@ -151,7 +151,7 @@ class SweepSpec:
         from flexarm_mj.sweep.montecarlo import NOISE_SEED, point_noise_seed
 
         draws = self.draws()
-        out = []
+        out, kinds = [], {}
         combos = list(itertools.product(*self.grid.values())) if self.grid else [()]
         samples = range(self.n) if self.n else [-1]
         for combo in combos:
@@ -163,7 +163,7 @@ class SweepSpec:
                     inputs[NOISE_SEED] = point_noise_seed(self, values, len(out), s)
                     if inputs[NOISE_SEED] >= 0:
                         values["seed"] = inputs[NOISE_SEED]
-                settings = point_settings(self, values)
+                settings = point_settings(self, values, kinds)
                 if self.design is not None:     # only then: the keys of other sweeps stay as they were
                     settings["design"] = dict(self.design)
                 out.append(Point(len(out), s, inputs, settings, point_key(settings)))
