@@ -31,7 +31,6 @@ the value it would need.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -48,7 +47,7 @@ from flexarm_mj.control.digital import DigitalLoop, SampleForm
 from flexarm_mj.control.flat import FlatTracking
 from flexarm_mj.control.lab_search import Budget, LabDesign, LoopModel, search_weight
 
-__all__ = ["Q0", "STRUCTURES", "command_form", "observer_form", "NUMPY_OPS", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "LabLaw",
+__all__ = ["Q0", "STRUCTURES", "command_form", "observer_form", "NUMPY_OPS", "DeflectionStep", "deflection_step", "Plan", "design_lab", "planned_design", "cached_designs", "adopt_designs", "LabLaw",
            "CHECK_POSES", "MISMATCH"]
 
 #: The law's structures: "integral" (Kalman filter, link-error integrals, anti-windup;
@@ -185,12 +184,43 @@ def planned_design(params: ArmParams, reference, drive: DriveParams, sensors: Se
     return _planned_design(params, reference, drive, sensors, rate, delay, margin, structure)
 
 
-@functools.lru_cache(maxsize=32)
+#: The designs this process made or adopted, by their settings (least recently used first), at most
+#: :data:`_DESIGNS_KEPT` of them.
+_DESIGNS: dict = {}
+_DESIGNS_KEPT = 32
+
+
 def _planned_design(params, reference, drive, sensors, rate, delay, margin, structure):
-    plan = Plan(reference, params)
-    if structure == "integral":
-        return plan, design_observer(params, plan, drive, sensors, rate, delay, margin)
-    return plan, design_lab(params, plan, drive, sensors, rate, delay, margin)
+    key = (params, reference, drive, sensors, rate, delay, margin, structure)
+    hit = _DESIGNS.pop(key, None)
+    if hit is None:
+        plan = Plan(reference, params)
+        hit = plan, (design_observer(params, plan, drive, sensors, rate, delay, margin) if structure == "integral"
+                     else design_lab(params, plan, drive, sensors, rate, delay, margin))
+        if len(_DESIGNS) >= _DESIGNS_KEPT:
+            _DESIGNS.pop(next(iter(_DESIGNS)))
+    _DESIGNS[key] = hit
+    return hit
+
+
+def cached_designs() -> list:
+    """The designs :func:`planned_design` holds in this process, [(settings, (plan, design)), …]
+    (picklable): a sweep's driver ships the design its spec check made to its workers
+    (:func:`adopt_designs`), so that a Monte-Carlo designed once is designed once, not once more per
+    worker (the integral design takes ~20 s of one core)."""
+    return list(_DESIGNS.items())
+
+
+def adopt_designs(items) -> None:
+    """Hold the designs ``items`` (from :func:`cached_designs` of another process) as if made here.
+    The caller vouches that they were made as this process would make them (the same package and
+    one BLAS thread, :data:`flexarm_mj.sweep.runner.WORKER_ENV`: the thread count changes a design's
+    last bits)."""
+    for key, hit in items:
+        _DESIGNS.pop(key, None)
+        if len(_DESIGNS) >= _DESIGNS_KEPT:
+            _DESIGNS.pop(next(iter(_DESIGNS)))
+        _DESIGNS[key] = hit
 
 
 def _budget(plan, drive, h, margin, horizon):

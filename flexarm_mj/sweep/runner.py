@@ -423,7 +423,7 @@ def _warm(client, spec, todo, n_workers, say) -> list:
     probes = _probes(todo)
     for attempt in range(1, ATTEMPTS + 1):
         try:    # imports, one-time costs (the sweep's integrator) and a timed point, on every worker
-            return list(client.run(warm_up, spec.engine, probes).values())
+            return list(client.run(warm_up, spec.engine, probes, _designs()).values())
         except Exception as exc:  # noqa: BLE001 - e.g. the workers lack flexarm_mj
             if not _worker_lost(exc):
                 raise ParameterError(f"the Dask workers cannot run flexarm_mj ({type(exc).__name__}: {exc})") \
@@ -436,6 +436,14 @@ def _warm(client, spec, todo, n_workers, say) -> list:
                 client.wait_for_workers(max(1, n_workers), timeout=60)
             except Exception:  # noqa: BLE001 - fewer workers came back: warm up those there are
                 pass
+
+
+def _designs() -> list:
+    """The lab designs this process holds (the spec check made the sweep's, with the workers' one BLAS
+    thread): shipped to the workers with the warm-up, so that none designs again."""
+    from flexarm_mj.control.lab import cached_designs
+
+    return cached_designs()
 
 
 def _probes(todo) -> list:

@@ -390,6 +390,7 @@ def _check_values(spec: SweepSpec) -> None:
     from flexarm_mj.model.dynamics import resolve_model
     from flexarm_mj.hardware import DCMotorParams
     from flexarm_mj.model.params import ArmParams
+    from threadpoolctl import threadpool_limits
 
     eng = engines.engine_options(spec.engine)
     values = {k: [v] for k, v in spec.fixed.items()} | dict(spec.grid)
@@ -412,9 +413,10 @@ def _check_values(spec: SweepSpec) -> None:
     case = get_case(spec.case)
     for combo in itertools.product(*ctrl_axes.values()):
         opts = dict(zip(ctrl_axes, combo))
-        try:
-            law = make_controller(spec.controller, case.default_params(), spec.model, reference=case.reference,
-                                  **opts)
+        try:    # with the workers' one BLAS thread: a lab design made here is theirs bit for bit (the
+            with threadpool_limits(limits=1):     # runner ships it to them, flexarm_mj.sweep.worker.warm_up)
+                law = make_controller(spec.controller, case.default_params(), spec.model, reference=case.reference,
+                                      **opts)
         except ParameterError as exc:
             raise ParameterError(f"controller options {opts}: {exc}") from None
         # the engine options where the run's path uses them (an option of another method is refused)

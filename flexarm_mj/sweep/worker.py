@@ -111,9 +111,10 @@ def run_batch(items: list, npz_dir: str | None = None) -> dict:
             "pid": os.getpid()}
 
 
-def warm_up(engine: str, candidates: list | None = None) -> dict:
+def warm_up(engine: str, candidates: list | None = None, designs: list | None = None) -> dict:
     """Prepare a worker: import the package, python-control and the engine (a 10 ms case-1 run),
-    then time one of the sweep's points.
+    adopt the driver's lab ``designs`` (:func:`flexarm_mj.control.lab.cached_designs`: the sweep's
+    design, made once by the spec check), then time one of the sweep's points.
 
     ``candidates`` are points' settings, tried in order until one runs ``ok``: its first run pays
     the one-time costs (e.g. building the CVODES integrator of the sweep's structure), its second
@@ -132,6 +133,10 @@ def warm_up(engine: str, candidates: list | None = None) -> dict:
 
         engines.plant_class(engine)
     simulate("case1", "pd", duration=0.01, dt_out=0.005)
+    if designs:
+        from flexarm_mj.control.lab import adopt_designs
+
+        adopt_designs(designs)
     point_s, walls = float("nan"), []
     for settings in candidates or []:
         row = run_point(settings)
