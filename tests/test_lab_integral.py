@@ -144,3 +144,23 @@ def test_plants_within_ten_percent_meet_fifty_microradians():
         late = np.abs(r.x[:, [0, 2]] - r.x_ref[:, [0, 2]])[r.t >= 15.0].max(axis=0)
         assert np.all(late <= 5e-5), (j, f, late)
         assert np.max(np.abs(r.current)) < 30.0 and np.max(np.abs(r.voltage)) < 48.0
+
+
+def test_a_design_shipped_from_another_process_is_used_as_made_here(monkeypatch):
+    from flexarm_mj.control import lab
+    from flexarm_mj.sweep.worker import warm_up
+
+    case = get_case("case2")
+    args = (case.default_params(), case.reference, DriveParams(), Sensors(), 1000.0, True, 0.1, "integral")
+    monkeypatch.setattr(lab, "_DESIGNS", {})
+    monkeypatch.setattr(lab, "design_observer", lambda *a: "made")
+    assert planned_design(*args)[1] == "made"
+    (key, (plan, _)), = lab.cached_designs()
+    monkeypatch.setattr(lab, "_DESIGNS", {})
+
+    def no_design(*a):
+        raise AssertionError("designed again")
+
+    monkeypatch.setattr(lab, "design_observer", no_design)
+    warm_up("analytic", None, [(key, (plan, "shipped"))])            # what a sweep's worker is given
+    assert planned_design(*args)[1] == "shipped"

@@ -94,3 +94,31 @@ def test_a_wrong_gain_length_or_a_law_without_form_says_why():
     assert "no one-sample form" in compiled_unsupported(plain)
     with pytest.raises(fm.SimulationError, match="no one-sample form"):
         structure(plain, 1)
+
+
+def _sample_values(st, law, seed=0):
+    """One sample's outputs (:func:`sample_terms`) at random state and inputs, and its instruction count."""
+    import casadi as ca
+
+    from flexarm_mj.engines.compiled_loop import N_IN, sample_terms
+
+    x, acc, w = ca.SX.sym("x", 8), ca.SX.sym("a", st.n_acc), ca.SX.sym("w", N_IN)
+    c = ca.SX.sym("c", sum(st.consts().values()))
+    f = ca.Function("s", [x, acc, w, c], list(sample_terms(st, x, acc, w, c, ca)))
+    rng = np.random.default_rng(seed)
+    out = f(rng.normal(size=8) * 0.1, rng.normal(size=st.n_acc) * 0.1, rng.normal(size=N_IN) * 0.1,
+            constants(st, law, fm.ArmParams(), law.period))
+    return [np.asarray(o, float) for o in out], f.n_instructions()
+
+
+def test_the_gains_exact_zeros_are_left_out_and_change_no_bit():
+    law = _law()
+    dense, sparse = structure(law, 1), structure(law, 1, sparse=True)
+    assert dense.zeros == () and sparse.zeros == (("K", tuple(int(i) for i in np.flatnonzero(K.T.ravel() == 0))),)
+    (a, na), (b, nb) = _sample_values(dense, law), _sample_values(sparse, law)
+    assert nb < na                                                    # fewer operations …
+    for u, v in zip(a, b):
+        np.testing.assert_array_equal(u, v)                           # … the same bits
+    other = K.copy()
+    other[0, 0] = 1.0
+    assert structure(_law(other), 1, sparse=True) != sparse           # another pattern: another function
