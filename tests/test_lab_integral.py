@@ -174,3 +174,23 @@ def test_a_start_pose_where_the_loop_is_unstable_rejects_the_point():
     assert d.w == 1e3
     with pytest.raises(ParameterError, match="unstable"):
         lo.search(p, Q0, 1e-3, DriveParams(), True, Sensors(), budget, free, stable_poses=((0.0, 0.0),), **kw)
+
+
+def test_a_design_shipped_from_another_process_is_used_as_made_here(monkeypatch):
+    from flexarm_mj.control import lab
+    from flexarm_mj.sweep.worker import warm_up
+
+    case = get_case("case2")
+    args = (case.default_params(), case.reference, DriveParams(), Sensors(), 1000.0, True, 0.1, "integral")
+    monkeypatch.setattr(lab, "_DESIGNS", {})
+    monkeypatch.setattr(lab, "design_observer", lambda *a: "made")
+    assert planned_design(*args)[1] == "made"
+    (key, (plan, _)), = lab.cached_designs()
+    monkeypatch.setattr(lab, "_DESIGNS", {})
+
+    def no_design(*a):
+        raise AssertionError("designed again")
+
+    monkeypatch.setattr(lab, "design_observer", no_design)
+    warm_up("analytic", None, [(key, (plan, "shipped"))])            # what a sweep's worker is given
+    assert planned_design(*args)[1] == "shipped"
