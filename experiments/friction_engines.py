@@ -9,6 +9,8 @@ without friction (the engines' own difference), and max |Δθ| of the link angle
 makes in the analytic run. The table of ``docs/identification.md`` (Coulomb friction) is its output.
 """
 
+import argparse
+
 import numpy as np
 
 import flexarm_mj as fm
@@ -18,7 +20,8 @@ FC = {"fc1": 0.4, "fc2": 0.15}
 ANGLES = [0, 2, 4, 6]
 
 
-def main():
+def main(argv=None):
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args(argv)
     print("| case | controller | method | engines, fc on [rad] | engines, fc = 0 [rad] | friction's effect [rad] |")
     print("|---|---|---|---|---|---|")
     for case in ("case1", "case2"):

@@ -10,7 +10,7 @@ loop, identified with ks, bs, ka, bv, M2 free from the nominal arm, with the dri
 declares (``pi``) and with ``--drive lag``. Prints a row per (log, drive) and the intervals holding.
 """
 
-import sys
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -23,10 +23,13 @@ FREE = ("ks", "bs", "ka", "bv", "M2")
 
 
 def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    out = Path(argv[0] if argv else "pi_drive_logs")
-    n = int(argv[1]) if len(argv) > 1 else 5
-    first = int(argv[2]) if len(argv) > 2 else 0          # the logs FIRST … N_LOGS − 1 only (the same draws)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("out", nargs="?", default="pi_drive_logs", help="folder for the logs (default pi_drive_logs)")
+    ap.add_argument("n_logs", nargs="?", type=int, default=5, help="number of logs (default 5)")
+    ap.add_argument("first", nargs="?", type=int, default=0,
+                    help="identify the logs FIRST … N_LOGS − 1 only (the same draws; default 0)")
+    a = ap.parse_args(argv)
+    out, n, first = Path(a.out), a.n_logs, a.first
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(2024)
     held = {"pi": 0, "lag": 0}

@@ -391,7 +391,12 @@ def test_a_law_without_a_symbolic_form_runs_on_radau_and_every_path_reports_prog
     seen.clear()
     r = fm.simulate("case2", "pd", engine="mujoco", duration=0.5, progress=seen.append)
     assert r.info["method"] == "cvodes" and "fallback" not in r.info and r.info["nfev"] > 0
-    assert seen[0] == 0.0 and seen[-1] == 1.0 and len(seen) >= 50 and seen == sorted(seen)
+    # CVODES on MuJoCo reports when an evaluation lands in a new 1 % bin of the run: after the start
+    # transient its steps grow to ~26 ms (5 % of this run), so the count follows the step sizes (55
+    # with the hand-written Newton matrix, 40 with CasADi's, equal to ~1e-16): what is checked is that
+    # reports arrive all through the run, no gap above the largest step
+    assert seen[0] == 0.0 and seen[-1] == 1.0 and len(seen) >= 30 and seen == sorted(seen)
+    assert np.max(np.diff(seen)) < 0.06
 
 
 def test_start_up_transient_resolved_at_1us_sampling():

@@ -35,7 +35,7 @@ def summary_units() -> dict:
             "loop": {"rate": "Hz", "delay": "samples", "i_max": "A", "V_max": "V", "encoder_counts": "counts/rev",
                      "noise": "counts (σ)", "seed": "-", "velocity_cutoff": "Hz",
                      "drive": {"R": "Ω", "L": "H", "ke": "V s/rad", "i_max": "A", "V_max": "V", "mode": "-",
-                               "bandwidth": "Hz", "lag": "-"}}}
+                               "bandwidth": "Hz", "lag": "-", "current_loop": "-"}}}
 
 
 def loop_settings(r: SimResult) -> dict | None:

@@ -494,7 +494,7 @@ def render(data: dict, found: dict, elapsed_s: float, png_name: str = "lab_chatt
         Names of :data:`.lab_report.SECTIONS` to render, in the report's order (default: all).
         ``data["duration"]`` other than 20 s: the window the text names is its last quarter.
     """
-    from flexarm_mj.model.metrics import metric_window
+    from flexarm_mj.model.metrics import PAPER_WINDOW, metric_window
     from flexarm_mj.studies.lab_report import SECTIONS, parts_of
 
     d = drive or DriveParams()
@@ -507,6 +507,6 @@ def render(data: dict, found: dict, elapsed_s: float, png_name: str = "lab_chatt
         command += (f" --sections {','.join(names)}" if sections is not None else "") + f" --duration {T:g}"
     text = _header(elapsed_s, d, command) + "".join(fns[n](data, found, d) for n in names)
     w0, w1 = metric_window(T)
-    if (w0, w1) != (15.0, 20.0):       # the window every figure is taken over: the last quarter of the run
+    if (w0, w1) != PAPER_WINDOW:       # the window every figure is taken over: the last quarter of the run
         text = text.replace("[15, 20]", f"[{w0:g}, {w1:g}]")
     return text
